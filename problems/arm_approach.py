@@ -1,0 +1,55 @@
+"""Two-joint planar arm approaching task-space goals (paper Figs. 7, 8).
+
+The DMP runs in joint space; the query is the x coordinate of the task-space goal. Every
+demonstration is a straight task-space line from a fixed start, timed by a minimum-jerk
+profile and mapped to joint angles by inverse kinematics (elbow up). The joint-space goal is
+left to the regression (``goal=None``): from a task-space query it is not known in advance.
+
+Numbers chosen here: links (1, 1); start point (0.2, 1.5); goals (q, 0.4); the paper's
+training queries {0.6, 0.8, 1.0, 1.2} and test queries {0.4, 0.9, 1.4} (0.4 and 1.4 lie
+outside ``query_bounds`` = the training range: extrapolation). No obstacles.
+1 s at 200 points. Run ``python arm_approach.py`` to regenerate ``arm_approach.npz``.
+"""
+
+from pathlib import Path
+
+import numpy as np
+
+import tdmp
+
+DEMOS = Path(__file__).with_suffix(".npz")
+TIMES = np.linspace(0.0, 1.0, 200)
+TRAIN_QUERIES = np.array([0.6, 0.8, 1.0, 1.2])[:, None]
+TEST_QUERIES = np.array([0.4, 0.9, 1.4])[:, None]
+ARM = tdmp.PlanarArm(link_lengths=(1.0, 1.0))
+START_POINT = np.array([0.2, 1.5])
+GOAL_Y = 0.4
+START_JOINTS = ARM.inverse(START_POINT, elbow="up")
+
+task = tdmp.Task(
+    start=START_JOINTS,
+    goal=None,
+    query_bounds=[(0.6, 1.2)],
+    task_space=ARM,
+)
+
+
+def task_goal(q) -> np.ndarray:
+    """The task-space goal of query ``q``."""
+    return np.array([q[0], GOAL_Y])
+
+
+def make_demonstrations(queries=TRAIN_QUERIES) -> tdmp.Demonstrations:
+    """Straight task-space lines, mapped to joint space."""
+    queries = np.asarray(queries, dtype=float)
+    joints = [np.unwrap(ARM.inverse(tdmp.line_path(START_POINT, task_goal(q), TIMES),
+                                    elbow="up"), axis=0) for q in queries]
+    return tdmp.Demonstrations(queries, np.stack(joints), TIMES)
+
+
+if __name__ == "__main__":
+    make_demonstrations().save(DEMOS)
+    print(f"wrote {DEMOS}")
+else:
+    problem = tdmp.Problem(dmp=tdmp.DMP(n_basis=20), task=task,
+                           demos=tdmp.Demonstrations.load(DEMOS))

@@ -1,0 +1,432 @@
+"""Discrete Dynamic Movement Primitives with an exact, precomputed affine rollout map.
+
+The transformation system (eq. 1 of the paper, in the usual first-order form) is
+
+    tau * dz/dt = K (g - y) - D z + f(x),      tau * dy/dt = z,      tau * dx/dt = -alpha x,
+
+with the forcing term (eq. 2, with the factor x that makes f vanish as x -> 0)
+
+    f(x) = s * x * sum_i phi_i(x) w_i / sum_i phi_i(x),    phi_i(x) = exp(-h_i (x - c_i)^2),
+
+where s = 1, or s = g - y0 when ``goal_scaling`` is on. One such system runs per output
+dimension, all sharing the phase x.
+
+With the sample times and the settings fixed, the discretised rollout is affine in the start,
+the goal and the weights: y_t = a_t y0 + b_t g + s R_t w (the same holds for velocities and
+accelerations). :class:`RolloutMap` holds R, a and b side by side in one matrix; every
+rollout, batch of rollouts, imitation and optimisation constraint is a product with it.
+
+Discretisation: the spring-damper part is integrated exactly (matrix exponential); the forcing
+term is held at its value at the midpoint of each of ``substeps`` equal sub-intervals of every
+sample interval, which makes the rollout second-order accurate in the step length.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from scipy.linalg import expm
+from scipy.signal import lfilter, ss2tf
+
+from .validation import TdmpError, as_float_array, as_times, check_positive
+
+__all__ = ["DMP", "RolloutMap"]
+
+
+@dataclass(frozen=True)
+class RolloutMap:
+    """The affine map from (start, goal, weights) to positions, velocities, accelerations.
+
+    For derivative order ``k`` (0 position, 1 velocity, 2 acceleration) and sample ``t``::
+
+        y^(k)_t = matrix[k, t] @ [s * w, y0, g]
+
+    i.e. the first ``n_basis`` columns of ``matrix`` respond to unit weights, the last two to
+    a unit start and a unit goal. Keeping them in one matrix makes a batch of rollouts a single
+    matrix product.
+
+    Attributes
+    ----------
+    times : ndarray, shape (T,)
+        The sample times the map was built for.
+    tau : float
+        Temporal scaling used.
+    matrix : ndarray, shape (3, T, n_basis + 2)
+    goal_scaling : bool
+        Whether the forcing term is multiplied by s = (g - y0).
+    """
+
+    times: np.ndarray
+    tau: float
+    matrix: np.ndarray
+    goal_scaling: bool
+
+    @property
+    def n_steps(self) -> int:
+        return self.times.size
+
+    @property
+    def basis(self) -> np.ndarray:
+        """Response to each unit weight: shape (3, T, n_basis)."""
+        return self.matrix[:, :, :-2]
+
+    @property
+    def offset_start(self) -> np.ndarray:
+        """Response to a unit start: shape (3, T)."""
+        return self.matrix[:, :, -2]
+
+    @property
+    def offset_goal(self) -> np.ndarray:
+        """Response to a unit goal: shape (3, T)."""
+        return self.matrix[:, :, -1]
+
+    def evaluate(self, weights: np.ndarray, start: np.ndarray, goal: np.ndarray,
+                 order: int = 0) -> np.ndarray:
+        """Apply the map of derivative ``order`` to validated, broadcast inputs.
+
+        Parameters
+        ----------
+        weights : ndarray, shape (B, d, n_basis)
+        start, goal : ndarray, shape (B, d)
+
+        Returns
+        -------
+        ndarray, shape (B, T, d)
+            A view with the time axis second; the product itself runs in (B*d, T) layout.
+        """
+        n_batch, d, n_basis = weights.shape
+        stacked = np.empty((n_batch, d, n_basis + 2))
+        stacked[:, :, :n_basis] = weights
+        if self.goal_scaling:
+            stacked[:, :, :n_basis] *= (goal - start)[:, :, None]
+        stacked[:, :, n_basis] = start
+        stacked[:, :, n_basis + 1] = goal
+        out = stacked.reshape(n_batch * d, n_basis + 2) @ self.matrix[order].T
+        return out.reshape(n_batch, d, self.n_steps).swapaxes(1, 2)
+
+    def evaluate_casadi(self, weights, start, goal, order: int = 0):
+        """The same map on CasADi expressions (SX or MX), built from the same matrix.
+
+        Parameters
+        ----------
+        weights : casadi SX/MX/DM, shape (d, n_basis)
+        start, goal : casadi SX/MX/DM, shape (d, 1)
+
+        Returns
+        -------
+        casadi expression, shape (T, d)
+        """
+        import casadi as ca
+
+        if self.goal_scaling:
+            weights = weights * ca.repmat(goal - start, 1, weights.shape[1])
+        stacked = ca.horzcat(weights, start, goal)
+        return ca.mtimes(ca.DM(self.matrix[order]), stacked.T)
+
+
+@lru_cache(maxsize=256)
+def _discretise(stiffness: float, damping: float, tau: float, step: float):
+    """Exact zero-order-hold discretisation of tau*z' = -K y - D z + u, tau*y' = z."""
+    system = np.zeros((3, 3))
+    system[:2, :2] = np.array([[0.0, 1.0], [-stiffness, -damping]]) / tau
+    system[1, 2] = 1.0 / tau
+    transition = expm(system * step)
+    return transition[:2, :2], transition[:2, 2]
+
+
+def _simulate_uniform(transition, input_gain, initial, inputs) -> np.ndarray:
+    """States of s_{k+1} = A s_k + b u_k for every input column at once, in compiled loops.
+
+    The input response of each state component is a second-order recursive filter
+    (:func:`scipy.signal.lfilter`); the free response from ``initial`` uses matrix powers built
+    by repeated doubling. Returns shape (N + 1, 2, columns).
+    """
+    n_steps = inputs.shape[0]
+    numerators, denominator = ss2tf(transition, input_gain[:, None], np.eye(2),
+                                    np.zeros((2, 1)))
+    padded = np.vstack([inputs, np.zeros((1, inputs.shape[1]))])
+    forced = np.stack([lfilter(numerators[r], denominator, padded, axis=0) for r in range(2)],
+                      axis=1)
+    powers = np.empty((n_steps + 1, 2, 2))
+    powers[0] = np.eye(2)
+    filled, block = 1, transition
+    while filled < n_steps + 1:
+        count = min(filled, n_steps + 1 - filled)
+        powers[filled:filled + count] = powers[:count] @ block
+        filled += count
+        block = block @ block
+    return forced + powers @ initial
+
+
+class DMP:
+    """A discrete Dynamic Movement Primitive (eqs. 1-2), batched over movements.
+
+    Parameters
+    ----------
+    n_basis : int
+        Number of Gaussian basis functions of the forcing term.
+    stiffness : float
+        Spring constant K.
+    damping : float, optional
+        Damper D; default ``2 * sqrt(stiffness)`` (critically damped).
+    alpha : float
+        Decay rate of the canonical system; the phase falls to exp(-alpha) at t = tau.
+    tau : float, optional
+        Temporal scaling in seconds. Default: the duration of the times passed to
+        :meth:`imitate` or :meth:`rollout`, so that a movement always spans its sample times.
+    goal_scaling : bool
+        Multiply the forcing term by (g - y0) (Ijspeert et al. 2013). Off by default.
+    substeps : int
+        Integration sub-intervals per sample interval (the forcing is held at each one's
+        midpoint). 1 is accurate to well below 1e-3 of the path for 100 or more samples.
+    regularization : float
+        Ridge term of the imitation least squares, relative to the mean diagonal of the
+        normal equations; keeps badly covered basis functions from taking huge weights.
+
+    Examples
+    --------
+    >>> import numpy as np, tdmp
+    >>> t = np.linspace(0.0, 1.0, 101)
+    >>> demo = np.stack([t, np.sin(np.pi * t)], axis=1)
+    >>> dmp = tdmp.DMP(n_basis=20)
+    >>> w = dmp.imitate(t, demo)                       # (2, 20)
+    >>> y = dmp.rollout(w, demo[0], demo[-1], t)       # (101, 2)
+    >>> bool(np.abs(y - demo).max() < 1e-2)
+    True
+    """
+
+    def __init__(self, n_basis: int = 25, *, stiffness: float = 100.0,
+                 damping: float | None = None, alpha: float = 4.0, tau: float | None = None,
+                 goal_scaling: bool = False, substeps: int = 1,
+                 regularization: float = 1e-9):
+        self.n_basis = check_positive(n_basis, "DMP n_basis", integer=True)
+        self.stiffness = check_positive(stiffness, "DMP stiffness")
+        self.damping = (2.0 * np.sqrt(self.stiffness) if damping is None
+                        else check_positive(damping, "DMP damping", allow_zero=True))
+        self.alpha = check_positive(alpha, "DMP alpha")
+        self.tau = None if tau is None else check_positive(tau, "DMP tau")
+        if not isinstance(goal_scaling, (bool, np.bool_)):
+            raise TdmpError(f"DMP goal_scaling: expected True or False, got {goal_scaling!r}")
+        self.goal_scaling = bool(goal_scaling)
+        self.substeps = check_positive(substeps, "DMP substeps", integer=True)
+        self.regularization = check_positive(regularization, "DMP regularization",
+                                             allow_zero=True)
+        self.centers = np.exp(-self.alpha * np.linspace(0.0, 1.0, self.n_basis))
+        if self.n_basis > 1:
+            widths = 1.0 / np.diff(self.centers) ** 2
+            self.widths = np.append(widths, widths[-1])
+        else:
+            self.widths = np.ones(1)
+        self._maps: dict[bytes, RolloutMap] = {}
+        self._imitation: dict[bytes, np.ndarray] = {}
+
+    # ------------------------------------------------------------------ settings
+    def get_params(self) -> dict:
+        """The settings, as keyword arguments that rebuild an equal DMP."""
+        return {"n_basis": self.n_basis, "stiffness": self.stiffness, "damping": self.damping,
+                "alpha": self.alpha, "tau": self.tau, "goal_scaling": self.goal_scaling,
+                "substeps": self.substeps, "regularization": self.regularization}
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"DMP({args})"
+
+    # ------------------------------------------------------------------ phase and basis
+    def phase(self, times) -> np.ndarray:
+        """Canonical system x(t) = exp(-alpha (t - t0) / tau) at ``times``."""
+        times = as_times(times)
+        tau = self._tau_for(times)
+        return np.exp(-self.alpha * (times - times[0]) / tau)
+
+    def forcing_basis(self, x) -> np.ndarray:
+        """x * phi_i(x) / sum_j phi_j(x) for each phase value: shape (..., n_basis)."""
+        x = np.asarray(x, dtype=float)[..., None]
+        logits = -self.widths * (x - self.centers) ** 2
+        # Normalised Gaussians as a softmax: no 0/0 where every phi underflows.
+        logits -= logits.max(axis=-1, keepdims=True)
+        phi = np.exp(logits)
+        return x * phi / phi.sum(axis=-1, keepdims=True)
+
+    def _tau_for(self, times: np.ndarray) -> float:
+        return self.tau if self.tau is not None else float(times[-1] - times[0])
+
+    # ------------------------------------------------------------------ the affine map
+    def rollout_map(self, times) -> RolloutMap:
+        """The affine rollout map for these sample times (built once, then cached)."""
+        times = as_times(times)
+        key = times.tobytes()
+        cached = self._maps.get(key)
+        if cached is None:
+            cached = self._build_map(times)
+            if len(self._maps) > 32:
+                self._maps.clear()
+                self._imitation.clear()
+            self._maps[key] = cached
+        return cached
+
+    def _build_map(self, times: np.ndarray) -> RolloutMap:
+        tau = self._tau_for(times)
+        rel = times - times[0]
+        n, sub = self.n_basis, self.substeps
+        stiffness, damping = self.stiffness, self.damping
+        steps = np.diff(rel) / sub
+        # Midpoints of every sub-interval, in order, and the forcing inputs there.
+        midpoints = (rel[:-1, None] + (np.arange(sub) + 0.5) * steps[:, None]).ravel()
+        inputs = np.zeros((midpoints.size, n + 2))
+        inputs[:, 1] = stiffness  # the goal enters as K * g
+        inputs[:, 2:] = self.forcing_basis(np.exp(-self.alpha * midpoints / tau))
+        # Columns of the state: response to unit start, unit goal, each unit weight.
+        initial = np.zeros((2, n + 2))
+        initial[0, 0] = 1.0
+        if np.allclose(steps, steps[0], rtol=1e-12, atol=0.0):
+            transition, input_gain = _discretise(stiffness, damping, tau, float(steps[0]))
+            states = _simulate_uniform(transition, input_gain, initial, inputs)[::sub]
+        else:
+            states = np.empty((midpoints.size + 1, 2, n + 2))
+            states[0] = initial
+            for row, step in enumerate(np.repeat(steps, sub)):
+                transition, input_gain = _discretise(stiffness, damping, tau, float(step))
+                states[row + 1] = transition @ states[row] + np.outer(input_gain, inputs[row])
+            states = states[::sub]
+        position, scaled_velocity = states[:, 0], states[:, 1]
+        forcing_now = np.zeros((times.size, n + 2))
+        forcing_now[:, 1] = stiffness
+        forcing_now[:, 2:] = self.forcing_basis(np.exp(-self.alpha * rel / tau))
+        acceleration = (forcing_now - stiffness * position - damping * scaled_velocity) / tau**2
+        stacked = np.stack([position, scaled_velocity / tau, acceleration])
+        # Column order of RolloutMap.matrix: weights first, then start, then goal.
+        matrix = np.concatenate([stacked[:, :, 2:], stacked[:, :, :2]], axis=2)
+        times = times.copy()
+        for array in (matrix, times):
+            array.setflags(write=False)  # shared by every caller of the cache
+        return RolloutMap(times=times, tau=tau, matrix=matrix, goal_scaling=self.goal_scaling)
+
+    def _imitation_matrix(self, rollout_map: RolloutMap) -> np.ndarray:
+        key = rollout_map.times.tobytes()
+        matrix = self._imitation.get(key)
+        if matrix is None:
+            basis = rollout_map.basis[0]
+            normal = basis.T @ basis
+            ridge = self.regularization * np.trace(normal) / self.n_basis
+            matrix = np.linalg.solve(normal + ridge * np.eye(self.n_basis), basis.T)
+            self._imitation[key] = matrix
+        return matrix
+
+    # ------------------------------------------------------------------ public API
+    def imitate(self, times, trajectories) -> np.ndarray:
+        """Weights that reproduce demonstrations, by least squares on the rollout map.
+
+        Start and goal are the first and last sample of each demonstration.
+
+        Parameters
+        ----------
+        times : array_like, shape (T,)
+            Strictly increasing sample times, shared by all demonstrations.
+        trajectories : array_like, shape (T, d) or (M, T, d)
+            Demonstrated positions.
+
+        Returns
+        -------
+        ndarray, shape (d, n_basis) or (M, d, n_basis)
+        """
+        times = as_times(times)
+        demos = as_float_array(trajectories, "trajectories", ndim=(2, 3))
+        if demos.shape[-2] != times.size:
+            raise TdmpError(f"trajectories: has {demos.shape[-2]} samples per demonstration "
+                            f"(axis -2), but times has {times.size}")
+        single = demos.ndim == 2
+        demos = demos[None] if single else demos
+        rollout_map = self.rollout_map(times)
+        start, goal = demos[:, 0, :], demos[:, -1, :]
+        residual = (demos - start[:, None, :] * rollout_map.offset_start[0][:, None]
+                    - goal[:, None, :] * rollout_map.offset_goal[0][:, None])
+        weights = np.einsum("nt,mtd->mdn", self._imitation_matrix(rollout_map), residual)
+        if self.goal_scaling:
+            span = goal - start
+            tiny = np.abs(span) < 1e-9 * max(1.0, float(np.abs(demos).max()))
+            if np.any(tiny):
+                m, j = (int(i) for i in np.argwhere(tiny)[0])
+                raise TdmpError(f"trajectories: demonstration {m} has goal == start in "
+                                f"dimension {j}, which goal_scaling=True cannot represent")
+            weights /= span[:, :, None]
+        return weights[0] if single else weights
+
+    def rollout(self, weights, start, goal, times, *, derivatives: bool = False):
+        """Roll out movements through the precomputed affine map.
+
+        Parameters
+        ----------
+        weights : array_like, shape (..., d, n_basis)
+        start, goal : array_like, shape (..., d)
+            Leading dimensions broadcast against those of ``weights``.
+        times : array_like, shape (T,)
+        derivatives : bool
+            Also return velocities and accelerations.
+
+        Returns
+        -------
+        positions : ndarray, shape (..., T, d)
+        velocities, accelerations : ndarray, shape (..., T, d)
+            Only when ``derivatives`` is true.
+        """
+        weights = as_float_array(weights, "weights")
+        if weights.ndim < 2 or weights.shape[-1] != self.n_basis:
+            raise TdmpError(f"weights: expected shape (..., d, {self.n_basis}), "
+                            f"got {weights.shape}")
+        d = weights.shape[-2]
+        start = as_float_array(start, "start")
+        goal = as_float_array(goal, "goal")
+        for name, value in (("start", start), ("goal", goal)):
+            if value.ndim < 1 or value.shape[-1] != d:
+                raise TdmpError(f"{name}: expected shape (..., {d}) to match weights "
+                                f"{weights.shape}, got {value.shape}")
+        try:
+            lead = np.broadcast_shapes(weights.shape[:-2], start.shape[:-1], goal.shape[:-1])
+        except ValueError:
+            raise TdmpError(f"weights {weights.shape}, start {start.shape} and goal "
+                            f"{goal.shape} have leading dimensions that do not broadcast"
+                            ) from None
+        rollout_map = self.rollout_map(times)
+
+        def flat(array, tail):
+            return np.broadcast_to(array, lead + tail).reshape((-1,) + tail)
+
+        w, y0, g = flat(weights, (d, self.n_basis)), flat(start, (d,)), flat(goal, (d,))
+        orders = (0, 1, 2) if derivatives else (0,)
+        out = [rollout_map.evaluate(w, y0, g, k).reshape(lead + (rollout_map.n_steps, d))
+               for k in orders]
+        return tuple(out) if derivatives else out[0]
+
+    def rollout_casadi(self, weights, start, goal, times, order: int = 0):
+        """Rollout as a CasADi expression of symbolic weights, start and goal.
+
+        Built from the same :class:`RolloutMap` matrices as :meth:`rollout`.
+
+        Parameters
+        ----------
+        weights : casadi SX/MX/DM, shape (d, n_basis)
+        start, goal : casadi SX/MX/DM or array_like, shape (d, 1) or (d,)
+        times : array_like, shape (T,)
+        order : {0, 1, 2}
+            Position, velocity or acceleration.
+
+        Returns
+        -------
+        casadi expression, shape (T, d)
+        """
+        import casadi as ca
+
+        if order not in (0, 1, 2):
+            raise TdmpError(f"order: expected 0, 1 or 2, got {order!r}")
+        if weights.shape[1] != self.n_basis:
+            raise TdmpError(f"weights: expected shape (d, {self.n_basis}), got {weights.shape}")
+
+        def column(value):
+            if isinstance(value, (ca.SX, ca.MX, ca.DM)):
+                return value.reshape((-1, 1)) if value.shape[1] != 1 else value
+            return ca.DM(np.asarray(value, dtype=float).reshape(-1, 1))
+
+        return self.rollout_map(times).evaluate_casadi(weights, column(start), column(goal),
+                                                       order)

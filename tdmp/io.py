@@ -1,0 +1,135 @@
+"""File helpers: atomic writes, npz reading with clear errors, the queries CSV format."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from .validation import TdmpError, as_float_array
+
+__all__ = ["atomic_write", "ensure_directory", "read_npz", "read_queries", "write_npz"]
+
+
+def atomic_write(path, write: Callable, *, binary: bool = True) -> Path:
+    """Write a file through ``write(fileobj)`` to a temporary name, then rename it.
+
+    A reader never sees a half-written file, and an exception (or an interrupt) inside
+    ``write`` leaves any existing file at ``path`` untouched.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise TdmpError(f"{path}: is a directory, expected a file name")
+    directory = path.parent if str(path.parent) else Path(".")
+    if not directory.is_dir():
+        raise TdmpError(f"{path}: directory {directory} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+    try:
+        with os.fdopen(fd, "wb" if binary else "w") as handle:
+            write(handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def ensure_directory(path) -> Path:
+    """Create the output directory ``path`` (and parents) or say why it cannot be."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise TdmpError(f"{path}: cannot create output directory, a file is in the way"
+                        ) from None
+    except OSError as exc:
+        raise TdmpError(f"{path}: cannot create output directory ({exc.strerror})") from None
+    return path
+
+
+def write_npz(path, **arrays) -> Path:
+    """Save arrays to ``path`` as an uncompressed npz, atomically (no '.npz' is appended)."""
+    return atomic_write(path, lambda handle: np.savez(handle, **arrays))
+
+
+def read_npz(path, required: dict[str, int | tuple[int, ...]]) -> dict[str, np.ndarray]:
+    """Read float arrays from an npz file, checking keys, dimensions and finiteness.
+
+    Parameters
+    ----------
+    path : path-like
+    required : dict
+        Key -> allowed number(s) of dimensions. Other keys in the file are ignored.
+
+    Raises
+    ------
+    TdmpError
+        Naming the file, and the key where one is at fault.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise TdmpError(f"{path}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            missing = [key for key in required if key not in data.files]
+            if missing:
+                raise TdmpError(f"{path}: missing key(s) {', '.join(map(repr, missing))} "
+                                f"(has {', '.join(map(repr, data.files)) or 'none'})")
+            raw = {key: data[key] for key in required}
+    except TdmpError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+        raise TdmpError(f"{path}: not a readable .npz file ({type(exc).__name__}: "
+                        f"{str(exc).splitlines()[0] if str(exc) else 'no detail'})") from None
+    return {key: as_float_array(raw[key], f"{path}: key '{key}'", ndim=ndim)
+            for key, ndim in required.items()}
+
+
+def read_queries(path, query_dim: int | None = None) -> np.ndarray:
+    """Read a queries CSV: one query per line, comma-separated floats.
+
+    Lines starting with ``#`` and blank lines are ignored.
+
+    Parameters
+    ----------
+    path : path-like
+    query_dim : int, optional
+        Required number of values per line.
+
+    Returns
+    -------
+    ndarray, shape (n, k)
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise TdmpError(f"{path}: no such file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TdmpError(f"{path}: cannot read as text ({exc})") from None
+    rows = []
+    for number, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip()
+        if not stripped or stripped.startswith("#"):
+            continue
+        try:
+            values = [float(field) for field in stripped.split(",")]
+        except ValueError:
+            raise TdmpError(f"{path}:{number}: expected comma-separated numbers, got "
+                            f"{stripped[:60]!r}") from None
+        if not all(np.isfinite(values)):
+            raise TdmpError(f"{path}:{number}: NaN or infinity in {stripped[:60]!r}")
+        width = query_dim if query_dim is not None else (len(rows[0]) if rows else len(values))
+        if len(values) != width:
+            raise TdmpError(f"{path}:{number}: expected {width} value(s) per line, "
+                            f"got {len(values)}")
+        rows.append(values)
+    if not rows:
+        raise TdmpError(f"{path}: contains no queries")
+    return np.array(rows, dtype=float)

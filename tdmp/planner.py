@@ -1,0 +1,164 @@
+"""Demonstration synthesis: smooth, obstacle-avoiding movements for a query.
+
+:func:`plan_path` solves a minimum-jerk trajectory optimisation in the plane (CasADi + IPOPT)
+with the obstacles' signed distances as hard constraints; the side on which it passes each
+obstacle is chosen by the waypoints its initial guess runs through (IPOPT, a local method,
+keeps that homotopy class). :func:`plan_demonstrations` does this for every query of a task.
+For arms, :func:`min_jerk_profile` times straight lines and circles in task space, and
+:meth:`tdmp.PlanarArm.inverse` turns them into joint trajectories.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from .geometry import Obstacle, min_signed_distance
+from .validation import TdmpError, as_float_array, as_times, check_positive
+
+__all__ = ["circle_path", "line_path", "min_jerk_profile", "plan_demonstrations", "plan_path"]
+
+
+def min_jerk_profile(times) -> np.ndarray:
+    """Minimum-jerk progress s(t) from 0 to 1 over ``times``: 10 u^3 - 15 u^4 + 6 u^5."""
+    times = as_times(times)
+    u = (times - times[0]) / (times[-1] - times[0])
+    return u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
+
+
+def line_path(start, goal, times) -> np.ndarray:
+    """Straight line from ``start`` to ``goal`` with minimum-jerk timing: (T, d)."""
+    start = as_float_array(start, "start", ndim=1)
+    goal = as_float_array(goal, "goal", shape=start.shape)
+    s = min_jerk_profile(times)[:, None]
+    return start + s * (goal - start)
+
+
+def circle_path(center, radius: float, times, *, start_angle: float = 0.0,
+                turns: float = 1.0) -> np.ndarray:
+    """A circle (counter-clockwise) with minimum-jerk timing of the angle: (T, 2)."""
+    center = as_float_array(center, "center", shape=(2,))
+    radius = check_positive(radius, "radius")
+    angle = start_angle + 2.0 * np.pi * turns * min_jerk_profile(times)
+    return center + radius * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+
+
+def _guess_through(start, goal, waypoints, times) -> np.ndarray:
+    """Piecewise-linear guess through the waypoints, timed by arc length and minimum jerk."""
+    corners = np.vstack([start, *waypoints, goal])
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(corners, axis=0), axis=1))])
+    if arc[-1] == 0:
+        return np.repeat(start[None], len(times), axis=0)
+    s = min_jerk_profile(times) * arc[-1]
+    return np.stack([np.interp(s, arc, corners[:, j]) for j in range(corners.shape[1])], axis=1)
+
+
+def plan_path(start, goal, times, obstacles: Sequence[Obstacle] = (), *,
+              clearance: float = 0.0, waypoints: Sequence = (),
+              max_iterations: int = 500) -> np.ndarray:
+    """A smooth rest-to-rest path from ``start`` to ``goal`` that keeps clear of obstacles.
+
+    Minimises the summed squared third differences (jerk) of the sampled path, padded with
+    the start and goal repeated twice so that it begins and ends at rest, subject to
+    ``signed_distance >= clearance`` for every obstacle at every sample.
+
+    Parameters
+    ----------
+    start, goal : array_like, shape (2,)
+    times : array_like, shape (T,)
+    obstacles : sequence of Obstacle
+    clearance : float
+    waypoints : sequence of (2,) points
+        The initial guess runs through them in order; use one beside an obstacle to choose
+        the side on which the path passes it. The solution does not pass through them.
+    max_iterations : int
+        IPOPT iteration limit.
+
+    Returns
+    -------
+    ndarray, shape (T, 2)
+
+    Raises
+    ------
+    TdmpError
+        If IPOPT does not converge or the result violates the clearance.
+    """
+    import casadi as ca
+
+    times = as_times(times)
+    start = as_float_array(start, "start", shape=(2,))
+    goal = as_float_array(goal, "goal", shape=(2,))
+    clearance = check_positive(clearance, "clearance", allow_zero=True)
+    waypoints = [as_float_array(w, f"waypoints[{i}]", shape=(2,))
+                 for i, w in enumerate(waypoints)]
+    guess = _guess_through(start, goal, waypoints, times)
+    n = times.size
+    scale = max(float(np.linalg.norm(goal - start)), 1e-3)
+
+    opti = ca.Opti()
+    inner = opti.variable(n - 2, 2)
+    path = ca.vertcat(ca.DM(np.tile(start, (3, 1))), inner, ca.DM(np.tile(goal, (3, 1))))
+    jerk = path[3:, :] - 3 * path[2:-1, :] + 3 * path[1:-2, :] - path[:-3, :]
+    opti.minimize(ca.sumsqr(jerk) / scale**2 * n**5)
+    for obstacle in obstacles:
+        opti.subject_to(obstacle.signed_distance_casadi(inner[:, 0], inner[:, 1]) >= clearance)
+    opti.set_initial(inner, guess[1:-1])
+    opti.solver("ipopt", {"print_time": False},
+                {"print_level": 0, "sb": "yes", "max_iter": int(max_iterations),
+                 "tol": 1e-9})
+    try:
+        solution = opti.solve()
+    except RuntimeError:
+        status = opti.stats().get("return_status", "unknown")
+        raise TdmpError(f"planner: IPOPT failed ({status}) for start {tuple(start)}, goal "
+                        f"{tuple(goal)}; try other waypoints or a smaller clearance") from None
+    result = np.vstack([start, np.asarray(solution.value(inner)).reshape(n - 2, 2), goal])
+    if obstacles:
+        worst = float(np.min(min_signed_distance(obstacles, result)))
+        if worst < clearance - 1e-6:
+            raise TdmpError(f"planner: path from {tuple(start)} to {tuple(goal)} has clearance "
+                            f"{worst:.4g} < {clearance:g}")
+    return result
+
+
+def plan_demonstrations(task, queries, times, *,
+                        waypoints: Callable | None = None, margin: float = 0.0,
+                        progress: bool = False):
+    """Plan one demonstration per query for a planar task (no ``task_space``).
+
+    Parameters
+    ----------
+    task : tdmp.Task
+        Supplies start, goal and obstacles per query; the goal must be given.
+    queries : array_like, shape (M, k)
+    times : array_like, shape (T,)
+    waypoints : callable, optional
+        ``waypoints(q)`` -> list of points for the initial guess (see :func:`plan_path`).
+    margin : float
+        Extra clearance on top of ``task.clearance`` so demonstrations are comfortably clear.
+    progress : bool
+        Print one line per planned demonstration.
+
+    Returns
+    -------
+    tdmp.Demonstrations
+    """
+    from .problem import Demonstrations
+
+    if task.task_space is not None:
+        raise TdmpError("plan_demonstrations: plans planar paths; for an arm, plan task-space "
+                        "lines or circles and map them with PlanarArm.inverse")
+    if task.goal is None:
+        raise TdmpError("plan_demonstrations: the task must give a goal to plan towards")
+    queries = as_float_array(queries, "queries", ndim=2)
+    clearance = task.clearance + check_positive(margin, "margin", allow_zero=True)
+    paths = []
+    for i, q in enumerate(queries):
+        paths.append(plan_path(task.start_for(q), task.goal_for(q), times,
+                               task.obstacles_for(q), clearance=clearance,
+                               waypoints=waypoints(q) if waypoints else ()))
+        if progress:
+            print(f"planned demonstration {i + 1}/{len(queries)} for query {tuple(q)}",
+                  flush=True)
+    return Demonstrations(queries, np.stack(paths), times)

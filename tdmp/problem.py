@@ -1,0 +1,285 @@
+"""Problem definition: demonstrations, the task, and the problem that binds them to a DMP.
+
+A problem file is a Python file that defines a module-level ``problem``; :func:`load_problem`
+executes it with :func:`runpy.run_path` semantics (``__file__`` is set).
+"""
+
+from __future__ import annotations
+
+import runpy
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .dmp import DMP
+from .geometry import Obstacle, min_signed_distance
+from .io import read_npz, write_npz
+from .kinematics import PlanarArm
+from .validation import TdmpError, as_float_array, as_times, check_positive
+
+__all__ = ["Demonstrations", "Problem", "Task", "load_problem"]
+
+
+@dataclass
+class Demonstrations:
+    """One demonstrated movement per query, sampled at shared times.
+
+    Parameters
+    ----------
+    queries : array_like, shape (M, k)
+    trajectories : array_like, shape (M, T, d)
+    times : array_like, shape (T,)
+    source : str
+        How error messages name these demonstrations (a file name, say).
+    """
+
+    queries: np.ndarray
+    trajectories: np.ndarray
+    times: np.ndarray
+    source: str = field(default="demonstrations", repr=False, compare=False)
+
+    def __post_init__(self):
+        src = self.source
+        self.queries = as_float_array(self.queries, f"{src}: queries", ndim=2)
+        self.trajectories = as_float_array(self.trajectories, f"{src}: trajectories", ndim=3)
+        self.times = as_times(self.times, f"{src}: times")
+        m, t = self.trajectories.shape[:2]
+        if self.queries.shape[0] != m:
+            raise TdmpError(f"{src}: {self.queries.shape[0]} queries but {m} trajectories; "
+                            f"need one query per demonstration")
+        if t != self.times.size:
+            raise TdmpError(f"{src}: trajectories have {t} samples but times has "
+                            f"{self.times.size}")
+        if m == 0:
+            raise TdmpError(f"{src}: contains no demonstrations")
+
+    @property
+    def n_demos(self) -> int:
+        return self.trajectories.shape[0]
+
+    @property
+    def query_dim(self) -> int:
+        return self.queries.shape[1]
+
+    @property
+    def dim(self) -> int:
+        """Dimension d of the DMP space."""
+        return self.trajectories.shape[2]
+
+    def save(self, path, **extra) -> Path:
+        """Write the contract's demonstrations npz (atomically); ``extra`` arrays are added."""
+        return write_npz(path, queries=self.queries, trajectories=self.trajectories,
+                         times=self.times, **extra)
+
+    @classmethod
+    def load(cls, path) -> Demonstrations:
+        """Read a demonstrations npz, validating keys, shapes and values."""
+        data = read_npz(path, {"queries": 2, "trajectories": 3, "times": 1})
+        return cls(data["queries"], data["trajectories"], data["times"], source=str(path))
+
+
+def _constant_or_callable(value, name: str) -> Callable:
+    if value is None or callable(value):
+        return value
+    constant = as_float_array(value, f"Task {name}", ndim=1)
+    return lambda q: constant
+
+
+@dataclass
+class Task:
+    """What the movement must achieve, as functions of the query.
+
+    Parameters
+    ----------
+    start : callable or array_like
+        DMP start for query ``q`` (or a constant), shape (d,).
+    goal : callable, array_like or None
+        DMP goal for query ``q``; ``None`` means the goal is regressed with the weights.
+    obstacles : list of Obstacle, or callable
+        Obstacles in the plane of the task space, or a function of the query returning them.
+    query_bounds : sequence of (low, high)
+        The query domain, one pair per query dimension.
+    clearance : float
+        Required margin between the task-space path and every obstacle.
+    task_space : PlanarArm, optional
+        If given, the DMP runs in joint space and obstacles are measured on the end
+        effector's path.
+    """
+
+    start: Callable | np.ndarray
+    goal: Callable | np.ndarray | None = None
+    obstacles: Sequence[Obstacle] | Callable = ()
+    query_bounds: Sequence[tuple[float, float]] = ()
+    clearance: float = 0.0
+    task_space: PlanarArm | None = None
+
+    def __post_init__(self):
+        if self.start is None:
+            raise TdmpError("Task start: required (a function of the query or a constant)")
+        self.start = _constant_or_callable(self.start, "start")
+        self.goal = _constant_or_callable(self.goal, "goal")
+        bounds = as_float_array(self.query_bounds, "Task query_bounds", ndim=2)
+        if bounds.shape[1] != 2 or bounds.shape[0] == 0:
+            raise TdmpError(f"Task query_bounds: expected one (low, high) pair per query "
+                            f"dimension, got shape {bounds.shape}")
+        if np.any(bounds[:, 0] >= bounds[:, 1]):
+            i = int(np.argmax(bounds[:, 0] >= bounds[:, 1]))
+            raise TdmpError(f"Task query_bounds: dimension {i} has low {bounds[i, 0]:g} >= "
+                            f"high {bounds[i, 1]:g}")
+        self.query_bounds = bounds
+        self.clearance = check_positive(self.clearance, "Task clearance", allow_zero=True)
+        if self.task_space is not None and not isinstance(self.task_space, PlanarArm):
+            raise TdmpError(f"Task task_space: expected a tdmp.PlanarArm or None, got "
+                            f"{type(self.task_space).__name__}")
+        if not callable(self.obstacles):
+            self.obstacles = self._check_obstacles(self.obstacles)
+
+    @property
+    def query_dim(self) -> int:
+        return self.query_bounds.shape[0]
+
+    @staticmethod
+    def _check_obstacles(obstacles, where: str = "Task obstacles") -> list[Obstacle]:
+        try:
+            obstacles = list(obstacles)
+        except TypeError:
+            raise TdmpError(f"{where}: expected a list of obstacles, got "
+                            f"{type(obstacles).__name__}") from None
+        for i, obstacle in enumerate(obstacles):
+            if not isinstance(obstacle, Obstacle):
+                raise TdmpError(f"{where}[{i}]: expected tdmp.Circle or tdmp.Ellipse, got "
+                                f"{type(obstacle).__name__}")
+        return obstacles
+
+    def _query(self, q) -> np.ndarray:
+        return as_float_array(q, "query", shape=(self.query_dim,))
+
+    def start_for(self, q) -> np.ndarray:
+        """DMP start for query ``q``, validated: shape (d,)."""
+        return as_float_array(self.start(self._query(q)), f"Task start at query {q}", ndim=1)
+
+    def goal_for(self, q) -> np.ndarray | None:
+        """DMP goal for query ``q`` (``None`` when the goal is regressed)."""
+        if self.goal is None:
+            return None
+        return as_float_array(self.goal(self._query(q)), f"Task goal at query {q}", ndim=1)
+
+    def obstacles_for(self, q) -> list[Obstacle]:
+        """The obstacles at query ``q``."""
+        if callable(self.obstacles):
+            return self._check_obstacles(self.obstacles(self._query(q)),
+                                         f"Task obstacles at query {tuple(np.ravel(q))}")
+        return self.obstacles
+
+    def to_task_space(self, trajectories) -> np.ndarray:
+        """Positions in the plane of the obstacles: (..., T, 2) (identity without an arm)."""
+        trajectories = np.asarray(trajectories, dtype=float)
+        if self.task_space is None:
+            return trajectories
+        return self.task_space.forward(trajectories)
+
+    def min_clearance(self, queries, trajectories) -> np.ndarray:
+        """Smallest signed distance to any obstacle along each path; +inf with none.
+
+        Parameters
+        ----------
+        queries : array_like, shape (n, k)
+        trajectories : array_like, shape (n, T, d)
+            In DMP space.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+        """
+        queries = as_float_array(queries, "queries", ndim=2)
+        paths = self.to_task_space(trajectories)
+        if paths.shape[-1] != 2 and (callable(self.obstacles) or self.obstacles):
+            raise TdmpError(f"obstacles are planar, but the task-space paths have "
+                            f"{paths.shape[-1]} dimensions; give a 2-D DMP or a task_space")
+        return np.array([np.min(min_signed_distance(self.obstacles_for(q), path))
+                         for q, path in zip(queries, paths)])
+
+
+@dataclass
+class Problem:
+    """A DMP, a task and the demonstrations to generalise from.
+
+    Parameters
+    ----------
+    dmp : DMP
+        Shared DMP settings; sample times come from the demonstrations.
+    task : Task
+    demos : Demonstrations
+    """
+
+    dmp: DMP
+    task: Task
+    demos: Demonstrations
+
+    def __post_init__(self):
+        for name, kind in (("dmp", DMP), ("task", Task), ("demos", Demonstrations)):
+            if not isinstance(getattr(self, name), kind):
+                raise TdmpError(f"Problem {name}: expected tdmp.{kind.__name__}, got "
+                                f"{type(getattr(self, name)).__name__}")
+        demos, task = self.demos, self.task
+        if demos.query_dim != task.query_dim:
+            raise TdmpError(f"Problem: demonstrations have {demos.query_dim}-D queries but "
+                            f"task query_bounds has {task.query_dim} dimension(s)")
+        if task.task_space is not None and demos.dim != task.task_space.n_joints:
+            raise TdmpError(f"Problem: demonstrations are {demos.dim}-D but the task's arm has "
+                            f"{task.task_space.n_joints} joints")
+        for i, q in enumerate(demos.queries):
+            for name, value in (("start", task.start_for(q)), ("goal", task.goal_for(q))):
+                if value is not None and value.shape != (demos.dim,):
+                    raise TdmpError(f"Problem: task {name} at demonstration {i} (query "
+                                    f"{tuple(q)}) has shape {value.shape}, demonstrations "
+                                    f"are {demos.dim}-D")
+
+    @property
+    def times(self) -> np.ndarray:
+        return self.demos.times
+
+    def demo_weights(self) -> np.ndarray:
+        """DMP weights imitating each demonstration: shape (M, d, n_basis)."""
+        return self.dmp.imitate(self.demos.times, self.demos.trajectories)
+
+    def starts(self, queries) -> np.ndarray:
+        """Task starts for each query: shape (n, d)."""
+        return np.array([self.task.start_for(q) for q in np.atleast_2d(queries)])
+
+    def goals(self, queries) -> np.ndarray | None:
+        """Task goals for each query (shape (n, d)), or ``None`` when goals are regressed."""
+        if self.task.goal is None:
+            return None
+        return np.array([self.task.goal_for(q) for q in np.atleast_2d(queries)])
+
+
+def load_problem(path) -> Problem:
+    """Execute a problem file and return its module-level ``problem``.
+
+    Raises
+    ------
+    TdmpError
+        If the file is missing, raises, or defines no :class:`Problem` named ``problem``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise TdmpError(f"{path}: no such problem file")
+    try:
+        namespace = runpy.run_path(str(path), run_name="tdmp_problem")
+    except TdmpError as exc:
+        raise TdmpError(f"{path}: {exc}") from None
+    except Exception as exc:  # a user's file can raise anything; report it on one line
+        detail = str(exc).splitlines()[0] if str(exc) else ""
+        raise TdmpError(f"{path}: the problem file raised {type(exc).__name__}: {detail}"
+                        ) from None
+    if "problem" not in namespace:
+        raise TdmpError(f"{path}: defines no module-level `problem` (expected "
+                        f"problem = tdmp.Problem(...))")
+    problem = namespace["problem"]
+    if not isinstance(problem, Problem):
+        raise TdmpError(f"{path}: `problem` is a {type(problem).__name__}, expected "
+                        f"tdmp.Problem")
+    return problem

@@ -1,0 +1,38 @@
+"""Where the paper's scenarios (the problem files in the repository's ``problems/``) live.
+
+A plain install ships them as ``tdmp/problems/``; in a source checkout they are the
+``problems/`` folder beside ``tdmp/``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .validation import TdmpError
+
+__all__ = ["SCENARIOS", "scenario_path"]
+
+#: Scenario name -> the paper's figures it reproduces.
+SCENARIOS = {
+    "singular_obstacle": "Figs. 1, 6: obstacle on the line to the goals, singular query 0",
+    "boundary": "Fig. 2: regular training queries, tests near the boundary",
+    "irregular": "Fig. 3: irregularly spaced training queries",
+    "ellipse_outlier": "Figs. 4, 5: 2-D query (goal x, ellipse half-width), one outlier demo",
+    "arm_approach": "Figs. 7, 8: two-link arm, joint-space DMP, task-space goal query",
+    "arm_circles": "Figs. 9, 10: two-link arm drawing circles, radius query",
+    "several_obstacles": "Fig. 11: 1-D goal query, several obstacles",
+}
+
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def scenario_path(name: str) -> Path:
+    """Path of scenario ``name``'s problem file."""
+    if name not in SCENARIOS:
+        raise TdmpError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}")
+    for folder in (_PACKAGE / "problems", _PACKAGE.parent / "problems"):
+        candidate = folder / f"{name}.py"
+        if candidate.is_file():
+            return candidate
+    raise TdmpError(f"scenario {name!r}: problem file not found in the installation; "
+                    f"reinstall tdmp")

@@ -1,0 +1,101 @@
+"""Input validation shared by every public entry point.
+
+Every check raises :class:`TdmpError` with a one-line message that names the argument (or file)
+and says what was wrong, so the command line can print it as it is.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["TdmpError", "as_float_array", "as_times", "check_positive"]
+
+
+class TdmpError(ValueError):
+    """A user-facing error: bad input, a failed solve, a broken file.
+
+    The message is one line that says what and where; the command line prints it without a
+    traceback and exits non-zero.
+    """
+
+
+def as_float_array(value, name: str, *, ndim: int | tuple[int, ...] | None = None,
+                   shape: tuple[int | None, ...] | None = None,
+                   finite: bool = True) -> np.ndarray:
+    """Convert ``value`` to a float array and check its dimensions and values.
+
+    Parameters
+    ----------
+    value : array_like
+        The input.
+    name : str
+        How the message refers to the input (an argument name, or ``file: key``).
+    ndim : int or tuple of int, optional
+        Allowed numbers of dimensions.
+    shape : tuple, optional
+        Required shape; ``None`` entries match any length. Implies ``ndim``.
+    finite : bool
+        Reject NaN and infinity.
+
+    Returns
+    -------
+    numpy.ndarray
+        A float64 array (a copy only where conversion needs one).
+    """
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TdmpError(f"{name}: expected numbers, got {type(value).__name__} ({exc})") from None
+    if shape is not None:
+        if array.ndim != len(shape) or any(
+            want is not None and want != got for want, got in zip(shape, array.shape)
+        ):
+            wanted = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
+            raise TdmpError(f"{name}: expected shape {wanted}, got {array.shape}")
+    elif ndim is not None:
+        allowed = (ndim,) if isinstance(ndim, int) else tuple(ndim)
+        if array.ndim not in allowed:
+            wanted = " or ".join(str(n) for n in allowed)
+            raise TdmpError(
+                f"{name}: expected {wanted} dimension(s), got {array.ndim} (shape {array.shape})"
+            )
+    if finite and not np.all(np.isfinite(array)):
+        bad = np.argwhere(~np.isfinite(array))[0]
+        where = f" at index {tuple(int(i) for i in bad)}" if array.ndim else ""
+        raise TdmpError(f"{name}: contains NaN or infinity{where}")
+    return array
+
+
+def as_times(times, name: str = "times") -> np.ndarray:
+    """Validate sample times: 1-D, finite, at least two, strictly increasing."""
+    times = as_float_array(times, name, ndim=1)
+    if times.size < 2:
+        raise TdmpError(f"{name}: need at least 2 sample times, got {times.size}")
+    steps = np.diff(times)
+    if np.any(steps <= 0):
+        i = int(np.argmax(steps <= 0))
+        raise TdmpError(
+            f"{name}: must be strictly increasing, but {name}[{i + 1}] = {times[i + 1]:g} "
+            f"<= {name}[{i}] = {times[i]:g}"
+        )
+    return times
+
+
+def check_positive(value, name: str, *, integer: bool = False, allow_zero: bool = False):
+    """Check that a scalar setting is a finite positive number (or integer)."""
+    if integer:
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise TdmpError(f"{name}: expected an integer, got {value!r}")
+        value = int(value)
+    else:
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise TdmpError(f"{name}: expected a number, got {value!r}") from None
+        if not np.isfinite(value):
+            raise TdmpError(f"{name}: expected a finite number, got {value!r}")
+    if value < 0 or (value == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise TdmpError(f"{name}: must be {bound}, got {value!r}")
+    return value
+

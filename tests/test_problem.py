@@ -1,0 +1,208 @@
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+import tdmp
+from tdmp.scenarios import SCENARIOS, scenario_path
+
+
+def make_demos(m=3, t=20, d=2, k=1):
+    times = np.linspace(0, 1, t)
+    return tdmp.Demonstrations(np.arange(m * k, dtype=float).reshape(m, k),
+                               np.zeros((m, t, d)) + np.linspace(0, 1, t)[:, None], times)
+
+
+def test_demonstrations_round_trip(tmp_path):
+    demos = make_demos()
+    path = demos.save(tmp_path / "demos.npz", weights=np.ones(3))
+    loaded = tdmp.Demonstrations.load(path)
+    for key in ("queries", "trajectories", "times"):
+        np.testing.assert_array_equal(getattr(loaded, key), getattr(demos, key))
+    assert sorted(np.load(path).files) == ["queries", "times", "trajectories", "weights"]
+    assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
+
+
+@pytest.mark.parametrize("arrays, match", [
+    ({"queries": np.zeros((2, 1)), "trajectories": np.zeros((2, 5, 2))}, "missing key.*'times'"),
+    ({"queries": np.zeros((2, 1)), "trajectories": np.zeros((2, 5)), "times": np.arange(5.0)},
+     "key 'trajectories': expected 3 dimension"),
+    ({"queries": np.zeros((2, 1)), "trajectories": np.full((2, 5, 2), np.nan),
+      "times": np.arange(5.0)}, "key 'trajectories': contains NaN"),
+    ({"queries": np.zeros((3, 1)), "trajectories": np.zeros((2, 5, 2)), "times": np.arange(5.0)},
+     "3 queries but 2 trajectories"),
+    ({"queries": np.zeros((2, 1)), "trajectories": np.zeros((2, 5, 2)), "times": np.zeros(5)},
+     "times: must be strictly increasing"),
+    ({"queries": np.zeros((2, 1)), "trajectories": np.zeros((2, 5, 2)), "times": np.arange(4.0)},
+     "4"),
+])
+def test_broken_demos_files_name_file_and_key(tmp_path, arrays, match):
+    path = tmp_path / "bad.npz"
+    np.savez(path, **arrays)
+    with pytest.raises(tdmp.TdmpError, match=match) as info:
+        tdmp.Demonstrations.load(path)
+    assert str(path) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_not_an_npz(tmp_path):
+    path = tmp_path / "demos.npz"
+    path.write_text("hello")
+    with pytest.raises(tdmp.TdmpError, match="not a readable .npz"):
+        tdmp.Demonstrations.load(path)
+    with pytest.raises(tdmp.TdmpError, match="no such file"):
+        tdmp.Demonstrations.load(tmp_path / "missing.npz")
+
+
+@settings(max_examples=60, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.binary(max_size=600))
+def test_random_bytes_never_escape_as_other_errors(tmp_path, data):
+    path = tmp_path / "fuzz.npz"
+    path.write_bytes(data)
+    with pytest.raises(tdmp.TdmpError):
+        tdmp.Demonstrations.load(path)
+
+
+def _float_arrays(max_dims):
+    return hnp.arrays(np.float64, hnp.array_shapes(min_dims=0, max_dims=max_dims, max_side=5),
+                      elements=st.floats(allow_nan=True, allow_infinity=True, width=32))
+
+
+@settings(max_examples=100, deadline=None)
+@given(_float_arrays(3), _float_arrays(4), _float_arrays(2))
+def test_random_arrays_are_accepted_or_rejected_cleanly(queries, trajectories, times):
+    try:
+        demos = tdmp.Demonstrations(queries, trajectories, times)
+    except tdmp.TdmpError as exc:
+        assert "\n" not in str(exc)
+    else:
+        assert demos.trajectories.shape[0] == demos.queries.shape[0] >= 1
+        assert np.all(np.isfinite(demos.trajectories)) and np.all(np.diff(demos.times) > 0)
+
+
+@settings(max_examples=50, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(hnp.arrays(np.float64, st.tuples(st.integers(1, 8), st.integers(1, 4)),
+                  elements=st.floats(-1e6, 1e6, allow_nan=False)))
+def test_queries_csv_round_trip(tmp_path, queries):
+    path = tmp_path / "q.csv"
+    lines = ["# header comment", ""] + [",".join(repr(float(v)) for v in row) for row in queries]
+    path.write_text("\n".join(lines) + "\n")
+    np.testing.assert_array_equal(tdmp.read_queries(path), queries)
+
+
+@settings(max_examples=80, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.text(max_size=200))
+def test_queries_csv_random_text(tmp_path, text):
+    path = tmp_path / "q.csv"
+    path.write_text(text, encoding="utf-8")
+    try:
+        result = tdmp.read_queries(path)
+    except tdmp.TdmpError as exc:
+        assert "\n" not in str(exc) and str(path) in str(exc)
+    else:
+        assert result.ndim == 2 and np.all(np.isfinite(result))
+
+
+@pytest.mark.parametrize("text, match", [
+    ("1.0,2.0\n3.0\n", r"q.csv:2: expected 2 value"),
+    ("1.0\nabc\n", r"q.csv:2: expected comma-separated numbers"),
+    ("nan\n", r"q.csv:1: NaN"),
+    ("# only a comment\n", "contains no queries"),
+])
+def test_queries_csv_errors(tmp_path, text, match):
+    path = tmp_path / "q.csv"
+    path.write_text(text)
+    with pytest.raises(tdmp.TdmpError, match=match):
+        tdmp.read_queries(path)
+    with pytest.raises(tdmp.TdmpError, match="expected 3 value"):
+        path.write_text("1,2\n")
+        tdmp.read_queries(path, query_dim=3)
+
+
+def test_task_validation():
+    with pytest.raises(tdmp.TdmpError, match="query_bounds: dimension 0 has low"):
+        tdmp.Task(start=np.zeros(2), query_bounds=[(1.0, 0.0)])
+    with pytest.raises(tdmp.TdmpError, match="query_bounds"):
+        tdmp.Task(start=np.zeros(2), query_bounds=[])
+    with pytest.raises(tdmp.TdmpError, match=r"obstacles\[1\]"):
+        tdmp.Task(start=np.zeros(2), query_bounds=[(0, 1)],
+                  obstacles=[tdmp.Circle((0, 0), 1), "rock"])
+    with pytest.raises(tdmp.TdmpError, match="clearance"):
+        tdmp.Task(start=np.zeros(2), query_bounds=[(0, 1)], clearance=-1)
+    with pytest.raises(tdmp.TdmpError, match="task_space"):
+        tdmp.Task(start=np.zeros(2), query_bounds=[(0, 1)], task_space=(1.0, 1.0))
+    task = tdmp.Task(start=np.zeros(2), query_bounds=[(0, 1)],
+                     obstacles=lambda q: [tdmp.Circle((0, 0), q[0] + 1)])
+    assert task.obstacles_for([0.5])[0].radius == 1.5
+    with pytest.raises(tdmp.TdmpError, match="query: expected shape"):
+        task.obstacles_for([0.5, 1.0])
+
+
+def test_problem_consistency_checks():
+    task = tdmp.Task(start=np.zeros(3), goal=lambda q: np.ones(2), query_bounds=[(0, 1)])
+    with pytest.raises(tdmp.TdmpError, match="task start at demonstration 0"):
+        tdmp.Problem(tdmp.DMP(n_basis=5), task, make_demos())
+    task2 = tdmp.Task(start=np.zeros(2), query_bounds=[(0, 1), (0, 1)])
+    with pytest.raises(tdmp.TdmpError, match="1-D queries but task query_bounds has 2"):
+        tdmp.Problem(tdmp.DMP(n_basis=5), task2, make_demos())
+    arm = tdmp.Task(start=np.zeros(3), query_bounds=[(0, 1)],
+                    task_space=tdmp.PlanarArm((1.0, 1.0)))
+    with pytest.raises(tdmp.TdmpError, match="arm has 2 joints"):
+        tdmp.Problem(tdmp.DMP(n_basis=5), arm, make_demos(d=3))
+
+
+def test_load_problem_errors(tmp_path):
+    with pytest.raises(tdmp.TdmpError, match="no such problem file"):
+        tdmp.load_problem(tmp_path / "nope.py")
+    raising = tmp_path / "raising.py"
+    raising.write_text("raise RuntimeError('broken\\nsecond line')\n")
+    with pytest.raises(tdmp.TdmpError, match="raised RuntimeError: broken$"):
+        tdmp.load_problem(raising)
+    empty = tmp_path / "empty.py"
+    empty.write_text("x = 1\n")
+    with pytest.raises(tdmp.TdmpError, match="defines no module-level `problem`"):
+        tdmp.load_problem(empty)
+    wrong = tmp_path / "wrong.py"
+    wrong.write_text("problem = 3\n")
+    with pytest.raises(tdmp.TdmpError, match="is a int"):
+        tdmp.load_problem(wrong)
+    syntax = tmp_path / "syntax.py"
+    syntax.write_text("problem = (\n")
+    with pytest.raises(tdmp.TdmpError, match="SyntaxError"):
+        tdmp.load_problem(syntax)
+
+
+def test_unknown_scenario():
+    with pytest.raises(tdmp.TdmpError, match="unknown scenario 'nope'; known: singular"):
+        scenario_path("nope")
+
+
+def test_user_problem_file_with_relative_data(tmp_path):
+    make_demos().save(tmp_path / "demos.npz")
+    (tmp_path / "mine.py").write_text(
+        "from pathlib import Path\nimport numpy as np\nimport tdmp\n"
+        "demos = tdmp.Demonstrations.load(Path(__file__).with_name('demos.npz'))\n"
+        "problem = tdmp.Problem(dmp=tdmp.DMP(n_basis=5), task=tdmp.Task(start=lambda q: "
+        "np.zeros(2), goal=lambda q: np.ones(2), query_bounds=[(0.0, 9.0)]), demos=demos)\n")
+    problem = tdmp.load_problem(tmp_path / "mine.py")
+    assert problem.demos.n_demos == 3 and problem.goals(problem.demos.queries).shape == (3, 2)
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_shipped_scenarios_load_imitate_and_are_clear(name):
+    problem = tdmp.load_problem(scenario_path(name))
+    demos, task = problem.demos, problem.task
+    weights = problem.demo_weights()
+    reproduced = problem.dmp.rollout(weights, demos.trajectories[:, 0],
+                                     demos.trajectories[:, -1], demos.times)
+    paths = task.to_task_space(demos.trajectories)
+    length = np.linalg.norm(np.diff(paths, axis=1), axis=2).sum(axis=1)
+    error = np.abs(task.to_task_space(reproduced) - paths).max(axis=(1, 2))
+    assert np.all(error < 0.01 * length)
+    clearance = task.min_clearance(demos.queries, demos.trajectories)
+    if name == "ellipse_outlier":
+        assert np.sum(clearance < 0) == 1  # exactly the planted outlier collides
+    else:
+        assert np.all(clearance >= task.clearance)
