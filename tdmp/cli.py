@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .validation import TdmpError
+from .validation import TdmpError, format_point
 
 __all__ = ["main"]
 
@@ -19,6 +19,53 @@ def _demo(args) -> None:
     from .demo import run_demo
 
     run_demo(Path(args.out))
+
+
+def _warn(message: str) -> None:
+    print(f"tdmp: warning: {message}", file=sys.stderr)
+
+
+def _fit(args) -> None:
+    import time
+
+    from .estimator import make_estimator
+    from .problem import load_problem
+
+    problem = load_problem(args.problem)
+    model = make_estimator(args.method, seed=args.seed)
+    started = time.perf_counter()
+    model.fit(problem)
+    seconds = time.perf_counter() - started
+    model.save(args.out)
+    print(f"fitted {args.method} on {problem.demos.n_demos} demonstrations in {seconds:.2f} s: "
+          f"{model.summary()}; wrote {args.out}")
+
+
+def _generate(args) -> None:
+    import numpy as np
+
+    from .estimator import load_model
+    from .io import read_queries
+    from .problem import load_problem
+
+    problem = load_problem(args.problem)
+    model = load_model(args.model)
+    model.check_compatible(problem, where=str(args.model))
+    queries = read_queries(args.queries, query_dim=problem.task.query_dim)
+    bounds = problem.task.query_bounds
+    outside = np.any((queries < bounds[:, 0]) | (queries > bounds[:, 1]), axis=1)
+    if np.any(outside):
+        first = int(np.argmax(outside))
+        message = (f"{int(outside.sum())} of {len(queries)} queries lie outside query_bounds "
+                   f"(first: query {first + 1}, {format_point(queries[first])})")
+        if args.strict:
+            raise TdmpError(f"{args.queries}: {message}; refused under --strict")
+        _warn(f"{message}; generating them anyway (extrapolation)")
+    generated = model.generate(queries, problem=problem)
+    generated.save(args.out)
+    collisions = int(np.sum(generated.min_clearance < 0))
+    print(f"generated {len(queries)} movements with {model.method}; "
+          f"{collisions} collide; wrote {args.out}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,6 +78,30 @@ def build_parser() -> argparse.ArgumentParser:
                     "reproduction errors and write a figure of demonstrations vs DMPs.")
     demo.add_argument("--out", default="tdmp-demo", help="output directory (default: %(default)s)")
     demo.set_defaults(run=_demo)
+
+    fit = commands.add_parser("fit", help="fit a generaliser to a problem's demonstrations",
+                              description="Fit a query-to-DMP generaliser and write a model file.")
+    fit.add_argument("problem", help="problem file (Python, defines `problem`)")
+    from .estimator import method_names
+
+    fit.add_argument("--method", required=True, choices=method_names(),
+                     help="kr: kernel regression (tricube); lwr: RBF-based LWR with "
+                          "leave-one-out hyperparameters")
+    fit.add_argument("--out", required=True, help="model file to write (.npz)")
+    fit.add_argument("--seed", type=int, default=0,
+                     help="random seed for methods that sample (kr and lwr are deterministic)")
+    fit.set_defaults(run=_fit)
+
+    generate = commands.add_parser(
+        "generate", help="generate movements for queries with a fitted model",
+        description="Roll out a fitted model's movements for the queries in a CSV file.")
+    generate.add_argument("problem", help="problem file the model was fitted on")
+    generate.add_argument("model", help="model file written by `tdmp fit`")
+    generate.add_argument("--queries", required=True, help="queries CSV, one query per line")
+    generate.add_argument("--out", required=True, help="trajectories file to write (.npz)")
+    generate.add_argument("--strict", action="store_true",
+                          help="refuse queries outside the task's query_bounds")
+    generate.set_defaults(run=_generate)
     return parser
 
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .validation import TdmpError, as_float_array
+from .validation import TdmpError, as_float_array, format_point
 
 __all__ = ["PlanarArm"]
 
@@ -121,7 +121,7 @@ class PlanarArm:
         if np.any(bad):
             index = tuple(int(i) for i in np.argwhere(bad)[0])
             p = points[index] if index else points
-            raise TdmpError(f"inverse kinematics: point {tuple(np.round(p, 6))} at index "
+            raise TdmpError(f"inverse kinematics: point {format_point(p)} at index "
                             f"{index} is out of reach (radius {abs(l1 - l2):g} to {l1 + l2:g})")
         q2 = np.arccos(np.clip(cos_q2, -1.0, 1.0))
         if elbow == "up":

@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from .geometry import Obstacle, min_signed_distance
-from .validation import TdmpError, as_float_array, as_times, check_positive
+from .validation import TdmpError, as_float_array, as_times, check_positive, format_point
 
 __all__ = ["circle_path", "line_path", "min_jerk_profile", "plan_demonstrations", "plan_path"]
 
@@ -111,14 +111,15 @@ def plan_path(start, goal, times, obstacles: Sequence[Obstacle] = (), *,
         solution = opti.solve()
     except RuntimeError:
         status = opti.stats().get("return_status", "unknown")
-        raise TdmpError(f"planner: IPOPT failed ({status}) for start {tuple(start)}, goal "
-                        f"{tuple(goal)}; try other waypoints or a smaller clearance") from None
+        raise TdmpError(f"planner: IPOPT failed ({status}) for start {format_point(start)}, "
+                        f"goal {format_point(goal)}; try other waypoints or a smaller "
+                        f"clearance") from None
     result = np.vstack([start, np.asarray(solution.value(inner)).reshape(n - 2, 2), goal])
     if obstacles:
         worst = float(np.min(min_signed_distance(obstacles, result)))
         if worst < clearance - 1e-6:
-            raise TdmpError(f"planner: path from {tuple(start)} to {tuple(goal)} has clearance "
-                            f"{worst:.4g} < {clearance:g}")
+            raise TdmpError(f"planner: path from {format_point(start)} to "
+                            f"{format_point(goal)} has clearance {worst:.4g} < {clearance:g}")
     return result
 
 
@@ -159,6 +160,6 @@ def plan_demonstrations(task, queries, times, *,
                                task.obstacles_for(q), clearance=clearance,
                                waypoints=waypoints(q) if waypoints else ()))
         if progress:
-            print(f"planned demonstration {i + 1}/{len(queries)} for query {tuple(q)}",
+            print(f"planned demonstration {i + 1}/{len(queries)} for query {format_point(q)}",
                   flush=True)
     return Demonstrations(queries, np.stack(paths), times)

@@ -17,7 +17,7 @@ from .dmp import DMP
 from .geometry import Obstacle, min_signed_distance
 from .io import read_npz, write_npz
 from .kinematics import PlanarArm
-from .validation import TdmpError, as_float_array, as_times, check_positive
+from .validation import TdmpError, as_float_array, as_times, check_positive, format_point
 
 __all__ = ["Demonstrations", "Problem", "Task", "load_problem"]
 
@@ -170,7 +170,7 @@ class Task:
         """The obstacles at query ``q``."""
         if callable(self.obstacles):
             return self._check_obstacles(self.obstacles(self._query(q)),
-                                         f"Task obstacles at query {tuple(np.ravel(q))}")
+                                         f"Task obstacles at query {format_point(q)}")
         return self.obstacles
 
     def to_task_space(self, trajectories) -> np.ndarray:
@@ -234,7 +234,7 @@ class Problem:
             for name, value in (("start", task.start_for(q)), ("goal", task.goal_for(q))):
                 if value is not None and value.shape != (demos.dim,):
                     raise TdmpError(f"Problem: task {name} at demonstration {i} (query "
-                                    f"{tuple(q)}) has shape {value.shape}, demonstrations "
+                                    f"{format_point(q)}) has shape {value.shape}, demonstrations "
                                     f"are {demos.dim}-D")
 
     @property

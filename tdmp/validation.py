@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["TdmpError", "as_float_array", "as_times", "check_positive"]
+__all__ = ["TdmpError", "as_float_array", "as_times", "check_positive", "format_point"]
 
 
 class TdmpError(ValueError):
@@ -99,3 +99,8 @@ def check_positive(value, name: str, *, integer: bool = False, allow_zero: bool 
         raise TdmpError(f"{name}: must be {bound}, got {value!r}")
     return value
 
+
+
+def format_point(values) -> str:
+    """A query or point for messages: ``(1.5, -2)``."""
+    return "(" + ", ".join(f"{float(v):g}" for v in np.ravel(values)) + ")"

@@ -1,0 +1,315 @@
+"""The interface every generaliser shares, and the model file format.
+
+A generaliser maps queries to DMP parameters. ``fit(problem)`` learns from a problem's
+demonstrations and returns the estimator; ``predict(queries)`` gives DMP weights (and goals,
+when the task leaves them to the regression); ``generate(queries)`` rolls the movements out in
+DMP space and task space and measures their clearance. Fitted attributes end in ``_``.
+
+Regression target of demonstration i: its DMP weights flattened (d * n_basis values), followed
+by its goal (d values) when the task's ``goal`` is ``None``.
+
+Model files are ``.npz`` archives: a JSON string ``meta`` (format name and version, method,
+hyperparameters, DMP settings, dimensions) beside the fitted arrays, so they load with
+``allow_pickle=False``.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import zipfile
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .dmp import DMP
+from .io import write_npz
+from .problem import Problem
+from .validation import TdmpError, as_float_array
+
+__all__ = ["MODEL_FORMAT", "MODEL_VERSION", "Generalizer", "Generated", "load_model",
+           "make_estimator"]
+
+MODEL_FORMAT = "tdmp-model"
+MODEL_VERSION = 1
+
+
+@dataclass
+class Generated:
+    """Movements generated for a batch of queries (the contract's generated-trajectories file).
+
+    Attributes
+    ----------
+    queries : ndarray, shape (n, k)
+    times : ndarray, shape (T,)
+    weights : ndarray, shape (n, d, n_basis)
+    starts, goals : ndarray, shape (n, d)
+    trajectories : ndarray, shape (n, T, d)
+        In DMP space.
+    task_trajectories : ndarray, shape (n, T, 2 or 3)
+        In task space (equal to ``trajectories`` without a ``task_space`` map).
+    model_index : ndarray of int, shape (n,)
+    min_clearance : ndarray, shape (n,)
+        Smallest signed distance to any obstacle along the task-space path (+inf: none).
+    """
+
+    queries: np.ndarray
+    times: np.ndarray
+    weights: np.ndarray
+    starts: np.ndarray
+    goals: np.ndarray
+    trajectories: np.ndarray
+    task_trajectories: np.ndarray
+    model_index: np.ndarray
+    min_clearance: np.ndarray
+
+    def save(self, path) -> Path:
+        """Write the contract's generated-trajectories npz atomically."""
+        return write_npz(path, queries=self.queries, times=self.times,
+                         trajectories=np.ascontiguousarray(self.trajectories),
+                         task_trajectories=np.ascontiguousarray(self.task_trajectories),
+                         model_index=self.model_index, min_clearance=self.min_clearance,
+                         weights=self.weights, starts=self.starts, goals=self.goals)
+
+
+class Generalizer(ABC):
+    """Base class of the query-to-DMP regressions.
+
+    Subclasses set ``method`` (the CLI name) and implement the abstract methods.
+    """
+
+    method: str = ""
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, problem: Problem) -> Generalizer:
+        """Learn the query-to-weights map from ``problem``'s demonstrations.
+
+        Returns
+        -------
+        self
+        """
+        if not isinstance(problem, Problem):
+            raise TdmpError(f"fit: expected a tdmp.Problem, got {type(problem).__name__}")
+        self.problem_ = problem
+        self.dmp_ = problem.dmp
+        self.times_ = problem.times
+        self.query_dim_ = problem.demos.query_dim
+        self.dim_ = problem.demos.dim
+        self.goal_regressed_ = problem.task.goal is None
+        weights = problem.demo_weights()
+        self.demo_weights_ = weights
+        targets = self.targets_from(weights, problem.demos.trajectories[:, -1])
+        self._fit_targets(problem.demos.queries, targets)
+        return self
+
+    def targets_from(self, weights: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """Regression targets (M, p) from weights (M, d, n) and goals (M, d)."""
+        flat = weights.reshape(weights.shape[0], -1)
+        return np.hstack([flat, goals]) if self.goal_regressed_ else flat
+
+    def _split_targets(self, targets: np.ndarray):
+        n_w = self.dim_ * self.dmp_.n_basis
+        weights = targets[:, :n_w].reshape(-1, self.dim_, self.dmp_.n_basis)
+        goals = targets[:, n_w:] if self.goal_regressed_ else None
+        return weights, goals
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "dmp_"):
+            raise TdmpError(f"{type(self).__name__}: not fitted; call fit(problem) or load a "
+                            f"model file first")
+
+    def _queries(self, queries) -> np.ndarray:
+        self._check_fitted()
+        queries = as_float_array(queries, "queries", ndim=(1, 2))
+        if queries.ndim == 1:
+            queries = queries.reshape(-1, self.query_dim_)
+        if queries.shape[1] != self.query_dim_:
+            raise TdmpError(f"queries: expected {self.query_dim_} value(s) per query, got "
+                            f"{queries.shape[1]}")
+        return queries
+
+    # ------------------------------------------------------------------ prediction
+    def predict(self, queries):
+        """DMP weights (and regressed goals) for ``queries``.
+
+        Parameters
+        ----------
+        queries : array_like, shape (n, k)
+
+        Returns
+        -------
+        weights : ndarray, shape (n, d, n_basis)
+        goals : ndarray, shape (n, d), or None
+            The regressed goals, or ``None`` when the task gives them.
+        """
+        queries = self._queries(queries)
+        return self._split_targets(self._predict_targets(queries))
+
+    def predict_weights(self, queries) -> np.ndarray:
+        """DMP weights for ``queries``: shape (n, d, n_basis)."""
+        return self.predict(queries)[0]
+
+    def model_index(self, queries) -> np.ndarray:
+        """Which local model answers each query (always 0 for a single model)."""
+        return np.zeros(len(self._queries(queries)), dtype=int)
+
+    def generate(self, queries, problem: Problem | None = None) -> Generated:
+        """Roll out the movements for ``queries``.
+
+        Parameters
+        ----------
+        queries : array_like, shape (n, k)
+        problem : Problem, optional
+            Supplies starts, goals, obstacles and the task-space map; default the problem
+            the model was fitted on (required after loading a model file).
+        """
+        queries = self._queries(queries)
+        problem = self._problem_for(problem)
+        weights, goals = self.predict(queries)
+        starts = problem.starts(queries)
+        if goals is None:
+            goals = problem.goals(queries)
+        trajectories = self.dmp_.rollout(weights, starts, goals, self.times_)
+        task = problem.task
+        return Generated(queries=queries, times=self.times_, weights=weights, starts=starts,
+                         goals=goals, trajectories=trajectories,
+                         task_trajectories=task.to_task_space(trajectories),
+                         model_index=self.model_index(queries),
+                         min_clearance=task.min_clearance(queries, trajectories))
+
+    def _problem_for(self, problem: Problem | None) -> Problem:
+        if problem is None:
+            problem = getattr(self, "problem_", None)
+            if problem is None:
+                raise TdmpError("generate: this model was loaded from a file; pass the problem")
+            return problem
+        self.check_compatible(problem)
+        return problem
+
+    def check_compatible(self, problem: Problem, where: str = "model") -> None:
+        """Raise unless ``problem`` has this model's DMP settings, times and dimensions."""
+        self._check_fitted()
+        if problem.dmp.get_params() != self.dmp_.get_params():
+            raise TdmpError(f"{where}: was fitted with {self.dmp_!r}, the problem has "
+                            f"{problem.dmp!r}")
+        if problem.times.shape != self.times_.shape or not np.allclose(problem.times,
+                                                                        self.times_):
+            raise TdmpError(f"{where}: was fitted on other sample times ({self.times_.size} "
+                            f"samples) than the problem's ({problem.times.size})")
+        for name, mine, theirs in (("query dimension", self.query_dim_,
+                                    problem.demos.query_dim),
+                                   ("DMP dimension", self.dim_, problem.demos.dim),
+                                   ("goal regressed", self.goal_regressed_,
+                                    problem.task.goal is None)):
+            if mine != theirs:
+                raise TdmpError(f"{where}: {name} is {mine}, the problem's is {theirs}")
+
+    # ------------------------------------------------------------------ model files
+    def save(self, path) -> Path:
+        """Write the fitted model to an ``.npz`` model file (atomically)."""
+        self._check_fitted()
+        meta = {"format": MODEL_FORMAT, "version": MODEL_VERSION, "method": self.method,
+                "params": self.get_params(), "dmp": self.dmp_.get_params(),
+                "query_dim": self.query_dim_, "dim": self.dim_,
+                "goal_regressed": self.goal_regressed_}
+        arrays = {f"fitted_{key}": value for key, value in self._fitted_arrays().items()}
+        return write_npz(path, meta=np.array(json.dumps(meta)), times=self.times_, **arrays)
+
+    def summary(self) -> str:
+        """One line on the fitted model, for the command line."""
+        params = ", ".join(f"{key}={value!r}" for key, value in self.get_params().items())
+        return f"{type(self).__name__}({params})"
+
+    @abstractmethod
+    def get_params(self) -> dict:
+        """Hyperparameters, as keyword arguments that rebuild an unfitted estimator."""
+
+    @abstractmethod
+    def _fit_targets(self, queries: np.ndarray, targets: np.ndarray) -> None:
+        """Learn from training queries (M, k) and regression targets (M, p)."""
+
+    @abstractmethod
+    def _predict_targets(self, queries: np.ndarray) -> np.ndarray:
+        """Regression targets (n, p) for validated queries (n, k)."""
+
+    @abstractmethod
+    def _fitted_arrays(self) -> dict:
+        """The fitted state as named arrays, for model files."""
+
+    @abstractmethod
+    def _restore(self, arrays: dict) -> None:
+        """Set the fitted state from :meth:`_fitted_arrays`' output."""
+
+
+def method_names() -> tuple[str, ...]:
+    """Command-line names of the available generalisers."""
+    return tuple(_methods())
+
+
+def _methods() -> dict:
+    from .kernel_regression import KernelRegression
+    from .rbf_regression import RBFRegression
+
+    return {cls.method: cls for cls in (KernelRegression, RBFRegression)}
+
+
+def make_estimator(method: str, *, seed: int = 0) -> Generalizer:
+    """A generaliser with default settings by its command-line name (``kr``, ``lwr``).
+
+    ``seed`` goes to estimators that sample; the deterministic ones ignore it.
+    """
+    methods = _methods()
+    if method not in methods:
+        raise TdmpError(f"unknown method {method!r}; known: {', '.join(methods)}")
+    cls = methods[method]
+    return cls(seed=seed) if "seed" in inspect.signature(cls).parameters else cls()
+
+
+def load_model(path) -> Generalizer:
+    """Read a model file written by :meth:`Generalizer.save`.
+
+    Raises
+    ------
+    TdmpError
+        If the file is missing, not a tdmp model, of another format version, or corrupt.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise TdmpError(f"{path}: no such model file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if "meta" not in data.files:
+                raise TdmpError(f"{path}: not a tdmp model file (no 'meta' entry)")
+            meta = json.loads(str(data["meta"]))
+            arrays = {key[len("fitted_"):]: data[key] for key in data.files
+                      if key.startswith("fitted_")}
+            times = data["times"] if "times" in data.files else None
+    except TdmpError:
+        raise
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        raise TdmpError(f"{path}: not a readable model file ({type(exc).__name__})") from None
+    if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
+        raise TdmpError(f"{path}: not a tdmp model file")
+    if meta.get("version") != MODEL_VERSION:
+        raise TdmpError(f"{path}: model format version {meta.get('version')!r}, this tdmp "
+                        f"reads version {MODEL_VERSION}; refit the model")
+    methods = _methods()
+    cls = methods.get(meta.get("method"))
+    if cls is None:
+        raise TdmpError(f"{path}: unknown method {meta.get('method')!r}")
+    try:
+        model = cls(**meta["params"])
+        model.dmp_ = DMP(**meta["dmp"])
+        model.times_ = as_float_array(times, f"{path}: times", ndim=1)
+        model.query_dim_ = int(meta["query_dim"])
+        model.dim_ = int(meta["dim"])
+        model.goal_regressed_ = bool(meta["goal_regressed"])
+        model._restore(arrays)
+    except TdmpError as exc:
+        raise TdmpError(f"{path}: corrupt model file ({exc})") from None
+    except (KeyError, TypeError, ValueError) as exc:
+        raise TdmpError(f"{path}: corrupt model file ({type(exc).__name__}: {exc})") from None
+    return model
+

@@ -1,0 +1,350 @@
+"""RBF-based locally weighted regression with leave-one-out hyperparameters (eqs. 6-17).
+
+The model (eqs. 6, 7, 13, read as notes.md explains) is a normalised RBF network
+
+    w(q) = sum_i psi_i(q) eta_i / sum_i psi_i(q),
+    psi_i(q) = exp(-1/2 (q - c_i)^T Sigma_i (q - c_i)),   Sigma_i diagonal precisions,
+
+whose output weights eta solve a (ridge-regularised) linear least-squares problem once the
+centers and spreads are fixed. With N < M kernels it smooths; with N = M it would interpolate.
+
+Hyperparameters theta = ({c_i, Sigma_i}, N) minimise the leave-one-out error: eq. 16 in weight
+space, or eq. 17 in trajectory space (DTW between the rolled-out movements, dtaidistance). For
+a linear smoother with fixed features, leaving sample i out changes its residual to
+r_i / (1 - H_ii) with H the hat matrix, so the weight-space criterion is exact in closed form;
+CasADi differentiates it for L-BFGS-B over centers and log-precisions, for each candidate N.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import minimize
+
+from .estimator import Generalizer
+from .validation import TdmpError, as_float_array, check_positive
+
+__all__ = ["RBFRegression", "leave_one_out_residuals", "rbf_features"]
+
+# Bounds of the search in queries normalised to [0, 1] over the training range.
+_CENTER_MARGIN = 0.25
+_LOG_PRECISION_BOUNDS = (np.log(0.1), np.log(1e5))
+
+
+def rbf_features(queries: np.ndarray, centers: np.ndarray, precisions: np.ndarray) -> np.ndarray:
+    """Normalised RBF activations psi_i(q) / sum_j psi_j(q): shape (n, N).
+
+    Computed as a softmax of the logits -1/2 (q - c_i)^T Sigma_i (q - c_i), shifted by their
+    maximum, so that queries far from every center neither overflow nor divide 0 by 0.
+    """
+    diff = queries[:, None, :] - centers[None, :, :]
+    logits = -0.5 * np.einsum("nik,ik->ni", diff * diff, precisions)
+    logits -= logits.max(axis=1, keepdims=True)
+    activations = np.exp(logits)
+    return activations / activations.sum(axis=1, keepdims=True)
+
+
+def leave_one_out_residuals(features: np.ndarray, targets: np.ndarray, ridge: float):
+    """Output weights and exact leave-one-out residuals of the ridge fit on ``features``.
+
+    Returns
+    -------
+    output_weights : ndarray, shape (N, p)
+    loo_residuals : ndarray, shape (M, p)
+        ``targets[i]`` minus its prediction by the model refitted without sample i.
+    """
+    n = features.shape[1]
+    gram = features.T @ features + ridge * np.eye(n)
+    solved = np.linalg.solve(gram, features.T)
+    hat_diagonal = np.einsum("mn,nm->m", features, solved)
+    output_weights = solved @ targets
+    residuals = targets - features @ output_weights
+    leverage = np.maximum(1.0 - hat_diagonal, 1e-12)
+    return output_weights, residuals / leverage[:, None]
+
+
+def _farthest_point_centers(points: np.ndarray, n: int) -> np.ndarray:
+    """n training points spread out: start nearest the mean, then always the farthest."""
+    chosen = [int(np.argmin(np.linalg.norm(points - points.mean(axis=0), axis=1)))]
+    distance = np.linalg.norm(points - points[chosen[0]], axis=1)
+    for _ in range(n - 1):
+        chosen.append(int(np.argmax(distance)))
+        distance = np.minimum(distance, np.linalg.norm(points - points[chosen[-1]], axis=1))
+    return points[chosen].copy()
+
+
+def _sum_dtw(paths: np.ndarray, references: np.ndarray) -> float:
+    """Sum of squared DTW distances between corresponding (T, d) paths (dtaidistance, C)."""
+    from dtaidistance import dtw_ndim
+
+    return float(sum(dtw_ndim.distance_fast(np.ascontiguousarray(a), np.ascontiguousarray(b))
+                     ** 2 for a, b in zip(paths, references)))
+
+
+class _LooObjective:
+    """Relative weight-space LOO error and its gradient in (centers, log-precisions), CasADi.
+
+    Mirrors :func:`rbf_features` + :func:`leave_one_out_residuals`; a test pins the two.
+    """
+
+    _cache: dict = {}
+
+    def __init__(self, m: int, n: int, k: int, p: int, ridge: float):
+        key = (m, n, k, p, ridge)
+        if key not in self._cache:
+            self._cache[key] = self._build(m, n, k, p, ridge)
+        self.function = self._cache[key]
+
+    @staticmethod
+    def _build(m, n, k, p, ridge):
+        import casadi as ca
+
+        x = ca.MX.sym("x", 2 * n * k)
+        queries = ca.MX.sym("q", m, k)
+        targets = ca.MX.sym("y", m, p)
+        logits = 0
+        for j in range(k):
+            center = x[j * n:(j + 1) * n].T
+            precision = ca.exp(x[n * k + j * n:n * k + (j + 1) * n]).T
+            diff = ca.repmat(queries[:, j], 1, n) - ca.repmat(center, m, 1)
+            logits = logits - 0.5 * diff * diff * ca.repmat(precision, m, 1)
+        shift = ca.vertcat(*[ca.mmax(logits[i, :]) for i in range(m)])
+        activations = ca.exp(logits - ca.repmat(shift, 1, n))
+        features = activations / ca.repmat(ca.sum2(activations), 1, n)
+        gram = ca.mtimes(features.T, features) + ridge * ca.DM.eye(n)
+        solved = ca.solve(gram, features.T)
+        hat_diagonal = ca.sum2(features * solved.T)
+        residuals = targets - ca.mtimes(features, ca.mtimes(solved, targets))
+        loo = residuals / ca.repmat(ca.fmax(1.0 - hat_diagonal, 1e-12), 1, p)
+        centered = targets - ca.repmat(ca.sum1(targets) / m, m, 1)
+        value = ca.sumsqr(loo) / ca.fmax(ca.sumsqr(centered), 1e-300)
+        return ca.Function("loo", [x, queries, targets], [value, ca.gradient(value, x)])
+
+    def __call__(self, x, queries, targets):
+        value, gradient = self.function(x, queries, targets)
+        return float(value), np.asarray(gradient).ravel()
+
+
+class RBFRegression(Generalizer):
+    """RBF-based locally weighted regression (eqs. 6-13), hyperparameters by leave-one-out.
+
+    Parameters
+    ----------
+    n_kernels : int, optional
+        N. Default: chosen by leave-one-out among 1 .. min(M - 1, ``max_kernels``).
+    criterion : {"weights", "trajectory"}
+        Leave-one-out error in weight space (eq. 16) or in trajectory space (eq. 17, DTW
+        between the rollouts of the left-out prediction and of the demonstration's DMP).
+    ridge : float
+        Ridge term of the output-weight least squares (features lie in [0, 1]).
+    optimize : bool
+        Optimise centers and spreads continuously (L-BFGS-B with exact gradients for
+        ``"weights"``, Powell on the DTW error for ``"trajectory"``); otherwise keep the
+        initial placement (training queries spread by farthest-point sampling).
+    max_kernels : int, optional
+        Largest N tried.
+    n_refine : int
+        How many of the best-screened N are optimised continuously.
+    max_iterations : int
+        Optimiser iteration limit per candidate N.
+    tolerance : float
+        Choose the smallest N whose leave-one-out error is within ``tolerance`` of the
+        lowest found (both criteria are relative errors, see ``loo_error_``); 0 takes the
+        lowest.
+
+    Attributes
+    ----------
+    centers_ : ndarray, shape (N, k)
+    precisions_ : ndarray, shape (N, k)
+        Diagonals of Sigma_i, in query units^-2.
+    output_weights_ : ndarray, shape (N, p)
+        eta.
+    n_kernels_ : int
+    loo_error_ : float
+        Leave-one-out error of the chosen theta, relative: the sum of squared LOO errors over
+        the same sum for predicting every sample by the mean. In weight space the errors are
+        the residuals (eq. 16); in trajectory space they are DTW distances between rollouts
+        (eq. 17), the mean predictor being the rollout of the mean target.
+    search_ : dict
+        Every N screened -> its leave-one-out error before and (where refined) after
+        optimisation.
+    """
+
+    method = "lwr"
+
+    def __init__(self, n_kernels: int | None = None, *, criterion: str = "weights",
+                 ridge: float = 1e-8, optimize: bool = True, max_kernels: int | None = None,
+                 n_refine: int = 3, max_iterations: int = 200, tolerance: float = 0.005):
+        self.n_kernels = (None if n_kernels is None
+                          else check_positive(n_kernels, "RBFRegression n_kernels", integer=True))
+        if criterion not in ("weights", "trajectory"):
+            raise TdmpError(f"RBFRegression criterion: expected 'weights' or 'trajectory', "
+                            f"got {criterion!r}")
+        self.criterion = criterion
+        # > 0: with no ridge a kernel that covers one sample alone has leverage exactly 1,
+        # and its 0/0 leave-one-out residual would look perfect.
+        self.ridge = check_positive(ridge, "RBFRegression ridge")
+        if not isinstance(optimize, (bool, np.bool_)):
+            raise TdmpError(f"RBFRegression optimize: expected True or False, got {optimize!r}")
+        self.optimize = bool(optimize)
+        self.max_kernels = (None if max_kernels is None else
+                            check_positive(max_kernels, "RBFRegression max_kernels",
+                                           integer=True))
+        self.n_refine = check_positive(n_refine, "RBFRegression n_refine", integer=True)
+        self.max_iterations = check_positive(max_iterations, "RBFRegression max_iterations",
+                                             integer=True)
+        self.tolerance = check_positive(tolerance, "RBFRegression tolerance", allow_zero=True)
+
+    def get_params(self) -> dict:
+        return {"n_kernels": self.n_kernels, "criterion": self.criterion, "ridge": self.ridge,
+                "optimize": self.optimize, "max_kernels": self.max_kernels,
+                "n_refine": self.n_refine, "max_iterations": self.max_iterations,
+                "tolerance": self.tolerance}
+
+    def summary(self) -> str:
+        return (f"RBF-LWR with N = {self.n_kernels_} kernels, leave-one-out error "
+                f"{self.loo_error_:.3g} ({self.criterion} criterion)")
+
+    # ------------------------------------------------------------------ parameterisation
+    def _normalise(self, queries):
+        return (queries - self.query_offset_) / self.query_scale_
+
+    @staticmethod
+    def _pack(centers, log_precisions) -> np.ndarray:
+        # column-major, as the CasADi objective slices it
+        return np.concatenate([centers.ravel(order="F"), log_precisions.ravel(order="F")])
+
+    @staticmethod
+    def _unpack(x, n, k):
+        return (x[:n * k].reshape((n, k), order="F"), x[n * k:].reshape((n, k), order="F"))
+
+    def _initial(self, z: np.ndarray, n: int) -> np.ndarray:
+        centers = _farthest_point_centers(z, n)
+        width = 1.0 / n ** (1.0 / z.shape[1])
+        log_precision = np.full_like(centers, np.log(1.0 / width**2))
+        return self._pack(centers, np.clip(log_precision, *_LOG_PRECISION_BOUNDS))
+
+    def _bounds(self, n, k):
+        centers = [(-_CENTER_MARGIN, 1.0 + _CENTER_MARGIN)] * (n * k)
+        return centers + [_LOG_PRECISION_BOUNDS] * (n * k)
+
+    def _weight_loo(self, x, z, targets, n) -> float:
+        centers, log_precisions = self._unpack(x, n, z.shape[1])
+        features = rbf_features(z, centers, np.exp(log_precisions))
+        _, loo = leave_one_out_residuals(features, targets, self.ridge)
+        centered = targets - targets.mean(axis=0)
+        return float(np.sum(loo**2) / max(np.sum(centered**2), 1e-300))
+
+    # ------------------------------------------------------------------ trajectory criterion
+    def _trajectory_loo(self, x, z, targets, n) -> float:
+        """Relative DTW error between LOO-predicted and demonstrated DMP rollouts (eq. 17)."""
+        centers, log_precisions = self._unpack(x, n, z.shape[1])
+        features = rbf_features(z, centers, np.exp(log_precisions))
+        _, loo = leave_one_out_residuals(features, targets, self.ridge)
+        return _sum_dtw(self._rollout_targets(targets - loo),
+                        self._reference_rollouts_) / self._reference_spread_
+
+    def _rollout_targets(self, targets) -> np.ndarray:
+        weights, goals = self._split_targets(targets)
+        problem = self.problem_
+        starts = problem.demos.trajectories[:, 0]
+        if goals is None:
+            goals = problem.demos.trajectories[:, -1]
+        return problem.task.to_task_space(self.dmp_.rollout(weights, starts, goals, self.times_))
+
+    # ------------------------------------------------------------------ fitting
+    def _fit_targets(self, queries, targets) -> None:
+        m, k = queries.shape
+        if m < 2:
+            raise TdmpError(f"RBFRegression: needs at least 2 demonstrations (N < M kernels), "
+                            f"got {m}")
+        low, high = queries.min(axis=0), queries.max(axis=0)
+        self.query_offset_ = low
+        self.query_scale_ = np.where(high > low, high - low, 1.0)
+        z = self._normalise(queries)
+        largest = m - 1 if self.max_kernels is None else min(m - 1, self.max_kernels)
+        if self.n_kernels is not None:
+            if self.n_kernels >= m:
+                raise TdmpError(f"RBFRegression n_kernels: must be < the number of "
+                                f"demonstrations ({m}), got {self.n_kernels}; N >= M "
+                                f"interpolates every sample")
+            candidates = [self.n_kernels]
+        else:
+            candidates = list(range(1, largest + 1))
+        if self.criterion == "trajectory":
+            self._reference_rollouts_ = self._rollout_targets(targets)
+            mean = self._rollout_targets(np.repeat(targets.mean(axis=0, keepdims=True), m, 0))
+            self._reference_spread_ = max(_sum_dtw(mean, self._reference_rollouts_), 1e-300)
+        criterion = self._criterion_function()
+        initial = {n: self._initial(z, n) for n in candidates}
+        screened = {n: (initial[n], criterion(initial[n], z, targets, n)) for n in candidates}
+        self.search_ = {int(n): {"initial": value} for n, (_, value) in screened.items()}
+        refine = sorted(candidates, key=lambda n: screened[n][1])[:self.n_refine]
+        results = {}
+        for n in candidates:
+            x, value = screened[n]
+            if self.optimize and n in refine:
+                x, value = self._optimise(x, z, targets, n)
+                self.search_[int(n)]["optimised"] = value
+            results[n] = (x, value)
+        # Parsimony: with centers and spreads free, more kernels can always shave the LOO error
+        # a little while generalising worse; take the fewest within `tolerance` of the best.
+        lowest = min(value for _, value in results.values())
+        n = min(n for n, (_, value) in results.items() if value <= lowest + self.tolerance)
+        best = (n, *results[n])
+        n, x, value = best
+        centers, log_precisions = self._unpack(x, n, k)
+        features = rbf_features(z, centers, np.exp(log_precisions))
+        self.output_weights_, _ = leave_one_out_residuals(features, targets, self.ridge)
+        self.centers_ = self.query_offset_ + centers * self.query_scale_
+        self.precisions_ = np.exp(log_precisions) / self.query_scale_**2
+        self.n_kernels_ = int(n)
+        self.loo_error_ = float(value)
+        self.targets_ = targets
+        self.queries_ = queries
+
+    def _optimise(self, x0, z, targets, n):
+        if self.criterion == "weights":
+            objective = _LooObjective(len(z), n, z.shape[1], targets.shape[1], self.ridge)
+            result = minimize(objective, x0, args=(z, targets), jac=True, method="L-BFGS-B",
+                              bounds=self._bounds(n, z.shape[1]),
+                              options={"maxiter": self.max_iterations})
+        else:
+            result = minimize(self._trajectory_loo, x0, args=(z, targets, n), method="Powell",
+                              bounds=self._bounds(n, z.shape[1]),
+                              options={"maxfev": self.max_iterations * 5, "xtol": 1e-3})
+        x = np.asarray(result.x)
+        criterion = self._criterion_function()
+        value, start_value = criterion(x, z, targets, n), criterion(x0, z, targets, n)
+        # An optimiser that stops early (or fails) never makes the fit worse than its start.
+        return (x, value) if np.isfinite(value) and value <= start_value else (x0, start_value)
+
+    def _criterion_function(self):
+        return self._weight_loo if self.criterion == "weights" else self._trajectory_loo
+
+    # ------------------------------------------------------------------ prediction
+    def features(self, queries) -> np.ndarray:
+        """Normalised kernel activations for ``queries``: shape (n, N)."""
+        queries = self._queries(queries)
+        return rbf_features(queries, self.centers_, self.precisions_)
+
+    def _predict_targets(self, queries):
+        return rbf_features(queries, self.centers_, self.precisions_) @ self.output_weights_
+
+    def leave_one_out(self) -> np.ndarray:
+        """Each training sample predicted by the model refitted without it: shape (M, p)."""
+        self._check_fitted()
+        features = rbf_features(self.queries_, self.centers_, self.precisions_)
+        _, loo = leave_one_out_residuals(features, self.targets_, self.ridge)
+        return self.targets_ - loo
+
+    def _fitted_arrays(self) -> dict:
+        return {"centers": self.centers_, "precisions": self.precisions_,
+                "output_weights": self.output_weights_, "queries": self.queries_,
+                "targets": self.targets_}
+
+    def _restore(self, arrays) -> None:
+        for key in ("centers", "precisions", "output_weights", "queries", "targets"):
+            setattr(self, f"{key}_", as_float_array(arrays[key], key, ndim=2))
+        self.n_kernels_ = self.centers_.shape[0]
+        if self.output_weights_.shape[0] != self.n_kernels_:
+            raise TdmpError("output_weights and centers disagree on the number of kernels")

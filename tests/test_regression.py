@@ -1,0 +1,240 @@
+import casadi as ca  # noqa: F401  (imported early: CasADi objective tests below)
+import numpy as np
+import pytest
+
+import tdmp
+from tdmp.estimator import load_model
+from tdmp.kernel_regression import KernelRegression, tricube
+from tdmp.rbf_regression import (
+    RBFRegression,
+    _LooObjective,
+    leave_one_out_residuals,
+    rbf_features,
+)
+
+TIMES = np.linspace(0.0, 1.0, 100)
+
+
+def true_path(q):
+    """A smooth, non-linear map from a 1-D query to a rest-to-rest movement."""
+    u = TIMES
+    s = u**3 * (10 - 15 * u + 6 * u**2)
+    bump = np.sin(np.pi * s) ** 2
+    return np.stack([q * s + 0.8 * np.sin(q) * bump, 4.0 * s + 0.3 * q**2 * bump], axis=1)
+
+
+def make_problem(queries, goal_given=True):
+    queries = np.asarray(queries, dtype=float).reshape(-1, 1)
+    demos = tdmp.Demonstrations(queries, np.stack([true_path(q[0]) for q in queries]), TIMES)
+    task = tdmp.Task(start=np.zeros(2),
+                     goal=(lambda q: true_path(q[0])[-1]) if goal_given else None,
+                     query_bounds=[(float(queries.min()), float(queries.max()))])
+    return tdmp.Problem(tdmp.DMP(n_basis=15), task, demos)
+
+
+def test_tricube_kernel():
+    np.testing.assert_allclose(tricube(np.array([0.0, 0.5, -0.5, 1.0, 2.0])),
+                               [1.0, (1 - 0.125) ** 3, (1 - 0.125) ** 3, 0.0, 0.0])
+
+
+def test_kernel_regression_equals_brute_force_average(rng):
+    problem = make_problem(rng.uniform(0, 3, 9))
+    model = KernelRegression(bandwidth=1.1).fit(problem)
+    weights = problem.demo_weights()
+    for q in rng.uniform(0, 3, 20):
+        numerator, denominator = 0.0, 0.0
+        for qk, wk in zip(problem.demos.queries[:, 0], weights):
+            d = abs(q - qk) / 1.1
+            k = (1 - d**3) ** 3 if d < 1 else 0.0
+            numerator, denominator = numerator + k * wk, denominator + k
+        np.testing.assert_allclose(model.predict_weights([[q]])[0], numerator / denominator,
+                                   rtol=1e-10)
+
+
+def test_kernel_regression_outside_bandwidth():
+    problem = make_problem([0.0, 1.0, 2.0])
+    near = KernelRegression(bandwidth=0.5).fit(problem)
+    np.testing.assert_allclose(near.predict_weights([[10.0]])[0], near.demo_weights_[2])
+    assert list(near.covered([[0.1], [10.0]])) == [True, False]
+    strict = KernelRegression(bandwidth=0.5, outside="error").fit(problem)
+    with pytest.raises(tdmp.TdmpError, match=r"no training query within the bandwidth"):
+        strict.predict_weights([[10.0]])
+
+
+def test_kernel_regression_default_bandwidth_rule():
+    queries = np.array([[0.0, 5.0], [1.0, 5.0], [3.0, 5.0]])
+    np.testing.assert_allclose(KernelRegression.default_bandwidth(queries, 2.0), [4.0, 1.0])
+
+
+def test_kernel_regression_loo_equals_refitting(rng):
+    queries = rng.uniform(0, 3, 7)
+    problem = make_problem(queries)
+    model = KernelRegression(bandwidth=1.5).fit(problem)
+    loo = model.leave_one_out()
+    for i in range(7):
+        rest = make_problem(np.delete(queries, i))
+        refit = KernelRegression(bandwidth=1.5).fit(rest)
+        np.testing.assert_allclose(loo[i], refit._predict_targets(queries[[i], None])[0],
+                                   rtol=1e-9, atol=1e-9)
+
+
+def test_rbf_loo_closed_form_equals_refitting(rng):
+    queries = rng.uniform(size=(10, 2))
+    targets = rng.normal(size=(10, 4))
+    centers, precisions = rng.uniform(size=(4, 2)), rng.uniform(5, 20, size=(4, 2))
+    features = rbf_features(queries, centers, precisions)
+    _, loo = leave_one_out_residuals(features, targets, ridge=1e-3)
+    for i in range(10):
+        keep = np.arange(10) != i
+        eta, _ = leave_one_out_residuals(features[keep], targets[keep], ridge=1e-3)
+        np.testing.assert_allclose(loo[i], targets[i] - features[i] @ eta, rtol=1e-8)
+
+
+def test_rbf_features_are_a_stable_softmax():
+    centers = np.array([[0.0], [1.0]])
+    precisions = np.array([[1e6], [1e6]])
+    far = rbf_features(np.array([[1e3], [-1e3], [0.5]]), centers, precisions)
+    assert np.all(np.isfinite(far))
+    np.testing.assert_allclose(far.sum(axis=1), 1.0)
+    np.testing.assert_allclose(far[:2], [[0.0, 1.0], [1.0, 0.0]])
+
+
+def test_rbf_with_one_sample_per_tiny_kernel_cannot_predict_left_out_samples():
+    """N = M - 1 kernels at training queries with tiny spreads: features become one-hot, the
+    fit reproduces each kernel's samples, and a sample alone under its kernel has leverage ~1:
+    left out, nothing is known of it, so it is predicted as 0 (the ridge's pull) and its
+    leave-one-out error is its whole value (the over-fitting the paper warns about)."""
+    queries = np.linspace(0, 1, 6)[:, None]
+    targets = np.arange(6.0)[:, None] ** 2
+    centers = queries[:5]
+    features = rbf_features(queries, centers, np.full((5, 1), 1e8))
+    expected = np.zeros((6, 5))
+    expected[np.arange(5), np.arange(5)] = 1.0
+    expected[5, 4] = 1.0  # the last query's nearest center
+    np.testing.assert_allclose(features, expected, atol=1e-12)
+    eta, loo = leave_one_out_residuals(features, targets, ridge=1e-10)
+    np.testing.assert_allclose(eta[:4, 0], targets[:4, 0], rtol=1e-8)
+    assert eta[4, 0] == pytest.approx((16 + 25) / 2)       # mean of the two it covers
+    np.testing.assert_allclose(loo[:4], targets[:4], rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(np.abs(loo[4:, 0]), [9.0, 9.0])  # each predicted by the other
+
+
+def test_casadi_loo_objective_matches_numpy_and_finite_differences(rng):
+    z = rng.uniform(size=(8, 2))
+    targets = rng.normal(size=(8, 3))
+    model = RBFRegression(ridge=1e-4)
+    x = rng.uniform(0.0, 1.0, size=2 * 3 * 2)
+    x[6:] = rng.uniform(1.0, 3.0, 6)
+    objective = _LooObjective(8, 3, 2, 3, 1e-4)
+    value, gradient = objective(x, z, targets)
+    assert value == pytest.approx(model._weight_loo(x, z, targets, 3), rel=1e-10)
+    h = 1e-6
+    loo = model._weight_loo
+    fd = [(loo(x + h * e, z, targets, 3) - loo(x - h * e, z, targets, 3)) / (2 * h)
+          for e in np.eye(x.size)]
+    np.testing.assert_allclose(gradient, fd, rtol=1e-4, atol=1e-8)
+
+
+def test_lwr_beats_kr_at_new_queries_on_irregular_nonlinear_problem():
+    train = np.array([0.0, 0.15, 0.3, 0.45, 0.6, 0.75, 1.8, 3.0])
+    problem = make_problem(train)
+    test = np.array([0.4, 1.2, 2.0, 2.5, 2.9])
+    truth = np.stack([true_path(q) for q in test])
+    errors = {}
+    for model in (KernelRegression(), RBFRegression()):
+        generated = model.fit(problem).generate(test[:, None])
+        errors[model.method] = np.abs(generated.trajectories - truth).max(axis=(1, 2)).mean()
+    assert errors["lwr"] < 0.25 * errors["kr"]
+
+
+def test_lwr_loo_search_improves_on_initial_placement():
+    problem = make_problem(np.linspace(0, 3, 10))
+    fitted = RBFRegression().fit(problem)
+    plain = RBFRegression(optimize=False).fit(problem)
+    assert fitted.loo_error_ <= plain.loo_error_
+    assert 1 <= fitted.n_kernels_ < 10
+    refined = [v for v in fitted.search_.values() if "optimised" in v]
+    assert refined and all(v["optimised"] <= v["initial"] for v in refined)
+    best = {n: min(v.values()) for n, v in fitted.search_.items()}
+    lowest = min(best.values())
+    assert fitted.loo_error_ <= lowest + fitted.tolerance
+    assert fitted.n_kernels_ == min(n for n, v in best.items() if v <= lowest + fitted.tolerance)
+    exact = RBFRegression(tolerance=0.0).fit(problem)
+    assert exact.loo_error_ == pytest.approx(lowest)
+
+
+def test_trajectory_criterion_uses_dtw():
+    problem = make_problem(np.linspace(0, 3, 6))
+    model = RBFRegression(criterion="trajectory", max_iterations=20).fit(problem)
+    assert np.isfinite(model.loo_error_) and model.loo_error_ >= 0
+    assert "trajectory" in model.summary()
+
+
+def test_goals_are_regressed_when_the_task_leaves_them_out():
+    problem = make_problem(np.linspace(0, 3, 8), goal_given=False)
+    model = RBFRegression().fit(problem)
+    weights, goals = model.predict([[1.5]])
+    assert weights.shape == (1, 2, 15) and goals.shape == (1, 2)
+    np.testing.assert_allclose(goals[0], true_path(1.5)[-1], atol=0.05)
+    generated = model.generate([[1.5]])
+    np.testing.assert_allclose(generated.trajectories[0, -1], true_path(1.5)[-1], atol=0.05)
+
+
+@pytest.mark.parametrize("make", [KernelRegression, RBFRegression])
+def test_model_file_round_trip(tmp_path, make):
+    problem = make_problem(np.linspace(0, 3, 7))
+    model = make().fit(problem)
+    path = model.save(tmp_path / "model.npz")
+    loaded = load_model(path)
+    queries = np.linspace(-0.5, 3.5, 9)[:, None]
+    np.testing.assert_allclose(loaded.predict_weights(queries), model.predict_weights(queries))
+    with pytest.raises(tdmp.TdmpError, match="pass the problem"):
+        loaded.generate(queries)
+    a = loaded.generate(queries, problem=problem)
+    np.testing.assert_allclose(a.trajectories, model.generate(queries).trajectories)
+    other = tdmp.Problem(tdmp.DMP(n_basis=10), problem.task, problem.demos)
+    with pytest.raises(tdmp.TdmpError, match="was fitted with DMP"):
+        loaded.generate(queries, problem=other)
+
+
+def test_model_file_errors(tmp_path):
+    problem = make_problem(np.linspace(0, 3, 5))
+    path = RBFRegression().fit(problem).save(tmp_path / "m.npz")
+    data = dict(np.load(path))
+    meta = str(data["meta"])
+    for name, change, match in [
+        ("version", meta.replace('"version": 1', '"version": 99'), "format version 99"),
+        ("method", meta.replace('"method": "lwr"', '"method": "magic"'), "unknown method"),
+        ("format", meta.replace("tdmp-model", "other"), "not a tdmp model"),
+        ("json", "{broken", "not a readable model file"),
+    ]:
+        bad = tmp_path / f"{name}.npz"
+        np.savez(bad, **(data | {"meta": np.array(change)}))
+        with pytest.raises(tdmp.TdmpError, match=match):
+            load_model(bad)
+    missing = tmp_path / "missing.npz"
+    np.savez(missing, **{k: v for k, v in data.items() if k != "fitted_centers"})
+    with pytest.raises(tdmp.TdmpError, match="corrupt model file"):
+        load_model(missing)
+    garbage = tmp_path / "garbage.npz"
+    garbage.write_bytes(b"PK\x03\x04garbage")
+    with pytest.raises(tdmp.TdmpError, match="not a readable model file"):
+        load_model(garbage)
+
+
+def test_estimator_settings_are_validated():
+    with pytest.raises(tdmp.TdmpError, match="criterion"):
+        RBFRegression(criterion="dtw")
+    with pytest.raises(tdmp.TdmpError, match="n_kernels"):
+        RBFRegression(n_kernels=0)
+    with pytest.raises(TypeError, match="n_kernel"):
+        RBFRegression(n_kernel=3)
+    with pytest.raises(tdmp.TdmpError, match="outside"):
+        KernelRegression(outside="extrapolate")
+    with pytest.raises(tdmp.TdmpError, match="N >= M interpolates"):
+        RBFRegression(n_kernels=5).fit(make_problem(np.linspace(0, 1, 5)))
+    with pytest.raises(tdmp.TdmpError, match="not fitted"):
+        RBFRegression().predict([[0.0]])
+    model = KernelRegression().fit(make_problem(np.linspace(0, 1, 3)))
+    with pytest.raises(tdmp.TdmpError, match="expected 1 value"):
+        model.predict([[0.0, 1.0]])
