@@ -68,10 +68,18 @@ def _generate(args) -> None:
           f"{collisions} collide; wrote {args.out}")
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """Argument errors as one line (the contract), with a pointer to --help."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog="tdmp", description="Task-oriented generalization of Dynamic Movement Primitives.")
-    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                     parser_class=_OneLineParser)
     demo = commands.add_parser(
         "demo", help="run the singular-obstacle scenario and write its figure",
         description="Imitate the singular-obstacle scenario's demonstrations, print the "

@@ -109,7 +109,8 @@ class Generalizer(ABC):
         flat = weights.reshape(weights.shape[0], -1)
         return np.hstack([flat, goals]) if self.goal_regressed_ else flat
 
-    def _split_targets(self, targets: np.ndarray):
+    def split_targets(self, targets: np.ndarray):
+        """Weights (M, d, n_basis) and goals (M, d) or None, from regression targets."""
         n_w = self.dim_ * self.dmp_.n_basis
         weights = targets[:, :n_w].reshape(-1, self.dim_, self.dmp_.n_basis)
         goals = targets[:, n_w:] if self.goal_regressed_ else None
@@ -145,7 +146,7 @@ class Generalizer(ABC):
             The regressed goals, or ``None`` when the task gives them.
         """
         queries = self._queries(queries)
-        return self._split_targets(self._predict_targets(queries))
+        return self.split_targets(self._predict_targets(queries))
 
     def predict_weights(self, queries) -> np.ndarray:
         """DMP weights for ``queries``: shape (n, d, n_basis)."""

@@ -244,7 +244,7 @@ class RBFRegression(Generalizer):
                         self._reference_rollouts_) / self._reference_spread_
 
     def _rollout_targets(self, targets) -> np.ndarray:
-        weights, goals = self._split_targets(targets)
+        weights, goals = self.split_targets(targets)
         problem = self.problem_
         starts = problem.demos.trajectories[:, 0]
         if goals is None:
