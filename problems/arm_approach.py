@@ -26,17 +26,21 @@ START_POINT = np.array([0.2, 1.5])
 GOAL_Y = 0.4
 START_JOINTS = ARM.inverse(START_POINT, elbow="up")
 
-task = tdmp.Task(
-    start=START_JOINTS,
-    goal=None,
-    query_bounds=[(0.6, 1.2)],
-    task_space=ARM,
-)
 
 
 def task_goal(q) -> np.ndarray:
     """The task-space goal of query ``q``."""
     return np.array([q[0], GOAL_Y])
+
+
+task = tdmp.Task(
+    start=START_JOINTS,
+    goal=None,
+    query_bounds=[(0.6, 1.2)],
+    task_space=ARM,
+    # The task-oriented cost: reach the task-space goal, smoothly.
+    cost=tdmp.TaskCost(acceleration=1.0, task_goal=task_goal, task_goal_weight=10.0),
+)
 
 
 def make_demonstrations(queries=TRAIN_QUERIES) -> tdmp.Demonstrations:

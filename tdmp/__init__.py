@@ -14,12 +14,15 @@ from .kinematics import PlanarArm
 from .planner import circle_path, line_path, min_jerk_profile, plan_demonstrations, plan_path
 from .problem import Demonstrations, Problem, Task, load_problem
 from .rbf_regression import RBFRegression
+from .task_cost import TaskCost
+from .task_regression import TaskOrientedRegression
 from .validation import TdmpError
 
 __all__ = [
     "DMP", "Circle", "Demonstrations", "Ellipse", "Generalizer", "Generated",
     "KernelRegression", "Obstacle", "PlanarArm", "Problem", "RBFRegression", "RolloutMap",
-    "Task", "TdmpError", "circle_path", "line_path", "load_model", "load_problem",
+    "Task", "TaskCost", "TaskOrientedRegression", "TdmpError", "circle_path", "line_path",
+    "load_model", "load_problem",
     "make_estimator", "min_jerk_profile", "min_signed_distance", "plan_demonstrations",
     "plan_path", "read_queries", "scenarios",
 ]

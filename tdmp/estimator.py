@@ -214,7 +214,7 @@ class Generalizer(ABC):
         meta = {"format": MODEL_FORMAT, "version": MODEL_VERSION, "method": self.method,
                 "params": self.get_params(), "dmp": self.dmp_.get_params(),
                 "query_dim": self.query_dim_, "dim": self.dim_,
-                "goal_regressed": self.goal_regressed_}
+                "goal_regressed": self.goal_regressed_, "fitted": self._fitted_info()}
         arrays = {f"fitted_{key}": value for key, value in self._fitted_arrays().items()}
         return write_npz(path, meta=np.array(json.dumps(meta)), times=self.times_, **arrays)
 
@@ -222,6 +222,13 @@ class Generalizer(ABC):
         """One line on the fitted model, for the command line."""
         params = ", ".join(f"{key}={value!r}" for key, value in self.get_params().items())
         return f"{type(self).__name__}({params})"
+
+    def _fitted_info(self) -> dict:
+        """JSON-serialisable facts about the fit (solver statistics, say) for model files."""
+        return {}
+
+    def _restore_info(self, info: dict) -> None:  # noqa: B027 (optional hook, no-op default)
+        """Set what :meth:`_fitted_info` recorded (nothing, by default)."""
 
     @abstractmethod
     def get_params(self) -> dict:
@@ -252,8 +259,10 @@ def method_names() -> tuple[str, ...]:
 def _methods() -> dict:
     from .kernel_regression import KernelRegression
     from .rbf_regression import RBFRegression
+    from .task_regression import TaskOrientedRegression
 
-    return {cls.method: cls for cls in (KernelRegression, RBFRegression)}
+    return {cls.method: cls for cls in (KernelRegression, RBFRegression,
+                                        TaskOrientedRegression)}
 
 
 def make_estimator(method: str, *, seed: int = 0) -> Generalizer:
@@ -308,6 +317,7 @@ def load_model(path) -> Generalizer:
         model.dim_ = int(meta["dim"])
         model.goal_regressed_ = bool(meta["goal_regressed"])
         model._restore(arrays)
+        model._restore_info(meta.get("fitted", {}))
     except TdmpError as exc:
         raise TdmpError(f"{path}: corrupt model file ({exc})") from None
     except (KeyError, TypeError, ValueError) as exc:

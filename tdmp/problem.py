@@ -17,6 +17,7 @@ from .dmp import DMP
 from .geometry import Obstacle, min_signed_distance
 from .io import read_npz, write_npz
 from .kinematics import PlanarArm
+from .task_cost import TaskCost
 from .validation import TdmpError, as_float_array, as_times, check_positive, format_point
 
 __all__ = ["Demonstrations", "Problem", "Task", "load_problem"]
@@ -106,6 +107,8 @@ class Task:
     task_space : PlanarArm, optional
         If given, the DMP runs in joint space and obstacles are measured on the end
         effector's path.
+    cost : TaskCost, optional
+        The task-oriented cost R of eq. 18 (default: ``TaskCost()``, acceleration only).
     """
 
     start: Callable | np.ndarray
@@ -114,6 +117,7 @@ class Task:
     query_bounds: Sequence[tuple[float, float]] = ()
     clearance: float = 0.0
     task_space: PlanarArm | None = None
+    cost: TaskCost | None = None
 
     def __post_init__(self):
         if self.start is None:
@@ -135,6 +139,11 @@ class Task:
                             f"{type(self.task_space).__name__}")
         if not callable(self.obstacles):
             self.obstacles = self._check_obstacles(self.obstacles)
+        if self.cost is None:
+            self.cost = TaskCost()
+        elif not isinstance(self.cost, TaskCost):
+            raise TdmpError(f"Task cost: expected a tdmp.TaskCost, got "
+                            f"{type(self.cost).__name__}")
 
     @property
     def query_dim(self) -> int:
@@ -180,26 +189,32 @@ class Task:
             return trajectories
         return self.task_space.forward(trajectories)
 
-    def min_clearance(self, queries, trajectories) -> np.ndarray:
-        """Smallest signed distance to any obstacle along each path; +inf with none.
+    def clearance_profile(self, queries, trajectories) -> np.ndarray:
+        """Signed distance to the nearest obstacle at every sample: shape (n, T).
 
         Parameters
         ----------
         queries : array_like, shape (n, k)
         trajectories : array_like, shape (n, T, d)
-            In DMP space.
-
-        Returns
-        -------
-        ndarray, shape (n,)
+            In DMP space. Without obstacles the profile is +inf.
         """
         queries = as_float_array(queries, "queries", ndim=2)
         paths = self.to_task_space(trajectories)
-        if paths.shape[-1] != 2 and (callable(self.obstacles) or self.obstacles):
+        if paths.shape[-1] != 2 and self.has_obstacles:
             raise TdmpError(f"obstacles are planar, but the task-space paths have "
                             f"{paths.shape[-1]} dimensions; give a 2-D DMP or a task_space")
-        return np.array([np.min(min_signed_distance(self.obstacles_for(q), path))
+        return np.stack([min_signed_distance(self.obstacles_for(q), path)
                          for q, path in zip(queries, paths)])
+
+    @property
+    def has_obstacles(self) -> bool:
+        """Whether any query can have obstacles (a callable counts as yes)."""
+        return callable(self.obstacles) or bool(self.obstacles)
+
+    def min_clearance(self, queries, trajectories) -> np.ndarray:
+        """Smallest signed distance to any obstacle along each path (shape (n,)); +inf with
+        none."""
+        return self.clearance_profile(queries, trajectories).min(axis=1)
 
 
 @dataclass

@@ -23,7 +23,7 @@ from scipy.optimize import minimize
 from .estimator import Generalizer
 from .validation import TdmpError, as_float_array, check_positive
 
-__all__ = ["RBFRegression", "leave_one_out_residuals", "rbf_features"]
+__all__ = ["RBFNetwork", "RBFRegression", "leave_one_out_residuals", "rbf_features"]
 
 # Bounds of the search in queries normalised to [0, 1] over the training range.
 _CENTER_MARGIN = 0.25
@@ -124,7 +124,35 @@ class _LooObjective:
         return float(value), np.asarray(gradient).ravel()
 
 
-class RBFRegression(Generalizer):
+class RBFNetwork(Generalizer):
+    """A fitted normalised RBF network (eqs. 6, 7, 13): prediction and model-file storage.
+
+    Base of :class:`RBFRegression` and the task-oriented regression, which differ only in
+    how they choose centers, spreads and output weights.
+    """
+
+    def features(self, queries) -> np.ndarray:
+        """Normalised kernel activations for ``queries``: shape (n, N)."""
+        queries = self._queries(queries)
+        return rbf_features(queries, self.centers_, self.precisions_)
+
+    def _predict_targets(self, queries):
+        return rbf_features(queries, self.centers_, self.precisions_) @ self.output_weights_
+
+    def _fitted_arrays(self) -> dict:
+        return {"centers": self.centers_, "precisions": self.precisions_,
+                "output_weights": self.output_weights_, "queries": self.queries_,
+                "targets": self.targets_}
+
+    def _restore(self, arrays) -> None:
+        for key in ("centers", "precisions", "output_weights", "queries", "targets"):
+            setattr(self, f"{key}_", as_float_array(arrays[key], key, ndim=2))
+        self.n_kernels_ = self.centers_.shape[0]
+        if self.output_weights_.shape[0] != self.n_kernels_:
+            raise TdmpError("output_weights and centers disagree on the number of kernels")
+
+
+class RBFRegression(RBFNetwork):
     """RBF-based locally weighted regression (eqs. 6-13), hyperparameters by leave-one-out.
 
     Parameters
@@ -321,30 +349,9 @@ class RBFRegression(Generalizer):
     def _criterion_function(self):
         return self._weight_loo if self.criterion == "weights" else self._trajectory_loo
 
-    # ------------------------------------------------------------------ prediction
-    def features(self, queries) -> np.ndarray:
-        """Normalised kernel activations for ``queries``: shape (n, N)."""
-        queries = self._queries(queries)
-        return rbf_features(queries, self.centers_, self.precisions_)
-
-    def _predict_targets(self, queries):
-        return rbf_features(queries, self.centers_, self.precisions_) @ self.output_weights_
-
     def leave_one_out(self) -> np.ndarray:
         """Each training sample predicted by the model refitted without it: shape (M, p)."""
         self._check_fitted()
         features = rbf_features(self.queries_, self.centers_, self.precisions_)
         _, loo = leave_one_out_residuals(features, self.targets_, self.ridge)
         return self.targets_ - loo
-
-    def _fitted_arrays(self) -> dict:
-        return {"centers": self.centers_, "precisions": self.precisions_,
-                "output_weights": self.output_weights_, "queries": self.queries_,
-                "targets": self.targets_}
-
-    def _restore(self, arrays) -> None:
-        for key in ("centers", "precisions", "output_weights", "queries", "targets"):
-            setattr(self, f"{key}_", as_float_array(arrays[key], key, ndim=2))
-        self.n_kernels_ = self.centers_.shape[0]
-        if self.output_weights_.shape[0] != self.n_kernels_:
-            raise TdmpError("output_weights and centers disagree on the number of kernels")

@@ -1,0 +1,165 @@
+"""The task-oriented cost R of eq. 18: selectable terms integrated along a rollout.
+
+Each term is written once, with arithmetic that works on numpy arrays and CasADi expressions
+alike (the few reductions dispatch on the argument's type), so the NLP optimises exactly the
+cost that reports and model switching evaluate; a test pins the two backends together.
+
+R(w) = sum over terms of  weight_term * raw_term(w) / scale_term,
+
+where each scale is fixed when a model is fitted (see :meth:`TaskCost.scales`), so that R = 1
+means "as costly as the demonstrations" for the acceleration term and the other terms are in
+units of the movements' length squared.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .validation import TdmpError, as_float_array, check_positive
+
+__all__ = ["TaskCost"]
+
+
+def _is_casadi(value) -> bool:
+    return type(value).__module__.startswith("casadi")
+
+
+def _sum_squares(value):
+    if _is_casadi(value):
+        import casadi as ca
+
+        return ca.sumsqr(value)
+    return float(np.sum(np.square(value)))
+
+
+def _positive_part(value):
+    if _is_casadi(value):
+        import casadi as ca
+
+        return ca.fmax(value, 0.0)
+    return np.maximum(value, 0.0)
+
+
+@dataclass(frozen=True)
+class TaskCost:
+    """Which immediate costs c_t the task-oriented regression integrates, and how much.
+
+    Parameters
+    ----------
+    acceleration : float
+        Weight of sum_t ||ydd_t||^2 dt (DMP space: joint space for an arm).
+    proximity : float
+        Weight of sum_t max(0, proximity_margin - d_t)^2 over the checked rollout points, d_t
+        the signed distance to the nearest obstacle (task space). Hard clearance constraints
+        apply regardless; this term keeps movements further away where it is cheap.
+    proximity_margin : float
+        Distance beyond which obstacles cost nothing.
+    via_points : sequence of (time, point), or callable
+        Task-space points the movement should pass at the given times (seconds from the
+        start; the nearest sample is used); or ``via_points(q)`` returning such a list.
+    via_weight : float
+        Weight of sum ||p(t_v) - point_v||^2.
+    task_goal : callable, optional
+        ``task_goal(q)`` -> task-space goal; adds ||p(T) - task_goal(q)||^2 (through the
+        task's arm, for joint-space DMPs).
+    task_goal_weight : float
+        Weight of the task-space goal term.
+    """
+
+    acceleration: float = 1.0
+    proximity: float = 0.0
+    proximity_margin: float = 0.5
+    via_points: Sequence | Callable = ()
+    via_weight: float = 1.0
+    task_goal: Callable | None = None
+    task_goal_weight: float = 1.0
+
+    def __post_init__(self):
+        for name in ("acceleration", "proximity", "via_weight", "task_goal_weight"):
+            object.__setattr__(self, name, check_positive(getattr(self, name),
+                                                          f"TaskCost {name}", allow_zero=True))
+        object.__setattr__(self, "proximity_margin",
+                           check_positive(self.proximity_margin, "TaskCost proximity_margin"))
+        if self.task_goal is not None and not callable(self.task_goal):
+            raise TdmpError("TaskCost task_goal: expected a function of the query")
+        if not callable(self.via_points):
+            self.via_points_for(None)  # validate the constant list once
+
+    def via_points_for(self, q) -> list[tuple[float, np.ndarray]]:
+        """The via-points at query ``q`` as (time, point) pairs."""
+        raw = self.via_points(q) if callable(self.via_points) else self.via_points
+        points = []
+        for i, item in enumerate(raw):
+            try:
+                time, point = item
+            except (TypeError, ValueError):
+                raise TdmpError(f"TaskCost via_points[{i}]: expected (time, point)") from None
+            points.append((float(time), as_float_array(point, f"TaskCost via_points[{i}]",
+                                                       ndim=1)))
+        return points
+
+    def raw_terms(self, q, times, accelerations, positions, distances) -> dict:
+        """The unweighted, unscaled terms for one movement (numpy or CasADi inputs).
+
+        Parameters
+        ----------
+        q : ndarray, shape (k,)
+        times : ndarray, shape (T,)
+        accelerations : array or expression
+            DMP-space accelerations at every sample (T, d), or any matrix with the same sum
+            of squares (the NLP passes the triangular factor of the acceleration map times
+            the movement, which is much smaller).
+        positions : callable
+            ``positions(indices)`` -> task-space positions (len(indices), 2) at those samples.
+        distances : list of arrays/expressions
+            Signed distances to each obstacle at the checked points (may be empty).
+        """
+        terms = {}
+        if self.acceleration > 0:
+            terms["acceleration"] = _sum_squares(accelerations) * float(np.mean(np.diff(times)))
+        if self.proximity > 0 and distances:
+            terms["proximity"] = sum(_sum_squares(_positive_part(self.proximity_margin - d))
+                                     for d in distances)
+        vias = self.via_points_for(q)
+        if self.via_weight > 0 and vias:
+            indices = [int(np.argmin(np.abs(times - times[0] - t))) for t, _ in vias]
+            reached = positions(indices)
+            target = np.stack([p for _, p in vias])
+            terms["via"] = _sum_squares(reached - target)
+        if self.task_goal is not None and self.task_goal_weight > 0:
+            goal = as_float_array(self.task_goal(q), "TaskCost task_goal", ndim=1)
+            terms["task_goal"] = _sum_squares(positions([len(times) - 1]) - goal[None, :])
+        return terms
+
+    def weights(self) -> dict:
+        return {"acceleration": self.acceleration, "proximity": self.proximity,
+                "via": self.via_weight, "task_goal": self.task_goal_weight}
+
+    def combine(self, terms: dict, scales: dict):
+        """R = sum of weight * term / scale (numpy float or CasADi expression)."""
+        weights = self.weights()
+        total = 0.0
+        for name, value in terms.items():
+            total = total + weights[name] * value / scales[name]
+        return total
+
+    def scales(self, demo_terms: list[dict], length: float) -> dict:
+        """Normalisers: the demonstrations' mean acceleration cost; ``length``^2 otherwise.
+
+        Parameters
+        ----------
+        demo_terms : list of dict
+            :meth:`raw_terms` of each demonstration.
+        length : float
+            A characteristic task-space length (the mean path length of the demonstrations).
+        """
+        length_scale = max(length, 1e-9) ** 2
+        scales = {"proximity": self.proximity_margin**2, "via": length_scale,
+                  "task_goal": length_scale}
+        accelerations = [t["acceleration"] for t in demo_terms if "acceleration" in t]
+        scales["acceleration"] = max(float(np.mean(accelerations)) if accelerations else 1.0,
+                                     1e-12)
+        return scales

@@ -1,0 +1,316 @@
+"""Eq. 18 as a CasADi NLP over RBF centers, spreads and output weights, solved by IPOPT.
+
+Decision variables (all scaled to order one):
+
+* ``c`` (N x k): kernel centers in queries normalised to [0, 1] over the training range;
+* ``l`` (N x k): log-precisions of the kernels (bounded);
+* ``eta`` (N x r): output weights, as coordinates in a basis of the target space around the
+  training targets' mean (the full space scaled by the targets' spread, or the span of the
+  demonstrations: see ``weight_basis`` of :class:`tdmp.TaskOrientedRegression`);
+* lifted variables for every constrained query j (training and collocation queries), tied to
+  the network by equality constraints. ``lift="weights"`` (default) lifts the prediction
+  ``W_j = softmax(logits_j(c, l)) @ eta`` itself (p values), so that the rollout constraints
+  and the task cost of query j depend on ``W_j`` alone; ``lift="features"`` lifts the
+  normalised kernel activations ``phi_j`` (N values) and keeps ``W_j = phi_j @ eta``
+  bilinear; ``lift="none"`` substitutes everything.
+
+Measured on the 2-D ellipse scenario (M = 25, N = 4, 25 collocation queries, one thread):
+weights 9.2 s (41 iterations), features 34 s (113 iterations, the bilinear form is harder for
+IPOPT), none 42-50 s (its MX Hessian evaluation dominates). See docs/benchmarks.md.
+
+Cost: alpha * mean_i ||W_i - W_i^demo||^2 / p over the training queries, plus
+beta * mean_j R(W_j) over all constrained queries (R from :class:`tdmp.TaskCost`), alpha =
+1 - beta. Constraints: signed distance >= clearance at the chosen rollout points of each
+constrained query, in task space.
+
+Rollouts are the DMP's :class:`tdmp.RolloutMap` matrices as constant ``DM`` blocks times the
+lifted variables, in MX graphs (fast to build; notes.md).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .validation import TdmpError, format_point
+
+__all__ = ["NLPSolution", "TaskNLP"]
+
+LIFT_MODES = ("features", "weights", "none")
+CENTER_BOUNDS = (-0.25, 1.25)
+LOG_PRECISION_LOWER = np.log(0.1)
+
+
+@dataclass
+class NLPSolution:
+    """What one IPOPT solve returned (only built for a successful solve)."""
+
+    centers: np.ndarray          # normalised, (N, k)
+    log_precisions: np.ndarray   # normalised, (N, k)
+    eta: np.ndarray              # scaled, (N, p)
+    lifted: np.ndarray           # (Q, N) features, (Q, p) scaled weights, or (0, p)
+    objective: float
+    stats: dict = field(default_factory=dict)
+
+
+@dataclass
+class ConstrainedQuery:
+    """A query whose rollout the NLP constrains."""
+
+    query: np.ndarray            # original units, (k,)
+    z: np.ndarray                # normalised, (k,)
+    indices: np.ndarray          # rollout samples that carry obstacle constraints
+    start: np.ndarray            # (d,)
+    goal: np.ndarray | None      # (d,) or None when regressed
+    target: np.ndarray | None    # scaled demo target (p,) for training queries
+
+
+class TaskNLP:
+    """Builds and solves the task-oriented NLP for fixed sets of queries and rollout points.
+
+    Parameters
+    ----------
+    problem : tdmp.Problem
+    queries : list of ConstrainedQuery
+    n_kernels : int
+    target_mean : ndarray, shape (p,)
+    target_basis : ndarray, shape (p, r)
+        Predictions live in W = target_mean + target_basis @ W_scaled; the NLP's variables
+        are the r coordinates W_scaled (order one).
+    beta : float
+        Weight of the task cost; alpha = 1 - beta weights imitation.
+    cost_scales : dict
+        Normalisers of the task cost terms (:meth:`tdmp.TaskCost.scales`).
+    clearance : float
+        Required signed distance in the NLP (the task's clearance plus a safety margin).
+    optimize_kernels : bool
+        Free the centers and spreads; otherwise they stay at their initial values.
+    ridge : float
+        Tiny penalty on ||eta||^2 that keeps unused kernels' weights determined.
+    lift : {"weights", "features", "none"}
+    kernel_anchor : (centers, log_precisions), optional
+        Where ``kernel_proximity`` pulls the kernel parameters.
+    kernel_proximity : float
+    max_log_precision : float
+        Upper bound of the (normalised) log-precisions: how sharp a kernel may become.
+    """
+
+    def __init__(self, problem, queries: list[ConstrainedQuery], n_kernels: int,
+                 target_mean: np.ndarray, target_basis: np.ndarray, *, beta: float,
+                 cost_scales: dict, clearance: float, optimize_kernels: bool = True,
+                 ridge: float = 1e-10, lift: str = "weights", kernel_anchor=None,
+                 kernel_proximity: float = 0.0, max_log_precision: float = np.log(1e5)):
+        self.problem = problem
+        self.queries = queries
+        self.n = n_kernels
+        self.k = len(queries[0].z)
+        self.p = target_basis.shape[1]
+        self.target_mean = target_mean
+        self.target_basis = target_basis
+        self.beta = beta
+        self.cost_scales = cost_scales
+        self.clearance = clearance
+        self.optimize_kernels = optimize_kernels
+        self.ridge = ridge
+        if lift not in LIFT_MODES:
+            raise TdmpError(f"lift: expected one of {', '.join(LIFT_MODES)}, got {lift!r}")
+        self.lift = lift
+        self.kernel_anchor = kernel_anchor
+        self.kernel_proximity = kernel_proximity
+        self.max_log_precision = max_log_precision
+        self.goal_regressed = problem.task.goal is None
+        started = time.perf_counter()
+        self._build()
+        self.build_seconds = time.perf_counter() - started
+
+    #: Extra CasADi/IPOPT options merged over the defaults (for benchmarks and experiments).
+    option_overrides: dict = {}
+
+    def solver_options(self) -> dict:
+        # METIS ordering: MUMPS' default ordering was 3-6x slower on these KKT systems.
+        ipopt = {"print_level": 0, "sb": "yes", "max_iter": 500, "tol": 1e-7,
+                 "acceptable_tol": 1e-5, "mu_strategy": "adaptive", "constr_viol_tol": 1e-7,
+                 "mumps_pivot_order": 5}
+        options = {"print_time": False, "record_time": True}
+        overrides = dict(self.option_overrides)
+        ipopt |= overrides.pop("ipopt", {})
+        return options | overrides | {"ipopt": ipopt}
+
+    # ------------------------------------------------------------------ construction
+    def _features(self, z, centers, log_precisions):
+        """Normalised RBF activations at one query (1 x N); mirrors rbf_features."""
+        import casadi as ca
+
+        logits = 0
+        for j in range(self.k):
+            diff = z[j] - centers[:, j]
+            logits = logits - 0.5 * ca.exp(log_precisions[:, j]) * diff * diff
+        logits = logits.T
+        activations = ca.exp(logits - ca.mmax(logits))
+        return activations / ca.sum2(activations)
+
+    def movement(self, lifted_scaled, item: ConstrainedQuery):
+        """Start/goal/weight block [s*w, y0, g] (d x (n+2)) of a lifted prediction."""
+        import casadi as ca
+
+        dmp = self.problem.dmp
+        d, n_basis = self.problem.demos.dim, dmp.n_basis
+        values = ca.DM(self.target_mean) + ca.mtimes(ca.DM(self.target_basis), lifted_scaled)
+        weights = ca.reshape(values[:d * n_basis], n_basis, d).T
+        goal = values[d * n_basis:] if self.goal_regressed else ca.DM(item.goal)
+        start = ca.DM(item.start)
+        if dmp.goal_scaling:
+            weights = weights * ca.repmat(goal - start, 1, n_basis)
+        return ca.horzcat(weights, start, goal)
+
+    def task_positions(self, joint_or_plane):
+        """Task-space (x, y) columns of DMP-space positions (rows)."""
+        arm = self.problem.task.task_space
+        if arm is None:
+            return joint_or_plane[:, 0], joint_or_plane[:, 1]
+        return arm.forward_casadi(joint_or_plane)
+
+    def _build(self) -> None:
+        import casadi as ca
+
+        problem, n, k, p = self.problem, self.n, self.k, self.p
+        rollout_map = problem.dmp.rollout_map(problem.times)
+        position_matrix = rollout_map.matrix[0]
+        # ||A x||^2 == ||R x||^2 for A = QR: the acceleration cost through the small
+        # triangular factor instead of all T rows of the acceleration map.
+        acceleration_matrix = ca.DM(np.linalg.qr(rollout_map.matrix[2], mode="r"))
+        cost, times = problem.task.cost, problem.times
+        n_q = len(self.queries)
+
+        centers = ca.MX.sym("c", n, k)
+        log_precisions = ca.MX.sym("l", n, k)
+        eta = ca.MX.sym("eta", n, p)
+        lifted = ca.MX.sym("lifted", *self.lifted_shape())
+        self.variables = [centers, log_precisions, eta, lifted]
+        x = ca.vertcat(*[ca.vec(v) for v in self.variables])
+
+        equalities, inequalities = [], []
+        self.inequality_owner = []  # (query index, obstacle index, sample index) per row
+        imitation, task_cost = 0, 0
+        n_train = 0
+        for qi, item in enumerate(self.queries):
+            features = self._features(item.z, centers, log_precisions)
+            if self.lift == "features":
+                equalities.append(lifted[qi, :].T - features.T)
+                w = ca.mtimes(lifted[qi, :], eta).T
+            elif self.lift == "weights":
+                w = lifted[qi, :].T
+                equalities.append(w - ca.mtimes(features, eta).T)
+            else:
+                w = ca.mtimes(features, eta).T
+            block = self.movement(w, item)
+            obstacles = problem.task.obstacles_for(item.query)
+            distances = []
+            if obstacles and item.indices.size:
+                sel = ca.mtimes(ca.DM(position_matrix[item.indices]), block.T)
+                px, py = self.task_positions(sel)
+                for oi, obstacle in enumerate(obstacles):
+                    dist = obstacle.signed_distance_casadi(px, py)
+                    distances.append(dist)
+                    inequalities.append(dist)
+                    self.inequality_owner += [(qi, oi, int(t)) for t in item.indices]
+            if self.beta > 0:
+                def positions(indices, block=block):
+                    rows = ca.mtimes(ca.DM(position_matrix[indices]), block.T)
+                    return ca.horzcat(*self.task_positions(rows))
+
+                accelerations = ca.mtimes(acceleration_matrix, block.T)
+                terms = cost.raw_terms(item.query, times, accelerations, positions, distances)
+                task_cost = task_cost + cost.combine(terms, self.cost_scales)
+            if item.target is not None:
+                imitation = imitation + ca.sumsqr(w - ca.DM(item.target)) / p
+                n_train += 1
+        imitation = imitation / max(n_train, 1)
+        objective = ((1.0 - self.beta) * imitation + self.beta * task_cost / n_q
+                     + self.ridge * ca.sumsqr(eta) / (max(n_train, 1) * p))
+        if self.kernel_proximity > 0 and self.kernel_anchor is not None:
+            anchor_c, anchor_l = self.kernel_anchor
+            objective = objective + self.kernel_proximity * (
+                ca.sumsqr(centers - ca.DM(anchor_c)) + ca.sumsqr(log_precisions
+                                                                - ca.DM(anchor_l)) / 10.0)
+        g = ca.vertcat(*equalities, *inequalities)
+        self.n_equalities = int(sum(e.shape[0] for e in equalities))
+        self.n_inequalities = g.shape[0] - self.n_equalities
+        self.nlp = {"x": x, "f": objective, "g": g}
+        self.solver = ca.nlpsol("task_nlp", "ipopt", self.nlp, self.solver_options())
+        self.lbg = np.concatenate([np.zeros(self.n_equalities),
+                                   np.full(self.n_inequalities, self.clearance)])
+        self.ubg = np.concatenate([np.zeros(self.n_equalities),
+                                   np.full(self.n_inequalities, np.inf)])
+
+    def bounds(self, centers0, log_precisions0):
+        """Simple bounds (lbx, ubx); fixed kernels get equal bounds."""
+        n, k, p = self.n, self.k, self.p
+        if self.optimize_kernels:
+            lower = [np.full(n * k, CENTER_BOUNDS[0]), np.full(n * k, LOG_PRECISION_LOWER)]
+            upper = [np.full(n * k, CENTER_BOUNDS[1]), np.full(n * k, self.max_log_precision)]
+        else:
+            lower = [centers0.ravel(order="F"), log_precisions0.ravel(order="F")]
+            upper = list(lower)
+        free = np.full(n * p + int(np.prod(self.lifted_shape())), np.inf)
+        return np.concatenate(lower + [-free]), np.concatenate(upper + [free])
+
+    # ------------------------------------------------------------------ solving
+    def lifted_shape(self) -> tuple[int, int]:
+        n_q = len(self.queries)
+        return {"features": (n_q, self.n), "weights": (n_q, self.p), "none": (0, self.p)}[
+            self.lift]
+
+    def initial_lifted(self, centers, log_precisions, eta) -> np.ndarray:
+        """The lifted variables consistent with the given network (features or weights)."""
+        from .rbf_regression import rbf_features
+
+        if self.lift == "none":
+            return np.empty((0, self.p))
+        z = np.stack([item.z for item in self.queries])
+        features = rbf_features(z, centers, np.exp(log_precisions))
+        return features if self.lift == "features" else features @ eta
+
+    def solve(self, centers0, log_precisions0, eta0, max_iterations: int = 500) -> NLPSolution:
+        """Solve from the given network; raise :class:`TdmpError` unless IPOPT succeeds."""
+        lifted0 = self.initial_lifted(centers0, log_precisions0, eta0)
+        x0 = np.concatenate([np.ravel(v, order="F") for v in
+                             (centers0, log_precisions0, eta0, lifted0)])
+        lbx, ubx = self.bounds(centers0, log_precisions0)
+        x0 = np.clip(x0, lbx, ubx)
+        started = time.perf_counter()
+        result = self.solver(x0=x0, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+        seconds = time.perf_counter() - started
+        stats = self.solver.stats()
+        status = stats.get("return_status", "unknown")
+        info = {"status": status, "iterations": int(stats.get("iter_count", -1)),
+                "seconds": seconds, "build_seconds": self.build_seconds,
+                "variables": int(x0.size), "equalities": int(self.n_equalities),
+                "inequalities": int(self.n_inequalities)}
+        if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+            worst = self._worst_violation(np.asarray(result["g"]).ravel())
+            raise TdmpError(f"task-oriented NLP: IPOPT failed ({status}) after "
+                            f"{info['iterations']} iterations{worst}")
+        x = np.asarray(result["x"]).ravel()
+        n, k, p = self.n, self.k, self.p
+        sizes = np.cumsum([0, n * k, n * k, n * p, int(np.prod(self.lifted_shape()))])
+        parts = [x[a:b] for a, b in zip(sizes[:-1], sizes[1:])]
+        return NLPSolution(centers=parts[0].reshape((n, k), order="F"),
+                           log_precisions=parts[1].reshape((n, k), order="F"),
+                           eta=parts[2].reshape((n, p), order="F"),
+                           lifted=parts[3].reshape(self.lifted_shape(), order="F"),
+                           objective=float(result["f"]), stats=info)
+
+    def _worst_violation(self, g: np.ndarray) -> str:
+        if self.n_inequalities == 0:
+            return ""
+        slack = g[self.n_equalities:] - self.clearance
+        row = int(np.argmin(slack))
+        if slack[row] >= 0:
+            return ""
+        qi, oi, t = self.inequality_owner[row]
+        return (f"; worst constraint: query {format_point(self.queries[qi].query)}, obstacle "
+                f"{oi}, sample {t}, clearance {g[self.n_equalities + row]:.3g} < "
+                f"{self.clearance:.3g}")

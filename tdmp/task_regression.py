@@ -1,0 +1,477 @@
+"""Task-oriented regression (eq. 18) with a verified, domain-wide clearance guarantee.
+
+:class:`TaskOrientedRegression` starts from RBF-LWR (which also chooses N by leave-one-out),
+then solves the NLP of :mod:`tdmp.task_nlp` over centers, spreads and output weights with
+obstacle constraints along the rollouts of the training queries and of collocation queries
+spread over ``query_bounds``. After each solve it checks every rollout sample for a dense grid
+of queries over the whole domain; violating queries become new collocation queries (and
+violating samples of constrained queries new constraint points), and the NLP is solved again,
+until the grid is clean or ``max_rounds`` is reached.
+
+Deviation from the paper, on purpose: the imitation part of eq. 18 is measured on the model's
+own predictions at the training queries, not their leave-one-out estimates; leave-one-out
+already chose N (the model's complexity) in the LWR step, and constraints must hold for the
+model that is returned.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .rbf_regression import RBFNetwork, RBFRegression
+from .task_nlp import LIFT_MODES, LOG_PRECISION_LOWER, ConstrainedQuery, TaskNLP
+from .validation import TdmpError, as_float_array, check_positive, format_point
+
+__all__ = ["TaskOrientedRegression", "closest_approaches", "query_grid", "task_cost_values"]
+
+
+def query_grid(bounds: np.ndarray, per_dimension: int) -> np.ndarray:
+    """A regular grid over ``bounds`` (k x 2) with ``per_dimension`` points along each axis."""
+    axes = [np.linspace(low, high, per_dimension) for low, high in bounds]
+    return np.stack([a.ravel() for a in np.meshgrid(*axes, indexing="ij")], axis=1)
+
+
+def task_cost_values(problem, scales: dict, queries, weights, starts, goals) -> np.ndarray:
+    """R (eq. 18's task cost) of each movement, evaluated in numpy: shape (n,).
+
+    Uses :meth:`tdmp.TaskCost.raw_terms`, the same definition the NLP optimises, with the
+    obstacle distances at every sample.
+    """
+    task, dmp = problem.task, problem.dmp
+    positions, _, accelerations = dmp.rollout(weights, starts, goals, problem.times,
+                                              derivatives=True)
+    paths = task.to_task_space(positions)
+    values = []
+    for q, path, acc in zip(queries, paths, accelerations):
+        distances = [o.signed_distance(path) for o in task.obstacles_for(q)]
+        terms = task.cost.raw_terms(q, problem.times, acc, lambda idx, path=path: path[idx],
+                                    distances)
+        values.append(task.cost.combine(terms, scales))
+    return np.array(values, dtype=float)
+
+
+def closest_approaches(profile: np.ndarray, threshold: float, width: int = 2) -> np.ndarray:
+    """Samples around each local minimum of a clearance profile that lies below ``threshold``.
+
+    Constraining these few points (and ``width`` neighbours on either side) instead of every
+    sample keeps the NLP small; the verification pass adds any point the optimiser then
+    pushes below the clearance.
+    """
+    n = profile.size
+    interior = np.ones(n, dtype=bool)
+    interior[1:] &= profile[1:] <= profile[:-1]
+    interior[:-1] &= profile[:-1] <= profile[1:]
+    minima = np.flatnonzero(interior & (profile < threshold))
+    if minima.size == 0:
+        return minima
+    around = (minima[:, None] + np.arange(-width, width + 1)[None, :]).ravel()
+    return np.unique(np.clip(around, 0, n - 1))
+
+
+class TaskOrientedRegression(RBFNetwork):
+    """RBF network fitted by eq. 18: imitation plus task cost, under obstacle constraints.
+
+    Parameters
+    ----------
+    n_kernels : int, optional
+        N. Default: chosen by RBF-LWR's leave-one-out search.
+    beta : float
+        Weight of the task cost R in [0, 1); alpha = 1 - beta weights imitation.
+    optimize_kernels : bool
+        Optimise centers and spreads with the output weights (otherwise keep LWR's).
+    collocation : int, optional
+        Collocation queries per query dimension, on a regular grid over ``query_bounds``
+        (default: 9 for 1-D queries, 5 for 2-D, 3 beyond).
+    verify_resolution : int, optional
+        Verification grid points per query dimension (default: 201 for 1-D, 41 for 2-D,
+        12 beyond, raised to four per narrowest allowed kernel width).
+    max_rounds : int
+        Solve-verify rounds before giving up.
+    max_new_queries : int
+        Violating grid queries added as collocation queries per round (the worst first).
+    constraint_stride : int, optional
+        Also constrain every ``constraint_stride``-th sample (default: none). The samples
+        around each closest approach to an obstacle within ``constraint_band`` are always
+        constrained, and the verification adds the closest approaches it finds violated.
+    constraint_band : float
+        As a fraction of the mean task-space path length.
+    safety_margin : float
+        Extra clearance required in the NLP, as a fraction of the mean path length, so that
+        IPOPT's constraint tolerance never eats into the task's clearance.
+    require_verified : bool
+        Raise if the grid is still violated after ``max_rounds`` (default); otherwise return
+        the model with ``verified_ = False``.
+    max_iterations : int
+        IPOPT iteration limit per solve.
+    kernel_proximity : float
+        Weight of a pull of the centers and log-precisions (normalised) towards LWR's: a
+        trust region that keeps the non-convex kernel placement from wandering where the
+        objective is flat (it cut IPOPT's iterations several-fold in tests).
+    lift : {"weights", "features", "none"}
+        What the NLP lifts into variables per constrained query (see :mod:`tdmp.task_nlp`).
+    weight_basis : {"demos+smooth", "demos", "full"} or int
+        The space predictions may move in. ``"demos"``: the affine span of the training
+        targets (their mean plus every principal direction of their spread): the model class
+        of KR and LWR, whose predictions are combinations of demonstrations, so nothing those
+        methods can express is lost, and the NLP shrinks from p = d * n_basis to at most
+        M - 1 coordinates per prediction. ``"demos+smooth"`` (default) adds, per DMP
+        dimension, the ``smooth_directions`` weight directions that bend the path the most
+        for the least acceleration, so the task cost can move movements away from obstacles
+        where no demonstration shows how. ``"full"``: every weight free (slowest). An int r:
+        the r leading principal directions of the demonstrations only.
+    smooth_directions : int
+        Smooth directions per DMP dimension for ``"demos+smooth"``.
+    max_sharpness : float
+        No kernel may be narrower than 1 / (max_sharpness * N^(1/k)) of the query domain
+        (LWR's initial kernels are max_sharpness times wider). Without this bound the NLP can
+        switch sharply between two verification queries and cross an obstacle in between;
+        the verification grid is made fine enough (four queries per narrowest width).
+
+    Attributes
+    ----------
+    centers_, precisions_, output_weights_, n_kernels_
+        The fitted network (as for :class:`RBFRegression`).
+    lwr_ : RBFRegression
+        The starting point.
+    collocation_queries_ : ndarray, shape (C, k)
+    verification_grid_ : ndarray, shape (G, k)
+    verified_min_clearance_ : float
+        Smallest signed distance over every sample of every grid query (+inf: no obstacles).
+    verified_ : bool
+    rounds_ : list of dict
+        Per solve: IPOPT status, iterations, seconds, problem size, grid minimum clearance.
+    cost_scales_ : dict
+        Normalisers of the task-cost terms.
+    """
+
+    method = "task"
+
+    def __init__(self, n_kernels: int | None = None, *, beta: float = 0.1,
+                 optimize_kernels: bool = True, collocation: int | None = None,
+                 verify_resolution: int | None = None, max_rounds: int = 6,
+                 max_new_queries: int = 8, constraint_stride: int | None = None,
+                 constraint_band: float = 0.1, safety_margin: float = 1e-3,
+                 require_verified: bool = True, max_iterations: int = 500,
+                 kernel_proximity: float = 0.01, lift: str = "weights",
+                 weight_basis: str | int = "demos+smooth", smooth_directions: int = 3,
+                 max_sharpness: float = 4.0):
+        self.n_kernels = (None if n_kernels is None else
+                          check_positive(n_kernels, "TaskOrientedRegression n_kernels",
+                                         integer=True))
+        beta = check_positive(beta, "TaskOrientedRegression beta", allow_zero=True)
+        if beta >= 1.0:
+            raise TdmpError(f"TaskOrientedRegression beta: must be in [0, 1) (alpha = 1 - "
+                            f"beta weights imitation), got {beta!r}")
+        self.beta = beta
+        self.optimize_kernels = bool(optimize_kernels)
+        self.collocation = (None if collocation is None else
+                            check_positive(collocation, "TaskOrientedRegression collocation",
+                                           integer=True, allow_zero=True))
+        self.verify_resolution = (None if verify_resolution is None else
+                                  check_positive(verify_resolution,
+                                                 "TaskOrientedRegression verify_resolution",
+                                                 integer=True))
+        self.max_rounds = check_positive(max_rounds, "TaskOrientedRegression max_rounds",
+                                         integer=True)
+        self.max_new_queries = check_positive(max_new_queries,
+                                              "TaskOrientedRegression max_new_queries",
+                                              integer=True)
+        self.constraint_stride = (None if constraint_stride is None else
+                                  check_positive(constraint_stride,
+                                                 "TaskOrientedRegression constraint_stride",
+                                                 integer=True))
+        self.constraint_band = check_positive(constraint_band,
+                                              "TaskOrientedRegression constraint_band",
+                                              allow_zero=True)
+        self.safety_margin = check_positive(safety_margin,
+                                            "TaskOrientedRegression safety_margin",
+                                            allow_zero=True)
+        self.require_verified = bool(require_verified)
+        self.max_iterations = check_positive(max_iterations,
+                                             "TaskOrientedRegression max_iterations",
+                                             integer=True)
+        self.kernel_proximity = check_positive(kernel_proximity,
+                                               "TaskOrientedRegression kernel_proximity",
+                                               allow_zero=True)
+        if lift not in LIFT_MODES:
+            raise TdmpError(f"TaskOrientedRegression lift: expected one of "
+                            f"{', '.join(LIFT_MODES)}, got {lift!r}")
+        self.lift = lift
+        if weight_basis not in ("demos+smooth", "demos", "full"):
+            weight_basis = check_positive(weight_basis, "TaskOrientedRegression weight_basis "
+                                          "('demos+smooth', 'demos', 'full' or a rank)",
+                                          integer=True)
+        self.weight_basis = weight_basis
+        self.max_sharpness = check_positive(max_sharpness,
+                                            "TaskOrientedRegression max_sharpness")
+        self.smooth_directions = check_positive(smooth_directions,
+                                                "TaskOrientedRegression smooth_directions",
+                                                integer=True, allow_zero=True)
+
+    def get_params(self) -> dict:
+        return {"n_kernels": self.n_kernels, "beta": self.beta,
+                "optimize_kernels": self.optimize_kernels, "collocation": self.collocation,
+                "verify_resolution": self.verify_resolution, "max_rounds": self.max_rounds,
+                "max_new_queries": self.max_new_queries,
+                "constraint_stride": self.constraint_stride,
+                "constraint_band": self.constraint_band, "safety_margin": self.safety_margin,
+                "require_verified": self.require_verified,
+                "max_iterations": self.max_iterations, "kernel_proximity": self.kernel_proximity,
+                "lift": self.lift, "weight_basis": self.weight_basis,
+                "smooth_directions": self.smooth_directions,
+                "max_sharpness": self.max_sharpness}
+
+    def summary(self) -> str:
+        total = sum(r["seconds"] + r["build_seconds"] for r in self.rounds_)
+        iterations = sum(r["iterations"] for r in self.rounds_)
+        return (f"task-oriented RBF with N = {self.n_kernels_} kernels, beta = {self.beta}, "
+                f"{len(self.rounds_)} solve(s), {iterations} IPOPT iterations, "
+                f"{total:.2f} s in IPOPT; verified minimum clearance "
+                f"{self.verified_min_clearance_:.4g} over {len(self.verification_grid_)} grid "
+                f"queries")
+
+    # ------------------------------------------------------------------ helpers
+    def _default_count(self, k: int, one_d: int, two_d: int, more: int) -> int:
+        return one_d if k == 1 else two_d if k == 2 else more
+
+    def _rollouts(self, queries, targets):
+        problem = self.problem_
+        weights, goals = self.split_targets(targets)
+        starts = problem.starts(queries)
+        if goals is None:
+            goals = problem.goals(queries)
+        return problem.dmp.rollout(weights, starts, goals, problem.times)
+
+    # ------------------------------------------------------------------ fitting
+    def _fit_targets(self, queries, targets) -> None:
+        problem = self.problem_
+        task = problem.task
+        m, k = queries.shape
+        times = problem.times
+        started = time.perf_counter()
+        self.lwr_ = RBFRegression(n_kernels=self.n_kernels).fit(problem)
+        n = self.lwr_.n_kernels_
+        bounds = task.query_bounds
+        offset, scale = bounds[:, 0], bounds[:, 1] - bounds[:, 0]
+
+        def normalise(q):
+            return (np.asarray(q) - offset) / scale
+
+        mean = targets.mean(axis=0)
+        basis = self._target_basis(targets, mean)
+        self.weight_basis_rank_ = basis.shape[1]
+
+        def coordinates(values):
+            return np.linalg.lstsq(basis, (np.atleast_2d(values) - mean).T, rcond=None)[0].T
+
+        demo_paths = task.to_task_space(problem.demos.trajectories)
+        length = float(np.mean(np.linalg.norm(np.diff(demo_paths, axis=1), axis=2).sum(1)))
+        self.cost_scales_ = task.cost.scales(
+            self._raw_demo_terms(queries, problem), length)
+        clearance = task.clearance + self.safety_margin * length
+        band = self.constraint_band * length
+
+        initial_centers = normalise(self.lwr_.centers_)
+        # No kernel sharper than max_sharpness x LWR's initial resolution (width 1 / N^(1/k) of
+        # the domain): a smooth model cannot hide a collision between verification queries.
+        max_log_precision = 2.0 * np.log(self.max_sharpness * n ** (1.0 / k))
+        initial_logp = np.clip(np.log(self.lwr_.precisions_ * scale**2), LOG_PRECISION_LOWER,
+                               max_log_precision)
+        initial_eta = coordinates(self.lwr_.output_weights_)
+
+        n_colloc = (self.collocation if self.collocation is not None
+                    else self._default_count(k, 9, 5, 3))
+        collocation = query_grid(bounds, n_colloc) if n_colloc > 0 else np.empty((0, k))
+        # At least four verification queries per narrowest allowed kernel width.
+        resolution = self.verify_resolution or max(
+            self._default_count(k, 201, 41, 12),
+            int(np.ceil(4 * self.max_sharpness * n ** (1.0 / k))) + 1)
+        grid = query_grid(bounds, resolution)
+
+        def constrained(query, target, indices):
+            goal = task.goal_for(query)
+            return ConstrainedQuery(query=np.asarray(query, dtype=float), z=normalise(query),
+                                    indices=np.asarray(indices, dtype=int),
+                                    start=task.start_for(query), goal=goal, target=target)
+
+        def initial_indices(qs, predicted):
+            if not task.has_obstacles:
+                return [np.empty(0, dtype=int)] * len(qs)
+            profile = task.clearance_profile(qs, self._rollouts(qs, predicted))
+            regular = (np.arange(0, times.size, self.constraint_stride)
+                       if self.constraint_stride else np.empty(0, dtype=int))
+            return [np.union1d(regular, closest_approaches(row, clearance + band))
+                    for row in profile]
+
+        all_queries = np.vstack([queries, collocation])
+        lwr_targets = self.lwr_._predict_targets(all_queries)
+        indices = initial_indices(all_queries, lwr_targets)
+        items = [constrained(q, w, idx)
+                 for q, w, idx in zip(queries, coordinates(targets), indices[:m])]
+        items += [constrained(q, None, idx) for q, idx in zip(collocation, indices[m:])]
+
+        solution_guess = (initial_centers, initial_logp, initial_eta)
+        self.rounds_ = []
+        verified, worst = False, -np.inf
+        for _ in range(self.max_rounds):
+            nlp = TaskNLP(problem, items, n, mean, basis, beta=self.beta,
+                          cost_scales=self.cost_scales_, clearance=clearance,
+                          optimize_kernels=self.optimize_kernels, lift=self.lift,
+                          kernel_anchor=(initial_centers, initial_logp),
+                          kernel_proximity=self.kernel_proximity,
+                          max_log_precision=max_log_precision)
+            try:
+                solution = nlp.solve(*solution_guess, max_iterations=self.max_iterations)
+            except TdmpError as exc:
+                raise TdmpError(f"{exc} (solve {len(self.rounds_) + 1}, {len(items)} "
+                                f"constrained queries); if demonstrations pass an obstacle on "
+                                f"different sides, no single smooth model exists: try "
+                                f"--method switching") from None
+            solution_guess = (solution.centers, solution.log_precisions, solution.eta)
+            self._set_network(solution, offset, scale, mean, basis)
+            grid_profile = (task.clearance_profile(grid, self._rollouts(
+                grid, self._predict_targets(grid))) if task.has_obstacles
+                else np.full((len(grid), 1), np.inf))
+            worst = float(grid_profile.min())
+            round_info = dict(solution.stats, queries=len(items), grid_min_clearance=worst)
+            self.rounds_.append(round_info)
+            if worst >= task.clearance:
+                verified = True
+                break
+            items = self._add_violations(items, grid, grid_profile, task.clearance,
+                                         clearance + band, constrained)
+        self.verified_ = verified
+        self.verified_min_clearance_ = worst
+        self.verification_grid_ = grid
+        self.collocation_queries_ = np.array([it.query for it in items[m:]]).reshape(-1, k)
+        self.queries_ = queries
+        self.targets_ = targets
+        self.fit_seconds_ = time.perf_counter() - started
+        if not verified and self.require_verified:
+            bad = grid[int(np.argmin(grid_profile.min(axis=1)))]
+            raise TdmpError(f"task-oriented regression: after {len(self.rounds_)} solves the "
+                            f"movement for query {format_point(bad)} still comes within "
+                            f"{worst:.3g} of an obstacle (clearance {task.clearance:g}); one "
+                            f"smooth model cannot serve this query domain (try --method "
+                            f"switching, more kernels, or a larger max_rounds)")
+
+    def _raw_demo_terms(self, queries, problem) -> list[dict]:
+        task, dmp = problem.task, problem.dmp
+        demos = problem.demos.trajectories
+        weights = dmp.imitate(problem.times, demos)
+        _, _, accelerations = dmp.rollout(weights, demos[:, 0], demos[:, -1], problem.times,
+                                          derivatives=True)
+        paths = task.to_task_space(demos)
+        return [task.cost.raw_terms(q, problem.times, acc, lambda idx, path=path: path[idx],
+                                    [o.signed_distance(path) for o in task.obstacles_for(q)])
+                for q, path, acc in zip(queries, paths, accelerations)]
+
+    def _add_violations(self, items, grid, grid_profile, clearance, near, constrained):
+        """New constraint points and collocation queries where the grid check failed."""
+        task = self.problem_.task
+        lifted = np.stack([it.query for it in items])
+        profile = task.clearance_profile(lifted, self._rollouts(
+            lifted, self._predict_targets(lifted)))
+        for item, row in zip(items, profile):
+            item.indices = np.union1d(item.indices, closest_approaches(row, near))
+        worst_per_query = grid_profile.min(axis=1)
+        order = np.argsort(worst_per_query)
+        added = 0
+        for g in order:
+            if worst_per_query[g] >= clearance or added >= self.max_new_queries:
+                break
+            if np.any(np.all(np.isclose(lifted, grid[g]), axis=1)):
+                continue
+            items.append(constrained(grid[g], None, closest_approaches(grid_profile[g], near)))
+            added += 1
+        return items
+
+    def _target_basis(self, targets, mean) -> np.ndarray:
+        """Basis (p x r) of the space the NLP moves predictions in, scaled to order one."""
+        m, p = targets.shape
+        if self.weight_basis == "full":
+            spread = targets.std(axis=0)
+            return np.diag(np.where(spread > 1e-9 * max(1.0, np.abs(targets).max()), spread,
+                                    1.0))
+        _, singular, directions = np.linalg.svd(targets - mean, full_matrices=False)
+        rank = int(np.sum(singular > 1e-9 * max(singular[0], 1e-300)))
+        if isinstance(self.weight_basis, int):
+            rank = min(rank, self.weight_basis)
+        vectors = [directions[:rank]]
+        if self.weight_basis == "demos+smooth":
+            vectors.append(self._smooth_directions(p))
+        # Orthonormalise the union; one scale for every direction keeps coordinates order one,
+        # the imitation term the Euclidean weight-space error of eq. 16, and no direction flat.
+        stacked = np.vstack(vectors)
+        if stacked.shape[0] == 0:
+            stacked = np.eye(p)[:1]
+        q, r = np.linalg.qr(stacked.T)
+        q = q[:, np.abs(np.diag(r)) > 1e-9]
+        scale = max(float(singular[0]) if singular.size else 1.0, 1e-12) / np.sqrt(m)
+        return q * scale
+
+    def _smooth_directions(self, p: int) -> np.ndarray:
+        """The weight directions whose rollouts bend least sharply, per DMP dimension.
+
+        Smallest generalised eigenvectors of (acceleration map)^T (acceleration map) against
+        (position map)^T (position map): perturbations that move the path the most for the
+        least acceleration. Regressed goal coordinates are added as they are.
+        """
+        from scipy.linalg import eigh
+
+        problem = self.problem_
+        rollout_map = problem.dmp.rollout_map(problem.times)
+        position, acceleration = rollout_map.basis[0], rollout_map.basis[2]
+        n_basis, d = problem.dmp.n_basis, problem.demos.dim
+        gram_p = position.T @ position
+        gram_p += 1e-9 * np.trace(gram_p) / n_basis * np.eye(n_basis)
+        _, vectors = eigh(acceleration.T @ acceleration, gram_p)
+        smooth = vectors[:, :self.smooth_directions]
+        smooth = smooth / np.linalg.norm(smooth, axis=0)
+        rows = []
+        for j in range(d):
+            for k in range(smooth.shape[1]):
+                row = np.zeros(p)
+                row[j * n_basis:(j + 1) * n_basis] = smooth[:, k]
+                rows.append(row)
+        for j in range(p - d * n_basis):
+            row = np.zeros(p)
+            row[d * n_basis + j] = 1.0
+            rows.append(row)
+        return np.array(rows).reshape(-1, p)
+
+    def _set_network(self, solution, offset, scale, mean, basis) -> None:
+        self.centers_ = offset + solution.centers * scale
+        self.precisions_ = np.exp(solution.log_precisions) / scale**2
+        self.output_weights_ = mean + solution.eta @ basis.T
+        self.n_kernels_ = solution.centers.shape[0]
+
+    # ------------------------------------------------------------------ model files
+    def _fitted_arrays(self) -> dict:
+        return super()._fitted_arrays() | {"collocation_queries": self.collocation_queries_,
+                                           "verification_grid": self.verification_grid_}
+
+    def _restore(self, arrays) -> None:
+        super()._restore(arrays)
+        self.collocation_queries_ = as_float_array(arrays["collocation_queries"],
+                                                   "collocation_queries", ndim=2)
+        self.verification_grid_ = as_float_array(arrays["verification_grid"],
+                                                 "verification_grid", ndim=2)
+
+    def _fitted_info(self) -> dict:
+        return {"verified": self.verified_,
+                "verified_min_clearance": (None if not np.isfinite(self.verified_min_clearance_)
+                                           else self.verified_min_clearance_),
+                "rounds": [{key: (None if isinstance(v, float) and not np.isfinite(v) else v)
+                            for key, v in r.items()} for r in self.rounds_],
+                "cost_scales": self.cost_scales_}
+
+    def _restore_info(self, info: dict) -> None:
+        self.verified_ = bool(info["verified"])
+        value = info["verified_min_clearance"]
+        self.verified_min_clearance_ = np.inf if value is None else float(value)
+        self.rounds_ = [{key: (np.inf if v is None else v) for key, v in r.items()}
+                        for r in info["rounds"]]
+        self.cost_scales_ = dict(info["cost_scales"])
