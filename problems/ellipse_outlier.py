@@ -6,8 +6,9 @@ fixed here, was altered to cut through the ellipse: an outlier for the regressio
 
 Numbers chosen here: start (0, 0), goals (q0, 40), ellipse at (0, 20) with half-axes (q1, 2.5);
 goal x in {12, 14, 16, 18, 20} times half-width in {7, 8, 9, 10, 11} (25 demonstrations, the
-paper's half-widths); clearance 0.2; the outlier is the demonstration at query (16, 9), a
-straight minimum-jerk line. 1 s at 200 points. Run ``python ellipse_outlier.py`` to regenerate.
+paper's half-widths); clearance 0.2; the outlier is the demonstration at query (16, 9): a
+minimum-jerk line to its goal bent 6 units to the left at mid-height, so that it crosses the
+ellipse deep inside. 1 s at 200 points. Run ``python ellipse_outlier.py`` to regenerate.
 """
 
 from pathlib import Path
@@ -34,14 +35,15 @@ task = tdmp.Task(
 
 
 def make_demonstrations(queries=TRAIN_QUERIES, outlier: bool = True) -> tdmp.Demonstrations:
-    """Plan demonstrations round the ellipse's right end; the outlier query's goes straight."""
+    """Plan demonstrations round the ellipse's right end; the outlier's cuts through it."""
     demos = tdmp.plan_demonstrations(task, queries, TIMES,
                                      waypoints=lambda q: [(q[1] + 3.0, 20.0)], margin=0.5)
     if outlier:
+        bend = np.sin(np.pi * tdmp.min_jerk_profile(TIMES)) ** 2
         for i, q in enumerate(demos.queries):
             if np.allclose(q, OUTLIER_QUERY):
-                demos.trajectories[i] = tdmp.line_path(task.start_for(q), task.goal_for(q),
-                                                       TIMES)
+                line = tdmp.line_path(task.start_for(q), task.goal_for(q), TIMES)
+                demos.trajectories[i] = line - 6.0 * bend[:, None] * np.array([1.0, 0.0])
     return demos
 
 

@@ -18,7 +18,7 @@ Measured on the 2-D ellipse scenario (M = 25, N = 4, 25 collocation queries, one
 weights 9.2 s (41 iterations), features 34 s (113 iterations, the bilinear form is harder for
 IPOPT), none 42-50 s (its MX Hessian evaluation dominates). See docs/benchmarks.md.
 
-Cost: alpha * mean_i ||W_i - W_i^demo||^2 / p over the training queries, plus
+Cost: alpha * mean_i ||W_i - W_i^demo||^2, relative to the demonstrations' own spread, plus
 beta * mean_j R(W_j) over all constrained queries (R from :class:`tdmp.TaskCost`), alpha =
 1 - beta. Constraints: signed distance >= clearance at the chosen rollout points of each
 constrained query, in task space.
@@ -95,13 +95,17 @@ class TaskNLP:
     kernel_proximity : float
     max_log_precision : float
         Upper bound of the (normalised) log-precisions: how sharp a kernel may become.
+    imitation_scale : float
+        Factor that turns the mean squared distance of the scaled coordinates into the
+        relative imitation error (1 = as far from the demonstrations as their mean is).
     """
 
     def __init__(self, problem, queries: list[ConstrainedQuery], n_kernels: int,
                  target_mean: np.ndarray, target_basis: np.ndarray, *, beta: float,
                  cost_scales: dict, clearance: float, optimize_kernels: bool = True,
                  ridge: float = 1e-10, lift: str = "weights", kernel_anchor=None,
-                 kernel_proximity: float = 0.0, max_log_precision: float = np.log(1e5)):
+                 kernel_proximity: float = 0.0, max_log_precision: float = np.log(1e5),
+                 imitation_scale: float = 1.0):
         self.problem = problem
         self.queries = queries
         self.n = n_kernels
@@ -120,6 +124,7 @@ class TaskNLP:
         self.kernel_anchor = kernel_anchor
         self.kernel_proximity = kernel_proximity
         self.max_log_precision = max_log_precision
+        self.imitation_scale = imitation_scale
         self.goal_regressed = problem.task.goal is None
         started = time.perf_counter()
         self._build()
@@ -225,9 +230,9 @@ class TaskNLP:
                 terms = cost.raw_terms(item.query, times, accelerations, positions, distances)
                 task_cost = task_cost + cost.combine(terms, self.cost_scales)
             if item.target is not None:
-                imitation = imitation + ca.sumsqr(w - ca.DM(item.target)) / p
+                imitation = imitation + ca.sumsqr(w - ca.DM(item.target))
                 n_train += 1
-        imitation = imitation / max(n_train, 1)
+        imitation = self.imitation_scale * imitation / max(n_train, 1)
         objective = ((1.0 - self.beta) * imitation + self.beta * task_cost / n_q
                      + self.ridge * ca.sumsqr(eta) / (max(n_train, 1) * p))
         if self.kernel_proximity > 0 and self.kernel_anchor is not None:

@@ -154,7 +154,7 @@ class TaskOrientedRegression(RBFNetwork):
                  max_new_queries: int = 8, constraint_stride: int | None = None,
                  constraint_band: float = 0.1, safety_margin: float = 1e-3,
                  require_verified: bool = True, max_iterations: int = 500,
-                 kernel_proximity: float = 0.01, lift: str = "weights",
+                 kernel_proximity: float = 0.1, lift: str = "weights",
                  weight_basis: str | int = "demos+smooth", smooth_directions: int = 3,
                  max_sharpness: float = 4.0):
         self.n_kernels = (None if n_kernels is None else
@@ -262,6 +262,10 @@ class TaskOrientedRegression(RBFNetwork):
         mean = targets.mean(axis=0)
         basis = self._target_basis(targets, mean)
         self.weight_basis_rank_ = basis.shape[1]
+        # ||W - W_demo||^2 in coordinates, over the demonstrations' total variance: the
+        # imitation term in the same "fraction of the spread" units as the LOO error.
+        spread = max(float(np.sum((targets - mean) ** 2)) / m, 1e-300)
+        imitation_scale = float(np.sum(basis**2, axis=0).mean()) / spread
 
         def coordinates(values):
             return np.linalg.lstsq(basis, (np.atleast_2d(values) - mean).T, rcond=None)[0].T
@@ -321,7 +325,8 @@ class TaskOrientedRegression(RBFNetwork):
                           optimize_kernels=self.optimize_kernels, lift=self.lift,
                           kernel_anchor=(initial_centers, initial_logp),
                           kernel_proximity=self.kernel_proximity,
-                          max_log_precision=max_log_precision)
+                          max_log_precision=max_log_precision,
+                          imitation_scale=imitation_scale)
             try:
                 solution = nlp.solve(*solution_guess, max_iterations=self.max_iterations)
             except TdmpError as exc:

@@ -122,3 +122,16 @@ def test_model_from_another_problem_is_refused(workdir, tmp_path, capsys):
     assert run("generate", other, model, "--queries", workdir / "queries.csv",
                "--out", workdir / "g.npz") == 2
     assert "was fitted with DMP" in capsys.readouterr().err
+
+
+def test_task_method_end_to_end(workdir, capsys):
+    model = workdir / "task.npz"
+    assert run("fit", workdir / "problem.py", "--method", "task", "--out", model) == 0
+    assert "verified minimum clearance" in capsys.readouterr().out
+    (workdir / "dense.csv").write_text("\n".join(f"{q:.4f}" for q in np.linspace(0, 3, 61)))
+    out = workdir / "gen_task.npz"
+    assert run("generate", workdir / "problem.py", model, "--queries", workdir / "dense.csv",
+               "--out", out) == 0
+    data = np.load(out)
+    clearance = np.min(np.linalg.norm(data["trajectories"] - (3.5, 3.0), axis=2), axis=1) - 0.5
+    assert clearance.min() >= 0.05

@@ -1,0 +1,75 @@
+"""Benchmark: task-oriented regression (eq. 18 as a CasADi/IPOPT NLP).
+
+Two problems:
+
+* one-sided obstacle: the singular scenario's task restricted to goals right of the obstacle
+  (q in [0.5, 5]), 12 planned demonstrations, 200 steps, N = 3 kernels;
+* the 2-D query scenario with the ellipse whose half-width is part of the query and one
+  outlier demonstration (25 demonstrations), N = 10 kernels and N chosen by leave-one-out.
+
+Each is fitted ``--repeats`` times; reported are the median wall time of the whole fit
+(LWR start, NLP build, IPOPT, verification rounds), IPOPT iterations and the verified minimum
+clearance over the dense grid.
+
+Usage::
+
+    python scripts/bench_task.py [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import tdmp
+
+
+def one_sided_problem() -> tdmp.Problem:
+    times = np.linspace(0.0, 1.0, 200)
+    task = tdmp.Task(start=np.zeros(2), goal=lambda q: np.array([q[0], 10.0]),
+                     obstacles=[tdmp.Circle(center=(0.0, 5.0), radius=1.5)],
+                     query_bounds=[(0.5, 5.0)], clearance=0.1)
+    queries = np.linspace(0.5, 5.0, 12)[:, None]
+    demos = tdmp.plan_demonstrations(task, queries, times, waypoints=lambda q: [(2.5, 5.0)],
+                                     margin=0.3)
+    return tdmp.Problem(tdmp.DMP(n_basis=20), task, demos)
+
+
+def bench(name, problem, n_kernels, repeats):
+    runs = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        try:
+            model = tdmp.TaskOrientedRegression(n_kernels=n_kernels).fit(problem)
+        except tdmp.TdmpError as exc:
+            print(f"{name}: FAILED after {time.perf_counter() - started:.1f} s: {exc}")
+            return
+        runs.append((time.perf_counter() - started, model))
+    seconds = float(np.median([s for s, _ in runs]))
+    model = runs[-1][1]
+    iterations = [r["iterations"] for r in model.rounds_]
+    ipopt = sum(r["seconds"] for r in model.rounds_)
+    build = sum(r["build_seconds"] for r in model.rounds_)
+    print(f"{name}: M = {problem.demos.n_demos}, N = {model.n_kernels_}, "
+          f"{problem.times.size} steps, basis rank {model.weight_basis_rank_}")
+    print(f"  fit {seconds:.2f} s (median of {repeats}); last fit: {len(model.rounds_)} solve(s), "
+          f"IPOPT iterations {iterations}, IPOPT {ipopt:.2f} s, NLP build {build:.2f} s, "
+          f"constraints {[r['inequalities'] for r in model.rounds_]}")
+    print(f"  verified minimum clearance {model.verified_min_clearance_:.4f} "
+          f"(required {problem.task.clearance}) over {len(model.verification_grid_)} queries")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    bench("one-sided obstacle", one_sided_problem(), 3, args.repeats)
+    ellipse = tdmp.load_problem(tdmp.scenarios.scenario_path("ellipse_outlier"))
+    bench("ellipse outlier (2-D query), N = 10", ellipse, 10, args.repeats)
+    bench("ellipse outlier (2-D query), N by leave-one-out", ellipse, None, args.repeats)
+
+
+if __name__ == "__main__":
+    main()
