@@ -13,8 +13,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import runpy
 from pathlib import Path
 
@@ -23,8 +21,9 @@ import numpy as np
 
 import tdmp
 from tdmp.evaluation import leave_one_out_rollouts, regression_metrics
-from tdmp.io import atomic_write, ensure_directory
+from tdmp.io import ensure_directory
 from tdmp.plotting import draw_obstacles, draw_paths, save_figure
+from tdmp.reporting import markdown_table, write_results
 
 SCENARIOS = {"boundary": "Fig. 2", "irregular": "Fig. 3"}
 METHODS = {"kr": ("KR", "tab:blue"), "lwr": ("LWR", "tab:green")}
@@ -77,21 +76,6 @@ def figure(name, problem, test_queries, truth, models, out: Path) -> Path:
     return target
 
 
-def markdown_table(all_results: dict) -> str:
-    header = "| scenario | method | " + " | ".join(label for _, label, _ in COLUMNS) + " |"
-    lines = [header, "|" + "---|" * (len(COLUMNS) + 2)]
-    for name, results in all_results.items():
-        for method, metrics in results.items():
-            cells = [fmt.format(metrics[key]) for key, _, fmt in COLUMNS]
-            lines.append(f"| {name} ({SCENARIOS[name]}) | {METHODS[method][0]} | "
-                         + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def finite_or_none(value):
-    return None if isinstance(value, float) and not math.isfinite(value) else value
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="results/regression", help="output directory")
@@ -102,11 +86,9 @@ def main() -> None:
         problem, test_queries, truth, results, models = run_scenario(name)
         all_results[name] = results
         print(f"wrote {figure(name, problem, test_queries, truth, models, out)}")
-    table = markdown_table(all_results)
-    clean = {n: {m: {k: finite_or_none(v) for k, v in r.items()} for m, r in res.items()}
-             for n, res in all_results.items()}
-    atomic_write(out / "metrics.json", lambda f: f.write(json.dumps(clean, indent=2).encode()))
-    atomic_write(out / "table.md", lambda f: f.write(table.encode()))
+    table = markdown_table(all_results, COLUMNS, lambda n: f"{n} ({SCENARIOS[n]})",
+                           lambda m: METHODS[m][0])
+    write_results(out, all_results, table)
     print(table)
     print(f"wrote {out / 'metrics.json'} and {out / 'table.md'}")
 

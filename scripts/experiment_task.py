@@ -14,7 +14,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import runpy
 import time
 from pathlib import Path
@@ -24,8 +23,9 @@ import numpy as np
 
 import tdmp
 from tdmp.evaluation import max_deviation
-from tdmp.io import atomic_write, ensure_directory
+from tdmp.io import ensure_directory
 from tdmp.plotting import draw_obstacles, draw_paths, save_figure
+from tdmp.reporting import markdown_table, write_results
 from tdmp.task_regression import query_grid
 
 SCENARIOS = {"ellipse_outlier": ("Figs. 4, 5", 41), "several_obstacles": ("Fig. 11", 401)}
@@ -102,17 +102,6 @@ def figure(name, problem, test_queries, truth, models, clean, out: Path) -> Path
     return target
 
 
-def markdown_table(all_results: dict) -> str:
-    header = "| scenario | method | " + " | ".join(label for _, label, _ in COLUMNS) + " |"
-    lines = [header, "|" + "---|" * (len(COLUMNS) + 2)]
-    for name, results in all_results.items():
-        for method, metrics in results.items():
-            cells = [fmt.format(metrics[key]) for key, _, fmt in COLUMNS]
-            lines.append(f"| {name} ({SCENARIOS[name][0]}) | {METHODS[method][0]} | "
-                         + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="results/task", help="output directory")
@@ -123,10 +112,9 @@ def main() -> None:
         problem, test_queries, truth, results, models, clean = evaluate(name)
         all_results[name] = results
         print(f"wrote {figure(name, problem, test_queries, truth, models, clean, out)}")
-    table = markdown_table(all_results)
-    atomic_write(out / "metrics.json",
-                 lambda f: f.write(json.dumps(all_results, indent=2).encode()))
-    atomic_write(out / "table.md", lambda f: f.write(table.encode()))
+    table = markdown_table(all_results, COLUMNS, lambda n: f"{n} ({SCENARIOS[n][0]})",
+                           lambda m: METHODS[m][0])
+    write_results(out, all_results, table)
     print(table)
 
 

@@ -24,7 +24,8 @@ from .rbf_regression import RBFNetwork, RBFRegression
 from .task_nlp import LIFT_MODES, LOG_PRECISION_LOWER, ConstrainedQuery, TaskNLP
 from .validation import TdmpError, as_float_array, check_positive, format_point
 
-__all__ = ["TaskOrientedRegression", "closest_approaches", "query_grid", "task_cost_values"]
+__all__ = ["TaskOrientedRegression", "closest_approaches", "query_grid", "task_cost_terms",
+           "task_cost_values"]
 
 
 def query_grid(bounds: np.ndarray, per_dimension: int) -> np.ndarray:
@@ -33,23 +34,30 @@ def query_grid(bounds: np.ndarray, per_dimension: int) -> np.ndarray:
     return np.stack([a.ravel() for a in np.meshgrid(*axes, indexing="ij")], axis=1)
 
 
-def task_cost_values(problem, scales: dict, queries, weights, starts, goals) -> np.ndarray:
-    """R (eq. 18's task cost) of each movement, evaluated in numpy: shape (n,).
+def task_cost_terms(problem, queries, weights, starts, goals) -> list[dict]:
+    """The raw task-cost terms (:meth:`tdmp.TaskCost.raw_terms`) of each movement, in numpy.
 
-    Uses :meth:`tdmp.TaskCost.raw_terms`, the same definition the NLP optimises, with the
-    obstacle distances at every sample.
+    Uses the same definition the NLP optimises, with obstacle distances at every sample.
     """
-    task, dmp = problem.task, problem.dmp
-    positions, _, accelerations = dmp.rollout(weights, starts, goals, problem.times,
-                                              derivatives=True)
+    task = problem.task
+    positions, _, accelerations = problem.dmp.rollout(weights, starts, goals, problem.times,
+                                                      derivatives=True)
     paths = task.to_task_space(positions)
-    values = []
-    for q, path, acc in zip(queries, paths, accelerations):
-        distances = [o.signed_distance(path) for o in task.obstacles_for(q)]
-        terms = task.cost.raw_terms(q, problem.times, acc, lambda idx, path=path: path[idx],
-                                    distances)
-        values.append(task.cost.combine(terms, scales))
-    return np.array(values, dtype=float)
+    return [task.cost.raw_terms(q, problem.times, acc, lambda idx, path=path: path[idx],
+                                [o.signed_distance(path) for o in task.obstacles_for(q)])
+            for q, path, acc in zip(queries, paths, accelerations)]
+
+
+def task_cost_values(problem, scales: dict, queries, weights, starts, goals) -> np.ndarray:
+    """R (eq. 18's task cost) of each movement, evaluated in numpy: shape (n,)."""
+    return np.array([problem.task.cost.combine(terms, scales) for terms in
+                     task_cost_terms(problem, queries, weights, starts, goals)], dtype=float)
+
+
+def _optional_count(value, name: str) -> int | None:
+    """None, or a positive integer setting of TaskOrientedRegression."""
+    return None if value is None else check_positive(value, f"TaskOrientedRegression {name}",
+                                                     integer=True)
 
 
 def closest_approaches(profile: np.ndarray, threshold: float, width: int = 2) -> np.ndarray:
@@ -157,9 +165,7 @@ class TaskOrientedRegression(RBFNetwork):
                  kernel_proximity: float = 0.1, lift: str = "weights",
                  weight_basis: str | int = "demos+smooth", smooth_directions: int = 3,
                  max_sharpness: float = 4.0):
-        self.n_kernels = (None if n_kernels is None else
-                          check_positive(n_kernels, "TaskOrientedRegression n_kernels",
-                                         integer=True))
+        self.n_kernels = _optional_count(n_kernels, "n_kernels")
         beta = check_positive(beta, "TaskOrientedRegression beta", allow_zero=True)
         if beta >= 1.0:
             raise TdmpError(f"TaskOrientedRegression beta: must be in [0, 1) (alpha = 1 - "
@@ -169,19 +175,13 @@ class TaskOrientedRegression(RBFNetwork):
         self.collocation = (None if collocation is None else
                             check_positive(collocation, "TaskOrientedRegression collocation",
                                            integer=True, allow_zero=True))
-        self.verify_resolution = (None if verify_resolution is None else
-                                  check_positive(verify_resolution,
-                                                 "TaskOrientedRegression verify_resolution",
-                                                 integer=True))
+        self.verify_resolution = _optional_count(verify_resolution, "verify_resolution")
         self.max_rounds = check_positive(max_rounds, "TaskOrientedRegression max_rounds",
                                          integer=True)
         self.max_new_queries = check_positive(max_new_queries,
                                               "TaskOrientedRegression max_new_queries",
                                               integer=True)
-        self.constraint_stride = (None if constraint_stride is None else
-                                  check_positive(constraint_stride,
-                                                 "TaskOrientedRegression constraint_stride",
-                                                 integer=True))
+        self.constraint_stride = _optional_count(constraint_stride, "constraint_stride")
         self.constraint_band = check_positive(constraint_band,
                                               "TaskOrientedRegression constraint_band",
                                               allow_zero=True)
@@ -272,8 +272,10 @@ class TaskOrientedRegression(RBFNetwork):
 
         demo_paths = task.to_task_space(problem.demos.trajectories)
         length = float(np.mean(np.linalg.norm(np.diff(demo_paths, axis=1), axis=2).sum(1)))
+        demos = problem.demos.trajectories
         self.cost_scales_ = task.cost.scales(
-            self._raw_demo_terms(queries, problem), length)
+            task_cost_terms(problem, queries, self.demo_weights_, demos[:, 0], demos[:, -1]),
+            length)
         clearance = task.clearance + self.safety_margin * length
         band = self.constraint_band * length
 
@@ -361,17 +363,6 @@ class TaskOrientedRegression(RBFNetwork):
                             f"{worst:.3g} of an obstacle (clearance {task.clearance:g}); one "
                             f"smooth model cannot serve this query domain (try --method "
                             f"switching, more kernels, or a larger max_rounds)")
-
-    def _raw_demo_terms(self, queries, problem) -> list[dict]:
-        task, dmp = problem.task, problem.dmp
-        demos = problem.demos.trajectories
-        weights = dmp.imitate(problem.times, demos)
-        _, _, accelerations = dmp.rollout(weights, demos[:, 0], demos[:, -1], problem.times,
-                                          derivatives=True)
-        paths = task.to_task_space(demos)
-        return [task.cost.raw_terms(q, problem.times, acc, lambda idx, path=path: path[idx],
-                                    [o.signed_distance(path) for o in task.obstacles_for(q)])
-                for q, path, acc in zip(queries, paths, accelerations)]
 
     def _add_violations(self, items, grid, grid_profile, clearance, near, constrained):
         """New constraint points and collocation queries where the grid check failed."""
