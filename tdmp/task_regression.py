@@ -152,6 +152,10 @@ class TaskOrientedRegression(RBFNetwork):
         Per solve: IPOPT status, iterations, seconds, problem size, grid minimum clearance.
     cost_scales_ : dict
         Normalisers of the task-cost terms.
+    weight_basis_rank_ : int
+        Coordinates per prediction in the NLP (the size of ``weight_basis``).
+    fit_seconds_ : float
+        Wall time of the whole fit (LWR start, every solve and verification).
     """
 
     method = "task"
