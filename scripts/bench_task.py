@@ -13,7 +13,7 @@ clearance over the dense grid.
 
 Usage::
 
-    python scripts/bench_task.py [--repeats 3]
+    python scripts/bench_task.py [--repeats 3] [--all]
 """
 
 from __future__ import annotations
@@ -37,19 +37,19 @@ def one_sided_problem() -> tdmp.Problem:
     return tdmp.Problem(tdmp.DMP(n_basis=20), task, demos)
 
 
-def bench(name, problem, n_kernels, repeats):
+def bench(name, problem, n_kernels, repeats, **settings):
     runs = []
     for _ in range(repeats):
         started = time.perf_counter()
         try:
-            model = tdmp.TaskOrientedRegression(n_kernels=n_kernels).fit(problem)
+            model = tdmp.TaskOrientedRegression(n_kernels=n_kernels, **settings).fit(problem)
         except tdmp.TdmpError as exc:
             print(f"{name}: FAILED after {time.perf_counter() - started:.1f} s: {exc}")
             return
         runs.append((time.perf_counter() - started, model))
     seconds = float(np.median([s for s, _ in runs]))
     model = runs[-1][1]
-    iterations = [r["iterations"] for r in model.rounds_]
+    iterations = [f"{r['iterations']} ({r['kernels']})" for r in model.rounds_]
     ipopt = sum(r["seconds"] for r in model.rounds_)
     build = sum(r["build_seconds"] for r in model.rounds_)
     print(f"{name}: M = {problem.demos.n_demos}, N = {model.n_kernels_}, "
@@ -64,11 +64,17 @@ def bench(name, problem, n_kernels, repeats):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--all", action="store_true",
+                        help="also time optimize_kernels=True (slow: minutes)")
     args = parser.parse_args()
     bench("one-sided obstacle", one_sided_problem(), 3, args.repeats)
     ellipse = tdmp.load_problem(tdmp.scenarios.scenario_path("ellipse_outlier"))
     bench("ellipse outlier (2-D query), N = 10", ellipse, 10, args.repeats)
     bench("ellipse outlier (2-D query), N by leave-one-out", ellipse, None, args.repeats)
+    if args.all:
+        for n in (10, None):
+            bench(f"ellipse outlier, N = {n or 'LOO'}, kernels always free", ellipse, n,
+                  args.repeats, optimize_kernels=True)
 
 
 if __name__ == "__main__":

@@ -11,19 +11,23 @@ from .geometry import Circle, Ellipse, Obstacle, min_signed_distance
 from .io import read_queries
 from .kernel_regression import KernelRegression
 from .kinematics import PlanarArm
+from .pi2 import PI2
 from .planner import circle_path, line_path, min_jerk_profile, plan_demonstrations, plan_path
 from .problem import Demonstrations, Problem, Task, load_problem
+from .qp_refinement import QPRefinement, line_search
 from .rbf_regression import RBFRegression
+from .refinement import RefinedDemonstrations, make_refiner, refine_demonstrations
 from .task_cost import TaskCost
 from .task_regression import TaskOrientedRegression
 from .validation import TdmpError
 
 __all__ = [
     "DMP", "Circle", "Demonstrations", "Ellipse", "Generalizer", "Generated",
-    "KernelRegression", "Obstacle", "PlanarArm", "Problem", "RBFRegression", "RolloutMap",
+    "KernelRegression", "Obstacle", "PI2", "PlanarArm", "Problem", "QPRefinement",
+    "RBFRegression", "RefinedDemonstrations", "RolloutMap",
     "Task", "TaskCost", "TaskOrientedRegression", "TdmpError", "circle_path", "line_path",
-    "load_model", "load_problem",
-    "make_estimator", "min_jerk_profile", "min_signed_distance", "plan_demonstrations",
-    "plan_path", "read_queries", "scenarios",
+    "line_search", "load_model", "load_problem",
+    "make_estimator", "make_refiner", "min_jerk_profile", "min_signed_distance", "plan_demonstrations",
+    "plan_path", "read_queries", "refine_demonstrations", "scenarios",
 ]
 __version__ = "0.1.0"

@@ -68,6 +68,33 @@ def _generate(args) -> None:
           f"{collisions} collide; wrote {args.out}")
 
 
+def _refine(args) -> None:
+    import numpy as np
+
+    from .problem import load_problem
+    from .refinement import make_refiner, refine_demonstrations
+
+    problem = load_problem(args.problem)
+    refiner = make_refiner(args.method, seed=args.seed)
+    refined = refine_demonstrations(problem, refiner)
+    clearance = problem.task.clearance
+    bad = np.flatnonzero(~refined.feasible)
+    if bad.size:
+        first = int(bad[0])
+        message = (f"{bad.size} of {len(refined.feasible)} refined demonstrations come closer "
+                   f"than the clearance {clearance:g} (first: demonstration {first}, query "
+                   f"{format_point(problem.demos.queries[first])}, "
+                   f"{refined.min_clearance[first]:.3g})")
+        if not args.allow_infeasible:
+            raise TdmpError(f"{message}; nothing written (--allow-infeasible writes anyway)")
+        _warn(message)
+    refined.save(args.out)
+    print(f"refined {len(refined.cost)} demonstrations with {args.method} in "
+          f"{refined.seconds.sum():.2f} s ({int(refined.rollouts.sum())} rollouts): mean cost "
+          f"{refined.cost.mean():.4g}, minimum clearance {refined.min_clearance.min():.4g}; "
+          f"wrote {args.out}")
+
+
 class _OneLineParser(argparse.ArgumentParser):
     """Argument errors as one line (the contract), with a pointer to --help."""
 
@@ -110,6 +137,23 @@ def build_parser() -> argparse.ArgumentParser:
     generate.add_argument("--strict", action="store_true",
                           help="refuse queries outside the task's query_bounds")
     generate.set_defaults(run=_generate)
+
+    from .refinement import REFINERS
+
+    refine = commands.add_parser(
+        "refine", help="refine every demonstration for the task cost and constraints",
+        description="Adjust each demonstration's DMP weights for the task cost under the "
+                    "clearance constraints (Algorithm 1, step 1) and write a demonstrations "
+                    "file with the refined movements.")
+    refine.add_argument("problem", help="problem file (Python, defines `problem`)")
+    refine.add_argument("--method", required=True, choices=list(REFINERS),
+                        help="; ".join(f"{k}: {v}" for k, v in REFINERS.items()))
+    refine.add_argument("--out", required=True, help="refined demonstrations file (.npz)")
+    refine.add_argument("--seed", type=int, default=0, help="random seed (pi2, pibb)")
+    refine.add_argument("--allow-infeasible", action="store_true",
+                        help="write the file even if some refined movement violates the "
+                             "clearance (a warning line names the first)")
+    refine.set_defaults(run=_refine)
     return parser
 
 

@@ -101,8 +101,13 @@ class TaskCost:
                                                        ndim=1)))
         return points
 
-    def raw_terms(self, q, times, accelerations, positions, distances) -> dict:
-        """The unweighted, unscaled terms for one movement (numpy or CasADi inputs).
+    def residuals(self, q, times, accelerations, positions, distances,
+                  distance_samples=None) -> dict:
+        """Each term as residuals whose sum of squares is the term (numpy or CasADi inputs).
+
+        This is the one definition of the task cost: :meth:`raw_terms` sums the squares (the
+        NLP's objective and every report), the QP refinement linearises the residuals
+        (Gauss-Newton), and PI2 spreads their squares over time (``samples``).
 
         Parameters
         ----------
@@ -116,23 +121,54 @@ class TaskCost:
             ``positions(indices)`` -> task-space positions (len(indices), 2) at those samples.
         distances : list of arrays/expressions
             Signed distances to each obstacle at the checked points (may be empty).
+        distance_samples : ndarray of int, optional
+            The samples the distances belong to (default: every sample).
+
+        Returns
+        -------
+        dict
+            name -> list of (residual, samples): a residual block (rows x columns) and the
+            sample index of each row.
         """
         terms = {}
         if self.acceleration > 0:
-            terms["acceleration"] = _sum_squares(accelerations) * float(np.mean(np.diff(times)))
+            dt = float(np.mean(np.diff(times)))
+            rows = accelerations.shape[0]
+            terms["acceleration"] = [(accelerations * np.sqrt(dt), np.arange(rows))]
         if self.proximity > 0 and distances:
-            terms["proximity"] = sum(_sum_squares(_positive_part(self.proximity_margin - d))
-                                     for d in distances)
+            samples = (np.arange(len(times)) if distance_samples is None
+                       else np.asarray(distance_samples))
+            terms["proximity"] = [(_positive_part(self.proximity_margin - d), samples)
+                                  for d in distances]
         vias = self.via_points_for(q)
         if self.via_weight > 0 and vias:
-            indices = [int(np.argmin(np.abs(times - times[0] - t))) for t, _ in vias]
-            reached = positions(indices)
+            indices = np.array([int(np.argmin(np.abs(times - times[0] - t))) for t, _ in vias])
             target = np.stack([p for _, p in vias])
-            terms["via"] = _sum_squares(reached - target)
+            terms["via"] = [(positions(list(indices)) - target, indices)]
         if self.task_goal is not None and self.task_goal_weight > 0:
             goal = as_float_array(self.task_goal(q), "TaskCost task_goal", ndim=1)
-            terms["task_goal"] = _sum_squares(positions([len(times) - 1]) - goal[None, :])
+            last = len(times) - 1
+            terms["task_goal"] = [(positions([last]) - goal[None, :], np.array([last]))]
         return terms
+
+    def raw_terms(self, q, times, accelerations, positions, distances,
+                  distance_samples=None) -> dict:
+        """The unweighted, unscaled terms for one movement: sums of squares of
+        :meth:`residuals` (same parameters)."""
+        blocks = self.residuals(q, times, accelerations, positions, distances,
+                                distance_samples)
+        terms = {}
+        for name, parts in blocks.items():
+            total = 0.0
+            for residual, _ in parts:
+                total = total + _sum_squares(residual)
+            terms[name] = total
+        return terms
+
+    def factors(self, scales: dict) -> dict:
+        """weight / scale of each term: R = sum of factor * raw term."""
+        weights = self.weights()
+        return {name: weights[name] / scales[name] for name in weights if name in scales}
 
     def weights(self) -> dict:
         return {"acceleration": self.acceleration, "proximity": self.proximity,
@@ -140,10 +176,10 @@ class TaskCost:
 
     def combine(self, terms: dict, scales: dict):
         """R = sum of weight * term / scale (numpy float or CasADi expression)."""
-        weights = self.weights()
+        factors = self.factors(scales)
         total = 0.0
         for name, value in terms.items():
-            total = total + weights[name] * value / scales[name]
+            total = total + factors[name] * value
         return total
 
     def scales(self, demo_terms: list[dict], length: float) -> dict:

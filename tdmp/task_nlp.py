@@ -98,6 +98,8 @@ class TaskNLP:
     imitation_scale : float
         Factor that turns the mean squared distance of the scaled coordinates into the
         relative imitation error (1 = as far from the demonstrations as their mean is).
+    max_iterations : int
+        IPOPT's iteration limit (``max_iter``).
     """
 
     def __init__(self, problem, queries: list[ConstrainedQuery], n_kernels: int,
@@ -105,7 +107,7 @@ class TaskNLP:
                  cost_scales: dict, clearance: float, optimize_kernels: bool = True,
                  ridge: float = 1e-10, lift: str = "weights", kernel_anchor=None,
                  kernel_proximity: float = 0.0, max_log_precision: float = np.log(1e5),
-                 imitation_scale: float = 1.0):
+                 imitation_scale: float = 1.0, max_iterations: int = 500):
         self.problem = problem
         self.queries = queries
         self.n = n_kernels
@@ -125,6 +127,7 @@ class TaskNLP:
         self.kernel_proximity = kernel_proximity
         self.max_log_precision = max_log_precision
         self.imitation_scale = imitation_scale
+        self.max_iterations = int(max_iterations)
         self.goal_regressed = problem.task.goal is None
         started = time.perf_counter()
         self._build()
@@ -135,7 +138,7 @@ class TaskNLP:
 
     def solver_options(self) -> dict:
         # METIS ordering: MUMPS' default ordering was 3-6x slower on these KKT systems.
-        ipopt = {"print_level": 0, "sb": "yes", "max_iter": 500, "tol": 1e-7,
+        ipopt = {"print_level": 0, "sb": "yes", "max_iter": self.max_iterations, "tol": 1e-7,
                  "acceptable_tol": 1e-5, "mu_strategy": "adaptive", "constr_viol_tol": 1e-7,
                  "mumps_pivot_order": 5}
         options = {"print_time": False, "record_time": True}
@@ -278,7 +281,7 @@ class TaskNLP:
         features = rbf_features(z, centers, np.exp(log_precisions))
         return features if self.lift == "features" else features @ eta
 
-    def solve(self, centers0, log_precisions0, eta0, max_iterations: int = 500) -> NLPSolution:
+    def solve(self, centers0, log_precisions0, eta0) -> NLPSolution:
         """Solve from the given network; raise :class:`TdmpError` unless IPOPT succeeds."""
         lifted0 = self.initial_lifted(centers0, log_precisions0, eta0)
         x0 = np.concatenate([np.ravel(v, order="F") for v in
@@ -294,6 +297,7 @@ class TaskNLP:
                 "seconds": seconds, "build_seconds": self.build_seconds,
                 "variables": int(x0.size), "equalities": int(self.n_equalities),
                 "inequalities": int(self.n_inequalities)}
+        self.stats = info
         if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
             worst = self._worst_violation(np.asarray(result["g"]).ravel())
             raise TdmpError(f"task-oriented NLP: IPOPT failed ({status}) after "

@@ -16,6 +16,7 @@ model that is returned.
 
 from __future__ import annotations
 
+import copy
 import time
 
 import numpy as np
@@ -87,8 +88,18 @@ class TaskOrientedRegression(RBFNetwork):
         N. Default: chosen by RBF-LWR's leave-one-out search.
     beta : float
         Weight of the task cost R in [0, 1); alpha = 1 - beta weights imitation.
-    optimize_kernels : bool
-        Optimise centers and spreads with the output weights (otherwise keep LWR's).
+    optimize_kernels : {"auto", True, False}
+        Optimise centers and spreads with the output weights (True), keep LWR's (False), or
+        ``"auto"`` (default): solve with LWR's kernels first, which makes the NLP's equality
+        constraints linear and the solves several times cheaper, and free the centers and
+        spreads only if that model does not verify within ``fixed_rounds`` solves (or IPOPT
+        fails on it). The free solves start from the fixed-kernel solution and keep its
+        collocation queries; if they do not verify within ``max_rounds // 2`` solves, the fit
+        starts over with every
+        parameter free from LWR's start (``True``). ``kernels_optimized_`` records what the
+        returned model used, ``rounds_`` every solve.
+    fixed_rounds : int
+        Solve-verify rounds with fixed kernels before ``"auto"`` frees them.
     collocation : int, optional
         Collocation queries per query dimension, on a regular grid over ``query_bounds``
         (default: 9 for 1-D queries, 5 for 2-D, 3 beyond).
@@ -148,8 +159,12 @@ class TaskOrientedRegression(RBFNetwork):
     verified_min_clearance_ : float
         Smallest signed distance over every sample of every grid query (+inf: no obstacles).
     verified_ : bool
+    kernels_optimized_ : bool
+        Whether the final model's centers and spreads were optimised (see
+        ``optimize_kernels``).
     rounds_ : list of dict
-        Per solve: IPOPT status, iterations, seconds, problem size, grid minimum clearance.
+        Per solve: IPOPT status, iterations, seconds, problem size, grid minimum clearance,
+        and ``kernels`` ("fixed" or "free").
     cost_scales_ : dict
         Normalisers of the task-cost terms.
     weight_basis_rank_ : int
@@ -161,7 +176,8 @@ class TaskOrientedRegression(RBFNetwork):
     method = "task"
 
     def __init__(self, n_kernels: int | None = None, *, beta: float = 0.1,
-                 optimize_kernels: bool = True, collocation: int | None = None,
+                 optimize_kernels: bool | str = "auto", fixed_rounds: int = 1,
+                 collocation: int | None = None,
                  verify_resolution: int | None = None, max_rounds: int = 6,
                  max_new_queries: int = 8, constraint_stride: int | None = None,
                  constraint_band: float = 0.1, safety_margin: float = 1e-3,
@@ -175,7 +191,12 @@ class TaskOrientedRegression(RBFNetwork):
             raise TdmpError(f"TaskOrientedRegression beta: must be in [0, 1) (alpha = 1 - "
                             f"beta weights imitation), got {beta!r}")
         self.beta = beta
-        self.optimize_kernels = bool(optimize_kernels)
+        if optimize_kernels not in ("auto", True, False):
+            raise TdmpError(f"TaskOrientedRegression optimize_kernels: expected 'auto', True "
+                            f"or False, got {optimize_kernels!r}")
+        self.optimize_kernels = optimize_kernels
+        self.fixed_rounds = check_positive(fixed_rounds, "TaskOrientedRegression fixed_rounds",
+                                           integer=True)
         self.collocation = (None if collocation is None else
                             check_positive(collocation, "TaskOrientedRegression collocation",
                                            integer=True, allow_zero=True))
@@ -216,7 +237,8 @@ class TaskOrientedRegression(RBFNetwork):
 
     def get_params(self) -> dict:
         return {"n_kernels": self.n_kernels, "beta": self.beta,
-                "optimize_kernels": self.optimize_kernels, "collocation": self.collocation,
+                "optimize_kernels": self.optimize_kernels, "fixed_rounds": self.fixed_rounds,
+                "collocation": self.collocation,
                 "verify_resolution": self.verify_resolution, "max_rounds": self.max_rounds,
                 "max_new_queries": self.max_new_queries,
                 "constraint_stride": self.constraint_stride,
@@ -322,37 +344,74 @@ class TaskOrientedRegression(RBFNetwork):
                  for q, w, idx in zip(queries, coordinates(targets), indices[:m])]
         items += [constrained(q, None, idx) for q, idx in zip(collocation, indices[m:])]
 
-        solution_guess = (initial_centers, initial_logp, initial_eta)
+        initial_guess = (initial_centers, initial_logp, initial_eta)
+
+        def attempt(strategy, items, max_rounds):
+            """Solve-verify rounds; returns (verified, worst, grid_profile, items, free)."""
+            solution_guess = initial_guess
+            free = strategy is True
+            verified, worst, free_rounds, grid_profile = False, -np.inf, 0, None
+            solves = 0
+            while free_rounds < max_rounds:
+                nlp = TaskNLP(problem, items, n, mean, basis, beta=self.beta,
+                              cost_scales=self.cost_scales_, clearance=clearance,
+                              optimize_kernels=free, lift=self.lift,
+                              kernel_anchor=(initial_centers, initial_logp),
+                              kernel_proximity=self.kernel_proximity,
+                              max_log_precision=max_log_precision,
+                              imitation_scale=imitation_scale,
+                              max_iterations=self.max_iterations)
+                fixed_phase = strategy == "auto" and not free
+                free_rounds += free or strategy is False
+                solves += 1
+                try:
+                    solution = nlp.solve(*solution_guess)
+                except TdmpError as exc:
+                    self.rounds_.append(dict(nlp.stats, queries=len(items),
+                                             kernels="free" if free else "fixed",
+                                             error=str(exc)))
+                    if fixed_phase:
+                        free = True
+                        continue
+                    raise TdmpError(f"{exc} (solve {solves}, {len(items)} constrained "
+                                    f"queries); if demonstrations pass an obstacle on "
+                                    f"different sides, no single smooth model exists: try "
+                                    f"--method switching") from None
+                solution_guess = (solution.centers, solution.log_precisions, solution.eta)
+                self._set_network(solution, offset, scale, mean, basis)
+                grid_profile = (task.clearance_profile(grid, self._rollouts(
+                    grid, self._predict_targets(grid))) if task.has_obstacles
+                    else np.full((len(grid), 1), np.inf))
+                worst = float(grid_profile.min())
+                self.rounds_.append(dict(solution.stats, queries=len(items),
+                                         grid_min_clearance=worst,
+                                         kernels="free" if free else "fixed"))
+                if worst >= task.clearance:
+                    verified = True
+                    break
+                items = self._add_violations(items, grid, grid_profile, task.clearance,
+                                             clearance + band, constrained)
+                if fixed_phase and solves >= self.fixed_rounds:
+                    free = True
+            return verified, worst, grid_profile, items, free
+
         self.rounds_ = []
-        verified, worst = False, -np.inf
-        for _ in range(self.max_rounds):
-            nlp = TaskNLP(problem, items, n, mean, basis, beta=self.beta,
-                          cost_scales=self.cost_scales_, clearance=clearance,
-                          optimize_kernels=self.optimize_kernels, lift=self.lift,
-                          kernel_anchor=(initial_centers, initial_logp),
-                          kernel_proximity=self.kernel_proximity,
-                          max_log_precision=max_log_precision,
-                          imitation_scale=imitation_scale)
-            try:
-                solution = nlp.solve(*solution_guess, max_iterations=self.max_iterations)
-            except TdmpError as exc:
-                raise TdmpError(f"{exc} (solve {len(self.rounds_) + 1}, {len(items)} "
-                                f"constrained queries); if demonstrations pass an obstacle on "
-                                f"different sides, no single smooth model exists: try "
-                                f"--method switching") from None
-            solution_guess = (solution.centers, solution.log_precisions, solution.eta)
-            self._set_network(solution, offset, scale, mean, basis)
-            grid_profile = (task.clearance_profile(grid, self._rollouts(
-                grid, self._predict_targets(grid))) if task.has_obstacles
-                else np.full((len(grid), 1), np.inf))
-            worst = float(grid_profile.min())
-            round_info = dict(solution.stats, queries=len(items), grid_min_clearance=worst)
-            self.rounds_.append(round_info)
-            if worst >= task.clearance:
-                verified = True
-                break
-            items = self._add_violations(items, grid, grid_profile, task.clearance,
-                                         clearance + band, constrained)
+        fresh = [copy.copy(item) for item in items]
+        try:
+            # "auto" gets half the free rounds before it starts over.
+            verified, worst, grid_profile, items, free = attempt(
+                self.optimize_kernels, items,
+                self.max_rounds if self.optimize_kernels != "auto" else
+                max(1, self.max_rounds // 2))
+        except TdmpError:
+            if self.optimize_kernels != "auto":
+                raise
+            verified = False
+        if self.optimize_kernels == "auto" and not verified:
+            # The fixed-kernel start can lead the free solves astray (measured): once more
+            # with every parameter free from LWR's start, as in the paper.
+            verified, worst, grid_profile, items, free = attempt(True, fresh, self.max_rounds)
+        self.kernels_optimized_ = bool(free)
         self.verified_ = verified
         self.verified_min_clearance_ = worst
         self.verification_grid_ = grid
@@ -461,7 +520,7 @@ class TaskOrientedRegression(RBFNetwork):
                                                  "verification_grid", ndim=2)
 
     def _fitted_info(self) -> dict:
-        return {"verified": self.verified_,
+        return {"verified": self.verified_, "kernels_optimized": self.kernels_optimized_,
                 "verified_min_clearance": (None if not np.isfinite(self.verified_min_clearance_)
                                            else self.verified_min_clearance_),
                 "rounds": [{key: (None if isinstance(v, float) and not np.isfinite(v) else v)
@@ -470,6 +529,7 @@ class TaskOrientedRegression(RBFNetwork):
 
     def _restore_info(self, info: dict) -> None:
         self.verified_ = bool(info["verified"])
+        self.kernels_optimized_ = bool(info["kernels_optimized"])
         value = info["verified_min_clearance"]
         self.verified_min_clearance_ = np.inf if value is None else float(value)
         self.rounds_ = [{key: (np.inf if v is None else v) for key, v in r.items()}

@@ -193,3 +193,17 @@ def test_settings_are_validated():
         tdmp.TaskCost(proximity_margin=0.0)
     with pytest.raises(tdmp.TdmpError, match="Task cost"):
         tdmp.Task(start=np.zeros(2), query_bounds=[(0, 1)], cost={"acceleration": 1})
+
+
+def test_iteration_limit_reaches_ipopt_and_kernel_strategy_is_recorded():
+    circle = tdmp.Circle(center=(0.4, 4.0), radius=0.5)
+    problem = planar_problem(np.linspace(0, 3, 6), circle)
+    with pytest.raises(tdmp.TdmpError, match=r"after 2 iterations"):
+        tdmp.TaskOrientedRegression(n_kernels=3, optimize_kernels=True,
+                                    max_iterations=2).fit(problem)
+    model = tdmp.TaskOrientedRegression(n_kernels=3, optimize_kernels=False).fit(problem)
+    assert not model.kernels_optimized_
+    assert {r["kernels"] for r in model.rounds_} == {"fixed"}
+    np.testing.assert_allclose(model.centers_, model.lwr_.centers_)
+    with pytest.raises(tdmp.TdmpError, match="optimize_kernels"):
+        tdmp.TaskOrientedRegression(optimize_kernels="yes")

@@ -1,0 +1,447 @@
+"""Refinement of one demonstration's weights as a sequence of QPs in OSQP (Algorithm 1, step 1).
+
+Each iteration builds a convex model of the refinement cost r of
+:mod:`tdmp.refinement_cost` at the current weights w_k: the regulariser exactly (it is
+quadratic), the task cost R by Gauss-Newton on its residuals, and the obstacle-distance
+constraints linearised at the ``constraint_rows`` samples closest to each obstacle (every
+sample is still checked exactly when a step is judged). The QP, in the step u = (w - w_k) / sigma
+(sigma: the demonstrations' RMS weight spread per coordinate),
+
+    min  1/2 u' P u + g' u
+    s.t. d_j(w_k) + sigma J_j u >= clearance       (chosen samples j, every obstacle)
+         -Delta <= u_i <= Delta                    (trust region)
+
+is set up once per refiner and problem size and then only ``update``-d (fixed sparsity, warm
+started), across iterations and demonstrations.
+Steps are accepted on the exact merit r + rho * max violation; the trust region grows after
+good steps, shrinks after bad ones, and widens when the linearised constraints cannot be met
+inside it (a movement through an obstacle needs a long first step). For a circle or an
+ellipse (scaled-space bound) the distance is convex in the task-space position, so on planar
+problems a step that meets the linearised constraints meets the true ones.
+
+Also the paper's 1-D line search w <- w + lambda (w_hat - w) (:func:`line_search`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .refinement_cost import CostNormalisation, DemoCost, RefinementResult, cost_normalisation
+from .validation import TdmpError, check_positive, format_point
+
+__all__ = ["QPRefinement", "line_search"]
+
+
+@dataclass
+class _Context:
+    """What every SCP step of one demonstration's refinement shares."""
+
+    cost: DemoCost
+    linearisation: object
+    p: int
+    sigma: float
+    clearance: float
+    n_t: int
+    per_obstacle: int
+    n_rows: int
+
+
+class _Infeasible(Exception):
+    """OSQP found the QP primal infeasible."""
+
+
+class _SolverFailure(Exception):
+    """OSQP stopped without a solution (the message says why)."""
+
+
+class _FixedPatternQP:
+    """One SCP step's QP in OSQP with a fixed sparsity pattern: set up once, then updated.
+
+    Variables: the step u (p). Rows: the linearised distance rows (dense), then the
+    trust-region box (the identity). P is stored as its dense upper triangle.
+    """
+
+    def __init__(self, p: int, n_rows: int, *, settings: dict):
+        self.p, self.n_rows = p, n_rows
+        self.settings = settings
+        self.solver = None
+        # csc storage order of the upper triangle: column by column, rows 0..j.
+        columns = np.repeat(np.arange(p), np.arange(1, p + 1))
+        self.upper_rows = np.concatenate([np.arange(j + 1) for j in range(p)])
+        self.upper_cols = columns
+        self.identity = np.ones((1, p))
+
+    def _p_values(self, hessian):
+        return hessian[self.upper_rows, self.upper_cols]
+
+    def _a_values(self, rows):
+        # Column j holds the n_rows distance entries, then the box row n_rows + j.
+        return np.vstack([rows, self.identity]).ravel(order="F")
+
+    def solve(self, hessian, gradient, rows, row_lower, delta):
+        """The step u; raises _Infeasible or _SolverFailure."""
+        import osqp
+
+        p, n_rows = self.p, self.n_rows
+        lower = np.concatenate([row_lower, np.full(p, -delta)])
+        upper = np.concatenate([np.full(n_rows, np.inf), np.full(p, delta)])
+        if self.solver is None:
+            self.solver = osqp.OSQP()
+            P = sp.csc_matrix((self._p_values(hessian), self.upper_rows,
+                               np.concatenate([[0], np.cumsum(np.arange(1, p + 1))])),
+                              shape=(p, p))
+            a_rows = np.concatenate([np.append(np.arange(n_rows), n_rows + j)
+                                     for j in range(p)])
+            A = sp.csc_matrix((self._a_values(rows), a_rows,
+                               np.arange(0, (n_rows + 1) * p + 1, n_rows + 1)),
+                              shape=(n_rows + p, p))
+            self.solver.setup(P=P, q=gradient, A=A, l=lower, u=upper, **self.settings)
+        else:
+            # Vectors and matrices together: updating l or u alone after a matrix update
+            # can leave stale bounds in OSQP 1.x (notes.md).
+            self.solver.update(q=gradient, l=lower, u=upper, Px=self._p_values(hessian),
+                               Ax=self._a_values(rows))
+        result = self.solver.solve(raise_error=False)  # statuses are checked below
+        status = result.info.status
+        if status in ("primal infeasible", "primal infeasible inaccurate"):
+            raise _Infeasible(status)
+        if status not in ("solved", "solved inaccurate"):
+            raise _SolverFailure(status)
+        u = np.asarray(result.x)
+        self.dual = np.asarray(result.y)
+        # OSQP can report "solved" on stale data (notes.md): check against our own matrices.
+        values = np.concatenate([rows @ u, u])
+        # A gross-error check: steps are judged on the exact merit, not on QP accuracy.
+        scale = 1.0 + np.abs(np.where(np.isfinite(lower), lower, 0.0))
+        tolerance = (1e-3 + 10.0 * self.settings["eps_rel"]) * scale + 10.0 * self.settings[
+            "eps_abs"]
+        if np.any(values < lower - tolerance) or np.any(values > upper + tolerance):
+            raise _SolverFailure(f"reported '{status}' for a point that violates the QP's "
+                                 f"constraints")
+        return u
+
+
+class QPRefinement:
+    """Sequential convex refinement of demonstrations with OSQP.
+
+    Parameters
+    ----------
+    beta : float
+        Task-cost weight in [0, 1]; alpha = 1 - beta weights the regulariser.
+    pull : float
+        Weight of eq. 28's pull towards a model prediction (used when a ``pull_target`` is
+        given to :meth:`refine`).
+    max_iterations : int
+        QP solves per demonstration.
+    trust_region : float
+        Initial trust-region radius, in units of the demonstrations' RMS weight spread.
+    tolerance : float
+        Stop when the predicted merit decrease falls below ``tolerance * (1 + |merit|)`` at a
+        feasible point.
+    safety_margin : float
+        Extra clearance required by the QP, as a fraction of the mean path length, so that
+        linearisation and solver tolerances never eat into the task's clearance.
+    penalty : float
+        rho, per unit of violated distance relative to the mean path length.
+    constraint_rows : int
+        Linearised distance constraints per obstacle and QP: the samples closest to it.
+    model_accuracy : float
+        Also stop after a feasible step that stayed inside half the trust region, with no
+        linearised constraint active, when the
+        actual merit decrease was within this fraction of the QP model's prediction (the
+        model is exact there, so the next QP would predict no further decrease).
+    osqp : dict, optional
+        OSQP settings merged over the defaults (``eps_abs``/``eps_rel`` 1e-4, no polishing).
+    """
+
+    method = "qp"
+
+    def __init__(self, *, beta: float = 0.5, pull: float = 0.0, max_iterations: int = 50,
+                 trust_region: float = 4.0, tolerance: float = 1e-5,
+                 safety_margin: float = 1e-3, penalty: float = 1e3, constraint_rows: int = 16,
+                 model_accuracy: float = 0.01,
+                 osqp: dict | None = None):
+        self.beta = check_positive(beta, "QPRefinement beta", allow_zero=True)
+        if self.beta > 1.0:
+            raise TdmpError(f"QPRefinement beta: must be in [0, 1], got {beta}")
+        self.pull = check_positive(pull, "QPRefinement pull", allow_zero=True)
+        self.max_iterations = check_positive(max_iterations, "QPRefinement max_iterations",
+                                             integer=True)
+        self.trust_region = check_positive(trust_region, "QPRefinement trust_region")
+        self.tolerance = check_positive(tolerance, "QPRefinement tolerance")
+        self.safety_margin = check_positive(safety_margin, "QPRefinement safety_margin",
+                                            allow_zero=True)
+        self.penalty = check_positive(penalty, "QPRefinement penalty")
+        # Polishing off: OSQP 1.x prints "Polishing not needed" on every solve without active
+        # constraints, verbose or not (osqp/osqp#785); steps are judged on the exact merit.
+        self.osqp = {"verbose": False, "eps_abs": 1e-4, "eps_rel": 1e-4, "polishing": False,
+                     "max_iter": 20000, "warm_starting": True}
+        if osqp is not None:
+            import osqp as osqp_module
+
+            known = {name for name in vars(osqp_module.ext_builtin.OSQPSettings)
+                     if not name.startswith("_")} | {"solver_type", "cg_preconditioner"}
+            unknown = sorted(set(osqp) - known)
+            if unknown:
+                raise TdmpError(f"QPRefinement osqp: unknown OSQP setting(s) {unknown}")
+            self.osqp |= dict(osqp)
+        self.constraint_rows = check_positive(constraint_rows, "QPRefinement constraint_rows",
+                                              integer=True)
+        self.model_accuracy = check_positive(model_accuracy, "QPRefinement model_accuracy",
+                                             allow_zero=True)
+        self._linearisations = {}
+        self._qps = {}
+
+    def get_params(self) -> dict:
+        return {"beta": self.beta, "pull": self.pull, "max_iterations": self.max_iterations,
+                "trust_region": self.trust_region, "tolerance": self.tolerance,
+                "safety_margin": self.safety_margin, "penalty": self.penalty,
+                "constraint_rows": self.constraint_rows, "model_accuracy": self.model_accuracy}
+
+    def cost(self, problem, index: int, normalisation: CostNormalisation | None = None,
+             pull_target=None) -> DemoCost:
+        """The refinement cost this refiner minimises for demonstration ``index``."""
+        normalisation = normalisation or cost_normalisation(problem)
+        return DemoCost(problem, index, normalisation, beta=self.beta,
+                        pull_target=pull_target,
+                        pull=self.pull if pull_target is not None else 0.0)
+
+    def _context(self, problem, index, normalisation, pull_target) -> _Context:
+        cost = self.cost(problem, index, normalisation, pull_target)
+        norm = cost.normalisation
+        p = int(np.prod(cost.shape))
+        key = (id(problem), cost.signature())
+        cached = self._linearisations.get(key)
+        if cached is None or cached[0] is not problem:
+            cached = self._linearisations[key] = (problem, cost.linearisation())
+        n_t = problem.times.size
+        per_obstacle = min(self.constraint_rows, n_t)
+        return _Context(cost=cost, linearisation=cached[1], p=p,
+                        sigma=float(np.sqrt(norm.weight_spread / p)),
+                        clearance=problem.task.clearance + self.safety_margin * norm.length,
+                        n_t=n_t, per_obstacle=per_obstacle,
+                        n_rows=len(cost.obstacles) * per_obstacle)
+
+    def _qp(self, p: int, n_rows: int) -> _FixedPatternQP:
+        qp = self._qps.get((p, n_rows))
+        if qp is None:
+            qp = self._qps[(p, n_rows)] = _FixedPatternQP(p, n_rows, settings=self.osqp)
+        return qp
+
+    def _step_model(self, context: _Context, w: np.ndarray, delta: float) -> dict:
+        """The QP of one SCP step at weights w (flattened): see the module docstring."""
+        cost, sigma, n_t = context.cost, context.sigma, context.n_t
+        spread = cost.normalisation.weight_spread
+        main, path = context.linearisation
+        e, je, all_dist, all_jd = main(w, cost.start, cost.goal)
+        if np.any(all_dist < 0):
+            all_jd = self._penetration_rows(cost, path(w, cost.start, cost.goal), all_dist,
+                                            all_jd, n_t)
+        # The closest samples to each obstacle carry the linearised constraints; the rest
+        # are checked exactly by the merit of the step.
+        chosen = np.argsort(all_dist.reshape(-1, n_t), axis=1)[:, :context.per_obstacle]
+        chosen = (chosen + n_t * np.arange(len(cost.obstacles))[:, None]).ravel()
+        dist, jd = all_dist[chosen], all_jd[chosen]
+        gradient = 2.0 * cost.alpha * (w - cost.demo_weights.ravel()) / spread
+        if cost.pull > 0:
+            gradient = gradient + 2.0 * cost.pull * (w - cost.pull_target.ravel()) / spread
+        quad = 2.0 * (cost.alpha + cost.pull) / spread
+        rows = sigma * jd
+        # Rows that cannot become active inside the trust region are switched off (the
+        # linearised distance moves at most ||sigma J_j||_1 Delta): fewer near-duplicate
+        # rows, which is what slows ADMM down here.
+        reach = np.abs(rows).sum(axis=1) * delta
+        return {"gradient": sigma * (gradient + 2.0 * je.T @ e),
+                "hessian": sigma**2 * (quad * np.eye(context.p) + 2.0 * je.T @ je),
+                "rows": rows,
+                "row_lower": np.where(dist - context.clearance > reach, -np.inf,
+                                      context.clearance - dist),
+                "delta": delta, "sigma": sigma, "samples": chosen, "residuals": e,
+                "residual_jacobian": je, "distances": all_dist, "jacobian": all_jd}
+
+    @staticmethod
+    def _penetration_rows(cost, path, distances, jacobian, n_t):
+        """Distance rows for samples inside an obstacle, all pushed to one side.
+
+        Inside an obstacle the distance gradients of a path that crosses it point in
+        opposite directions on either side of the center, and a linearised step can "meet"
+        them by stretching the path through the obstacle. Instead, every penetrating sample
+        gets the same direction: the path's normal at its deepest sample, towards the side
+        of the path away from the obstacle's center (the cheaper way round).
+        """
+        plane, plane_jacobian = path
+        xy = plane.reshape(2, n_t).T
+        jx, jy = plane_jacobian[:n_t], plane_jacobian[n_t:]
+        jacobian = jacobian.copy()
+        for o, obstacle in enumerate(cost.obstacles):
+            block = distances[o * n_t:(o + 1) * n_t]
+            inside = np.flatnonzero(block < 0)
+            if inside.size == 0:
+                continue
+            deepest = int(inside[np.argmin(block[inside])])
+            tangent = xy[min(deepest + 1, n_t - 1)] - xy[max(deepest - 1, 0)]
+            normal = np.array([-tangent[1], tangent[0]]) / max(np.linalg.norm(tangent), 1e-12)
+            offset = xy[deepest] - np.asarray(obstacle.center, dtype=float)
+            side = 1.0 if normal @ offset >= 0 else -1.0
+            rows = side * (normal[0] * jx[inside] + normal[1] * jy[inside])
+            jacobian[o * n_t + inside] = rows
+        return jacobian
+
+    def step_qp(self, problem, index: int, weights=None, delta: float | None = None,
+                normalisation: CostNormalisation | None = None) -> dict:
+        """Build and solve one SCP step's QP (for inspection and tests).
+
+        Returns the QP in the step u = (w - weights) / sigma (``hessian`` P, ``gradient`` g,
+        distance ``rows`` with lower bounds ``row_lower``, box ``delta``), its solution ``u``
+        and OSQP's multipliers ``dual`` (rows first, then the box).
+        """
+        context = self._context(problem, index, normalisation, None)
+        cost = context.cost
+        w = (cost.demo_weights if weights is None else
+             np.asarray(weights, dtype=float)).ravel()
+        model = self._step_model(context, w, self.trust_region if delta is None else delta)
+        qp = _FixedPatternQP(context.p, context.n_rows, settings=self.osqp)
+        model["u"] = qp.solve(model["hessian"], model["gradient"], model["rows"],
+                              model["row_lower"], model["delta"])
+        model["dual"] = qp.dual
+        return model
+
+    def refine(self, problem, index: int, normalisation: CostNormalisation | None = None,
+               pull_target=None, initial=None) -> RefinementResult:
+        """Refine demonstration ``index`` of ``problem``; see the module docstring.
+
+        Parameters
+        ----------
+        problem : tdmp.Problem
+        index : int
+        normalisation : CostNormalisation, optional
+            Shared scales (computed from the problem when omitted).
+        pull_target : ndarray, shape (d, n_basis), optional
+            w_hat of eq. 28.
+        initial : ndarray, shape (d, n_basis), optional
+            Starting weights (default: the demonstration's).
+        """
+
+        started = time.perf_counter()
+        context = self._context(problem, index, normalisation, pull_target)
+        cost, norm, p, sigma = context.cost, context.cost.normalisation, context.p, context.sigma
+        clearance = context.clearance
+        rho = self.penalty / max(norm.length, 1e-12)
+
+        def merit(values):
+            violation = np.maximum(clearance - values["min_clearance"], 0.0)
+            return values["cost"] + rho * violation
+
+        w = (cost.demo_weights if initial is None else
+             np.asarray(initial, dtype=float).reshape(cost.shape)).ravel().copy()
+        current = cost.evaluate(w[None])
+        rollouts = 1
+        history = [(rollouts, float(current["cost"][0]), float(current["min_clearance"][0]))]
+        qp = self._qp(p, context.n_rows)
+        max_delta = 1e3 * self.trust_region
+        delta, status, iterations = self.trust_region, "max_iterations", 0
+        for iterations in range(1, self.max_iterations + 1):  # noqa: B007
+            model = self._step_model(context, w, delta)
+            gradient, hessian, rows, row_lower = (model[k] for k in
+                                                  ("gradient", "hessian", "rows", "row_lower"))
+            all_dist = model["distances"]
+            try:
+                u = qp.solve(hessian, gradient, rows, row_lower, delta)
+            except _Infeasible:
+                # The linearised constraints cannot be met inside the trust region: widen it
+                # (a movement through an obstacle may need a long first step).
+                if delta >= max_delta:
+                    raise TdmpError(self._infeasible_message(problem, index, cost, all_dist,
+                                                             model["jacobian"], clearance)
+                                    ) from None
+                delta = min(4.0 * delta, max_delta)
+                continue
+            except _SolverFailure as exc:
+                raise TdmpError(f"QP refinement of demonstration {index}: OSQP {exc} at "
+                                f"iteration {iterations}") from None
+            violation_now = max(float(np.max(clearance - all_dist, initial=0.0)), 0.0)
+            model_decrease = rho * violation_now - (gradient @ u + 0.5 * u @ hessian @ u)
+            merit_now = float(merit(current)[0])
+            if model_decrease <= self.tolerance * (1.0 + abs(merit_now)):
+                feasible = current["min_clearance"][0] >= problem.task.clearance
+                status = "converged" if feasible else "stalled"
+                break
+            trial_w = w + sigma * u
+            trial = cost.evaluate(trial_w[None])
+            rollouts += 1
+            ratio = (merit_now - float(merit(trial)[0])) / model_decrease
+            if ratio >= 0.1:
+                w, current = trial_w, trial
+                history.append((rollouts, float(current["cost"][0]),
+                                float(current["min_clearance"][0])))
+                interior = np.max(np.abs(u)) < 0.5 * delta
+                unconstrained = np.all(rows @ u > row_lower + 1e-6 * norm.length)
+                if (abs(ratio - 1.0) < self.model_accuracy and interior and unconstrained
+                        and current["min_clearance"][0] >= clearance):
+                    # The convex model predicted this step's merit decrease exactly and its
+                    # minimiser lies inside the trust region, away from every linearised
+                    # constraint: another QP would only confirm it.
+                    status = "converged"
+                    break
+                if ratio > 0.75 and not interior:
+                    delta = min(2.0 * delta, max_delta)
+            else:
+                delta *= 0.25
+                if delta < 1e-8 * self.trust_region:
+                    status = "trust region collapsed"
+                    break
+        min_clearance = float(current["min_clearance"][0])
+        return RefinementResult(
+            weights=w.reshape(cost.shape), cost=float(current["cost"][0]),
+            min_clearance=min_clearance, feasible=min_clearance >= problem.task.clearance,
+            rollouts=rollouts, seconds=time.perf_counter() - started, iterations=iterations,
+            status=status, history=history)
+
+    @staticmethod
+    def _infeasible_message(problem, index, cost, dist, rows, clearance) -> str:
+        """Why no step can meet the clearance: usually a fixed start or goal too close."""
+        n_t = problem.times.size
+        stuck = np.flatnonzero((dist < clearance) & (np.abs(rows).sum(axis=1) < 1e-9))
+        where = ""
+        if stuck.size:
+            obstacle, sample = divmod(int(stuck[0]), n_t)
+            which = "start" if sample == 0 else "goal" if sample == n_t - 1 else f"sample {sample}"
+            where = (f": its {which} is within the clearance of obstacle {obstacle} and no "
+                     f"weight change can move it")
+        return (f"QP refinement of demonstration {index} (query "
+                f"{format_point(cost.query)}): no step meets the clearance "
+                f"{problem.task.clearance:g}{where}")
+
+
+def line_search(problem, index: int, target, *, beta: float = 0.5,
+                normalisation: CostNormalisation | None = None, samples: int = 41,
+                safety_margin: float = 1e-3) -> RefinementResult:
+    """The paper's 1-D refinement w <- w + lambda (w_hat - w), lambda in [0, 1].
+
+    Evaluates ``samples`` values of lambda in one batched rollout and keeps the one with the
+    lowest cost among those that meet the clearance (the lowest violation if none does).
+    """
+    started = time.perf_counter()
+    normalisation = normalisation or cost_normalisation(problem)
+    cost = DemoCost(problem, index, normalisation, beta=beta)
+    target = np.asarray(target, dtype=float).reshape(cost.shape)
+    lambdas = np.linspace(0.0, 1.0, int(samples))
+    candidates = cost.demo_weights[None] + lambdas[:, None, None] * (target - cost.demo_weights)
+    values = cost.evaluate(candidates)
+    clearance = problem.task.clearance + safety_margin * normalisation.length
+    feasible = values["min_clearance"] >= clearance
+    best = (int(np.argmin(np.where(feasible, values["cost"], np.inf))) if feasible.any()
+            else int(np.argmax(values["min_clearance"])))
+    history = [(i + 1, float(c), float(m)) for i, (c, m) in
+               enumerate(zip(values["cost"], values["min_clearance"]))]
+    min_clearance = float(values["min_clearance"][best])
+    return RefinementResult(weights=candidates[best], cost=float(values["cost"][best]),
+                            min_clearance=min_clearance,
+                            feasible=min_clearance >= problem.task.clearance,
+                            rollouts=len(lambdas), seconds=time.perf_counter() - started,
+                            iterations=1, status=f"lambda = {lambdas[best]:.3g}",
+                            history=history)

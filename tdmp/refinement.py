@@ -1,0 +1,116 @@
+"""Refine every demonstration of a problem (Algorithm 1, step 1) and write the result.
+
+:func:`refine_demonstrations` runs a refiner (:class:`tdmp.QPRefinement` or
+:class:`tdmp.PI2`) on each demonstration with shared cost scales and returns a
+:class:`RefinedDemonstrations`, whose :meth:`~RefinedDemonstrations.save` writes the contract's
+refined-demonstrations file.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .pi2 import PI2
+from .problem import Demonstrations
+from .qp_refinement import QPRefinement
+from .refinement_cost import cost_normalisation
+from .validation import TdmpError
+
+__all__ = ["REFINERS", "RefinedDemonstrations", "make_refiner", "refine_demonstrations"]
+
+#: Refinement methods by their command-line name.
+REFINERS = {"qp": "sequential QPs in OSQP", "pi2": "PI2 (per-step cost-to-go)",
+            "pibb": "PI^BB (one cost per rollout)"}
+
+
+def make_refiner(method: str, seed: int | None = None, **settings):
+    """A refiner by name ("qp", "pi2", "pibb"); ``settings`` go to its constructor."""
+    if method == "qp":
+        return QPRefinement(**settings)
+    if method in ("pi2", "pibb"):
+        return PI2(variant=method, seed=seed, **settings)
+    raise TdmpError(f"unknown refinement method {method!r}; expected one of "
+                    f"{', '.join(REFINERS)}")
+
+
+@dataclass
+class RefinedDemonstrations:
+    """Refined weights and movements of every demonstration.
+
+    Attributes
+    ----------
+    demos : Demonstrations
+        Queries, times and the refined movements (rollouts of ``weights`` from each
+        demonstration's own start to its own goal).
+    weights : ndarray, shape (M, d, n_basis)
+    cost, min_clearance, seconds : ndarray, shape (M,)
+    rollouts : ndarray of int, shape (M,)
+    feasible : ndarray of bool, shape (M,)
+    method : str
+    results : list of RefinementResult
+        Per demonstration, with the learning curve in ``history``.
+    """
+
+    demos: Demonstrations
+    weights: np.ndarray
+    cost: np.ndarray
+    min_clearance: np.ndarray
+    rollouts: np.ndarray
+    seconds: np.ndarray
+    feasible: np.ndarray
+    method: str
+    results: list = field(default_factory=list)
+
+    def save(self, path):
+        """The contract's refined-demonstrations npz (atomically)."""
+        return self.demos.save(path, weights=self.weights, cost=self.cost,
+                               min_clearance=self.min_clearance,
+                               rollouts=self.rollouts.astype(np.int64), seconds=self.seconds,
+                               feasible=self.feasible, method=np.array(self.method))
+
+    def as_problem(self, problem):
+        """A copy of ``problem`` whose demonstrations are the refined movements."""
+        from .problem import Problem
+
+        return Problem(problem.dmp, problem.task, self.demos)
+
+
+def refine_demonstrations(problem, refiner, *, pull_targets=None,
+                          progress: Callable[[int, int], None] | None = None
+                          ) -> RefinedDemonstrations:
+    """Refine each demonstration of ``problem`` with ``refiner``.
+
+    Parameters
+    ----------
+    problem : tdmp.Problem
+    refiner : QPRefinement or PI2
+    pull_targets : ndarray, shape (M, d, n_basis), optional
+        Model predictions at the demonstrations' queries for eq. 28's pull.
+    progress : callable, optional
+        ``progress(done, total)`` after each demonstration.
+    """
+    normalisation = cost_normalisation(problem)
+    m = problem.demos.n_demos
+    results = []
+    for i in range(m):
+        target = None if pull_targets is None else pull_targets[i]
+        results.append(refiner.refine(problem, i, normalisation, pull_target=target))
+        if progress is not None:
+            progress(i + 1, m)
+    weights = np.stack([r.weights for r in results])
+    demos = problem.demos
+    movements = problem.dmp.rollout(weights, demos.trajectories[:, 0],
+                                    demos.trajectories[:, -1], demos.times)
+    refined = Demonstrations(demos.queries, np.ascontiguousarray(movements), demos.times,
+                             source=f"{demos.source} refined by {refiner.method}")
+    return RefinedDemonstrations(
+        demos=refined, weights=weights, cost=np.array([r.cost for r in results]),
+        min_clearance=np.array([r.min_clearance for r in results]),
+        rollouts=np.array([r.rollouts for r in results], dtype=int),
+        seconds=np.array([r.seconds for r in results]),
+        feasible=np.array([r.feasible for r in results], dtype=bool), method=refiner.method,
+        results=results)
+
