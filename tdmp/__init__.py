@@ -26,8 +26,8 @@ __all__ = [
     "KernelRegression", "Obstacle", "PI2", "PlanarArm", "Problem", "QPRefinement",
     "RBFRegression", "RefinedDemonstrations", "RolloutMap",
     "Task", "TaskCost", "TaskOrientedRegression", "TdmpError", "circle_path", "line_path",
-    "line_search", "load_model", "load_problem",
-    "make_estimator", "make_refiner", "min_jerk_profile", "min_signed_distance", "plan_demonstrations",
+    "line_search", "load_model", "load_problem", "make_estimator", "make_refiner",
+    "min_jerk_profile", "min_signed_distance", "plan_demonstrations",
     "plan_path", "read_queries", "refine_demonstrations", "scenarios",
 ]
 __version__ = "0.1.0"
