@@ -161,7 +161,7 @@ class QPRefinement:
     method = "qp"
 
     def __init__(self, *, beta: float = 0.5, pull: float = 0.0, max_iterations: int = 50,
-                 trust_region: float = 4.0, tolerance: float = 1e-5,
+                 trust_region: float = 4.0, tolerance: float = 1e-3,
                  safety_margin: float = 1e-3, penalty: float = 1e3, constraint_rows: int = 16,
                  model_accuracy: float = 0.01,
                  osqp: dict | None = None):

@@ -21,6 +21,7 @@ SCENARIOS = {
     "arm_approach": "Figs. 7, 8: two-link arm, joint-space DMP, task-space goal query",
     "arm_circles": "Figs. 9, 10: two-link arm drawing circles, radius query",
     "several_obstacles": "Fig. 11: 1-D goal query, several obstacles",
+    "crossing_demos": "refinement: straight-line demonstrations that cut through the obstacle",
 }
 
 _PACKAGE = Path(__file__).resolve().parent
