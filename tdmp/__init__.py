@@ -11,6 +11,7 @@ from .geometry import Circle, Ellipse, Obstacle, min_signed_distance
 from .io import read_queries
 from .kernel_regression import KernelRegression
 from .kinematics import PlanarArm
+from .model_switching import ModelSwitching
 from .pi2 import PI2
 from .planner import circle_path, line_path, min_jerk_profile, plan_demonstrations, plan_path
 from .problem import Demonstrations, Problem, Task, load_problem
@@ -23,7 +24,7 @@ from .validation import TdmpError
 
 __all__ = [
     "DMP", "Circle", "Demonstrations", "Ellipse", "Generalizer", "Generated",
-    "KernelRegression", "Obstacle", "PI2", "PlanarArm", "Problem", "QPRefinement",
+    "KernelRegression", "ModelSwitching", "Obstacle", "PI2", "PlanarArm", "Problem", "QPRefinement",
     "RBFRegression", "RefinedDemonstrations", "RolloutMap",
     "Task", "TaskCost", "TaskOrientedRegression", "TdmpError", "circle_path", "line_path",
     "line_search", "load_model", "load_problem", "make_estimator", "make_refiner",

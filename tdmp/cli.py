@@ -121,10 +121,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     fit.add_argument("--method", required=True, choices=method_names(),
                      help="kr: kernel regression (tricube); lwr: RBF-based LWR with "
-                          "leave-one-out hyperparameters")
+                          "leave-one-out hyperparameters; task: one task-oriented model "
+                          "(eq. 18, CasADi/IPOPT); switching: Algorithm 1 (refinement, EM "
+                          "over local task-oriented models)")
     fit.add_argument("--out", required=True, help="model file to write (.npz)")
     fit.add_argument("--seed", type=int, default=0,
-                     help="random seed for methods that sample (kr and lwr are deterministic)")
+                     help="random seed for methods that sample (switching with PI2 "
+                          "refinement; the others are deterministic)")
     fit.set_defaults(run=_fit)
 
     generate = commands.add_parser(

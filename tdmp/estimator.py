@@ -258,11 +258,12 @@ def method_names() -> tuple[str, ...]:
 
 def _methods() -> dict:
     from .kernel_regression import KernelRegression
+    from .model_switching import ModelSwitching
     from .rbf_regression import RBFRegression
     from .task_regression import TaskOrientedRegression
 
     return {cls.method: cls for cls in (KernelRegression, RBFRegression,
-                                        TaskOrientedRegression)}
+                                        TaskOrientedRegression, ModelSwitching)}
 
 
 def make_estimator(method: str, *, seed: int = 0) -> Generalizer:

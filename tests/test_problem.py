@@ -204,5 +204,7 @@ def test_shipped_scenarios_load_imitate_and_are_clear(name):
     clearance = task.min_clearance(demos.queries, demos.trajectories)
     if name == "ellipse_outlier":
         assert np.sum(clearance < 0) == 1  # exactly the planted outlier collides
+    elif name == "crossing_demos":
+        assert np.sum(clearance < 0) == 7  # straight lines through the circle, by design
     else:
         assert np.all(clearance >= task.clearance)

@@ -1,0 +1,485 @@
+"""Model switching: Algorithm 1 in full (refinement, EM over local models, task models).
+
+:class:`ModelSwitching` (``tdmp fit --method switching``):
+
+1. **Refinement** (step 1): every demonstration's weights are refined for the task cost under
+   the clearance constraints (:class:`tdmp.QPRefinement` by default, PI2 or PI^BB as options),
+   once before the EM loop or, with ``refine_in_loop``, again after every EM round with eq.
+   28's pull towards the sample's current model prediction.
+2. **Initial models**: training queries are linked to their nearest neighbours (in queries
+   normalised by ``query_bounds``); a link is kept if the movement with the two samples'
+   averaged weights, at the midpoint query, keeps the clearance. The connected components are
+   the initial models (one model when every link holds, as in the paper; a singular point
+   splits the samples into the two sides). Components smaller than ``num_min`` start in D.
+3. **EM** (step 2, :func:`tdmp.em.run_em`): the M-step fits RBF-LWR on each model's samples
+   (eq. 26: leave-one-out weight error); the E-step scores sample j under model m by eq. 23 on
+   the model's leave-one-out prediction (closed form) if j is in m, its plain prediction
+   otherwise, with the cost normalised as
+
+       c = alpha ||w - w_hat||^2 / s_w + beta max(0, R(w_hat) - R(w)) + kappa v / L,
+
+   s_w the demonstrations' weight spread, R the task cost normalised to the demonstrations
+   (R = 1 on average), v the clearance violation of w_hat's movement, L the mean path length
+   and kappa = 100 (a violation of 1 % of the path costs as much as an error the size of the
+   demonstrations' spread). Then c = 1 is "as bad as using another demonstration", and
+   sigma = 0.5 in eq. 22 puts p = exp(-c^2 / 2 sigma^2) at 0.14 there.
+4. **Task models**: each final model is a :class:`tdmp.TaskOrientedRegression` (eq. 18) on its
+   samples, verified over its cell: the part of ``query_bounds`` whose nearest training query
+   belongs to the model (the bounding box of the cell's grid points).
+
+Prediction (``model_index``): among the models the prior of eq. 24 allows at the query, the
+one whose own prediction keeps the clearance with the lowest task cost R; if none allowed
+does, any model that does; otherwise the one with the largest clearance. The whole domain is
+checked on a dense grid after fitting (``verified_min_clearance_``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from .em import EMResult, likelihood, local_support_prior, run_em
+from .estimator import Generalizer
+from .problem import Demonstrations, Problem
+from .rbf_regression import RBFRegression
+from .refinement import REFINERS, make_refiner, refine_demonstrations
+from .refinement_cost import cost_normalisation
+from .task_regression import TaskOrientedRegression, query_grid, task_cost_values
+from .validation import TdmpError, check_positive, format_point
+
+__all__ = ["ModelSwitching"]
+
+#: Weight of the clearance violation (per unit of mean path length) in the E-step cost.
+VIOLATION_WEIGHT = 100.0
+
+
+class ModelSwitching(Generalizer):
+    """Task-oriented local models with model switching (Algorithm 1).
+
+    Parameters
+    ----------
+    beta : float
+        Task-cost weight in [0, 1) for refinement, the E-step cost and the task models.
+    sigma : float
+        Spread of eq. 22 (0.5 in the paper), on the normalised cost (module docstring).
+    p_min : float
+        Minimum posterior score for a sample to join a model.
+    num_min : int
+        Minimum size of a model; smaller unsorted sets are outliers.
+    max_em_rounds : int
+    refine : {"qp", "pi2", "pibb", "none"}
+    refine_in_loop : bool
+        Refine again after every EM round, pulled towards the model predictions (eq. 28).
+    neighbours : int, optional
+        Links per sample in the initial graph (default 2 per query dimension).
+    verify_resolution : int, optional
+        Grid points per query dimension for the final check (default 201 / 41 / 12).
+    require_verified : bool
+        Raise if some grid query gets a movement closer than the clearance.
+    seed : int
+        For PI2 refinement.
+    task_options : dict, optional
+        Keyword arguments of every local :class:`tdmp.TaskOrientedRegression` (``beta`` is
+        this estimator's).
+
+    Attributes
+    ----------
+    models_ : list of TaskOrientedRegression
+    labels_ : ndarray of int, shape (M,)
+        Model of each training sample (-1: outlier).
+    outliers_ : ndarray of int
+        Indices of the samples no model took.
+    centers_ : ndarray, shape (K, k)
+        Centers of the models' training queries, normalised by ``query_bounds`` (eq. 24).
+    cells_ : list of ndarray, shape (k, 2)
+        Query box each task model was verified on.
+    em_ : EMResult
+    refined_ : RefinedDemonstrations or None
+    initial_labels_ : ndarray of int
+    verified_, verified_min_clearance_, verification_grid_
+        The final check over the whole domain.
+    fit_seconds_ : dict
+        Wall time of refinement, EM, task models and verification.
+    """
+
+    method = "switching"
+
+    def __init__(self, *, beta: float = 0.5, sigma: float = 0.5, p_min: float = 0.1,
+                 num_min: int = 2, max_em_rounds: int = 8, refine: str = "qp",
+                 refine_in_loop: bool = False, neighbours: int | None = None,
+                 verify_resolution: int | None = None, require_verified: bool = True,
+                 seed: int = 0, task_options: dict | None = None):
+        beta = check_positive(beta, "ModelSwitching beta", allow_zero=True)
+        if beta >= 1:
+            raise TdmpError(f"ModelSwitching beta: must be in [0, 1), got {beta}")
+        self.beta = beta
+        self.sigma = check_positive(sigma, "ModelSwitching sigma")
+        self.p_min = check_positive(p_min, "ModelSwitching p_min", allow_zero=True)
+        if self.p_min > 1:
+            raise TdmpError(f"ModelSwitching p_min: must be in [0, 1], got {p_min}")
+        self.num_min = check_positive(num_min, "ModelSwitching num_min", integer=True)
+        self.max_em_rounds = check_positive(max_em_rounds, "ModelSwitching max_em_rounds",
+                                            integer=True)
+        if refine not in (*REFINERS, "none"):
+            raise TdmpError(f"ModelSwitching refine: expected one of "
+                            f"{', '.join((*REFINERS, 'none'))}, got {refine!r}")
+        self.refine = refine
+        self.refine_in_loop = bool(refine_in_loop)
+        if self.refine_in_loop and refine == "none":
+            raise TdmpError("ModelSwitching refine_in_loop: needs a refine method")
+        self.neighbours = (None if neighbours is None else
+                           check_positive(neighbours, "ModelSwitching neighbours",
+                                          integer=True))
+        self.verify_resolution = (None if verify_resolution is None else
+                                  check_positive(verify_resolution,
+                                                 "ModelSwitching verify_resolution",
+                                                 integer=True))
+        self.require_verified = bool(require_verified)
+        self.seed = int(seed)
+        self.task_options = dict(task_options or {})
+        try:
+            TaskOrientedRegression(beta=self.beta, **self.task_options)
+        except TypeError as exc:
+            raise TdmpError(f"ModelSwitching task_options: {exc}") from None
+
+    def get_params(self) -> dict:
+        return {"beta": self.beta, "sigma": self.sigma, "p_min": self.p_min,
+                "num_min": self.num_min, "max_em_rounds": self.max_em_rounds,
+                "refine": self.refine, "refine_in_loop": self.refine_in_loop,
+                "neighbours": self.neighbours, "verify_resolution": self.verify_resolution,
+                "require_verified": self.require_verified, "seed": self.seed,
+                "task_options": self.task_options}
+
+    # ------------------------------------------------------------------ helpers
+    def _normalise(self, queries) -> np.ndarray:
+        bounds = self.bounds_
+        return (np.atleast_2d(queries) - bounds[:, 0]) / (bounds[:, 1] - bounds[:, 0])
+
+    def _movements(self, queries, targets):
+        """Rollouts (n, T, d) of regression targets at queries."""
+        problem = self.problem_
+        weights, goals = self.split_targets(targets)
+        if goals is None:
+            goals = problem.goals(queries)
+        return problem.dmp.rollout(weights, problem.starts(queries), goals, problem.times)
+
+    def _task_costs(self, queries, targets):
+        """(R, clearance) of the movements of ``targets`` at ``queries``."""
+        problem = self.problem_
+        weights, goals = self.split_targets(targets)
+        starts = problem.starts(queries)
+        if goals is None:
+            goals = problem.goals(queries)
+        costs = task_cost_values(problem, self.cost_scales_, queries, weights, starts, goals)
+        paths = problem.dmp.rollout(weights, starts, goals, problem.times)
+        return costs, problem.task.min_clearance(queries, paths)
+
+    def sample_costs(self, targets, predictions, queries) -> np.ndarray:
+        """Eq. 23 with the module's normalisation, per sample: shape (n,)."""
+        spread = self.weight_spread_
+        n_w = self.dim_ * self.dmp_.n_basis
+        error = np.sum((targets[:, :n_w] - predictions[:, :n_w]) ** 2, axis=1) / spread
+        if self.goal_regressed_:
+            goal_error = np.sum((targets[:, n_w:] - predictions[:, n_w:]) ** 2, axis=1)
+            error = error + goal_error / self.path_length_**2
+        r_pred, clearance = self._task_costs(queries, predictions)
+        r_own, _ = self._task_costs(queries, targets)
+        violation = np.maximum(self.problem_.task.clearance - clearance, 0.0)
+        return ((1 - self.beta) * error + self.beta * np.maximum(r_pred - r_own, 0.0)
+                + VIOLATION_WEIGHT * violation / self.path_length_)
+
+    # ------------------------------------------------------------------ fitting
+    def _fit_targets(self, queries, targets) -> None:
+        started = time.perf_counter()
+        problem = self.problem_
+        task = problem.task
+        self.bounds_ = task.query_bounds
+        norm = cost_normalisation(problem)
+        self.cost_scales_ = norm.scales
+        self.weight_spread_ = norm.weight_spread
+        self.path_length_ = norm.length
+        seconds = {}
+        self.refined_ = None
+        if self.refine != "none":
+            targets = self._refine(targets, pull_targets=None)
+        seconds["refinement"] = time.perf_counter() - started
+        self.refined_targets_ = targets
+
+        tic = time.perf_counter()
+        self.initial_labels_ = self._initial_labels(queries, targets)
+        em = run_em(self.initial_labels_, lambda labels: self._e_step(labels, queries),
+                    p_min=self.p_min, num_min=self.num_min, max_rounds=self.max_em_rounds)
+        if self.refine_in_loop:
+            for _ in range(self.max_em_rounds):
+                pulls = self._loo_predictions(em.labels, queries, self.refined_targets_)
+                previous = em.labels
+                self.refined_targets_ = self._refine(targets, pull_targets=pulls)
+                em = run_em(previous, lambda labels: self._e_step(labels, queries),
+                            p_min=self.p_min, num_min=self.num_min,
+                            max_rounds=self.max_em_rounds)
+                if np.array_equal(em.labels, previous):
+                    break
+        self.em_ = em
+        self.labels_ = em.labels
+        self.outliers_ = em.outliers
+        seconds["em"] = time.perf_counter() - tic
+
+        tic = time.perf_counter()
+        self._fit_task_models(queries)
+        seconds["task_models"] = time.perf_counter() - tic
+        tic = time.perf_counter()
+        self._verify()
+        seconds["verification"] = time.perf_counter() - tic
+        seconds["total"] = time.perf_counter() - started
+        self.fit_seconds_ = seconds
+        if not self.verified_ and self.require_verified:
+            bad = self.verification_grid_[self._worst_grid_query]
+            raise TdmpError(f"model switching: with {len(self.models_)} model(s) the movement "
+                            f"for query {format_point(bad)} comes within "
+                            f"{self.verified_min_clearance_:.3g} of an obstacle (clearance "
+                            f"{task.clearance:g}); try a smaller num_min or p_min, or more "
+                            f"demonstrations near that query")
+
+    def _refine(self, targets, pull_targets):
+        problem = self.problem_
+        refiner = make_refiner(self.refine, seed=self.seed, beta=self.beta)
+        pulls = None
+        if pull_targets is not None:
+            pulls, _ = self.split_targets(pull_targets)
+            refiner = make_refiner(self.refine, seed=self.seed, beta=self.beta, pull=1.0)
+        refined = refine_demonstrations(problem, refiner, pull_targets=pulls)
+        self.refined_ = refined
+        goals = problem.demos.trajectories[:, -1]
+        return self.targets_from(refined.weights, goals)
+
+    def _sub_problem(self, indices, bounds=None) -> Problem:
+        problem = self.problem_
+        demos = problem.demos
+        weights, _ = self.split_targets(self.refined_targets_[indices])
+        trajectories = demos.trajectories[indices]
+        movements = problem.dmp.rollout(weights, trajectories[:, 0], trajectories[:, -1],
+                                        demos.times)
+        sub = Demonstrations(demos.queries[indices], np.ascontiguousarray(movements),
+                             demos.times, source=f"{demos.source} (model samples)")
+        task = problem.task
+        if bounds is not None:
+            task = dataclasses.replace(task, query_bounds=[tuple(b) for b in bounds])
+        return Problem(problem.dmp, task, sub)
+
+    def _initial_labels(self, queries, targets) -> np.ndarray:
+        """Connected components of the neighbour graph whose links keep the clearance."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        m, k = queries.shape
+        if m == 1:
+            return np.zeros(1, dtype=int)
+        z = self._normalise(queries)
+        n_links = min(self.neighbours or 2 * k, m - 1)
+        distances = np.linalg.norm(z[:, None] - z[None], axis=2)
+        np.fill_diagonal(distances, np.inf)
+        pairs = {tuple(sorted((i, int(j)))) for i in range(m)
+                 for j in np.argsort(distances[i])[:n_links]}
+        pairs = np.array(sorted(pairs))
+        midpoints = 0.5 * (queries[pairs[:, 0]] + queries[pairs[:, 1]])
+        averaged = 0.5 * (targets[pairs[:, 0]] + targets[pairs[:, 1]])
+        _, clearance = self._task_costs(midpoints, averaged)
+        keep = pairs[clearance >= self.problem_.task.clearance]
+        graph = coo_matrix((np.ones(len(keep)), (keep[:, 0], keep[:, 1])), shape=(m, m))
+        _, labels = connected_components(graph, directed=False)
+        sizes = np.bincount(labels)
+        labels = np.where(sizes[labels] >= self.num_min, labels, -1)
+        self.initial_links_ = {"links": len(pairs), "kept": len(keep)}
+        return labels
+
+    def _lwr(self, indices) -> RBFRegression:
+        n = None if len(indices) > 2 else 1
+        return RBFRegression(n_kernels=n).fit(self._sub_problem(indices))
+
+    def _loo_predictions(self, labels, queries, targets) -> np.ndarray:
+        """Each sample's prediction by its own model without it (or its targets if alone)."""
+        predictions = targets.copy()
+        for g in range(int(labels.max()) + 1):
+            members = np.flatnonzero(labels == g)
+            if members.size < 2:
+                continue
+            predictions[members] = self._lwr(members).leave_one_out()
+        return predictions
+
+    def _e_step(self, labels, queries) -> np.ndarray:
+        """M-step (LWR per model) and the posterior scores (M, K) of eqs. 21-24."""
+        targets = self.refined_targets_
+        m = len(queries)
+        k = int(labels.max()) + 1
+        costs = np.full((m, k), np.inf)
+        centers = np.zeros((k, queries.shape[1]))
+        z = self._normalise(queries)
+        for g in range(k):
+            members = np.flatnonzero(labels == g)
+            centers[g] = z[members].mean(axis=0)
+            predictions = np.empty_like(targets)
+            if members.size >= 2:
+                lwr = self._lwr(members)
+                predictions[:] = lwr._predict_targets(queries)
+                predictions[members] = lwr.leave_one_out()
+            else:
+                # One sample: its model is that sample (and says nothing about itself).
+                predictions[:] = targets[members[0]]
+            costs[:, g] = self.sample_costs(targets, predictions, queries)
+            if members.size < 2:
+                costs[members, g] = 0.0
+        allowed = local_support_prior(z, centers)
+        return likelihood(costs, self.sigma) * allowed
+
+    def _cells(self, k: int):
+        """Per model, the box of the grid queries whose nearest training query it owns."""
+        grid = query_grid(self.bounds_, self._resolution())
+        z_grid = self._normalise(grid)
+        owned = self.labels_ >= 0
+        z_train = self._normalise(self.problem_.demos.queries[owned])
+        nearest = np.argmin(np.linalg.norm(z_grid[:, None] - z_train[None], axis=2), axis=1)
+        owner = self.labels_[owned][nearest]
+        cells = []
+        for g in range(k):
+            points = grid[owner == g]
+            cells.append(np.stack([points.min(axis=0), points.max(axis=0)], axis=1)
+                         if len(points) else self.bounds_.copy())
+        return cells
+
+    def _fit_task_models(self, queries) -> None:
+        k = self.em_.n_models
+        if k == 0:
+            raise TdmpError("model switching: every sample ended as an outlier")
+        z = self._normalise(queries)
+        self.centers_ = np.stack([z[self.labels_ == g].mean(axis=0) for g in range(k)])
+        self.cells_ = self._cells(k)
+        self.models_ = []
+        for g in range(k):
+            members = np.flatnonzero(self.labels_ == g)
+            bounds = self.cells_[g].copy()
+            # A cell that is a single point along a dimension cannot be a query domain.
+            flat = bounds[:, 1] <= bounds[:, 0]
+            span = self.bounds_[:, 1] - self.bounds_[:, 0]
+            bounds[flat, 0] -= 1e-6 * span[flat]
+            bounds[flat, 1] += 1e-6 * span[flat]
+            sub = self._sub_problem(members, bounds)
+            model = TaskOrientedRegression(beta=self.beta, **self.task_options)
+            if members.size < 3:
+                model = TaskOrientedRegression(beta=self.beta, **({"n_kernels": 1}
+                                                                  | self.task_options))
+            try:
+                model.fit(sub)
+            except TdmpError as exc:
+                raise TdmpError(f"model switching: local model {g} (queries "
+                                f"{', '.join(format_point(q) for q in queries[members])}): "
+                                f"{exc}") from None
+            self.models_.append(model)
+
+    def _resolution(self) -> int:
+        k = self.query_dim_
+        return self.verify_resolution or (201 if k == 1 else 41 if k == 2 else 12)
+
+    def _verify(self) -> None:
+        grid = query_grid(self.bounds_, self._resolution())
+        targets, _, clearance = self._select(grid)
+        self.verification_grid_ = grid
+        self._worst_grid_query = int(np.argmin(clearance))
+        self.verified_min_clearance_ = float(clearance.min())
+        self.verified_ = bool(self.verified_min_clearance_ >= self.problem_.task.clearance)
+
+    # ------------------------------------------------------------------ prediction
+    def _select(self, queries):
+        """(targets, model index, clearance) by the selection rule of the module docstring."""
+        if not hasattr(self, "problem_"):
+            raise TdmpError("model switching: a loaded model needs the problem to choose "
+                            "between its models; use generate(queries, problem)")
+        n, k = len(queries), len(self.models_)
+        allowed = local_support_prior(self._normalise(queries), self.centers_)
+        all_targets = np.stack([model._predict_targets(queries) for model in self.models_])
+        costs = np.empty((k, n))
+        clearance = np.empty((k, n))
+        for g in range(k):
+            costs[g], clearance[g] = self._task_costs(queries, all_targets[g])
+        feasible = clearance >= self.problem_.task.clearance
+        # Lexicographic: allowed and feasible, then feasible, then the largest clearance.
+        score = np.where(feasible & allowed.T, costs, np.inf)
+        fallback = np.where(feasible, costs, np.inf)
+        choice = np.argmin(score, axis=0)
+        none_allowed = ~np.isfinite(score.min(axis=0))
+        choice[none_allowed] = np.argmin(fallback[:, none_allowed], axis=0)
+        none_feasible = ~np.isfinite(fallback.min(axis=0))
+        choice[none_feasible] = np.argmax(clearance[:, none_feasible], axis=0)
+        index = np.arange(n)
+        return all_targets[choice, index], choice, clearance[choice, index]
+
+    def _predict_targets(self, queries):
+        return self._select(queries)[0]
+
+    def model_index(self, queries) -> np.ndarray:
+        return self._select(self._queries(queries))[1]
+
+    def generate(self, queries, problem: Problem | None = None):
+        if problem is not None:
+            self.check_compatible(problem)
+            self.problem_ = problem
+            if not hasattr(self, "cost_scales_"):
+                self.cost_scales_ = cost_normalisation(problem).scales
+        return super().generate(queries, problem)
+
+    def summary(self) -> str:
+        sizes = [int(np.sum(self.labels_ == g)) for g in range(len(self.models_))]
+        return (f"model switching: {len(self.models_)} model(s) of sizes {sizes}, "
+                f"{len(self.outliers_)} outlier(s) {self.outliers_.tolist()}, EM "
+                f"{len(self.em_.rounds)} round(s) ({self.em_.stop_reason}); verified minimum "
+                f"clearance {self.verified_min_clearance_:.4g} over "
+                f"{len(self.verification_grid_)} grid queries")
+
+    # ------------------------------------------------------------------ model files
+    def _fitted_arrays(self) -> dict:
+        arrays = {"labels": self.labels_, "centers": self.centers_, "bounds": self.bounds_,
+                  "verification_grid": self.verification_grid_}
+        for g, model in enumerate(self.models_):
+            arrays[f"cell{g}"] = self.cells_[g]
+            for key, value in model._fitted_arrays().items():
+                arrays[f"model{g}_{key}"] = value
+        return arrays
+
+    def _fitted_info(self) -> dict:
+        return {"n_models": len(self.models_),
+                "models": [{"params": m.get_params(), "fitted": m._fitted_info()}
+                           for m in self.models_],
+                "em_rounds": self.em_.rounds, "stop_reason": self.em_.stop_reason,
+                "verified": self.verified_,
+                "verified_min_clearance": self.verified_min_clearance_,
+                "fit_seconds": self.fit_seconds_}
+
+    def _restore(self, arrays) -> None:
+        self._arrays = arrays
+
+    def _restore_info(self, info: dict) -> None:
+        arrays = self._arrays
+        self.labels_ = np.asarray(arrays["labels"], dtype=int)
+        self.outliers_ = np.flatnonzero(self.labels_ < 0)
+        self.centers_ = np.asarray(arrays["centers"], dtype=float)
+        self.bounds_ = np.asarray(arrays["bounds"], dtype=float)
+        self.verification_grid_ = np.asarray(arrays["verification_grid"], dtype=float)
+        self.models_, self.cells_ = [], []
+        for g, entry in enumerate(info["models"]):
+            model = TaskOrientedRegression(**entry["params"])
+            model.dmp_, model.times_ = self.dmp_, self.times_
+            model.query_dim_, model.dim_ = self.query_dim_, self.dim_
+            model.goal_regressed_ = self.goal_regressed_
+            prefix = f"model{g}_"
+            model._restore({key[len(prefix):]: value for key, value in arrays.items()
+                            if key.startswith(prefix)})
+            model._restore_info(entry["fitted"])
+            self.models_.append(model)
+            self.cells_.append(np.asarray(arrays[f"cell{g}"], dtype=float))
+        self.em_ = EMResult(labels=self.labels_, probabilities=np.zeros((0, 0)),
+                            rounds=list(info["em_rounds"]), stop_reason=info["stop_reason"])
+        self.verified_ = bool(info["verified"])
+        self.verified_min_clearance_ = float(info["verified_min_clearance"])
+        self.fit_seconds_ = dict(info["fit_seconds"])
+        del self._arrays

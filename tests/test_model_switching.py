@@ -1,0 +1,176 @@
+import numpy as np
+import pytest
+
+import tdmp
+from tdmp.cli import main
+from tdmp.em import likelihood, local_support_prior, run_em
+from tdmp.estimator import load_model
+from tdmp.model_switching import ModelSwitching
+
+TIMES = np.linspace(0.0, 1.0, 100)
+S = TIMES**3 * (10 - 15 * TIMES + 6 * TIMES**2)
+BUMP = np.sin(np.pi * S) ** 2
+CIRCLE = tdmp.Circle(center=(0.0, 4.0), radius=1.0)
+
+
+def side_path(q, side=None):
+    """Goal (q, 8); the bump takes the path round the circle on the side of q."""
+    side = np.sign(q) if side is None else side
+    return np.stack([q * S + side * 1.6 * BUMP, 8.0 * S], axis=1)
+
+
+def singular_problem(queries=(-2.0, -1.5, -1.0, -0.5, 0.5, 1.0, 1.5, 2.0), outlier=None):
+    queries = np.asarray(queries, dtype=float)
+    paths = [side_path(q) for q in queries]
+    if outlier is not None:                       # a straight line through the circle
+        paths[outlier] = np.stack([queries[outlier] * S, 8.0 * S], axis=1)
+    task = tdmp.Task(start=np.zeros(2), goal=lambda q: np.array([q[0], 8.0]),
+                     obstacles=[CIRCLE], query_bounds=[(-2.0, 2.0)], clearance=0.05)
+    return tdmp.Problem(tdmp.DMP(n_basis=10), task,
+                        tdmp.Demonstrations(queries[:, None], np.stack(paths), TIMES))
+
+
+def brute_clearance(paths):
+    return (np.min(np.linalg.norm(paths - np.array(CIRCLE.center), axis=-1), axis=-1)
+            - CIRCLE.radius)
+
+
+def test_prior_matches_brute_force():
+    rng = np.random.default_rng(0)
+    for k in (1, 2, 3):
+        centers = rng.uniform(size=(4, k))
+        queries = rng.uniform(-0.5, 1.5, size=(50, k))
+        allowed = local_support_prior(queries, centers)
+        for i, q in enumerate(queries):
+            for m, c_m in enumerate(centers):
+                blocked = any(float(np.dot(q - c_j, c_m - c_j)) < 0
+                              for j, c_j in enumerate(centers) if j != m)
+                assert allowed[i, m] == (not blocked)
+    # A model is always allowed at its own center, and with one model everywhere.
+    assert np.all(np.diag(local_support_prior(centers, centers)))
+    assert np.all(local_support_prior(queries, centers[:1]))
+
+
+def test_likelihood_is_the_peak_normalised_gaussian():
+    costs = np.array([0.0, 0.5, 1.0])
+    sigma = 0.5
+    density = np.exp(-costs**2 / (2 * sigma**2)) / (np.sqrt(2 * np.pi) * sigma)
+    np.testing.assert_allclose(likelihood(costs, sigma), density * np.sqrt(2 * np.pi) * sigma)
+
+
+def cluster_e_step(values, sigma=1.0, centre=np.mean):
+    """Synthetic E-step: a model is its samples' centre; cost = distance to it."""
+    def e_step(labels):
+        k = labels.max() + 1
+        centres = np.array([centre(values[labels == g]) for g in range(k)])
+        return likelihood(np.abs(values[:, None] - centres[None]), sigma)
+    return e_step
+
+
+def test_em_recovers_two_clusters_from_a_mixed_start():
+    values = np.array([0.0, 0.2, 0.4, 5.0, 5.2, 5.4])
+    result = run_em([0, 1, 0, 1, 0, 1], cluster_e_step(values, sigma=3.0), p_min=0.05,
+                    num_min=2)
+    assert result.stop_reason.startswith("converged")
+    np.testing.assert_array_equal(result.labels, [0, 0, 0, 1, 1, 1])
+
+
+def test_em_creates_a_model_from_the_unsorted_set():
+    values = np.array([0.0, 0.1, 0.2, 0.3, 6.0, 6.1])
+    result = run_em(np.zeros(6, dtype=int), cluster_e_step(values, sigma=0.5, centre=np.median),
+                    p_min=0.1, num_min=2)
+    np.testing.assert_array_equal(result.labels, [0, 0, 0, 0, 1, 1])
+    assert result.rounds[0]["created"] == 1 and result.n_models == 2
+
+
+def test_guard_stops_a_create_remove_cycle():
+    """Samples 4 and 5 fit no model, not even their own: without the guard, a model would
+    be created from them and removed again forever."""
+    def e_step(labels):
+        k = labels.max() + 1
+        probabilities = np.zeros((6, k))
+        for g in range(k):
+            probabilities[labels == g, g] = 1.0
+        probabilities[4, :] = 0.01
+        probabilities[5, :] = 0.02
+        return probabilities
+
+    result = run_em([0, 0, 0, 0, 0, 0], e_step, p_min=0.5, num_min=2, max_rounds=20)
+    assert result.stop_reason.startswith("converged")
+    assert len(result.rounds) <= 5
+    np.testing.assert_array_equal(result.labels, [0, 0, 0, 0, -1, -1])
+    assert any(r.get("dropped") for r in result.rounds)
+
+
+def test_singular_problem_two_models_collision_free_near_the_singular_point():
+    problem = singular_problem()
+    model = ModelSwitching().fit(problem)
+    assert len(model.models_) >= 2
+    assert model.outliers_.size == 0
+    # Dense grid with queries within 0.02 of the singular point q = 0.
+    grid = np.concatenate([np.linspace(-2, 2, 401), np.linspace(-0.02, 0.02, 41)])[:, None]
+    generated = model.generate(grid)
+    assert brute_clearance(generated.task_trajectories).min() >= problem.task.clearance - 1e-9
+    assert set(np.unique(generated.model_index)) == set(range(len(model.models_)))
+    # Closer to the ground truth (the family the demonstrations come from) than KR.
+    tests = np.array([-1.75, -0.75, -0.25, -0.02, 0.02, 0.25, 0.75, 1.75])[:, None]
+    truth = np.stack([side_path(q[0]) for q in tests])
+    kr = tdmp.KernelRegression().fit(problem).generate(tests)
+    ours = model.generate(tests)
+    error = np.max(np.linalg.norm(ours.task_trajectories - truth, axis=2), axis=1)
+    kr_error = np.max(np.linalg.norm(kr.task_trajectories - truth, axis=2), axis=1)
+    assert error.mean() < kr_error.mean()
+    assert brute_clearance(kr.task_trajectories).min() < 0      # KR does collide near 0
+
+
+def test_outlier_demonstration_is_flagged_and_only_it():
+    problem = singular_problem(queries=(0.6, 0.9, 1.2, 1.5, 1.8, 2.1), outlier=2)
+    problem = tdmp.Problem(problem.dmp, tdmp.Task(
+        start=np.zeros(2), goal=lambda q: np.array([q[0], 8.0]), obstacles=[CIRCLE],
+        query_bounds=[(0.6, 2.1)], clearance=0.05), problem.demos)
+    assert brute_clearance(problem.demos.trajectories)[2] < 0
+    model = ModelSwitching(refine="none").fit(problem)
+    np.testing.assert_array_equal(model.outliers_, [2])
+    assert len(model.models_) == 1
+    # With refinement every movement is repaired first; the outlier may still be flagged
+    # (its repair can pass the circle on the other side), the others are not.
+    repaired = ModelSwitching(refine="qp").fit(problem)
+    assert set(repaired.outliers_.tolist()) <= {2}
+    assert brute_clearance(repaired.refined_.demos.trajectories).min() >= 0.05
+
+
+def test_model_file_round_trip(tmp_path):
+    problem = singular_problem()
+    model = ModelSwitching().fit(problem)
+    model.save(tmp_path / "switching.npz")
+    loaded = load_model(tmp_path / "switching.npz")
+    queries = np.linspace(-2, 2, 37)[:, None]
+    a, b = model.generate(queries), loaded.generate(queries, problem=problem)
+    np.testing.assert_allclose(a.trajectories, b.trajectories)
+    np.testing.assert_array_equal(a.model_index, b.model_index)
+    with pytest.raises(tdmp.TdmpError, match="needs the problem"):
+        load_model(tmp_path / "switching.npz").predict(queries)
+
+
+def test_settings_are_validated():
+    with pytest.raises(tdmp.TdmpError, match="refine"):
+        ModelSwitching(refine="sgd")
+    with pytest.raises(tdmp.TdmpError, match="task_options"):
+        ModelSwitching(task_options={"kernels": 3})
+    with pytest.raises(tdmp.TdmpError, match="p_min"):
+        ModelSwitching(p_min=2.0)
+
+
+def test_cli_fit_switching_on_the_singular_scenario(tmp_path, capsys):
+    path = tdmp.scenarios.scenario_path("singular_obstacle")
+    out = tmp_path / "model.npz"
+    assert main(["fit", str(path), "--method", "switching", "--out", str(out)]) == 0
+    assert "2 model(s)" in capsys.readouterr().out
+    queries = tmp_path / "q.csv"
+    queries.write_text("\n".join(str(q) for q in np.linspace(-0.1, 0.1, 21)) + "\n")
+    generated = tmp_path / "gen.npz"
+    assert main(["generate", str(path), str(out), "--queries", str(queries),
+                 "--out", str(generated)]) == 0
+    data = np.load(generated)
+    assert np.all(data["min_clearance"] >= 0.1 - 1e-9)
+    assert set(data["model_index"].tolist()) == {0, 1}
