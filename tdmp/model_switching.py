@@ -12,9 +12,10 @@
    the initial models (one model when every link holds, as in the paper; a singular point
    splits the samples into the two sides). Components smaller than ``num_min`` start in D.
 3. **EM** (step 2, :func:`tdmp.em.run_em`): the M-step fits RBF-LWR on each model's samples
-   (eq. 26: leave-one-out weight error); the E-step scores sample j under model m by eq. 23 on
-   the model's leave-one-out prediction (closed form) if j is in m, its plain prediction
-   otherwise, with the cost normalised as
+   (eq. 26: leave-one-out weight error); the E-step scores sample j under model m by eq. 23:
+   the imitation error of the model's leave-one-out prediction (closed form) if j is in m, of
+   its plain prediction otherwise, and the task cost and clearance of the model's plain
+   prediction at q_j (what it would generate there), with the cost normalised as
 
        c = alpha ||w - w_hat||^2 / s_w + beta max(0, R(w_hat) - R(w)) + kappa v / L,
 
@@ -106,7 +107,7 @@ class ModelSwitching(Generalizer):
 
     method = "switching"
 
-    def __init__(self, *, beta: float = 0.5, sigma: float = 0.5, p_min: float = 0.1,
+    def __init__(self, *, beta: float = 0.5, sigma: float = 0.5, p_min: float = 0.5,
                  num_min: int = 2, max_em_rounds: int = 8, refine: str = "qp",
                  refine_in_loop: bool = False, neighbours: int | None = None,
                  verify_resolution: int | None = None, require_verified: bool = True,
@@ -176,15 +177,21 @@ class ModelSwitching(Generalizer):
         paths = problem.dmp.rollout(weights, starts, goals, problem.times)
         return costs, problem.task.min_clearance(queries, paths)
 
-    def sample_costs(self, targets, predictions, queries) -> np.ndarray:
-        """Eq. 23 with the module's normalisation, per sample: shape (n,)."""
+    def sample_costs(self, targets, predictions, queries, task_predictions=None) -> np.ndarray:
+        """Eq. 23 with the module's normalisation, per sample: shape (n,).
+
+        ``predictions`` give the imitation error; ``task_predictions`` (default the same) the
+        task cost and the clearance violation.
+        """
+        if task_predictions is None:
+            task_predictions = predictions
         spread = self.weight_spread_
         n_w = self.dim_ * self.dmp_.n_basis
         error = np.sum((targets[:, :n_w] - predictions[:, :n_w]) ** 2, axis=1) / spread
         if self.goal_regressed_:
             goal_error = np.sum((targets[:, n_w:] - predictions[:, n_w:]) ** 2, axis=1)
             error = error + goal_error / self.path_length_**2
-        r_pred, clearance = self._task_costs(queries, predictions)
+        r_pred, clearance = self._task_costs(queries, task_predictions)
         r_own, _ = self._task_costs(queries, targets)
         violation = np.maximum(self.problem_.task.clearance - clearance, 0.0)
         return ((1 - self.beta) * error + self.beta * np.maximum(r_pred - r_own, 0.0)
@@ -323,11 +330,16 @@ class ModelSwitching(Generalizer):
             if members.size >= 2:
                 lwr = self._lwr(members)
                 predictions[:] = lwr._predict_targets(queries)
-                predictions[members] = lwr.leave_one_out()
+                imitated = predictions.copy()
+                imitated[members] = lwr.leave_one_out()
             else:
                 # One sample: its model is that sample (and says nothing about itself).
                 predictions[:] = targets[members[0]]
-            costs[:, g] = self.sample_costs(targets, predictions, queries)
+                imitated = predictions
+            # Imitation by leave-one-out (eq. 26); the task cost and clearance of what the
+            # model will generate there: a left-out sample on the edge of the model's queries
+            # is an extrapolation, which says little about whether the sample belongs.
+            costs[:, g] = self.sample_costs(targets, imitated, queries, predictions)
             if members.size < 2:
                 costs[members, g] = 0.0
         allowed = local_support_prior(z, centers)

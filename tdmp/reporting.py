@@ -27,7 +27,9 @@ def markdown_table(results: dict, columns: Sequence[tuple[str, str, str]],
     lines = [header, "|" + "---|" * (len(columns) + 2)]
     for scenario, by_method in results.items():
         for method, metrics in by_method.items():
-            cells = [fmt.format(metrics[key]) for key, _, fmt in columns]
+            # Strings (such as "-" or "failed") are shown as they are.
+            cells = [metrics[key] if isinstance(metrics[key], str) else fmt.format(metrics[key])
+                     for key, _, fmt in columns]
             lines.append(f"| {scenario_label(scenario)} | {method_label(method)} | "
                          + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
