@@ -13,8 +13,9 @@
    splits the samples into the two sides). Components smaller than ``num_min`` start in D.
 3. **EM** (step 2, :func:`tdmp.em.run_em`): the M-step fits RBF-LWR on each model's samples
    (eq. 26: leave-one-out weight error); the E-step scores sample j under model m by eq. 23:
-   the imitation error of the model's leave-one-out prediction (closed form) if j is in m, of
-   its plain prediction otherwise, and the task cost and clearance of the model's plain
+   the imitation error of the model's leave-one-out prediction (closed form) if j is in m and
+   inside the range of m's other queries, of its plain prediction otherwise (a left-out edge
+   sample would be an extrapolation), and the task cost and clearance of the model's plain
    prediction at q_j (what it would generate there), with the cost normalised as
 
        c = alpha ||w - w_hat||^2 / s_w + beta max(0, R(w_hat) - R(w)) + kappa v / L,
@@ -107,7 +108,7 @@ class ModelSwitching(Generalizer):
 
     method = "switching"
 
-    def __init__(self, *, beta: float = 0.5, sigma: float = 0.5, p_min: float = 0.5,
+    def __init__(self, *, beta: float = 0.1, sigma: float = 0.5, p_min: float = 0.5,
                  num_min: int = 2, max_em_rounds: int = 8, refine: str = "qp",
                  refine_in_loop: bool = False, neighbours: int | None = None,
                  verify_resolution: int | None = None, require_verified: bool = True,
@@ -315,6 +316,15 @@ class ModelSwitching(Generalizer):
             predictions[members] = self._lwr(members).leave_one_out()
         return predictions
 
+    @staticmethod
+    def _interior(z: np.ndarray) -> np.ndarray:
+        """Which samples lie within the other samples' range in every query dimension."""
+        inside = np.ones(len(z), dtype=bool)
+        for j in range(len(z)):
+            others = np.delete(z, j, axis=0)
+            inside[j] = np.all((z[j] >= others.min(axis=0)) & (z[j] <= others.max(axis=0)))
+        return inside
+
     def _e_step(self, labels, queries) -> np.ndarray:
         """M-step (LWR per model) and the posterior scores (M, K) of eqs. 21-24."""
         targets = self.refined_targets_
@@ -331,14 +341,18 @@ class ModelSwitching(Generalizer):
                 lwr = self._lwr(members)
                 predictions[:] = lwr._predict_targets(queries)
                 imitated = predictions.copy()
-                imitated[members] = lwr.leave_one_out()
+                loo = lwr.leave_one_out()
+                inside = self._interior(z[members])
+                imitated[members[inside]] = loo[inside]
             else:
                 # One sample: its model is that sample (and says nothing about itself).
                 predictions[:] = targets[members[0]]
                 imitated = predictions
-            # Imitation by leave-one-out (eq. 26); the task cost and clearance of what the
-            # model will generate there: a left-out sample on the edge of the model's queries
-            # is an extrapolation, which says little about whether the sample belongs.
+            # Imitation by leave-one-out (eq. 26) for samples inside the range of the model's
+            # other queries; for a sample on the edge the left-out prediction is an
+            # extrapolation, which says little about whether the sample belongs, so its own
+            # (in-sample) prediction is used. Task cost and clearance: of what the model will
+            # generate there.
             costs[:, g] = self.sample_costs(targets, imitated, queries, predictions)
             if members.size < 2:
                 costs[members, g] = 0.0
