@@ -95,6 +95,23 @@ def _refine(args) -> None:
           f"wrote {args.out}")
 
 
+def _experiment(args) -> None:
+    from .experiments import EXPERIMENTS, run_experiment
+
+    if args.list:
+        width = max(len(name) for name in EXPERIMENTS)
+        for name, experiment in EXPERIMENTS.items():
+            print(f"{name:<{width}}  {experiment.description}")
+        return
+    if args.name is None:
+        raise TdmpError("name an experiment, or use --list to see them")
+    if args.name not in EXPERIMENTS:
+        raise TdmpError(f"unknown experiment {args.name!r}; known: {', '.join(EXPERIMENTS)}")
+    out = Path(args.out or f"results/{args.name}")
+    run_experiment(args.name, out)
+    print(f"wrote {out / 'metrics.json'}, {out / 'table.md'} and figures in {out}")
+
+
 class _OneLineParser(argparse.ArgumentParser):
     """Argument errors as one line (the contract), with a pointer to --help."""
 
@@ -157,6 +174,16 @@ def build_parser() -> argparse.ArgumentParser:
                         help="write the file even if some refined movement violates the "
                              "clearance (a warning line names the first)")
     refine.set_defaults(run=_refine)
+
+    experiment = commands.add_parser(
+        "experiment", help="run one of the paper's experiments (metrics.json and figures)",
+        description="Run a registered experiment: it writes DIR/metrics.json, DIR/table.md and "
+                    "paper-style PNG figures.")
+    experiment.add_argument("name", nargs="?", help="experiment name (see --list)")
+    experiment.add_argument("--list", action="store_true",
+                            help="name every experiment with a one-line description")
+    experiment.add_argument("--out", help="output directory (default: results/NAME)")
+    experiment.set_defaults(run=_experiment)
     return parser
 
 

@@ -1,4 +1,10 @@
-"""``tdmp demo``: the singular-obstacle scenario, demonstrations against their DMPs."""
+"""``tdmp demo``: every method on the singular-obstacle scenario, a table and a figure.
+
+The scenario of the paper's Figs. 1 and 6: goals left of the obstacle are demonstrated passing
+left, goals right of it passing right. KR and LWR interpolate through the obstacle near the
+singular query q = 0; no single task-oriented model exists (the demo gives it a small IPOPT
+budget, so that it fails quickly and says so); model switching finds the two models.
+"""
 
 from __future__ import annotations
 
@@ -10,55 +16,67 @@ import numpy as np
 from .io import ensure_directory
 from .problem import load_problem
 from .scenarios import scenario_path
+from .validation import TdmpError
 
 __all__ = ["run_demo"]
 
 
-def path_length(paths: np.ndarray) -> np.ndarray:
-    """Length of each (..., T, d) path."""
-    return np.linalg.norm(np.diff(paths, axis=-2), axis=-1).sum(axis=-1)
+def _estimators():
+    from .kernel_regression import KernelRegression
+    from .model_switching import ModelSwitching
+    from .rbf_regression import RBFRegression
+    from .task_regression import TaskOrientedRegression
+
+    return {"kr": KernelRegression(), "lwr": RBFRegression(),
+            "task": TaskOrientedRegression(max_rounds=2, max_iterations=100),
+            "switching": ModelSwitching()}
 
 
 def run_demo(out: Path) -> dict:
-    """Imitate the shipped singular-obstacle demonstrations and write ``out/demo.png``.
+    """Fit KR, LWR, one task-oriented model and model switching; write ``out/demo.png``.
 
     Returns
     -------
     dict
-        Per-demonstration reproduction error relative to path length and clearances.
+        Per method: collisions, queries below the clearance and the minimum clearance over
+        a grid of 242 queries (41 of them within 0.02 of the singular query), or the error.
     """
-    import matplotlib.pyplot as plt
-
-    from .plotting import draw_obstacles, draw_paths, save_figure
+    from .experiments.comparison import figure
 
     ensure_directory(out)
     problem = load_problem(scenario_path("singular_obstacle"))
-    demos, task = problem.demos, problem.task
-    started = time.perf_counter()
-    weights = problem.demo_weights()
-    reproduced = problem.dmp.rollout(weights, demos.trajectories[:, 0], demos.trajectories[:, -1],
-                                     demos.times)
-    seconds = time.perf_counter() - started
-    error = np.abs(reproduced - demos.trajectories).max(axis=(1, 2)) / path_length(
-        demos.trajectories)
-    clearance = task.min_clearance(demos.queries, reproduced)
-
-    print(f"singular-obstacle scenario: {demos.n_demos} demonstrations, {demos.times.size} "
-          f"samples, DMP with {problem.dmp.n_basis} basis functions")
-    print(f"{'query':>8} {'max error / path length':>24} {'min clearance':>14}")
-    for q, e, c in zip(demos.queries[:, 0], error, clearance):
-        print(f"{q:8.2f} {e:24.2e} {c:14.3f}")
-    print(f"imitation + rollout of all demonstrations: {seconds * 1e3:.1f} ms")
-
-    fig, ax = plt.subplots(figsize=(5, 5))
-    draw_obstacles(ax, task.obstacles_for(demos.queries[0]))
-    draw_paths(ax, demos.trajectories, color="tab:red", label="demonstrations", linewidth=2.5)
-    draw_paths(ax, reproduced, color="k", label="DMP reproductions", linestyle="--",
-               endpoints=False)
-    ax.set_aspect("equal")
-    ax.set_title("Singular obstacle: demonstrations and their DMPs")
-    ax.legend(loc="lower left", fontsize=8)
-    figure = out / "demo.png"
-    save_figure(fig, figure)
-    print(f"wrote {figure}")
-    return {"relative_error": error, "min_clearance": clearance}
+    clearance = problem.task.clearance
+    grid = np.concatenate([np.linspace(-5.0, 5.0, 201), np.linspace(-0.02, 0.02, 41)])[:, None]
+    print(f"singular-obstacle scenario (paper Figs. 1, 6): {problem.demos.n_demos} "
+          f"demonstrations, clearance {clearance:g}; {len(grid)} test queries, 41 within 0.02 "
+          f"of the singular query 0")
+    print(f"{'method':<10} {'collisions':>10} {'below clearance':>16} {'min clearance':>14} "
+          f"{'fit s':>7}")
+    results, models = {}, {}
+    for name, estimator in _estimators().items():
+        started = time.perf_counter()
+        try:
+            model = estimator.fit(problem)
+        except TdmpError as exc:
+            seconds = time.perf_counter() - started
+            results[name] = {"error": str(exc), "fit_seconds": seconds}
+            print(f"{name:<10} {'fit failed (no single smooth model exists here)':>49} "
+                  f"{seconds:7.2f}")
+            continue
+        seconds = time.perf_counter() - started
+        generated = model.generate(grid)
+        results[name] = {"collisions": int(np.sum(generated.min_clearance < 0)),
+                         "below_clearance": int(np.sum(generated.min_clearance < clearance)),
+                         "min_clearance": float(generated.min_clearance.min()),
+                         "fit_seconds": seconds}
+        models[name] = model
+        r = results[name]
+        print(f"{name:<10} {r['collisions']:>10d} {r['below_clearance']:>16d} "
+              f"{r['min_clearance']:>14.3f} {seconds:7.2f}")
+    if "switching" in models:
+        print(f"switching: {models['switching'].summary()}")
+    tests = np.array([-4.5, -2.5, -1.5, -0.25, -0.02, 0.02, 0.25, 1.5, 2.5, 4.5])[:, None]
+    target = figure("singular_obstacle", problem, tests, None, models, Path(out),
+                    filename="demo.png")
+    print(f"wrote {target}")
+    return results

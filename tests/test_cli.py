@@ -8,9 +8,12 @@ def test_demo_writes_figure_and_reports(tmp_path, capsys):
     figure = tmp_path / "out" / "demo.png"
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     text = capsys.readouterr().out
-    rows = [line.split() for line in text.splitlines() if line.strip()[:1] in "-0123456789"]
-    errors = np.array([float(row[1]) for row in rows if len(row) == 3])
-    assert errors.size == 12 and np.all(errors < 0.01)
+    rows = {line.split()[0]: line.split()[1:] for line in text.splitlines()
+            if line.split() and line.split()[0] in ("kr", "lwr", "task", "switching")}
+    assert set(rows) == {"kr", "lwr", "task", "switching"}
+    assert int(rows["kr"][0]) > 0 and int(rows["lwr"][0]) > 0      # they collide near q = 0
+    assert rows["switching"][:2] == ["0", "0"]                      # switching does not
+    assert float(rows["switching"][2]) >= 0.1
 
 
 def test_cli_error_is_one_line(tmp_path, capsys):

@@ -1,0 +1,176 @@
+"""KR vs LWR vs task-oriented vs model switching on the paper's Figs. 1/6, 4/5, 7/8, 9/10, 11.
+
+For each scenario and method: collisions, queries below the clearance and the minimum
+clearance over a dense grid of queries across ``query_bounds`` (for the singular scenario with
+41 extra queries within 0.02 of the singular point), models found and outliers flagged
+(switching), the error at the scenario's test queries against movements planned there, the
+task-space goal error, and for the arm scenarios the straightness of the approach lines
+(largest distance from the straight segment) or the circle-radius error; and the fit time.
+Writes ``metrics.json``, ``table.md`` and one paper-style figure per scenario.
+
+Usage::
+
+    python scripts/experiment_switching.py [--out results/switching]
+    tdmp experiment singular [--out DIR]          # one scenario
+"""
+
+from __future__ import annotations
+
+import runpy
+import time
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+import tdmp
+from tdmp.evaluation import max_deviation
+from tdmp.io import ensure_directory
+from tdmp.plotting import draw_obstacles, draw_paths, save_figure
+from tdmp.reporting import markdown_table, write_results
+from tdmp.task_regression import query_grid
+
+SCENARIOS = {"singular_obstacle": ("Figs. 1, 6", 201), "ellipse_outlier": ("Figs. 4, 5", 41),
+             "arm_approach": ("Figs. 7, 8", 201), "arm_circles": ("Figs. 9, 10", 201),
+             "several_obstacles": ("Fig. 11", 401)}
+METHODS = {"kr": ("KR", "tab:blue"), "lwr": ("LWR", "tab:orange"),
+           "task": ("task-oriented", "tab:green"), "switching": ("switching", "tab:red")}
+COLUMNS = [("grid_queries", "grid queries", "{:d}"), ("grid_collisions", "collisions", "{:d}"),
+           ("grid_below_clearance", "below clearance", "{:d}"),
+           ("grid_min_clearance", "min clearance", "{:.3f}"), ("models", "models", "{}"),
+           ("outliers", "outliers", "{}"), ("test_deviation", "test max dev. (mean)", "{:.3f}"),
+           ("goal_error", "task goal error (max)", "{:.4f}"),
+           ("shape_error", "straightness / radius error (max)", "{}"),
+           ("fit_seconds", "fit s", "{:.2f}")]
+
+
+def scenario_grid(name, problem):
+    grid = query_grid(problem.task.query_bounds, SCENARIOS[name][1])
+    if name == "singular_obstacle":
+        grid = np.vstack([grid, np.linspace(-0.02, 0.02, 41)[:, None]])
+    return grid
+
+
+def shape_error(name, module, queries, paths):
+    """Straightness (arm approach) or radius error (arm circles); None elsewhere."""
+    if name == "arm_approach":
+        errors = []
+        for q, path in zip(queries, paths):
+            a, b = module["START_POINT"], module["task_goal"](q)
+            direction = (b - a) / np.linalg.norm(b - a)
+            offsets = path - a
+            errors.append(np.max(np.abs(offsets[:, 0] * direction[1]
+                                        - offsets[:, 1] * direction[0])))
+        return float(np.max(errors))
+    if name == "arm_circles":
+        radii = np.linalg.norm(paths - module["CENTER"], axis=2)
+        return float(np.max(np.abs(radii - queries[:, :1])))
+    return None
+
+
+def goal_error(name, module, problem, queries, paths):
+    if name == "arm_approach":
+        goals = np.stack([module["task_goal"](q) for q in queries])
+    elif problem.task.goal is not None:
+        goals = problem.task.to_task_space(problem.goals(queries)[:, None, :])[:, 0]
+    else:
+        return float("nan")
+    return float(np.max(np.linalg.norm(paths[:, -1] - goals, axis=1)))
+
+
+def evaluate(name: str):
+    path = tdmp.scenarios.scenario_path(name)
+    problem = tdmp.load_problem(path)
+    module = runpy.run_path(str(path), run_name="tdmp_problem")
+    tests = module["TEST_QUERIES"]
+    planner_kwargs = {"outlier": False} if "OUTLIER_QUERY" in module else {}
+    truth = problem.task.to_task_space(
+        module["make_demonstrations"](tests, **planner_kwargs).trajectories)
+    grid = scenario_grid(name, problem)
+    results, models = {}, {}
+    for method in METHODS:
+        started = time.perf_counter()
+        try:
+            model = tdmp.make_estimator(method).fit(problem)
+        except tdmp.TdmpError as exc:  # one smooth model cannot serve a singular task
+            seconds = time.perf_counter() - started
+            results[method] = {key: "-" for key, _, _ in COLUMNS} | {
+                "grid_queries": len(grid), "grid_collisions": "fit failed",
+                "fit_seconds": seconds, "error": str(exc)}
+            print(f"{name}: {method} failed after {seconds:.1f} s: {exc}", flush=True)
+            continue
+        seconds = time.perf_counter() - started
+        on_grid = model.generate(grid)
+        at_tests = model.generate(tests)
+        finite = np.isfinite(on_grid.min_clearance)
+        shape = shape_error(name, module, tests, at_tests.task_trajectories)
+        results[method] = {
+            "grid_queries": len(grid),
+            "grid_collisions": int(np.sum(on_grid.min_clearance < 0)),
+            "grid_below_clearance": int(np.sum(on_grid.min_clearance
+                                               < problem.task.clearance)),
+            "grid_min_clearance": (float(on_grid.min_clearance.min()) if finite.any()
+                                   else float("inf")),
+            "models": len(model.models_) if method == "switching" else 1,
+            "outliers": (model.outliers_.tolist() if method == "switching" else "-"),
+            "test_deviation": float(np.mean(max_deviation(at_tests.task_trajectories,
+                                                          truth))),
+            "goal_error": goal_error(name, module, problem, tests,
+                                     at_tests.task_trajectories),
+            "shape_error": "-" if shape is None else f"{shape:.4f}",
+            "fit_seconds": seconds, "model": model.summary()}
+        models[method] = model
+    return problem, module, tests, truth, results, models
+
+
+def figure(name, problem, tests, truth, models, out: Path, filename: str | None = None) -> Path:
+    fig, axes = plt.subplots(1, len(METHODS), figsize=(4.5 * len(METHODS), 4.8), sharey=True)
+    shown = tests
+    if name == "singular_obstacle":
+        shown = np.concatenate([np.linspace(-5, 5, 11), [-0.02, 0.02]])[:, None]
+    if problem.task.query_dim == 2:
+        width = tests[len(tests) // 2, 1]
+        shown = np.stack([np.linspace(*problem.task.query_bounds[0], 9),
+                          np.full(9, width)], axis=1)
+    demos = problem.task.to_task_space(problem.demos.trajectories)
+    for ax, (method, (label, color)) in zip(axes, METHODS.items()):
+        draw_obstacles(ax, problem.task.obstacles_for(shown[0]))
+        if method not in models:
+            ax.set_title(f"{SCENARIOS[name][0]}: {label} (fit failed)", fontsize=9)
+            draw_paths(ax, demos, color="0.7", linewidth=0.8, endpoints=False)
+            ax.set_aspect("equal")
+            continue
+        draw_paths(ax, demos, color="0.7", linewidth=0.8, label="demonstrations",
+                   endpoints=False)
+        generated = models[method].generate(shown)
+        draw_paths(ax, generated.task_trajectories, color=color, linestyle="--",
+                   linewidth=1.6, label=label)
+        collide = generated.min_clearance < 0
+        if np.any(collide):
+            draw_paths(ax, generated.task_trajectories[collide], color="k", linewidth=2.0,
+                       label="colliding", endpoints=False)
+        if method == "switching" and len(models[method].models_) > 1:
+            index = generated.model_index
+            for m in np.unique(index):
+                ax.plot([], [], " ", label=f"model {m}: {np.sum(index == m)} shown")
+        ax.set_title(f"{SCENARIOS[name][0]}: {label}", fontsize=9)
+        ax.set_aspect("equal")
+        ax.legend(loc="best", fontsize=6)
+    target = out / (filename or f"switching_{name}.png")
+    save_figure(fig, target)
+    return target
+
+
+def run(out, scenarios=None) -> dict:
+    """Evaluate ``scenarios`` (default all), write figures, metrics.json and table.md."""
+    out = ensure_directory(out)
+    all_results = {}
+    for name in scenarios or SCENARIOS:
+        problem, module, tests, truth, results, models = evaluate(name)
+        all_results[name] = results
+        print(f"wrote {figure(name, problem, tests, truth, models, out)}", flush=True)
+    table = markdown_table(all_results, COLUMNS, lambda n: f"{n} ({SCENARIOS[n][0]})",
+                           lambda m: METHODS[m][0])
+    write_results(out, all_results, table)
+    print(table)
+    return all_results
