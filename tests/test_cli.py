@@ -1,4 +1,3 @@
-import numpy as np
 
 from tdmp.cli import main
 
