@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 from .validation import TdmpError, format_point
@@ -26,8 +27,6 @@ def _warn(message: str) -> None:
 
 
 def _fit(args) -> None:
-    import time
-
     from .estimator import make_estimator
     from .problem import load_problem
 
@@ -112,6 +111,27 @@ def _experiment(args) -> None:
     print(f"wrote {out / 'metrics.json'}, {out / 'table.md'} and figures in {out}")
 
 
+def _sweep(args) -> None:
+    from .sweep import load_sweep, read_results, run_sweep
+
+    if args.workers < 1:
+        raise TdmpError(f"--workers: must be at least 1, got {args.workers}")
+    tasks = load_sweep(args.sweep)
+    out = Path(args.out)
+    started = time.perf_counter()
+    try:
+        results = run_sweep(tasks, out, workers=args.workers, scheduler=args.scheduler,
+                            progress=not args.quiet)
+    except KeyboardInterrupt:
+        done = len(read_results(out / "results.jsonl"))
+        print(f"tdmp sweep: interrupted; {done} of {len(tasks)} tasks are in "
+              f"{out / 'results.jsonl'}; rerun the same command to resume", file=sys.stderr)
+        raise SystemExit(130) from None
+    errors = sum(1 for r in results if r.get("status") != "ok")
+    print(f"sweep: {len(results)} of {len(tasks)} tasks in {out / 'results.jsonl'} "
+          f"({errors} failed fits recorded as errors); {time.perf_counter() - started:.1f} s")
+
+
 class _OneLineParser(argparse.ArgumentParser):
     """Argument errors as one line (the contract), with a pointer to --help."""
 
@@ -184,6 +204,18 @@ def build_parser() -> argparse.ArgumentParser:
                             help="name every experiment with a one-line description")
     experiment.add_argument("--out", help="output directory (default: results/NAME)")
     experiment.set_defaults(run=_experiment)
+
+    sweep = commands.add_parser(
+        "sweep", help="run a grid of problems x methods x settings x seeds (resumable)",
+        description="Run every task of a sweep file; finished tasks are appended to "
+                    "OUT/results.jsonl, and a rerun resumes where an interrupted sweep stopped.")
+    sweep.add_argument("sweep", help="sweep file (.toml)")
+    sweep.add_argument("--out", required=True, help="output directory")
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
+    where.add_argument("--scheduler", help="address of a Dask distributed scheduler")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.set_defaults(run=_sweep)
     return parser
 
 

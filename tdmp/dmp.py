@@ -28,7 +28,6 @@ from functools import lru_cache
 
 import numpy as np
 from scipy.linalg import expm
-from scipy.signal import lfilter, ss2tf
 
 from .validation import TdmpError, as_float_array, as_times, check_positive
 
@@ -143,6 +142,9 @@ def _simulate_uniform(transition, input_gain, initial, inputs) -> np.ndarray:
     (:func:`scipy.signal.lfilter`); the free response from ``initial`` uses matrix powers built
     by repeated doubling. Returns shape (N + 1, 2, columns).
     """
+    # Imported here: scipy.signal takes over a second to import, most of tdmp's import time.
+    from scipy.signal import lfilter, ss2tf
+
     n_steps = inputs.shape[0]
     numerators, denominator = ss2tf(transition, input_gain[:, None], np.eye(2),
                                     np.zeros((2, 1)))

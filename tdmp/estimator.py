@@ -266,16 +266,24 @@ def _methods() -> dict:
                                         TaskOrientedRegression, ModelSwitching)}
 
 
-def make_estimator(method: str, *, seed: int = 0) -> Generalizer:
-    """A generaliser with default settings by its command-line name (``kr``, ``lwr``).
+def make_estimator(method: str, *, seed: int = 0, **params) -> Generalizer:
+    """A generaliser by its command-line name (``kr``, ``lwr``, ``task``, ``switching``).
 
-    ``seed`` goes to estimators that sample; the deterministic ones ignore it.
+    ``params`` are its keyword settings (unknown ones are an error); ``seed`` goes to
+    estimators that sample, the deterministic ones ignore it.
     """
     methods = _methods()
     if method not in methods:
         raise TdmpError(f"unknown method {method!r}; known: {', '.join(methods)}")
     cls = methods[method]
-    return cls(seed=seed) if "seed" in inspect.signature(cls).parameters else cls()
+    accepted = inspect.signature(cls).parameters
+    unknown = sorted(set(params) - set(accepted))
+    if unknown:
+        raise TdmpError(f"{method}: unknown setting(s) {', '.join(unknown)}; known: "
+                        f"{', '.join(name for name in accepted if name != 'seed')}")
+    if "seed" in accepted:
+        params = {"seed": seed} | params
+    return cls(**params)
 
 
 def load_model(path) -> Generalizer:
