@@ -75,6 +75,10 @@ def read_npz(path, required: dict[str, int | tuple[int, ...]]) -> dict[str, np.n
     path = Path(path)
     if not path.is_file():
         raise TdmpError(f"{path}: no such file")
+    if not zipfile.is_zipfile(path):
+        # np.load would try to unpickle it and complain about pickled data instead.
+        raise TdmpError(f"{path}: not an .npz archive (numpy's savez writes a zip file; this "
+                        f"is not one)")
     try:
         with np.load(path, allow_pickle=False) as data:
             missing = [key for key in required if key not in data.files]

@@ -145,7 +145,8 @@ class PI2:
         history = [record(theta, rollouts)]
         for _ in range(self.n_updates):
             eps = self.rng.standard_normal((self.n_rollouts, d, n_basis)) * std
-            steps, _ = self._step_costs(cost, theta[None] + eps, clearance)
+            with np.errstate(over="ignore", invalid="ignore"):   # checked just below
+                steps, _ = self._step_costs(cost, theta[None] + eps, clearance)
             rollouts += self.n_rollouts
             if not np.all(np.isfinite(steps)):
                 raise TdmpError(f"PI2 on demonstration {index}: rollout costs are not finite "

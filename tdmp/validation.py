@@ -75,8 +75,8 @@ def as_times(times, name: str = "times") -> np.ndarray:
     if np.any(steps <= 0):
         i = int(np.argmax(steps <= 0))
         raise TdmpError(
-            f"{name}: must be strictly increasing, but {name}[{i + 1}] = {times[i + 1]:g} "
-            f"<= {name}[{i}] = {times[i]:g}"
+            f"{name}: must be strictly increasing, but entry {i + 1} ({times[i + 1]:g}) <= "
+            f"entry {i} ({times[i]:g})"
         )
     return times
 

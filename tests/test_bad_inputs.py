@@ -1,0 +1,47 @@
+"""Every bad input of the catalogue: one line, no traceback, non-zero exit, no output file."""
+
+import numpy as np
+import pytest
+from bad_inputs import CASES
+
+import tdmp
+from tdmp.cli import main
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_bad_input_gets_one_line_and_no_output(name, tmp_path, capsys):
+    argv = CASES[name](tmp_path)
+    capsys.readouterr()                        # drop what building the case printed
+    try:
+        code = main(argv)
+    except SystemExit as exc:                  # argparse errors exit directly
+        code = exc.code
+    err = capsys.readouterr().err.strip()
+    assert code not in (0, None)
+    assert len(err.splitlines()) == 1, err
+    assert "Traceback" not in err and err.startswith("tdmp")
+    written = [p for p in tmp_path.glob("out*") if p.is_file() or any(p.iterdir())]
+    assert written == [], f"{name} left {written}"
+
+
+def test_catalogue_has_at_least_thirty_kinds():
+    assert len(CASES) >= 30
+
+
+def test_forced_solver_failures_are_reported():
+    # IPOPT: iteration limit.
+    from test_task_regression import planar_problem
+
+    problem = planar_problem(np.linspace(0, 3, 6), tdmp.Circle(center=(0.4, 4.0), radius=0.5))
+    with pytest.raises(tdmp.TdmpError, match=r"IPOPT failed \(Maximum_Iterations_Exceeded\)"):
+        tdmp.TaskOrientedRegression(n_kernels=3, optimize_kernels=True,
+                                    max_iterations=2).fit(problem)
+    # OSQP: iteration limit inside a QP refinement step (a demonstration through the circle).
+    from test_refinement import straight_problem
+
+    crossing = straight_problem()
+    with pytest.raises(tdmp.TdmpError, match="OSQP maximum iterations reached"):
+        tdmp.QPRefinement(osqp={"max_iter": 1, "check_termination": 1}).refine(crossing, 1)
+    # PI2: exploration so large that the rollout costs overflow.
+    with pytest.raises(tdmp.TdmpError, match="diverged"):
+        tdmp.PI2(exploration=1e200, n_updates=2, seed=0).refine(crossing, 1)
