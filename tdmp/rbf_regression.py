@@ -37,7 +37,16 @@ def rbf_features(queries: np.ndarray, centers: np.ndarray, precisions: np.ndarra
     maximum, so that queries far from every center neither overflow nor divide 0 by 0.
     """
     diff = queries[:, None, :] - centers[None, :, :]
-    logits = -0.5 * np.einsum("nik,ik->ni", diff * diff, precisions)
+    with np.errstate(over="ignore", invalid="ignore"):
+        logits = -0.5 * np.einsum("nik,ik->ni", diff * diff, precisions)
+        stuck = ~np.isfinite(logits.max(axis=1))
+        if np.any(stuck):
+            # So far from every center that each squared distance overflows (-inf - -inf
+            # would be NaN): the kernel nearest in log-distance takes all the weight.
+            scaled = np.abs(diff[stuck]) * np.sqrt(precisions)
+            nearest = np.argmin(np.sum(np.log1p(scaled), axis=2), axis=1)
+            logits[stuck] = -np.inf
+            logits[np.flatnonzero(stuck), nearest] = 0.0
     logits -= logits.max(axis=1, keepdims=True)
     activations = np.exp(logits)
     return activations / activations.sum(axis=1, keepdims=True)
