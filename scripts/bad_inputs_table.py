@@ -21,7 +21,6 @@ from bad_inputs import CASES  # noqa: E402
 from tdmp.cli import main  # noqa: E402
 from tdmp.io import atomic_write  # noqa: E402
 
-
 EDGE_CASES = """
 ## Numerical edge cases (tests/test_edge_cases.py)
 
