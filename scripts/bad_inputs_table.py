@@ -21,19 +21,25 @@ from bad_inputs import CASES  # noqa: E402
 from tdmp.cli import main  # noqa: E402
 from tdmp.io import atomic_write  # noqa: E402
 
-EDGE_CASES = """
-## Numerical edge cases (tests/test_edge_cases.py)
-
-| case | what tdmp does |
-|---|---|
-| query far outside the domain (1e8, or 1e300 from every kernel) | finite movements: the RBF softmax is max-shifted, and when every squared distance overflows the nearest kernel (in log-distance) takes all the weight |
-| queries in micro- or mega-units (x 1e-6, x 1e6) | the same LWR movements as in units (to 1e-4 of the path length) |
-| duplicate queries with different movements | KR and LWR answer with their mean there; the task-oriented model fits one feasible movement |
-| a single demonstration | KR reproduces it everywhere; LWR says it needs at least 2 (N < M) |
-| N >= M kernels | refused: "n_kernels: must be < the number of demonstrations" |
-| IPOPT iteration limit, OSQP iteration limit, PI2 rollout costs overflowing | a `TdmpError` naming the solver's status (forced in tests/test_bad_inputs.py) |
-| random bytes or random arrays to every loader | a one-line `TdmpError` or a valid object (hypothesis) |
-"""
+EDGE_ROWS = [
+    ("query far outside the domain (1e8, or 1e300 from every kernel)",
+     "finite movements: the RBF softmax is max-shifted, and when every squared distance "
+     "overflows the nearest kernel (in log-distance) takes all the weight"),
+    ("queries in micro- or mega-units (x 1e-6, x 1e6)",
+     "the same LWR movements as in units (to 1e-4 of the path length)"),
+    ("duplicate queries with different movements",
+     "KR and LWR answer with their mean there; the task-oriented model fits one feasible "
+     "movement"),
+    ("a single demonstration", "KR reproduces it everywhere; LWR says it needs at least 2"),
+    ("N >= M kernels", 'refused: "n_kernels: must be < the number of demonstrations"'),
+    ("IPOPT iteration limit, OSQP iteration limit, PI2 rollout costs overflowing",
+     "a `TdmpError` naming the solver's status (forced in tests/test_bad_inputs.py)"),
+    ("random bytes or random arrays to every loader",
+     "a one-line `TdmpError` or a valid object (hypothesis)"),
+]
+EDGE_CASES = ("\n## Numerical edge cases (tests/test_edge_cases.py)\n\n"
+              "| case | what tdmp does |\n|---|---|\n"
+              + "".join(f"| {case} | {result} |\n" for case, result in EDGE_ROWS))
 
 
 def run(name, build):
