@@ -45,3 +45,28 @@ def test_forced_solver_failures_are_reported():
     # PI2: exploration so large that the rollout costs overflow.
     with pytest.raises(tdmp.TdmpError, match="diverged"):
         tdmp.PI2(exploration=1e200, n_updates=2, seed=0).refine(crossing, 1)
+
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+WORDS = st.sampled_from(["fit", "generate", "refine", "experiment", "sweep", "demo", "--method",
+                         "--out", "--queries", "--strict", "--workers", "--list", "kr", "qp",
+                         "x.npz", "-1", "nan", ""])
+
+
+@settings(max_examples=60, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.one_of(WORDS, st.text(max_size=12)), max_size=6))
+def test_random_command_lines_never_raise(tmp_path, monkeypatch, capsys, argv):
+    """Random arguments: an exit status and at most one error line, never a traceback."""
+    monkeypatch.chdir(tmp_path)
+    if argv[:1] == ["demo"] or argv[:1] == ["experiment"] and len(argv) > 1:
+        argv = argv[:1] + ["--bogus-option"]   # keep the random runs from doing real work
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    err = capsys.readouterr().err.strip()
+    assert code not in (0, None) or not err
+    assert "Traceback" not in err

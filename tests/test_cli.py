@@ -21,3 +21,19 @@ def test_cli_error_is_one_line(tmp_path, capsys):
     assert main(["demo", "--out", str(blocker / "sub")]) != 0
     err = capsys.readouterr().err.strip()
     assert err.startswith("tdmp demo: error:") and "\n" not in err
+
+
+def test_experiment_list_and_one_experiment(tmp_path, capsys):
+    from tdmp.experiments import EXPERIMENTS
+
+    assert main(["experiment", "--list"]) == 0
+    listed = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
+    assert listed == list(EXPERIMENTS)
+    out = tmp_path / "arm"
+    assert main(["experiment", "arm-circles", "--out", str(out)]) == 0
+    import json
+
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics["arm_circles"]) == {"kr", "lwr", "task", "switching"}
+    assert (out / "switching_arm_circles.png").read_bytes()[:4] == b"\x89PNG"
+    assert "| arm_circles" in (out / "table.md").read_text()
