@@ -168,10 +168,8 @@ class Generalizer(ABC):
         """
         queries = self._queries(queries)
         problem = self._problem_for(problem)
-        weights, goals = self.predict(queries)
-        starts = problem.starts(queries)
-        if goals is None:
-            goals = problem.goals(queries)
+        weights, starts, goals = self.movement_parameters(
+            problem, queries, self._predict_targets(queries))
         trajectories = self.dmp_.rollout(weights, starts, goals, self.times_)
         task = problem.task
         return Generated(queries=queries, times=self.times_, weights=weights, starts=starts,
@@ -179,6 +177,14 @@ class Generalizer(ABC):
                          task_trajectories=task.to_task_space(trajectories),
                          model_index=self.model_index(queries),
                          min_clearance=task.min_clearance(queries, trajectories))
+
+    def movement_parameters(self, problem: Problem, queries, targets):
+        """(weights, starts, goals) of the DMPs that regression ``targets`` describe at
+        ``queries``: goals from the targets when regressed, from the task otherwise."""
+        weights, goals = self.split_targets(targets)
+        if goals is None:
+            goals = problem.goals(queries)
+        return weights, problem.starts(queries), goals
 
     def _problem_for(self, problem: Problem | None) -> Problem:
         if problem is None:

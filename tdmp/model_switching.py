@@ -159,21 +159,10 @@ class ModelSwitching(Generalizer):
         bounds = self.bounds_
         return (np.atleast_2d(queries) - bounds[:, 0]) / (bounds[:, 1] - bounds[:, 0])
 
-    def _movements(self, queries, targets):
-        """Rollouts (n, T, d) of regression targets at queries."""
-        problem = self.problem_
-        weights, goals = self.split_targets(targets)
-        if goals is None:
-            goals = problem.goals(queries)
-        return problem.dmp.rollout(weights, problem.starts(queries), goals, problem.times)
-
     def _task_costs(self, queries, targets):
         """(R, clearance) of the movements of ``targets`` at ``queries``."""
         problem = self.problem_
-        weights, goals = self.split_targets(targets)
-        starts = problem.starts(queries)
-        if goals is None:
-            goals = problem.goals(queries)
+        weights, starts, goals = self.movement_parameters(problem, queries, targets)
         costs = task_cost_values(problem, self.cost_scales_, queries, weights, starts, goals)
         paths = problem.dmp.rollout(weights, starts, goals, problem.times)
         return costs, problem.task.min_clearance(queries, paths)

@@ -264,11 +264,8 @@ class TaskOrientedRegression(RBFNetwork):
 
     def _rollouts(self, queries, targets):
         problem = self.problem_
-        weights, goals = self.split_targets(targets)
-        starts = problem.starts(queries)
-        if goals is None:
-            goals = problem.goals(queries)
-        return problem.dmp.rollout(weights, starts, goals, problem.times)
+        return problem.dmp.rollout(*self.movement_parameters(problem, queries, targets),
+                                   problem.times)
 
     # ------------------------------------------------------------------ fitting
     def _fit_targets(self, queries, targets) -> None:
