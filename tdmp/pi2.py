@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from .refinement_cost import CostNormalisation, DemoCost, RefinementResult, cost_normalisation
+from .refinement_cost import CostNormalisation, DemoCost, RefinementResult, Refiner
 from .validation import TdmpError, check_positive
 
 __all__ = ["PI2"]
@@ -32,7 +32,7 @@ __all__ = ["PI2"]
 VARIANTS = ("pi2", "pibb")
 
 
-class PI2:
+class PI2(Refiner):
     """Policy improvement with path integrals, on one demonstration's DMP weights.
 
     Parameters
@@ -97,13 +97,6 @@ class PI2:
                 "penalty": self.penalty, "safety_margin": self.safety_margin,
                 "seed": self.seed}
 
-    def cost(self, problem, index: int, normalisation: CostNormalisation | None = None,
-             pull_target=None) -> DemoCost:
-        """The refinement cost (without the penalty) for demonstration ``index``."""
-        normalisation = normalisation or cost_normalisation(problem)
-        return DemoCost(problem, index, normalisation, beta=self.beta,
-                        pull_target=pull_target,
-                        pull=self.pull if pull_target is not None else 0.0)
 
     def _step_costs(self, cost: DemoCost, weights: np.ndarray, clearance: float):
         """Per-sample costs (K, T) with the penalty, and the evaluation they came from."""

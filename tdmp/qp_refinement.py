@@ -30,7 +30,13 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .refinement_cost import CostNormalisation, DemoCost, RefinementResult, cost_normalisation
+from .refinement_cost import (
+    CostNormalisation,
+    DemoCost,
+    RefinementResult,
+    Refiner,
+    cost_normalisation,
+)
 from .validation import TdmpError, check_positive, format_point
 
 __all__ = ["QPRefinement", "line_search"]
@@ -125,7 +131,7 @@ class _FixedPatternQP:
         return u
 
 
-class QPRefinement:
+class QPRefinement(Refiner):
     """Sequential convex refinement of demonstrations with OSQP.
 
     Parameters
@@ -202,13 +208,6 @@ class QPRefinement:
                 "safety_margin": self.safety_margin, "penalty": self.penalty,
                 "constraint_rows": self.constraint_rows, "model_accuracy": self.model_accuracy}
 
-    def cost(self, problem, index: int, normalisation: CostNormalisation | None = None,
-             pull_target=None) -> DemoCost:
-        """The refinement cost this refiner minimises for demonstration ``index``."""
-        normalisation = normalisation or cost_normalisation(problem)
-        return DemoCost(problem, index, normalisation, beta=self.beta,
-                        pull_target=pull_target,
-                        pull=self.pull if pull_target is not None else 0.0)
 
     def _context(self, problem, index, normalisation, pull_target) -> _Context:
         cost = self.cost(problem, index, normalisation, pull_target)

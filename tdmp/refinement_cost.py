@@ -22,7 +22,7 @@ import numpy as np
 
 from .validation import TdmpError, check_positive
 
-__all__ = ["CostNormalisation", "DemoCost", "RefinementResult", "cost_normalisation"]
+__all__ = ["CostNormalisation", "DemoCost", "RefinementResult", "Refiner", "cost_normalisation"]
 
 
 @dataclass(frozen=True)
@@ -275,3 +275,18 @@ class _BufferedFunction:
             value = array.reshape((rows, cols), order="F").copy()
             results.append(value[:, 0] if cols == 1 else value)
         return results
+
+
+class Refiner:
+    """What the refiners share: ``beta`` and ``pull`` attributes and the cost they minimise."""
+
+    beta: float
+    pull: float
+
+    def cost(self, problem, index: int, normalisation: CostNormalisation | None = None,
+             pull_target=None) -> DemoCost:
+        """The refinement cost r for demonstration ``index`` (without any penalty)."""
+        normalisation = normalisation or cost_normalisation(problem)
+        return DemoCost(problem, index, normalisation, beta=self.beta,
+                        pull_target=pull_target,
+                        pull=self.pull if pull_target is not None else 0.0)
