@@ -97,7 +97,6 @@ class PI2(Refiner):
                 "penalty": self.penalty, "safety_margin": self.safety_margin,
                 "seed": self.seed}
 
-
     def _step_costs(self, cost: DemoCost, weights: np.ndarray, clearance: float):
         """Per-sample costs (K, T) with the penalty, and the evaluation they came from."""
         values = cost.evaluate(weights)

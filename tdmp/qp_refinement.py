@@ -208,7 +208,6 @@ class QPRefinement(Refiner):
                 "safety_margin": self.safety_margin, "penalty": self.penalty,
                 "constraint_rows": self.constraint_rows, "model_accuracy": self.model_accuracy}
 
-
     def _context(self, problem, index, normalisation, pull_target) -> _Context:
         cost = self.cost(problem, index, normalisation, pull_target)
         norm = cost.normalisation
