@@ -174,3 +174,12 @@ def test_cli_fit_switching_on_the_singular_scenario(tmp_path, capsys):
     data = np.load(generated)
     assert np.all(data["min_clearance"] >= 0.1 - 1e-9)
     assert set(data["model_index"].tolist()) == {0, 1}
+
+
+def test_refinement_inside_the_loop_and_with_pi2():
+    problem = singular_problem()
+    grid = np.linspace(-2, 2, 201)[:, None]
+    for model in (ModelSwitching(refine_in_loop=True), ModelSwitching(refine="pi2", seed=1)):
+        model.fit(problem)
+        assert len(model.models_) == 2
+        assert brute_clearance(model.generate(grid).task_trajectories).min() >= 0.05 - 1e-9
