@@ -42,7 +42,8 @@ __all__ = ["SweepTask", "load_sweep", "read_results", "run_sweep", "run_task"]
 
 @dataclass(frozen=True)
 class SweepTask:
-    """One fit: a problem (scenario name or file), a method, its settings and a seed."""
+    """One fit: a problem (scenario name or absolute file path), a method, its settings and a
+    seed."""
 
     problem: str
     method: str
@@ -75,10 +76,12 @@ def _toml(path: Path) -> dict:
 
 
 def _problem_path(entry: str, base: Path) -> str:
-    from .scenarios import SCENARIOS, scenario_path
+    """A scenario name as it is (so task keys do not depend on where tdmp is installed), or
+    the problem file's absolute path."""
+    from .scenarios import SCENARIOS
 
     if entry in SCENARIOS:
-        return str(scenario_path(entry))
+        return entry
     path = (base / entry) if not Path(entry).is_absolute() else Path(entry)
     if not path.is_file():
         raise TdmpError(f"problem {entry!r}: neither a scenario ({', '.join(SCENARIOS)}) nor a "
@@ -145,8 +148,11 @@ def run_task(task: SweepTask) -> dict:
 
     record = {"key": task.key} | task.describe()
     started = time.perf_counter()
+    from .scenarios import SCENARIOS, scenario_path
+
     try:
-        problem = load_problem(task.problem)
+        path = scenario_path(task.problem) if task.problem in SCENARIOS else task.problem
+        problem = load_problem(path)
         model = make_estimator(task.method, seed=task.seed, **dict(task.params))
         model.fit(problem)
         fit_seconds = time.perf_counter() - started

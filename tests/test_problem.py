@@ -48,7 +48,7 @@ def test_broken_demos_files_name_file_and_key(tmp_path, arrays, match):
 def test_not_an_npz(tmp_path):
     path = tmp_path / "demos.npz"
     path.write_text("hello")
-    with pytest.raises(tdmp.TdmpError, match="not a readable .npz"):
+    with pytest.raises(tdmp.TdmpError, match="not an .npz archive"):
         tdmp.Demonstrations.load(path)
     with pytest.raises(tdmp.TdmpError, match="no such file"):
         tdmp.Demonstrations.load(tmp_path / "missing.npz")
