@@ -380,10 +380,10 @@ class ModelSwitching(Generalizer):
             bounds[flat, 0] -= 1e-6 * span[flat]
             bounds[flat, 1] += 1e-6 * span[flat]
             sub = self._sub_problem(members, bounds)
-            model = TaskOrientedRegression(beta=self.beta, **self.task_options)
-            if members.size < 3:
-                model = TaskOrientedRegression(beta=self.beta, **({"n_kernels": 1}
-                                                                  | self.task_options))
+            # Two samples leave leave-one-out nothing to choose: one kernel.
+            options = ({"n_kernels": 1} | self.task_options if members.size < 3
+                       else self.task_options)
+            model = TaskOrientedRegression(beta=self.beta, **options)
             try:
                 model.fit(sub)
             except TdmpError as exc:
