@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .validation import TdmpError, check_positive
+from .validation import TdmpError, check_fraction, check_positive
 
 __all__ = ["EMResult", "likelihood", "local_support_prior", "run_em"]
 
@@ -118,9 +118,7 @@ def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min:
         Minimum size of a new model; smaller unsorted sets are outliers.
     max_rounds : int
     """
-    p_min = check_positive(p_min, "p_min", allow_zero=True)
-    if p_min > 1:
-        raise TdmpError(f"p_min: must be in [0, 1], got {p_min}")
+    p_min = check_fraction(p_min, "p_min")
     num_min = check_positive(num_min, "num_min", integer=True)
     max_rounds = check_positive(max_rounds, "max_rounds", integer=True)
     labels = _compact(np.asarray(initial_labels, dtype=int).copy())

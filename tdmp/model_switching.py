@@ -49,7 +49,7 @@ from .rbf_regression import RBFRegression
 from .refinement import REFINERS, make_refiner, refine_demonstrations
 from .refinement_cost import cost_normalisation
 from .task_regression import TaskOrientedRegression, query_grid, task_cost_values
-from .validation import TdmpError, check_positive, format_point
+from .validation import TdmpError, check_fraction, check_positive, format_point
 
 __all__ = ["ModelSwitching"]
 
@@ -113,14 +113,9 @@ class ModelSwitching(Generalizer):
                  refine_in_loop: bool = False, neighbours: int | None = None,
                  verify_resolution: int | None = None, require_verified: bool = True,
                  seed: int = 0, task_options: dict | None = None):
-        beta = check_positive(beta, "ModelSwitching beta", allow_zero=True)
-        if beta >= 1:
-            raise TdmpError(f"ModelSwitching beta: must be in [0, 1), got {beta}")
-        self.beta = beta
+        self.beta = check_fraction(beta, "ModelSwitching beta", below_one=True)
         self.sigma = check_positive(sigma, "ModelSwitching sigma")
-        self.p_min = check_positive(p_min, "ModelSwitching p_min", allow_zero=True)
-        if self.p_min > 1:
-            raise TdmpError(f"ModelSwitching p_min: must be in [0, 1], got {p_min}")
+        self.p_min = check_fraction(p_min, "ModelSwitching p_min")
         self.num_min = check_positive(num_min, "ModelSwitching num_min", integer=True)
         self.max_em_rounds = check_positive(max_em_rounds, "ModelSwitching max_em_rounds",
                                             integer=True)

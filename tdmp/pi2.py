@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 from .refinement_cost import CostNormalisation, DemoCost, RefinementResult, Refiner
-from .validation import TdmpError, check_positive
+from .validation import TdmpError, check_fraction, check_positive
 
 __all__ = ["PI2"]
 
@@ -76,9 +76,7 @@ class PI2(Refiner):
             raise TdmpError(f"PI2 variant: expected one of {', '.join(VARIANTS)}, got "
                             f"{variant!r}")
         self.variant = variant
-        self.beta = check_positive(beta, "PI2 beta", allow_zero=True)
-        if self.beta > 1.0:
-            raise TdmpError(f"PI2 beta: must be in [0, 1], got {beta}")
+        self.beta = check_fraction(beta, "PI2 beta")
         self.pull = check_positive(pull, "PI2 pull", allow_zero=True)
         self.penalty = check_positive(penalty, "PI2 penalty", allow_zero=True)
         self.safety_margin = check_positive(safety_margin, "PI2 safety_margin",

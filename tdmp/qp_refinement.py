@@ -37,7 +37,7 @@ from .refinement_cost import (
     Refiner,
     cost_normalisation,
 )
-from .validation import TdmpError, check_positive, format_point
+from .validation import TdmpError, check_fraction, check_positive, format_point
 
 __all__ = ["QPRefinement", "line_search"]
 
@@ -171,9 +171,7 @@ class QPRefinement(Refiner):
                  safety_margin: float = 1e-3, penalty: float = 1e3, constraint_rows: int = 16,
                  model_accuracy: float = 0.01,
                  osqp: dict | None = None):
-        self.beta = check_positive(beta, "QPRefinement beta", allow_zero=True)
-        if self.beta > 1.0:
-            raise TdmpError(f"QPRefinement beta: must be in [0, 1], got {beta}")
+        self.beta = check_fraction(beta, "QPRefinement beta")
         self.pull = check_positive(pull, "QPRefinement pull", allow_zero=True)
         self.max_iterations = check_positive(max_iterations, "QPRefinement max_iterations",
                                              integer=True)

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .validation import TdmpError, check_positive
+from .validation import TdmpError, check_fraction, check_positive
 
 __all__ = ["CostNormalisation", "DemoCost", "RefinementResult", "Refiner", "cost_normalisation"]
 
@@ -126,9 +126,7 @@ class DemoCost:
         demos = problem.demos
         if not 0 <= index < demos.n_demos:
             raise TdmpError(f"demonstration index {index} out of range (M = {demos.n_demos})")
-        beta = check_positive(beta, "refinement beta", allow_zero=True)
-        if beta > 1.0:
-            raise TdmpError(f"refinement beta: must be in [0, 1], got {beta}")
+        beta = check_fraction(beta, "refinement beta")
         self.problem = problem
         self.index = index
         self.query = demos.queries[index]

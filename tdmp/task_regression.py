@@ -23,7 +23,7 @@ import numpy as np
 
 from .rbf_regression import RBFNetwork, RBFRegression
 from .task_nlp import LIFT_MODES, LOG_PRECISION_LOWER, ConstrainedQuery, TaskNLP
-from .validation import TdmpError, as_float_array, check_positive, format_point
+from .validation import TdmpError, as_float_array, check_fraction, check_positive, format_point
 
 __all__ = ["TaskOrientedRegression", "closest_approaches", "query_grid", "task_cost_terms",
            "task_cost_values"]
@@ -186,11 +186,8 @@ class TaskOrientedRegression(RBFNetwork):
                  weight_basis: str | int = "demos+smooth", smooth_directions: int = 3,
                  max_sharpness: float = 4.0):
         self.n_kernels = _optional_count(n_kernels, "n_kernels")
-        beta = check_positive(beta, "TaskOrientedRegression beta", allow_zero=True)
-        if beta >= 1.0:
-            raise TdmpError(f"TaskOrientedRegression beta: must be in [0, 1) (alpha = 1 - "
-                            f"beta weights imitation), got {beta!r}")
-        self.beta = beta
+        self.beta = check_fraction(beta, "TaskOrientedRegression beta", below_one=True,
+                                   why=" (alpha = 1 - beta weights imitation)")
         if optimize_kernels not in ("auto", True, False):
             raise TdmpError(f"TaskOrientedRegression optimize_kernels: expected 'auto', True "
                             f"or False, got {optimize_kernels!r}")

@@ -100,6 +100,14 @@ def check_positive(value, name: str, *, integer: bool = False, allow_zero: bool 
     return value
 
 
+def check_fraction(value, name: str, *, below_one: bool = False, why: str = "") -> float:
+    """Check that a setting is a number in [0, 1] (or [0, 1) with ``below_one``)."""
+    value = check_positive(value, name, allow_zero=True)
+    if value > 1 or (below_one and value == 1):
+        interval = "[0, 1)" if below_one else "[0, 1]"
+        raise TdmpError(f"{name}: must be in {interval}{why}, got {value!r}")
+    return value
+
 
 def format_point(values) -> str:
     """A query or point for messages: ``(1.5, -2)``."""
