@@ -127,35 +127,36 @@ class PI2(Refiner):
         std = self.exploration * np.sqrt(norm.weight_spread / (d * n_basis))
         noise_floor = 1e-12
 
-        def record(theta, rollouts):
-            _, values = self._step_costs(cost, theta[None], clearance)
-            return (rollouts, float(values["cost"][0]), float(values["min_clearance"][0]))
-
-        rollouts = 1
-        history = [record(theta, rollouts)]
+        rollouts, history = 0, []
         for _ in range(self.n_updates):
             eps = self.rng.standard_normal((self.n_rollouts, d, n_basis)) * std
+            # The noise-free movement (the learning curve's point for theta) rides along
+            # in the same batch as the K noisy ones.
             with np.errstate(over="ignore", invalid="ignore"):   # checked just below
-                steps, _ = self._step_costs(cost, theta[None] + eps, clearance)
-            rollouts += self.n_rollouts
+                steps, values = self._step_costs(
+                    cost, np.concatenate([theta[None], theta[None] + eps]), clearance)
+            history.append((rollouts + 1, float(values["cost"][0]),
+                            float(values["min_clearance"][0])))
+            steps = steps[1:]
+            rollouts += self.n_rollouts + 1
             if not np.all(np.isfinite(steps)):
                 raise TdmpError(f"PI2 on demonstration {index}: rollout costs are not finite "
                                 f"(diverged); lower the exploration")
             if self.variant == "pibb":
                 total = steps.sum(axis=1)
                 weights = self._probabilities(total[None, :])[0]
-                theta = theta + np.einsum("k,kdn->dn", weights, eps)
+                theta = theta + np.tensordot(weights, eps, axes=1)
             else:
                 to_go = np.cumsum(steps[:, ::-1], axis=1)[:, ::-1].T   # (T, K)
                 probabilities = self._probabilities(to_go)               # (T, K)
                 # dtheta_i = M_i sum_k P_ik eps_k, for every DMP dimension.
-                weighted = np.einsum("tk,kdn->tdn", probabilities, eps)
-                per_step = np.einsum("tij,tdj->tdi", projection, weighted)
-                theta = theta + np.einsum("tj,tdj->dj", time_weights, per_step)
+                weighted = (probabilities @ eps.reshape(len(eps), -1)).reshape(n_t, d, n_basis)
+                per_step = weighted @ projection.transpose(0, 2, 1)   # M_i is symmetric
+                theta = theta + np.sum(time_weights[:, None, :] * per_step, axis=0)
             std = max(std * self.decay, noise_floor)
-            rollouts += 1
-            history.append(record(theta, rollouts))
         _, final = self._step_costs(cost, theta[None], clearance)
+        rollouts += 1
+        history.append((rollouts, float(final["cost"][0]), float(final["min_clearance"][0])))
         min_clearance = float(final["min_clearance"][0])
         return RefinementResult(
             weights=theta, cost=float(final["cost"][0]), min_clearance=min_clearance,

@@ -12,7 +12,10 @@ sample is still checked exactly when a step is judged). The QP, in the step u = 
          -Delta <= u_i <= Delta                    (trust region)
 
 is set up once per refiner and problem size and then only ``update``-d (fixed sparsity, warm
-started), across iterations and demonstrations.
+started), across iterations and demonstrations. It is solved first without the box and only
+with it when that step leaves the box (see :class:`_FixedPatternQP`). The model comes from
+:class:`tdmp.refinement_cost.Linearisation`: constant rollout Jacobians chained with the
+distance gradients, the arm's kinematics and a CasADi Jacobian of the residuals.
 Steps are accepted on the exact merit r + rho * max violation; the trust region grows after
 good steps, shrinks after bad ones, and widens when the linearised constraints cannot be met
 inside it (a movement through an obstacle needs a long first step). For a circle or an
@@ -27,12 +30,16 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+# osqp is imported with the package, not at first use: its import (~35 ms, jinja2 for code
+# generation) would otherwise be charged to the first refinement of a process.
 import numpy as np
+import osqp as _osqp_module
 import scipy.sparse as sp
 
 from .refinement_cost import (
     CostNormalisation,
     DemoCost,
+    Linearisation,
     RefinementResult,
     Refiner,
     cost_normalisation,
@@ -47,7 +54,7 @@ class _Context:
     """What every SCP step of one demonstration's refinement shares."""
 
     cost: DemoCost
-    linearisation: object
+    linearisation: Linearisation
     p: int
     sigma: float
     clearance: float
@@ -64,47 +71,44 @@ class _SolverFailure(Exception):
     """OSQP stopped without a solution (the message says why)."""
 
 
-class _FixedPatternQP:
-    """One SCP step's QP in OSQP with a fixed sparsity pattern: set up once, then updated.
+class _PatternedOSQP:
+    """One OSQP instance with a fixed sparsity pattern: set up once, then updated.
 
-    Variables: the step u (p). Rows: the linearised distance rows (dense), then the
-    trust-region box (the identity). P is stored as its dense upper triangle.
+    Variables: the step u (p). Rows: the linearised distance rows (dense), then, if ``box``,
+    the trust-region box (the identity). P is stored as its dense upper triangle.
     """
 
-    def __init__(self, p: int, n_rows: int, *, settings: dict):
-        self.p, self.n_rows = p, n_rows
+    def __init__(self, p: int, n_rows: int, box: bool, settings: dict):
+        self.p, self.n_rows, self.box = p, n_rows, box
         self.settings = settings
         self.solver = None
         # csc storage order of the upper triangle: column by column, rows 0..j.
-        columns = np.repeat(np.arange(p), np.arange(1, p + 1))
         self.upper_rows = np.concatenate([np.arange(j + 1) for j in range(p)])
-        self.upper_cols = columns
-        self.identity = np.ones((1, p))
+        self.upper_cols = np.repeat(np.arange(p), np.arange(1, p + 1))
+        self.column_height = n_rows + int(box)
 
     def _p_values(self, hessian):
         return hessian[self.upper_rows, self.upper_cols]
 
     def _a_values(self, rows):
+        if not self.box:
+            return rows.ravel(order="F")
         # Column j holds the n_rows distance entries, then the box row n_rows + j.
-        return np.vstack([rows, self.identity]).ravel(order="F")
+        return np.vstack([rows, np.ones((1, self.p))]).ravel(order="F")
 
-    def solve(self, hessian, gradient, rows, row_lower, delta):
-        """The step u; raises _Infeasible or _SolverFailure."""
-        import osqp
-
-        p, n_rows = self.p, self.n_rows
-        lower = np.concatenate([row_lower, np.full(p, -delta)])
-        upper = np.concatenate([np.full(n_rows, np.inf), np.full(p, delta)])
+    def solve(self, hessian, gradient, rows, lower, upper):
+        """(u, y); raises _Infeasible or _SolverFailure."""
+        p, n_rows, height = self.p, self.n_rows, self.column_height
         if self.solver is None:
-            self.solver = osqp.OSQP()
+            self.solver = _osqp_module.OSQP()
             P = sp.csc_matrix((self._p_values(hessian), self.upper_rows,
                                np.concatenate([[0], np.cumsum(np.arange(1, p + 1))])),
                               shape=(p, p))
-            a_rows = np.concatenate([np.append(np.arange(n_rows), n_rows + j)
-                                     for j in range(p)])
+            a_rows = np.concatenate([np.append(np.arange(n_rows), [n_rows + j] * self.box)
+                                     for j in range(p)]).astype(int)
             A = sp.csc_matrix((self._a_values(rows), a_rows,
-                               np.arange(0, (n_rows + 1) * p + 1, n_rows + 1)),
-                              shape=(n_rows + p, p))
+                               height * np.arange(p + 1)),
+                              shape=(n_rows + p * self.box, p))
             self.solver.setup(P=P, q=gradient, A=A, l=lower, u=upper, **self.settings)
         else:
             # Vectors and matrices together: updating l or u alone after a matrix update
@@ -118,9 +122,8 @@ class _FixedPatternQP:
         if status not in ("solved", "solved inaccurate"):
             raise _SolverFailure(status)
         u = np.asarray(result.x)
-        self.dual = np.asarray(result.y)
         # OSQP can report "solved" on stale data (notes.md): check against our own matrices.
-        values = np.concatenate([rows @ u, u])
+        values = np.concatenate([rows @ u, u]) if self.box else rows @ u
         # A gross-error check: steps are judged on the exact merit, not on QP accuracy.
         scale = 1.0 + np.abs(np.where(np.isfinite(lower), lower, 0.0))
         tolerance = (1e-3 + 10.0 * self.settings["eps_rel"]) * scale + 10.0 * self.settings[
@@ -128,6 +131,39 @@ class _FixedPatternQP:
         if np.any(values < lower - tolerance) or np.any(values > upper + tolerance):
             raise _SolverFailure(f"reported '{status}' for a point that violates the QP's "
                                  f"constraints")
+        return u, np.asarray(result.y)
+
+
+class _FixedPatternQP:
+    """One SCP step's QP, solved first without the trust-region box, then with it if needed.
+
+    The box is rarely active, and its p identity rows made OSQP's KKT system, and so
+    every ADMM iteration, about twice as expensive (measured: half the solve time without
+    them on this project's problems). The QP is convex, so a minimiser of the QP without the
+    box that lies inside the box is a minimiser of the QP with it; only otherwise is the
+    boxed QP solved. Each variant is its own fixed-pattern OSQP instance.
+    """
+
+    def __init__(self, p: int, n_rows: int, *, settings: dict):
+        self.p, self.n_rows = p, n_rows
+        self.relaxed = _PatternedOSQP(p, n_rows, False, settings)
+        self.boxed = _PatternedOSQP(p, n_rows, True, settings)
+        self.solves = {"relaxed": 0, "boxed": 0}
+
+    def solve(self, hessian, gradient, rows, row_lower, delta):
+        """The step u; multipliers in ``self.dual`` (rows, then the box). Raises
+        _Infeasible or _SolverFailure."""
+        p, n_rows = self.p, self.n_rows
+        no_upper = np.full(n_rows, np.inf)
+        self.solves["relaxed"] += 1
+        u, y = self.relaxed.solve(hessian, gradient, rows, row_lower, no_upper)
+        if np.max(np.abs(u), initial=0.0) <= delta:
+            self.dual = np.concatenate([y, np.zeros(p)])
+            return u
+        self.solves["boxed"] += 1
+        u, self.dual = self.boxed.solve(hessian, gradient, rows,
+                                        np.concatenate([row_lower, np.full(p, -delta)]),
+                                        np.concatenate([no_upper, np.full(p, delta)]))
         return u
 
 
@@ -185,9 +221,7 @@ class QPRefinement(Refiner):
         self.osqp = {"verbose": False, "eps_abs": 1e-4, "eps_rel": 1e-4, "polishing": False,
                      "max_iter": 20000, "warm_starting": True}
         if osqp is not None:
-            import osqp as osqp_module
-
-            known = {name for name in vars(osqp_module.ext_builtin.OSQPSettings)
+            known = {name for name in vars(_osqp_module.ext_builtin.OSQPSettings)
                      if not name.startswith("_")} | {"solver_type", "cg_preconditioner"}
             unknown = sorted(set(osqp) - known)
             if unknown:
@@ -197,7 +231,7 @@ class QPRefinement(Refiner):
                                               integer=True)
         self.model_accuracy = check_positive(model_accuracy, "QPRefinement model_accuracy",
                                              allow_zero=True)
-        self._linearisations = {}
+        self._residual_jacobians = {}
         self._qps = {}
 
     def get_params(self) -> dict:
@@ -211,12 +245,12 @@ class QPRefinement(Refiner):
         norm = cost.normalisation
         p = int(np.prod(cost.shape))
         key = (id(problem), cost.signature())
-        cached = self._linearisations.get(key)
+        cached = self._residual_jacobians.get(key)
         if cached is None or cached[0] is not problem:
-            cached = self._linearisations[key] = (problem, cost.linearisation())
+            cached = self._residual_jacobians[key] = (problem, cost.residual_jacobian())
         n_t = problem.times.size
         per_obstacle = min(self.constraint_rows, n_t)
-        return _Context(cost=cost, linearisation=cached[1], p=p,
+        return _Context(cost=cost, linearisation=cost.linearisation(cached[1]), p=p,
                         sigma=float(np.sqrt(norm.weight_spread / p)),
                         clearance=problem.task.clearance + self.safety_margin * norm.length,
                         n_t=n_t, per_obstacle=per_obstacle,
@@ -228,18 +262,23 @@ class QPRefinement(Refiner):
             qp = self._qps[(p, n_rows)] = _FixedPatternQP(p, n_rows, settings=self.osqp)
         return qp
 
-    def _step_model(self, context: _Context, w: np.ndarray, delta: float) -> dict:
-        """The QP of one SCP step at weights w (flattened): see the module docstring."""
+    def _step_model(self, context: _Context, point: dict, delta: float) -> dict:
+        """The QP of one SCP step at ``point`` (:meth:`Linearisation.evaluate`)."""
         cost, sigma, n_t = context.cost, context.sigma, context.n_t
         spread = cost.normalisation.weight_spread
-        main, path = context.linearisation
-        e, je, all_dist, all_jd = main(w, cost.start, cost.goal)
+        w, e, all_dist = point["w"], point["e"], point["distances"]
+        if "jacobians" not in point:  # kept for the same point after a rejected step
+            point["jacobians"] = context.linearisation.jacobians(point)
+        je, all_jd = point["jacobians"]["residuals"], point["jacobians"]["distances"]
         if np.any(all_dist < 0):
-            all_jd = self._penetration_rows(cost, path(w, cost.start, cost.goal), all_dist,
-                                            all_jd, n_t)
+            all_jd = self._penetration_rows(cost, point["path"], point["jacobians"]["path"],
+                                            all_dist, all_jd, n_t)
         # The closest samples to each obstacle carry the linearised constraints; the rest
         # are checked exactly by the merit of the step.
-        chosen = np.argsort(all_dist.reshape(-1, n_t), axis=1)[:, :context.per_obstacle]
+        # In time order, so that a row keeps roughly its meaning from one QP to the next
+        # (OSQP warm-starts the multipliers by row).
+        chosen = np.sort(np.argpartition(all_dist.reshape(-1, n_t), context.per_obstacle - 1,
+                                         axis=1)[:, :context.per_obstacle], axis=1)
         chosen = (chosen + n_t * np.arange(len(cost.obstacles))[:, None]).ravel()
         dist, jd = all_dist[chosen], all_jd[chosen]
         gradient = 2.0 * cost.alpha * (w - cost.demo_weights.ravel()) / spread
@@ -251,8 +290,9 @@ class QPRefinement(Refiner):
         # linearised distance moves at most ||sigma J_j||_1 Delta): fewer near-duplicate
         # rows, which is what slows ADMM down here.
         reach = np.abs(rows).sum(axis=1) * delta
-        return {"gradient": sigma * (gradient + 2.0 * je.T @ e),
-                "hessian": sigma**2 * (quad * np.eye(context.p) + 2.0 * je.T @ je),
+        hessian = 2.0 * sigma**2 * point["jacobians"]["gram"]
+        hessian.flat[::context.p + 1] += sigma**2 * quad
+        return {"gradient": sigma * (gradient + 2.0 * je.T @ e), "hessian": hessian,
                 "rows": rows,
                 "row_lower": np.where(dist - context.clearance > reach, -np.inf,
                                       context.clearance - dist),
@@ -260,7 +300,7 @@ class QPRefinement(Refiner):
                 "residual_jacobian": je, "distances": all_dist, "jacobian": all_jd}
 
     @staticmethod
-    def _penetration_rows(cost, path, distances, jacobian, n_t):
+    def _penetration_rows(cost, xy, plane_jacobian, distances, jacobian, n_t):
         """Distance rows for samples inside an obstacle, all pushed to one side.
 
         Inside an obstacle the distance gradients of a path that crosses it point in
@@ -269,8 +309,6 @@ class QPRefinement(Refiner):
         gets the same direction: the path's normal at its deepest sample, towards the side
         of the path away from the obstacle's center (the cheaper way round).
         """
-        plane, plane_jacobian = path
-        xy = plane.reshape(2, n_t).T
         jx, jy = plane_jacobian[:n_t], plane_jacobian[n_t:]
         jacobian = jacobian.copy()
         for o, obstacle in enumerate(cost.obstacles):
@@ -299,7 +337,8 @@ class QPRefinement(Refiner):
         cost = context.cost
         w = (cost.demo_weights if weights is None else
              np.asarray(weights, dtype=float)).ravel()
-        model = self._step_model(context, w, self.trust_region if delta is None else delta)
+        model = self._step_model(context, context.linearisation.evaluate(w),
+                                 self.trust_region if delta is None else delta)
         qp = _FixedPatternQP(context.p, context.n_rows, settings=self.osqp)
         model["u"] = qp.solve(model["hessian"], model["gradient"], model["rows"],
                               model["row_lower"], model["delta"])
@@ -328,20 +367,20 @@ class QPRefinement(Refiner):
         clearance = context.clearance
         rho = self.penalty / max(norm.length, 1e-12)
 
-        def merit(values):
-            violation = np.maximum(clearance - values["min_clearance"], 0.0)
-            return values["cost"] + rho * violation
+        def merit(point):
+            return point["cost"] + rho * max(clearance - point["min_clearance"], 0.0)
 
+        linearisation = context.linearisation
         w = (cost.demo_weights if initial is None else
              np.asarray(initial, dtype=float).reshape(cost.shape)).ravel().copy()
-        current = cost.evaluate(w[None])
+        current = linearisation.evaluate(w)
         rollouts = 1
-        history = [(rollouts, float(current["cost"][0]), float(current["min_clearance"][0]))]
+        history = [(rollouts, current["cost"], current["min_clearance"])]
         qp = self._qp(p, context.n_rows)
         max_delta = 1e3 * self.trust_region
         delta, status, iterations = self.trust_region, "max_iterations", 0
         for iterations in range(1, self.max_iterations + 1):  # noqa: B007
-            model = self._step_model(context, w, delta)
+            model = self._step_model(context, current, delta)
             gradient, hessian, rows, row_lower = (model[k] for k in
                                                   ("gradient", "hessian", "rows", "row_lower"))
             all_dist = model["distances"]
@@ -361,23 +400,22 @@ class QPRefinement(Refiner):
                                 f"iteration {iterations}") from None
             violation_now = max(float(np.max(clearance - all_dist, initial=0.0)), 0.0)
             model_decrease = rho * violation_now - (gradient @ u + 0.5 * u @ hessian @ u)
-            merit_now = float(merit(current)[0])
+            merit_now = merit(current)
             if model_decrease <= self.tolerance * (1.0 + abs(merit_now)):
-                feasible = current["min_clearance"][0] >= problem.task.clearance
+                feasible = current["min_clearance"] >= problem.task.clearance
                 status = "converged" if feasible else "stalled"
                 break
             trial_w = w + sigma * u
-            trial = cost.evaluate(trial_w[None])
+            trial = linearisation.evaluate(trial_w)
             rollouts += 1
-            ratio = (merit_now - float(merit(trial)[0])) / model_decrease
+            ratio = (merit_now - merit(trial)) / model_decrease
             if ratio >= 0.1:
                 w, current = trial_w, trial
-                history.append((rollouts, float(current["cost"][0]),
-                                float(current["min_clearance"][0])))
+                history.append((rollouts, current["cost"], current["min_clearance"]))
                 interior = np.max(np.abs(u)) < 0.5 * delta
                 unconstrained = np.all(rows @ u > row_lower + 1e-6 * norm.length)
                 if (abs(ratio - 1.0) < self.model_accuracy and interior and unconstrained
-                        and current["min_clearance"][0] >= clearance):
+                        and current["min_clearance"] >= clearance):
                     # The convex model predicted this step's merit decrease exactly and its
                     # minimiser lies inside the trust region, away from every linearised
                     # constraint: another QP would only confirm it.
@@ -390,9 +428,9 @@ class QPRefinement(Refiner):
                 if delta < 1e-8 * self.trust_region:
                     status = "trust region collapsed"
                     break
-        min_clearance = float(current["min_clearance"][0])
+        min_clearance = current["min_clearance"]
         return RefinementResult(
-            weights=w.reshape(cost.shape), cost=float(current["cost"][0]),
+            weights=w.reshape(cost.shape), cost=current["cost"],
             min_clearance=min_clearance, feasible=min_clearance >= problem.task.clearance,
             rollouts=rollouts, seconds=time.perf_counter() - started, iterations=iterations,
             status=status, history=history)

@@ -10,19 +10,25 @@ distance of their weights from the mean, as in the task-oriented NLP), R the tas
 model prediction (eq. 28). Constraint: signed distance >= clearance at every rollout sample.
 
 Everything is evaluated through :meth:`tdmp.TaskCost.residuals`: the QP refinement linearises
-the residuals with CasADi (Gauss-Newton), PI2 spreads their squares over the time steps to
-get a cost-to-go. The two therefore optimise exactly the same r.
+the residuals (Gauss-Newton; :class:`Linearisation`, with CasADi differentiating the residuals
+with respect to the movement), PI2 spreads their squares over the time steps to get a
+cost-to-go, for a whole batch of rollouts in one call. The two therefore optimise exactly the
+same r.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+# casadi is imported with the package, not at first use (~25 ms, charged to the first
+# refinement of a process otherwise).
+import casadi as ca
 import numpy as np
 
 from .validation import TdmpError, check_fraction, check_positive
 
-__all__ = ["CostNormalisation", "DemoCost", "RefinementResult", "Refiner", "cost_normalisation"]
+__all__ = ["CostNormalisation", "DemoCost", "Linearisation", "RefinementResult", "Refiner",
+           "ResidualJacobian", "cost_normalisation"]
 
 
 @dataclass(frozen=True)
@@ -174,18 +180,18 @@ class DemoCost:
         positions, _, accelerations = problem.dmp.rollout(weights, self.start, self.goal, times,
                                                           derivatives=True)
         paths = problem.task.to_task_space(positions)
-        distances = (np.stack([[o.signed_distance(path) for o in self.obstacles]
-                               for path in paths]) if self.obstacles
-                     else np.full((len(weights), 0, times.size), np.inf))
-        steps = np.zeros((len(weights), times.size))
-        for k in range(len(weights)):
-            blocks = problem.task.cost.residuals(
-                self.query, times, accelerations[k], lambda idx, k=k: paths[k][idx],
-                list(distances[k]))
-            for name, parts in blocks.items():
-                for residual, samples in parts:
-                    squares = np.square(residual).reshape(len(samples), -1).sum(axis=1)
-                    np.add.at(steps[k], samples, self.factors[name] * squares)
+        n_batch = len(weights)
+        distances = (np.stack([o.signed_distance(paths) for o in self.obstacles], axis=1)
+                     if self.obstacles else np.full((n_batch, 0, times.size), np.inf))
+        # The whole batch at once: residual blocks then carry the batch axis first.
+        blocks = problem.task.cost.residuals(self.query, times, accelerations,
+                                             lambda idx: paths[:, idx],
+                                             list(distances.swapaxes(0, 1)))
+        steps = np.zeros((n_batch, times.size))
+        for name, parts in blocks.items():
+            for residual, samples in parts:
+                squares = np.square(residual).reshape(n_batch, len(samples), -1).sum(axis=2)
+                np.add.at(steps, (slice(None), samples), self.factors[name] * squares)
         task = steps.sum(axis=1)
         regulariser = self.regulariser(weights)
         min_clearance = (distances.min(axis=(1, 2)) if self.obstacles
@@ -194,55 +200,198 @@ class DemoCost:
                 "regulariser": regulariser, "steps": self.beta * steps,
                 "distances": distances, "min_clearance": min_clearance, "paths": paths}
 
-    # ------------------------------------------------------------------ casadi
-    def signature(self) -> tuple:
-        """What :meth:`linearisation` depends on besides start and goal (a cache key)."""
-        cost = self.problem.task.cost
-        vias = tuple((t, tuple(point)) for t, point in cost.via_points_for(self.query))
-        goal = None if cost.task_goal is None else tuple(np.ravel(cost.task_goal(self.query)))
-        return (tuple(repr(o) for o in self.obstacles), vias, goal, self.beta)
+    # ------------------------------------------------------------------ linearisation
+    def weighted_residuals(self, accelerations, path, distances) -> np.ndarray:
+        """e: the task-cost residuals of one movement times sqrt(beta * factor), stacked.
 
-    def linearisation(self):
-        """CasADi functions of (w, start, goal) for the QP's Gauss-Newton model.
+        ||e||^2 = beta R. The order (each block column-major, blocks as
+        :meth:`tdmp.TaskCost.residuals` returns them) is that of the rows of
+        :meth:`residual_jacobian`.
 
-        Returns ``(main, path)``: ``main`` -> (e, J_e, d, J_d), where ``w`` is the flattened
-        weights (p,), ``e`` stacks sqrt(beta * factor) times the task-cost residuals (so
-        ||e||^2 = beta R) and ``d`` the signed distances at every sample to every obstacle
-        (obstacle-major); ``path`` -> (task-space x then y at every sample (2T,), their
-        Jacobian (2T, p)). Demonstrations with the same :meth:`signature` share them.
+        Parameters
+        ----------
+        accelerations : ndarray, shape (T, d)
+        path : ndarray, shape (T, 2)
+            Task-space positions.
+        distances : ndarray, shape (T, n_obstacles)
         """
-        import casadi as ca
+        blocks = self.problem.task.cost.residuals(
+            self.query, self.problem.times, accelerations, lambda idx: path[idx],
+            [distances[:, o] for o in range(distances.shape[1])])
+        parts = [np.ravel(residual, order="F") * np.sqrt(self.beta * self.factors[name])
+                 for name, block in blocks.items() for residual, _ in block]
+        return np.concatenate(parts) if parts else np.zeros(0)
 
+    def signature(self) -> tuple:
+        """What :meth:`residual_jacobian` depends on: demonstrations with equal signatures
+        share it (a cache key).
+
+        The residuals are affine in the query's via-point positions and task goal (they are
+        targets subtracted from the path), so the Jacobian depends on where the via points
+        are sampled, not on their positions.
+        """
+        cost = self.problem.task.cost
+        times = self.problem.times
+        vias = tuple(int(np.argmin(np.abs(times - times[0] - t)))
+                     for t, _ in cost.via_points_for(self.query))
+        factors = tuple(sorted(self.factors.items()))
+        return (len(self.obstacles), vias, cost.task_goal is not None, self.beta, factors,
+                self.shape)
+
+    def residual_jacobian(self) -> ResidualJacobian:
+        """de/dz of :meth:`weighted_residuals`, z = [vec(accelerations); vec(path);
+        vec(distances)] (column-major): sparse, every residual depends on one or two samples.
+
+        Differentiated by CasADi from :meth:`tdmp.TaskCost.residuals` itself, on the movement
+        rather than on the weights, so building it takes about a millisecond (MX: whole-matrix
+        operations; SX, one node per element, took three times as long to build).
+        """
         problem = self.problem
         times = problem.times
-        d, n_basis = self.shape
-        w = ca.MX.sym("w", d * n_basis)
-        start, goal = ca.MX.sym("start", d), ca.MX.sym("goal", d)
-        weights = ca.reshape(w, n_basis, d).T  # rows = DMP dimensions, like ndarray.ravel()
-        dmp = problem.dmp
-        positions = dmp.rollout_casadi(weights, start, goal, times, order=0)
-        accelerations = dmp.rollout_casadi(weights, start, goal, times, order=2)
-        arm = problem.task.task_space
-        if arm is None:
-            px, py = positions[:, 0], positions[:, 1]
-        else:
-            px, py = arm.forward_casadi(positions)
-        plane = ca.horzcat(px, py)
-        distances = [o.signed_distance_casadi(px, py) for o in self.obstacles]
-        blocks = problem.task.cost.residuals(self.query, times, accelerations,
-                                             lambda idx: plane[idx, :], distances)
+        n_t, d = times.size, self.shape[0]
+        accelerations = ca.MX.sym("accelerations", n_t, d)
+        path = ca.MX.sym("path", n_t, 2)
+        distances = ca.MX.sym("distances", n_t, len(self.obstacles))
+        blocks = problem.task.cost.residuals(
+            self.query, times, accelerations, lambda idx: path[idx, :],
+            [distances[:, o] for o in range(len(self.obstacles))])
         residuals = [ca.vec(residual) * np.sqrt(self.beta * self.factors[name])
                      for name, parts in blocks.items() for residual, _ in parts]
         e = ca.vertcat(*residuals) if residuals else ca.MX(0, 1)
-        dist = ca.vertcat(*distances) if distances else ca.MX(0, 1)
-        outputs = [e, ca.jacobian(e, w), dist, ca.jacobian(dist, w)]
-        main = _BufferedFunction(ca.Function(
-            "refinement_linearisation", [w, start, goal], [ca.densify(o) for o in outputs]))
-        flat = ca.vertcat(px, py)
-        path = _BufferedFunction(ca.Function(
-            "refinement_path", [w, start, goal], [ca.densify(flat),
-                                                  ca.densify(ca.jacobian(flat, w))]))
-        return main, path
+        z = ca.vertcat(ca.vec(accelerations), ca.vec(path), ca.vec(distances))
+        return ResidualJacobian(ca.Function("refinement_residual_jacobian",
+                                            [accelerations, path, distances],
+                                            [ca.jacobian(e, z)]))
+
+    def linearisation(self, residual_jacobian: ResidualJacobian | None = None
+                      ) -> Linearisation:
+        """Residuals, distances and their Jacobians in the weights (the QP's model)."""
+        return Linearisation(self, residual_jacobian or self.residual_jacobian())
+
+
+class ResidualJacobian:
+    """A sparse CasADi Jacobian evaluated into a scipy matrix with a fixed pattern."""
+
+    def __init__(self, function):
+        import scipy.sparse as sp
+
+        self.function = _BufferedFunction(function, sparse_outputs=(0,))
+        sparsity = function.sparsity_out(0)
+        self.matrix = sp.csc_matrix((np.zeros(sparsity.nnz()), np.array(sparsity.row()),
+                                     np.array(sparsity.colind())), shape=sparsity.shape)
+
+    def __call__(self, accelerations, path, distances):
+        """The Jacobian at this movement (the same matrix object, updated in place)."""
+        (self.matrix.data[:],) = self.function(accelerations, path, distances)
+        return self.matrix
+
+
+class Linearisation:
+    """One demonstration's residuals, distances and their Jacobians in the flat weights w.
+
+    The rollout is affine in the weights (:class:`tdmp.RolloutMap`), so positions and
+    accelerations have constant Jacobians. What depends on the point is chained on in
+    numpy: the arm's forward kinematics (:meth:`tdmp.PlanarArm.jacobian`), the obstacles'
+    distance gradients (:meth:`tdmp.Obstacle.gradient`; both pinned to CasADi and to finite
+    differences by tests) and the residuals' own Jacobian (:class:`ResidualJacobian`).
+    Differentiating the whole symbolic rollout instead took ~20 ms (MX) or ~400 ms (SX) per
+    problem, more than the refinement itself.
+
+    Parameters
+    ----------
+    cost : DemoCost
+    residual_jacobian : ResidualJacobian
+        :meth:`DemoCost.residual_jacobian` of a cost with the same signature.
+    """
+
+    def __init__(self, cost: DemoCost, residual_jacobian: ResidualJacobian):
+        self.cost = cost
+        problem = cost.problem
+        self.rollout_map = problem.dmp.rollout_map(problem.times)
+        self.arm = problem.task.task_space
+        self.residual_jacobian = residual_jacobian
+        d, n_basis = cost.shape
+        n_t = problem.times.size
+        self.n_t, self.p = n_t, d * n_basis
+        scale = (cost.goal - cost.start) if self.rollout_map.goal_scaling else np.ones(d)
+        basis = self.rollout_map.basis
+        # Rows t + T j (column-major, as CasADi's vec), columns j * n_basis + i (ravel).
+        jacobians = []
+        for order in (0, 2):
+            jacobian = np.zeros((d * n_t, self.p))
+            for j in range(d):
+                jacobian[j * n_t:(j + 1) * n_t, j * n_basis:(j + 1) * n_basis] = (
+                    scale[j] * basis[order])
+            jacobians.append(jacobian)
+        self.position_jacobian, self.acceleration_jacobian = jacobians
+        # Without an arm, and with no residual reading the distances (no proximity term), J_e
+        # depends on the point only through de/dz: unchanged when de/dz is, as for residuals
+        # affine in the movement; then J_e and its Gram matrix are reused.
+        first_distance_column = (d + 2) * n_t
+        matrix = residual_jacobian.matrix
+        self._reusable = (self.arm is None
+                          and matrix.indptr[first_distance_column] == matrix.nnz)
+        self._last = None
+
+    def evaluate(self, w: np.ndarray) -> dict:
+        """Cost, residuals and distances at flat weights ``w`` (no weight Jacobians).
+
+        Returns
+        -------
+        dict
+            ``w``; ``positions`` and ``accelerations`` (T, d) in DMP space; ``path`` (T, 2);
+            ``distances`` (n_obstacles * T,), obstacle-major; ``e`` (||e||^2 = beta R);
+            ``cost`` = regulariser + ||e||^2; ``min_clearance``.
+        """
+        cost = self.cost
+        weights = w.reshape((1,) + cost.shape)
+        start, goal = cost.start[None], cost.goal[None]
+        positions = self.rollout_map.evaluate(weights, start, goal, 0)[0]
+        accelerations = self.rollout_map.evaluate(weights, start, goal, 2)[0]
+        path = positions if self.arm is None else self.arm.forward(positions)
+        distances = (np.stack([o.signed_distance(path) for o in cost.obstacles], axis=1)
+                     if cost.obstacles else np.zeros((self.n_t, 0)))
+        e = cost.weighted_residuals(accelerations, path, distances)
+        return {"w": w, "positions": positions, "accelerations": accelerations, "path": path,
+                "by_sample": distances, "distances": distances.T.ravel(), "e": e,
+                "cost": float(cost.regulariser(weights)[0] + e @ e),
+                "min_clearance": float(distances.min()) if cost.obstacles else np.inf}
+
+    def jacobians(self, point: dict) -> dict:
+        """Weight Jacobians at an :meth:`evaluate` result.
+
+        Returns
+        -------
+        dict
+            ``residuals`` J_e (len(e), p) and ``gram`` J_e' J_e; ``distances``
+            (n_obstacles * T, p), obstacle-major; ``path`` (2T, p): x at every sample,
+            then y.
+        """
+        n_t = self.n_t
+        if self.arm is None:
+            path = self.position_jacobian
+        else:
+            # d(path_c at t)/dw = sum_j dFK_c/dq_j (t) * d(q_j at t)/dw.
+            kinematics = self.arm.jacobian(point["positions"])  # (T, 2, d)
+            path = np.empty((2 * n_t, self.p))
+            for c in range(2):
+                path[c * n_t:(c + 1) * n_t] = sum(
+                    kinematics[:, c, j, None] * self.position_jacobian[j * n_t:(j + 1) * n_t]
+                    for j in range(kinematics.shape[2]))
+        distances = [gradient[:, :1] * path[:n_t] + gradient[:, 1:] * path[n_t:]
+                     for gradient in (o.gradient(point["path"]) for o in self.cost.obstacles)]
+        distances = np.vstack(distances) if distances else np.zeros((0, self.p))
+        values = self.residual_jacobian(point["accelerations"], point["path"],
+                                        point["by_sample"])
+        last = self._last
+        if last is not None and np.array_equal(values.data, last[0]):
+            residuals, gram = last[1], last[2]
+        else:
+            residuals = values @ np.vstack([self.acceleration_jacobian, path, distances])
+            gram = residuals.T @ residuals
+            if self._reusable:
+                self._last = (values.data.copy(), residuals, gram)
+        return {"residuals": residuals, "gram": gram, "distances": distances, "path": path}
 
 
 class _BufferedFunction:
@@ -250,14 +399,18 @@ class _BufferedFunction:
 
     Converting DM outputs to numpy element by element cost more than evaluating the
     function itself here; :meth:`casadi.Function.buffer` writes straight into arrays.
+    Inputs are matrices in numpy's layout (copied column-major, CasADi's); dense outputs
+    come back as arrays (column vectors squeezed), ``sparse_outputs`` as their nonzero
+    values in CasADi's (column-compressed) order.
     """
 
-    def __init__(self, function):
+    def __init__(self, function, sparse_outputs=()):
         self.function = function
         self.buffer, self.evaluate = function.buffer()
         self.inputs = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
         self.outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
-        self.shapes = [function.size_out(i) for i in range(function.n_out())]
+        self.shapes = [None if i in sparse_outputs else function.size_out(i)
+                       for i in range(function.n_out())]
         for i, array in enumerate(self.inputs):
             self.buffer.set_arg(i, memoryview(array))
         for i, array in enumerate(self.outputs):
@@ -265,13 +418,15 @@ class _BufferedFunction:
 
     def __call__(self, *args):
         for array, value in zip(self.inputs, args):
-            array[:] = np.ravel(value)
+            array[:] = np.ravel(value, order="F")
         self.evaluate()
-        # CasADi stores column-major; squeeze column vectors.
         results = []
-        for array, (rows, cols) in zip(self.outputs, self.shapes):
-            value = array.reshape((rows, cols), order="F").copy()
-            results.append(value[:, 0] if cols == 1 else value)
+        for array, shape in zip(self.outputs, self.shapes):
+            if shape is None:
+                results.append(array.copy())
+                continue
+            value = array.reshape(shape, order="F").copy()
+            results.append(value[:, 0] if shape[1] == 1 else value)
         return results
 
 

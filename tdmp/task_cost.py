@@ -116,24 +116,27 @@ class TaskCost:
         accelerations : array or expression
             DMP-space accelerations at every sample (T, d), or any matrix with the same sum
             of squares (the NLP passes the triangular factor of the acceleration map times
-            the movement, which is much smaller).
+            the movement, which is much smaller). numpy inputs may carry leading batch axes,
+            (..., T, d): the blocks then carry them too.
         positions : callable
-            ``positions(indices)`` -> task-space positions (len(indices), 2) at those samples.
+            ``positions(indices)`` -> task-space positions (..., len(indices), 2) at those
+            samples.
         distances : list of arrays/expressions
-            Signed distances to each obstacle at the checked points (may be empty).
+            Signed distances to each obstacle at the checked points, (..., T) (may be
+            empty).
         distance_samples : ndarray of int, optional
             The samples the distances belong to (default: every sample).
 
         Returns
         -------
         dict
-            name -> list of (residual, samples): a residual block (rows x columns) and the
-            sample index of each row.
+            name -> list of (residual, samples): a residual block (rows x columns, after any
+            batch axes) and the sample index of each row.
         """
         terms = {}
         if self.acceleration > 0:
             dt = float(np.mean(np.diff(times)))
-            rows = accelerations.shape[0]
+            rows = accelerations.shape[-2]
             terms["acceleration"] = [(accelerations * np.sqrt(dt), np.arange(rows))]
         if self.proximity > 0 and distances:
             samples = (np.arange(len(times)) if distance_samples is None

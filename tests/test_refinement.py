@@ -28,37 +28,114 @@ def brute_clearance(paths, circle):
     return np.min(np.linalg.norm(paths - np.array(circle.center), axis=-1), axis=-1) - circle.radius
 
 
-def test_cost_linearisation_matches_numpy_cost():
-    """CasADi residuals/Jacobians (QP) vs the numpy evaluation (reports, PI2)."""
-    problem = straight_problem(cost=tdmp.TaskCost(proximity=1.0, proximity_margin=2.0,
-                                                  via_points=[(0.5, (2.0, 5.0))]))
+def arm_problem():
+    """A two-link arm (DMP in joint space) reaching a task-space goal past a circle."""
+    arm = tdmp.PlanarArm(link_lengths=(1.0, 1.0))
+    times = np.linspace(0.0, 1.0, 80)
+    start = arm.inverse(np.array([0.2, 1.5]), elbow="up")
+    queries = np.array([[0.8], [1.1]])
+    joints = np.stack([np.unwrap(arm.inverse(tdmp.line_path(np.array([0.2, 1.5]),
+                                                            np.array([q[0], 0.4]), times),
+                                             elbow="up"), axis=0) for q in queries])
+    cost = tdmp.TaskCost(acceleration=1.0, proximity=0.5, proximity_margin=0.6,
+                         task_goal=lambda q: np.array([q[0], 0.4]), task_goal_weight=10.0)
+    task = tdmp.Task(start=start, goal=None, obstacles=[tdmp.Circle((0.9, 1.0), 0.15)],
+                     query_bounds=[(0.8, 1.1)], task_space=arm, clearance=0.02, cost=cost)
+    return tdmp.Problem(tdmp.DMP(n_basis=8), task,
+                        tdmp.Demonstrations(queries, joints, times))
+
+
+@pytest.mark.parametrize("which", ["planar", "arm"])
+def test_linearisation_matches_numpy_cost_and_finite_differences(which):
+    """The QP's model (residuals, distances, Jacobians chained through the rollout map, the
+    arm and the obstacles) against the numpy evaluation used by reports and PI2."""
+    problem = (straight_problem(cost=tdmp.TaskCost(proximity=1.0, proximity_margin=2.0,
+                                                   via_points=[(0.5, (2.0, 5.0))]))
+               if which == "planar" else arm_problem())
     norm = cost_normalisation(problem)
     cost = DemoCost(problem, 1, norm, beta=0.6)
-    function, _ = cost.linearisation()
+    linearisation = cost.linearisation()
     rng = np.random.default_rng(0)
-    w = cost.demo_weights.ravel() + rng.normal(scale=5.0, size=cost.demo_weights.size)
-    e, je, dist, jd = function(w, cost.start, cost.goal)
+    scale = 5.0 if which == "planar" else 0.3
+    w = cost.demo_weights.ravel() + rng.normal(scale=scale, size=cost.demo_weights.size)
+    point = linearisation.evaluate(w)
     values = cost.evaluate(w.reshape(cost.shape)[None])
-    # ||e||^2 is beta R; the distances are the numpy signed distances.
-    assert np.sum(e**2) == pytest.approx(cost.beta * values["task"][0], rel=1e-9)
-    np.testing.assert_allclose(dist, values["distances"][0].ravel(), atol=1e-9)
+    # ||e||^2 is beta R; the distances are the numpy signed distances; the proximity term
+    # is on (the movement comes within the margin), so de/dz reads the distances.
+    assert values["task"][0] > 0
+    assert np.sum(point["e"] ** 2) == pytest.approx(cost.beta * values["task"][0], rel=1e-9)
+    assert point["cost"] == pytest.approx(values["cost"][0], rel=1e-9)
+    np.testing.assert_allclose(point["distances"], values["distances"][0].ravel(), atol=1e-12)
+    assert np.any(values["distances"][0] < cost.problem.task.cost.proximity_margin)
+    jacobians = linearisation.jacobians(point)
+    je, jd = jacobians["residuals"], jacobians["distances"]
+    np.testing.assert_allclose(jacobians["gram"], je.T @ je, rtol=1e-12, atol=1e-12)
     # Gauss-Newton gradient 2 J'e (+ regulariser) vs central differences of the numpy cost.
     spread = norm.weight_spread
-    gradient = 2 * je.T @ e + 2 * cost.alpha * (w - cost.demo_weights.ravel()) / spread
-    h = 1e-4
-    for i in rng.choice(w.size, 6, replace=False):
+    gradient = 2 * je.T @ point["e"] + 2 * cost.alpha * (w - cost.demo_weights.ravel()) / spread
+    h = 1e-5
+    for i in rng.choice(w.size, 8, replace=False):
         step = np.zeros_like(w)
         step[i] = h
-        up = cost.evaluate((w + step).reshape(cost.shape)[None])["cost"][0]
-        down = cost.evaluate((w - step).reshape(cost.shape)[None])["cost"][0]
-        assert gradient[i] == pytest.approx((up - down) / (2 * h), rel=1e-4, abs=1e-8)
-    # Distance Jacobian vs finite differences of the numpy distances.
-    for i in rng.choice(w.size, 4, replace=False):
-        step = np.zeros_like(w)
-        step[i] = h
-        up = cost.evaluate((w + step).reshape(cost.shape)[None])["distances"][0].ravel()
-        down = cost.evaluate((w - step).reshape(cost.shape)[None])["distances"][0].ravel()
-        np.testing.assert_allclose(jd[:, i], (up - down) / (2 * h), atol=1e-6)
+        up = cost.evaluate((w + step).reshape(cost.shape)[None])
+        down = cost.evaluate((w - step).reshape(cost.shape)[None])
+        assert gradient[i] == pytest.approx((up["cost"][0] - down["cost"][0]) / (2 * h),
+                                            rel=1e-4, abs=1e-8)
+        # Distance Jacobian vs finite differences of the numpy distances.
+        np.testing.assert_allclose(jd[:, i], (up["distances"][0].ravel()
+                                              - down["distances"][0].ravel()) / (2 * h),
+                                   atol=1e-6)
+        # Task-space path Jacobian (x at every sample, then y).
+        path_up, path_down = up["paths"][0].T.ravel(), down["paths"][0].T.ravel()
+        np.testing.assert_allclose(jacobians["path"][:, i], (path_up - path_down) / (2 * h),
+                                   atol=1e-6)
+
+
+@pytest.mark.parametrize("which", ["planar", "arm"])
+def test_batched_cost_equals_cost_of_each_movement(which):
+    """DemoCost.evaluate runs the whole batch through TaskCost.residuals at once; each row
+    must equal the task cost of that movement alone (raw_terms, one movement at a time)."""
+    problem = (straight_problem(cost=tdmp.TaskCost(proximity=1.0, proximity_margin=2.0,
+                                                   via_points=[(0.5, (2.0, 5.0)),
+                                                               (0.5, (2.5, 5.0))]))
+               if which == "planar" else arm_problem())
+    norm = cost_normalisation(problem)
+    cost = DemoCost(problem, 0, norm, beta=0.6)
+    rng = np.random.default_rng(1)
+    batch = cost.demo_weights + rng.normal(scale=0.3, size=(5,) + cost.shape)
+    values = cost.evaluate(batch)
+    times = problem.times
+    for k in range(len(batch)):
+        positions, _, accelerations = problem.dmp.rollout(batch[k], cost.start, cost.goal,
+                                                          times, derivatives=True)
+        path = problem.task.to_task_space(positions)
+        distances = [o.signed_distance(path) for o in cost.obstacles]
+        terms = problem.task.cost.raw_terms(cost.query, times, accelerations,
+                                            lambda idx, path=path: path[idx], distances)
+        expected = problem.task.cost.combine(terms, norm.scales)
+        assert values["task"][k] == pytest.approx(expected, rel=1e-12)
+        assert values["steps"][k].sum() == pytest.approx(cost.beta * expected, rel=1e-12)
+        np.testing.assert_allclose(values["distances"][k], np.stack(distances), atol=0)
+
+
+def test_residual_jacobian_is_shared_between_demonstrations_only_when_valid():
+    """Via-point positions differ between queries but not the Jacobian; via times do."""
+    problem = straight_problem(cost=tdmp.TaskCost(
+        via_points=lambda q: [(0.5, (q[0], 5.0))], via_weight=10.0))
+    norm = cost_normalisation(problem)
+    first, second = (DemoCost(problem, i, norm, beta=0.5) for i in (0, 2))
+    assert first.signature() == second.signature()
+    shared = first.residual_jacobian()
+    w = second.demo_weights.ravel() + 0.5
+    point = second.linearisation(shared).evaluate(w)
+    own = second.linearisation().jacobians(second.linearisation().evaluate(w))
+    np.testing.assert_allclose(second.linearisation(shared).jacobians(point)["residuals"],
+                               own["residuals"], atol=1e-12)
+    moved = straight_problem(cost=tdmp.TaskCost(
+        via_points=lambda q: [(0.3 if q[0] < 0 else 0.6, (q[0], 5.0))], via_weight=10.0))
+    norm = cost_normalisation(moved)
+    assert (DemoCost(moved, 0, norm, beta=0.5).signature()
+            != DemoCost(moved, 2, norm, beta=0.5).signature())
 
 
 def test_step_qp_satisfies_kkt_and_matches_cvxpy():
@@ -85,8 +162,10 @@ def test_step_qp_satisfies_kkt_and_matches_cvxpy():
     # alpha ||w - w_d||^2 / s + ||e + J_e dw||^2 s.t. d + J_d dw >= c (chosen rows).
     norm = cost_normalisation(problem)
     cost = DemoCost(problem, 1, norm, beta=0.5)
-    function, _ = cost.linearisation()
-    e, je, dist, _ = function(cost.demo_weights.ravel(), cost.start, cost.goal)
+    linearisation = cost.linearisation()
+    point = linearisation.evaluate(cost.demo_weights.ravel())
+    e, dist = point["e"], point["distances"]
+    je = linearisation.jacobians(point)["residuals"]
     # The constraint rows the QP used (inside the obstacle: pushed to one side).
     jd = step["jacobian"]
     sigma, chosen = step["sigma"], step["samples"]
