@@ -71,6 +71,10 @@ class _SolverFailure(Exception):
     """OSQP stopped without a solution (the message says why)."""
 
 
+class _Unbounded(_SolverFailure):
+    """OSQP found the QP dual infeasible (unbounded below)."""
+
+
 class _PatternedOSQP:
     """One OSQP instance with a fixed sparsity pattern: set up once, then updated.
 
@@ -119,6 +123,8 @@ class _PatternedOSQP:
         status = result.info.status
         if status in ("primal infeasible", "primal infeasible inaccurate"):
             raise _Infeasible(status)
+        if status in ("dual infeasible", "dual infeasible inaccurate"):
+            raise _Unbounded(status)
         if status not in ("solved", "solved inaccurate"):
             raise _SolverFailure(status)
         u = np.asarray(result.x)
@@ -156,8 +162,13 @@ class _FixedPatternQP:
         p, n_rows = self.p, self.n_rows
         no_upper = np.full(n_rows, np.inf)
         self.solves["relaxed"] += 1
-        u, y = self.relaxed.solve(hessian, gradient, rows, row_lower, no_upper)
-        if np.max(np.abs(u), initial=0.0) <= delta:
+        try:
+            u, y = self.relaxed.solve(hessian, gradient, rows, row_lower, no_upper)
+        except _Unbounded:
+            # Cannot happen in exact arithmetic (P is definite, or alpha = pull = 0 and the
+            # gradient lies in P's range), but the box settles it whatever the rounding.
+            u = None
+        if u is not None and np.max(np.abs(u), initial=0.0) <= delta:
             self.dual = np.concatenate([y, np.zeros(p)])
             return u
         self.solves["boxed"] += 1

@@ -138,11 +138,13 @@ def test_residual_jacobian_is_shared_between_demonstrations_only_when_valid():
             != DemoCost(moved, 2, norm, beta=0.5).signature())
 
 
-def test_step_qp_satisfies_kkt_and_matches_cvxpy():
+@pytest.mark.parametrize("index, delta, box_active", [(1, 50.0, False), (2, 3.0, True)])
+def test_step_qp_satisfies_kkt_and_matches_cvxpy(index, delta, box_active):
+    """Solved without the box when its minimiser stays inside (1), with it otherwise (2)."""
     problem = straight_problem()
     refiner = QPRefinement(beta=0.5, osqp={"eps_abs": 1e-9, "eps_rel": 1e-9,
                                            "max_iter": 200000})
-    step = refiner.step_qp(problem, 1, delta=50.0)
+    step = refiner.step_qp(problem, index, delta=delta)
     P, g, rows, lower, delta = (step[k] for k in ("hessian", "gradient", "rows", "row_lower",
                                                    "delta"))
     u, y = step["u"], step["dual"]
@@ -158,10 +160,16 @@ def test_step_qp_satisfies_kkt_and_matches_cvxpy():
     assert np.all(y[:len(lower)] <= 1e-6 * scale)          # only lower bounds on the rows
     active = values[:len(lower)] - lower
     assert np.all(np.abs(y[:len(lower)] * np.where(np.isfinite(active), active, 0)) < 1e-3)
+    box = y[len(lower):]
+    assert np.all(np.abs(box * (np.abs(u) - delta)) < 1e-3 * scale)
+    if box_active:
+        assert np.max(np.abs(u)) == pytest.approx(delta) and np.abs(box).max() > 1e-3
+    else:
+        assert np.max(np.abs(u)) < delta and np.all(box == 0)
     # The same step written independently in cvxpy from the cost's definition, in weights:
     # alpha ||w - w_d||^2 / s + ||e + J_e dw||^2 s.t. d + J_d dw >= c (chosen rows).
     norm = cost_normalisation(problem)
-    cost = DemoCost(problem, 1, norm, beta=0.5)
+    cost = DemoCost(problem, index, norm, beta=0.5)
     linearisation = cost.linearisation()
     point = linearisation.evaluate(cost.demo_weights.ravel())
     e, dist = point["e"], point["distances"]
@@ -184,6 +192,19 @@ def test_step_qp_satisfies_kkt_and_matches_cvxpy():
     osqp_value = 0.5 * u @ P @ u + g @ u
     assert osqp_value == pytest.approx(qp.value - constant, rel=1e-6)
     np.testing.assert_allclose(sigma * u, dw.value, atol=1e-3 * np.abs(dw.value).max())
+
+
+def test_fixed_pattern_qp_falls_back_to_the_box_when_unbounded_without_it():
+    from tdmp.qp_refinement import _FixedPatternQP
+
+    qp = _FixedPatternQP(2, 1, settings={"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
+                                         "polishing": False, "max_iter": 20000,
+                                         "warm_starting": True})
+    # min u0 - u1 subject to nothing but |u| <= 2: unbounded without the box.
+    u = qp.solve(np.zeros((2, 2)), np.array([1.0, -1.0]), np.array([[1.0, 1.0]]),
+                 np.array([-np.inf]), 2.0)
+    np.testing.assert_allclose(u, [-2.0, 2.0], atol=1e-5)
+    assert qp.solves == {"relaxed": 1, "boxed": 1}
 
 
 def test_qp_refinement_repairs_movements_through_the_obstacle():
