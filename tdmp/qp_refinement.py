@@ -30,9 +30,10 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import numpy as np
+
 # osqp is imported with the package, not at first use: its import (~35 ms, jinja2 for code
 # generation) would otherwise be charged to the first refinement of a process.
-import numpy as np
 import osqp as _osqp_module
 import scipy.sparse as sp
 
