@@ -24,7 +24,7 @@ import numpy as np
 import tdmp
 from tdmp.evaluation import max_deviation
 from tdmp.io import ensure_directory
-from tdmp.plotting import draw_obstacles, draw_paths, save_figure
+from tdmp.plotting import draw_generated, draw_obstacles, draw_paths, save_figure
 from tdmp.reporting import markdown_table, write_results
 from tdmp.task_regression import query_grid
 
@@ -88,12 +88,7 @@ def figure(name, problem, test_queries, truth, models, clean, out: Path) -> Path
             draw_paths(ax, problem.demos.trajectories[~clean], color="tab:red",
                        linewidth=1.5, label="outlier demonstration", endpoints=False)
         generated = models[method].generate(shown)
-        draw_paths(ax, generated.task_trajectories, color=color, linestyle="--",
-                   linewidth=1.6, label=label)
-        collide = generated.min_clearance < 0
-        if np.any(collide):
-            draw_paths(ax, generated.task_trajectories[collide], color="k", linewidth=2.0,
-                       label="colliding", endpoints=False)
+        draw_generated(ax, generated, color=color, label=label)
         ax.set_title(f"{SCENARIOS[name][0]}: {label}")
         ax.set_aspect("equal")
         ax.legend(loc="lower right", fontsize=7)

@@ -12,7 +12,7 @@ import numpy as np  # noqa: E402
 
 from .geometry import Circle, Ellipse  # noqa: E402
 
-__all__ = ["draw_obstacles", "draw_paths", "save_figure"]
+__all__ = ["draw_generated", "draw_obstacles", "draw_paths", "save_figure"]
 
 
 def draw_obstacles(ax, obstacles, **style) -> None:
@@ -40,6 +40,16 @@ def draw_paths(ax, paths, *, color, label=None, linestyle="-", linewidth=1.2,
     if endpoints and len(paths):
         ax.plot(paths[:, 0, 0], paths[:, 0, 1], "o", color="tab:blue", markersize=4, zorder=3)
         ax.plot(paths[:, -1, 0], paths[:, -1, 1], "o", color="tab:red", markersize=4, zorder=3)
+
+
+def draw_generated(ax, generated, *, color, label) -> None:
+    """Draw generated movements dashed, the ones that enter an obstacle again in black."""
+    draw_paths(ax, generated.task_trajectories, color=color, linestyle="--", linewidth=1.6,
+               label=label)
+    collide = generated.min_clearance < 0
+    if np.any(collide):
+        draw_paths(ax, generated.task_trajectories[collide], color="k", linewidth=2.0,
+                   label="colliding", endpoints=False)
 
 
 def save_figure(fig, path) -> None:

@@ -26,7 +26,7 @@ import numpy as np
 import tdmp
 from tdmp.evaluation import max_deviation
 from tdmp.io import ensure_directory
-from tdmp.plotting import draw_obstacles, draw_paths, save_figure
+from tdmp.plotting import draw_generated, draw_obstacles, draw_paths, save_figure
 from tdmp.reporting import markdown_table, write_results
 from tdmp.task_regression import query_grid
 
@@ -143,12 +143,7 @@ def figure(name, problem, tests, truth, models, out: Path, filename: str | None 
         draw_paths(ax, demos, color="0.7", linewidth=0.8, label="demonstrations",
                    endpoints=False)
         generated = models[method].generate(shown)
-        draw_paths(ax, generated.task_trajectories, color=color, linestyle="--",
-                   linewidth=1.6, label=label)
-        collide = generated.min_clearance < 0
-        if np.any(collide):
-            draw_paths(ax, generated.task_trajectories[collide], color="k", linewidth=2.0,
-                       label="colliding", endpoints=False)
+        draw_generated(ax, generated, color=color, label=label)
         if method == "switching" and len(models[method].models_) > 1:
             index = generated.model_index
             for m in np.unique(index):
