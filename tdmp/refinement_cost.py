@@ -152,6 +152,36 @@ class DemoCost:
         self.obstacles = problem.task.obstacles_for(self.query)
         self.factors = problem.task.cost.factors(normalisation.scales)
 
+    @classmethod
+    def at_query(cls, problem, query, normalisation: CostNormalisation, *,
+                 beta: float = 1.0) -> DemoCost:
+        """The task-cost part of r at any query (start, goal and obstacles from the task).
+
+        For the task-oriented fit's Gauss-Newton steps (:mod:`tdmp.task_strategy`): only
+        :meth:`weighted_residuals`, :meth:`residual_jacobian` and :meth:`linearisation` are
+        meaningful; the regulariser is zero. The task must give the goal.
+        """
+        task = problem.task
+        goal = task.goal_for(query)
+        if goal is None:
+            raise TdmpError("DemoCost.at_query: the task regresses the goal; a query alone "
+                            "does not fix the movement")
+        cost = cls.__new__(cls)
+        cost.problem = problem
+        cost.index = None
+        cost.query = np.asarray(query, dtype=float)
+        cost.start = task.start_for(query)
+        cost.goal = goal
+        cost.normalisation = normalisation
+        cost.beta = check_fraction(beta, "refinement beta")
+        cost.alpha = 0.0
+        cost.shape = (problem.demos.dim, problem.dmp.n_basis)
+        cost.demo_weights = np.zeros(cost.shape)
+        cost.pull, cost.pull_target = 0.0, None
+        cost.obstacles = task.obstacles_for(query)
+        cost.factors = task.cost.factors(normalisation.scales)
+        return cost
+
     # ------------------------------------------------------------------ numpy
     def regulariser(self, weights: np.ndarray) -> np.ndarray:
         """alpha ||w - w_d||^2 / s_w (+ the pull term), for weights (K, d, n): shape (K,)."""

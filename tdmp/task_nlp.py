@@ -41,6 +41,8 @@ __all__ = ["NLPSolution", "TaskNLP"]
 LIFT_MODES = ("features", "weights", "none")
 CENTER_BOUNDS = (-0.25, 1.25)
 LOG_PRECISION_LOWER = np.log(0.1)
+#: Tiny penalty on ||eta||^2 that keeps unused kernels' weights determined.
+NLP_RIDGE = 1e-10
 
 
 @dataclass
@@ -105,7 +107,7 @@ class TaskNLP:
     def __init__(self, problem, queries: list[ConstrainedQuery], n_kernels: int,
                  target_mean: np.ndarray, target_basis: np.ndarray, *, beta: float,
                  cost_scales: dict, clearance: float, optimize_kernels: bool = True,
-                 ridge: float = 1e-10, lift: str = "weights", kernel_anchor=None,
+                 ridge: float = NLP_RIDGE, lift: str = "weights", kernel_anchor=None,
                  kernel_proximity: float = 0.0, max_log_precision: float = np.log(1e5),
                  imitation_scale: float = 1.0, max_iterations: int = 500):
         self.problem = problem

@@ -16,13 +16,13 @@ model that is returned.
 
 from __future__ import annotations
 
-import copy
 import time
 
 import numpy as np
 
 from .rbf_regression import RBFNetwork, RBFRegression
-from .task_nlp import LIFT_MODES, LOG_PRECISION_LOWER, ConstrainedQuery, TaskNLP
+from .task_nlp import LIFT_MODES, LOG_PRECISION_LOWER, NLP_RIDGE, ConstrainedQuery, NLPSolution
+from .task_strategy import FitContext, TaskFitStrategy
 from .validation import TdmpError, as_float_array, check_fraction, check_positive, format_point
 
 __all__ = ["TaskOrientedRegression", "closest_approaches", "query_grid", "task_cost_terms",
@@ -176,7 +176,7 @@ class TaskOrientedRegression(RBFNetwork):
     method = "task"
 
     def __init__(self, n_kernels: int | None = None, *, beta: float = 0.1,
-                 optimize_kernels: bool | str = "auto", fixed_rounds: int = 1,
+                 optimize_kernels: bool | str = "auto", fixed_rounds: int = 10,
                  collocation: int | None = None,
                  verify_resolution: int | None = None, max_rounds: int = 6,
                  max_new_queries: int = 8, constraint_stride: int | None = None,
@@ -340,71 +340,42 @@ class TaskOrientedRegression(RBFNetwork):
 
         initial_guess = (initial_centers, initial_logp, initial_eta)
 
-        def attempt(strategy, items, max_rounds):
-            """Solve-verify rounds; returns (verified, worst, grid_profile, items, free)."""
-            solution_guess = initial_guess
-            free = strategy is True
-            verified, worst, free_rounds, grid_profile = False, -np.inf, 0, None
-            solves = 0
-            while free_rounds < max_rounds:
-                nlp = TaskNLP(problem, items, n, mean, basis, beta=self.beta,
-                              cost_scales=self.cost_scales_, clearance=clearance,
-                              optimize_kernels=free, lift=self.lift,
-                              kernel_anchor=(initial_centers, initial_logp),
-                              kernel_proximity=self.kernel_proximity,
-                              max_log_precision=max_log_precision,
-                              imitation_scale=imitation_scale,
-                              max_iterations=self.max_iterations)
-                fixed_phase = strategy == "auto" and not free
-                free_rounds += free or strategy is False
-                solves += 1
-                try:
-                    solution = nlp.solve(*solution_guess)
-                except TdmpError as exc:
-                    self.rounds_.append(dict(nlp.stats, queries=len(items),
-                                             kernels="free" if free else "fixed",
-                                             error=str(exc)))
-                    if fixed_phase:
-                        free = True
-                        continue
-                    raise TdmpError(f"{exc} (solve {solves}, {len(items)} constrained "
-                                    f"queries); if demonstrations pass an obstacle on "
-                                    f"different sides, no single smooth model exists: try "
-                                    f"--method switching") from None
-                solution_guess = (solution.centers, solution.log_precisions, solution.eta)
-                self._set_network(solution, offset, scale, mean, basis)
-                grid_profile = (task.clearance_profile(grid, self._rollouts(
-                    grid, self._predict_targets(grid))) if task.has_obstacles
-                    else np.full((len(grid), 1), np.inf))
-                worst = float(grid_profile.min())
-                self.rounds_.append(dict(solution.stats, queries=len(items),
-                                         grid_min_clearance=worst,
-                                         kernels="free" if free else "fixed"))
-                if worst >= task.clearance:
-                    verified = True
-                    break
-                items = self._add_violations(items, grid, grid_profile, task.clearance,
-                                             clearance + band, constrained)
-                if fixed_phase and solves >= self.fixed_rounds:
-                    free = True
-            return verified, worst, grid_profile, items, free
+        def verify(centers, log_precisions, eta):
+            self._set_network(NLPSolution(centers, log_precisions, eta, np.empty((0, 0)), 0.0),
+                              offset, scale, mean, basis)
+            if not task.has_obstacles:
+                return np.full((len(grid), 1), np.inf)
+            return task.clearance_profile(grid, self._rollouts(grid,
+                                                               self._predict_targets(grid)))
 
-        self.rounds_ = []
-        fresh = [copy.copy(item) for item in items]
-        try:
-            # "auto" gets half the free rounds before it starts over.
-            verified, worst, grid_profile, items, free = attempt(
-                self.optimize_kernels, items,
-                self.max_rounds if self.optimize_kernels != "auto" else
-                max(1, self.max_rounds // 2))
-        except TdmpError:
-            if self.optimize_kernels != "auto":
-                raise
-            verified = False
-        if self.optimize_kernels == "auto" and not verified:
-            # The fixed-kernel start can lead the free solves astray (measured): once more
-            # with every parameter free from LWR's start, as in the paper.
-            verified, worst, grid_profile, items, free = attempt(True, fresh, self.max_rounds)
+        def add_violations(items, grid_profile):
+            return self._add_violations(items, grid, grid_profile, task.clearance,
+                                        clearance + band, constrained)
+
+        nlp_settings = dict(beta=self.beta, cost_scales=self.cost_scales_, clearance=clearance,
+                            lift=self.lift, kernel_anchor=(initial_centers, initial_logp),
+                            kernel_proximity=self.kernel_proximity,
+                            max_log_precision=max_log_precision,
+                            imitation_scale=imitation_scale,
+                            max_iterations=self.max_iterations)
+        context = FitContext(problem=problem, n_train=m, n_kernels=n, mean=mean, basis=basis,
+                             imitation_scale=imitation_scale, beta=self.beta, ridge=NLP_RIDGE,
+                             cost_scales=self.cost_scales_, length=length,
+                             clearance=clearance, near=clearance + band,
+                             initial=initial_guess, items=items, grid=grid,
+                             nlp_settings=nlp_settings, verify=verify, profile=None,
+                             add_violations=add_violations)
+        strategy = TaskFitStrategy(context, optimize_kernels=self.optimize_kernels,
+                                   feasibility_rounds=self.fixed_rounds,
+                                   max_rounds=self.max_rounds)
+        outcome = strategy.run()
+        self.rounds_ = strategy.rounds
+        self.phases_ = strategy.phases
+        verified, worst, grid_profile, items = (outcome.verified, outcome.worst,
+                                                outcome.grid_profile, outcome.items)
+        free = outcome.kernels == "free"
+        if outcome.solution is not None:
+            verify(*outcome.solution)
         self.kernels_optimized_ = bool(free)
         self.verified_ = verified
         self.verified_min_clearance_ = worst
@@ -414,12 +385,16 @@ class TaskOrientedRegression(RBFNetwork):
         self.targets_ = targets
         self.fit_seconds_ = time.perf_counter() - started
         if not verified and self.require_verified:
-            bad = grid[int(np.argmin(grid_profile.min(axis=1)))]
-            raise TdmpError(f"task-oriented regression: after {len(self.rounds_)} solves the "
-                            f"movement for query {format_point(bad)} still comes within "
-                            f"{worst:.3g} of an obstacle (clearance {task.clearance:g}); one "
-                            f"smooth model cannot serve this query domain (try --method "
-                            f"switching, more kernels, or a larger max_rounds)")
+            if grid_profile is not None:
+                bad = grid[int(np.argmin(grid_profile.min(axis=1)))]
+                where = (f"the movement for query {format_point(bad)} still comes within "
+                         f"{worst:.3g} of an obstacle (clearance {task.clearance:g})")
+            else:
+                where = "no solve succeeded"
+            raise TdmpError(f"task-oriented regression: not verified, {where}. Tried: "
+                            f"{strategy.summary_of_attempts()}. Try more kernels "
+                            f"(n_kernels), larger max_rounds/fixed_rounds, or a smaller "
+                            f"clearance")
 
     def _add_violations(self, items, grid, grid_profile, clearance, near, constrained):
         """New constraint points and collocation queries where the grid check failed."""

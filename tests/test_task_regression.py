@@ -123,7 +123,8 @@ def test_obstacle_on_a_demo_makes_constraints_active_and_met():
     assert clearance.min() >= 0.05
     assert clearance.min() < 0.05 + 0.05   # the constraint is active, not slack
     rounds = model.rounds_
-    assert all(r["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level") for r in rounds)
+    assert all(r["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level", "SCP converged")
+               for r in rounds)
     assert rounds[-1]["iterations"] > 0 and rounds[-1]["inequalities"] > 0
 
 

@@ -1,0 +1,118 @@
+"""Benchmark: the task-oriented fit (or another method) over a generated problem family.
+
+Draws ``--n`` problems with :func:`tdmp.families.problem_family` (query dimensions
+alternating 1-D and 2-D), fits each with ``--method`` and checks the model on a dense grid
+of queries, independently of the fit's own verification: every sample of every movement,
+signed distance against the task's clearance. One JSON line per problem goes to ``--out``
+(a rerun skips the problems already there), and a table per query dimension is printed:
+success rate, solves, IPOPT iterations, fit time (median, p90, max), verified clearance.
+
+Usage::
+
+    python scripts/bench_task_family.py [--n 40] [--sides one] [--method task]
+        [--seed 0] [--out bench-family.jsonl] [--grid 301]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+import tdmp
+from tdmp.families import problem_family
+from tdmp.task_regression import query_grid
+
+
+def dense_check(problem, model, per_axis: int) -> tuple[float, float]:
+    """(min clearance - task clearance, min clearance) over a dense grid, every sample."""
+    k = problem.task.query_dim
+    grid = query_grid(problem.task.query_bounds, per_axis if k == 1 else int(per_axis ** 0.5))
+    generated = model.generate(grid, problem)
+    worst = float(problem.task.min_clearance(grid, generated.trajectories).min())
+    return worst - problem.task.clearance, worst
+
+
+def run_one(item, method: str, grid: int, seed: int) -> dict:
+    problem = item.problem
+    started = time.perf_counter()
+    record = {"name": item.name, "sides": item.sides, "query_dim": problem.task.query_dim,
+              "n_demos": problem.demos.n_demos, "method": method,
+              "outlier": item.description["outlier"],
+              "grazing": len(item.description["grazing"])}
+    try:
+        model = tdmp.make_estimator(method, seed=seed).fit(problem)
+    except tdmp.TdmpError as exc:
+        record |= {"ok": False, "seconds": time.perf_counter() - started, "error": str(exc)}
+        return record
+    seconds = time.perf_counter() - started
+    margin, worst = dense_check(problem, model, grid)
+    rounds = getattr(model, "rounds_", [])
+    record |= {"ok": True, "seconds": seconds, "dense_margin": margin, "dense_min": worst,
+               "collision_free": margin >= -1e-9,
+               "solves": len(rounds), "ipopt_iterations": int(sum(
+                   max(r.get("iterations", 0), 0) for r in rounds
+                   if r.get("solver") == "ipopt")),
+               "qp_solves": int(sum(r.get("qp_solves", 0) for r in rounds)),
+               "phases": getattr(model, "phases_", None),
+               "models": getattr(model, "n_models_", None)}
+    return record
+
+
+def table(records) -> str:
+    lines = ["| query dim | problems | verified fits | collision-free | solves (median / max) "
+             "| IPOPT iterations (median / max) | fit s (median / p90 / max) |",
+             "|---|---|---|---|---|---|---|"]
+    for k in sorted({r["query_dim"] for r in records}) + ["all"]:
+        rows = [r for r in records if k == "all" or r["query_dim"] == k]
+        ok = [r for r in rows if r["ok"]]
+        seconds = np.array([r["seconds"] for r in rows])
+        solves = [r["solves"] for r in ok] or [0]
+        iterations = [r["ipopt_iterations"] for r in ok] or [0]
+        lines.append(
+            f"| {k} | {len(rows)} | {len(ok)} | {sum(r['collision_free'] for r in ok)} | "
+            f"{np.median(solves):.0f} / {max(solves)} | {np.median(iterations):.0f} / "
+            f"{max(iterations)} | {np.median(seconds):.2f} / {np.percentile(seconds, 90):.2f}"
+            f" / {seconds.max():.2f} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=int, default=40)
+    parser.add_argument("--sides", choices=("one", "two"), default="one")
+    parser.add_argument("--method", default="task")
+    parser.add_argument("--seed", type=int, default=0, help="first family seed")
+    parser.add_argument("--grid", type=int, default=301,
+                        help="dense check: queries for 1-D problems (its square root per "
+                        "axis for 2-D)")
+    parser.add_argument("--out", type=Path, default=Path("bench-family.jsonl"))
+    args = parser.parse_args(argv)
+    done = {}
+    if args.out.exists():
+        for line in args.out.read_text().splitlines():
+            if line.strip():
+                record = json.loads(line)
+                done[(record["name"], record["method"])] = record
+    records = []
+    for item in problem_family(args.n, random_state=args.seed, sides=args.sides):
+        key = (item.name, args.method)
+        if key in done:
+            records.append(done[key])
+            continue
+        record = run_one(item, args.method, args.grid, 0)
+        records.append(record)
+        with args.out.open("a") as handle:
+            handle.write(json.dumps(record) + "\n")
+        status = (f"ok, {record['solves']} solves, dense margin {record['dense_margin']:.3g}"
+                  if record["ok"] else f"FAILED: {record['error'][:160]}")
+        print(f"{item.name} (M = {record['n_demos']}): {record['seconds']:.1f} s, {status}",
+              flush=True)
+    print(table(records))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,566 @@
+"""How the task-oriented fit (eq. 18) is solved: feasibility first, kernels only where needed.
+
+:class:`TaskFitStrategy` runs named phases and records each in ``phases``:
+
+``sides``
+    Demonstrations that stay clear of an obstacle but pass it on different sides: no single
+    continuous model over a connected query domain can keep every movement clear and imitate
+    both groups (a path cannot jump from one side to the other without crossing), so the fit
+    stops at once and names the sides (use model switching).
+``feasibility``
+    LWR's kernels fixed. Then the predictions are linear in the output weights and the
+    rollouts affine in them, so eq. 18 becomes a sequence of convex QPs (quadprog):
+    Gauss-Newton on the task-cost residuals (:meth:`tdmp.TaskCost.residuals`, linearised by
+    :class:`tdmp.refinement_cost.Linearisation`, the refinement's own model), the imitation
+    term exactly, and the obstacle-distance constraints linearised at each constrained query's
+    closest approaches. The constraints are *elastic* (a slack per row with an exact L1
+    penalty), so every QP has a solution even from LWR's colliding start. The signed distance
+    of a circle or an ellipse is convex in the position, so on planar tasks each linearised
+    row is a conservative restriction and a step that meets it meets the true constraint.
+    After each converged SCP the dense verification grid is checked; violating queries
+    become constrained queries and the SCP continues from where it stopped.
+``free``
+    If the fixed kernels cannot verify within ``feasibility_rounds`` rounds, IPOPT solves the
+    CasADi NLP (:class:`tdmp.task_nlp.TaskNLP`) over centers, spreads and output weights,
+    starting from the feasibility phase's model and constrained queries, with verification
+    rounds as before.
+``restart``
+    If that does not verify either: IPOPT with every parameter free from LWR's start (the
+    paper's formulation from its natural start).
+
+Tasks whose goal is regressed (no ``goal`` function) skip ``feasibility`` and start with a
+fixed-kernel IPOPT solve: a query alone does not fix their movement's goal.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass, field
+
+import clarabel
+import numpy as np
+import quadprog
+import scipy.sparse as sp
+
+from .rbf_regression import rbf_features
+from .refinement_cost import CostNormalisation, DemoCost
+from .task_nlp import TaskNLP
+from .validation import TdmpError, format_point
+
+__all__ = ["TaskFitStrategy", "demonstration_sides"]
+
+#: Trust region of a step, in coordinates (order one: the demonstrations' spread).
+_INITIAL_RADIUS = 4.0
+#: Proximal weight relative to the Hessian's mean diagonal: keeps directions that no term
+#: sees (a kernel inactive at every constrained query) from running off.
+_PROXIMAL = 1e-6
+#: Exact-penalty weight of the elastic slacks, relative to the objective's scale: large
+#: enough that any QP-feasible step is preferred to a slack one.
+_SLACK_PENALTY = 1e4
+#: SCP stops when the merit changes by less than this fraction.
+_SCP_TOLERANCE = 1e-5
+
+
+def demonstration_sides(problem, clearance: float = 0.0) -> dict[int, dict]:
+    """On which side the clear demonstrations pass each obstacle.
+
+    The side is the sign of the cross product of the path's direction and the vector to the
+    obstacle's center at the closest approach: ``"right"`` when the obstacle is on the left
+    of the direction of travel (the movement passes on the obstacle's right). Demonstrations
+    that come closer than ``clearance`` (or cut into it) are not counted: they pass through
+    it, on neither side. Obstacles without a ``center`` are skipped.
+
+    Returns
+    -------
+    dict
+        obstacle index -> ``{"left": [queries], "right": [queries]}``.
+    """
+    task = problem.task
+    paths = task.to_task_space(problem.demos.trajectories)
+    found: dict[int, dict] = {}
+    for q, path in zip(problem.demos.queries, paths):
+        for oi, obstacle in enumerate(task.obstacles_for(q)):
+            center = getattr(obstacle, "center", None)
+            if center is None:
+                continue
+            distance = obstacle.signed_distance(path)
+            if distance.min() < clearance:
+                continue
+            side = "right" if _passes_right(path, int(np.argmin(distance)), center) else "left"
+            found.setdefault(oi, {"left": [], "right": []})[side].append(
+                np.asarray(q, dtype=float))
+    return found
+
+
+def _passes_right(path: np.ndarray, t: int, center) -> bool:
+    """Whether the obstacle's center is on the left of the path's direction at sample t."""
+    direction = path[min(t + 1, len(path) - 1)] - path[max(t - 1, 0)]
+    to_center = np.asarray(center, dtype=float) - path[t]
+    return bool(direction[0] * to_center[1] - direction[1] * to_center[0] > 0)
+
+
+@dataclass
+class FitContext:
+    """What every phase of one fit shares (built by :class:`tdmp.TaskOrientedRegression`).
+
+    Attributes
+    ----------
+    problem : tdmp.Problem
+    n_train : int
+    n_kernels : int
+    mean, basis : ndarray
+        Predictions are ``mean + basis @ coordinates``.
+    imitation_scale, beta, ridge : float
+        The NLP's objective weights (see :class:`tdmp.task_nlp.TaskNLP`).
+    cost_scales : dict
+    length : float
+        Mean task-space path length of the demonstrations.
+    clearance : float
+        Clearance required in the optimisation (the task's plus the safety margin).
+    near : float
+        Closest approaches below this are constrained.
+    initial : tuple
+        LWR's (centers, log-precisions, coordinates), normalised.
+    items : list of ConstrainedQuery
+        Training queries first, then the collocation queries.
+    grid : ndarray, shape (G, k)
+        Verification queries.
+    nlp_settings : dict
+        Keyword arguments of :class:`tdmp.task_nlp.TaskNLP` besides the queries.
+    verify : callable
+        ``verify(centers, log_precisions, coordinates)`` -> clearance profile of the grid
+        (G, T) of that network (it also becomes the estimator's current network).
+    profile : callable
+        ``profile(items, centers, log_precisions, coordinates)`` -> clearance profiles of
+        the items' movements.
+    add_violations : callable
+        ``add_violations(items, grid_profile)`` -> items with new constraint points and
+        queries.
+    """
+
+    problem: object
+    n_train: int
+    n_kernels: int
+    mean: np.ndarray
+    basis: np.ndarray
+    imitation_scale: float
+    beta: float
+    ridge: float
+    cost_scales: dict
+    length: float
+    clearance: float
+    near: float
+    initial: tuple
+    items: list
+    grid: np.ndarray
+    nlp_settings: dict
+    verify: object
+    profile: object
+    add_violations: object
+
+
+@dataclass
+class PhaseOutcome:
+    verified: bool
+    worst: float
+    grid_profile: np.ndarray | None
+    items: list
+    solution: tuple | None
+    kernels: str
+    message: str = ""
+    rounds: list = field(default_factory=list)
+
+
+class _QueryLinearisations:
+    """Task-cost Linearisations of the constrained queries, sharing Jacobians by signature."""
+
+    def __init__(self, context: FitContext):
+        self.context = context
+        self.normalisation = CostNormalisation(
+            scales=context.cost_scales, length=context.length, weight_spread=1.0,
+            demo_weights=np.zeros((1, context.problem.demos.dim,
+                                   context.problem.dmp.n_basis)))
+        self.by_query: dict[bytes, object] = {}
+        self.jacobians: dict[tuple, object] = {}
+
+    def __call__(self, item):
+        key = np.asarray(item.query, dtype=float).tobytes()
+        found = self.by_query.get(key)
+        if found is None:
+            cost = DemoCost.at_query(self.context.problem, item.query, self.normalisation,
+                                     beta=1.0)
+            signature = cost.signature()
+            jacobian = self.jacobians.get(signature)
+            if jacobian is None:
+                jacobian = self.jacobians[signature] = cost.residual_jacobian()
+            found = self.by_query[key] = cost.linearisation(jacobian)
+        return found
+
+
+class FixedKernelSCP:
+    """Eq. 18 with fixed kernels as a sequence of elastic convex QPs over the coordinates.
+
+    The variable is x = vec(eta) (N x r, row-major). The objective is the NLP's:
+    a * sum_i ||eta' phi_i - t_i||^2 + s * sum_j ||e_j||^2 + rho * ||eta||^2, with
+    a = (1 - beta) imitation_scale / M, s = beta / (number of constrained queries), e_j the
+    weighted task-cost residuals of query j and rho the NLP's ridge.
+    """
+
+    def __init__(self, context: FitContext, centers: np.ndarray, log_precisions: np.ndarray,
+                 sides: dict | None = None):
+        self.context = context
+        self.sides = sides or {}
+        self.centers = centers
+        self.log_precisions = log_precisions
+        self.linearisations = _QueryLinearisations(context)
+        self.r = context.basis.shape[1]
+        self.n = centers.shape[0]
+        self.qp_solves = 0
+
+    def features(self, items) -> np.ndarray:
+        z = np.stack([item.z for item in items])
+        return rbf_features(z, self.centers, np.exp(self.log_precisions))
+
+    def _terms(self, eta: np.ndarray, items, features, want_jacobians: bool) -> dict:
+        """Objective, constraint values and (optionally) the QP's model at ``eta``."""
+        context = self.context
+        r, n = self.r, self.n
+        nx = n * r
+        m = context.n_train
+        coefficient_imitation = (1.0 - context.beta) * context.imitation_scale / max(m, 1)
+        coefficient_task = context.beta / len(items)
+        coefficient_ridge = context.ridge / (max(m, 1) * r)
+        coordinates = features @ eta  # (Q, r)
+        weights = context.mean + coordinates @ context.basis.T  # (Q, p)
+        value = coefficient_ridge * float(np.sum(eta**2))
+        hessian = gradient = None
+        if want_jacobians:
+            hessian = 2.0 * coefficient_ridge * np.eye(nx)
+            gradient = 2.0 * coefficient_ridge * eta.ravel()
+        rows, row_values, owners = [], [], []
+        for j, item in enumerate(items):
+            phi = features[j]
+            if item.target is not None:
+                residual = coordinates[j] - item.target
+                value += coefficient_imitation * float(residual @ residual)
+                if want_jacobians:
+                    hessian += 2.0 * coefficient_imitation * np.kron(np.outer(phi, phi),
+                                                                     np.eye(r))
+                    gradient += 2.0 * coefficient_imitation * np.kron(phi, residual)
+            linearisation = self.linearisations(item)
+            point = linearisation.evaluate(weights[j])
+            value += coefficient_task * float(point["e"] @ point["e"])
+            if item.indices.size:
+                n_t = linearisation.n_t
+                for o in range(len(linearisation.cost.obstacles)):
+                    row_values.append(point["distances"][o * n_t + item.indices])
+                    owners += [(j, o, int(t)) for t in item.indices]
+            if not want_jacobians:
+                continue
+            jac = linearisation.jacobians(point)
+            basis = context.basis
+            if point["e"].size:
+                reduced = basis.T @ jac["gram"] @ basis  # (r, r)
+                hessian += 2.0 * coefficient_task * np.kron(np.outer(phi, phi), reduced)
+                gradient += 2.0 * coefficient_task * np.kron(
+                    phi, basis.T @ (jac["residuals"].T @ point["e"]))
+            if item.indices.size:
+                n_t = linearisation.n_t
+                distance_rows = self._penetration_rows(linearisation, point, jac)
+                for o in range(len(linearisation.cost.obstacles)):
+                    block = distance_rows[o * n_t + item.indices] @ basis  # (rows, r)
+                    rows.append((phi[None, :, None] * block[:, None, :]).reshape(-1, nx))
+        distances = np.concatenate(row_values) if row_values else np.zeros(0)
+        return {"value": value, "distances": distances, "owners": owners,
+                "hessian": hessian, "gradient": gradient,
+                "rows": np.vstack(rows) if rows else np.zeros((0, nx))}
+
+    def _penetration_rows(self, linearisation, point: dict, jac: dict) -> np.ndarray:
+        """Distance rows in W, with every sample inside an obstacle pushed to one side.
+
+        Inside an obstacle the distance gradients of a path that crosses it point in
+        opposite directions on either side of the center, and a linearised step would pull
+        the path apart through it. Every penetrating sample instead gets the path's normal at
+        its deepest sample, towards the side on which the clear demonstrations pass that
+        obstacle (the ``sides`` phase), or, without such demonstrations, away from the center.
+        """
+        rows = jac["distances"]
+        n_t = linearisation.n_t
+        distances = point["distances"]
+        if not np.any(distances < 0):
+            return rows
+        rows = rows.copy()
+        path, path_jacobian = point["path"], jac["path"]
+        for o, obstacle in enumerate(linearisation.cost.obstacles):
+            block = distances[o * n_t:(o + 1) * n_t]
+            inside = np.flatnonzero(block < 0)
+            center = getattr(obstacle, "center", None)
+            if inside.size == 0 or center is None:
+                continue
+            deepest = int(inside[np.argmin(block[inside])])
+            tangent = path[min(deepest + 1, n_t - 1)] - path[max(deepest - 1, 0)]
+            right = np.array([tangent[1], -tangent[0]]) / max(np.linalg.norm(tangent), 1e-12)
+            side = self.sides.get(o)
+            if side is None:
+                offset = path[deepest] - np.asarray(center, dtype=float)
+                normal = right if right @ offset >= 0 else -right
+            else:
+                normal = right if side == "right" else -right
+            rows[o * n_t + inside] = (normal[0] * path_jacobian[inside]
+                                      + normal[1] * path_jacobian[n_t + inside])
+        return rows
+
+    def merit(self, terms: dict, penalty: float) -> float:
+        violation = np.maximum(self.context.clearance - terms["distances"], 0.0)
+        return terms["value"] + penalty * float(violation.sum())
+
+    def _solve_qp(self, terms: dict, penalty: float, radius: float) -> np.ndarray:
+        """The QP's step in x, inside the box |dx_i| <= radius.
+
+        First with hard linearised constraints by quadprog (a dense dual active-set method:
+        these QPs are small and dense, with nearly parallel rows of neighbouring samples;
+        OSQP's ADMM needed thousands of iterations on them, an interior-point method 0.1-0.2
+        s each). If they are inconsistent (the first step from LWR's colliding start can be),
+        the elastic QP with an exact L1 penalty on a slack per row, by Clarabel.
+        """
+        hessian, gradient, rows = terms["hessian"], terms["gradient"], terms["rows"]
+        nx = hessian.shape[0]
+        lower = self.context.clearance - terms["distances"]
+        hessian = 0.5 * (hessian + hessian.T)
+        hessian = hessian + _PROXIMAL * max(float(np.mean(np.diag(hessian))), 1e-12) * np.eye(nx)
+        self.qp_solves += 1
+        constraints = np.vstack([rows, np.eye(nx), -np.eye(nx)]).T
+        bounds = np.concatenate([lower, np.full(2 * nx, -radius)])
+        try:
+            step = quadprog.solve_qp(hessian, -gradient, constraints, bounds, 0)[0]
+        except ValueError:  # "constraints are inconsistent, no solution"
+            step = self._solve_elastic_qp(hessian, gradient, rows, lower, penalty, radius)
+        step = np.asarray(step, dtype=float)
+        if not np.all(np.isfinite(step)):
+            raise TdmpError("task-oriented fit: the feasibility QP returned a non-finite step")
+        return step
+
+    @staticmethod
+    def _solve_elastic_qp(hessian, gradient, rows, lower, penalty, radius) -> np.ndarray:
+        nx, n_rows = hessian.shape[0], rows.shape[0]
+        # Variables [dx, slack]. Cones (all nonnegative): A dx + slack - lower, slack, and
+        # the box radius -/+ dx; Clarabel's form is b - G z in the cone.
+        P = sp.block_diag([sp.csc_matrix(np.triu(hessian)), sp.csc_matrix((n_rows, n_rows))],
+                          format="csc")
+        q = np.concatenate([gradient, np.full(n_rows, penalty)])
+        eye_x, eye_s = sp.identity(nx, format="csc"), sp.identity(n_rows, format="csc")
+        G = sp.vstack([sp.hstack([-sp.csc_matrix(rows), -eye_s]),
+                       sp.hstack([sp.csc_matrix((n_rows, nx)), -eye_s]),
+                       sp.hstack([eye_x, sp.csc_matrix((nx, n_rows))]),
+                       sp.hstack([-eye_x, sp.csc_matrix((nx, n_rows))])], format="csc")
+        b = np.concatenate([-lower, np.zeros(n_rows), np.full(2 * nx, radius)])
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        result = clarabel.DefaultSolver(P, q, G, b, [clarabel.NonnegativeConeT(b.size)],
+                                        settings).solve()
+        status = str(result.status)
+        if status not in ("Solved", "AlmostSolved"):
+            raise TdmpError(f"task-oriented fit: the elastic feasibility QP failed (Clarabel: "
+                            f"{status})")
+        return np.asarray(result.x[:nx], dtype=float)
+
+    def run(self, eta: np.ndarray, items, max_iterations: int = 40) -> tuple[np.ndarray, dict]:
+        """SCP from ``eta`` on ``items``: (eta, info with iterations and the worst row)."""
+        features = self.features(items)
+        terms = self._terms(eta, items, features, True)
+        penalty = _SLACK_PENALTY * max(1.0, abs(terms["value"]))
+        merit = self.merit(terms, penalty)
+        iterations = 0
+        radius = _INITIAL_RADIUS
+        for iterations in range(1, max_iterations + 1):  # noqa: B007 (reported below)
+            accepted = False
+            while radius > 1e-6:
+                step = self._solve_qp(terms, penalty, radius).reshape(eta.shape)
+                candidate = eta + step
+                trial = self._terms(candidate, items, features, False)
+                trial_merit = self.merit(trial, penalty)
+                if trial_merit <= merit:
+                    accepted = True
+                    if np.max(np.abs(step)) >= 0.9 * radius:
+                        radius = min(2.0 * radius, 64.0)
+                    break
+                radius = 0.25 * min(radius, float(np.max(np.abs(step))) or radius)
+            if not accepted:
+                status = "SCP stopped: no descent inside the smallest trust region"
+                break
+            change = merit - trial_merit
+            eta, merit = candidate, trial_merit
+            if change <= _SCP_TOLERANCE * max(1.0, abs(merit)):
+                terms = trial
+                status = "SCP converged"
+                break
+            terms = self._terms(eta, items, features, True)
+        else:
+            status = f"SCP stopped: {max_iterations} iterations"
+        worst = (float(terms["distances"].min() - self.context.clearance)
+                 if terms["distances"].size else np.inf)
+        return eta, {"status": status, "iterations": iterations, "objective": terms["value"],
+                     "worst_margin": worst, "rows": int(terms["distances"].size)}
+
+
+class TaskFitStrategy:
+    """Runs the phases of the task-oriented fit (see the module docstring).
+
+    Parameters
+    ----------
+    context : FitContext
+    optimize_kernels : {"auto", True, False}
+    feasibility_rounds : int
+        Verification rounds with fixed kernels before the kernels are freed.
+    max_rounds : int
+        IPOPT solve-verify rounds per IPOPT phase.
+
+    Attributes
+    ----------
+    phases : list of dict
+        Per phase: ``name``, ``verified``, ``rounds``, ``seconds`` and what it found.
+    rounds : list of dict
+        Every solve (QP rounds and IPOPT solves), as ``rounds_`` of the estimator.
+    """
+
+    def __init__(self, context: FitContext, *, optimize_kernels, feasibility_rounds: int,
+                 max_rounds: int):
+        self.context = context
+        self.optimize_kernels = optimize_kernels
+        self.feasibility_rounds = feasibility_rounds
+        self.max_rounds = max_rounds
+        self.phases: list[dict] = []
+        self.rounds: list[dict] = []
+        self.sides: dict[int, str] = {}
+
+    # ------------------------------------------------------------------ phases
+    def check_sides(self) -> None:
+        """Phase ``sides``: refuse at once when the demonstrations disagree on a side."""
+        started = time.perf_counter()
+        sides = demonstration_sides(self.context.problem, self.context.problem.task.clearance)
+        split = [(oi, entry) for oi, entry in sides.items() if entry["left"] and entry["right"]]
+        self.sides = {oi: "right" if len(entry["right"]) >= len(entry["left"]) else "left"
+                      for oi, entry in sides.items()}
+        self.phases.append({"name": "sides", "verified": not split, "rounds": 0,
+                            "seconds": time.perf_counter() - started})
+        if split:
+            oi, entry = split[0]
+
+            def listed(queries):
+                shown = ", ".join(format_point(q) for q in queries[:4])
+                return shown + (f" and {len(queries) - 4} more" if len(queries) > 4 else "")
+
+            raise TdmpError(
+                f"task-oriented regression: the demonstrations pass obstacle "
+                f"{oi} on different sides (left at queries "
+                f"{listed(entry['left'])}; right at queries {listed(entry['right'])}); one "
+                f"continuous model cannot follow both without crossing it: use --method "
+                f"switching (model switching)")
+
+    def feasibility(self, items) -> PhaseOutcome:
+        """Phase ``feasibility``: elastic SCP with LWR's kernels, verify, add, repeat."""
+        context = self.context
+        started = time.perf_counter()
+        centers, log_precisions, eta = context.initial
+        scp = FixedKernelSCP(context, centers, log_precisions, sides=self.sides)
+        worst, grid_profile, verified = -np.inf, None, False
+        rounds = 0
+        for rounds in range(1, self.feasibility_rounds + 1):  # noqa: B007
+            round_started = time.perf_counter()
+            solves_before = scp.qp_solves
+            eta, info = scp.run(eta, items)
+            grid_profile = context.verify(centers, log_precisions, eta)
+            worst = float(grid_profile.min())
+            self.rounds.append({"status": info["status"], "kernels": "fixed",
+                                "solver": "quadprog", "iterations": info["iterations"],
+                                "qp_solves": scp.qp_solves - solves_before,
+                                "seconds": time.perf_counter() - round_started,
+                                "build_seconds": 0.0, "queries": len(items),
+                                "variables": int(eta.size), "inequalities": info["rows"],
+                                "objective": info["objective"],
+                                "grid_min_clearance": worst})
+            if worst >= context.problem.task.clearance:
+                verified = True
+                break
+            items = context.add_violations(items, grid_profile)
+        self.phases.append({"name": "feasibility", "verified": verified, "rounds": rounds,
+                            "qp_solves": scp.qp_solves, "grid_min_clearance": worst,
+                            "seconds": time.perf_counter() - started})
+        return PhaseOutcome(verified, worst, grid_profile, items,
+                            (centers, log_precisions, eta), "fixed")
+
+    def ipopt(self, name: str, items, start, free: bool, max_rounds: int) -> PhaseOutcome:
+        """An IPOPT phase: solve the NLP, verify, add violations, repeat."""
+        context = self.context
+        started = time.perf_counter()
+        guess = start
+        worst, grid_profile, verified, message = -np.inf, None, False, ""
+        solves = 0
+        for solves in range(1, max_rounds + 1):  # noqa: B007
+            nlp = TaskNLP(context.problem, items, context.n_kernels, context.mean,
+                          context.basis, optimize_kernels=free, **context.nlp_settings)
+            try:
+                solution = nlp.solve(*guess)
+            except TdmpError as exc:
+                message = str(exc)
+                self.rounds.append(dict(nlp.stats, queries=len(items), solver="ipopt",
+                                        kernels="free" if free else "fixed", error=message))
+                break
+            guess = (solution.centers, solution.log_precisions, solution.eta)
+            grid_profile = context.verify(*guess)
+            worst = float(grid_profile.min())
+            self.rounds.append(dict(solution.stats, queries=len(items), solver="ipopt",
+                                    grid_min_clearance=worst,
+                                    kernels="free" if free else "fixed"))
+            if worst >= context.problem.task.clearance:
+                verified = True
+                break
+            items = context.add_violations(items, grid_profile)
+        self.phases.append({"name": name, "verified": verified, "rounds": solves,
+                            "grid_min_clearance": worst, "error": message,
+                            "seconds": time.perf_counter() - started})
+        return PhaseOutcome(verified, worst, grid_profile, items,
+                            guess if verified or grid_profile is not None else None,
+                            "free" if free else "fixed", message)
+
+    # ------------------------------------------------------------------ driver
+    def run(self) -> PhaseOutcome:
+        """All phases in order until one verifies; the last outcome otherwise."""
+        context = self.context
+        if context.problem.task.has_obstacles:
+            self.check_sides()
+        fresh = [copy.copy(item) for item in context.items]
+        items = context.items
+        has_goal = context.problem.task.goal is not None
+        outcome = None
+        if self.optimize_kernels in ("auto", False):
+            if has_goal:
+                outcome = self.feasibility(items)
+            else:
+                outcome = self.ipopt("fixed", items, context.initial, False,
+                                     self.feasibility_rounds if self.optimize_kernels == "auto"
+                                     else self.max_rounds)
+            if outcome.verified or self.optimize_kernels is False:
+                return outcome
+            items = outcome.items
+        start = outcome.solution if outcome is not None and outcome.solution else \
+            context.initial
+        free_rounds = self.max_rounds if self.optimize_kernels is True else max(
+            1, self.max_rounds // 2)
+        outcome = self.ipopt("free", items, start, True, free_rounds)
+        if outcome.verified or self.optimize_kernels is True:
+            return outcome
+        return self.ipopt("restart", fresh, context.initial, True, self.max_rounds)
+
+    def summary_of_attempts(self) -> str:
+        """What was tried, for a failure message."""
+        parts = []
+        for phase in self.phases:
+            if phase["name"] == "sides":
+                continue
+            worst = phase.get("grid_min_clearance", -np.inf)
+            detail = (f"IPOPT failed: {phase['error']}" if phase.get("error") else
+                      f"grid minimum clearance {worst:.3g}")
+            parts.append(f"{phase['name']} ({phase['rounds']} round(s), {detail})")
+        return "; ".join(parts)
