@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .dmp import DMP
 from .io import write_npz
@@ -98,10 +99,15 @@ class Generalizer(ABC):
         self.query_dim_ = problem.demos.query_dim
         self.dim_ = problem.demos.dim
         self.goal_regressed_ = problem.task.goal is None
-        weights = problem.demo_weights()
-        self.demo_weights_ = weights
-        targets = self.targets_from(weights, problem.demos.trajectories[:, -1])
-        self._fit_targets(problem.demos.queries, targets)
+        # One BLAS/OpenMP thread while fitting: a threaded reduction may add in another
+        # order, and the non-convex solves that follow can amplify a last-bit difference
+        # into another local optimum. The same problem must give the same model whatever
+        # OPENBLAS_NUM_THREADS / OMP_NUM_THREADS say (these matrices are small anyway).
+        with threadpool_limits(limits=1):
+            weights = problem.demo_weights()
+            self.demo_weights_ = weights
+            targets = self.targets_from(weights, problem.demos.trajectories[:, -1])
+            self._fit_targets(problem.demos.queries, targets)
         return self
 
     def targets_from(self, weights: np.ndarray, goals: np.ndarray) -> np.ndarray:

@@ -124,8 +124,9 @@ def random_problem(random_state: int = 0, *, sides: str = "one", query_dim: int 
         span = float(rng.uniform(2.5, 5.0))
         bounds = [(-span, span)]
     if query_dim == 2:
-        width_low = float(rng.uniform(0.6, 1.0))
-        bounds.append((width_low, width_low + float(rng.uniform(0.4, 1.0))))
+        # Half-widths up to about a quarter of the height: movements must bend far round it.
+        width_low = float(rng.uniform(0.6, 1.4))
+        bounds.append((width_low, width_low + float(rng.uniform(0.4, 1.2))))
     second = (n_obstacles if n_obstacles is not None else int(rng.integers(1, 3))) == 2
     second_radius = float(rng.uniform(0.3, 0.7))
     second_y = float(center_y + rng.uniform(-1.0, 1.0))

@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from .geometry import Obstacle, min_signed_distance
+from .interrupts import recording_interrupts
 from .validation import TdmpError, as_float_array, as_times, check_positive, format_point
 
 __all__ = ["circle_path", "line_path", "min_jerk_profile", "plan_demonstrations", "plan_path"]
@@ -108,12 +109,17 @@ def plan_path(start, goal, times, obstacles: Sequence[Obstacle] = (), *,
                 {"print_level": 0, "sb": "yes", "max_iter": int(max_iterations),
                  "tol": 1e-9})
     try:
-        solution = opti.solve()
+        with recording_interrupts() as interrupts:
+            solution = opti.solve()
     except RuntimeError:
+        interrupts.raise_if_interrupted()
         status = opti.stats().get("return_status", "unknown")
+        if status == "User_Requested_Stop":  # CasADi's interrupt check: Ctrl-C
+            raise KeyboardInterrupt from None
         raise TdmpError(f"planner: IPOPT failed ({status}) for start {format_point(start)}, "
                         f"goal {format_point(goal)}; try other waypoints or a smaller "
                         f"clearance") from None
+    interrupts.raise_if_interrupted()
     result = np.vstack([start, np.asarray(solution.value(inner)).reshape(n - 2, 2), goal])
     if obstacles:
         worst = float(np.min(min_signed_distance(obstacles, result)))

@@ -167,13 +167,24 @@ class Task:
 
     def start_for(self, q) -> np.ndarray:
         """DMP start for query ``q``, validated: shape (d,)."""
-        return as_float_array(self.start(self._query(q)), f"Task start at query {q}", ndim=1)
+        return self._validated(self.start(self._query(q)), "start", q)
 
     def goal_for(self, q) -> np.ndarray | None:
         """DMP goal for query ``q`` (``None`` when the goal is regressed)."""
         if self.goal is None:
             return None
-        return as_float_array(self.goal(self._query(q)), f"Task goal at query {q}", ndim=1)
+        return self._validated(self.goal(self._query(q)), "goal", q)
+
+    @staticmethod
+    def _validated(value, name: str, q) -> np.ndarray:
+        # The query goes into the message only on failure: formatting it for every call
+        # cost more than the call itself on dense query grids.
+        try:
+            return as_float_array(value, f"Task {name}", ndim=1)
+        except TdmpError as exc:
+            raise TdmpError(str(exc).replace(f"Task {name}",
+                                             f"Task {name} at query {format_point(q)}", 1)
+                            ) from None
 
     def obstacles_for(self, q) -> list[Obstacle]:
         """The obstacles at query ``q``."""

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .interrupts import recording_interrupts
 from .validation import TdmpError, format_point
 
 __all__ = ["NLPSolution", "TaskNLP"]
@@ -291,7 +292,9 @@ class TaskNLP:
         lbx, ubx = self.bounds(centers0, log_precisions0)
         x0 = np.clip(x0, lbx, ubx)
         started = time.perf_counter()
-        result = self.solver(x0=x0, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+        with recording_interrupts() as interrupts:
+            result = self.solver(x0=x0, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+        interrupts.raise_if_interrupted()
         seconds = time.perf_counter() - started
         stats = self.solver.stats()
         status = stats.get("return_status", "unknown")
@@ -300,6 +303,9 @@ class TaskNLP:
                 "variables": int(x0.size), "equalities": int(self.n_equalities),
                 "inequalities": int(self.n_inequalities)}
         self.stats = info
+        if status == "User_Requested_Stop":
+            # Nothing here asks IPOPT to stop: only CasADi's own interrupt check does.
+            raise KeyboardInterrupt
         if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
             worst = self._worst_violation(np.asarray(result["g"]).ravel())
             raise TdmpError(f"task-oriented NLP: IPOPT failed ({status}) after "

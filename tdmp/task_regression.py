@@ -179,7 +179,7 @@ class TaskOrientedRegression(RBFNetwork):
                  optimize_kernels: bool | str = "auto", fixed_rounds: int = 10,
                  collocation: int | None = None,
                  verify_resolution: int | None = None, max_rounds: int = 6,
-                 max_new_queries: int = 8, constraint_stride: int | None = None,
+                 max_new_queries: int = 32, constraint_stride: int | None = None,
                  constraint_band: float = 0.1, safety_margin: float = 1e-3,
                  require_verified: bool = True, max_iterations: int = 500,
                  kernel_proximity: float = 0.1, lift: str = "weights",

@@ -38,10 +38,8 @@ import copy
 import time
 from dataclasses import dataclass, field
 
-import clarabel
 import numpy as np
 import quadprog
-import scipy.sparse as sp
 
 from .rbf_regression import rbf_features
 from .refinement_cost import CostNormalisation, DemoCost
@@ -59,7 +57,7 @@ _PROXIMAL = 1e-6
 #: enough that any QP-feasible step is preferred to a slack one.
 _SLACK_PENALTY = 1e4
 #: SCP stops when the merit changes by less than this fraction.
-_SCP_TOLERANCE = 1e-5
+_SCP_TOLERANCE = 1e-4
 
 
 def demonstration_sides(problem, clearance: float = 0.0) -> dict[int, dict]:
@@ -234,44 +232,53 @@ class FixedKernelSCP:
         coordinates = features @ eta  # (Q, r)
         weights = context.mean + coordinates @ context.basis.T  # (Q, p)
         value = coefficient_ridge * float(np.sum(eta**2))
-        hessian = gradient = None
-        if want_jacobians:
-            hessian = 2.0 * coefficient_ridge * np.eye(nx)
-            gradient = 2.0 * coefficient_ridge * eta.ravel()
-        rows, row_values, owners = [], [], []
+        train = np.array([item.target is not None for item in items])
+        residuals = np.zeros_like(coordinates)
+        if np.any(train):
+            residuals[train] = coordinates[train] - np.stack(
+                [item.target for item in items if item.target is not None])
+        value += coefficient_imitation * float(np.sum(residuals**2))
+        row_values, owners, rows = [], [], []
+        reduced_grams = np.zeros((len(items), r, r)) if want_jacobians else None
+        reduced_gradients = np.zeros((len(items), r)) if want_jacobians else None
+        basis = context.basis
         for j, item in enumerate(items):
-            phi = features[j]
-            if item.target is not None:
-                residual = coordinates[j] - item.target
-                value += coefficient_imitation * float(residual @ residual)
-                if want_jacobians:
-                    hessian += 2.0 * coefficient_imitation * np.kron(np.outer(phi, phi),
-                                                                     np.eye(r))
-                    gradient += 2.0 * coefficient_imitation * np.kron(phi, residual)
             linearisation = self.linearisations(item)
             point = linearisation.evaluate(weights[j])
             value += coefficient_task * float(point["e"] @ point["e"])
-            if item.indices.size:
-                n_t = linearisation.n_t
-                for o in range(len(linearisation.cost.obstacles)):
-                    row_values.append(point["distances"][o * n_t + item.indices])
-                    owners += [(j, o, int(t)) for t in item.indices]
+            n_t = linearisation.n_t
+            n_obstacles = len(linearisation.cost.obstacles) if item.indices.size else 0
+            for o in range(n_obstacles):
+                row_values.append(point["distances"][o * n_t + item.indices])
+                owners += [(j, o, int(t)) for t in item.indices]
             if not want_jacobians:
                 continue
             jac = linearisation.jacobians(point)
-            basis = context.basis
             if point["e"].size:
-                reduced = basis.T @ jac["gram"] @ basis  # (r, r)
-                hessian += 2.0 * coefficient_task * np.kron(np.outer(phi, phi), reduced)
-                gradient += 2.0 * coefficient_task * np.kron(
-                    phi, basis.T @ (jac["residuals"].T @ point["e"]))
-            if item.indices.size:
-                n_t = linearisation.n_t
+                reduced_grams[j] = basis.T @ jac["gram"] @ basis
+                reduced_gradients[j] = basis.T @ (jac["residuals"].T @ point["e"])
+            if n_obstacles:
                 distance_rows = self._penetration_rows(linearisation, point, jac)
-                for o in range(len(linearisation.cost.obstacles)):
+                phi = features[j]
+                for o in range(n_obstacles):
                     block = distance_rows[o * n_t + item.indices] @ basis  # (rows, r)
                     rows.append((phi[None, :, None] * block[:, None, :]).reshape(-1, nx))
         distances = np.concatenate(row_values) if row_values else np.zeros(0)
+        hessian = gradient = None
+        if want_jacobians:
+            # x = vec(eta) row-major: d(eta' phi_j)/dx = kron(phi_j, I_r); the sums over
+            # queries of kron(phi phi', A_j) are assembled in one contraction.
+            outer = np.einsum("jn,jm->jnm", features, features)
+            hessian = 2.0 * coefficient_task * np.einsum(
+                "jnm,jab->namb", outer, reduced_grams).reshape(nx, nx)
+            hessian += 2.0 * coefficient_imitation * np.kron(
+                outer[train].sum(axis=0), np.eye(r))
+            hessian += 2.0 * coefficient_ridge * np.eye(nx)
+            gradient = (2.0 * coefficient_task * np.einsum("jn,ja->na", features,
+                                                           reduced_gradients).ravel()
+                        + 2.0 * coefficient_imitation * np.einsum(
+                            "jn,ja->na", features, residuals).ravel()
+                        + 2.0 * coefficient_ridge * eta.ravel())
         return {"value": value, "distances": distances, "owners": owners,
                 "hessian": hessian, "gradient": gradient,
                 "rows": np.vstack(rows) if rows else np.zeros((0, nx))}
@@ -321,8 +328,8 @@ class FixedKernelSCP:
         First with hard linearised constraints by quadprog (a dense dual active-set method:
         these QPs are small and dense, with nearly parallel rows of neighbouring samples;
         OSQP's ADMM needed thousands of iterations on them, an interior-point method 0.1-0.2
-        s each). If they are inconsistent (the first step from LWR's colliding start can be),
-        the elastic QP with an exact L1 penalty on a slack per row, by Clarabel.
+        s each). If they are inconsistent inside the trust region (new queries deep inside
+        an obstacle), the elastic QP of :meth:`_solve_elastic_qp`.
         """
         hessian, gradient, rows = terms["hessian"], terms["gradient"], terms["rows"]
         nx = hessian.shape[0]
@@ -343,29 +350,38 @@ class FixedKernelSCP:
 
     @staticmethod
     def _solve_elastic_qp(hessian, gradient, rows, lower, penalty, radius) -> np.ndarray:
-        nx, n_rows = hessian.shape[0], rows.shape[0]
-        # Variables [dx, slack]. Cones (all nonnegative): A dx + slack - lower, slack, and
-        # the box radius -/+ dx; Clarabel's form is b - G z in the cone.
-        P = sp.block_diag([sp.csc_matrix(np.triu(hessian)), sp.csc_matrix((n_rows, n_rows))],
-                          format="csc")
-        q = np.concatenate([gradient, np.full(n_rows, penalty)])
-        eye_x, eye_s = sp.identity(nx, format="csc"), sp.identity(n_rows, format="csc")
-        G = sp.vstack([sp.hstack([-sp.csc_matrix(rows), -eye_s]),
-                       sp.hstack([sp.csc_matrix((n_rows, nx)), -eye_s]),
-                       sp.hstack([eye_x, sp.csc_matrix((nx, n_rows))]),
-                       sp.hstack([-eye_x, sp.csc_matrix((nx, n_rows))])], format="csc")
-        b = np.concatenate([-lower, np.zeros(n_rows), np.full(2 * nx, radius)])
-        settings = clarabel.DefaultSettings()
-        settings.verbose = False
-        result = clarabel.DefaultSolver(P, q, G, b, [clarabel.NonnegativeConeT(b.size)],
-                                        settings).solve()
-        status = str(result.status)
-        if status not in ("Solved", "AlmostSolved"):
-            raise TdmpError(f"task-oriented fit: the elastic feasibility QP failed (Clarabel: "
-                            f"{status})")
-        return np.asarray(result.x[:nx], dtype=float)
+        """The QP with a slack on every row violated at dx = 0 (an exact L1 penalty).
 
-    def run(self, eta: np.ndarray, items, max_iterations: int = 40) -> tuple[np.ndarray, dict]:
+        Rows already met at dx = 0 stay hard, so dx = 0 with slacks equal to the violations
+        is feasible: the QP always has a solution inside the trust region. The slacks carry
+        a tiny quadratic term because quadprog needs a positive definite Hessian.
+        """
+        nx = hessian.shape[0]
+        violated = np.flatnonzero(lower > 0)
+        n_s = violated.size
+        if n_s == 0:
+            raise TdmpError("task-oriented fit: the feasibility QP is inconsistent although "
+                            "dx = 0 meets every row (numerically singular rows)")
+        scale = max(float(np.mean(np.diag(hessian))), 1e-12)
+        full = np.zeros((nx + n_s, nx + n_s))
+        full[:nx, :nx] = hessian
+        full[nx:, nx:] = _PROXIMAL * scale * np.eye(n_s)
+        linear = np.concatenate([-gradient, np.full(n_s, -penalty)])
+        slack_columns = np.zeros((rows.shape[0], n_s))
+        slack_columns[violated, np.arange(n_s)] = 1.0
+        constraints = np.vstack([
+            np.hstack([rows, slack_columns]),
+            np.hstack([np.zeros((n_s, nx)), np.eye(n_s)]),
+            np.hstack([np.eye(nx), np.zeros((nx, n_s))]),
+            np.hstack([-np.eye(nx), np.zeros((nx, n_s))])]).T
+        bounds = np.concatenate([lower, np.zeros(n_s), np.full(2 * nx, -radius)])
+        try:
+            return quadprog.solve_qp(full, linear, constraints, bounds, 0)[0][:nx]
+        except ValueError as exc:
+            raise TdmpError(f"task-oriented fit: the elastic feasibility QP failed "
+                            f"(quadprog: {exc})") from None
+
+    def run(self, eta: np.ndarray, items, max_iterations: int = 30) -> tuple[np.ndarray, dict]:
         """SCP from ``eta`` on ``items``: (eta, info with iterations and the worst row)."""
         features = self.features(items)
         terms = self._terms(eta, items, features, True)
@@ -526,30 +542,29 @@ class TaskFitStrategy:
 
     # ------------------------------------------------------------------ driver
     def run(self) -> PhaseOutcome:
-        """All phases in order until one verifies; the last outcome otherwise."""
+        """The phases in order until one verifies; the last outcome otherwise.
+
+        ``optimize_kernels="auto"`` returns the fixed-kernel model when it verifies;
+        ``True`` uses it only as IPOPT's (feasible) start; ``False`` stops after it.
+        """
         context = self.context
         if context.problem.task.has_obstacles:
             self.check_sides()
         fresh = [copy.copy(item) for item in context.items]
-        items = context.items
-        has_goal = context.problem.task.goal is not None
-        outcome = None
-        if self.optimize_kernels in ("auto", False):
-            if has_goal:
-                outcome = self.feasibility(items)
-            else:
-                outcome = self.ipopt("fixed", items, context.initial, False,
-                                     self.feasibility_rounds if self.optimize_kernels == "auto"
-                                     else self.max_rounds)
-            if outcome.verified or self.optimize_kernels is False:
-                return outcome
-            items = outcome.items
-        start = outcome.solution if outcome is not None and outcome.solution else \
-            context.initial
+        if context.problem.task.goal is not None:
+            outcome = self.feasibility(context.items)
+        else:
+            outcome = self.ipopt("fixed", context.items, context.initial, False,
+                                 self.max_rounds if self.optimize_kernels is False
+                                 else self.feasibility_rounds)
+        if self.optimize_kernels is False or (outcome.verified and
+                                              self.optimize_kernels == "auto"):
+            return outcome
+        start = outcome.solution if outcome.solution is not None else context.initial
         free_rounds = self.max_rounds if self.optimize_kernels is True else max(
             1, self.max_rounds // 2)
-        outcome = self.ipopt("free", items, start, True, free_rounds)
-        if outcome.verified or self.optimize_kernels is True:
+        outcome = self.ipopt("free", outcome.items, start, True, free_rounds)
+        if outcome.verified:
             return outcome
         return self.ipopt("restart", fresh, context.initial, True, self.max_rounds)
 

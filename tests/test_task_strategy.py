@@ -1,0 +1,212 @@
+"""The task-oriented fit's solve strategy (tdmp.task_strategy) and the problem families."""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import tdmp
+from tdmp import task_strategy
+from tdmp.families import problem_family, random_problem
+from tdmp.geometry import min_signed_distance
+from tdmp.task_nlp import TaskNLP
+from tdmp.task_regression import query_grid
+from tdmp.task_strategy import FixedKernelSCP, demonstration_sides
+
+
+def capture_strategy(monkeypatch):
+    """Keep every TaskFitStrategy that runs (to inspect its context and phases)."""
+    captured = []
+    original = task_strategy.TaskFitStrategy.run
+
+    def run(self):
+        captured.append(self)
+        self.outcome = original(self)
+        return self.outcome
+
+    monkeypatch.setattr(task_strategy.TaskFitStrategy, "run", run)
+    return captured
+
+
+def dense_min_clearance(problem, model, per_axis):
+    """Smallest signed distance over every sample of a dense query grid, from scratch."""
+    grid = query_grid(problem.task.query_bounds, per_axis)
+    weights, goals = model.predict(grid)
+    goals = problem.goals(grid) if goals is None else goals
+    paths = problem.dmp.rollout(weights, problem.starts(grid), goals, problem.times)
+    return min(float(min_signed_distance(problem.task.obstacles_for(q), path).min())
+               for q, path in zip(grid, paths))
+
+
+@pytest.fixture(scope="module")
+def small_one_sided():
+    return random_problem(3, query_dim=1, n_demos=8, outlier=True, grazing=1, n_times=100,
+                          n_basis=12)
+
+
+def test_scp_objective_is_the_nlps_and_its_optimum_matches_ipopt(monkeypatch,
+                                                                  small_one_sided):
+    """The numpy objective of the fixed-kernel SCP equals the CasADi NLP's at the same point,
+    and the SCP's converged point is a local optimum IPOPT cannot improve: IPOPT, started from
+    it on the same constrained queries with the kernels fixed, ends at the same objective."""
+    problem = small_one_sided.problem
+    captured = capture_strategy(monkeypatch)
+    model = tdmp.TaskOrientedRegression(optimize_kernels=False).fit(problem)
+    assert model.verified_ and model.rounds_[-1]["status"] == "SCP converged"
+    strategy = captured[-1]
+    context, items = strategy.context, strategy.outcome.items
+    centers, log_precisions, eta = strategy.outcome.solution
+    scp = FixedKernelSCP(context, centers, log_precisions, sides=strategy.sides)
+    ours = scp._terms(eta, items, scp.features(items), False)["value"]
+    nlp = TaskNLP(problem, items, context.n_kernels, context.mean, context.basis,
+                  optimize_kernels=False, **context.nlp_settings)
+    objective = ca.Function("f", [nlp.nlp["x"]], [nlp.nlp["f"]])
+    lifted = nlp.initial_lifted(centers, log_precisions, eta)
+    x = np.concatenate([np.ravel(v, order="F") for v in (centers, log_precisions, eta,
+                                                          lifted)])
+    kernel_pull = context.nlp_settings["kernel_proximity"] * (
+        np.sum((centers - context.initial[0]) ** 2)
+        + np.sum((log_precisions - context.initial[1]) ** 2) / 10.0)
+    assert float(objective(x)) == pytest.approx(ours + kernel_pull, rel=1e-9, abs=1e-12)
+    solution = nlp.solve(centers, log_precisions, eta)
+    assert solution.objective == pytest.approx(ours + kernel_pull, rel=2e-3)
+    assert solution.objective >= (ours + kernel_pull) * (1 - 2e-3)
+
+
+def test_one_sided_family_fits_verify_without_ipopt(monkeypatch):
+    """Small one-sided problems (1-D and 2-D queries, outliers, grazing demos): every fit
+    verifies, the dense grid is clear by an independent check, and the fixed-kernel phase
+    was enough."""
+    family = problem_family(4, random_state=20, n_times=100, n_basis=12,
+                            n_demos=10)
+    for item in family:
+        problem = item.problem
+        model = tdmp.TaskOrientedRegression().fit(problem)
+        assert model.verified_, item.name
+        per_axis = 301 if problem.task.query_dim == 1 else 25
+        clearance = dense_min_clearance(problem, model, per_axis)
+        assert clearance >= problem.task.clearance - 1e-6, item.name
+        assert [p["name"] for p in model.phases_] == ["sides", "feasibility"], item.name
+
+
+def test_two_sided_problem_fails_fast_and_names_both_sides():
+    item = random_problem(5, sides="two", n_demos=8, n_times=100, n_basis=12, outlier=False,
+                          grazing=0)
+    sides = demonstration_sides(item.problem, item.problem.task.clearance)
+    assert sides[0]["left"] and sides[0]["right"]
+    # Independently: a demonstration passes on the obstacle's right iff its goal is right.
+    for q in sides[0]["right"]:
+        assert q[0] > 0
+    for q in sides[0]["left"]:
+        assert q[0] < 0
+    started = time.perf_counter()
+    with pytest.raises(tdmp.TdmpError, match=r"different sides \(left at queries .*; right at "
+                                             r"queries .*switching"):
+        tdmp.TaskOrientedRegression().fit(item.problem)
+    assert time.perf_counter() - started < 30
+
+
+def test_failure_message_says_what_was_tried_not_switching(small_one_sided):
+    """A one-sided problem that cannot verify in the rounds allowed: the message lists the
+    phases and does not send the user to model switching."""
+    with pytest.raises(tdmp.TdmpError) as caught:
+        tdmp.TaskOrientedRegression(n_kernels=1, fixed_rounds=1, max_rounds=1,
+                                    max_iterations=30).fit(small_one_sided.problem)
+    message = str(caught.value)
+    assert "Tried: feasibility (1 round(s)" in message and "switching" not in message
+
+
+def test_families_are_seeded_and_validated():
+    a = random_problem(7, query_dim=2)
+    b = random_problem(7, query_dim=2)
+    np.testing.assert_array_equal(a.problem.demos.trajectories, b.problem.demos.trajectories)
+    assert a.description == b.description
+    assert a.name == "one-2d-7"
+    for bad, match in (({"random_state": -1}, "random_state"), ({"sides": "three"}, "sides"),
+                       ({"query_dim": 3}, "query_dim"), ({"obstacle": "box"}, "obstacle")):
+        with pytest.raises(tdmp.TdmpError, match=match):
+            random_problem(**bad)
+
+
+def test_family_demonstrations_are_clear_except_outliers_and_grazing():
+    for item in problem_family(6, random_state=40, n_times=80, n_basis=10):
+        problem, info = item.problem, item.description
+        clearances = problem.task.min_clearance(problem.demos.queries,
+                                                problem.demos.trajectories)
+        special = {int(i) for i in info["grazing"]} | (
+            {info["outlier"]} if info["outlier"] is not None else set())
+        for i, value in enumerate(clearances):
+            if i in special:
+                continue
+            assert value >= problem.task.clearance, (item.name, i)
+        if info["outlier"] is not None:
+            assert clearances[info["outlier"]] < 0
+        for i, value in info["grazing"].items():
+            assert value < problem.task.clearance + 1e-9
+            assert clearances[int(i)] == pytest.approx(value)
+        assert demonstration_sides(problem, problem.task.clearance)[0]["left"] == []
+
+
+FIT_SCRIPT = textwrap.dedent("""
+    import sys
+    import numpy as np
+    import tdmp
+    from tdmp.families import random_problem
+    item = random_problem(11, query_dim=2, n_demos=12, n_times=100, n_basis=12)
+    model = tdmp.TaskOrientedRegression().fit(item.problem)
+    np.save(sys.argv[1], np.concatenate([model.output_weights_.ravel(),
+                                         model.centers_.ravel(), model.precisions_.ravel()]))
+""")
+
+
+def test_same_model_with_one_and_two_threads_and_on_a_rerun(tmp_path):
+    results = []
+    for run, threads in enumerate(("1", "2", "2")):
+        env = dict(os.environ, OPENBLAS_NUM_THREADS=threads, OMP_NUM_THREADS=threads,
+                   MKL_NUM_THREADS=threads)
+        out = tmp_path / f"run{run}.npy"
+        subprocess.run([sys.executable, "-c", FIT_SCRIPT, str(out)], check=True, env=env,
+                       timeout=300)
+        results.append(np.load(out))
+    np.testing.assert_allclose(results[1], results[0], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(results[2], results[0], rtol=0, atol=1e-9)
+
+
+INTERRUPT_SCRIPT = textwrap.dedent("""
+    import sys
+    import tdmp
+    from tdmp import task_nlp
+    from tdmp.families import random_problem
+    item = random_problem(2, query_dim=2, n_demos=20)
+    original = task_nlp.TaskNLP.solve
+    def solve(self, *args):
+        print("ipopt", flush=True)
+        return original(self, *args)
+    task_nlp.TaskNLP.solve = solve
+    try:
+        tdmp.TaskOrientedRegression(n_kernels=10, optimize_kernels=True,
+                                    max_iterations=100000).fit(item.problem)
+    except KeyboardInterrupt:
+        sys.exit(130)
+    print("finished", flush=True)
+""")
+
+
+def test_ctrl_c_inside_ipopt_stops_the_fit():
+    process = subprocess.Popen([sys.executable, "-c", INTERRUPT_SCRIPT], stdout=subprocess.PIPE,
+                               text=True)
+    try:
+        assert process.stdout.readline().strip() == "ipopt"
+        time.sleep(1.0)
+        process.send_signal(signal.SIGINT)
+        rest, _ = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    assert process.returncode == 130
+    assert "finished" not in rest
