@@ -89,17 +89,17 @@ class TaskOrientedRegression(RBFNetwork):
     beta : float
         Weight of the task cost R in [0, 1); alpha = 1 - beta weights imitation.
     optimize_kernels : {"auto", True, False}
-        Optimise centers and spreads with the output weights (True), keep LWR's (False), or
-        ``"auto"`` (default): solve with LWR's kernels first, which makes the NLP's equality
-        constraints linear and the solves several times cheaper, and free the centers and
-        spreads only if that model does not verify within ``fixed_rounds`` solves (or IPOPT
-        fails on it). The free solves start from the fixed-kernel solution and keep its
-        collocation queries; if they do not verify within ``max_rounds // 2`` solves, the fit
-        starts over with every
-        parameter free from LWR's start (``True``). ``kernels_optimized_`` records what the
-        returned model used, ``rounds_`` every solve.
+        How the fit is solved (phases of :class:`tdmp.task_strategy.TaskFitStrategy`).
+        ``"auto"`` (default): LWR's kernels fixed, eq. 18 as a sequence of convex QPs over
+        the output weights (feasibility first); IPOPT frees the centers and spreads only if
+        that model does not verify within ``fixed_rounds`` rounds, starting from it (at most
+        ``max_rounds // 2`` solves), then once more with everything free from LWR's start.
+        ``True``: always the IPOPT phase over every parameter (from the fixed-kernel model).
+        ``False``: fixed kernels only. ``kernels_optimized_`` records what the returned
+        model used, ``phases_`` the phases, ``rounds_`` every solve.
     fixed_rounds : int
-        Solve-verify rounds with fixed kernels before ``"auto"`` frees them.
+        Verification rounds with fixed kernels (each a converged sequence of QPs) before
+        ``"auto"`` frees the kernels.
     collocation : int, optional
         Collocation queries per query dimension, on a regular grid over ``query_bounds``
         (default: 9 for 1-D queries, 5 for 2-D, 3 beyond).
@@ -163,8 +163,12 @@ class TaskOrientedRegression(RBFNetwork):
         Whether the final model's centers and spreads were optimised (see
         ``optimize_kernels``).
     rounds_ : list of dict
-        Per solve: IPOPT status, iterations, seconds, problem size, grid minimum clearance,
+        Per solve: ``solver`` ("quadprog" for a fixed-kernel SCP round, "ipopt"), status,
+        iterations (QPs or IPOPT iterations), seconds, problem size, grid minimum clearance,
         and ``kernels`` ("fixed" or "free").
+    phases_ : list of dict
+        Per phase of the solve strategy (``sides``, ``feasibility``, ``free``, ``restart``):
+        name, whether it verified, rounds, seconds.
     cost_scales_ : dict
         Normalisers of the task-cost terms.
     weight_basis_rank_ : int
@@ -248,12 +252,15 @@ class TaskOrientedRegression(RBFNetwork):
 
     def summary(self) -> str:
         total = sum(r["seconds"] + r["build_seconds"] for r in self.rounds_)
-        iterations = sum(r["iterations"] for r in self.rounds_)
+        ipopt = [r for r in self.rounds_ if r.get("solver", "ipopt") == "ipopt"]
+        qps = sum(r.get("qp_solves", 0) for r in self.rounds_)
+        iterations = sum(max(r["iterations"], 0) for r in ipopt)
+        phases = ", ".join(p["name"] for p in getattr(self, "phases_", []))
         return (f"task-oriented RBF with N = {self.n_kernels_} kernels, beta = {self.beta}, "
-                f"{len(self.rounds_)} solve(s), {iterations} IPOPT iterations, "
-                f"{total:.2f} s in IPOPT; verified minimum clearance "
-                f"{self.verified_min_clearance_:.4g} over {len(self.verification_grid_)} grid "
-                f"queries")
+                f"{len(self.rounds_)} solve(s) ({qps} QPs, {iterations} IPOPT iterations"
+                f"{'; phases ' + phases if phases else ''}), {total:.2f} s in the solvers; "
+                f"verified minimum clearance {self.verified_min_clearance_:.4g} over "
+                f"{len(self.verification_grid_)} grid queries")
 
     # ------------------------------------------------------------------ helpers
     def _default_count(self, k: int, one_d: int, two_d: int, more: int) -> int:
@@ -494,6 +501,8 @@ class TaskOrientedRegression(RBFNetwork):
                                            else self.verified_min_clearance_),
                 "rounds": [{key: (None if isinstance(v, float) and not np.isfinite(v) else v)
                             for key, v in r.items()} for r in self.rounds_],
+                "phases": [{key: (None if isinstance(v, float) and not np.isfinite(v) else v)
+                            for key, v in p.items()} for p in self.phases_],
                 "cost_scales": self.cost_scales_}
 
     def _restore_info(self, info: dict) -> None:
@@ -503,4 +512,6 @@ class TaskOrientedRegression(RBFNetwork):
         self.verified_min_clearance_ = np.inf if value is None else float(value)
         self.rounds_ = [{key: (np.inf if v is None else v) for key, v in r.items()}
                         for r in info["rounds"]]
+        self.phases_ = [{key: (-np.inf if v is None else v) for key, v in p.items()}
+                        for p in info.get("phases", [])]
         self.cost_scales_ = dict(info["cost_scales"])

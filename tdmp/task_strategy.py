@@ -50,6 +50,9 @@ __all__ = ["TaskFitStrategy", "demonstration_sides"]
 
 #: Trust region of a step, in coordinates (order one: the demonstrations' spread).
 _INITIAL_RADIUS = 4.0
+_MAX_RADIUS = 64.0
+#: Fixed-kernel rounds without progress of the grid's worst clearance before IPOPT takes over.
+_STALL_ROUNDS = 3
 #: Proximal weight relative to the Hessian's mean diagonal: keeps directions that no term
 #: sees (a kernel inactive at every constrained query) from running off.
 _PROXIMAL = 1e-6
@@ -399,7 +402,7 @@ class FixedKernelSCP:
                 if trial_merit <= merit:
                     accepted = True
                     if np.max(np.abs(step)) >= 0.9 * radius:
-                        radius = min(2.0 * radius, 64.0)
+                        radius = min(2.0 * radius, _MAX_RADIUS)
                     break
                 radius = 0.25 * min(radius, float(np.max(np.abs(step))) or radius)
             if not accepted:
@@ -481,7 +484,7 @@ class TaskFitStrategy:
         centers, log_precisions, eta = context.initial
         scp = FixedKernelSCP(context, centers, log_precisions, sides=self.sides)
         worst, grid_profile, verified = -np.inf, None, False
-        rounds = 0
+        rounds, best = 0, []
         for rounds in range(1, self.feasibility_rounds + 1):  # noqa: B007
             round_started = time.perf_counter()
             solves_before = scp.qp_solves
@@ -498,6 +501,12 @@ class TaskFitStrategy:
                                 "grid_min_clearance": worst})
             if worst >= context.problem.task.clearance:
                 verified = True
+                break
+            best.append(worst)
+            if len(best) > _STALL_ROUNDS and max(best[-_STALL_ROUNDS:]) <= max(
+                    best[:-_STALL_ROUNDS]) + 1e-3 * context.length:
+                # No progress on the grid for several rounds: the fixed kernels are not
+                # flexible enough here, and IPOPT should move them now rather than later.
                 break
             items = context.add_violations(items, grid_profile)
         self.phases.append({"name": "feasibility", "verified": verified, "rounds": rounds,
