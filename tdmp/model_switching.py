@@ -7,10 +7,11 @@
    once before the EM loop or, with ``refine_in_loop``, again after every EM round with eq.
    28's pull towards the sample's current model prediction.
 2. **Initial models**: training queries are linked to their nearest neighbours (in queries
-   normalised by ``query_bounds``); a link is kept if the movement with the two samples'
-   averaged weights, at the midpoint query, keeps the clearance. The connected components are
-   the initial models (one model when every link holds, as in the paper; a singular point
-   splits the samples into the two sides). Components smaller than ``num_min`` start in D.
+   normalised by ``query_bounds``); a link is kept if the two samples' movements pass every
+   obstacle on the same side (:func:`tdmp.task_strategy.passing_sides`), and no link is kept
+   for a movement through an obstacle. The connected components are the initial models (one
+   model when every link holds, as in the paper; a singular point splits the samples into
+   the two sides). Components smaller than ``num_min`` start in D.
 3. **EM** (step 2, :func:`tdmp.em.run_em`): the M-step fits RBF-LWR on each model's samples
    (eq. 26: leave-one-out weight error); the E-step scores sample j under model m by eq. 23:
    the imitation error of the model's leave-one-out prediction (closed form) if j is in m and
@@ -49,6 +50,7 @@ from .rbf_regression import RBFRegression
 from .refinement import REFINERS, make_refiner, refine_demonstrations
 from .refinement_cost import cost_normalisation
 from .task_regression import TaskOrientedRegression, query_grid, task_cost_values
+from .task_strategy import passing_sides
 from .validation import TdmpError, check_fraction, check_positive, format_point
 
 __all__ = ["ModelSwitching"]
@@ -261,24 +263,49 @@ class ModelSwitching(Generalizer):
         return Problem(problem.dmp, task, sub)
 
     def _initial_labels(self, queries, targets) -> np.ndarray:
-        """Connected components of the neighbour graph whose links keep the clearance."""
+        """Connected components of the neighbour graph of samples passing on the same sides.
+
+        Two samples belong together when their movements pass every obstacle on the same
+        side (:func:`tdmp.task_strategy.passing_sides`): only then can one continuous model
+        blend them without crossing it. A movement through an obstacle is linked to nothing
+        and left out of the graph, so that it does not cut its neighbours apart. Testing the
+        averaged weights at the midpoint query instead (as before) split one-sided problems
+        wherever two refined movements hug a convex obstacle: their average cuts its edge.
+        """
         from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
+        from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
 
         m, k = queries.shape
         if m == 1:
             return np.zeros(1, dtype=int)
-        z = self._normalise(queries)
-        n_links = min(self.neighbours or 2 * k, m - 1)
-        distances = np.linalg.norm(z[:, None] - z[None], axis=2)
-        np.fill_diagonal(distances, np.inf)
-        pairs = {tuple(sorted((i, int(j)))) for i in range(m)
-                 for j in np.argsort(distances[i])[:n_links]}
-        pairs = np.array(sorted(pairs))
-        midpoints = 0.5 * (queries[pairs[:, 0]] + queries[pairs[:, 1]])
-        averaged = 0.5 * (targets[pairs[:, 0]] + targets[pairs[:, 1]])
-        _, clearance = self._task_costs(midpoints, averaged)
-        keep = pairs[clearance >= self.problem_.task.clearance]
+        problem = self.problem_
+        task = problem.task
+        weights, goals = self.split_targets(targets)
+        goals = problem.goals(queries) if goals is None else goals
+        movements = problem.dmp.rollout(weights, problem.starts(queries), goals, problem.times)
+        sides = passing_sides(task, queries, task.to_task_space(movements), 0.0)
+        clear = np.array([i for i in range(m) if "through" not in sides[i]], dtype=int)
+        pairs = set()
+        if clear.size > 1:
+            z = self._normalise(queries[clear])
+            n_links = min(self.neighbours or 2 * k, clear.size - 1)
+            distances = np.linalg.norm(z[:, None] - z[None], axis=2)
+            np.fill_diagonal(distances, np.inf)
+            pairs = {tuple(sorted((int(clear[i]), int(clear[j])))) for i in range(clear.size)
+                     for j in np.argsort(distances[i])[:n_links]}
+            # The minimum spanning tree's edges too: nearest neighbours alone leave clusters
+            # of queries on either side of a gap unlinked, and the gap would split a model.
+            # (Zero distances, duplicate queries, would read as "no edge": a tiny one.)
+            weights_graph = np.where(np.isfinite(distances), np.maximum(distances, 1e-300),
+                                     0.0)
+            tree = minimum_spanning_tree(weights_graph).tocoo()
+            pairs |= {tuple(sorted((int(clear[i]), int(clear[j]))))
+                      for i, j in zip(tree.row, tree.col)}
+        pairs = np.array(sorted(pairs), dtype=int).reshape(-1, 2)
+        agree = np.array([all(a == b or a is None or b is None
+                              for a, b in zip(sides[i], sides[j])) for i, j in pairs],
+                         dtype=bool)
+        keep = pairs[agree]
         graph = coo_matrix((np.ones(len(keep)), (keep[:, 0], keep[:, 1])), shape=(m, m))
         _, labels = connected_components(graph, directed=False)
         sizes = np.bincount(labels)

@@ -38,15 +38,17 @@ import copy
 import time
 from dataclasses import dataclass, field
 
+import clarabel
 import numpy as np
 import quadprog
+import scipy.sparse as sp
 
 from .rbf_regression import rbf_features
 from .refinement_cost import CostNormalisation, DemoCost
 from .task_nlp import TaskNLP
 from .validation import TdmpError, format_point
 
-__all__ = ["TaskFitStrategy", "demonstration_sides"]
+__all__ = ["TaskFitStrategy", "demonstration_sides", "passing_sides"]
 
 #: Trust region of a step, in coordinates (order one: the demonstrations' spread).
 _INITIAL_RADIUS = 4.0
@@ -59,39 +61,43 @@ _PROXIMAL = 1e-6
 #: Exact-penalty weight of the elastic slacks, relative to the objective's scale: large
 #: enough that any QP-feasible step is preferred to a slack one.
 _SLACK_PENALTY = 1e4
-#: SCP stops when the merit changes by less than this fraction.
-_SCP_TOLERANCE = 1e-4
+#: SCP stops when the merit changes by less than this fraction: loosely in the verification
+#: rounds (only feasibility matters until the grid is clean), tightly in the final polish.
+_ROUND_TOLERANCE = 1e-3
+_SCP_TOLERANCE = 1e-5
 
 
-def demonstration_sides(problem, clearance: float = 0.0) -> dict[int, dict]:
-    """On which side the clear demonstrations pass each obstacle.
+def passing_sides(task, queries, paths, clearance: float = 0.0) -> list[tuple]:
+    """On which side each task-space path passes each obstacle.
 
     The side is the sign of the cross product of the path's direction and the vector to the
     obstacle's center at the closest approach: ``"right"`` when the obstacle is on the left
-    of the direction of travel (the movement passes on the obstacle's right). Demonstrations
-    that come closer than ``clearance`` (or cut into it) are not counted: they pass through
-    it, on neither side. Obstacles without a ``center`` are skipped.
+    of the direction of travel (the movement passes on the obstacle's right); ``"through"``
+    where the path comes closer than ``clearance`` (on neither side); ``None`` where the
+    closest approach is the path's first or last sample (the obstacle lies behind its start
+    or beyond its goal: no side to take) and for obstacles without a ``center``.
 
     Returns
     -------
-    dict
-        obstacle index -> ``{"left": [queries], "right": [queries]}``.
+    list of tuple
+        Per path, one entry per obstacle of its query.
     """
-    task = problem.task
-    paths = task.to_task_space(problem.demos.trajectories)
-    found: dict[int, dict] = {}
-    for q, path in zip(problem.demos.queries, paths):
-        for oi, obstacle in enumerate(task.obstacles_for(q)):
+    signatures = []
+    for q, path in zip(queries, paths):
+        sides = []
+        for obstacle in task.obstacles_for(q):
             center = getattr(obstacle, "center", None)
-            if center is None:
-                continue
             distance = obstacle.signed_distance(path)
-            if distance.min() < clearance:
+            t = int(np.argmin(distance))
+            if distance[t] < clearance:
+                sides.append("through")
                 continue
-            side = "right" if _passes_right(path, int(np.argmin(distance)), center) else "left"
-            found.setdefault(oi, {"left": [], "right": []})[side].append(
-                np.asarray(q, dtype=float))
-    return found
+            if center is None or t in (0, len(path) - 1):
+                sides.append(None)
+                continue
+            sides.append("right" if _passes_right(path, t, center) else "left")
+        signatures.append(tuple(sides))
+    return signatures
 
 
 def _passes_right(path: np.ndarray, t: int, center) -> bool:
@@ -99,6 +105,29 @@ def _passes_right(path: np.ndarray, t: int, center) -> bool:
     direction = path[min(t + 1, len(path) - 1)] - path[max(t - 1, 0)]
     to_center = np.asarray(center, dtype=float) - path[t]
     return bool(direction[0] * to_center[1] - direction[1] * to_center[0] > 0)
+
+
+def demonstration_sides(problem, clearance: float = 0.0) -> dict[int, dict]:
+    """The queries of the demonstrations passing each obstacle on its left and its right.
+
+    Demonstrations closer than ``clearance`` to an obstacle are not counted (see
+    :func:`passing_sides`).
+
+    Returns
+    -------
+    dict
+        obstacle index -> ``{"left": [queries], "right": [queries]}``.
+    """
+    task = problem.task
+    queries = problem.demos.queries
+    paths = task.to_task_space(problem.demos.trajectories)
+    found: dict[int, dict] = {}
+    for q, sides in zip(queries, passing_sides(task, queries, paths, clearance)):
+        for oi, side in enumerate(sides):
+            if side in ("left", "right"):
+                found.setdefault(oi, {"left": [], "right": []})[side].append(
+                    np.asarray(q, dtype=float))
+    return found
 
 
 @dataclass
@@ -340,6 +369,11 @@ class FixedKernelSCP:
         hessian = 0.5 * (hessian + hessian.T)
         hessian = hessian + _PROXIMAL * max(float(np.mean(np.diag(hessian))), 1e-12) * np.eye(nx)
         self.qp_solves += 1
+        # Rows that cannot become active inside the box (the linearised distance moves at
+        # most ||row||_1 * radius) change nothing and are left out: the rows accumulate over
+        # the verification rounds, and both solvers slow down with them.
+        active = lower > -np.abs(rows).sum(axis=1) * radius
+        rows, lower = rows[active], lower[active]
         constraints = np.vstack([rows, np.eye(nx), -np.eye(nx)]).T
         bounds = np.concatenate([lower, np.full(2 * nx, -radius)])
         try:
@@ -353,38 +387,38 @@ class FixedKernelSCP:
 
     @staticmethod
     def _solve_elastic_qp(hessian, gradient, rows, lower, penalty, radius) -> np.ndarray:
-        """The QP with a slack on every row violated at dx = 0 (an exact L1 penalty).
+        """The QP with a slack on every row (an exact L1 penalty), by Clarabel.
 
-        Rows already met at dx = 0 stay hard, so dx = 0 with slacks equal to the violations
-        is feasible: the QP always has a solution inside the trust region. The slacks carry
-        a tiny quadratic term because quadprog needs a positive definite Hessian.
+        Every row may give way, met ones too: trading a little violation of one row for a
+        large reduction of another is what lets a movement leave an obstacle when the rows
+        disagree (measured: slacks on the violated rows alone left the SCP stalled).
+        Clarabel, an interior-point method, because quadprog slows down badly with one
+        variable per row.
         """
-        nx = hessian.shape[0]
-        violated = np.flatnonzero(lower > 0)
-        n_s = violated.size
-        if n_s == 0:
-            raise TdmpError("task-oriented fit: the feasibility QP is inconsistent although "
-                            "dx = 0 meets every row (numerically singular rows)")
-        scale = max(float(np.mean(np.diag(hessian))), 1e-12)
-        full = np.zeros((nx + n_s, nx + n_s))
-        full[:nx, :nx] = hessian
-        full[nx:, nx:] = _PROXIMAL * scale * np.eye(n_s)
-        linear = np.concatenate([-gradient, np.full(n_s, -penalty)])
-        slack_columns = np.zeros((rows.shape[0], n_s))
-        slack_columns[violated, np.arange(n_s)] = 1.0
-        constraints = np.vstack([
-            np.hstack([rows, slack_columns]),
-            np.hstack([np.zeros((n_s, nx)), np.eye(n_s)]),
-            np.hstack([np.eye(nx), np.zeros((nx, n_s))]),
-            np.hstack([-np.eye(nx), np.zeros((nx, n_s))])]).T
-        bounds = np.concatenate([lower, np.zeros(n_s), np.full(2 * nx, -radius)])
-        try:
-            return quadprog.solve_qp(full, linear, constraints, bounds, 0)[0][:nx]
-        except ValueError as exc:
-            raise TdmpError(f"task-oriented fit: the elastic feasibility QP failed "
-                            f"(quadprog: {exc})") from None
+        nx, n_rows = hessian.shape[0], rows.shape[0]
+        # Variables [dx, slack]. Cones (all nonnegative): A dx + slack - lower, slack, and
+        # the box radius -/+ dx; Clarabel's form is b - G z in the cone.
+        P = sp.block_diag([sp.csc_matrix(np.triu(hessian)), sp.csc_matrix((n_rows, n_rows))],
+                          format="csc")
+        q = np.concatenate([gradient, np.full(n_rows, penalty)])
+        eye_x, eye_s = sp.identity(nx, format="csc"), sp.identity(n_rows, format="csc")
+        G = sp.vstack([sp.hstack([-sp.csc_matrix(rows), -eye_s]),
+                       sp.hstack([sp.csc_matrix((n_rows, nx)), -eye_s]),
+                       sp.hstack([eye_x, sp.csc_matrix((nx, n_rows))]),
+                       sp.hstack([-eye_x, sp.csc_matrix((nx, n_rows))])], format="csc")
+        b = np.concatenate([-lower, np.zeros(n_rows), np.full(2 * nx, radius)])
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        result = clarabel.DefaultSolver(P, q, G, b, [clarabel.NonnegativeConeT(b.size)],
+                                        settings).solve()
+        status = str(result.status)
+        if status not in ("Solved", "AlmostSolved"):
+            raise TdmpError(f"task-oriented fit: the elastic feasibility QP failed (Clarabel: "
+                            f"{status})")
+        return np.asarray(result.x[:nx], dtype=float)
 
-    def run(self, eta: np.ndarray, items, max_iterations: int = 30) -> tuple[np.ndarray, dict]:
+    def run(self, eta: np.ndarray, items, max_iterations: int = 30,
+            tolerance: float = _SCP_TOLERANCE) -> tuple[np.ndarray, dict]:
         """SCP from ``eta`` on ``items``: (eta, info with iterations and the worst row)."""
         features = self.features(items)
         terms = self._terms(eta, items, features, True)
@@ -410,7 +444,7 @@ class FixedKernelSCP:
                 break
             change = merit - trial_merit
             eta, merit = candidate, trial_merit
-            if change <= _SCP_TOLERANCE * max(1.0, abs(merit)):
+            if change <= tolerance * max(1.0, abs(merit)):
                 terms = trial
                 status = "SCP converged"
                 break
@@ -485,10 +519,10 @@ class TaskFitStrategy:
         scp = FixedKernelSCP(context, centers, log_precisions, sides=self.sides)
         worst, grid_profile, verified = -np.inf, None, False
         rounds, best = 0, []
-        for rounds in range(1, self.feasibility_rounds + 1):  # noqa: B007
+        def scp_round(eta, tolerance):
             round_started = time.perf_counter()
             solves_before = scp.qp_solves
-            eta, info = scp.run(eta, items)
+            eta, info = scp.run(eta, items, tolerance=tolerance)
             grid_profile = context.verify(centers, log_precisions, eta)
             worst = float(grid_profile.min())
             self.rounds.append({"status": info["status"], "kernels": "fixed",
@@ -499,8 +533,19 @@ class TaskFitStrategy:
                                 "variables": int(eta.size), "inequalities": info["rows"],
                                 "objective": info["objective"],
                                 "grid_min_clearance": worst})
+            return eta, grid_profile, worst
+
+        for rounds in range(1, self.feasibility_rounds + 1):  # noqa: B007
+            eta, grid_profile, worst = scp_round(eta, _ROUND_TOLERANCE)
             if worst >= context.problem.task.clearance:
                 verified = True
+                # Polish: the same constrained queries to a tight tolerance; kept only if
+                # the grid is still clean (otherwise the looser verified model is returned).
+                polished, polished_profile, polished_worst = scp_round(eta, _SCP_TOLERANCE)
+                if polished_worst >= context.problem.task.clearance:
+                    eta, grid_profile, worst = polished, polished_profile, polished_worst
+                else:
+                    context.verify(centers, log_precisions, eta)
                 break
             best.append(worst)
             if len(best) > _STALL_ROUNDS and max(best[-_STALL_ROUNDS:]) <= max(
