@@ -49,13 +49,15 @@ def bench(name, problem, n_kernels, repeats, **settings):
         runs.append((time.perf_counter() - started, model))
     seconds = float(np.median([s for s, _ in runs]))
     model = runs[-1][1]
-    iterations = [f"{r['iterations']} ({r['kernels']})" for r in model.rounds_]
+    iterations = [f"{r['iterations']} ({r['kernels']}, {r.get('solver', 'ipopt')})"
+                  for r in model.rounds_]
     ipopt = sum(r["seconds"] for r in model.rounds_)
     build = sum(r["build_seconds"] for r in model.rounds_)
     print(f"{name}: M = {problem.demos.n_demos}, N = {model.n_kernels_}, "
           f"{problem.times.size} steps, basis rank {model.weight_basis_rank_}")
     print(f"  fit {seconds:.2f} s (median of {repeats}); last fit: {len(model.rounds_)} solve(s), "
-          f"IPOPT iterations {iterations}, IPOPT {ipopt:.2f} s, NLP build {build:.2f} s, "
+          f"iterations (QPs or IPOPT) {iterations}, solvers {ipopt:.2f} s, "
+          f"NLP build {build:.2f} s, "
           f"constraints {[r['inequalities'] for r in model.rounds_]}")
     print(f"  verified minimum clearance {model.verified_min_clearance_:.4f} "
           f"(required {problem.task.clearance}) over {len(model.verification_grid_)} queries")
