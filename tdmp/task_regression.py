@@ -368,9 +368,9 @@ class TaskOrientedRegression(RBFNetwork):
         context = FitContext(problem=problem, n_train=m, n_kernels=n, mean=mean, basis=basis,
                              imitation_scale=imitation_scale, beta=self.beta, ridge=NLP_RIDGE,
                              cost_scales=self.cost_scales_, length=length,
-                             clearance=clearance, near=clearance + band,
+                             clearance=clearance,
                              initial=initial_guess, items=items, grid=grid,
-                             nlp_settings=nlp_settings, verify=verify, profile=None,
+                             nlp_settings=nlp_settings, verify=verify,
                              add_violations=add_violations)
         strategy = TaskFitStrategy(context, optimize_kernels=self.optimize_kernels,
                                    feasibility_rounds=self.fixed_rounds,

@@ -9,16 +9,21 @@
     stops at once and names the sides (use model switching).
 ``feasibility``
     LWR's kernels fixed. Then the predictions are linear in the output weights and the
-    rollouts affine in them, so eq. 18 becomes a sequence of convex QPs (quadprog):
-    Gauss-Newton on the task-cost residuals (:meth:`tdmp.TaskCost.residuals`, linearised by
-    :class:`tdmp.refinement_cost.Linearisation`, the refinement's own model), the imitation
-    term exactly, and the obstacle-distance constraints linearised at each constrained query's
-    closest approaches. The constraints are *elastic* (a slack per row with an exact L1
-    penalty), so every QP has a solution even from LWR's colliding start. The signed distance
-    of a circle or an ellipse is convex in the position, so on planar tasks each linearised
-    row is a conservative restriction and a step that meets it meets the true constraint.
-    After each converged SCP the dense verification grid is checked; violating queries
-    become constrained queries and the SCP continues from where it stopped.
+    rollouts affine in them, so eq. 18 becomes a sequence of small dense convex QPs
+    (quadprog): Gauss-Newton on the task-cost residuals (:meth:`tdmp.TaskCost.residuals`,
+    linearised by :class:`tdmp.refinement_cost.Linearisation`, the refinement's own model),
+    the imitation term exactly, and the obstacle-distance constraints linearised at each
+    constrained query's closest approaches, inside a trust region. Samples inside an obstacle
+    are pushed towards the side the clear demonstrations take. A QP that is inconsistent
+    inside the trust region is solved *elastically* instead (a slack per row with an exact
+    L1 penalty, Clarabel), so a step exists even from LWR's colliding start. Steps are
+    accepted on the exact merit (objective plus penalty times violation). The signed distance
+    of a circle or an ellipse is convex in the position, so on planar tasks a linearised row
+    of a sample outside the obstacle is a conservative restriction. After each SCP the dense
+    verification grid is checked; violating queries become constrained queries and the SCP
+    continues from where it stopped; once the grid is clean, one tighter SCP polishes the
+    model (kept only if the grid stays clean). The phase ends early when the grid's worst
+    clearance stops improving for ``_STALL_ROUNDS`` rounds.
 ``free``
     If the fixed kernels cannot verify within ``feasibility_rounds`` rounds, IPOPT solves the
     CasADi NLP (:class:`tdmp.task_nlp.TaskNLP`) over centers, spreads and output weights,
@@ -148,8 +153,6 @@ class FitContext:
         Mean task-space path length of the demonstrations.
     clearance : float
         Clearance required in the optimisation (the task's plus the safety margin).
-    near : float
-        Closest approaches below this are constrained.
     initial : tuple
         LWR's (centers, log-precisions, coordinates), normalised.
     items : list of ConstrainedQuery
@@ -161,9 +164,6 @@ class FitContext:
     verify : callable
         ``verify(centers, log_precisions, coordinates)`` -> clearance profile of the grid
         (G, T) of that network (it also becomes the estimator's current network).
-    profile : callable
-        ``profile(items, centers, log_precisions, coordinates)`` -> clearance profiles of
-        the items' movements.
     add_violations : callable
         ``add_violations(items, grid_profile)`` -> items with new constraint points and
         queries.
@@ -180,13 +180,11 @@ class FitContext:
     cost_scales: dict
     length: float
     clearance: float
-    near: float
     initial: tuple
     items: list
     grid: np.ndarray
     nlp_settings: dict
     verify: object
-    profile: object
     add_violations: object
 
 
@@ -270,7 +268,7 @@ class FixedKernelSCP:
             residuals[train] = coordinates[train] - np.stack(
                 [item.target for item in items if item.target is not None])
         value += coefficient_imitation * float(np.sum(residuals**2))
-        row_values, owners, rows = [], [], []
+        row_values, rows = [], []
         reduced_grams = np.zeros((len(items), r, r)) if want_jacobians else None
         reduced_gradients = np.zeros((len(items), r)) if want_jacobians else None
         basis = context.basis
@@ -282,7 +280,6 @@ class FixedKernelSCP:
             n_obstacles = len(linearisation.cost.obstacles) if item.indices.size else 0
             for o in range(n_obstacles):
                 row_values.append(point["distances"][o * n_t + item.indices])
-                owners += [(j, o, int(t)) for t in item.indices]
             if not want_jacobians:
                 continue
             jac = linearisation.jacobians(point)
@@ -311,7 +308,7 @@ class FixedKernelSCP:
                         + 2.0 * coefficient_imitation * np.einsum(
                             "jn,ja->na", features, residuals).ravel()
                         + 2.0 * coefficient_ridge * eta.ravel())
-        return {"value": value, "distances": distances, "owners": owners,
+        return {"value": value, "distances": distances,
                 "hessian": hessian, "gradient": gradient,
                 "rows": np.vstack(rows) if rows else np.zeros((0, nx))}
 
