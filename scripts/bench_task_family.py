@@ -58,7 +58,9 @@ def run_one(item, method: str, grid: int, seed: int) -> dict:
                    if r.get("solver") == "ipopt")),
                "qp_solves": int(sum(r.get("qp_solves", 0) for r in rounds)),
                "phases": getattr(model, "phases_", None),
-               "models": getattr(model, "n_models_", None)}
+               "models": len(model.models_) if hasattr(model, "models_") else None,
+               "flagged_outliers": ([int(i) for i in model.outliers_]
+                                    if hasattr(model, "outliers_") else None)}
     return record
 
 
@@ -107,7 +109,9 @@ def main(argv=None) -> None:
         records.append(record)
         with args.out.open("a") as handle:
             handle.write(json.dumps(record) + "\n")
-        status = (f"ok, {record['solves']} solves, dense margin {record['dense_margin']:.3g}"
+        models = f", {record['models']} model(s)" if record.get("models") else ""
+        status = (f"ok, {record['solves']} solves{models}, dense margin "
+                  f"{record['dense_margin']:.3g}"
                   if record["ok"] else f"FAILED: {record['error'][:160]}")
         print(f"{item.name} (M = {record['n_demos']}): {record['seconds']:.1f} s, {status}",
               flush=True)
