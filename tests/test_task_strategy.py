@@ -179,7 +179,11 @@ def test_same_model_with_one_and_two_threads_and_on_a_rerun(tmp_path):
 
 
 INTERRUPT_SCRIPT = textwrap.dedent("""
+    import signal
     import sys
+    # Python ignores SIGINT when started with it ignored (a background job of a
+    # non-interactive shell): Ctrl-C is what is being tested, so restore it.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     import tdmp
     from tdmp import task_nlp
     from tdmp.families import random_problem
