@@ -132,24 +132,33 @@ class DemoCost:
         demos = problem.demos
         if not 0 <= index < demos.n_demos:
             raise TdmpError(f"demonstration index {index} out of range (M = {demos.n_demos})")
-        beta = check_fraction(beta, "refinement beta")
-        self.problem = problem
-        self.index = index
-        self.query = demos.queries[index]
-        self.start = demos.trajectories[index, 0]
-        self.goal = demos.trajectories[index, -1]
-        self.normalisation = normalisation
-        self.beta = beta
-        self.alpha = 1.0 - beta
-        self.shape = (demos.dim, problem.dmp.n_basis)
-        self.demo_weights = (normalisation.demo_weights[index] if demo_weights is None
-                             else np.asarray(demo_weights, dtype=float).reshape(self.shape))
+        shape = (demos.dim, problem.dmp.n_basis)
+        self._setup(problem, index, demos.queries[index], demos.trajectories[index, 0],
+                    demos.trajectories[index, -1], normalisation, beta,
+                    normalisation.demo_weights[index] if demo_weights is None
+                    else np.asarray(demo_weights, dtype=float).reshape(shape))
         self.pull = check_positive(pull, "refinement pull", allow_zero=True)
         self.pull_target = (None if pull_target is None else
                             np.asarray(pull_target, dtype=float).reshape(self.shape))
         if self.pull > 0 and self.pull_target is None:
             raise TdmpError("refinement pull > 0 needs a pull_target (w_hat of eq. 28)")
-        self.obstacles = problem.task.obstacles_for(self.query)
+
+    def _setup(self, problem, index, query, start, goal, normalisation, beta,
+               demo_weights) -> None:
+        """The fields every cost has (the pull is set by the caller)."""
+        beta = check_fraction(beta, "refinement beta")
+        self.problem = problem
+        self.index = index
+        self.query = query
+        self.start = start
+        self.goal = goal
+        self.normalisation = normalisation
+        self.beta = beta
+        self.alpha = 1.0 - beta
+        self.shape = (problem.demos.dim, problem.dmp.n_basis)
+        self.demo_weights = demo_weights
+        self.pull, self.pull_target = 0.0, None
+        self.obstacles = problem.task.obstacles_for(query)
         self.factors = problem.task.cost.factors(normalisation.scales)
 
     @classmethod
@@ -159,7 +168,8 @@ class DemoCost:
 
         For the task-oriented fit's Gauss-Newton steps (:mod:`tdmp.task_strategy`): only
         :meth:`weighted_residuals`, :meth:`residual_jacobian` and :meth:`linearisation` are
-        meaningful; the regulariser is zero. The task must give the goal.
+        meaningful; there is no demonstration to imitate (alpha = 0, index None). The task
+        must give the goal.
         """
         task = problem.task
         goal = task.goal_for(query)
@@ -167,19 +177,9 @@ class DemoCost:
             raise TdmpError("DemoCost.at_query: the task regresses the goal; a query alone "
                             "does not fix the movement")
         cost = cls.__new__(cls)
-        cost.problem = problem
-        cost.index = None
-        cost.query = np.asarray(query, dtype=float)
-        cost.start = task.start_for(query)
-        cost.goal = goal
-        cost.normalisation = normalisation
-        cost.beta = check_fraction(beta, "refinement beta")
+        cost._setup(problem, None, np.asarray(query, dtype=float), task.start_for(query), goal,
+                    normalisation, beta, np.zeros((problem.demos.dim, problem.dmp.n_basis)))
         cost.alpha = 0.0
-        cost.shape = (problem.demos.dim, problem.dmp.n_basis)
-        cost.demo_weights = np.zeros(cost.shape)
-        cost.pull, cost.pull_target = 0.0, None
-        cost.obstacles = task.obstacles_for(query)
-        cost.factors = task.cost.factors(normalisation.scales)
         return cost
 
     # ------------------------------------------------------------------ numpy
