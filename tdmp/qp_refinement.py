@@ -44,6 +44,7 @@ from .refinement_cost import (
     RefinementResult,
     Refiner,
     cost_normalisation,
+    penetration_rows,
 )
 from .validation import TdmpError, check_fraction, check_positive, format_point
 
@@ -282,9 +283,8 @@ class QPRefinement(Refiner):
         if "jacobians" not in point:  # kept for the same point after a rejected step
             point["jacobians"] = context.linearisation.jacobians(point)
         je, all_jd = point["jacobians"]["residuals"], point["jacobians"]["distances"]
-        if np.any(all_dist < 0):
-            all_jd = self._penetration_rows(cost, point["path"], point["jacobians"]["path"],
-                                            all_dist, all_jd, n_t)
+        all_jd = penetration_rows(cost.obstacles, point["path"], point["jacobians"]["path"],
+                                  all_dist, all_jd, n_t)
         # The closest samples to each obstacle carry the linearised constraints; the rest
         # are checked exactly by the merit of the step.
         # In time order, so that a row keeps roughly its meaning from one QP to the next
@@ -310,32 +310,6 @@ class QPRefinement(Refiner):
                                       context.clearance - dist),
                 "delta": delta, "sigma": sigma, "samples": chosen, "residuals": e,
                 "residual_jacobian": je, "distances": all_dist, "jacobian": all_jd}
-
-    @staticmethod
-    def _penetration_rows(cost, xy, plane_jacobian, distances, jacobian, n_t):
-        """Distance rows for samples inside an obstacle, all pushed to one side.
-
-        Inside an obstacle the distance gradients of a path that crosses it point in
-        opposite directions on either side of the center, and a linearised step can "meet"
-        them by stretching the path through the obstacle. Instead, every penetrating sample
-        gets the same direction: the path's normal at its deepest sample, towards the side
-        of the path away from the obstacle's center (the cheaper way round).
-        """
-        jx, jy = plane_jacobian[:n_t], plane_jacobian[n_t:]
-        jacobian = jacobian.copy()
-        for o, obstacle in enumerate(cost.obstacles):
-            block = distances[o * n_t:(o + 1) * n_t]
-            inside = np.flatnonzero(block < 0)
-            if inside.size == 0:
-                continue
-            deepest = int(inside[np.argmin(block[inside])])
-            tangent = xy[min(deepest + 1, n_t - 1)] - xy[max(deepest - 1, 0)]
-            normal = np.array([-tangent[1], tangent[0]]) / max(np.linalg.norm(tangent), 1e-12)
-            offset = xy[deepest] - np.asarray(obstacle.center, dtype=float)
-            side = 1.0 if normal @ offset >= 0 else -1.0
-            rows = side * (normal[0] * jx[inside] + normal[1] * jy[inside])
-            jacobian[o * n_t + inside] = rows
-        return jacobian
 
     def step_qp(self, problem, index: int, weights=None, delta: float | None = None,
                 normalisation: CostNormalisation | None = None) -> dict:

@@ -28,7 +28,7 @@ import numpy as np
 from .validation import TdmpError, check_fraction, check_positive
 
 __all__ = ["CostNormalisation", "DemoCost", "Linearisation", "RefinementResult", "Refiner",
-           "ResidualJacobian", "cost_normalisation"]
+           "ResidualJacobian", "cost_normalisation", "penetration_rows"]
 
 
 @dataclass(frozen=True)
@@ -297,6 +297,52 @@ class DemoCost:
                       ) -> Linearisation:
         """Residuals, distances and their Jacobians in the weights (the QP's model)."""
         return Linearisation(self, residual_jacobian or self.residual_jacobian())
+
+
+def penetration_rows(obstacles, path, path_jacobian, distances, jacobian, n_t: int,
+                     sides: dict | None = None) -> np.ndarray:
+    """Distance rows with every sample inside an obstacle pushed to one side.
+
+    Inside an obstacle the distance gradients of a path that crosses it point in opposite
+    directions on either side of the center, and a linearised step can "meet" them by
+    stretching the path through the obstacle. Instead, every penetrating sample gets the
+    same direction: the path's normal at its deepest sample, towards ``sides[o]`` ("left"
+    or "right" of the direction of travel) where given, otherwise towards the side of the
+    path away from the obstacle's center (the cheaper way round).
+
+    Parameters
+    ----------
+    obstacles : list of Obstacle
+    path : ndarray, shape (T, 2)
+    path_jacobian : ndarray, shape (2T, p)
+        x at every sample, then y.
+    distances : ndarray, shape (n_obstacles * T,)
+        Obstacle-major, as ``jacobian``'s rows.
+    jacobian : ndarray, shape (n_obstacles * T, p)
+        The distance gradients; returned unchanged (not copied) if no sample is inside.
+    sides : dict, optional
+        Obstacle index -> "left" or "right".
+    """
+    if not np.any(distances < 0):
+        return jacobian
+    jx, jy = path_jacobian[:n_t], path_jacobian[n_t:]
+    jacobian = jacobian.copy()
+    for o, obstacle in enumerate(obstacles):
+        block = distances[o * n_t:(o + 1) * n_t]
+        inside = np.flatnonzero(block < 0)
+        center = getattr(obstacle, "center", None)
+        if inside.size == 0 or center is None:
+            continue
+        deepest = int(inside[np.argmin(block[inside])])
+        tangent = path[min(deepest + 1, n_t - 1)] - path[max(deepest - 1, 0)]
+        left = np.array([-tangent[1], tangent[0]]) / max(np.linalg.norm(tangent), 1e-12)
+        side = (sides or {}).get(o)
+        if side is None:
+            sign = 1.0 if left @ (path[deepest] - np.asarray(center, dtype=float)) >= 0 else -1.0
+        else:
+            sign = 1.0 if side == "left" else -1.0
+        jacobian[o * n_t + inside] = sign * (left[0] * jx[inside] + left[1] * jy[inside])
+    return jacobian
 
 
 class ResidualJacobian:

@@ -49,7 +49,7 @@ import quadprog
 import scipy.sparse as sp
 
 from .rbf_regression import rbf_features
-from .refinement_cost import CostNormalisation, DemoCost
+from .refinement_cost import CostNormalisation, DemoCost, penetration_rows
 from .task_nlp import TaskNLP
 from .validation import TdmpError, format_point
 
@@ -287,7 +287,10 @@ class FixedKernelSCP:
                 reduced_grams[j] = basis.T @ jac["gram"] @ basis
                 reduced_gradients[j] = basis.T @ (jac["residuals"].T @ point["e"])
             if n_obstacles:
-                distance_rows = self._penetration_rows(linearisation, point, jac)
+                # Samples inside an obstacle pushed towards the clear demonstrations' side.
+                distance_rows = penetration_rows(
+                    linearisation.cost.obstacles, point["path"], jac["path"],
+                    point["distances"], jac["distances"], n_t, self.sides)
                 phi = features[j]
                 for o in range(n_obstacles):
                     block = distance_rows[o * n_t + item.indices] @ basis  # (rows, r)
@@ -311,41 +314,6 @@ class FixedKernelSCP:
         return {"value": value, "distances": distances,
                 "hessian": hessian, "gradient": gradient,
                 "rows": np.vstack(rows) if rows else np.zeros((0, nx))}
-
-    def _penetration_rows(self, linearisation, point: dict, jac: dict) -> np.ndarray:
-        """Distance rows in W, with every sample inside an obstacle pushed to one side.
-
-        Inside an obstacle the distance gradients of a path that crosses it point in
-        opposite directions on either side of the center, and a linearised step would pull
-        the path apart through it. Every penetrating sample instead gets the path's normal at
-        its deepest sample, towards the side on which the clear demonstrations pass that
-        obstacle (the ``sides`` phase), or, without such demonstrations, away from the center.
-        """
-        rows = jac["distances"]
-        n_t = linearisation.n_t
-        distances = point["distances"]
-        if not np.any(distances < 0):
-            return rows
-        rows = rows.copy()
-        path, path_jacobian = point["path"], jac["path"]
-        for o, obstacle in enumerate(linearisation.cost.obstacles):
-            block = distances[o * n_t:(o + 1) * n_t]
-            inside = np.flatnonzero(block < 0)
-            center = getattr(obstacle, "center", None)
-            if inside.size == 0 or center is None:
-                continue
-            deepest = int(inside[np.argmin(block[inside])])
-            tangent = path[min(deepest + 1, n_t - 1)] - path[max(deepest - 1, 0)]
-            right = np.array([tangent[1], -tangent[0]]) / max(np.linalg.norm(tangent), 1e-12)
-            side = self.sides.get(o)
-            if side is None:
-                offset = path[deepest] - np.asarray(center, dtype=float)
-                normal = right if right @ offset >= 0 else -right
-            else:
-                normal = right if side == "right" else -right
-            rows[o * n_t + inside] = (normal[0] * path_jacobian[inside]
-                                      + normal[1] * path_jacobian[n_t + inside])
-        return rows
 
     def merit(self, terms: dict, penalty: float) -> float:
         violation = np.maximum(self.context.clearance - terms["distances"], 0.0)
