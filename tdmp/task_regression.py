@@ -79,6 +79,12 @@ def closest_approaches(profile: np.ndarray, threshold: float, width: int = 2) ->
     return np.unique(np.clip(around, 0, n - 1))
 
 
+def _json_records(records: list[dict]) -> list[dict]:
+    """Solve records for the model file's JSON: non-finite floats as null."""
+    return [{key: (None if isinstance(v, float) and not np.isfinite(v) else v)
+             for key, v in record.items()} for record in records]
+
+
 class TaskOrientedRegression(RBFNetwork):
     """RBF network fitted by eq. 18: imitation plus task cost, under obstacle constraints.
 
@@ -347,9 +353,12 @@ class TaskOrientedRegression(RBFNetwork):
 
         initial_guess = (initial_centers, initial_logp, initial_eta)
 
-        def verify(centers, log_precisions, eta):
+        def use_network(centers, log_precisions, eta):
             self._set_network(NLPSolution(centers, log_precisions, eta, np.empty((0, 0)), 0.0),
                               offset, scale, mean, basis)
+
+        def verify(centers, log_precisions, eta):
+            use_network(centers, log_precisions, eta)
             if not task.has_obstacles:
                 return np.full((len(grid), 1), np.inf)
             return task.clearance_profile(grid, self._rollouts(grid,
@@ -382,7 +391,8 @@ class TaskOrientedRegression(RBFNetwork):
                                                 outcome.grid_profile, outcome.items)
         free = outcome.kernels == "free"
         if outcome.solution is not None:
-            verify(*outcome.solution)
+            # The returned network (its grid check is outcome.grid_profile already).
+            use_network(*outcome.solution)
         self.kernels_optimized_ = bool(free)
         self.verified_ = verified
         self.verified_min_clearance_ = worst
@@ -499,10 +509,7 @@ class TaskOrientedRegression(RBFNetwork):
         return {"verified": self.verified_, "kernels_optimized": self.kernels_optimized_,
                 "verified_min_clearance": (None if not np.isfinite(self.verified_min_clearance_)
                                            else self.verified_min_clearance_),
-                "rounds": [{key: (None if isinstance(v, float) and not np.isfinite(v) else v)
-                            for key, v in r.items()} for r in self.rounds_],
-                "phases": [{key: (None if isinstance(v, float) and not np.isfinite(v) else v)
-                            for key, v in p.items()} for p in self.phases_],
+                "rounds": _json_records(self.rounds_), "phases": _json_records(self.phases_),
                 "cost_scales": self.cost_scales_}
 
     def _restore_info(self, info: dict) -> None:

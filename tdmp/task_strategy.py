@@ -509,8 +509,6 @@ class TaskFitStrategy:
                 polished, polished_profile, polished_worst = scp_round(eta, _SCP_TOLERANCE)
                 if polished_worst >= context.problem.task.clearance:
                     eta, grid_profile, worst = polished, polished_profile, polished_worst
-                else:
-                    context.verify(centers, log_precisions, eta)
                 break
             best.append(worst)
             if len(best) > _STALL_ROUNDS and max(best[-_STALL_ROUNDS:]) <= max(
