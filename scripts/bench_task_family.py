@@ -10,7 +10,12 @@ success rate, solves, IPOPT iterations, fit time (median, p90, max), verified cl
 Usage::
 
     python scripts/bench_task_family.py [--n 40] [--sides one] [--method task]
-        [--seed 0] [--out bench-family.jsonl] [--grid 301]
+        [--seed 0] [--out bench-family.jsonl] [--grid 301] [--param NAME=JSON ...]
+
+    # model switching with either M-step, on one-sided and two-sided families
+    python scripts/bench_task_family.py --method switching --n 12 --out sw.jsonl
+    python scripts/bench_task_family.py --method switching --param m_step=lwr --n 12 \
+        --out sw.jsonl
 """
 
 from __future__ import annotations
@@ -36,15 +41,15 @@ def dense_check(problem, model, per_axis: int) -> tuple[float, float]:
     return worst - problem.task.clearance, worst
 
 
-def run_one(item, method: str, grid: int, seed: int) -> dict:
+def run_one(item, method: str, grid: int, seed: int, params: dict) -> dict:
     problem = item.problem
     started = time.perf_counter()
     record = {"name": item.name, "sides": item.sides, "query_dim": problem.task.query_dim,
-              "n_demos": problem.demos.n_demos, "method": method,
+              "n_demos": problem.demos.n_demos, "method": method, "params": params,
               "outlier": item.description["outlier"],
               "grazing": len(item.description["grazing"])}
     try:
-        model = tdmp.make_estimator(method, seed=seed).fit(problem)
+        model = tdmp.make_estimator(method, seed=seed, **params).fit(problem)
     except tdmp.TdmpError as exc:
         record |= {"ok": False, "seconds": time.perf_counter() - started, "error": str(exc)}
         return record
@@ -60,14 +65,23 @@ def run_one(item, method: str, grid: int, seed: int) -> dict:
                "phases": getattr(model, "phases_", None),
                "models": len(model.models_) if hasattr(model, "models_") else None,
                "flagged_outliers": ([int(i) for i in model.outliers_]
-                                    if hasattr(model, "outliers_") else None)}
+                                    if hasattr(model, "outliers_") else None),
+               "em_history": getattr(model, "em_history_", None)}
+    if record["em_history"] is not None:
+        # Switching: solves and iterations inside EM and the final models together.
+        history = record["em_history"] + [model.task_model_fits_]
+        record["solves"] = int(sum(r.get("nlp_solves", 0) for r in history))
+        record["ipopt_iterations"] = int(sum(r.get("ipopt_iterations", 0) for r in history))
+        record["qp_solves"] = int(sum(r.get("qp_solves", 0) for r in history))
     return record
 
 
 def table(records) -> str:
+    switching = any(r.get("models") is not None for r in records)
     lines = ["| query dim | problems | verified fits | collision-free | solves (median / max) "
-             "| IPOPT iterations (median / max) | fit s (median / p90 / max) |",
-             "|---|---|---|---|---|---|---|"]
+             "| IPOPT iterations (median / max) | fit s (median / p90 / max) |"
+             + (" models: 1 / 2 / more |" if switching else ""),
+             "|---|---|---|---|---|---|---|" + ("---|" if switching else "")]
     for k in sorted({r["query_dim"] for r in records}) + ["all"]:
         rows = [r for r in records if k == "all" or r["query_dim"] == k]
         ok = [r for r in rows if r["ok"]]
@@ -78,7 +92,9 @@ def table(records) -> str:
             f"| {k} | {len(rows)} | {len(ok)} | {sum(r['collision_free'] for r in ok)} | "
             f"{np.median(solves):.0f} / {max(solves)} | {np.median(iterations):.0f} / "
             f"{max(iterations)} | {np.median(seconds):.2f} / {np.percentile(seconds, 90):.2f}"
-            f" / {seconds.max():.2f} |")
+            f" / {seconds.max():.2f} |" + (" {} / {} / {} |".format(
+                sum(r["models"] == 1 for r in ok), sum(r["models"] == 2 for r in ok),
+                sum(r["models"] > 2 for r in ok)) if switching else ""))
     return "\n".join(lines)
 
 
@@ -91,21 +107,34 @@ def main(argv=None) -> None:
     parser.add_argument("--grid", type=int, default=301,
                         help="dense check: queries for 1-D problems (its square root per "
                         "axis for 2-D)")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=JSON",
+                        help="a setting of the method, e.g. m_step='\"lwr\"' (repeatable)")
     parser.add_argument("--out", type=Path, default=Path("bench-family.jsonl"))
     args = parser.parse_args(argv)
+    params = {}
+    for entry in args.param:
+        name, sep, value = entry.partition("=")
+        if not sep:
+            parser.error(f"--param {entry!r}: expected NAME=JSON")
+        try:
+            params[name] = json.loads(value)
+        except json.JSONDecodeError:
+            params[name] = value        # a bare string
+    label = json.dumps(params, sort_keys=True)
     done = {}
     if args.out.exists():
         for line in args.out.read_text().splitlines():
             if line.strip():
                 record = json.loads(line)
-                done[(record["name"], record["method"])] = record
+                done[(record["name"], record["method"],
+                      json.dumps(record.get("params", {}), sort_keys=True))] = record
     records = []
     for item in problem_family(args.n, random_state=args.seed, sides=args.sides):
-        key = (item.name, args.method)
+        key = (item.name, args.method, label)
         if key in done:
             records.append(done[key])
             continue
-        record = run_one(item, args.method, args.grid, 0)
+        record = run_one(item, args.method, args.grid, 0, params)
         records.append(record)
         with args.out.open("a") as handle:
             handle.write(json.dumps(record) + "\n")

@@ -8,15 +8,25 @@ alternates
   p(m | q_j, w_j) of eqs. 21-24 (see :func:`likelihood` and :func:`local_support_prior`);
 * **assignment** (eq. 27): each sample goes to its most probable model if that probability
   is at least ``p_min``, otherwise to the unsorted set D;
-* **creation**: if |D| >= ``num_min`` the samples of D become a new model, otherwise they count
-  as outliers; models left without samples are removed.
+* **removal and creation**: a model left with fewer than ``num_min`` samples is removed and
+  its samples join D (a model is never smaller than a new one may be; a one-sample "model"
+  regresses nothing); then the samples of D become new models: all of them (the paper), or,
+  given an ``adjacency`` between samples, each connected group of D of at least ``num_min``
+  samples (a local model is a neighbourhood of queries: two deviant samples far apart with
+  good samples between them are two outliers, not a model). Given ``self_scores``, a group
+  becomes a model only if the model fitted on it alone predicts each of its samples from
+  the others (every leave-one-out score at least ``p_min``); otherwise its least probable
+  sample is dropped as an outlier and the rest of the group is tried again. (Without it an
+  outlier and its good neighbour, both badly explained while the outlier drags the model,
+  became a model together, and eq. 24's prior then gave that model the neighbourhood.)
+  Samples of D left over count as outliers.
 
 It stops when the labels no longer change, or after ``max_rounds`` rounds. The paper warns that
 a model can be created from D and removed again forever (when D holds outliers that no model
 explains); the guard here remembers every sample set a model was created from, and when D
 repeats one of them it drops the sample of D with the lowest probability as an outlier
 instead of creating the model again (the paper's second remedy), until D is smaller than
-``num_min``.
+``num_min`` (with ``adjacency``: per connected group of D).
 """
 
 from __future__ import annotations
@@ -74,7 +84,9 @@ class EMResult:
     probabilities : ndarray, shape (M, K)
         The last E-step's scores for the final models.
     rounds : list of dict
-        Per round: models, samples in D, created/removed models, outliers.
+        Per round: ``models`` scored, ``unsorted`` (samples in D), ``dissolved`` (models
+        below ``num_min``), ``created``/``removed`` models, ``dropped`` (by the cycle
+        guard), ``outliers`` and ``labels`` (the assignments the round ended with).
     stop_reason : str
     """
 
@@ -101,8 +113,20 @@ def _compact(labels: np.ndarray) -> np.ndarray:
     return out
 
 
+def _groups(members: np.ndarray, adjacency: np.ndarray | None) -> list[np.ndarray]:
+    """``members`` as one group (no adjacency) or split into connected components."""
+    if adjacency is None or members.size == 0:
+        return [members] if members.size else []
+    from scipy.sparse.csgraph import connected_components
+
+    count, component = connected_components(adjacency[np.ix_(members, members)],
+                                            directed=False)
+    return [members[component == c] for c in range(count)]
+
+
 def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min: float,
-           num_min: int, max_rounds: int = 10) -> EMResult:
+           num_min: int, max_rounds: int = 10, adjacency=None,
+           self_scores: Callable[[np.ndarray], np.ndarray] | None = None) -> EMResult:
     """Algorithm 1's model-switching loop; see the module docstring.
 
     Parameters
@@ -117,19 +141,33 @@ def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min:
     num_min : int
         Minimum size of a new model; smaller unsorted sets are outliers.
     max_rounds : int
+    adjacency : array_like of bool, shape (M, M), optional
+        Which samples are neighbours; new models are made of connected samples only.
+    self_scores : callable, optional
+        ``self_scores(group)`` -> the leave-one-out scores (len(group),) of the samples of a
+        candidate new model under a model fitted on that group alone.
     """
     p_min = check_fraction(p_min, "p_min")
     num_min = check_positive(num_min, "num_min", integer=True)
     max_rounds = check_positive(max_rounds, "max_rounds", integer=True)
     labels = _compact(np.asarray(initial_labels, dtype=int).copy())
     m = labels.size
+    if adjacency is not None:
+        adjacency = np.asarray(adjacency, dtype=bool)
+        if adjacency.shape != (m, m):
+            raise TdmpError(f"model switching: adjacency has shape {adjacency.shape}, "
+                            f"expected {(m, m)}")
     outlier = np.zeros(m, dtype=bool)     # dropped for good by the cycle guard
     created: list[frozenset] = []
     rounds, stop = [], f"max_rounds ({max_rounds}) reached"
     probabilities = np.zeros((m, 0))
-    unsorted = labels < 0
-    if unsorted.sum() >= num_min:         # an initial D large enough is a model of its own
-        labels[unsorted] = labels.max() + 1
+    for group in _groups(np.flatnonzero(labels < 0), adjacency):
+        if group.size >= num_min:         # an initial D group large enough is a model
+            labels[group] = labels.max() + 1
+    # The initial models count as created: one dissolved and rebuilt from the same samples
+    # is the create/remove cycle too.
+    created += [frozenset(np.flatnonzero(labels == g).tolist())
+                for g in range(int(labels.max()) + 1)]
     for _ in range(max_rounds):
         if not np.any(labels >= 0):
             raise TdmpError("model switching: no model left (every sample is an outlier); "
@@ -143,22 +181,38 @@ def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min:
         best_p = probabilities[np.arange(m), best]
         new = np.where(best_p >= p_min, best, -1)
         new[outlier] = -1
+        sizes = np.bincount(new[new >= 0], minlength=k)
+        shrunk = np.flatnonzero((sizes > 0) & (sizes < num_min))
+        new[np.isin(new, shrunk)] = -1
         unsorted = np.flatnonzero((new < 0) & ~outlier)
-        info = {"models": k, "unsorted": unsorted.size, "created": 0, "removed": 0}
-        while unsorted.size >= num_min and frozenset(unsorted.tolist()) in created:
-            # The create/remove cycle: drop the least probable sample instead.
-            worst = unsorted[np.argmin(best_p[unsorted])]
-            outlier[worst] = True
-            unsorted = unsorted[unsorted != worst]
-            info["dropped"] = info.get("dropped", 0) + 1
-        if unsorted.size >= num_min:
-            created.append(frozenset(unsorted.tolist()))
-            new[unsorted] = k
-            info["created"] = 1
+        info = {"models": k, "unsorted": int(unsorted.size), "created": 0, "removed": 0,
+                "dissolved": int(shrunk.size)}
+        pending = _groups(unsorted, adjacency)
+        while pending:
+            group = pending.pop()
+            if group.size < num_min:
+                continue
+            repeated = frozenset(group.tolist()) in created
+            incoherent = (not repeated and self_scores is not None
+                          and bool(np.any(np.asarray(self_scores(group)) < p_min)))
+            if repeated or incoherent:
+                # The create/remove cycle, or a group that does not explain itself: drop the
+                # least probable sample instead.
+                worst = group[np.argmin(best_p[group])]
+                outlier[worst] = True
+                info["dropped"] = info.get("dropped", 0) + 1
+                if incoherent:
+                    info["incoherent"] = info.get("incoherent", 0) + 1
+                pending += _groups(group[group != worst], adjacency)
+                continue
+            created.append(frozenset(group.tolist()))
+            new[group] = k + info["created"]
+            info["created"] += 1
         kept = set(new[new >= 0].tolist())
         info["removed"] = sum(1 for g in range(k) if g not in kept)
         new = _compact(new)
         info["outliers"] = int(np.sum(new < 0))
+        info["labels"] = new.tolist()
         rounds.append(info)
         if np.array_equal(new, labels):
             stop = "converged (assignments unchanged)"

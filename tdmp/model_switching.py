@@ -71,8 +71,15 @@ class ModelSwitching(Generalizer):
     p_min : float
         Minimum posterior score for a sample to join a model.
     num_min : int
-        Minimum size of a model; smaller unsorted sets are outliers.
+        Minimum size of a model (at least 2: a model regresses from two samples); smaller
+        unsorted sets are outliers, and a model that shrinks below it is removed.
     max_em_rounds : int
+    m_step : {"task", "lwr"}
+        How each EM round fits the models. ``"task"`` (default; the paper's M-phase): eq. 18,
+        a :class:`tdmp.TaskOrientedRegression` per model over its cell, so that the E-step
+        scores samples against the models that will generate movements. ``"lwr"``: RBF-LWR
+        (eq. 26) per model, the faster approximation; its E-step sees LWR's collisions,
+        which can split a problem that one task model serves.
     refine : {"qp", "pi2", "pibb", "none"}
     refine_in_loop : bool
         Refine again after every EM round, pulled towards the model predictions (eq. 28).
@@ -100,6 +107,13 @@ class ModelSwitching(Generalizer):
     cells_ : list of ndarray, shape (k, 2)
         Query box each task model was verified on.
     em_ : EMResult
+    em_history_ : list of dict
+        One entry per EM round: ``models`` (scored), ``nlp_solves`` (solves of the task
+        models fitted in the round), ``qp_solves``, ``ipopt_iterations``, ``fits`` (task
+        models fitted), ``reused`` (groups unchanged since an earlier round, not refitted),
+        ``lwr_fallbacks`` (groups whose task fit failed, scored with LWR), ``seconds``,
+        ``labels`` (assignments after the round) and the EM bookkeeping of
+        :class:`tdmp.em.EMResult` ``rounds``.
     refined_ : RefinedDemonstrations or None
     initial_labels_ : ndarray of int
     verified_, verified_min_clearance_, verification_grid_
@@ -111,7 +125,8 @@ class ModelSwitching(Generalizer):
     method = "switching"
 
     def __init__(self, *, beta: float = 0.1, sigma: float = 0.5, p_min: float = 0.5,
-                 num_min: int = 2, max_em_rounds: int = 8, refine: str = "qp",
+                 num_min: int = 2, max_em_rounds: int = 8, m_step: str = "task",
+                 refine: str = "qp",
                  refine_in_loop: bool = False, neighbours: int | None = None,
                  verify_resolution: int | None = None, require_verified: bool = True,
                  seed: int = 0, task_options: dict | None = None):
@@ -119,8 +134,14 @@ class ModelSwitching(Generalizer):
         self.sigma = check_positive(sigma, "ModelSwitching sigma")
         self.p_min = check_fraction(p_min, "ModelSwitching p_min")
         self.num_min = check_positive(num_min, "ModelSwitching num_min", integer=True)
+        if self.num_min < 2:
+            raise TdmpError(f"ModelSwitching num_min: a model needs at least 2 samples to "
+                            f"regress from, got {self.num_min}")
         self.max_em_rounds = check_positive(max_em_rounds, "ModelSwitching max_em_rounds",
                                             integer=True)
+        if m_step not in ("task", "lwr"):
+            raise TdmpError(f"ModelSwitching m_step: expected 'task' or 'lwr', got {m_step!r}")
+        self.m_step = m_step
         if refine not in (*REFINERS, "none"):
             raise TdmpError(f"ModelSwitching refine: expected one of "
                             f"{', '.join((*REFINERS, 'none'))}, got {refine!r}")
@@ -146,7 +167,7 @@ class ModelSwitching(Generalizer):
     def get_params(self) -> dict:
         return {"beta": self.beta, "sigma": self.sigma, "p_min": self.p_min,
                 "num_min": self.num_min, "max_em_rounds": self.max_em_rounds,
-                "refine": self.refine, "refine_in_loop": self.refine_in_loop,
+                "m_step": self.m_step, "refine": self.refine, "refine_in_loop": self.refine_in_loop,
                 "neighbours": self.neighbours, "verify_resolution": self.verify_resolution,
                 "require_verified": self.require_verified, "seed": self.seed,
                 "task_options": self.task_options}
@@ -202,26 +223,37 @@ class ModelSwitching(Generalizer):
         self.refined_targets_ = targets
 
         tic = time.perf_counter()
+        # Task fits are shared between rounds (and with the final models) within this fit
+        # only: a group whose samples and cell did not change is not solved again.
+        self._task_fits, self._em_stats = {}, []
         self.initial_labels_ = self._initial_labels(queries, targets)
         em = run_em(self.initial_labels_, lambda labels: self._e_step(labels, queries),
-                    p_min=self.p_min, num_min=self.num_min, max_rounds=self.max_em_rounds)
+                    p_min=self.p_min, num_min=self.num_min, max_rounds=self.max_em_rounds,
+                    adjacency=self.adjacency_, self_scores=self._self_scores)
         if self.refine_in_loop:
             for _ in range(self.max_em_rounds):
                 pulls = self._loo_predictions(em.labels, queries, self.refined_targets_)
                 previous = em.labels
                 self.refined_targets_ = self._refine(targets, pull_targets=pulls)
+                self._task_fits = {}     # fitted on the previous refinement's targets
                 em = run_em(previous, lambda labels: self._e_step(labels, queries),
                             p_min=self.p_min, num_min=self.num_min,
-                            max_rounds=self.max_em_rounds)
+                            max_rounds=self.max_em_rounds, adjacency=self.adjacency_,
+                            self_scores=self._self_scores)
                 if np.array_equal(em.labels, previous):
                     break
         self.em_ = em
         self.labels_ = em.labels
         self.outliers_ = em.outliers
+        self.em_history_ = self._history(em)
         seconds["em"] = time.perf_counter() - tic
 
         tic = time.perf_counter()
+        self._round_stats = dict.fromkeys(("fits", "reused", "nlp_solves", "qp_solves",
+                                           "ipopt_iterations"), 0) | {"fit_seconds": 0.0}
         self._fit_task_models(queries)
+        self.task_model_fits_ = self._round_stats
+        del self._task_fits, self._em_stats, self._round_stats
         seconds["task_models"] = time.perf_counter() - tic
         tic = time.perf_counter()
         self._verify()
@@ -235,6 +267,16 @@ class ModelSwitching(Generalizer):
                             f"{self.verified_min_clearance_:.3g} of an obstacle (clearance "
                             f"{task.clearance:g}); try a smaller num_min or p_min, or more "
                             f"demonstrations near that query")
+
+    def _history(self, em: EMResult) -> list[dict]:
+        """``em_history_``: the M-/E-step statistics of each round beside EM's bookkeeping.
+
+        With ``refine_in_loop`` EM restarts after each refinement; the history is of the
+        last EM run (its E-steps are the last ``len(em.rounds)`` ones).
+        """
+        stats = self._em_stats[-(len(em.rounds) + (0 if em.stop_reason.startswith(
+            "converged") else 1)):]
+        return [dict(step) | dict(info) for step, info in zip(stats, em.rounds)]
 
     def _refine(self, targets, pull_targets):
         problem = self.problem_
@@ -277,6 +319,7 @@ class ModelSwitching(Generalizer):
 
         m, k = queries.shape
         if m == 1:
+            self.adjacency_ = np.zeros((1, 1), dtype=bool)
             return np.zeros(1, dtype=int)
         problem = self.problem_
         task = problem.task
@@ -307,6 +350,9 @@ class ModelSwitching(Generalizer):
                          dtype=bool)
         keep = pairs[agree]
         graph = coo_matrix((np.ones(len(keep)), (keep[:, 0], keep[:, 1])), shape=(m, m))
+        # EM makes new models only of samples linked here (neighbours on the same sides).
+        self.adjacency_ = graph.toarray() > 0
+        self.adjacency_ |= self.adjacency_.T
         _, labels = connected_components(graph, directed=False)
         sizes = np.bincount(labels)
         labels = np.where(sizes[labels] >= self.num_min, labels, -1)
@@ -336,48 +382,123 @@ class ModelSwitching(Generalizer):
             inside[j] = np.all((z[j] >= others.min(axis=0)) & (z[j] <= others.max(axis=0)))
         return inside
 
+    def _self_scores(self, group) -> np.ndarray:
+        """Eq. 22's score of each sample of a candidate new model, left out of it (LWR).
+
+        Imitation only (the task terms are those of the sample's own movement): whether the
+        group's samples predict each other, not whether LWR's blend of them collides.
+        """
+        targets = self.refined_targets_[group]
+        loo = self._lwr(group).leave_one_out()
+        costs = self.sample_costs(targets, loo, self.problem_.demos.queries[group], targets)
+        return likelihood(costs, self.sigma)
+
+    def _task_model(self, members, cell) -> TaskOrientedRegression:
+        """Eq. 18 on ``members`` over ``cell``, fitted once per (samples, cell) in a fit.
+
+        Raises TdmpError (remembered as well: the same group fails the same way again).
+        """
+        bounds = np.array(cell, dtype=float)
+        # A cell that is a single point along a dimension cannot be a query domain.
+        flat = bounds[:, 1] <= bounds[:, 0]
+        span = self.bounds_[:, 1] - self.bounds_[:, 0]
+        bounds[flat, 0] -= 1e-6 * span[flat]
+        bounds[flat, 1] += 1e-6 * span[flat]
+        key = (tuple(int(i) for i in members), bounds.tobytes())
+        if key not in self._task_fits:
+            # Two samples leave leave-one-out nothing to choose: one kernel.
+            options = ({"n_kernels": 1} | self.task_options if len(members) < 3
+                       else self.task_options)
+            model = TaskOrientedRegression(beta=self.beta, **options)
+            try:
+                self._task_fits[key] = model.fit(self._sub_problem(members, bounds))
+            except TdmpError as exc:
+                self._task_fits[key] = exc
+            self._round_stats["fits"] += 1
+            self._round_stats["fit_seconds"] += getattr(model, "fit_seconds_", 0.0)
+            for record in getattr(model, "rounds_", []):
+                self._round_stats["nlp_solves"] += 1
+                self._round_stats["qp_solves"] += int(record.get("qp_solves", 0))
+                if record.get("solver", "ipopt") == "ipopt":
+                    self._round_stats["ipopt_iterations"] += max(int(record["iterations"]),
+                                                                 0)
+        else:
+            self._round_stats["reused"] += 1
+        result = self._task_fits[key]
+        if isinstance(result, TdmpError):
+            raise result
+        return result
+
+    def _m_step(self, members, cell, queries):
+        """(plain predictions at ``queries``, LOO change at ``members``) of the group's model.
+
+        ``m_step="task"``: eq. 18's task model on the group's cell (the paper's M-phase);
+        if that fit fails the group is scored with LWR this round (counted as a fallback).
+        ``m_step="lwr"``: RBF-LWR (eq. 26), the faster approximation.
+        """
+        if self.m_step == "task":
+            try:
+                model = self._task_model(members, cell)
+            except TdmpError:
+                self._round_stats["lwr_fallbacks"] += 1
+            else:
+                lwr = model.lwr_
+                loo_change = lwr.leave_one_out() - lwr._predict_targets(queries[members])
+                return model._predict_targets(queries), loo_change
+        lwr = self._lwr(members)
+        return lwr._predict_targets(queries), lwr.leave_one_out() - lwr._predict_targets(
+            queries[members])
+
     def _e_step(self, labels, queries) -> np.ndarray:
-        """M-step (LWR per model) and the posterior scores (M, K) of eqs. 21-24."""
+        """M-step per model and the posterior scores (M, K) of eqs. 21-24."""
+        tic = time.perf_counter()
+        self._round_stats = dict.fromkeys(("fits", "reused", "nlp_solves", "qp_solves",
+                                           "ipopt_iterations", "lwr_fallbacks"), 0)
+        self._round_stats["fit_seconds"] = 0.0
         targets = self.refined_targets_
         m = len(queries)
         k = int(labels.max()) + 1
         costs = np.full((m, k), np.inf)
         centers = np.zeros((k, queries.shape[1]))
         z = self._normalise(queries)
+        cells = self._cells(labels, k)
         for g in range(k):
             members = np.flatnonzero(labels == g)
             centers[g] = z[members].mean(axis=0)
-            predictions = np.empty_like(targets)
             if members.size >= 2:
-                lwr = self._lwr(members)
-                predictions[:] = lwr._predict_targets(queries)
+                predictions, loo_change = self._m_step(members, cells[g], queries)
+                # Imitation by leave-one-out (eq. 26) for samples inside the range of the
+                # model's other queries: the model's prediction moved by the closed-form
+                # leave-one-out change of the LWR on the same samples and kernels (exact for
+                # the LWR M-step; for the task model the task term's share of the fit is
+                # taken as independent of the left-out sample). For a sample on the edge the
+                # left-out prediction is an extrapolation, which says little about whether
+                # the sample belongs, so its own prediction is used. Task cost and
+                # clearance: of what the model will generate there.
                 imitated = predictions.copy()
-                loo = lwr.leave_one_out()
                 inside = self._interior(z[members])
-                imitated[members[inside]] = loo[inside]
+                imitated[members[inside]] += loo_change[inside]
             else:
-                # One sample: its model is that sample (and says nothing about itself).
-                predictions[:] = targets[members[0]]
+                # One sample (num_min = 1): its model is that sample, which says nothing
+                # about itself.
+                predictions = np.repeat(targets[members[:1]], m, axis=0)
                 imitated = predictions
-            # Imitation by leave-one-out (eq. 26) for samples inside the range of the model's
-            # other queries; for a sample on the edge the left-out prediction is an
-            # extrapolation, which says little about whether the sample belongs, so its own
-            # (in-sample) prediction is used. Task cost and clearance: of what the model will
-            # generate there.
             costs[:, g] = self.sample_costs(targets, imitated, queries, predictions)
             if members.size < 2:
                 costs[members, g] = 0.0
         allowed = local_support_prior(z, centers)
+        self._round_stats["seconds"] = time.perf_counter() - tic
+        self._em_stats.append(self._round_stats)
         return likelihood(costs, self.sigma) * allowed
 
-    def _cells(self, k: int):
+    def _cells(self, labels, k: int):
         """Per model, the box of the grid queries whose nearest training query it owns."""
         grid = query_grid(self.bounds_, self._resolution())
         z_grid = self._normalise(grid)
-        owned = self.labels_ >= 0
+        owned = labels >= 0
         z_train = self._normalise(self.problem_.demos.queries[owned])
         nearest = np.argmin(np.linalg.norm(z_grid[:, None] - z_train[None], axis=2), axis=1)
-        owner = self.labels_[owned][nearest]
+        owner = labels[owned][nearest]
         cells = []
         for g in range(k):
             points = grid[owner == g]
@@ -391,23 +512,13 @@ class ModelSwitching(Generalizer):
             raise TdmpError("model switching: every sample ended as an outlier")
         z = self._normalise(queries)
         self.centers_ = np.stack([z[self.labels_ == g].mean(axis=0) for g in range(k)])
-        self.cells_ = self._cells(k)
+        self.cells_ = self._cells(self.labels_, k)
         self.models_ = []
         for g in range(k):
             members = np.flatnonzero(self.labels_ == g)
-            bounds = self.cells_[g].copy()
-            # A cell that is a single point along a dimension cannot be a query domain.
-            flat = bounds[:, 1] <= bounds[:, 0]
-            span = self.bounds_[:, 1] - self.bounds_[:, 0]
-            bounds[flat, 0] -= 1e-6 * span[flat]
-            bounds[flat, 1] += 1e-6 * span[flat]
-            sub = self._sub_problem(members, bounds)
-            # Two samples leave leave-one-out nothing to choose: one kernel.
-            options = ({"n_kernels": 1} | self.task_options if members.size < 3
-                       else self.task_options)
-            model = TaskOrientedRegression(beta=self.beta, **options)
             try:
-                model.fit(sub)
+                # With the task M-step the last round fitted exactly these models already.
+                model = self._task_model(members, self.cells_[g])
             except TdmpError as exc:
                 raise TdmpError(f"model switching: local model {g} (queries "
                                 f"{', '.join(format_point(q) for q in queries[members])}): "
@@ -467,10 +578,21 @@ class ModelSwitching(Generalizer):
 
     def summary(self) -> str:
         sizes = [int(np.sum(self.labels_ == g)) for g in range(len(self.models_))]
+        history = self.em_history_
+        solves = sum(r.get("nlp_solves", 0) for r in history)
+        iterations = sum(r.get("ipopt_iterations", 0) for r in history)
+        qps = sum(r.get("qp_solves", 0) for r in history)
+        seconds = sum(r.get("seconds", 0.0) for r in history)
+        fallbacks = sum(r.get("lwr_fallbacks", 0) for r in history)
+        per_round = ", ".join(str(r.get("models", "?")) for r in history)
+        m_step = (f"{self.m_step} M-step: {solves} NLP solve(s) ({qps} QPs, {iterations} "
+                  f"IPOPT iterations)" if self.m_step == "task" else "LWR M-step")
         return (f"model switching: {len(self.models_)} model(s) of sizes {sizes}, "
-                f"{len(self.outliers_)} outlier(s) {self.outliers_.tolist()}, EM "
-                f"{len(self.em_.rounds)} round(s) ({self.em_.stop_reason}); verified minimum "
-                f"clearance {self.verified_min_clearance_:.4g} over "
+                f"{len(self.outliers_)} outlier(s) {self.outliers_.tolist()}; EM "
+                f"{len(history)} round(s) ({self.em_.stop_reason}; models per round "
+                f"{per_round}; {m_step}"
+                f"{f', {fallbacks} LWR fallback(s)' if fallbacks else ''}, {seconds:.2f} s); "
+                f"verified minimum clearance {self.verified_min_clearance_:.4g} over "
                 f"{len(self.verification_grid_)} grid queries")
 
     # ------------------------------------------------------------------ model files
@@ -487,7 +609,7 @@ class ModelSwitching(Generalizer):
         return {"n_models": len(self.models_),
                 "models": [{"params": m.get_params(), "fitted": m._fitted_info()}
                            for m in self.models_],
-                "em_rounds": self.em_.rounds, "stop_reason": self.em_.stop_reason,
+                "em_history": self.em_history_, "stop_reason": self.em_.stop_reason,
                 "verified": self.verified_,
                 "verified_min_clearance": self.verified_min_clearance_,
                 "fit_seconds": self.fit_seconds_}
@@ -514,8 +636,9 @@ class ModelSwitching(Generalizer):
             model._restore_info(entry["fitted"])
             self.models_.append(model)
             self.cells_.append(np.asarray(arrays[f"cell{g}"], dtype=float))
+        self.em_history_ = [dict(entry) for entry in info["em_history"]]
         self.em_ = EMResult(labels=self.labels_, probabilities=np.zeros((0, 0)),
-                            rounds=list(info["em_rounds"]), stop_reason=info["stop_reason"])
+                            rounds=self.em_history_, stop_reason=info["stop_reason"])
         self.verified_ = bool(info["verified"])
         self.verified_min_clearance_ = float(info["verified_min_clearance"])
         self.fit_seconds_ = dict(info["fit_seconds"])

@@ -183,3 +183,123 @@ def test_refinement_inside_the_loop_and_with_pi2():
         model.fit(problem)
         assert len(model.models_) == 2
         assert brute_clearance(model.generate(grid).task_trajectories).min() >= 0.05 - 1e-9
+
+
+def test_a_model_that_shrinks_below_num_min_is_removed():
+    """Model 1 = {3, 4} loses sample 3 (which fits nothing): a one-sample model regresses
+    nothing, so it is dissolved and sample 4 returns to D instead of staying a model."""
+    def e_step(labels):
+        k = labels.max() + 1
+        p = np.full((5, k), 0.1)
+        p[:3, 0] = 0.9                          # samples 0-2 belong to model 0
+        if labels[4] >= 0:
+            p[4, labels[4]] = 0.9               # sample 4 fits only the model it is in
+        return p
+
+    result = run_em([0, 0, 0, 1, 1], e_step, p_min=0.5, num_min=2, max_rounds=10)
+    assert result.rounds[0]["dissolved"] == 1
+    for entry in result.rounds:
+        sizes = np.bincount([g for g in entry["labels"] if g >= 0])
+        assert sizes.min() >= 2
+    np.testing.assert_array_equal(result.labels, [0, 0, 0, -1, -1])
+
+
+def test_unsorted_samples_far_apart_are_outliers_not_a_model():
+    """Two deviant samples with good ones between them: with an adjacency of neighbours
+    they are two outliers; without one they become a model (the paper's rule)."""
+    values = np.array([0.0, 0.1, 3.0, 0.2, 0.3, 3.1, 0.4])
+
+    def e_step(labels):
+        k = labels.max() + 1
+        p = np.full((7, k), 0.1)
+        for g in range(k):
+            close = np.abs(values - np.median(values[labels == g])) < 1.0
+            p[close, g] = 1.0
+        return p
+
+    chain = np.zeros((7, 7), dtype=bool)
+    for i in range(6):                          # neighbours along the query axis
+        chain[i, i + 1] = chain[i + 1, i] = True
+    paper = run_em(np.zeros(7, dtype=int), e_step, p_min=0.5, num_min=2)
+    assert paper.n_models == 2
+    local = run_em(np.zeros(7, dtype=int), e_step, p_min=0.5, num_min=2, adjacency=chain)
+    assert local.n_models == 1
+    np.testing.assert_array_equal(local.outliers, [2, 5])
+
+
+def test_a_new_model_must_explain_its_own_samples():
+    """D = {outlier, good neighbour}: they are adjacent, but neither predicts the other, so
+    no model is made of them; the least probable (the outlier) is dropped and the
+    neighbour rejoins the model."""
+    outlier = 4
+
+    def e_step(labels):
+        k = labels.max() + 1
+        p = np.ones((5, k))
+        for g in range(k):
+            if np.sum(labels == g) and outlier in np.flatnonzero(labels == g):
+                p[3, g] = 0.3                   # the outlier drags the model at its neighbour
+        p[outlier] = 0.1
+        return p
+
+    def self_scores(group):
+        return np.where(np.isin(group, [outlier]), 0.1, 0.2)
+
+    chain = np.ones((5, 5), dtype=bool)
+    result = run_em(np.zeros(5, dtype=int), e_step, p_min=0.5, num_min=2, adjacency=chain,
+                    self_scores=self_scores)
+    np.testing.assert_array_equal(result.labels, [0, 0, 0, 0, -1])
+    assert result.rounds[0].get("incoherent") == 1
+    assert all(r["created"] == 0 for r in result.rounds)
+    without = run_em(np.zeros(5, dtype=int), e_step, p_min=0.5, num_min=2, adjacency=chain)
+    assert without.rounds[0]["created"] == 1          # the paper's rule makes {3, 4} a model
+
+
+def test_task_m_step_runs_eq18_inside_em_and_records_each_round(tmp_path):
+    problem = singular_problem()
+    model = ModelSwitching().fit(problem)
+    assert model.m_step == "task"
+    history = model.em_history_
+    assert history and all(r["nlp_solves"] >= 1 or r["reused"] >= 1 for r in history)
+    assert history[0]["nlp_solves"] >= 1 and history[0]["fits"] == len(model.models_)
+    for entry in history:
+        assert isinstance(entry["models"], int) and isinstance(entry["seconds"], float)
+        assert isinstance(entry["ipopt_iterations"], int)
+        assert len(entry["labels"]) == problem.demos.n_demos
+    np.testing.assert_array_equal(history[-1]["labels"], model.labels_)
+    # The final models are the last round's task models, not new fits.
+    assert model.task_model_fits_["fits"] == 0
+    assert model.task_model_fits_["reused"] == len(model.models_)
+    assert "task M-step" in model.summary() and "NLP solve" in model.summary()
+    model.save(tmp_path / "switching.npz")
+    assert load_model(tmp_path / "switching.npz").em_history_ == history
+
+
+def test_m_step_options_are_validated():
+    with pytest.raises(tdmp.TdmpError, match="m_step"):
+        ModelSwitching(m_step="nlp")
+    with pytest.raises(tdmp.TdmpError, match="num_min"):
+        ModelSwitching(num_min=1)
+    lwr = ModelSwitching(m_step="lwr").fit(singular_problem())
+    assert all(r["nlp_solves"] == 0 and r["fits"] == 0 for r in lwr.em_history_)
+    assert "LWR M-step" in lwr.summary()
+
+
+def test_one_sided_family_gives_one_model_plus_outliers_collision_free():
+    """Held-out one-sided problems (not the shipped scenarios): with the task M-step every
+    one is served by a single model plus outliers, collision-free on a dense grid."""
+    from tdmp.families import random_problem
+    from tdmp.task_regression import query_grid
+
+    for seed in (6, 10):        # an outlier beside a good sample; two grazing recordings
+        item = random_problem(seed, sides="one", query_dim=1)
+        problem = item.problem
+        model = ModelSwitching().fit(problem)
+        assert len(model.models_) == 1, (seed, model.summary())
+        if item.description["outlier"] is not None:
+            assert item.description["outlier"] in model.outliers_
+        grid = query_grid(problem.task.query_bounds, 301)
+        paths = model.generate(grid).task_trajectories
+        worst = min(min(float(np.min(o.signed_distance(path)))
+                        for o in problem.task.obstacles_for(q)) for q, path in zip(grid, paths))
+        assert worst >= problem.task.clearance - 1e-9
