@@ -255,9 +255,6 @@ class ModelSwitching(Generalizer):
         self.task_model_fits_ = self._round_stats
         del self._task_fits, self._em_stats, self._round_stats
         seconds["task_models"] = time.perf_counter() - tic
-        tic = time.perf_counter()
-        self._verify()
-        seconds["verification"] = time.perf_counter() - tic
         seconds["total"] = time.perf_counter() - started
         self.fit_seconds_ = seconds
         if not self.verified_ and self.require_verified:
@@ -393,10 +390,15 @@ class ModelSwitching(Generalizer):
         costs = self.sample_costs(targets, loo, self.problem_.demos.queries[group], targets)
         return likelihood(costs, self.sigma)
 
-    def _task_model(self, members, cell) -> TaskOrientedRegression:
-        """Eq. 18 on ``members`` over ``cell``, fitted once per (samples, cell) in a fit.
+    def _task_model(self, members, cell, *, full: bool = False) -> TaskOrientedRegression:
+        """Eq. 18 on ``members`` over ``cell``, fitted once per (samples, cell, mode) in a fit.
 
-        Raises TdmpError (remembered as well: the same group fails the same way again).
+        ``full=False`` (the EM M-step, and every final model first): LWR's kernels fixed,
+        the SCP of :class:`tdmp.task_strategy.FixedKernelSCP` only, returned even if its
+        cell's grid is not clean (``verified_`` says so): bounded time in every round.
+        ``full=True``: the whole strategy with ``task_options`` (IPOPT if need be), for a
+        final model the domain-wide check found wanting. Raises TdmpError (remembered
+        too: the same group fails the same way again).
         """
         bounds = np.array(cell, dtype=float)
         # A cell that is a single point along a dimension cannot be a query domain.
@@ -404,11 +406,14 @@ class ModelSwitching(Generalizer):
         span = self.bounds_[:, 1] - self.bounds_[:, 0]
         bounds[flat, 0] -= 1e-6 * span[flat]
         bounds[flat, 1] += 1e-6 * span[flat]
-        key = (tuple(int(i) for i in members), bounds.tobytes())
+        key = (tuple(int(i) for i in members), bounds.tobytes(), full)
         if key not in self._task_fits:
             # Two samples leave leave-one-out nothing to choose: one kernel.
             options = ({"n_kernels": 1} | self.task_options if len(members) < 3
-                       else self.task_options)
+                       else dict(self.task_options))
+            options["require_verified"] = False
+            if not full:
+                options["optimize_kernels"] = False
             model = TaskOrientedRegression(beta=self.beta, **options)
             try:
                 self._task_fits[key] = model.fit(self._sub_problem(members, bounds))
@@ -429,25 +434,27 @@ class ModelSwitching(Generalizer):
             raise result
         return result
 
-    def _m_step(self, members, cell, queries):
-        """(plain predictions at ``queries``, LOO change at ``members``) of the group's model.
+    def _m_step(self, members, cell, queries, interior):
+        """The group's model: (its movements' weights at ``queries``, imitation estimates).
 
-        ``m_step="task"``: eq. 18's task model on the group's cell (the paper's M-phase);
-        if that fit fails the group is scored with LWR this round (counted as a fallback).
-        ``m_step="lwr"``: RBF-LWR (eq. 26), the faster approximation.
+        ``m_step="task"``: eq. 18's task model on the group's cell gives the movements (the
+        paper's M-phase); if that fit fails the group is scored with LWR this round
+        (counted as a fallback). ``m_step="lwr"``: RBF-LWR (eq. 26) gives them, the faster
+        approximation. The imitation estimates are the LWR's on the group's samples (the
+        task model's starting point, same kernels), leave-one-out (eq. 26, closed form)
+        for members inside the range of the others.
         """
+        model = None
         if self.m_step == "task":
             try:
                 model = self._task_model(members, cell)
             except TdmpError:
                 self._round_stats["lwr_fallbacks"] += 1
-            else:
-                lwr = model.lwr_
-                loo_change = lwr.leave_one_out() - lwr._predict_targets(queries[members])
-                return model._predict_targets(queries), loo_change
-        lwr = self._lwr(members)
-        return lwr._predict_targets(queries), lwr.leave_one_out() - lwr._predict_targets(
-            queries[members])
+        lwr = model.lwr_ if model is not None else self._lwr(members)
+        generated = (model if model is not None else lwr)._predict_targets(queries)
+        imitated = lwr._predict_targets(queries)
+        imitated[members[interior]] = lwr.leave_one_out()[interior]
+        return generated, imitated
 
     def _e_step(self, labels, queries) -> np.ndarray:
         """M-step per model and the posterior scores (M, K) of eqs. 21-24."""
@@ -465,65 +472,87 @@ class ModelSwitching(Generalizer):
         for g in range(k):
             members = np.flatnonzero(labels == g)
             centers[g] = z[members].mean(axis=0)
-            if members.size >= 2:
-                predictions, loo_change = self._m_step(members, cells[g], queries)
-                # Imitation by leave-one-out (eq. 26) for samples inside the range of the
-                # model's other queries: the model's prediction moved by the closed-form
-                # leave-one-out change of the LWR on the same samples and kernels (exact for
-                # the LWR M-step; for the task model the task term's share of the fit is
-                # taken as independent of the left-out sample). For a sample on the edge the
-                # left-out prediction is an extrapolation, which says little about whether
-                # the sample belongs, so its own prediction is used. Task cost and
-                # clearance: of what the model will generate there.
-                imitated = predictions.copy()
-                inside = self._interior(z[members])
-                imitated[members[inside]] += loo_change[inside]
-            else:
-                # One sample (num_min = 1): its model is that sample, which says nothing
-                # about itself.
-                predictions = np.repeat(targets[members[:1]], m, axis=0)
-                imitated = predictions
-            costs[:, g] = self.sample_costs(targets, imitated, queries, predictions)
-            if members.size < 2:
-                costs[members, g] = 0.0
+            # Imitation (eq. 23's first term) measures whether sample j agrees with the
+            # model's other samples: leave-one-out for a sample inside their range; for a
+            # sample on the edge the left-out prediction is an extrapolation, which says
+            # little about whether it belongs, so its own prediction is used. It is the
+            # LWR's even with the task M-step: a task model bends its fit where the
+            # constraints force it, most where an outlier still in the group drags it into
+            # an obstacle, and scoring imitation on that bend expelled good neighbours
+            # (measured: 2 of 40 one-sided problems split). Task cost and clearance: of
+            # what the model will generate there.
+            generated, imitated = self._m_step(members, cells[g], queries,
+                                               self._interior(z[members]))
+            costs[:, g] = self.sample_costs(targets, imitated, queries, generated)
         allowed = local_support_prior(z, centers)
         self._round_stats["seconds"] = time.perf_counter() - tic
         self._em_stats.append(self._round_stats)
         return likelihood(costs, self.sigma) * allowed
 
     def _cells(self, labels, k: int):
-        """Per model, the box of the grid queries whose nearest training query it owns."""
-        grid = query_grid(self.bounds_, self._resolution())
+        """Per model, the query box it is fitted and checked on.
+
+        The box of the grid queries whose nearest training query the model owns, widened
+        by one grid step on every side (within ``query_bounds``): boxes of neighbouring
+        models then overlap, where the bare boxes left a strip one grid step wide between
+        them that no model was checked on (a dense check found movements there 0.005
+        inside the clearance).
+        """
+        resolution = self._resolution()
+        grid = query_grid(self.bounds_, resolution)
         z_grid = self._normalise(grid)
         owned = labels >= 0
         z_train = self._normalise(self.problem_.demos.queries[owned])
         nearest = np.argmin(np.linalg.norm(z_grid[:, None] - z_train[None], axis=2), axis=1)
         owner = labels[owned][nearest]
+        step = (self.bounds_[:, 1] - self.bounds_[:, 0]) / max(resolution - 1, 1)
         cells = []
         for g in range(k):
             points = grid[owner == g]
-            cells.append(np.stack([points.min(axis=0), points.max(axis=0)], axis=1)
-                         if len(points) else self.bounds_.copy())
+            if not len(points):
+                cells.append(self.bounds_.copy())
+                continue
+            box = np.stack([points.min(axis=0) - step, points.max(axis=0) + step], axis=1)
+            cells.append(np.clip(box, self.bounds_[:, :1], self.bounds_[:, 1:]))
         return cells
 
     def _fit_task_models(self, queries) -> None:
+        """The final task models, then the check over the whole domain.
+
+        Each model is first the fixed-kernel fit of the last EM round (the same samples and
+        cell: not solved again). If the domain-wide check fails, the models that did not
+        verify on their own cells are fitted again with the whole strategy of
+        ``task_options`` (IPOPT where the fixed kernels fall short) and the domain is
+        checked again. A model need not verify on all of its box (in 2-D the box of its
+        cell reaches beyond the region where it is selected, at a singular point across
+        the obstacle): what counts is the domain-wide check of the selection rule.
+        """
         k = self.em_.n_models
         if k == 0:
             raise TdmpError("model switching: every sample ended as an outlier")
         z = self._normalise(queries)
         self.centers_ = np.stack([z[self.labels_ == g].mean(axis=0) for g in range(k)])
         self.cells_ = self._cells(self.labels_, k)
-        self.models_ = []
-        for g in range(k):
-            members = np.flatnonzero(self.labels_ == g)
+        groups = [np.flatnonzero(self.labels_ == g) for g in range(k)]
+
+        def fitted(g, full):
             try:
-                # With the task M-step the last round fitted exactly these models already.
-                model = self._task_model(members, self.cells_[g])
+                return self._task_model(groups[g], self.cells_[g], full=full)
             except TdmpError as exc:
                 raise TdmpError(f"model switching: local model {g} (queries "
-                                f"{', '.join(format_point(q) for q in queries[members])}): "
+                                f"{', '.join(format_point(q) for q in queries[groups[g]])}): "
                                 f"{exc}") from None
-            self.models_.append(model)
+
+        self.models_ = [fitted(g, False) for g in range(k)]
+        self._verify()
+        self.escalated_ = []
+        if not self.verified_:
+            self.escalated_ = [g for g, model in enumerate(self.models_)
+                               if not model.verified_]
+            for g in self.escalated_:
+                self.models_[g] = fitted(g, True)
+            if self.escalated_:
+                self._verify()
 
     def _resolution(self) -> int:
         k = self.query_dim_

@@ -15,8 +15,9 @@
     the imitation term exactly, and the obstacle-distance constraints linearised at each
     constrained query's closest approaches, inside a trust region. Samples inside an obstacle
     are pushed towards the side the clear demonstrations take. A QP that is inconsistent
-    inside the trust region is solved *elastically* instead (a slack per row with an exact
-    L1 penalty, Clarabel), so a step exists even from LWR's colliding start. Steps are
+    inside the trust region is solved *elastically* instead (a slack per row, least total
+    violation first, then the objective; Clarabel), so a step exists even from LWR's
+    colliding start. Steps are
     accepted on the exact merit (objective plus penalty times violation). The signed distance
     of a circle or an ellipse is convex in the position, so on planar tasks a linearised row
     of a sample outside the obstacle is a conservative restriction. After each SCP the dense
@@ -63,13 +64,26 @@ _STALL_ROUNDS = 3
 #: Proximal weight relative to the Hessian's mean diagonal: keeps directions that no term
 #: sees (a kernel inactive at every constrained query) from running off.
 _PROXIMAL = 1e-6
-#: Exact-penalty weight of the elastic slacks, relative to the objective's scale: large
-#: enough that any QP-feasible step is preferred to a slack one.
+#: Weight of the constraint violation in the SCP's merit (steps are accepted on it),
+#: relative to the objective's scale: large enough that less violation always wins.
 _SLACK_PENALTY = 1e4
 #: SCP stops when the merit changes by less than this fraction: loosely in the verification
 #: rounds (only feasibility matters until the grid is clean), tightly in the final polish.
 _ROUND_TOLERANCE = 1e-3
 _SCP_TOLERANCE = 1e-5
+
+
+def _clarabel(P, q, G, b, what: str) -> np.ndarray:
+    """min 0.5 z'Pz + q'z with b - Gz >= 0, by Clarabel; a TdmpError unless solved."""
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    result = clarabel.DefaultSolver(P, q, G, b, [clarabel.NonnegativeConeT(b.size)],
+                                    settings).solve()
+    status = str(result.status)
+    if status not in ("Solved", "AlmostSolved"):
+        raise TdmpError(f"task-oriented fit: the feasibility {what} failed (Clarabel: "
+                        f"{status})")
+    return np.asarray(result.x, dtype=float)
 
 
 def passing_sides(task, queries, paths, clearance: float = 0.0) -> list[tuple]:
@@ -319,7 +333,7 @@ class FixedKernelSCP:
         violation = np.maximum(self.context.clearance - terms["distances"], 0.0)
         return terms["value"] + penalty * float(violation.sum())
 
-    def _solve_qp(self, terms: dict, penalty: float, radius: float) -> np.ndarray:
+    def _solve_qp(self, terms: dict, radius: float) -> np.ndarray:
         """The QP's step in x, inside the box |dx_i| <= radius.
 
         First with hard linearised constraints by quadprog (a dense dual active-set method:
@@ -344,43 +358,48 @@ class FixedKernelSCP:
         try:
             step = quadprog.solve_qp(hessian, -gradient, constraints, bounds, 0)[0]
         except ValueError:  # "constraints are inconsistent, no solution"
-            step = self._solve_elastic_qp(hessian, gradient, rows, lower, penalty, radius)
+            step = self._solve_elastic_qp(hessian, gradient, rows, lower, radius)
         step = np.asarray(step, dtype=float)
         if not np.all(np.isfinite(step)):
             raise TdmpError("task-oriented fit: the feasibility QP returned a non-finite step")
         return step
 
     @staticmethod
-    def _solve_elastic_qp(hessian, gradient, rows, lower, penalty, radius) -> np.ndarray:
-        """The QP with a slack on every row (an exact L1 penalty), by Clarabel.
+    def _solve_elastic_qp(hessian, gradient, rows, lower, radius) -> np.ndarray:
+        """The QP with a slack on every row, lexicographically: least total slack first.
 
-        Every row may give way, met ones too: trading a little violation of one row for a
-        large reduction of another is what lets a movement leave an obstacle when the rows
-        disagree (measured: slacks on the violated rows alone left the SCP stalled).
-        Clarabel, an interior-point method, because quadprog slows down badly with one
-        variable per row.
+        Stage 1 (an LP) finds the smallest total violation S* the box allows; stage 2
+        minimises the objective among the steps whose total violation is at most S* (plus
+        a relative 1e-6). That is the exact L1 penalty's solution as its weight grows
+        without the weight itself: one QP with slack costs in the thousands of millions
+        beside a Hessian of order one lost the objective below Clarabel's tolerances (and
+        was once reported DualInfeasible). Every row may give way, met ones too: trading a
+        little violation of one row for a large reduction of another is what lets a
+        movement leave an obstacle when the rows disagree (measured: slacks on the violated
+        rows alone left the SCP stalled). Clarabel, an interior-point method, because
+        quadprog slows down badly with one variable per row.
         """
         nx, n_rows = hessian.shape[0], rows.shape[0]
         # Variables [dx, slack]. Cones (all nonnegative): A dx + slack - lower, slack, and
         # the box radius -/+ dx; Clarabel's form is b - G z in the cone.
-        P = sp.block_diag([sp.csc_matrix(np.triu(hessian)), sp.csc_matrix((n_rows, n_rows))],
-                          format="csc")
-        q = np.concatenate([gradient, np.full(n_rows, penalty)])
         eye_x, eye_s = sp.identity(nx, format="csc"), sp.identity(n_rows, format="csc")
         G = sp.vstack([sp.hstack([-sp.csc_matrix(rows), -eye_s]),
                        sp.hstack([sp.csc_matrix((n_rows, nx)), -eye_s]),
                        sp.hstack([eye_x, sp.csc_matrix((nx, n_rows))]),
                        sp.hstack([-eye_x, sp.csc_matrix((nx, n_rows))])], format="csc")
         b = np.concatenate([-lower, np.zeros(n_rows), np.full(2 * nx, radius)])
-        settings = clarabel.DefaultSettings()
-        settings.verbose = False
-        result = clarabel.DefaultSolver(P, q, G, b, [clarabel.NonnegativeConeT(b.size)],
-                                        settings).solve()
-        status = str(result.status)
-        if status not in ("Solved", "AlmostSolved"):
-            raise TdmpError(f"task-oriented fit: the elastic feasibility QP failed (Clarabel: "
-                            f"{status})")
-        return np.asarray(result.x[:nx], dtype=float)
+        zero = sp.csc_matrix((nx + n_rows, nx + n_rows))
+        stage1 = _clarabel(zero, np.concatenate([np.zeros(nx), np.ones(n_rows)]), G, b,
+                           "least-violation LP")
+        least = float(np.sum(np.maximum(stage1[nx:], 0.0)))
+        budget = least * (1.0 + 1e-6) + 1e-9 * max(1.0, float(np.abs(lower).max()))
+        P = sp.block_diag([sp.csc_matrix(np.triu(hessian)), sp.csc_matrix((n_rows, n_rows))],
+                          format="csc")
+        G2 = sp.vstack([G, sp.hstack([sp.csc_matrix((1, nx)),
+                                      sp.csc_matrix(np.ones((1, n_rows)))])], format="csc")
+        step = _clarabel(P, np.concatenate([gradient, np.zeros(n_rows)]), G2,
+                         np.append(b, budget), "elastic QP")
+        return np.asarray(step[:nx], dtype=float)
 
     def run(self, eta: np.ndarray, items, max_iterations: int = 30,
             tolerance: float = _SCP_TOLERANCE) -> tuple[np.ndarray, dict]:
@@ -394,7 +413,7 @@ class FixedKernelSCP:
         for iterations in range(1, max_iterations + 1):  # noqa: B007 (reported below)
             accepted = False
             while radius > 1e-6:
-                step = self._solve_qp(terms, penalty, radius).reshape(eta.shape)
+                step = self._solve_qp(terms, radius).reshape(eta.shape)
                 candidate = eta + step
                 trial = self._terms(candidate, items, features, False)
                 trial_merit = self.merit(trial, penalty)

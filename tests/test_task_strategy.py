@@ -214,3 +214,18 @@ def test_ctrl_c_inside_ipopt_stops_the_fit():
         process.kill()
     assert process.returncode == 130
     assert "finished" not in rest
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e-6, 1e6])
+def test_elastic_qp_matches_its_closed_form(scale):
+    """min 0.5 x'Hx + g'x over the box |x| <= 2 with the row x1 >= 3 given way: the least
+    violation is 1, at x1 = 2; among such steps the objective puts x2 at -0.25. (One QP
+    with a slack cost of 3e8 beside this Hessian gave x2 = -0.126, or DualInfeasible.)"""
+    from tdmp.task_strategy import FixedKernelSCP
+
+    hessian = scale * np.array([[1.0, 0.0], [0.0, 2.0]])
+    gradient = scale * np.array([-1.0, 0.5])
+    rows = np.array([[1.0, 0.0], [0.5, 0.0]])          # the second row holds: 0.5 x1 >= 0.5
+    step = FixedKernelSCP._solve_elastic_qp(hessian, gradient, rows, np.array([3.0, 0.5]),
+                                            2.0)
+    np.testing.assert_allclose(step, [2.0, -0.25], atol=1e-6)

@@ -3,7 +3,8 @@
 Each writes ``DIR/metrics.json``, ``DIR/table.md`` (a markdown table comparing the methods)
 and paper-style PNG figures. The implementations live in :mod:`.comparison` (KR, LWR,
 task-oriented and model switching over dense query grids), :mod:`.regression` (KR vs LWR,
-Figs. 2 and 3) and :mod:`.refinement` (QP vs PI2 vs PI^BB).
+Figs. 2 and 3), :mod:`.switching` (model switching's task M-step vs its LWR M-step) and
+:mod:`.refinement` (QP vs PI2 vs PI^BB).
 """
 
 from __future__ import annotations
@@ -42,6 +43,9 @@ EXPERIMENTS = {
     "several-obstacles": Experiment("Fig. 11: several obstacles, 1-D goal query; KR, LWR, "
                                     "task-oriented, switching", "comparison",
                                     ("several_obstacles",)),
+    "switching-m-step": Experiment("Model switching's M-step: eq. 18 task models inside EM vs "
+                                   "RBF-LWR, on the paper's scenarios and a generated family",
+                                   "switching", ()),
     "refinement": Experiment("Algorithm 1 step 1: QP refinement (OSQP) vs PI2 vs PI^BB on "
                              "the paper's problems and crossing demos", "refinement", ()),
 }
