@@ -105,7 +105,13 @@ class ModelSwitching(Generalizer):
     centers_ : ndarray, shape (K, k)
         Centers of the models' training queries, normalised by ``query_bounds`` (eq. 24).
     cells_ : list of ndarray, shape (k, 2)
-        Query box each task model was verified on.
+        Query box each task model was fitted and checked on.
+    escalated_ : list of int
+        Models fitted again with the whole task strategy because the domain-wide check
+        failed with their fixed-kernel fits (usually empty).
+    task_model_fits_ : dict
+        Fits run and reused for the final models (``fits`` is 0 when the last EM round's
+        task models were kept).
     em_ : EMResult
     em_history_ : list of dict
         One entry per EM round: ``models`` (scored), ``nlp_solves`` (solves of the task
@@ -621,8 +627,16 @@ class ModelSwitching(Generalizer):
                 f"{len(history)} round(s) ({self.em_.stop_reason}; models per round "
                 f"{per_round}; {m_step}"
                 f"{f', {fallbacks} LWR fallback(s)' if fallbacks else ''}, {seconds:.2f} s); "
+                f"{self._escalation_note()}"
                 f"verified minimum clearance {self.verified_min_clearance_:.4g} over "
                 f"{len(self.verification_grid_)} grid queries")
+
+    def _escalation_note(self) -> str:
+        escalated = getattr(self, "escalated_", [])
+        if not escalated:
+            return ""
+        return (f"model(s) {', '.join(map(str, escalated))} refitted with the full task "
+                f"strategy for the domain-wide check; ")
 
     # ------------------------------------------------------------------ model files
     def _fitted_arrays(self) -> dict:
@@ -639,6 +653,7 @@ class ModelSwitching(Generalizer):
                 "models": [{"params": m.get_params(), "fitted": m._fitted_info()}
                            for m in self.models_],
                 "em_history": self.em_history_, "stop_reason": self.em_.stop_reason,
+                "escalated": self.escalated_,
                 "verified": self.verified_,
                 "verified_min_clearance": self.verified_min_clearance_,
                 "fit_seconds": self.fit_seconds_}
@@ -666,6 +681,7 @@ class ModelSwitching(Generalizer):
             self.models_.append(model)
             self.cells_.append(np.asarray(arrays[f"cell{g}"], dtype=float))
         self.em_history_ = [dict(entry) for entry in info["em_history"]]
+        self.escalated_ = [int(g) for g in info["escalated"]]
         self.em_ = EMResult(labels=self.labels_, probabilities=np.zeros((0, 0)),
                             rounds=self.em_history_, stop_reason=info["stop_reason"])
         self.verified_ = bool(info["verified"])

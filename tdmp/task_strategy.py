@@ -16,7 +16,7 @@
     constrained query's closest approaches, inside a trust region. Samples inside an obstacle
     are pushed towards the side the clear demonstrations take. A QP that is inconsistent
     inside the trust region is solved *elastically* instead (a slack per row, least total
-    violation first, then the objective; Clarabel), so a step exists even from LWR's
+    violation first by an LP in HiGHS, then the objective), so a step exists even from LWR's
     colliding start. Steps are
     accepted on the exact merit (objective plus penalty times violation). The signed distance
     of a circle or an ellipse is convex in the position, so on planar tasks a linearised row
@@ -44,10 +44,10 @@ import copy
 import time
 from dataclasses import dataclass, field
 
-import clarabel
 import numpy as np
 import quadprog
 import scipy.sparse as sp
+from scipy.optimize import linprog
 
 from .rbf_regression import rbf_features
 from .refinement_cost import CostNormalisation, DemoCost, penetration_rows
@@ -71,19 +71,6 @@ _SLACK_PENALTY = 1e4
 #: rounds (only feasibility matters until the grid is clean), tightly in the final polish.
 _ROUND_TOLERANCE = 1e-3
 _SCP_TOLERANCE = 1e-5
-
-
-def _clarabel(P, q, G, b, what: str) -> np.ndarray:
-    """min 0.5 z'Pz + q'z with b - Gz >= 0, by Clarabel; a TdmpError unless solved."""
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    result = clarabel.DefaultSolver(P, q, G, b, [clarabel.NonnegativeConeT(b.size)],
-                                    settings).solve()
-    status = str(result.status)
-    if status not in ("Solved", "AlmostSolved"):
-        raise TdmpError(f"task-oriented fit: the feasibility {what} failed (Clarabel: "
-                        f"{status})")
-    return np.asarray(result.x, dtype=float)
 
 
 def passing_sides(task, queries, paths, clearance: float = 0.0) -> list[tuple]:
@@ -366,40 +353,42 @@ class FixedKernelSCP:
 
     @staticmethod
     def _solve_elastic_qp(hessian, gradient, rows, lower, radius) -> np.ndarray:
-        """The QP with a slack on every row, lexicographically: least total slack first.
+        """The step when the linearised rows cannot all be met: least violation first.
 
-        Stage 1 (an LP) finds the smallest total violation S* the box allows; stage 2
-        minimises the objective among the steps whose total violation is at most S* (plus
-        a relative 1e-6). That is the exact L1 penalty's solution as its weight grows
-        without the weight itself: one QP with slack costs in the thousands of millions
-        beside a Hessian of order one lost the objective below Clarabel's tolerances (and
-        was once reported DualInfeasible). Every row may give way, met ones too: trading a
-        little violation of one row for a large reduction of another is what lets a
-        movement leave an obstacle when the rows disagree (measured: slacks on the violated
-        rows alone left the SCP stalled). Clarabel, an interior-point method, because
-        quadprog slows down badly with one variable per row.
+        Stage 1, an LP (HiGHS): the slacks s >= 0 of least total (L1, as in the merit) with
+        which every row a_i dx + s_i >= lower_i holds inside the box. Stage 2, a QP
+        (quadprog, hard rows): the objective's best step among those that violate no row
+        by more than its stage-1 slack (plus 1e-9 relative), so a step that gets out of
+        the obstacle is never traded for objective. Every row may give way in stage 1, met
+        ones too: trading a little violation of one row for a large reduction of another is
+        what lets a movement leave an obstacle when the rows disagree (measured: slacks on
+        the violated rows alone left the SCP stalled). Before: one QP with a slack
+        variable per row and a huge slack cost (Clarabel); it lost the objective below the
+        solver's tolerances, once reported DualInfeasible, and took 36 s per solve with
+        4194 rows and 220 coordinates (the LP takes well under a second).
         """
         nx, n_rows = hessian.shape[0], rows.shape[0]
-        # Variables [dx, slack]. Cones (all nonnegative): A dx + slack - lower, slack, and
-        # the box radius -/+ dx; Clarabel's form is b - G z in the cone.
-        eye_x, eye_s = sp.identity(nx, format="csc"), sp.identity(n_rows, format="csc")
-        G = sp.vstack([sp.hstack([-sp.csc_matrix(rows), -eye_s]),
-                       sp.hstack([sp.csc_matrix((n_rows, nx)), -eye_s]),
-                       sp.hstack([eye_x, sp.csc_matrix((nx, n_rows))]),
-                       sp.hstack([-eye_x, sp.csc_matrix((nx, n_rows))])], format="csc")
-        b = np.concatenate([-lower, np.zeros(n_rows), np.full(2 * nx, radius)])
-        zero = sp.csc_matrix((nx + n_rows, nx + n_rows))
-        stage1 = _clarabel(zero, np.concatenate([np.zeros(nx), np.ones(n_rows)]), G, b,
-                           "least-violation LP")
-        least = float(np.sum(np.maximum(stage1[nx:], 0.0)))
-        budget = least * (1.0 + 1e-6) + 1e-9 * max(1.0, float(np.abs(lower).max()))
-        P = sp.block_diag([sp.csc_matrix(np.triu(hessian)), sp.csc_matrix((n_rows, n_rows))],
-                          format="csc")
-        G2 = sp.vstack([G, sp.hstack([sp.csc_matrix((1, nx)),
-                                      sp.csc_matrix(np.ones((1, n_rows)))])], format="csc")
-        step = _clarabel(P, np.concatenate([gradient, np.zeros(n_rows)]), G2,
-                         np.append(b, budget), "elastic QP")
-        return np.asarray(step[:nx], dtype=float)
+        cost = np.concatenate([np.zeros(nx), np.ones(n_rows)])
+        # a_i dx + s_i >= lower_i as -a_i dx - s_i <= -lower_i.
+        a_ub = sp.hstack([-sp.csr_matrix(rows), -sp.identity(n_rows, format="csr")],
+                         format="csr")
+        bounds = [(-radius, radius)] * nx + [(0.0, None)] * n_rows
+        result = linprog(cost, A_ub=a_ub, b_ub=-lower, bounds=bounds, method="highs")
+        if result.status != 0 or result.x is None:
+            raise TdmpError(f"task-oriented fit: the least-violation LP failed (HiGHS: "
+                            f"{result.message})")
+        first = np.clip(result.x[:nx], -radius, radius)
+        slack = np.maximum(result.x[nx:], 0.0)
+        relaxed = lower - slack - 1e-9 * max(1.0, float(np.abs(lower).max()))
+        constraints = np.vstack([rows, np.eye(nx), -np.eye(nx)]).T
+        limits = np.concatenate([relaxed, np.full(2 * nx, -radius)])
+        try:
+            return np.asarray(quadprog.solve_qp(hessian, -gradient, constraints, limits,
+                                                0)[0], dtype=float)
+        except ValueError:
+            # Degenerate to quadprog within the last bits: the LP's step meets the same
+            # relaxation, if not with the best objective.
+            return first
 
     def run(self, eta: np.ndarray, items, max_iterations: int = 30,
             tolerance: float = _SCP_TOLERANCE) -> tuple[np.ndarray, dict]:

@@ -303,3 +303,16 @@ def test_one_sided_family_gives_one_model_plus_outliers_collision_free():
         worst = min(min(float(np.min(o.signed_distance(path)))
                         for o in problem.task.obstacles_for(q)) for q, path in zip(grid, paths))
         assert worst >= problem.task.clearance - 1e-9
+
+
+def test_cells_overlap_so_no_strip_of_the_domain_is_left_unchecked():
+    """Neighbouring cells share at least a grid step; together they cover query_bounds."""
+    problem = singular_problem()
+    model = ModelSwitching().fit(problem)
+    assert len(model.cells_) == 2
+    (low_a, high_a), (low_b, high_b) = sorted(c[0].tolist() for c in model.cells_)
+    step = 4.0 / (model._resolution() - 1)
+    assert low_a == -2.0 and high_b == 2.0
+    assert high_a - low_b >= step - 1e-12          # they overlap by at least one step
+    for g, cell in enumerate(model.cells_):
+        np.testing.assert_allclose(model.models_[g].problem_.task.query_bounds, cell)
