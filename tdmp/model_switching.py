@@ -446,9 +446,9 @@ class ModelSwitching(Generalizer):
         ``m_step="task"``: eq. 18's task model on the group's cell gives the movements (the
         paper's M-phase); if that fit fails the group is scored with LWR this round
         (counted as a fallback). ``m_step="lwr"``: RBF-LWR (eq. 26) gives them, the faster
-        approximation. The imitation estimates are the LWR's on the group's samples (the
-        task model's starting point, same kernels), leave-one-out (eq. 26, closed form)
-        for members inside the range of the others.
+        approximation. The imitation estimates are the LWR's on the group's samples (over
+        the whole domain), leave-one-out (eq. 26, closed form) for members inside the range
+        of the others.
         """
         model = None
         if self.m_step == "task":
@@ -456,7 +456,10 @@ class ModelSwitching(Generalizer):
                 model = self._task_model(members, cell)
             except TdmpError:
                 self._round_stats["lwr_fallbacks"] += 1
-        lwr = model.lwr_ if model is not None else self._lwr(members)
+        # Over the whole domain, not the cell, as for the LWR M-step: RBF-LWR places its
+        # kernels by the domain, and cells that changed shape changed which samples
+        # scored as outliers.
+        lwr = self._lwr(members)
         generated = (model if model is not None else lwr)._predict_targets(queries)
         imitated = lwr._predict_targets(queries)
         imitated[members[interior]] = lwr.leave_one_out()[interior]
@@ -498,7 +501,8 @@ class ModelSwitching(Generalizer):
     def _cells(self, labels, k: int):
         """Per model, the query box it is fitted and checked on.
 
-        The box of the grid queries whose nearest training query the model owns, widened
+        The box of the grid queries whose nearest training query (in the metric of
+        :meth:`_query_metric`) the model owns, widened
         by one grid step on every side (within ``query_bounds``): boxes of neighbouring
         models then overlap, where the bare boxes left a strip one grid step wide between
         them that no model was checked on (a dense check found movements there 0.005
@@ -506,9 +510,10 @@ class ModelSwitching(Generalizer):
         """
         resolution = self._resolution()
         grid = query_grid(self.bounds_, resolution)
-        z_grid = self._normalise(grid)
+        scale = self._query_metric()
+        z_grid = self._normalise(grid) * scale
         owned = labels >= 0
-        z_train = self._normalise(self.problem_.demos.queries[owned])
+        z_train = self._normalise(self.problem_.demos.queries[owned]) * scale
         nearest = np.argmin(np.linalg.norm(z_grid[:, None] - z_train[None], axis=2), axis=1)
         owner = labels[owned][nearest]
         step = (self.bounds_[:, 1] - self.bounds_[:, 0]) / max(resolution - 1, 1)
@@ -521,6 +526,26 @@ class ModelSwitching(Generalizer):
             box = np.stack([points.min(axis=0) - step, points.max(axis=0) + step], axis=1)
             cells.append(np.clip(box, self.bounds_[:, :1], self.bounds_[:, 1:]))
         return cells
+
+    def _query_metric(self) -> np.ndarray:
+        """Per normalised query dimension, how much the movements change along it.
+
+        The norms of the columns of the least-squares linear map from normalised queries to
+        the refined weights, over the largest: a query dimension the movements hardly
+        depend on (an obstacle's size beside a goal position) then separates the models'
+        cells little. With plain normalised distances a model's cell reached across a
+        singular point wherever the second query differed more than the goal did, and the
+        model had to be feasible there too (measured: IPOPT in 2 of 40 two-sided problems,
+        up to 104 s).
+        """
+        z = self._normalise(self.problem_.demos.queries)
+        design = np.hstack([np.ones((len(z), 1)), z])
+        n_w = self.dim_ * self.dmp_.n_basis
+        slopes = np.linalg.lstsq(design, self.refined_targets_[:, :n_w], rcond=None)[0][1:]
+        norms = np.linalg.norm(slopes, axis=1)
+        if not np.all(np.isfinite(norms)) or norms.max() <= 0:
+            return np.ones(z.shape[1])
+        return np.maximum(norms / norms.max(), 1e-3)
 
     def _fit_task_models(self, queries) -> None:
         """The final task models, then the check over the whole domain.
