@@ -3,7 +3,8 @@
 Scenarios: the singular obstacle (Figs. 1, 6; target under 5 s) and the 2-D query with the
 outlier demonstration (Figs. 4, 5; target under 30 s). Each run is a new Python process
 running the command line, so the time includes importing tdmp, CasADi and OSQP; the model
-file's ``fit_seconds`` gives the split (refinement, EM, task models, verification).
+file's ``fit_seconds`` gives the split (refinement, EM, final task models with the
+domain-wide check).
 
 Usage::
 

@@ -444,11 +444,11 @@ class ModelSwitching(Generalizer):
         """The group's model: (its movements' weights at ``queries``, imitation estimates).
 
         ``m_step="task"``: eq. 18's task model on the group's cell gives the movements (the
-        paper's M-phase); if that fit fails the group is scored with LWR this round
-        (counted as a fallback). ``m_step="lwr"``: RBF-LWR (eq. 26) gives them, the faster
-        approximation. The imitation estimates are the LWR's on the group's samples (over
-        the whole domain), leave-one-out (eq. 26, closed form) for members inside the range
-        of the others.
+        paper's M-phase); if that fit fails, or does not verify on the cell, the group is
+        scored with LWR this round (counted as a fallback). ``m_step="lwr"``: RBF-LWR
+        (eq. 26) gives them, the faster approximation. The imitation estimates are the
+        LWR's on the group's samples (over the whole domain), leave-one-out (eq. 26, closed
+        form) for members inside the range of the others.
         """
         model = None
         if self.m_step == "task":
@@ -456,6 +456,15 @@ class ModelSwitching(Generalizer):
                 model = self._task_model(members, cell)
             except TdmpError:
                 self._round_stats["lwr_fallbacks"] += 1
+            else:
+                if not model.verified_:
+                    # Its constraints do not hold on its cell: not a model of eq. 18, and
+                    # the SCP's answer to an impossible cell can be far worse than its
+                    # start (measured: a model of the right side, whose cell reached
+                    # across the singular point, 10^4 spreads off at its own samples,
+                    # which then left it one by one).
+                    self._round_stats["lwr_fallbacks"] += 1
+                    model = None
         # Over the whole domain, not the cell, as for the LWR M-step: RBF-LWR places its
         # kernels by the domain, and cells that changed shape changed which samples
         # scored as outliers.

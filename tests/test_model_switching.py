@@ -316,3 +316,19 @@ def test_cells_overlap_so_no_strip_of_the_domain_is_left_unchecked():
     assert high_a - low_b >= step - 1e-12          # they overlap by at least one step
     for g, cell in enumerate(model.cells_):
         np.testing.assert_allclose(model.models_[g].problem_.task.query_bounds, cell)
+
+
+def test_query_metric_is_the_linear_sensitivity_of_the_weights():
+    """Against a closed form: weights w0 = z1 + 2 z2, w1 = 2 z1 (z the normalised queries)
+    change by sqrt(5) per unit of z1 and by 2 per unit of z2."""
+    from tdmp.families import random_problem
+
+    problem = random_problem(3, sides="one", query_dim=2, n_demos=12).problem
+    model = ModelSwitching()
+    model.problem_, model.bounds_ = problem, problem.task.query_bounds
+    model.dim_, model.dmp_ = 1, tdmp.DMP(n_basis=2)
+    z = model._normalise(problem.demos.queries)
+    model.refined_targets_ = np.stack([0.3 + z[:, 0] + 2 * z[:, 1], 2 * z[:, 0] - 1], axis=1)
+    np.testing.assert_allclose(model._query_metric(), [1.0, 2 / np.sqrt(5)], rtol=1e-10)
+    model.refined_targets_ = np.stack([z[:, 0], -z[:, 0]], axis=1)     # z2 changes nothing
+    np.testing.assert_allclose(model._query_metric(), [1.0, 1e-3])
