@@ -714,6 +714,11 @@ class ModelSwitching(Generalizer):
             model._restore_info(entry["fitted"])
             self.models_.append(model)
             self.cells_.append(np.asarray(arrays[f"cell{g}"], dtype=float))
+        if "em_history" not in info:
+            raise TdmpError("a model-switching model from an older tdmp (no EM history, "
+                            "which the M-step choice added); refit it")
+        if not isinstance(info["em_history"], list):
+            raise TdmpError("em_history is not a list")
         self.em_history_ = [dict(entry) for entry in info["em_history"]]
         self.escalated_ = [int(g) for g in info["escalated"]]
         self.em_ = EMResult(labels=self.labels_, probabilities=np.zeros((0, 0)),

@@ -332,3 +332,18 @@ def test_query_metric_is_the_linear_sensitivity_of_the_weights():
     np.testing.assert_allclose(model._query_metric(), [1.0, 2 / np.sqrt(5)], rtol=1e-10)
     model.refined_targets_ = np.stack([z[:, 0], -z[:, 0]], axis=1)     # z2 changes nothing
     np.testing.assert_allclose(model._query_metric(), [1.0, 1e-3])
+
+
+def test_a_switching_model_file_without_em_history_asks_for_a_refit(tmp_path):
+    import json
+
+    model = ModelSwitching().fit(singular_problem())
+    path = model.save(tmp_path / "switching.npz")
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {key: data[key] for key in data.files}
+    meta = json.loads(str(arrays["meta"]))
+    del meta["fitted"]["em_history"]
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(tmp_path / "old.npz", **arrays)
+    with pytest.raises(tdmp.TdmpError, match="older tdmp.*refit"):
+        load_model(tmp_path / "old.npz")
