@@ -4,7 +4,7 @@ The loop keeps a label per training sample (its model, or -1 for "not in any mod
 alternates
 
 * **M-step** and **E-step**, delegated to a callback ``e_step(labels)`` that fits one model
-  per label group (eq. 26) and returns, for every sample j and group m, the posterior score
+  per label group and returns, for every sample j and group m, the posterior score
   p(m | q_j, w_j) of eqs. 21-24 (see :func:`likelihood` and :func:`local_support_prior`);
 * **assignment** (eq. 27): each sample goes to its most probable model if that probability
   is at least ``p_min``, otherwise to the unsorted set D;
@@ -16,9 +16,12 @@ alternates
   good samples between them are two outliers, not a model). Given ``self_scores``, a group
   becomes a model only if the model fitted on it alone predicts each of its samples from
   the others (every leave-one-out score at least ``p_min``); otherwise its least probable
-  sample is dropped as an outlier and the rest of the group is tried again. (Without it an
-  outlier and its good neighbour, both badly explained while the outlier drags the model,
-  became a model together, and eq. 24's prior then gave that model the neighbourhood.)
+  sample under the current models is dropped as an outlier and the rest of the group is
+  tried again.
+  Without this test an outlier and its good neighbour, both badly explained while the
+  outlier drags the model, became a model together, and eq. 24's prior then gave that model
+  the neighbourhood. (The initial unsorted groups become models without the test: they are
+  the caller's.)
   Samples of D left over count as outliers.
 
 It stops when the labels no longer change, or after ``max_rounds`` rounds. The paper warns that
@@ -86,7 +89,8 @@ class EMResult:
     rounds : list of dict
         Per round: ``models`` scored, ``unsorted`` (samples in D), ``dissolved`` (models
         below ``num_min``), ``created``/``removed`` models, ``dropped`` (by the cycle
-        guard), ``outliers`` and ``labels`` (the assignments the round ended with).
+        guard), ``incoherent`` (candidate groups that did not predict their own samples),
+        ``outliers`` and ``labels`` (the assignments the round ended with).
     stop_reason : str
     """
 
@@ -139,7 +143,8 @@ def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min:
     p_min : float
         Minimum posterior for a sample to join a model.
     num_min : int
-        Minimum size of a new model; smaller unsorted sets are outliers.
+        Minimum size of a model: a model left with fewer samples is removed, and unsorted
+        groups (per connected group with ``adjacency``) smaller than it are outliers.
     max_rounds : int
     adjacency : array_like of bool, shape (M, M), optional
         Which samples are neighbours; new models are made of connected samples only.
@@ -171,7 +176,7 @@ def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min:
     for _ in range(max_rounds):
         if not np.any(labels >= 0):
             raise TdmpError("model switching: no model left (every sample is an outlier); "
-                            "lower p_min or num_min")
+                            "lower p_min (or num_min, if above 2)")
         probabilities = np.asarray(e_step(labels), dtype=float)
         k = int(labels.max()) + 1
         if probabilities.shape != (m, k):
@@ -193,11 +198,13 @@ def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min:
             if group.size < num_min:
                 continue
             repeated = frozenset(group.tolist()) in created
-            incoherent = (not repeated and self_scores is not None
-                          and bool(np.any(np.asarray(self_scores(group)) < p_min)))
+            own = None if repeated or self_scores is None else np.asarray(self_scores(group))
+            incoherent = own is not None and bool(np.any(own < p_min))
             if repeated or incoherent:
-                # The create/remove cycle, or a group that does not explain itself: drop the
-                # least probable sample instead.
+                # The create/remove cycle, or a group that does not explain itself: drop
+                # its least probable sample under the models as they are. (Not the one with
+                # the lowest self-score: of two samples that do not predict each other, each
+                # scores about as badly as the other; the models tell which one is off.)
                 worst = group[np.argmin(best_p[group])]
                 outlier[worst] = True
                 info["dropped"] = info.get("dropped", 0) + 1

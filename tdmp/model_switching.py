@@ -12,23 +12,28 @@
    for a movement through an obstacle. The connected components are the initial models (one
    model when every link holds, as in the paper; a singular point splits the samples into
    the two sides). Components smaller than ``num_min`` start in D.
-3. **EM** (step 2, :func:`tdmp.em.run_em`): the M-step fits RBF-LWR on each model's samples
-   (eq. 26: leave-one-out weight error); the E-step scores sample j under model m by eq. 23:
-   the imitation error of the model's leave-one-out prediction (closed form) if j is in m and
-   inside the range of m's other queries, of its plain prediction otherwise (a left-out edge
-   sample would be an extrapolation), and the task cost and clearance of the model's plain
-   prediction at q_j (what it would generate there), with the cost normalised as
+3. **EM** (step 2, :func:`tdmp.em.run_em`): the M-step fits each model (``m_step="task"``,
+   the default: a :class:`tdmp.TaskOrientedRegression`, eq. 18, over the model's cell with
+   LWR's kernels fixed; ``m_step="lwr"``: RBF-LWR, eq. 26); the E-step scores sample j under
+   model m by eq. 23: the imitation error of the LWR of m's samples (over the whole domain),
+   leave-one-out (closed form) if j is in m and inside the range of m's other queries, plain
+   otherwise (a left-out edge sample would be an extrapolation), and the task cost and
+   clearance of the movement the model generates at q_j, with the cost normalised as
 
-       c = alpha ||w - w_hat||^2 / s_w + beta max(0, R(w_hat) - R(w)) + kappa v / L,
+       c = alpha ||w - w_hat||^2 / s_w + beta max(0, R(w_gen) - R(w)) + kappa v / L,
 
    s_w the demonstrations' weight spread, R the task cost normalised to the demonstrations
-   (R = 1 on average), v the clearance violation of w_hat's movement, L the mean path length
-   and kappa = 100 (a violation of 1 % of the path costs as much as an error the size of the
-   demonstrations' spread). Then c = 1 is "as bad as using another demonstration", and
-   sigma = 0.5 in eq. 22 puts p = exp(-c^2 / 2 sigma^2) at 0.14 there.
+   (R = 1 on average), v the clearance violation of the generated movement, L the mean path
+   length and kappa = 100 (a violation of 1 % of the path costs as much as an error the size
+   of the demonstrations' spread). Then c = 1 is "as bad as using another demonstration", and
+   sigma = 0.5 in eq. 22 puts p = exp(-c^2 / 2 sigma^2) at 0.14 there. New models are made
+   only of unsorted samples linked in step 2's graph that predict each other.
 4. **Task models**: each final model is a :class:`tdmp.TaskOrientedRegression` (eq. 18) on its
-   samples, verified over its cell: the part of ``query_bounds`` whose nearest training query
-   belongs to the model (the bounding box of the cell's grid points).
+   samples over its cell (:meth:`ModelSwitching._cells`: the box of the grid queries whose
+   nearest training query, in the movements' own query metric, belongs to the model, widened
+   by one grid step), the last EM round's fit where it is one; models are fitted again with
+   the whole task strategy only where the domain-wide check needs it
+   (:meth:`ModelSwitching._fit_task_models`).
 
 Prediction (``model_index``): among the models the prior of eq. 24 allows at the query, the
 one whose own prediction keeps the clearance with the lowest task cost R; if none allowed
@@ -57,6 +62,25 @@ __all__ = ["ModelSwitching"]
 
 #: Weight of the clearance violation (per unit of mean path length) in the E-step cost.
 VIOLATION_WEIGHT = 100.0
+
+
+_HISTORY_COUNTS = ("models", "nlp_solves", "qp_solves", "ipopt_iterations", "fits", "reused",
+                   "lwr_fallbacks")
+
+
+def _checked_history(history) -> list[dict]:
+    """``em_history`` as read from a model file: a list of rounds with numeric counts."""
+    if not isinstance(history, list) or not all(isinstance(r, dict) for r in history):
+        raise TdmpError("em_history is not a list of rounds")
+    for i, entry in enumerate(history):
+        for key in _HISTORY_COUNTS:
+            if key in entry and (type(entry[key]) is not int or entry[key] < 0):
+                raise TdmpError(f"em_history round {i}: {key} is not a count")
+        for key in ("seconds", "fit_seconds"):
+            if key in entry and (isinstance(entry[key], bool)
+                                 or not isinstance(entry[key], (int, float))):
+                raise TdmpError(f"em_history round {i}: {key} is not a number")
+    return [dict(entry) for entry in history]
 
 
 class ModelSwitching(Generalizer):
@@ -93,7 +117,10 @@ class ModelSwitching(Generalizer):
         For PI2 refinement.
     task_options : dict, optional
         Keyword arguments of every local :class:`tdmp.TaskOrientedRegression` (``beta`` is
-        this estimator's).
+        this estimator's). Inside EM the kernels are always fixed; the final models honour
+        ``optimize_kernels=True`` (every final model then runs the whole strategy).
+        ``require_verified`` is this estimator's, over the whole domain: a local model need
+        not verify on all of its cell's box.
 
     Attributes
     ----------
@@ -117,7 +144,8 @@ class ModelSwitching(Generalizer):
         One entry per EM round: ``models`` (scored), ``nlp_solves`` (solves of the task
         models fitted in the round), ``qp_solves``, ``ipopt_iterations``, ``fits`` (task
         models fitted), ``reused`` (groups unchanged since an earlier round, not refitted),
-        ``lwr_fallbacks`` (groups whose task fit failed, scored with LWR), ``seconds``,
+        ``lwr_fallbacks`` (groups whose task fit failed or did not verify on its cell,
+        scored with LWR), ``fit_seconds`` (in the task fits), ``seconds``,
         ``labels`` (assignments after the round) and the EM bookkeeping of
         :class:`tdmp.em.EMResult` ``rounds``.
     refined_ : RefinedDemonstrations or None
@@ -139,13 +167,14 @@ class ModelSwitching(Generalizer):
         self.beta = check_fraction(beta, "ModelSwitching beta", below_one=True)
         self.sigma = check_positive(sigma, "ModelSwitching sigma")
         self.p_min = check_fraction(p_min, "ModelSwitching p_min")
-        self.num_min = check_positive(num_min, "ModelSwitching num_min", integer=True)
+        self.num_min = check_positive(num_min, "ModelSwitching num_min", integer=True,
+                                      allow_zero=True)
         if self.num_min < 2:
             raise TdmpError(f"ModelSwitching num_min: a model needs at least 2 samples to "
                             f"regress from, got {self.num_min}")
         self.max_em_rounds = check_positive(max_em_rounds, "ModelSwitching max_em_rounds",
                                             integer=True)
-        if m_step not in ("task", "lwr"):
+        if not isinstance(m_step, str) or m_step not in ("task", "lwr"):
             raise TdmpError(f"ModelSwitching m_step: expected 'task' or 'lwr', got {m_step!r}")
         self.m_step = m_step
         if refine not in (*REFINERS, "none"):
@@ -164,6 +193,10 @@ class ModelSwitching(Generalizer):
                                                  integer=True))
         self.require_verified = bool(require_verified)
         self.seed = int(seed)
+        if task_options is not None and not isinstance(task_options, dict):
+            raise TdmpError(f"ModelSwitching task_options: expected a dict of "
+                            f"TaskOrientedRegression settings, got "
+                            f"{type(task_options).__name__}")
         self.task_options = dict(task_options or {})
         try:
             TaskOrientedRegression(beta=self.beta, **self.task_options)
@@ -176,7 +209,7 @@ class ModelSwitching(Generalizer):
                 "m_step": self.m_step, "refine": self.refine, "refine_in_loop": self.refine_in_loop,
                 "neighbours": self.neighbours, "verify_resolution": self.verify_resolution,
                 "require_verified": self.require_verified, "seed": self.seed,
-                "task_options": self.task_options}
+                "task_options": dict(self.task_options)}
 
     # ------------------------------------------------------------------ helpers
     def _normalise(self, queries) -> np.ndarray:
@@ -268,7 +301,7 @@ class ModelSwitching(Generalizer):
             raise TdmpError(f"model switching: with {len(self.models_)} model(s) the movement "
                             f"for query {format_point(bad)} comes within "
                             f"{self.verified_min_clearance_:.3g} of an obstacle (clearance "
-                            f"{task.clearance:g}); try a smaller num_min or p_min, or more "
+                            f"{task.clearance:g}); try a smaller p_min, or more "
                             f"demonstrations near that query")
 
     def _history(self, em: EMResult) -> list[dict]:
@@ -277,9 +310,14 @@ class ModelSwitching(Generalizer):
         With ``refine_in_loop`` EM restarts after each refinement; the history is of the
         last EM run (its E-steps are the last ``len(em.rounds)`` ones).
         """
-        stats = self._em_stats[-(len(em.rounds) + (0 if em.stop_reason.startswith(
-            "converged") else 1)):]
-        return [dict(step) | dict(info) for step, info in zip(stats, em.rounds)]
+        extra = 0 if em.stop_reason.startswith("converged") else 1
+        stats = self._em_stats[-(len(em.rounds) + extra):]
+        history = [dict(step) | dict(info) for step, info in zip(stats, em.rounds)]
+        if extra:
+            # max_em_rounds reached: EM scored (and fitted) the final groups once more.
+            history.append(dict(stats[-1]) | {"models": em.n_models, "final_scoring": True,
+                                              "labels": em.labels.tolist()})
+        return history
 
     def _refine(self, targets, pull_targets):
         problem = self.problem_
@@ -583,10 +621,12 @@ class ModelSwitching(Generalizer):
                                 f"{', '.join(format_point(q) for q in queries[groups[g]])}): "
                                 f"{exc}") from None
 
-        self.models_ = [fitted(g, False) for g in range(k)]
+        # optimize_kernels=True asks for the whole strategy on every final model.
+        full = self.task_options.get("optimize_kernels", "auto") is True
+        self.models_ = [fitted(g, full) for g in range(k)]
         self._verify()
         self.escalated_ = []
-        if not self.verified_:
+        if not self.verified_ and not full:
             self.escalated_ = [g for g, model in enumerate(self.models_)
                                if not model.verified_]
             for g in self.escalated_:
@@ -717,10 +757,14 @@ class ModelSwitching(Generalizer):
         if "em_history" not in info:
             raise TdmpError("a model-switching model from an older tdmp (no EM history, "
                             "which the M-step choice added); refit it")
-        if not isinstance(info["em_history"], list):
-            raise TdmpError("em_history is not a list")
-        self.em_history_ = [dict(entry) for entry in info["em_history"]]
-        self.escalated_ = [int(g) for g in info["escalated"]]
+        self.em_history_ = _checked_history(info["em_history"])
+        escalated = info.get("escalated")
+        if not isinstance(escalated, list) or not all(
+                type(g) is int and 0 <= g < len(info["models"]) for g in escalated):
+            raise TdmpError("escalated is not a list of model indices")
+        self.escalated_ = escalated
+        if not isinstance(info["stop_reason"], str):
+            raise TdmpError("stop_reason is not a string")
         self.em_ = EMResult(labels=self.labels_, probabilities=np.zeros((0, 0)),
                             rounds=self.em_history_, stop_reason=info["stop_reason"])
         self.verified_ = bool(info["verified"])

@@ -347,3 +347,46 @@ def test_a_switching_model_file_without_em_history_asks_for_a_refit(tmp_path):
     np.savez(tmp_path / "old.npz", **arrays)
     with pytest.raises(tdmp.TdmpError, match="older tdmp.*refit"):
         load_model(tmp_path / "old.npz")
+
+
+def test_task_options_are_checked_and_optimize_kernels_is_honoured():
+    with pytest.raises(tdmp.TdmpError, match="task_options: expected a dict"):
+        ModelSwitching(task_options="abc")
+    with pytest.raises(tdmp.TdmpError, match="at least 2"):
+        ModelSwitching(num_min=0)
+    params = ModelSwitching(task_options={"n_kernels": 2}).get_params()
+    params["task_options"]["n_kernels"] = 3                 # a copy, not the estimator's
+    model = ModelSwitching(task_options={"optimize_kernels": True}).fit(singular_problem())
+    assert all(m.kernels_optimized_ for m in model.models_)
+    assert model.verified_
+
+
+def test_history_has_the_final_scoring_when_em_stops_at_max_rounds():
+    problem = tdmp.load_problem(tdmp.scenarios.scenario_path("ellipse_outlier"))
+    model = ModelSwitching(max_em_rounds=1).fit(problem)     # EM needs 2 rounds here
+    assert model.em_.stop_reason.startswith("max_rounds")
+    assert len(model.em_history_) == 2 and model.em_history_[-1]["final_scoring"]
+    np.testing.assert_array_equal(model.em_history_[-1]["labels"], model.labels_)
+    # The final models were fitted in that last scoring, not after it.
+    assert model.task_model_fits_["fits"] == 0
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("escalated", [7], "escalated is not a list of model indices"),
+    ("escalated", ["0"], "escalated is not a list of model indices"),
+    ("em_history", [["a", "b"]], "em_history is not a list of rounds"),
+    ("em_history", [{"nlp_solves": "x"}], "round 0: nlp_solves is not a count"),
+    ("stop_reason", 3, "stop_reason is not a string"),
+])
+def test_tampered_switching_fields_are_refused(tmp_path, field, value, message):
+    import json
+
+    path = ModelSwitching().fit(singular_problem()).save(tmp_path / "m.npz")
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {key: data[key] for key in data.files}
+    meta = json.loads(str(arrays["meta"]))
+    meta["fitted"][field] = value
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(tdmp.TdmpError, match=message):
+        load_model(tmp_path / "bad.npz")
