@@ -58,10 +58,11 @@ def run_one(item, method: str, grid: int, seed: int, params: dict) -> dict:
     rounds = getattr(model, "rounds_", [])
     record |= {"ok": True, "seconds": seconds, "dense_margin": margin, "dense_min": worst,
                "collision_free": margin >= -1e-9,
-               "solves": len(rounds), "ipopt_iterations": int(sum(
-                   max(r.get("iterations", 0), 0) for r in rounds
-                   if r.get("solver") == "ipopt")),
-               "qp_solves": int(sum(r.get("qp_solves", 0) for r in rounds)),
+               "solves": len(rounds),
+               "ipopt_iterations": (model.solve_counts()["ipopt_iterations"]
+                                    if hasattr(model, "solve_counts") else 0),
+               "qp_solves": (model.solve_counts()["qp_solves"]
+                             if hasattr(model, "solve_counts") else 0),
                "phases": getattr(model, "phases_", None),
                "models": len(model.models_) if hasattr(model, "models_") else None,
                "flagged_outliers": ([int(i) for i in model.outliers_]

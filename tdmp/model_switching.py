@@ -64,6 +64,12 @@ __all__ = ["ModelSwitching"]
 VIOLATION_WEIGHT = 100.0
 
 
+def _fit_stats(**extra) -> dict:
+    """Zeroed counters of the task fits of one EM round (or of the final models)."""
+    return dict.fromkeys(("fits", "reused", "nlp_solves", "qp_solves", "ipopt_iterations"),
+                         0) | {"fit_seconds": 0.0} | extra
+
+
 _HISTORY_COUNTS = ("models", "nlp_solves", "qp_solves", "ipopt_iterations", "fits", "reused",
                    "lwr_fallbacks")
 
@@ -262,9 +268,10 @@ class ModelSwitching(Generalizer):
         self.refined_targets_ = targets
 
         tic = time.perf_counter()
-        # Task fits are shared between rounds (and with the final models) within this fit
-        # only: a group whose samples and cell did not change is not solved again.
-        self._task_fits, self._em_stats = {}, []
+        # Fits (task models and LWRs) are shared between rounds, and with the final models,
+        # within this fit only: a group whose samples and cell did not change is not
+        # fitted again.
+        self._fits, self._em_stats = {}, []
         self.initial_labels_ = self._initial_labels(queries, targets)
         em = run_em(self.initial_labels_, lambda labels: self._e_step(labels, queries),
                     p_min=self.p_min, num_min=self.num_min, max_rounds=self.max_em_rounds,
@@ -274,7 +281,7 @@ class ModelSwitching(Generalizer):
                 pulls = self._loo_predictions(em.labels, queries, self.refined_targets_)
                 previous = em.labels
                 self.refined_targets_ = self._refine(targets, pull_targets=pulls)
-                self._task_fits = {}     # fitted on the previous refinement's targets
+                self._fits = {}          # fitted on the previous refinement's targets
                 em = run_em(previous, lambda labels: self._e_step(labels, queries),
                             p_min=self.p_min, num_min=self.num_min,
                             max_rounds=self.max_em_rounds, adjacency=self.adjacency_,
@@ -288,11 +295,10 @@ class ModelSwitching(Generalizer):
         seconds["em"] = time.perf_counter() - tic
 
         tic = time.perf_counter()
-        self._round_stats = dict.fromkeys(("fits", "reused", "nlp_solves", "qp_solves",
-                                           "ipopt_iterations"), 0) | {"fit_seconds": 0.0}
+        self._round_stats = _fit_stats()
         self._fit_task_models(queries)
         self.task_model_fits_ = self._round_stats
-        del self._task_fits, self._em_stats, self._round_stats
+        del self._fits, self._em_stats, self._round_stats
         seconds["task_models"] = time.perf_counter() - tic
         seconds["total"] = time.perf_counter() - started
         self.fit_seconds_ = seconds
@@ -401,8 +407,12 @@ class ModelSwitching(Generalizer):
         return labels
 
     def _lwr(self, indices) -> RBFRegression:
-        n = None if len(indices) > 2 else 1
-        return RBFRegression(n_kernels=n).fit(self._sub_problem(indices))
+        """RBF-LWR on the samples ``indices`` over the whole domain (once per fit)."""
+        key = ("lwr", tuple(int(i) for i in indices))
+        if key not in self._fits:
+            n = None if len(indices) > 2 else 1
+            self._fits[key] = RBFRegression(n_kernels=n).fit(self._sub_problem(indices))
+        return self._fits[key]
 
     def _loo_predictions(self, labels, queries, targets) -> np.ndarray:
         """Each sample's prediction by its own model without it (or its targets if alone)."""
@@ -451,7 +461,7 @@ class ModelSwitching(Generalizer):
         bounds[flat, 0] -= 1e-6 * span[flat]
         bounds[flat, 1] += 1e-6 * span[flat]
         key = (tuple(int(i) for i in members), bounds.tobytes(), full)
-        if key not in self._task_fits:
+        if key not in self._fits:
             # Two samples leave leave-one-out nothing to choose: one kernel.
             options = ({"n_kernels": 1} | self.task_options if len(members) < 3
                        else dict(self.task_options))
@@ -460,20 +470,16 @@ class ModelSwitching(Generalizer):
                 options["optimize_kernels"] = False
             model = TaskOrientedRegression(beta=self.beta, **options)
             try:
-                self._task_fits[key] = model.fit(self._sub_problem(members, bounds))
+                self._fits[key] = model.fit(self._sub_problem(members, bounds))
             except TdmpError as exc:
-                self._task_fits[key] = exc
+                self._fits[key] = exc
             self._round_stats["fits"] += 1
             self._round_stats["fit_seconds"] += getattr(model, "fit_seconds_", 0.0)
-            for record in getattr(model, "rounds_", []):
-                self._round_stats["nlp_solves"] += 1
-                self._round_stats["qp_solves"] += int(record.get("qp_solves", 0))
-                if record.get("solver", "ipopt") == "ipopt":
-                    self._round_stats["ipopt_iterations"] += max(int(record["iterations"]),
-                                                                 0)
+            for name, count in model.solve_counts().items():
+                self._round_stats[name] += count
         else:
             self._round_stats["reused"] += 1
-        result = self._task_fits[key]
+        result = self._fits[key]
         if isinstance(result, TdmpError):
             raise result
         return result
@@ -507,17 +513,15 @@ class ModelSwitching(Generalizer):
         # kernels by the domain, and cells that changed shape changed which samples
         # scored as outliers.
         lwr = self._lwr(members)
-        generated = (model if model is not None else lwr)._predict_targets(queries)
         imitated = lwr._predict_targets(queries)
+        generated = imitated.copy() if model is None else model._predict_targets(queries)
         imitated[members[interior]] = lwr.leave_one_out()[interior]
         return generated, imitated
 
     def _e_step(self, labels, queries) -> np.ndarray:
         """M-step per model and the posterior scores (M, K) of eqs. 21-24."""
         tic = time.perf_counter()
-        self._round_stats = dict.fromkeys(("fits", "reused", "nlp_solves", "qp_solves",
-                                           "ipopt_iterations", "lwr_fallbacks"), 0)
-        self._round_stats["fit_seconds"] = 0.0
+        self._round_stats = _fit_stats(lwr_fallbacks=0)
         targets = self.refined_targets_
         m = len(queries)
         k = int(labels.max()) + 1

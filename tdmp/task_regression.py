@@ -256,11 +256,18 @@ class TaskOrientedRegression(RBFNetwork):
                 "smooth_directions": self.smooth_directions,
                 "max_sharpness": self.max_sharpness}
 
+    def solve_counts(self) -> dict:
+        """``nlp_solves`` (rounds in ``rounds_``), ``qp_solves`` and ``ipopt_iterations``."""
+        rounds = getattr(self, "rounds_", [])
+        return {"nlp_solves": len(rounds),
+                "qp_solves": int(sum(r.get("qp_solves", 0) for r in rounds)),
+                "ipopt_iterations": int(sum(max(int(r["iterations"]), 0) for r in rounds
+                                            if r.get("solver", "ipopt") == "ipopt"))}
+
     def summary(self) -> str:
         total = sum(r["seconds"] + r["build_seconds"] for r in self.rounds_)
-        ipopt = [r for r in self.rounds_ if r.get("solver", "ipopt") == "ipopt"]
-        qps = sum(r.get("qp_solves", 0) for r in self.rounds_)
-        iterations = sum(max(r["iterations"], 0) for r in ipopt)
+        counts = self.solve_counts()
+        qps, iterations = counts["qp_solves"], counts["ipopt_iterations"]
         phases = ", ".join(p["name"] for p in getattr(self, "phases_", []))
         return (f"task-oriented RBF with N = {self.n_kernels_} kernels, beta = {self.beta}, "
                 f"{len(self.rounds_)} solve(s) ({qps} QPs, {iterations} IPOPT iterations"

@@ -73,6 +73,18 @@ _ROUND_TOLERANCE = 1e-3
 _SCP_TOLERANCE = 1e-5
 
 
+def _box_qp(hessian, gradient, rows, lower, radius) -> np.ndarray:
+    """min 0.5 dx'H dx + g'dx with rows dx >= lower and |dx_i| <= radius, by quadprog.
+
+    Raises ValueError (quadprog's) when the rows are inconsistent inside the box.
+    """
+    nx = hessian.shape[0]
+    constraints = np.vstack([rows, np.eye(nx), -np.eye(nx)]).T
+    bounds = np.concatenate([lower, np.full(2 * nx, -radius)])
+    return np.asarray(quadprog.solve_qp(hessian, -gradient, constraints, bounds, 0)[0],
+                      dtype=float)
+
+
 def passing_sides(task, queries, paths, clearance: float = 0.0) -> list[tuple]:
     """On which side each task-space path passes each obstacle.
 
@@ -340,10 +352,8 @@ class FixedKernelSCP:
         # the verification rounds, and both solvers slow down with them.
         active = lower > -np.abs(rows).sum(axis=1) * radius
         rows, lower = rows[active], lower[active]
-        constraints = np.vstack([rows, np.eye(nx), -np.eye(nx)]).T
-        bounds = np.concatenate([lower, np.full(2 * nx, -radius)])
         try:
-            step = quadprog.solve_qp(hessian, -gradient, constraints, bounds, 0)[0]
+            step = _box_qp(hessian, gradient, rows, lower, radius)
         except ValueError:  # "constraints are inconsistent, no solution"
             step = self._solve_elastic_qp(hessian, gradient, rows, lower, radius)
         step = np.asarray(step, dtype=float)
@@ -380,11 +390,8 @@ class FixedKernelSCP:
         first = np.clip(result.x[:nx], -radius, radius)
         slack = np.maximum(result.x[nx:], 0.0)
         relaxed = lower - slack - 1e-9 * max(1.0, float(np.abs(lower).max()))
-        constraints = np.vstack([rows, np.eye(nx), -np.eye(nx)]).T
-        limits = np.concatenate([relaxed, np.full(2 * nx, -radius)])
         try:
-            return np.asarray(quadprog.solve_qp(hessian, -gradient, constraints, limits,
-                                                0)[0], dtype=float)
+            return _box_qp(hessian, gradient, rows, relaxed, radius)
         except ValueError:
             # Degenerate to quadprog within the last bits: the LP's step meets the same
             # relaxation, if not with the best objective.
