@@ -1,12 +1,12 @@
-"""Benchmark: QP refinement per demonstration (200 steps, 2-D, 20 basis) against PI2.
+"""Benchmark: QP refinement per demonstration (200 steps, 2-D, 20 basis) against sampling.
 
 Problems: ``crossing_demos`` (straight demonstrations, seven through the circle) and
 ``singular_obstacle`` (planned demonstrations, all clear). Each round refines every
-demonstration once with PI2 (100 updates x 10 rollouts) and three times with a fresh
-:class:`tdmp.QPRefinement` (so the first demonstration pays for building the residual Jacobian
-and the OSQP setup), interleaved so that both see the same machine load. Reported: the QP's
-per-demonstration times (median, max, first), its QPs solved (and how many needed the
-trust-region box), the totals, and PI2's total over the QP's, both medians over the rounds.
+demonstration once with PI2, PI^BB and PI^BB-CMA (100 updates x 10 rollouts, their defaults)
+and three times with a fresh :class:`tdmp.QPRefinement` (so the first demonstration pays for
+building the residual Jacobian), interleaved so that all see the same machine load. Reported:
+the QP's per-demonstration times (median, max, first), its QPs solved, the totals, and each
+sampling method's total over the QP's, medians over the rounds.
 
 Usage::
 
@@ -26,11 +26,13 @@ import tdmp
 def bench(name: str, rounds: int) -> dict:
     problem = tdmp.load_problem(tdmp.scenarios.scenario_path(name))
     tdmp.refine_demonstrations(problem, tdmp.QPRefinement())  # imitation and caches warm
-    qp_totals, pi2_totals, per_demo, first = [], [], [], []
+    qp_totals, per_demo, first = [], [], []
+    sampling = {variant: [] for variant in ("pi2", "pibb", "pibb-cma")}
     for round_ in range(rounds):
-        started = time.perf_counter()
-        pi2 = tdmp.refine_demonstrations(problem, tdmp.PI2(seed=round_))
-        pi2_totals.append(time.perf_counter() - started)
+        for variant, totals in sampling.items():
+            started = time.perf_counter()
+            tdmp.refine_demonstrations(problem, tdmp.PI2(variant=variant, seed=round_))
+            totals.append(time.perf_counter() - started)
         for _ in range(3):
             refiner = tdmp.QPRefinement()
             started = time.perf_counter()
@@ -40,22 +42,19 @@ def bench(name: str, rounds: int) -> dict:
             first.append(refined.seconds[0])
             if not refined.feasible.all():
                 raise SystemExit(f"{name}: QP left a demonstration infeasible")
-    solves = {"relaxed": 0, "boxed": 0}
-    for qp in refiner._qps.values():
-        for kind in solves:
-            solves[kind] += qp.solves[kind]
-    qp_total, pi2_total = float(np.median(qp_totals)), float(np.median(pi2_totals))
+    qp_total = float(np.median(qp_totals))
     print(f"{name}: M = {problem.demos.n_demos}, {problem.times.size} steps, "
           f"{problem.demos.dim}-D, {problem.dmp.n_basis} basis")
     print(f"  QP per demonstration: median {1000 * np.median(per_demo):.1f} ms, max "
           f"{1000 * np.max(per_demo):.1f} ms, first (with the build) "
-          f"{1000 * np.median(first):.1f} ms; {solves['relaxed']} QPs "
-          f"({solves['boxed']} needed the box), {int(refined.rollouts.sum())} rollouts")
-    print(f"  QP total {1000 * qp_total:.1f} ms, PI2 total {pi2_total:.2f} s "
-          f"(medians of {rounds} rounds); PI2 / QP = {pi2_total / qp_total:.1f}")
-    print(f"  mean cost QP {refined.cost.mean():.4f}, PI2 {pi2.cost.mean():.4f}; "
-          f"PI2 below clearance: {int(np.sum(~pi2.feasible))}")
-    return {"qp": qp_total, "pi2": pi2_total}
+          f"{1000 * np.median(first):.1f} ms; "
+          f"{sum(r.iterations for r in refined.results)} QP iterations, "
+          f"{int(refined.rollouts.sum())} rollouts")
+    print(f"  QP total {1000 * qp_total:.1f} ms (median of {rounds} rounds); "
+          + ", ".join(f"{variant} {np.median(totals):.2f} s = {np.median(totals) / qp_total:.1f}x"
+                      for variant, totals in sampling.items()))
+    return {"qp": qp_total} | {variant: float(np.median(totals))
+                               for variant, totals in sampling.items()}
 
 
 def main() -> None:

@@ -88,9 +88,12 @@ def _refine(args) -> None:
             raise TdmpError(f"{message}; nothing written (--allow-infeasible writes anyway)")
         _warn(message)
     refined.save(args.out)
+    lower = int(np.sum(refined.cost < refined.initial_cost))
+    higher = int(np.sum(refined.cost > refined.initial_cost))
     print(f"refined {len(refined.cost)} demonstrations with {args.method} in "
           f"{refined.seconds.sum():.2f} s ({int(refined.rollouts.sum())} rollouts): mean cost "
-          f"{refined.cost.mean():.4g}, minimum clearance {refined.min_clearance.min():.4g}; "
+          f"{refined.initial_cost.mean():.4g} -> {refined.cost.mean():.4g} (lower on {lower}, "
+          f"higher on {higher}), minimum clearance {refined.min_clearance.min():.4g}; "
           f"wrote {args.out}")
 
 
@@ -189,7 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
     refine.add_argument("--method", required=True, choices=list(REFINERS),
                         help="; ".join(f"{k}: {v}" for k, v in REFINERS.items()))
     refine.add_argument("--out", required=True, help="refined demonstrations file (.npz)")
-    refine.add_argument("--seed", type=int, default=0, help="random seed (pi2, pibb)")
+    refine.add_argument("--seed", type=int, default=0, help="random seed (the sampling methods)")
     refine.add_argument("--allow-infeasible", action="store_true",
                         help="write the file even if some refined movement violates the "
                              "clearance (a warning line names the first)")

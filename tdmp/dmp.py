@@ -29,6 +29,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.linalg import expm
 
+from .params import Parameterised
 from .validation import TdmpError, as_float_array, as_times, check_positive
 
 __all__ = ["DMP", "RolloutMap"]
@@ -162,7 +163,7 @@ def _simulate_uniform(transition, input_gain, initial, inputs) -> np.ndarray:
     return forced + powers @ initial
 
 
-class DMP:
+class DMP(Parameterised):
     """A discrete Dynamic Movement Primitive (eqs. 1-2), batched over movements.
 
     Parameters
@@ -205,7 +206,7 @@ class DMP:
                  regularization: float = 1e-9):
         self.n_basis = check_positive(n_basis, "DMP n_basis", integer=True)
         self.stiffness = check_positive(stiffness, "DMP stiffness")
-        self.damping = (2.0 * np.sqrt(self.stiffness) if damping is None
+        self.damping = (2.0 * float(np.sqrt(self.stiffness)) if damping is None
                         else check_positive(damping, "DMP damping", allow_zero=True))
         self.alpha = check_positive(alpha, "DMP alpha")
         self.tau = None if tau is None else check_positive(tau, "DMP tau")
@@ -225,11 +226,6 @@ class DMP:
         self._imitation: dict[bytes, np.ndarray] = {}
 
     # ------------------------------------------------------------------ settings
-    def get_params(self) -> dict:
-        """The settings, as keyword arguments that rebuild an equal DMP."""
-        return {"n_basis": self.n_basis, "stiffness": self.stiffness, "damping": self.damping,
-                "alpha": self.alpha, "tau": self.tau, "goal_scaling": self.goal_scaling,
-                "substeps": self.substeps, "regularization": self.regularization}
 
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())

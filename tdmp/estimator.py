@@ -27,6 +27,7 @@ from threadpoolctl import threadpool_limits
 
 from .dmp import DMP
 from .io import write_npz
+from .params import Parameterised
 from .problem import Problem
 from .validation import TdmpError, as_float_array
 
@@ -75,7 +76,7 @@ class Generated:
                          weights=self.weights, starts=self.starts, goals=self.goals)
 
 
-class Generalizer(ABC):
+class Generalizer(Parameterised, ABC):
     """Base class of the query-to-DMP regressions.
 
     Subclasses set ``method`` (the CLI name) and implement the abstract methods.
@@ -241,10 +242,6 @@ class Generalizer(ABC):
 
     def _restore_info(self, info: dict) -> None:  # noqa: B027 (optional hook, no-op default)
         """Set what :meth:`_fitted_info` recorded (nothing, by default)."""
-
-    @abstractmethod
-    def get_params(self) -> dict:
-        """Hyperparameters, as keyword arguments that rebuild an unfitted estimator."""
 
     @abstractmethod
     def _fit_targets(self, queries: np.ndarray, targets: np.ndarray) -> None:

@@ -243,6 +243,9 @@ def problem_family(n: int, *, random_state: int = 0, sides: str = "one",
     :func:`random_problem` (for example ``outlier=False``).
     """
     n = check_positive(n, "problem_family n", integer=True)
+    if "query_dim" in settings:
+        raise TdmpError("problem_family: pass query_dims=(k,) (the dimensions alternate), "
+                        "not query_dim")
     return [random_problem(random_state + i, sides=sides,
                            query_dim=query_dims[i % len(query_dims)], **settings)
             for i in range(n)]

@@ -57,9 +57,10 @@ class KernelRegression(Generalizer):
         self.outside = outside
 
     def get_params(self) -> dict:
-        bandwidth = None if self.bandwidth is None else np.atleast_1d(self.bandwidth).tolist()
-        return {"bandwidth": bandwidth, "bandwidth_factor": self.bandwidth_factor,
-                "outside": self.outside}
+        params = super().get_params()
+        if params["bandwidth"] is not None:  # a list: the model file's meta is JSON
+            params["bandwidth"] = np.atleast_1d(params["bandwidth"]).tolist()
+        return params
 
     def summary(self) -> str:
         return f"tricube kernel regression, bandwidth {format_point(self.bandwidth_)}"

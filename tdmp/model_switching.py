@@ -209,13 +209,6 @@ class ModelSwitching(Generalizer):
         except TypeError as exc:
             raise TdmpError(f"ModelSwitching task_options: {exc}") from None
 
-    def get_params(self) -> dict:
-        return {"beta": self.beta, "sigma": self.sigma, "p_min": self.p_min,
-                "num_min": self.num_min, "max_em_rounds": self.max_em_rounds,
-                "m_step": self.m_step, "refine": self.refine, "refine_in_loop": self.refine_in_loop,
-                "neighbours": self.neighbours, "verify_resolution": self.verify_resolution,
-                "require_verified": self.require_verified, "seed": self.seed,
-                "task_options": dict(self.task_options)}
 
     # ------------------------------------------------------------------ helpers
     def _normalise(self, queries) -> np.ndarray:

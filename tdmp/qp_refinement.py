@@ -11,8 +11,9 @@ sample is still checked exactly when a step is judged). The QP, in the step u = 
     s.t. d_j(w_k) + sigma J_j u >= clearance       (chosen samples j, every obstacle)
          -Delta <= u_i <= Delta                    (trust region)
 
-is set up once per refiner and problem size and then only ``update``-d (fixed sparsity, warm
-started), across iterations and demonstrations. It is solved first without the box and only
+is set up once per demonstration and then only ``update``-d (fixed sparsity, warm started)
+across its iterations, never across demonstrations (a demonstration's result must not depend
+on what was refined before it). It is solved first without the box and only
 with it when that step leaves the box (see :class:`_FixedPatternQP`). The model comes from
 :class:`tdmp.refinement_cost.Linearisation`: constant rollout Jacobians chained with the
 distance gradients, the arm's kinematics and a CasADi Jacobian of the residuals.
@@ -29,6 +30,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -38,6 +40,8 @@ import osqp as _osqp_module
 import scipy.sparse as sp
 
 from .refinement_cost import (
+    END_VELOCITY_WEIGHT,
+    END_WEIGHT,
     CostNormalisation,
     DemoCost,
     Linearisation,
@@ -89,8 +93,7 @@ class _PatternedOSQP:
         self.settings = settings
         self.solver = None
         # csc storage order of the upper triangle: column by column, rows 0..j.
-        self.upper_rows = np.concatenate([np.arange(j + 1) for j in range(p)])
-        self.upper_cols = np.repeat(np.arange(p), np.arange(1, p + 1))
+        self.upper_rows, self.upper_cols = _upper_triangle(p)
         self.column_height = n_rows + int(box)
 
     def _p_values(self, hessian):
@@ -106,12 +109,17 @@ class _PatternedOSQP:
         """(u, y); raises _Infeasible or _SolverFailure."""
         p, n_rows, height = self.p, self.n_rows, self.column_height
         if self.solver is None:
-            self.solver = _osqp_module.OSQP()
+            # The builtin algebra by name: OSQP otherwise probes for its CUDA and MKL
+            # backends on every instance (failed imports, ~0.3 ms each time), and would pick
+            # MKL where installed, so that results would depend on the machine.
+            self.solver = _osqp_module.OSQP(algebra="builtin")
             P = sp.csc_matrix((self._p_values(hessian), self.upper_rows,
                                np.concatenate([[0], np.cumsum(np.arange(1, p + 1))])),
                               shape=(p, p))
-            a_rows = np.concatenate([np.append(np.arange(n_rows), [n_rows + j] * self.box)
-                                     for j in range(p)]).astype(int)
+            # Column j: the distance rows 0..n_rows-1, then (with the box) row n_rows + j.
+            a_rows = np.tile(np.arange(height), p)
+            if self.box:
+                a_rows[n_rows::height] = n_rows + np.arange(p)
             A = sp.csc_matrix((self._a_values(rows), a_rows,
                                height * np.arange(p + 1)),
                               shape=(n_rows + p * self.box, p))
@@ -142,6 +150,15 @@ class _PatternedOSQP:
         return u, np.asarray(result.y)
 
 
+@lru_cache(maxsize=16)
+def _upper_triangle(p: int) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, columns) of a p x p upper triangle in csc storage order: column by column,
+    rows 0..j."""
+    columns, rows = np.triu_indices(p)[::-1]
+    order = np.lexsort((rows, columns))
+    return rows[order], columns[order]
+
+
 class _FixedPatternQP:
     """One SCP step's QP, solved first without the trust-region box, then with it if needed.
 
@@ -154,8 +171,9 @@ class _FixedPatternQP:
 
     def __init__(self, p: int, n_rows: int, *, settings: dict):
         self.p, self.n_rows = p, n_rows
+        self.settings = settings
         self.relaxed = _PatternedOSQP(p, n_rows, False, settings)
-        self.boxed = _PatternedOSQP(p, n_rows, True, settings)
+        self.boxed = None    # set up when a step first needs the box
         self.solves = {"relaxed": 0, "boxed": 0}
 
     def solve(self, hessian, gradient, rows, row_lower, delta):
@@ -174,6 +192,8 @@ class _FixedPatternQP:
             self.dual = np.concatenate([y, np.zeros(p)])
             return u
         self.solves["boxed"] += 1
+        if self.boxed is None:
+            self.boxed = _PatternedOSQP(p, n_rows, True, self.settings)
         u, self.dual = self.boxed.solve(hessian, gradient, rows,
                                         np.concatenate([row_lower, np.full(p, -delta)]),
                                         np.concatenate([no_upper, np.full(p, delta)]))
@@ -209,6 +229,8 @@ class QPRefinement(Refiner):
         linearised constraint active, when the
         actual merit decrease was within this fraction of the QP model's prediction (the
         model is exact there, so the next QP would predict no further decrease).
+    end_weight, end_velocity_weight : float
+        The arrival term's weights (:mod:`tdmp.refinement_cost`).
     osqp : dict, optional
         OSQP settings merged over the defaults (``eps_abs``/``eps_rel`` 1e-4, no polishing).
     """
@@ -218,8 +240,8 @@ class QPRefinement(Refiner):
     def __init__(self, *, beta: float = 0.5, pull: float = 0.0, max_iterations: int = 50,
                  trust_region: float = 4.0, tolerance: float = 1e-3,
                  safety_margin: float = 1e-3, penalty: float = 1e3, constraint_rows: int = 16,
-                 model_accuracy: float = 0.01,
-                 osqp: dict | None = None):
+                 model_accuracy: float = 0.01, end_weight: float = END_WEIGHT,
+                 end_velocity_weight: float = END_VELOCITY_WEIGHT, osqp: dict | None = None):
         self.beta = check_fraction(beta, "QPRefinement beta")
         self.pull = check_positive(pull, "QPRefinement pull", allow_zero=True)
         self.max_iterations = check_positive(max_iterations, "QPRefinement max_iterations",
@@ -244,14 +266,13 @@ class QPRefinement(Refiner):
                                               integer=True)
         self.model_accuracy = check_positive(model_accuracy, "QPRefinement model_accuracy",
                                              allow_zero=True)
+        self.end_weight = check_positive(end_weight, "QPRefinement end_weight", allow_zero=True)
+        self.end_velocity_weight = check_positive(end_velocity_weight,
+                                                  "QPRefinement end_velocity_weight",
+                                                  allow_zero=True)
+        # Pure functions of the problem (no solver state): shared across refine() calls.
         self._residual_jacobians = {}
-        self._qps = {}
 
-    def get_params(self) -> dict:
-        return {"beta": self.beta, "pull": self.pull, "max_iterations": self.max_iterations,
-                "trust_region": self.trust_region, "tolerance": self.tolerance,
-                "safety_margin": self.safety_margin, "penalty": self.penalty,
-                "constraint_rows": self.constraint_rows, "model_accuracy": self.model_accuracy}
 
     def _context(self, problem, index, normalisation, pull_target) -> _Context:
         cost = self.cost(problem, index, normalisation, pull_target)
@@ -268,12 +289,6 @@ class QPRefinement(Refiner):
                         clearance=problem.task.clearance + self.safety_margin * norm.length,
                         n_t=n_t, per_obstacle=per_obstacle,
                         n_rows=len(cost.obstacles) * per_obstacle)
-
-    def _qp(self, p: int, n_rows: int) -> _FixedPatternQP:
-        qp = self._qps.get((p, n_rows))
-        if qp is None:
-            qp = self._qps[(p, n_rows)] = _FixedPatternQP(p, n_rows, settings=self.osqp)
-        return qp
 
     def _step_model(self, context: _Context, point: dict, delta: float) -> dict:
         """The QP of one SCP step at ``point`` (:meth:`Linearisation.evaluate`)."""
@@ -361,8 +376,11 @@ class QPRefinement(Refiner):
              np.asarray(initial, dtype=float).reshape(cost.shape)).ravel().copy()
         current = linearisation.evaluate(w)
         rollouts = 1
-        history = [(rollouts, current["cost"], current["min_clearance"])]
-        qp = self._qp(p, context.n_rows)
+        history = [(rollouts, current["cost"], current["min_clearance"],
+                    time.perf_counter() - started)]
+        # A fresh OSQP per demonstration: warm starts (and OSQP's adapted rho) carried over
+        # from another demonstration would make its result depend on what was refined before.
+        qp = _FixedPatternQP(p, context.n_rows, settings=self.osqp)
         max_delta = 1e3 * self.trust_region
         delta, status, iterations = self.trust_region, "max_iterations", 0
         for iterations in range(1, self.max_iterations + 1):  # noqa: B007
@@ -397,7 +415,8 @@ class QPRefinement(Refiner):
             ratio = (merit_now - merit(trial)) / model_decrease
             if ratio >= 0.1:
                 w, current = trial_w, trial
-                history.append((rollouts, current["cost"], current["min_clearance"]))
+                history.append((rollouts, current["cost"], current["min_clearance"],
+                                time.perf_counter() - started))
                 interior = np.max(np.abs(u)) < 0.5 * delta
                 unconstrained = np.all(rows @ u > row_lower + 1e-6 * norm.length)
                 if (abs(ratio - 1.0) < self.model_accuracy and interior and unconstrained
@@ -419,7 +438,8 @@ class QPRefinement(Refiner):
             weights=w.reshape(cost.shape), cost=current["cost"],
             min_clearance=min_clearance, feasible=min_clearance >= problem.task.clearance,
             rollouts=rollouts, seconds=time.perf_counter() - started, iterations=iterations,
-            status=status, history=history)
+            status=status, initial_cost=history[0][1], initial_min_clearance=history[0][2],
+            history=history)
 
     @staticmethod
     def _infeasible_message(problem, index, cost, dist, rows, clearance) -> str:
@@ -456,7 +476,8 @@ def line_search(problem, index: int, target, *, beta: float = 0.5,
     feasible = values["min_clearance"] >= clearance
     best = (int(np.argmin(np.where(feasible, values["cost"], np.inf))) if feasible.any()
             else int(np.argmax(values["min_clearance"])))
-    history = [(i + 1, float(c), float(m)) for i, (c, m) in
+    seconds = time.perf_counter() - started
+    history = [(i + 1, float(c), float(m), seconds) for i, (c, m) in
                enumerate(zip(values["cost"], values["min_clearance"]))]
     min_clearance = float(values["min_clearance"][best])
     return RefinementResult(weights=candidates[best], cost=float(values["cost"][best]),
@@ -464,4 +485,5 @@ def line_search(problem, index: int, target, *, beta: float = 0.5,
                             feasible=min_clearance >= problem.task.clearance,
                             rollouts=len(lambdas), seconds=time.perf_counter() - started,
                             iterations=1, status=f"lambda = {lambdas[best]:.3g}",
+                            initial_cost=history[0][1], initial_min_clearance=history[0][2],
                             history=history)

@@ -231,11 +231,6 @@ class RBFRegression(RBFNetwork):
                                              integer=True)
         self.tolerance = check_positive(tolerance, "RBFRegression tolerance", allow_zero=True)
 
-    def get_params(self) -> dict:
-        return {"n_kernels": self.n_kernels, "criterion": self.criterion, "ridge": self.ridge,
-                "optimize": self.optimize, "max_kernels": self.max_kernels,
-                "n_refine": self.n_refine, "max_iterations": self.max_iterations,
-                "tolerance": self.tolerance}
 
     def summary(self) -> str:
         return (f"RBF-LWR with N = {self.n_kernels_} kernels, leave-one-out error "

@@ -23,14 +23,15 @@ __all__ = ["REFINERS", "RefinedDemonstrations", "make_refiner", "refine_demonstr
 
 #: Refinement methods by their command-line name.
 REFINERS = {"qp": "sequential QPs in OSQP", "pi2": "PI2 (per-step cost-to-go)",
-            "pibb": "PI^BB (one cost per rollout)"}
+            "pibb": "PI^BB (one cost per rollout)",
+            "pibb-cma": "PI^BB with covariance matrix adaptation (PI2-CMA's update)"}
 
 
 def make_refiner(method: str, seed: int | None = None, **settings):
-    """A refiner by name ("qp", "pi2", "pibb"); ``settings`` go to its constructor."""
+    """A refiner by name (a key of :data:`REFINERS`); ``settings`` go to its constructor."""
     if method == "qp":
         return QPRefinement(**settings)
-    if method in ("pi2", "pibb"):
+    if method in REFINERS:
         return PI2(variant=method, seed=seed, **settings)
     raise TdmpError(f"unknown refinement method {method!r}; expected one of "
                     f"{', '.join(REFINERS)}")
@@ -47,6 +48,8 @@ class RefinedDemonstrations:
         demonstration's own start to its own goal).
     weights : ndarray, shape (M, d, n_basis)
     cost, min_clearance, seconds : ndarray, shape (M,)
+    initial_cost : ndarray, shape (M,)
+        The cost r of each demonstration before refinement (same cost as ``cost``).
     rollouts : ndarray of int, shape (M,)
     feasible : ndarray of bool, shape (M,)
     method : str
@@ -62,11 +65,13 @@ class RefinedDemonstrations:
     seconds: np.ndarray
     feasible: np.ndarray
     method: str
+    initial_cost: np.ndarray
     results: list = field(default_factory=list)
 
     def save(self, path):
         """The contract's refined-demonstrations npz (atomically)."""
         return self.demos.save(path, weights=self.weights, cost=self.cost,
+                               initial_cost=self.initial_cost,
                                min_clearance=self.min_clearance,
                                rollouts=self.rollouts.astype(np.int64), seconds=self.seconds,
                                feasible=self.feasible, method=np.array(self.method))
@@ -112,5 +117,5 @@ def refine_demonstrations(problem, refiner, *, pull_targets=None,
         rollouts=np.array([r.rollouts for r in results], dtype=int),
         seconds=np.array([r.seconds for r in results]),
         feasible=np.array([r.feasible for r in results], dtype=bool), method=refiner.method,
-        results=results)
+        initial_cost=np.array([r.initial_cost for r in results]), results=results)
 

@@ -2,12 +2,26 @@
 
 For one demonstration with weights w_d, query q, start and goal fixed by the demonstration,
 
-    r(w) = alpha * ||w - w_d||^2 / s_w  +  beta * R(w)  +  pull * ||w - w_hat||^2 / s_w,
+    r(w) = alpha * ||w - w_d||^2 / s_w  +  beta * R(w)  +  pull * ||w - w_hat||^2 / s_w
+           +  A(w),
 
 alpha = 1 - beta, Q = I / s_w with s_w the demonstrations' weight spread (mean squared
 distance of their weights from the mean, as in the task-oriented NLP), R the task cost of
 :class:`tdmp.TaskCost` with the task-oriented regression's normalisation, and w_hat an optional
 model prediction (eq. 28). Constraint: signed distance >= clearance at every rollout sample.
+
+A is the *arrival* term, not in the paper: the DMP reaches its goal only asymptotically, and
+a refinement that reshapes the late forcing term can leave the movement short of its goal or
+still moving at the last sample T. With L_q the demonstrations' mean path length in DMP space
+and tau the movement's duration,
+
+    A(w) = end_weight * ||y_T - g||^2 / L_q^2  +  end_velocity_weight * ||tau ydot_T||^2 / L_q^2,
+
+both dimensionless (tau ydot_T / L_q is the final speed relative to the mean speed). A is
+affine-quadratic in w (the rollout is affine), so the QP's Gauss-Newton model of it is exact.
+The defaults (:data:`END_WEIGHT`, :data:`END_VELOCITY_WEIGHT`) make an end error of 1 % of
+the path cost 1e-3 (against r = 0.5 at a demonstration) and a final speed of 3 % of the mean
+speed as much.
 
 Everything is evaluated through :meth:`tdmp.TaskCost.residuals`: the QP refinement linearises
 the residuals (Gauss-Newton; :class:`Linearisation`, with CasADi differentiating the residuals
@@ -25,10 +39,17 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .params import Parameterised
+from .task_cost import mean_path_length
 from .validation import TdmpError, check_fraction, check_positive
 
 __all__ = ["CostNormalisation", "DemoCost", "Linearisation", "RefinementResult", "Refiner",
            "ResidualJacobian", "cost_normalisation", "penetration_rows"]
+
+#: Default weight of the end-point error in the arrival term A (module docstring).
+END_WEIGHT = 1000.0
+#: Default weight of the final velocity in the arrival term A.
+END_VELOCITY_WEIGHT = 10.0
 
 
 @dataclass(frozen=True)
@@ -45,12 +66,16 @@ class CostNormalisation:
         s_w: mean squared distance of the demonstrations' weights from their mean.
     demo_weights : ndarray, shape (M, d, n_basis)
         The imitated demonstrations the scales were computed from.
+    dmp_length : float
+        L_q: mean path length of the demonstrations in DMP space (joint space for an arm;
+        equal to ``length`` otherwise), the arrival term's scale.
     """
 
     scales: dict
     length: float
     weight_spread: float
     demo_weights: np.ndarray
+    dmp_length: float = 1.0
 
 
 @dataclass
@@ -61,7 +86,7 @@ class RefinementResult:
     ----------
     weights : ndarray, shape (d, n_basis)
     cost : float
-        r(weights) (regulariser + beta R), without any constraint penalty.
+        r(weights) (regulariser + beta R + A), without any constraint penalty.
     min_clearance : float
         Smallest signed distance along the refined movement (every sample).
     feasible : bool
@@ -72,8 +97,11 @@ class RefinementResult:
     iterations : int
     status : str
         Why it stopped.
-    history : list of (rollouts, cost, min_clearance)
-        After every accepted step (QP) or update (PI2): the learning curve.
+    initial_cost, initial_min_clearance : float
+        r and the clearance of the starting weights.
+    history : list of (rollouts, cost, min_clearance, seconds)
+        The learning curve: after every accepted step (QP) or update (the sampling methods:
+        the best so far), with the rollouts and the wall time spent until then.
     """
 
     weights: np.ndarray
@@ -84,6 +112,8 @@ class RefinementResult:
     seconds: float
     iterations: int
     status: str
+    initial_cost: float
+    initial_min_clearance: float
     history: list = field(default_factory=list)
 
 
@@ -95,7 +125,9 @@ def cost_normalisation(problem, weights: np.ndarray | None = None) -> CostNormal
     if weights is None:
         weights = problem.demo_weights()
     paths = problem.task.to_task_space(demos.trajectories)
-    length = float(np.mean(np.linalg.norm(np.diff(paths, axis=1), axis=2).sum(axis=1)))
+    length = mean_path_length(paths)
+    dmp_length = (length if problem.task.task_space is None
+                  else mean_path_length(demos.trajectories))
     scales = problem.task.cost.scales(
         task_cost_terms(problem, demos.queries, weights, demos.trajectories[:, 0],
                         demos.trajectories[:, -1]), length)
@@ -105,7 +137,8 @@ def cost_normalisation(problem, weights: np.ndarray | None = None) -> CostNormal
         # One demonstration (or identical ones): measure deviations relative to the weights.
         spread = max(float(np.mean(np.sum(flat**2, axis=1))), 1e-12)
     return CostNormalisation(scales=scales, length=length, weight_spread=spread,
-                             demo_weights=np.asarray(weights, dtype=float))
+                             demo_weights=np.asarray(weights, dtype=float),
+                             dmp_length=max(dmp_length, 1e-12))
 
 
 class DemoCost:
@@ -125,10 +158,14 @@ class DemoCost:
         Weight of the pull towards ``pull_target``.
     demo_weights : ndarray, shape (d, n_basis), optional
         w_d (default: ``normalisation.demo_weights[index]``).
+    end_weight, end_velocity_weight : float
+        Weights of the arrival term A (module docstring); 0 switches a part off.
     """
 
     def __init__(self, problem, index: int, normalisation: CostNormalisation, *,
-                 beta: float, pull_target=None, pull: float = 0.0, demo_weights=None):
+                 beta: float, pull_target=None, pull: float = 0.0, demo_weights=None,
+                 end_weight: float = END_WEIGHT,
+                 end_velocity_weight: float = END_VELOCITY_WEIGHT):
         demos = problem.demos
         if not 0 <= index < demos.n_demos:
             raise TdmpError(f"demonstration index {index} out of range (M = {demos.n_demos})")
@@ -142,6 +179,7 @@ class DemoCost:
                             np.asarray(pull_target, dtype=float).reshape(self.shape))
         if self.pull > 0 and self.pull_target is None:
             raise TdmpError("refinement pull > 0 needs a pull_target (w_hat of eq. 28)")
+        self._set_arrival(end_weight, end_velocity_weight)
 
     def _setup(self, problem, index, query, start, goal, normalisation, beta,
                demo_weights) -> None:
@@ -160,6 +198,39 @@ class DemoCost:
         self.pull, self.pull_target = 0.0, None
         self.obstacles = problem.task.obstacles_for(query)
         self.factors = problem.task.cost.factors(normalisation.scales)
+        self._set_arrival(0.0, 0.0)
+
+    def _set_arrival(self, end_weight: float, end_velocity_weight: float) -> None:
+        """sqrt(weight) / L_q (times tau for the velocity): the arrival residuals' factors."""
+        self.end_weight = check_positive(end_weight, "refinement end_weight", allow_zero=True)
+        self.end_velocity_weight = check_positive(end_velocity_weight,
+                                                  "refinement end_velocity_weight",
+                                                  allow_zero=True)
+        times = self.problem.times
+        length = self.normalisation.dmp_length
+        self.arrival_factors = (np.sqrt(self.end_weight) / length,
+                                np.sqrt(self.end_velocity_weight) * float(times[-1] - times[0])
+                                / length)
+        self.has_arrival = self.end_weight > 0 or self.end_velocity_weight > 0
+
+    def arrival_residuals(self, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
+        """Residuals of the arrival term A: ||result||^2 = A.
+
+        Parameters
+        ----------
+        positions, velocities : ndarray, shape (..., T, d)
+            DMP-space rollout; only the last sample is read.
+
+        Returns
+        -------
+        ndarray, shape (..., 2 d), or (..., 0) without an arrival term
+            The end-point error, then the final velocity, each times its factor.
+        """
+        if not self.has_arrival:
+            return np.zeros(positions.shape[:-2] + (0,))
+        end, speed = self.arrival_factors
+        return np.concatenate([(positions[..., -1, :] - self.goal) * end,
+                               velocities[..., -1, :] * speed], axis=-1)
 
     @classmethod
     def at_query(cls, problem, query, normalisation: CostNormalisation, *,
@@ -199,16 +270,17 @@ class DemoCost:
         Returns
         -------
         dict
-            ``cost`` (K,) = regulariser + beta R; ``task`` (K,) R; ``regulariser`` (K,);
-            ``steps`` (K, T) beta times R spread over the samples its residuals belong to;
+            ``cost`` (K,) = regulariser + beta R + A; ``task`` (K,) R; ``regulariser``
+            (K,); ``arrival`` (K,) A; ``steps`` (K, T) beta times R spread over the samples
+            its residuals belong to, plus A at the last sample;
             ``distances`` (K, n_obstacles, T) task-space signed distances; ``min_clearance``
             (K,); ``paths`` (K, T, 2).
         """
         weights = np.asarray(weights, dtype=float).reshape((-1,) + self.shape)
         problem = self.problem
         times = problem.times
-        positions, _, accelerations = problem.dmp.rollout(weights, self.start, self.goal, times,
-                                                          derivatives=True)
+        positions, velocities, accelerations = problem.dmp.rollout(
+            weights, self.start, self.goal, times, derivatives=True)
         paths = problem.task.to_task_space(positions)
         n_batch = len(weights)
         distances = (np.stack([o.signed_distance(paths) for o in self.obstacles], axis=1)
@@ -224,10 +296,13 @@ class DemoCost:
                 np.add.at(steps, (slice(None), samples), self.factors[name] * squares)
         task = steps.sum(axis=1)
         regulariser = self.regulariser(weights)
+        arrival = np.sum(np.square(self.arrival_residuals(positions, velocities)), axis=1)
+        steps = self.beta * steps
+        steps[:, -1] += arrival
         min_clearance = (distances.min(axis=(1, 2)) if self.obstacles
                          else np.full(len(weights), np.inf))
-        return {"cost": regulariser + self.beta * task, "task": task,
-                "regulariser": regulariser, "steps": self.beta * steps,
+        return {"cost": regulariser + self.beta * task + arrival, "task": task,
+                "regulariser": regulariser, "arrival": arrival, "steps": steps,
                 "distances": distances, "min_clearance": min_clearance, "paths": paths}
 
     # ------------------------------------------------------------------ linearisation
@@ -400,6 +475,22 @@ class Linearisation:
                     scale[j] * basis[order])
             jacobians.append(jacobian)
         self.position_jacobian, self.acceleration_jacobian = jacobians
+        # The arrival residuals are affine in w: a constant Jacobian (rows as
+        # DemoCost.arrival_residuals: end point, then final velocity, per dimension).
+        self.arrival_jacobian = np.zeros((2 * d if cost.has_arrival else 0, self.p))
+        if cost.has_arrival:
+            for j in range(d):
+                columns = slice(j * n_basis, (j + 1) * n_basis)
+                for part, (order, factor) in enumerate(zip((0, 1), cost.arrival_factors)):
+                    self.arrival_jacobian[part * d + j, columns] = (
+                        factor * scale[j] * basis[order][-1])
+        # The movement at w = 0 (start and goal responses): with the Jacobians above, the
+        # rollout at any w is one matrix-vector product.
+        zero = np.zeros((1,) + cost.shape)
+        start, goal = cost.start[None], cost.goal[None]
+        self.position_offset, velocity_offset, self.acceleration_offset = (
+            self.rollout_map.evaluate(zero, start, goal, order)[0] for order in (0, 1, 2))
+        self.arrival_offset = cost.arrival_residuals(self.position_offset, velocity_offset)
         # Without an arm, and with no residual reading the distances (no proximity term), J_e
         # depends on the point only through de/dz: unchanged when de/dz is, as for residuals
         # affine in the movement; then J_e and its Gram matrix are reused.
@@ -416,18 +507,21 @@ class Linearisation:
         -------
         dict
             ``w``; ``positions`` and ``accelerations`` (T, d) in DMP space; ``path`` (T, 2);
-            ``distances`` (n_obstacles * T,), obstacle-major; ``e`` (||e||^2 = beta R);
-            ``cost`` = regulariser + ||e||^2; ``min_clearance``.
+            ``distances`` (n_obstacles * T,), obstacle-major; ``e`` (||e||^2 = beta R + A:
+            the task-cost residuals, then the arrival residuals); ``cost`` = regulariser +
+            ||e||^2; ``min_clearance``.
         """
         cost = self.cost
         weights = w.reshape((1,) + cost.shape)
-        start, goal = cost.start[None], cost.goal[None]
-        positions = self.rollout_map.evaluate(weights, start, goal, 0)[0]
-        accelerations = self.rollout_map.evaluate(weights, start, goal, 2)[0]
+        d = cost.shape[0]
+        positions = (self.position_jacobian @ w).reshape(d, self.n_t).T + self.position_offset
+        accelerations = ((self.acceleration_jacobian @ w).reshape(d, self.n_t).T
+                         + self.acceleration_offset)
         path = positions if self.arm is None else self.arm.forward(positions)
         distances = (np.stack([o.signed_distance(path) for o in cost.obstacles], axis=1)
                      if cost.obstacles else np.zeros((self.n_t, 0)))
-        e = cost.weighted_residuals(accelerations, path, distances)
+        e = np.concatenate([cost.weighted_residuals(accelerations, path, distances),
+                            self.arrival_jacobian @ w + self.arrival_offset])
         return {"w": w, "positions": positions, "accelerations": accelerations, "path": path,
                 "by_sample": distances, "distances": distances.T.ravel(), "e": e,
                 "cost": float(cost.regulariser(weights)[0] + e @ e),
@@ -463,7 +557,8 @@ class Linearisation:
         if last is not None and np.array_equal(values.data, last[0]):
             residuals, gram = last[1], last[2]
         else:
-            residuals = values @ np.vstack([self.acceleration_jacobian, path, distances])
+            residuals = np.vstack([values @ np.vstack([self.acceleration_jacobian, path,
+                                                       distances]), self.arrival_jacobian])
             gram = residuals.T @ residuals
             if self._reusable:
                 self._last = (values.data.copy(), residuals, gram)
@@ -506,11 +601,14 @@ class _BufferedFunction:
         return results
 
 
-class Refiner:
-    """What the refiners share: ``beta`` and ``pull`` attributes and the cost they minimise."""
+class Refiner(Parameterised):
+    """What the refiners share: ``beta``, ``pull``, ``end_weight`` and
+    ``end_velocity_weight`` attributes and the cost they minimise."""
 
     beta: float
     pull: float
+    end_weight: float
+    end_velocity_weight: float
 
     def cost(self, problem, index: int, normalisation: CostNormalisation | None = None,
              pull_target=None) -> DemoCost:
@@ -518,4 +616,6 @@ class Refiner:
         normalisation = normalisation or cost_normalisation(problem)
         return DemoCost(problem, index, normalisation, beta=self.beta,
                         pull_target=pull_target,
-                        pull=self.pull if pull_target is not None else 0.0)
+                        pull=self.pull if pull_target is not None else 0.0,
+                        end_weight=self.end_weight,
+                        end_velocity_weight=self.end_velocity_weight)

@@ -23,6 +23,12 @@ from .validation import TdmpError, as_float_array, check_positive
 __all__ = ["TaskCost"]
 
 
+def mean_path_length(paths: np.ndarray) -> float:
+    """Mean polyline length of paths (M, T, c): the length scale of the task cost's terms,
+    of clearance margins and of the refinement's arrival term."""
+    return float(np.mean(np.linalg.norm(np.diff(paths, axis=1), axis=2).sum(axis=1)))
+
+
 def _is_casadi(value) -> bool:
     return type(value).__module__.startswith("casadi")
 

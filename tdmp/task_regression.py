@@ -21,6 +21,7 @@ import time
 import numpy as np
 
 from .rbf_regression import RBFNetwork, RBFRegression
+from .task_cost import mean_path_length
 from .task_nlp import LIFT_MODES, LOG_PRECISION_LOWER, NLP_RIDGE, ConstrainedQuery, NLPSolution
 from .task_strategy import FitContext, TaskFitStrategy
 from .validation import TdmpError, as_float_array, check_fraction, check_positive, format_point
@@ -242,19 +243,6 @@ class TaskOrientedRegression(RBFNetwork):
                                                 "TaskOrientedRegression smooth_directions",
                                                 integer=True, allow_zero=True)
 
-    def get_params(self) -> dict:
-        return {"n_kernels": self.n_kernels, "beta": self.beta,
-                "optimize_kernels": self.optimize_kernels, "fixed_rounds": self.fixed_rounds,
-                "collocation": self.collocation,
-                "verify_resolution": self.verify_resolution, "max_rounds": self.max_rounds,
-                "max_new_queries": self.max_new_queries,
-                "constraint_stride": self.constraint_stride,
-                "constraint_band": self.constraint_band, "safety_margin": self.safety_margin,
-                "require_verified": self.require_verified,
-                "max_iterations": self.max_iterations, "kernel_proximity": self.kernel_proximity,
-                "lift": self.lift, "weight_basis": self.weight_basis,
-                "smooth_directions": self.smooth_directions,
-                "max_sharpness": self.max_sharpness}
 
     def solve_counts(self) -> dict:
         """``nlp_solves`` (rounds in ``rounds_``), ``qp_solves`` and ``ipopt_iterations``."""
@@ -311,7 +299,7 @@ class TaskOrientedRegression(RBFNetwork):
             return np.linalg.lstsq(basis, (np.atleast_2d(values) - mean).T, rcond=None)[0].T
 
         demo_paths = task.to_task_space(problem.demos.trajectories)
-        length = float(np.mean(np.linalg.norm(np.diff(demo_paths, axis=1), axis=2).sum(1)))
+        length = mean_path_length(demo_paths)
         demos = problem.demos.trajectories
         self.cost_scales_ = task.cost.scales(
             task_cost_terms(problem, queries, self.demo_weights_, demos[:, 0], demos[:, -1]),

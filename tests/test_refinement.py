@@ -63,7 +63,19 @@ def test_linearisation_matches_numpy_cost_and_finite_differences(which):
     # ||e||^2 is beta R; the distances are the numpy signed distances; the proximity term
     # is on (the movement comes within the margin), so de/dz reads the distances.
     assert values["task"][0] > 0
-    assert np.sum(point["e"] ** 2) == pytest.approx(cost.beta * values["task"][0], rel=1e-9)
+    # The arrival term A from its definition: end-point error and final velocity of the
+    # rollout, over the DMP-space path length (the demonstrations' mean).
+    positions, velocities, _ = problem.dmp.rollout(w.reshape(cost.shape), cost.start, cost.goal,
+                                                   problem.times, derivatives=True)
+    length = np.mean(np.linalg.norm(np.diff(problem.demos.trajectories, axis=1),
+                                    axis=2).sum(axis=1))
+    duration = problem.times[-1] - problem.times[0]
+    arrival = (cost.end_weight * np.sum((positions[-1] - cost.goal) ** 2)
+               + cost.end_velocity_weight * np.sum((duration * velocities[-1]) ** 2)) / length**2
+    assert cost.end_weight > 0 and arrival > 0
+    assert values["arrival"][0] == pytest.approx(arrival, rel=1e-9)
+    assert np.sum(point["e"] ** 2) == pytest.approx(cost.beta * values["task"][0] + arrival,
+                                                    rel=1e-9)
     assert point["cost"] == pytest.approx(values["cost"][0], rel=1e-9)
     np.testing.assert_allclose(point["distances"], values["distances"][0].ravel(), atol=1e-12)
     assert np.any(values["distances"][0] < cost.problem.task.cost.proximity_margin)
@@ -114,7 +126,10 @@ def test_batched_cost_equals_cost_of_each_movement(which):
                                             lambda idx, path=path: path[idx], distances)
         expected = problem.task.cost.combine(terms, norm.scales)
         assert values["task"][k] == pytest.approx(expected, rel=1e-12)
-        assert values["steps"][k].sum() == pytest.approx(cost.beta * expected, rel=1e-12)
+        assert values["steps"][k].sum() == pytest.approx(
+            cost.beta * expected + values["arrival"][k], rel=1e-12)
+        assert values["cost"][k] == pytest.approx(
+            values["regulariser"][k] + cost.beta * expected + values["arrival"][k], rel=1e-12)
         np.testing.assert_allclose(values["distances"][k], np.stack(distances), atol=0)
 
 
@@ -243,17 +258,20 @@ def via_point_problem():
     return tdmp.Problem(tdmp.DMP(n_basis=10), task, tdmp.Demonstrations(queries, paths, times))
 
 
-@pytest.mark.parametrize("variant", ["pi2", "pibb"])
+@pytest.mark.parametrize("variant", ["pi2", "pibb", "pibb-cma"])
 def test_pi2_lowers_via_point_cost_from_a_bad_start(variant):
     problem = via_point_problem()
     result = PI2(variant=variant, beta=0.9, n_updates=60, seed=7).refine(problem, 0)
-    start_cost = result.history[0][1]
+    start_cost = result.initial_cost
+    assert start_cost == pytest.approx(
+        DemoCost(problem, 0, cost_normalisation(problem), beta=0.9).evaluate(
+            problem.demo_weights()[:1])["cost"][0], rel=1e-12)
     assert result.cost < 0.75 * start_cost
     # Same seed, same run.
     again = PI2(variant=variant, beta=0.9, n_updates=60, seed=7).refine(problem, 0)
     np.testing.assert_array_equal(result.weights, again.weights)
-    # Rollouts: K per update plus one noise-free evaluation per update and at the start.
-    assert result.rollouts == 60 * 11 + 1
+    # Rollouts: K per update plus one noise-free evaluation per update.
+    assert result.rollouts == 60 * 11
     # The QP reaches a cost at least as low on the same task.
     assert QPRefinement(beta=0.9).refine(problem, 0).cost <= result.cost + 1e-9
 
@@ -294,6 +312,12 @@ def test_cli_refine_writes_contract_keys(tmp_path):
     for key in ("cost", "min_clearance", "seconds"):
         assert data[key].shape == (m,)
     assert data["rollouts"].dtype.kind == "i"
+    # initial_cost: r at the imitated demonstrations (regulariser 0), computed here directly.
+    norm = cost_normalisation(problem)
+    for i in (0, m - 1):
+        expected = DemoCost(problem, i, norm, beta=0.5).evaluate(
+            problem.demo_weights()[i:i + 1])["cost"][0]
+        assert data["initial_cost"][i] == pytest.approx(expected, rel=1e-12)
     circle = problem.task.obstacles_for(problem.demos.queries[0])[0]
     assert np.all(brute_clearance(data["trajectories"], circle) >= problem.task.clearance)
 
@@ -315,3 +339,153 @@ def test_cli_refine_start_inside_obstacle_fails_cleanly(tmp_path, capsys):
     message = capsys.readouterr().err.strip()
     assert "\n" not in message and "demonstration 0" in message and "start" in message
     assert not out.exists()
+
+
+def test_qp_refinement_answer_does_not_depend_on_call_history():
+    """One refiner used twice, demonstrations in reverse order, one demonstration alone: the
+    same weights, bit for bit (no solver state carried from one demonstration to the next)."""
+    problem = straight_problem()
+    refiner = QPRefinement()
+    first = refine_demonstrations(problem, refiner)
+    assert max(r.iterations for r in first.results) > 1   # several QPs per demonstration
+    second = refine_demonstrations(problem, refiner)
+    np.testing.assert_array_equal(first.weights, second.weights)
+    norm = cost_normalisation(problem)
+    for i in reversed(range(problem.demos.n_demos)):
+        np.testing.assert_array_equal(refiner.refine(problem, i, norm).weights,
+                                      first.weights[i])
+    alone = QPRefinement().refine(problem, 2)
+    np.testing.assert_array_equal(alone.weights, first.weights[2])
+
+
+@pytest.mark.parametrize("variant", ["pi2", "pibb", "pibb-cma"])
+def test_sampling_refinement_answer_does_not_depend_on_call_history(variant):
+    problem = straight_problem()
+    refiner = PI2(variant=variant, n_updates=5, seed=11)
+    first = refine_demonstrations(problem, refiner)
+    np.testing.assert_array_equal(refine_demonstrations(problem, refiner).weights,
+                                  first.weights)
+    np.testing.assert_array_equal(PI2(variant=variant, n_updates=5, seed=11).refine(
+        problem, 3).weights, first.weights[3])
+    other = PI2(variant=variant, n_updates=5, seed=12).refine(problem, 3)
+    assert not np.array_equal(other.weights, first.weights[3])
+
+
+@pytest.mark.parametrize("variant", ["pi2", "pibb", "pibb-cma"])
+def test_sampling_refinement_never_returns_worse_than_its_start(variant):
+    """Exploration far too large for the problem: every update makes the mean worse, and the
+    best so far is still the starting movement (or better), feasible where it was."""
+    problem = straight_problem()
+    norm = cost_normalisation(problem)
+    starts = brute_clearance(problem.demos.trajectories, CIRCLE)
+    for i in (0, 2):
+        result = PI2(variant=variant, n_updates=4, exploration=50.0, seed=0).refine(
+            problem, i, norm)
+        assert result.initial_min_clearance == pytest.approx(starts[i], abs=1e-2)  # imitated
+        if i == 0:    # starts clear of the circle: never worse, still clear
+            assert result.cost <= result.initial_cost and result.feasible
+        else:         # starts inside: at least as clear as it was
+            assert result.min_clearance >= result.initial_min_clearance
+        if result.feasible:
+            costs = [entry[1] for entry in result.history]
+            assert costs == sorted(costs, reverse=True)   # best so far: never goes up
+        assert result.history[-1][1] == result.cost
+        # What it returns is what it reports.
+        again = DemoCost(problem, i, norm, beta=0.5).evaluate(result.weights[None])
+        assert again["cost"][0] == pytest.approx(result.cost, rel=1e-12)
+
+
+def test_pibb_cma_covariance_update_matches_its_definition():
+    """Sigma <- (1 - c) Sigma + c sum_k P_k eps_k eps_k', eigenvalues floored, per dimension;
+    samples drawn with that covariance (empirical covariance of many draws)."""
+    from tdmp.pi2 import _Exploration
+
+    rng = np.random.default_rng(0)
+    d, n, std0, c, floor = 2, 4, 0.7, 0.3, 0.2
+    exploration = _Exploration("pibb-cma", d, n, std0, 1.0, floor, c)
+    probabilities = rng.dirichlet(np.ones(6))
+    eps = rng.normal(size=(6, d, n)) * np.array([1.0, 0.01])[None, :, None]
+    exploration.adapt(probabilities, eps)
+    for j in range(d):
+        expected = (1 - c) * std0**2 * np.eye(n) + c * sum(
+            p * np.outer(e[j], e[j]) for p, e in zip(probabilities, eps))
+        values, vectors = np.linalg.eigh(expected)
+        expected = vectors @ np.diag(np.maximum(values, (floor * std0) ** 2)) @ vectors.T
+        np.testing.assert_allclose(exploration.covariance[j], expected, rtol=1e-10,
+                                   atol=1e-14)
+    draws = exploration.sample(np.random.default_rng(1), 200000)
+    for j in range(d):
+        np.testing.assert_allclose(np.cov(draws[:, j].T), exploration.covariance[j],
+                                   atol=0.02 * np.max(exploration.covariance[j]))
+
+
+def test_arrival_term_brings_movements_to_their_goals():
+    """A via point at the end and far off the line (and nothing else to pay for) pulls the end
+    away from the goal; the arrival term (on by default) brings it back, for the QP and for
+    PI^BB."""
+    times = np.linspace(0.0, 1.0, 100)
+    queries = np.array([[0.0], [1.0]])
+    paths = np.stack([tdmp.line_path(np.zeros(2), np.array([10.0 + q[0], 0.0]), times)
+                      for q in queries])
+    cost = tdmp.TaskCost(acceleration=1e-4, via_points=[(0.99, (9.0, 4.0))], via_weight=1.0)
+    task = tdmp.Task(start=np.zeros(2), goal=lambda q: np.array([10.0 + q[0], 0.0]),
+                     obstacles=[], query_bounds=[(0.0, 1.0)], clearance=0.0, cost=cost)
+    problem = tdmp.Problem(tdmp.DMP(n_basis=10), task,
+                           tdmp.Demonstrations(queries, paths, times))
+    goal = paths[0, -1]
+
+    def end_error(weights):
+        positions = problem.dmp.rollout(weights, paths[0, 0], goal, times)
+        return np.linalg.norm(positions[-1] - goal) / 10.0
+
+    for refiner, loose in ((QPRefinement, {}), (PI2, {"variant": "pibb", "seed": 0})):
+        without = refiner(beta=1.0, end_weight=0.0, end_velocity_weight=0.0, **loose)
+        with_arrival = refiner(beta=1.0, **loose)
+        off = end_error(without.refine(problem, 0).weights)
+        on = end_error(with_arrival.refine(problem, 0).weights)
+        assert off > 0.015          # the via point drags the end away (QP: 40 %)
+        assert on < 0.002
+
+
+def test_reach_reads_the_first_feasible_point_within_tolerance():
+    from tdmp.experiments.refinement import _reach
+    from tdmp.refinement_cost import RefinementResult
+
+    history = [(11, 2.0, 0.5, 0.1), (22, 1.005, -0.1, 0.2), (33, 1.009, 0.3, 0.3),
+               (44, 0.9, 0.3, 0.4)]
+    result = RefinementResult(weights=np.zeros(1), cost=0.9, min_clearance=0.3, feasible=True,
+                              rollouts=44, seconds=0.4, iterations=4, status="",
+                              initial_cost=2.0, initial_min_clearance=0.5, history=history)
+    assert _reach(result, 1.0, clearance=0.0) == (0.3, 33)   # 1.005 was infeasible
+    assert _reach(result, 0.5, clearance=0.0) is None
+
+
+def test_every_setting_round_trips_through_get_params():
+    """get_params lists exactly the constructor's keyword arguments, and rebuilding from it
+    gives an object with equal settings (non-default values included)."""
+    import inspect
+
+    objects = [tdmp.DMP(n_basis=7, stiffness=50.0), tdmp.KernelRegression(bandwidth=0.3),
+               tdmp.RBFRegression(n_kernels=3, ridge=1e-6),
+               tdmp.TaskOrientedRegression(beta=0.2, max_rounds=3),
+               tdmp.ModelSwitching(num_min=3, task_options={"max_rounds": 2}),
+               QPRefinement(osqp={"eps_abs": 1e-5}, end_weight=5.0),
+               PI2(variant="pibb-cma", reuse=2, seed=4)]
+    for obj in objects:
+        params = obj.get_params()
+        signature = inspect.signature(type(obj).__init__).parameters
+        assert set(params) == set(signature) - {"self"}, type(obj).__name__
+        assert type(obj)(**params).get_params() == params
+    assert QPRefinement(osqp={"eps_abs": 1e-5}).get_params()["osqp"]["eps_abs"] == 1e-5
+
+
+def test_cli_refine_pibb_cma_reports_initial_and_final_cost(tmp_path, capsys):
+    out = tmp_path / "refined.npz"
+    assert main(["refine", str(tdmp.scenarios.scenario_path("arm_circles")), "--method",
+                 "pibb-cma", "--seed", "3", "--out", str(out)]) == 0
+    data = np.load(out)
+    assert str(data["method"]) == "pibb-cma"
+    assert np.all(data["cost"] <= data["initial_cost"])   # every demonstration starts clear
+    line = capsys.readouterr().out
+    assert (f"mean cost {data['initial_cost'].mean():.4g} -> {data['cost'].mean():.4g} "
+            f"(lower on {int(np.sum(data['cost'] < data['initial_cost']))}") in line
