@@ -98,7 +98,7 @@ def _refine(args) -> None:
 
 
 def _experiment(args) -> None:
-    from .experiments import EXPERIMENTS, run_experiment
+    from .experiments import EXPERIMENTS, check_docs, run_experiment, update_docs
 
     if args.list:
         width = max(len(name) for name in EXPERIMENTS)
@@ -109,9 +109,14 @@ def _experiment(args) -> None:
         raise TdmpError("name an experiment, or use --list to see them")
     if args.name not in EXPERIMENTS:
         raise TdmpError(f"unknown experiment {args.name!r}; known: {', '.join(EXPERIMENTS)}")
+    if args.docs is not None:
+        check_docs(args.name, args.docs)
     out = Path(args.out or f"results/{args.name}")
     run_experiment(args.name, out)
     print(f"wrote {out / 'metrics.json'}, {out / 'table.md'} and figures in {out}")
+    if args.docs is not None:
+        written = update_docs(args.name, out, args.docs)
+        print(f"updated {written[0]} and {len(written) - 1} figure(s) in {written[0].parent}/img")
 
 
 def _sweep(args) -> None:
@@ -206,6 +211,8 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument("--list", action="store_true",
                             help="name every experiment with a one-line description")
     experiment.add_argument("--out", help="output directory (default: results/NAME)")
+    experiment.add_argument("--docs", help="also put the table and figures into this docs "
+                                           "directory (experiments with a docs page)")
     experiment.set_defaults(run=_experiment)
 
     sweep = commands.add_parser(

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from ..validation import TdmpError
 
-__all__ = ["EXPERIMENTS", "Experiment", "run_experiment"]
+__all__ = ["EXPERIMENTS", "Experiment", "check_docs", "run_experiment", "update_docs"]
 
 
 @dataclass(frozen=True)
@@ -24,6 +24,9 @@ class Experiment:
     description: str
     module: str
     scenarios: tuple[str, ...]
+    #: The page of ``docs/`` whose table (between the markers of :func:`update_docs`) and
+    #: figures this experiment produces, if any.
+    doc: str | None = None
 
 
 EXPERIMENTS = {
@@ -46,8 +49,10 @@ EXPERIMENTS = {
     "switching-m-step": Experiment("Model switching's M-step: eq. 18 task models inside EM vs "
                                    "RBF-LWR, on the paper's scenarios and a generated family",
                                    "switching", ()),
-    "refinement": Experiment("Algorithm 1 step 1: QP refinement (OSQP) vs PI2 vs PI^BB on "
-                             "the paper's problems and crossing demos", "refinement", ()),
+    "refinement": Experiment("Algorithm 1 step 1: QP refinement (OSQP) vs PI2, PI^BB and "
+                             "PI^BB-CMA on "
+                             "the paper's problems and crossing demos", "refinement", (),
+                             doc="refinement.md"),
 }
 
 
@@ -61,3 +66,52 @@ def run_experiment(name: str, out) -> dict:
     experiment = EXPERIMENTS[name]
     module = importlib.import_module(f"{__name__}.{experiment.module}")
     return module.run(Path(out), scenarios=list(experiment.scenarios) or None)
+
+
+def markers(name: str) -> tuple[str, str]:
+    """The lines that enclose experiment ``name``'s table in its docs page."""
+    return (f"<!-- table: tdmp experiment {name} (regenerated, do not edit) -->",
+            f"<!-- end of table: tdmp experiment {name} -->")
+
+
+def check_docs(name: str, docs) -> tuple[Path, str, str]:
+    """Experiment ``name``'s page in ``docs`` and its text before and after the table (checked
+    before an experiment runs, so that a long run does not end in a bad ``--docs``)."""
+    experiment = EXPERIMENTS[name]
+    if experiment.doc is None:
+        raise TdmpError(f"--docs: experiment {name!r} has no page in docs/ to update")
+    page = Path(docs) / experiment.doc
+    if not page.is_file():
+        raise TdmpError(f"--docs {docs}: no {experiment.doc} there")
+    text = page.read_text()
+    begin, end = markers(name)
+    if text.count(begin) != 1 or text.count(end) != 1 or text.index(begin) > text.index(end):
+        raise TdmpError(f"{page}: expected one pair of lines {begin!r} ... {end!r}")
+    head, rest = text.split(begin)
+    return page, head, rest.split(end)[1]
+
+
+def update_docs(name: str, out, docs) -> list[Path]:
+    """Put what experiment ``name`` wrote into ``out`` into the documentation in ``docs``.
+
+    The table (``out/table.md``) replaces what stands between :func:`markers` in
+    ``docs/<page>``, and every figure ``out/*.png`` is copied to ``docs/img/``. Returns the
+    files written.
+    """
+    import shutil
+
+    from ..io import atomic_write
+
+    page, head, tail = check_docs(name, docs)
+    out, docs = Path(out), Path(docs)
+    begin, end = markers(name)
+    table = (out / "table.md").read_text()
+    updated = f"{head}{begin}\n{table.strip()}\n{end}{tail}"
+    written = []
+    images = docs / "img"
+    images.mkdir(exist_ok=True)
+    for figure in sorted(out.glob("*.png")):
+        shutil.copyfile(figure, images / figure.name)
+        written.append(images / figure.name)
+    atomic_write(page, lambda handle: handle.write(updated.encode()))
+    return [page, *written]

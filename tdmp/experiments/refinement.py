@@ -146,18 +146,22 @@ def _summarise(records: dict) -> dict:
 
 
 def curves_figure(curves: dict, out):
-    """Per scenario: cost against rollouts (top) and against wall time (bottom)."""
+    """Per scenario: cost against rollouts (top) and against wall time (bottom); dashed
+    where the movement is still below the clearance."""
     names = list(curves)
     fig, axes = plt.subplots(2, len(names), figsize=(3.6 * len(names), 7), squeeze=False)
     for column, name in enumerate(names):
-        index, results = curves[name]
+        index, results, clearance = curves[name]
         for row, (x_index, label) in enumerate(((0, "rollouts"), (3, "wall time (s)"))):
             ax = axes[row, column]
             for method, (method_label, color) in METHODS.items():
                 history = np.array(results[method].history)
-                style = "o-" if method == "qp" else "-"
-                ax.plot(np.maximum(history[:, x_index], 1e-5), history[:, 1], style,
-                        color=color, label=method_label, markersize=4, linewidth=1.3)
+                x = np.maximum(history[:, x_index], 1e-5)
+                feasible = history[:, 2] >= clearance
+                marker = "o" if method == "qp" else None
+                ax.plot(x, history[:, 1], "--", color=color, linewidth=0.8, alpha=0.6)
+                ax.plot(x, np.where(feasible, history[:, 1], np.nan), "-", marker=marker,
+                        color=color, label=method_label, markersize=4, linewidth=1.4)
             ax.set_xscale("log")
             ax.set_xlabel(label)
             if column == 0:
@@ -198,13 +202,20 @@ def run(out, scenarios=None, family: bool = True) -> dict:
     if family:
         groups[FAMILY_NAME] = [drawn.problem for side, (n, seed) in FAMILY.items()
                                for drawn in problem_family(n, random_state=seed, sides=side)]
+    # One untimed refinement per method first, so that the first scenario's times do not
+    # include what a process pays once (first calls into CasADi, OSQP and numpy's kernels).
+    warm = next(iter(groups.values()))[0]
+    for method in METHODS:
+        make_refiner(method, seed=0, **({} if method == "qp" else {"n_updates": 2})).refine(
+            warm, 0)
     all_results, curves = {}, {}
     for name, problems in groups.items():
         evaluated = _per_demo(problems)
         results = all_results[name] = _summarise(evaluated["records"])
         first = evaluated["refined"][0]
-        curves[name] = (_worst_start(first), {m: r.results[_worst_start(first)]
-                                              for m, r in first.items()})
+        worst = _worst_start(first)
+        curves[name] = (worst, {m: r.results[worst] for m, r in first.items()},
+                        problems[0].task.clearance)
         print(f"{name}: " + ", ".join(f"{m} cost {r['mean_cost']:.4f} in {r['seconds']:.2f} s"
                                       for m, r in results.items()), flush=True)
         if name == "crossing_demos":
