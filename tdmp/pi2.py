@@ -27,9 +27,9 @@ average. They differ in which cost and which exploration:
   three, so it can collapse exploration early; the learning rate c (``covariance_rate``) is
   CMA-ES's answer to the same problem (the rank-mu update's c_mu; Hansen, "The CMA evolution
   strategy: a tutorial", 2016). Measured (100 updates, reuse 5, ten generated problems,
-  ``docs/refinement.md``): mean cost above the QP's 0.031 with c = 1, 0.018 with c = 0.5
-  (the default); on a via-point task from a bad start c = 0.1 does best (4.51 against the
-  QP's 4.47; c = 0.5: 4.72-5.44; c = 1: 4.82-5.45), a long way being travelled there.
+  ``docs/refinement.md``): mean cost above the QP's 0.043 with c = 1, 0.032 with 0.5, 0.018
+  with 0.2 (the default), 0.022 with 0.1; on a via-point task from a bad start (four seeds,
+  the QP's optimum 4.50) c = 1 ends at 4.82-5.45, 0.2 at 4.54-4.66, 0.1 at 4.51.
 
 Settings as the papers recommend: K = 10 rollouts per update and h = 10 (the eliteness of
 Stulp and Sigaud; Theodorou et al. use the same h), the initial exploration from the
@@ -38,7 +38,7 @@ unit the QP's trust region uses). ``reuse`` keeps the best rollouts of the previ
 the next weighting, Theodorou et al.'s reuse of earlier rollouts by importance sampling (their
 costs are exact here: the cost is deterministic, so no re-evaluation is needed). The default,
 the 5 best, lowered the mean cost above the QP's on the generated problems for every variant
-(PI^BB 0.013 -> 0.009, PI2 0.059 -> 0.051).
+(PI^BB 0.018 -> 0.012, PI2 0.061 -> 0.050, PI^BB-CMA 0.055 -> 0.018).
 
 The refinement returns the best parameters it evaluated (best so far over the noise-free and
 every noisy rollout): a feasible movement beats an infeasible one, lower cost among feasible
