@@ -37,3 +37,36 @@ def test_experiment_list_and_one_experiment(tmp_path, capsys):
     assert set(metrics["arm_circles"]) == {"kr", "lwr", "task", "switching"}
     assert (out / "switching_arm_circles.png").read_bytes()[:4] == b"\x89PNG"
     assert "| arm_circles" in (out / "table.md").read_text()
+
+
+def test_experiment_docs_table_replaced_between_markers(tmp_path, capsys):
+    from tdmp.experiments import markers, update_docs
+
+    out, docs = tmp_path / "out", tmp_path / "docs"
+    out.mkdir()
+    docs.mkdir()
+    (out / "table.md").write_text("| a | b |\n|---|---|\n| 1 | 2 |\n")
+    (out / "refinement_curves.png").write_bytes(b"png")
+    begin, end = markers("refinement")
+    page = docs / "refinement.md"
+    page.write_text(f"# Title\n\n{begin}\nold table\n{end}\n\ntext after\n")
+    written = update_docs("refinement", out, docs)
+    assert page.read_text() == (f"# Title\n\n{begin}\n| a | b |\n|---|---|\n| 1 | 2 |\n{end}\n"
+                                "\ntext after\n")
+    assert (docs / "img" / "refinement_curves.png").read_bytes() == b"png"
+    assert written[0] == page
+    # A page without its markers, or an experiment without a page: one line, before running.
+    page.write_text("# no markers\n")
+    assert main(["experiment", "refinement", "--out", str(out), "--docs", str(docs)]) == 2
+    assert "expected one pair of lines" in capsys.readouterr().err
+    assert main(["experiment", "boundary", "--docs", str(docs)]) == 2
+    assert "has no page in docs/" in capsys.readouterr().err
+
+
+def test_docs_refinement_page_has_its_markers():
+    from pathlib import Path
+
+    from tdmp.experiments import check_docs
+
+    page, head, tail = check_docs("refinement", Path(__file__).parent.parent / "docs")
+    assert "## Comparison" in head and "What it shows" in tail
