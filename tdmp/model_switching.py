@@ -3,9 +3,9 @@
 :class:`ModelSwitching` (``tdmp fit --method switching``):
 
 1. **Refinement** (step 1): every demonstration's weights are refined for the task cost under
-   the clearance constraints (:class:`tdmp.QPRefinement` by default, PI2 or PI^BB as options),
-   once before the EM loop or, with ``refine_in_loop``, again after every EM round with eq.
-   28's pull towards the sample's current model prediction.
+   the clearance constraints (:class:`tdmp.QPRefinement` by default, PI2, PI^BB or
+   PI^BB-CMA as options), once before the EM loop or, with ``refine_in_loop``, again after
+   every EM round with eq. 28's pull towards the sample's current model prediction.
 2. **Initial models**: training queries are linked to their nearest neighbours (in queries
    normalised by ``query_bounds``); a link is kept if the two samples' movements pass every
    obstacle on the same side (:func:`tdmp.task_strategy.passing_sides`), and no link is kept
@@ -110,7 +110,7 @@ class ModelSwitching(Generalizer):
         scores samples against the models that will generate movements. ``"lwr"``: RBF-LWR
         (eq. 26) per model, the faster approximation; its E-step sees LWR's collisions,
         which can split a problem that one task model serves.
-    refine : {"qp", "pi2", "pibb", "none"}
+    refine : {"qp", "pi2", "pibb", "pibb-cma", "none"}
     refine_in_loop : bool
         Refine again after every EM round, pulled towards the model predictions (eq. 28).
     neighbours : int, optional
