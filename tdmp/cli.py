@@ -7,11 +7,15 @@ message to stderr and exits with status 2, and no command leaves a partial outpu
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
+import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
-from .validation import TdmpError, format_point
+from .validation import TdmpError, exception_line, format_point
 
 __all__ = ["main"]
 
@@ -20,6 +24,71 @@ def _demo(args) -> None:
     from .demo import run_demo
 
     run_demo(Path(args.out))
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _check_not_an_input(out, problem, *inputs) -> None:
+    """Refuse an output path that names one of the command's inputs (it would be replaced):
+    the problem file, the demonstrations file it loaded, a model, the queries."""
+    out = Path(out)
+    source = Path(problem.demos.source)
+    named = [Path(p) for p in inputs if p is not None]
+    if source.is_file():
+        named.append(source)
+    for path in named:
+        if _same_file(out, path) or out.resolve() == path.resolve():
+            raise TdmpError(f"--out {out}: is an input of this command ({path}); writing "
+                            f"there would replace it")
+
+
+#: Arguments that name files or directories, resolved before a problem file runs (one that
+#: calls os.chdir must not move the output elsewhere).
+_PATH_ARGUMENTS = ("problem", "model", "queries", "out", "sweep", "docs")
+#: Commands whose --out is a file (not a directory).
+_FILE_OUTPUT = ("fit", "generate", "refine")
+
+
+def _resolve_paths(args) -> None:
+    for name in _PATH_ARGUMENTS:
+        value = getattr(args, name, None)
+        if value is None:
+            continue
+        if "\0" in value:
+            raise TdmpError(f"--{name}: contains a NUL character")
+        if name == "out" and args.command in _FILE_OUTPUT and value.endswith(("/", os.sep)):
+            raise TdmpError(f"--out {value}: names a directory; give a file name (say "
+                            f"{value}model.npz)")
+        setattr(args, name, str(Path(value).absolute()))
+    if getattr(args, "seed", None) is not None and args.seed < 0:
+        raise TdmpError(f"--seed: expected an integer >= 0, got {args.seed}")
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that every cleanup that handles an interrupt (temporary
+    files, sweep workers) runs for it too."""
+
+
+@contextmanager
+def _terminate_as_interrupt():
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL):
+        yield
+        return
+
+    def handler(signum, frame):
+        raise Terminated
+
+    signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _warn(message: str) -> None:
@@ -31,6 +100,7 @@ def _fit(args) -> None:
     from .problem import load_problem
 
     problem = load_problem(args.problem)
+    _check_not_an_input(args.out, problem, args.problem)
     model = make_estimator(args.method, seed=args.seed)
     started = time.perf_counter()
     model.fit(problem)
@@ -48,6 +118,7 @@ def _generate(args) -> None:
     from .problem import load_problem
 
     problem = load_problem(args.problem)
+    _check_not_an_input(args.out, problem, args.problem, args.model, args.queries)
     model = load_model(args.model)
     model.check_compatible(problem, where=str(args.model))
     queries = read_queries(args.queries, query_dim=problem.task.query_dim)
@@ -74,6 +145,7 @@ def _refine(args) -> None:
     from .refinement import make_refiner, refine_demonstrations
 
     problem = load_problem(args.problem)
+    _check_not_an_input(args.out, problem, args.problem)
     refiner = make_refiner(args.method, seed=args.seed)
     refined = refine_demonstrations(problem, refiner)
     clearance = problem.task.clearance
@@ -130,11 +202,12 @@ def _sweep(args) -> None:
     try:
         results = run_sweep(tasks, out, workers=args.workers, scheduler=args.scheduler,
                             progress=not args.quiet)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         done = len(read_results(out / "results.jsonl"))
-        print(f"tdmp sweep: interrupted; {done} of {len(tasks)} tasks are in "
+        how = "terminated" if isinstance(exc, Terminated) else "interrupted"
+        print(f"tdmp sweep: {how}; {done} of {len(tasks)} tasks are in "
               f"{out / 'results.jsonl'}; rerun the same command to resume", file=sys.stderr)
-        raise SystemExit(130) from None
+        raise SystemExit(143 if isinstance(exc, Terminated) else 130) from None
     errors = sum(1 for r in results if r.get("status") != "ok")
     print(f"sweep: {len(results)} of {len(tasks)} tasks in {out / 'results.jsonl'} "
           f"({errors} failed fits recorded as errors); {time.perf_counter() - started:.1f} s")
@@ -233,14 +306,28 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        args.run(args)
+        with _terminate_as_interrupt():
+            _resolve_paths(args)
+            args.run(args)
     except TdmpError as exc:
-        print(f"tdmp {args.command}: error: {exc}", file=sys.stderr)
+        print(f"tdmp {args.command}: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
+    except MemoryError as exc:
+        print(f"tdmp {args.command}: error: out of memory ({exception_line(exc)}); use "
+              f"smaller sizes", file=sys.stderr)
+        return 2
+    except Terminated:
+        print(f"tdmp {args.command}: terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print(f"tdmp {args.command}: interrupted", file=sys.stderr)
         return 130
     return 0
+
+
+def _one_line(message: str) -> str:
+    """A message on one line, whatever a user's exception put into it."""
+    return " ".join(part.strip() for part in message.splitlines() if part.strip())
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from .params import Parameterised
-from .validation import TdmpError, as_float_array, as_times, check_positive
+from .validation import TdmpError, as_float_array, as_times, check_memory, check_positive
 
 __all__ = ["DMP", "RolloutMap"]
 
@@ -268,6 +268,8 @@ class DMP(Parameterised):
         tau = self._tau_for(times)
         rel = times - times[0]
         n, sub = self.n_basis, self.substeps
+        check_memory(8.0 * times.size * sub * (n + 2) * 8,
+                     f"DMP(n_basis={n}, substeps={sub}) on {times.size} sample times")
         stiffness, damping = self.stiffness, self.damping
         steps = np.diff(rel) / sub
         # Midpoints of every sub-interval, in order, and the forcing inputs there.
@@ -296,6 +298,10 @@ class DMP(Parameterised):
         stacked = np.stack([position, scaled_velocity / tau, acceleration])
         # Column order of RolloutMap.matrix: weights first, then start, then goal.
         matrix = np.concatenate([stacked[:, :, 2:], stacked[:, :, :2]], axis=2)
+        if not np.all(np.isfinite(matrix)):
+            raise TdmpError(f"DMP: the rollout on these sample times is not finite (tau "
+                            f"{tau:g} s against a time step of {float(np.min(np.diff(rel))):g} "
+                            f"s and stiffness {stiffness:g}); give a larger tau")
         times = times.copy()
         for array in (matrix, times):
             array.setflags(write=False)  # shared by every caller of the cache
@@ -306,9 +312,20 @@ class DMP(Parameterised):
         matrix = self._imitation.get(key)
         if matrix is None:
             basis = rollout_map.basis[0]
+            check_memory(3.0 * self.n_basis * max(self.n_basis, basis.shape[0]) * 8,
+                         f"imitation with DMP(n_basis={self.n_basis})")
             normal = basis.T @ basis
             ridge = self.regularization * np.trace(normal) / self.n_basis
-            matrix = np.linalg.solve(normal + ridge * np.eye(self.n_basis), basis.T)
+            try:
+                matrix = np.linalg.solve(normal + ridge * np.eye(self.n_basis), basis.T)
+            except np.linalg.LinAlgError:
+                matrix = None
+            if matrix is None or not np.all(np.isfinite(matrix)):
+                raise TdmpError(f"DMP(n_basis={self.n_basis}, tau={rollout_map.tau:g}): the "
+                                f"forcing basis is singular on these sample times, so no "
+                                f"weights imitate a movement (a tau far below the time "
+                                f"step, or regularization=0 with more basis functions than "
+                                f"samples)")
             self._imitation[key] = matrix
         return matrix
 

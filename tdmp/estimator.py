@@ -29,7 +29,7 @@ from .dmp import DMP
 from .io import write_npz
 from .params import Parameterised
 from .problem import Problem
-from .validation import TdmpError, as_float_array
+from .validation import TdmpError, as_float_array, exception_line
 
 __all__ = ["MODEL_FORMAT", "MODEL_VERSION", "Generalizer", "Generated", "load_model",
            "make_estimator"]
@@ -205,20 +205,21 @@ class Generalizer(Parameterised, ABC):
     def check_compatible(self, problem: Problem, where: str = "model") -> None:
         """Raise unless ``problem`` has this model's DMP settings, times and dimensions."""
         self._check_fitted()
-        if problem.dmp.get_params() != self.dmp_.get_params():
-            raise TdmpError(f"{where}: was fitted with {self.dmp_!r}, the problem has "
-                            f"{problem.dmp!r}")
-        if problem.times.shape != self.times_.shape or not np.allclose(problem.times,
-                                                                        self.times_):
-            raise TdmpError(f"{where}: was fitted on other sample times ({self.times_.size} "
-                            f"samples) than the problem's ({problem.times.size})")
+        other = f"{where}: was fitted on another problem"
         for name, mine, theirs in (("query dimension", self.query_dim_,
                                     problem.demos.query_dim),
                                    ("DMP dimension", self.dim_, problem.demos.dim),
                                    ("goal regressed", self.goal_regressed_,
                                     problem.task.goal is None)):
             if mine != theirs:
-                raise TdmpError(f"{where}: {name} is {mine}, the problem's is {theirs}")
+                raise TdmpError(f"{other}: its {name} is {mine}, this problem's {theirs}")
+        if problem.dmp.get_params() != self.dmp_.get_params():
+            raise TdmpError(f"{other}: it has {self.dmp_!r}, this problem {problem.dmp!r}")
+        if problem.times.shape != self.times_.shape or not np.allclose(problem.times,
+                                                                        self.times_):
+            raise TdmpError(f"{other}: its movements have {self.times_.size} sample times "
+                            f"{'' if problem.times.size != self.times_.size else 'at other times '}"
+                            f"where this problem's have {problem.times.size}")
 
     # ------------------------------------------------------------------ model files
     def save(self, path) -> Path:
@@ -258,6 +259,26 @@ class Generalizer(Parameterised, ABC):
     @abstractmethod
     def _restore(self, arrays: dict) -> None:
         """Set the fitted state from :meth:`_fitted_arrays`' output."""
+
+    def _check_restored(self) -> None:
+        """A restored model must predict targets of its own size, finite, at a query: arrays
+        that disagree with the metadata (or with each other) fail here, not in a user's
+        ``generate``."""
+        if self.dim_ < 1 or self.query_dim_ < 1:
+            raise TdmpError(f"dimensions {self.dim_} (DMP) and {self.query_dim_} (query) must "
+                            f"be >= 1")
+        expected = self.dim_ * self.dmp_.n_basis + (self.dim_ if self.goal_regressed_ else 0)
+        with np.errstate(all="ignore"):
+            targets = np.asarray(self._probe_targets(np.zeros((1, self.query_dim_))))
+        if (targets.ndim != 2 or targets.shape[1] != expected
+                or not np.all(np.isfinite(targets))):
+            raise TdmpError(f"its arrays predict targets of shape {targets.shape} (finite: "
+                            f"{bool(np.all(np.isfinite(targets)))}), the metadata says "
+                            f"(1, {expected})")
+
+    def _probe_targets(self, probe: np.ndarray) -> np.ndarray:
+        """What :meth:`_check_restored` checks: the targets at ``probe`` (1, k)."""
+        return self._predict_targets(probe)
 
 
 def method_names() -> tuple[str, ...]:
@@ -310,7 +331,11 @@ def load_model(path) -> Generalizer:
         with np.load(path, allow_pickle=False) as data:
             if "meta" not in data.files:
                 raise TdmpError(f"{path}: not a tdmp model file (no 'meta' entry)")
-            meta = json.loads(str(data["meta"]))
+            try:
+                meta = json.loads(str(data["meta"]))
+            except RecursionError:
+                raise TdmpError(f"{path}: corrupt model file (its metadata is nested too "
+                                f"deep to read)") from None
             arrays = {key[len("fitted_"):]: data[key] for key in data.files
                       if key.startswith("fitted_")}
             times = data["times"] if "times" in data.files else None
@@ -335,10 +360,16 @@ def load_model(path) -> Generalizer:
         model.dim_ = int(meta["dim"])
         model.goal_regressed_ = bool(meta["goal_regressed"])
         model._restore(arrays)
-        model._restore_info(meta.get("fitted", {}))
+        info = meta.get("fitted", {})
+        if not isinstance(info, dict):
+            raise TdmpError(f"'fitted' is a {type(info).__name__}, expected an object")
+        model._restore_info(info)
+        model._check_restored()
     except TdmpError as exc:
         raise TdmpError(f"{path}: corrupt model file ({exc})") from None
-    except (KeyError, TypeError, ValueError) as exc:
-        raise TdmpError(f"{path}: corrupt model file ({type(exc).__name__}: {exc})") from None
+    except (KeyboardInterrupt, MemoryError):
+        raise
+    except Exception as exc:  # fields of the wrong type fail in many ways inside a restore
+        raise TdmpError(f"{path}: corrupt model file ({exception_line(exc)})") from None
     return model
 

@@ -134,3 +134,9 @@ class KernelRegression(Generalizer):
         self.queries_ = as_float_array(arrays["queries"], "queries", ndim=2)
         self.targets_ = as_float_array(arrays["targets"], "targets", ndim=2)
         self.bandwidth_ = as_float_array(arrays["bandwidth"], "bandwidth", ndim=1)
+        if np.any(self.bandwidth_ <= 0):
+            raise TdmpError(f"bandwidth must be > 0, got {self.bandwidth_.tolist()}")
+        if (len(self.queries_) != len(self.targets_)
+                or self.bandwidth_.size not in (1, self.queries_.shape[1])):
+            raise TdmpError(f"queries {self.queries_.shape}, targets {self.targets_.shape} "
+                            f"and bandwidth {self.bandwidth_.shape} do not fit together")

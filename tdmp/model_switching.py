@@ -671,6 +671,11 @@ class ModelSwitching(Generalizer):
     def _predict_targets(self, queries):
         return self._select(queries)[0]
 
+    def _probe_targets(self, probe):
+        # Selection needs the problem, which a model file does not hold: every local model's
+        # prediction instead.
+        return np.concatenate([model._predict_targets(probe) for model in self.models_])
+
     def model_index(self, queries) -> np.ndarray:
         return self._select(self._queries(queries))[1]
 

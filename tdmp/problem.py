@@ -18,7 +18,15 @@ from .geometry import Obstacle, min_signed_distance
 from .io import read_npz, write_npz
 from .kinematics import PlanarArm
 from .task_cost import TaskCost
-from .validation import TdmpError, as_float_array, as_times, check_positive, format_point
+from .validation import (
+    TdmpError,
+    as_float_array,
+    as_times,
+    call_user_function,
+    check_positive,
+    exception_line,
+    format_point,
+)
 
 __all__ = ["Demonstrations", "Problem", "Task", "load_problem"]
 
@@ -118,6 +126,9 @@ class Task:
     clearance: float = 0.0
     task_space: PlanarArm | None = None
     cost: TaskCost | None = None
+    #: The DMP dimension d, set by the :class:`Problem` the task belongs to, so that a start
+    #: or goal of the wrong length is refused at any query, not only at the demonstrations'.
+    _dim: int | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         if self.start is None:
@@ -167,30 +178,39 @@ class Task:
 
     def start_for(self, q) -> np.ndarray:
         """DMP start for query ``q``, validated: shape (d,)."""
-        return self._validated(self.start(self._query(q)), "start", q)
+        return self._validated(call_user_function(self.start, self._query(q), "Task start"),
+                               "start", q)
 
     def goal_for(self, q) -> np.ndarray | None:
         """DMP goal for query ``q`` (``None`` when the goal is regressed)."""
         if self.goal is None:
             return None
-        return self._validated(self.goal(self._query(q)), "goal", q)
+        return self._validated(call_user_function(self.goal, self._query(q), "Task goal"),
+                               "goal", q)
 
-    @staticmethod
-    def _validated(value, name: str, q) -> np.ndarray:
+    def _validated(self, value, name: str, q) -> np.ndarray:
         # The query goes into the message only on failure: formatting it for every call
         # cost more than the call itself on dense query grids.
         try:
-            return as_float_array(value, f"Task {name}", ndim=1)
+            value = as_float_array(value, f"Task {name}", ndim=1)
         except TdmpError as exc:
             raise TdmpError(str(exc).replace(f"Task {name}",
                                              f"Task {name} at query {format_point(q)}", 1)
                             ) from None
+        if self._dim is not None and value.shape != (self._dim,):
+            raise TdmpError(f"Task {name} at query {format_point(q)}: has shape "
+                            f"{value.shape}, the demonstrations are {self._dim}-D")
+        return value
 
     def obstacles_for(self, q) -> list[Obstacle]:
         """The obstacles at query ``q``."""
         if callable(self.obstacles):
-            return self._check_obstacles(self.obstacles(self._query(q)),
-                                         f"Task obstacles at query {format_point(q)}")
+            found = call_user_function(self.obstacles, self._query(q), "Task obstacles")
+            try:
+                return self._check_obstacles(found, "Task obstacles")
+            except TdmpError as exc:
+                raise TdmpError(str(exc).replace("Task obstacles", "Task obstacles at query "
+                                                 f"{format_point(q)}", 1)) from None
         return self.obstacles
 
     def to_task_space(self, trajectories) -> np.ndarray:
@@ -262,6 +282,7 @@ class Problem:
                     raise TdmpError(f"Problem: task {name} at demonstration {i} (query "
                                     f"{format_point(q)}) has shape {value.shape}, demonstrations "
                                     f"are {demos.dim}-D")
+        task._dim = demos.dim
 
     @property
     def times(self) -> np.ndarray:
@@ -297,10 +318,13 @@ def load_problem(path) -> Problem:
         namespace = runpy.run_path(str(path), run_name="tdmp_problem")
     except TdmpError as exc:
         raise TdmpError(f"{path}: {exc}") from None
-    except Exception as exc:  # a user's file can raise anything; report it on one line
-        detail = str(exc).splitlines()[0] if str(exc) else ""
-        raise TdmpError(f"{path}: the problem file raised {type(exc).__name__}: {detail}"
-                        ) from None
+    except (KeyboardInterrupt, MemoryError):
+        raise
+    except SystemExit as exc:
+        raise TdmpError(f"{path}: the problem file called sys.exit({exc.code!r}) instead of "
+                        f"defining `problem`") from None
+    except BaseException as exc:  # a user's file can raise anything; report it on one line
+        raise TdmpError(f"{path}: the problem file raised {exception_line(exc)}") from None
     if "problem" not in namespace:
         raise TdmpError(f"{path}: defines no module-level `problem` (expected "
                         f"problem = tdmp.Problem(...))")

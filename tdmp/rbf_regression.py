@@ -159,6 +159,12 @@ class RBFNetwork(Generalizer):
         self.n_kernels_ = self.centers_.shape[0]
         if self.output_weights_.shape[0] != self.n_kernels_:
             raise TdmpError("output_weights and centers disagree on the number of kernels")
+        if self.precisions_.shape != self.centers_.shape or np.any(self.precisions_ <= 0):
+            raise TdmpError(f"precisions must be > 0 and shaped as the centers "
+                            f"{self.centers_.shape}, got shape {self.precisions_.shape}")
+        if len(self.queries_) != len(self.targets_):
+            raise TdmpError(f"{len(self.queries_)} training queries but {len(self.targets_)} "
+                            f"targets")
 
 
 class RBFRegression(RBFNetwork):

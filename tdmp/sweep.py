@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from .io import ensure_directory
-from .validation import TdmpError
+from .validation import TdmpError, exception_line
 
 __all__ = ["SweepTask", "load_sweep", "read_results", "run_sweep", "run_task"]
 
@@ -71,8 +71,12 @@ def _toml(path: Path) -> dict:
             return tomllib.load(handle)
     except FileNotFoundError:
         raise TdmpError(f"{path}: no such sweep file") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise TdmpError(f"{path}: not a valid TOML file ({exc})") from None
+    except IsADirectoryError:
+        raise TdmpError(f"{path}: is a directory, expected a sweep file (.toml)") from None
+    except OSError as exc:
+        raise TdmpError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise TdmpError(f"{path}: not a valid TOML file ({exception_line(exc)})") from None
 
 
 def _problem_path(entry: str, base: Path) -> str:
@@ -110,15 +114,27 @@ def load_sweep(path) -> list[SweepTask]:
         if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
             raise TdmpError(f"{path}: [sweep] {name} must be a non-empty list of strings")
     seeds = sweep.get("seeds", [0])
-    if not isinstance(seeds, list) or not all(isinstance(s, int) for s in seeds):
-        raise TdmpError(f"{path}: [sweep] seeds must be a list of integers")
+    if (not isinstance(seeds, list) or not seeds
+            or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0
+                       for s in seeds)):
+        raise TdmpError(f"{path}: [sweep] seeds must be a non-empty list of integers >= 0")
     grid = sweep.get("grid", 101)
-    if not isinstance(grid, int) or grid < 2:
+    if not isinstance(grid, int) or isinstance(grid, bool) or grid < 2:
         raise TdmpError(f"{path}: [sweep] grid must be an integer >= 2, got {grid!r}")
     params = data.get("params", {})
-    for method in params:
+    if not isinstance(params, dict):
+        raise TdmpError(f"{path}: params must be tables [params.METHOD], got "
+                        f"{type(params).__name__}")
+    for method, table in params.items():
         if method not in methods:
             raise TdmpError(f"{path}: [params.{method}] but {method!r} is not in methods")
+        if not isinstance(table, dict):
+            raise TdmpError(f"{path}: params.{method} must be a table [params.{method}], got "
+                            f"{type(table).__name__}")
+        for name, value in table.items():
+            if isinstance(value, list) and not value:
+                raise TdmpError(f"{path}: [params.{method}] {name} is an empty list (no "
+                                f"value to sweep)")
     resolved = [_problem_path(p, path.parent) for p in problems]
     tasks = []
     for method in methods:
@@ -137,6 +153,8 @@ def load_sweep(path) -> list[SweepTask]:
             for problem, seed in itertools.product(resolved, seeds):
                 tasks.append(SweepTask(problem, method, tuple(sorted(settings.items())),
                                        int(seed), int(grid)))
+    if not tasks:
+        raise TdmpError(f"{path}: the sweep has no tasks")
     return tasks
 
 
@@ -167,6 +185,9 @@ def run_task(task: SweepTask) -> dict:
     except TdmpError as exc:
         record |= {"status": "error", "error": str(exc),
                    "fit_seconds": time.perf_counter() - started}
+    except (Exception, SystemExit) as exc:  # one task's failure is its result
+        record |= {"status": "error", "error": exception_line(exc),
+                   "fit_seconds": time.perf_counter() - started}
     return record
 
 
@@ -175,15 +196,24 @@ def read_results(path) -> list[dict]:
     path = Path(path)
     if not path.exists():
         return []
+    if not path.is_file():
+        raise TdmpError(f"{path}: is not a file (a sweep's results are written there)")
     records = []
-    with open(path, encoding="utf-8") as handle:
-        for line in handle:
-            if not line.endswith("\n"):
-                break                      # torn by a kill: the task runs again
-            try:
-                records.append(json.loads(line))
-            except json.JSONDecodeError:
-                break
+    try:
+        with open(path, encoding="utf-8") as handle:
+            for number, line in enumerate(handle, start=1):
+                if not line.endswith("\n"):
+                    break                      # torn by a kill: the task runs again
+                try:
+                    record = json.loads(line)
+                except (json.JSONDecodeError, RecursionError):
+                    break
+                if not isinstance(record, dict) or not isinstance(record.get("key"), str):
+                    raise TdmpError(f"{path}:{number}: not a tdmp sweep result (no key); "
+                                    f"move the file away or give another --out")
+                records.append(record)
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TdmpError(f"{path}: cannot read ({exception_line(exc)})") from None
     return records
 
 
@@ -237,12 +267,18 @@ def _execute(tasks, workers: int, scheduler: str | None):
     if not tasks:
         return
     if scheduler is not None:
-        from distributed import Client, as_completed
-
+        try:
+            from distributed import Client, as_completed
+        except ImportError:
+            raise TdmpError("--scheduler needs Dask's distributed package: pip install "
+                            "'tdmp[dask]'") from None
         try:
             client = Client(scheduler, timeout=10)
         except (OSError, TimeoutError) as exc:
             raise TdmpError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        except Exception as exc:  # distributed parses addresses in many ways
+            raise TdmpError(f"--scheduler {scheduler}: not a scheduler address "
+                            f"({exception_line(exc)})") from None
         try:
             futures = [client.submit(run_task, task, pure=False) for task in tasks]
             try:

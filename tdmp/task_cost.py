@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .validation import TdmpError, as_float_array, check_positive
+from .validation import TdmpError, as_float_array, call_user_function, check_positive
 
 __all__ = ["TaskCost"]
 
@@ -96,7 +96,8 @@ class TaskCost:
 
     def via_points_for(self, q) -> list[tuple[float, np.ndarray]]:
         """The via-points at query ``q`` as (time, point) pairs."""
-        raw = self.via_points(q) if callable(self.via_points) else self.via_points
+        raw = (call_user_function(self.via_points, q, "TaskCost via_points")
+               if callable(self.via_points) else self.via_points)
         points = []
         for i, item in enumerate(raw):
             try:
@@ -155,7 +156,8 @@ class TaskCost:
             target = np.stack([p for _, p in vias])
             terms["via"] = [(positions(list(indices)) - target, indices)]
         if self.task_goal is not None and self.task_goal_weight > 0:
-            goal = as_float_array(self.task_goal(q), "TaskCost task_goal", ndim=1)
+            goal = as_float_array(call_user_function(self.task_goal, q, "TaskCost task_goal"),
+                                  "TaskCost task_goal", ndim=1)
             last = len(times) - 1
             terms["task_goal"] = [(positions([last]) - goal[None, :], np.array([last]))]
         return terms

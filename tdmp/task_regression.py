@@ -24,7 +24,14 @@ from .rbf_regression import RBFNetwork, RBFRegression
 from .task_cost import mean_path_length
 from .task_nlp import LIFT_MODES, LOG_PRECISION_LOWER, NLP_RIDGE, ConstrainedQuery, NLPSolution
 from .task_strategy import FitContext, TaskFitStrategy
-from .validation import TdmpError, as_float_array, check_fraction, check_positive, format_point
+from .validation import (
+    TdmpError,
+    as_float_array,
+    check_fraction,
+    check_memory,
+    check_positive,
+    format_point,
+)
 
 __all__ = ["TaskOrientedRegression", "closest_approaches", "query_grid", "task_cost_terms",
            "task_cost_values"]
@@ -32,6 +39,9 @@ __all__ = ["TaskOrientedRegression", "closest_approaches", "query_grid", "task_c
 
 def query_grid(bounds: np.ndarray, per_dimension: int) -> np.ndarray:
     """A regular grid over ``bounds`` (k x 2) with ``per_dimension`` points along each axis."""
+    k = len(bounds)
+    check_memory(16.0 * k * float(per_dimension) ** k,
+                 f"a grid of {per_dimension} queries per dimension in {k} dimension(s)")
     axes = [np.linspace(low, high, per_dimension) for low, high in bounds]
     return np.stack([a.ravel() for a in np.meshgrid(*axes, indexing="ij")], axis=1)
 

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["TdmpError", "as_float_array", "as_times", "check_positive", "format_point"]
+__all__ = ["TdmpError", "as_float_array", "as_times", "call_user_function", "check_memory",
+           "check_positive", "exception_line", "format_point"]
 
 
 class TdmpError(ValueError):
@@ -42,6 +43,8 @@ def as_float_array(value, name: str, *, ndim: int | tuple[int, ...] | None = Non
     numpy.ndarray
         A float64 array (a copy only where conversion needs one).
     """
+    if np.iscomplexobj(value):
+        raise TdmpError(f"{name}: complex numbers are not accepted (real values expected)")
     try:
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -112,3 +115,54 @@ def check_fraction(value, name: str, *, below_one: bool = False, why: str = "") 
 def format_point(values) -> str:
     """A query or point for messages: ``(1.5, -2)``."""
     return "(" + ", ".join(f"{float(v):g}" for v in np.ravel(values)) + ")"
+
+
+def exception_line(exc: BaseException) -> str:
+    """``Type: first non-blank line of the message``, safe for any exception (one whose
+    ``__str__`` raises, or whose message starts with a newline)."""
+    try:
+        text = str(exc)
+    except Exception:  # an exception class of the user's whose __str__ fails
+        text = ""
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    name = type(exc).__name__
+    return f"{name}: {lines[0][:200]}" if lines else name
+
+
+def call_user_function(function, q, name: str):
+    """``function(q)`` for a function from a problem file, its failures as one TdmpError.
+
+    Parameters
+    ----------
+    name : str
+        What the function is (``"Task goal"``); the message adds the query.
+    """
+    try:
+        return function(q)
+    except TdmpError as exc:
+        raise TdmpError(f"{name} at query {format_point(q)}: {exc}") from None
+    except (KeyboardInterrupt, MemoryError):
+        raise
+    except BaseException as exc:  # SystemExit or GeneratorExit from a user's function too
+        raise TdmpError(f"{name} at query {format_point(q)} raised "
+                        f"{exception_line(exc)}") from None
+
+
+#: Largest working set one step of tdmp may allocate before it refuses (bytes); the
+#: environment variable TDMP_MAX_MEMORY_GB overrides it.
+DEFAULT_MAX_MEMORY_GB = 8.0
+
+
+def check_memory(estimated_bytes: float, what: str) -> None:
+    """Refuse, with a message naming ``what``, a computation estimated to need more memory
+    than the budget, before any of it is allocated."""
+    import os
+
+    try:
+        budget = float(os.environ.get("TDMP_MAX_MEMORY_GB", DEFAULT_MAX_MEMORY_GB))
+    except ValueError:
+        raise TdmpError(f"TDMP_MAX_MEMORY_GB: expected a number of gigabytes, got "
+                        f"{os.environ['TDMP_MAX_MEMORY_GB']!r}") from None
+    if estimated_bytes > budget * 2**30:
+        raise TdmpError(f"{what} would need about {estimated_bytes / 2**30:.3g} GiB, more than "
+                        f"the {budget:g} GiB budget (TDMP_MAX_MEMORY_GB); use smaller sizes")

@@ -121,7 +121,8 @@ def test_model_from_another_problem_is_refused(workdir, tmp_path, capsys):
     other = tdmp.scenarios.scenario_path("boundary")
     assert run("generate", other, model, "--queries", workdir / "queries.csv",
                "--out", workdir / "g.npz") == 2
-    assert "was fitted with DMP" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "was fitted on another problem" in err and "DMP" in err
 
 
 def test_task_method_end_to_end(workdir, capsys):

@@ -193,7 +193,7 @@ def test_model_file_round_trip(tmp_path, make):
     a = loaded.generate(queries, problem=problem)
     np.testing.assert_allclose(a.trajectories, model.generate(queries).trajectories)
     other = tdmp.Problem(tdmp.DMP(n_basis=10), problem.task, problem.demos)
-    with pytest.raises(tdmp.TdmpError, match="was fitted with DMP"):
+    with pytest.raises(tdmp.TdmpError, match="was fitted on another problem: it has DMP"):
         loaded.generate(queries, problem=other)
 
 
