@@ -184,10 +184,11 @@ def _experiment(args) -> None:
     if args.docs is not None:
         check_docs(args.name, args.docs)
     out = Path(args.out or f"results/{args.name}")
+    started = time.time()
     run_experiment(args.name, out)
     print(f"wrote {out / 'metrics.json'}, {out / 'table.md'} and figures in {out}")
     if args.docs is not None:
-        written = update_docs(args.name, out, args.docs)
+        written = update_docs(args.name, out, args.docs, since=started - 1.0)
         print(f"updated {written[0]} and {len(written) - 1} figure(s) in {written[0].parent}/img")
 
 

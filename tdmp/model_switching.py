@@ -111,6 +111,8 @@ class ModelSwitching(Generalizer):
         (eq. 26) per model, the faster approximation; its E-step sees LWR's collisions,
         which can split a problem that one task model serves.
     refine : {"qp", "pi2", "pibb", "pibb-cma", "none"}
+        (With ``refine_in_loop`` a sampling refiner draws the same noise in every EM round:
+        its seed is ``seed`` and the demonstration's index.)
     refine_in_loop : bool
         Refine again after every EM round, pulled towards the model predictions (eq. 28).
     neighbours : int, optional

@@ -17,8 +17,8 @@ average. They differ in which cost and which exploration:
   Isotropic exploration, decaying geometrically.
 * **PI^BB-CMA** (Stulp and Sigaud, "Path integral policy improvement with covariance matrix
   adaptation", ICML 2012): PI^BB whose exploration is a full covariance per DMP dimension,
-  updated by the same probabilities towards sum_k P_k eps_k eps_k' (eps_k measured from
-  the parameters the samples were drawn around),
+  updated by the same probabilities towards sum_k P_k eps_k eps_k' (eps_k measured from the
+  current mean, for reused rollouts too),
   Sigma <- (1 - c) Sigma + c sum_k P_k eps_k eps_k', with its eigenvalues bounded from below
   (``min_exploration`` of the initial standard deviation) as Stulp and Sigaud bound them, so
   that exploration cannot collapse before the cost is low; no extra decay. PI2-CMA replaces
@@ -64,6 +64,7 @@ from .refinement_cost import (
     DemoCost,
     RefinementResult,
     Refiner,
+    initial_weights,
 )
 from .validation import TdmpError, check_fraction, check_positive
 
@@ -104,10 +105,10 @@ class PI2(Refiner):
     reuse : int
         Best rollouts of the previous update weighted again with the next update's K.
     min_exploration : float
-        PI^BB-CMA: lower bound on the standard deviation along any direction, as a
+        PI^BB-CMA only: lower bound on the standard deviation along any direction, as a
         fraction of the initial one.
     covariance_rate : float
-        PI^BB-CMA: learning rate c of the covariance update, in (0, 1].
+        PI^BB-CMA only: learning rate c of the covariance update, in (0, 1].
     beta : float
         Task-cost weight in [0, 1] (as for :class:`tdmp.QPRefinement`).
     pull : float
@@ -135,6 +136,10 @@ class PI2(Refiner):
         if self.n_rollouts < 2:
             raise TdmpError("PI2 n_rollouts: need at least 2 rollouts per update")
         self.exploration = check_positive(exploration, "PI2 exploration")
+        if self.exploration < 1e-12:
+            raise TdmpError(f"PI2 exploration: {exploration!r} of the weight spread is below "
+                            f"the weights' floating-point resolution (it underflows to no "
+                            f"noise); give at least 1e-12")
         if variant not in VARIANTS:
             raise TdmpError(f"PI2 variant: expected one of {', '.join(VARIANTS)}, got "
                             f"{variant!r}")
@@ -176,13 +181,13 @@ class PI2(Refiner):
                pull_target=None, initial=None) -> RefinementResult:
         """Run ``n_updates`` updates on demonstration ``index`` (see the module docstring)."""
         started = time.perf_counter()
-        rng = np.random.default_rng(None if self.seed is None else [self.seed, index])
-        cost = self.cost(problem, index, normalisation, pull_target)
+        cost = self.cost(problem, index, normalisation, pull_target)   # validates index
+        rng = np.random.default_rng(None if self.seed is None else [self.seed, int(index)])
         norm = cost.normalisation
         d, n_basis = cost.shape
         clearance = problem.task.clearance + self.safety_margin * norm.length
-        theta = (cost.demo_weights if initial is None
-                 else np.asarray(initial, dtype=float).reshape(cost.shape)).copy()
+        theta = cost.demo_weights if initial is None else initial_weights(initial, cost.shape)
+        theta = theta.copy()
         std0 = self.exploration * np.sqrt(norm.weight_spread / (d * n_basis))
         exploration = _Exploration(self.variant, d, n_basis, std0,
                                    self.decay if self.decay is not None
@@ -222,6 +227,11 @@ class PI2(Refiner):
                 reused = (pool_params[order], pool_steps[order])
             history.append((rollouts, best.cost, best.min_clearance,
                             time.perf_counter() - started))
+        # The last update's mean has not been rolled out yet.
+        _, values = self._step_costs(cost, theta[None], clearance)
+        rollouts += 1
+        best.offer(theta[None], values["cost"], values["min_clearance"])
+        history.append((rollouts, best.cost, best.min_clearance, time.perf_counter() - started))
         return RefinementResult(
             weights=best.weights, cost=best.cost, min_clearance=best.min_clearance,
             feasible=best.min_clearance >= problem.task.clearance, rollouts=rollouts,
@@ -269,7 +279,7 @@ class _Exploration:
 
     def adapt(self, probabilities: np.ndarray, eps: np.ndarray) -> None:
         """PI^BB-CMA: Sigma_d <- (1 - c) Sigma_d + c sum_k P_k eps_kd eps_kd', eigenvalues
-        bounded below."""
+        bounded below (the bound decays with an explicit ``decay``, as the covariance does)."""
         if not self.adaptive:
             return
         c = self.covariance_rate
@@ -285,6 +295,7 @@ class _Exploration:
         if self.adaptive and self.rate != 1.0:
             self.covariance = self.covariance * self.rate**2
             self.factor = self.factor * self.rate
+            self.floor = self.floor * self.rate**2
 
 
 class _PerStepUpdate:
@@ -294,7 +305,9 @@ class _PerStepUpdate:
         dmp, times = problem.dmp, problem.times
         x = dmp.phase(times)
         g = dmp.forcing_basis(x)                                   # (T, n): g_i per step
-        psi = g / np.maximum(x[:, None], 1e-300)                   # normalised activations
+        # psi_j(t_i) of Theodorou et al. is read here as the normalised activation (the
+        # forcing basis without its phase factor), so that late basis functions still weigh.
+        psi = g / np.maximum(x[:, None], 1e-300)
         self.projection = np.einsum("ti,tj->tij", g, g) / np.maximum(
             np.sum(g * g, axis=1), 1e-300)[:, None, None]          # M_i for R = I
         n_t = times.size

@@ -48,6 +48,7 @@ from .refinement_cost import (
     RefinementResult,
     Refiner,
     cost_normalisation,
+    initial_weights,
     penetration_rows,
 )
 from .validation import TdmpError, check_fraction, check_positive, format_point
@@ -281,6 +282,8 @@ class QPRefinement(Refiner):
         key = (id(problem), cost.signature())
         cached = self._residual_jacobians.get(key)
         if cached is None or cached[0] is not problem:
+            if len(self._residual_jacobians) >= 64:   # bounded: it holds the problems
+                self._residual_jacobians.clear()
             cached = self._residual_jacobians[key] = (problem, cost.residual_jacobian())
         n_t = problem.times.size
         per_obstacle = min(self.constraint_rows, n_t)
@@ -336,8 +339,8 @@ class QPRefinement(Refiner):
         """
         context = self._context(problem, index, normalisation, None)
         cost = context.cost
-        w = (cost.demo_weights if weights is None else
-             np.asarray(weights, dtype=float)).ravel()
+        w = (cost.demo_weights if weights is None
+             else initial_weights(weights, cost.shape)).ravel()
         model = self._step_model(context, context.linearisation.evaluate(w),
                                  self.trust_region if delta is None else delta)
         qp = _FixedPatternQP(context.p, context.n_rows, settings=self.osqp)
@@ -372,8 +375,8 @@ class QPRefinement(Refiner):
             return point["cost"] + rho * max(clearance - point["min_clearance"], 0.0)
 
         linearisation = context.linearisation
-        w = (cost.demo_weights if initial is None else
-             np.asarray(initial, dtype=float).reshape(cost.shape)).ravel().copy()
+        w = (cost.demo_weights if initial is None
+             else initial_weights(initial, cost.shape)).ravel().copy()
         current = linearisation.evaluate(w)
         rollouts = 1
         history = [(rollouts, current["cost"], current["min_clearance"],
@@ -468,8 +471,11 @@ def line_search(problem, index: int, target, *, beta: float = 0.5,
     started = time.perf_counter()
     normalisation = normalisation or cost_normalisation(problem)
     cost = DemoCost(problem, index, normalisation, beta=beta)
-    target = np.asarray(target, dtype=float).reshape(cost.shape)
-    lambdas = np.linspace(0.0, 1.0, int(samples))
+    target = initial_weights(target, cost.shape)
+    samples = check_positive(samples, "line_search samples", integer=True)
+    if samples < 2:
+        raise TdmpError(f"line_search samples: need at least 2 (lambda 0 and 1), got {samples}")
+    lambdas = np.linspace(0.0, 1.0, samples)
     candidates = cost.demo_weights[None] + lambdas[:, None, None] * (target - cost.demo_weights)
     values = cost.evaluate(candidates)
     clearance = problem.task.clearance + safety_margin * normalisation.length

@@ -20,7 +20,7 @@ and tau the movement's duration,
 both dimensionless (tau ydot_T / L_q is the final speed relative to the mean speed). A is
 affine-quadratic in w (the rollout is affine), so the QP's Gauss-Newton model of it is exact.
 The defaults (:data:`END_WEIGHT`, :data:`END_VELOCITY_WEIGHT`) make an end error of 1 % of
-the path cost 1e-3 (against r = 0.5 at a demonstration) and a final speed of 3 % of the mean
+the path cost 0.1 (against r = 0.5 at a demonstration) and a final speed of 10 % of the mean
 speed as much.
 
 Everything is evaluated through :meth:`tdmp.TaskCost.residuals`: the QP refinement linearises
@@ -41,7 +41,7 @@ import numpy as np
 
 from .params import Parameterised
 from .task_cost import mean_path_length
-from .validation import TdmpError, check_fraction, check_positive
+from .validation import TdmpError, as_float_array, check_fraction, check_positive
 
 __all__ = ["CostNormalisation", "DemoCost", "Linearisation", "RefinementResult", "Refiner",
            "ResidualJacobian", "cost_normalisation", "penetration_rows"]
@@ -117,6 +117,15 @@ class RefinementResult:
     history: list = field(default_factory=list)
 
 
+def initial_weights(initial, shape: tuple) -> np.ndarray:
+    """Starting weights given to a refiner, checked against the DMP's (d, n_basis)."""
+    weights = as_float_array(initial, "refinement initial weights")
+    if weights.size != int(np.prod(shape)):
+        raise TdmpError(f"refinement initial weights: expected shape {shape}, got "
+                        f"{weights.shape}")
+    return weights.reshape(shape)
+
+
 def cost_normalisation(problem, weights: np.ndarray | None = None) -> CostNormalisation:
     """The scales of :class:`DemoCost`, from the (imitated) demonstrations of ``problem``."""
     from .task_regression import task_cost_terms
@@ -167,8 +176,10 @@ class DemoCost:
                  end_weight: float = END_WEIGHT,
                  end_velocity_weight: float = END_VELOCITY_WEIGHT):
         demos = problem.demos
-        if not 0 <= index < demos.n_demos:
-            raise TdmpError(f"demonstration index {index} out of range (M = {demos.n_demos})")
+        if (isinstance(index, bool) or not isinstance(index, (int, np.integer))
+                or not 0 <= index < demos.n_demos):
+            raise TdmpError(f"demonstration index: expected an integer in 0..{demos.n_demos - 1}"
+                            f", got {index!r}")
         shape = (demos.dim, problem.dmp.n_basis)
         self._setup(problem, index, demos.queries[index], demos.trajectories[index, 0],
                     demos.trajectories[index, -1], normalisation, beta,

@@ -270,8 +270,8 @@ def test_pi2_lowers_via_point_cost_from_a_bad_start(variant):
     # Same seed, same run.
     again = PI2(variant=variant, beta=0.9, n_updates=60, seed=7).refine(problem, 0)
     np.testing.assert_array_equal(result.weights, again.weights)
-    # Rollouts: K per update plus one noise-free evaluation per update.
-    assert result.rollouts == 60 * 11
+    # Rollouts: K per update plus one noise-free evaluation per update, and the last mean.
+    assert result.rollouts == 60 * 11 + 1
     # The QP reaches a cost at least as low on the same task.
     assert QPRefinement(beta=0.9).refine(problem, 0).cost <= result.cost + 1e-9
 
@@ -298,6 +298,20 @@ def test_refiner_settings_are_validated():
         make_refiner("sgd")
     with pytest.raises(TypeError):
         QPRefinement(trust=1.0)
+    problem = straight_problem()
+    for refiner in (QPRefinement(), PI2(n_updates=2, seed=0)):
+        with pytest.raises(tdmp.TdmpError, match="demonstration index: expected an integer"):
+            refiner.refine(problem, 1.5)
+        with pytest.raises(tdmp.TdmpError, match="demonstration index"):
+            refiner.refine(problem, 4)
+        with pytest.raises(tdmp.TdmpError, match=r"initial weights: expected shape \(2, 12\)"):
+            refiner.refine(problem, 0, initial=np.zeros(3))
+    with pytest.raises(tdmp.TdmpError, match="underflows"):
+        PI2(exploration=1e-320, seed=0)
+    with pytest.raises(tdmp.TdmpError, match="at least 2"):
+        line_search(problem, 0, problem.demo_weights()[1], samples=1)
+    with pytest.raises(tdmp.TdmpError, match="seed"):
+        PI2(seed=-1)
 
 
 def test_cli_refine_writes_contract_keys(tmp_path):

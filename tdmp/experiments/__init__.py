@@ -4,7 +4,7 @@ Each writes ``DIR/metrics.json``, ``DIR/table.md`` (a markdown table comparing t
 and paper-style PNG figures. The implementations live in :mod:`.comparison` (KR, LWR,
 task-oriented and model switching over dense query grids), :mod:`.regression` (KR vs LWR,
 Figs. 2 and 3), :mod:`.switching` (model switching's task M-step vs its LWR M-step) and
-:mod:`.refinement` (QP vs PI2 vs PI^BB).
+:mod:`.refinement` (the QP against PI2, PI^BB and PI^BB-CMA).
 """
 
 from __future__ import annotations
@@ -50,8 +50,8 @@ EXPERIMENTS = {
                                    "RBF-LWR, on the paper's scenarios and a generated family",
                                    "switching", ()),
     "refinement": Experiment("Algorithm 1 step 1: QP refinement (OSQP) vs PI2, PI^BB and "
-                             "PI^BB-CMA on "
-                             "the paper's problems and crossing demos", "refinement", (),
+                             "PI^BB-CMA on the paper's problems, crossing demos and a "
+                             "generated family", "refinement", (),
                              doc="refinement.md"),
 }
 
@@ -91,12 +91,13 @@ def check_docs(name: str, docs) -> tuple[Path, str, str]:
     return page, head, rest.split(end)[1]
 
 
-def update_docs(name: str, out, docs) -> list[Path]:
+def update_docs(name: str, out, docs, since: float | None = None) -> list[Path]:
     """Put what experiment ``name`` wrote into ``out`` into the documentation in ``docs``.
 
     The table (``out/table.md``) replaces what stands between :func:`markers` in
-    ``docs/<page>``, and every figure ``out/*.png`` is copied to ``docs/img/``. Returns the
-    files written.
+    ``docs/<page>``, and every figure ``out/*.png`` (written at or after the time ``since``,
+    when given: not a stale figure of an earlier run) is copied to ``docs/img/``. Returns
+    the files written.
     """
     import shutil
 
@@ -111,6 +112,8 @@ def update_docs(name: str, out, docs) -> list[Path]:
     images = docs / "img"
     images.mkdir(exist_ok=True)
     for figure in sorted(out.glob("*.png")):
+        if since is not None and figure.stat().st_mtime < since:
+            continue
         shutil.copyfile(figure, images / figure.name)
         written.append(images / figure.name)
     atomic_write(page, lambda handle: handle.write(updated.encode()))
