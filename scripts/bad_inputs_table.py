@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 import sys
 import tempfile
 from pathlib import Path
@@ -43,6 +44,18 @@ EDGE_CASES = ("\n## Numerical edge cases (tests/test_edge_cases.py)\n\n"
 
 
 def run(name, build):
+    """One case in a fresh directory; the environment and working directory are restored
+    after it (some cases change them, as a problem file may)."""
+    environment, cwd = os.environ.copy(), os.getcwd()
+    try:
+        return _run(build)
+    finally:
+        os.environ.clear()
+        os.environ.update(environment)
+        os.chdir(cwd)
+
+
+def _run(build):
     with tempfile.TemporaryDirectory() as tmp:
         with contextlib.redirect_stdout(io.StringIO()):
             argv = build(Path(tmp))
@@ -62,14 +75,20 @@ def main_table() -> None:
     rows = ["| bad input | command | exit | output file | message |", "|---|---|---|---|---|"]
     for name, build in CASES.items():
         command, code, written, message = run(name, build)
+        if code in (0, None) or written or len(message.splitlines()) != 1:
+            raise SystemExit(f"case {name!r} is not handled cleanly (exit {code}, output "
+                             f"{written}, message {message!r}); fix it before the table")
         cell = message.replace("|", "\\|")
         rows.append(f"| {name} | `tdmp {command}` | {code} | {'yes' if written else 'none'} | "
                     f"{cell} |")
     text = ("# Bad inputs and what they get\n\n"
             "Every case of `tests/bad_inputs.py`, run through the command line by\n"
             "`python scripts/bad_inputs_table.py` (which wrote this page) and checked by\n"
-            "`tests/test_bad_inputs.py`: one line on stderr, no traceback, a non-zero exit and\n"
-            "no output file. Temporary paths are shown as `<tmp>`.\n\n"
+            "`tests/test_bad_inputs.py`: one line on stderr, no traceback, a non-zero exit, no\n"
+            "output file, no temporary file left and no input changed. Temporary paths are\n"
+            "shown as `<tmp>`. What argv alone cannot drive (SIGTERM while writing, SIGTERM to\n"
+            "a sweep and its workers, a file size limit, a read-only directory, the umask, a\n"
+            "problem file that changes directory) is in `tests/test_signals_and_files.py`.\n\n"
             + "\n".join(rows) + "\n" + EDGE_CASES)
     atomic_write(ROOT / "docs" / "bad_inputs.md", lambda f: f.write(text.encode()))
     print(f"wrote docs/bad_inputs.md ({len(CASES)} cases)")

@@ -59,8 +59,14 @@ def _resolve_paths(args) -> None:
         value = getattr(args, name, None)
         if value is None:
             continue
+        if not value:
+            raise TdmpError(f"--{name}: empty; give a path")
         if "\0" in value:
             raise TdmpError(f"--{name}: contains a NUL character")
+        too_long = [part for part in Path(value).parts if len(part.encode()) > 255]
+        if too_long:
+            raise TdmpError(f"--{name}: the name {too_long[0][:40]}... is longer than a file "
+                            f"name can be (255 bytes)")
         if name == "out" and args.command in _FILE_OUTPUT and value.endswith(("/", os.sep)):
             raise TdmpError(f"--out {value}: names a directory; give a file name (say "
                             f"{value}model.npz)")

@@ -29,7 +29,7 @@ from .dmp import DMP
 from .io import write_npz
 from .params import Parameterised
 from .problem import Problem
-from .validation import TdmpError, as_float_array, exception_line
+from .validation import TdmpError, as_float_array, check_memory, exception_line
 
 __all__ = ["MODEL_FORMAT", "MODEL_VERSION", "Generalizer", "Generated", "load_model",
            "make_estimator"]
@@ -175,6 +175,10 @@ class Generalizer(Parameterised, ABC):
         """
         queries = self._queries(queries)
         problem = self._problem_for(problem)
+        # Trajectories, task-space paths and the rollout's temporaries: about six arrays of
+        # (n, T, d) floats.
+        check_memory(6.0 * 8 * len(queries) * self.times_.size * max(self.dim_, 2),
+                     f"generate for {len(queries)} queries")
         weights, starts, goals = self.movement_parameters(
             problem, queries, self._predict_targets(queries))
         trajectories = self.dmp_.rollout(weights, starts, goals, self.times_)
@@ -325,6 +329,8 @@ def load_model(path) -> Generalizer:
         If the file is missing, not a tdmp model, of another format version, or corrupt.
     """
     path = Path(path)
+    if path.is_dir():
+        raise TdmpError(f"{path}: is a directory, expected a model file (.npz)")
     if not path.is_file():
         raise TdmpError(f"{path}: no such model file")
     try:
@@ -355,7 +361,9 @@ def load_model(path) -> Generalizer:
     try:
         model = cls(**meta["params"])
         model.dmp_ = DMP(**meta["dmp"])
-        model.times_ = as_float_array(times, f"{path}: times", ndim=1)
+        if times is None:
+            raise TdmpError("no 'times' entry")
+        model.times_ = as_float_array(times, "times", ndim=1)
         model.query_dim_ = int(meta["query_dim"])
         model.dim_ = int(meta["dim"])
         model.goal_regressed_ = bool(meta["goal_regressed"])

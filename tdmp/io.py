@@ -22,11 +22,16 @@ def atomic_write(path, write: Callable, *, binary: bool = True) -> Path:
     ``write`` leaves any existing file at ``path`` untouched.
     """
     path = Path(path)
-    if path.is_dir():
-        raise TdmpError(f"{path}: is a directory, expected a file name")
     directory = path.parent if str(path.parent) else Path(".")
-    if not directory.is_dir():
-        raise TdmpError(f"{path}: directory {directory} does not exist")
+    try:
+        if path.is_dir():
+            raise TdmpError(f"{path}: is a directory, expected a file name")
+        if directory.exists() and not directory.is_dir():
+            raise TdmpError(f"{path}: {directory} is a file, not a directory")
+        if not directory.is_dir():
+            raise TdmpError(f"{path}: directory {directory} does not exist")
+    except OSError as exc:   # a name too long, a loop of symlinks
+        raise TdmpError(f"{path}: cannot write here ({exc.strerror or exc})") from None
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
     except OSError as exc:
@@ -88,6 +93,8 @@ def read_npz(path, required: dict[str, int | tuple[int, ...]]) -> dict[str, np.n
         Naming the file, and the key where one is at fault.
     """
     path = Path(path)
+    if path.is_dir():
+        raise TdmpError(f"{path}: is a directory, expected an .npz file")
     if not path.is_file():
         raise TdmpError(f"{path}: no such file")
     if not zipfile.is_zipfile(path):
@@ -126,6 +133,8 @@ def read_queries(path, query_dim: int | None = None) -> np.ndarray:
     ndarray, shape (n, k)
     """
     path = Path(path)
+    if path.is_dir():
+        raise TdmpError(f"{path}: is a directory, expected a queries file (.csv)")
     if not path.is_file():
         raise TdmpError(f"{path}: no such file")
     try:

@@ -63,6 +63,12 @@ class Demonstrations:
                             f"{self.times.size}")
         if m == 0:
             raise TdmpError(f"{src}: contains no demonstrations")
+        if self.trajectories.shape[2] == 0:
+            raise TdmpError(f"{src}: trajectories have shape {self.trajectories.shape}: "
+                            f"movements of zero dimensions")
+        if self.queries.shape[1] == 0:
+            raise TdmpError(f"{src}: queries have shape {self.queries.shape}: queries of zero "
+                            f"dimensions")
 
     @property
     def n_demos(self) -> int:
@@ -209,8 +215,8 @@ class Task:
             try:
                 return self._check_obstacles(found, "Task obstacles")
             except TdmpError as exc:
-                raise TdmpError(str(exc).replace("Task obstacles", "Task obstacles at query "
-                                                 f"{format_point(q)}", 1)) from None
+                raise TdmpError(f"Task obstacles at query {format_point(q)}: the function "
+                                f"returned {str(exc).split(': ', 1)[-1]}") from None
         return self.obstacles
 
     def to_task_space(self, trajectories) -> np.ndarray:
@@ -234,6 +240,8 @@ class Task:
         if paths.shape[-1] != 2 and self.has_obstacles:
             raise TdmpError(f"obstacles are planar, but the task-space paths have "
                             f"{paths.shape[-1]} dimensions; give a 2-D DMP or a task_space")
+        if not callable(self.obstacles):   # the same obstacles everywhere: one batched call
+            return min_signed_distance(self.obstacles, paths)
         return np.stack([min_signed_distance(self.obstacles_for(q), path)
                          for q, path in zip(queries, paths)])
 
@@ -312,6 +320,8 @@ def load_problem(path) -> Problem:
         If the file is missing, raises, or defines no :class:`Problem` named ``problem``.
     """
     path = Path(path)
+    if path.is_dir():
+        raise TdmpError(f"{path}: is a directory, expected a problem file (.py)")
     if not path.is_file():
         raise TdmpError(f"{path}: no such problem file")
     try:

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from .io import ensure_directory
-from .validation import TdmpError, exception_line
+from .validation import TdmpError, check_memory, exception_line
 
 __all__ = ["SweepTask", "load_sweep", "read_results", "run_sweep", "run_task"]
 
@@ -136,6 +136,8 @@ def load_sweep(path) -> list[SweepTask]:
                 raise TdmpError(f"{path}: [params.{method}] {name} is an empty list (no "
                                 f"value to sweep)")
     resolved = [_problem_path(p, path.parent) for p in problems]
+    for entry in resolved:
+        _check_grid_size(entry, grid, path)
     tasks = []
     for method in methods:
         if method not in method_names():
@@ -156,6 +158,21 @@ def load_sweep(path) -> list[SweepTask]:
     if not tasks:
         raise TdmpError(f"{path}: the sweep has no tasks")
     return tasks
+
+
+def _check_grid_size(entry: str, grid: int, path: Path) -> None:
+    """Refuse a grid whose movements would not fit in memory, before any task runs."""
+    from .problem import load_problem
+    from .scenarios import SCENARIOS, scenario_path
+
+    problem = load_problem(scenario_path(entry) if entry in SCENARIOS else entry)
+    k = problem.task.query_dim
+    try:
+        check_memory(float(grid) ** k * problem.times.size * problem.demos.dim * 8 * 6,
+                     f"grid = {grid} on {entry} ({k}-D queries, {float(grid) ** k:.3g} "
+                     f"movements)")
+    except TdmpError as exc:
+        raise TdmpError(f"{path}: [sweep] {exc}") from None
 
 
 def run_task(task: SweepTask) -> dict:
@@ -239,6 +256,15 @@ def run_sweep(tasks: list[SweepTask], out, *, workers: int = 1, scheduler: str |
     KeyboardInterrupt
         After writing what finished (a rerun resumes).
     """
+    client = _connect(scheduler) if scheduler is not None and tasks else None
+    try:
+        return _run(tasks, out, workers, client, progress)
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _run(tasks, out, workers, client, progress) -> list[dict]:
     from tqdm import tqdm
 
     out = ensure_directory(out)
@@ -253,7 +279,7 @@ def run_sweep(tasks: list[SweepTask], out, *, workers: int = 1, scheduler: str |
                desc="sweep", unit="task", file=sys.stderr)
     fd = os.open(results_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
     try:
-        for record in _execute(todo, workers, scheduler):
+        for record in _execute(todo, workers, client):
             _append(fd, record)
             bar.update(1)
     finally:
@@ -262,32 +288,36 @@ def run_sweep(tasks: list[SweepTask], out, *, workers: int = 1, scheduler: str |
     return read_results(results_path)
 
 
-def _execute(tasks, workers: int, scheduler: str | None):
+def _connect(scheduler: str):
+    """A Dask client of the scheduler at ``scheduler`` (before any output is written)."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise TdmpError("--scheduler needs Dask's distributed package: pip install "
+                        "'tdmp[dask]'") from None
+    try:
+        return Client(scheduler, timeout=10)
+    except (OSError, TimeoutError) as exc:
+        raise TdmpError(f"--scheduler {scheduler}: cannot connect ({exception_line(exc)})"
+                        ) from None
+    except Exception as exc:  # distributed parses addresses in many ways
+        raise TdmpError(f"--scheduler {scheduler}: not a scheduler address "
+                        f"({exception_line(exc)})") from None
+
+
+def _execute(tasks, workers: int, client):
     """Yield results as tasks finish, in local processes or on a Dask cluster."""
     if not tasks:
         return
-    if scheduler is not None:
+    if client is not None:
+        from distributed import as_completed
+
+        futures = [client.submit(run_task, task, pure=False) for task in tasks]
         try:
-            from distributed import Client, as_completed
-        except ImportError:
-            raise TdmpError("--scheduler needs Dask's distributed package: pip install "
-                            "'tdmp[dask]'") from None
-        try:
-            client = Client(scheduler, timeout=10)
-        except (OSError, TimeoutError) as exc:
-            raise TdmpError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
-        except Exception as exc:  # distributed parses addresses in many ways
-            raise TdmpError(f"--scheduler {scheduler}: not a scheduler address "
-                            f"({exception_line(exc)})") from None
-        try:
-            futures = [client.submit(run_task, task, pure=False) for task in tasks]
-            try:
-                for future in as_completed(futures):
-                    yield future.result()
-            finally:
-                client.cancel(futures)
+            for future in as_completed(futures):
+                yield future.result()
         finally:
-            client.close()
+            client.cancel(futures)
         return
     import multiprocessing
 

@@ -43,12 +43,16 @@ def as_float_array(value, name: str, *, ndim: int | tuple[int, ...] | None = Non
     numpy.ndarray
         A float64 array (a copy only where conversion needs one).
     """
-    if np.iscomplexobj(value):
-        raise TdmpError(f"{name}: complex numbers are not accepted (real values expected)")
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise TdmpError(f"{name}: expected numbers, got {type(value).__name__} ({exc})") from None
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        array = value   # the common case, on every query of a dense grid: no conversion
+    else:
+        if np.iscomplexobj(value):
+            raise TdmpError(f"{name}: complex numbers are not accepted (real values expected)")
+        try:
+            array = np.asarray(value, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise TdmpError(f"{name}: expected numbers, got {type(value).__name__} ({exc})"
+                            ) from None
     if shape is not None:
         if array.ndim != len(shape) or any(
             want is not None and want != got for want, got in zip(shape, array.shape)
@@ -62,7 +66,7 @@ def as_float_array(value, name: str, *, ndim: int | tuple[int, ...] | None = Non
             raise TdmpError(
                 f"{name}: expected {wanted} dimension(s), got {array.ndim} (shape {array.shape})"
             )
-    if finite and not np.all(np.isfinite(array)):
+    if finite and not np.isfinite(array).all():
         bad = np.argwhere(~np.isfinite(array))[0]
         where = f" at index {tuple(int(i) for i in bad)}" if array.ndim else ""
         raise TdmpError(f"{name}: contains NaN or infinity{where}")

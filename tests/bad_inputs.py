@@ -294,5 +294,614 @@ def case_experiment_unknown(tmp):
     return ["experiment", "fig99", "--out", str(tmp / "out")]
 
 
+
+# ---------------------------------------------------------------- round two (issue 14)
+CUSTOM_TEMPLATE = """
+import numpy as np
+import tdmp
+from pathlib import Path
+
+demos = tdmp.Demonstrations.load(Path(__file__).with_name("demos.npz"))
+{before}
+task = tdmp.Task(start={start}, goal={goal}, obstacles={obstacles},
+                 query_bounds={bounds}, clearance={clearance}{task_extra})
+problem = tdmp.Problem(dmp={dmp}, task=task, demos=demos)
+{after}
+"""
+
+
+def _custom(tmp: Path, *, before="", after="", start="np.zeros(2)",
+            goal="lambda q: np.array([q[0], 8.0])",
+            obstacles="[tdmp.Circle(center=(0.0, 4.0), radius=0.8)]", bounds="[(0.5, 2.0)]",
+            clearance="0.05", task_extra="", dmp="tdmp.DMP(n_basis=8)", demos=True) -> Path:
+    if demos and not (tmp / "demos.npz").exists():
+        _good_demos(tmp)
+    (tmp / "problem.py").write_text(CUSTOM_TEMPLATE.format(
+        before=before, after=after, start=start, goal=goal, obstacles=obstacles, bounds=bounds,
+        clearance=clearance, task_extra=task_extra, dmp=dmp))
+    return tmp / "problem.py"
+
+
+def _generate_with(tmp: Path, queries="1.25\n", **problem) -> list[str]:
+    """A KR model of the good problem, then the problem file replaced by a variant (same DMP
+    and times) whose functions fail at queries that are not a demonstration's."""
+    model = _model(tmp)
+    _custom(tmp, **problem)
+    return _generate(tmp, model, queries)
+
+
+def _write_problem(tmp: Path, text: str) -> list[str]:
+    (tmp / "problem.py").write_text(text)
+    return _fit(tmp / "problem.py", tmp, method="kr")
+
+
+def _sweep(tmp: Path, text: str, *extra) -> list[str]:
+    (tmp / "sweep.toml").write_text(text)
+    return ["sweep", str(tmp / "sweep.toml"), "--out", str(tmp / "out"), "--quiet", *extra]
+
+
+GOOD_SWEEP = "[sweep]\nproblems = ['boundary']\nmethods = ['kr']\n"
+
+
+def _model_with(tmp: Path, change) -> list[str]:
+    """A KR model whose file is rewritten by ``change(arrays, meta)``."""
+    model = _model(tmp)
+    with np.load(model) as data:
+        arrays = dict(data)
+    meta = json.loads(str(arrays["meta"]))
+    text = change(arrays, meta)
+    arrays["meta"] = np.array(text if isinstance(text, str) else json.dumps(meta))
+    np.savez(model, **arrays)
+    return _generate(tmp, model, "1.0\n")
+
+
+# Outputs that would replace an input.
+def case_out_is_the_problem_file(tmp):
+    return ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / "problem.py")]
+
+
+def case_out_is_the_demonstrations_file(tmp):
+    return ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / "demos.npz")]
+
+
+def case_out_is_the_queries_file(tmp):
+    argv = _generate(tmp, _model(tmp), "1.0\n")
+    return argv[:-1] + [str(tmp / "queries.csv")]
+
+
+def case_out_is_the_model_file(tmp):
+    argv = _generate(tmp, _model(tmp), "1.0\n")
+    return argv[:-1] + [str(tmp / "model.npz")]
+
+
+def case_refine_out_is_the_demonstrations_file(tmp):
+    return ["refine", str(_setup(tmp)), "--method", "qp", "--out", str(tmp / "demos.npz")]
+
+
+def case_out_is_the_problem_through_a_symlink(tmp):
+    problem = _setup(tmp)
+    (tmp / "link.py").symlink_to(problem)
+    return ["fit", str(problem), "--method", "kr", "--out", str(tmp / "link.py")]
+
+
+def case_out_ends_with_a_slash(tmp):
+    return ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / "outdir") + "/"]
+
+
+def case_out_under_proc(tmp):
+    return ["fit", str(_setup(tmp)), "--method", "kr", "--out", "/proc/tdmp-out.npz"]
+
+
+def case_out_name_too_long(tmp):
+    return ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / ("o" * 300))]
+
+
+def case_out_parent_is_a_file(tmp):
+    problem = _setup(tmp)
+    return ["fit", str(problem), "--method", "kr", "--out", str(problem / "model.npz")]
+
+
+def case_out_empty_string(tmp):
+    return ["fit", str(_setup(tmp)), "--method", "kr", "--out", ""]
+
+
+# The problem's own functions failing after the file loaded.
+def case_goal_raises_at_a_new_query(tmp):
+    return _generate_with(tmp, goal="lambda q: np.array([q[0], 8.0]) if q[0] in (0.5, 1.0, "
+                                    "1.5, 2.0) else 1 / 0")
+
+
+def case_goal_wrong_length_at_a_new_query(tmp):
+    return _generate_with(tmp, goal="lambda q: np.array([q[0], 8.0] + [0.0] * (q[0] not in "
+                                    "(0.5, 1.0, 1.5, 2.0)))")
+
+
+def case_goal_returns_text_at_a_new_query(tmp):
+    return _generate_with(tmp, goal="lambda q: np.array([q[0], 8.0]) if q[0] in (0.5, 1.0, "
+                                    "1.5, 2.0) else 'north'")
+
+
+def case_goal_returns_nan_at_a_new_query(tmp):
+    return _generate_with(tmp, goal="lambda q: np.array([q[0], 8.0 if q[0] in (0.5, 1.0, 1.5, "
+                                    "2.0) else np.nan])")
+
+
+def case_goal_calls_sys_exit(tmp):
+    return _generate_with(tmp, before="import sys", goal="lambda q: np.array([q[0], 8.0]) "
+                          "if q[0] in (0.5, 1.0, 1.5, 2.0) else sys.exit(3)")
+
+
+def case_start_raises_at_a_new_query(tmp):
+    return _generate_with(tmp, start="lambda q: np.zeros(2) if q[0] in (0.5, 1.0, 1.5, 2.0) "
+                                     "else {}['missing']")
+
+
+def case_obstacles_raise_at_a_new_query(tmp):
+    return _generate_with(tmp, obstacles="lambda q: [tdmp.Circle((0.0, 4.0), 0.8)] if q[0] in "
+                                         "(0.5, 1.0, 1.5, 2.0) else [][1]")
+
+
+def case_obstacles_not_obstacles_at_a_new_query(tmp):
+    return _generate_with(tmp, obstacles="lambda q: [tdmp.Circle((0.0, 4.0), 0.8)] if q[0] in "
+                                         "(0.5, 1.0, 1.5, 2.0) else ['rock']")
+
+
+def case_obstacles_exception_without_message(tmp):
+    return _generate_with(tmp, before="class Silent(Exception):\n    pass\n"
+                          "def rocks(q):\n    if q[0] not in (0.5, 1.0, 1.5, 2.0):\n"
+                          "        raise Silent()\n    return [tdmp.Circle((0.0, 4.0), 0.8)]",
+                          obstacles="rocks")
+
+
+def case_obstacles_exception_whose_str_raises(tmp):
+    return _generate_with(tmp, before="class Odd(Exception):\n    def __str__(self):\n"
+                          "        raise RuntimeError('no')\n"
+                          "def rocks(q):\n    if q[0] not in (0.5, 1.0, 1.5, 2.0):\n"
+                          "        raise Odd()\n    return [tdmp.Circle((0.0, 4.0), 0.8)]",
+                          obstacles="rocks")
+
+
+def case_via_points_function_raises(tmp):
+    _custom(tmp, task_extra=", cost=tdmp.TaskCost(via_points=lambda q: 1 / 0)")
+    return ["refine", str(tmp / "problem.py"), "--method", "qp", "--out", str(tmp / "out.npz")]
+
+
+def case_via_points_function_returns_junk(tmp):
+    _custom(tmp, task_extra=", cost=tdmp.TaskCost(via_points=lambda q: [(0.5,)])")
+    return ["refine", str(tmp / "problem.py"), "--method", "qp", "--out", str(tmp / "out.npz")]
+
+
+def case_task_goal_function_raises(tmp):
+    _custom(tmp, task_extra=", cost=tdmp.TaskCost(task_goal=lambda q: q[5])")
+    return ["refine", str(tmp / "problem.py"), "--method", "pibb", "--out",
+            str(tmp / "out.npz")]
+
+
+# Problem files that leave through the back door.
+def case_problem_calls_sys_exit_0(tmp):
+    return _write_problem(tmp, "import sys\nsys.exit(0)\n")
+
+
+def case_problem_raises_systemexit_with_text(tmp):
+    return _write_problem(tmp, "raise SystemExit('bye')\n")
+
+
+def case_problem_raises_generatorexit(tmp):
+    return _write_problem(tmp, "raise GeneratorExit\n")
+
+
+def case_problem_exception_str_raises(tmp):
+    return _write_problem(tmp, "class E(Exception):\n    def __str__(self):\n"
+                               "        raise ValueError('inner')\nraise E()\n")
+
+
+def case_problem_message_starts_with_newline(tmp):
+    return _write_problem(tmp, "raise ValueError('\\n\\nthe detail is here')\n")
+
+
+def case_problem_recursion(tmp):
+    return _write_problem(tmp, "def f():\n    return f()\nf()\n")
+
+
+def case_problem_imports_missing_module(tmp):
+    return _write_problem(tmp, "import tdmp_no_such_module\n")
+
+
+def case_problem_is_none(tmp):
+    return _write_problem(tmp, "problem = None\n")
+
+
+def case_problem_file_empty(tmp):
+    return _write_problem(tmp, "")
+
+
+def case_problem_file_is_a_directory(tmp):
+    (tmp / "problem.py").mkdir()
+    return _fit(tmp / "problem.py", tmp, method="kr")
+
+
+def case_problem_file_binary(tmp):
+    (tmp / "problem.py").write_bytes(b"\x00\xff\xfe garbage \x00")
+    return _fit(tmp / "problem.py", tmp, method="kr")
+
+
+def case_problem_file_not_utf8(tmp):
+    (tmp / "problem.py").write_bytes(b"x = '\xe9'\n")
+    return _fit(tmp / "problem.py", tmp, method="kr")
+
+
+def case_problem_memory_error(tmp):
+    return _write_problem(tmp, "raise MemoryError('cannot allocate')\n")
+
+
+# Sizes that would exhaust memory.
+def case_dmp_huge_n_basis(tmp):
+    return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=200000)"), tmp, method="kr")
+
+
+def case_dmp_huge_substeps(tmp):
+    return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, substeps=10**9)"), tmp, method="kr")
+
+
+def case_sweep_grid_too_large(tmp):
+    return _sweep(tmp, "[sweep]\nproblems = ['ellipse_outlier']\nmethods = ['kr']\n"
+                       "grid = 100000\n")
+
+
+def case_memory_budget_not_a_number(tmp, monkeypatch=None):
+    import os
+
+    os.environ["TDMP_MAX_MEMORY_GB"] = "lots"   # removed again by the test's cleanup
+    return _fit(_setup(tmp), tmp, method="kr")
+
+
+# Degenerate settings.
+def case_dmp_tiny_tau(tmp):
+    return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, tau=1e-12)"), tmp, method="kr")
+
+
+def case_dmp_tau_nan(tmp):
+    return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, tau=float('nan'))"), tmp, method="kr")
+
+
+def case_dmp_goal_scaling_not_bool(tmp):
+    return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, goal_scaling='yes')"), tmp, method="kr")
+
+
+def case_dmp_unknown_setting(tmp):
+    return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, basis=8)"), tmp, method="kr")
+
+
+def case_demos_zero_dimensions(tmp):
+    _good_demos(tmp, trajectories=np.zeros((4, TIMES.size, 0)))
+    return _fit(_problem(tmp), tmp, method="kr")
+
+
+def case_demos_zero_query_dimensions(tmp):
+    _good_demos(tmp, queries=np.zeros((4, 0)))
+    return _fit(_problem(tmp), tmp, method="kr")
+
+
+def case_demos_complex(tmp):
+    _good_demos(tmp, trajectories=_paths([0.5, 1.0, 1.5, 2.0]) * (1 + 1e-3j))
+    return _fit(_problem(tmp), tmp, method="kr")
+
+
+def case_demos_strings(tmp):
+    _good_demos(tmp, queries=np.array([["a"], ["b"], ["c"], ["d"]]))
+    return _fit(_problem(tmp), tmp, method="kr")
+
+
+def case_demos_object_array(tmp):
+    _good_demos(tmp, queries=np.array([[0.5], [1.0], [None], [2.0]], dtype=object))
+    return _fit(_problem(tmp), tmp, method="kr")
+
+
+def case_demos_empty_file(tmp):
+    (tmp / "demos.npz").write_bytes(b"")
+    return _fit(_problem(tmp), tmp, method="kr")
+
+
+def case_demos_no_demonstrations(tmp):
+    _good_demos(tmp, queries=np.zeros((0, 1)), trajectories=np.zeros((0, TIMES.size, 2)))
+    return _fit(_problem(tmp), tmp, method="kr")
+
+
+def case_demos_one_sample_time(tmp):
+    _good_demos(tmp, trajectories=_paths([0.5, 1.0, 1.5, 2.0])[:, :1], times=TIMES[:1])
+    return _fit(_problem(tmp), tmp, method="kr")
+
+
+def case_demos_queries_3d(tmp):
+    _good_demos(tmp, queries=np.zeros((4, 1, 1)))
+    return _fit(_problem(tmp), tmp, method="kr")
+
+
+def case_demos_is_a_directory(tmp):
+    (tmp / "demos.npz").mkdir()
+    return _fit(_problem(tmp), tmp, method="kr")
+
+
+def case_negative_seed(tmp):
+    return ["fit", str(_setup(tmp)), "--method", "kr", "--seed", "-1", "--out",
+            str(tmp / "out.npz")]
+
+
+def case_seed_not_an_integer(tmp):
+    return ["fit", str(_setup(tmp)), "--method", "kr", "--seed", "1.5", "--out",
+            str(tmp / "out.npz")]
+
+
+def case_refine_negative_seed(tmp):
+    return ["refine", str(_setup(tmp)), "--method", "pibb", "--seed", "-7", "--out",
+            str(tmp / "out.npz")]
+
+
+def case_clearance_nan(tmp):
+    return _fit(_custom(tmp, clearance="float('nan')"), tmp, method="kr")
+
+
+def case_bounds_nan(tmp):
+    return _fit(_custom(tmp, bounds="[(0.5, float('nan'))]"), tmp, method="kr")
+
+
+def case_bounds_three_columns(tmp):
+    return _fit(_custom(tmp, bounds="[(0.5, 1.0, 2.0)]"), tmp, method="kr")
+
+
+def case_bounds_empty(tmp):
+    return _fit(_custom(tmp, bounds="[]"), tmp, method="kr")
+
+
+def case_obstacles_a_string(tmp):
+    return _fit(_custom(tmp, obstacles="'rocks'"), tmp, method="kr")
+
+
+def case_circle_negative_radius(tmp):
+    return _fit(_custom(tmp, obstacles="[tdmp.Circle((0.0, 4.0), -1.0)]"), tmp, method="kr")
+
+
+def case_ellipse_zero_radius(tmp):
+    return _fit(_custom(tmp, obstacles="[tdmp.Ellipse((0.0, 4.0), (1.0, 0.0))]"), tmp,
+                method="kr")
+
+
+def case_task_cost_negative_weight(tmp):
+    return _fit(_custom(tmp, task_extra=", cost=tdmp.TaskCost(acceleration=-1.0)"), tmp,
+                method="kr")
+
+
+def case_task_cost_malformed_via_points(tmp):
+    return _fit(_custom(tmp, task_extra=", cost=tdmp.TaskCost(via_points=[(0.5, 'x')])"), tmp,
+                method="kr")
+
+
+def case_task_start_none(tmp):
+    return _fit(_custom(tmp, start="None"), tmp, method="kr")
+
+
+def case_task_space_not_an_arm(tmp):
+    return _fit(_custom(tmp, task_extra=", task_space='arm'"), tmp, method="kr")
+
+
+# Model files valid as zips but wrong inside.
+def case_model_targets_disagree_with_meta(tmp):
+    def change(arrays, meta):
+        arrays["fitted_targets"] = arrays["fitted_targets"][:, :5]
+    return _model_with(tmp, change)
+
+
+def case_model_meta_nested_deep(tmp):
+    return _model_with(tmp, lambda arrays, meta: "[" * 200000 + "]" * 200000)
+
+
+def case_model_meta_not_json(tmp):
+    return _model_with(tmp, lambda arrays, meta: "{not json")
+
+
+def case_model_meta_a_list(tmp):
+    return _model_with(tmp, lambda arrays, meta: "[1, 2, 3]")
+
+
+def case_model_fitted_info_wrong_type(tmp):
+    def change(arrays, meta):
+        meta["fitted"] = [1, 2]
+    return _model_with(tmp, change)
+
+
+def case_model_bandwidth_zero(tmp):
+    def change(arrays, meta):
+        arrays["fitted_bandwidth"] = np.zeros_like(arrays["fitted_bandwidth"])
+    return _model_with(tmp, change)
+
+
+def case_model_bandwidth_negative(tmp):
+    def change(arrays, meta):
+        arrays["fitted_bandwidth"] = -arrays["fitted_bandwidth"]
+    return _model_with(tmp, change)
+
+
+def case_model_array_nan(tmp):
+    def change(arrays, meta):
+        arrays["fitted_targets"] = arrays["fitted_targets"] * np.nan
+    return _model_with(tmp, change)
+
+
+def case_model_params_unknown(tmp):
+    def change(arrays, meta):
+        meta["params"]["kernel"] = "gauss"
+    return _model_with(tmp, change)
+
+
+def case_model_params_wrong_type(tmp):
+    def change(arrays, meta):
+        meta["params"]["bandwidth_factor"] = "wide"
+    return _model_with(tmp, change)
+
+
+def case_model_dmp_params_invalid(tmp):
+    def change(arrays, meta):
+        meta["dmp"]["n_basis"] = -3
+    return _model_with(tmp, change)
+
+
+def case_model_dims_zero(tmp):
+    def change(arrays, meta):
+        meta["dim"] = 0
+    return _model_with(tmp, change)
+
+
+def case_model_times_missing(tmp):
+    def change(arrays, meta):
+        del arrays["times"]
+    return _model_with(tmp, change)
+
+
+def case_model_queries_disagree_with_targets(tmp):
+    def change(arrays, meta):
+        arrays["fitted_queries"] = arrays["fitted_queries"][:2]
+    return _model_with(tmp, change)
+
+
+def case_model_is_a_directory(tmp):
+    _setup(tmp)
+    (tmp / "model.npz").mkdir()
+    return _generate(tmp, tmp / "model.npz", "1.0\n")
+
+
+def case_model_other_sample_times(tmp):
+    model = _model(tmp)
+    times = np.linspace(0.0, 1.0, 70)
+    queries = np.array([[0.5], [1.0], [1.5], [2.0]])
+    s = times**3 * (10 - 15 * times + 6 * times**2)
+    paths = np.stack([np.stack([q * s, 8.0 * s], axis=1) for q in queries[:, 0]])
+    np.savez(tmp / "demos.npz", queries=queries, trajectories=paths, times=times)
+    return _generate(tmp, model, "1.0\n")
+
+
+# Sweeps.
+def case_sweep_file_is_a_directory(tmp):
+    (tmp / "sweep.toml").mkdir()
+    return ["sweep", str(tmp / "sweep.toml"), "--out", str(tmp / "out")]
+
+
+def case_sweep_results_is_a_directory(tmp):
+    (tmp / "results").mkdir()
+    (tmp / "results" / "results.jsonl").mkdir()
+    (tmp / "sweep.toml").write_text(GOOD_SWEEP)
+    return ["sweep", str(tmp / "sweep.toml"), "--out", str(tmp / "results"), "--quiet"]
+
+
+def case_sweep_results_line_without_key(tmp):
+    (tmp / "results").mkdir()
+    (tmp / "results" / "results.jsonl").write_text('{"status": "ok"}\n')
+    (tmp / "sweep.toml").write_text(GOOD_SWEEP)
+    return ["sweep", str(tmp / "sweep.toml"), "--out", str(tmp / "results"), "--quiet"]
+
+
+def case_sweep_malformed_scheduler(tmp):
+    return _sweep(tmp, GOOD_SWEEP, "--scheduler", "::not an address::")
+
+
+def case_sweep_params_not_tables(tmp):
+    return _sweep(tmp, GOOD_SWEEP + "params = 3\n")
+
+
+def case_sweep_params_method_not_a_table(tmp):
+    return _sweep(tmp, "params = {kr = 3}\n" + GOOD_SWEEP)
+
+
+def case_sweep_empty_parameter_list(tmp):
+    return _sweep(tmp, GOOD_SWEEP + "[params.kr]\nbandwidth_factor = []\n")
+
+
+def case_sweep_no_seeds(tmp):
+    return _sweep(tmp, GOOD_SWEEP + "seeds = []\n")
+
+
+def case_sweep_negative_seed(tmp):
+    return _sweep(tmp, GOOD_SWEEP + "seeds = [-1]\n")
+
+
+def case_sweep_grid_one(tmp):
+    return _sweep(tmp, GOOD_SWEEP + "grid = 1\n")
+
+
+def case_sweep_grid_bool(tmp):
+    return _sweep(tmp, GOOD_SWEEP + "grid = true\n")
+
+
+def case_sweep_problems_empty(tmp):
+    return _sweep(tmp, "[sweep]\nproblems = []\nmethods = ['kr']\n")
+
+
+def case_sweep_unknown_method(tmp):
+    return _sweep(tmp, "[sweep]\nproblems = ['boundary']\nmethods = ['gpr']\n")
+
+
+def case_sweep_unknown_problem(tmp):
+    return _sweep(tmp, "[sweep]\nproblems = ['no_such_scenario']\nmethods = ['kr']\n")
+
+
+def case_sweep_unknown_table(tmp):
+    return _sweep(tmp, GOOD_SWEEP + "[extra]\nx = 1\n")
+
+
+def case_sweep_not_utf8(tmp):
+    (tmp / "sweep.toml").write_bytes(b"[sweep]\nproblems = ['\xe9']\n")
+    return ["sweep", str(tmp / "sweep.toml"), "--out", str(tmp / "out")]
+
+
+def case_sweep_out_is_a_file(tmp):
+    (tmp / "sweep.toml").write_text(GOOD_SWEEP)
+    (tmp / "blocker").write_text("x")
+    return ["sweep", str(tmp / "sweep.toml"), "--out", str(tmp / "blocker" / "sub")]
+
+
+# Queries and other command-line inputs.
+def case_queries_file_is_a_directory(tmp):
+    model = _model(tmp)
+    (tmp / "queries.csv").mkdir()
+    return ["generate", str(tmp / "problem.py"), str(model), "--queries",
+            str(tmp / "queries.csv"), "--out", str(tmp / "out.npz")]
+
+
+def case_queries_overflow_to_infinity(tmp):
+    return _generate(tmp, _model(tmp), "1.0\n1e400\n")
+
+
+def case_queries_trailing_comma(tmp):
+    return _generate(tmp, _model(tmp), "1.0,\n")
+
+
+def case_queries_hex(tmp):
+    return _generate(tmp, _model(tmp), "0x10\n")
+
+
+def case_experiment_out_is_a_file(tmp):
+    (tmp / "blocker").write_text("x")
+    return ["experiment", "boundary", "--out", str(tmp / "blocker" / "dir")]
+
+
+def case_experiment_docs_missing(tmp):
+    return ["experiment", "refinement", "--out", str(tmp / "out"), "--docs",
+            str(tmp / "nodocs")]
+
+
+def case_experiment_docs_for_experiment_without_page(tmp):
+    (tmp / "docs").mkdir()
+    return ["experiment", "boundary", "--out", str(tmp / "out"), "--docs", str(tmp / "docs")]
+
+
+def case_experiment_without_name(tmp):
+    return ["experiment", "--out", str(tmp / "out")]
+
+
+def case_refine_pibb_cma_start_in_obstacle(tmp):
+    argv = case_refine_start_in_obstacle(tmp)
+    argv[argv.index("qp")] = "pibb-cma"
+    return argv
+
+
 CASES = {name[len("case_"):].replace("_", " "): function
          for name, function in sorted(globals().items()) if name.startswith("case_")}

@@ -1,5 +1,7 @@
 """Every bad input of the catalogue: one line, no traceback, non-zero exit, no output file."""
 
+import os
+
 import numpy as np
 import pytest
 from bad_inputs import CASES
@@ -8,24 +10,41 @@ import tdmp
 from tdmp.cli import main
 
 
+def _snapshot(root):
+    return {p: p.read_bytes() for p in root.rglob("*") if p.is_file() and not p.is_symlink()}
+
+
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_bad_input_gets_one_line_and_no_output(name, tmp_path, capsys):
-    argv = CASES[name](tmp_path)
-    capsys.readouterr()                        # drop what building the case printed
+    saved_environment = os.environ.copy()
+    cwd = os.getcwd()
     try:
-        code = main(argv)
-    except SystemExit as exc:                  # argparse errors exit directly
-        code = exc.code
+        argv = CASES[name](tmp_path)
+        capsys.readouterr()                        # drop what building the case printed
+        before = _snapshot(tmp_path)
+        try:
+            code = main(argv)
+        except SystemExit as exc:                  # argparse errors exit directly
+            code = exc.code
+    finally:
+        os.environ.clear()
+        os.environ.update(saved_environment)
+        os.chdir(cwd)
     err = capsys.readouterr().err.strip()
     assert code not in (0, None)
     assert len(err.splitlines()) == 1, err
     assert "Traceback" not in err and err.startswith("tdmp")
     written = [p for p in tmp_path.glob("out*") if p.is_file() or any(p.iterdir())]
     assert written == [], f"{name} left {written}"
+    # No input changed, and no temporary file left anywhere under the case's directory.
+    after = _snapshot(tmp_path)
+    assert {p: after.get(p) for p in before} == before, f"{name} changed an input"
+    assert not [p for p in after if p.name.endswith(".tmp")], f"{name} left a temporary file"
 
 
-def test_catalogue_has_at_least_thirty_kinds():
-    assert len(CASES) >= 30
+def test_catalogue_has_the_round_two_kinds():
+    # 43 kinds before issue 14; its round adds the tester's kinds and at least 60 more.
+    assert len(CASES) >= 43 + 60
 
 
 def test_forced_solver_failures_are_reported():
