@@ -29,7 +29,7 @@ import numpy as np
 
 import tdmp
 from tdmp.families import problem_family
-from tdmp.task_regression import query_grid
+from tdmp.grid import query_grid
 
 
 def dense_check(problem, model, per_axis: int) -> tuple[float, float]:

@@ -23,10 +23,10 @@ import numpy as np
 
 import tdmp
 from tdmp.evaluation import max_deviation
+from tdmp.grid import query_grid
 from tdmp.io import ensure_directory
 from tdmp.plotting import draw_generated, draw_obstacles, draw_paths, save_figure
 from tdmp.reporting import markdown_table, write_results
-from tdmp.task_regression import query_grid
 
 SCENARIOS = {"ellipse_outlier": ("Figs. 4, 5", 41), "several_obstacles": ("Fig. 11", 401)}
 METHODS = {"kr": ("KR", "tab:blue"), "lwr": ("LWR", "tab:orange"),

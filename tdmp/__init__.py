@@ -2,33 +2,55 @@
 
 One DMP is learned per demonstration; a regression maps a query (task parameters) to DMP
 weights; a task-oriented cost keeps generated movements feasible for unseen queries.
+
+The public names below are imported on first use (PEP 562), so ``import tdmp`` and the
+command line's ``--help`` do not pay for CasADi, OSQP and scipy until a solver is needed.
 """
 
-from . import scenarios
-from .dmp import DMP, RolloutMap
-from .estimator import Generalizer, Generated, load_model, make_estimator
-from .geometry import Circle, Ellipse, Obstacle, min_signed_distance
-from .io import read_queries
-from .kernel_regression import KernelRegression
-from .kinematics import PlanarArm
-from .model_switching import ModelSwitching
-from .pi2 import PI2
-from .planner import circle_path, line_path, min_jerk_profile, plan_demonstrations, plan_path
-from .problem import Demonstrations, Problem, Task, load_problem
-from .qp_refinement import QPRefinement, line_search
-from .rbf_regression import RBFRegression
-from .refinement import RefinedDemonstrations, make_refiner, refine_demonstrations
-from .task_cost import TaskCost
-from .task_regression import TaskOrientedRegression
-from .validation import TdmpError
+from __future__ import annotations
 
-__all__ = [
-    "DMP", "Circle", "Demonstrations", "Ellipse", "Generalizer", "Generated",
-    "KernelRegression", "ModelSwitching", "Obstacle", "PI2", "PlanarArm", "Problem", "QPRefinement",
-    "RBFRegression", "RefinedDemonstrations", "RolloutMap",
-    "Task", "TaskCost", "TaskOrientedRegression", "TdmpError", "circle_path", "line_path",
-    "line_search", "load_model", "load_problem", "make_estimator", "make_refiner",
-    "min_jerk_profile", "min_signed_distance", "plan_demonstrations",
-    "plan_path", "read_queries", "refine_demonstrations", "scenarios",
-]
+import importlib
+
+#: Public name -> the module that defines it.
+_EXPORTS = {
+    "DMP": "dmp", "RolloutMap": "dmp",
+    "Generalizer": "estimator", "Generated": "estimator",
+    "load_model": "models", "make_estimator": "models",
+    "Circle": "geometry", "Ellipse": "geometry", "Obstacle": "geometry",
+    "min_signed_distance": "geometry",
+    "read_queries": "io",
+    "KernelRegression": "kernel_regression",
+    "PlanarArm": "kinematics",
+    "ModelSwitching": "model_switching",
+    "PI2": "pi2",
+    "circle_path": "planner", "line_path": "planner", "min_jerk_profile": "planner",
+    "plan_demonstrations": "planner", "plan_path": "planner",
+    "Demonstrations": "problem", "Problem": "problem", "Task": "problem",
+    "load_problem": "problem",
+    "QPRefinement": "qp_refinement", "line_search": "qp_refinement",
+    "RBFRegression": "rbf_regression",
+    "RefinedDemonstrations": "refinement", "make_refiner": "refinement",
+    "refine_demonstrations": "refinement",
+    "TaskCost": "task_cost",
+    "TaskOrientedRegression": "task_regression",
+    "TdmpError": "validation",
+}
+_SUBMODULES = ("scenarios", "families", "experiments")
+
+__all__ = sorted([*_EXPORTS, "scenarios"])
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+    elif name in _SUBMODULES:
+        value = importlib.import_module(f"{__name__}.{name}")
+    else:
+        raise AttributeError(f"module 'tdmp' has no attribute {name!r}")
+    globals()[name] = value   # the next access is a plain attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS) | set(_SUBMODULES))

@@ -102,7 +102,7 @@ def _warn(message: str) -> None:
 
 
 def _fit(args) -> None:
-    from .estimator import make_estimator
+    from .models import make_estimator
     from .problem import load_problem
 
     problem = load_problem(args.problem)
@@ -119,8 +119,8 @@ def _fit(args) -> None:
 def _generate(args) -> None:
     import numpy as np
 
-    from .estimator import load_model
     from .io import read_queries
+    from .models import load_model
     from .problem import load_problem
 
     problem = load_problem(args.problem)
@@ -242,9 +242,9 @@ def build_parser() -> argparse.ArgumentParser:
     fit = commands.add_parser("fit", help="fit a generaliser to a problem's demonstrations",
                               description="Fit a query-to-DMP generaliser and write a model file.")
     fit.add_argument("problem", help="problem file (Python, defines `problem`)")
-    from .estimator import method_names
+    from .names import GENERALIZER_NAMES
 
-    fit.add_argument("--method", required=True, choices=method_names(),
+    fit.add_argument("--method", required=True, choices=GENERALIZER_NAMES,
                      help="kr: kernel regression (tricube); lwr: RBF-based LWR with "
                           "leave-one-out hyperparameters; task: one task-oriented model "
                           "(eq. 18, CasADi/IPOPT); switching: Algorithm 1 (refinement, EM "
@@ -266,7 +266,7 @@ def build_parser() -> argparse.ArgumentParser:
                           help="refuse queries outside the task's query_bounds")
     generate.set_defaults(run=_generate)
 
-    from .refinement import REFINERS
+    from .names import REFINERS
 
     refine = commands.add_parser(
         "refine", help="refine every demonstration for the task cost and constraints",
@@ -303,7 +303,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--out", required=True, help="output directory")
     where = sweep.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=1, help="local processes (default 1)")
-    where.add_argument("--scheduler", help="address of a Dask distributed scheduler")
+    where.add_argument("--scheduler",
+                       help="address of a Dask distributed scheduler (needs tdmp[dask])")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.set_defaults(run=_sweep)
     return parser

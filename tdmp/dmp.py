@@ -27,7 +27,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.linalg import expm
 
 from .params import Parameterised
 from .validation import TdmpError, as_float_array, as_times, check_memory, check_positive
@@ -129,6 +128,8 @@ class RolloutMap:
 @lru_cache(maxsize=256)
 def _discretise(stiffness: float, damping: float, tau: float, step: float):
     """Exact zero-order-hold discretisation of tau*z' = -K y - D z + u, tau*y' = z."""
+    from scipy.linalg import expm  # here: scipy.linalg costs ~0.25 s to import
+
     system = np.zeros((3, 3))
     system[:2, :2] = np.array([[0.0, 1.0], [-stiffness, -damping]]) / tau
     system[1, 2] = 1.0 / tau

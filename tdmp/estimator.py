@@ -10,14 +10,13 @@ by its goal (d values) when the task's ``goal`` is ``None``.
 
 Model files are ``.npz`` archives: a JSON string ``meta`` (format name and version, method,
 hyperparameters, DMP settings, dimensions) beside the fitted arrays, so they load with
-``allow_pickle=False``.
+``allow_pickle=False``; :func:`tdmp.models.load_model` reads them (it sits above every
+generaliser, as :func:`tdmp.models.make_estimator` does).
 """
 
 from __future__ import annotations
 
-import inspect
 import json
-import zipfile
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,14 +24,12 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from .dmp import DMP
 from .io import write_npz
 from .params import Parameterised
 from .problem import Problem
-from .validation import TdmpError, as_float_array, check_memory, exception_line
+from .validation import TdmpError, as_float_array, check_memory
 
-__all__ = ["MODEL_FORMAT", "MODEL_VERSION", "Generalizer", "Generated", "load_model",
-           "make_estimator"]
+__all__ = ["MODEL_FORMAT", "MODEL_VERSION", "Generalizer", "Generated"]
 
 MODEL_FORMAT = "tdmp-model"
 MODEL_VERSION = 1
@@ -283,101 +280,3 @@ class Generalizer(Parameterised, ABC):
     def _probe_targets(self, probe: np.ndarray) -> np.ndarray:
         """What :meth:`_check_restored` checks: the targets at ``probe`` (1, k)."""
         return self._predict_targets(probe)
-
-
-def method_names() -> tuple[str, ...]:
-    """Command-line names of the available generalisers."""
-    return tuple(_methods())
-
-
-def _methods() -> dict:
-    from .kernel_regression import KernelRegression
-    from .model_switching import ModelSwitching
-    from .rbf_regression import RBFRegression
-    from .task_regression import TaskOrientedRegression
-
-    return {cls.method: cls for cls in (KernelRegression, RBFRegression,
-                                        TaskOrientedRegression, ModelSwitching)}
-
-
-def make_estimator(method: str, *, seed: int = 0, **params) -> Generalizer:
-    """A generaliser by its command-line name (``kr``, ``lwr``, ``task``, ``switching``).
-
-    ``params`` are its keyword settings (unknown ones are an error); ``seed`` goes to
-    estimators that sample, the deterministic ones ignore it.
-    """
-    methods = _methods()
-    if method not in methods:
-        raise TdmpError(f"unknown method {method!r}; known: {', '.join(methods)}")
-    cls = methods[method]
-    accepted = inspect.signature(cls).parameters
-    unknown = sorted(set(params) - set(accepted))
-    if unknown:
-        raise TdmpError(f"{method}: unknown setting(s) {', '.join(unknown)}; known: "
-                        f"{', '.join(name for name in accepted if name != 'seed')}")
-    if "seed" in accepted:
-        params = {"seed": seed} | params
-    return cls(**params)
-
-
-def load_model(path) -> Generalizer:
-    """Read a model file written by :meth:`Generalizer.save`.
-
-    Raises
-    ------
-    TdmpError
-        If the file is missing, not a tdmp model, of another format version, or corrupt.
-    """
-    path = Path(path)
-    if path.is_dir():
-        raise TdmpError(f"{path}: is a directory, expected a model file (.npz)")
-    if not path.is_file():
-        raise TdmpError(f"{path}: no such model file")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            if "meta" not in data.files:
-                raise TdmpError(f"{path}: not a tdmp model file (no 'meta' entry)")
-            try:
-                meta = json.loads(str(data["meta"]))
-            except RecursionError:
-                raise TdmpError(f"{path}: corrupt model file (its metadata is nested too "
-                                f"deep to read)") from None
-            arrays = {key[len("fitted_"):]: data[key] for key in data.files
-                      if key.startswith("fitted_")}
-            times = data["times"] if "times" in data.files else None
-    except TdmpError:
-        raise
-    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
-        raise TdmpError(f"{path}: not a readable model file ({type(exc).__name__})") from None
-    if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
-        raise TdmpError(f"{path}: not a tdmp model file")
-    if meta.get("version") != MODEL_VERSION:
-        raise TdmpError(f"{path}: model format version {meta.get('version')!r}, this tdmp "
-                        f"reads version {MODEL_VERSION}; refit the model")
-    methods = _methods()
-    cls = methods.get(meta.get("method"))
-    if cls is None:
-        raise TdmpError(f"{path}: unknown method {meta.get('method')!r}")
-    try:
-        model = cls(**meta["params"])
-        model.dmp_ = DMP(**meta["dmp"])
-        if times is None:
-            raise TdmpError("no 'times' entry")
-        model.times_ = as_float_array(times, "times", ndim=1)
-        model.query_dim_ = int(meta["query_dim"])
-        model.dim_ = int(meta["dim"])
-        model.goal_regressed_ = bool(meta["goal_regressed"])
-        model._restore(arrays)
-        info = meta.get("fitted", {})
-        if not isinstance(info, dict):
-            raise TdmpError(f"'fitted' is a {type(info).__name__}, expected an object")
-        model._restore_info(info)
-        model._check_restored()
-    except TdmpError as exc:
-        raise TdmpError(f"{path}: corrupt model file ({exc})") from None
-    except (KeyboardInterrupt, MemoryError):
-        raise
-    except Exception as exc:  # fields of the wrong type fail in many ways inside a restore
-        raise TdmpError(f"{path}: corrupt model file ({exception_line(exc)})") from None
-    return model
-

@@ -50,11 +50,13 @@ import numpy as np
 
 from .em import EMResult, likelihood, local_support_prior, run_em
 from .estimator import Generalizer
+from .grid import query_grid
 from .problem import Demonstrations, Problem
 from .rbf_regression import RBFRegression
 from .refinement import REFINERS, make_refiner, refine_demonstrations
 from .refinement_cost import cost_normalisation
-from .task_regression import TaskOrientedRegression, query_grid, task_cost_values
+from .task_cost import task_cost_values
+from .task_regression import TaskOrientedRegression
 from .task_strategy import passing_sides
 from .validation import TdmpError, check_fraction, check_positive, format_point
 

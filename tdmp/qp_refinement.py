@@ -34,7 +34,7 @@ from functools import lru_cache
 
 import numpy as np
 
-# osqp is imported with the package, not at first use: its import (~35 ms, jinja2 for code
+# osqp is imported with this module, not at first use: its import (~35 ms, jinja2 for code
 # generation) would otherwise be charged to the first refinement of a process.
 import osqp as _osqp_module
 import scipy.sparse as sp

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .names import REFINERS
 from .pi2 import PI2
 from .problem import Demonstrations
 from .qp_refinement import QPRefinement
@@ -21,10 +22,6 @@ from .validation import TdmpError
 
 __all__ = ["REFINERS", "RefinedDemonstrations", "make_refiner", "refine_demonstrations"]
 
-#: Refinement methods by their command-line name.
-REFINERS = {"qp": "sequential QPs in OSQP", "pi2": "PI2 (per-step cost-to-go)",
-            "pibb": "PI^BB (one cost per rollout)",
-            "pibb-cma": "PI^BB with covariance matrix adaptation (PI2-CMA's update)"}
 
 
 def make_refiner(method: str, seed: int | None = None, **settings):

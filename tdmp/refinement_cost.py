@@ -34,13 +34,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-# casadi is imported with the package, not at first use (~25 ms, charged to the first
+# casadi is imported with this module, not at first use (~25 ms, charged to the first
 # refinement of a process otherwise).
 import casadi as ca
 import numpy as np
 
 from .params import Parameterised
-from .task_cost import mean_path_length
+from .task_cost import mean_path_length, task_cost_terms
 from .validation import TdmpError, as_float_array, check_fraction, check_positive
 
 __all__ = ["CostNormalisation", "DemoCost", "Linearisation", "RefinementResult", "Refiner",
@@ -128,8 +128,6 @@ def initial_weights(initial, shape: tuple) -> np.ndarray:
 
 def cost_normalisation(problem, weights: np.ndarray | None = None) -> CostNormalisation:
     """The scales of :class:`DemoCost`, from the (imitated) demonstrations of ``problem``."""
-    from .task_regression import task_cost_terms
-
     demos = problem.demos
     if weights is None:
         weights = problem.demo_weights()

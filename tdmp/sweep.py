@@ -95,7 +95,7 @@ def _problem_path(entry: str, base: Path) -> str:
 
 def load_sweep(path) -> list[SweepTask]:
     """The tasks of a sweep file, validated (methods and settings) before anything runs."""
-    from .estimator import make_estimator, method_names
+    from .models import make_estimator, method_names
 
     path = Path(path)
     data = _toml(path)
@@ -177,9 +177,9 @@ def _check_grid_size(entry: str, grid: int, path: Path) -> None:
 
 def run_task(task: SweepTask) -> dict:
     """Fit and evaluate one task; failures are results too (status "error")."""
-    from .estimator import make_estimator
+    from .grid import query_grid
+    from .models import make_estimator
     from .problem import load_problem
-    from .task_regression import query_grid
 
     record = {"key": task.key} | task.describe()
     started = time.perf_counter()

@@ -20,7 +20,7 @@ import numpy as np
 
 from .validation import TdmpError, as_float_array, call_user_function, check_positive
 
-__all__ = ["TaskCost"]
+__all__ = ["TaskCost", "mean_path_length", "task_cost_terms", "task_cost_values"]
 
 
 def mean_path_length(paths: np.ndarray) -> float:
@@ -210,3 +210,23 @@ class TaskCost:
         scales["acceleration"] = max(float(np.mean(accelerations)) if accelerations else 1.0,
                                      1e-12)
         return scales
+
+
+def task_cost_terms(problem, queries, weights, starts, goals) -> list[dict]:
+    """The raw task-cost terms (:meth:`tdmp.TaskCost.raw_terms`) of each movement, in numpy.
+
+    Uses the same definition the NLP optimises, with obstacle distances at every sample.
+    """
+    task = problem.task
+    positions, _, accelerations = problem.dmp.rollout(weights, starts, goals, problem.times,
+                                                      derivatives=True)
+    paths = task.to_task_space(positions)
+    return [task.cost.raw_terms(q, problem.times, acc, lambda idx, path=path: path[idx],
+                                [o.signed_distance(path) for o in task.obstacles_for(q)])
+            for q, path, acc in zip(queries, paths, accelerations)]
+
+
+def task_cost_values(problem, scales: dict, queries, weights, starts, goals) -> np.ndarray:
+    """R (eq. 18's task cost) of each movement, evaluated in numpy: shape (n,)."""
+    return np.array([problem.task.cost.combine(terms, scales) for terms in
+                     task_cost_terms(problem, queries, weights, starts, goals)], dtype=float)

@@ -20,50 +20,20 @@ import time
 
 import numpy as np
 
+from .grid import query_grid
 from .rbf_regression import RBFNetwork, RBFRegression
-from .task_cost import mean_path_length
+from .task_cost import mean_path_length, task_cost_terms
 from .task_nlp import LIFT_MODES, LOG_PRECISION_LOWER, NLP_RIDGE, ConstrainedQuery, NLPSolution
 from .task_strategy import FitContext, TaskFitStrategy
 from .validation import (
     TdmpError,
     as_float_array,
     check_fraction,
-    check_memory,
     check_positive,
     format_point,
 )
 
-__all__ = ["TaskOrientedRegression", "closest_approaches", "query_grid", "task_cost_terms",
-           "task_cost_values"]
-
-
-def query_grid(bounds: np.ndarray, per_dimension: int) -> np.ndarray:
-    """A regular grid over ``bounds`` (k x 2) with ``per_dimension`` points along each axis."""
-    k = len(bounds)
-    check_memory(16.0 * k * float(per_dimension) ** k,
-                 f"a grid of {per_dimension} queries per dimension in {k} dimension(s)")
-    axes = [np.linspace(low, high, per_dimension) for low, high in bounds]
-    return np.stack([a.ravel() for a in np.meshgrid(*axes, indexing="ij")], axis=1)
-
-
-def task_cost_terms(problem, queries, weights, starts, goals) -> list[dict]:
-    """The raw task-cost terms (:meth:`tdmp.TaskCost.raw_terms`) of each movement, in numpy.
-
-    Uses the same definition the NLP optimises, with obstacle distances at every sample.
-    """
-    task = problem.task
-    positions, _, accelerations = problem.dmp.rollout(weights, starts, goals, problem.times,
-                                                      derivatives=True)
-    paths = task.to_task_space(positions)
-    return [task.cost.raw_terms(q, problem.times, acc, lambda idx, path=path: path[idx],
-                                [o.signed_distance(path) for o in task.obstacles_for(q)])
-            for q, path, acc in zip(queries, paths, accelerations)]
-
-
-def task_cost_values(problem, scales: dict, queries, weights, starts, goals) -> np.ndarray:
-    """R (eq. 18's task cost) of each movement, evaluated in numpy: shape (n,)."""
-    return np.array([problem.task.cost.combine(terms, scales) for terms in
-                     task_cost_terms(problem, queries, weights, starts, goals)], dtype=float)
+__all__ = ["TaskOrientedRegression", "closest_approaches"]
 
 
 def _optional_count(value, name: str) -> int | None:

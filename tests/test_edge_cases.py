@@ -7,8 +7,8 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import tdmp
-from tdmp.estimator import load_model
 from tdmp.io import read_npz, read_queries
+from tdmp.models import load_model
 from tdmp.rbf_regression import rbf_features
 
 TIMES = np.linspace(0.0, 1.0, 50)

@@ -4,8 +4,8 @@ import pytest
 import tdmp
 from tdmp.cli import main
 from tdmp.em import likelihood, local_support_prior, run_em
-from tdmp.estimator import load_model
 from tdmp.model_switching import ModelSwitching
+from tdmp.models import load_model
 
 TIMES = np.linspace(0.0, 1.0, 100)
 S = TIMES**3 * (10 - 15 * TIMES + 6 * TIMES**2)
@@ -289,7 +289,7 @@ def test_one_sided_family_gives_one_model_plus_outliers_collision_free():
     """Held-out one-sided problems (not the shipped scenarios): with the task M-step every
     one is served by a single model plus outliers, collision-free on a dense grid."""
     from tdmp.families import random_problem
-    from tdmp.task_regression import query_grid
+    from tdmp.grid import query_grid
 
     for seed in (6, 10):        # an outlier beside a good sample; two grazing recordings
         item = random_problem(seed, sides="one", query_dim=1)

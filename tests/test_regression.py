@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 import tdmp
-from tdmp.estimator import load_model
 from tdmp.kernel_regression import KernelRegression, tricube
+from tdmp.models import load_model
 from tdmp.rbf_regression import (
     RBFRegression,
     _LooObjective,

@@ -3,10 +3,12 @@ import numpy as np
 import pytest
 
 import tdmp
-from tdmp.estimator import load_model
+from tdmp.grid import query_grid
+from tdmp.models import load_model
 from tdmp.rbf_regression import rbf_features
+from tdmp.task_cost import task_cost_values
 from tdmp.task_nlp import ConstrainedQuery, TaskNLP
-from tdmp.task_regression import closest_approaches, query_grid, task_cost_values
+from tdmp.task_regression import closest_approaches
 
 TIMES = np.linspace(0.0, 1.0, 100)
 

@@ -15,8 +15,8 @@ import tdmp
 from tdmp import task_strategy
 from tdmp.families import problem_family, random_problem
 from tdmp.geometry import min_signed_distance
+from tdmp.grid import query_grid
 from tdmp.task_nlp import TaskNLP
-from tdmp.task_regression import query_grid
 from tdmp.task_strategy import FixedKernelSCP, demonstration_sides
 
 

@@ -25,10 +25,10 @@ import numpy as np
 
 import tdmp
 from tdmp.evaluation import max_deviation
+from tdmp.grid import query_grid
 from tdmp.io import ensure_directory
 from tdmp.plotting import draw_generated, draw_obstacles, draw_paths, save_figure
 from tdmp.reporting import markdown_table, write_results
-from tdmp.task_regression import query_grid
 
 SCENARIOS = {"singular_obstacle": ("Figs. 1, 6", 201), "ellipse_outlier": ("Figs. 4, 5", 41),
              "arm_approach": ("Figs. 7, 8", 201), "arm_circles": ("Figs. 9, 10", 201),

@@ -24,10 +24,10 @@ import numpy as np
 
 import tdmp
 from tdmp.families import problem_family
+from tdmp.grid import query_grid
 from tdmp.io import ensure_directory
 from tdmp.plotting import save_figure
 from tdmp.reporting import markdown_table, write_results
-from tdmp.task_regression import query_grid
 
 from .comparison import SCENARIOS, scenario_grid
 

@@ -1,0 +1,116 @@
+"""The generalisers by name: ``make_estimator``, ``load_model`` and ``method_names``.
+
+This module sits above every generaliser (they import :mod:`tdmp.estimator`, their base, and
+nothing here), so that naming them by their command-line names needs no import cycle.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from .dmp import DMP
+from .estimator import MODEL_FORMAT, MODEL_VERSION, Generalizer
+from .kernel_regression import KernelRegression
+from .model_switching import ModelSwitching
+from .rbf_regression import RBFRegression
+from .task_regression import TaskOrientedRegression
+from .validation import TdmpError, as_float_array, exception_line
+
+__all__ = ["GENERALIZERS", "load_model", "make_estimator", "method_names"]
+
+#: Command-line name -> generaliser class.
+GENERALIZERS = {cls.method: cls for cls in (KernelRegression, RBFRegression,
+                                            TaskOrientedRegression, ModelSwitching)}
+
+
+def method_names() -> tuple[str, ...]:
+    """Command-line names of the available generalisers."""
+    return tuple(GENERALIZERS)
+
+
+def make_estimator(method: str, *, seed: int = 0, **params) -> Generalizer:
+    """A generaliser by its command-line name (``kr``, ``lwr``, ``task``, ``switching``).
+
+    ``params`` are its keyword settings (unknown ones are an error); ``seed`` goes to
+    estimators that sample, the deterministic ones ignore it.
+    """
+    methods = GENERALIZERS
+    if method not in methods:
+        raise TdmpError(f"unknown method {method!r}; known: {', '.join(methods)}")
+    cls = methods[method]
+    accepted = inspect.signature(cls).parameters
+    unknown = sorted(set(params) - set(accepted))
+    if unknown:
+        raise TdmpError(f"{method}: unknown setting(s) {', '.join(unknown)}; known: "
+                        f"{', '.join(name for name in accepted if name != 'seed')}")
+    if "seed" in accepted:
+        params = {"seed": seed} | params
+    return cls(**params)
+
+
+def load_model(path) -> Generalizer:
+    """Read a model file written by :meth:`Generalizer.save`.
+
+    Raises
+    ------
+    TdmpError
+        If the file is missing, not a tdmp model, of another format version, or corrupt.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise TdmpError(f"{path}: is a directory, expected a model file (.npz)")
+    if not path.is_file():
+        raise TdmpError(f"{path}: no such model file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if "meta" not in data.files:
+                raise TdmpError(f"{path}: not a tdmp model file (no 'meta' entry)")
+            try:
+                meta = json.loads(str(data["meta"]))
+            except RecursionError:
+                raise TdmpError(f"{path}: corrupt model file (its metadata is nested too "
+                                f"deep to read)") from None
+            arrays = {key[len("fitted_"):]: data[key] for key in data.files
+                      if key.startswith("fitted_")}
+            times = data["times"] if "times" in data.files else None
+    except TdmpError:
+        raise
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        raise TdmpError(f"{path}: not a readable model file ({type(exc).__name__})") from None
+    if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
+        raise TdmpError(f"{path}: not a tdmp model file")
+    if meta.get("version") != MODEL_VERSION:
+        raise TdmpError(f"{path}: model format version {meta.get('version')!r}, this tdmp "
+                        f"reads version {MODEL_VERSION}; refit the model")
+    methods = GENERALIZERS
+    cls = methods.get(meta.get("method"))
+    if cls is None:
+        raise TdmpError(f"{path}: unknown method {meta.get('method')!r}")
+    try:
+        model = cls(**meta["params"])
+        model.dmp_ = DMP(**meta["dmp"])
+        if times is None:
+            raise TdmpError("no 'times' entry")
+        model.times_ = as_float_array(times, "times", ndim=1)
+        model.query_dim_ = int(meta["query_dim"])
+        model.dim_ = int(meta["dim"])
+        model.goal_regressed_ = bool(meta["goal_regressed"])
+        model._restore(arrays)
+        info = meta.get("fitted", {})
+        if not isinstance(info, dict):
+            raise TdmpError(f"'fitted' is a {type(info).__name__}, expected an object")
+        model._restore_info(info)
+        model._check_restored()
+    except TdmpError as exc:
+        raise TdmpError(f"{path}: corrupt model file ({exc})") from None
+    except (KeyboardInterrupt, MemoryError):
+        raise
+    except Exception as exc:  # fields of the wrong type fail in many ways inside a restore
+        raise TdmpError(f"{path}: corrupt model file ({exception_line(exc)})") from None
+    return model
+
