@@ -233,9 +233,11 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
                                      parser_class=_OneLineParser)
     demo = commands.add_parser(
-        "demo", help="run the singular-obstacle scenario and write its figure",
-        description="Imitate the singular-obstacle scenario's demonstrations, print the "
-                    "reproduction errors and write a figure of demonstrations vs DMPs.")
+        "demo", help="every method on the singular-obstacle scenario: a table and a figure",
+        description="Fit KR, LWR, one task-oriented model and model switching to the "
+                    "singular-obstacle scenario (the paper's Figs. 1 and 6), print a table of "
+                    "fit times and collisions over a dense query grid, and write "
+                    "OUT/demo.png.")
     demo.add_argument("--out", default="tdmp-demo", help="output directory (default: %(default)s)")
     demo.set_defaults(run=_demo)
 

@@ -127,7 +127,8 @@ class _PatternedOSQP:
             self.solver.setup(P=P, q=gradient, A=A, l=lower, u=upper, **self.settings)
         else:
             # Vectors and matrices together: updating l or u alone after a matrix update
-            # can leave stale bounds in OSQP 1.x (notes.md).
+            # can leave stale bounds in OSQP 1.x (measured: a solve reported on the old
+            # bounds).
             self.solver.update(q=gradient, l=lower, u=upper, Px=self._p_values(hessian),
                                Ax=self._a_values(rows))
         result = self.solver.solve(raise_error=False)  # statuses are checked below
@@ -139,7 +140,8 @@ class _PatternedOSQP:
         if status not in ("solved", "solved inaccurate"):
             raise _SolverFailure(status)
         u = np.asarray(result.x)
-        # OSQP can report "solved" on stale data (notes.md): check against our own matrices.
+        # OSQP can report "solved" on stale data (seen with 1.x updates): check against our
+        # own matrices.
         values = np.concatenate([rows @ u, u]) if self.box else rows @ u
         # A gross-error check: steps are judged on the exact merit, not on QP accuracy.
         scale = 1.0 + np.abs(np.where(np.isfinite(lower), lower, 0.0))

@@ -1,6 +1,6 @@
 """RBF-based locally weighted regression with leave-one-out hyperparameters (eqs. 6-17).
 
-The model (eqs. 6, 7, 13, read as notes.md explains) is a normalised RBF network
+The model (eqs. 6, 7, 13, read as docs/equations.md explains) is a normalised RBF network
 
     w(q) = sum_i psi_i(q) eta_i / sum_i psi_i(q),
     psi_i(q) = exp(-1/2 (q - c_i)^T Sigma_i (q - c_i)),   Sigma_i diagonal precisions,
@@ -16,6 +16,8 @@ CasADi differentiates it for L-BFGS-B over centers and log-precisions, for each 
 """
 
 from __future__ import annotations
+
+from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import minimize
@@ -89,19 +91,21 @@ def _sum_dtw(paths: np.ndarray, references: np.ndarray) -> float:
                      ** 2 for a, b in zip(paths, references)))
 
 
+@lru_cache(maxsize=32)
+def _loo_function(m: int, n: int, k: int, p: int, ridge: float):
+    """The LOO objective's CasADi function for these sizes (bounded cache: each holds a
+    compiled graph)."""
+    return _LooObjective._build(m, n, k, p, ridge)
+
+
 class _LooObjective:
     """Relative weight-space LOO error and its gradient in (centers, log-precisions), CasADi.
 
     Mirrors :func:`rbf_features` + :func:`leave_one_out_residuals`; a test pins the two.
     """
 
-    _cache: dict = {}
-
     def __init__(self, m: int, n: int, k: int, p: int, ridge: float):
-        key = (m, n, k, p, ridge)
-        if key not in self._cache:
-            self._cache[key] = self._build(m, n, k, p, ridge)
-        self.function = self._cache[key]
+        self.function = _loo_function(m, n, k, p, ridge)
 
     @staticmethod
     def _build(m, n, k, p, ridge):

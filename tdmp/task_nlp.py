@@ -24,7 +24,8 @@ beta * mean_j R(W_j) over all constrained queries (R from :class:`tdmp.TaskCost`
 constrained query, in task space.
 
 Rollouts are the DMP's :class:`tdmp.RolloutMap` matrices as constant ``DM`` blocks times the
-lifted variables, in MX graphs (fast to build; notes.md).
+lifted variables, in MX graphs (fast to build; SX graphs of the same NLP took several
+times as long to build).
 """
 
 from __future__ import annotations
@@ -136,18 +137,13 @@ class TaskNLP:
         self._build()
         self.build_seconds = time.perf_counter() - started
 
-    #: Extra CasADi/IPOPT options merged over the defaults (for benchmarks and experiments).
-    option_overrides: dict = {}
-
     def solver_options(self) -> dict:
         # METIS ordering: MUMPS' default ordering was 3-6x slower on these KKT systems.
         ipopt = {"print_level": 0, "sb": "yes", "max_iter": self.max_iterations, "tol": 1e-7,
                  "acceptable_tol": 1e-5, "mu_strategy": "adaptive", "constr_viol_tol": 1e-7,
                  "mumps_pivot_order": 5}
         options = {"print_time": False, "record_time": True}
-        overrides = dict(self.option_overrides)
-        ipopt |= overrides.pop("ipopt", {})
-        return options | overrides | {"ipopt": ipopt}
+        return options | {"ipopt": ipopt}
 
     # ------------------------------------------------------------------ construction
     def _features(self, z, centers, log_precisions):
