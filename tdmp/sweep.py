@@ -5,7 +5,8 @@ A sweep file::
     [sweep]
     problems = ["singular_obstacle", "problems/my_problem.py"]   # scenario names or files
     methods = ["kr", "lwr", "switching"]
-    seeds = [0, 1]                   # optional, default [0]
+    seeds = [0, 1]                   # optional, default [0]; only methods that sample
+                                     # (switching) run once per seed, the others once
     grid = 101                       # optional: test queries per query dimension
 
     [params.lwr]                     # optional, per method: lists are swept, scalars fixed
@@ -152,12 +153,24 @@ def load_sweep(path) -> list[SweepTask]:
                 make_estimator(method, **settings)
             except TdmpError as exc:
                 raise TdmpError(f"{path}: [params.{method}]: {exc}") from None
-            for problem, seed in itertools.product(resolved, seeds):
+            # Seeds multiply only the methods that sample (their constructor takes a seed):
+            # a deterministic method would write the same result once per seed.
+            method_seeds = seeds if _samples(method) else seeds[:1]
+            for problem, seed in itertools.product(resolved, method_seeds):
                 tasks.append(SweepTask(problem, method, tuple(sorted(settings.items())),
                                        int(seed), int(grid)))
     if not tasks:
         raise TdmpError(f"{path}: the sweep has no tasks")
     return tasks
+
+
+def _samples(method: str) -> bool:
+    """Whether the generaliser ``method`` draws random numbers (takes a ``seed``)."""
+    import inspect
+
+    from .models import GENERALIZERS
+
+    return "seed" in inspect.signature(GENERALIZERS[method]).parameters
 
 
 def _check_grid_size(entry: str, grid: int, path: Path) -> None:

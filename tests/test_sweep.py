@@ -37,10 +37,17 @@ def comparable(records):
 
 def test_load_sweep_expands_the_grid(tmp_path):
     tasks = load_sweep(write_sweep(tmp_path))
-    # 2 problems x 2 seeds x (kr + lwr with 2 settings)
-    assert len(tasks) == 2 * 2 * 3
+    # 2 problems x (kr + lwr with 2 settings); KR and LWR are deterministic, so the two seeds
+    # do not multiply them (they would write the same result twice).
+    assert len(tasks) == 2 * 3
+    assert {t.seed for t in tasks} == {0}
     assert len({t.key for t in tasks}) == len(tasks)
     assert {dict(t.params).get("n_kernels") for t in tasks if t.method == "lwr"} == {2, 3}
+    switching = load_sweep(write_sweep(tmp_path, "[sweep]\nproblems = ['boundary']\n"
+                                                 "methods = ['kr', 'switching']\n"
+                                                 "seeds = [0, 1, 2]\n"))
+    assert sorted((t.method, t.seed) for t in switching) == [
+        ("kr", 0), ("switching", 0), ("switching", 1), ("switching", 2)]
 
 
 @pytest.mark.parametrize("text, message", [
@@ -88,8 +95,10 @@ def slow_sweep(tmp_path):
 [sweep]
 problems = ["boundary", "irregular", "several_obstacles"]
 methods = ["lwr"]
-seeds = [0, 1, 2, 3]
 grid = 201
+
+[params.lwr]
+ridge = [1e-8, 1e-7, 1e-6, 1e-5]
 """)
 
 
@@ -145,6 +154,6 @@ def test_cli_sweep_reports_and_writes_jsonl(tmp_path):
     process = run_cli(["sweep", str(sweep), "--out", str(out), "--workers", "2", "--quiet"],
                       env=os.environ | {"PYTHONWARNINGS": "ignore"})
     stdout, _ = process.communicate(timeout=300)
-    assert process.returncode == 0 and "12 of 12 tasks" in stdout
+    assert process.returncode == 0 and "6 of 6 tasks" in stdout
     records = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
     assert {r["method"] for r in records} == {"kr", "lwr"}
