@@ -313,8 +313,6 @@ class DMP(Parameterised):
         matrix = self._imitation.get(key)
         if matrix is None:
             basis = rollout_map.basis[0]
-            check_memory(3.0 * self.n_basis * max(self.n_basis, basis.shape[0]) * 8,
-                         f"imitation with DMP(n_basis={self.n_basis})")
             normal = basis.T @ basis
             ridge = self.regularization * np.trace(normal) / self.n_basis
             try:
@@ -354,6 +352,9 @@ class DMP(Parameterised):
                             f"(axis -2), but times has {times.size}")
         single = demos.ndim == 2
         demos = demos[None] if single else demos
+        # Before the rollout map is built: the normal equations are n_basis x n_basis.
+        check_memory(3.0 * self.n_basis * max(self.n_basis, times.size) * 8,
+                     f"imitation with DMP(n_basis={self.n_basis})")
         rollout_map = self.rollout_map(times)
         start, goal = demos[:, 0, :], demos[:, -1, :]
         residual = (demos - start[:, None, :] * rollout_map.offset_start[0][:, None]
