@@ -77,6 +77,6 @@ def run_demo(out: Path) -> dict:
         print(f"switching: {models['switching'].summary()}")
     tests = np.array([-4.5, -2.5, -1.5, -0.25, -0.02, 0.02, 0.25, 1.5, 2.5, 4.5])[:, None]
     target = figure("singular_obstacle", problem, tests, None, models, Path(out),
-                    filename="demo.png")
+                    filename="demo.png", grid=grid)
     print(f"wrote {target}")
     return results

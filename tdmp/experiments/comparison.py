@@ -27,7 +27,7 @@ import tdmp
 from tdmp.evaluation import max_deviation
 from tdmp.grid import query_grid
 from tdmp.io import ensure_directory
-from tdmp.plotting import draw_generated, draw_obstacles, draw_paths, save_figure
+from tdmp.plotting import draw_obstacles, draw_paths, save_figure
 from tdmp.reporting import markdown_table, write_results
 
 SCENARIOS = {"singular_obstacle": ("Figs. 1, 6", 201), "ellipse_outlier": ("Figs. 4, 5", 41),
@@ -120,10 +120,20 @@ def evaluate(name: str):
             "shape_error": "-" if shape is None else f"{shape:.4f}",
             "fit_seconds": seconds, "model": model.summary()}
         models[method] = model
-    return problem, module, tests, truth, results, models
+    return problem, module, tests, truth, results, models, grid
 
 
-def figure(name, problem, tests, truth, models, out: Path, filename: str | None = None) -> Path:
+#: Colours of model switching's local models in the figures.
+MODEL_COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:olive")
+#: Colliding grid movements drawn per panel (the table counts all of them).
+MAX_COLLIDING_SHOWN = 25
+
+
+def figure(name, problem, tests, truth, models, out: Path, filename: str | None = None,
+           grid=None) -> Path:
+    """One panel per method: demonstrations, the movements at sample queries (model
+    switching's coloured by local model), and the movements of the dense ``grid`` that
+    collide (the ones the table counts), in black."""
     fig, axes = plt.subplots(1, len(METHODS), figsize=(4.5 * len(METHODS), 4.8), sharey=True)
     shown = tests
     if name == "singular_obstacle":
@@ -143,11 +153,27 @@ def figure(name, problem, tests, truth, models, out: Path, filename: str | None 
         draw_paths(ax, demos, color="0.7", linewidth=0.8, label="demonstrations",
                    endpoints=False)
         generated = models[method].generate(shown)
-        draw_generated(ax, generated, color=color, label=label)
         if method == "switching" and len(models[method].models_) > 1:
             index = generated.model_index
             for m in np.unique(index):
-                ax.plot([], [], " ", label=f"model {m}: {np.sum(index == m)} shown")
+                draw_paths(ax, generated.task_trajectories[index == m],
+                           color=MODEL_COLORS[m % len(MODEL_COLORS)], linestyle="--",
+                           linewidth=1.6, label=f"{label}, model {m}")
+        else:
+            draw_paths(ax, generated.task_trajectories, color=color, linestyle="--",
+                       linewidth=1.6, label=label)
+        if grid is not None:
+            dense = models[method].generate(grid)
+            colliding = np.flatnonzero(dense.min_clearance < 0)
+            if colliding.size:
+                drawn = colliding[np.linspace(0, colliding.size - 1,
+                                              min(colliding.size, MAX_COLLIDING_SHOWN)
+                                              ).astype(int)]
+                draw_paths(ax, dense.task_trajectories[drawn], color="k", linewidth=1.0,
+                           endpoints=False,
+                           label=f"colliding: {colliding.size} of {len(grid)} grid queries"
+                                 + (f" ({drawn.size} drawn)" if drawn.size < colliding.size
+                                    else ""))
         ax.set_title(f"{SCENARIOS[name][0]}: {label}", fontsize=9)
         ax.set_aspect("equal")
         ax.legend(loc="best", fontsize=6)
@@ -161,9 +187,10 @@ def run(out, scenarios=None) -> dict:
     out = ensure_directory(out)
     all_results = {}
     for name in scenarios or SCENARIOS:
-        problem, module, tests, truth, results, models = evaluate(name)
+        problem, module, tests, truth, results, models, grid = evaluate(name)
         all_results[name] = results
-        print(f"wrote {figure(name, problem, tests, truth, models, out)}", flush=True)
+        print(f"wrote {figure(name, problem, tests, truth, models, out, grid=grid)}",
+              flush=True)
     table = markdown_table(all_results, COLUMNS, lambda n: f"{n} ({SCENARIOS[n][0]})",
                            lambda m: METHODS[m][0])
     write_results(out, all_results, table)
