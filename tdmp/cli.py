@@ -12,6 +12,7 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -42,7 +43,11 @@ def _check_not_an_input(out, problem, *inputs) -> None:
     if source.is_file():
         named.append(source)
     for path in named:
-        if _same_file(out, path) or out.resolve() == path.resolve():
+        try:
+            same = out.resolve() == path.resolve()
+        except (OSError, RuntimeError):   # a loop of symlinks: the write reports it
+            same = False
+        if _same_file(out, path) or same:
             raise TdmpError(f"--out {out}: is an input of this command ({path}); writing "
                             f"there would replace it")
 
@@ -63,7 +68,7 @@ def _resolve_paths(args) -> None:
             raise TdmpError(f"--{name}: empty; give a path")
         if "\0" in value:
             raise TdmpError(f"--{name}: contains a NUL character")
-        too_long = [part for part in Path(value).parts if len(part.encode()) > 255]
+        too_long = [part for part in Path(value).parts if len(os.fsencode(part)) > 255]
         if too_long:
             raise TdmpError(f"--{name}: the name {too_long[0][:40]}... is longer than a file "
                             f"name can be (255 bytes)")
@@ -132,8 +137,9 @@ def _generate(args) -> None:
     outside = np.any((queries < bounds[:, 0]) | (queries > bounds[:, 1]), axis=1)
     if np.any(outside):
         first = int(np.argmax(outside))
+        exact = ", ".join(repr(float(v)) for v in queries[first])
         message = (f"{int(outside.sum())} of {len(queries)} queries lie outside query_bounds "
-                   f"(first: query {first + 1}, {format_point(queries[first])})")
+                   f"(first: query {first + 1}, ({exact}))")
         if args.strict:
             raise TdmpError(f"{args.queries}: {message}; refused under --strict")
         _warn(f"{message}; generating them anyway (extrapolation)")
@@ -215,6 +221,8 @@ def _sweep(args) -> None:
         print(f"tdmp sweep: {how}; {done} of {len(tasks)} tasks are in "
               f"{out / 'results.jsonl'}; rerun the same command to resume", file=sys.stderr)
         raise SystemExit(143 if isinstance(exc, Terminated) else 130) from None
+    keys = {task.key for task in tasks}
+    results = [r for r in results if r["key"] in keys]
     errors = sum(1 for r in results if r.get("status") != "ok")
     print(f"sweep: {len(results)} of {len(tasks)} tasks in {out / 'results.jsonl'} "
           f"({errors} failed fits recorded as errors); {time.perf_counter() - started:.1f} s")
@@ -314,9 +322,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:
+        print(f"tdmp {args.command}: error: unrecognized arguments: {' '.join(unknown)} (see "
+              f"tdmp {args.command} --help)", file=sys.stderr)
+        return 2
     try:
-        with _terminate_as_interrupt():
+        # numpy's RuntimeWarnings (an overflow in a rejected candidate, say) would add lines
+        # to the contract's one-line errors; results are checked for finiteness instead.
+        with _terminate_as_interrupt(), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
             _resolve_paths(args)
             args.run(args)
     except TdmpError as exc:
@@ -332,6 +347,10 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"tdmp {args.command}: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:   # stdout closed or full (the output file, if any, is complete)
+        print(f"tdmp {args.command}: error: cannot print the summary ({exc.strerror or exc})",
+              file=sys.stderr)
+        return 2
     return 0
 
 

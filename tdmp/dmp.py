@@ -241,7 +241,7 @@ class DMP(Parameterised):
 
     def forcing_basis(self, x) -> np.ndarray:
         """x * phi_i(x) / sum_j phi_j(x) for each phase value: shape (..., n_basis)."""
-        x = np.asarray(x, dtype=float)[..., None]
+        x = as_float_array(x, "phase")[..., None]
         logits = -self.widths * (x - self.centers) ** 2
         # Normalised Gaussians as a softmax: no 0/0 where every phi underflows.
         logits -= logits.max(axis=-1, keepdims=True)
@@ -258,7 +258,16 @@ class DMP(Parameterised):
         key = times.tobytes()
         cached = self._maps.get(key)
         if cached is None:
-            cached = self._build_map(times)
+            try:
+                with np.errstate(all="ignore"):   # checked: a map that is not finite fails
+                    cached = self._build_map(times)
+            except (np.linalg.LinAlgError, ValueError, FloatingPointError,
+                    OverflowError) as exc:
+                if isinstance(exc, TdmpError):
+                    raise
+                raise TdmpError(f"{self!r}: no rollout on these sample times "
+                                f"({type(exc).__name__}); the settings are out of the range "
+                                f"a DMP can be simulated in") from None
             if len(self._maps) > 32:
                 self._maps.clear()
                 self._imitation.clear()
@@ -295,7 +304,8 @@ class DMP(Parameterised):
         forcing_now = np.zeros((times.size, n + 2))
         forcing_now[:, 1] = stiffness
         forcing_now[:, 2:] = self.forcing_basis(np.exp(-self.alpha * rel / tau))
-        acceleration = (forcing_now - stiffness * position - damping * scaled_velocity) / tau**2
+        acceleration = (forcing_now - stiffness * position - damping * scaled_velocity) / (
+            tau * tau)
         stacked = np.stack([position, scaled_velocity / tau, acceleration])
         # Column order of RolloutMap.matrix: weights first, then start, then goal.
         matrix = np.concatenate([stacked[:, :, 2:], stacked[:, :, :2]], axis=2)

@@ -206,6 +206,8 @@ class Generalizer(Parameterised, ABC):
     def check_compatible(self, problem: Problem, where: str = "model") -> None:
         """Raise unless ``problem`` has this model's DMP settings, times and dimensions."""
         self._check_fitted()
+        if not isinstance(problem, Problem):
+            raise TdmpError(f"{where}: expected a tdmp.Problem, got {type(problem).__name__}")
         other = f"{where}: was fitted on another problem"
         for name, mine, theirs in (("query dimension", self.query_dim_,
                                     problem.demos.query_dim),

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .validation import TdmpError, as_float_array, check_positive
+from .validation import TdmpError, as_float_array, check_magnitude, check_positive
 
 __all__ = ["Circle", "Ellipse", "Obstacle", "min_signed_distance"]
 
@@ -61,7 +61,8 @@ def _as_points(points) -> np.ndarray:
 
 
 def _as_center(center, where: str) -> tuple[float, float]:
-    center = as_float_array(center, f"{where} center", shape=(2,))
+    center = check_magnitude(as_float_array(center, f"{where} center", shape=(2,)),
+                             f"{where} center")
     return float(center[0]), float(center[1])
 
 
@@ -119,9 +120,11 @@ class Ellipse(Obstacle):
 
     def __post_init__(self):
         object.__setattr__(self, "center", _as_center(self.center, "Ellipse"))
-        radii = as_float_array(self.radii, "Ellipse radii", shape=(2,))
-        if np.any(radii <= 0):
-            raise TdmpError(f"Ellipse radii: must be > 0, got {tuple(radii)}")
+        radii = check_magnitude(as_float_array(self.radii, "Ellipse radii", shape=(2,)),
+                                "Ellipse radii")
+        if np.any(radii <= 1e-100):
+            raise TdmpError(f"Ellipse radii: must be > 0 (and above 1e-100), got "
+                            f"{tuple(float(r) for r in radii)}")
         object.__setattr__(self, "radii", (float(radii[0]), float(radii[1])))
         angle = as_float_array(self.angle, "Ellipse angle", shape=())
         object.__setattr__(self, "angle", float(angle))
@@ -151,6 +154,9 @@ def min_signed_distance(obstacles: Sequence[Obstacle], points) -> np.ndarray:
     """
     points = _as_points(points)
     result = np.full(points.shape[:-1], np.inf)
+    if isinstance(obstacles, (str, bytes)) or not all(
+            isinstance(o, Obstacle) for o in obstacles):
+        raise TdmpError("min_signed_distance: expected a list of tdmp obstacles")
     for obstacle in obstacles:
         np.minimum(result, obstacle.signed_distance(points), out=result)
     return result

@@ -10,9 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .validation import TdmpError, as_float_array
+from .validation import TdmpError, as_float_array, as_path
 
-__all__ = ["atomic_write", "ensure_directory", "read_npz", "read_queries", "write_npz"]
+__all__ = ["atomic_write", "check_input_file", "ensure_directory", "read_npz", "read_queries",
+           "write_npz"]
 
 
 def atomic_write(path, write: Callable, *, binary: bool = True) -> Path:
@@ -26,6 +27,9 @@ def atomic_write(path, write: Callable, *, binary: bool = True) -> Path:
     try:
         if path.is_dir():
             raise TdmpError(f"{path}: is a directory, expected a file name")
+        if path.exists() and not path.is_file():
+            raise TdmpError(f"{path}: is not a regular file (a device or a pipe); tdmp "
+                            f"replaces only regular files")
         if directory.exists() and not directory.is_dir():
             raise TdmpError(f"{path}: {directory} is a file, not a directory")
         if not directory.is_dir():
@@ -60,6 +64,17 @@ def _umask() -> int:
     return mask
 
 
+def check_input_file(path: Path, what: str, missing: str = "no such file") -> None:
+    """Raise unless ``path`` names an existing regular file (what it should be: ``what``;
+    ``missing`` says it does not exist)."""
+    if path.is_dir():
+        raise TdmpError(f"{path}: is a directory, expected {what}")
+    if path.exists() and not path.is_file():
+        raise TdmpError(f"{path}: is not a regular file (a device or a pipe), expected {what}")
+    if not path.is_file():
+        raise TdmpError(f"{path}: {missing}")
+
+
 def ensure_directory(path) -> Path:
     """Create the output directory ``path`` (and parents) or say why it cannot be."""
     path = Path(path)
@@ -92,11 +107,8 @@ def read_npz(path, required: dict[str, int | tuple[int, ...]]) -> dict[str, np.n
     TdmpError
         Naming the file, and the key where one is at fault.
     """
-    path = Path(path)
-    if path.is_dir():
-        raise TdmpError(f"{path}: is a directory, expected an .npz file")
-    if not path.is_file():
-        raise TdmpError(f"{path}: no such file")
+    path = as_path(path, "npz file")
+    check_input_file(path, "an .npz file")
     if not zipfile.is_zipfile(path):
         # np.load would try to unpickle it and complain about pickled data instead.
         raise TdmpError(f"{path}: not an .npz archive (numpy's savez writes a zip file; this "
@@ -113,6 +125,9 @@ def read_npz(path, required: dict[str, int | tuple[int, ...]]) -> dict[str, np.n
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as exc:
         raise TdmpError(f"{path}: not a readable .npz file ({type(exc).__name__}: "
                         f"{str(exc).splitlines()[0] if str(exc) else 'no detail'})") from None
+    except MemoryError:
+        raise TdmpError(f"{path}: an array in it claims more memory than there is (a corrupt "
+                        f"or hostile header)") from None
     return {key: as_float_array(raw[key], f"{path}: key '{key}'", ndim=ndim)
             for key, ndim in required.items()}
 
@@ -132,13 +147,10 @@ def read_queries(path, query_dim: int | None = None) -> np.ndarray:
     -------
     ndarray, shape (n, k)
     """
-    path = Path(path)
-    if path.is_dir():
-        raise TdmpError(f"{path}: is a directory, expected a queries file (.csv)")
-    if not path.is_file():
-        raise TdmpError(f"{path}: no such file")
+    path = as_path(path, "queries file")
+    check_input_file(path, "a queries file (.csv)")
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")   # a byte-order mark is not a number
     except (OSError, UnicodeDecodeError) as exc:
         raise TdmpError(f"{path}: cannot read as text ({exc})") from None
     rows = []

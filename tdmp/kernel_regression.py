@@ -81,7 +81,12 @@ class KernelRegression(Generalizer):
         if self.bandwidth is None:
             self.bandwidth_ = self.default_bandwidth(queries, self.bandwidth_factor)
         else:
-            self.bandwidth_ = np.broadcast_to(self.bandwidth, (queries.shape[1],)).astype(float)
+            bandwidth = np.atleast_1d(self.bandwidth)
+            if bandwidth.size not in (1, queries.shape[1]):
+                raise TdmpError(f"KernelRegression bandwidth: {bandwidth.size} values for "
+                                f"{queries.shape[1]}-D queries (give one, or one per "
+                                f"dimension)")
+            self.bandwidth_ = np.broadcast_to(bandwidth, (queries.shape[1],)).astype(float)
 
     def kernel_weights(self, queries, *, exclude: np.ndarray | None = None) -> np.ndarray:
         """Normalised kernel weights of every training sample for each query: (n, M).

@@ -58,7 +58,7 @@ from .refinement_cost import cost_normalisation
 from .task_cost import task_cost_values
 from .task_regression import TaskOrientedRegression
 from .task_strategy import passing_sides
-from .validation import TdmpError, check_fraction, check_positive, format_point
+from .validation import TdmpError, as_float_array, check_fraction, check_positive, format_point
 
 __all__ = ["ModelSwitching"]
 
@@ -249,6 +249,9 @@ class ModelSwitching(Generalizer):
 
     # ------------------------------------------------------------------ fitting
     def _fit_targets(self, queries, targets) -> None:
+        if len(queries) < 2:
+            raise TdmpError(f"model switching: needs at least 2 demonstrations, got "
+                            f"{len(queries)}")
         started = time.perf_counter()
         problem = self.problem_
         task = problem.task
@@ -745,8 +748,14 @@ class ModelSwitching(Generalizer):
         arrays = self._arrays
         self.labels_ = np.asarray(arrays["labels"], dtype=int)
         self.outliers_ = np.flatnonzero(self.labels_ < 0)
-        self.centers_ = np.asarray(arrays["centers"], dtype=float)
-        self.bounds_ = np.asarray(arrays["bounds"], dtype=float)
+        self.centers_ = as_float_array(arrays["centers"], "centers", ndim=2)
+        self.bounds_ = as_float_array(arrays["bounds"], "bounds", shape=(self.query_dim_, 2))
+        if np.any(self.bounds_[:, 0] >= self.bounds_[:, 1]):
+            raise TdmpError("bounds: a low end is not below its high end")
+        if not isinstance(info.get("models"), list) or self.centers_.shape != (
+                len(info["models"]), self.query_dim_):
+            raise TdmpError(f"centers have shape {self.centers_.shape}, expected one "
+                            f"{self.query_dim_}-D center per model")
         self.verification_grid_ = np.asarray(arrays["verification_grid"], dtype=float)
         self.models_, self.cells_ = [], []
         for g, entry in enumerate(info["models"]):

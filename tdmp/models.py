@@ -9,17 +9,17 @@ from __future__ import annotations
 import inspect
 import json
 import zipfile
-from pathlib import Path
 
 import numpy as np
 
 from .dmp import DMP
 from .estimator import MODEL_FORMAT, MODEL_VERSION, Generalizer
+from .io import check_input_file
 from .kernel_regression import KernelRegression
 from .model_switching import ModelSwitching
 from .rbf_regression import RBFRegression
 from .task_regression import TaskOrientedRegression
-from .validation import TdmpError, as_float_array, exception_line
+from .validation import TdmpError, as_float_array, as_path, exception_line
 
 __all__ = ["GENERALIZERS", "load_model", "make_estimator", "method_names"]
 
@@ -61,11 +61,8 @@ def load_model(path) -> Generalizer:
     TdmpError
         If the file is missing, not a tdmp model, of another format version, or corrupt.
     """
-    path = Path(path)
-    if path.is_dir():
-        raise TdmpError(f"{path}: is a directory, expected a model file (.npz)")
-    if not path.is_file():
-        raise TdmpError(f"{path}: no such model file")
+    path = as_path(path, "model file")
+    check_input_file(path, "a model file (.npz)", missing="no such model file")
     try:
         with np.load(path, allow_pickle=False) as data:
             if "meta" not in data.files:
@@ -82,13 +79,17 @@ def load_model(path) -> Generalizer:
         raise
     except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
         raise TdmpError(f"{path}: not a readable model file ({type(exc).__name__})") from None
+    except MemoryError:
+        raise TdmpError(f"{path}: corrupt model file (an array in it claims more memory than "
+                        f"there is)") from None
     if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
         raise TdmpError(f"{path}: not a tdmp model file")
     if meta.get("version") != MODEL_VERSION:
         raise TdmpError(f"{path}: model format version {meta.get('version')!r}, this tdmp "
                         f"reads version {MODEL_VERSION}; refit the model")
     methods = GENERALIZERS
-    cls = methods.get(meta.get("method"))
+    method = meta.get("method")
+    cls = methods.get(method) if isinstance(method, str) else None
     if cls is None:
         raise TdmpError(f"{path}: unknown method {meta.get('method')!r}")
     try:
@@ -99,6 +100,9 @@ def load_model(path) -> Generalizer:
         model.times_ = as_float_array(times, "times", ndim=1)
         model.query_dim_ = int(meta["query_dim"])
         model.dim_ = int(meta["dim"])
+        if not (1 <= model.query_dim_ <= 1000 and 1 <= model.dim_ <= 1000):
+            raise TdmpError(f"dimensions {model.dim_} (DMP) and {model.query_dim_} (query) "
+                            f"must be within 1..1000")
         model.goal_regressed_ = bool(meta["goal_regressed"])
         model._restore(arrays)
         info = meta.get("fitted", {})

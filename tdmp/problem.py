@@ -14,15 +14,17 @@ from pathlib import Path
 import numpy as np
 
 from .dmp import DMP
-from .geometry import Obstacle, min_signed_distance
+from .geometry import Circle, Ellipse, Obstacle, min_signed_distance
 from .io import read_npz, write_npz
 from .kinematics import PlanarArm
 from .task_cost import TaskCost
 from .validation import (
     TdmpError,
     as_float_array,
+    as_path,
     as_times,
     call_user_function,
+    check_magnitude,
     check_positive,
     exception_line,
     format_point,
@@ -51,8 +53,11 @@ class Demonstrations:
 
     def __post_init__(self):
         src = self.source
-        self.queries = as_float_array(self.queries, f"{src}: queries", ndim=2)
-        self.trajectories = as_float_array(self.trajectories, f"{src}: trajectories", ndim=3)
+        self.queries = check_magnitude(as_float_array(self.queries, f"{src}: queries", ndim=2),
+                                       f"{src}: queries")
+        self.trajectories = check_magnitude(
+            as_float_array(self.trajectories, f"{src}: trajectories", ndim=3),
+            f"{src}: trajectories")
         self.times = as_times(self.times, f"{src}: times")
         m, t = self.trajectories.shape[:2]
         if self.queries.shape[0] != m:
@@ -141,7 +146,8 @@ class Task:
             raise TdmpError("Task start: required (a function of the query or a constant)")
         self.start = _constant_or_callable(self.start, "start")
         self.goal = _constant_or_callable(self.goal, "goal")
-        bounds = as_float_array(self.query_bounds, "Task query_bounds", ndim=2)
+        bounds = check_magnitude(as_float_array(self.query_bounds, "Task query_bounds", ndim=2),
+                                 "Task query_bounds")
         if bounds.shape[1] != 2 or bounds.shape[0] == 0:
             raise TdmpError(f"Task query_bounds: expected one (low, high) pair per query "
                             f"dimension, got shape {bounds.shape}")
@@ -174,7 +180,9 @@ class Task:
             raise TdmpError(f"{where}: expected a list of obstacles, got "
                             f"{type(obstacles).__name__}") from None
         for i, obstacle in enumerate(obstacles):
-            if not isinstance(obstacle, Obstacle):
+            # Circles and ellipses only: the solvers rely on their distances being written
+            # for numpy and CasADi alike, with gradients (tdmp.geometry).
+            if not isinstance(obstacle, (Circle, Ellipse)):
                 raise TdmpError(f"{where}[{i}]: expected tdmp.Circle or tdmp.Ellipse, got "
                                 f"{type(obstacle).__name__}")
         return obstacles
@@ -236,6 +244,10 @@ class Task:
             In DMP space. Without obstacles the profile is +inf.
         """
         queries = as_float_array(queries, "queries", ndim=2)
+        trajectories = as_float_array(trajectories, "trajectories", ndim=3)
+        if len(queries) != len(trajectories):
+            raise TdmpError(f"clearance: {len(queries)} queries but {len(trajectories)} "
+                            f"trajectories")
         paths = self.to_task_space(trajectories)
         if paths.shape[-1] != 2 and self.has_obstacles:
             raise TdmpError(f"obstacles are planar, but the task-space paths have "
@@ -281,6 +293,10 @@ class Problem:
         if demos.query_dim != task.query_dim:
             raise TdmpError(f"Problem: demonstrations have {demos.query_dim}-D queries but "
                             f"task query_bounds has {task.query_dim} dimension(s)")
+        if task.task_space is None and demos.dim != 2:
+            raise TdmpError(f"Problem: demonstrations are {demos.dim}-D and the task has no "
+                            f"task_space; obstacles and task costs are planar, so give 2-D "
+                            f"movements or a tdmp.PlanarArm as the task_space")
         if task.task_space is not None and demos.dim != task.task_space.n_joints:
             raise TdmpError(f"Problem: demonstrations are {demos.dim}-D but the task's arm has "
                             f"{task.task_space.n_joints} joints")
@@ -319,11 +335,15 @@ def load_problem(path) -> Problem:
     TdmpError
         If the file is missing, raises, or defines no :class:`Problem` named ``problem``.
     """
-    path = Path(path)
+    path = as_path(path, "problem file")
+    if path.exists() and not path.is_dir() and not path.is_file():
+        raise TdmpError(f"{path}: is not a regular file (a device or a pipe), expected a "
+                        f"problem file (.py)")
     if path.is_dir():
         raise TdmpError(f"{path}: is a directory, expected a problem file (.py)")
     if not path.is_file():
         raise TdmpError(f"{path}: no such problem file")
+    numpy_errors = np.geterr()   # a problem file that changes them must not change tdmp's
     try:
         namespace = runpy.run_path(str(path), run_name="tdmp_problem")
     except TdmpError as exc:
@@ -335,6 +355,8 @@ def load_problem(path) -> Problem:
                         f"defining `problem`") from None
     except BaseException as exc:  # a user's file can raise anything; report it on one line
         raise TdmpError(f"{path}: the problem file raised {exception_line(exc)}") from None
+    finally:
+        np.seterr(**numpy_errors)
     if "problem" not in namespace:
         raise TdmpError(f"{path}: defines no module-level `problem` (expected "
                         f"problem = tdmp.Problem(...))")

@@ -258,6 +258,9 @@ class QPRefinement(Refiner):
         # constraints, verbose or not (osqp/osqp#785); steps are judged on the exact merit.
         self.osqp = {"verbose": False, "eps_abs": 1e-4, "eps_rel": 1e-4, "polishing": False,
                      "max_iter": 20000, "warm_starting": True}
+        if osqp is not None and not isinstance(osqp, dict):
+            raise TdmpError(f"QPRefinement osqp: expected a dict of OSQP settings, got "
+                            f"{type(osqp).__name__}")
         if osqp is not None:
             known = {name for name in vars(_osqp_module.ext_builtin.OSQPSettings)
                      if not name.startswith("_")} | {"solver_type", "cg_preconditioner"}

@@ -18,7 +18,7 @@ from .pi2 import PI2
 from .problem import Demonstrations
 from .qp_refinement import QPRefinement
 from .refinement_cost import cost_normalisation
-from .validation import TdmpError
+from .validation import TdmpError, as_float_array
 
 __all__ = ["REFINERS", "RefinedDemonstrations", "make_refiner", "refine_demonstrations"]
 
@@ -94,8 +94,25 @@ def refine_demonstrations(problem, refiner, *, pull_targets=None,
     progress : callable, optional
         ``progress(done, total)`` after each demonstration.
     """
-    normalisation = cost_normalisation(problem)
+    from .problem import Problem
+    from .refinement_cost import Refiner
+
+    if not isinstance(problem, Problem):
+        raise TdmpError(f"refine_demonstrations: expected a tdmp.Problem, got "
+                        f"{type(problem).__name__}")
+    if not isinstance(refiner, Refiner):
+        raise TdmpError(f"refine_demonstrations: expected a refiner (tdmp.QPRefinement, "
+                        f"tdmp.PI2 or make_refiner(name)), got {type(refiner).__name__}")
+    if progress is not None and not callable(progress):
+        raise TdmpError("refine_demonstrations: progress must be a function (done, total)")
     m = problem.demos.n_demos
+    if pull_targets is not None:
+        pull_targets = as_float_array(pull_targets, "refine_demonstrations pull_targets")
+        shape = (m, problem.demos.dim, problem.dmp.n_basis)
+        if pull_targets.shape != shape:
+            raise TdmpError(f"refine_demonstrations pull_targets: expected shape {shape}, "
+                            f"got {pull_targets.shape}")
+    normalisation = cost_normalisation(problem)
     results = []
     for i in range(m):
         target = None if pull_targets is None else pull_targets[i]

@@ -161,7 +161,11 @@ def load_sweep(path) -> list[SweepTask]:
                                        int(seed), int(grid)))
     if not tasks:
         raise TdmpError(f"{path}: the sweep has no tasks")
-    return tasks
+    # A method, problem or seed named twice is one task, run once.
+    unique = {}
+    for task in tasks:
+        unique.setdefault(task.key, task)
+    return list(unique.values())
 
 
 def _samples(method: str) -> bool:
@@ -228,22 +232,25 @@ def read_results(path) -> list[dict]:
         return []
     if not path.is_file():
         raise TdmpError(f"{path}: is not a file (a sweep's results are written there)")
-    records = []
     try:
-        with open(path, encoding="utf-8") as handle:
-            for number, line in enumerate(handle, start=1):
-                if not line.endswith("\n"):
-                    break                      # torn by a kill: the task runs again
-                try:
-                    record = json.loads(line)
-                except (json.JSONDecodeError, RecursionError):
-                    break
-                if not isinstance(record, dict) or not isinstance(record.get("key"), str):
-                    raise TdmpError(f"{path}:{number}: not a tdmp sweep result (no key); "
-                                    f"move the file away or give another --out")
-                records.append(record)
+        lines = path.read_text(encoding="utf-8").split("\n")
     except (OSError, UnicodeDecodeError) as exc:
         raise TdmpError(f"{path}: cannot read ({exception_line(exc)})") from None
+    # A kill can tear only the last line (no newline after it): that task runs again. Any
+    # other line that is not a result is an error, not something to drop silently.
+    *complete, last = lines
+    records = []
+    for number, line in enumerate(complete, start=1):
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+        except (json.JSONDecodeError, RecursionError):
+            record = None
+        if not isinstance(record, dict) or not isinstance(record.get("key"), str):
+            raise TdmpError(f"{path}:{number}: not a tdmp sweep result; move the file away or "
+                            f"give another --out")
+        records.append(record)
     return records
 
 

@@ -98,14 +98,18 @@ class TaskCost:
         """The via-points at query ``q`` as (time, point) pairs."""
         raw = (call_user_function(self.via_points, q, "TaskCost via_points")
                if callable(self.via_points) else self.via_points)
+        if isinstance(raw, (str, bytes)) or not hasattr(raw, "__iter__"):
+            raise TdmpError(f"TaskCost via_points: expected a list of (time, point) pairs, got "
+                            f"{type(raw).__name__}")
         points = []
         for i, item in enumerate(raw):
             try:
                 time, point = item
             except (TypeError, ValueError):
                 raise TdmpError(f"TaskCost via_points[{i}]: expected (time, point)") from None
+            time = as_float_array(time, f"TaskCost via_points[{i}] time", shape=())
             points.append((float(time), as_float_array(point, f"TaskCost via_points[{i}]",
-                                                       ndim=1)))
+                                                       shape=(2,))))
         return points
 
     def residuals(self, q, times, accelerations, positions, distances,
@@ -157,7 +161,7 @@ class TaskCost:
             terms["via"] = [(positions(list(indices)) - target, indices)]
         if self.task_goal is not None and self.task_goal_weight > 0:
             goal = as_float_array(call_user_function(self.task_goal, q, "TaskCost task_goal"),
-                                  "TaskCost task_goal", ndim=1)
+                                  "TaskCost task_goal", shape=(2,))
             last = len(times) - 1
             terms["task_goal"] = [(positions([last]) - goal[None, :], np.array([last]))]
         return terms

@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["TdmpError", "as_float_array", "as_times", "call_user_function", "check_memory",
-           "check_positive", "exception_line", "format_point"]
+__all__ = ["MAX_MAGNITUDE", "TdmpError", "as_float_array", "as_path", "as_times",
+           "call_user_function", "check_magnitude", "check_memory", "check_positive",
+           "exception_line", "format_point"]
 
 
 class TdmpError(ValueError):
@@ -46,13 +47,21 @@ def as_float_array(value, name: str, *, ndim: int | tuple[int, ...] | None = Non
     if type(value) is np.ndarray and value.dtype == np.float64:
         array = value   # the common case, on every query of a dense grid: no conversion
     else:
-        if np.iscomplexobj(value):
-            raise TdmpError(f"{name}: complex numbers are not accepted (real values expected)")
         try:
-            array = np.asarray(value, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise TdmpError(f"{name}: expected numbers, got {type(value).__name__} ({exc})"
-                            ) from None
+            raw = np.asarray(value)
+            if raw.dtype.kind in "mM":
+                raise TdmpError(f"{name}: dates or time spans ({raw.dtype}) are not accepted; "
+                                f"give seconds as floats")
+            if raw.dtype.kind == "c":
+                raise TdmpError(f"{name}: complex numbers are not accepted (real values "
+                                f"expected)")
+            array = np.asarray(raw, dtype=float)
+        except (TypeError, ValueError, OverflowError) as exc:
+            if isinstance(exc, TdmpError):
+                raise
+            detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise TdmpError(f"{name}: expected numbers, got {type(value).__name__} "
+                            f"({detail[:120]})") from None
     if shape is not None:
         if array.ndim != len(shape) or any(
             want is not None and want != got for want, got in zip(shape, array.shape)
@@ -73,9 +82,34 @@ def as_float_array(value, name: str, *, ndim: int | tuple[int, ...] | None = Non
     return array
 
 
+#: Largest magnitude tdmp accepts in coordinates, times and sizes: its squares (distances,
+#: costs) must stay finite in float64.
+MAX_MAGNITUDE = 1e100
+
+
+def check_magnitude(array: np.ndarray, name: str) -> np.ndarray:
+    """Refuse values whose squares would overflow (|x| > :data:`MAX_MAGNITUDE`)."""
+    if array.size and float(np.max(np.abs(array))) > MAX_MAGNITUDE:
+        raise TdmpError(f"{name}: values up to {float(np.max(np.abs(array))):.3g} are too large "
+                        f"(their squares overflow; keep them within {MAX_MAGNITUDE:g}, "
+                        f"rescale the units)")
+    return array
+
+
+def as_path(value, name: str):
+    """A path argument (str or os.PathLike) as a ``pathlib.Path``."""
+    import os
+    from pathlib import Path
+
+    if isinstance(value, (str, os.PathLike)) and not isinstance(value, bytes):
+        return Path(value)
+    raise TdmpError(f"{name}: expected a path (str or pathlib.Path), got "
+                    f"{type(value).__name__}")
+
+
 def as_times(times, name: str = "times") -> np.ndarray:
     """Validate sample times: 1-D, finite, at least two, strictly increasing."""
-    times = as_float_array(times, name, ndim=1)
+    times = check_magnitude(as_float_array(times, name, ndim=1), name)
     if times.size < 2:
         raise TdmpError(f"{name}: need at least 2 sample times, got {times.size}")
     steps = np.diff(times)
@@ -85,6 +119,9 @@ def as_times(times, name: str = "times") -> np.ndarray:
             f"{name}: must be strictly increasing, but entry {i + 1} ({times[i + 1]:g}) <= "
             f"entry {i} ({times[i]:g})"
         )
+    if times[-1] - times[0] < 1e-9 * max(1.0, float(np.abs(times).max())):
+        raise TdmpError(f"{name}: the movement lasts {times[-1] - times[0]:.3g} s, too short "
+                        f"to resolve (give times in seconds)")
     return times
 
 
@@ -95,12 +132,17 @@ def check_positive(value, name: str, *, integer: bool = False, allow_zero: bool 
             raise TdmpError(f"{name}: expected an integer, got {value!r}")
         value = int(value)
     else:
+        if isinstance(value, (bool, np.bool_, str, bytes)):
+            raise TdmpError(f"{name}: expected a number, got {value!r}")
         try:
             value = float(value)
         except (TypeError, ValueError):
             raise TdmpError(f"{name}: expected a number, got {value!r}") from None
         if not np.isfinite(value):
             raise TdmpError(f"{name}: expected a finite number, got {value!r}")
+        if abs(value) > MAX_MAGNITUDE:
+            raise TdmpError(f"{name}: {value:g} is too large (keep settings within "
+                            f"{MAX_MAGNITUDE:g})")
     if value < 0 or (value == 0 and not allow_zero):
         bound = ">= 0" if allow_zero else "> 0"
         raise TdmpError(f"{name}: must be {bound}, got {value!r}")
@@ -165,8 +207,10 @@ def check_memory(estimated_bytes: float, what: str) -> None:
     try:
         budget = float(os.environ.get("TDMP_MAX_MEMORY_GB", DEFAULT_MAX_MEMORY_GB))
     except ValueError:
-        raise TdmpError(f"TDMP_MAX_MEMORY_GB: expected a number of gigabytes, got "
-                        f"{os.environ['TDMP_MAX_MEMORY_GB']!r}") from None
+        budget = float("nan")
+    if not (np.isfinite(budget) and budget > 0):
+        raise TdmpError(f"TDMP_MAX_MEMORY_GB: expected a positive number of gigabytes, got "
+                        f"{os.environ.get('TDMP_MAX_MEMORY_GB')!r}")
     if estimated_bytes > budget * 2**30:
         raise TdmpError(f"{what} would need about {estimated_bytes / 2**30:.3g} GiB, more than "
                         f"the {budget:g} GiB budget (TDMP_MAX_MEMORY_GB); use smaller sizes")

@@ -61,9 +61,9 @@ def test_forced_solver_failures_are_reported():
     crossing = straight_problem()
     with pytest.raises(tdmp.TdmpError, match="OSQP maximum iterations reached"):
         tdmp.QPRefinement(osqp={"max_iter": 1, "check_termination": 1}).refine(crossing, 1)
-    # PI2: exploration so large that the rollout costs overflow.
-    with pytest.raises(tdmp.TdmpError, match="diverged"):
-        tdmp.PI2(exploration=1e200, n_updates=2, seed=0).refine(crossing, 1)
+    # PI2: an exploration so large that rollout costs would overflow is refused up front.
+    with pytest.raises(tdmp.TdmpError, match="too large"):
+        tdmp.PI2(exploration=1e200, n_updates=2, seed=0)
 
 
 from hypothesis import HealthCheck, given, settings  # noqa: E402

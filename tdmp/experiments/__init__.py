@@ -64,6 +64,11 @@ def run_experiment(name: str, out) -> dict:
         raise TdmpError(f"unknown experiment {name!r}; `tdmp experiment --list` names them "
                         f"({', '.join(EXPERIMENTS)})")
     experiment = EXPERIMENTS[name]
+    # What would fail only at the end, after the figures: checked first.
+    for result in ("metrics.json", "table.md"):
+        target = Path(out) / result
+        if target.exists() and not target.is_file():
+            raise TdmpError(f"{target}: is not a file; the experiment writes its results there")
     module = importlib.import_module(f"{__name__}.{experiment.module}")
     return module.run(Path(out), scenarios=list(experiment.scenarios) or None)
 
