@@ -355,8 +355,10 @@ def main(argv=None) -> int:
 
 
 def _one_line(message: str) -> str:
-    """A message on one line, whatever a user's exception put into it."""
-    return " ".join(part.strip() for part in message.splitlines() if part.strip())
+    """A message on one line, whatever a user's exception put into it (and printable: a
+    file name that is not UTF-8 is shown with escapes)."""
+    line = " ".join(part.strip() for part in message.splitlines() if part.strip())
+    return line.encode("utf-8", "backslashreplace").decode("utf-8")
 
 
 if __name__ == "__main__":

@@ -49,6 +49,9 @@ def as_float_array(value, name: str, *, ndim: int | tuple[int, ...] | None = Non
     else:
         try:
             raw = np.asarray(value)
+            if raw.dtype.kind == "V":
+                raise TdmpError(f"{name}: structured or raw-byte arrays ({raw.dtype}) are not "
+                                f"accepted; give plain numbers")
             if raw.dtype.kind in "mM":
                 raise TdmpError(f"{name}: dates or time spans ({raw.dtype}) are not accepted; "
                                 f"give seconds as floats")

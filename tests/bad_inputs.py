@@ -9,6 +9,7 @@ stderr, no traceback, a non-zero exit and no output file.
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
@@ -901,6 +902,165 @@ def case_refine_pibb_cma_start_in_obstacle(tmp):
     argv = case_refine_start_in_obstacle(tmp)
     argv[argv.index("qp")] = "pibb-cma"
     return argv
+
+
+
+# ---------------------------------------------------------------- found by a hostile tester
+def case_movements_one_dimensional_without_an_arm(tmp):
+    _good_demos(tmp, trajectories=_paths([0.5, 1.0, 1.5, 2.0])[:, :, :1])
+    return _fit(_custom(tmp, start="np.zeros(1)", goal="lambda q: np.array([q[0]])",
+                        obstacles="[]"), tmp, method="kr")
+
+
+def case_movements_three_dimensional_without_an_arm(tmp):
+    paths = np.concatenate([_paths([0.5, 1.0, 1.5, 2.0]), np.zeros((4, TIMES.size, 1))], 2)
+    _good_demos(tmp, trajectories=paths)
+    return ["refine", str(_custom(tmp, start="np.zeros(3)",
+                                  goal="lambda q: np.array([q[0], 8.0, 0.0])")),
+            "--method", "qp", "--out", str(tmp / "out.npz")]
+
+
+def case_obstacle_of_the_base_class(tmp):
+    return _fit(_custom(tmp, obstacles="[tdmp.Obstacle()]"), tmp, method="kr")
+
+
+def case_obstacle_subclass_of_the_user(tmp):
+    return _fit(_custom(tmp, before="class Rock(tdmp.Obstacle):\n    pass",
+                        obstacles="[Rock()]"), tmp, method="kr")
+
+
+def case_task_goal_three_dimensional(tmp):
+    _custom(tmp, task_extra=", cost=tdmp.TaskCost(task_goal=lambda q: np.zeros(3))")
+    return ["refine", str(tmp / "problem.py"), "--method", "qp", "--out", str(tmp / "out.npz")]
+
+
+def case_via_point_three_dimensional(tmp):
+    return _fit(_custom(tmp, task_extra=", cost=tdmp.TaskCost(via_points=[(0.5, (1, 1, 1))])"),
+                tmp, method="kr")
+
+
+def case_via_point_time_nan(tmp):
+    return _fit(_custom(tmp, task_extra=", cost=tdmp.TaskCost(via_points=[(float('nan'), "
+                                        "(1, 1))])"), tmp, method="kr")
+
+
+def case_dmp_huge_tau(tmp):
+    return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, tau=1e300)"), tmp, method="kr")
+
+
+def case_dmp_huge_stiffness(tmp):
+    return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, stiffness=1e300)"), tmp, method="kr")
+
+
+def case_demos_too_large_to_square(tmp):
+    _good_demos(tmp, trajectories=_paths([0.5, 1.0, 1.5, 2.0]) * 1e300)
+    return _fit(_problem(tmp), tmp, method="lwr")
+
+
+def case_clearance_huge(tmp):
+    return ["refine", str(_custom(tmp, clearance="1e300")), "--method", "qp", "--out",
+            str(tmp / "out.npz")]
+
+
+def case_circle_radius_huge(tmp):
+    return _fit(_custom(tmp, obstacles="[tdmp.Circle((0.0, 4.0), 1e300)]"), tmp, method="kr")
+
+
+def case_bounds_huge(tmp):
+    return _fit(_custom(tmp, bounds="[(-1e308, 1e308)]"), tmp, method="task")
+
+
+def case_times_far_too_short(tmp):
+    _good_demos(tmp, times=TIMES * 1e-300)
+    return _fit(_problem(tmp), tmp, method="kr")
+
+
+def case_times_as_time_spans(tmp):
+    _good_demos(tmp, times=(TIMES * 1000).astype("timedelta64[ms]"))
+    return _fit(_problem(tmp), tmp, method="kr")
+
+
+def case_out_name_not_utf8(tmp):
+    import os
+
+    return ["fit", str(_setup(tmp)), "--method", "kr", "--out",
+            os.fsdecode(bytes(tmp / "out") + b"\xff" * 300 + b".npz")]
+
+
+def case_out_is_a_fifo(tmp):
+    import os
+
+    os.mkfifo(tmp / "pipe")
+    return ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / "pipe")]
+
+
+def case_model_is_a_fifo(tmp):
+    import os
+
+    _setup(tmp)
+    os.mkfifo(tmp / "model.npz")
+    return _generate(tmp, tmp / "model.npz", "1.0\n")
+
+
+def case_model_method_a_list(tmp):
+    def change(arrays, meta):
+        meta["method"] = ["kr"]
+    return _model_with(tmp, change)
+
+
+def case_model_query_dim_absurd(tmp):
+    def change(arrays, meta):
+        meta["query_dim"] = 10**10
+    return _model_with(tmp, change)
+
+
+def case_demos_header_claims_terabytes(tmp):
+    import zipfile
+
+    buffer = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buffer, {"descr": "<f8", "fortran_order": False,
+                                                  "shape": (10**12,)})
+    _good_demos(tmp, name="good.npz")
+    with zipfile.ZipFile(tmp / "demos.npz", "w") as archive:
+        with np.load(tmp / "good.npz") as good:
+            for key in ("trajectories", "times"):
+                with archive.open(f"{key}.npy", "w") as member:
+                    np.lib.format.write_array(member, good[key])
+        archive.writestr("queries.npy", buffer.getvalue() + b"\x00" * 64)
+    return _fit(_problem(tmp), tmp, method="kr")
+
+
+def case_unknown_option(tmp):
+    return ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / "out.npz"),
+            "--verbose"]
+
+
+def case_memory_budget_nan(tmp):
+    import os
+
+    os.environ["TDMP_MAX_MEMORY_GB"] = "nan"   # restored by the test
+    return _fit(_setup(tmp), tmp, method="kr")
+
+
+def case_sweep_setting_true_for_a_number(tmp):
+    return _sweep(tmp, GOOD_SWEEP + "[params.kr]\nbandwidth_factor = true\n")
+
+
+def case_sweep_results_with_a_broken_line_in_the_middle(tmp):
+    (tmp / "results").mkdir()
+    (tmp / "results" / "results.jsonl").write_text('{"key": "aaaa"}\n\x00\x00\n'
+                                                   '{"key": "bbbb"}\n')
+    (tmp / "sweep.toml").write_text(GOOD_SWEEP)
+    return ["sweep", str(tmp / "sweep.toml"), "--out", str(tmp / "results"), "--quiet"]
+
+
+def case_experiment_results_name_taken_by_a_directory(tmp):
+    (tmp / "expdir" / "metrics.json").mkdir(parents=True)
+    return ["experiment", "boundary", "--out", str(tmp / "expdir")]
+
+
+def case_strict_query_just_outside(tmp):
+    return _generate(tmp, _model(tmp), "2.0000000000000004\n", "--strict")
 
 
 CASES = {name[len("case_"):].replace("_", " "): function

@@ -139,3 +139,14 @@ def test_sigterm_to_a_sweep_stops_its_workers(tmp_path):
     while time.time() < deadline and any(_alive(pid) for pid in workers):
         time.sleep(0.2)
     assert not [pid for pid in workers if _alive(pid)], "workers outlived the sweep"
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
+def test_full_stdout_is_one_line(tmp_path):
+    problem = _setup(tmp_path)
+    with open("/dev/full", "w") as full:
+        result = subprocess.run([sys.executable, "-m", "tdmp.cli", "fit", str(problem),
+                                 "--method", "kr", "--out", str(tmp_path / "m.npz")],
+                                stdout=full, stderr=subprocess.PIPE, text=True, timeout=120)
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2 and len(lines) == 1 and "cannot print" in lines[0], lines

@@ -1,0 +1,91 @@
+"""Bad inputs through the Python API: a one-line tdmp.TdmpError, never a numpy or pathlib
+error from deep inside (found by a hostile tester; each line is one kind)."""
+
+import io
+
+import numpy as np
+import pytest
+from test_refinement import straight_problem
+
+import tdmp
+from tdmp.geometry import min_signed_distance
+from tdmp.refinement import refine_demonstrations
+
+PROBLEM = straight_problem()
+KR = tdmp.KernelRegression().fit(PROBLEM)
+ONE_DEMO = tdmp.Problem(tdmp.DMP(n_basis=6), PROBLEM.task, tdmp.Demonstrations(
+    PROBLEM.demos.queries[:1], PROBLEM.demos.trajectories[:1], PROBLEM.demos.times))
+
+CASES = {
+    "load_model(None)": lambda: tdmp.load_model(None),
+    "load_problem(123)": lambda: tdmp.load_problem(123),
+    "read_queries(bytes)": lambda: tdmp.read_queries(b"queries.csv"),
+    "Demonstrations.load(open file)": lambda: tdmp.Demonstrations.load(io.BytesIO(b"x")),
+    "generate(problem='x')": lambda: KR.generate([[1.0]], problem="x"),
+    "check_compatible(42)": lambda: KR.check_compatible(42),
+    "refine_demonstrations(refiner='qp')": lambda: refine_demonstrations(PROBLEM, "qp"),
+    "refine_demonstrations(problem='P')": lambda: refine_demonstrations(
+        "P", tdmp.QPRefinement()),
+    "refine_demonstrations(pull_targets wrong shape)": lambda: refine_demonstrations(
+        PROBLEM, tdmp.QPRefinement(), pull_targets=np.zeros((2, 2, 12))),
+    "refine_demonstrations(progress=5)": lambda: refine_demonstrations(
+        PROBLEM, tdmp.QPRefinement(), progress=5),
+    "ModelSwitching on one demonstration": lambda: tdmp.ModelSwitching().fit(ONE_DEMO),
+    "KernelRegression two bandwidths, 1-D queries": lambda: tdmp.KernelRegression(
+        bandwidth=[1.0, 2.0]).fit(PROBLEM),
+    "TaskCost(via_points=5)": lambda: tdmp.TaskCost(via_points=5),
+    "TaskCost via point in 3-D": lambda: tdmp.TaskCost(via_points=[(0.5, (1.0, 1.0, 1.0))]),
+    "TaskCost via point at time NaN": lambda: tdmp.TaskCost(via_points=[(np.nan, (1.0, 1.0))]),
+    "QPRefinement(osqp=5)": lambda: tdmp.QPRefinement(osqp=5),
+    "DMP(stiffness=1e300)": lambda: tdmp.DMP(stiffness=1e300),
+    "DMP.forcing_basis('x')": lambda: tdmp.DMP().forcing_basis("x"),
+    "Demonstrations ragged": lambda: tdmp.Demonstrations(
+        [[0.0], [1.0]], [np.zeros((5, 2)), np.zeros((6, 2))], np.linspace(0, 1, 5)),
+    "Demonstrations in 1-D without an arm": lambda: tdmp.Problem(
+        tdmp.DMP(n_basis=5), tdmp.Task(start=np.zeros(1), goal=np.ones(1),
+                                        query_bounds=[(0, 1)]),
+        tdmp.Demonstrations([[0.0], [1.0]], np.zeros((2, 5, 1)), np.linspace(0, 1, 5))),
+    "Demonstrations times as timedelta64": lambda: tdmp.Demonstrations(
+        [[0.0]], np.zeros((1, 3, 2)), np.array([0, 1, 2], dtype="timedelta64[ms]")),
+    "Demonstrations too large to square": lambda: tdmp.Demonstrations(
+        [[0.0]], np.full((1, 3, 2), 1e300), np.linspace(0, 1, 3)),
+    "Task.min_clearance of one path without a batch axis": lambda: PROBLEM.task.min_clearance(
+        [[1.0]], np.zeros((60, 2))),
+    "Task.min_clearance 2 queries, 3 paths": lambda: PROBLEM.task.min_clearance(
+        [[1.0], [2.0]], np.zeros((3, 60, 2))),
+    "min_signed_distance('ab', points)": lambda: min_signed_distance("ab", np.zeros((3, 2))),
+    "Task with an Obstacle base instance": lambda: tdmp.Task(
+        start=np.zeros(2), query_bounds=[(0, 1)], obstacles=[tdmp.Obstacle()]),
+    "Circle radius 1e300": lambda: tdmp.Circle((0.0, 0.0), 1e300),
+    "Task clearance 1e300": lambda: tdmp.Task(start=np.zeros(2), query_bounds=[(0, 1)],
+                                               clearance=1e300),
+    "query_bounds (-1e308, 1e308)": lambda: tdmp.Task(start=np.zeros(2),
+                                                      query_bounds=[(-1e308, 1e308)]),
+    "times lasting 1e-300 s": lambda: tdmp.Demonstrations(
+        [[0.0]], np.zeros((1, 3, 2)), np.array([0.0, 1e-300, 2e-300])),
+    "check_positive(True)": lambda: tdmp.KernelRegression(bandwidth_factor=True),
+    "check_positive('2')": lambda: tdmp.KernelRegression(bandwidth_factor="2"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_api_bad_input_is_one_line_tdmp_error(name):
+    with pytest.raises(tdmp.TdmpError) as info:
+        CASES[name]()
+    assert "\n" not in str(info.value) and str(info.value)
+
+
+def test_numpy_error_state_set_by_a_problem_file_does_not_leak(tmp_path):
+    from bad_inputs import _custom
+
+    _custom(tmp_path, before="np.seterr(all='raise')")
+    before = np.geterr()
+    problem = tdmp.load_problem(tmp_path / "problem.py")
+    assert np.geterr() == before
+    tdmp.KernelRegression().fit(problem).generate([[1.25]])
+
+
+def test_queries_csv_with_a_byte_order_mark(tmp_path):
+    path = tmp_path / "q.csv"
+    path.write_bytes("\ufeff1.0\n1.5\n".encode())
+    np.testing.assert_array_equal(tdmp.read_queries(path), [[1.0], [1.5]])
