@@ -746,7 +746,10 @@ class ModelSwitching(Generalizer):
 
     def _restore_info(self, info: dict) -> None:
         arrays = self._arrays
-        self.labels_ = np.asarray(arrays["labels"], dtype=int)
+        labels = as_float_array(arrays["labels"], "labels", ndim=1)
+        if np.any(labels != np.round(labels)) or np.any(labels < -1):
+            raise TdmpError("labels: expected model indices (and -1 for outliers)")
+        self.labels_ = labels.astype(int)
         self.outliers_ = np.flatnonzero(self.labels_ < 0)
         self.centers_ = as_float_array(arrays["centers"], "centers", ndim=2)
         self.bounds_ = as_float_array(arrays["bounds"], "bounds", shape=(self.query_dim_, 2))
@@ -768,7 +771,13 @@ class ModelSwitching(Generalizer):
                             if key.startswith(prefix)})
             model._restore_info(entry["fitted"])
             self.models_.append(model)
-            self.cells_.append(np.asarray(arrays[f"cell{g}"], dtype=float))
+            self.cells_.append(as_float_array(arrays[f"cell{g}"], f"cell{g}",
+                                              shape=(self.query_dim_, 2)))
+        if info.get("n_models", len(self.models_)) != len(self.models_) or not self.models_:
+            raise TdmpError(f"n_models is {info.get('n_models')!r} but the file holds "
+                            f"{len(self.models_)} model(s)")
+        if self.labels_.size and self.labels_.max() >= len(self.models_):
+            raise TdmpError("labels name a model the file does not hold")
         if "em_history" not in info:
             raise TdmpError("a model-switching model from an older tdmp (no EM history, "
                             "which the M-step choice added); refit it")

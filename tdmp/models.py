@@ -84,7 +84,7 @@ def load_model(path) -> Generalizer:
                         f"there is)") from None
     if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
         raise TdmpError(f"{path}: not a tdmp model file")
-    if meta.get("version") != MODEL_VERSION:
+    if type(meta.get("version")) is not int or meta.get("version") != MODEL_VERSION:
         raise TdmpError(f"{path}: model format version {meta.get('version')!r}, this tdmp "
                         f"reads version {MODEL_VERSION}; refit the model")
     methods = GENERALIZERS
@@ -98,8 +98,11 @@ def load_model(path) -> Generalizer:
         if times is None:
             raise TdmpError("no 'times' entry")
         model.times_ = as_float_array(times, "times", ndim=1)
-        model.query_dim_ = int(meta["query_dim"])
-        model.dim_ = int(meta["dim"])
+        for key in ("query_dim", "dim"):
+            if type(meta[key]) is not int:
+                raise TdmpError(f"{key} is {meta[key]!r}, expected an integer")
+        model.query_dim_ = meta["query_dim"]
+        model.dim_ = meta["dim"]
         if not (1 <= model.query_dim_ <= 1000 and 1 <= model.dim_ <= 1000):
             raise TdmpError(f"dimensions {model.dim_} (DMP) and {model.query_dim_} (query) "
                             f"must be within 1..1000")

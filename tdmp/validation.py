@@ -49,6 +49,8 @@ def as_float_array(value, name: str, *, ndim: int | tuple[int, ...] | None = Non
     else:
         try:
             raw = np.asarray(value)
+            if raw.dtype.kind in "SU" and raw.size:
+                raise TdmpError(f"{name}: expected numbers, got text ({raw.dtype})")
             if raw.dtype.kind == "V":
                 raise TdmpError(f"{name}: structured or raw-byte arrays ({raw.dtype}) are not "
                                 f"accepted; give plain numbers")
