@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 import zipfile
@@ -25,6 +26,12 @@ def atomic_write(path, write: Callable, *, binary: bool = True) -> Path:
     path = Path(path)
     directory = path.parent if str(path.parent) else Path(".")
     try:
+        if path.is_symlink() and not path.exists():
+            try:
+                path.stat()
+            except OSError as exc:
+                if exc.errno == errno.ELOOP:
+                    raise TdmpError(f"{path}: is a loop of symbolic links") from None
         if path.is_dir():
             raise TdmpError(f"{path}: is a directory, expected a file name")
         if path.exists() and not path.is_file():

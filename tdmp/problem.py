@@ -293,10 +293,12 @@ class Problem:
         if demos.query_dim != task.query_dim:
             raise TdmpError(f"Problem: demonstrations have {demos.query_dim}-D queries but "
                             f"task query_bounds has {task.query_dim} dimension(s)")
-        if task.task_space is None and demos.dim != 2:
+        planar_terms = (task.has_obstacles or bool(task.cost.via_points)
+                        or task.cost.task_goal is not None)
+        if task.task_space is None and demos.dim != 2 and planar_terms:
             raise TdmpError(f"Problem: demonstrations are {demos.dim}-D and the task has no "
-                            f"task_space; obstacles and task costs are planar, so give 2-D "
-                            f"movements or a tdmp.PlanarArm as the task_space")
+                            f"task_space, but obstacles, via-points and task goals are planar; "
+                            f"give 2-D movements or a tdmp.PlanarArm as the task_space")
         if task.task_space is not None and demos.dim != task.task_space.n_joints:
             raise TdmpError(f"Problem: demonstrations are {demos.dim}-D but the task's arm has "
                             f"{task.task_space.n_joints} joints")

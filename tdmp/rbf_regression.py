@@ -169,6 +169,9 @@ class RBFNetwork(Generalizer):
         if len(self.queries_) != len(self.targets_):
             raise TdmpError(f"{len(self.queries_)} training queries but {len(self.targets_)} "
                             f"targets")
+        if self.targets_.shape[1] != self.output_weights_.shape[1]:
+            raise TdmpError(f"targets of width {self.targets_.shape[1]} for output weights of "
+                            f"width {self.output_weights_.shape[1]}")
 
 
 class RBFRegression(RBFNetwork):

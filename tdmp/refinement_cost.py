@@ -364,7 +364,10 @@ class DemoCost:
         times = problem.times
         n_t, d = times.size, self.shape[0]
         accelerations = ca.MX.sym("accelerations", n_t, d)
-        path = ca.MX.sym("path", n_t, 2)
+        # The task-space path: the arm's planar hand, or the movement itself without an arm
+        # (of any dimension when there is nothing planar to meet).
+        columns = 2 if problem.task.task_space is not None else d
+        path = ca.MX.sym("path", n_t, columns)
         distances = ca.MX.sym("distances", n_t, len(self.obstacles))
         blocks = problem.task.cost.residuals(
             self.query, times, accelerations, lambda idx: path[idx, :],
@@ -503,7 +506,8 @@ class Linearisation:
         # Without an arm, and with no residual reading the distances (no proximity term), J_e
         # depends on the point only through de/dz: unchanged when de/dz is, as for residuals
         # affine in the movement; then J_e and its Gram matrix are reused.
-        first_distance_column = (d + 2) * n_t
+        path_columns = 2 if self.arm is not None else d
+        first_distance_column = (d + path_columns) * n_t
         matrix = residual_jacobian.matrix
         self._reusable = (self.arm is None
                           and matrix.indptr[first_distance_column] == matrix.nnz)

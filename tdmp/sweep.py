@@ -290,8 +290,8 @@ def _run(tasks, out, workers, client, progress) -> list[dict]:
     out = ensure_directory(out)
     results_path = out / "results.jsonl"
     done = read_results(results_path)
-    if results_path.exists() and results_path.read_bytes() != "".join(
-            json.dumps(r) + "\n" for r in done).encode():
+    raw = results_path.read_bytes() if results_path.exists() else b""
+    if raw and not raw.endswith(b"\n"):   # a line torn by a kill: rewrite without it
         _repair(results_path, done)
     finished = {r["key"] for r in done}
     todo = [t for t in tasks if t.key not in finished]

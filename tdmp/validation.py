@@ -213,7 +213,7 @@ def check_memory(estimated_bytes: float, what: str) -> None:
         budget = float(os.environ.get("TDMP_MAX_MEMORY_GB", DEFAULT_MAX_MEMORY_GB))
     except ValueError:
         budget = float("nan")
-    if not (np.isfinite(budget) and budget > 0):
+    if not budget > 0:   # NaN and negative budgets; inf means no limit
         raise TdmpError(f"TDMP_MAX_MEMORY_GB: expected a positive number of gigabytes, got "
                         f"{os.environ.get('TDMP_MAX_MEMORY_GB')!r}")
     if estimated_bytes > budget * 2**30:

@@ -906,10 +906,10 @@ def case_refine_pibb_cma_start_in_obstacle(tmp):
 
 
 # ---------------------------------------------------------------- found by a hostile tester
-def case_movements_one_dimensional_without_an_arm(tmp):
+def case_movements_one_dimensional_with_planar_obstacles(tmp):
     _good_demos(tmp, trajectories=_paths([0.5, 1.0, 1.5, 2.0])[:, :, :1])
-    return _fit(_custom(tmp, start="np.zeros(1)", goal="lambda q: np.array([q[0]])",
-                        obstacles="[]"), tmp, method="kr")
+    return _fit(_custom(tmp, start="np.zeros(1)", goal="lambda q: np.array([q[0]])"), tmp,
+                method="kr")
 
 
 def case_movements_three_dimensional_without_an_arm(tmp):

@@ -41,9 +41,10 @@ CASES = {
     "DMP.forcing_basis('x')": lambda: tdmp.DMP().forcing_basis("x"),
     "Demonstrations ragged": lambda: tdmp.Demonstrations(
         [[0.0], [1.0]], [np.zeros((5, 2)), np.zeros((6, 2))], np.linspace(0, 1, 5)),
-    "Demonstrations in 1-D without an arm": lambda: tdmp.Problem(
+    "Demonstrations in 1-D with planar obstacles": lambda: tdmp.Problem(
         tdmp.DMP(n_basis=5), tdmp.Task(start=np.zeros(1), goal=np.ones(1),
-                                        query_bounds=[(0, 1)]),
+                                        query_bounds=[(0, 1)],
+                                        obstacles=[tdmp.Circle((0.0, 0.0), 1.0)]),
         tdmp.Demonstrations([[0.0], [1.0]], np.zeros((2, 5, 1)), np.linspace(0, 1, 5))),
     "Demonstrations times as timedelta64": lambda: tdmp.Demonstrations(
         [[0.0]], np.zeros((1, 3, 2)), np.array([0, 1, 2], dtype="timedelta64[ms]")),

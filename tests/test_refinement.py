@@ -503,3 +503,21 @@ def test_cli_refine_pibb_cma_reports_initial_and_final_cost(tmp_path, capsys):
     line = capsys.readouterr().out
     assert (f"mean cost {data['initial_cost'].mean():.4g} -> {data['cost'].mean():.4g} "
             f"(lower on {int(np.sum(data['cost'] < data['initial_cost']))}") in line
+
+
+@pytest.mark.parametrize("dim", [1, 3])
+def test_refinement_of_movements_that_are_not_planar(dim):
+    """Without obstacles or planar terms a movement may have any dimension; every refiner
+    handles it (the QP's residual Jacobian once assumed a planar path)."""
+    times = np.linspace(0.0, 1.0, 50)
+    s = times**3 * (10 - 15 * times + 6 * times**2)
+    queries = np.array([[0.0], [1.0]])
+    paths = np.stack([np.outer(s, np.arange(1, dim + 1) + q[0]) + 0.2 * np.sin(np.pi * s)[:, None]
+                      for q in queries])
+    task = tdmp.Task(start=np.zeros(dim), goal=lambda q: np.arange(1, dim + 1) + q[0],
+                     query_bounds=[(0.0, 1.0)])
+    problem = tdmp.Problem(tdmp.DMP(n_basis=8), task, tdmp.Demonstrations(queries, paths, times))
+    for method in ("qp", "pibb-cma"):
+        refined = refine_demonstrations(problem, make_refiner(method, seed=0))
+        assert refined.weights.shape == (2, dim, 8)
+        assert np.all(refined.cost <= refined.initial_cost + 1e-12)
