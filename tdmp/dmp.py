@@ -447,6 +447,8 @@ class DMP(Parameterised):
 
         if order not in (0, 1, 2):
             raise TdmpError(f"order: expected 0, 1 or 2, got {order!r}")
+        if not isinstance(weights, (ca.SX, ca.MX, ca.DM)):
+            weights = ca.DM(as_float_array(weights, "weights", ndim=2))
         if weights.shape[1] != self.n_basis:
             raise TdmpError(f"weights: expected shape (d, {self.n_basis}), got {weights.shape}")
 
