@@ -56,6 +56,22 @@ from .validation import TdmpError, check_fraction, check_positive, format_point
 __all__ = ["QPRefinement", "line_search"]
 
 
+# The trust-region rules (the textbook ones, Nocedal and Wright, Algorithm 4.1, with its
+# constants): a step is accepted when the merit falls by at least ACCEPT_RATIO of the model's
+# prediction, the region grows by GROW_FACTOR after a step that met more than GROW_RATIO of it
+# at the region's edge, and shrinks by SHRINK_FACTOR after a rejected one.
+ACCEPT_RATIO = 0.1
+GROW_RATIO = 0.75
+GROW_FACTOR = 2.0
+SHRINK_FACTOR = 0.25
+#: When the linearised constraints cannot be met inside the region, it widens by this much (a
+#: movement through an obstacle may need a long first step), up to MAX_TRUST_REGION_GROWTH
+#: times its initial radius; below MIN_TRUST_REGION times that radius the refinement stops.
+INFEASIBLE_WIDENING = 4.0
+MAX_TRUST_REGION_GROWTH = 1e3
+MIN_TRUST_REGION = 1e-8
+
+
 @dataclass
 class _Context:
     """What every SCP step of one demonstration's refinement shares."""
@@ -389,7 +405,7 @@ class QPRefinement(Refiner):
         # A fresh OSQP per demonstration: warm starts (and OSQP's adapted rho) carried over
         # from another demonstration would make its result depend on what was refined before.
         qp = _FixedPatternQP(p, context.n_rows, settings=self.osqp)
-        max_delta = 1e3 * self.trust_region
+        max_delta = MAX_TRUST_REGION_GROWTH * self.trust_region
         delta, status, iterations = self.trust_region, "max_iterations", 0
         for iterations in range(1, self.max_iterations + 1):  # noqa: B007
             model = self._step_model(context, current, delta)
@@ -405,7 +421,7 @@ class QPRefinement(Refiner):
                     raise TdmpError(self._infeasible_message(problem, index, cost, all_dist,
                                                              model["jacobian"], clearance)
                                     ) from None
-                delta = min(4.0 * delta, max_delta)
+                delta = min(INFEASIBLE_WIDENING * delta, max_delta)
                 continue
             except _SolverFailure as exc:
                 raise TdmpError(f"QP refinement of demonstration {index}: OSQP {exc} at "
@@ -421,7 +437,7 @@ class QPRefinement(Refiner):
             trial = linearisation.evaluate(trial_w)
             rollouts += 1
             ratio = (merit_now - merit(trial)) / model_decrease
-            if ratio >= 0.1:
+            if ratio >= ACCEPT_RATIO:
                 w, current = trial_w, trial
                 history.append((rollouts, current["cost"], current["min_clearance"],
                                 time.perf_counter() - started))
@@ -434,11 +450,11 @@ class QPRefinement(Refiner):
                     # constraint: another QP would only confirm it.
                     status = "converged"
                     break
-                if ratio > 0.75 and not interior:
-                    delta = min(2.0 * delta, max_delta)
+                if ratio > GROW_RATIO and not interior:
+                    delta = min(GROW_FACTOR * delta, max_delta)
             else:
-                delta *= 0.25
-                if delta < 1e-8 * self.trust_region:
+                delta *= SHRINK_FACTOR
+                if delta < MIN_TRUST_REGION * self.trust_region:
                     status = "trust region collapsed"
                     break
         min_clearance = current["min_clearance"]

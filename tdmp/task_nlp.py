@@ -71,6 +71,12 @@ class ConstrainedQuery:
     target: np.ndarray | None    # scaled demo target (p,) for training queries
 
 
+#: How much weaker the pull towards LWR's kernels is on log-precisions than on centers: a
+#: change of 1 in a log-precision (a factor e in sharpness) moves a kernel's reach about as
+#: much as a shift of its center by 1/sqrt(10) of the normalised domain.
+LOG_PRECISION_PULL_RATIO = 10.0
+
+
 class TaskNLP:
     """Builds and solves the task-oriented NLP for fixed sets of queries and rollout points.
 
@@ -241,7 +247,8 @@ class TaskNLP:
             anchor_c, anchor_l = self.kernel_anchor
             objective = objective + self.kernel_proximity * (
                 ca.sumsqr(centers - ca.DM(anchor_c)) + ca.sumsqr(log_precisions
-                                                                - ca.DM(anchor_l)) / 10.0)
+                                                                - ca.DM(anchor_l))
+                / LOG_PRECISION_PULL_RATIO)
         g = ca.vertcat(*equalities, *inequalities)
         self.n_equalities = int(sum(e.shape[0] for e in equalities))
         self.n_inequalities = g.shape[0] - self.n_equalities
