@@ -56,10 +56,11 @@ from .validation import TdmpError, check_fraction, check_positive, format_point
 __all__ = ["QPRefinement", "line_search"]
 
 
-# The trust-region rules (the textbook ones, Nocedal and Wright, Algorithm 4.1, with its
-# constants): a step is accepted when the merit falls by at least ACCEPT_RATIO of the model's
-# prediction, the region grows by GROW_FACTOR after a step that met more than GROW_RATIO of it
-# at the region's edge, and shrinks by SHRINK_FACTOR after a rejected one.
+# The trust-region rules, after Nocedal and Wright's Algorithm 4.1 (its factors 2 and 1/4 and
+# its 3/4 threshold; eta = 0.1, and only rejected steps shrink the region): a step is accepted
+# when the merit falls by at least ACCEPT_RATIO of the model's prediction, the region grows by
+# GROW_FACTOR after a step that met more than GROW_RATIO of it at the region's edge, and
+# shrinks by SHRINK_FACTOR after a rejected one.
 ACCEPT_RATIO = 0.1
 GROW_RATIO = 0.75
 GROW_FACTOR = 2.0
