@@ -68,5 +68,8 @@ def test_docs_refinement_page_has_its_markers():
 
     from tdmp.experiments import check_docs
 
-    page, head, tail = check_docs("refinement", Path(__file__).parent.parent / "docs")
+    docs = Path(__file__).parent.parent / "docs"
+    page, head, tail = check_docs("refinement", docs)
     assert "## Comparison" in head and "What it shows" in tail
+    page, head, tail = check_docs("regression", docs)
+    assert "Columns:" in head and "What it shows" in tail

@@ -36,6 +36,9 @@ EXPERIMENTS = {
                            "regression", ("boundary",)),
     "irregular": Experiment("Fig. 3: KR vs LWR on irregularly spaced training queries",
                             "regression", ("irregular",)),
+    "regression": Experiment("Figs. 2 and 3 together: the table and figures of "
+                             "docs/regression.md", "regression", ("boundary", "irregular"),
+                             doc="regression.md"),
     "outlier": Experiment("Figs. 4, 5: 2-D query with an outlier demonstration; KR, LWR, "
                           "task-oriented, switching", "comparison", ("ellipse_outlier",)),
     "arm-approach": Experiment("Figs. 7, 8: two-link arm approaching task-space goals "

@@ -7,7 +7,7 @@ paper-style figure per scenario into the output directory.
 
 Usage::
 
-    python scripts/experiment_regression.py [--out results/regression]
+    tdmp experiment regression [--out results/regression] [--docs docs]
 """
 
 from __future__ import annotations
