@@ -687,12 +687,25 @@ class ModelSwitching(Generalizer):
         return self._select(self._queries(queries))[1]
 
     def generate(self, queries, problem: Problem | None = None):
-        if problem is not None:
-            self.check_compatible(problem)
-            self.problem_ = problem
-            if not hasattr(self, "cost_scales_"):
-                self.cost_scales_ = cost_normalisation(problem).scales
-        return super().generate(queries, problem)
+        """As :meth:`tdmp.Generalizer.generate`; the selection between local models scores
+        their movements on ``problem`` (for this call only: the model keeps the problem it
+        was fitted on, or none after loading)."""
+        if problem is None:
+            return super().generate(queries)
+        self.check_compatible(problem)
+        saved = {name: self.__dict__[name] for name in ("problem_", "cost_scales_")
+                 if name in self.__dict__}
+        self.problem_ = problem
+        if "cost_scales_" not in saved:
+            self.cost_scales_ = cost_normalisation(problem).scales
+        try:
+            return super().generate(queries, problem)
+        finally:
+            for name in ("problem_", "cost_scales_"):
+                if name in saved:
+                    setattr(self, name, saved[name])
+                else:
+                    self.__dict__.pop(name, None)
 
     def summary(self) -> str:
         sizes = [int(np.sum(self.labels_ == g)) for g in range(len(self.models_))]

@@ -150,6 +150,10 @@ def test_model_file_round_trip(tmp_path):
     np.testing.assert_array_equal(a.model_index, b.model_index)
     with pytest.raises(tdmp.TdmpError, match="needs the problem"):
         load_model(tmp_path / "switching.npz").predict(queries)
+    # generate(problem=...) does not leave the problem behind in the model.
+    with pytest.raises(tdmp.TdmpError, match="pass the problem"):
+        loaded.generate(queries)
+    assert not hasattr(loaded, "problem_")
 
 
 def test_settings_are_validated():
