@@ -5,7 +5,7 @@ import io
 
 import numpy as np
 import pytest
-from test_refinement import straight_problem
+from helpers import straight_problem
 
 import tdmp
 from tdmp.geometry import min_signed_distance

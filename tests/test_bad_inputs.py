@@ -49,14 +49,14 @@ def test_catalogue_has_the_round_two_kinds():
 
 def test_forced_solver_failures_are_reported():
     # IPOPT: iteration limit.
-    from test_task_regression import planar_problem
+    from helpers import planar_problem
 
     problem = planar_problem(np.linspace(0, 3, 6), tdmp.Circle(center=(0.4, 4.0), radius=0.5))
     with pytest.raises(tdmp.TdmpError, match=r"IPOPT failed \(Maximum_Iterations_Exceeded\)"):
         tdmp.TaskOrientedRegression(n_kernels=3, optimize_kernels=True,
                                     max_iterations=2).fit(problem)
     # OSQP: iteration limit inside a QP refinement step (a demonstration through the circle).
-    from test_refinement import straight_problem
+    from helpers import straight_problem
 
     crossing = straight_problem()
     with pytest.raises(tdmp.TdmpError, match="OSQP maximum iterations reached"):

@@ -1,6 +1,8 @@
 import cvxpy as cp
 import numpy as np
 import pytest
+from helpers import CIRCLE, brute_clearance, straight_problem
+from helpers import REFINEMENT_TIMES as TIMES
 
 import tdmp
 from tdmp.cli import main
@@ -8,24 +10,6 @@ from tdmp.pi2 import PI2
 from tdmp.qp_refinement import QPRefinement, line_search
 from tdmp.refinement import make_refiner, refine_demonstrations
 from tdmp.refinement_cost import DemoCost, cost_normalisation
-
-TIMES = np.linspace(0.0, 1.0, 120)
-CIRCLE = tdmp.Circle(center=(0.5, 5.0), radius=1.5)
-
-
-def straight_problem(obstacles=(CIRCLE,), cost=None, clearance=0.1, queries=(-4, -1.5, 1, 3.5)):
-    """Straight-line demos to (q, 10): the middle ones pass through the circle."""
-    queries = np.asarray(queries, dtype=float)[:, None]
-    paths = np.stack([tdmp.line_path(np.zeros(2), np.array([q[0], 10.0]), TIMES)
-                      for q in queries])
-    task = tdmp.Task(start=np.zeros(2), goal=lambda q: np.array([q[0], 10.0]),
-                     obstacles=list(obstacles), query_bounds=[(-4.0, 3.5)],
-                     clearance=clearance, cost=cost)
-    return tdmp.Problem(tdmp.DMP(n_basis=12), task, tdmp.Demonstrations(queries, paths, TIMES))
-
-
-def brute_clearance(paths, circle):
-    return np.min(np.linalg.norm(paths - np.array(circle.center), axis=-1), axis=-1) - circle.radius
 
 
 def arm_problem():

@@ -1,6 +1,8 @@
 import casadi as ca
 import numpy as np
 import pytest
+from helpers import TASK_TIMES as TIMES
+from helpers import planar_problem
 
 import tdmp
 from tdmp.grid import query_grid
@@ -9,27 +11,6 @@ from tdmp.rbf_regression import rbf_features
 from tdmp.task_cost import task_cost_values
 from tdmp.task_nlp import ConstrainedQuery, TaskNLP
 from tdmp.task_regression import closest_approaches
-
-TIMES = np.linspace(0.0, 1.0, 100)
-
-
-def planar_problem(queries, obstacle, clearance=0.05, n_basis=10, goal_y=8.0,
-                   make_path=None, cost=None):
-    """Straight-ish minimum-jerk demos to goals (q, goal_y), bent by a smooth bump."""
-    s = TIMES**3 * (10 - 15 * TIMES + 6 * TIMES**2)
-    bump = np.sin(np.pi * s) ** 2
-
-    def path(q):
-        return np.stack([q * s - 0.8 * bump, goal_y * s], axis=1)
-
-    make_path = make_path or path
-    queries = np.asarray(queries, dtype=float).reshape(-1, 1)
-    demos = tdmp.Demonstrations(queries, np.stack([make_path(q[0]) for q in queries]), TIMES)
-    task = tdmp.Task(start=np.zeros(2), goal=lambda q: np.array([q[0], goal_y]),
-                     obstacles=[obstacle] if obstacle is not None else [],
-                     query_bounds=[(float(queries.min()), float(queries.max()))],
-                     clearance=clearance, cost=cost)
-    return tdmp.Problem(tdmp.DMP(n_basis=n_basis), task, demos)
 
 
 def brute_clearance(paths, circle):

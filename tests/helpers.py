@@ -1,0 +1,49 @@
+"""Problems shared by several test modules (imported as ``helpers``; pytest puts tests/ on
+the path)."""
+
+import numpy as np
+
+import tdmp
+
+TASK_TIMES = np.linspace(0.0, 1.0, 100)
+REFINEMENT_TIMES = np.linspace(0.0, 1.0, 120)
+
+
+def planar_problem(queries, obstacle, clearance=0.05, n_basis=10, goal_y=8.0,
+                   make_path=None, cost=None):
+    """Straight-ish minimum-jerk demos to goals (q, goal_y), bent by a smooth bump."""
+    s = TASK_TIMES**3 * (10 - 15 * TASK_TIMES + 6 * TASK_TIMES**2)
+    bump = np.sin(np.pi * s) ** 2
+
+    def path(q):
+        return np.stack([q * s - 0.8 * bump, goal_y * s], axis=1)
+
+    make_path = make_path or path
+    queries = np.asarray(queries, dtype=float).reshape(-1, 1)
+    demos = tdmp.Demonstrations(queries, np.stack([make_path(q[0]) for q in queries]), TASK_TIMES)
+    task = tdmp.Task(start=np.zeros(2), goal=lambda q: np.array([q[0], goal_y]),
+                     obstacles=[obstacle] if obstacle is not None else [],
+                     query_bounds=[(float(queries.min()), float(queries.max()))],
+                     clearance=clearance, cost=cost)
+    return tdmp.Problem(tdmp.DMP(n_basis=n_basis), task, demos)
+
+
+CIRCLE = tdmp.Circle(center=(0.5, 5.0), radius=1.5)
+
+
+def straight_problem(obstacles=(CIRCLE,), cost=None, clearance=0.1, queries=(-4, -1.5, 1, 3.5)):
+    """Straight-line demos to (q, 10): the middle ones pass through the circle."""
+    queries = np.asarray(queries, dtype=float)[:, None]
+    paths = np.stack([tdmp.line_path(np.zeros(2), np.array([q[0], 10.0]), REFINEMENT_TIMES)
+                      for q in queries])
+    task = tdmp.Task(start=np.zeros(2), goal=lambda q: np.array([q[0], 10.0]),
+                     obstacles=list(obstacles), query_bounds=[(-4.0, 3.5)],
+                     clearance=clearance, cost=cost)
+    demos = tdmp.Demonstrations(queries, paths, REFINEMENT_TIMES)
+    return tdmp.Problem(tdmp.DMP(n_basis=12), task, demos)
+
+
+def brute_clearance(paths, circle):
+    return np.min(np.linalg.norm(paths - np.array(circle.center), axis=-1), axis=-1) - circle.radius
+
+
