@@ -51,7 +51,7 @@ from .refinement_cost import (
     initial_weights,
     penetration_rows,
 )
-from .validation import TdmpError, check_fraction, check_positive, format_point
+from .validation import TdmpError, check_fraction, check_positive, exception_line, format_point
 
 __all__ = ["QPRefinement", "line_search"]
 
@@ -141,14 +141,20 @@ class _PatternedOSQP:
             A = sp.csc_matrix((self._a_values(rows), a_rows,
                                height * np.arange(p + 1)),
                               shape=(n_rows + p * self.box, p))
-            self.solver.setup(P=P, q=gradient, A=A, l=lower, u=upper, **self.settings)
+            try:
+                self.solver.setup(P=P, q=gradient, A=A, l=lower, u=upper, **self.settings)
+            except Exception as exc:  # OSQP's setup refuses data it cannot scale or bound
+                raise _SolverFailure(f"setup failed ({exception_line(exc)})") from None
         else:
             # Vectors and matrices together: updating l or u alone after a matrix update
             # can leave stale bounds in OSQP 1.x (measured: a solve reported on the old
             # bounds).
             self.solver.update(q=gradient, l=lower, u=upper, Px=self._p_values(hessian),
                                Ax=self._a_values(rows))
-        result = self.solver.solve(raise_error=False)  # statuses are checked below
+        try:
+            result = self.solver.solve(raise_error=False)  # statuses are checked below
+        except Exception as exc:
+            raise _SolverFailure(f"solve failed ({exception_line(exc)})") from None
         status = result.info.status
         if status in ("primal infeasible", "primal infeasible inaccurate"):
             raise _Infeasible(status)
@@ -284,6 +290,19 @@ class QPRefinement(Refiner):
             unknown = sorted(set(osqp) - known)
             if unknown:
                 raise TdmpError(f"QPRefinement osqp: unknown OSQP setting(s) {unknown}")
+            for name, value in osqp.items():
+                if name in ("solver_type", "cg_preconditioner"):
+                    continue
+                if isinstance(value, bool) or name == "verbose":
+                    continue
+                check_positive(value, f"QPRefinement osqp {name}", allow_zero=True,
+                               integer=isinstance(getattr(
+                                   _osqp_module.ext_builtin.OSQPSettings(), name, 0.0), int)
+                               and not isinstance(getattr(
+                                   _osqp_module.ext_builtin.OSQPSettings(), name, 0.0), bool))
+            if osqp.get("solver_type", "direct") not in ("direct", "indirect"):
+                raise TdmpError(f"QPRefinement osqp solver_type: expected 'direct' or "
+                                f"'indirect', got {osqp['solver_type']!r}")
             self.osqp |= dict(osqp)
         self.constraint_rows = check_positive(constraint_rows, "QPRefinement constraint_rows",
                                               integer=True)

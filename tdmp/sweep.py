@@ -219,7 +219,7 @@ def run_task(task: SweepTask) -> dict:
     except TdmpError as exc:
         record |= {"status": "error", "error": str(exc),
                    "fit_seconds": time.perf_counter() - started}
-    except (Exception, SystemExit) as exc:  # one task's failure is its result
+    except (Exception, SystemExit, KeyboardInterrupt) as exc:  # a task's failure is its result
         record |= {"status": "error", "error": exception_line(exc),
                    "fit_seconds": time.perf_counter() - started}
     return record
@@ -350,8 +350,24 @@ def _execute(tasks, workers: int, client):
     saved = {name: os.environ.get(name) for name in _THREAD_VARIABLES}
     os.environ.update({name: "1" for name in _THREAD_VARIABLES})
     pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_ignore_sigint)
+    # A pool replaces a worker that dies (a problem function that ends its process) but
+    # loses its task, and would wait for it forever: a new worker means one died.
+    first_workers = {process.pid for process in pool._pool}
     try:
-        yield from pool.imap_unordered(run_task, tasks)
+        results = pool.imap_unordered(run_task, tasks)
+        while True:
+            try:
+                record = results.next(timeout=1.0)
+            except StopIteration:
+                break
+            except multiprocessing.TimeoutError:
+                if {process.pid for process in pool._pool} - first_workers:
+                    raise TdmpError("a sweep worker process died while running a task (a "
+                                    "problem function that ends its process, or the system "
+                                    "killing it); finished tasks are kept, a rerun resumes"
+                                    ) from None
+                continue
+            yield record
         pool.close()
     finally:
         pool.terminate()

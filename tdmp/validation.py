@@ -89,7 +89,7 @@ def as_float_array(value, name: str, *, ndim: int | tuple[int, ...] | None = Non
 
 #: Largest magnitude tdmp accepts in coordinates, times and sizes: its squares (distances,
 #: costs) must stay finite in float64.
-MAX_MAGNITUDE = 1e100
+MAX_MAGNITUDE = 1e15
 
 
 def check_magnitude(array: np.ndarray, name: str) -> np.ndarray:

@@ -150,3 +150,21 @@ def test_full_stdout_is_one_line(tmp_path):
                                 stdout=full, stderr=subprocess.PIPE, text=True, timeout=120)
     lines = result.stderr.strip().splitlines()
     assert result.returncode == 2 and len(lines) == 1 and "cannot print" in lines[0], lines
+
+
+def test_sweep_whose_worker_dies_says_so_instead_of_waiting(tmp_path):
+    (tmp_path / "dying.py").write_text(
+        "import os\nimport tdmp\n"
+        "problem = tdmp.load_problem(tdmp.scenarios.scenario_path('boundary'))\n"
+        "goal = problem.task.goal\n"
+        "def dying_goal(q):\n"
+        "    if q[0] not in problem.demos.queries[:, 0]:\n"
+        "        os._exit(7)\n"
+        "    return goal(q)\n"
+        "problem.task.goal = dying_goal\n")
+    (tmp_path / "sweep.toml").write_text("[sweep]\nproblems = ['dying.py']\nmethods = ['kr']\n")
+    result = subprocess.run([sys.executable, "-m", "tdmp.cli", "sweep",
+                             str(tmp_path / "sweep.toml"), "--out", str(tmp_path / "out"),
+                             "--quiet"], capture_output=True, text=True, timeout=120)
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2 and len(lines) == 1 and "worker process died" in lines[0]
