@@ -185,6 +185,8 @@ def _experiment(args) -> None:
     from .experiments import EXPERIMENTS, check_docs, run_experiment, update_docs
 
     if args.list:
+        if args.name is not None:
+            raise TdmpError(f"--list takes no experiment name (got {args.name!r})")
         width = max(len(name) for name in EXPERIMENTS)
         for name, experiment in EXPERIMENTS.items():
             print(f"{name:<{width}}  {experiment.description}")
@@ -347,9 +349,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"tdmp {args.command}: interrupted", file=sys.stderr)
         return 130
-    except OSError as exc:   # stdout closed or full (the output file, if any, is complete)
-        print(f"tdmp {args.command}: error: cannot print the summary ({exc.strerror or exc})",
-              file=sys.stderr)
+    except OSError as exc:
+        # A file tdmp wrote names itself; without a name it was stdout (closed or full), and
+        # the output file, if any, is complete.
+        where = (f"{exc.filename}: cannot write" if exc.filename
+                 else "cannot print the summary")
+        print(f"tdmp {args.command}: error: {where} ({exc.strerror or exc})", file=sys.stderr)
         return 2
     return 0
 

@@ -171,6 +171,8 @@ class Generalizer(Parameterised, ABC):
             the model was fitted on (required after loading a model file).
         """
         queries = self._queries(queries)
+        if len(queries) == 0:
+            raise TdmpError("generate: no queries given")
         problem = self._problem_for(problem)
         # Trajectories, task-space paths and the rollout's temporaries: about six arrays of
         # (n, T, d) floats.

@@ -25,7 +25,7 @@ from .dmp import DMP
 from .geometry import Circle, Ellipse
 from .planner import line_path, min_jerk_profile, plan_demonstrations
 from .problem import Demonstrations, Problem, Task
-from .validation import TdmpError, check_positive
+from .validation import TdmpError, check_flag, check_positive
 
 __all__ = ["FamilyProblem", "problem_family", "random_problem"]
 
@@ -99,8 +99,27 @@ def random_problem(random_state: int = 0, *, sides: str = "one", query_dim: int 
     """
     if sides not in SIDES:
         raise TdmpError(f"random_problem sides: expected 'one' or 'two', got {sides!r}")
-    if query_dim not in (1, 2):
+    if isinstance(query_dim, bool) or query_dim not in (1, 2):
         raise TdmpError(f"random_problem query_dim: expected 1 or 2, got {query_dim!r}")
+    if n_obstacles is not None and (isinstance(n_obstacles, bool)
+                                    or n_obstacles not in (1, 2)):
+        raise TdmpError(f"random_problem n_obstacles: expected 1 or 2, got {n_obstacles!r}")
+    for name, value in (("outlier", outlier), ("regular", regular)):
+        if value is not None:
+            check_flag(value, f"random_problem {name}")
+    if n_demos is not None:
+        n_demos = check_positive(n_demos, "random_problem n_demos", integer=True)
+        if not 3 <= n_demos <= 1000:
+            raise TdmpError(f"random_problem n_demos: expected 3 to 1000, got {n_demos}")
+    if grazing is not None:
+        grazing = check_positive(grazing, "random_problem grazing", integer=True,
+                                 allow_zero=True)
+        if n_demos is not None and grazing > n_demos // 2:
+            raise TdmpError(f"random_problem grazing: at most half the demonstrations "
+                            f"({n_demos // 2}), got {grazing}")
+    n_times = check_positive(n_times, "random_problem n_times", integer=True)
+    if not 10 <= n_times <= 100000:
+        raise TdmpError(f"random_problem n_times: expected 10 to 100000, got {n_times}")
     if obstacle not in (None, "circle", "ellipse"):
         raise TdmpError(f"random_problem obstacle: expected 'circle' or 'ellipse', got "
                         f"{obstacle!r}")
@@ -243,6 +262,16 @@ def problem_family(n: int, *, random_state: int = 0, sides: str = "one",
     :func:`random_problem` (for example ``outlier=False``).
     """
     n = check_positive(n, "problem_family n", integer=True)
+    if (isinstance(query_dims, (str, bytes)) or not hasattr(query_dims, "__len__")
+            or len(query_dims) == 0):
+        raise TdmpError(f"problem_family query_dims: expected a non-empty sequence such as "
+                        f"(1, 2), got {query_dims!r}")
+    import inspect
+
+    unknown = sorted(set(settings) - set(inspect.signature(random_problem).parameters))
+    if unknown:
+        raise TdmpError(f"problem_family: unknown setting(s) {unknown} (random_problem's "
+                        f"keywords)")
     if "query_dim" in settings:
         raise TdmpError("problem_family: pass query_dims=(k,) (the dimensions alternate), "
                         "not query_dim")

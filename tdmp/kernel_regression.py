@@ -63,6 +63,7 @@ class KernelRegression(Generalizer):
         return params
 
     def summary(self) -> str:
+        self._check_fitted()
         return f"tricube kernel regression, bandwidth {format_point(self.bandwidth_)}"
 
     @staticmethod

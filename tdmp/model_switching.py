@@ -58,7 +58,15 @@ from .refinement_cost import cost_normalisation
 from .task_cost import task_cost_values
 from .task_regression import TaskOrientedRegression
 from .task_strategy import passing_sides
-from .validation import TdmpError, as_float_array, check_fraction, check_positive, format_point
+from .validation import (
+    TdmpError,
+    as_float_array,
+    check_flag,
+    check_fraction,
+    check_positive,
+    check_seed,
+    format_point,
+)
 
 __all__ = ["ModelSwitching"]
 
@@ -201,8 +209,10 @@ class ModelSwitching(Generalizer):
                                   check_positive(verify_resolution,
                                                  "ModelSwitching verify_resolution",
                                                  integer=True))
-        self.require_verified = bool(require_verified)
-        self.seed = int(seed)
+        self.require_verified = check_flag(require_verified, "ModelSwitching require_verified")
+        self.seed = check_seed(seed, "ModelSwitching seed")
+        if self.seed is None:
+            raise TdmpError("ModelSwitching seed: expected an integer >= 0, got None")
         if task_options is not None and not isinstance(task_options, dict):
             raise TdmpError(f"ModelSwitching task_options: expected a dict of "
                             f"TaskOrientedRegression settings, got "
@@ -708,6 +718,7 @@ class ModelSwitching(Generalizer):
                     self.__dict__.pop(name, None)
 
     def summary(self) -> str:
+        self._check_fitted()
         sizes = [int(np.sum(self.labels_ == g)) for g in range(len(self.models_))]
         history = self.em_history_
         solves = sum(r.get("nlp_solves", 0) for r in history)

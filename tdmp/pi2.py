@@ -53,7 +53,6 @@ with its arrival term) with the clearance constraint as a penalty,
 from __future__ import annotations
 
 import time
-from numbers import Integral
 
 import numpy as np
 
@@ -66,7 +65,7 @@ from .refinement_cost import (
     Refiner,
     initial_weights,
 )
-from .validation import TdmpError, check_fraction, check_positive
+from .validation import TdmpError, check_fraction, check_memory, check_positive, check_seed
 
 __all__ = ["PI2"]
 
@@ -74,15 +73,6 @@ VARIANTS = ("pi2", "pibb", "pibb-cma")
 #: Exploration decay per update when ``decay`` is None: PI2 and PI^BB shrink their isotropic
 #: noise; PI^BB-CMA adapts its covariance instead.
 DEFAULT_DECAY = {"pi2": 0.97, "pibb": 0.97, "pibb-cma": 1.0}
-
-
-def check_seed(seed, where: str):
-    """None or a non-negative integer (numpy's generators refuse negative seeds)."""
-    if seed is None:
-        return None
-    if isinstance(seed, bool) or not isinstance(seed, Integral) or seed < 0:
-        raise TdmpError(f"{where}: expected None or an integer >= 0, got {seed!r}")
-    return int(seed)
 
 
 class PI2(Refiner):
@@ -182,6 +172,10 @@ class PI2(Refiner):
         """Run ``n_updates`` updates on demonstration ``index`` (see the module docstring)."""
         started = time.perf_counter()
         cost = self.cost(problem, index, normalisation, pull_target)   # validates index
+        # Each update rolls out K + 1 movements (and their derivatives and distances) at once.
+        check_memory(12.0 * 8 * (self.n_rollouts + self.reuse + 1) * problem.times.size
+                     * max(problem.demos.dim, 2) * max(1, len(cost.obstacles)),
+                     f"{self.variant} with {self.n_rollouts} rollouts per update")
         rng = np.random.default_rng(None if self.seed is None else [self.seed, int(index)])
         norm = cost.normalisation
         d, n_basis = cost.shape

@@ -16,7 +16,14 @@ import numpy as np
 
 from .geometry import Obstacle, min_signed_distance
 from .interrupts import recording_interrupts
-from .validation import TdmpError, as_float_array, as_times, check_positive, format_point
+from .validation import (
+    TdmpError,
+    as_float_array,
+    as_times,
+    call_user_function,
+    check_positive,
+    format_point,
+)
 
 __all__ = ["circle_path", "line_path", "min_jerk_profile", "plan_demonstrations", "plan_path"]
 
@@ -151,20 +158,32 @@ def plan_demonstrations(task, queries, times, *,
     -------
     tdmp.Demonstrations
     """
-    from .problem import Demonstrations
+    from .problem import Demonstrations, Task
 
+    if not isinstance(task, Task):
+        raise TdmpError(f"plan_demonstrations: expected a tdmp.Task, got {type(task).__name__}")
+    if waypoints is not None and not callable(waypoints):
+        raise TdmpError("plan_demonstrations waypoints: expected a function of the query")
     if task.task_space is not None:
         raise TdmpError("plan_demonstrations: plans planar paths; for an arm, plan task-space "
                         "lines or circles and map them with PlanarArm.inverse")
     if task.goal is None:
         raise TdmpError("plan_demonstrations: the task must give a goal to plan towards")
     queries = as_float_array(queries, "queries", ndim=2)
+    if len(queries) == 0:
+        raise TdmpError("plan_demonstrations: no queries")
+    times = as_times(times)
+    if times.size < 4:
+        raise TdmpError(f"plan_demonstrations: needs at least 4 sample times to plan a "
+                        f"smooth path, got {times.size}")
     clearance = task.clearance + check_positive(margin, "margin", allow_zero=True)
     paths = []
     for i, q in enumerate(queries):
         paths.append(plan_path(task.start_for(q), task.goal_for(q), times,
                                task.obstacles_for(q), clearance=clearance,
-                               waypoints=waypoints(q) if waypoints else ()))
+                               waypoints=(call_user_function(waypoints, q,
+                                                             "plan_demonstrations waypoints")
+                                          if waypoints else ())))
         if progress:
             print(f"planned demonstration {i + 1}/{len(queries)} for query {format_point(q)}",
                   flush=True)

@@ -100,11 +100,21 @@ class Demonstrations:
         return cls(data["queries"], data["trajectories"], data["times"], source=str(path))
 
 
+class _Constant:
+    """A start or goal that does not depend on the query (a class, not a lambda, so that
+    tasks and fitted models can be pickled)."""
+
+    def __init__(self, value: np.ndarray):
+        self.value = value
+
+    def __call__(self, q) -> np.ndarray:
+        return self.value
+
+
 def _constant_or_callable(value, name: str) -> Callable:
     if value is None or callable(value):
         return value
-    constant = as_float_array(value, f"Task {name}", ndim=1)
-    return lambda q: constant
+    return _Constant(as_float_array(value, f"Task {name}", ndim=1))
 
 
 @dataclass
@@ -309,6 +319,28 @@ class Problem:
                                     f"{format_point(q)}) has shape {value.shape}, demonstrations "
                                     f"are {demos.dim}-D")
         task._dim = demos.dim
+        self._check_ends_clear()
+
+    def _check_ends_clear(self) -> None:
+        """Refuse a demonstration whose start or goal lies within the clearance of an
+        obstacle: no movement can begin or end there, and a fit would quietly stop short."""
+        task, demos = self.task, self.demos
+        if not task.has_obstacles:
+            return
+        for i, q in enumerate(demos.queries):
+            goal = task.goal_for(q)
+            ends = {"start": task.start_for(q),
+                    "goal": demos.trajectories[i, -1] if goal is None else goal}
+            obstacles = task.obstacles_for(q)
+            for name, point in ends.items():
+                where = task.to_task_space(np.asarray(point, dtype=float)[None, None])[0, 0]
+                distance = float(min_signed_distance(obstacles, where[None])[0]) if obstacles \
+                    else np.inf
+                if distance < task.clearance:
+                    raise TdmpError(f"Problem: the {name} of demonstration {i} (query "
+                                    f"{format_point(q)}) is {distance:.3g} from an obstacle, "
+                                    f"inside the clearance {task.clearance:g}: no movement "
+                                    f"can {'begin' if name == 'start' else 'end'} there")
 
     @property
     def times(self) -> np.ndarray:

@@ -246,6 +246,7 @@ class RBFRegression(RBFNetwork):
 
 
     def summary(self) -> str:
+        self._check_fitted()
         return (f"RBF-LWR with N = {self.n_kernels_} kernels, leave-one-out error "
                 f"{self.loo_error_:.3g} ({self.criterion} criterion)")
 

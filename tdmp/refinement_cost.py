@@ -141,8 +141,11 @@ def cost_normalisation(problem, weights: np.ndarray | None = None) -> CostNormal
     flat = weights.reshape(len(weights), -1)
     spread = float(np.mean(np.sum((flat - flat.mean(axis=0)) ** 2, axis=1)))
     if spread <= 1e-12 * max(float(np.mean(flat**2)), 1e-300):
-        # One demonstration (or identical ones): measure deviations relative to the weights.
-        spread = max(float(np.mean(np.sum(flat**2, axis=1))), 1e-12)
+        # One demonstration (or identical ones): measure deviations relative to the weights;
+        # weights that are all zero (movements that stand still) get unit spread.
+        spread = float(np.mean(np.sum(flat**2, axis=1)))
+        if spread <= 1e-12:
+            spread = 1.0
     return CostNormalisation(scales=scales, length=length, weight_spread=spread,
                              demo_weights=np.asarray(weights, dtype=float),
                              dmp_length=max(dmp_length, 1e-12))

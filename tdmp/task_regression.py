@@ -28,6 +28,7 @@ from .task_strategy import FitContext, TaskFitStrategy
 from .validation import (
     TdmpError,
     as_float_array,
+    check_flag,
     check_fraction,
     check_positive,
     format_point,
@@ -179,10 +180,12 @@ class TaskOrientedRegression(RBFNetwork):
         self.n_kernels = _optional_count(n_kernels, "n_kernels")
         self.beta = check_fraction(beta, "TaskOrientedRegression beta", below_one=True,
                                    why=" (alpha = 1 - beta weights imitation)")
-        if optimize_kernels not in ("auto", True, False):
+        if not (isinstance(optimize_kernels, (bool, np.bool_))
+                or (isinstance(optimize_kernels, str) and optimize_kernels == "auto")):
             raise TdmpError(f"TaskOrientedRegression optimize_kernels: expected 'auto', True "
                             f"or False, got {optimize_kernels!r}")
-        self.optimize_kernels = optimize_kernels
+        self.optimize_kernels = (optimize_kernels if isinstance(optimize_kernels, str)
+                                 else bool(optimize_kernels))
         self.fixed_rounds = check_positive(fixed_rounds, "TaskOrientedRegression fixed_rounds",
                                            integer=True)
         self.collocation = (None if collocation is None else
@@ -201,7 +204,8 @@ class TaskOrientedRegression(RBFNetwork):
         self.safety_margin = check_positive(safety_margin,
                                             "TaskOrientedRegression safety_margin",
                                             allow_zero=True)
-        self.require_verified = bool(require_verified)
+        self.require_verified = check_flag(require_verified,
+                                           "TaskOrientedRegression require_verified")
         self.max_iterations = check_positive(max_iterations,
                                              "TaskOrientedRegression max_iterations",
                                              integer=True)

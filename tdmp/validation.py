@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["MAX_MAGNITUDE", "TdmpError", "as_float_array", "as_path", "as_times",
-           "call_user_function", "check_magnitude", "check_memory", "check_positive",
-           "exception_line", "format_point"]
+           "call_user_function", "check_flag", "check_magnitude", "check_memory",
+           "check_positive", "check_seed", "exception_line", "format_point"]
 
 
 class TdmpError(ValueError):
@@ -99,6 +99,13 @@ def check_magnitude(array: np.ndarray, name: str) -> np.ndarray:
                         f"(their squares overflow; keep them within {MAX_MAGNITUDE:g}, "
                         f"rescale the units)")
     return array
+
+
+def check_flag(value, name: str) -> bool:
+    """A True/False setting (numpy booleans too; not 0/1 or strings such as 'no')."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise TdmpError(f"{name}: expected True or False, got {value!r}")
 
 
 def as_path(value, name: str):
@@ -219,3 +226,12 @@ def check_memory(estimated_bytes: float, what: str) -> None:
     if estimated_bytes > budget * 2**30:
         raise TdmpError(f"{what} would need about {estimated_bytes / 2**30:.3g} GiB, more than "
                         f"the {budget:g} GiB budget (TDMP_MAX_MEMORY_GB); use smaller sizes")
+
+
+def check_seed(seed, where: str):
+    """None or a non-negative integer (numpy's generators refuse negative seeds)."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise TdmpError(f"{where}: expected None or an integer >= 0, got {seed!r}")
+    return int(seed)

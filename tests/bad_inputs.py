@@ -1063,5 +1063,39 @@ def case_strict_query_just_outside(tmp):
     return _generate(tmp, _model(tmp), "2.0000000000000004\n", "--strict")
 
 
+# ---------------------------------------------------------------- a second hostile round
+def case_goal_inside_an_obstacle(tmp):
+    return _fit(_custom(tmp, obstacles="[tdmp.Ellipse((1.0, 8.0), (6.0, 1.0))]"), tmp,
+                method="task")
+
+
+def case_circle_radius_beyond_osqp_infinity(tmp):
+    return ["refine", str(_custom(tmp, obstacles="[tdmp.Circle((0.0, 4.0), 1e40)]")),
+            "--method", "qp", "--out", str(tmp / "out.npz")]
+
+
+def case_docs_page_not_utf8(tmp):
+    from tdmp.experiments import markers
+
+    (tmp / "docs").mkdir()
+    begin, end = markers("regression")
+    (tmp / "docs" / "regression.md").write_bytes(f"{begin}\n{end}\n".encode() + b"\xe9\xff")
+    return ["experiment", "regression", "--out", str(tmp / "out"), "--docs", str(tmp / "docs")]
+
+
+def case_docs_img_is_a_file(tmp):
+    from tdmp.experiments import markers
+
+    (tmp / "docs").mkdir()
+    begin, end = markers("regression")
+    (tmp / "docs" / "regression.md").write_text(f"{begin}\n{end}\n")
+    (tmp / "docs" / "img").write_text("not a directory")
+    return ["experiment", "regression", "--out", str(tmp / "out"), "--docs", str(tmp / "docs")]
+
+
+def case_experiment_list_with_a_name(tmp):
+    return ["experiment", "--list", "boundary"]
+
+
 CASES = {name[len("case_"):].replace("_", " "): function
          for name, function in sorted(globals().items()) if name.startswith("case_")}

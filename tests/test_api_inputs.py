@@ -64,6 +64,37 @@ CASES = {
                                                       query_bounds=[(-1e308, 1e308)]),
     "times lasting 1e-300 s": lambda: tdmp.Demonstrations(
         [[0.0]], np.zeros((1, 3, 2)), np.array([0.0, 1e-300, 2e-300])),
+    "ModelSwitching(seed='abc')": lambda: tdmp.ModelSwitching(seed="abc"),
+    "ModelSwitching(seed=-1)": lambda: tdmp.ModelSwitching(seed=-1),
+    "ModelSwitching(require_verified='no')": lambda: tdmp.ModelSwitching(require_verified="no"),
+    "TaskOrientedRegression(optimize_kernels=array)": lambda: tdmp.TaskOrientedRegression(
+        optimize_kernels=np.array([1, 2])),
+    "summary() before fit": lambda: tdmp.RBFRegression().summary(),
+    "generate with no queries": lambda: KR.generate(np.zeros((0, 1))),
+    "problem_family(query_dims=())": lambda: tdmp.families.problem_family(2, query_dims=()),
+    "problem_family(bogus=1)": lambda: tdmp.families.problem_family(2, bogus=1),
+    "random_problem(n_obstacles='2')": lambda: tdmp.families.random_problem(0,
+                                                                          n_obstacles="2"),
+    "random_problem(outlier='no')": lambda: tdmp.families.random_problem(0, outlier="no"),
+    "random_problem(n_demos=10**6)": lambda: tdmp.families.random_problem(0, n_demos=10**6),
+    "plan_demonstrations with no queries": lambda: tdmp.plan_demonstrations(
+        PROBLEM.task, np.zeros((0, 1)), np.linspace(0, 1, 20)),
+    "plan_demonstrations on two sample times": lambda: tdmp.plan_demonstrations(
+        PROBLEM.task, [[1.0]], [0.0, 1.0]),
+    "plan_demonstrations waypoints not callable": lambda: tdmp.plan_demonstrations(
+        PROBLEM.task, [[1.0]], np.linspace(0, 1, 20), waypoints=[(1.0, 1.0)]),
+    "plan_demonstrations waypoints raising": lambda: tdmp.plan_demonstrations(
+        PROBLEM.task, [[1.0]], np.linspace(0, 1, 20), waypoints=lambda q: 1 / 0),
+    "plan_demonstrations(None)": lambda: tdmp.plan_demonstrations(None, [[1.0]],
+                                                                   np.linspace(0, 1, 20)),
+    "QPRefinement osqp eps_abs NaN": lambda: tdmp.QPRefinement(osqp={"eps_abs": np.nan}),
+    "QPRefinement osqp max_iter 'x'": lambda: tdmp.QPRefinement(osqp={"max_iter": "x"}),
+    "QPRefinement osqp max_iter -5": lambda: tdmp.QPRefinement(osqp={"max_iter": -5}),
+    "QPRefinement osqp solver_type bogus": lambda: tdmp.QPRefinement(
+        osqp={"solver_type": "bogus"}),
+    "PI2 with 10**8 rollouts per update": lambda: tdmp.PI2(n_rollouts=10**8, n_updates=1,
+                                                           seed=0).refine(PROBLEM, 0),
+    "Circle radius 1e40 (beyond OSQP's infinity)": lambda: tdmp.Circle((0.0, 4.0), 1e40),
     "check_positive(True)": lambda: tdmp.KernelRegression(bandwidth_factor=True),
     "check_positive('2')": lambda: tdmp.KernelRegression(bandwidth_factor="2"),
 }
@@ -90,3 +121,16 @@ def test_queries_csv_with_a_byte_order_mark(tmp_path):
     path = tmp_path / "q.csv"
     path.write_bytes("\ufeff1.0\n1.5\n".encode())
     np.testing.assert_array_equal(tdmp.read_queries(path), [[1.0], [1.5]])
+
+
+def test_tasks_and_fitted_models_pickle():
+    import pickle
+
+    task = tdmp.Task(start=np.zeros(2), goal=np.ones(2), query_bounds=[(0, 1)])
+    assert np.array_equal(pickle.loads(pickle.dumps(task)).goal_for([0.5]), np.ones(2))
+    model = tdmp.RBFRegression().fit(tdmp.Problem(
+        tdmp.DMP(n_basis=6), task, tdmp.Demonstrations(
+            [[0.0], [0.5], [1.0]], np.stack([np.linspace([0, 0], [1, 1], 20)] * 3),
+            np.linspace(0, 1, 20))))
+    again = pickle.loads(pickle.dumps(model))
+    np.testing.assert_array_equal(again.predict([[0.3]])[0], model.predict([[0.3]])[0])

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..validation import TdmpError
+from ..validation import TdmpError, exception_line
 
 __all__ = ["EXPERIMENTS", "Experiment", "check_docs", "run_experiment", "update_docs"]
 
@@ -91,7 +91,14 @@ def check_docs(name: str, docs) -> tuple[Path, str, str]:
     page = Path(docs) / experiment.doc
     if not page.is_file():
         raise TdmpError(f"--docs {docs}: no {experiment.doc} there")
-    text = page.read_text()
+    try:
+        text = page.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TdmpError(f"{page}: cannot read as UTF-8 text ({exception_line(exc)})") from None
+    images = Path(docs) / "img"
+    if images.exists() and not images.is_dir():
+        raise TdmpError(f"--docs {docs}: img is a file; the figures go into the directory "
+                        f"{images}")
     begin, end = markers(name)
     if text.count(begin) != 1 or text.count(end) != 1 or text.index(begin) > text.index(end):
         raise TdmpError(f"{page}: expected one pair of lines {begin!r} ... {end!r}")
@@ -122,7 +129,11 @@ def update_docs(name: str, out, docs, since: float | None = None) -> list[Path]:
     for figure in sorted(out.glob("*.png")):
         if since is not None and figure.stat().st_mtime < since:
             continue
-        shutil.copyfile(figure, images / figure.name)
+        try:
+            shutil.copyfile(figure, images / figure.name)
+        except OSError as exc:
+            raise TdmpError(f"{images / figure.name}: cannot write ({exc.strerror or exc})"
+                            ) from None
         written.append(images / figure.name)
     atomic_write(page, lambda handle: handle.write(updated.encode()))
     return [page, *written]
