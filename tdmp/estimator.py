@@ -269,9 +269,6 @@ class Generalizer(Parameterised, ABC):
         """A restored model must predict targets of its own size, finite, at a query: arrays
         that disagree with the metadata (or with each other) fail here, not in a user's
         ``generate``."""
-        if self.dim_ < 1 or self.query_dim_ < 1:
-            raise TdmpError(f"dimensions {self.dim_} (DMP) and {self.query_dim_} (query) must "
-                            f"be >= 1")
         expected = self.dim_ * self.dmp_.n_basis + (self.dim_ if self.goal_regressed_ else 0)
         with np.errstate(all="ignore"):
             targets = np.asarray(self._probe_targets(np.zeros((1, self.query_dim_))))

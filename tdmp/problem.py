@@ -15,7 +15,7 @@ import numpy as np
 
 from .dmp import DMP
 from .geometry import Circle, Ellipse, Obstacle, min_signed_distance
-from .io import read_npz, write_npz
+from .io import check_input_file, read_npz, write_npz
 from .kinematics import PlanarArm
 from .task_cost import TaskCost
 from .validation import (
@@ -312,27 +312,29 @@ class Problem:
         if task.task_space is not None and demos.dim != task.task_space.n_joints:
             raise TdmpError(f"Problem: demonstrations are {demos.dim}-D but the task's arm has "
                             f"{task.task_space.n_joints} joints")
+        ends = []
         for i, q in enumerate(demos.queries):
-            for name, value in (("start", task.start_for(q)), ("goal", task.goal_for(q))):
+            start, goal = task.start_for(q), task.goal_for(q)
+            for name, value in (("start", start), ("goal", goal)):
                 if value is not None and value.shape != (demos.dim,):
                     raise TdmpError(f"Problem: task {name} at demonstration {i} (query "
                                     f"{format_point(q)}) has shape {value.shape}, demonstrations "
                                     f"are {demos.dim}-D")
+            ends.append({"start": start,
+                         "goal": demos.trajectories[i, -1] if goal is None else goal})
         task._dim = demos.dim
-        self._check_ends_clear()
+        self._check_ends_clear(ends)
 
-    def _check_ends_clear(self) -> None:
-        """Refuse a demonstration whose start or goal lies within the clearance of an
-        obstacle: no movement can begin or end there, and a fit would quietly stop short."""
+    def _check_ends_clear(self, ends: list[dict]) -> None:
+        """Refuse a demonstration whose start or goal (``ends``, per demonstration) lies
+        within the clearance of an obstacle: no movement can begin or end there, and a fit
+        would quietly stop short."""
         task, demos = self.task, self.demos
         if not task.has_obstacles:
             return
-        for i, q in enumerate(demos.queries):
-            goal = task.goal_for(q)
-            ends = {"start": task.start_for(q),
-                    "goal": demos.trajectories[i, -1] if goal is None else goal}
+        for i, (q, points) in enumerate(zip(demos.queries, ends)):
             obstacles = task.obstacles_for(q)
-            for name, point in ends.items():
+            for name, point in points.items():
                 where = task.to_task_space(np.asarray(point, dtype=float)[None, None])[0, 0]
                 distance = float(min_signed_distance(obstacles, where[None])[0]) if obstacles \
                     else np.inf
@@ -370,13 +372,7 @@ def load_problem(path) -> Problem:
         If the file is missing, raises, or defines no :class:`Problem` named ``problem``.
     """
     path = as_path(path, "problem file")
-    if path.exists() and not path.is_dir() and not path.is_file():
-        raise TdmpError(f"{path}: is not a regular file (a device or a pipe), expected a "
-                        f"problem file (.py)")
-    if path.is_dir():
-        raise TdmpError(f"{path}: is a directory, expected a problem file (.py)")
-    if not path.is_file():
-        raise TdmpError(f"{path}: no such problem file")
+    check_input_file(path, "a problem file (.py)", missing="no such problem file")
     numpy_errors = np.geterr()   # a problem file that changes them must not change tdmp's
     try:
         namespace = runpy.run_path(str(path), run_name="tdmp_problem")
