@@ -17,13 +17,15 @@ _EXPORTS = {
     "Generalizer": "estimator", "Generated": "estimator",
     "load_model": "models", "make_estimator": "models",
     "Circle": "geometry", "Ellipse": "geometry", "Obstacle": "geometry",
+    "Sphere": "geometry", "Box": "geometry",
     "min_signed_distance": "geometry",
     "read_queries": "io",
     "KernelRegression": "kernel_regression",
-    "PlanarArm": "kinematics",
+    "PlanarArm": "kinematics", "SerialArm": "serial_arm",
     "ModelSwitching": "model_switching",
     "PI2": "pi2",
     "circle_path": "planner", "line_path": "planner", "min_jerk_profile": "planner",
+    "plan_arm_path": "planner",
     "plan_demonstrations": "planner", "plan_path": "planner",
     "Demonstrations": "problem", "Problem": "problem", "Task": "problem",
     "load_problem": "problem",
@@ -35,7 +37,7 @@ _EXPORTS = {
     "TaskOrientedRegression": "task_regression",
     "TdmpError": "validation",
 }
-_SUBMODULES = ("scenarios", "families", "experiments")
+_SUBMODULES = ("scenarios", "families", "experiments", "robots")
 
 __all__ = sorted([*_EXPORTS, "scenarios"])
 __version__ = "0.1.0"

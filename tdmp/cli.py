@@ -146,8 +146,12 @@ def _generate(args) -> None:
     generated = model.generate(queries, problem=problem)
     generated.save(args.out)
     collisions = int(np.sum(generated.min_clearance < 0))
-    print(f"generated {len(queries)} movements with {model.method}; "
-          f"{collisions} collide; wrote {args.out}")
+    close = int(np.sum(generated.min_clearance < problem.task.clearance))
+    limits = ("" if generated.limit_margin is None else
+              f"; {int(np.sum(generated.limit_margin < 0))} cross a joint limit")
+    print(f"generated {len(queries)} movements with {model.method}; {collisions} collide, "
+          f"{close} come within the clearance {problem.task.clearance:g}{limits}; "
+          f"wrote {args.out}")
 
 
 def _refine(args) -> None:

@@ -51,7 +51,11 @@ class Generated:
         In task space (equal to ``trajectories`` without a ``task_space`` map).
     model_index : ndarray of int, shape (n,)
     min_clearance : ndarray, shape (n,)
-        Smallest signed distance to any obstacle along the task-space path (+inf: none).
+        Smallest signed distance to any obstacle along the task-space path (with a serial
+        arm: of any collision sphere; +inf: none).
+    limit_margin : ndarray, shape (n,)
+        Smallest distance (radians) inside the joint limits along the movement (negative:
+        a limit crossed; +inf: no limits).
     """
 
     queries: np.ndarray
@@ -63,6 +67,7 @@ class Generated:
     task_trajectories: np.ndarray
     model_index: np.ndarray
     min_clearance: np.ndarray
+    limit_margin: np.ndarray | None = None
 
     def save(self, path) -> Path:
         """Write the contract's generated-trajectories npz atomically."""
@@ -70,7 +75,9 @@ class Generated:
                          trajectories=np.ascontiguousarray(self.trajectories),
                          task_trajectories=np.ascontiguousarray(self.task_trajectories),
                          model_index=self.model_index, min_clearance=self.min_clearance,
-                         weights=self.weights, starts=self.starts, goals=self.goals)
+                         weights=self.weights, starts=self.starts, goals=self.goals,
+                         **({} if self.limit_margin is None
+                            else {"limit_margin": self.limit_margin}))
 
 
 class Generalizer(Parameterised, ABC):
@@ -186,7 +193,9 @@ class Generalizer(Parameterised, ABC):
                          goals=goals, trajectories=trajectories,
                          task_trajectories=task.to_task_space(trajectories),
                          model_index=self.model_index(queries),
-                         min_clearance=task.min_clearance(queries, trajectories))
+                         min_clearance=task.min_clearance(queries, trajectories),
+                         limit_margin=(task.limit_margin(trajectories).min(axis=1)
+                                       if task.has_limits else None))
 
     def movement_parameters(self, problem: Problem, queries, targets):
         """(weights, starts, goals) of the DMPs that regression ``targets`` describe at

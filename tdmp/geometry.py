@@ -1,13 +1,17 @@
-"""Planar obstacles with signed distances for numpy and CasADi from one definition.
+"""Obstacles with exact signed distances for numpy and CasADi from one definition.
 
 Each obstacle writes its distance once, in :meth:`Obstacle._distance`, with elementwise
-arithmetic only and the square root passed in. The numpy methods call it with ``numpy.sqrt``,
-the CasADi method with ``casadi.sqrt``, so the cost and constraints the solvers see are the same
-function that the checks and reports use. Gradients are analytic in numpy (tests pin them to
-CasADi's automatic derivative and to finite differences).
+arithmetic only and the few nonlinear functions taken from an ``ops`` namespace
+(:data:`NUMPY_OPS` or :data:`CASADI_OPS`). The numpy methods and the CasADi method call the
+same code, so the cost and constraints the solvers see are the function that the checks and
+reports use. Gradients are analytic in numpy (tests pin them to CasADi's automatic derivative,
+to finite differences and the distances to brute-force sampling).
 
-A tiny constant (``EPS``) inside each square root keeps the gradient finite at the center; it
-moves distances by less than 1e-6.
+Planar obstacles (:class:`Circle`, :class:`Ellipse`) have ``dim = 2``; the 3-D ones
+(:class:`Sphere`, :class:`Box`) ``dim = 3``. Every distance here is the exact Euclidean signed
+distance (negative inside) up to the tiny constant ``EPS`` inside square roots, which keeps
+gradients finite where the distance is not differentiable and moves distances by less than
+1e-6.
 """
 
 from __future__ import annotations
@@ -15,59 +19,101 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import ClassVar
 
 import numpy as np
 
 from .validation import TdmpError, as_float_array, check_magnitude, check_positive
 
-__all__ = ["Circle", "Ellipse", "Obstacle", "min_signed_distance"]
+__all__ = ["Box", "Circle", "Ellipse", "Obstacle", "Sphere", "min_signed_distance"]
 
 EPS = 1e-12
+#: Safeguarded Newton steps on the ellipse's closest-point equation: 12 reach 1e-12 at axis
+#: ratios up to 10 and 1e-9 at 100 (tests/test_geometry.py); 16 leave room.
+ELLIPSE_NEWTON_STEPS = 16
+
+NUMPY_OPS = SimpleNamespace(sqrt=np.sqrt, fabs=np.abs, fmax=np.maximum, fmin=np.minimum,
+                            atan2=np.arctan2, cos=np.cos, sin=np.sin, where=np.where)
+
+
+def _casadi_ops():
+    import casadi as ca
+
+    return SimpleNamespace(sqrt=ca.sqrt, fabs=ca.fabs, fmax=ca.fmax, fmin=ca.fmin,
+                           atan2=ca.atan2, cos=ca.cos, sin=ca.sin, where=ca.if_else)
 
 
 class Obstacle:
-    """Base class: a closed region of the plane with a signed distance (negative inside)."""
+    """Base class: a closed region of the plane (``dim = 2``) or of space (``dim = 3``) with
+    a signed distance (negative inside)."""
 
-    def _distance(self, x, y, sqrt):
-        """Signed distance at coordinates ``x, y`` (arrays or CasADi expressions)."""
+    dim: ClassVar[int] = 2
+
+    def _distance(self, coords, ops):
+        """Signed distance at coordinates ``coords`` (``dim`` arrays or expressions)."""
         raise TypeError(f"{type(self).__name__} does not define a distance")
 
-    def _gradient(self, x, y):
+    def _gradient(self, coords) -> list:
         raise TypeError(f"{type(self).__name__} does not define a gradient")
 
     def signed_distance(self, points) -> np.ndarray:
-        """Signed distance of ``points`` (shape (..., 2)); negative inside the obstacle."""
-        points = _as_points(points)
-        return self._distance(points[..., 0], points[..., 1], np.sqrt)
+        """Signed distance of ``points`` (shape (..., dim)); negative inside the obstacle."""
+        points = _as_points(points, self.dim)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return self._distance([points[..., i] for i in range(self.dim)], NUMPY_OPS)
 
     def gradient(self, points) -> np.ndarray:
-        """Gradient of :meth:`signed_distance` with respect to the points: shape (..., 2)."""
-        points = _as_points(points)
-        gx, gy = self._gradient(points[..., 0], points[..., 1])
-        return np.stack([gx, gy], axis=-1)
+        """Gradient of :meth:`signed_distance` with respect to the points: (..., dim)."""
+        points = _as_points(points, self.dim)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            parts = self._gradient([points[..., i] for i in range(self.dim)])
+        return np.stack(np.broadcast_arrays(*parts), axis=-1)
 
-    def signed_distance_casadi(self, x, y):
-        """The same signed distance on CasADi expressions ``x`` and ``y`` (elementwise)."""
-        import casadi as ca
+    def signed_distance_casadi(self, *coords):
+        """The same signed distance on CasADi expressions, one per coordinate (elementwise)."""
+        if len(coords) != self.dim:
+            raise TdmpError(f"{type(self).__name__}: expected {self.dim} coordinates, got "
+                            f"{len(coords)}")
+        return self._distance(list(coords), _casadi_ops())
 
-        return self._distance(x, y, ca.sqrt)
 
-
-def _as_points(points) -> np.ndarray:
+def _as_points(points, dim: int = 2) -> np.ndarray:
     points = as_float_array(points, "points")
-    if points.ndim < 1 or points.shape[-1] != 2:
-        raise TdmpError(f"points: expected shape (..., 2), got {points.shape}")
+    if points.ndim < 1 or points.shape[-1] != dim:
+        raise TdmpError(f"points: expected shape (..., {dim}), got {points.shape}")
     return points
 
 
-def _as_center(center, where: str) -> tuple[float, float]:
-    center = check_magnitude(as_float_array(center, f"{where} center", shape=(2,)),
-                             f"{where} center")
-    return float(center[0]), float(center[1])
+def _as_vector(value, name: str, dim: int) -> tuple[float, ...]:
+    value = check_magnitude(as_float_array(value, name, shape=(dim,)), name)
+    return tuple(float(v) for v in value)
+
+
+def _as_lengths(value, name: str, dim: int) -> tuple[float, ...]:
+    lengths = _as_vector(value, name, dim)
+    if min(lengths) <= 1e-100:
+        raise TdmpError(f"{name}: must be > 0 (and above 1e-100), got {lengths}")
+    return lengths
+
+
+class _Ball(Obstacle):
+    """||p - center|| - radius, exact, in any dimension."""
+
+    def _distance(self, coords, ops):
+        total = EPS
+        for x, c in zip(coords, self.center):
+            total = total + (x - c) * (x - c)
+        return ops.sqrt(total) - self.radius
+
+    def _gradient(self, coords):
+        diffs = [x - c for x, c in zip(coords, self.center)]
+        norm = np.sqrt(EPS + sum(d * d for d in diffs))
+        return [d / norm for d in diffs]
 
 
 @dataclass(frozen=True)
-class Circle(Obstacle):
+class Circle(_Ball):
     """A disc. The signed distance ||p - center|| - radius is exact.
 
     Parameters
@@ -80,30 +126,95 @@ class Circle(Obstacle):
     radius: float
 
     def __post_init__(self):
-        object.__setattr__(self, "center", _as_center(self.center, "Circle"))
+        object.__setattr__(self, "center", _as_vector(self.center, "Circle center", 2))
         object.__setattr__(self, "radius", check_positive(self.radius, "Circle radius"))
 
-    def _distance(self, x, y, sqrt):
-        dx, dy = x - self.center[0], y - self.center[1]
-        return sqrt(dx * dx + dy * dy + EPS) - self.radius
 
-    def _gradient(self, x, y):
-        dx, dy = x - self.center[0], y - self.center[1]
-        norm = np.sqrt(dx * dx + dy * dy + EPS)
-        return dx / norm, dy / norm
+@dataclass(frozen=True)
+class Sphere(_Ball):
+    """A ball in 3-D. The signed distance ||p - center|| - radius is exact.
+
+    Parameters
+    ----------
+    center : (float, float, float)
+    radius : float
+    """
+
+    dim: ClassVar[int] = 3
+    center: Sequence[float]
+    radius: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "center", _as_vector(self.center, "Sphere center", 3))
+        object.__setattr__(self, "radius", check_positive(self.radius, "Sphere radius"))
+
+
+@dataclass(frozen=True)
+class Box(Obstacle):
+    """An axis-aligned box in 3-D, ``|p_i - center_i| <= half_extents_i``.
+
+    The signed distance is exact everywhere. With ``q_i = |p_i - center_i| - h_i``, outside it
+    is ``||max(q, 0)||``: the distance to the nearest face, edge or corner (where one, two or
+    three ``q_i`` are positive), continuously differentiable outside the box. Inside it is
+    ``max_i q_i`` (minus the distance to the nearest face), which has a kink where two faces
+    are equally near; its gradient there is that of one of them.
+
+    Parameters
+    ----------
+    center : (float, float, float)
+    half_extents : (float, float, float)
+    """
+
+    dim: ClassVar[int] = 3
+    center: Sequence[float]
+    half_extents: Sequence[float]
+
+    def __post_init__(self):
+        object.__setattr__(self, "center", _as_vector(self.center, "Box center", 3))
+        object.__setattr__(self, "half_extents",
+                           _as_lengths(self.half_extents, "Box half_extents", 3))
+
+    def _excess(self, coords, ops):
+        return [ops.fabs(x - c) - h for x, c, h in zip(coords, self.center, self.half_extents)]
+
+    def _distance(self, coords, ops):
+        q = self._excess(coords, ops)
+        outside = EPS
+        for qi in q:
+            positive = ops.fmax(qi, 0.0)
+            outside = outside + positive * positive
+        # sqrt(EPS) is subtracted so that the outside part is exactly zero inside.
+        inside = ops.fmin(ops.fmax(ops.fmax(q[0], q[1]), q[2]), 0.0)
+        return ops.sqrt(outside) - math.sqrt(EPS) + inside
+
+    def _gradient(self, coords):
+        q = self._excess(coords, NUMPY_OPS)
+        signs = [np.where(x >= c, 1.0, -1.0) for x, c in zip(coords, self.center)]
+        positive = [np.maximum(qi, 0.0) for qi in q]
+        norm = np.sqrt(EPS + sum(v * v for v in positive))
+        stacked = np.stack(np.broadcast_arrays(*q), axis=0)
+        nearest = np.argmax(stacked, axis=0)
+        inside = np.max(stacked, axis=0) < 0
+        return [s * (v / norm + np.where(inside & (nearest == i), 1.0, 0.0))
+                for i, (s, v) in enumerate(zip(signs, positive))]
 
 
 @dataclass(frozen=True)
 class Ellipse(Obstacle):
     """An ellipse with half-axes ``radii`` rotated by ``angle`` (radians).
 
-    The signed distance is the scaled-space form ``min(radii) * (s - 1)`` with
-    ``s = ||diag(1/radii) R(angle)^T (p - center)||``. It is **a bound, not the exact
-    distance**: its sign is exact (negative inside, zero on the boundary), and outside it is a
-    lower bound on the true Euclidean distance (the scaling is Lipschitz with constant
-    1 / min(radii)), exact along the minor axis and too small by at most the factor
-    min(radii) / max(radii) along the major axis. A clearance met in this measure is met in
-    the true distance.
+    The signed distance is the exact Euclidean one, inside and outside. In the ellipse's frame,
+    folded into the first quadrant (|u|, |v|) with the major axis first, the closest boundary
+    point solves Eberly's equation G(s) = (r z0 / (s + r))^2 + (z1 / (s + 1))^2 - 1 = 0
+    (z = the point in units of the half-axes, r = (a / b)^2). G is convex and decreasing on
+    s > -1, so Newton's method from s0 = max(z1 - 1, r z0 - r), where G(s0) >= 0, climbs to
+    the root monotonically; :data:`ELLIPSE_NEWTON_STEPS` steps are taken, each clipped to stay
+    at or above s0. The closest point's angle t on the boundary follows, and the signed
+    distance is (p - e(t)) . n(t), n the boundary's outward unit normal at e(t): exact at the
+    root, in error only to second order in t elsewhere, and with gradient n(t) (the
+    envelope theorem), which CasADi's derivative of the same expression reproduces. A point
+    on the major axis inside the ellipse, whose closest point is off the axis (the root is at
+    the pole s = -1), takes that point's closed form.
 
     Parameters
     ----------
@@ -119,32 +230,62 @@ class Ellipse(Obstacle):
     angle: float = 0.0
 
     def __post_init__(self):
-        object.__setattr__(self, "center", _as_center(self.center, "Ellipse"))
-        radii = check_magnitude(as_float_array(self.radii, "Ellipse radii", shape=(2,)),
-                                "Ellipse radii")
-        if np.any(radii <= 1e-100):
-            raise TdmpError(f"Ellipse radii: must be > 0 (and above 1e-100), got "
-                            f"{tuple(float(r) for r in radii)}")
-        object.__setattr__(self, "radii", (float(radii[0]), float(radii[1])))
+        object.__setattr__(self, "center", _as_vector(self.center, "Ellipse center", 2))
+        object.__setattr__(self, "radii", _as_lengths(self.radii, "Ellipse radii", 2))
         angle = as_float_array(self.angle, "Ellipse angle", shape=())
         object.__setattr__(self, "angle", float(angle))
 
-    def _scaled(self, x, y):
+    def _local(self, coords):
+        """Coordinates along the major axis and the minor axis."""
         c, s = math.cos(self.angle), math.sin(self.angle)
-        dx, dy = x - self.center[0], y - self.center[1]
+        dx, dy = coords[0] - self.center[0], coords[1] - self.center[1]
         u, v = c * dx + s * dy, -s * dx + c * dy
-        return u / self.radii[0], v / self.radii[1]
+        return (u, v) if self.radii[0] >= self.radii[1] else (v, -u)
 
-    def _distance(self, x, y, sqrt):
-        su, sv = self._scaled(x, y)
-        return min(self.radii) * (sqrt(su * su + sv * sv + EPS) - 1.0)
+    def _closest_angle(self, y0, y1, ops):
+        """Angle t of the closest boundary point (a cos t, b sin t) of (y0, y1) >= 0."""
+        a, b = max(self.radii), min(self.radii)
+        r = (a / b) ** 2
+        z0, z1 = y0 / a, y1 / b
+        lowest = ops.fmax(z1 - 1.0, r * z0 - r)
+        s = lowest
+        for _ in range(ELLIPSE_NEWTON_STEPS):
+            p0 = r * z0 / ops.fmax(s + r, EPS)
+            p1 = z1 / ops.fmax(s + 1.0, EPS)
+            g = p0 * p0 + p1 * p1 - 1.0
+            slope = 2.0 * (p0 * p0 / ops.fmax(s + r, EPS) + p1 * p1 / ops.fmax(s + 1.0, EPS))
+            s = ops.fmax(s + g / ops.fmax(slope, EPS), lowest)
+        p0 = r * z0 / ops.fmax(s + r, EPS)
+        p1 = z1 / ops.fmax(s + 1.0, EPS)
+        # On (or within rounding of) the major axis inside the ellipse the root sits at the
+        # pole s = -1, where G stays negative: the closest point is off the axis, its x is
+        # still p0, and it lies on the boundary.
+        stuck = p0 * p0 + p1 * p1 < 1.0 - 1e-9
+        p1 = ops.where(stuck, ops.sqrt(ops.fmax(1.0 - p0 * p0, 0.0) + EPS), p1)
+        return ops.atan2(p1, p0)
 
-    def _gradient(self, x, y):
-        su, sv = self._scaled(x, y)
-        scale = min(self.radii) / np.sqrt(su * su + sv * sv + EPS)
-        du, dv = scale * su / self.radii[0], scale * sv / self.radii[1]
+    def _distance(self, coords, ops):
+        a, b = max(self.radii), min(self.radii)
+        u, v = self._local(coords)
+        y0, y1 = ops.fabs(u), ops.fabs(v)
+        t = self._closest_angle(y0, y1, ops)
+        cos_t, sin_t = ops.cos(t), ops.sin(t)
+        n0, n1 = cos_t / a, sin_t / b
+        norm = ops.sqrt(n0 * n0 + n1 * n1)
+        return ((y0 - a * cos_t) * n0 + (y1 - b * sin_t) * n1) / norm
+
+    def _gradient(self, coords):
+        a, b = max(self.radii), min(self.radii)
+        u, v = self._local(coords)
+        t = self._closest_angle(np.abs(u), np.abs(v), NUMPY_OPS)
+        n0, n1 = np.cos(t) / a, np.sin(t) / b
+        norm = np.sqrt(n0 * n0 + n1 * n1)
+        gu = np.where(u >= 0, 1.0, -1.0) * n0 / norm
+        gv = np.where(v >= 0, 1.0, -1.0) * n1 / norm
+        if self.radii[0] < self.radii[1]:   # undo the swap of _local: (u, v) = (v', -u')
+            gu, gv = -gv, gu
         c, s = math.cos(self.angle), math.sin(self.angle)
-        return c * du - s * dv, s * du + c * dv
+        return [c * gu - s * gv, s * gu + c * gv]
 
 
 def min_signed_distance(obstacles: Sequence[Obstacle], points) -> np.ndarray:
@@ -152,11 +293,15 @@ def min_signed_distance(obstacles: Sequence[Obstacle], points) -> np.ndarray:
 
     With no obstacles the result is +inf everywhere.
     """
-    points = _as_points(points)
-    result = np.full(points.shape[:-1], np.inf)
     if isinstance(obstacles, (str, bytes)) or not all(
             isinstance(o, Obstacle) for o in obstacles):
         raise TdmpError("min_signed_distance: expected a list of tdmp obstacles")
+    dims = {o.dim for o in obstacles}
+    if len(dims) > 1:
+        raise TdmpError("min_signed_distance: planar and 3-D obstacles mixed")
+    points = _as_points(points, dims.pop() if dims else as_float_array(points, "points").shape[-1]
+                        if np.ndim(points) else 2)
+    result = np.full(points.shape[:-1], np.inf)
     for obstacle in obstacles:
         np.minimum(result, obstacle.signed_distance(points), out=result)
     return result

@@ -142,3 +142,24 @@ class PlanarArm:
             q = q + (np.swapaxes(jac, -1, -2) @ np.linalg.solve(jjt, error[..., None]))[..., 0]
         raise TdmpError(f"inverse kinematics did not converge in {max_iterations} iterations "
                         f"(largest error {np.max(np.abs(error)):.3g}); is a point out of reach?")
+
+    # -------------------------------------------- the task-space interface (tdmp.constraints)
+    workspace_dim = 2
+    lower = upper = None
+    softmin_sharpness = np.inf   # one collision point: no minimum to smooth
+
+    @property
+    def collision_radii(self) -> np.ndarray:
+        """The end effector alone meets obstacles: one point, radius 0."""
+        return np.zeros(1)
+
+    def collision_points(self, q) -> np.ndarray:
+        """(..., 1, 2): the end effector."""
+        return self.forward(q)[..., None, :]
+
+    def collision_jacobian(self, q) -> np.ndarray:
+        """(..., 1, 2, n_joints)."""
+        return self.jacobian(q)[..., None, :, :]
+
+    def collision_points_casadi(self, q) -> list[tuple]:
+        return [self.forward_casadi(q)]

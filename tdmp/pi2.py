@@ -161,7 +161,7 @@ class PI2(Refiner):
         """Per-sample costs (K, T) with the penalty, and the evaluation they came from."""
         values = cost.evaluate(weights)
         steps = values["steps"] + values["regulariser"][:, None] / values["steps"].shape[1]
-        if cost.obstacles and self.penalty > 0:
+        if len(cost.rows) and self.penalty > 0:
             length = cost.normalisation.length
             violation = np.maximum(clearance - values["distances"], 0.0) / length
             steps = steps + self.penalty * np.sum(violation**2, axis=1)
@@ -174,7 +174,8 @@ class PI2(Refiner):
         cost = self.cost(problem, index, normalisation, pull_target)   # validates index
         # Each update rolls out K + 1 movements (and their derivatives and distances) at once.
         check_memory(12.0 * 8 * (self.n_rollouts + self.reuse + 1) * problem.times.size
-                     * max(problem.demos.dim, 2) * max(1, len(cost.obstacles)),
+                     * max(problem.demos.dim, 2) * max(1, len(cost.rows))
+                     * max(1, cost.rows.radii.size),
                      f"{self.variant} with {self.n_rollouts} rollouts per update")
         rng = np.random.default_rng(None if self.seed is None else [self.seed, int(index)])
         norm = cost.normalisation

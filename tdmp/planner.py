@@ -14,8 +14,10 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from .constraints import ConstraintRows
 from .geometry import Obstacle, min_signed_distance
 from .interrupts import recording_interrupts
+from .serial_arm import SerialArm
 from .validation import (
     TdmpError,
     as_float_array,
@@ -25,7 +27,8 @@ from .validation import (
     format_point,
 )
 
-__all__ = ["circle_path", "line_path", "min_jerk_profile", "plan_demonstrations", "plan_path"]
+__all__ = ["circle_path", "line_path", "min_jerk_profile", "plan_arm_path",
+           "plan_demonstrations", "plan_path"]
 
 
 def min_jerk_profile(times) -> np.ndarray:
@@ -136,19 +139,95 @@ def plan_path(start, goal, times, obstacles: Sequence[Obstacle] = (), *,
     return result
 
 
+def plan_arm_path(task, q, times, *, clearance: float | None = None,
+                  max_iterations: int = 500) -> np.ndarray:
+    """A smooth rest-to-rest joint trajectory of a :class:`tdmp.SerialArm` task at query
+    ``q``: from the task's start to its goal, or, when the task regresses the goal, to any
+    configuration whose tip is at the task cost's ``task_goal(q)``.
+
+    Minimises the summed squared third differences of the joint trajectory (as
+    :func:`plan_path` does in the plane) subject to the task's constraint rows
+    (:mod:`tdmp.constraints`: the whole arm's clearance of every obstacle, the joint limits)
+    ``>= clearance`` at every sample. The initial guess is the straight joint-space line to
+    the goal (or to the inverse kinematics of the target from the start).
+
+    Returns
+    -------
+    ndarray, shape (T, n_joints)
+
+    Raises
+    ------
+    TdmpError
+        If IPOPT does not converge, or the result is not clear or not within the limits.
+    """
+    import casadi as ca
+
+    arm = task.task_space
+    times = as_times(times)
+    clearance = task.clearance if clearance is None else float(clearance)
+    start, goal = task.start_for(q), task.goal_for(q)
+    target = task.cost.task_goal_for(q) if task.cost.task_goal is not None else None
+    if goal is None and target is None:
+        raise TdmpError("plan_demonstrations: the task gives neither a goal nor a task_goal "
+                        "in its cost to plan towards")
+    if target is not None and target.shape != (3,):
+        raise TdmpError(f"plan_demonstrations: task_goal at query {format_point(q)} has "
+                        f"{target.size} coordinates; a serial arm's tip is 3-D")
+    end_guess = goal if goal is not None else arm.inverse(target, initial=start)
+    n, d = times.size, arm.n_joints
+    rows = ConstraintRows(arm, task.obstacles_for(q), task.clearance)
+    opti = ca.Opti()
+    inner = opti.variable(n - 2, d)
+    end = ca.DM(goal[None]) if goal is not None else opti.variable(1, d)
+    path = ca.vertcat(ca.DM(np.tile(start, (3, 1))), inner, ca.repmat(end, 3, 1))
+    jerk = path[3:, :] - 3 * path[2:-1, :] + 3 * path[1:-2, :] - path[:-3, :]
+    scale = max(float(np.linalg.norm(end_guess - start)), 1e-3)
+    opti.minimize(ca.sumsqr(jerk) / scale**2 * n**5)
+    for row in rows.casadi(path[2:-2, :]):
+        opti.subject_to(row >= clearance)
+    if goal is None:
+        opti.subject_to(ca.horzcat(*arm.forward_casadi(end)) == ca.DM(target[None]))
+        opti.set_initial(end, end_guess[None])
+    opti.set_initial(inner, line_path(start, end_guess, times)[1:-1])
+    opti.solver("ipopt", {"print_time": False},
+                {"print_level": 0, "sb": "yes", "max_iter": int(max_iterations),
+                 "tol": 1e-8})
+    try:
+        with recording_interrupts() as interrupts:
+            solution = opti.solve()
+    except RuntimeError:
+        interrupts.raise_if_interrupted()
+        status = opti.stats().get("return_status", "unknown")
+        if status == "User_Requested_Stop":
+            raise KeyboardInterrupt from None
+        raise TdmpError(f"planner: IPOPT failed ({status}) for the arm at query "
+                        f"{format_point(q)}; try a smaller clearance or another start") from None
+    interrupts.raise_if_interrupted()
+    final = goal if goal is not None else np.asarray(solution.value(end)).reshape(d)
+    result = np.vstack([start, np.asarray(solution.value(inner)).reshape(n - 2, d), final])
+    worst = float(np.min(task.constraint_profile(np.asarray(q, float)[None], result[None])))
+    if worst < clearance - 1e-6:
+        raise TdmpError(f"planner: the arm's movement at query {format_point(q)} comes "
+                        f"within {worst:.4g} < {clearance:g} of an obstacle or a joint limit")
+    return result
+
+
 def plan_demonstrations(task, queries, times, *,
                         waypoints: Callable | None = None, margin: float = 0.0,
                         progress: bool = False):
-    """Plan one demonstration per query for a planar task (no ``task_space``).
+    """Plan one demonstration per query: in the plane (no ``task_space``, :func:`plan_path`)
+    or in a serial arm's joint space (:func:`plan_arm_path`).
 
     Parameters
     ----------
     task : tdmp.Task
-        Supplies start, goal and obstacles per query; the goal must be given.
+        Supplies start, goal and obstacles per query. In the plane the goal must be given;
+        for a serial arm the goal, or else the task cost's ``task_goal`` (a 3-D target).
     queries : array_like, shape (M, k)
     times : array_like, shape (T,)
     waypoints : callable, optional
-        ``waypoints(q)`` -> list of points for the initial guess (see :func:`plan_path`).
+        ``waypoints(q)`` -> list of points for the initial guess (see :func:`plan_path`;
+        planar tasks only).
     margin : float
         Extra clearance on top of ``task.clearance`` so demonstrations are comfortably clear.
     progress : bool
@@ -164,10 +243,15 @@ def plan_demonstrations(task, queries, times, *,
         raise TdmpError(f"plan_demonstrations: expected a tdmp.Task, got {type(task).__name__}")
     if waypoints is not None and not callable(waypoints):
         raise TdmpError("plan_demonstrations waypoints: expected a function of the query")
-    if task.task_space is not None:
-        raise TdmpError("plan_demonstrations: plans planar paths; for an arm, plan task-space "
-                        "lines or circles and map them with PlanarArm.inverse")
-    if task.goal is None:
+    arm = isinstance(task.task_space, SerialArm)
+    if task.task_space is not None and not arm:
+        raise TdmpError("plan_demonstrations: plans planar paths and serial arms; for a "
+                        "planar arm, plan task-space lines or circles and map them with "
+                        "PlanarArm.inverse")
+    if arm and waypoints is not None:
+        raise TdmpError("plan_demonstrations: waypoints are planar; a serial arm's plan "
+                        "starts from the straight joint-space line")
+    if task.goal is None and not arm:
         raise TdmpError("plan_demonstrations: the task must give a goal to plan towards")
     queries = as_float_array(queries, "queries", ndim=2)
     if len(queries) == 0:
@@ -179,11 +263,14 @@ def plan_demonstrations(task, queries, times, *,
     clearance = task.clearance + check_positive(margin, "margin", allow_zero=True)
     paths = []
     for i, q in enumerate(queries):
-        paths.append(plan_path(task.start_for(q), task.goal_for(q), times,
-                               task.obstacles_for(q), clearance=clearance,
-                               waypoints=(call_user_function(waypoints, q,
-                                                             "plan_demonstrations waypoints")
-                                          if waypoints else ())))
+        if arm:
+            paths.append(plan_arm_path(task, q, times, clearance=clearance))
+        else:
+            guide = (call_user_function(waypoints, q, "plan_demonstrations waypoints")
+                     if waypoints else ())
+            paths.append(plan_path(task.start_for(q), task.goal_for(q), times,
+                                   task.obstacles_for(q), clearance=clearance,
+                                   waypoints=guide))
         if progress:
             print(f"planned demonstration {i + 1}/{len(queries)} for query {format_point(q)}",
                   flush=True)

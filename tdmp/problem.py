@@ -13,10 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .constraints import ConstraintRows, PlaneSpace
 from .dmp import DMP
-from .geometry import Circle, Ellipse, Obstacle, min_signed_distance
+from .geometry import Box, Circle, Ellipse, Obstacle, Sphere, min_signed_distance
 from .io import check_input_file, read_npz, write_npz
 from .kinematics import PlanarArm
+from .serial_arm import SerialArm
 from .task_cost import TaskCost
 from .validation import (
     TdmpError,
@@ -128,14 +130,17 @@ class Task:
     goal : callable, array_like or None
         DMP goal for query ``q``; ``None`` means the goal is regressed with the weights.
     obstacles : list of Obstacle, or callable
-        Obstacles in the plane of the task space, or a function of the query returning them.
+        Obstacles of the task space (circles and ellipses in the plane; spheres and boxes in
+        3-D, with a :class:`tdmp.SerialArm`), or a function of the query returning them.
     query_bounds : sequence of (low, high)
         The query domain, one pair per query dimension.
     clearance : float
         Required margin between the task-space path and every obstacle.
-    task_space : PlanarArm, optional
-        If given, the DMP runs in joint space and obstacles are measured on the end
-        effector's path.
+    task_space : PlanarArm or SerialArm, optional
+        If given, the DMP runs in joint space. With a planar arm obstacles are measured on
+        the end effector's path; with a serial arm against every collision sphere (the
+        whole arm), and its joint limits are constraints too (:mod:`tdmp.constraints`).
+        Task-space goals and via-points are the tip's position either way.
     cost : TaskCost, optional
         The task-oriented cost R of eq. 18 (default: ``TaskCost()``, acceleration only).
     """
@@ -145,7 +150,7 @@ class Task:
     obstacles: Sequence[Obstacle] | Callable = ()
     query_bounds: Sequence[tuple[float, float]] = ()
     clearance: float = 0.0
-    task_space: PlanarArm | None = None
+    task_space: PlanarArm | SerialArm | None = None
     cost: TaskCost | None = None
     #: The DMP dimension d, set by the :class:`Problem` the task belongs to, so that a start
     #: or goal of the wrong length is refused at any query, not only at the demonstrations'.
@@ -167,9 +172,10 @@ class Task:
                             f"high {bounds[i, 1]:g}")
         self.query_bounds = bounds
         self.clearance = check_positive(self.clearance, "Task clearance", allow_zero=True)
-        if self.task_space is not None and not isinstance(self.task_space, PlanarArm):
-            raise TdmpError(f"Task task_space: expected a tdmp.PlanarArm or None, got "
-                            f"{type(self.task_space).__name__}")
+        if self.task_space is not None and not isinstance(self.task_space,
+                                                          (PlanarArm, SerialArm)):
+            raise TdmpError(f"Task task_space: expected a tdmp.PlanarArm, a tdmp.SerialArm "
+                            f"or None, got {type(self.task_space).__name__}")
         if not callable(self.obstacles):
             self.obstacles = self._check_obstacles(self.obstacles)
         if self.cost is None:
@@ -182,18 +188,31 @@ class Task:
     def query_dim(self) -> int:
         return self.query_bounds.shape[0]
 
-    @staticmethod
-    def _check_obstacles(obstacles, where: str = "Task obstacles") -> list[Obstacle]:
+    @property
+    def space(self):
+        """The task space: the arm, or :class:`tdmp.constraints.PlaneSpace` without one."""
+        return PlaneSpace() if self.task_space is None else self.task_space
+
+    @property
+    def workspace_dim(self) -> int:
+        """2 (the plane) or 3 (a serial arm's workspace)."""
+        return self.space.workspace_dim
+
+    def _check_obstacles(self, obstacles, where: str = "Task obstacles") -> list[Obstacle]:
         try:
             obstacles = list(obstacles)
         except TypeError:
             raise TdmpError(f"{where}: expected a list of obstacles, got "
                             f"{type(obstacles).__name__}") from None
+        dim = self.workspace_dim
+        allowed = (Circle, Ellipse) if dim == 2 else (Sphere, Box)
+        names = "tdmp.Circle or tdmp.Ellipse" if dim == 2 else "tdmp.Sphere or tdmp.Box"
         for i, obstacle in enumerate(obstacles):
-            # Circles and ellipses only: the solvers rely on their distances being written
-            # for numpy and CasADi alike, with gradients (tdmp.geometry).
-            if not isinstance(obstacle, (Circle, Ellipse)):
-                raise TdmpError(f"{where}[{i}]: expected tdmp.Circle or tdmp.Ellipse, got "
+            # Only these: the solvers rely on their distances being written for numpy and
+            # CasADi alike, with gradients (tdmp.geometry).
+            if not isinstance(obstacle, allowed):
+                space = "a serial arm's 3-D workspace" if dim == 3 else "the plane"
+                raise TdmpError(f"{where}[{i}]: expected {names} in {space}, got "
                                 f"{type(obstacle).__name__}")
         return obstacles
 
@@ -238,14 +257,22 @@ class Task:
         return self.obstacles
 
     def to_task_space(self, trajectories) -> np.ndarray:
-        """Positions in the plane of the obstacles: (..., T, 2) (identity without an arm)."""
+        """The task-space path: (..., T, 2), or (..., T, 3) with a serial arm (its tip);
+        the movement itself without an arm."""
         trajectories = np.asarray(trajectories, dtype=float)
         if self.task_space is None:
             return trajectories
         return self.task_space.forward(trajectories)
 
+    def constraint_rows(self, q) -> ConstraintRows:
+        """The rows the solvers constrain at query ``q`` (:mod:`tdmp.constraints`)."""
+        return ConstraintRows(self.space, self.obstacles_for(q), self.clearance)
+
     def clearance_profile(self, queries, trajectories) -> np.ndarray:
         """Signed distance to the nearest obstacle at every sample: shape (n, T).
+
+        With a serial arm this is the whole arm's: the nearest collision sphere's distance
+        (:meth:`tdmp.SerialArm.clearance`).
 
         Parameters
         ----------
@@ -258,6 +285,13 @@ class Task:
         if len(queries) != len(trajectories):
             raise TdmpError(f"clearance: {len(queries)} queries but {len(trajectories)} "
                             f"trajectories")
+        arm = self.task_space
+        if isinstance(arm, SerialArm):
+            arm._joints(trajectories)
+            if not callable(self.obstacles):
+                return arm.clearance(trajectories, self.obstacles)
+            return np.stack([arm.clearance(path, self.obstacles_for(q))
+                             for q, path in zip(queries, trajectories)])
         paths = self.to_task_space(trajectories)
         if paths.shape[-1] != 2 and self.has_obstacles:
             raise TdmpError(f"obstacles are planar, but the task-space paths have "
@@ -268,6 +302,31 @@ class Task:
                          for q, path in zip(queries, paths)])
 
     @property
+    def has_limits(self) -> bool:
+        """Whether the task space has joint limits (a serial arm)."""
+        space = self.space
+        return space.lower is not None and bool(np.any(np.isfinite(space.lower))
+                                                or np.any(np.isfinite(space.upper)))
+
+    def limit_margin(self, trajectories) -> np.ndarray:
+        """How far every sample is inside the joint limits (radians; negative outside):
+        shape (..., T) of trajectories (..., T, d), +inf without limits."""
+        trajectories = np.asarray(trajectories, dtype=float)
+        if not self.has_limits:
+            return np.full(trajectories.shape[:-1], np.inf)
+        space = self.space
+        return np.minimum(trajectories - space.lower, space.upper - trajectories).min(axis=-1)
+
+    def constraint_profile(self, queries, trajectories) -> np.ndarray:
+        """What verification checks, per sample (n, T): the clearance profile, and where a
+        joint is nearer to its limit than that, ``clearance + margin`` (so the profile is
+        below the clearance exactly where an obstacle is too near or a limit is crossed)."""
+        profile = self.clearance_profile(queries, trajectories)
+        if self.has_limits:
+            profile = np.minimum(profile, self.clearance + self.limit_margin(trajectories))
+        return profile
+
+    @property
     def has_obstacles(self) -> bool:
         """Whether any query can have obstacles (a callable counts as yes)."""
         return callable(self.obstacles) or bool(self.obstacles)
@@ -276,6 +335,11 @@ class Task:
         """Smallest signed distance to any obstacle along each path (shape (n,)); +inf with
         none."""
         return self.clearance_profile(queries, trajectories).min(axis=1)
+
+    def within_limits(self, trajectories) -> np.ndarray:
+        """Whether every sample of each trajectory (n, T, d) is within the joint limits:
+        shape (n,) (all True without limits)."""
+        return self.limit_margin(trajectories).min(axis=-1) >= 0
 
 
 @dataclass
@@ -327,22 +391,38 @@ class Problem:
 
     def _check_ends_clear(self, ends: list[dict]) -> None:
         """Refuse a demonstration whose start or goal (``ends``, per demonstration) lies
-        within the clearance of an obstacle: no movement can begin or end there, and a fit
-        would quietly stop short."""
+        within the clearance of an obstacle or beyond a joint limit: no movement can begin
+        or end there, and a fit would quietly stop short. Task-space goals and via-points
+        must have the task space's dimension."""
         task, demos = self.task, self.demos
-        if not task.has_obstacles:
-            return
+        dim = task.workspace_dim
+        for i, q in enumerate(demos.queries):
+            points = []
+            if task.cost.task_goal is not None:
+                points.append(("task_goal", task.cost.task_goal_for(q)))
+            points += [("via point", p) for _, p in task.cost.via_points_for(q)]
+            for name, point in points:
+                if point.shape != (dim,):
+                    raise TdmpError(f"Problem: the TaskCost {name} at demonstration {i} "
+                                    f"(query {format_point(q)}) has {point.size} coordinates; "
+                                    f"the task space is {dim}-D")
         for i, (q, points) in enumerate(zip(demos.queries, ends)):
-            obstacles = task.obstacles_for(q)
             for name, point in points.items():
-                where = task.to_task_space(np.asarray(point, dtype=float)[None, None])[0, 0]
-                distance = float(min_signed_distance(obstacles, where[None])[0]) if obstacles \
-                    else np.inf
+                config = np.asarray(point, dtype=float)[None, None]
+                verb = "begin" if name == "start" else "end"
+                margin = float(task.limit_margin(config)[0, 0])
+                if margin < 0:
+                    raise TdmpError(f"Problem: the {name} of demonstration {i} (query "
+                                    f"{format_point(q)}) is beyond a joint limit (by "
+                                    f"{-margin:.3g} rad): no movement can {verb} there")
+                if not task.has_obstacles:
+                    continue
+                distance = float(task.clearance_profile(q[None], config)[0, 0])
                 if distance < task.clearance:
                     raise TdmpError(f"Problem: the {name} of demonstration {i} (query "
                                     f"{format_point(q)}) is {distance:.3g} from an obstacle, "
                                     f"inside the clearance {task.clearance:g}: no movement "
-                                    f"can {'begin' if name == 'start' else 'end'} there")
+                                    f"can {verb} there")
 
     @property
     def times(self) -> np.ndarray:

@@ -332,7 +332,7 @@ class QPRefinement(Refiner):
                         sigma=float(np.sqrt(norm.weight_spread / p)),
                         clearance=problem.task.clearance + self.safety_margin * norm.length,
                         n_t=n_t, per_obstacle=per_obstacle,
-                        n_rows=len(cost.obstacles) * per_obstacle)
+                        n_rows=len(cost.rows) * per_obstacle)
 
     def _step_model(self, context: _Context, point: dict, delta: float) -> dict:
         """The QP of one SCP step at ``point`` (:meth:`Linearisation.evaluate`)."""
@@ -342,7 +342,7 @@ class QPRefinement(Refiner):
         if "jacobians" not in point:  # kept for the same point after a rejected step
             point["jacobians"] = context.linearisation.jacobians(point)
         je, all_jd = point["jacobians"]["residuals"], point["jacobians"]["distances"]
-        all_jd = penetration_rows(cost.obstacles, point["path"], point["jacobians"]["path"],
+        all_jd = penetration_rows(cost.rows, point["path"], point["jacobians"]["path"],
                                   all_dist, all_jd, n_t)
         # The closest samples to each obstacle carry the linearised constraints; the rest
         # are checked exactly by the merit of the step.
@@ -350,7 +350,7 @@ class QPRefinement(Refiner):
         # (OSQP warm-starts the multipliers by row).
         chosen = np.sort(np.argpartition(all_dist.reshape(-1, n_t), context.per_obstacle - 1,
                                          axis=1)[:, :context.per_obstacle], axis=1)
-        chosen = (chosen + n_t * np.arange(len(cost.obstacles))[:, None]).ravel()
+        chosen = (chosen + n_t * np.arange(len(cost.rows))[:, None]).ravel()
         dist, jd = all_dist[chosen], all_jd[chosen]
         gradient = 2.0 * cost.alpha * (w - cost.demo_weights.ravel()) / spread
         if cost.pull > 0:

@@ -208,7 +208,8 @@ class DemoCost:
         self.shape = (problem.demos.dim, problem.dmp.n_basis)
         self.demo_weights = demo_weights
         self.pull, self.pull_target = 0.0, None
-        self.obstacles = problem.task.obstacles_for(query)
+        self.rows = problem.task.constraint_rows(query)
+        self.obstacles = self.rows.obstacles
         self.factors = problem.task.cost.factors(normalisation.scales)
         self._set_arrival(0.0, 0.0)
 
@@ -285,8 +286,9 @@ class DemoCost:
             ``cost`` (K,) = regulariser + beta R + A; ``task`` (K,) R; ``regulariser``
             (K,); ``arrival`` (K,) A; ``steps`` (K, T) beta times R spread over the samples
             its residuals belong to, plus A at the last sample;
-            ``distances`` (K, n_obstacles, T) task-space signed distances; ``min_clearance``
-            (K,); ``paths`` (K, T, 2).
+            ``distances`` (K, G, T) the constraint groups (:mod:`tdmp.constraints`: the
+            obstacles' distances, then the joint limits); ``min_clearance`` (K,) their
+            smallest value; ``paths`` (K, T, 2 or 3).
         """
         weights = np.asarray(weights, dtype=float).reshape((-1,) + self.shape)
         problem = self.problem
@@ -295,12 +297,11 @@ class DemoCost:
             weights, self.start, self.goal, times, derivatives=True)
         paths = problem.task.to_task_space(positions)
         n_batch = len(weights)
-        distances = (np.stack([o.signed_distance(paths) for o in self.obstacles], axis=1)
-                     if self.obstacles else np.full((n_batch, 0, times.size), np.inf))
+        distances = self.rows.values(positions)
         # The whole batch at once: residual blocks then carry the batch axis first.
-        blocks = problem.task.cost.residuals(self.query, times, accelerations,
-                                             lambda idx: paths[:, idx],
-                                             list(distances.swapaxes(0, 1)))
+        blocks = problem.task.cost.residuals(
+            self.query, times, accelerations, lambda idx: paths[:, idx],
+            list(distances[:, :self.rows.n_obstacles].swapaxes(0, 1)))
         steps = np.zeros((n_batch, times.size))
         for name, parts in blocks.items():
             for residual, samples in parts:
@@ -311,7 +312,7 @@ class DemoCost:
         arrival = np.sum(np.square(self.arrival_residuals(positions, velocities)), axis=1)
         steps = self.beta * steps
         steps[:, -1] += arrival
-        min_clearance = (distances.min(axis=(1, 2)) if self.obstacles
+        min_clearance = (distances.min(axis=(1, 2)) if len(self.rows)
                          else np.full(len(weights), np.inf))
         return {"cost": regulariser + self.beta * task + arrival, "task": task,
                 "regulariser": regulariser, "arrival": arrival, "steps": steps,
@@ -328,9 +329,10 @@ class DemoCost:
         Parameters
         ----------
         accelerations : ndarray, shape (T, d)
-        path : ndarray, shape (T, 2)
+        path : ndarray, shape (T, 2 or 3)
             Task-space positions.
         distances : ndarray, shape (T, n_obstacles)
+            The obstacle groups only (the joint limits enter no residual).
         """
         blocks = self.problem.task.cost.residuals(
             self.query, self.problem.times, accelerations, lambda idx: path[idx],
@@ -352,8 +354,8 @@ class DemoCost:
         vias = tuple(int(np.argmin(np.abs(times - times[0] - t)))
                      for t, _ in cost.via_points_for(self.query))
         factors = tuple(sorted(self.factors.items()))
-        return (len(self.obstacles), vias, cost.task_goal is not None, self.beta, factors,
-                self.shape)
+        return (self.rows.n_obstacles, self.rows.n_groups, vias, cost.task_goal is not None,
+                self.beta, factors, self.shape)
 
     def residual_jacobian(self) -> ResidualJacobian:
         """de/dz of :meth:`weighted_residuals`, z = [vec(accelerations); vec(path);
@@ -367,14 +369,14 @@ class DemoCost:
         times = problem.times
         n_t, d = times.size, self.shape[0]
         accelerations = ca.MX.sym("accelerations", n_t, d)
-        # The task-space path: the arm's planar hand, or the movement itself without an arm
-        # (of any dimension when there is nothing planar to meet).
-        columns = 2 if problem.task.task_space is not None else d
+        # The task-space path: the arm's hand, or the movement itself without an arm (of any
+        # dimension when there is nothing planar to meet).
+        columns = problem.task.workspace_dim if problem.task.task_space is not None else d
         path = ca.MX.sym("path", n_t, columns)
-        distances = ca.MX.sym("distances", n_t, len(self.obstacles))
+        distances = ca.MX.sym("distances", n_t, self.rows.n_obstacles)
         blocks = problem.task.cost.residuals(
             self.query, times, accelerations, lambda idx: path[idx, :],
-            [distances[:, o] for o in range(len(self.obstacles))])
+            [distances[:, o] for o in range(self.rows.n_obstacles)])
         residuals = [ca.vec(residual) * np.sqrt(self.beta * self.factors[name])
                      for name, parts in blocks.items() for residual, _ in parts]
         e = ca.vertcat(*residuals) if residuals else ca.MX(0, 1)
@@ -389,7 +391,7 @@ class DemoCost:
         return Linearisation(self, residual_jacobian or self.residual_jacobian())
 
 
-def penetration_rows(obstacles, path, path_jacobian, distances, jacobian, n_t: int,
+def penetration_rows(rows, path, path_jacobian, distances, jacobian, n_t: int,
                      sides: dict | None = None) -> np.ndarray:
     """Distance rows with every sample inside an obstacle pushed to one side.
 
@@ -398,17 +400,19 @@ def penetration_rows(obstacles, path, path_jacobian, distances, jacobian, n_t: i
     stretching the path through the obstacle. Instead, every penetrating sample gets the
     same direction: the path's normal at its deepest sample, towards ``sides[o]`` ("left"
     or "right" of the direction of travel) where given, otherwise towards the side of the
-    path away from the obstacle's center (the cheaper way round).
+    path away from the obstacle's center (the cheaper way round). Only groups of a planar
+    point (:meth:`tdmp.constraints.ConstraintRows.planar_obstacle`) are pushed: a 3-D arm's
+    spheres have no path normal, and its obstacles' distance gradients point out of them.
 
     Parameters
     ----------
-    obstacles : list of Obstacle
+    rows : tdmp.constraints.ConstraintRows
     path : ndarray, shape (T, 2)
     path_jacobian : ndarray, shape (2T, p)
         x at every sample, then y.
-    distances : ndarray, shape (n_obstacles * T,)
-        Obstacle-major, as ``jacobian``'s rows.
-    jacobian : ndarray, shape (n_obstacles * T, p)
+    distances : ndarray, shape (G * T,)
+        Group-major, as ``jacobian``'s rows.
+    jacobian : ndarray, shape (G * T, p)
         The distance gradients; returned unchanged (not copied) if no sample is inside.
     sides : dict, optional
         Obstacle index -> "left" or "right".
@@ -417,7 +421,8 @@ def penetration_rows(obstacles, path, path_jacobian, distances, jacobian, n_t: i
         return jacobian
     jx, jy = path_jacobian[:n_t], path_jacobian[n_t:]
     jacobian = jacobian.copy()
-    for o, obstacle in enumerate(obstacles):
+    for o in range(len(rows)):
+        obstacle = rows.planar_obstacle(o)
         block = distances[o * n_t:(o + 1) * n_t]
         inside = np.flatnonzero(block < 0)
         center = getattr(obstacle, "center", None)
@@ -457,9 +462,10 @@ class Linearisation:
 
     The rollout is affine in the weights (:class:`tdmp.RolloutMap`), so positions and
     accelerations have constant Jacobians. What depends on the point is chained on in
-    numpy: the arm's forward kinematics (:meth:`tdmp.PlanarArm.jacobian`), the obstacles'
-    distance gradients (:meth:`tdmp.Obstacle.gradient`; both pinned to CasADi and to finite
-    differences by tests) and the residuals' own Jacobian (:class:`ResidualJacobian`).
+    numpy: the arm's forward kinematics (:meth:`tdmp.PlanarArm.jacobian`,
+    :meth:`tdmp.SerialArm.jacobian`), the constraint rows' gradients
+    (:meth:`tdmp.constraints.ConstraintRows.values_and_gradients`; both pinned to CasADi and to
+    finite differences by tests) and the residuals' own Jacobian (:class:`ResidualJacobian`).
     Differentiating the whole symbolic rollout instead took ~20 ms (MX) or ~400 ms (SX) per
     problem, more than the refinement itself.
 
@@ -509,8 +515,8 @@ class Linearisation:
         # Without an arm, and with no residual reading the distances (no proximity term), J_e
         # depends on the point only through de/dz: unchanged when de/dz is, as for residuals
         # affine in the movement; then J_e and its Gram matrix are reused.
-        path_columns = 2 if self.arm is not None else d
-        first_distance_column = (d + path_columns) * n_t
+        self.path_columns = problem.task.workspace_dim if self.arm is not None else d
+        first_distance_column = (d + self.path_columns) * n_t
         matrix = residual_jacobian.matrix
         self._reusable = (self.arm is None
                           and matrix.indptr[first_distance_column] == matrix.nnz)
@@ -522,10 +528,10 @@ class Linearisation:
         Returns
         -------
         dict
-            ``w``; ``positions`` and ``accelerations`` (T, d) in DMP space; ``path`` (T, 2);
-            ``distances`` (n_obstacles * T,), obstacle-major; ``e`` (||e||^2 = beta R + A:
-            the task-cost residuals, then the arrival residuals); ``cost`` = regulariser +
-            ||e||^2; ``min_clearance``.
+            ``w``; ``positions`` and ``accelerations`` (T, d) in DMP space; ``path`` (T, 2
+            or 3); ``distances`` (G * T,), group-major (:mod:`tdmp.constraints`); ``e``
+            (||e||^2 = beta R + A: the task-cost residuals, then the arrival residuals);
+            ``cost`` = regulariser + ||e||^2; ``min_clearance`` (the smallest group value).
         """
         cost = self.cost
         weights = w.reshape((1,) + cost.shape)
@@ -534,14 +540,14 @@ class Linearisation:
         accelerations = ((self.acceleration_jacobian @ w).reshape(d, self.n_t).T
                          + self.acceleration_offset)
         path = positions if self.arm is None else self.arm.forward(positions)
-        distances = (np.stack([o.signed_distance(path) for o in cost.obstacles], axis=1)
-                     if cost.obstacles else np.zeros((self.n_t, 0)))
-        e = np.concatenate([cost.weighted_residuals(accelerations, path, distances),
+        groups = cost.rows.values(positions)                                    # (G, T)
+        by_sample = groups[:cost.rows.n_obstacles].T
+        e = np.concatenate([cost.weighted_residuals(accelerations, path, by_sample),
                             self.arrival_jacobian @ w + self.arrival_offset])
         return {"w": w, "positions": positions, "accelerations": accelerations, "path": path,
-                "by_sample": distances, "distances": distances.T.ravel(), "e": e,
+                "by_sample": by_sample, "distances": groups.ravel(), "e": e,
                 "cost": float(cost.regulariser(weights)[0] + e @ e),
-                "min_clearance": float(distances.min()) if cost.obstacles else np.inf}
+                "min_clearance": float(groups.min()) if len(cost.rows) else np.inf}
 
     def jacobians(self, point: dict) -> dict:
         """Weight Jacobians at an :meth:`evaluate` result.
@@ -550,31 +556,37 @@ class Linearisation:
         -------
         dict
             ``residuals`` J_e (len(e), p) and ``gram`` J_e' J_e; ``distances``
-            (n_obstacles * T, p), obstacle-major; ``path`` (2T, p): x at every sample,
-            then y.
+            (G * T, p), group-major; ``path`` (cT, p): x at every sample, then y (then z).
         """
         n_t = self.n_t
+        position_rows = [self.position_jacobian[j * n_t:(j + 1) * n_t]
+                         for j in range(self.cost.shape[0])]
         if self.arm is None:
             path = self.position_jacobian
         else:
             # d(path_c at t)/dw = sum_j dFK_c/dq_j (t) * d(q_j at t)/dw.
-            kinematics = self.arm.jacobian(point["positions"])  # (T, 2, d)
-            path = np.empty((2 * n_t, self.p))
-            for c in range(2):
+            kinematics = self.arm.jacobian(point["positions"])  # (T, c, d)
+            path = np.empty((self.path_columns * n_t, self.p))
+            for c in range(self.path_columns):
                 path[c * n_t:(c + 1) * n_t] = sum(
-                    kinematics[:, c, j, None] * self.position_jacobian[j * n_t:(j + 1) * n_t]
-                    for j in range(kinematics.shape[2]))
-        distances = [gradient[:, :1] * path[:n_t] + gradient[:, 1:] * path[n_t:]
-                     for gradient in (o.gradient(point["path"]) for o in self.cost.obstacles)]
-        distances = np.vstack(distances) if distances else np.zeros((0, self.p))
+                    kinematics[:, c, j, None] * rows for j, rows in enumerate(position_rows))
+        rows = self.cost.rows
+        if len(rows):
+            _, gradients = rows.values_and_gradients(point["positions"])      # (G, T, d)
+            distances = np.vstack([sum(gradients[g, :, j, None] * block
+                                       for j, block in enumerate(position_rows))
+                                   for g in range(len(rows))])
+        else:
+            distances = np.zeros((0, self.p))
         values = self.residual_jacobian(point["accelerations"], point["path"],
                                         point["by_sample"])
         last = self._last
         if last is not None and np.array_equal(values.data, last[0]):
             residuals, gram = last[1], last[2]
         else:
-            residuals = np.vstack([values @ np.vstack([self.acceleration_jacobian, path,
-                                                       distances]), self.arrival_jacobian])
+            residuals = np.vstack([values @ np.vstack(
+                [self.acceleration_jacobian, path, distances[:rows.n_obstacles * n_t]]),
+                self.arrival_jacobian])
             gram = residuals.T @ residuals
             if self._reusable:
                 self._last = (values.data.copy(), residuals, gram)

@@ -108,9 +108,21 @@ class TaskCost:
             except (TypeError, ValueError):
                 raise TdmpError(f"TaskCost via_points[{i}]: expected (time, point)") from None
             time = as_float_array(time, f"TaskCost via_points[{i}] time", shape=())
-            points.append((float(time), as_float_array(point, f"TaskCost via_points[{i}]",
-                                                       shape=(2,))))
+            point = as_float_array(point, f"TaskCost via_points[{i}]", ndim=1)
+            if point.size not in (2, 3):
+                raise TdmpError(f"TaskCost via_points[{i}]: expected a 2-D or 3-D point, got "
+                                f"{point.size} coordinates")
+            points.append((float(time), point))
         return points
+
+    def task_goal_for(self, q) -> np.ndarray:
+        """The task-space goal at query ``q`` (2-D or 3-D), validated."""
+        goal = as_float_array(call_user_function(self.task_goal, q, "TaskCost task_goal"),
+                              "TaskCost task_goal", ndim=1)
+        if goal.size not in (2, 3):
+            raise TdmpError(f"TaskCost task_goal: expected a 2-D or 3-D point, got "
+                            f"{goal.size} coordinates")
+        return goal
 
     def residuals(self, q, times, accelerations, positions, distances,
                   distance_samples=None) -> dict:
@@ -130,11 +142,11 @@ class TaskCost:
             the movement, which is much smaller). numpy inputs may carry leading batch axes,
             (..., T, d): the blocks then carry them too.
         positions : callable
-            ``positions(indices)`` -> task-space positions (..., len(indices), 2) at those
-            samples.
+            ``positions(indices)`` -> task-space positions (..., len(indices), 2 or 3) at
+            those samples.
         distances : list of arrays/expressions
             Signed distances to each obstacle at the checked points, (..., T) (may be
-            empty).
+            empty); the obstacle groups of :class:`tdmp.constraints.ConstraintRows`.
         distance_samples : ndarray of int, optional
             The samples the distances belong to (default: every sample).
 
@@ -160,8 +172,7 @@ class TaskCost:
             target = np.stack([p for _, p in vias])
             terms["via"] = [(positions(list(indices)) - target, indices)]
         if self.task_goal is not None and self.task_goal_weight > 0:
-            goal = as_float_array(call_user_function(self.task_goal, q, "TaskCost task_goal"),
-                                  "TaskCost task_goal", shape=(2,))
+            goal = self.task_goal_for(q)
             last = len(times) - 1
             terms["task_goal"] = [(positions([last]) - goal[None, :], np.array([last]))]
         return terms
@@ -219,15 +230,21 @@ class TaskCost:
 def task_cost_terms(problem, queries, weights, starts, goals) -> list[dict]:
     """The raw task-cost terms (:meth:`tdmp.TaskCost.raw_terms`) of each movement, in numpy.
 
-    Uses the same definition the NLP optimises, with obstacle distances at every sample.
+    Uses the same definition the NLP optimises, with obstacle distances (the obstacle groups
+    of :meth:`tdmp.Task.constraint_rows`) at every sample.
     """
     task = problem.task
     positions, _, accelerations = problem.dmp.rollout(weights, starts, goals, problem.times,
                                                       derivatives=True)
     paths = task.to_task_space(positions)
-    return [task.cost.raw_terms(q, problem.times, acc, lambda idx, path=path: path[idx],
-                                [o.signed_distance(path) for o in task.obstacles_for(q)])
-            for q, path, acc in zip(queries, paths, accelerations)]
+    terms = []
+    for q, position, path, acc in zip(queries, positions, paths, accelerations):
+        rows = task.constraint_rows(q)
+        distances = rows.values(position)[:rows.n_obstacles] if task.cost.proximity > 0 \
+            else []
+        terms.append(task.cost.raw_terms(q, problem.times, acc,
+                                         lambda idx, path=path: path[idx], list(distances)))
+    return terms
 
 
 def task_cost_values(problem, scales: dict, queries, weights, starts, goals) -> np.ndarray:

@@ -20,8 +20,9 @@ IPOPT), none 42-50 s (its MX Hessian evaluation dominates). See docs/benchmarks.
 
 Cost: alpha * mean_i ||W_i - W_i^demo||^2, relative to the demonstrations' own spread, plus
 beta * mean_j R(W_j) over all constrained queries (R from :class:`tdmp.TaskCost`), alpha =
-1 - beta. Constraints: signed distance >= clearance at the chosen rollout points of each
-constrained query, in task space.
+1 - beta. Constraints: the rows of :mod:`tdmp.constraints` (obstacle distances of the task
+space's collision geometry, joint limits) >= clearance at the chosen rollout points of each
+constrained query.
 
 Rollouts are the DMP's :class:`tdmp.RolloutMap` matrices as constant ``DM`` blocks times the
 lifted variables, in MX graphs (fast to build; SX graphs of the same NLP took several
@@ -179,11 +180,9 @@ class TaskNLP:
         return ca.horzcat(weights, start, goal)
 
     def task_positions(self, joint_or_plane):
-        """Task-space (x, y) columns of DMP-space positions (rows)."""
-        arm = self.problem.task.task_space
-        if arm is None:
-            return joint_or_plane[:, 0], joint_or_plane[:, 1]
-        return arm.forward_casadi(joint_or_plane)
+        """Task-space columns ((x, y), or (x, y, z) for a serial arm's tip) of DMP-space
+        positions (rows)."""
+        return self.problem.task.space.forward_casadi(joint_or_plane)
 
     def _build(self) -> None:
         import casadi as ca
@@ -205,7 +204,8 @@ class TaskNLP:
         x = ca.vertcat(*[ca.vec(v) for v in self.variables])
 
         equalities, inequalities = [], []
-        self.inequality_owner = []  # (query index, obstacle index, sample index) per row
+        self.constraint_rows = []
+        self.inequality_owner = []  # (query index, group index, sample index) per row
         imitation, task_cost = 0, 0
         n_train = 0
         for qi, item in enumerate(self.queries):
@@ -219,16 +219,16 @@ class TaskNLP:
             else:
                 w = ca.mtimes(features, eta).T
             block = self.movement(w, item)
-            obstacles = problem.task.obstacles_for(item.query)
+            constraint_rows = problem.task.constraint_rows(item.query)
+            self.constraint_rows.append(constraint_rows)
             distances = []
-            if obstacles and item.indices.size:
+            if len(constraint_rows) and item.indices.size:
                 sel = ca.mtimes(ca.DM(position_matrix[item.indices]), block.T)
-                px, py = self.task_positions(sel)
-                for oi, obstacle in enumerate(obstacles):
-                    dist = obstacle.signed_distance_casadi(px, py)
-                    distances.append(dist)
-                    inequalities.append(dist)
-                    self.inequality_owner += [(qi, oi, int(t)) for t in item.indices]
+                groups = constraint_rows.casadi(sel)
+                distances = groups[:constraint_rows.n_obstacles]
+                for gi, row in enumerate(groups):
+                    inequalities.append(row)
+                    self.inequality_owner += [(qi, gi, int(t)) for t in item.indices]
             if self.beta > 0:
                 def positions(indices, block=block):
                     rows = ca.mtimes(ca.DM(position_matrix[indices]), block.T)
@@ -330,7 +330,7 @@ class TaskNLP:
         row = int(np.argmin(slack))
         if slack[row] >= 0:
             return ""
-        qi, oi, t = self.inequality_owner[row]
-        return (f"; worst constraint: query {format_point(self.queries[qi].query)}, obstacle "
-                f"{oi}, sample {t}, clearance {g[self.n_equalities + row]:.3g} < "
-                f"{self.clearance:.3g}")
+        qi, gi, t = self.inequality_owner[row]
+        return (f"; worst constraint: query {format_point(self.queries[qi].query)}, "
+                f"{self.constraint_rows[qi].describe(gi)}, sample {t}, clearance "
+                f"{g[self.n_equalities + row]:.3g} < {self.clearance:.3g}")

@@ -308,6 +308,9 @@ class TaskOrientedRegression(RBFNetwork):
             int(np.ceil(4 * self.max_sharpness * n ** (1.0 / k))) + 1)
         grid = query_grid(bounds, resolution)
 
+        # Obstacles or joint limits: the rows of tdmp.constraints, checked on the grid.
+        constrained_task = task.has_obstacles or task.has_limits
+
         def constrained(query, target, indices):
             goal = task.goal_for(query)
             return ConstrainedQuery(query=np.asarray(query, dtype=float), z=normalise(query),
@@ -315,9 +318,9 @@ class TaskOrientedRegression(RBFNetwork):
                                     start=task.start_for(query), goal=goal, target=target)
 
         def initial_indices(qs, predicted):
-            if not task.has_obstacles:
+            if not constrained_task:
                 return [np.empty(0, dtype=int)] * len(qs)
-            profile = task.clearance_profile(qs, self._rollouts(qs, predicted))
+            profile = task.constraint_profile(qs, self._rollouts(qs, predicted))
             regular = (np.arange(0, times.size, self.constraint_stride)
                        if self.constraint_stride else np.empty(0, dtype=int))
             return [np.union1d(regular, closest_approaches(row, clearance + band))
@@ -338,9 +341,9 @@ class TaskOrientedRegression(RBFNetwork):
 
         def verify(centers, log_precisions, eta):
             use_network(centers, log_precisions, eta)
-            if not task.has_obstacles:
+            if not constrained_task:
                 return np.full((len(grid), 1), np.inf)
-            return task.clearance_profile(grid, self._rollouts(grid,
+            return task.constraint_profile(grid, self._rollouts(grid,
                                                                self._predict_targets(grid)))
 
         def add_violations(items, grid_profile):
@@ -396,7 +399,7 @@ class TaskOrientedRegression(RBFNetwork):
         """New constraint points and collocation queries where the grid check failed."""
         task = self.problem_.task
         lifted = np.stack([it.query for it in items])
-        profile = task.clearance_profile(lifted, self._rollouts(
+        profile = task.constraint_profile(lifted, self._rollouts(
             lifted, self._predict_targets(lifted)))
         for item, row in zip(items, profile):
             item.indices = np.union1d(item.indices, closest_approaches(row, near))

@@ -93,7 +93,9 @@ def passing_sides(task, queries, paths, clearance: float = 0.0) -> list[tuple]:
     of the direction of travel (the movement passes on the obstacle's right); ``"through"``
     where the path comes closer than ``clearance`` (on neither side); ``None`` where the
     closest approach is the path's first or last sample (the obstacle lies behind its start
-    or beyond its goal: no side to take) and for obstacles without a ``center``.
+    or beyond its goal: no side to take) and for obstacles without a ``center``. In a 3-D
+    workspace (a serial arm) a path has no left and right of an obstacle: every entry is
+    ``None``.
 
     Returns
     -------
@@ -103,6 +105,9 @@ def passing_sides(task, queries, paths, clearance: float = 0.0) -> list[tuple]:
     signatures = []
     for q, path in zip(queries, paths):
         sides = []
+        if task.workspace_dim != 2:
+            signatures.append((None,) * len(task.obstacles_for(q)))
+            continue
         for obstacle in task.obstacles_for(q):
             center = getattr(obstacle, "center", None)
             distance = obstacle.signed_distance(path)
@@ -290,7 +295,7 @@ class FixedKernelSCP:
             point = linearisation.evaluate(weights[j])
             value += coefficient_task * float(point["e"] @ point["e"])
             n_t = linearisation.n_t
-            n_obstacles = len(linearisation.cost.obstacles) if item.indices.size else 0
+            n_obstacles = len(linearisation.cost.rows) if item.indices.size else 0
             for o in range(n_obstacles):
                 row_values.append(point["distances"][o * n_t + item.indices])
             if not want_jacobians:
@@ -302,7 +307,7 @@ class FixedKernelSCP:
             if n_obstacles:
                 # Samples inside an obstacle pushed towards the clear demonstrations' side.
                 distance_rows = penetration_rows(
-                    linearisation.cost.obstacles, point["path"], jac["path"],
+                    linearisation.cost.rows, point["path"], jac["path"],
                     point["distances"], jac["distances"], n_t, self.sides)
                 phi = features[j]
                 for o in range(n_obstacles):

@@ -34,7 +34,7 @@ CASES = {
     "KernelRegression two bandwidths, 1-D queries": lambda: tdmp.KernelRegression(
         bandwidth=[1.0, 2.0]).fit(PROBLEM),
     "TaskCost(via_points=5)": lambda: tdmp.TaskCost(via_points=5),
-    "TaskCost via point in 3-D": lambda: tdmp.TaskCost(via_points=[(0.5, (1.0, 1.0, 1.0))]),
+    "TaskCost via point in 4-D": lambda: tdmp.TaskCost(via_points=[(0.5, (1.0, 1.0, 1.0, 1.0))]),
     "TaskCost via point at time NaN": lambda: tdmp.TaskCost(via_points=[(np.nan, (1.0, 1.0))]),
     "QPRefinement(osqp=5)": lambda: tdmp.QPRefinement(osqp=5),
     "DMP(stiffness=1e300)": lambda: tdmp.DMP(stiffness=1e300),

@@ -28,49 +28,137 @@ def test_circle_matches_brute_force(rng):
                                brute_force_distance(boundary, inside, points), atol=1e-4)
 
 
-@pytest.mark.parametrize("angle", [0.0, 0.7, -2.0])
-def test_ellipse_is_a_lower_bound_with_exact_sign(rng, angle):
-    e = tdmp.Ellipse(center=(0.5, 1.0), radii=(3.0, 1.0), angle=angle)
-    boundary = ellipse_boundary(e)
-    c, s = np.cos(angle), np.sin(angle)
+def ellipse_inside(e):
+    c, s = np.cos(e.angle), np.sin(e.angle)
 
     def inside(p):
         d = p - e.center
         u, v = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
-        return (u / 3.0) ** 2 + v**2 < 1.0
+        return (u / e.radii[0]) ** 2 + (v / e.radii[1]) ** 2 < 1.0
 
-    points = rng.uniform(-6, 6, size=(200, 2))
-    bound, exact = e.signed_distance(points), brute_force_distance(boundary, inside, points)
-    assert np.all(np.sign(bound) == np.sign(exact))
-    outside = exact > 0
-    assert np.all(bound[outside] <= exact[outside] + 1e-4)
-    # exact along the minor axis, too small by min/max radius along the major axis
-    minor = e.center + np.array([-s, c]) * 2.5
-    major = e.center + np.array([c, s]) * 4.5
-    assert e.signed_distance(minor) == pytest.approx(1.5, abs=1e-6)
-    assert e.signed_distance(major) == pytest.approx(1.5 / 3.0, abs=1e-6)
+    return inside
+
+
+def refined_ellipse_distance(e, points):
+    """Brute force: the nearest of 40,000 boundary samples, then 2,001 around it."""
+    coarse = ellipse_boundary(e)
+    n = len(coarse)
+    out = []
+    for p in points:
+        i = int(np.argmin(np.linalg.norm(coarse - p, axis=1)))
+        t = np.linspace(2 * np.pi * (i - 1) / n, 2 * np.pi * (i + 1) / n, 2001)
+        local = np.stack([e.radii[0] * np.cos(t), e.radii[1] * np.sin(t)], axis=1)
+        c, s = np.cos(e.angle), np.sin(e.angle)
+        fine = local @ np.array([[c, s], [-s, c]]) + e.center
+        out.append(np.min(np.linalg.norm(fine - p, axis=1)))
+    return np.where(ellipse_inside(e)(points), -np.array(out), np.array(out))
+
+
+@pytest.mark.parametrize("radii, angle", [((3.0, 1.0), 0.0), ((1.2, 0.5), 0.7),
+                                          ((0.5, 1.2), -2.0), ((1.0, 1.0), 0.3),
+                                          ((20.0, 1.0), 0.1)])
+def test_ellipse_distance_is_exact(rng, radii, angle):
+    e = tdmp.Ellipse(center=(0.5, 1.0), radii=radii, angle=angle)
+    big, small = max(radii), min(radii)
+    c, s = np.cos(angle), np.sin(angle)
+    major = np.array([c, s]) if radii[0] >= radii[1] else np.array([-s, c])
+    minor = np.array([-major[1], major[0]])
+    center = np.array(e.center)
+    points = np.concatenate([
+        center + rng.uniform(-2 * big, 2 * big, size=(150, 2)),
+        center + rng.uniform(-1, 1, size=(80, 2)) * small,          # inside, near the center
+        center + np.outer(rng.uniform(-1.5 * big, 1.5 * big, 40), major),   # on the axes,
+        center + np.outer(rng.uniform(-1.5 * small, 1.5 * small, 20), minor),  # exactly
+        center[None],
+    ])
+    np.testing.assert_allclose(e.signed_distance(points), refined_ellipse_distance(e, points),
+                               atol=1e-9)
+    # the case the old scaled-space bound got wrong by 0.26
+    if radii == (1.2, 0.5):
+        point = center + major * 2.0
+        assert e.signed_distance(point) == pytest.approx(0.8, abs=1e-12)
+
+
+def sphere_surface(center, radius, n=200_000):
+    i = np.arange(n) + 0.5
+    phi, theta = np.arccos(1 - 2 * i / n), np.pi * (1 + 5**0.5) * i
+    unit = np.stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)], 1)
+    return np.asarray(center) + radius * unit
+
+
+def box_surface(center, half, per_axis=121):
+    grid = np.linspace(-1, 1, per_axis)
+    a, b = np.meshgrid(grid, grid, indexing="ij")
+    faces = []
+    for axis in range(3):
+        for side in (-1.0, 1.0):
+            face = np.zeros(a.shape + (3,))
+            others = [k for k in range(3) if k != axis]
+            face[..., axis] = side
+            face[..., others[0]], face[..., others[1]] = a, b
+            faces.append(face.reshape(-1, 3))
+    return np.asarray(center) + np.concatenate(faces) * np.asarray(half)
+
+
+def nearest_sample(surface, points):
+    return np.array([np.min(np.linalg.norm(surface - p, axis=1)) for p in points])
+
+
+def test_sphere_matches_brute_force(rng):
+    sphere = tdmp.Sphere(center=(0.2, -0.4, 1.0), radius=0.7)
+    points = rng.uniform(-2, 2, size=(120, 3))
+    inside = np.linalg.norm(points - sphere.center, axis=1) < 0.7
+    brute = nearest_sample(sphere_surface(sphere.center, 0.7), points)
+    np.testing.assert_allclose(sphere.signed_distance(points),
+                               np.where(inside, -brute, brute), atol=5e-3)
+
+
+def test_box_matches_brute_force_at_faces_edges_and_corners(rng):
+    box = tdmp.Box(center=(0.5, 0.0, -0.3), half_extents=(0.4, 0.2, 0.6))
+    points = np.concatenate([
+        rng.uniform(-1.5, 1.5, size=(150, 3)),
+        box.center + rng.uniform(-1, 1, size=(50, 3)) * np.array([0.4, 0.2, 0.6]),  # inside
+        box.center + np.array([[0.9, 0.7, 0.0], [0.9, 0.7, 1.5], [-0.41, 0.0, 0.0]]),
+    ])
+    half = np.array(box.half_extents)
+    inside = np.all(np.abs(points - box.center) < half, axis=1)
+    brute = nearest_sample(box_surface(box.center, half), points)
+    spacing = 2 * half.max() / 120
+    np.testing.assert_allclose(box.signed_distance(points), np.where(inside, -brute, brute),
+                               atol=spacing)
+    # the closed forms at a corner and an edge
+    corner = np.array(box.center) + half + np.array([0.3, 0.4, 0.0])
+    assert box.signed_distance(corner) == pytest.approx(0.5, abs=1e-6)
+    edge = np.array(box.center) + np.array([0.4 + 0.6, 0.2 + 0.8, 0.1])
+    assert box.signed_distance(edge) == pytest.approx(1.0, abs=1e-6)
 
 
 @pytest.mark.parametrize("obstacle", [
     tdmp.Circle(center=(0.3, -0.2), radius=0.8),
     tdmp.Ellipse(center=(1.0, 2.0), radii=(2.0, 0.5), angle=0.4),
+    tdmp.Ellipse(center=(-0.5, 0.0), radii=(0.3, 1.5), angle=-1.1),
+    tdmp.Sphere(center=(0.3, -0.2, 0.5), radius=0.8),
+    tdmp.Box(center=(0.1, 0.2, -0.3), half_extents=(1.0, 0.5, 0.7)),
 ])
 def test_gradient_matches_finite_differences_and_casadi(rng, obstacle):
-    points = rng.uniform(-3, 3, size=(50, 2))
+    dim = obstacle.dim
+    points = rng.uniform(-3, 3, size=(60, dim))
     grad = obstacle.gradient(points)
     h = 1e-6
-    for j in range(2):
-        step = np.zeros(2)
+    for j in range(dim):
+        step = np.zeros(dim)
         step[j] = h
         fd = (obstacle.signed_distance(points + step) - obstacle.signed_distance(points - step))
         np.testing.assert_allclose(grad[:, j], fd / (2 * h), atol=1e-6)
-    x, y = ca.SX.sym("x"), ca.SX.sym("y")
-    dist = obstacle.signed_distance_casadi(x, y)
-    f = ca.Function("f", [x, y], [dist, ca.jacobian(dist, ca.vertcat(x, y))])
+    coords = [ca.SX.sym(f"x{i}") for i in range(dim)]
+    dist = obstacle.signed_distance_casadi(*coords)
+    f = ca.Function("f", coords, [dist, ca.jacobian(dist, ca.vertcat(*coords))])
     for p, g in zip(points, grad):
-        value, jac = f(p[0], p[1])
+        value, jac = f(*p)
         assert float(value) == pytest.approx(float(obstacle.signed_distance(p)), abs=1e-12)
-        np.testing.assert_allclose(np.asarray(jac).ravel(), g, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(jac).ravel(), g, atol=1e-9)
+    # on the boundary the gradient is the outward unit normal, in CasADi as in numpy
+    assert np.allclose(np.linalg.norm(grad, axis=1), 1.0, atol=1e-6)
 
 
 def test_min_signed_distance_over_several_obstacles():
@@ -87,6 +175,11 @@ def test_min_signed_distance_over_several_obstacles():
     (lambda: tdmp.Ellipse((0, 0), (1, 0)), "Ellipse radii"),
     (lambda: tdmp.Ellipse((0, np.nan), (1, 1)), "Ellipse center"),
     (lambda: tdmp.Circle((0, 0), 1).signed_distance(np.zeros(3)), "points"),
+    (lambda: tdmp.Sphere((0, 0), 1), "Sphere center"),
+    (lambda: tdmp.Box((0, 0, 0), (1, 0, 1)), "Box half_extents"),
+    (lambda: tdmp.Box((0, 0, 0), (1, 1, 1)).signed_distance(np.zeros(2)), "points"),
+    (lambda: tdmp.min_signed_distance([tdmp.Circle((0, 0), 1), tdmp.Sphere((0, 0, 0), 1)],
+                                      np.zeros(2)), "mixed"),
 ])
 def test_bad_obstacles(make, match):
     with pytest.raises(tdmp.TdmpError, match=match):

@@ -366,8 +366,11 @@ def test_task_options_are_checked_and_optimize_kernels_is_honoured():
 
 
 def test_history_has_the_final_scoring_when_em_stops_at_max_rounds():
-    problem = tdmp.load_problem(tdmp.scenarios.scenario_path("ellipse_outlier"))
-    model = ModelSwitching(max_em_rounds=1).fit(problem)     # EM needs 2 rounds here
+    from tdmp.families import random_problem
+
+    problem = random_problem(700, sides="one").problem
+    assert len(ModelSwitching().fit(problem).em_history_) == 2   # EM needs 2 rounds here
+    model = ModelSwitching(max_em_rounds=1).fit(problem)
     assert model.em_.stop_reason.startswith("max_rounds")
     assert len(model.em_history_) == 2 and model.em_history_[-1]["final_scoring"]
     np.testing.assert_array_equal(model.em_history_[-1]["labels"], model.labels_)

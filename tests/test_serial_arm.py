@@ -1,0 +1,236 @@
+"""SerialArm: kinematics against closed forms and Pinocchio, the sphere model against the
+meshes, the constraint rows in numpy against CasADi and finite differences."""
+
+import importlib.util
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import tdmp
+from tdmp.constraints import ConstraintRows
+from tdmp.serial_arm import SerialArm, fit_link_spheres, rpy_matrix, subdivide
+
+HAVE_ROBOTS = all(importlib.util.find_spec(m) is not None for m in ("pinocchio", "coal"))
+try:
+    from tdmp.robots import robot_data_dir
+    robot_data_dir()
+except tdmp.TdmpError:
+    HAVE_ROBOTS = False
+needs_robots = pytest.mark.skipif(not HAVE_ROBOTS, reason="needs the robots extra: "
+                                  "pip install \"tdmp[robots]\" (pin, example-robot-data)")
+
+TWO_LINK = """\
+<robot name="two_link">
+  <link name="base"/>
+  <link name="upper">
+    <collision><origin xyz="0 0 0.25"/><geometry><box size="0.1 0.1 0.5"/></geometry>
+    </collision>
+  </link>
+  <link name="lower">
+    <collision><origin xyz="0.2 0 0" rpy="0 1.5707963267948966 0"/>
+      <geometry><box size="0.08 0.08 0.4"/></geometry></collision>
+  </link>
+  <link name="tip"/>
+  <joint name="shoulder" type="revolute">
+    <parent link="base"/><child link="upper"/><origin xyz="0 0 0.1"/>
+    <axis xyz="0 0 1"/><limit lower="-2" upper="2"/>
+  </joint>
+  <joint name="elbow" type="revolute">
+    <parent link="upper"/><child link="lower"/><origin xyz="0 0 0.5"/>
+    <axis xyz="0 1 0"/><limit lower="-1.5" upper="1.5"/>
+  </joint>
+  <joint name="wrist" type="fixed">
+    <parent link="lower"/><child link="tip"/><origin xyz="0.4 0 0"/>
+  </joint>
+</robot>
+"""
+
+
+@pytest.fixture
+def two_link(tmp_path):
+    path = tmp_path / "two_link.urdf"
+    path.write_text(TWO_LINK)
+    return SerialArm.from_urdf(path, "base", "tip")
+
+
+def test_two_link_forward_kinematics_is_the_closed_form(two_link, rng):
+    q = rng.uniform(-1.4, 1.4, size=(20, 2))
+    a, b = q[:, 0], q[:, 1]
+    # shoulder about z at height 0.1, elbow about y at 0.6, forearm 0.4 along x
+    expected = np.stack([0.4 * np.cos(b) * np.cos(a), 0.4 * np.cos(b) * np.sin(a),
+                         0.6 - 0.4 * np.sin(b)], axis=1)
+    np.testing.assert_allclose(two_link.forward(q), expected, atol=1e-12)
+    assert two_link.joint_names == ("shoulder", "elbow")
+    np.testing.assert_array_equal(two_link.lower, [-2, -1.5])
+    np.testing.assert_array_equal(two_link.home, [0, 0])
+
+
+def test_two_link_spheres_contain_their_boxes(two_link, rng):
+    q = rng.uniform(-1.4, 1.4, size=(10, 2))
+    centers = two_link.sphere_positions(q)
+    rotations, positions = two_link.frames(q)
+    for link, frame, size, offset in (("upper", 1, (0.1, 0.1, 0.5), (0, 0, 0.25)),
+                                      ("lower", 2, (0.4, 0.08, 0.08), (0.2, 0, 0))):
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1)
+                            for sz in (-1, 1)]) * np.array(size) / 2 + offset
+        members = [i for i, name in enumerate(two_link.sphere_links) if name == link]
+        for k in range(len(q)):
+            world = corners @ rotations[k, frame].T + positions[k, frame]
+            gaps = (np.linalg.norm(world[:, None] - centers[k, members][None], axis=2)
+                    - two_link.sphere_radii[members])
+            assert np.all(gaps.min(axis=1) <= 1e-12)
+
+
+def test_jacobians_match_finite_differences(two_link, rng):
+    q = rng.uniform(-1.4, 1.4, size=(6, 2))
+    h = 1e-6
+    for value, jacobian in ((two_link.forward, two_link.jacobian),
+                            (two_link.sphere_positions, two_link.sphere_jacobian)):
+        fd = np.stack([(value(q + h * e) - value(q - h * e)) / (2 * h) for e in np.eye(2)],
+                      axis=-1)
+        np.testing.assert_allclose(jacobian(q), fd, atol=1e-8)
+
+
+def test_casadi_kinematics_equal_numpy(two_link, rng):
+    q = rng.uniform(-1.4, 1.4, size=(7, 2))
+    sym = ca.MX.sym("q", 7, 2)
+    tip = ca.Function("tip", [sym], [ca.horzcat(*two_link.forward_casadi(sym))])
+    np.testing.assert_allclose(np.asarray(tip(q)), two_link.forward(q), atol=1e-14)
+    spheres = two_link.sphere_positions_casadi(sym)
+    f = ca.Function("s", [sym], [ca.horzcat(*[ca.horzcat(*p) for p in spheres])])
+    got = np.asarray(f(q)).reshape(7, two_link.n_spheres, 3)
+    np.testing.assert_allclose(got, two_link.sphere_positions(q), atol=1e-14)
+
+
+def test_inverse_kinematics_reaches_targets_within_limits(two_link, rng):
+    q = rng.uniform(-1.0, 1.0, size=(5, 2))
+    targets = two_link.forward(q)
+    solved = two_link.inverse(targets, initial=np.zeros(2))
+    np.testing.assert_allclose(two_link.forward(solved), targets, atol=1e-8)
+    assert np.all(solved >= two_link.lower) and np.all(solved <= two_link.upper)
+    with pytest.raises(tdmp.TdmpError, match="did not reach"):
+        two_link.inverse([2.0, 0.0, 0.0])
+
+
+def test_fit_link_spheres_covers_every_triangle(rng):
+    triangles = rng.normal(size=(40, 3, 3)) * [0.5, 0.1, 0.1]
+    centers, radii = fit_link_spheres(triangles, 4)
+    # each piece of each (subdivided) triangle lies in one sphere: check dense samples
+    pieces = subdivide(triangles, 0.01)
+    samples = pieces.mean(axis=1)
+    gaps = np.linalg.norm(samples[:, None] - centers[None], axis=2) - radii
+    assert np.all(gaps.min(axis=1) <= 1e-12)
+    assert np.allclose(subdivide(triangles, 0.05).mean(axis=1).mean(), samples.mean(), atol=1)
+
+
+def test_rpy_is_urdf_convention():
+    np.testing.assert_allclose(rpy_matrix([0, 0, np.pi / 2]) @ [1, 0, 0], [0, 1, 0],
+                               atol=1e-15)
+    np.testing.assert_allclose(rpy_matrix([np.pi / 2, 0, 0]) @ [0, 1, 0], [0, 0, 1],
+                               atol=1e-15)
+
+
+@pytest.mark.parametrize("text, match", [
+    ("<robot><joint name='j' type='planar'/></robot>", "not supported"),
+    ("<robot><joint name='j' type='revolute'><parent link='a'/><child link='b'/></joint>"
+     "</robot>", "needs <limit"),
+    ("<notarobot/>", "not a URDF"),
+    ("<robot", "not a readable URDF"),
+])
+def test_bad_urdf_is_one_line_error(tmp_path, text, match):
+    path = tmp_path / "bad.urdf"
+    path.write_text(text)
+    with pytest.raises(tdmp.TdmpError, match=match):
+        SerialArm.from_urdf(path, "a", "b")
+
+
+def test_missing_chain_is_named(tmp_path):
+    path = tmp_path / "two_link.urdf"
+    path.write_text(TWO_LINK)
+    with pytest.raises(tdmp.TdmpError, match="no chain from 'base' to 'nowhere'"):
+        SerialArm.from_urdf(path, "base", "nowhere")
+
+
+# ----------------------------------------------------------------------------- rows
+def test_constraint_rows_numpy_equals_casadi_and_finite_differences(two_link, rng):
+    obstacles = [tdmp.Sphere((0.3, 0.1, 0.7), 0.1),
+                 tdmp.Box((0.0, 0.4, 0.3), (0.2, 0.05, 0.3))]
+    rows = ConstraintRows(two_link, obstacles, clearance=0.05)
+    q = rng.uniform(-1.4, 1.4, size=(9, 2))
+    values, grads = rows.values_and_gradients(q)
+    assert values.shape == (3, 9) and grads.shape == (3, 9, 2)
+    sym = ca.MX.sym("q", 9, 2)
+    f = ca.Function("rows", [sym], [ca.horzcat(*rows.casadi(sym))])
+    np.testing.assert_allclose(np.asarray(f(q)).T, values, atol=1e-12)
+    h = 1e-6
+    fd = np.stack([(rows.values(q + h * e) - rows.values(q - h * e)) / (2 * h)
+                   for e in np.eye(2)], axis=-1)
+    np.testing.assert_allclose(grads, fd, atol=1e-6)
+    # the smooth minimum bounds the spheres' smallest distance from below, within log(S)/k
+    hard = np.stack([np.min(o.signed_distance(two_link.sphere_positions(q))
+                            - two_link.sphere_radii, axis=-1) for o in obstacles])
+    assert np.all(values[:2] <= hard + 1e-12)
+    assert np.all(values[:2] >= hard - np.log(two_link.n_spheres) / two_link.softmin_sharpness)
+    # the limit row: at or above the clearance exactly inside the limits
+    outside = np.array([[2.1, 0.0], [0.0, -1.6], [1.99, 1.49]])
+    limit = rows.values(outside)[2]
+    assert limit[0] < 0.05 and limit[1] < 0.05 and limit[2] >= 0.05 - np.log(4) / 100
+
+
+# ----------------------------------------------------------------------------- the Panda
+@needs_robots
+def test_panda_kinematics_match_pinocchio(rng):
+    import pinocchio as pin
+
+    from tdmp.robots import panda, panda_urdf
+
+    arm = panda()
+    assert arm.joint_names == tuple(f"panda_joint{i}" for i in range(1, 8))
+    model = pin.buildModelFromUrdf(str(panda_urdf()))
+    data = model.createData()
+    tcp = model.getFrameId("panda_hand_tcp")
+    q = rng.uniform(arm.lower, arm.upper, size=(30, 7))
+    sym = ca.MX.sym("q", 30, 7)
+    tip_casadi = np.asarray(ca.Function("tip", [sym], [ca.horzcat(*arm.forward_casadi(sym))])(q))
+    tip = arm.forward(q)
+    for k in range(len(q)):
+        pin.framesForwardKinematics(model, data, np.concatenate([q[k], [0.0, 0.0]]))
+        np.testing.assert_allclose(tip[k], data.oMf[tcp].translation, atol=1e-9)
+        jac = pin.computeFrameJacobian(model, data, np.concatenate([q[k], [0.0, 0.0]]), tcp,
+                                       pin.LOCAL_WORLD_ALIGNED)
+        np.testing.assert_allclose(arm.jacobian(q[k]), jac[:3, :7], atol=1e-9)
+    np.testing.assert_allclose(tip_casadi, tip, atol=1e-9)
+    np.testing.assert_array_equal(arm.lower, [model.lowerPositionLimit[i] for i in range(7)])
+
+
+@needs_robots
+def test_panda_spheres_contain_every_mesh_vertex(rng):
+    """Pinocchio and coal load the meshes (not our STL reader); every vertex of every
+    collision geometry, at random configurations, lies in a sphere of its own link."""
+    import pinocchio as pin
+
+    from tdmp.robots import panda, panda_urdf, robot_data_dir
+
+    arm = panda()
+    model, collision, _ = pin.buildModelsFromUrdf(str(panda_urdf()), str(robot_data_dir()))
+    data, cdata = model.createData(), collision.createData()
+    links = np.array(arm.sphere_links)
+    for q in rng.uniform(arm.lower, arm.upper, size=(5, 7)):
+        full = np.concatenate([q, [0.0, 0.0]])
+        pin.updateGeometryPlacements(model, data, collision, cdata, full)
+        centers = arm.sphere_positions(q)
+        for index, geometry in enumerate(collision.geometryObjects):
+            link = model.frames[geometry.parentFrame].name
+            placement = cdata.oMg[index]
+            shape = geometry.geometry
+            if hasattr(shape, "vertices"):
+                local = np.asarray(shape.vertices())
+            else:   # a finger's box
+                local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1)
+                                  for sz in (-1, 1)]) * np.asarray(shape.halfSide)
+            world = local @ placement.rotation.T + placement.translation
+            members = links == link
+            gaps = (np.linalg.norm(world[:, None] - centers[members][None], axis=2)
+                    - arm.sphere_radii[members])
+            assert np.all(gaps.min(axis=1) <= 1e-9), (link, float(gaps.min(axis=1).max()))
