@@ -26,6 +26,8 @@ sphere model's own distance.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from .geometry import Obstacle
@@ -179,7 +181,22 @@ class ConstraintRows:
     # ------------------------------------------------------------------ CasADi
     def casadi(self, positions) -> list:
         """The group values as CasADi columns, for positions ``positions`` (MX, rows =
-        samples, columns = DMP dimensions)."""
+        samples, columns = DMP dimensions).
+
+        With several collision points (a serial arm) the rows of one configuration are an
+        SX function built once (:func:`_configuration_rows`) and mapped over the samples: the
+        same expressions written on MX columns made IPOPT's exact Hessian of a Panda task
+        take gigabytes."""
+        import casadi as ca
+
+        if self.radii.size > 1 and isinstance(positions, ca.MX):
+            function = _configuration_rows(self.space, tuple(self.obstacles), self.clearance,
+                                           positions.shape[1])
+            values = function.map(positions.shape[0])(positions.T)      # (G, samples)
+            return [values[g, :].T for g in range(self.n_groups)]
+        return self._casadi_rows(positions)
+
+    def _casadi_rows(self, positions) -> list:
         rows = []
         if self.obstacles:
             points = self.space.collision_points_casadi(positions)
@@ -193,3 +210,13 @@ class ConstraintRows:
                        for j, sign, bound in self.limit_joints]
             rows.append(self.clearance + _softmin_casadi(margins, LIMIT_SHARPNESS))
         return rows
+
+
+@functools.lru_cache(maxsize=64)
+def _configuration_rows(space, obstacles: tuple, clearance: float, d: int):
+    """SX function q (1 x d) -> the group values (G x 1) of one configuration."""
+    import casadi as ca
+
+    q = ca.SX.sym("q", 1, d)
+    rows = ConstraintRows(space, obstacles, clearance)._casadi_rows(q)
+    return ca.Function("constraint_rows", [q.T], [ca.vertcat(*rows)])

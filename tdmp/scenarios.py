@@ -22,6 +22,7 @@ SCENARIOS = {
     "arm_circles": "Figs. 9, 10: two-link arm drawing circles, radius query",
     "several_obstacles": "Fig. 11: 1-D goal query, several obstacles",
     "crossing_demos": "refinement: straight-line demonstrations that cut through the obstacle",
+    "panda_table": "Franka Panda (tdmp[robots]): targets on a table past a sphere, whole arm",
 }
 
 _PACKAGE = Path(__file__).resolve().parent

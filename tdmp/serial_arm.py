@@ -403,6 +403,9 @@ class SerialArm:
             if link not in joints:
                 raise TdmpError(f"{path}: no chain from {base_link!r} to {tip_link!r} (link "
                                 f"{link!r} has no parent joint)")
+            if len(chain) > len(joints):
+                raise TdmpError(f"{path}: the joints from {tip_link!r} towards the base "
+                                f"form a loop (a URDF is a tree)")
             chain.append(joints[link])
             link = joints[link].parent
         chain.reverse()
@@ -427,10 +430,12 @@ class SerialArm:
                 continue
             transform = np.eye(4)
             current = link_name
+            hops = 0
             while current not in links:
                 joint = joints.get(current)
-                if joint is None:
-                    transform = None
+                hops += 1
+                if joint is None or hops > len(joints):
+                    transform = None   # not below the chain (above the base, or a loop)
                     break
                 local = np.eye(4)
                 local[:3, :3], local[:3, 3] = joint.rotation, joint.translation
