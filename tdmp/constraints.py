@@ -149,6 +149,8 @@ class ConstraintRows:
         (..., G, T, d)."""
         positions = np.asarray(positions, dtype=float)
         lead, d = positions.shape[:-1], positions.shape[-1]
+        if self.radii.size > 1 and self.n_groups:
+            return self._compiled(positions, gradients)
         values, grads = [], []
         if self.obstacles:
             points = self.space.collision_points(positions)               # (..., T, P, D)
@@ -177,6 +179,27 @@ class ConstraintRows:
             return empty, (np.zeros(empty.shape + (d,)) if gradients else None)
         stacked = np.stack(values, axis=-2)
         return stacked, (np.stack(grads, axis=-3) if gradients else None)
+
+    def _compiled(self, positions: np.ndarray, gradients: bool):
+        """A serial arm's rows by the SX function of :meth:`casadi`, mapped over the
+        configurations: the numpy kinematics of the arm's spheres spent milliseconds per
+        call in Python on the few hundred configurations the solvers ask for at a time.
+        Tests pin these values to the numpy sphere model and to finite differences."""
+        import casadi as ca
+
+        lead, d = positions.shape[:-1], positions.shape[-1]
+        flat = positions.reshape(-1, d)
+        function = _configuration_rows_jacobian(self.space, tuple(self.obstacles),
+                                                self.clearance, d, gradients)
+        outputs = function.map(max(len(flat), 1))(ca.DM(flat.T) if len(flat)
+                                                   else ca.DM.zeros(d, 1))
+        values = np.asarray(outputs[0] if gradients else outputs).reshape(self.n_groups, -1)
+        values = values[:, :len(flat)]
+        shaped = np.moveaxis(values.reshape((self.n_groups,) + lead), 0, -2)
+        if not gradients:
+            return shaped, None
+        jacobian = np.asarray(outputs[1]).reshape(self.n_groups, -1, d)[:, :len(flat)]
+        return shaped, np.moveaxis(jacobian.reshape((self.n_groups,) + lead + (d,)), 0, -3)
 
     # ------------------------------------------------------------------ CasADi
     def casadi(self, positions) -> list:
@@ -220,3 +243,16 @@ def _configuration_rows(space, obstacles: tuple, clearance: float, d: int):
     q = ca.SX.sym("q", 1, d)
     rows = ConstraintRows(space, obstacles, clearance)._casadi_rows(q)
     return ca.Function("constraint_rows", [q.T], [ca.vertcat(*rows)])
+
+
+@functools.lru_cache(maxsize=64)
+def _configuration_rows_jacobian(space, obstacles: tuple, clearance: float, d: int,
+                                 gradients: bool):
+    """SX function q (d,) -> group values (G,) [and their Jacobian (G, d)]."""
+    import casadi as ca
+
+    rows = _configuration_rows(space, obstacles, clearance, d)
+    q = ca.SX.sym("q", d)
+    values = rows(q)
+    outputs = [values, ca.jacobian(values, q)] if gradients else [values]
+    return ca.Function("constraint_rows_jacobian", [q], outputs)

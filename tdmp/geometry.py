@@ -30,7 +30,10 @@ __all__ = ["Box", "Circle", "Ellipse", "Obstacle", "Sphere", "min_signed_distanc
 
 EPS = 1e-12
 #: Safeguarded Newton steps on the ellipse's closest-point equation: 12 reach 1e-12 at axis
-#: ratios up to 10 and 1e-9 at 100 (tests/test_geometry.py); 16 leave room.
+#: ratios up to 10 and 1e-9 at 100 outside the ellipse and away from its major axis
+#: (tests/test_geometry.py); 16 leave room. Inside, within about b^2 / a of the major axis
+#: of an ellipse more elongated than 100:1 the steps can stop short: the depth is then
+#: overstated (by 1.5e-6 at 100:1, up to 18 % at 1000:1), never understated.
 ELLIPSE_NEWTON_STEPS = 16
 
 NUMPY_OPS = SimpleNamespace(sqrt=np.sqrt, fabs=np.abs, fmax=np.maximum, fmin=np.minimum,
@@ -214,7 +217,9 @@ class Ellipse(Obstacle):
     root, in error only to second order in t elsewhere, and with gradient n(t) (the
     envelope theorem), which CasADi's derivative of the same expression reproduces. A point
     on the major axis inside the ellipse, whose closest point is off the axis (the root is at
-    the pole s = -1), takes that point's closed form.
+    the pole s = -1), takes that point's closed form. Exact to 1e-9 outside at any axis ratio
+    and everywhere up to 100:1; deep inside very elongated ellipses see
+    :data:`ELLIPSE_NEWTON_STEPS`.
 
     Parameters
     ----------
@@ -293,9 +298,10 @@ def min_signed_distance(obstacles: Sequence[Obstacle], points) -> np.ndarray:
 
     With no obstacles the result is +inf everywhere.
     """
-    if isinstance(obstacles, (str, bytes)) or not all(
-            isinstance(o, Obstacle) for o in obstacles):
+    if (isinstance(obstacles, (str, bytes, Obstacle)) or not hasattr(obstacles, "__iter__")
+            or not all(isinstance(o, Obstacle) for o in obstacles)):
         raise TdmpError("min_signed_distance: expected a list of tdmp obstacles")
+    obstacles = list(obstacles)
     dims = {o.dim for o in obstacles}
     if len(dims) > 1:
         raise TdmpError("min_signed_distance: planar and 3-D obstacles mixed")

@@ -41,8 +41,16 @@ class MeshClearance:
             raise TdmpError("the mesh check needs Pinocchio and coal: "
                             "pip install \"tdmp[robots]\"") from None
         self._pin, self._coal = pin, coal
-        dirs = [str(d) for d in package_dirs]
-        self.model, self.collision, _ = pin.buildModelsFromUrdf(str(urdf), dirs)
+        dirs = [str(d) for d in ([package_dirs] if isinstance(package_dirs, str)
+                                 else package_dirs)]
+        if isinstance(obstacles, (str, bytes)) or not hasattr(obstacles, "__iter__"):
+            raise TdmpError(f"mesh check: obstacles: expected a list, got "
+                            f"{type(obstacles).__name__}")
+        try:
+            self.model, self.collision, _ = pin.buildModelsFromUrdf(str(urdf), dirs)
+        except (ValueError, RuntimeError) as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise TdmpError(f"mesh check: Pinocchio cannot read {urdf}: {first}") from None
         self.robot_geometries = len(self.collision.geometryObjects)
         for i, obstacle in enumerate(obstacles):
             if isinstance(obstacle, Sphere):
@@ -62,6 +70,7 @@ class MeshClearance:
         self.collision_data = self.collision.createData()
         self.neutral = pin.neutral(self.model)
         for name, value in (frozen or {}).items():
+            value = as_float_array(value, f"mesh check frozen[{name!r}]", shape=())
             self.neutral[self._q_index(name)] = float(value)
         self.indices = np.array([self._q_index(name) for name in joint_names])
         self.pair_links = [self.model.frames[self.collision.geometryObjects[
@@ -77,7 +86,7 @@ class MeshClearance:
         sample: shape (..., T) of trajectories (..., T, n)."""
         pin = self._pin
         trajectories = as_float_array(trajectories, "trajectories")
-        if trajectories.shape[-1] != len(self.indices):
+        if trajectories.ndim < 1 or trajectories.shape[-1] != len(self.indices):
             raise TdmpError(f"mesh check: trajectories have {trajectories.shape[-1]} joints, "
                             f"expected {len(self.indices)}")
         flat = trajectories.reshape(-1, len(self.indices))
@@ -110,14 +119,21 @@ def mesh_report(task, trajectories, queries=None) -> dict:
         the sphere model; ``limit_margin`` (n,) radians inside the joint limits; ``clear``
         (n,) bool, the mesh distance at or above the clearance and the limits kept.
     """
-    from .robots import panda_urdf, robot_data_dir
+    from .problem import Task
+    from .serial_arm import SerialArm
 
+    if not isinstance(task, Task) or not isinstance(task.task_space, SerialArm):
+        raise TdmpError("mesh_report: expected a tdmp.Task whose task_space is a "
+                        "tdmp.SerialArm read from a URDF")
     if callable(task.obstacles):
         raise TdmpError("mesh_report: the obstacles must not depend on the query")
     arm = task.task_space
+    if arm.urdf is None:
+        raise TdmpError("mesh_report: the arm was not read from a URDF")
     trajectories = as_float_array(trajectories, "trajectories", ndim=3)
     queries = np.zeros((len(trajectories), task.query_dim)) if queries is None else queries
-    checker = MeshClearance(panda_urdf(), [robot_data_dir()], arm.joint_names, task.obstacles)
+    checker = MeshClearance(arm.urdf, arm.package_dirs, arm.joint_names, task.obstacles,
+                            frozen=arm.frozen)
     mesh = checker.distances(trajectories).min(axis=1)
     spheres = task.min_clearance(queries, trajectories)
     margin = task.limit_margin(trajectories).min(axis=1)

@@ -178,6 +178,11 @@ class Task:
                             f"or None, got {type(self.task_space).__name__}")
         if not callable(self.obstacles):
             self.obstacles = self._check_obstacles(self.obstacles)
+        if (isinstance(self.task_space, SerialArm) and not self.task_space.n_spheres
+                and self.has_obstacles):
+            raise TdmpError("Task: the serial arm has no collision spheres (its URDF gives no "
+                            "collision geometry), so nothing of it can keep clear of the "
+                            "obstacles")
         if self.cost is None:
             self.cost = TaskCost()
         elif not isinstance(self.cost, TaskCost):
@@ -311,10 +316,13 @@ class Task:
     def limit_margin(self, trajectories) -> np.ndarray:
         """How far every sample is inside the joint limits (radians; negative outside):
         shape (..., T) of trajectories (..., T, d), +inf without limits."""
-        trajectories = np.asarray(trajectories, dtype=float)
+        trajectories = as_float_array(trajectories, "trajectories")
         if not self.has_limits:
             return np.full(trajectories.shape[:-1], np.inf)
         space = self.space
+        if trajectories.ndim < 1 or trajectories.shape[-1] != len(space.lower):
+            raise TdmpError(f"trajectories: expected {len(space.lower)} joints in the last "
+                            f"axis, got shape {trajectories.shape}")
         return np.minimum(trajectories - space.lower, space.upper - trajectories).min(axis=-1)
 
     def constraint_profile(self, queries, trajectories) -> np.ndarray:

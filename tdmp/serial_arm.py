@@ -23,7 +23,14 @@ from pathlib import Path
 import numpy as np
 
 from .geometry import NUMPY_OPS
-from .validation import TdmpError, as_float_array, format_point
+from .validation import (
+    MAX_MAGNITUDE,
+    TdmpError,
+    as_float_array,
+    as_path,
+    check_positive,
+    format_point,
+)
 
 __all__ = ["SerialArm", "fit_link_spheres", "read_stl"]
 
@@ -128,6 +135,7 @@ class _Joint:
     axis: np.ndarray          # unit, (3,)
     lower: float
     upper: float
+    mimic: bool = False
 
 
 def _vector(element, attribute: str, default: str, where: str) -> np.ndarray:
@@ -138,6 +146,9 @@ def _vector(element, attribute: str, default: str, where: str) -> np.ndarray:
         raise TdmpError(f"{where}: {attribute}={text!r} is not three numbers") from None
     if value.shape != (3,) or not np.all(np.isfinite(value)):
         raise TdmpError(f"{where}: {attribute}={text!r} is not three finite numbers")
+    if np.max(np.abs(value)) > MAX_MAGNITUDE:
+        raise TdmpError(f"{where}: {attribute}={text!r} is too large (keep values within "
+                        f"{MAX_MAGNITUDE:g})")
     return value
 
 
@@ -154,10 +165,17 @@ def _parse_urdf(path: Path):
         raise TdmpError(f"{path}: not a readable URDF ({exc})") from None
     if root.tag != "robot":
         raise TdmpError(f"{path}: not a URDF (root element <{root.tag}>, expected <robot>)")
-    joints = {}
+    joints, names = {}, set()
+    links = [link.get("name") for link in root.findall("link")]
+    if len(set(links)) != len(links):
+        twice = sorted({n for n in links if links.count(n) > 1})
+        raise TdmpError(f"{path}: link names used twice: {twice}")
     for element in root.findall("joint"):
         name = element.get("name", "?")
         where = f"{path}: joint {name!r}"
+        if name in names:
+            raise TdmpError(f"{where}: the name is used twice")
+        names.add(name)
         kind = element.get("type", "")
         if kind not in ("revolute", "continuous", "prismatic", "fixed"):
             raise TdmpError(f"{where}: joint type {kind!r} is not supported (revolute, "
@@ -175,15 +193,22 @@ def _parse_urdf(path: Path):
         if kind in ("revolute", "prismatic"):
             if limit is None:
                 raise TdmpError(f"{where}: a {kind} joint needs <limit lower= upper=>")
+            if limit.get("lower") is None or limit.get("upper") is None:
+                raise TdmpError(f"{where}: <limit> needs lower= and upper= (URDF's default 0 "
+                                f"for both would lock the joint)")
             try:
-                lower, upper = float(limit.get("lower", "0")), float(limit.get("upper", "0"))
+                lower, upper = float(limit.get("lower")), float(limit.get("upper"))
             except ValueError:
                 raise TdmpError(f"{where}: the limits are not numbers") from None
-            if not lower <= upper:
-                raise TdmpError(f"{where}: lower limit {lower:g} above upper {upper:g}")
+            if not lower <= upper or not (np.isfinite(lower) and np.isfinite(upper)):
+                raise TdmpError(f"{where}: limits [{lower:g}, {upper:g}] are not an interval")
+        mimic = element.find("mimic") is not None
+        if child.get("link") in joints:
+            raise TdmpError(f"{where}: link {child.get('link')!r} already has a parent joint "
+                            f"({joints[child.get('link')].name!r}); a URDF is a tree")
         joints[child.get("link")] = _Joint(name, kind, parent.get("link"), child.get("link"),
                                            rotation, translation, axis / max(norm, 1e-300),
-                                           lower, upper)
+                                           lower, upper, mimic)
     collisions = {}
     for link in root.findall("link"):
         collisions[link.get("name")] = link.findall("collision")
@@ -191,8 +216,13 @@ def _parse_urdf(path: Path):
 
 
 def read_stl(path) -> np.ndarray:
-    """Triangles of an STL file (binary or ASCII): shape (m, 3, 3)."""
-    data = Path(path).read_bytes()
+    """Triangles of an STL file (binary or ASCII): shape (m, 3, 3), m >= 1, finite."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise TdmpError(f"{path}: cannot read the mesh ({exc.strerror or exc})") from None
+    triangles = None
     if len(data) >= 84:
         count = struct.unpack_from("<I", data, 80)[0]
         if len(data) == 84 + 50 * count:
@@ -200,13 +230,26 @@ def read_stl(path) -> np.ndarray:
                                                           ("vertices", "<f4", (3, 3)),
                                                           ("attribute", "<u2")]),
                                     count=count, offset=84)
-            return records["vertices"].astype(float)
-    text = data.decode("ascii", errors="replace")
-    vertices = [[float(v) for v in line.split()[1:4]] for line in text.splitlines()
-                if line.strip().startswith("vertex")]
-    if not vertices or len(vertices) % 3:
-        raise TdmpError(f"{path}: not an STL file")
-    return np.array(vertices, dtype=float).reshape(-1, 3, 3)
+            triangles = records["vertices"].astype(float)
+    if triangles is None:
+        text = data.decode("ascii", errors="replace")
+        vertices = [line.split()[1:] for line in text.splitlines()
+                    if line.strip().startswith("vertex")]
+        try:
+            triangles = np.array([[float(v) for v in vertex] for vertex in vertices],
+                                 dtype=float)
+        except ValueError:
+            raise TdmpError(f"{path}: not an STL file (a vertex that is not three "
+                            f"numbers)") from None
+        if not vertices or triangles.ndim != 2 or triangles.shape[1] != 3 or len(triangles) % 3:
+            raise TdmpError(f"{path}: not an STL file")
+        triangles = triangles.reshape(-1, 3, 3)
+    if not len(triangles):
+        raise TdmpError(f"{path}: the mesh has no triangles")
+    if not np.all(np.isfinite(triangles)) or np.max(np.abs(triangles)) > MAX_MAGNITUDE:
+        raise TdmpError(f"{path}: the mesh has coordinates that are not finite or above "
+                        f"{MAX_MAGNITUDE:g}")
+    return triangles
 
 
 def _box_triangles(size: np.ndarray) -> np.ndarray:
@@ -231,8 +274,15 @@ def _collision_triangles(elements, link: str, path: Path, package_dirs) -> np.nd
             raise TdmpError(f"{where}: no geometry")
         if shape.tag == "mesh":
             scale = _vector(shape, "scale", "1 1 1", where)
-            triangles = read_stl(_resolve(shape.get("filename", ""), path, package_dirs)) * scale
+            if not shape.get("filename"):
+                raise TdmpError(f"{where}: <mesh> without a filename")
+            triangles = read_stl(_resolve(shape.get("filename"), path, package_dirs)) * scale
+            if np.max(np.abs(triangles)) > MAX_MAGNITUDE:
+                raise TdmpError(f"{where}: the scaled mesh is too large (coordinates above "
+                                f"{MAX_MAGNITUDE:g})")
         elif shape.tag == "box":
+            if shape.get("size") is None:
+                raise TdmpError(f"{where}: <box> without a size")
             triangles = _box_triangles(_vector(shape, "size", "0 0 0", where))
         else:
             raise TdmpError(f"{where}: <{shape.tag}> is not supported (meshes and boxes)")
@@ -245,13 +295,13 @@ def _resolve(filename: str, urdf: Path, package_dirs) -> Path:
         relative = filename[len("package://"):]
         for base in package_dirs:
             candidate = Path(base) / relative
-            if candidate.exists():
+            if candidate.is_file():
                 return candidate
         raise TdmpError(f"{urdf}: mesh {filename} not found under {list(map(str, package_dirs))}")
     candidate = Path(filename.removeprefix("file://"))
     candidate = candidate if candidate.is_absolute() else urdf.parent / candidate
-    if not candidate.exists():
-        raise TdmpError(f"{urdf}: mesh {filename} not found")
+    if not candidate.is_file():
+        raise TdmpError(f"{urdf}: mesh {filename} not found (or not a file)")
     return candidate
 
 
@@ -363,6 +413,10 @@ class SerialArm:
     lower: np.ndarray = field(repr=False)
     upper: np.ndarray = field(repr=False)
     home: np.ndarray = field(repr=False)
+    #: Where the arm was read from (for the mesh check, :mod:`tdmp.mesh_check`).
+    urdf: Path | None = field(default=None, repr=False)
+    package_dirs: tuple = field(default=(), repr=False)
+    frozen: dict = field(default_factory=dict, repr=False)
     #: Sharpness (1/m) of the smooth minimum over spheres that the solvers constrain
     #: (:mod:`tdmp.constraints`): below the spheres' smallest distance by at most
     #: log(S) / 300 (1 cm for 22 spheres), about 2 mm where two spheres are equally near.
@@ -394,9 +448,22 @@ class SerialArm:
         max_spheres : int, optional
             Cap on spheres per link (default 8).
         """
-        path = Path(path)
+        path = as_path(path, "SerialArm URDF")
+        for name, value in (("base_link", base_link), ("tip_link", tip_link)):
+            if not isinstance(value, str):
+                raise TdmpError(f"SerialArm {name}: expected a link name, got {value!r}")
+        if isinstance(package_dirs, (str, Path)):
+            package_dirs = [package_dirs]
+        package_dirs = [as_path(d, "SerialArm package_dirs") for d in (package_dirs or ())]
+        sphere_width = check_positive(sphere_width, "SerialArm sphere_width", allow_zero=True)
+        max_spheres = (8 if max_spheres is None else
+                       check_positive(max_spheres, "SerialArm max_spheres", integer=True))
+        if frozen is not None and not isinstance(frozen, dict):
+            raise TdmpError(f"SerialArm frozen: expected a dict of joint name -> value, got "
+                            f"{type(frozen).__name__}")
+        frozen = {name: _number(value, f"SerialArm frozen[{name!r}]")
+                  for name, value in (frozen or {}).items()}
         joints, collisions = _parse_urdf(path)
-        frozen = dict(frozen or {})
         chain = []
         link = tip_link
         while link != base_link:
@@ -413,6 +480,12 @@ class SerialArm:
         steps, names, lower, upper = [], [], [], []
         for joint in chain:
             movable = joint.kind != "fixed"
+            if joint.mimic:
+                raise TdmpError(f"{path}: joint {joint.name!r} of the chain mimics another "
+                                f"joint; coupled joints are not supported")
+            if joint.name in frozen:
+                raise TdmpError(f"{path}: frozen names {joint.name!r}, a joint of the chain "
+                                f"from {base_link!r} to {tip_link!r} (it is a DMP dimension)")
             steps.append((*_constant_transform(joint.rotation, joint.translation),
                           joint if movable else None))
             if movable:
@@ -442,6 +515,9 @@ class SerialArm:
                 if joint.kind != "fixed":
                     value = frozen.get(joint.name, float(np.clip(0.0, joint.lower,
                                                                  joint.upper)))
+                    if not joint.lower <= value <= joint.upper:
+                        raise TdmpError(f"{path}: frozen {joint.name!r} = {value:g} is beyond "
+                                        f"its limits [{joint.lower:g}, {joint.upper:g}]")
                     motion = np.eye(4)
                     if joint.kind == "prismatic":
                         motion[:3, 3] = joint.axis * value
@@ -455,7 +531,7 @@ class SerialArm:
             triangles = _collision_triangles(elements, link_name, path, package_dirs)
             triangles = triangles @ transform[:3, :3].T + transform[:3, 3]
             n = _spheres_per_link(triangles, sphere_width)
-            c, r = fit_link_spheres(triangles, min(n, max_spheres or 8))
+            c, r = fit_link_spheres(triangles, min(n, max_spheres))
             frame = links.index(current)
             sphere_frames += [frame] * len(r)
             sphere_links += [link_name] * len(r)
@@ -466,15 +542,23 @@ class SerialArm:
             raise TdmpError(f"{path}: frozen names joints the URDF does not have: "
                             f"{sorted(unknown)}")
         lower, upper = np.array(lower), np.array(upper)
+        bounded = np.isfinite(lower) & np.isfinite(upper)
         if home is None:
-            home = np.where(np.isfinite(lower) & np.isfinite(upper), (lower + upper) / 2, 0.0)
+            home = np.where(bounded, (np.where(bounded, lower, 0) + np.where(bounded, upper, 0))
+                            / 2, 0.0)
         home = as_float_array(home, "SerialArm home", shape=(len(names),))
+        outside = (home < lower) | (home > upper)
+        if np.any(outside):
+            j = int(np.argmax(outside))
+            raise TdmpError(f"SerialArm home: {names[j]} = {home[j]:g} is beyond its limits "
+                            f"[{lower[j]:g}, {upper[j]:g}]")
         return cls(name=path.stem, joint_names=tuple(names), base_link=base_link,
                    tip_link=tip_link, _steps=tuple(steps), _sphere_frames=tuple(sphere_frames),
                    sphere_links=tuple(sphere_links),
                    sphere_centers=np.concatenate(centers) if centers else np.zeros((0, 3)),
                    sphere_radii=np.concatenate(radii) if radii else np.zeros(0),
-                   lower=lower, upper=upper, home=home)
+                   lower=lower, upper=upper, home=home, urdf=path,
+                   package_dirs=tuple(package_dirs), frozen=dict(frozen))
 
     def __getstate__(self):
         # The cached CasADi function is rebuilt on demand, not pickled.
@@ -573,6 +657,7 @@ class SerialArm:
         the chunks were slower: the operations are too short to hide the GIL.) 10,000
         movements of 200 samples: docs/benchmarks.md."""
         q = self._joints(q)
+        obstacles = self._obstacles(obstacles)
         flat = q.reshape(-1, self.n_joints)
         out = np.full(len(flat), np.inf)
         if not len(obstacles) or not self.n_spheres:
@@ -594,6 +679,20 @@ class SerialArm:
         for start in range(0, len(flat), _CHUNK):
             chunk(start)
         return out.reshape(q.shape[:-1])
+
+    @staticmethod
+    def _obstacles(obstacles) -> list:
+        from .geometry import Obstacle
+
+        if isinstance(obstacles, (str, bytes, Obstacle)) or not hasattr(obstacles, "__iter__"):
+            raise TdmpError(f"obstacles: expected a list of tdmp.Sphere or tdmp.Box, got "
+                            f"{type(obstacles).__name__}")
+        obstacles = list(obstacles)
+        for i, obstacle in enumerate(obstacles):
+            if not isinstance(obstacle, Obstacle) or obstacle.dim != 3:
+                raise TdmpError(f"obstacles[{i}]: expected a 3-D obstacle (tdmp.Sphere or "
+                                f"tdmp.Box), got {type(obstacle).__name__}")
+        return obstacles
 
     def _sphere_coordinates(self, q: np.ndarray) -> list[np.ndarray]:
         """x, y and z of every sphere center, each (S, m), for configurations (m, n).
@@ -625,7 +724,7 @@ class SerialArm:
                 for point in self._sphere_points(frames)]
 
     def _columns(self, q):
-        if q.shape[1] != self.n_joints:
+        if len(getattr(q, "shape", ())) != 2 or q.shape[1] != self.n_joints:
             raise TdmpError(f"joint angles: expected {self.n_joints} columns, got {q.shape}")
         return [q[:, k] for k in range(self.n_joints)]
 
@@ -718,8 +817,8 @@ class SerialArm:
                 max_iterations: int = 200) -> np.ndarray:
         """Joint values within the limits that put the tip at ``points`` (shape (..., 3)).
 
-        Damped least squares from ``initial`` (default :attr:`home`), each step projected
-        into the joint limits; the redundancy is resolved by staying near ``initial``
+        Gauss-Newton from ``initial`` (default :attr:`home`, clipped into the limits), each
+        step projected into the joint limits; the redundancy is resolved by staying near ``initial``
         (a null-space pull), so neighbouring targets get neighbouring configurations.
 
         Raises
@@ -731,8 +830,18 @@ class SerialArm:
         points = as_float_array(points, "points")
         if points.ndim < 1 or points.shape[-1] != 3:
             raise TdmpError(f"points: expected shape (..., 3), got {points.shape}")
+        tolerance = check_positive(tolerance, "inverse tolerance")
+        max_iterations = check_positive(max_iterations, "inverse max_iterations", integer=True)
         initial = self.home if initial is None else self._joints(initial)
-        q0 = np.broadcast_to(initial, points.shape[:-1] + (self.n_joints,)).copy()
+        try:
+            q0 = np.broadcast_to(initial, points.shape[:-1] + (self.n_joints,))
+        except ValueError:
+            raise TdmpError(f"inverse: initial of shape {initial.shape} does not match points "
+                            f"of shape {points.shape}") from None
+        # A start beyond the limits is moved into them first: the result must lie within.
+        q0 = np.clip(q0, self.lower, self.upper)
+        if points.size == 0:
+            return q0.copy()
         q = q0.copy()
         flat_q = q.reshape(-1, self.n_joints)
         tip_and_jacobian = self._tip_function().map(len(flat_q))
@@ -761,6 +870,18 @@ class SerialArm:
                         f"{format_point(points[worst])} within {tolerance:g} in "
                         f"{max_iterations} iterations (error {np.abs(error).max():.3g}); is it "
                         f"out of reach or beyond the joint limits?")
+
+
+def _number(value, name: str) -> float:
+    if isinstance(value, (bool, str, bytes)):
+        raise TdmpError(f"{name}: expected a number, got {value!r}")
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise TdmpError(f"{name}: expected a number, got {value!r}") from None
+    if not np.isfinite(value):
+        raise TdmpError(f"{name}: expected a finite number, got {value!r}")
+    return value
 
 
 def _rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:

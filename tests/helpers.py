@@ -47,3 +47,24 @@ def brute_clearance(paths, circle):
     return np.min(np.linalg.norm(paths - np.array(circle.center), axis=-1), axis=-1) - circle.radius
 
 
+
+
+def _have_robots() -> bool:
+    import importlib.util
+
+    if any(importlib.util.find_spec(m) is None for m in ("pinocchio", "coal")):
+        return False
+    from tdmp.robots import robot_data_dir
+
+    try:
+        robot_data_dir()
+    except tdmp.TdmpError:
+        return False
+    return True
+
+
+HAVE_ROBOTS = _have_robots()
+#: Tests of the Panda: skipped, with the reason, without the robots extra.
+needs_robots = __import__("pytest").mark.skipif(
+    not HAVE_ROBOTS, reason="needs the robots extra: pip install \"tdmp[robots]\" "
+                            "(pin, example-robot-data)")

@@ -1,24 +1,14 @@
 """SerialArm: kinematics against closed forms and Pinocchio, the sphere model against the
 meshes, the constraint rows in numpy against CasADi and finite differences."""
 
-import importlib.util
-
 import casadi as ca
 import numpy as np
 import pytest
 
 import tdmp
 from tdmp.constraints import ConstraintRows
+from helpers import needs_robots
 from tdmp.serial_arm import SerialArm, fit_link_spheres, rpy_matrix, subdivide
-
-HAVE_ROBOTS = all(importlib.util.find_spec(m) is not None for m in ("pinocchio", "coal"))
-try:
-    from tdmp.robots import robot_data_dir
-    robot_data_dir()
-except tdmp.TdmpError:
-    HAVE_ROBOTS = False
-needs_robots = pytest.mark.skipif(not HAVE_ROBOTS, reason="needs the robots extra: "
-                                  "pip install \"tdmp[robots]\" (pin, example-robot-data)")
 
 TWO_LINK = """\
 <robot name="two_link">
@@ -234,3 +224,99 @@ def test_panda_spheres_contain_every_mesh_vertex(rng):
             gaps = (np.linalg.norm(world[:, None] - centers[members][None], axis=2)
                     - arm.sphere_radii[members])
             assert np.all(gaps.min(axis=1) <= 1e-9), (link, float(gaps.min(axis=1).max()))
+
+
+def test_arm_rows_are_the_smooth_minimum_of_the_numpy_sphere_model(two_link, rng):
+    """The rows of an arm come from one SX function (for numpy and CasADi alike); here they
+    are recomputed from the numpy sphere positions and the obstacles' numpy distances."""
+    obstacles = [tdmp.Sphere((0.3, 0.1, 0.7), 0.1), tdmp.Box((0.0, 0.4, 0.3), (0.2, 0.05, 0.3))]
+    rows = ConstraintRows(two_link, obstacles, clearance=0.05)
+    q = rng.uniform(-1.4, 1.4, size=(3, 5, 2))
+    values = rows.values(q)
+    assert values.shape == (3, 3, 5)
+    centers = two_link.sphere_positions(q)
+    k = two_link.softmin_sharpness
+    for o, obstacle in enumerate(obstacles):
+        d = obstacle.signed_distance(centers) - two_link.sphere_radii      # (3, 5, S)
+        low = d.min(axis=-1)
+        smooth = low - np.log(np.exp(-k * (d - low[..., None])).sum(axis=-1)) / k
+        np.testing.assert_allclose(values[:, o], smooth, atol=1e-12)
+    margins = np.concatenate([q - two_link.lower, two_link.upper - q], axis=-1)
+    low = margins.min(axis=-1)
+    smooth = low - np.log(np.exp(-100 * (margins - low[..., None])).sum(axis=-1)) / 100
+    np.testing.assert_allclose(values[:, 2], 0.05 + smooth, atol=1e-12)
+
+
+def _urdf(tmp_path, body, name="t.urdf"):
+    path = tmp_path / name
+    path.write_text(f"<robot name='t'>{body}</robot>")
+    return path
+
+
+J1 = ("<joint name='j1' type='revolute'><parent link='l0'/><child link='l1'/>"
+      "<axis xyz='0 0 1'/><limit lower='-1' upper='1'/></joint>")
+BOX = "<collision><geometry><box size='0.1 0.1 0.1'/></geometry></collision>"
+
+
+@pytest.mark.parametrize("body, match", [
+    ("<link name='l0'/><link name='l0'/><link name='l1'/>" + J1, "link names used twice"),
+    ("<link name='l0'/><link name='l1'/>" + J1 + J1, "used twice"),
+    ("<link name='l0'/><link name='l1'/><link name='l2'/>" + J1
+     + J1.replace("j1", "j2").replace("'l0'", "'l2'"), "already has a parent joint"),
+    ("<link name='l0'/><link name='l1'/>" + J1.replace("</joint>", "<mimic joint='x'/></joint>"),
+     "mimics another joint"),
+    ("<link name='l0'/><link name='l1'/>" + J1.replace("lower='-1' upper='1'", ""),
+     "needs lower= and upper="),
+    ("<link name='l0'/><link name='l1'><collision><geometry><box/></geometry></collision>"
+     "</link>" + J1, "without a size"),
+    ("<link name='l0'/><link name='l1'><collision><geometry><mesh/></geometry></collision>"
+     "</link>" + J1, "without a filename"),
+    ("<link name='l0'/><link name='l1'><collision><origin xyz='1e200 0 0'/><geometry>"
+     "<box size='1 1 1'/></geometry></collision></link>" + J1, "too large"),
+])
+def test_invalid_urdf_trees_are_refused(tmp_path, body, match):
+    with pytest.raises(tdmp.TdmpError, match=match):
+        SerialArm.from_urdf(_urdf(tmp_path, body), "l0", "l1")
+
+
+def test_bad_meshes_are_refused_with_their_file(tmp_path):
+    empty = tmp_path / "empty.stl"
+    empty.write_bytes(b"\0" * 80 + (0).to_bytes(4, "little"))
+    ascii_bad = tmp_path / "bad.stl"
+    ascii_bad.write_text("solid x\nfacet normal 0 0 1\nouter loop\nvertex 0.1 0.0\nendloop\n")
+    for mesh, match in ((empty, "no triangles"), (ascii_bad, "not an STL")):
+        body = (f"<link name='l0'/><link name='l1'><collision><geometry><mesh "
+                f"filename='{mesh}'/></geometry></collision></link>" + J1)
+        with pytest.raises(tdmp.TdmpError, match=match):
+            SerialArm.from_urdf(_urdf(tmp_path, body), "l0", "l1")
+    good = tmp_path / "good.stl"
+    good.write_text("solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\n"
+                    "vertex 0 1 0\nendloop\nendfacet\nendsolid x\n")
+    body = (f"<link name='l0'/><link name='l1'><collision><geometry><mesh filename='{good}' "
+            f"scale='1e160 1e160 1e160'/></geometry></collision></link>" + J1)
+    with pytest.raises(tdmp.TdmpError, match="too large"):
+        SerialArm.from_urdf(_urdf(tmp_path, body), "l0", "l1")
+
+
+def test_arm_arguments_are_checked(tmp_path, two_link):
+    path = _urdf(tmp_path, "<link name='l0'/><link name='l1'>" + BOX + "</link>" + J1)
+    for kwargs, match in (({"max_spheres": 0}, "max_spheres"),
+                          ({"sphere_width": float("nan")}, "sphere_width"),
+                          ({"frozen": {"j1": 0.5}}, "a joint of the chain"),
+                          ({"frozen": {"nope": 0.5}}, "does not have"),
+                          ({"frozen": [1, 2]}, "expected a dict"),
+                          ({"home": [5.0]}, "beyond its limits")):
+        with pytest.raises(tdmp.TdmpError, match=match):
+            SerialArm.from_urdf(path, "l0", "l1", **kwargs)
+    # inverse kinematics from a start beyond the limits stays within them
+    q = two_link.inverse(two_link.forward(np.array([0.3, 0.2])), initial=np.array([3.0, 0.0]))
+    assert np.all(q >= two_link.lower) and np.all(q <= two_link.upper)
+    with pytest.raises(tdmp.TdmpError, match="max_iterations"):
+        two_link.inverse([0.3, 0, 0.6], max_iterations=0)
+    with pytest.raises(tdmp.TdmpError, match="3-D obstacle"):
+        two_link.clearance(np.zeros(2), [tdmp.Circle((0.3, 0.0), 0.1)])
+    bare = SerialArm.from_urdf(_urdf(tmp_path, "<link name='l0'/><link name='l1'/>" + J1,
+                                     "bare.urdf"), "l0", "l1")
+    with pytest.raises(tdmp.TdmpError, match="no collision spheres"):
+        tdmp.Task(start=np.zeros(1), obstacles=[tdmp.Sphere((1, 0, 0), 0.1)],
+                  query_bounds=[(0, 1)], task_space=bare)

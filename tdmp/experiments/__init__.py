@@ -4,7 +4,8 @@ Each writes ``DIR/metrics.json``, ``DIR/table.md`` (a markdown table comparing t
 and paper-style PNG figures. The implementations live in :mod:`.comparison` (KR, LWR,
 task-oriented and model switching over dense query grids), :mod:`.regression` (KR vs LWR,
 Figs. 2 and 3), :mod:`.switching` (model switching's task M-step vs its LWR M-step) and
-:mod:`.refinement` (the QP against PI2, PI^BB and PI^BB-CMA).
+:mod:`.refinement` (the QP against PI2, PI^BB and PI^BB-CMA) and :mod:`.panda` (the Franka
+Panda, whole arm, checked on its meshes).
 """
 
 from __future__ import annotations
@@ -52,6 +53,9 @@ EXPERIMENTS = {
     "switching-m-step": Experiment("Model switching's M-step: eq. 18 task models inside EM vs "
                                    "RBF-LWR, on the paper's scenarios and a generated family",
                                    "switching", ()),
+    "panda": Experiment("Franka Panda (tdmp[robots]): KR, LWR, task-oriented and switching, "
+                        "whole-arm clearance checked on the collision meshes", "panda",
+                        ("panda_table",), doc="robots.md"),
     "refinement": Experiment("Algorithm 1 step 1: QP refinement (OSQP) vs PI2, PI^BB and "
                              "PI^BB-CMA on the paper's problems, crossing demos and a "
                              "generated family", "refinement", (),
