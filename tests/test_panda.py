@@ -4,9 +4,9 @@ the check by Pinocchio and coal from the generated joint trajectories alone."""
 
 import numpy as np
 import pytest
+from helpers import needs_robots
 
 import tdmp
-from helpers import needs_robots
 
 pytestmark = needs_robots
 

@@ -4,10 +4,10 @@ meshes, the constraint rows in numpy against CasADi and finite differences."""
 import casadi as ca
 import numpy as np
 import pytest
+from helpers import needs_robots
 
 import tdmp
 from tdmp.constraints import ConstraintRows
-from helpers import needs_robots
 from tdmp.serial_arm import SerialArm, fit_link_spheres, rpy_matrix, subdivide
 
 TWO_LINK = """\
