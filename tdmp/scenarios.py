@@ -23,6 +23,7 @@ SCENARIOS = {
     "several_obstacles": "Fig. 11: 1-D goal query, several obstacles",
     "crossing_demos": "refinement: straight-line demonstrations that cut through the obstacle",
     "panda_table": "Franka Panda (tdmp[robots]): targets on a table past a sphere, whole arm",
+    "panda_shelf": "Franka Panda (tdmp[robots]): reaching into a shelf of boxes, whole arm",
 }
 
 _PACKAGE = Path(__file__).resolve().parent

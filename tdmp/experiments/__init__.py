@@ -55,7 +55,7 @@ EXPERIMENTS = {
                                    "switching", ()),
     "panda": Experiment("Franka Panda (tdmp[robots]): KR, LWR, task-oriented and switching, "
                         "whole-arm clearance checked on the collision meshes", "panda",
-                        ("panda_table",), doc="robots.md"),
+                        ("panda_table", "panda_shelf"), doc="robots.md"),
     "refinement": Experiment("Algorithm 1 step 1: QP refinement (OSQP) vs PI2, PI^BB and "
                              "PI^BB-CMA on the paper's problems, crossing demos and a "
                              "generated family", "refinement", (),

@@ -5,8 +5,8 @@ movements that collide or come within the clearance by the sphere model, the exa
 clearance of every generated movement by Pinocchio and coal (:mod:`tdmp.mesh_check`, on
 the joint trajectories alone), the joint-limit margin and the tip's distance from its target
 at the end. Writes ``metrics.json``, ``table.md`` and one 3-D figure per scenario (the
-obstacles, the hands' paths of LWR and the task-oriented model on a 3 x 3 grid of targets, the
-arm at the start and at three targets).
+obstacles, the hands' paths of LWR and the task-oriented model on a 4 x 4 grid of targets
+between the training ones, the arm at the start and at three targets).
 
 Usage::
 
@@ -29,7 +29,7 @@ from tdmp.mesh_check import MeshClearance
 from tdmp.plotting import save_figure
 from tdmp.reporting import markdown_table, write_results
 
-SCENARIOS = ("panda_table",)
+SCENARIOS = ("panda_table", "panda_shelf")
 METHODS = {"kr": ("KR", "tab:blue"), "lwr": ("LWR", "tab:green"),
            "task": ("task-oriented", "tab:red"), "switching": ("switching", "tab:purple")}
 GRID = 21
@@ -70,7 +70,9 @@ def _box_edges(box):
 def figure(name, problem, models, out: Path) -> Path:
     task, arm = problem.task, problem.task.task_space
     fig = plt.figure(figsize=(12, 5.5))
-    shown = query_grid(task.query_bounds, 3)
+    # Between the training targets (a 4 x 4 grid against their 3 x 3), where the methods
+    # differ; movements that come within the clearance are drawn thick.
+    shown = query_grid(task.query_bounds, 4)
     for column, method in enumerate(("lwr", "task")):
         ax = fig.add_subplot(1, 2, column + 1, projection="3d")
         for obstacle in task.obstacles:
@@ -84,13 +86,20 @@ def figure(name, problem, models, out: Path) -> Path:
                                 c[2] + r * np.cos(v), color="0.6", alpha=0.5, linewidth=0)
         generated = models[method].generate(shown)
         label, color = METHODS[method]
+        close = generated.min_clearance < task.clearance
         for k, path in enumerate(generated.task_trajectories):
-            ax.plot(*path.T, color=color, linewidth=1.5, label=f"{label} hand" if k == 0 else None)
+            ax.plot(*path.T, color="k" if close[k] else color,
+                    linewidth=3.0 if close[k] else 1.5,
+                    label=f"{label} hand" if k == 0 else None)
+        if np.any(close):
+            ax.plot([], [], color="k", linewidth=3.0,
+                    label=f"{int(close.sum())} within the clearance (whole arm)")
         demo_paths = task.to_task_space(problem.demos.trajectories)
         for k, path in enumerate(demo_paths):
             ax.plot(*path.T, color="k", linewidth=0.8, linestyle=":",
                     label="demonstrations" if k == 0 else None)
-        poses = [generated.trajectories[0, 0]] + [generated.trajectories[i, -1] for i in (0, 4, 8)]
+        poses = [generated.trajectories[0, 0]] + [generated.trajectories[i, -1]
+                                                  for i in (0, 6, 15)]
         for k, pose in enumerate(poses):
             joints = arm.frames(pose)[1]
             ax.plot(*joints.T, color="tab:orange", marker="o", markersize=2.5, linewidth=2.0,
@@ -109,7 +118,7 @@ def figure(name, problem, models, out: Path) -> Path:
 
 
 def run(out, scenarios=None) -> dict:
-    """Evaluate ``scenarios`` (default: panda_table), write the figures, metrics and table."""
+    """Evaluate ``scenarios`` (default: both), write the figures, metrics and table."""
     out = ensure_directory(out)
     all_results = {}
     for name in scenarios or SCENARIOS:
