@@ -14,7 +14,6 @@ targets; 2 s at 100 samples; demonstrations planned by :func:`tdmp.plan_demonstr
 1 cm more than the clearance. Run ``python panda_shelf.py`` to regenerate ``panda_shelf.npz``.
 """
 
-import functools
 from pathlib import Path
 
 import numpy as np
@@ -50,19 +49,10 @@ def task_goal(q) -> np.ndarray:
     return np.array([q[0], q[1], TARGET_Z])
 
 
-@functools.lru_cache(maxsize=100_000)
-def _goal_joints(x: float, y: float) -> np.ndarray:
-    return ARM.inverse(task_goal((x, y)), initial=ARM.home)
-
-
-def goal(q) -> np.ndarray:
-    """The joint-space goal: inverse kinematics of the target from the home pose (cached)."""
-    return _goal_joints(float(q[0]), float(q[1]))
-
-
 task = tdmp.Task(
     start=ARM.home,
-    goal=goal,
+    # The joint-space goal: inverse kinematics of the target from the home pose.
+    goal=tdmp.InverseKinematicsGoal(ARM, task_goal),
     obstacles=SHELF,
     query_bounds=BOUNDS,
     clearance=0.02,

@@ -16,7 +16,6 @@ Demonstrations are planned by :func:`tdmp.plan_demonstrations` with 1 cm more th
 clearance. Run ``python panda_table.py`` to regenerate ``panda_table.npz``.
 """
 
-import functools
 from pathlib import Path
 
 import numpy as np
@@ -44,20 +43,10 @@ def task_goal(q) -> np.ndarray:
     return np.array([q[0], q[1], TABLE_TOP + HEIGHT])
 
 
-@functools.lru_cache(maxsize=100_000)
-def _goal_joints(x: float, y: float) -> np.ndarray:
-    return ARM.inverse(task_goal((x, y)), initial=ARM.home)
-
-
-def goal(q) -> np.ndarray:
-    """The joint-space goal: inverse kinematics of the target from the home pose (cached:
-    the fit and the grid check ask for the same queries many times)."""
-    return _goal_joints(float(q[0]), float(q[1]))
-
-
 task = tdmp.Task(
     start=START,
-    goal=goal,
+    # The joint-space goal: inverse kinematics of the target from the home pose.
+    goal=tdmp.InverseKinematicsGoal(ARM, task_goal),
     obstacles=[TABLE, BALL],
     query_bounds=BOUNDS,
     clearance=0.02,

@@ -22,6 +22,7 @@ _EXPORTS = {
     "read_queries": "io",
     "KernelRegression": "kernel_regression",
     "PlanarArm": "kinematics", "SerialArm": "serial_arm",
+    "InverseKinematicsGoal": "serial_arm",
     "ModelSwitching": "model_switching",
     "PI2": "pi2",
     "circle_path": "planner", "line_path": "planner", "min_jerk_profile": "planner",

@@ -65,6 +65,25 @@ def _guess_through(start, goal, waypoints, times) -> np.ndarray:
     return np.stack([np.interp(s, arc, corners[:, j]) for j in range(corners.shape[1])], axis=1)
 
 
+def _solve(opti, max_iterations: int, tolerance: float, context: str):
+    """IPOPT on a planning problem; one line naming ``context`` unless it succeeds, and
+    Ctrl-C or SIGTERM inside it raised again rather than taken for a failed solve."""
+    opti.solver("ipopt", {"print_time": False},
+                {"print_level": 0, "sb": "yes", "max_iter": int(max_iterations),
+                 "tol": tolerance})
+    try:
+        with recording_interrupts() as interrupts:
+            solution = opti.solve()
+    except RuntimeError:
+        interrupts.raise_if_interrupted()
+        status = opti.stats().get("return_status", "unknown")
+        if status == "User_Requested_Stop":  # CasADi's interrupt check: Ctrl-C
+            raise KeyboardInterrupt from None
+        raise TdmpError(f"planner: IPOPT failed ({status}) {context}") from None
+    interrupts.raise_if_interrupted()
+    return solution
+
+
 def plan_path(start, goal, times, obstacles: Sequence[Obstacle] = (), *,
               clearance: float = 0.0, waypoints: Sequence = (),
               max_iterations: int = 500) -> np.ndarray:
@@ -115,21 +134,9 @@ def plan_path(start, goal, times, obstacles: Sequence[Obstacle] = (), *,
     for obstacle in obstacles:
         opti.subject_to(obstacle.signed_distance_casadi(inner[:, 0], inner[:, 1]) >= clearance)
     opti.set_initial(inner, guess[1:-1])
-    opti.solver("ipopt", {"print_time": False},
-                {"print_level": 0, "sb": "yes", "max_iter": int(max_iterations),
-                 "tol": 1e-9})
-    try:
-        with recording_interrupts() as interrupts:
-            solution = opti.solve()
-    except RuntimeError:
-        interrupts.raise_if_interrupted()
-        status = opti.stats().get("return_status", "unknown")
-        if status == "User_Requested_Stop":  # CasADi's interrupt check: Ctrl-C
-            raise KeyboardInterrupt from None
-        raise TdmpError(f"planner: IPOPT failed ({status}) for start {format_point(start)}, "
-                        f"goal {format_point(goal)}; try other waypoints or a smaller "
-                        f"clearance") from None
-    interrupts.raise_if_interrupted()
+    solution = _solve(opti, max_iterations, 1e-9,
+                      f"for start {format_point(start)}, goal {format_point(goal)}; try other "
+                      f"waypoints or a smaller clearance")
     result = np.vstack([start, np.asarray(solution.value(inner)).reshape(n - 2, 2), goal])
     if obstacles:
         worst = float(np.min(min_signed_distance(obstacles, result)))
@@ -189,20 +196,9 @@ def plan_arm_path(task, q, times, *, clearance: float | None = None,
         opti.subject_to(ca.horzcat(*arm.forward_casadi(end)) == ca.DM(target[None]))
         opti.set_initial(end, end_guess[None])
     opti.set_initial(inner, line_path(start, end_guess, times)[1:-1])
-    opti.solver("ipopt", {"print_time": False},
-                {"print_level": 0, "sb": "yes", "max_iter": int(max_iterations),
-                 "tol": 1e-8})
-    try:
-        with recording_interrupts() as interrupts:
-            solution = opti.solve()
-    except RuntimeError:
-        interrupts.raise_if_interrupted()
-        status = opti.stats().get("return_status", "unknown")
-        if status == "User_Requested_Stop":
-            raise KeyboardInterrupt from None
-        raise TdmpError(f"planner: IPOPT failed ({status}) for the arm at query "
-                        f"{format_point(q)}; try a smaller clearance or another start") from None
-    interrupts.raise_if_interrupted()
+    solution = _solve(opti, max_iterations, 1e-8,
+                      f"for the arm at query {format_point(q)}; try a smaller clearance or "
+                      f"another start")
     final = goal if goal is not None else np.asarray(solution.value(end)).reshape(d)
     result = np.vstack([start, np.asarray(solution.value(inner)).reshape(n - 2, d), final])
     worst = float(np.min(task.constraint_profile(np.asarray(q, float)[None], result[None])))

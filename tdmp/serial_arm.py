@@ -27,12 +27,13 @@ from .validation import (
     MAX_MAGNITUDE,
     TdmpError,
     as_float_array,
+    as_number,
     as_path,
     check_positive,
     format_point,
 )
 
-__all__ = ["SerialArm", "fit_link_spheres", "read_stl"]
+__all__ = ["InverseKinematicsGoal", "SerialArm", "fit_link_spheres", "read_stl"]
 
 #: Bădoiu-Clarkson iterations for each sphere's center (the radius is then the exact
 #: farthest vertex, so the sphere contains its triangles whatever the center).
@@ -461,7 +462,7 @@ class SerialArm:
         if frozen is not None and not isinstance(frozen, dict):
             raise TdmpError(f"SerialArm frozen: expected a dict of joint name -> value, got "
                             f"{type(frozen).__name__}")
-        frozen = {name: _number(value, f"SerialArm frozen[{name!r}]")
+        frozen = {name: as_number(value, f"SerialArm frozen[{name!r}]")
                   for name, value in (frozen or {}).items()}
         joints, collisions = _parse_urdf(path)
         chain = []
@@ -872,18 +873,45 @@ class SerialArm:
                         f"out of reach or beyond the joint limits?")
 
 
-def _number(value, name: str) -> float:
-    if isinstance(value, (bool, str, bytes)):
-        raise TdmpError(f"{name}: expected a number, got {value!r}")
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise TdmpError(f"{name}: expected a number, got {value!r}") from None
-    if not np.isfinite(value):
-        raise TdmpError(f"{name}: expected a finite number, got {value!r}")
-    return value
-
-
 def _rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:
     k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
     return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
+
+
+class InverseKinematicsGoal:
+    """A task's joint-space goal from a task-space target: ``q -> arm.inverse(target(q))``.
+
+    Use it as ``tdmp.Task(goal=InverseKinematicsGoal(arm, target), ...)``. Each query's
+    solution is kept: the fit and its verification ask for the goals of the same thousands of
+    queries again and again, and one solve takes milliseconds. Picklable when ``target`` is
+    (a module-level function).
+
+    Parameters
+    ----------
+    arm : SerialArm
+    target : callable
+        ``target(q)`` -> the tip's 3-D position at query ``q``.
+    initial : array_like, optional
+        Where every solve starts (default ``arm.home``): the same start for every query, so
+        neighbouring targets get neighbouring configurations.
+    """
+
+    def __init__(self, arm: SerialArm, target, initial=None):
+        if not isinstance(arm, SerialArm):
+            raise TdmpError(f"InverseKinematicsGoal: expected a tdmp.SerialArm, got "
+                            f"{type(arm).__name__}")
+        if not callable(target):
+            raise TdmpError("InverseKinematicsGoal target: expected a function of the query")
+        self.arm, self.target = arm, target
+        self.initial = arm.home if initial is None else arm._joints(initial)
+        self._solved: dict[tuple, np.ndarray] = {}
+
+    def __call__(self, q) -> np.ndarray:
+        key = tuple(float(v) for v in np.ravel(q))
+        if key not in self._solved:
+            from .validation import call_user_function
+
+            point = call_user_function(self.target, np.asarray(q, dtype=float),
+                                       "InverseKinematicsGoal target")
+            self._solved[key] = self.arm.inverse(point, initial=self.initial)
+        return self._solved[key].copy()

@@ -137,6 +137,19 @@ def as_times(times, name: str = "times") -> np.ndarray:
     return times
 
 
+def as_number(value, name: str) -> float:
+    """A finite real scalar (not a bool or a string) as a float."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise TdmpError(f"{name}: expected a number, got {value!r}")
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise TdmpError(f"{name}: expected a number, got {value!r}") from None
+    if not np.isfinite(value):
+        raise TdmpError(f"{name}: expected a finite number, got {value!r}")
+    return value
+
+
 def check_positive(value, name: str, *, integer: bool = False, allow_zero: bool = False):
     """Check that a scalar setting is a finite positive number (or integer)."""
     if integer:
@@ -144,14 +157,7 @@ def check_positive(value, name: str, *, integer: bool = False, allow_zero: bool 
             raise TdmpError(f"{name}: expected an integer, got {value!r}")
         value = int(value)
     else:
-        if isinstance(value, (bool, np.bool_, str, bytes)):
-            raise TdmpError(f"{name}: expected a number, got {value!r}")
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise TdmpError(f"{name}: expected a number, got {value!r}") from None
-        if not np.isfinite(value):
-            raise TdmpError(f"{name}: expected a finite number, got {value!r}")
+        value = as_number(value, name)
         if abs(value) > MAX_MAGNITUDE:
             raise TdmpError(f"{name}: {value:g} is too large (keep settings within "
                             f"{MAX_MAGNITUDE:g})")

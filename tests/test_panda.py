@@ -25,7 +25,7 @@ def own_panda_problem():
     def target(q):
         return np.array([q[0], q[1], 0.3])
 
-    task = tdmp.Task(start=start, goal=lambda q: arm.inverse(target(q), initial=arm.home),
+    task = tdmp.Task(start=start, goal=tdmp.InverseKinematicsGoal(arm, target),
                      obstacles=[block, ball], query_bounds=[(0.5, 0.65), (-0.15, 0.15)],
                      clearance=0.03, task_space=arm)
     queries = np.array([[x, y] for x in (0.5, 0.65) for y in (-0.15, 0.15)])
