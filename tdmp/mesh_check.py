@@ -41,7 +41,9 @@ class MeshClearance:
             raise TdmpError("the mesh check needs Pinocchio and coal: "
                             "pip install \"tdmp[robots]\"") from None
         self._pin, self._coal = pin, coal
-        dirs = [str(d) for d in ([package_dirs] if isinstance(package_dirs, str)
+        from pathlib import Path
+
+        dirs = [str(d) for d in ([package_dirs] if isinstance(package_dirs, (str, Path))
                                  else package_dirs)]
         if isinstance(obstacles, (str, bytes)) or not hasattr(obstacles, "__iter__"):
             raise TdmpError(f"mesh check: obstacles: expected a list, got "

@@ -180,7 +180,12 @@ def plan_arm_path(task, q, times, *, clearance: float | None = None,
     if target is not None and target.shape != (3,):
         raise TdmpError(f"plan_demonstrations: task_goal at query {format_point(q)} has "
                         f"{target.size} coordinates; a serial arm's tip is 3-D")
-    end_guess = goal if goal is not None else arm.inverse(target, initial=start)
+    for name, value in (("start", start), ("goal", goal)):
+        if value is not None and value.shape != (arm.n_joints,):
+            raise TdmpError(f"plan_demonstrations: the task's {name} at query "
+                            f"{format_point(q)} has shape {value.shape}; the arm has "
+                            f"{arm.n_joints} joints")
+    end_guess = goal if goal is not None else _target_configuration(arm, target, start)
     n, d = times.size, arm.n_joints
     rows = ConstraintRows(arm, task.obstacles_for(q), task.clearance)
     opti = ca.Opti()
@@ -206,6 +211,19 @@ def plan_arm_path(task, q, times, *, clearance: float | None = None,
         raise TdmpError(f"planner: the arm's movement at query {format_point(q)} comes "
                         f"within {worst:.4g} < {clearance:g} of an obstacle or a joint limit")
     return result
+
+
+def _target_configuration(arm, target, start) -> np.ndarray:
+    """A configuration with the tip at ``target``, for the planner's initial guess: inverse
+    kinematics from the arm's home pose (where the targets' goals usually come from), else
+    from the start; to 1e-6 (the planner's own equality constraint is exact)."""
+    failure = None
+    for initial in (arm.home, start):
+        try:
+            return arm.inverse(target, initial=initial, tolerance=1e-6, max_iterations=1000)
+        except TdmpError as exc:
+            failure = exc
+    raise failure
 
 
 def plan_demonstrations(task, queries, times, *,

@@ -257,8 +257,9 @@ class Task:
             try:
                 return self._check_obstacles(found, "Task obstacles")
             except TdmpError as exc:
-                raise TdmpError(f"Task obstacles at query {format_point(q)}: the function "
-                                f"returned {str(exc).split(': ', 1)[-1]}") from None
+                detail = str(exc).replace("Task obstacles", "obstacles", 1)
+                raise TdmpError(f"Task obstacles at query {format_point(q)}: the function's "
+                                f"result is not valid ({detail})") from None
         return self.obstacles
 
     def to_task_space(self, trajectories) -> np.ndarray:

@@ -103,3 +103,22 @@ def test_qp_refinement_keeps_the_arm_clear_and_in_its_limits(problem):
     worst, within = mesh_clearance(problem.task, refined.demos.trajectories)
     assert within and worst >= problem.task.clearance
     assert np.all(refined.cost <= refined.initial_cost + 1e-9)
+
+
+def test_planning_to_a_task_goal_when_the_goal_is_regressed():
+    """goal=None: the planner ends anywhere the tip is at task_goal(q), clear and within the
+    limits (the initial guess comes from inverse kinematics, from home or else the start)."""
+    from tdmp.robots import panda
+
+    arm = panda()
+    ball = tdmp.Sphere(center=(0.32, 0.22, 0.42), radius=0.07)
+    start = arm.home + np.array([np.pi / 2, 0, 0, 0, 0, 0, 0])
+    task = tdmp.Task(start=start, goal=None, obstacles=[ball],
+                     query_bounds=[(-0.3, -0.05), (0.3, 0.45)], clearance=0.02, task_space=arm,
+                     cost=tdmp.TaskCost(task_goal=lambda q: np.array([0.5, q[0], q[1]])))
+    queries = np.array([[-0.175, 0.375], [-0.3, 0.45]])
+    demos = tdmp.plan_demonstrations(task, queries, np.linspace(0.0, 2.0, 30))
+    np.testing.assert_allclose(arm.forward(demos.trajectories[:, -1]),
+                               np.c_[np.full(2, 0.5), queries], atol=1e-6)
+    worst, within = mesh_clearance(task, demos.trajectories)
+    assert within and worst >= task.clearance
