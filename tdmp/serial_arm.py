@@ -604,9 +604,11 @@ class SerialArm:
             frames.append((rotation, position))
         return frames
 
-    def _sphere_points(self, frames) -> list[list]:
+    def _sphere_points(self, frames, members=None) -> list[list]:
         points = []
-        for frame, center in zip(self._sphere_frames, self.sphere_centers):
+        members = range(self.n_spheres) if members is None else members
+        for s in members:
+            frame, center = self._sphere_frames[s], self.sphere_centers[s]
             rotation, position = frames[frame]
             local = [float(v) for v in center]
             points.append([_add(a, b) for a, b in zip(_apply(rotation, local), position)])
@@ -663,10 +665,20 @@ class SerialArm:
         out = np.full(len(flat), np.inf)
         if not len(obstacles) or not self.n_spheres:
             return out.reshape(q.shape[:-1])
+        # Spheres before the first movable joint (the base's) stand still: their distance
+        # is one number, computed once.
+        moves = self._movable_before()[np.asarray(self._sphere_frames, dtype=int)].any(axis=1)
+        if not np.all(moves):
+            still = self.sphere_positions(self.home)[~moves]
+            out[:] = min(float(np.min(o.signed_distance(still) - self.sphere_radii[~moves]))
+                         for o in obstacles)
+        moving = np.flatnonzero(moves)
+        if not moving.size:
+            return out.reshape(q.shape[:-1])
+        radii = self.sphere_radii[moving][:, None]
 
         def chunk(start: int) -> None:
-            coords = self._sphere_coordinates(flat[start:start + _CHUNK])   # 3 x (S, m)
-            radii = self.sphere_radii[:, None]
+            coords = self._sphere_coordinates(flat[start:start + _CHUNK], moving)  # 3 x (S', m)
             # The distances in smaller blocks than the kinematics: (S, m) arrays of the full
             # chunk fell out of the cache (measured 2x slower).
             for low in range(0, coords[0].shape[1], _DISTANCE_CHUNK):
@@ -695,7 +707,7 @@ class SerialArm:
                                 f"tdmp.Box), got {type(obstacle).__name__}")
         return obstacles
 
-    def _sphere_coordinates(self, q: np.ndarray) -> list[np.ndarray]:
+    def _sphere_coordinates(self, q: np.ndarray, members=None) -> list[np.ndarray]:
         """x, y and z of every sphere center, each (S, m), for configurations (m, n).
 
         Elementwise, with the URDF's constants folded in, on chunks small enough for the
@@ -703,10 +715,11 @@ class SerialArm:
         memory-bound, and stacked rotations times the spheres by matrix products were
         slower than this (the products are 3 x 3)."""
         frames = self._frames(list(q.T), np.cos, np.sin)
-        coords = [np.empty((self.n_spheres, len(q))) for _ in range(3)]
-        for s, point in enumerate(self._sphere_points(frames)):
+        members = range(self.n_spheres) if members is None else members
+        coords = [np.empty((len(members), len(q))) for _ in range(3)]
+        for row, point in enumerate(self._sphere_points(frames, members)):
             for i in range(3):
-                coords[i][s] = point[i]
+                coords[i][row] = point[i]
         return coords
 
     def forward_casadi(self, q):
