@@ -19,8 +19,9 @@ __all__ = ["PANDA_HOME", "panda", "panda_urdf", "robot_data_dir"]
 
 #: The Panda's "ready" pose (Franka's own default): elbow up, hand pointing down.
 PANDA_HOME = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
-#: Spheres per link: 2 give radii of 5-11 cm on links 0-7 (3 give 5-10 cm at 1.5x the
-#: spheres to check).
+#: Spheres per link: 2 give radii of 5-11 cm on links 0-7 and the hand (3 give 5-10 cm at
+#: 1.5x the spheres to check); each finger gets one (3.1 cm, against 1.5-2.2 cm for two:
+#: the whole-arm check is 10 % faster with 20 spheres than with 22).
 PANDA_SPHERES_PER_LINK = 2
 _PANDA_URDF = "robots/panda_description/urdf/panda.urdf"
 
@@ -46,7 +47,9 @@ def _panda() -> SerialArm:
                                package_dirs=[robot_data_dir()],
                                frozen={"panda_finger_joint1": 0.0,
                                        "panda_finger_joint2": 0.0},
-                               home=PANDA_HOME, max_spheres=PANDA_SPHERES_PER_LINK)
+                               home=PANDA_HOME, max_spheres=PANDA_SPHERES_PER_LINK,
+                               spheres_per_link={"panda_leftfinger": 1,
+                                                 "panda_rightfinger": 1})
 
 
 def panda() -> SerialArm:
@@ -56,6 +59,7 @@ def panda() -> SerialArm:
     Collision model: spheres fitted to the URDF's collision geometry of every link (the 10
     STL meshes of links 0-7 and the hand, the 8 boxes of the fingers, which join the hand's
     model), by :func:`tdmp.serial_arm.fit_link_spheres`: every triangle lies inside one
-    sphere, so sphere clearance implies mesh clearance. ``home`` is :data:`PANDA_HOME`.
+    sphere, so sphere clearance implies mesh clearance. 20 spheres: two per link and the
+    hand, one per finger (:data:`PANDA_SPHERES_PER_LINK`). ``home`` is :data:`PANDA_HOME`.
     """
     return _panda()

@@ -420,14 +420,16 @@ class SerialArm:
     frozen: dict = field(default_factory=dict, repr=False)
     #: Sharpness (1/m) of the smooth minimum over spheres that the solvers constrain
     #: (:mod:`tdmp.constraints`): below the spheres' smallest distance by at most
-    #: log(S) / 300 (1 cm for 22 spheres), about 2 mm where two spheres are equally near.
+    #: log(S) / 300 (1 cm for the Panda's 20 spheres), about 2 mm where two spheres are
+    #: equally near.
     softmin_sharpness: float = 300.0
 
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_urdf(cls, path, base_link: str, tip_link: str, *, package_dirs=(),
                   frozen: dict | None = None, home=None, sphere_width: float = 0.0,
-                  max_spheres: int | None = None) -> SerialArm:
+                  max_spheres: int | None = None,
+                  spheres_per_link: dict | None = None) -> SerialArm:
         """Read the chain from ``base_link`` to ``tip_link`` and fit its sphere model.
 
         Parameters
@@ -448,6 +450,8 @@ class SerialArm:
             Smallest sphere diameter considered when choosing how many spheres a link gets.
         max_spheres : int, optional
             Cap on spheres per link (default 8).
+        spheres_per_link : dict, optional
+            Link name -> its number of spheres, overriding the rule and the cap.
         """
         path = as_path(path, "SerialArm URDF")
         for name, value in (("base_link", base_link), ("tip_link", tip_link)):
@@ -459,6 +463,12 @@ class SerialArm:
         sphere_width = check_positive(sphere_width, "SerialArm sphere_width", allow_zero=True)
         max_spheres = (8 if max_spheres is None else
                        check_positive(max_spheres, "SerialArm max_spheres", integer=True))
+        if spheres_per_link is not None and not isinstance(spheres_per_link, dict):
+            raise TdmpError(f"SerialArm spheres_per_link: expected a dict of link name -> "
+                            f"count, got {type(spheres_per_link).__name__}")
+        spheres_per_link = {name: check_positive(count, f"SerialArm spheres_per_link[{name!r}]",
+                                                 integer=True)
+                            for name, count in (spheres_per_link or {}).items()}
         if frozen is not None and not isinstance(frozen, dict):
             raise TdmpError(f"SerialArm frozen: expected a dict of joint name -> value, got "
                             f"{type(frozen).__name__}")
@@ -531,8 +541,8 @@ class SerialArm:
                 continue   # not connected to the chain (above the base)
             triangles = _collision_triangles(elements, link_name, path, package_dirs)
             triangles = triangles @ transform[:3, :3].T + transform[:3, 3]
-            n = _spheres_per_link(triangles, sphere_width)
-            c, r = fit_link_spheres(triangles, min(n, max_spheres))
+            n = min(_spheres_per_link(triangles, sphere_width), max_spheres)
+            c, r = fit_link_spheres(triangles, spheres_per_link.get(link_name, n))
             frame = links.index(current)
             sphere_frames += [frame] * len(r)
             sphere_links += [link_name] * len(r)

@@ -305,6 +305,7 @@ def test_arm_arguments_are_checked(tmp_path, two_link):
                           ({"frozen": {"j1": 0.5}}, "a joint of the chain"),
                           ({"frozen": {"nope": 0.5}}, "does not have"),
                           ({"frozen": [1, 2]}, "expected a dict"),
+                          ({"spheres_per_link": {"l1": 0}}, "spheres_per_link"),
                           ({"home": [5.0]}, "beyond its limits")):
         with pytest.raises(tdmp.TdmpError, match=match):
             SerialArm.from_urdf(path, "l0", "l1", **kwargs)
