@@ -160,7 +160,9 @@ class Box(Obstacle):
     is ``||max(q, 0)||``: the distance to the nearest face, edge or corner (where one, two or
     three ``q_i`` are positive), continuously differentiable outside the box. Inside it is
     ``max_i q_i`` (minus the distance to the nearest face), which has a kink where two faces
-    are equally near; its gradient there is that of one of them.
+    are equally near; its gradient there is that of one of them. The ``EPS`` under the
+    outside part's square root makes the gradient fade within about 1e-6 outside the
+    surface (to 0 on it), in numpy and CasADi alike; solvers meet a clearance above that.
 
     Parameters
     ----------
