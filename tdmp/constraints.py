@@ -32,7 +32,7 @@ import numpy as np
 
 from .geometry import Obstacle
 
-__all__ = ["LIMIT_SHARPNESS", "ConstraintRows", "PlaneSpace"]
+__all__ = ["LIMIT_SHARPNESS", "ConstraintRows", "PlaneSpace", "has_joint_limits"]
 
 #: Sharpness (1/rad) of the joint-limit row's smooth minimum.
 LIMIT_SHARPNESS = 100.0
@@ -67,6 +67,12 @@ class PlaneSpace:
     @staticmethod
     def collision_points_casadi(q) -> list[tuple]:
         return [tuple(q[:, i] for i in range(q.shape[1]))]
+
+
+def has_joint_limits(space) -> bool:
+    """Whether a task space has a finite joint limit (a serial arm's, from its URDF)."""
+    return space.lower is not None and bool(np.any(np.isfinite(space.lower))
+                                            or np.any(np.isfinite(space.upper)))
 
 
 def _softmin(values: np.ndarray, sharpness: float, axis: int) -> tuple[np.ndarray, np.ndarray]:
@@ -110,11 +116,10 @@ class ConstraintRows:
         self.clearance = float(clearance)
         self.radii = np.asarray(space.collision_radii, dtype=float)
         self.sharpness = float(space.softmin_sharpness)
-        lower, upper = space.lower, space.upper
-        self.has_limits = lower is not None and bool(
-            np.any(np.isfinite(lower)) or np.any(np.isfinite(upper)))
+        self.has_limits = has_joint_limits(space)
         if self.has_limits:
-            self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
+            self.lower = np.asarray(space.lower, float)
+            self.upper = np.asarray(space.upper, float)
             self.limit_joints = [(j, +1.0, self.lower[j]) for j in range(len(self.lower))
                                  if np.isfinite(self.lower[j])]
             self.limit_joints += [(j, -1.0, self.upper[j]) for j in range(len(self.upper))

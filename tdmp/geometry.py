@@ -26,7 +26,8 @@ import numpy as np
 
 from .validation import TdmpError, as_float_array, check_magnitude, check_positive
 
-__all__ = ["Box", "Circle", "Ellipse", "Obstacle", "Sphere", "min_signed_distance"]
+__all__ = ["Box", "Circle", "Ellipse", "Obstacle", "Sphere", "check_obstacles",
+           "min_signed_distance"]
 
 EPS = 1e-12
 #: Safeguarded Newton steps on the ellipse's closest-point equation: 12 reach 1e-12 at axis
@@ -293,6 +294,29 @@ class Ellipse(Obstacle):
             gu, gv = -gv, gu
         c, s = math.cos(self.angle), math.sin(self.angle)
         return [c * gu - s * gv, s * gu + c * gv]
+
+
+def check_obstacles(obstacles, dim: int, where: str = "obstacles") -> list[Obstacle]:
+    """A task's obstacles as a list, each of the kinds the solvers take in ``dim``
+    dimensions: circles and ellipses in the plane, spheres and boxes in 3-D.
+
+    Only these: the solvers rely on their distances being written for numpy and CasADi
+    alike, with gradients.
+    """
+    try:
+        obstacles = list(obstacles)
+    except TypeError:
+        raise TdmpError(f"{where}: expected a list of obstacles, got "
+                        f"{type(obstacles).__name__}") from None
+    if dim == 2:
+        allowed, wanted = (Circle, Ellipse), "tdmp.Circle or tdmp.Ellipse in the plane"
+    else:
+        allowed, wanted = (Sphere, Box), ("a 3-D obstacle, tdmp.Sphere or tdmp.Box (a serial "
+                                          "arm's workspace)")
+    for i, obstacle in enumerate(obstacles):
+        if not isinstance(obstacle, allowed):
+            raise TdmpError(f"{where}[{i}]: expected {wanted}, got {type(obstacle).__name__}")
+    return obstacles
 
 
 def min_signed_distance(obstacles: Sequence[Obstacle], points) -> np.ndarray:

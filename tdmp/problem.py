@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .constraints import ConstraintRows, PlaneSpace
+from .constraints import ConstraintRows, PlaneSpace, has_joint_limits
 from .dmp import DMP
-from .geometry import Box, Circle, Ellipse, Obstacle, Sphere, min_signed_distance
+from .geometry import Obstacle, check_obstacles, min_signed_distance
 from .io import check_input_file, read_npz, write_npz
 from .kinematics import PlanarArm
 from .serial_arm import SerialArm
@@ -204,22 +204,7 @@ class Task:
         return self.space.workspace_dim
 
     def _check_obstacles(self, obstacles, where: str = "Task obstacles") -> list[Obstacle]:
-        try:
-            obstacles = list(obstacles)
-        except TypeError:
-            raise TdmpError(f"{where}: expected a list of obstacles, got "
-                            f"{type(obstacles).__name__}") from None
-        dim = self.workspace_dim
-        allowed = (Circle, Ellipse) if dim == 2 else (Sphere, Box)
-        names = "tdmp.Circle or tdmp.Ellipse" if dim == 2 else "tdmp.Sphere or tdmp.Box"
-        for i, obstacle in enumerate(obstacles):
-            # Only these: the solvers rely on their distances being written for numpy and
-            # CasADi alike, with gradients (tdmp.geometry).
-            if not isinstance(obstacle, allowed):
-                space = "a serial arm's 3-D workspace" if dim == 3 else "the plane"
-                raise TdmpError(f"{where}[{i}]: expected {names} in {space}, got "
-                                f"{type(obstacle).__name__}")
-        return obstacles
+        return check_obstacles(obstacles, self.workspace_dim, where)
 
     def _query(self, q) -> np.ndarray:
         return as_float_array(q, "query", shape=(self.query_dim,))
@@ -310,9 +295,7 @@ class Task:
     @property
     def has_limits(self) -> bool:
         """Whether the task space has joint limits (a serial arm)."""
-        space = self.space
-        return space.lower is not None and bool(np.any(np.isfinite(space.lower))
-                                                or np.any(np.isfinite(space.upper)))
+        return has_joint_limits(self.space)
 
     def limit_margin(self, trajectories) -> np.ndarray:
         """How far every sample is inside the joint limits (radians; negative outside):

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .geometry import NUMPY_OPS
+from .geometry import NUMPY_OPS, check_obstacles
 from .validation import (
     MAX_MAGNITUDE,
     TdmpError,
@@ -670,7 +670,7 @@ class SerialArm:
         the chunks were slower: the operations are too short to hide the GIL.) 10,000
         movements of 200 samples: docs/benchmarks.md."""
         q = self._joints(q)
-        obstacles = self._obstacles(obstacles)
+        obstacles = check_obstacles(obstacles, 3)
         flat = q.reshape(-1, self.n_joints)
         out = np.full(len(flat), np.inf)
         if not len(obstacles) or not self.n_spheres:
@@ -702,20 +702,6 @@ class SerialArm:
         for start in range(0, len(flat), _CHUNK):
             chunk(start)
         return out.reshape(q.shape[:-1])
-
-    @staticmethod
-    def _obstacles(obstacles) -> list:
-        from .geometry import Obstacle
-
-        if isinstance(obstacles, (str, bytes, Obstacle)) or not hasattr(obstacles, "__iter__"):
-            raise TdmpError(f"obstacles: expected a list of tdmp.Sphere or tdmp.Box, got "
-                            f"{type(obstacles).__name__}")
-        obstacles = list(obstacles)
-        for i, obstacle in enumerate(obstacles):
-            if not isinstance(obstacle, Obstacle) or obstacle.dim != 3:
-                raise TdmpError(f"obstacles[{i}]: expected a 3-D obstacle (tdmp.Sphere or "
-                                f"tdmp.Box), got {type(obstacle).__name__}")
-        return obstacles
 
     def _sphere_coordinates(self, q: np.ndarray, members=None) -> list[np.ndarray]:
         """x, y and z of every sphere center, each (S, m), for configurations (m, n).
@@ -802,9 +788,12 @@ class SerialArm:
     def sphere_jacobian(self, q) -> np.ndarray:
         """d(sphere centers)/dq: shape (..., S, 3, n_joints)."""
         q = self._joints(q)
-        axes, origins, _, _ = self._axes_and_origins(q)
-        return self._point_jacobian(self.sphere_positions(q), self._sphere_frames, axes,
-                                    origins)
+        axes, origins, rotations, positions = self._axes_and_origins(q)
+        # The centers from the same frames (not a second pass of the kinematics).
+        frames = np.asarray(self._sphere_frames, dtype=int)
+        centers = (np.einsum("...sij,sj->...si", rotations[..., frames, :, :],
+                             self.sphere_centers) + positions[..., frames, :])
+        return self._point_jacobian(centers, self._sphere_frames, axes, origins)
 
     # -------------------------------------------- the task-space interface (tdmp.constraints)
     @property

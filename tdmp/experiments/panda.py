@@ -57,7 +57,7 @@ def evaluate(problem, model, grid, target, checker) -> dict:
             "sphere_min_clearance": float(generated.min_clearance.min()),
             "limit_violations": int(np.sum(generated.limit_margin < 0)),
             "max_end_error_mm": float(np.linalg.norm(end - targets, axis=1).max() * 1e3),
-            "model": model.summary()}, generated
+            "model": model.summary()}
 
 
 def _box_edges(box):
@@ -134,7 +134,7 @@ def run(out, scenarios=None) -> dict:
             started = time.perf_counter()
             model = tdmp.make_estimator(method).fit(problem)
             seconds = time.perf_counter() - started
-            results[method], _ = evaluate(problem, model, grid, target, checker)
+            results[method] = evaluate(problem, model, grid, target, checker)
             results[method]["fit_seconds"] = seconds
             models[method] = model
             print(f"{name} {method}: fitted in {seconds:.1f} s, min mesh clearance "
