@@ -29,7 +29,7 @@ _EXPORTS = {
     "plan_arm_path": "planner",
     "plan_demonstrations": "planner", "plan_path": "planner",
     "Demonstrations": "problem", "Problem": "problem", "Task": "problem",
-    "load_problem": "problem",
+    "load_problem": "problem", "load_problem_file": "problem",
     "QPRefinement": "qp_refinement", "line_search": "qp_refinement",
     "RBFRegression": "rbf_regression",
     "RefinedDemonstrations": "refinement", "make_refiner": "refinement",

@@ -186,28 +186,41 @@ def _refine(args) -> None:
 
 
 def _experiment(args) -> None:
-    from .experiments import EXPERIMENTS, check_docs, run_experiment, update_docs
+    from .experiments import DOCUMENTED, EXPERIMENTS, check_docs, run_experiment, update_docs
 
     if args.list:
-        if args.name is not None:
-            raise TdmpError(f"--list takes no experiment name (got {args.name!r})")
+        if args.name is not None or args.all:
+            raise TdmpError(f"--list takes no experiment name (got "
+                            f"{args.name if args.name is not None else '--all'!r})")
         width = max(len(name) for name in EXPERIMENTS)
         for name, experiment in EXPERIMENTS.items():
             print(f"{name:<{width}}  {experiment.description}")
         return
-    if args.name is None:
-        raise TdmpError("name an experiment, or use --list to see them")
-    if args.name not in EXPERIMENTS:
+    if args.all:
+        if args.name is not None:
+            raise TdmpError(f"--all runs every documented experiment; got a name too "
+                            f"({args.name!r})")
+        names = DOCUMENTED
+    elif args.name is None:
+        raise TdmpError("name an experiment (or --all), or use --list to see them")
+    elif args.name not in EXPERIMENTS:
         raise TdmpError(f"unknown experiment {args.name!r}; known: {', '.join(EXPERIMENTS)}")
+    else:
+        names = (args.name,)
     if args.docs is not None:
-        check_docs(args.name, args.docs)
-    out = Path(args.out or f"results/{args.name}")
-    started = time.time()
-    run_experiment(args.name, out)
-    print(f"wrote {out / 'metrics.json'}, {out / 'table.md'} and figures in {out}")
-    if args.docs is not None:
-        written = update_docs(args.name, out, args.docs, since=started - 1.0)
-        print(f"updated {written[0]} and {len(written) - 1} figure(s) in {written[0].parent}/img")
+        for name in names:           # a bad --docs fails now, not after a long run
+            check_docs(name, args.docs)
+    for name in names:
+        out = Path(args.out or "results") / name if args.all else Path(
+            args.out or f"results/{name}")
+        started = time.time()
+        run_experiment(name, out)
+        print(f"wrote {out / 'metrics.json'}, {out / 'table.md'} and figures in {out}",
+              flush=True)
+        if args.docs is not None:
+            written = update_docs(name, out, args.docs, since=started - 1.0)
+            print(f"updated {written[0]} and {len(written) - 1} figure(s) in "
+                  f"{written[0].parent}/img", flush=True)
 
 
 def _sweep(args) -> None:
@@ -306,7 +319,11 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument("name", nargs="?", help="experiment name (see --list)")
     experiment.add_argument("--list", action="store_true",
                             help="name every experiment with a one-line description")
-    experiment.add_argument("--out", help="output directory (default: results/NAME)")
+    experiment.add_argument("--all", action="store_true",
+                            help="run every experiment that has a docs page, in turn (with "
+                                 "--docs docs: rebuild every table and figure of docs/)")
+    experiment.add_argument("--out", help="output directory (default: results/NAME; with "
+                                          "--all, the parent of one directory per experiment)")
     experiment.add_argument("--docs", help="also put the table and figures into this docs "
                                            "directory (experiments with a docs page)")
     experiment.set_defaults(run=_experiment)

@@ -76,7 +76,7 @@ def run_demo(out: Path) -> dict:
     if "switching" in models:
         print(f"switching: {models['switching'].summary()}")
     tests = np.array([-4.5, -2.5, -1.5, -0.25, -0.02, 0.02, 0.25, 1.5, 2.5, 4.5])[:, None]
-    target = figure("singular_obstacle", problem, tests, None, models, Path(out),
+    target = figure("singular_obstacle", problem, tests, models, Path(out),
                     filename="demo.png", grid=grid)
     print(f"wrote {target}")
     return results

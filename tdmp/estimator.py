@@ -185,17 +185,22 @@ class Generalizer(Parameterised, ABC):
         # (n, T, d) floats.
         check_memory(6.0 * 8 * len(queries) * self.times_.size * max(self.dim_, 2),
                      f"generate for {len(queries)} queries")
-        weights, starts, goals = self.movement_parameters(
-            problem, queries, self._predict_targets(queries))
+        targets, model_index = self._answer(queries, problem)
+        weights, starts, goals = self.movement_parameters(problem, queries, targets)
         trajectories = self.dmp_.rollout(weights, starts, goals, self.times_)
         task = problem.task
         return Generated(queries=queries, times=self.times_, weights=weights, starts=starts,
                          goals=goals, trajectories=trajectories,
                          task_trajectories=task.to_task_space(trajectories),
-                         model_index=self.model_index(queries),
+                         model_index=model_index,
                          min_clearance=task.min_clearance(queries, trajectories),
                          limit_margin=(task.limit_margin(trajectories).min(axis=1)
                                        if task.has_limits else None))
+
+    def _answer(self, queries: np.ndarray, problem: Problem):
+        """(regression targets, model index) for validated ``queries`` on ``problem``; a
+        model that chooses between local models by their movements overrides this."""
+        return self._predict_targets(queries), np.zeros(len(queries), dtype=int)
 
     def movement_parameters(self, problem: Problem, queries, targets):
         """(weights, starts, goals) of the DMPs that regression ``targets`` describe at
@@ -255,9 +260,6 @@ class Generalizer(Parameterised, ABC):
         """JSON-serialisable facts about the fit (solver statistics, say) for model files."""
         return {}
 
-    def _restore_info(self, info: dict) -> None:  # noqa: B027 (optional hook, no-op default)
-        """Set what :meth:`_fitted_info` recorded (nothing, by default)."""
-
     @abstractmethod
     def _fit_targets(self, queries: np.ndarray, targets: np.ndarray) -> None:
         """Learn from training queries (M, k) and regression targets (M, p)."""
@@ -271,8 +273,9 @@ class Generalizer(Parameterised, ABC):
         """The fitted state as named arrays, for model files."""
 
     @abstractmethod
-    def _restore(self, arrays: dict) -> None:
-        """Set the fitted state from :meth:`_fitted_arrays`' output."""
+    def _restore(self, arrays: dict, info: dict) -> None:
+        """Set the fitted state from what :meth:`_fitted_arrays` (``arrays``) and
+        :meth:`_fitted_info` (``info``) recorded, in one step."""
 
     def _check_restored(self) -> None:
         """A restored model must predict targets of its own size, finite, at a query: arrays

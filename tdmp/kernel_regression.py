@@ -136,7 +136,7 @@ class KernelRegression(Generalizer):
     def _fitted_arrays(self) -> dict:
         return {"queries": self.queries_, "targets": self.targets_, "bandwidth": self.bandwidth_}
 
-    def _restore(self, arrays) -> None:
+    def _restore(self, arrays, info) -> None:
         self.queries_ = as_float_array(arrays["queries"], "queries", ndim=2)
         self.targets_ = as_float_array(arrays["targets"], "targets", ndim=2)
         self.bandwidth_ = as_float_array(arrays["bandwidth"], "bandwidth", ndim=1)

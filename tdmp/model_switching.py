@@ -229,11 +229,13 @@ class ModelSwitching(Generalizer):
         bounds = self.bounds_
         return (np.atleast_2d(queries) - bounds[:, 0]) / (bounds[:, 1] - bounds[:, 0])
 
-    def _task_costs(self, queries, targets):
-        """(R, clearance) of the movements of ``targets`` at ``queries``."""
-        problem = self.problem_
+    def _task_costs(self, queries, targets, problem=None, cost_scales=None):
+        """(R, clearance) of the movements of ``targets`` at ``queries`` on ``problem``
+        (default the problem fitted on, and its cost scales)."""
+        if problem is None:
+            problem, cost_scales = self.problem_, self.cost_scales_
         weights, starts, goals = self.movement_parameters(problem, queries, targets)
-        costs = task_cost_values(problem, self.cost_scales_, queries, weights, starts, goals)
+        costs = task_cost_values(problem, cost_scales, queries, weights, starts, goals)
         paths = problem.dmp.rollout(weights, starts, goals, problem.times)
         return costs, problem.task.min_clearance(queries, paths)
 
@@ -661,19 +663,25 @@ class ModelSwitching(Generalizer):
         self.verified_ = bool(self.verified_min_clearance_ >= self.problem_.task.clearance)
 
     # ------------------------------------------------------------------ prediction
-    def _select(self, queries):
-        """(targets, model index, clearance) by the selection rule of the module docstring."""
-        if not hasattr(self, "problem_"):
-            raise TdmpError("model switching: a loaded model needs the problem to choose "
-                            "between its models; use generate(queries, problem)")
+    def _select(self, queries, problem=None):
+        """(targets, model index, clearance) by the selection rule of the module docstring,
+        the movements scored on ``problem`` (default the problem fitted on)."""
+        if problem is None:
+            if not hasattr(self, "problem_"):
+                raise TdmpError("model switching: a loaded model needs the problem to choose "
+                                "between its models; use generate(queries, problem)")
+            problem = self.problem_
+        # A loaded model has no cost scales: the problem's own (what fit computes).
+        cost_scales = self.__dict__.get("cost_scales_") or cost_normalisation(problem).scales
         n, k = len(queries), len(self.models_)
         allowed = local_support_prior(self._normalise(queries), self.centers_)
         all_targets = np.stack([model._predict_targets(queries) for model in self.models_])
         costs = np.empty((k, n))
         clearance = np.empty((k, n))
         for g in range(k):
-            costs[g], clearance[g] = self._task_costs(queries, all_targets[g])
-        feasible = clearance >= self.problem_.task.clearance
+            costs[g], clearance[g] = self._task_costs(queries, all_targets[g], problem,
+                                                      cost_scales)
+        feasible = clearance >= problem.task.clearance
         # Lexicographic: allowed and feasible, then feasible, then the largest clearance.
         score = np.where(feasible & allowed.T, costs, np.inf)
         fallback = np.where(feasible, costs, np.inf)
@@ -688,6 +696,10 @@ class ModelSwitching(Generalizer):
     def _predict_targets(self, queries):
         return self._select(queries)[0]
 
+    def _answer(self, queries, problem):
+        targets, choice, _ = self._select(queries, problem)
+        return targets, choice
+
     def _probe_targets(self, probe):
         # Selection needs the problem, which a model file does not hold: every local model's
         # prediction instead.
@@ -695,27 +707,6 @@ class ModelSwitching(Generalizer):
 
     def model_index(self, queries) -> np.ndarray:
         return self._select(self._queries(queries))[1]
-
-    def generate(self, queries, problem: Problem | None = None):
-        """As :meth:`tdmp.Generalizer.generate`; the selection between local models scores
-        their movements on ``problem`` (for this call only: the model keeps the problem it
-        was fitted on, or none after loading)."""
-        if problem is None:
-            return super().generate(queries)
-        self.check_compatible(problem)
-        saved = {name: self.__dict__[name] for name in ("problem_", "cost_scales_")
-                 if name in self.__dict__}
-        self.problem_ = problem
-        if "cost_scales_" not in saved:
-            self.cost_scales_ = cost_normalisation(problem).scales
-        try:
-            return super().generate(queries, problem)
-        finally:
-            for name in ("problem_", "cost_scales_"):
-                if name in saved:
-                    setattr(self, name, saved[name])
-                else:
-                    self.__dict__.pop(name, None)
 
     def summary(self) -> str:
         self._check_fitted()
@@ -765,11 +756,7 @@ class ModelSwitching(Generalizer):
                 "verified_min_clearance": self.verified_min_clearance_,
                 "fit_seconds": self.fit_seconds_}
 
-    def _restore(self, arrays) -> None:
-        self._arrays = arrays
-
-    def _restore_info(self, info: dict) -> None:
-        arrays = self._arrays
+    def _restore(self, arrays, info) -> None:
         labels = as_float_array(arrays["labels"], "labels", ndim=1)
         if np.any(labels != np.round(labels)) or np.any(labels < -1):
             raise TdmpError("labels: expected model indices (and -1 for outliers)")
@@ -792,8 +779,7 @@ class ModelSwitching(Generalizer):
             model.goal_regressed_ = self.goal_regressed_
             prefix = f"model{g}_"
             model._restore({key[len(prefix):]: value for key, value in arrays.items()
-                            if key.startswith(prefix)})
-            model._restore_info(entry["fitted"])
+                            if key.startswith(prefix)}, entry["fitted"])
             self.models_.append(model)
             self.cells_.append(as_float_array(arrays[f"cell{g}"], f"cell{g}",
                                               shape=(self.query_dim_, 2)))
@@ -818,4 +804,3 @@ class ModelSwitching(Generalizer):
         self.verified_ = bool(info["verified"])
         self.verified_min_clearance_ = float(info["verified_min_clearance"])
         self.fit_seconds_ = dict(info["fit_seconds"])
-        del self._arrays

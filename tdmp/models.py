@@ -107,11 +107,10 @@ def load_model(path) -> Generalizer:
             raise TdmpError(f"dimensions {model.dim_} (DMP) and {model.query_dim_} (query) "
                             f"must be within 1..1000")
         model.goal_regressed_ = bool(meta["goal_regressed"])
-        model._restore(arrays)
         info = meta.get("fitted", {})
         if not isinstance(info, dict):
             raise TdmpError(f"'fitted' is a {type(info).__name__}, expected an object")
-        model._restore_info(info)
+        model._restore(arrays, info)
         model._check_restored()
     except TdmpError as exc:
         raise TdmpError(f"{path}: corrupt model file ({exc})") from None

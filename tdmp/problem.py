@@ -32,7 +32,7 @@ from .validation import (
     format_point,
 )
 
-__all__ = ["Demonstrations", "Problem", "Task", "load_problem"]
+__all__ = ["Demonstrations", "Problem", "Task", "load_problem", "load_problem_file"]
 
 
 @dataclass
@@ -438,10 +438,27 @@ class Problem:
 def load_problem(path) -> Problem:
     """Execute a problem file and return its module-level ``problem``.
 
+    :func:`load_problem_file` gives the file's other names as well.
+
     Raises
     ------
     TdmpError
         If the file is missing, raises, or defines no :class:`Problem` named ``problem``.
+    """
+    return load_problem_file(path)["problem"]
+
+
+def load_problem_file(path) -> dict:
+    """Execute a problem file once and return its module namespace.
+
+    Its ``problem`` is checked to be a :class:`Problem`; the other names that
+    ``docs/contract.md`` describes (``TEST_QUERIES``, ``make_demonstrations``) are the
+    file's own.
+
+    Raises
+    ------
+    TdmpError
+        As :func:`load_problem`.
     """
     path = as_path(path, "problem file")
     check_input_file(path, "a problem file (.py)", missing="no such problem file")
@@ -462,8 +479,7 @@ def load_problem(path) -> Problem:
     if "problem" not in namespace:
         raise TdmpError(f"{path}: defines no module-level `problem` (expected "
                         f"problem = tdmp.Problem(...))")
-    problem = namespace["problem"]
-    if not isinstance(problem, Problem):
-        raise TdmpError(f"{path}: `problem` is a {type(problem).__name__}, expected "
-                        f"tdmp.Problem")
-    return problem
+    if not isinstance(namespace["problem"], Problem):
+        raise TdmpError(f"{path}: `problem` is a {type(namespace['problem']).__name__}, "
+                        f"expected tdmp.Problem")
+    return namespace

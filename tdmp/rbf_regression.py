@@ -157,7 +157,7 @@ class RBFNetwork(Generalizer):
                 "output_weights": self.output_weights_, "queries": self.queries_,
                 "targets": self.targets_}
 
-    def _restore(self, arrays) -> None:
+    def _restore(self, arrays, info) -> None:
         for key in ("centers", "precisions", "output_weights", "queries", "targets"):
             setattr(self, f"{key}_", as_float_array(arrays[key], key, ndim=2))
         self.n_kernels_ = self.centers_.shape[0]

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from .validation import TdmpError
 
-__all__ = ["SCENARIOS", "scenario_path"]
+__all__ = ["SCENARIOS", "load_scenario", "scenario_path"]
 
 #: Scenario name -> the paper's figures it reproduces.
 SCENARIOS = {
@@ -39,3 +39,11 @@ def scenario_path(name: str) -> Path:
             return candidate
     raise TdmpError(f"scenario {name!r}: problem file not found in the installation; "
                     f"reinstall tdmp")
+
+
+def load_scenario(name: str) -> dict:
+    """Scenario ``name``'s problem file, executed once: its namespace, with ``problem``,
+    ``TEST_QUERIES`` and ``make_demonstrations`` (see ``docs/contract.md``)."""
+    from .problem import load_problem_file
+
+    return load_problem_file(scenario_path(name))

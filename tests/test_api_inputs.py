@@ -108,7 +108,7 @@ def test_api_bad_input_is_one_line_tdmp_error(name):
 
 
 def test_numpy_error_state_set_by_a_problem_file_does_not_leak(tmp_path):
-    from bad_inputs import _custom
+    from tdmp.experiments.bad_inputs import _custom
 
     _custom(tmp_path, before="np.seterr(all='raise')")
     before = np.geterr()

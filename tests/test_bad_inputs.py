@@ -1,13 +1,28 @@
 """Every bad input of the catalogue: one line, no traceback, non-zero exit, no output file."""
 
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
-from bad_inputs import CASES
 
 import tdmp
 from tdmp.cli import main
+from tdmp.experiments import markers
+from tdmp.experiments.bad_inputs import CASES, table_row
+
+DOCS_PAGE = Path(__file__).resolve().parent.parent / "docs" / "bad_inputs.md"
+
+
+def _documented_rows() -> dict:
+    """docs/bad_inputs.md's table: case name -> its line."""
+    text = DOCS_PAGE.read_text(encoding="utf-8")
+    begin, end = markers("bad-inputs")
+    lines = text.split(begin)[1].split(end)[0].strip().splitlines()[2:]
+    return {line.split(" | ")[0][2:]: line for line in lines}
+
+
+DOCUMENTED = _documented_rows()
 
 
 def _snapshot(root):
@@ -40,11 +55,16 @@ def test_bad_input_gets_one_line_and_no_output(name, tmp_path, capsys):
     after = _snapshot(tmp_path)
     assert {p: after.get(p) for p in before} == before, f"{name} changed an input"
     assert not [p for p in after if p.name.endswith(".tmp")], f"{name} left a temporary file"
+    # What docs/bad_inputs.md says this case gets is what it gets.
+    row = table_row(name, argv[0], code, written, err.replace(str(tmp_path), "<tmp>"))
+    assert DOCUMENTED.get(name) == row, ("docs/bad_inputs.md is stale; rebuild it with "
+                                         "`tdmp experiment bad-inputs --docs docs`")
 
 
-def test_catalogue_has_the_round_two_kinds():
+def test_catalogue_has_the_round_two_kinds_and_the_docs_every_case():
     # 43 kinds before issue 14; its round adds the tester's kinds and at least 60 more.
     assert len(CASES) >= 43 + 60
+    assert sorted(DOCUMENTED) == sorted(CASES)
 
 
 def test_forced_solver_failures_are_reported():

@@ -3,9 +3,11 @@
 Each writes ``DIR/metrics.json``, ``DIR/table.md`` (a markdown table comparing the methods)
 and paper-style PNG figures. The implementations live in :mod:`.comparison` (KR, LWR,
 task-oriented and model switching over dense query grids), :mod:`.regression` (KR vs LWR,
-Figs. 2 and 3), :mod:`.switching` (model switching's task M-step vs its LWR M-step) and
-:mod:`.refinement` (the QP against PI2, PI^BB and PI^BB-CMA) and :mod:`.panda` (the Franka
-Panda, whole arm, checked on its meshes).
+Figs. 2 and 3), :mod:`.task` (KR, LWR and task-oriented, docs/task.md), :mod:`.switching`
+(model switching's task M-step vs its LWR M-step), :mod:`.refinement` (the QP against PI2,
+PI^BB and PI^BB-CMA), :mod:`.panda` (the Franka Panda, whole arm, checked on its meshes) and
+:mod:`.bad_inputs` (the catalogue of bad command-line inputs). Every table and figure in
+``docs/`` comes from one of them: ``tdmp experiment --all --docs docs`` rebuilds them all.
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ from pathlib import Path
 
 from ..validation import TdmpError, exception_line
 
-__all__ = ["EXPERIMENTS", "Experiment", "check_docs", "run_experiment", "update_docs"]
+__all__ = ["DOCUMENTED", "EXPERIMENTS", "Experiment", "check_docs", "run_experiment",
+           "update_docs"]
 
 
 @dataclass(frozen=True)
@@ -50,9 +53,15 @@ EXPERIMENTS = {
     "several-obstacles": Experiment("Fig. 11: several obstacles, 1-D goal query; KR, LWR, "
                                     "task-oriented, switching", "comparison",
                                     ("several_obstacles",)),
+    "task": Experiment("Figs. 4, 5 and 11: KR, LWR and task-oriented regression, with the "
+                       "imitation error; the table and figures of docs/task.md", "task",
+                       ("ellipse_outlier", "several_obstacles"), doc="task.md"),
+    "comparison": Experiment("Figs. 1, 6-11: KR, LWR, task-oriented and switching on every "
+                             "scenario above; the table and figures of docs/switching.md",
+                             "comparison", (), doc="switching.md"),
     "switching-m-step": Experiment("Model switching's M-step: eq. 18 task models inside EM vs "
                                    "RBF-LWR, on the paper's scenarios and a generated family",
-                                   "switching", ()),
+                                   "switching", (), doc="switching.md"),
     "panda": Experiment("Franka Panda (tdmp[robots]): KR, LWR, task-oriented and switching, "
                         "whole-arm clearance checked on the collision meshes", "panda",
                         ("panda_table", "panda_shelf"), doc="robots.md"),
@@ -60,7 +69,13 @@ EXPERIMENTS = {
                              "PI^BB-CMA on the paper's problems, crossing demos and a "
                              "generated family", "refinement", (),
                              doc="refinement.md"),
+    "bad-inputs": Experiment("The catalogue of bad command-line inputs and the one-line "
+                             "message each gets (docs/bad_inputs.md)", "bad_inputs", (),
+                             doc="bad_inputs.md"),
 }
+
+#: The experiments whose tables and figures make up ``docs/`` (``tdmp experiment --all``).
+DOCUMENTED = tuple(name for name, experiment in EXPERIMENTS.items() if experiment.doc)
 
 
 def run_experiment(name: str, out) -> dict:

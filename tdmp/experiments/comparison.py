@@ -10,13 +10,12 @@ Writes ``metrics.json``, ``table.md`` and one paper-style figure per scenario.
 
 Usage::
 
-    python scripts/experiment_switching.py [--out results/switching]
-    tdmp experiment singular [--out DIR]          # one scenario
+    tdmp experiment comparison [--out DIR] [--docs docs]   # every scenario: docs/switching.md
+    tdmp experiment singular [--out DIR]                   # one scenario
 """
 
 from __future__ import annotations
 
-import runpy
 import time
 from pathlib import Path
 
@@ -78,17 +77,25 @@ def goal_error(name, module, problem, queries, paths):
     return float(np.max(np.linalg.norm(paths[:, -1] - goals, axis=1)))
 
 
-def evaluate(name: str):
-    path = tdmp.scenarios.scenario_path(name)
-    problem = tdmp.load_problem(path)
-    module = runpy.run_path(str(path), run_name="tdmp_problem")
+def outlier_mask(module, problem) -> np.ndarray:
+    """True for the demonstrations a scenario plants as outliers (``OUTLIER_QUERY``)."""
+    if "OUTLIER_QUERY" not in module:
+        return np.zeros(problem.demos.n_demos, dtype=bool)
+    return np.all(np.isclose(problem.demos.queries, module["OUTLIER_QUERY"]), axis=1)
+
+
+def evaluate(name: str, methods=tuple(METHODS)):
+    module = tdmp.scenarios.load_scenario(name)
+    problem = module["problem"]
     tests = module["TEST_QUERIES"]
     planner_kwargs = {"outlier": False} if "OUTLIER_QUERY" in module else {}
     truth = problem.task.to_task_space(
         module["make_demonstrations"](tests, **planner_kwargs).trajectories)
+    clean = ~outlier_mask(module, problem)
+    demos = problem.task.to_task_space(problem.demos.trajectories)
     grid = scenario_grid(name, problem)
     results, models = {}, {}
-    for method in METHODS:
+    for method in methods:
         started = time.perf_counter()
         try:
             model = tdmp.make_estimator(method).fit(problem)
@@ -102,6 +109,7 @@ def evaluate(name: str):
         seconds = time.perf_counter() - started
         on_grid = model.generate(grid)
         at_tests = model.generate(tests)
+        at_demos = model.generate(problem.demos.queries)
         finite = np.isfinite(on_grid.min_clearance)
         shape = shape_error(name, module, tests, at_tests.task_trajectories)
         results[method] = {
@@ -113,6 +121,8 @@ def evaluate(name: str):
                                    else float("inf")),
             "models": len(model.models_) if method == "switching" else 1,
             "outliers": (model.outliers_.tolist() if method == "switching" else "-"),
+            "imitation_deviation": float(np.mean(max_deviation(
+                at_demos.task_trajectories[clean], demos[clean]))),
             "test_deviation": float(np.mean(max_deviation(at_tests.task_trajectories,
                                                           truth))),
             "goal_error": goal_error(name, module, problem, tests,
@@ -120,7 +130,7 @@ def evaluate(name: str):
             "shape_error": "-" if shape is None else f"{shape:.4f}",
             "fit_seconds": seconds, "model": model.summary()}
         models[method] = model
-    return problem, module, tests, truth, results, models, grid
+    return problem, module, tests, truth, results, models, grid, clean
 
 
 #: Colours of model switching's local models in the figures.
@@ -129,12 +139,12 @@ MODEL_COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:brown", "
 MAX_COLLIDING_SHOWN = 25
 
 
-def figure(name, problem, tests, truth, models, out: Path, filename: str | None = None,
-           grid=None) -> Path:
-    """One panel per method: demonstrations, the movements at sample queries (model
-    switching's coloured by local model), and the movements of the dense ``grid`` that
-    collide (the ones the table counts), in black."""
-    fig, axes = plt.subplots(1, len(METHODS), figsize=(4.5 * len(METHODS), 4.8), sharey=True)
+def figure(name, problem, tests, models, out: Path, filename: str | None = None,
+           grid=None, clean=None, methods=tuple(METHODS)) -> Path:
+    """One panel per method: demonstrations (planted outliers, where ``clean`` is False, in
+    red), the movements at sample queries (model switching's coloured by local model), and
+    the movements of the dense ``grid`` that collide (the ones the table counts), in black."""
+    fig, axes = plt.subplots(1, len(methods), figsize=(4.5 * len(methods), 4.8), sharey=True)
     shown = tests
     if name == "singular_obstacle":
         shown = np.concatenate([np.linspace(-5, 5, 11), [-0.02, 0.02]])[:, None]
@@ -143,15 +153,21 @@ def figure(name, problem, tests, truth, models, out: Path, filename: str | None 
         shown = np.stack([np.linspace(*problem.task.query_bounds[0], 9),
                           np.full(9, width)], axis=1)
     demos = problem.task.to_task_space(problem.demos.trajectories)
-    for ax, (method, (label, color)) in zip(axes, METHODS.items()):
+    if clean is None:
+        clean = np.ones(len(demos), dtype=bool)
+    for ax, method in zip(axes, methods):
+        label, color = METHODS[method]
         draw_obstacles(ax, problem.task.obstacles_for(shown[0]))
         if method not in models:
             ax.set_title(f"{SCENARIOS[name][0]}: {label} (fit failed)", fontsize=9)
             draw_paths(ax, demos, color="0.7", linewidth=0.8, endpoints=False)
             ax.set_aspect("equal")
             continue
-        draw_paths(ax, demos, color="0.7", linewidth=0.8, label="demonstrations",
+        draw_paths(ax, demos[clean], color="0.7", linewidth=0.8, label="demonstrations",
                    endpoints=False)
+        if not np.all(clean):
+            draw_paths(ax, demos[~clean], color="tab:red", linewidth=1.5,
+                       label="outlier demonstration", endpoints=False)
         generated = models[method].generate(shown)
         if method == "switching" and len(models[method].models_) > 1:
             index = generated.model_index
@@ -182,16 +198,19 @@ def figure(name, problem, tests, truth, models, out: Path, filename: str | None 
     return target
 
 
-def run(out, scenarios=None) -> dict:
-    """Evaluate ``scenarios`` (default all), write figures, metrics.json and table.md."""
+def run(out, scenarios=None, methods=tuple(METHODS), columns=COLUMNS,
+        prefix="switching") -> dict:
+    """Evaluate ``scenarios`` (default all) with ``methods``; write one figure per scenario
+    (``PREFIX_SCENARIO.png``), metrics.json and table.md (``columns``)."""
     out = ensure_directory(out)
     all_results = {}
     for name in scenarios or SCENARIOS:
-        problem, module, tests, truth, results, models, grid = evaluate(name)
+        problem, module, tests, truth, results, models, grid, clean = evaluate(name, methods)
         all_results[name] = results
-        print(f"wrote {figure(name, problem, tests, truth, models, out, grid=grid)}",
-              flush=True)
-    table = markdown_table(all_results, COLUMNS, lambda n: f"{n} ({SCENARIOS[n][0]})",
+        target = figure(name, problem, tests, models, out, f"{prefix}_{name}.png", grid=grid,
+                        clean=clean, methods=methods)
+        print(f"wrote {target}", flush=True)
+    table = markdown_table(all_results, columns, lambda n: f"{n} ({SCENARIOS[n][0]})",
                            lambda m: METHODS[m][0])
     write_results(out, all_results, table)
     print(table)

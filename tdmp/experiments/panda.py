@@ -15,7 +15,6 @@ Usage::
 
 from __future__ import annotations
 
-import runpy
 import time
 from pathlib import Path
 
@@ -122,9 +121,8 @@ def run(out, scenarios=None) -> dict:
     out = ensure_directory(out)
     all_results = {}
     for name in scenarios or SCENARIOS:
-        path = tdmp.scenarios.scenario_path(name)
-        problem = tdmp.load_problem(path)
-        target = runpy.run_path(str(path), run_name="tdmp_problem")["task_goal"]
+        module = tdmp.scenarios.load_scenario(name)
+        problem, target = module["problem"], module["task_goal"]
         arm = problem.task.task_space
         checker = MeshClearance(arm.urdf, arm.package_dirs, arm.joint_names,
                                 problem.task.obstacles, frozen=arm.frozen)

@@ -12,7 +12,6 @@ Usage::
 
 from __future__ import annotations
 
-import runpy
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -36,9 +35,8 @@ COLUMNS = [("loo_weight_error", "LOO weight err. (rel.)", "{:.3g}"),
 
 
 def run_scenario(name: str):
-    path = tdmp.scenarios.scenario_path(name)
-    problem = tdmp.load_problem(path)
-    module = runpy.run_path(str(path), run_name="tdmp_problem")
+    module = tdmp.scenarios.load_scenario(name)
+    problem = module["problem"]
     test_queries = module["TEST_QUERIES"]
     truth = module["make_demonstrations"](test_queries)
     results, models = {}, {}

@@ -1,10 +1,15 @@
-"""A catalogue of bad inputs to the command line, shared by the test and the docs table.
+"""The catalogue of bad inputs to the command line: the table of ``docs/bad_inputs.md``.
 
 Each case is ``(name, build)``: ``build(tmp)`` writes whatever files the case needs into the
 directory ``tmp`` and returns the command-line arguments; the output files a case could write
-are ``tmp/out*``. ``scripts/bad_inputs_table.py`` runs them all and writes
-``docs/bad_inputs.md``; ``tests/test_bad_inputs.py`` checks every one gets a single line on
-stderr, no traceback, a non-zero exit and no output file.
+are ``tmp/out*``. ``tdmp experiment bad-inputs --docs docs`` runs them all (:func:`run`) and
+writes the table; ``tests/test_bad_inputs.py`` checks that every one gets a single line on
+stderr, no traceback, a non-zero exit and no output file, and that the table says what the
+command line says today.
+
+Usage::
+
+    tdmp experiment bad-inputs [--out DIR] [--docs docs]
 """
 
 from __future__ import annotations
@@ -1099,3 +1104,65 @@ def case_experiment_list_with_a_name(tmp):
 
 CASES = {name[len("case_"):].replace("_", " "): function
          for name, function in sorted(globals().items()) if name.startswith("case_")}
+
+
+# ---------------------------------------------------------------- the table
+def run_case(build) -> tuple[str, object, list[str], str]:
+    """Run one case in a fresh temporary directory: (command, exit code, output files
+    left, stderr with the directory shown as ``<tmp>``). The environment and the working
+    directory are restored afterwards (some cases change them, as a problem file may)."""
+    import contextlib
+    import os
+    import tempfile
+
+    from ..cli import main
+
+    environment, cwd = os.environ.copy(), os.getcwd()
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            with contextlib.redirect_stdout(io.StringIO()):
+                argv = build(Path(tmp))
+            err = io.StringIO()
+            with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+                try:
+                    code = main(argv)
+                except SystemExit as exc:           # argparse exits directly
+                    code = exc.code
+            written = sorted(p.name for p in Path(tmp).glob("out*")
+                             if p.is_file() or (p.is_dir() and any(p.iterdir())))
+            return argv[0], code, written, err.getvalue().strip().replace(tmp, "<tmp>")
+    finally:
+        os.environ.clear()
+        os.environ.update(environment)
+        os.chdir(cwd)
+
+
+def table_row(name: str, command: str, code, written, message: str) -> str:
+    """The case's line in the table."""
+    cell = message.replace("|", "\\|")
+    return (f"| {name} | `tdmp {command}` | {code} | {'yes' if written else 'none'} | "
+            f"{cell} |")
+
+
+def run(out, scenarios=None) -> dict:
+    """Run every case; write ``metrics.json`` (per case: command, exit code, message) and
+    ``table.md``. A case that is not handled cleanly (exit 0, an output file left, or not
+    one line) stops the run with its name."""
+    from ..io import ensure_directory
+    from ..reporting import write_results
+    from ..validation import TdmpError
+
+    out = ensure_directory(out)
+    rows = ["| bad input | command | exit | output file | message |", "|---|---|---|---|---|"]
+    results = {}
+    for name, build in CASES.items():
+        command, code, written, message = run_case(build)
+        if code in (0, None) or written or len(message.splitlines()) != 1:
+            raise TdmpError(f"bad input {name!r} is not handled cleanly (exit {code}, output "
+                            f"{written}, message {message!r})")
+        results[name] = {"command": command, "exit": code, "message": message}
+        rows.append(table_row(name, command, code, written, message))
+    table = "\n".join(rows) + "\n"
+    write_results(out, results, table)
+    print(f"{len(CASES)} bad inputs, each one line and no output file")
+    return results
