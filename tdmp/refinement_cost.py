@@ -10,18 +10,11 @@ distance of their weights from the mean, as in the task-oriented NLP), R the tas
 :class:`tdmp.TaskCost` with the task-oriented regression's normalisation, and w_hat an optional
 model prediction (eq. 28). Constraint: signed distance >= clearance at every rollout sample.
 
-A is the *arrival* term, not in the paper: the DMP reaches its goal only asymptotically, and
-a refinement that reshapes the late forcing term can leave the movement short of its goal or
-still moving at the last sample T. With L_q the demonstrations' mean path length in DMP space
-and tau the movement's duration,
-
-    A(w) = end_weight * ||y_T - g||^2 / L_q^2  +  end_velocity_weight * ||tau ydot_T||^2 / L_q^2,
-
-both dimensionless (tau ydot_T / L_q is the final speed relative to the mean speed). A is
-affine-quadratic in w (the rollout is affine), so the QP's Gauss-Newton model of it is exact.
-The defaults (:data:`END_WEIGHT`, :data:`END_VELOCITY_WEIGHT`) make an end error of 1 % of
-the path cost 0.1 (against r = 0.5 at a demonstration) and a final speed of 10 % of the mean
-speed as much.
+A is the *arrival* term of :class:`tdmp.task_cost.Arrival` (not in the paper: it keeps a
+reshaped late forcing term from leaving the movement short of its goal or still moving at the
+last sample). It is a convex quadratic in w (the rollout is affine), so the QP's Gauss-Newton
+model of it is exact; its defaults make an end error of 1 % of the path cost 0.1, against
+r = 0.5 at a demonstration.
 
 Everything is evaluated through :meth:`tdmp.TaskCost.residuals`: the QP refinement linearises
 the residuals (Gauss-Newton; :class:`Linearisation`, with CasADi differentiating the residuals
@@ -40,16 +33,18 @@ import casadi as ca
 import numpy as np
 
 from .params import Parameterised
-from .task_cost import mean_path_length, task_cost_terms
+from .task_cost import (
+    END_VELOCITY_WEIGHT,
+    END_WEIGHT,
+    Arrival,
+    dmp_path_length,
+    mean_path_length,
+    task_cost_terms,
+)
 from .validation import TdmpError, as_float_array, check_fraction, check_positive
 
 __all__ = ["CostNormalisation", "DemoCost", "Linearisation", "RefinementResult", "Refiner",
            "ResidualJacobian", "cost_normalisation", "penetration_rows"]
-
-#: Default weight of the end-point error in the arrival term A (module docstring).
-END_WEIGHT = 1000.0
-#: Default weight of the final velocity in the arrival term A.
-END_VELOCITY_WEIGHT = 10.0
 
 
 @dataclass(frozen=True)
@@ -133,8 +128,7 @@ def cost_normalisation(problem, weights: np.ndarray | None = None) -> CostNormal
         weights = problem.demo_weights()
     paths = problem.task.to_task_space(demos.trajectories)
     length = mean_path_length(paths)
-    dmp_length = (length if problem.task.task_space is None
-                  else mean_path_length(demos.trajectories))
+    dmp_length = dmp_path_length(problem)
     scales = problem.task.cost.scales(
         task_cost_terms(problem, demos.queries, weights, demos.trajectories[:, 0],
                         demos.trajectories[:, -1]), length)
@@ -191,7 +185,11 @@ class DemoCost:
                             np.asarray(pull_target, dtype=float).reshape(self.shape))
         if self.pull > 0 and self.pull_target is None:
             raise TdmpError("refinement pull > 0 needs a pull_target (w_hat of eq. 28)")
-        self._set_arrival(end_weight, end_velocity_weight)
+        self._set_arrival(Arrival(check_positive(end_weight, "refinement end_weight",
+                                                 allow_zero=True),
+                                  check_positive(end_velocity_weight,
+                                                 "refinement end_velocity_weight",
+                                                 allow_zero=True)))
 
     def _setup(self, problem, index, query, start, goal, normalisation, beta,
                demo_weights) -> None:
@@ -211,20 +209,19 @@ class DemoCost:
         self.rows = problem.task.constraint_rows(query)
         self.obstacles = self.rows.obstacles
         self.factors = problem.task.cost.factors(normalisation.scales)
-        self._set_arrival(0.0, 0.0)
+        self._set_arrival(Arrival(0.0, 0.0))
 
-    def _set_arrival(self, end_weight: float, end_velocity_weight: float) -> None:
-        """sqrt(weight) / L_q (times tau for the velocity): the arrival residuals' factors."""
-        self.end_weight = check_positive(end_weight, "refinement end_weight", allow_zero=True)
-        self.end_velocity_weight = check_positive(end_velocity_weight,
-                                                  "refinement end_velocity_weight",
-                                                  allow_zero=True)
+    def _set_arrival(self, weights: Arrival) -> None:
+        """The arrival term with the weights of ``weights``, on this problem's scales (L_q
+        from the normalisation, tau from the times)."""
         times = self.problem.times
-        length = self.normalisation.dmp_length
-        self.arrival_factors = (np.sqrt(self.end_weight) / length,
-                                np.sqrt(self.end_velocity_weight) * float(times[-1] - times[0])
-                                / length)
-        self.has_arrival = self.end_weight > 0 or self.end_velocity_weight > 0
+        self.arrival = Arrival(weights.end_weight, weights.end_velocity_weight,
+                               length=self.normalisation.dmp_length,
+                               duration=float(times[-1] - times[0]))
+        self.end_weight = self.arrival.end_weight
+        self.end_velocity_weight = self.arrival.end_velocity_weight
+        self.arrival_factors = self.arrival.factors
+        self.has_arrival = self.arrival.active
 
     def arrival_residuals(self, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
         """Residuals of the arrival term A: ||result||^2 = A.
@@ -239,16 +236,14 @@ class DemoCost:
         ndarray, shape (..., 2 d), or (..., 0) without an arrival term
             The end-point error, then the final velocity, each times its factor.
         """
-        if not self.has_arrival:
-            return np.zeros(positions.shape[:-2] + (0,))
-        end, speed = self.arrival_factors
-        return np.concatenate([(positions[..., -1, :] - self.goal) * end,
-                               velocities[..., -1, :] * speed], axis=-1)
+        return self.arrival.residuals(positions[..., -1, :], velocities[..., -1, :],
+                                      self.goal)
 
     @classmethod
     def at_query(cls, problem, query, normalisation: CostNormalisation, *,
-                 beta: float = 1.0) -> DemoCost:
-        """The task-cost part of r at any query (start, goal and obstacles from the task).
+                 beta: float = 1.0, arrival: Arrival | None = None) -> DemoCost:
+        """The task-cost part of r at any query (start, goal and obstacles from the task),
+        with the arrival term's weights of ``arrival`` (default none).
 
         For the task-oriented fit's Gauss-Newton steps (:mod:`tdmp.task_strategy`): only
         :meth:`weighted_residuals`, :meth:`residual_jacobian` and :meth:`linearisation` are
@@ -264,6 +259,8 @@ class DemoCost:
         cost._setup(problem, None, np.asarray(query, dtype=float), task.start_for(query), goal,
                     normalisation, beta, np.zeros((problem.demos.dim, problem.dmp.n_basis)))
         cost.alpha = 0.0
+        if arrival is not None:
+            cost._set_arrival(arrival)
         return cost
 
     # ------------------------------------------------------------------ numpy

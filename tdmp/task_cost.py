@@ -20,13 +20,100 @@ import numpy as np
 
 from .validation import TdmpError, as_float_array, call_user_function, check_positive
 
-__all__ = ["TaskCost", "mean_path_length", "task_cost_terms", "task_cost_values"]
+__all__ = ["Arrival", "TaskCost", "dmp_path_length", "mean_path_length", "task_cost_terms",
+           "task_cost_values"]
+
+#: Default weight of the end-point error in the arrival term (:class:`Arrival`).
+END_WEIGHT = 1000.0
+#: Default weight of the final velocity in the arrival term.
+END_VELOCITY_WEIGHT = 10.0
+#: The task-oriented fit's defaults. There A is part of each constrained query's task cost,
+#: inside beta * (mean over the queries), so it needs larger weights than the refinement's.
+#: On ten generated one-sided problems (seeds 900-909; the largest over a dense grid):
+#: without A a movement ended 20 % of the path length from its goal at 1.4x the mean speed;
+#: the refinement's weights left 0.8 % and 12 %; these 0.07 % and 2.8 %, with the same
+#: imitation error and total fit time (a final-velocity weight of 1e3 made the SCP need 7x
+#: as long on one problem for 1 %).
+FIT_END_WEIGHT = 1e5
+#: The task-oriented fit's default weight of the final velocity.
+FIT_END_VELOCITY_WEIGHT = 100.0
 
 
 def mean_path_length(paths: np.ndarray) -> float:
     """Mean polyline length of paths (M, T, c): the length scale of the task cost's terms,
     of clearance margins and of the refinement's arrival term."""
     return float(np.mean(np.linalg.norm(np.diff(paths, axis=1), axis=2).sum(axis=1)))
+
+
+def dmp_path_length(problem) -> float:
+    """L_q: the demonstrations' mean path length in DMP space (joint space for an arm), the
+    arrival term's scale."""
+    return mean_path_length(problem.demos.trajectories)
+
+
+@dataclass(frozen=True)
+class Arrival:
+    """The arrival term A, not in the paper: the DMP reaches its goal only asymptotically.
+
+    A movement whose late forcing term was reshaped (by the refinement, or by the
+    task-oriented fit's pull away from the demonstrations) can stop short of its goal or still
+    be moving at the last sample T. With L_q the demonstrations' mean path length in DMP
+    space and tau the movement's duration,
+
+        A = end_weight * ||y_T - g||^2 / L_q^2 + end_velocity_weight * ||tau ydot_T||^2 / L_q^2,
+
+    both dimensionless (tau ydot_T / L_q is the final speed relative to the mean speed).
+    The rollout is affine in the weights, so A is a convex quadratic in them. The defaults
+    (:data:`END_WEIGHT`, :data:`END_VELOCITY_WEIGHT`) make an end error of 1 % of the path
+    cost 0.1, and a final speed of 10 % of the mean speed as much.
+
+    Parameters
+    ----------
+    end_weight, end_velocity_weight : float
+        0 switches a part off.
+    length : float
+        L_q (:func:`dmp_path_length`).
+    duration : float
+        tau, the movement's duration.
+    """
+
+    end_weight: float = END_WEIGHT
+    end_velocity_weight: float = END_VELOCITY_WEIGHT
+    length: float = 1.0
+    duration: float = 1.0
+
+    def __post_init__(self):
+        for name in ("end_weight", "end_velocity_weight"):
+            object.__setattr__(self, name, check_positive(getattr(self, name), name,
+                                                          allow_zero=True))
+        object.__setattr__(self, "length", max(float(self.length), 1e-12))
+
+    @property
+    def active(self) -> bool:
+        return self.end_weight > 0 or self.end_velocity_weight > 0
+
+    @property
+    def factors(self) -> tuple[float, float]:
+        """sqrt(end_weight) / L_q and sqrt(end_velocity_weight) tau / L_q: the residuals'
+        factors."""
+        return (float(np.sqrt(self.end_weight)) / self.length,
+                float(np.sqrt(self.end_velocity_weight)) * self.duration / self.length)
+
+    def residuals(self, end_position, end_velocity, goal):
+        """Residuals whose sum of squares is A: the end-point error, then the final
+        velocity, each times its factor.
+
+        numpy: ``end_position``, ``end_velocity`` (..., d) and ``goal`` (d,) or (..., d) give
+        (..., 2 d), or (..., 0) when inactive. CasADi: columns (d x 1) give a column (2 d x 1).
+        """
+        end, speed = self.factors
+        if _is_casadi(end_position) or _is_casadi(end_velocity) or _is_casadi(goal):
+            import casadi as ca
+
+            return ca.vertcat((end_position - goal) * end, end_velocity * speed)
+        if not self.active:
+            return np.zeros(np.shape(end_position)[:-1] + (0,))
+        return np.concatenate([(end_position - goal) * end, end_velocity * speed], axis=-1)
 
 
 def _is_casadi(value) -> bool:

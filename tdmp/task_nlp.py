@@ -19,9 +19,10 @@ weights 9.2 s (41 iterations), features 34 s (113 iterations, the bilinear form 
 IPOPT), none 42-50 s (its MX Hessian evaluation dominates). See docs/benchmarks.md.
 
 Cost: alpha * mean_i ||W_i - W_i^demo||^2, relative to the demonstrations' own spread, plus
-beta * mean_j R(W_j) over all constrained queries (R from :class:`tdmp.TaskCost`), alpha =
-1 - beta. Constraints: the rows of :mod:`tdmp.constraints` (obstacle distances of the task
-space's collision geometry, joint limits) >= clearance at the chosen rollout points of each
+beta * mean_j (R(W_j) + A(W_j)) over all constrained queries (R from :class:`tdmp.TaskCost`,
+A the arrival term of :class:`tdmp.task_cost.Arrival`, not in the paper), alpha = 1 - beta.
+Constraints: the rows of :mod:`tdmp.constraints` (obstacle distances of the task space's
+collision geometry, joint limits) >= clearance at the chosen rollout points of each
 constrained query.
 
 Rollouts are the DMP's :class:`tdmp.RolloutMap` matrices as constant ``DM`` blocks times the
@@ -109,6 +110,8 @@ class TaskNLP:
     imitation_scale : float
         Factor that turns the mean squared distance of the scaled coordinates into the
         relative imitation error (1 = as far from the demonstrations as their mean is).
+    arrival : tdmp.task_cost.Arrival, optional
+        The arrival term added to each constrained query's task cost (default none).
     max_iterations : int
         IPOPT's iteration limit (``max_iter``).
     """
@@ -118,7 +121,7 @@ class TaskNLP:
                  cost_scales: dict, clearance: float, optimize_kernels: bool = True,
                  ridge: float = NLP_RIDGE, lift: str = "weights", kernel_anchor=None,
                  kernel_proximity: float = 0.0, max_log_precision: float = np.log(1e5),
-                 imitation_scale: float = 1.0, max_iterations: int = 500):
+                 imitation_scale: float = 1.0, arrival=None, max_iterations: int = 500):
         self.problem = problem
         self.queries = queries
         self.n = n_kernels
@@ -138,6 +141,7 @@ class TaskNLP:
         self.kernel_proximity = kernel_proximity
         self.max_log_precision = max_log_precision
         self.imitation_scale = imitation_scale
+        self.arrival = arrival
         self.max_iterations = int(max_iterations)
         self.goal_regressed = problem.task.goal is None
         started = time.perf_counter()
@@ -190,6 +194,9 @@ class TaskNLP:
         problem, n, k, p = self.problem, self.n, self.k, self.p
         rollout_map = problem.dmp.rollout_map(problem.times)
         position_matrix = rollout_map.matrix[0]
+        end_position, end_velocity = (ca.DM(rollout_map.matrix[order][-1:])
+                                      for order in (0, 1))
+        arrival = self.arrival if self.arrival is not None and self.arrival.active else None
         # ||A x||^2 == ||R x||^2 for A = QR: the acceleration cost through the small
         # triangular factor instead of all T rows of the acceleration map.
         acceleration_matrix = ca.DM(np.linalg.qr(rollout_map.matrix[2], mode="r"))
@@ -237,6 +244,10 @@ class TaskNLP:
                 accelerations = ca.mtimes(acceleration_matrix, block.T)
                 terms = cost.raw_terms(item.query, times, accelerations, positions, distances)
                 task_cost = task_cost + cost.combine(terms, self.cost_scales)
+                if arrival is not None:
+                    task_cost = task_cost + ca.sumsqr(arrival.residuals(
+                        ca.mtimes(end_position, block.T).T,
+                        ca.mtimes(end_velocity, block.T).T, block[:, -1]))
             if item.target is not None:
                 imitation = imitation + ca.sumsqr(w - ca.DM(item.target))
                 n_train += 1

@@ -22,7 +22,14 @@ import numpy as np
 
 from .grid import query_grid
 from .rbf_regression import RBFNetwork, RBFRegression
-from .task_cost import mean_path_length, task_cost_terms
+from .task_cost import (
+    FIT_END_VELOCITY_WEIGHT,
+    FIT_END_WEIGHT,
+    Arrival,
+    dmp_path_length,
+    mean_path_length,
+    task_cost_terms,
+)
 from .task_nlp import LIFT_MODES, LOG_PRECISION_LOWER, NLP_RIDGE, ConstrainedQuery, NLPSolution
 from .task_strategy import FitContext, TaskFitStrategy
 from .validation import (
@@ -135,6 +142,12 @@ class TaskOrientedRegression(RBFNetwork):
         (LWR's initial kernels are max_sharpness times wider). Without this bound the NLP can
         switch sharply between two verification queries and cross an obstacle in between;
         the verification grid is made fine enough (four queries per narrowest width).
+    end_weight, end_velocity_weight : float
+        Weights of the arrival term A (:class:`tdmp.task_cost.Arrival`, not in the paper)
+        added to the task cost of every constrained query: eq. 18 alone lets a movement stop
+        short of its goal or arrive still moving where the fit pulls its weights away from
+        the demonstrations. 0 switches a part off (the paper's cost). The defaults
+        (:data:`tdmp.task_cost.FIT_END_WEIGHT`, ``FIT_END_VELOCITY_WEIGHT``) say why.
 
     Attributes
     ----------
@@ -176,7 +189,8 @@ class TaskOrientedRegression(RBFNetwork):
                  require_verified: bool = True, max_iterations: int = 500,
                  kernel_proximity: float = 0.1, lift: str = "weights",
                  weight_basis: str | int = "demos+smooth", smooth_directions: int = 3,
-                 max_sharpness: float = 4.0):
+                 max_sharpness: float = 4.0, end_weight: float = FIT_END_WEIGHT,
+                 end_velocity_weight: float = FIT_END_VELOCITY_WEIGHT):
         self.n_kernels = _optional_count(n_kernels, "n_kernels")
         self.beta = check_fraction(beta, "TaskOrientedRegression beta", below_one=True,
                                    why=" (alpha = 1 - beta weights imitation)")
@@ -226,6 +240,10 @@ class TaskOrientedRegression(RBFNetwork):
         self.smooth_directions = check_positive(smooth_directions,
                                                 "TaskOrientedRegression smooth_directions",
                                                 integer=True, allow_zero=True)
+        self.end_weight = check_positive(end_weight, "TaskOrientedRegression end_weight",
+                                         allow_zero=True)
+        self.end_velocity_weight = check_positive(
+            end_velocity_weight, "TaskOrientedRegression end_velocity_weight", allow_zero=True)
 
 
     def solve_counts(self) -> dict:
@@ -350,7 +368,10 @@ class TaskOrientedRegression(RBFNetwork):
             return self._add_violations(items, grid, grid_profile, task.clearance,
                                         clearance + band, constrained)
 
+        arrival = Arrival(self.end_weight, self.end_velocity_weight,
+                          length=dmp_path_length(problem), duration=float(times[-1] - times[0]))
         nlp_settings = dict(beta=self.beta, cost_scales=self.cost_scales_, clearance=clearance,
+                            arrival=arrival,
                             lift=self.lift, kernel_anchor=(initial_centers, initial_logp),
                             kernel_proximity=self.kernel_proximity,
                             max_log_precision=max_log_precision,
@@ -359,7 +380,7 @@ class TaskOrientedRegression(RBFNetwork):
         context = FitContext(problem=problem, n_train=m, n_kernels=n, mean=mean, basis=basis,
                              imitation_scale=imitation_scale, beta=self.beta, ridge=NLP_RIDGE,
                              cost_scales=self.cost_scales_, length=length,
-                             clearance=clearance,
+                             clearance=clearance, arrival=arrival,
                              initial=initial_guess, items=items, grid=grid,
                              nlp_settings=nlp_settings, verify=verify,
                              add_violations=add_violations)
@@ -480,21 +501,12 @@ class TaskOrientedRegression(RBFNetwork):
         return super()._fitted_arrays() | {"collocation_queries": self.collocation_queries_,
                                            "verification_grid": self.verification_grid_}
 
-    def _restore(self, arrays) -> None:
-        super()._restore(arrays)
+    def _restore(self, arrays, info) -> None:
+        super()._restore(arrays, info)
         self.collocation_queries_ = as_float_array(arrays["collocation_queries"],
                                                    "collocation_queries", ndim=2)
         self.verification_grid_ = as_float_array(arrays["verification_grid"],
                                                  "verification_grid", ndim=2)
-
-    def _fitted_info(self) -> dict:
-        return {"verified": self.verified_, "kernels_optimized": self.kernels_optimized_,
-                "verified_min_clearance": (None if not np.isfinite(self.verified_min_clearance_)
-                                           else self.verified_min_clearance_),
-                "rounds": _json_records(self.rounds_), "phases": _json_records(self.phases_),
-                "cost_scales": self.cost_scales_}
-
-    def _restore_info(self, info: dict) -> None:
         self.verified_ = bool(info["verified"])
         self.kernels_optimized_ = bool(info["kernels_optimized"])
         value = info["verified_min_clearance"]
@@ -504,3 +516,10 @@ class TaskOrientedRegression(RBFNetwork):
         self.phases_ = [{key: (-np.inf if v is None else v) for key, v in p.items()}
                         for p in info.get("phases", [])]
         self.cost_scales_ = dict(info["cost_scales"])
+
+    def _fitted_info(self) -> dict:
+        return {"verified": self.verified_, "kernels_optimized": self.kernels_optimized_,
+                "verified_min_clearance": (None if not np.isfinite(self.verified_min_clearance_)
+                                           else self.verified_min_clearance_),
+                "rounds": _json_records(self.rounds_), "phases": _json_records(self.phases_),
+                "cost_scales": self.cost_scales_}

@@ -171,6 +171,8 @@ class FitContext:
         Mean task-space path length of the demonstrations.
     clearance : float
         Clearance required in the optimisation (the task's plus the safety margin).
+    arrival : tdmp.task_cost.Arrival
+        The arrival term added to every constrained query's task cost.
     initial : tuple
         LWR's (centers, log-precisions, coordinates), normalised.
     items : list of ConstrainedQuery
@@ -198,6 +200,7 @@ class FitContext:
     cost_scales: dict
     length: float
     clearance: float
+    arrival: object
     initial: tuple
     items: list
     grid: np.ndarray
@@ -226,7 +229,8 @@ class _QueryLinearisations:
         self.normalisation = CostNormalisation(
             scales=context.cost_scales, length=context.length, weight_spread=1.0,
             demo_weights=np.zeros((1, context.problem.demos.dim,
-                                   context.problem.dmp.n_basis)))
+                                   context.problem.dmp.n_basis)),
+            dmp_length=context.arrival.length)
         self.by_query: dict[bytes, object] = {}
         self.jacobians: dict[tuple, object] = {}
 
@@ -235,7 +239,7 @@ class _QueryLinearisations:
         found = self.by_query.get(key)
         if found is None:
             cost = DemoCost.at_query(self.context.problem, item.query, self.normalisation,
-                                     beta=1.0)
+                                     beta=1.0, arrival=self.context.arrival)
             signature = cost.signature()
             jacobian = self.jacobians.get(signature)
             if jacobian is None:
@@ -250,7 +254,8 @@ class FixedKernelSCP:
     The variable is x = vec(eta) (N x r, row-major). The objective is the NLP's:
     a * sum_i ||eta' phi_i - t_i||^2 + s * sum_j ||e_j||^2 + rho * ||eta||^2, with
     a = (1 - beta) imitation_scale / M, s = beta / (number of constrained queries), e_j the
-    weighted task-cost residuals of query j and rho the NLP's ridge.
+    weighted task-cost residuals of query j and its arrival residuals (||e_j||^2 = R_j + A_j)
+    and rho the NLP's ridge.
     """
 
     def __init__(self, context: FitContext, centers: np.ndarray, log_precisions: np.ndarray,

@@ -229,3 +229,69 @@ def test_elastic_qp_matches_its_closed_form(scale):
     step = FixedKernelSCP._solve_elastic_qp(hessian, gradient, rows, np.array([3.0, 0.5]),
                                             2.0)
     np.testing.assert_allclose(step, [2.0, -0.25], atol=1e-6)
+
+
+def test_arrival_term_in_the_fit_is_the_closed_form_in_both_backends(monkeypatch,
+                                                                      small_one_sided):
+    """The arrival term A (tdmp.task_cost.Arrival) the fit adds to every constrained query's
+    task cost, recomputed from a plain DMP rollout: end_weight ||y_T - g||^2 / L^2 +
+    end_velocity_weight ||tau ydot_T||^2 / L^2, times beta / (constrained queries). Both the
+    SCP's objective and the NLP's change by exactly that when A is switched off."""
+    import dataclasses
+
+    from tdmp.task_cost import Arrival
+
+    problem = small_one_sided.problem
+    captured = capture_strategy(monkeypatch)
+    model = tdmp.TaskOrientedRegression(optimize_kernels=False, end_weight=50.0,
+                                        end_velocity_weight=3.0).fit(problem)
+    strategy = captured[-1]
+    context, items = strategy.context, strategy.outcome.items
+    centers, log_precisions, eta = strategy.outcome.solution
+    queries = np.stack([item.query for item in items])
+    weights, _ = model.predict(queries)
+    positions, velocities = problem.dmp.rollout(weights, problem.starts(queries),
+                                                problem.goals(queries), problem.times,
+                                                derivatives=True)[:2]
+    length = np.mean([np.sum(np.linalg.norm(np.diff(t, axis=0), axis=1))
+                      for t in problem.demos.trajectories])
+    tau = problem.times[-1] - problem.times[0]
+    expected = context.beta / len(items) * np.sum(
+        50.0 * np.sum((positions[:, -1] - problem.goals(queries)) ** 2, axis=1) / length**2
+        + 3.0 * np.sum((tau * velocities[:, -1]) ** 2, axis=1) / length**2)
+    assert expected > 0
+    without = dataclasses.replace(context, arrival=Arrival(0.0, 0.0, length=length))
+
+    def scp_value(ctx):
+        scp = FixedKernelSCP(ctx, centers, log_precisions, sides=strategy.sides)
+        return scp._terms(eta, items, scp.features(items), False)["value"]
+
+    def nlp_value(ctx):
+        nlp = TaskNLP(problem, items, ctx.n_kernels, ctx.mean, ctx.basis,
+                      optimize_kernels=False, **ctx.nlp_settings)
+        lifted = nlp.initial_lifted(centers, log_precisions, eta)
+        x = np.concatenate([np.ravel(v, order="F") for v in (centers, log_precisions, eta,
+                                                              lifted)])
+        return float(ca.Function("f", [nlp.nlp["x"]], [nlp.nlp["f"]])(x))
+
+    assert scp_value(context) - scp_value(without) == pytest.approx(expected, rel=1e-6)
+    without_nlp = dataclasses.replace(
+        without, nlp_settings=context.nlp_settings | {"arrival": without.arrival})
+    assert nlp_value(context) - nlp_value(without_nlp) == pytest.approx(expected, rel=1e-6)
+
+
+def test_task_fit_arrives_at_its_goals_across_the_domain(small_one_sided):
+    """With the default arrival term every movement of a dense grid ends within 0.1 % of
+    the path length of its goal and at under 2 % of the mean speed."""
+    problem = small_one_sided.problem
+    model = tdmp.TaskOrientedRegression().fit(problem)
+    grid = query_grid(problem.task.query_bounds, 101)
+    generated = model.generate(grid)
+    length = np.mean([np.sum(np.linalg.norm(np.diff(t, axis=0), axis=1))
+                      for t in problem.demos.trajectories])
+    _, velocities = problem.dmp.rollout(generated.weights, generated.starts, generated.goals,
+                                        problem.times, derivatives=True)[:2]
+    tau = problem.times[-1] - problem.times[0]
+    end_error = np.linalg.norm(generated.trajectories[:, -1] - generated.goals, axis=1)
+    assert end_error.max() <= 1e-3 * length
+    assert np.linalg.norm(velocities[:, -1], axis=1).max() * tau <= 0.02 * length
