@@ -181,18 +181,26 @@ def figure(name, problem, tests, models, out: Path, filename: str | None = None,
         if grid is not None:
             dense = models[method].generate(grid)
             colliding = np.flatnonzero(dense.min_clearance < 0)
+            colliding_label = f"colliding: {colliding.size} of {len(grid)} grid queries"
+            if problem.task.query_dim == 2:
+                # Only the grid's row at the drawn obstacle's size: the others collide with
+                # obstacles that are not drawn.
+                row = np.isclose(grid[:, 1], grid[np.argmin(np.abs(grid[:, 1] - width)), 1])
+                colliding_label += (f"; drawn: the {int(np.sum(row[colliding]))} at q1 = "
+                                    f"{grid[row][0, 1]:.3g}")
+                colliding = colliding[row[colliding]]
             if colliding.size:
                 drawn = colliding[np.linspace(0, colliding.size - 1,
                                               min(colliding.size, MAX_COLLIDING_SHOWN)
                                               ).astype(int)]
+                if drawn.size < colliding.size:
+                    colliding_label += f" ({drawn.size} of them drawn)"
                 draw_paths(ax, dense.task_trajectories[drawn], color="k", linewidth=1.0,
-                           endpoints=False,
-                           label=f"colliding: {colliding.size} of {len(grid)} grid queries"
-                                 + (f" ({drawn.size} drawn)" if drawn.size < colliding.size
-                                    else ""))
+                           endpoints=False, label=colliding_label)
         ax.set_title(f"{SCENARIOS[name][0]}: {label}", fontsize=9)
         ax.set_aspect("equal")
-        ax.legend(loc="best", fontsize=6)
+        # Below the panel: inside, it hid the obstacle.
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.06), fontsize=6)
     target = out / (filename or f"switching_{name}.png")
     save_figure(fig, target)
     return target
