@@ -13,8 +13,8 @@
    model when every link holds, as in the paper; a singular point splits the samples into
    the two sides). Components smaller than ``num_min`` start in D.
 3. **EM** (step 2, :func:`tdmp.em.run_em`): the M-step fits each model (``m_step="task"``,
-   the default: a :class:`tdmp.TaskOrientedRegression`, eq. 18, over the model's cell with
-   LWR's kernels fixed; ``m_step="lwr"``: RBF-LWR, eq. 26); the E-step scores sample j under
+   the default: a :class:`tdmp.TaskOrientedRegression`, eq. 18, over the box of the model's
+   samples (:meth:`ModelSwitching._member_box`) with LWR's kernels fixed; ``m_step="lwr"``: RBF-LWR, eq. 26); the E-step scores sample j under
    model m by eq. 23: the imitation error of the LWR of m's samples (over the whole domain),
    leave-one-out (closed form) if j is in m and inside the range of m's other queries, plain
    otherwise (a left-out edge sample would be an extrapolation), and the task cost and
@@ -31,8 +31,8 @@
 4. **Task models**: each final model is a :class:`tdmp.TaskOrientedRegression` (eq. 18) on its
    samples over its cell (:meth:`ModelSwitching._cells`: the box of the grid queries whose
    nearest training query, in the movements' own query metric, belongs to the model, widened
-   by one grid step), the last EM round's fit where it is one; models are fitted again with
-   the whole task strategy only where the domain-wide check needs it
+   by one grid step), the last EM round's fit where that box is its cell; models are fitted
+   again with the whole task strategy only where the domain-wide check needs it
    (:meth:`ModelSwitching._fit_task_models`).
 
 Prediction (``model_index``): among the models the prior of eq. 24 allows at the query, the
@@ -155,8 +155,8 @@ class ModelSwitching(Generalizer):
         Models fitted again with the whole task strategy because the domain-wide check
         failed with their fixed-kernel fits (usually empty).
     task_model_fits_ : dict
-        Fits run and reused for the final models (``fits`` is 0 when the last EM round's
-        task models were kept).
+        Fits run and reused for the final models (``reused``: the last EM round's task
+        model, where its box was the model's cell).
     em_ : EMResult
     em_history_ : list of dict
         One entry per EM round: ``models`` (scored), ``nlp_solves`` (solves of the task
@@ -540,7 +540,6 @@ class ModelSwitching(Generalizer):
         costs = np.full((m, k), np.inf)
         centers = np.zeros((k, queries.shape[1]))
         z = self._normalise(queries)
-        cells = self._cells(labels, k)
         for g in range(k):
             members = np.flatnonzero(labels == g)
             centers[g] = z[members].mean(axis=0)
@@ -553,7 +552,7 @@ class ModelSwitching(Generalizer):
             # an obstacle, and scoring imitation on that bend expelled good neighbours
             # (measured: 2 of 40 one-sided problems split). Task cost and clearance: of
             # what the model will generate there.
-            generated, imitated = self._m_step(members, cells[g], queries,
+            generated, imitated = self._m_step(members, self._member_box(members), queries,
                                                self._interior(z[members]))
             costs[:, g] = self.sample_costs(targets, imitated, queries, generated)
         allowed = local_support_prior(z, centers)
@@ -590,6 +589,22 @@ class ModelSwitching(Generalizer):
             cells.append(np.clip(box, self.bounds_[:, :1], self.bounds_[:, 1:]))
         return cells
 
+    def _member_box(self, members) -> np.ndarray:
+        """The box of the EM M-step's task model: its samples' queries, widened by one
+        verification-grid step on every side (within ``query_bounds``).
+
+        Not the model's cell of :meth:`_cells`: in 2-D that box can reach across a singular
+        point (the other side's samples all at one end of the second query), and a model
+        held to be feasible there bent its movements at its own samples (measured: 11 times
+        the demonstrations' task cost at a corner sample, which then left the model and
+        split its side in two). Queries outside the box are scored on what the model
+        generates there, an extrapolation, as with the LWR M-step.
+        """
+        step = (self.bounds_[:, 1] - self.bounds_[:, 0]) / max(self._resolution() - 1, 1)
+        queries = self.problem_.demos.queries[members]
+        box = np.stack([queries.min(axis=0) - step, queries.max(axis=0) + step], axis=1)
+        return np.clip(box, self.bounds_[:, :1], self.bounds_[:, 1:])
+
     def _query_metric(self) -> np.ndarray:
         """Per normalised query dimension, how much the movements change along it.
 
@@ -598,8 +613,7 @@ class ModelSwitching(Generalizer):
         depend on (an obstacle's size beside a goal position) then separates the models'
         cells little. With plain normalised distances a model's cell reached across a
         singular point wherever the second query differed more than the goal did, and the
-        model had to be feasible there too (measured: IPOPT in 2 of 40 two-sided problems,
-        up to 104 s).
+        model had to be feasible there too (IPOPT was needed in 2 of 40 two-sided problems).
         """
         z = self._normalise(self.problem_.demos.queries)
         design = np.hstack([np.ones((len(z), 1)), z])

@@ -463,8 +463,8 @@ class Linearisation:
     :meth:`tdmp.SerialArm.jacobian`), the constraint rows' gradients
     (:meth:`tdmp.constraints.ConstraintRows.values_and_gradients`; both pinned to CasADi and to
     finite differences by tests) and the residuals' own Jacobian (:class:`ResidualJacobian`).
-    Differentiating the whole symbolic rollout instead took ~20 ms (MX) or ~400 ms (SX) per
-    problem, more than the refinement itself.
+    Differentiating the whole symbolic rollout instead cost more than the refinement itself
+(docs/benchmarks.md).
 
     Parameters
     ----------

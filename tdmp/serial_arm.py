@@ -815,7 +815,7 @@ class SerialArm:
     def _tip_function(self):
         """CasADi function q (n,) -> (tip (3,), d tip / dq (3, n)), built once per arm: the
         iterations of inverse kinematics on one or a few targets are dominated by Python's
-        overhead in the numpy kinematics (about 3 ms a step, against microseconds here)."""
+        overhead in the numpy kinematics, which this function does not have."""
         cached = self.__dict__.get("_tip_cache")
         if cached is None:
             import casadi as ca

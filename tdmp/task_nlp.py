@@ -14,9 +14,9 @@ Decision variables (all scaled to order one):
   normalised kernel activations ``phi_j`` (N values) and keeps ``W_j = phi_j @ eta``
   bilinear; ``lift="none"`` substitutes everything.
 
-Measured on the 2-D ellipse scenario (M = 25, N = 4, 25 collocation queries, one thread):
-weights 9.2 s (41 iterations), features 34 s (113 iterations, the bilinear form is harder for
-IPOPT), none 42-50 s (its MX Hessian evaluation dominates). See docs/benchmarks.md.
+``"weights"`` is the default because it was the fastest by far on the 2-D ellipse scenario
+(``"features"``: the bilinear form is harder for IPOPT; ``"none"``: its MX Hessian
+evaluation dominates); the measurements are in docs/benchmarks.md.
 
 Cost: alpha * mean_i ||W_i - W_i^demo||^2, relative to the demonstrations' own spread, plus
 beta * mean_j (R(W_j) + A(W_j)) over all constrained queries (R from :class:`tdmp.TaskCost`,

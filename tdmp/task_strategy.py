@@ -384,8 +384,8 @@ class FixedKernelSCP:
         what lets a movement leave an obstacle when the rows disagree (measured: slacks on
         the violated rows alone left the SCP stalled). Before: one QP with a slack
         variable per row and a huge slack cost (Clarabel); it lost the objective below the
-        solver's tolerances, once reported DualInfeasible, and took 36 s per solve with
-        4194 rows and 220 coordinates (the LP takes well under a second).
+        solver's tolerances, once reported DualInfeasible, and was far slower
+        (docs/benchmarks.md).
         """
         nx, n_rows = hessian.shape[0], rows.shape[0]
         cost = np.concatenate([np.zeros(nx), np.ones(n_rows)])

@@ -22,3 +22,100 @@ def test_tutorial_runs(tmp_path, monkeypatch):
     for method in ("lwr", "task", "switching"):
         assert results[method].min() >= 0.1
     assert (tmp_path / "my_problem.png").read_bytes()[:4] == b"\x89PNG"
+
+
+# ---------------------------------------------------------------- docs/ and tdmp experiment
+def test_every_figure_is_referenced_and_every_table_has_its_experiment():
+    """docs/img holds only figures a page shows, every page's image exists, and every
+    regenerated table in docs/ belongs to a registered experiment with that page."""
+    from tdmp.experiments import EXPERIMENTS
+
+    pages = {page.name: page.read_text(encoding="utf-8") for page in DOCS.glob("*.md")}
+    referenced = {name for text in pages.values()
+                  for name in re.findall(r"\(img/([^)\s]+\.png)\)", text)}
+    present = {path.name for path in (DOCS / "img").glob("*.png")}
+    assert referenced == present, (f"shown but missing: {referenced - present}; present "
+                                   f"but shown nowhere: {present - referenced}")
+    for page, text in pages.items():
+        for name in re.findall(r"<!-- table: tdmp experiment (\S+) \(", text):
+            assert name in EXPERIMENTS and EXPERIMENTS[name].doc == page, (page, name)
+    documented = {e.doc for e in EXPERIMENTS.values() if e.doc}
+    for page in documented:
+        assert "<!-- table: tdmp experiment" in pages[page], page
+
+
+def table_rows(table: str) -> dict:
+    """A markdown table of tdmp.reporting.markdown_table: (scenario, method) -> cells."""
+    lines = table.strip().splitlines()
+    header = [cell.strip() for cell in lines[0].strip("|").split("|")]
+    rows = {}
+    for line in lines[2:]:
+        cells = [cell.strip() for cell in line.strip("|").split("|")]
+        rows[cells[0], cells[1]] = dict(zip(header[2:], cells[2:]))
+    return rows
+
+
+def published_rows(experiment: str) -> dict:
+    """The table ``tdmp experiment NAME --docs`` wrote into its page."""
+    from tdmp.experiments import EXPERIMENTS, markers
+
+    text = (DOCS / EXPERIMENTS[experiment].doc).read_text(encoding="utf-8")
+    begin, end = markers(experiment)
+    return table_rows(text.split(begin)[1].split(end)[0])
+
+
+def rerun_rows(results: dict, columns, scenario_label, method_label) -> dict:
+    """The same table's rows recomputed now."""
+    from tdmp.reporting import markdown_table
+
+    return table_rows(markdown_table(results, columns, scenario_label, method_label))
+
+
+#: Columns that are not results of the method (wall time differs on every run).
+UNPINNED = {"fit s"}
+
+
+def assert_rows_match(experiment: str, rerun: dict) -> None:
+    published = published_rows(experiment)
+    assert rerun, "nothing recomputed"
+    for key, cells in rerun.items():
+        assert key in published, f"{experiment}: no published row {key}"
+        for column, value in cells.items():
+            if column in UNPINNED:
+                continue
+            assert published[key][column] == value, (
+                f"docs table of `tdmp experiment {experiment}` is stale at {key}, {column!r}: "
+                f"published {published[key][column]}, now {value}; rebuild it with "
+                f"`tdmp experiment {experiment} --docs docs`")
+
+
+def test_published_comparison_and_task_tables_match_a_rerun_of_their_cheap_rows():
+    """KR and LWR on every scenario of docs/switching.md and docs/task.md (and the
+    task-oriented fit where it takes well under a second) recomputed on the published grids:
+    a change that moves a published number fails here."""
+    from tdmp.experiments import comparison, task
+
+    def label(n):
+        return f"{n} ({comparison.SCENARIOS[n][0]})"
+
+    def method_label(m):
+        return comparison.METHODS[m][0]
+
+    results = {}
+    for name in comparison.SCENARIOS:
+        results[name] = comparison.evaluate(name, ("kr", "lwr"))[4]
+    assert_rows_match("comparison", rerun_rows(results, comparison.COLUMNS, label,
+                                               method_label))
+    task_results = {name: results[name] for name in task.SCENARIOS}
+    task_results["several_obstacles"] = comparison.evaluate("several_obstacles",
+                                                            ("kr", "lwr", "task"))[4]
+    assert_rows_match("task", rerun_rows(task_results, task.COLUMNS, label, method_label))
+
+
+def test_published_regression_table_matches_a_rerun():
+    from tdmp.experiments import regression
+
+    results = {name: regression.run_scenario(name)[3] for name in regression.SCENARIOS}
+    assert_rows_match("regression", rerun_rows(
+        results, regression.COLUMNS, lambda n: f"{n} ({regression.SCENARIOS[n]})",
+        lambda m: regression.METHODS[m][0]))

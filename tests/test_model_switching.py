@@ -271,9 +271,10 @@ def test_task_m_step_runs_eq18_inside_em_and_records_each_round(tmp_path):
         assert isinstance(entry["ipopt_iterations"], int)
         assert len(entry["labels"]) == problem.demos.n_demos
     np.testing.assert_array_equal(history[-1]["labels"], model.labels_)
-    # The final models are the last round's task models, not new fits.
-    assert model.task_model_fits_["fits"] == 0
-    assert model.task_model_fits_["reused"] == len(model.models_)
+    # The final models are fitted on their cells (EM's on the boxes of their samples), each
+    # once, or reused where the two coincide.
+    assert (model.task_model_fits_["fits"] + model.task_model_fits_["reused"]
+            == len(model.models_))
     assert "task M-step" in model.summary() and "NLP solve" in model.summary()
     model.save(tmp_path / "switching.npz")
     assert load_model(tmp_path / "switching.npz").em_history_ == history

@@ -123,8 +123,8 @@ def test_failure_message_says_what_was_tried_not_switching(small_one_sided):
 
 
 def test_families_are_seeded_and_validated():
-    a = random_problem(7, query_dim=2)
-    b = random_problem(7, query_dim=2)
+    a = random_problem(7, query_dim=2, n_demos=6, n_times=60)
+    b = random_problem(7, query_dim=2, n_demos=6, n_times=60)
     np.testing.assert_array_equal(a.problem.demos.trajectories, b.problem.demos.trajectories)
     assert a.description == b.description
     assert a.name == "one-2d-7"
@@ -158,7 +158,7 @@ FIT_SCRIPT = textwrap.dedent("""
     import numpy as np
     import tdmp
     from tdmp.families import random_problem
-    item = random_problem(11, query_dim=2, n_demos=12, n_times=100, n_basis=12)
+    item = random_problem(11, query_dim=1, n_demos=8, n_times=100, n_basis=12)
     model = tdmp.TaskOrientedRegression().fit(item.problem)
     np.save(sys.argv[1], np.concatenate([model.output_weights_.ravel(),
                                          model.centers_.ravel(), model.precisions_.ravel()]))
@@ -166,14 +166,16 @@ FIT_SCRIPT = textwrap.dedent("""
 
 
 def test_same_model_with_one_and_two_threads_and_on_a_rerun(tmp_path):
-    results = []
-    for run, threads in enumerate(("1", "2", "2")):
+    processes, outputs = [], []
+    for run, threads in enumerate(("1", "2", "2")):   # side by side: independent processes
         env = dict(os.environ, OPENBLAS_NUM_THREADS=threads, OMP_NUM_THREADS=threads,
                    MKL_NUM_THREADS=threads)
-        out = tmp_path / f"run{run}.npy"
-        subprocess.run([sys.executable, "-c", FIT_SCRIPT, str(out)], check=True, env=env,
-                       timeout=300)
-        results.append(np.load(out))
+        outputs.append(tmp_path / f"run{run}.npy")
+        processes.append(subprocess.Popen([sys.executable, "-c", FIT_SCRIPT,
+                                           str(outputs[-1])], env=env))
+    for process in processes:
+        assert process.wait(timeout=300) == 0
+    results = [np.load(out) for out in outputs]
     np.testing.assert_allclose(results[1], results[0], rtol=0, atol=1e-9)
     np.testing.assert_allclose(results[2], results[0], rtol=0, atol=1e-9)
 
@@ -187,14 +189,14 @@ INTERRUPT_SCRIPT = textwrap.dedent("""
     import tdmp
     from tdmp import task_nlp
     from tdmp.families import random_problem
-    item = random_problem(2, query_dim=2, n_demos=20)
+    item = random_problem(2, query_dim=2, n_demos=12, n_times=100, n_basis=12)
     original = task_nlp.TaskNLP.solve
     def solve(self, *args):
         print("ipopt", flush=True)
         return original(self, *args)
     task_nlp.TaskNLP.solve = solve
     try:
-        tdmp.TaskOrientedRegression(n_kernels=10, optimize_kernels=True,
+        tdmp.TaskOrientedRegression(n_kernels=6, optimize_kernels=True, fixed_rounds=1,
                                     max_iterations=100000).fit(item.problem)
     except KeyboardInterrupt:
         sys.exit(130)
@@ -208,12 +210,17 @@ def test_ctrl_c_inside_ipopt_stops_the_fit():
     try:
         assert process.stdout.readline().strip() == "ipopt"
         time.sleep(1.0)
+        sent = time.perf_counter()
         process.send_signal(signal.SIGINT)
         rest, _ = process.communicate(timeout=60)
+        stopped = time.perf_counter() - sent
     finally:
         process.kill()
-    assert process.returncode == 130
+    assert process.returncode == 130, "the fit ended before the interrupt: make it longer"
     assert "finished" not in rest
+    # Stopped at IPOPT's next iteration, not after the solve (minutes at this iteration
+    # limit) or in a later phase.
+    assert stopped < 20
 
 
 @pytest.mark.parametrize("scale", [1.0, 1e-6, 1e6])

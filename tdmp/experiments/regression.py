@@ -68,7 +68,7 @@ def figure(name, problem, test_queries, truth, models, out: Path) -> Path:
                    label=label, linestyle=":", linewidth=1.8, endpoints=False)
     for ax in axes:
         ax.legend(loc="lower right", fontsize=8)
-    target = out / f"{name}.png"
+    target = out / f"regression_{name}.png"
     save_figure(fig, target)
     return target
 
