@@ -98,7 +98,7 @@ def test_casadi_mirror_equals_numpy(rng, goal_scaling):
     dmp = tdmp.DMP(n_basis=6, goal_scaling=goal_scaling)
     times = np.linspace(0, 1, 40)
     w_num, y0, g = rng.normal(size=(2, 6)), rng.normal(size=2), rng.normal(size=2)
-    w_sym, y0_sym, g_sym = ca.SX.sym("w", 2, 6), ca.SX.sym("y0", 2), ca.SX.sym("g", 2)
+    w_sym = ca.SX.sym("w", 2, 6)
     expected = dmp.rollout(w_num, y0, g, times, derivatives=True)
     for order in (0, 1, 2):
         for kind in (ca.SX, ca.MX):
@@ -110,7 +110,6 @@ def test_casadi_mirror_equals_numpy(rng, goal_scaling):
     # constant start/goal as numpy arrays are accepted too
     f = ca.Function("f", [w_sym], [dmp.rollout_casadi(w_sym, y0, g, times)])
     np.testing.assert_allclose(np.asarray(f(w_num)), expected[0], atol=1e-12)
-    assert y0_sym.shape == g_sym.shape
 
 
 @pytest.mark.parametrize("n_basis", [20, 25])

@@ -163,11 +163,55 @@ def test_lwr_loo_search_improves_on_initial_placement():
     assert exact.loo_error_ == pytest.approx(lowest)
 
 
+def _dtw(a: np.ndarray, b: np.ndarray) -> float:
+    """Dynamic time warping by its recurrence: sqrt of the least sum of squared point
+    distances along a monotone alignment (the distance dtaidistance computes)."""
+    cost = np.sum((a[:, None, :] - b[None, :, :]) ** 2, axis=2)
+    total = np.full((len(a) + 1, len(b) + 1), np.inf)
+    total[0, 0] = 0.0
+    for i in range(1, len(a) + 1):
+        for j in range(1, len(b) + 1):
+            total[i, j] = cost[i - 1, j - 1] + min(total[i - 1, j], total[i, j - 1],
+                                                    total[i - 1, j - 1])
+    return float(np.sqrt(total[-1, -1]))
+
+
 def test_trajectory_criterion_uses_dtw():
+    """loo_error_ of criterion="trajectory" is eq. 17: the squared DTW distances between the
+    leave-one-out rollouts and the demonstrations, over those of the mean prediction,
+    recomputed here by DTW's recurrence (and not eq. 16's weight-space error)."""
     problem = make_problem(np.linspace(0, 3, 6))
     model = RBFRegression(criterion="trajectory", max_iterations=20).fit(problem)
-    assert np.isfinite(model.loo_error_) and model.loo_error_ >= 0
     assert "trajectory" in model.summary()
+    demos = problem.demos.trajectories[:, ::4]
+    times = problem.demos.times[::4]
+    assert len(times) < len(problem.demos.times)  # the DTW below is O(T^2) in Python
+
+    def rollouts(targets):
+        weights = targets.reshape(len(targets), 2, 15)
+        return problem.dmp.rollout(weights, problem.demos.trajectories[:, 0],
+                                   problem.demos.trajectories[:, -1], problem.demos.times)
+
+    targets = model.targets_
+    loo = rollouts(model.leave_one_out())[:, ::4]
+    mean = rollouts(np.repeat(targets.mean(axis=0, keepdims=True), len(targets), 0))[:, ::4]
+    # The model's criterion on the same subsampled times, through its own DTW.
+    from tdmp.rbf_regression import _sum_dtw
+
+    ours = _sum_dtw(loo, demos) / _sum_dtw(mean, demos)
+    brute = (sum(_dtw(a, b) ** 2 for a, b in zip(loo, demos))
+             / sum(_dtw(a, b) ** 2 for a, b in zip(mean, demos)))
+    assert ours == pytest.approx(brute, rel=1e-9)
+    # On the full sampling: what the fit reports (its optimiser's value, at the point it
+    # stored to within the last digits of Powell's search).
+    full_loo = rollouts(model.leave_one_out())
+    full_mean = rollouts(np.repeat(targets.mean(axis=0, keepdims=True), len(targets), 0))
+    full = problem.demos.trajectories
+    assert model.loo_error_ == pytest.approx(
+        _sum_dtw(full_loo, full) / _sum_dtw(full_mean, full), rel=1e-3)
+    weight_error = (np.sum((targets - model.leave_one_out()) ** 2)
+                    / np.sum((targets - targets.mean(axis=0)) ** 2))
+    assert abs(model.loo_error_ - weight_error) > 1e-3 * weight_error
 
 
 def test_goals_are_regressed_when_the_task_leaves_them_out():
