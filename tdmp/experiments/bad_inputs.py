@@ -79,10 +79,6 @@ def _generate(tmp: Path, model: Path, queries: str, *extra):
             str(tmp / "queries.csv"), "--out", str(tmp / "out.npz"), *extra]
 
 
-def case_problem_missing(tmp):
-    return _fit(tmp / "nowhere.py", tmp)
-
-
 def case_problem_syntax_error(tmp):
     (tmp / "problem.py").write_text("import tdmp\nproblem = (\n")
     return _fit(tmp / "problem.py", tmp)
@@ -101,14 +97,6 @@ def case_problem_undefined(tmp):
 def case_problem_wrong_type(tmp):
     (tmp / "problem.py").write_text("problem = 42\n")
     return _fit(tmp / "problem.py", tmp)
-
-
-def case_unknown_method(tmp):
-    return _fit(_setup(tmp), tmp, method="sgd")
-
-
-def case_demos_missing(tmp):
-    return _fit(_problem(tmp, demos="missing.npz"), tmp)
 
 
 def case_demos_not_npz(tmp):
@@ -159,26 +147,6 @@ def case_queries_count_mismatch(tmp):
 def case_trajectories_wrong_ndim(tmp):
     _good_demos(tmp, trajectories=_paths([0.5, 1.0, 1.5, 2.0])[:, :, 0])
     return _fit(_problem(tmp), tmp)
-
-
-def case_query_dim_vs_bounds(tmp):
-    return _fit(_setup(tmp, bounds="[(0.5, 2.0), (0.0, 1.0)]"), tmp)
-
-
-def case_start_dim_vs_demos(tmp):
-    return _fit(_setup(tmp, start="np.zeros(3)"), tmp)
-
-
-def case_negative_clearance(tmp):
-    return _fit(_setup(tmp, clearance="-0.1"), tmp)
-
-
-def case_bounds_reversed(tmp):
-    return _fit(_setup(tmp, bounds="[(2.0, 0.5)]"), tmp)
-
-
-def case_bad_dmp_setting(tmp):
-    return _fit(_setup(tmp, n_basis="0"), tmp)
 
 
 def case_single_demo_for_lwr(tmp):
@@ -236,31 +204,11 @@ def case_queries_missing(tmp):
             str(tmp / "none.csv"), "--out", str(tmp / "out.npz")]
 
 
-def case_queries_text(tmp):
-    return _generate(tmp, _model(tmp), "1.0\nabc\n")
-
-
-def case_queries_columns(tmp):
-    return _generate(tmp, _model(tmp), "1.0\n1.0,2.0\n")
-
-
-def case_queries_nan(tmp):
-    return _generate(tmp, _model(tmp), "1.0\nnan\n")
-
-
-def case_queries_empty(tmp):
-    return _generate(tmp, _model(tmp), "# only a comment\n\n")
-
-
 def case_queries_binary(tmp):
     model = _model(tmp)
     (tmp / "queries.csv").write_bytes(b"\xff\xfe\x00\x01\x02")
     return ["generate", str(tmp / "problem.py"), str(model), "--queries",
             str(tmp / "queries.csv"), "--out", str(tmp / "out.npz")]
-
-
-def case_queries_out_of_bounds_strict(tmp):
-    return _generate(tmp, _model(tmp), "1.0\n5.0\n", "--strict")
 
 
 def case_refine_start_in_obstacle(tmp):
@@ -270,14 +218,6 @@ def case_refine_start_in_obstacle(tmp):
     paths = _paths(queries[:, 0]) + np.array([0.0, 3.6]) * (1 - TIMES[:, None])
     _good_demos(tmp, trajectories=paths)
     return ["refine", str(problem), "--method", "qp", "--out", str(tmp / "out.npz")]
-
-
-def case_refine_unknown_method(tmp):
-    return ["refine", str(_setup(tmp)), "--method", "cma", "--out", str(tmp / "out.npz")]
-
-
-def case_missing_required_option(tmp):
-    return ["fit", str(_setup(tmp)), "--method", "kr"]
 
 
 def case_sweep_bad_toml(tmp):
@@ -294,10 +234,6 @@ def case_sweep_unknown_setting(tmp):
 def case_sweep_bad_workers(tmp):
     (tmp / "sweep.toml").write_text("[sweep]\nproblems = ['boundary']\nmethods = ['kr']\n")
     return ["sweep", str(tmp / "sweep.toml"), "--out", str(tmp / "out"), "--workers", "0"]
-
-
-def case_experiment_unknown(tmp):
-    return ["experiment", "fig99", "--out", str(tmp / "out")]
 
 
 
@@ -362,14 +298,6 @@ def _model_with(tmp: Path, change) -> list[str]:
 
 
 # Outputs that would replace an input.
-def case_out_is_the_problem_file(tmp):
-    return ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / "problem.py")]
-
-
-def case_out_is_the_demonstrations_file(tmp):
-    return ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / "demos.npz")]
-
-
 def case_out_is_the_queries_file(tmp):
     argv = _generate(tmp, _model(tmp), "1.0\n")
     return argv[:-1] + [str(tmp / "queries.csv")]
@@ -380,35 +308,15 @@ def case_out_is_the_model_file(tmp):
     return argv[:-1] + [str(tmp / "model.npz")]
 
 
-def case_refine_out_is_the_demonstrations_file(tmp):
-    return ["refine", str(_setup(tmp)), "--method", "qp", "--out", str(tmp / "demos.npz")]
-
-
 def case_out_is_the_problem_through_a_symlink(tmp):
     problem = _setup(tmp)
     (tmp / "link.py").symlink_to(problem)
     return ["fit", str(problem), "--method", "kr", "--out", str(tmp / "link.py")]
 
 
-def case_out_ends_with_a_slash(tmp):
-    return ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / "outdir") + "/"]
-
-
-def case_out_under_proc(tmp):
-    return ["fit", str(_setup(tmp)), "--method", "kr", "--out", "/proc/tdmp-out.npz"]
-
-
-def case_out_name_too_long(tmp):
-    return ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / ("o" * 300))]
-
-
 def case_out_parent_is_a_file(tmp):
     problem = _setup(tmp)
     return ["fit", str(problem), "--method", "kr", "--out", str(problem / "model.npz")]
-
-
-def case_out_empty_string(tmp):
-    return ["fit", str(_setup(tmp)), "--method", "kr", "--out", ""]
 
 
 # The problem's own functions failing after the file loaded.
@@ -430,11 +338,6 @@ def case_goal_returns_text_at_a_new_query(tmp):
 def case_goal_returns_nan_at_a_new_query(tmp):
     return _generate_with(tmp, goal="lambda q: np.array([q[0], 8.0 if q[0] in (0.5, 1.0, 1.5, "
                                     "2.0) else np.nan])")
-
-
-def case_goal_calls_sys_exit(tmp):
-    return _generate_with(tmp, before="import sys", goal="lambda q: np.array([q[0], 8.0]) "
-                          "if q[0] in (0.5, 1.0, 1.5, 2.0) else sys.exit(3)")
 
 
 def case_start_raises_at_a_new_query(tmp):
@@ -459,14 +362,6 @@ def case_obstacles_exception_without_message(tmp):
                           obstacles="rocks")
 
 
-def case_obstacles_exception_whose_str_raises(tmp):
-    return _generate_with(tmp, before="class Odd(Exception):\n    def __str__(self):\n"
-                          "        raise RuntimeError('no')\n"
-                          "def rocks(q):\n    if q[0] not in (0.5, 1.0, 1.5, 2.0):\n"
-                          "        raise Odd()\n    return [tdmp.Circle((0.0, 4.0), 0.8)]",
-                          obstacles="rocks")
-
-
 def case_via_points_function_raises(tmp):
     _custom(tmp, task_extra=", cost=tdmp.TaskCost(via_points=lambda q: 1 / 0)")
     return ["refine", str(tmp / "problem.py"), "--method", "qp", "--out", str(tmp / "out.npz")]
@@ -484,43 +379,6 @@ def case_task_goal_function_raises(tmp):
 
 
 # Problem files that leave through the back door.
-def case_problem_calls_sys_exit_0(tmp):
-    return _write_problem(tmp, "import sys\nsys.exit(0)\n")
-
-
-def case_problem_raises_systemexit_with_text(tmp):
-    return _write_problem(tmp, "raise SystemExit('bye')\n")
-
-
-def case_problem_raises_generatorexit(tmp):
-    return _write_problem(tmp, "raise GeneratorExit\n")
-
-
-def case_problem_exception_str_raises(tmp):
-    return _write_problem(tmp, "class E(Exception):\n    def __str__(self):\n"
-                               "        raise ValueError('inner')\nraise E()\n")
-
-
-def case_problem_message_starts_with_newline(tmp):
-    return _write_problem(tmp, "raise ValueError('\\n\\nthe detail is here')\n")
-
-
-def case_problem_recursion(tmp):
-    return _write_problem(tmp, "def f():\n    return f()\nf()\n")
-
-
-def case_problem_imports_missing_module(tmp):
-    return _write_problem(tmp, "import tdmp_no_such_module\n")
-
-
-def case_problem_is_none(tmp):
-    return _write_problem(tmp, "problem = None\n")
-
-
-def case_problem_file_empty(tmp):
-    return _write_problem(tmp, "")
-
-
 def case_problem_file_is_a_directory(tmp):
     (tmp / "problem.py").mkdir()
     return _fit(tmp / "problem.py", tmp, method="kr")
@@ -536,24 +394,7 @@ def case_problem_file_not_utf8(tmp):
     return _fit(tmp / "problem.py", tmp, method="kr")
 
 
-def case_problem_memory_error(tmp):
-    return _write_problem(tmp, "raise MemoryError('cannot allocate')\n")
-
-
 # Sizes that would exhaust memory.
-def case_dmp_huge_n_basis(tmp):
-    return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=200000)"), tmp, method="kr")
-
-
-def case_dmp_huge_substeps(tmp):
-    return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, substeps=10**9)"), tmp, method="kr")
-
-
-def case_sweep_grid_too_large(tmp):
-    return _sweep(tmp, "[sweep]\nproblems = ['ellipse_outlier']\nmethods = ['kr']\n"
-                       "grid = 100000\n")
-
-
 def case_memory_budget_not_a_number(tmp, monkeypatch=None):
     import os
 
@@ -562,20 +403,12 @@ def case_memory_budget_not_a_number(tmp, monkeypatch=None):
 
 
 # Degenerate settings.
-def case_dmp_tiny_tau(tmp):
-    return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, tau=1e-12)"), tmp, method="kr")
-
-
 def case_dmp_tau_nan(tmp):
     return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, tau=float('nan'))"), tmp, method="kr")
 
 
 def case_dmp_goal_scaling_not_bool(tmp):
     return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, goal_scaling='yes')"), tmp, method="kr")
-
-
-def case_dmp_unknown_setting(tmp):
-    return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, basis=8)"), tmp, method="kr")
 
 
 def case_demos_zero_dimensions(tmp):
@@ -628,53 +461,8 @@ def case_demos_is_a_directory(tmp):
     return _fit(_problem(tmp), tmp, method="kr")
 
 
-def case_negative_seed(tmp):
-    return ["fit", str(_setup(tmp)), "--method", "kr", "--seed", "-1", "--out",
-            str(tmp / "out.npz")]
-
-
-def case_seed_not_an_integer(tmp):
-    return ["fit", str(_setup(tmp)), "--method", "kr", "--seed", "1.5", "--out",
-            str(tmp / "out.npz")]
-
-
-def case_refine_negative_seed(tmp):
-    return ["refine", str(_setup(tmp)), "--method", "pibb", "--seed", "-7", "--out",
-            str(tmp / "out.npz")]
-
-
-def case_clearance_nan(tmp):
-    return _fit(_custom(tmp, clearance="float('nan')"), tmp, method="kr")
-
-
-def case_bounds_nan(tmp):
-    return _fit(_custom(tmp, bounds="[(0.5, float('nan'))]"), tmp, method="kr")
-
-
-def case_bounds_three_columns(tmp):
-    return _fit(_custom(tmp, bounds="[(0.5, 1.0, 2.0)]"), tmp, method="kr")
-
-
-def case_bounds_empty(tmp):
-    return _fit(_custom(tmp, bounds="[]"), tmp, method="kr")
-
-
-def case_obstacles_a_string(tmp):
-    return _fit(_custom(tmp, obstacles="'rocks'"), tmp, method="kr")
-
-
 def case_circle_negative_radius(tmp):
     return _fit(_custom(tmp, obstacles="[tdmp.Circle((0.0, 4.0), -1.0)]"), tmp, method="kr")
-
-
-def case_ellipse_zero_radius(tmp):
-    return _fit(_custom(tmp, obstacles="[tdmp.Ellipse((0.0, 4.0), (1.0, 0.0))]"), tmp,
-                method="kr")
-
-
-def case_task_cost_negative_weight(tmp):
-    return _fit(_custom(tmp, task_extra=", cost=tdmp.TaskCost(acceleration=-1.0)"), tmp,
-                method="kr")
 
 
 def case_task_cost_malformed_via_points(tmp):
@@ -682,31 +470,11 @@ def case_task_cost_malformed_via_points(tmp):
                 method="kr")
 
 
-def case_task_start_none(tmp):
-    return _fit(_custom(tmp, start="None"), tmp, method="kr")
-
-
-def case_task_space_not_an_arm(tmp):
-    return _fit(_custom(tmp, task_extra=", task_space='arm'"), tmp, method="kr")
-
-
 # Model files valid as zips but wrong inside.
 def case_model_targets_disagree_with_meta(tmp):
     def change(arrays, meta):
         arrays["fitted_targets"] = arrays["fitted_targets"][:, :5]
     return _model_with(tmp, change)
-
-
-def case_model_meta_nested_deep(tmp):
-    return _model_with(tmp, lambda arrays, meta: "[" * 200000 + "]" * 200000)
-
-
-def case_model_meta_not_json(tmp):
-    return _model_with(tmp, lambda arrays, meta: "{not json")
-
-
-def case_model_meta_a_list(tmp):
-    return _model_with(tmp, lambda arrays, meta: "[1, 2, 3]")
 
 
 def case_model_fitted_info_wrong_type(tmp):
@@ -805,54 +573,6 @@ def case_sweep_results_line_without_key(tmp):
     return ["sweep", str(tmp / "sweep.toml"), "--out", str(tmp / "results"), "--quiet"]
 
 
-def case_sweep_malformed_scheduler(tmp):
-    return _sweep(tmp, GOOD_SWEEP, "--scheduler", "::not an address::")
-
-
-def case_sweep_params_not_tables(tmp):
-    return _sweep(tmp, GOOD_SWEEP + "params = 3\n")
-
-
-def case_sweep_params_method_not_a_table(tmp):
-    return _sweep(tmp, "params = {kr = 3}\n" + GOOD_SWEEP)
-
-
-def case_sweep_empty_parameter_list(tmp):
-    return _sweep(tmp, GOOD_SWEEP + "[params.kr]\nbandwidth_factor = []\n")
-
-
-def case_sweep_no_seeds(tmp):
-    return _sweep(tmp, GOOD_SWEEP + "seeds = []\n")
-
-
-def case_sweep_negative_seed(tmp):
-    return _sweep(tmp, GOOD_SWEEP + "seeds = [-1]\n")
-
-
-def case_sweep_grid_one(tmp):
-    return _sweep(tmp, GOOD_SWEEP + "grid = 1\n")
-
-
-def case_sweep_grid_bool(tmp):
-    return _sweep(tmp, GOOD_SWEEP + "grid = true\n")
-
-
-def case_sweep_problems_empty(tmp):
-    return _sweep(tmp, "[sweep]\nproblems = []\nmethods = ['kr']\n")
-
-
-def case_sweep_unknown_method(tmp):
-    return _sweep(tmp, "[sweep]\nproblems = ['boundary']\nmethods = ['gpr']\n")
-
-
-def case_sweep_unknown_problem(tmp):
-    return _sweep(tmp, "[sweep]\nproblems = ['no_such_scenario']\nmethods = ['kr']\n")
-
-
-def case_sweep_unknown_table(tmp):
-    return _sweep(tmp, GOOD_SWEEP + "[extra]\nx = 1\n")
-
-
 def case_sweep_not_utf8(tmp):
     (tmp / "sweep.toml").write_bytes(b"[sweep]\nproblems = ['\xe9']\n")
     return ["sweep", str(tmp / "sweep.toml"), "--out", str(tmp / "out")]
@@ -872,35 +592,14 @@ def case_queries_file_is_a_directory(tmp):
             str(tmp / "queries.csv"), "--out", str(tmp / "out.npz")]
 
 
-def case_queries_overflow_to_infinity(tmp):
-    return _generate(tmp, _model(tmp), "1.0\n1e400\n")
-
-
-def case_queries_trailing_comma(tmp):
-    return _generate(tmp, _model(tmp), "1.0,\n")
-
-
-def case_queries_hex(tmp):
-    return _generate(tmp, _model(tmp), "0x10\n")
-
-
 def case_experiment_out_is_a_file(tmp):
     (tmp / "blocker").write_text("x")
     return ["experiment", "boundary", "--out", str(tmp / "blocker" / "dir")]
 
 
-def case_experiment_docs_missing(tmp):
-    return ["experiment", "refinement", "--out", str(tmp / "out"), "--docs",
-            str(tmp / "nodocs")]
-
-
 def case_experiment_docs_for_experiment_without_page(tmp):
     (tmp / "docs").mkdir()
     return ["experiment", "boundary", "--out", str(tmp / "out"), "--docs", str(tmp / "docs")]
-
-
-def case_experiment_without_name(tmp):
-    return ["experiment", "--out", str(tmp / "out")]
 
 
 def case_refine_pibb_cma_start_in_obstacle(tmp):
@@ -925,15 +624,6 @@ def case_movements_three_dimensional_without_an_arm(tmp):
             "--method", "qp", "--out", str(tmp / "out.npz")]
 
 
-def case_obstacle_of_the_base_class(tmp):
-    return _fit(_custom(tmp, obstacles="[tdmp.Obstacle()]"), tmp, method="kr")
-
-
-def case_obstacle_subclass_of_the_user(tmp):
-    return _fit(_custom(tmp, before="class Rock(tdmp.Obstacle):\n    pass",
-                        obstacles="[Rock()]"), tmp, method="kr")
-
-
 def case_task_goal_three_dimensional(tmp):
     _custom(tmp, task_extra=", cost=tdmp.TaskCost(task_goal=lambda q: np.zeros(3))")
     return ["refine", str(tmp / "problem.py"), "--method", "qp", "--out", str(tmp / "out.npz")]
@@ -942,15 +632,6 @@ def case_task_goal_three_dimensional(tmp):
 def case_via_point_three_dimensional(tmp):
     return _fit(_custom(tmp, task_extra=", cost=tdmp.TaskCost(via_points=[(0.5, (1, 1, 1))])"),
                 tmp, method="kr")
-
-
-def case_via_point_time_nan(tmp):
-    return _fit(_custom(tmp, task_extra=", cost=tdmp.TaskCost(via_points=[(float('nan'), "
-                                        "(1, 1))])"), tmp, method="kr")
-
-
-def case_dmp_huge_tau(tmp):
-    return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, tau=1e300)"), tmp, method="kr")
 
 
 def case_dmp_huge_stiffness(tmp):
@@ -962,17 +643,8 @@ def case_demos_too_large_to_square(tmp):
     return _fit(_problem(tmp), tmp, method="lwr")
 
 
-def case_clearance_huge(tmp):
-    return ["refine", str(_custom(tmp, clearance="1e300")), "--method", "qp", "--out",
-            str(tmp / "out.npz")]
-
-
 def case_circle_radius_huge(tmp):
     return _fit(_custom(tmp, obstacles="[tdmp.Circle((0.0, 4.0), 1e300)]"), tmp, method="kr")
-
-
-def case_bounds_huge(tmp):
-    return _fit(_custom(tmp, bounds="[(-1e308, 1e308)]"), tmp, method="task")
 
 
 def case_times_far_too_short(tmp):
@@ -1035,20 +707,11 @@ def case_demos_header_claims_terabytes(tmp):
     return _fit(_problem(tmp), tmp, method="kr")
 
 
-def case_unknown_option(tmp):
-    return ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / "out.npz"),
-            "--verbose"]
-
-
 def case_memory_budget_nan(tmp):
     import os
 
     os.environ["TDMP_MAX_MEMORY_GB"] = "nan"   # restored by the test
     return _fit(_setup(tmp), tmp, method="kr")
-
-
-def case_sweep_setting_true_for_a_number(tmp):
-    return _sweep(tmp, GOOD_SWEEP + "[params.kr]\nbandwidth_factor = true\n")
 
 
 def case_sweep_results_with_a_broken_line_in_the_middle(tmp):
@@ -1064,21 +727,7 @@ def case_experiment_results_name_taken_by_a_directory(tmp):
     return ["experiment", "boundary", "--out", str(tmp / "expdir")]
 
 
-def case_strict_query_just_outside(tmp):
-    return _generate(tmp, _model(tmp), "2.0000000000000004\n", "--strict")
-
-
 # ---------------------------------------------------------------- a second hostile round
-def case_goal_inside_an_obstacle(tmp):
-    return _fit(_custom(tmp, obstacles="[tdmp.Ellipse((1.0, 8.0), (6.0, 1.0))]"), tmp,
-                method="task")
-
-
-def case_circle_radius_beyond_osqp_infinity(tmp):
-    return ["refine", str(_custom(tmp, obstacles="[tdmp.Circle((0.0, 4.0), 1e40)]")),
-            "--method", "qp", "--out", str(tmp / "out.npz")]
-
-
 def case_docs_page_not_utf8(tmp):
     from tdmp.experiments import markers
 
@@ -1098,12 +747,201 @@ def case_docs_img_is_a_file(tmp):
     return ["experiment", "regression", "--out", str(tmp / "out"), "--docs", str(tmp / "docs")]
 
 
-def case_experiment_list_with_a_name(tmp):
-    return ["experiment", "--list", "boundary"]
+#: The cases that are one call of the helpers above: name -> build(tmp).
+ONE_CALL_CASES = {
+    "bad dmp setting":
+        lambda tmp: _fit(_setup(tmp, n_basis='0'), tmp),
+    "bounds empty":
+        lambda tmp: _fit(_custom(tmp, bounds='[]'), tmp, method='kr'),
+    "bounds huge":
+        lambda tmp: _fit(_custom(tmp, bounds='[(-1e308, 1e308)]'), tmp, method='task'),
+    "bounds nan":
+        lambda tmp: _fit(_custom(tmp, bounds="[(0.5, float('nan'))]"), tmp, method='kr'),
+    "bounds reversed":
+        lambda tmp: _fit(_setup(tmp, bounds='[(2.0, 0.5)]'), tmp),
+    "bounds three columns":
+        lambda tmp: _fit(_custom(tmp, bounds="[(0.5, 1.0, 2.0)]"), tmp, method="kr"),
+    "circle radius beyond osqp infinity":
+        lambda tmp: ["refine", str(_custom(tmp, obstacles="[tdmp.Circle((0.0, 4.0), 1e40)]")),
+                     "--method", "qp", "--out", str(tmp / "out.npz")],
+    "clearance huge":
+        lambda tmp: ["refine", str(_custom(tmp, clearance="1e300")), "--method", "qp", "--out",
+                     str(tmp / "out.npz")],
+    "clearance nan":
+        lambda tmp: _fit(_custom(tmp, clearance="float('nan')"), tmp, method='kr'),
+    "demos missing":
+        lambda tmp: _fit(_problem(tmp, demos='missing.npz'), tmp),
+    "dmp huge n basis":
+        lambda tmp: _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=200000)"), tmp, method="kr"),
+    "dmp huge substeps":
+        lambda tmp: _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, substeps=10**9)"), tmp, method="kr"),
+    "dmp huge tau":
+        lambda tmp: _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, tau=1e300)"), tmp, method="kr"),
+    "dmp tiny tau":
+        lambda tmp: _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, tau=1e-12)"), tmp, method="kr"),
+    "dmp unknown setting":
+        lambda tmp: _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, basis=8)"), tmp, method="kr"),
+    "ellipse zero radius":
+        lambda tmp: _fit(_custom(tmp, obstacles="[tdmp.Ellipse((0.0, 4.0), (1.0, 0.0))]"), tmp,
+                         method="kr"),
+    "experiment docs missing":
+        lambda tmp: ["experiment", "refinement", "--out", str(tmp / "out"), "--docs",
+                     str(tmp / "nodocs")],
+    "experiment list with a name":
+        lambda tmp: ['experiment', '--list', 'boundary'],
+    "experiment unknown":
+        lambda tmp: ['experiment', 'fig99', '--out', str(tmp / 'out')],
+    "experiment without name":
+        lambda tmp: ['experiment', '--out', str(tmp / 'out')],
+    "goal calls sys exit":
+        lambda tmp: _generate_with(tmp, before="import sys", goal="lambda q: np.array([q[0], 8.0]) "
+                                   "if q[0] in (0.5, 1.0, 1.5, 2.0) else sys.exit(3)"),
+    "goal inside an obstacle":
+        lambda tmp: _fit(_custom(tmp, obstacles="[tdmp.Ellipse((1.0, 8.0), (6.0, 1.0))]"), tmp,
+                         method="task"),
+    "missing required option":
+        lambda tmp: ['fit', str(_setup(tmp)), '--method', 'kr'],
+    "model meta a list":
+        lambda tmp: _model_with(tmp, lambda arrays, meta: '[1, 2, 3]'),
+    "model meta nested deep":
+        lambda tmp: _model_with(tmp, lambda arrays, meta: "[" * 200000 + "]" * 200000),
+    "model meta not json":
+        lambda tmp: _model_with(tmp, lambda arrays, meta: '{not json'),
+    "negative clearance":
+        lambda tmp: _fit(_setup(tmp, clearance='-0.1'), tmp),
+    "negative seed":
+        lambda tmp: ["fit", str(_setup(tmp)), "--method", "kr", "--seed", "-1", "--out",
+                     str(tmp / "out.npz")],
+    "obstacle of the base class":
+        lambda tmp: _fit(_custom(tmp, obstacles="[tdmp.Obstacle()]"), tmp, method="kr"),
+    "obstacle subclass of the user":
+        lambda tmp: _fit(_custom(tmp, before="class Rock(tdmp.Obstacle):\n    pass",
+                                 obstacles="[Rock()]"), tmp, method="kr"),
+    "obstacles a string":
+        lambda tmp: _fit(_custom(tmp, obstacles="'rocks'"), tmp, method='kr'),
+    "obstacles exception whose str raises":
+        lambda tmp: _generate_with(tmp, before="class Odd(Exception):\n    def __str__(self):\n"
+                                   "        raise RuntimeError('no')\n"
+                                   "def rocks(q):\n    if q[0] not in (0.5, 1.0, 1.5, 2.0):\n"
+                                   "        raise Odd()\n    return [tdmp.Circle((0.0, 4.0), 0.8)]",
+                                   obstacles="rocks"),
+    "out empty string":
+        lambda tmp: ['fit', str(_setup(tmp)), '--method', 'kr', '--out', ''],
+    "out ends with a slash":
+        lambda tmp: ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / "outdir") + "/"],
+    "out is the demonstrations file":
+        lambda tmp: ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / "demos.npz")],
+    "out is the problem file":
+        lambda tmp: ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / "problem.py")],
+    "out name too long":
+        lambda tmp: ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / ("o" * 300))],
+    "out under proc":
+        lambda tmp: ["fit", str(_setup(tmp)), "--method", "kr", "--out", "/proc/tdmp-out.npz"],
+    "problem calls sys exit 0":
+        lambda tmp: _write_problem(tmp, 'import sys\nsys.exit(0)\n'),
+    "problem exception str raises":
+        lambda tmp: _write_problem(tmp, "class E(Exception):\n    def __str__(self):\n"
+                                        "        raise ValueError('inner')\nraise E()\n"),
+    "problem file empty":
+        lambda tmp: _write_problem(tmp, ''),
+    "problem imports missing module":
+        lambda tmp: _write_problem(tmp, "import tdmp_no_such_module\n"),
+    "problem is none":
+        lambda tmp: _write_problem(tmp, 'problem = None\n'),
+    "problem memory error":
+        lambda tmp: _write_problem(tmp, "raise MemoryError('cannot allocate')\n"),
+    "problem message starts with newline":
+        lambda tmp: _write_problem(tmp, "raise ValueError('\\n\\nthe detail is here')\n"),
+    "problem missing":
+        lambda tmp: _fit(tmp / 'nowhere.py', tmp),
+    "problem raises generatorexit":
+        lambda tmp: _write_problem(tmp, 'raise GeneratorExit\n'),
+    "problem raises systemexit with text":
+        lambda tmp: _write_problem(tmp, "raise SystemExit('bye')\n"),
+    "problem recursion":
+        lambda tmp: _write_problem(tmp, 'def f():\n    return f()\nf()\n'),
+    "queries columns":
+        lambda tmp: _generate(tmp, _model(tmp), '1.0\n1.0,2.0\n'),
+    "queries empty":
+        lambda tmp: _generate(tmp, _model(tmp), '# only a comment\n\n'),
+    "queries hex":
+        lambda tmp: _generate(tmp, _model(tmp), '0x10\n'),
+    "queries nan":
+        lambda tmp: _generate(tmp, _model(tmp), '1.0\nnan\n'),
+    "queries out of bounds strict":
+        lambda tmp: _generate(tmp, _model(tmp), "1.0\n5.0\n", "--strict"),
+    "queries overflow to infinity":
+        lambda tmp: _generate(tmp, _model(tmp), '1.0\n1e400\n'),
+    "queries text":
+        lambda tmp: _generate(tmp, _model(tmp), '1.0\nabc\n'),
+    "queries trailing comma":
+        lambda tmp: _generate(tmp, _model(tmp), '1.0,\n'),
+    "query dim vs bounds":
+        lambda tmp: _fit(_setup(tmp, bounds='[(0.5, 2.0), (0.0, 1.0)]'), tmp),
+    "refine negative seed":
+        lambda tmp: ["refine", str(_setup(tmp)), "--method", "pibb", "--seed", "-7", "--out",
+                     str(tmp / "out.npz")],
+    "refine out is the demonstrations file":
+        lambda tmp: ["refine", str(_setup(tmp)), "--method", "qp", "--out", str(tmp / "demos.npz")],
+    "refine unknown method":
+        lambda tmp: ["refine", str(_setup(tmp)), "--method", "cma", "--out", str(tmp / "out.npz")],
+    "seed not an integer":
+        lambda tmp: ["fit", str(_setup(tmp)), "--method", "kr", "--seed", "1.5", "--out",
+                     str(tmp / "out.npz")],
+    "start dim vs demos":
+        lambda tmp: _fit(_setup(tmp, start='np.zeros(3)'), tmp),
+    "strict query just outside":
+        lambda tmp: _generate(tmp, _model(tmp), "2.0000000000000004\n", "--strict"),
+    "sweep empty parameter list":
+        lambda tmp: _sweep(tmp, GOOD_SWEEP + "[params.kr]\nbandwidth_factor = []\n"),
+    "sweep grid bool":
+        lambda tmp: _sweep(tmp, GOOD_SWEEP + 'grid = true\n'),
+    "sweep grid one":
+        lambda tmp: _sweep(tmp, GOOD_SWEEP + 'grid = 1\n'),
+    "sweep grid too large":
+        lambda tmp: _sweep(tmp, "[sweep]\nproblems = ['ellipse_outlier']\nmethods = ['kr']\n"
+                                "grid = 100000\n"),
+    "sweep malformed scheduler":
+        lambda tmp: _sweep(tmp, GOOD_SWEEP, "--scheduler", "::not an address::"),
+    "sweep negative seed":
+        lambda tmp: _sweep(tmp, GOOD_SWEEP + 'seeds = [-1]\n'),
+    "sweep no seeds":
+        lambda tmp: _sweep(tmp, GOOD_SWEEP + 'seeds = []\n'),
+    "sweep params method not a table":
+        lambda tmp: _sweep(tmp, 'params = {kr = 3}\n' + GOOD_SWEEP),
+    "sweep params not tables":
+        lambda tmp: _sweep(tmp, GOOD_SWEEP + 'params = 3\n'),
+    "sweep problems empty":
+        lambda tmp: _sweep(tmp, "[sweep]\nproblems = []\nmethods = ['kr']\n"),
+    "sweep setting true for a number":
+        lambda tmp: _sweep(tmp, GOOD_SWEEP + "[params.kr]\nbandwidth_factor = true\n"),
+    "sweep unknown method":
+        lambda tmp: _sweep(tmp, "[sweep]\nproblems = ['boundary']\nmethods = ['gpr']\n"),
+    "sweep unknown problem":
+        lambda tmp: _sweep(tmp, "[sweep]\nproblems = ['no_such_scenario']\nmethods = ['kr']\n"),
+    "sweep unknown table":
+        lambda tmp: _sweep(tmp, GOOD_SWEEP + '[extra]\nx = 1\n'),
+    "task cost negative weight":
+        lambda tmp: _fit(_custom(tmp, task_extra=", cost=tdmp.TaskCost(acceleration=-1.0)"), tmp,
+                         method="kr"),
+    "task space not an arm":
+        lambda tmp: _fit(_custom(tmp, task_extra=", task_space='arm'"), tmp, method="kr"),
+    "task start none":
+        lambda tmp: _fit(_custom(tmp, start='None'), tmp, method='kr'),
+    "unknown method":
+        lambda tmp: _fit(_setup(tmp), tmp, method='sgd'),
+    "unknown option":
+        lambda tmp: ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / "out.npz"),
+                     "--verbose"],
+    "via point time nan":
+        lambda tmp: _fit(_custom(tmp, task_extra=", cost=tdmp.TaskCost(via_points=[(float('nan'), "
+                                                 "(1, 1))])"), tmp, method="kr"),
+}
 
-
-CASES = {name[len("case_"):].replace("_", " "): function
-         for name, function in sorted(globals().items()) if name.startswith("case_")}
+CASES = dict(sorted(
+    [(name[len("case_"):].replace("_", " "), function)
+     for name, function in globals().items() if name.startswith("case_")]
+    + list(ONE_CALL_CASES.items())))
 
 
 # ---------------------------------------------------------------- the table
