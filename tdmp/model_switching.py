@@ -14,11 +14,12 @@
    the two sides). Components smaller than ``num_min`` start in D.
 3. **EM** (step 2, :func:`tdmp.em.run_em`): the M-step fits each model (``m_step="task"``,
    the default: a :class:`tdmp.TaskOrientedRegression`, eq. 18, over the box of the model's
-   samples (:meth:`ModelSwitching._member_box`) with LWR's kernels fixed; ``m_step="lwr"``: RBF-LWR, eq. 26); the E-step scores sample j under
-   model m by eq. 23: the imitation error of the LWR of m's samples (over the whole domain),
-   leave-one-out (closed form) if j is in m and inside the range of m's other queries, plain
-   otherwise (a left-out edge sample would be an extrapolation), and the task cost and
-   clearance of the movement the model generates at q_j, with the cost normalised as
+   samples (:meth:`ModelSwitching._member_box`) with LWR's kernels fixed; ``m_step="lwr"``:
+   RBF-LWR, eq. 26); the E-step scores sample j under model m by eq. 23: the imitation
+   error of the LWR of m's samples (over the whole domain), leave-one-out (closed form) if j
+   is in m and inside the range of m's other queries, plain otherwise (a left-out edge sample
+   would be an extrapolation), and the task cost and clearance of the movement the model
+   generates at q_j, with the cost normalised as
 
        c = alpha ||w - w_hat||^2 / s_w + beta max(0, R(w_gen) - R(w)) + kappa v / L,
 

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 
 import tdmp
 from tdmp.families import problem_family
@@ -119,6 +120,7 @@ def figure(family: dict, out: Path) -> Path:
                 title="model switching fit time")
     axes[1].set(xlabel="family problem", ylabel="models found (0: fit failed)",
                 title="models (one-sided: 1 exists; two-sided: 2 needed)")
+    axes[1].yaxis.set_major_locator(MaxNLocator(integer=True))
     for ax in axes:
         ax.legend(fontsize=7)
     target = out / "switching_m_step.png"
