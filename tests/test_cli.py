@@ -73,3 +73,38 @@ def test_docs_refinement_page_has_its_markers():
     assert "## Comparison" in head and "What it shows" in tail
     page, head, tail = check_docs("regression", docs)
     assert "Columns:" in head and "What it shows" in tail
+
+
+def test_experiment_all_checks_every_page_first_and_runs_each_into_its_directory(
+        tmp_path, capsys, monkeypatch):
+    """--all runs every documented experiment into OUT/NAME and updates each page; a docs
+    directory missing one page fails before anything runs."""
+    import shutil
+    from pathlib import Path
+
+    import tdmp.experiments as experiments
+
+    docs = tmp_path / "docs"
+    shutil.copytree(Path(__file__).parent.parent / "docs", docs)
+    (docs / "robots.md").unlink()
+    ran = []
+    monkeypatch.setattr(experiments, "run_experiment", lambda name, out: ran.append(name))
+    assert main(["experiment", "--all", "--docs", str(docs)]) == 2
+    assert "no robots.md there" in capsys.readouterr().err and ran == []
+    assert main(["experiment", "--all", "boundary"]) == 2
+    assert "--all runs every documented experiment" in capsys.readouterr().err
+
+    def fake_run(name, out):
+        out.mkdir(parents=True)
+        (out / "table.md").write_text(f"| {name} |\n")
+        ran.append(name)
+
+    monkeypatch.setattr(experiments, "run_experiment", fake_run)
+    shutil.copy(Path(__file__).parent.parent / "docs" / "robots.md", docs / "robots.md")
+    assert main(["experiment", "--all", "--out", str(tmp_path / "results"),
+                 "--docs", str(docs)]) == 0
+    assert ran == list(experiments.DOCUMENTED)
+    for name in ran:
+        page = (docs / experiments.EXPERIMENTS[name].doc).read_text()
+        assert f"| {name} |" in page
+        assert (tmp_path / "results" / name / "table.md").is_file()
