@@ -33,12 +33,17 @@ from tdmp.grid import query_grid
 
 
 def dense_check(problem, model, per_axis: int) -> tuple[float, float]:
-    """(min clearance - task clearance, min clearance) over a dense grid, every sample."""
+    """(min clearance - task clearance, min clearance, largest end error) over a dense grid:
+    the clearance at every sample; the end error as the distance of the last sample from
+    the goal in DMP space, in % of the demonstrations' mean path length there."""
     k = problem.task.query_dim
     grid = query_grid(problem.task.query_bounds, per_axis if k == 1 else int(per_axis ** 0.5))
     generated = model.generate(grid, problem)
     worst = float(problem.task.min_clearance(grid, generated.trajectories).min())
-    return worst - problem.task.clearance, worst
+    length = np.mean(np.linalg.norm(np.diff(problem.demos.trajectories, axis=1),
+                                    axis=2).sum(axis=1))
+    end = np.linalg.norm(generated.trajectories[:, -1] - generated.goals, axis=1)
+    return worst - problem.task.clearance, worst, float(100 * end.max() / length)
 
 
 def run_one(item, method: str, grid: int, seed: int, params: dict) -> dict:
@@ -54,9 +59,10 @@ def run_one(item, method: str, grid: int, seed: int, params: dict) -> dict:
         record |= {"ok": False, "seconds": time.perf_counter() - started, "error": str(exc)}
         return record
     seconds = time.perf_counter() - started
-    margin, worst = dense_check(problem, model, grid)
+    margin, worst, end_error = dense_check(problem, model, grid)
     rounds = getattr(model, "rounds_", [])
     record |= {"ok": True, "seconds": seconds, "dense_margin": margin, "dense_min": worst,
+               "end_error_percent": end_error,
                "collision_free": margin >= -1e-9,
                "solves": len(rounds),
                "ipopt_iterations": (model.solve_counts()["ipopt_iterations"]
@@ -80,9 +86,9 @@ def run_one(item, method: str, grid: int, seed: int, params: dict) -> dict:
 def table(records) -> str:
     switching = any(r.get("models") is not None for r in records)
     lines = ["| query dim | problems | verified fits | collision-free | solves (median / max) "
-             "| IPOPT iterations (median / max) | fit s (median / p90 / max) |"
-             + (" models: 1 / 2 / more |" if switching else ""),
-             "|---|---|---|---|---|---|---|" + ("---|" if switching else "")]
+             "| IPOPT iterations (median / max) | fit s (median / p90 / max) "
+             "| end error % (max) |" + (" models: 1 / 2 / more |" if switching else ""),
+             "|---|---|---|---|---|---|---|---|" + ("---|" if switching else "")]
     for k in sorted({r["query_dim"] for r in records}) + ["all"]:
         rows = [r for r in records if k == "all" or r["query_dim"] == k]
         ok = [r for r in rows if r["ok"]]
@@ -93,7 +99,9 @@ def table(records) -> str:
             f"| {k} | {len(rows)} | {len(ok)} | {sum(r['collision_free'] for r in ok)} | "
             f"{np.median(solves):.0f} / {max(solves)} | {np.median(iterations):.0f} / "
             f"{max(iterations)} | {np.median(seconds):.2f} / {np.percentile(seconds, 90):.2f}"
-            f" / {seconds.max():.2f} |" + (" {} / {} / {} |".format(
+            f" / {seconds.max():.2f} | "
+            f"{max((r.get('end_error_percent', np.nan) for r in ok), default=np.nan):.3f} |"
+            + (" {} / {} / {} |".format(
                 sum(r["models"] == 1 for r in ok), sum(r["models"] == 2 for r in ok),
                 sum(r["models"] > 2 for r in ok)) if switching else ""))
     return "\n".join(lines)
