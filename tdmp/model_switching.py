@@ -14,8 +14,9 @@
    the two sides). Components smaller than ``num_min`` start in D.
 3. **EM** (step 2, :func:`tdmp.em.run_em`): the M-step fits each model (``m_step="task"``,
    the default: a :class:`tdmp.TaskOrientedRegression`, eq. 18, over the box of the model's
-   samples (:meth:`ModelSwitching._member_box`) with LWR's kernels fixed; ``m_step="lwr"``:
-   RBF-LWR, eq. 26); the E-step scores sample j under model m by eq. 23: the imitation
+   samples (:meth:`ModelSwitching._member_box`; a model alone: its cell, the whole domain)
+   with LWR's kernels fixed; ``m_step="lwr"``: RBF-LWR, eq. 26); the E-step scores sample
+   j under model m by eq. 23: the imitation
    error of the LWR of m's samples (over the whole domain), leave-one-out (closed form) if j
    is in m and inside the range of m's other queries, plain otherwise (a left-out edge sample
    would be an extrapolation), and the task cost and clearance of the movement the model
@@ -541,6 +542,9 @@ class ModelSwitching(Generalizer):
         costs = np.full((m, k), np.inf)
         centers = np.zeros((k, queries.shape[1]))
         z = self._normalise(queries)
+        # A model alone is fitted over its cell, the whole domain: the final model then is
+        # this fit, and there is no other side for its box to reach into.
+        cells = self._cells(labels, k) if k == 1 else None
         for g in range(k):
             members = np.flatnonzero(labels == g)
             centers[g] = z[members].mean(axis=0)
@@ -553,7 +557,8 @@ class ModelSwitching(Generalizer):
             # an obstacle, and scoring imitation on that bend expelled good neighbours
             # (measured: 2 of 40 one-sided problems split). Task cost and clearance: of
             # what the model will generate there.
-            generated, imitated = self._m_step(members, self._member_box(members), queries,
+            box = cells[g] if cells is not None else self._member_box(members)
+            generated, imitated = self._m_step(members, box, queries,
                                                self._interior(z[members]))
             costs[:, g] = self.sample_costs(targets, imitated, queries, generated)
         allowed = local_support_prior(z, centers)
