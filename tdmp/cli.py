@@ -186,12 +186,22 @@ def _refine(args) -> None:
 
 
 def _experiment(args) -> None:
-    from .experiments import DOCUMENTED, EXPERIMENTS, check_docs, run_experiment, update_docs
+    from .experiments import (
+        DOCUMENTED,
+        EXPERIMENTS,
+        check_docs,
+        check_out,
+        run_experiment,
+        update_docs,
+    )
 
     if args.list:
         if args.name is not None or args.all:
             raise TdmpError(f"--list takes no experiment name (got "
                             f"{args.name if args.name is not None else '--all'!r})")
+        for option in ("out", "docs"):
+            if getattr(args, option) is not None:
+                raise TdmpError(f"--list writes nothing; --{option} goes with an experiment")
         width = max(len(name) for name in EXPERIMENTS)
         for name, experiment in EXPERIMENTS.items():
             print(f"{name:<{width}}  {experiment.description}")
@@ -207,12 +217,18 @@ def _experiment(args) -> None:
         raise TdmpError(f"unknown experiment {args.name!r}; known: {', '.join(EXPERIMENTS)}")
     else:
         names = (args.name,)
-    if args.docs is not None:
-        for name in names:           # a bad --docs fails now, not after a long run
+    outs = {name: Path(args.out or "results") / name if args.all
+            else Path(args.out or f"results/{name}") for name in names}
+    for name in names:           # a bad --docs or --out fails now, not after a long run
+        if args.docs is not None:
             check_docs(name, args.docs)
+            images = (Path(args.docs) / "img").resolve()
+            if outs[name].resolve() == images or images in outs[name].resolve().parents:
+                raise TdmpError(f"--out {outs[name]}: inside the docs' figures "
+                                f"({images}); the experiment's results go elsewhere")
+        check_out(outs[name])
     for name in names:
-        out = Path(args.out or "results") / name if args.all else Path(
-            args.out or f"results/{name}")
+        out = outs[name]
         started = time.time()
         run_experiment(name, out)
         print(f"wrote {out / 'metrics.json'}, {out / 'table.md'} and figures in {out}",

@@ -74,11 +74,15 @@ def _umask() -> int:
 def check_input_file(path: Path, what: str, missing: str = "no such file") -> None:
     """Raise unless ``path`` names an existing regular file (what it should be: ``what``;
     ``missing`` says it does not exist)."""
-    if path.is_dir():
+    try:
+        is_dir, exists, is_file = path.is_dir(), path.exists(), path.is_file()
+    except OSError as exc:   # a name too long, say
+        raise TdmpError(f"{str(path)[:80]}: cannot be read ({exc.strerror or exc})") from None
+    if is_dir:
         raise TdmpError(f"{path}: is a directory, expected {what}")
-    if path.exists() and not path.is_file():
+    if exists and not is_file:
         raise TdmpError(f"{path}: is not a regular file (a device or a pipe), expected {what}")
-    if not path.is_file():
+    if not is_file:
         raise TdmpError(f"{path}: {missing}")
 
 

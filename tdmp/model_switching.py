@@ -219,11 +219,14 @@ class ModelSwitching(Generalizer):
             raise TdmpError(f"ModelSwitching task_options: expected a dict of "
                             f"TaskOrientedRegression settings, got "
                             f"{type(task_options).__name__}")
-        self.task_options = dict(task_options or {})
         try:
-            TaskOrientedRegression(beta=self.beta, **self.task_options)
+            checked = TaskOrientedRegression(beta=self.beta, **dict(task_options or {}))
         except TypeError as exc:
             raise TdmpError(f"ModelSwitching task_options: {exc}") from None
+        # The values as TaskOrientedRegression validated them (plain floats and bools, not
+        # numpy scalars or Fractions): model files store them as JSON.
+        settings = checked.get_params()
+        self.task_options = {name: settings[name] for name in (task_options or {})}
 
 
     # ------------------------------------------------------------------ helpers

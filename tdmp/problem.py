@@ -7,6 +7,7 @@ executes it with :func:`runpy.run_path` semantics (``__file__`` is set).
 from __future__ import annotations
 
 import runpy
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -464,7 +465,8 @@ def load_problem_file(path) -> dict:
     check_input_file(path, "a problem file (.py)", missing="no such problem file")
     numpy_errors = np.geterr()   # a problem file that changes them must not change tdmp's
     try:
-        namespace = runpy.run_path(str(path), run_name="tdmp_problem")
+        with warnings.catch_warnings():   # nor its warning filters
+            namespace = runpy.run_path(str(path), run_name="tdmp_problem")
     except TdmpError as exc:
         raise TdmpError(f"{path}: {exc}") from None
     except (KeyboardInterrupt, MemoryError):

@@ -31,7 +31,7 @@ _PACKAGE = Path(__file__).resolve().parent
 
 def scenario_path(name: str) -> Path:
     """Path of scenario ``name``'s problem file."""
-    if name not in SCENARIOS:
+    if not isinstance(name, str) or name not in SCENARIOS:
         raise TdmpError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}")
     for folder in (_PACKAGE / "problems", _PACKAGE.parent / "problems"):
         candidate = folder / f"{name}.py"

@@ -84,9 +84,12 @@ class Arrival:
 
     def __post_init__(self):
         for name in ("end_weight", "end_velocity_weight"):
-            object.__setattr__(self, name, check_positive(getattr(self, name), name,
-                                                          allow_zero=True))
-        object.__setattr__(self, "length", max(float(self.length), 1e-12))
+            object.__setattr__(self, name, check_positive(getattr(self, name),
+                                                          f"Arrival {name}", allow_zero=True))
+        object.__setattr__(self, "duration", check_positive(self.duration, "Arrival duration"))
+        # A path of length 0 (movements that stand still): the scale of a tiny one.
+        object.__setattr__(self, "length", max(check_positive(self.length, "Arrival length",
+                                                              allow_zero=True), 1e-12))
 
     @property
     def active(self) -> bool:

@@ -134,3 +134,44 @@ def test_tasks_and_fitted_models_pickle():
             np.linspace(0, 1, 20))))
     again = pickle.loads(pickle.dumps(model))
     np.testing.assert_array_equal(again.predict([[0.3]])[0], model.predict([[0.3]])[0])
+
+
+def test_task_options_are_stored_as_validated_plain_values(tmp_path):
+    """numpy scalars in ModelSwitching's task_options are stored as TaskOrientedRegression
+    validated them: np.True_ counts as True, and the model file (JSON) takes them."""
+    from fractions import Fraction
+
+    model = tdmp.ModelSwitching(task_options={"end_weight": np.int64(5),
+                                              "end_velocity_weight": Fraction(1, 2),
+                                              "optimize_kernels": np.True_})
+    assert model.task_options == {"end_weight": 5.0, "end_velocity_weight": 0.5,
+                                  "optimize_kernels": True}
+    assert type(model.task_options["end_weight"]) is float
+    assert model.task_options["optimize_kernels"] is True
+
+
+def test_arrival_scales_and_scenario_names_are_checked():
+    from tdmp.task_cost import Arrival
+
+    for settings, match in (({"length": float("nan")}, "Arrival length"),
+                            ({"duration": -1.0}, "Arrival duration"),
+                            ({"duration": None}, "Arrival duration"),
+                            ({"end_weight": -1.0}, "Arrival end_weight")):
+        with pytest.raises(tdmp.TdmpError, match=match):
+            Arrival(**settings)
+    assert Arrival(length=0.0).length == 1e-12   # movements that stand still
+    with pytest.raises(tdmp.TdmpError, match="unknown scenario"):
+        tdmp.scenarios.load_scenario(["singular_obstacle"])
+    with pytest.raises(tdmp.TdmpError, match="cannot be read"):
+        tdmp.load_problem_file("a" * 300)
+
+
+def test_a_problem_files_warning_filters_do_not_leak(tmp_path):
+    import warnings
+
+    path = tmp_path / "problem.py"
+    path.write_text("import warnings\nwarnings.simplefilter('error')\nproblem = None\n")
+    before = list(warnings.filters)
+    with pytest.raises(tdmp.TdmpError, match="expected tdmp.Problem"):
+        tdmp.load_problem_file(path)
+    assert list(warnings.filters) == before

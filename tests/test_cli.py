@@ -1,4 +1,6 @@
+import pytest
 
+import tdmp
 from tdmp.cli import main
 
 
@@ -108,3 +110,45 @@ def test_experiment_all_checks_every_page_first_and_runs_each_into_its_directory
         page = (docs / experiments.EXPERIMENTS[name].doc).read_text()
         assert f"| {name} |" in page
         assert (tmp_path / "results" / name / "table.md").is_file()
+
+
+def test_experiment_refuses_bad_outputs_before_running_or_touching_docs(tmp_path, capsys,
+                                                                       monkeypatch):
+    """A file in the way of one experiment's output directory, a directory where a figure
+    goes, --out inside docs/img, and --list with options: one line each, before any
+    experiment runs or any docs page or figure changes."""
+    import shutil
+    from pathlib import Path
+
+    import tdmp.experiments as experiments
+
+    docs = tmp_path / "docs"
+    shutil.copytree(Path(__file__).parent.parent / "docs", docs)
+    before = {p: p.read_bytes() for p in docs.rglob("*") if p.is_file()}
+    ran = []
+    monkeypatch.setattr(experiments, "run_experiment", lambda name, out: ran.append(name))
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "task").write_text("in the way")
+    assert main(["experiment", "--all", "--out", str(tmp_path / "results"),
+                 "--docs", str(docs)]) == 2
+    assert "a file is in the way" in capsys.readouterr().err
+    assert main(["experiment", "regression", "--out", str(docs / "img" / "run"),
+                 "--docs", str(docs)]) == 2
+    assert "inside the docs' figures" in capsys.readouterr().err
+    for option in (["--out", str(tmp_path / "x")], ["--docs", str(docs)]):
+        assert main(["experiment", "--list", *option]) == 2
+        assert "--list writes nothing" in capsys.readouterr().err
+    assert ran == []
+    # A figure whose target is a directory: refused before any figure is replaced.
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "table.md").write_text("| a |\n")
+    (out / "regression_boundary.png").write_bytes(b"new")
+    (out / "regression_irregular.png").write_bytes(b"new")
+    (docs / "img" / "regression_irregular.png").unlink()
+    (docs / "img" / "regression_irregular.png").mkdir()
+    with pytest.raises(tdmp.TdmpError, match="is not a file; the figure"):
+        experiments.update_docs("regression", out, docs)
+    assert (docs / "img" / "regression_boundary.png").read_bytes() == before[
+        docs / "img" / "regression_boundary.png"]
+    assert (docs / "regression.md").read_bytes() == before[docs / "regression.md"]

@@ -17,8 +17,8 @@ from pathlib import Path
 
 from ..validation import TdmpError, exception_line
 
-__all__ = ["DOCUMENTED", "EXPERIMENTS", "Experiment", "check_docs", "run_experiment",
-           "update_docs"]
+__all__ = ["DOCUMENTED", "EXPERIMENTS", "Experiment", "check_docs", "check_out",
+           "run_experiment", "update_docs"]
 
 
 @dataclass(frozen=True)
@@ -78,6 +78,21 @@ EXPERIMENTS = {
 DOCUMENTED = tuple(name for name, experiment in EXPERIMENTS.items() if experiment.doc)
 
 
+def check_out(out) -> None:
+    """Raise now what would make an experiment's output directory ``out`` fail only after
+    the run: a file where a directory must be, a directory where a result file goes."""
+    out = Path(out)
+    for parent in (out, *out.parents):
+        if parent.exists():
+            if not parent.is_dir():
+                raise TdmpError(f"{out}: cannot create output directory, a file is in the way")
+            break
+    for result in ("metrics.json", "table.md"):
+        target = out / result
+        if target.exists() and not target.is_file():
+            raise TdmpError(f"{target}: is not a file; the experiment writes its results there")
+
+
 def run_experiment(name: str, out) -> dict:
     """Run experiment ``name``, writing its files into ``out``; returns its metrics."""
     import importlib
@@ -86,11 +101,7 @@ def run_experiment(name: str, out) -> dict:
         raise TdmpError(f"unknown experiment {name!r}; `tdmp experiment --list` names them "
                         f"({', '.join(EXPERIMENTS)})")
     experiment = EXPERIMENTS[name]
-    # What would fail only at the end, after the figures: checked first.
-    for result in ("metrics.json", "table.md"):
-        target = Path(out) / result
-        if target.exists() and not target.is_file():
-            raise TdmpError(f"{target}: is not a file; the experiment writes its results there")
+    check_out(out)
     module = importlib.import_module(f"{__name__}.{experiment.module}")
     return module.run(Path(out), scenarios=list(experiment.scenarios) or None)
 
@@ -145,9 +156,13 @@ def update_docs(name: str, out, docs, since: float | None = None) -> list[Path]:
     written = []
     images = docs / "img"
     images.mkdir(exist_ok=True)
-    for figure in sorted(out.glob("*.png")):
-        if since is not None and figure.stat().st_mtime < since:
-            continue
+    figures = [figure for figure in sorted(out.glob("*.png"))
+               if since is None or figure.stat().st_mtime >= since]
+    for figure in figures:   # all checked before any is replaced
+        target = images / figure.name
+        if target.exists() and not target.is_file():
+            raise TdmpError(f"{target}: is not a file; the figure {figure.name} goes there")
+    for figure in figures:
         try:
             shutil.copyfile(figure, images / figure.name)
         except OSError as exc:
