@@ -76,6 +76,12 @@ __all__ = ["ModelSwitching"]
 VIOLATION_WEIGHT = 100.0
 
 
+def _same_sides(first: tuple, second: tuple) -> bool:
+    """Whether two movements pass every obstacle on the same side (``None``: no side to
+    take, agrees with either; :func:`tdmp.task_strategy.passing_sides`)."""
+    return all(a == b or a is None or b is None for a, b in zip(first, second))
+
+
 def _fit_stats(**extra) -> dict:
     """Zeroed counters of the task fits of one EM round (or of the final models)."""
     return dict.fromkeys(("fits", "reused", "nlp_solves", "qp_solves", "ipopt_iterations"),
@@ -384,6 +390,7 @@ class ModelSwitching(Generalizer):
         m, k = queries.shape
         if m == 1:
             self.adjacency_ = np.zeros((1, 1), dtype=bool)
+            self._sample_sides = [()]
             return np.zeros(1, dtype=int)
         problem = self.problem_
         task = problem.task
@@ -391,6 +398,7 @@ class ModelSwitching(Generalizer):
         goals = problem.goals(queries) if goals is None else goals
         movements = problem.dmp.rollout(weights, problem.starts(queries), goals, problem.times)
         sides = passing_sides(task, queries, task.to_task_space(movements), 0.0)
+        self._sample_sides = sides
         clear = np.array([i for i in range(m) if "through" not in sides[i]], dtype=int)
         pairs = set()
         if clear.size > 1:
@@ -409,9 +417,7 @@ class ModelSwitching(Generalizer):
             pairs |= {tuple(sorted((int(clear[i]), int(clear[j]))))
                       for i, j in zip(tree.row, tree.col)}
         pairs = np.array(sorted(pairs), dtype=int).reshape(-1, 2)
-        agree = np.array([all(a == b or a is None or b is None
-                              for a, b in zip(sides[i], sides[j])) for i, j in pairs],
-                         dtype=bool)
+        agree = np.array([_same_sides(sides[i], sides[j]) for i, j in pairs], dtype=bool)
         keep = pairs[agree]
         graph = coo_matrix((np.ones(len(keep)), (keep[:, 0], keep[:, 1])), shape=(m, m))
         # EM makes new models only of samples linked here (neighbours on the same sides).
@@ -599,18 +605,24 @@ class ModelSwitching(Generalizer):
         return cells
 
     def _member_box(self, members) -> np.ndarray:
-        """The box of the EM M-step's task model: its samples' queries, widened by one
-        verification-grid step on every side (within ``query_bounds``).
+        """The box of the EM M-step's task model: the queries of every sample whose movement
+        passes the obstacles on the sides its own samples take (:func:`_same_sides`, the
+        test of the neighbour graph), widened by one verification-grid step on every side
+        (within ``query_bounds``).
 
         Not the model's cell of :meth:`_cells`: in 2-D that box can reach across a singular
         point (the other side's samples all at one end of the second query), and a model
         held to be feasible there bent its movements at its own samples (measured: 11 times
         the demonstrations' task cost at a corner sample, which then left the model and
-        split its side in two). Queries outside the box are scored on what the model
-        generates there, an extrapolation, as with the LWR M-step.
+        split its side in two). Not its own samples' box alone either: samples of its side
+        outside that box, cut off in the neighbour graph, then scored on an extrapolation
+        and stayed a model of their own (two-2d-1011: three models for two sides).
         """
         step = (self.bounds_[:, 1] - self.bounds_[:, 0]) / max(self._resolution() - 1, 1)
-        queries = self.problem_.demos.queries[members]
+        sides = self._sample_sides
+        side = [j for j in range(len(sides)) if "through" not in sides[j]
+                and any(_same_sides(sides[j], sides[i]) for i in members)]
+        queries = self.problem_.demos.queries[np.union1d(members, side).astype(int)]
         box = np.stack([queries.min(axis=0) - step, queries.max(axis=0) + step], axis=1)
         return np.clip(box, self.bounds_[:, :1], self.bounds_[:, 1:])
 

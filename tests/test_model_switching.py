@@ -398,3 +398,19 @@ def test_tampered_switching_fields_are_refused(tmp_path, field, value, message):
     np.savez(tmp_path / "bad.npz", **arrays)
     with pytest.raises(tdmp.TdmpError, match=message):
         load_model(tmp_path / "bad.npz")
+
+
+def test_m_step_box_covers_its_side_and_stops_short_of_the_other():
+    """The EM M-step's task model is fitted over the box of the samples that pass on its
+    side (its own and those cut off from it in the neighbour graph), never over the other
+    side's queries (there a model of this side would have to bend round the obstacle)."""
+    problem = singular_problem()
+    model = ModelSwitching().fit(problem)
+    queries = problem.demos.queries[:, 0]
+    for g in range(len(model.models_)):
+        members = np.flatnonzero(model.labels_ == g)
+        box = model._member_box(members)[0]
+        own = queries[members]
+        other = queries[(model.labels_ >= 0) & (model.labels_ != g)]
+        assert box[0] <= own.min() and box[1] >= own.max()
+        assert not np.any((other >= box[0]) & (other <= box[1]))
