@@ -91,6 +91,11 @@ class Arrival:
         object.__setattr__(self, "length", max(check_positive(self.length, "Arrival length",
                                                               allow_zero=True), 1e-12))
 
+    def scaled(self, factor: float) -> Arrival:
+        """The same term with both weights times ``factor``."""
+        return Arrival(self.end_weight * factor, self.end_velocity_weight * factor,
+                       length=self.length, duration=self.duration)
+
     @property
     def active(self) -> bool:
         return self.end_weight > 0 or self.end_velocity_weight > 0

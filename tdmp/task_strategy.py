@@ -41,6 +41,7 @@ fixed-kernel IPOPT solve: a query alone does not fix their movement's goal.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -61,6 +62,9 @@ _INITIAL_RADIUS = 4.0
 _MAX_RADIUS = 64.0
 #: Fixed-kernel rounds without progress of the grid's worst clearance before IPOPT takes over.
 _STALL_ROUNDS = 3
+#: The arrival term's weights, relative to the fit's, in the second feasibility phase
+#: (after the first did not verify): feasibility first, landing second.
+ARRIVAL_RETRY_FACTOR = 0.01
 #: Proximal weight relative to the Hessian's mean diagonal: keeps directions that no term
 #: sees (a kernel inactive at every constrained query) from running off.
 _PROXIMAL = 1e-6
@@ -501,9 +505,10 @@ class TaskFitStrategy:
                 f"continuous model cannot follow both without crossing it: use --method "
                 f"switching (model switching)")
 
-    def feasibility(self, items) -> PhaseOutcome:
-        """Phase ``feasibility``: elastic SCP with LWR's kernels, verify, add, repeat."""
-        context = self.context
+    def feasibility(self, items, context=None, name: str = "feasibility") -> PhaseOutcome:
+        """Phase ``feasibility``: elastic SCP with LWR's kernels, verify, add, repeat (on
+        ``context``, default the fit's)."""
+        context = context or self.context
         started = time.perf_counter()
         centers, log_precisions, eta = context.initial
         scp = FixedKernelSCP(context, centers, log_precisions, sides=self.sides)
@@ -542,7 +547,7 @@ class TaskFitStrategy:
                 # flexible enough here, and IPOPT should move them now rather than later.
                 break
             items = context.add_violations(items, grid_profile)
-        self.phases.append({"name": "feasibility", "verified": verified, "rounds": rounds,
+        self.phases.append({"name": name, "verified": verified, "rounds": rounds,
                             "qp_solves": scp.qp_solves, "grid_min_clearance": worst,
                             "seconds": time.perf_counter() - started})
         return PhaseOutcome(verified, worst, grid_profile, items,
@@ -594,7 +599,21 @@ class TaskFitStrategy:
             self.check_sides()
         fresh = [copy.copy(item) for item in context.items]
         if context.problem.task.goal is not None:
+            retry_items = [copy.copy(item) for item in context.items]
             outcome = self.feasibility(context.items)
+            if (not outcome.verified and context.arrival.active
+                    and self.optimize_kernels is not False):
+                # A strong arrival term can keep the fixed kernels from a feasible model
+                # (measured: one-2d-1005 stalled 0.82 inside the ellipse with the default
+                # weights and verified with 1 % of them, while two-2d-6005's stalled with
+                # 1 %): from the start once more with ARRIVAL_RETRY_FACTOR of the weights,
+                # before IPOPT frees the kernels (not with fixed kernels only, as model
+                # switching's EM fits are: bounded time per round).
+                weak = dataclasses.replace(context, arrival=context.arrival.scaled(
+                    ARRIVAL_RETRY_FACTOR))
+                retry = self.feasibility(retry_items, weak, "feasibility, weak arrival")
+                if retry.verified:
+                    outcome = retry
         else:
             outcome = self.ipopt("fixed", context.items, context.initial, False,
                                  self.max_rounds if self.optimize_kernels is False
