@@ -302,3 +302,34 @@ def test_task_fit_arrives_at_its_goals_across_the_domain(small_one_sided):
     end_error = np.linalg.norm(generated.trajectories[:, -1] - generated.goals, axis=1)
     assert end_error.max() <= 1e-3 * length
     assert np.linalg.norm(velocities[:, -1], axis=1).max() * tau <= 0.02 * length
+
+
+def test_unverified_fixed_kernels_retry_with_a_weak_arrival_term_before_ipopt(
+        monkeypatch, small_one_sided):
+    """When the fixed-kernel phase does not verify, it runs once more from the start with
+    ARRIVAL_RETRY_FACTOR of the arrival weights, and that model is returned if it verifies
+    (IPOPT is not reached); fixed kernels only (optimize_kernels=False) skip the retry."""
+    calls = []
+    original = task_strategy.TaskFitStrategy.feasibility
+
+    def feasibility(self, items, context=None, name="feasibility"):
+        outcome = original(self, items, context, name)
+        calls.append((name, (context or self.context).arrival))
+        if len(calls) == 1:   # the first phase "fails"
+            outcome.verified = False
+        return outcome
+
+    monkeypatch.setattr(task_strategy.TaskFitStrategy, "feasibility", feasibility)
+    model = tdmp.TaskOrientedRegression(end_weight=2000.0, end_velocity_weight=30.0).fit(
+        small_one_sided.problem)
+    assert [name for name, _ in calls] == ["feasibility", "feasibility, weak arrival"]
+    weak = calls[1][1]
+    factor = task_strategy.ARRIVAL_RETRY_FACTOR
+    assert (weak.end_weight, weak.end_velocity_weight) == pytest.approx((2000 * factor,
+                                                                         30 * factor))
+    assert model.verified_ and not model.kernels_optimized_
+    assert [p["name"] for p in model.phases_][-1] == "feasibility, weak arrival"
+    calls.clear()
+    tdmp.TaskOrientedRegression(optimize_kernels=False, require_verified=False).fit(
+        small_one_sided.problem)
+    assert [name for name, _ in calls] == ["feasibility"]
