@@ -25,6 +25,11 @@
     continues from where it stopped; once the grid is clean, one tighter SCP polishes the
     model (kept only if the grid stays clean). The phase ends early when the grid's worst
     clearance stops improving for ``_STALL_ROUNDS`` rounds.
+``feasibility, weak arrival``
+    If that did not verify and the fit has an arrival term (:class:`tdmp.task_cost.Arrival`),
+    the same phase once more from LWR's start with :data:`ARRIVAL_RETRY_FACTOR` of its
+    weights: a strong arrival term can keep the fixed kernels from any feasible model. Not
+    with ``optimize_kernels=False`` (model switching's EM fits: bounded time).
 ``free``
     If the fixed kernels cannot verify within ``feasibility_rounds`` rounds, IPOPT solves the
     CasADi NLP (:class:`tdmp.task_nlp.TaskNLP`) over centers, spreads and output weights,
