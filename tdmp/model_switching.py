@@ -593,16 +593,18 @@ class ModelSwitching(Generalizer):
         z_train = self._normalise(self.problem_.demos.queries[owned]) * scale
         nearest = np.argmin(np.linalg.norm(z_grid[:, None] - z_train[None], axis=2), axis=1)
         owner = labels[owned][nearest]
-        step = (self.bounds_[:, 1] - self.bounds_[:, 0]) / max(resolution - 1, 1)
         cells = []
         for g in range(k):
             points = grid[owner == g]
-            if not len(points):
-                cells.append(self.bounds_.copy())
-                continue
-            box = np.stack([points.min(axis=0) - step, points.max(axis=0) + step], axis=1)
-            cells.append(np.clip(box, self.bounds_[:, :1], self.bounds_[:, 1:]))
+            cells.append(self._widened_box(points) if len(points) else self.bounds_.copy())
         return cells
+
+    def _widened_box(self, points) -> np.ndarray:
+        """The box of query ``points`` widened by one verification-grid step on every side,
+        within ``query_bounds``: shape (k, 2)."""
+        step = (self.bounds_[:, 1] - self.bounds_[:, 0]) / max(self._resolution() - 1, 1)
+        box = np.stack([points.min(axis=0) - step, points.max(axis=0) + step], axis=1)
+        return np.clip(box, self.bounds_[:, :1], self.bounds_[:, 1:])
 
     def _member_box(self, members) -> np.ndarray:
         """The box of the EM M-step's task model: the queries of every sample whose movement
@@ -618,13 +620,11 @@ class ModelSwitching(Generalizer):
         outside that box, cut off in the neighbour graph, then scored on an extrapolation
         and stayed a model of their own (two-2d-1011: three models for two sides).
         """
-        step = (self.bounds_[:, 1] - self.bounds_[:, 0]) / max(self._resolution() - 1, 1)
         sides = self._sample_sides
         side = [j for j in range(len(sides)) if "through" not in sides[j]
                 and any(_same_sides(sides[j], sides[i]) for i in members)]
-        queries = self.problem_.demos.queries[np.union1d(members, side).astype(int)]
-        box = np.stack([queries.min(axis=0) - step, queries.max(axis=0) + step], axis=1)
-        return np.clip(box, self.bounds_[:, :1], self.bounds_[:, 1:])
+        return self._widened_box(
+            self.problem_.demos.queries[np.union1d(members, side).astype(int)])
 
     def _query_metric(self) -> np.ndarray:
         """Per normalised query dimension, how much the movements change along it.

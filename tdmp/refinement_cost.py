@@ -218,10 +218,6 @@ class DemoCost:
         self.arrival = Arrival(weights.end_weight, weights.end_velocity_weight,
                                length=self.normalisation.dmp_length,
                                duration=float(times[-1] - times[0]))
-        self.end_weight = self.arrival.end_weight
-        self.end_velocity_weight = self.arrival.end_velocity_weight
-        self.arrival_factors = self.arrival.factors
-        self.has_arrival = self.arrival.active
 
     def arrival_residuals(self, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
         """Residuals of the arrival term A: ||result||^2 = A.
@@ -495,11 +491,11 @@ class Linearisation:
         self.position_jacobian, self.acceleration_jacobian = jacobians
         # The arrival residuals are affine in w: a constant Jacobian (rows as
         # DemoCost.arrival_residuals: end point, then final velocity, per dimension).
-        self.arrival_jacobian = np.zeros((2 * d if cost.has_arrival else 0, self.p))
-        if cost.has_arrival:
+        self.arrival_jacobian = np.zeros((2 * d if cost.arrival.active else 0, self.p))
+        if cost.arrival.active:
             for j in range(d):
                 columns = slice(j * n_basis, (j + 1) * n_basis)
-                for part, (order, factor) in enumerate(zip((0, 1), cost.arrival_factors)):
+                for part, (order, factor) in enumerate(zip((0, 1), cost.arrival.factors)):
                     self.arrival_jacobian[part * d + j, columns] = (
                         factor * scale[j] * basis[order][-1])
         # The movement at w = 0 (start and goal responses): with the Jacobians above, the

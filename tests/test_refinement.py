@@ -54,9 +54,11 @@ def test_linearisation_matches_numpy_cost_and_finite_differences(which):
     length = np.mean(np.linalg.norm(np.diff(problem.demos.trajectories, axis=1),
                                     axis=2).sum(axis=1))
     duration = problem.times[-1] - problem.times[0]
-    arrival = (cost.end_weight * np.sum((positions[-1] - cost.goal) ** 2)
-               + cost.end_velocity_weight * np.sum((duration * velocities[-1]) ** 2)) / length**2
-    assert cost.end_weight > 0 and arrival > 0
+    weights = cost.arrival
+    arrival = (weights.end_weight * np.sum((positions[-1] - cost.goal) ** 2)
+               + weights.end_velocity_weight * np.sum((duration * velocities[-1]) ** 2)
+               ) / length**2
+    assert weights.end_weight > 0 and arrival > 0
     assert values["arrival"][0] == pytest.approx(arrival, rel=1e-9)
     assert np.sum(point["e"] ** 2) == pytest.approx(cost.beta * values["task"][0] + arrival,
                                                     rel=1e-9)
