@@ -52,10 +52,12 @@ def draw_generated(ax, generated, *, color, label) -> None:
                    label="colliding", endpoints=False)
 
 
-def save_figure(fig, path) -> None:
-    """Save atomically (a temporary name, then a rename) and close the figure."""
+def save_figure(fig, path):
+    """Save atomically (a temporary name, then a rename), close the figure and return
+    ``path``."""
     from .io import atomic_write
 
     atomic_write(path, lambda handle: fig.savefig(handle, format="png", dpi=120,
                                                   bbox_inches="tight"))
     plt.close(fig)
+    return path

@@ -7,9 +7,9 @@ import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from .io import atomic_write
+from .io import atomic_write, ensure_directory
 
-__all__ = ["markdown_table", "write_results"]
+__all__ = ["markdown_table", "report_scenarios", "write_results"]
 
 
 def markdown_table(results: dict, columns: Sequence[tuple[str, str, str]],
@@ -50,3 +50,28 @@ def write_results(out: Path, metrics: dict, table: str) -> None:
     text = json.dumps(_finite(metrics), indent=2)
     atomic_write(Path(out) / "metrics.json", lambda f: f.write(text.encode()))
     atomic_write(Path(out) / "table.md", lambda f: f.write(table.encode()))
+
+
+def report_scenarios(out, names: Sequence[str],
+                     evaluate: Callable[[str, Path], tuple[dict, Path]],
+                     columns: Sequence[tuple[str, str, str]],
+                     scenario_label: Callable[[str], str],
+                     method_label: Callable[[str], str]) -> dict:
+    """The run of a per-scenario experiment: ``evaluate(name, out)`` returns the scenario's
+    ``{method: metrics}`` and the figure it wrote; the results of all ``names`` go to
+    ``metrics.json`` and, as :func:`markdown_table`, to ``table.md`` in ``out``.
+
+    Returns
+    -------
+    dict
+        ``{scenario: {method: metrics}}``.
+    """
+    out = ensure_directory(out)
+    results = {}
+    for name in names:
+        results[name], figure = evaluate(name, out)
+        print(f"wrote {figure}", flush=True)
+    table = markdown_table(results, columns, scenario_label, method_label)
+    write_results(out, results, table)
+    print(table)
+    return results

@@ -40,7 +40,7 @@ import numpy as np
 from .interrupts import recording_interrupts
 from .validation import TdmpError, format_point
 
-__all__ = ["NLPSolution", "TaskNLP"]
+__all__ = ["NLPSettings", "NLPSolution", "TaskNLP"]
 
 LIFT_MODES = ("features", "weights", "none")
 CENTER_BOUNDS = (-0.25, 1.25)
@@ -79,18 +79,12 @@ class ConstrainedQuery:
 LOG_PRECISION_PULL_RATIO = 10.0
 
 
-class TaskNLP:
-    """Builds and solves the task-oriented NLP for fixed sets of queries and rollout points.
+@dataclass(frozen=True)
+class NLPSettings:
+    """What the task-oriented NLP is besides its queries and its target space.
 
-    Parameters
+    Attributes
     ----------
-    problem : tdmp.Problem
-    queries : list of ConstrainedQuery
-    n_kernels : int
-    target_mean : ndarray, shape (p,)
-    target_basis : ndarray, shape (p, r)
-        Predictions live in W = target_mean + target_basis @ W_scaled; the NLP's variables
-        are the r coordinates W_scaled (order one).
     beta : float
         Weight of the task cost; alpha = 1 - beta weights imitation.
     cost_scales : dict
@@ -116,12 +110,41 @@ class TaskNLP:
         IPOPT's iteration limit (``max_iter``).
     """
 
+    beta: float
+    cost_scales: dict
+    clearance: float
+    optimize_kernels: bool = True
+    ridge: float = NLP_RIDGE
+    lift: str = "weights"
+    kernel_anchor: tuple | None = None
+    kernel_proximity: float = 0.0
+    max_log_precision: float = float(np.log(1e5))
+    imitation_scale: float = 1.0
+    arrival: object = None
+    max_iterations: int = 500
+
+    def __post_init__(self):
+        if self.lift not in LIFT_MODES:
+            raise TdmpError(f"lift: expected one of {', '.join(LIFT_MODES)}, got {self.lift!r}")
+
+
+class TaskNLP:
+    """Builds and solves the task-oriented NLP for fixed sets of queries and rollout points.
+
+    Parameters
+    ----------
+    problem : tdmp.Problem
+    queries : list of ConstrainedQuery
+    n_kernels : int
+    target_mean : ndarray, shape (p,)
+    target_basis : ndarray, shape (p, r)
+        Predictions live in W = target_mean + target_basis @ W_scaled; the NLP's variables
+        are the r coordinates W_scaled (order one).
+    settings : NLPSettings
+    """
+
     def __init__(self, problem, queries: list[ConstrainedQuery], n_kernels: int,
-                 target_mean: np.ndarray, target_basis: np.ndarray, *, beta: float,
-                 cost_scales: dict, clearance: float, optimize_kernels: bool = True,
-                 ridge: float = NLP_RIDGE, lift: str = "weights", kernel_anchor=None,
-                 kernel_proximity: float = 0.0, max_log_precision: float = np.log(1e5),
-                 imitation_scale: float = 1.0, arrival=None, max_iterations: int = 500):
+                 target_mean: np.ndarray, target_basis: np.ndarray, settings: NLPSettings):
         self.problem = problem
         self.queries = queries
         self.n = n_kernels
@@ -129,20 +152,7 @@ class TaskNLP:
         self.p = target_basis.shape[1]
         self.target_mean = target_mean
         self.target_basis = target_basis
-        self.beta = beta
-        self.cost_scales = cost_scales
-        self.clearance = clearance
-        self.optimize_kernels = optimize_kernels
-        self.ridge = ridge
-        if lift not in LIFT_MODES:
-            raise TdmpError(f"lift: expected one of {', '.join(LIFT_MODES)}, got {lift!r}")
-        self.lift = lift
-        self.kernel_anchor = kernel_anchor
-        self.kernel_proximity = kernel_proximity
-        self.max_log_precision = max_log_precision
-        self.imitation_scale = imitation_scale
-        self.arrival = arrival
-        self.max_iterations = int(max_iterations)
+        self.settings = settings
         self.goal_regressed = problem.task.goal is None
         started = time.perf_counter()
         self._build()
@@ -150,9 +160,9 @@ class TaskNLP:
 
     def solver_options(self) -> dict:
         # METIS ordering: MUMPS' default ordering was 3-6x slower on these KKT systems.
-        ipopt = {"print_level": 0, "sb": "yes", "max_iter": self.max_iterations, "tol": 1e-7,
-                 "acceptable_tol": 1e-5, "mu_strategy": "adaptive", "constr_viol_tol": 1e-7,
-                 "mumps_pivot_order": 5}
+        ipopt = {"print_level": 0, "sb": "yes", "max_iter": int(self.settings.max_iterations),
+                 "tol": 1e-7, "acceptable_tol": 1e-5, "mu_strategy": "adaptive",
+                 "constr_viol_tol": 1e-7, "mumps_pivot_order": 5}
         options = {"print_time": False, "record_time": True}
         return options | {"ipopt": ipopt}
 
@@ -196,7 +206,8 @@ class TaskNLP:
         position_matrix = rollout_map.matrix[0]
         end_position, end_velocity = (ca.DM(rollout_map.matrix[order][-1:])
                                       for order in (0, 1))
-        arrival = self.arrival if self.arrival is not None and self.arrival.active else None
+        arrival = self.settings.arrival
+        arrival = arrival if arrival is not None and arrival.active else None
         # ||A x||^2 == ||R x||^2 for A = QR: the acceleration cost through the small
         # triangular factor instead of all T rows of the acceleration map.
         acceleration_matrix = ca.DM(np.linalg.qr(rollout_map.matrix[2], mode="r"))
@@ -217,10 +228,10 @@ class TaskNLP:
         n_train = 0
         for qi, item in enumerate(self.queries):
             features = self._features(item.z, centers, log_precisions)
-            if self.lift == "features":
+            if self.settings.lift == "features":
                 equalities.append(lifted[qi, :].T - features.T)
                 w = ca.mtimes(lifted[qi, :], eta).T
-            elif self.lift == "weights":
+            elif self.settings.lift == "weights":
                 w = lifted[qi, :].T
                 equalities.append(w - ca.mtimes(features, eta).T)
             else:
@@ -236,14 +247,14 @@ class TaskNLP:
                 for gi, row in enumerate(groups):
                     inequalities.append(row)
                     self.inequality_owner += [(qi, gi, int(t)) for t in item.indices]
-            if self.beta > 0:
+            if self.settings.beta > 0:
                 def positions(indices, block=block):
                     rows = ca.mtimes(ca.DM(position_matrix[indices]), block.T)
                     return ca.horzcat(*self.task_positions(rows))
 
                 accelerations = ca.mtimes(acceleration_matrix, block.T)
                 terms = cost.raw_terms(item.query, times, accelerations, positions, distances)
-                task_cost = task_cost + cost.combine(terms, self.cost_scales)
+                task_cost = task_cost + cost.combine(terms, self.settings.cost_scales)
                 if arrival is not None:
                     task_cost = task_cost + ca.sumsqr(arrival.residuals(
                         ca.mtimes(end_position, block.T).T,
@@ -251,12 +262,12 @@ class TaskNLP:
             if item.target is not None:
                 imitation = imitation + ca.sumsqr(w - ca.DM(item.target))
                 n_train += 1
-        imitation = self.imitation_scale * imitation / max(n_train, 1)
-        objective = ((1.0 - self.beta) * imitation + self.beta * task_cost / n_q
-                     + self.ridge * ca.sumsqr(eta) / (max(n_train, 1) * p))
-        if self.kernel_proximity > 0 and self.kernel_anchor is not None:
-            anchor_c, anchor_l = self.kernel_anchor
-            objective = objective + self.kernel_proximity * (
+        imitation = self.settings.imitation_scale * imitation / max(n_train, 1)
+        objective = ((1.0 - self.settings.beta) * imitation + self.settings.beta * task_cost / n_q
+                     + self.settings.ridge * ca.sumsqr(eta) / (max(n_train, 1) * p))
+        if self.settings.kernel_proximity > 0 and self.settings.kernel_anchor is not None:
+            anchor_c, anchor_l = self.settings.kernel_anchor
+            objective = objective + self.settings.kernel_proximity * (
                 ca.sumsqr(centers - ca.DM(anchor_c)) + ca.sumsqr(log_precisions
                                                                 - ca.DM(anchor_l))
                 / LOG_PRECISION_PULL_RATIO)
@@ -266,16 +277,17 @@ class TaskNLP:
         self.nlp = {"x": x, "f": objective, "g": g}
         self.solver = ca.nlpsol("task_nlp", "ipopt", self.nlp, self.solver_options())
         self.lbg = np.concatenate([np.zeros(self.n_equalities),
-                                   np.full(self.n_inequalities, self.clearance)])
+                                   np.full(self.n_inequalities, self.settings.clearance)])
         self.ubg = np.concatenate([np.zeros(self.n_equalities),
                                    np.full(self.n_inequalities, np.inf)])
 
     def bounds(self, centers0, log_precisions0):
         """Simple bounds (lbx, ubx); fixed kernels get equal bounds."""
         n, k, p = self.n, self.k, self.p
-        if self.optimize_kernels:
+        if self.settings.optimize_kernels:
             lower = [np.full(n * k, CENTER_BOUNDS[0]), np.full(n * k, LOG_PRECISION_LOWER)]
-            upper = [np.full(n * k, CENTER_BOUNDS[1]), np.full(n * k, self.max_log_precision)]
+            upper = [np.full(n * k, CENTER_BOUNDS[1]),
+                     np.full(n * k, self.settings.max_log_precision)]
         else:
             lower = [centers0.ravel(order="F"), log_precisions0.ravel(order="F")]
             upper = list(lower)
@@ -286,17 +298,17 @@ class TaskNLP:
     def lifted_shape(self) -> tuple[int, int]:
         n_q = len(self.queries)
         return {"features": (n_q, self.n), "weights": (n_q, self.p), "none": (0, self.p)}[
-            self.lift]
+            self.settings.lift]
 
     def initial_lifted(self, centers, log_precisions, eta) -> np.ndarray:
         """The lifted variables consistent with the given network (features or weights)."""
         from .rbf_regression import rbf_features
 
-        if self.lift == "none":
+        if self.settings.lift == "none":
             return np.empty((0, self.p))
         z = np.stack([item.z for item in self.queries])
         features = rbf_features(z, centers, np.exp(log_precisions))
-        return features if self.lift == "features" else features @ eta
+        return features if self.settings.lift == "features" else features @ eta
 
     def solve(self, centers0, log_precisions0, eta0) -> NLPSolution:
         """Solve from the given network; raise :class:`TdmpError` unless IPOPT succeeds."""
@@ -337,11 +349,11 @@ class TaskNLP:
     def _worst_violation(self, g: np.ndarray) -> str:
         if self.n_inequalities == 0:
             return ""
-        slack = g[self.n_equalities:] - self.clearance
+        slack = g[self.n_equalities:] - self.settings.clearance
         row = int(np.argmin(slack))
         if slack[row] >= 0:
             return ""
         qi, gi, t = self.inequality_owner[row]
         return (f"; worst constraint: query {format_point(self.queries[qi].query)}, "
                 f"{self.constraint_rows[qi].describe(gi)}, sample {t}, clearance "
-                f"{g[self.n_equalities + row]:.3g} < {self.clearance:.3g}")
+                f"{g[self.n_equalities + row]:.3g} < {self.settings.clearance:.3g}")

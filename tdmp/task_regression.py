@@ -30,7 +30,7 @@ from .task_cost import (
     mean_path_length,
     task_cost_terms,
 )
-from .task_nlp import LIFT_MODES, LOG_PRECISION_LOWER, NLP_RIDGE, ConstrainedQuery, NLPSolution
+from .task_nlp import LIFT_MODES, LOG_PRECISION_LOWER, ConstrainedQuery, NLPSettings, NLPSolution
 from .task_strategy import FitContext, TaskFitStrategy
 from .validation import (
     TdmpError,
@@ -370,19 +370,16 @@ class TaskOrientedRegression(RBFNetwork):
 
         arrival = Arrival(self.end_weight, self.end_velocity_weight,
                           length=dmp_path_length(problem), duration=float(times[-1] - times[0]))
-        nlp_settings = dict(beta=self.beta, cost_scales=self.cost_scales_, clearance=clearance,
-                            arrival=arrival,
-                            lift=self.lift, kernel_anchor=(initial_centers, initial_logp),
-                            kernel_proximity=self.kernel_proximity,
-                            max_log_precision=max_log_precision,
-                            imitation_scale=imitation_scale,
-                            max_iterations=self.max_iterations)
+        settings = NLPSettings(beta=self.beta, cost_scales=self.cost_scales_,
+                               clearance=clearance, arrival=arrival, lift=self.lift,
+                               kernel_anchor=(initial_centers, initial_logp),
+                               kernel_proximity=self.kernel_proximity,
+                               max_log_precision=max_log_precision,
+                               imitation_scale=imitation_scale,
+                               max_iterations=self.max_iterations)
         context = FitContext(problem=problem, n_train=m, n_kernels=n, mean=mean, basis=basis,
-                             imitation_scale=imitation_scale, beta=self.beta, ridge=NLP_RIDGE,
-                             cost_scales=self.cost_scales_, length=length,
-                             clearance=clearance, arrival=arrival,
-                             initial=initial_guess, items=items, grid=grid,
-                             nlp_settings=nlp_settings, verify=verify,
+                             length=length, settings=settings, initial=initial_guess,
+                             items=items, grid=grid, verify=verify,
                              add_violations=add_violations)
         strategy = TaskFitStrategy(context, optimize_kernels=self.optimize_kernels,
                                    feasibility_rounds=self.fixed_rounds,

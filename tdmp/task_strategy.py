@@ -57,7 +57,7 @@ from scipy.optimize import linprog
 
 from .rbf_regression import rbf_features
 from .refinement_cost import CostNormalisation, DemoCost, penetration_rows
-from .task_nlp import TaskNLP
+from .task_nlp import NLPSettings, TaskNLP
 from .validation import TdmpError, format_point
 
 __all__ = ["TaskFitStrategy", "demonstration_sides", "passing_sides"]
@@ -173,23 +173,17 @@ class FitContext:
     n_kernels : int
     mean, basis : ndarray
         Predictions are ``mean + basis @ coordinates``.
-    imitation_scale, beta, ridge : float
-        The NLP's objective weights (see :class:`tdmp.task_nlp.TaskNLP`).
-    cost_scales : dict
     length : float
         Mean task-space path length of the demonstrations.
-    clearance : float
-        Clearance required in the optimisation (the task's plus the safety margin).
-    arrival : tdmp.task_cost.Arrival
-        The arrival term added to every constrained query's task cost.
+    settings : tdmp.task_nlp.NLPSettings
+        The NLP's objective weights, clearance (the task's plus the safety margin) and
+        arrival term, shared by the fixed-kernel SCP and IPOPT.
     initial : tuple
         LWR's (centers, log-precisions, coordinates), normalised.
     items : list of ConstrainedQuery
         Training queries first, then the collocation queries.
     grid : ndarray, shape (G, k)
         Verification queries.
-    nlp_settings : dict
-        Keyword arguments of :class:`tdmp.task_nlp.TaskNLP` besides the queries.
     verify : callable
         ``verify(centers, log_precisions, coordinates)`` -> clearance profile of the grid
         (G, T) of that network (it also becomes the estimator's current network).
@@ -203,17 +197,11 @@ class FitContext:
     n_kernels: int
     mean: np.ndarray
     basis: np.ndarray
-    imitation_scale: float
-    beta: float
-    ridge: float
-    cost_scales: dict
     length: float
-    clearance: float
-    arrival: object
+    settings: NLPSettings
     initial: tuple
     items: list
     grid: np.ndarray
-    nlp_settings: dict
     verify: object
     add_violations: object
 
@@ -236,10 +224,10 @@ class _QueryLinearisations:
     def __init__(self, context: FitContext):
         self.context = context
         self.normalisation = CostNormalisation(
-            scales=context.cost_scales, length=context.length, weight_spread=1.0,
+            scales=context.settings.cost_scales, length=context.length, weight_spread=1.0,
             demo_weights=np.zeros((1, context.problem.demos.dim,
                                    context.problem.dmp.n_basis)),
-            dmp_length=context.arrival.length)
+            dmp_length=context.settings.arrival.length)
         self.by_query: dict[bytes, object] = {}
         self.jacobians: dict[tuple, object] = {}
 
@@ -248,7 +236,7 @@ class _QueryLinearisations:
         found = self.by_query.get(key)
         if found is None:
             cost = DemoCost.at_query(self.context.problem, item.query, self.normalisation,
-                                     beta=1.0, arrival=self.context.arrival)
+                                     beta=1.0, arrival=self.context.settings.arrival)
             signature = cost.signature()
             jacobian = self.jacobians.get(signature)
             if jacobian is None:
@@ -288,9 +276,10 @@ class FixedKernelSCP:
         r, n = self.r, self.n
         nx = n * r
         m = context.n_train
-        coefficient_imitation = (1.0 - context.beta) * context.imitation_scale / max(m, 1)
-        coefficient_task = context.beta / len(items)
-        coefficient_ridge = context.ridge / (max(m, 1) * r)
+        settings = context.settings
+        coefficient_imitation = (1.0 - settings.beta) * settings.imitation_scale / max(m, 1)
+        coefficient_task = settings.beta / len(items)
+        coefficient_ridge = settings.ridge / (max(m, 1) * r)
         coordinates = features @ eta  # (Q, r)
         weights = context.mean + coordinates @ context.basis.T  # (Q, p)
         value = coefficient_ridge * float(np.sum(eta**2))
@@ -348,7 +337,7 @@ class FixedKernelSCP:
                 "rows": np.vstack(rows) if rows else np.zeros((0, nx))}
 
     def merit(self, terms: dict, penalty: float) -> float:
-        violation = np.maximum(self.context.clearance - terms["distances"], 0.0)
+        violation = np.maximum(self.context.settings.clearance - terms["distances"], 0.0)
         return terms["value"] + penalty * float(violation.sum())
 
     def _solve_qp(self, terms: dict, radius: float) -> np.ndarray:
@@ -362,7 +351,7 @@ class FixedKernelSCP:
         """
         hessian, gradient, rows = terms["hessian"], terms["gradient"], terms["rows"]
         nx = hessian.shape[0]
-        lower = self.context.clearance - terms["distances"]
+        lower = self.context.settings.clearance - terms["distances"]
         hessian = 0.5 * (hessian + hessian.T)
         hessian = hessian + _PROXIMAL * max(float(np.mean(np.diag(hessian))), 1e-12) * np.eye(nx)
         self.qp_solves += 1
@@ -450,7 +439,7 @@ class FixedKernelSCP:
             terms = self._terms(eta, items, features, True)
         else:
             status = f"SCP stopped: {max_iterations} iterations"
-        worst = (float(terms["distances"].min() - self.context.clearance)
+        worst = (float(terms["distances"].min() - self.context.settings.clearance)
                  if terms["distances"].size else np.inf)
         return eta, {"status": status, "iterations": iterations, "objective": terms["value"],
                      "worst_margin": worst, "rows": int(terms["distances"].size)}
@@ -567,7 +556,8 @@ class TaskFitStrategy:
         solves = 0
         for solves in range(1, max_rounds + 1):  # noqa: B007
             nlp = TaskNLP(context.problem, items, context.n_kernels, context.mean,
-                          context.basis, optimize_kernels=free, **context.nlp_settings)
+                          context.basis,
+                          dataclasses.replace(context.settings, optimize_kernels=free))
             try:
                 solution = nlp.solve(*guess)
             except TdmpError as exc:
@@ -606,7 +596,7 @@ class TaskFitStrategy:
         if context.problem.task.goal is not None:
             retry_items = [copy.copy(item) for item in context.items]
             outcome = self.feasibility(context.items)
-            if (not outcome.verified and context.arrival.active
+            if (not outcome.verified and context.settings.arrival.active
                     and self.optimize_kernels is not False):
                 # A strong arrival term can keep the fixed kernels from a feasible model
                 # (measured: one-2d-1005 stalled 0.82 inside the ellipse with the default
@@ -614,8 +604,9 @@ class TaskFitStrategy:
                 # 1 %): from the start once more with ARRIVAL_RETRY_FACTOR of the weights,
                 # before IPOPT frees the kernels (not with fixed kernels only, as model
                 # switching's EM fits are: bounded time per round).
-                weak = dataclasses.replace(context, arrival=context.arrival.scaled(
-                    ARRIVAL_RETRY_FACTOR))
+                weak = dataclasses.replace(context, settings=dataclasses.replace(
+                    context.settings,
+                    arrival=context.settings.arrival.scaled(ARRIVAL_RETRY_FACTOR)))
                 retry = self.feasibility(retry_items, weak, "feasibility, weak arrival")
                 if retry.verified:
                     outcome = retry

@@ -9,7 +9,7 @@ from tdmp.grid import query_grid
 from tdmp.models import load_model
 from tdmp.rbf_regression import rbf_features
 from tdmp.task_cost import task_cost_values
-from tdmp.task_nlp import ConstrainedQuery, TaskNLP
+from tdmp.task_nlp import ConstrainedQuery, NLPSettings, TaskNLP
 from tdmp.task_regression import closest_approaches
 
 
@@ -56,8 +56,8 @@ def test_nlp_gradient_matches_finite_differences(rng):
                               indices=np.array([30, 50, 70]), start=np.zeros(2),
                               goal=np.array([q, 8.0]), target=rng.normal(size=p))
              for q in (0.0, 1.5, 3.0)]
-    nlp = TaskNLP(problem, items, 2, mean, basis, beta=0.3,
-                  cost_scales={"acceleration": 100.0}, clearance=0.05)
+    nlp = TaskNLP(problem, items, 2, mean, basis,
+                  NLPSettings(beta=0.3, cost_scales={"acceleration": 100.0}, clearance=0.05))
     f = ca.Function("f", [nlp.nlp["x"]], [nlp.nlp["f"], ca.gradient(nlp.nlp["f"], nlp.nlp["x"]),
                                           nlp.nlp["g"], ca.jacobian(nlp.nlp["g"],
                                                                     nlp.nlp["x"])])

@@ -1,5 +1,6 @@
 """The task-oriented fit's solve strategy (tdmp.task_strategy) and the problem families."""
 
+import dataclasses
 import os
 import signal
 import subprocess
@@ -65,12 +66,12 @@ def test_scp_objective_is_the_nlps_and_its_optimum_matches_ipopt(monkeypatch,
     scp = FixedKernelSCP(context, centers, log_precisions, sides=strategy.sides)
     ours = scp._terms(eta, items, scp.features(items), False)["value"]
     nlp = TaskNLP(problem, items, context.n_kernels, context.mean, context.basis,
-                  optimize_kernels=False, **context.nlp_settings)
+                  dataclasses.replace(context.settings, optimize_kernels=False))
     objective = ca.Function("f", [nlp.nlp["x"]], [nlp.nlp["f"]])
     lifted = nlp.initial_lifted(centers, log_precisions, eta)
     x = np.concatenate([np.ravel(v, order="F") for v in (centers, log_precisions, eta,
                                                           lifted)])
-    kernel_pull = context.nlp_settings["kernel_proximity"] * (
+    kernel_pull = context.settings.kernel_proximity * (
         np.sum((centers - context.initial[0]) ** 2)
         + np.sum((log_precisions - context.initial[1]) ** 2) / 10.0)
     assert float(objective(x)) == pytest.approx(ours + kernel_pull, rel=1e-9, abs=1e-12)
@@ -244,7 +245,6 @@ def test_arrival_term_in_the_fit_is_the_closed_form_in_both_backends(monkeypatch
     task cost, recomputed from a plain DMP rollout: end_weight ||y_T - g||^2 / L^2 +
     end_velocity_weight ||tau ydot_T||^2 / L^2, times beta / (constrained queries). Both the
     SCP's objective and the NLP's change by exactly that when A is switched off."""
-    import dataclasses
 
     from tdmp.task_cost import Arrival
 
@@ -263,11 +263,12 @@ def test_arrival_term_in_the_fit_is_the_closed_form_in_both_backends(monkeypatch
     length = np.mean([np.sum(np.linalg.norm(np.diff(t, axis=0), axis=1))
                       for t in problem.demos.trajectories])
     tau = problem.times[-1] - problem.times[0]
-    expected = context.beta / len(items) * np.sum(
+    expected = context.settings.beta / len(items) * np.sum(
         50.0 * np.sum((positions[:, -1] - problem.goals(queries)) ** 2, axis=1) / length**2
         + 3.0 * np.sum((tau * velocities[:, -1]) ** 2, axis=1) / length**2)
     assert expected > 0
-    without = dataclasses.replace(context, arrival=Arrival(0.0, 0.0, length=length))
+    without = dataclasses.replace(context, settings=dataclasses.replace(
+        context.settings, arrival=Arrival(0.0, 0.0, length=length)))
 
     def scp_value(ctx):
         scp = FixedKernelSCP(ctx, centers, log_precisions, sides=strategy.sides)
@@ -275,16 +276,14 @@ def test_arrival_term_in_the_fit_is_the_closed_form_in_both_backends(monkeypatch
 
     def nlp_value(ctx):
         nlp = TaskNLP(problem, items, ctx.n_kernels, ctx.mean, ctx.basis,
-                      optimize_kernels=False, **ctx.nlp_settings)
+                      dataclasses.replace(ctx.settings, optimize_kernels=False))
         lifted = nlp.initial_lifted(centers, log_precisions, eta)
         x = np.concatenate([np.ravel(v, order="F") for v in (centers, log_precisions, eta,
                                                               lifted)])
         return float(ca.Function("f", [nlp.nlp["x"]], [nlp.nlp["f"]])(x))
 
     assert scp_value(context) - scp_value(without) == pytest.approx(expected, rel=1e-6)
-    without_nlp = dataclasses.replace(
-        without, nlp_settings=context.nlp_settings | {"arrival": without.arrival})
-    assert nlp_value(context) - nlp_value(without_nlp) == pytest.approx(expected, rel=1e-6)
+    assert nlp_value(context) - nlp_value(without) == pytest.approx(expected, rel=1e-6)
 
 
 def test_task_fit_arrives_at_its_goals_across_the_domain(small_one_sided):
@@ -314,7 +313,7 @@ def test_unverified_fixed_kernels_retry_with_a_weak_arrival_term_before_ipopt(
 
     def feasibility(self, items, context=None, name="feasibility"):
         outcome = original(self, items, context, name)
-        calls.append((name, (context or self.context).arrival))
+        calls.append((name, (context or self.context).settings.arrival))
         if len(calls) == 1:   # the first phase "fails"
             outcome.verified = False
         return outcome

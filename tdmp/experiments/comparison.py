@@ -25,9 +25,8 @@ import numpy as np
 import tdmp
 from tdmp.evaluation import max_deviation
 from tdmp.grid import query_grid
-from tdmp.io import ensure_directory
 from tdmp.plotting import draw_obstacles, draw_paths, save_figure
-from tdmp.reporting import markdown_table, write_results
+from tdmp.reporting import report_scenarios
 
 SCENARIOS = {"singular_obstacle": ("Figs. 1, 6", 201), "ellipse_outlier": ("Figs. 4, 5", 41),
              "arm_approach": ("Figs. 7, 8", 201), "arm_circles": ("Figs. 9, 10", 201),
@@ -201,25 +200,17 @@ def figure(name, problem, tests, models, out: Path, filename: str | None = None,
         ax.set_aspect("equal")
         # Below the panel: inside, it hid the obstacle.
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.06), fontsize=6)
-    target = out / (filename or f"switching_{name}.png")
-    save_figure(fig, target)
-    return target
+    return save_figure(fig, out / (filename or f"switching_{name}.png"))
 
 
 def run(out, scenarios=None, methods=tuple(METHODS), columns=COLUMNS,
         prefix="switching") -> dict:
     """Evaluate ``scenarios`` (default all) with ``methods``; write one figure per scenario
     (``PREFIX_SCENARIO.png``), metrics.json and table.md (``columns``)."""
-    out = ensure_directory(out)
-    all_results = {}
-    for name in scenarios or SCENARIOS:
+    def evaluate_and_draw(name, out):
         problem, module, tests, truth, results, models, grid, clean = evaluate(name, methods)
-        all_results[name] = results
-        target = figure(name, problem, tests, models, out, f"{prefix}_{name}.png", grid=grid,
-                        clean=clean, methods=methods)
-        print(f"wrote {target}", flush=True)
-    table = markdown_table(all_results, columns, lambda n: f"{n} ({SCENARIOS[n][0]})",
-                           lambda m: METHODS[m][0])
-    write_results(out, all_results, table)
-    print(table)
-    return all_results
+        return results, figure(name, problem, tests, models, out, f"{prefix}_{name}.png",
+                               grid=grid, clean=clean, methods=methods)
+
+    return report_scenarios(out, scenarios or SCENARIOS, evaluate_and_draw, columns,
+                            lambda n: f"{n} ({SCENARIOS[n][0]})", lambda m: METHODS[m][0])

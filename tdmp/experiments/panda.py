@@ -23,10 +23,9 @@ import numpy as np
 
 import tdmp
 from tdmp.grid import query_grid
-from tdmp.io import ensure_directory
 from tdmp.mesh_check import MeshClearance
 from tdmp.plotting import save_figure
-from tdmp.reporting import markdown_table, write_results
+from tdmp.reporting import report_scenarios
 
 SCENARIOS = ("panda_table", "panda_shelf")
 METHODS = {"kr": ("KR", "tab:blue"), "lwr": ("LWR", "tab:green"),
@@ -111,36 +110,31 @@ def figure(name, problem, models, out: Path) -> Path:
         ax.set_box_aspect((1, 1, 0.8))
         ax.view_init(elev=25, azim=-130)
         ax.legend(loc="upper left", fontsize=7)
-    target = out / f"{name}.png"
-    save_figure(fig, target)
-    return target
+    return save_figure(fig, out / f"{name}.png")
 
 
 def run(out, scenarios=None) -> dict:
     """Evaluate ``scenarios`` (default: both), write the figures, metrics and table."""
-    out = ensure_directory(out)
-    all_results = {}
-    for name in scenarios or SCENARIOS:
-        module = tdmp.scenarios.load_scenario(name)
-        problem, target = module["problem"], module["task_goal"]
-        arm = problem.task.task_space
-        checker = MeshClearance(arm.urdf, arm.package_dirs, arm.joint_names,
-                                problem.task.obstacles, frozen=arm.frozen)
-        grid = query_grid(problem.task.query_bounds, GRID)
-        results, models = {}, {}
-        for method in METHODS:
-            started = time.perf_counter()
-            model = tdmp.make_estimator(method).fit(problem)
-            seconds = time.perf_counter() - started
-            results[method] = evaluate(problem, model, grid, target, checker)
-            results[method]["fit_seconds"] = seconds
-            models[method] = model
-            print(f"{name} {method}: fitted in {seconds:.1f} s, min mesh clearance "
-                  f"{results[method]['mesh_min_clearance']:.4f} m", flush=True)
-        all_results[name] = results
-        print(f"wrote {figure(name, problem, models, out)}")
-    table = markdown_table(all_results, COLUMNS, lambda n: f"{n} ({GRID}x{GRID} targets)",
-                           lambda m: METHODS[m][0])
-    write_results(out, all_results, table)
-    print(table)
-    return all_results
+    return report_scenarios(out, scenarios or SCENARIOS, evaluate_scenario, COLUMNS,
+                            lambda n: f"{n} ({GRID}x{GRID} targets)", lambda m: METHODS[m][0])
+
+
+def evaluate_scenario(name: str, out: Path) -> tuple[dict, Path]:
+    """Fit every method on scenario ``name`` and check it on the grid; draw the figure."""
+    module = tdmp.scenarios.load_scenario(name)
+    problem, target = module["problem"], module["task_goal"]
+    arm = problem.task.task_space
+    checker = MeshClearance(arm.urdf, arm.package_dirs, arm.joint_names,
+                            problem.task.obstacles, frozen=arm.frozen)
+    grid = query_grid(problem.task.query_bounds, GRID)
+    results, models = {}, {}
+    for method in METHODS:
+        started = time.perf_counter()
+        model = tdmp.make_estimator(method).fit(problem)
+        seconds = time.perf_counter() - started
+        results[method] = evaluate(problem, model, grid, target, checker)
+        results[method]["fit_seconds"] = seconds
+        models[method] = model
+        print(f"{name} {method}: fitted in {seconds:.1f} s, min mesh clearance "
+              f"{results[method]['mesh_min_clearance']:.4f} m", flush=True)
+    return results, figure(name, problem, models, out)

@@ -169,9 +169,7 @@ def curves_figure(curves: dict, out):
             if row == 0:
                 ax.set_title(f"{name}, demonstration {index}", fontsize=9)
             ax.legend(fontsize=7)
-    target = out / "refinement_curves.png"
-    save_figure(fig, target)
-    return target
+    return save_figure(fig, out / "refinement_curves.png")
 
 
 def crossing_figure(problem, refined, out):
@@ -185,9 +183,7 @@ def crossing_figure(problem, refined, out):
         ax.set_aspect("equal")
         ax.set_title(f"crossing demos: {label}")
         ax.legend(loc="lower right", fontsize=7)
-    target = out / "refinement_crossing.png"
-    save_figure(fig, target)
-    return target
+    return save_figure(fig, out / "refinement_crossing.png")
 
 
 def _worst_start(refined: dict) -> int:

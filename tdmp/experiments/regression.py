@@ -19,9 +19,8 @@ import numpy as np
 
 import tdmp
 from tdmp.evaluation import leave_one_out_rollouts, regression_metrics
-from tdmp.io import ensure_directory
 from tdmp.plotting import draw_obstacles, draw_paths, save_figure
-from tdmp.reporting import markdown_table, write_results
+from tdmp.reporting import report_scenarios
 
 SCENARIOS = {"boundary": "Fig. 2", "irregular": "Fig. 3"}
 METHODS = {"kr": ("KR", "tab:blue"), "lwr": ("LWR", "tab:green")}
@@ -68,21 +67,14 @@ def figure(name, problem, test_queries, truth, models, out: Path) -> Path:
                    label=label, linestyle=":", linewidth=1.8, endpoints=False)
     for ax in axes:
         ax.legend(loc="lower right", fontsize=8)
-    target = out / f"regression_{name}.png"
-    save_figure(fig, target)
-    return target
+    return save_figure(fig, out / f"regression_{name}.png")
 
 
 def run(out, scenarios=None) -> dict:
     """Evaluate ``scenarios`` (default both), write figures, metrics.json and table.md."""
-    out = ensure_directory(out)
-    all_results = {}
-    for name in scenarios or SCENARIOS:
+    def evaluate(name, out):
         problem, test_queries, truth, results, models = run_scenario(name)
-        all_results[name] = results
-        print(f"wrote {figure(name, problem, test_queries, truth, models, out)}")
-    table = markdown_table(all_results, COLUMNS, lambda n: f"{n} ({SCENARIOS[n]})",
-                           lambda m: METHODS[m][0])
-    write_results(out, all_results, table)
-    print(table)
-    return all_results
+        return results, figure(name, problem, test_queries, truth, models, out)
+
+    return report_scenarios(out, scenarios or SCENARIOS, evaluate, COLUMNS,
+                            lambda n: f"{n} ({SCENARIOS[n]})", lambda m: METHODS[m][0])

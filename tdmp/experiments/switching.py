@@ -123,9 +123,7 @@ def figure(family: dict, out: Path) -> Path:
     axes[1].yaxis.set_major_locator(MaxNLocator(integer=True))
     for ax in axes:
         ax.legend(fontsize=7)
-    target = out / "switching_m_step.png"
-    save_figure(fig, target)
-    return target
+    return save_figure(fig, out / "switching_m_step.png")
 
 
 def run(out, scenarios=None) -> dict:
