@@ -270,22 +270,31 @@ class _OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def _command(commands, name: str, run, **texts) -> argparse.ArgumentParser:
+    """Subcommand ``name`` (``texts``: its help and description); ``run(args)`` does it."""
+    parser = commands.add_parser(name, **texts)
+    parser.set_defaults(run=run)
+    return parser
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _OneLineParser(
         prog="tdmp", description="Task-oriented generalization of Dynamic Movement Primitives.")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
                                      parser_class=_OneLineParser)
-    demo = commands.add_parser(
-        "demo", help="every method on the singular-obstacle scenario: a table and a figure",
+    demo = _command(
+        commands, "demo", _demo,
+        help="every method on the singular-obstacle scenario: a table and a figure",
         description="Fit KR, LWR, one task-oriented model and model switching to the "
                     "singular-obstacle scenario (the paper's Figs. 1 and 6), print a table of "
                     "fit times and collisions over a dense query grid, and write "
                     "OUT/demo.png.")
     demo.add_argument("--out", default="tdmp-demo", help="output directory (default: %(default)s)")
-    demo.set_defaults(run=_demo)
 
-    fit = commands.add_parser("fit", help="fit a generaliser to a problem's demonstrations",
-                              description="Fit a query-to-DMP generaliser and write a model file.")
+    fit = _command(
+        commands, "fit", _fit,
+        help="fit a generaliser to a problem's demonstrations",
+        description="Fit a query-to-DMP generaliser and write a model file.")
     fit.add_argument("problem", help="problem file (Python, defines `problem`)")
     from .names import GENERALIZER_NAMES
 
@@ -298,10 +307,10 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--seed", type=int, default=0,
                      help="random seed for methods that sample (switching with PI2 "
                           "refinement; the others are deterministic)")
-    fit.set_defaults(run=_fit)
 
-    generate = commands.add_parser(
-        "generate", help="generate movements for queries with a fitted model",
+    generate = _command(
+        commands, "generate", _generate,
+        help="generate movements for queries with a fitted model",
         description="Roll out a fitted model's movements for the queries in a CSV file.")
     generate.add_argument("problem", help="problem file the model was fitted on")
     generate.add_argument("model", help="model file written by `tdmp fit`")
@@ -309,12 +318,12 @@ def build_parser() -> argparse.ArgumentParser:
     generate.add_argument("--out", required=True, help="trajectories file to write (.npz)")
     generate.add_argument("--strict", action="store_true",
                           help="refuse queries outside the task's query_bounds")
-    generate.set_defaults(run=_generate)
 
     from .names import REFINERS
 
-    refine = commands.add_parser(
-        "refine", help="refine every demonstration for the task cost and constraints",
+    refine = _command(
+        commands, "refine", _refine,
+        help="refine every demonstration for the task cost and constraints",
         description="Adjust each demonstration's DMP weights for the task cost under the "
                     "clearance constraints (Algorithm 1, step 1) and write a demonstrations "
                     "file with the refined movements.")
@@ -326,10 +335,10 @@ def build_parser() -> argparse.ArgumentParser:
     refine.add_argument("--allow-infeasible", action="store_true",
                         help="write the file even if some refined movement violates the "
                              "clearance (a warning line names the first)")
-    refine.set_defaults(run=_refine)
 
-    experiment = commands.add_parser(
-        "experiment", help="run one of the paper's experiments (metrics.json and figures)",
+    experiment = _command(
+        commands, "experiment", _experiment,
+        help="run one of the paper's experiments (metrics.json and figures)",
         description="Run a registered experiment: it writes DIR/metrics.json, DIR/table.md and "
                     "paper-style PNG figures.")
     experiment.add_argument("name", nargs="?", help="experiment name (see --list)")
@@ -342,10 +351,10 @@ def build_parser() -> argparse.ArgumentParser:
                                           "--all, the parent of one directory per experiment)")
     experiment.add_argument("--docs", help="also put the table and figures into this docs "
                                            "directory (experiments with a docs page)")
-    experiment.set_defaults(run=_experiment)
 
-    sweep = commands.add_parser(
-        "sweep", help="run a grid of problems x methods x settings x seeds (resumable)",
+    sweep = _command(
+        commands, "sweep", _sweep,
+        help="run a grid of problems x methods x settings x seeds (resumable)",
         description="Run every task of a sweep file; finished tasks are appended to "
                     "OUT/results.jsonl, and a rerun resumes where an interrupted sweep stopped.")
     sweep.add_argument("sweep", help="sweep file (.toml)")
@@ -355,7 +364,6 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--scheduler",
                        help="address of a Dask distributed scheduler (needs tdmp[dask])")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
-    sweep.set_defaults(run=_sweep)
     return parser
 
 

@@ -102,7 +102,12 @@ def _as_lengths(value, name: str, dim: int) -> tuple[float, ...]:
 
 
 class _Ball(Obstacle):
-    """||p - center|| - radius, exact, in any dimension."""
+    """||p - center|| - radius, exact, in any dimension (``dim`` of the subclass)."""
+
+    def __post_init__(self):
+        name = type(self).__name__
+        object.__setattr__(self, "center", _as_vector(self.center, f"{name} center", self.dim))
+        object.__setattr__(self, "radius", check_positive(self.radius, f"{name} radius"))
 
     def _distance(self, coords, ops):
         total = EPS
@@ -129,10 +134,6 @@ class Circle(_Ball):
     center: Sequence[float]
     radius: float
 
-    def __post_init__(self):
-        object.__setattr__(self, "center", _as_vector(self.center, "Circle center", 2))
-        object.__setattr__(self, "radius", check_positive(self.radius, "Circle radius"))
-
 
 @dataclass(frozen=True)
 class Sphere(_Ball):
@@ -147,10 +148,6 @@ class Sphere(_Ball):
     dim: ClassVar[int] = 3
     center: Sequence[float]
     radius: float
-
-    def __post_init__(self):
-        object.__setattr__(self, "center", _as_vector(self.center, "Sphere center", 3))
-        object.__setattr__(self, "radius", check_positive(self.radius, "Sphere radius"))
 
 
 @dataclass(frozen=True)

@@ -200,32 +200,24 @@ class TaskOrientedRegression(RBFNetwork):
                             f"or False, got {optimize_kernels!r}")
         self.optimize_kernels = (optimize_kernels if isinstance(optimize_kernels, str)
                                  else bool(optimize_kernels))
-        self.fixed_rounds = check_positive(fixed_rounds, "TaskOrientedRegression fixed_rounds",
-                                           integer=True)
+        counts = {"fixed_rounds": fixed_rounds, "max_rounds": max_rounds,
+                  "max_new_queries": max_new_queries, "max_iterations": max_iterations}
+        for setting, value in counts.items():
+            setattr(self, setting, check_positive(value, f"TaskOrientedRegression {setting}",
+                                                  integer=True))
+        weights = {"constraint_band": constraint_band, "safety_margin": safety_margin,
+                   "kernel_proximity": kernel_proximity, "end_weight": end_weight,
+                   "end_velocity_weight": end_velocity_weight}
+        for setting, value in weights.items():
+            setattr(self, setting, check_positive(value, f"TaskOrientedRegression {setting}",
+                                                  allow_zero=True))
         self.collocation = (None if collocation is None else
                             check_positive(collocation, "TaskOrientedRegression collocation",
                                            integer=True, allow_zero=True))
         self.verify_resolution = _optional_count(verify_resolution, "verify_resolution")
-        self.max_rounds = check_positive(max_rounds, "TaskOrientedRegression max_rounds",
-                                         integer=True)
-        self.max_new_queries = check_positive(max_new_queries,
-                                              "TaskOrientedRegression max_new_queries",
-                                              integer=True)
         self.constraint_stride = _optional_count(constraint_stride, "constraint_stride")
-        self.constraint_band = check_positive(constraint_band,
-                                              "TaskOrientedRegression constraint_band",
-                                              allow_zero=True)
-        self.safety_margin = check_positive(safety_margin,
-                                            "TaskOrientedRegression safety_margin",
-                                            allow_zero=True)
         self.require_verified = check_flag(require_verified,
                                            "TaskOrientedRegression require_verified")
-        self.max_iterations = check_positive(max_iterations,
-                                             "TaskOrientedRegression max_iterations",
-                                             integer=True)
-        self.kernel_proximity = check_positive(kernel_proximity,
-                                               "TaskOrientedRegression kernel_proximity",
-                                               allow_zero=True)
         if lift not in LIFT_MODES:
             raise TdmpError(f"TaskOrientedRegression lift: expected one of "
                             f"{', '.join(LIFT_MODES)}, got {lift!r}")
@@ -240,11 +232,6 @@ class TaskOrientedRegression(RBFNetwork):
         self.smooth_directions = check_positive(smooth_directions,
                                                 "TaskOrientedRegression smooth_directions",
                                                 integer=True, allow_zero=True)
-        self.end_weight = check_positive(end_weight, "TaskOrientedRegression end_weight",
-                                         allow_zero=True)
-        self.end_velocity_weight = check_positive(
-            end_velocity_weight, "TaskOrientedRegression end_velocity_weight", allow_zero=True)
-
 
     def solve_counts(self) -> dict:
         """``nlp_solves`` (rounds in ``rounds_``), ``qp_solves`` and ``ipopt_iterations``."""

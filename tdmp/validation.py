@@ -71,7 +71,8 @@ def as_float_array(value, name: str, *, ndim: int | tuple[int, ...] | None = Non
         if array.ndim != len(shape) or any(
             want is not None and want != got for want, got in zip(shape, array.shape)
         ):
-            wanted = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
+            wanted = "(" + ", ".join("any" if s is None else str(s) for s in shape) + (
+                "," if len(shape) == 1 else "") + ")"
             raise TdmpError(f"{name}: expected shape {wanted}, got {array.shape}")
     elif ndim is not None:
         allowed = (ndim,) if isinstance(ndim, int) else tuple(ndim)

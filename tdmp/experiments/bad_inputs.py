@@ -21,6 +21,9 @@ from pathlib import Path
 import numpy as np
 
 TIMES = np.linspace(0.0, 1.0, 60)
+#: The good demonstrations' queries.
+DEMO_QUERIES = (0.5, 1.0, 1.5, 2.0)
+GOOD_OBSTACLES = "[tdmp.Circle((0.0, 4.0), 0.8)]"
 PROBLEM_TEMPLATE = """
 import numpy as np
 import tdmp
@@ -63,6 +66,21 @@ def _setup(tmp: Path, **problem) -> Path:
 
 def _fit(problem: Path, tmp: Path, method="lwr"):
     return ["fit", str(problem), "--method", method, "--out", str(tmp / "out.npz")]
+
+
+def _fit_demos(tmp: Path, method="lwr", **demos):
+    """Fit the good problem on the good demonstrations with the arrays ``demos`` replaced."""
+    _good_demos(tmp, **demos)
+    return _fit(_problem(tmp), tmp, method=method)
+
+
+def _fit_custom(tmp: Path, method="kr", **problem):
+    """Fit a variant of the good problem file (:func:`_custom`'s settings)."""
+    return _fit(_custom(tmp, **problem), tmp, method=method)
+
+
+def _refine(problem: Path, tmp: Path, method: str):
+    return ["refine", str(problem), "--method", method, "--out", str(tmp / "out.npz")]
 
 
 def _model(tmp: Path) -> Path:
@@ -116,14 +134,9 @@ def case_demos_missing_key(tmp):
 
 
 def case_demos_nan(tmp):
-    paths = _paths([0.5, 1.0, 1.5, 2.0])
+    paths = _paths(DEMO_QUERIES)
     paths[1, 10, 0] = np.nan
     _good_demos(tmp, trajectories=paths)
-    return _fit(_problem(tmp), tmp)
-
-
-def case_demos_inf_query(tmp):
-    _good_demos(tmp, queries=np.array([[0.5], [np.inf], [1.5], [2.0]]))
     return _fit(_problem(tmp), tmp)
 
 
@@ -134,29 +147,10 @@ def case_times_not_increasing(tmp):
     return _fit(_problem(tmp), tmp)
 
 
-def case_times_length_mismatch(tmp):
-    _good_demos(tmp, times=TIMES[:-5])
-    return _fit(_problem(tmp), tmp)
-
-
-def case_queries_count_mismatch(tmp):
-    _good_demos(tmp, queries=np.array([[0.5], [1.0], [1.5]]))
-    return _fit(_problem(tmp), tmp)
-
-
-def case_trajectories_wrong_ndim(tmp):
-    _good_demos(tmp, trajectories=_paths([0.5, 1.0, 1.5, 2.0])[:, :, 0])
-    return _fit(_problem(tmp), tmp)
-
-
 def case_single_demo_for_lwr(tmp):
     queries = np.array([[1.0]])
     _good_demos(tmp, queries=queries, trajectories=_paths([1.0]))
     return _fit(_problem(tmp), tmp)
-
-
-def case_out_directory_missing(tmp):
-    return ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / "out" / "x.npz")]
 
 
 def case_out_is_directory(tmp):
@@ -255,7 +249,12 @@ problem = tdmp.Problem(dmp={dmp}, task=task, demos=demos)
 def _custom(tmp: Path, *, before="", after="", start="np.zeros(2)",
             goal="lambda q: np.array([q[0], 8.0])",
             obstacles="[tdmp.Circle(center=(0.0, 4.0), radius=0.8)]", bounds="[(0.5, 2.0)]",
-            clearance="0.05", task_extra="", dmp="tdmp.DMP(n_basis=8)", demos=True) -> Path:
+            clearance="0.05", task_extra="", cost="", dmp="tdmp.DMP(n_basis=8)",
+            demos=True) -> Path:
+    """A variant of the good problem file; ``cost`` is the text of tdmp.TaskCost's
+    arguments (none: the default cost)."""
+    if cost:
+        task_extra += f", cost=tdmp.TaskCost({cost})"
     if demos and not (tmp / "demos.npz").exists():
         _good_demos(tmp)
     (tmp / "problem.py").write_text(CUSTOM_TEMPLATE.format(
@@ -272,6 +271,21 @@ def _generate_with(tmp: Path, queries="1.25\n", **problem) -> list[str]:
     return _generate(tmp, model, queries)
 
 
+def _at_new_query(good: str, bad: str) -> str:
+    """A problem function's text: ``good`` at the demonstrations' queries, ``bad`` at any
+    other."""
+    return f"lambda q: {good} if q[0] in {DEMO_QUERIES} else {bad}"
+
+
+def _obstacles_raising(name: str, body: str) -> dict:
+    """Settings of :func:`_custom` whose obstacles raise exception class ``name`` (its class
+    body ``body``) at queries that are not a demonstration's."""
+    return {"before": f"class {name}(Exception):\n{body}\ndef rocks(q):\n"
+                      f"    if q[0] not in {DEMO_QUERIES}:\n        raise {name}()\n"
+                      f"    return {GOOD_OBSTACLES}",
+            "obstacles": "rocks"}
+
+
 def _write_problem(tmp: Path, text: str) -> list[str]:
     (tmp / "problem.py").write_text(text)
     return _fit(tmp / "problem.py", tmp, method="kr")
@@ -283,6 +297,12 @@ def _sweep(tmp: Path, text: str, *extra) -> list[str]:
 
 
 GOOD_SWEEP = "[sweep]\nproblems = ['boundary']\nmethods = ['kr']\n"
+
+
+def _array_edit(key: str, function):
+    """A change for :func:`_model_with`: array ``key`` of the model file becomes
+    ``function(array)``."""
+    return lambda arrays, meta: arrays.update({key: function(arrays[key])})
 
 
 def _model_with(tmp: Path, change) -> list[str]:
@@ -320,64 +340,6 @@ def case_out_parent_is_a_file(tmp):
 
 
 # The problem's own functions failing after the file loaded.
-def case_goal_raises_at_a_new_query(tmp):
-    return _generate_with(tmp, goal="lambda q: np.array([q[0], 8.0]) if q[0] in (0.5, 1.0, "
-                                    "1.5, 2.0) else 1 / 0")
-
-
-def case_goal_wrong_length_at_a_new_query(tmp):
-    return _generate_with(tmp, goal="lambda q: np.array([q[0], 8.0] + [0.0] * (q[0] not in "
-                                    "(0.5, 1.0, 1.5, 2.0)))")
-
-
-def case_goal_returns_text_at_a_new_query(tmp):
-    return _generate_with(tmp, goal="lambda q: np.array([q[0], 8.0]) if q[0] in (0.5, 1.0, "
-                                    "1.5, 2.0) else 'north'")
-
-
-def case_goal_returns_nan_at_a_new_query(tmp):
-    return _generate_with(tmp, goal="lambda q: np.array([q[0], 8.0 if q[0] in (0.5, 1.0, 1.5, "
-                                    "2.0) else np.nan])")
-
-
-def case_start_raises_at_a_new_query(tmp):
-    return _generate_with(tmp, start="lambda q: np.zeros(2) if q[0] in (0.5, 1.0, 1.5, 2.0) "
-                                     "else {}['missing']")
-
-
-def case_obstacles_raise_at_a_new_query(tmp):
-    return _generate_with(tmp, obstacles="lambda q: [tdmp.Circle((0.0, 4.0), 0.8)] if q[0] in "
-                                         "(0.5, 1.0, 1.5, 2.0) else [][1]")
-
-
-def case_obstacles_not_obstacles_at_a_new_query(tmp):
-    return _generate_with(tmp, obstacles="lambda q: [tdmp.Circle((0.0, 4.0), 0.8)] if q[0] in "
-                                         "(0.5, 1.0, 1.5, 2.0) else ['rock']")
-
-
-def case_obstacles_exception_without_message(tmp):
-    return _generate_with(tmp, before="class Silent(Exception):\n    pass\n"
-                          "def rocks(q):\n    if q[0] not in (0.5, 1.0, 1.5, 2.0):\n"
-                          "        raise Silent()\n    return [tdmp.Circle((0.0, 4.0), 0.8)]",
-                          obstacles="rocks")
-
-
-def case_via_points_function_raises(tmp):
-    _custom(tmp, task_extra=", cost=tdmp.TaskCost(via_points=lambda q: 1 / 0)")
-    return ["refine", str(tmp / "problem.py"), "--method", "qp", "--out", str(tmp / "out.npz")]
-
-
-def case_via_points_function_returns_junk(tmp):
-    _custom(tmp, task_extra=", cost=tdmp.TaskCost(via_points=lambda q: [(0.5,)])")
-    return ["refine", str(tmp / "problem.py"), "--method", "qp", "--out", str(tmp / "out.npz")]
-
-
-def case_task_goal_function_raises(tmp):
-    _custom(tmp, task_extra=", cost=tdmp.TaskCost(task_goal=lambda q: q[5])")
-    return ["refine", str(tmp / "problem.py"), "--method", "pibb", "--out",
-            str(tmp / "out.npz")]
-
-
 # Problem files that leave through the back door.
 def case_problem_file_is_a_directory(tmp):
     (tmp / "problem.py").mkdir()
@@ -403,56 +365,8 @@ def case_memory_budget_not_a_number(tmp, monkeypatch=None):
 
 
 # Degenerate settings.
-def case_dmp_tau_nan(tmp):
-    return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, tau=float('nan'))"), tmp, method="kr")
-
-
-def case_dmp_goal_scaling_not_bool(tmp):
-    return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, goal_scaling='yes')"), tmp, method="kr")
-
-
-def case_demos_zero_dimensions(tmp):
-    _good_demos(tmp, trajectories=np.zeros((4, TIMES.size, 0)))
-    return _fit(_problem(tmp), tmp, method="kr")
-
-
-def case_demos_zero_query_dimensions(tmp):
-    _good_demos(tmp, queries=np.zeros((4, 0)))
-    return _fit(_problem(tmp), tmp, method="kr")
-
-
-def case_demos_complex(tmp):
-    _good_demos(tmp, trajectories=_paths([0.5, 1.0, 1.5, 2.0]) * (1 + 1e-3j))
-    return _fit(_problem(tmp), tmp, method="kr")
-
-
-def case_demos_strings(tmp):
-    _good_demos(tmp, queries=np.array([["a"], ["b"], ["c"], ["d"]]))
-    return _fit(_problem(tmp), tmp, method="kr")
-
-
-def case_demos_object_array(tmp):
-    _good_demos(tmp, queries=np.array([[0.5], [1.0], [None], [2.0]], dtype=object))
-    return _fit(_problem(tmp), tmp, method="kr")
-
-
 def case_demos_empty_file(tmp):
     (tmp / "demos.npz").write_bytes(b"")
-    return _fit(_problem(tmp), tmp, method="kr")
-
-
-def case_demos_no_demonstrations(tmp):
-    _good_demos(tmp, queries=np.zeros((0, 1)), trajectories=np.zeros((0, TIMES.size, 2)))
-    return _fit(_problem(tmp), tmp, method="kr")
-
-
-def case_demos_one_sample_time(tmp):
-    _good_demos(tmp, trajectories=_paths([0.5, 1.0, 1.5, 2.0])[:, :1], times=TIMES[:1])
-    return _fit(_problem(tmp), tmp, method="kr")
-
-
-def case_demos_queries_3d(tmp):
-    _good_demos(tmp, queries=np.zeros((4, 1, 1)))
     return _fit(_problem(tmp), tmp, method="kr")
 
 
@@ -461,82 +375,7 @@ def case_demos_is_a_directory(tmp):
     return _fit(_problem(tmp), tmp, method="kr")
 
 
-def case_circle_negative_radius(tmp):
-    return _fit(_custom(tmp, obstacles="[tdmp.Circle((0.0, 4.0), -1.0)]"), tmp, method="kr")
-
-
-def case_task_cost_malformed_via_points(tmp):
-    return _fit(_custom(tmp, task_extra=", cost=tdmp.TaskCost(via_points=[(0.5, 'x')])"), tmp,
-                method="kr")
-
-
 # Model files valid as zips but wrong inside.
-def case_model_targets_disagree_with_meta(tmp):
-    def change(arrays, meta):
-        arrays["fitted_targets"] = arrays["fitted_targets"][:, :5]
-    return _model_with(tmp, change)
-
-
-def case_model_fitted_info_wrong_type(tmp):
-    def change(arrays, meta):
-        meta["fitted"] = [1, 2]
-    return _model_with(tmp, change)
-
-
-def case_model_bandwidth_zero(tmp):
-    def change(arrays, meta):
-        arrays["fitted_bandwidth"] = np.zeros_like(arrays["fitted_bandwidth"])
-    return _model_with(tmp, change)
-
-
-def case_model_bandwidth_negative(tmp):
-    def change(arrays, meta):
-        arrays["fitted_bandwidth"] = -arrays["fitted_bandwidth"]
-    return _model_with(tmp, change)
-
-
-def case_model_array_nan(tmp):
-    def change(arrays, meta):
-        arrays["fitted_targets"] = arrays["fitted_targets"] * np.nan
-    return _model_with(tmp, change)
-
-
-def case_model_params_unknown(tmp):
-    def change(arrays, meta):
-        meta["params"]["kernel"] = "gauss"
-    return _model_with(tmp, change)
-
-
-def case_model_params_wrong_type(tmp):
-    def change(arrays, meta):
-        meta["params"]["bandwidth_factor"] = "wide"
-    return _model_with(tmp, change)
-
-
-def case_model_dmp_params_invalid(tmp):
-    def change(arrays, meta):
-        meta["dmp"]["n_basis"] = -3
-    return _model_with(tmp, change)
-
-
-def case_model_dims_zero(tmp):
-    def change(arrays, meta):
-        meta["dim"] = 0
-    return _model_with(tmp, change)
-
-
-def case_model_times_missing(tmp):
-    def change(arrays, meta):
-        del arrays["times"]
-    return _model_with(tmp, change)
-
-
-def case_model_queries_disagree_with_targets(tmp):
-    def change(arrays, meta):
-        arrays["fitted_queries"] = arrays["fitted_queries"][:2]
-    return _model_with(tmp, change)
-
-
 def case_model_is_a_directory(tmp):
     _setup(tmp)
     (tmp / "model.npz").mkdir()
@@ -611,50 +450,17 @@ def case_refine_pibb_cma_start_in_obstacle(tmp):
 
 # ---------------------------------------------------------------- found by a hostile tester
 def case_movements_one_dimensional_with_planar_obstacles(tmp):
-    _good_demos(tmp, trajectories=_paths([0.5, 1.0, 1.5, 2.0])[:, :, :1])
+    _good_demos(tmp, trajectories=_paths(DEMO_QUERIES)[:, :, :1])
     return _fit(_custom(tmp, start="np.zeros(1)", goal="lambda q: np.array([q[0]])"), tmp,
                 method="kr")
 
 
 def case_movements_three_dimensional_without_an_arm(tmp):
-    paths = np.concatenate([_paths([0.5, 1.0, 1.5, 2.0]), np.zeros((4, TIMES.size, 1))], 2)
+    paths = np.concatenate([_paths(DEMO_QUERIES), np.zeros((4, TIMES.size, 1))], 2)
     _good_demos(tmp, trajectories=paths)
     return ["refine", str(_custom(tmp, start="np.zeros(3)",
                                   goal="lambda q: np.array([q[0], 8.0, 0.0])")),
             "--method", "qp", "--out", str(tmp / "out.npz")]
-
-
-def case_task_goal_three_dimensional(tmp):
-    _custom(tmp, task_extra=", cost=tdmp.TaskCost(task_goal=lambda q: np.zeros(3))")
-    return ["refine", str(tmp / "problem.py"), "--method", "qp", "--out", str(tmp / "out.npz")]
-
-
-def case_via_point_three_dimensional(tmp):
-    return _fit(_custom(tmp, task_extra=", cost=tdmp.TaskCost(via_points=[(0.5, (1, 1, 1))])"),
-                tmp, method="kr")
-
-
-def case_dmp_huge_stiffness(tmp):
-    return _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, stiffness=1e300)"), tmp, method="kr")
-
-
-def case_demos_too_large_to_square(tmp):
-    _good_demos(tmp, trajectories=_paths([0.5, 1.0, 1.5, 2.0]) * 1e300)
-    return _fit(_problem(tmp), tmp, method="lwr")
-
-
-def case_circle_radius_huge(tmp):
-    return _fit(_custom(tmp, obstacles="[tdmp.Circle((0.0, 4.0), 1e300)]"), tmp, method="kr")
-
-
-def case_times_far_too_short(tmp):
-    _good_demos(tmp, times=TIMES * 1e-300)
-    return _fit(_problem(tmp), tmp, method="kr")
-
-
-def case_times_as_time_spans(tmp):
-    _good_demos(tmp, times=(TIMES * 1000).astype("timedelta64[ms]"))
-    return _fit(_problem(tmp), tmp, method="kr")
 
 
 def case_out_name_not_utf8(tmp):
@@ -677,18 +483,6 @@ def case_model_is_a_fifo(tmp):
     _setup(tmp)
     os.mkfifo(tmp / "model.npz")
     return _generate(tmp, tmp / "model.npz", "1.0\n")
-
-
-def case_model_method_a_list(tmp):
-    def change(arrays, meta):
-        meta["method"] = ["kr"]
-    return _model_with(tmp, change)
-
-
-def case_model_query_dim_absurd(tmp):
-    def change(arrays, meta):
-        meta["query_dim"] = 10**10
-    return _model_with(tmp, change)
 
 
 def case_demos_header_claims_terabytes(tmp):
@@ -752,38 +546,70 @@ ONE_CALL_CASES = {
     "bad dmp setting":
         lambda tmp: _fit(_setup(tmp, n_basis='0'), tmp),
     "bounds empty":
-        lambda tmp: _fit(_custom(tmp, bounds='[]'), tmp, method='kr'),
+        lambda tmp: _fit_custom(tmp, bounds='[]'),
     "bounds huge":
-        lambda tmp: _fit(_custom(tmp, bounds='[(-1e308, 1e308)]'), tmp, method='task'),
+        lambda tmp: _fit_custom(tmp, bounds='[(-1e308, 1e308)]', method="task"),
     "bounds nan":
-        lambda tmp: _fit(_custom(tmp, bounds="[(0.5, float('nan'))]"), tmp, method='kr'),
+        lambda tmp: _fit_custom(tmp, bounds="[(0.5, float('nan'))]"),
     "bounds reversed":
         lambda tmp: _fit(_setup(tmp, bounds='[(2.0, 0.5)]'), tmp),
     "bounds three columns":
-        lambda tmp: _fit(_custom(tmp, bounds="[(0.5, 1.0, 2.0)]"), tmp, method="kr"),
+        lambda tmp: _fit_custom(tmp, bounds="[(0.5, 1.0, 2.0)]"),
+    "circle negative radius":
+        lambda tmp: _fit_custom(tmp, obstacles="[tdmp.Circle((0.0, 4.0), -1.0)]"),
     "circle radius beyond osqp infinity":
         lambda tmp: ["refine", str(_custom(tmp, obstacles="[tdmp.Circle((0.0, 4.0), 1e40)]")),
                      "--method", "qp", "--out", str(tmp / "out.npz")],
+    "circle radius huge":
+        lambda tmp: _fit_custom(tmp, obstacles="[tdmp.Circle((0.0, 4.0), 1e300)]"),
     "clearance huge":
         lambda tmp: ["refine", str(_custom(tmp, clearance="1e300")), "--method", "qp", "--out",
                      str(tmp / "out.npz")],
     "clearance nan":
-        lambda tmp: _fit(_custom(tmp, clearance="float('nan')"), tmp, method='kr'),
+        lambda tmp: _fit_custom(tmp, clearance="float('nan')"),
+    "demos complex":
+        lambda tmp: _fit_demos(tmp, method="kr", trajectories=_paths(DEMO_QUERIES) * (1 + 1e-3j)),
+    "demos inf query":
+        lambda tmp: _fit_demos(tmp, queries=np.array([[0.5], [np.inf], [1.5], [2.0]])),
     "demos missing":
         lambda tmp: _fit(_problem(tmp, demos='missing.npz'), tmp),
+    "demos no demonstrations":
+        lambda tmp: _fit_demos(tmp, method="kr", queries=np.zeros((0, 1)),
+                               trajectories=np.zeros((0, TIMES.size, 2))),
+    "demos object array":
+        lambda tmp: _fit_demos(tmp, method="kr",
+                               queries=np.array([[0.5], [1.0], [None], [2.0]], dtype=object)),
+    "demos one sample time":
+        lambda tmp: _fit_demos(tmp, method="kr", trajectories=_paths(DEMO_QUERIES)[:, :1],
+                               times=TIMES[:1]),
+    "demos queries 3d":
+        lambda tmp: _fit_demos(tmp, method="kr", queries=np.zeros((4, 1, 1))),
+    "demos strings":
+        lambda tmp: _fit_demos(tmp, method="kr", queries=np.array([["a"], ["b"], ["c"], ["d"]])),
+    "demos too large to square":
+        lambda tmp: _fit_demos(tmp, method="lwr", trajectories=_paths(DEMO_QUERIES) * 1e300),
+    "demos zero dimensions":
+        lambda tmp: _fit_demos(tmp, method="kr", trajectories=np.zeros((4, TIMES.size, 0))),
+    "demos zero query dimensions":
+        lambda tmp: _fit_demos(tmp, method="kr", queries=np.zeros((4, 0))),
+    "dmp goal scaling not bool":
+        lambda tmp: _fit_custom(tmp, dmp="tdmp.DMP(n_basis=8, goal_scaling='yes')"),
     "dmp huge n basis":
-        lambda tmp: _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=200000)"), tmp, method="kr"),
+        lambda tmp: _fit_custom(tmp, dmp="tdmp.DMP(n_basis=200000)"),
+    "dmp huge stiffness":
+        lambda tmp: _fit_custom(tmp, dmp="tdmp.DMP(n_basis=8, stiffness=1e300)"),
     "dmp huge substeps":
-        lambda tmp: _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, substeps=10**9)"), tmp, method="kr"),
+        lambda tmp: _fit_custom(tmp, dmp="tdmp.DMP(n_basis=8, substeps=10**9)"),
     "dmp huge tau":
-        lambda tmp: _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, tau=1e300)"), tmp, method="kr"),
+        lambda tmp: _fit_custom(tmp, dmp="tdmp.DMP(n_basis=8, tau=1e300)"),
+    "dmp tau nan":
+        lambda tmp: _fit_custom(tmp, dmp="tdmp.DMP(n_basis=8, tau=float('nan'))"),
     "dmp tiny tau":
-        lambda tmp: _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, tau=1e-12)"), tmp, method="kr"),
+        lambda tmp: _fit_custom(tmp, dmp="tdmp.DMP(n_basis=8, tau=1e-12)"),
     "dmp unknown setting":
-        lambda tmp: _fit(_custom(tmp, dmp="tdmp.DMP(n_basis=8, basis=8)"), tmp, method="kr"),
+        lambda tmp: _fit_custom(tmp, dmp="tdmp.DMP(n_basis=8, basis=8)"),
     "ellipse zero radius":
-        lambda tmp: _fit(_custom(tmp, obstacles="[tdmp.Ellipse((0.0, 4.0), (1.0, 0.0))]"), tmp,
-                         method="kr"),
+        lambda tmp: _fit_custom(tmp, obstacles="[tdmp.Ellipse((0.0, 4.0), (1.0, 0.0))]"),
     "experiment docs missing":
         lambda tmp: ["experiment", "refinement", "--out", str(tmp / "out"), "--docs",
                      str(tmp / "nodocs")],
@@ -797,34 +623,77 @@ ONE_CALL_CASES = {
         lambda tmp: _generate_with(tmp, before="import sys", goal="lambda q: np.array([q[0], 8.0]) "
                                    "if q[0] in (0.5, 1.0, 1.5, 2.0) else sys.exit(3)"),
     "goal inside an obstacle":
-        lambda tmp: _fit(_custom(tmp, obstacles="[tdmp.Ellipse((1.0, 8.0), (6.0, 1.0))]"), tmp,
-                         method="task"),
+        lambda tmp: _fit_custom(tmp, obstacles="[tdmp.Ellipse((1.0, 8.0), (6.0, 1.0))]",
+                                method="task"),
+    "goal raises at a new query":
+        lambda tmp: _generate_with(tmp, goal=_at_new_query("np.array([q[0], 8.0])", "1 / 0")),
+    "goal returns nan at a new query":
+        lambda tmp: _generate_with(tmp, goal=_at_new_query("np.array([q[0], 8.0])",
+                                                           "np.array([q[0], np.nan])")),
+    "goal returns text at a new query":
+        lambda tmp: _generate_with(tmp, goal=_at_new_query("np.array([q[0], 8.0])", "'north'")),
+    "goal wrong length at a new query":
+        lambda tmp: _generate_with(tmp, goal=_at_new_query("np.array([q[0], 8.0])",
+                                                           "np.array([q[0], 8.0, 0.0])")),
     "missing required option":
         lambda tmp: ['fit', str(_setup(tmp)), '--method', 'kr'],
+    "model array nan":
+        lambda tmp: _model_with(tmp, _array_edit("fitted_targets", lambda a: a * np.nan)),
+    "model bandwidth negative":
+        lambda tmp: _model_with(tmp, _array_edit("fitted_bandwidth", lambda a: -a)),
+    "model bandwidth zero":
+        lambda tmp: _model_with(tmp, _array_edit("fitted_bandwidth", lambda a: np.zeros_like(a))),
+    "model dims zero":
+        lambda tmp: _model_with(tmp, lambda arrays, meta: meta.update(dim=0)),
+    "model dmp params invalid":
+        lambda tmp: _model_with(tmp, lambda arrays, meta: meta["dmp"].update(n_basis=-3)),
+    "model fitted info wrong type":
+        lambda tmp: _model_with(tmp, lambda arrays, meta: meta.update(fitted=[1, 2])),
     "model meta a list":
         lambda tmp: _model_with(tmp, lambda arrays, meta: '[1, 2, 3]'),
     "model meta nested deep":
         lambda tmp: _model_with(tmp, lambda arrays, meta: "[" * 200000 + "]" * 200000),
     "model meta not json":
         lambda tmp: _model_with(tmp, lambda arrays, meta: '{not json'),
+    "model method a list":
+        lambda tmp: _model_with(tmp, lambda arrays, meta: meta.update(method=["kr"])),
+    "model params unknown":
+        lambda tmp: _model_with(tmp, lambda arrays, meta: meta["params"].update(kernel="gauss")),
+    "model params wrong type":
+        lambda tmp: _model_with(tmp, lambda arrays, meta: meta["params"].update(
+            bandwidth_factor="wide")),
+    "model queries disagree with targets":
+        lambda tmp: _model_with(tmp, _array_edit("fitted_queries", lambda a: a[:2])),
+    "model query dim absurd":
+        lambda tmp: _model_with(tmp, lambda arrays, meta: meta.update(query_dim=10**10)),
+    "model targets disagree with meta":
+        lambda tmp: _model_with(tmp, _array_edit("fitted_targets", lambda a: a[:, :5])),
+    "model times missing":
+        lambda tmp: _model_with(tmp, lambda arrays, meta: arrays.pop("times")),
     "negative clearance":
         lambda tmp: _fit(_setup(tmp, clearance='-0.1'), tmp),
     "negative seed":
         lambda tmp: ["fit", str(_setup(tmp)), "--method", "kr", "--seed", "-1", "--out",
                      str(tmp / "out.npz")],
     "obstacle of the base class":
-        lambda tmp: _fit(_custom(tmp, obstacles="[tdmp.Obstacle()]"), tmp, method="kr"),
+        lambda tmp: _fit_custom(tmp, obstacles="[tdmp.Obstacle()]"),
     "obstacle subclass of the user":
-        lambda tmp: _fit(_custom(tmp, before="class Rock(tdmp.Obstacle):\n    pass",
-                                 obstacles="[Rock()]"), tmp, method="kr"),
+        lambda tmp: _fit_custom(tmp, before="class Rock(tdmp.Obstacle):\n    pass",
+                                obstacles="[Rock()]"),
     "obstacles a string":
-        lambda tmp: _fit(_custom(tmp, obstacles="'rocks'"), tmp, method='kr'),
+        lambda tmp: _fit_custom(tmp, obstacles="'rocks'"),
     "obstacles exception whose str raises":
-        lambda tmp: _generate_with(tmp, before="class Odd(Exception):\n    def __str__(self):\n"
-                                   "        raise RuntimeError('no')\n"
-                                   "def rocks(q):\n    if q[0] not in (0.5, 1.0, 1.5, 2.0):\n"
-                                   "        raise Odd()\n    return [tdmp.Circle((0.0, 4.0), 0.8)]",
-                                   obstacles="rocks"),
+        lambda tmp: _generate_with(tmp, **_obstacles_raising(
+            "Odd", "    def __str__(self):\n        raise RuntimeError('no')")),
+    "obstacles exception without message":
+        lambda tmp: _generate_with(tmp, **_obstacles_raising("Silent", "    pass")),
+    "obstacles not obstacles at a new query":
+        lambda tmp: _generate_with(tmp, obstacles=_at_new_query(GOOD_OBSTACLES, "['rock']")),
+    "obstacles raise at a new query":
+        lambda tmp: _generate_with(tmp, obstacles=_at_new_query(GOOD_OBSTACLES, "[][1]")),
+    "out directory missing":
+        lambda tmp: ["fit", str(_setup(tmp)), "--method", "kr", "--out",
+                     str(tmp / "out" / "x.npz")],
     "out empty string":
         lambda tmp: ['fit', str(_setup(tmp)), '--method', 'kr', '--out', ''],
     "out ends with a slash":
@@ -862,6 +731,8 @@ ONE_CALL_CASES = {
         lambda tmp: _write_problem(tmp, 'def f():\n    return f()\nf()\n'),
     "queries columns":
         lambda tmp: _generate(tmp, _model(tmp), '1.0\n1.0,2.0\n'),
+    "queries count mismatch":
+        lambda tmp: _fit_demos(tmp, queries=np.array([[0.5], [1.0], [1.5]])),
     "queries empty":
         lambda tmp: _generate(tmp, _model(tmp), '# only a comment\n\n'),
     "queries hex":
@@ -890,6 +761,8 @@ ONE_CALL_CASES = {
                      str(tmp / "out.npz")],
     "start dim vs demos":
         lambda tmp: _fit(_setup(tmp, start='np.zeros(3)'), tmp),
+    "start raises at a new query":
+        lambda tmp: _generate_with(tmp, start=_at_new_query("np.zeros(2)", "{}['missing']")),
     "strict query just outside":
         lambda tmp: _generate(tmp, _model(tmp), "2.0000000000000004\n", "--strict"),
     "sweep empty parameter list":
@@ -921,21 +794,40 @@ ONE_CALL_CASES = {
         lambda tmp: _sweep(tmp, "[sweep]\nproblems = ['no_such_scenario']\nmethods = ['kr']\n"),
     "sweep unknown table":
         lambda tmp: _sweep(tmp, GOOD_SWEEP + '[extra]\nx = 1\n'),
+    "task cost malformed via points":
+        lambda tmp: _fit_custom(tmp, cost="via_points=[(0.5, 'x')]"),
     "task cost negative weight":
-        lambda tmp: _fit(_custom(tmp, task_extra=", cost=tdmp.TaskCost(acceleration=-1.0)"), tmp,
-                         method="kr"),
+        lambda tmp: _fit_custom(tmp, cost="acceleration=-1.0"),
+    "task goal function raises":
+        lambda tmp: _refine(_custom(tmp, cost="task_goal=lambda q: q[5]"), tmp, "pibb"),
+    "task goal three dimensional":
+        lambda tmp: _refine(_custom(tmp, cost="task_goal=lambda q: np.zeros(3)"), tmp, "qp"),
     "task space not an arm":
-        lambda tmp: _fit(_custom(tmp, task_extra=", task_space='arm'"), tmp, method="kr"),
+        lambda tmp: _fit_custom(tmp, task_extra=", task_space='arm'"),
     "task start none":
-        lambda tmp: _fit(_custom(tmp, start='None'), tmp, method='kr'),
+        lambda tmp: _fit_custom(tmp, start='None'),
+    "times as time spans":
+        lambda tmp: _fit_demos(tmp, method="kr", times=(TIMES * 1000).astype("timedelta64[ms]")),
+    "times far too short":
+        lambda tmp: _fit_demos(tmp, method="kr", times=TIMES * 1e-300),
+    "times length mismatch":
+        lambda tmp: _fit_demos(tmp, times=TIMES[:-5]),
+    "trajectories wrong ndim":
+        lambda tmp: _fit_demos(tmp, trajectories=_paths(DEMO_QUERIES)[:, :, 0]),
     "unknown method":
         lambda tmp: _fit(_setup(tmp), tmp, method='sgd'),
     "unknown option":
         lambda tmp: ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / "out.npz"),
                      "--verbose"],
+    "via point three dimensional":
+        lambda tmp: _fit_custom(tmp, cost="via_points=[(0.5, (1, 1, 1))]"),
     "via point time nan":
-        lambda tmp: _fit(_custom(tmp, task_extra=", cost=tdmp.TaskCost(via_points=[(float('nan'), "
-                                                 "(1, 1))])"), tmp, method="kr"),
+        lambda tmp: _fit_custom(tmp, task_extra=", cost=tdmp.TaskCost(via_points=[(float('nan'), "
+                                                 "(1, 1))])"),
+    "via points function raises":
+        lambda tmp: _refine(_custom(tmp, cost="via_points=lambda q: 1 / 0"), tmp, "qp"),
+    "via points function returns junk":
+        lambda tmp: _refine(_custom(tmp, cost="via_points=lambda q: [(0.5,)]"), tmp, "qp"),
 }
 
 CASES = dict(sorted(
