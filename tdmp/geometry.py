@@ -16,6 +16,7 @@ gradients finite where the distance is not differentiable and moves distances by
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -247,9 +248,10 @@ class Ellipse(Obstacle):
         u, v = c * dx + s * dy, -s * dx + c * dy
         return (u, v) if self.radii[0] >= self.radii[1] else (v, -u)
 
-    def _closest_angle(self, y0, y1, ops):
-        """Angle t of the closest boundary point (a cos t, b sin t) of (y0, y1) >= 0."""
-        a, b = max(self.radii), min(self.radii)
+    @staticmethod
+    def _closest_angle(y0, y1, a, b, ops):
+        """Angle t of the closest boundary point (a cos t, b sin t) of (y0, y1) >= 0, for
+        half-axes a >= b."""
         r = (a / b) ** 2
         z0, z1 = y0 / a, y1 / b
         lowest = ops.fmax(z1 - 1.0, r * z0 - r)
@@ -269,20 +271,46 @@ class Ellipse(Obstacle):
         p1 = ops.where(stuck, ops.sqrt(ops.fmax(1.0 - p0 * p0, 0.0) + EPS), p1)
         return ops.atan2(p1, p0)
 
-    def _distance(self, coords, ops):
-        a, b = max(self.radii), min(self.radii)
-        u, v = self._local(coords)
+    @staticmethod
+    def _frame_distance(u, v, a, b, ops):
+        """The signed distance of (u, v) in the ellipse's frame (major axis first, a >= b)."""
         y0, y1 = ops.fabs(u), ops.fabs(v)
-        t = self._closest_angle(y0, y1, ops)
+        t = Ellipse._closest_angle(y0, y1, a, b, ops)
         cos_t, sin_t = ops.cos(t), ops.sin(t)
         n0, n1 = cos_t / a, sin_t / b
         norm = ops.sqrt(n0 * n0 + n1 * n1)
         return ((y0 - a * cos_t) * n0 + (y1 - b * sin_t) * n1) / norm
 
+    def _distance(self, coords, ops):
+        return self._frame_distance(*self._local(coords), max(self.radii), min(self.radii),
+                                    ops)
+
+    def signed_distance_casadi(self, *coords):
+        """The same signed distance on CasADi expressions, one per coordinate (elementwise).
+
+        The Newton steps are one SX :class:`casadi.Function` shared by every ellipse (its
+        half-axes are inputs), mapped over the points: written out in an MX graph they made
+        IPOPT's exact Hessian of a task-oriented NLP take 10 s to build where the calls take
+        1 s (docs/benchmarks.md).
+        """
+        import casadi as ca
+
+        if len(coords) != self.dim:
+            raise TdmpError(f"Ellipse: expected 2 coordinates, got {len(coords)}")
+        u, v = self._local(coords)
+        a, b = max(self.radii), min(self.radii)
+        rows, columns = getattr(u, "shape", (1, 1))
+        count = rows * columns
+        function = _ellipse_frame_function()
+        if count == 1:
+            return function(u, v, a, b)
+        mapped = function.map(count)(ca.reshape(u, 1, count), ca.reshape(v, 1, count), a, b)
+        return ca.reshape(mapped, rows, columns)
+
     def _gradient(self, coords):
         a, b = max(self.radii), min(self.radii)
         u, v = self._local(coords)
-        t = self._closest_angle(np.abs(u), np.abs(v), NUMPY_OPS)
+        t = self._closest_angle(np.abs(u), np.abs(v), a, b, NUMPY_OPS)
         n0, n1 = np.cos(t) / a, np.sin(t) / b
         norm = np.sqrt(n0 * n0 + n1 * n1)
         gu = np.where(u >= 0, 1.0, -1.0) * n0 / norm
@@ -291,6 +319,16 @@ class Ellipse(Obstacle):
             gu, gv = -gv, gu
         c, s = math.cos(self.angle), math.sin(self.angle)
         return [c * gu - s * gv, s * gu + c * gv]
+
+
+@functools.cache
+def _ellipse_frame_function():
+    """``(u, v, a, b) -> signed distance`` of :meth:`Ellipse._frame_distance` on SX scalars."""
+    import casadi as ca
+
+    u, v, a, b = (ca.SX.sym(name) for name in ("u", "v", "a", "b"))
+    return ca.Function("ellipse_frame_distance", [u, v, a, b],
+                       [Ellipse._frame_distance(u, v, a, b, _casadi_ops())])
 
 
 def check_obstacles(obstacles, dim: int, where: str = "obstacles") -> list[Obstacle]:
