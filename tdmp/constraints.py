@@ -161,14 +161,18 @@ class ConstraintRows:
             points = self.space.collision_points(positions)               # (..., T, P, D)
             jacobian = self.space.collision_jacobian(positions) if gradients else None
             for obstacle in self.obstacles:
-                distance = obstacle.signed_distance(points) - self.radii   # (..., T, P)
+                if gradients:
+                    distance, normal = obstacle.distance_and_gradient(points)
+                else:
+                    distance = obstacle.signed_distance(points)
+                distance = distance - self.radii                              # (..., T, P)
                 if self.radii.size == 1:
                     value, weights = distance[..., 0], np.ones_like(distance)
                 else:
                     value, weights = _softmin(distance, self.sharpness, axis=-1)
                 values.append(value)
                 if gradients:
-                    normal = obstacle.gradient(points) * weights[..., None]   # (..., T, P, D)
+                    normal = normal * weights[..., None]                      # (..., T, P, D)
                     grads.append(np.einsum("...pc,...pcj->...j", normal, jacobian))
         if self.has_limits:
             margins = self._limit_margins(positions)                       # (..., T, L)

@@ -28,7 +28,7 @@ import numpy as np
 from .validation import TdmpError, as_float_array, check_magnitude, check_positive
 
 __all__ = ["Box", "Circle", "Ellipse", "Obstacle", "Sphere", "check_obstacles",
-           "min_signed_distance"]
+           "min_signed_distance", "min_signed_distance_each"]
 
 EPS = 1e-12
 #: Safeguarded Newton steps on the ellipse's closest-point equation: 12 reach 1e-12 at axis
@@ -74,6 +74,10 @@ class Obstacle:
         with np.errstate(divide="ignore", invalid="ignore"):
             parts = self._gradient([points[..., i] for i in range(self.dim)])
         return np.stack(np.broadcast_arrays(*parts), axis=-1)
+
+    def distance_and_gradient(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`signed_distance` and :meth:`gradient` of the same points."""
+        return self.signed_distance(points), self.gradient(points)
 
     def signed_distance_casadi(self, *coords):
         """The same signed distance on CasADi expressions, one per coordinate (elementwise)."""
@@ -257,10 +261,12 @@ class Ellipse(Obstacle):
         lowest = ops.fmax(z1 - 1.0, r * z0 - r)
         s = lowest
         for _ in range(ELLIPSE_NEWTON_STEPS):
-            p0 = r * z0 / ops.fmax(s + r, EPS)
-            p1 = z1 / ops.fmax(s + 1.0, EPS)
-            g = p0 * p0 + p1 * p1 - 1.0
-            slope = 2.0 * (p0 * p0 / ops.fmax(s + r, EPS) + p1 * p1 / ops.fmax(s + 1.0, EPS))
+            shifted0, shifted1 = ops.fmax(s + r, EPS), ops.fmax(s + 1.0, EPS)
+            p0 = r * z0 / shifted0
+            p1 = z1 / shifted1
+            p0_squared, p1_squared = p0 * p0, p1 * p1
+            g = p0_squared + p1_squared - 1.0
+            slope = 2.0 * (p0_squared / shifted0 + p1_squared / shifted1)
             s = ops.fmax(s + g / ops.fmax(slope, EPS), lowest)
         p0 = r * z0 / ops.fmax(s + r, EPS)
         p1 = z1 / ops.fmax(s + 1.0, EPS)
@@ -272,10 +278,11 @@ class Ellipse(Obstacle):
         return ops.atan2(p1, p0)
 
     @staticmethod
-    def _frame_distance(u, v, a, b, ops):
-        """The signed distance of (u, v) in the ellipse's frame (major axis first, a >= b)."""
+    def _frame_distance(u, v, a, b, ops, angle=None):
+        """The signed distance of (u, v) in the ellipse's frame (major axis first, a >= b);
+        ``angle``: the closest point's, if known."""
         y0, y1 = ops.fabs(u), ops.fabs(v)
-        t = Ellipse._closest_angle(y0, y1, a, b, ops)
+        t = Ellipse._closest_angle(y0, y1, a, b, ops) if angle is None else angle
         cos_t, sin_t = ops.cos(t), ops.sin(t)
         n0, n1 = cos_t / a, sin_t / b
         norm = ops.sqrt(n0 * n0 + n1 * n1)
@@ -284,6 +291,32 @@ class Ellipse(Obstacle):
     def _distance(self, coords, ops):
         return self._frame_distance(*self._local(coords), max(self.radii), min(self.radii),
                                     ops)
+
+    def distance_and_gradient(self, points):
+        """:meth:`signed_distance` and :meth:`gradient` together, the Newton steps once."""
+        points = _as_points(points, self.dim)
+        coords = [points[..., 0], points[..., 1]]
+        a, b = max(self.radii), min(self.radii)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u, v = self._local(coords)
+            t = self._closest_angle(np.abs(u), np.abs(v), a, b, NUMPY_OPS)
+            distance = self._frame_distance(u, v, a, b, NUMPY_OPS, angle=t)
+            parts = self._gradient(coords, angle=t)
+        return distance, np.stack(np.broadcast_arrays(*parts), axis=-1)
+
+    @staticmethod
+    def _batch_distance(ellipses, points) -> np.ndarray:
+        """Signed distances of ``points[i]`` (shape (K, T, 2)) to ``ellipses[i]``, in one
+        pass of the Newton steps for all K (the same arithmetic as :meth:`_distance`)."""
+        parameters = np.array([(*e.center, math.cos(e.angle), math.sin(e.angle),
+                                max(e.radii), min(e.radii), e.radii[0] < e.radii[1])
+                               for e in ellipses])[:, :, None]
+        cx, cy, c, s, a, b, swapped = parameters.transpose(1, 0, 2)
+        dx, dy = points[..., 0] - cx, points[..., 1] - cy
+        u, v = c * dx + s * dy, -s * dx + c * dy
+        u, v = np.where(swapped > 0, v, u), np.where(swapped > 0, -u, v)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return Ellipse._frame_distance(u, v, a, b, NUMPY_OPS)
 
     def signed_distance_casadi(self, *coords):
         """The same signed distance on CasADi expressions, one per coordinate (elementwise).
@@ -307,10 +340,10 @@ class Ellipse(Obstacle):
         mapped = function.map(count)(ca.reshape(u, 1, count), ca.reshape(v, 1, count), a, b)
         return ca.reshape(mapped, rows, columns)
 
-    def _gradient(self, coords):
+    def _gradient(self, coords, angle=None):
         a, b = max(self.radii), min(self.radii)
         u, v = self._local(coords)
-        t = self._closest_angle(np.abs(u), np.abs(v), a, b, NUMPY_OPS)
+        t = self._closest_angle(np.abs(u), np.abs(v), a, b, NUMPY_OPS) if angle is None else angle
         n0, n1 = np.cos(t) / a, np.sin(t) / b
         norm = np.sqrt(n0 * n0 + n1 * n1)
         gu = np.where(u >= 0, 1.0, -1.0) * n0 / norm
@@ -352,6 +385,30 @@ def check_obstacles(obstacles, dim: int, where: str = "obstacles") -> list[Obsta
         if not isinstance(obstacle, allowed):
             raise TdmpError(f"{where}[{i}]: expected {wanted}, got {type(obstacle).__name__}")
     return obstacles
+
+
+def min_signed_distance_each(obstacle_lists: Sequence[Sequence[Obstacle]],
+                             paths: np.ndarray) -> np.ndarray:
+    """``min_signed_distance(obstacle_lists[i], paths[i])`` for every i: shape (K, T).
+
+    For obstacles that differ between paths (a task whose obstacles depend on the query):
+    the ellipses of all paths go through the Newton steps together, once, instead of once
+    per path and ellipse (whose numpy overhead was most of a verification grid's time).
+    """
+    paths = np.asarray(paths, dtype=float)
+    result = np.full(paths.shape[:-1], np.inf)
+    ellipses, rows = [], []
+    for i, obstacles in enumerate(obstacle_lists):
+        for obstacle in obstacles:
+            if isinstance(obstacle, Ellipse):
+                ellipses.append(obstacle)
+                rows.append(i)
+            else:
+                np.minimum(result[i], obstacle.signed_distance(paths[i]), out=result[i])
+    if ellipses:
+        rows = np.array(rows)
+        np.minimum.at(result, rows, Ellipse._batch_distance(ellipses, paths[rows]))
+    return result
 
 
 def min_signed_distance(obstacles: Sequence[Obstacle], points) -> np.ndarray:

@@ -16,7 +16,7 @@ import numpy as np
 
 from .constraints import ConstraintRows, PlaneSpace, has_joint_limits
 from .dmp import DMP
-from .geometry import Obstacle, check_obstacles, min_signed_distance
+from .geometry import Obstacle, check_obstacles, min_signed_distance, min_signed_distance_each
 from .io import check_input_file, read_npz, write_npz
 from .kinematics import PlanarArm
 from .serial_arm import SerialArm
@@ -290,8 +290,7 @@ class Task:
                             f"{paths.shape[-1]} dimensions; give a 2-D DMP or a task_space")
         if not callable(self.obstacles):   # the same obstacles everywhere: one batched call
             return min_signed_distance(self.obstacles, paths)
-        return np.stack([min_signed_distance(self.obstacles_for(q), path)
-                         for q, path in zip(queries, paths)])
+        return min_signed_distance_each([self.obstacles_for(q) for q in queries], paths)
 
     @property
     def has_limits(self) -> bool:

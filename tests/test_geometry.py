@@ -184,3 +184,52 @@ def test_min_signed_distance_over_several_obstacles():
 def test_bad_obstacles(make, match):
     with pytest.raises(tdmp.TdmpError, match=match):
         make()
+
+
+@pytest.mark.parametrize("shape", [(7, 1), (1, 5), (3, 4)])
+def test_ellipse_casadi_distance_is_elementwise_with_the_inline_graphs_derivatives(rng, shape):
+    """The ellipse's mapped SX function on MX arguments of any shape gives numpy's distance
+    elementwise, and its gradient and Hessian are those of the Newton steps written out in
+    the MX graph (the base class's signed_distance_casadi)."""
+    ellipse = tdmp.Ellipse(center=(1.0, 2.0), radii=(0.4, 2.0), angle=0.4)
+    x, y = ca.MX.sym("x", *shape), ca.MX.sym("y", *shape)
+    mapped = ellipse.signed_distance_casadi(x, y)
+    inline = tdmp.Obstacle.signed_distance_casadi(ellipse, x, y)
+    assert mapped.shape == shape
+    variables = ca.vertcat(ca.vec(x), ca.vec(y))
+    weights = rng.normal(size=shape)
+    derivatives = ca.Function("d", [x, y], [
+        expr for d in (mapped, inline)
+        for expr in (d, ca.gradient(ca.dot(ca.DM(weights), d), variables),
+                     ca.hessian(ca.dot(ca.DM(weights), d), variables)[0])])
+    px, py = rng.uniform(-2, 4, size=shape), rng.uniform(-1, 5, size=shape)
+    values = [np.asarray(v) for v in derivatives(px, py)]
+    expected = ellipse.signed_distance(np.stack([px, py], axis=-1))
+    np.testing.assert_allclose(values[0], expected, atol=1e-12)
+    for ours, theirs in zip(values[:3], values[3:]):
+        np.testing.assert_allclose(ours, theirs, rtol=1e-9, atol=1e-9)
+
+
+def test_batched_distances_are_the_per_obstacle_ones(rng):
+    """min_signed_distance_each (ellipses of all paths in one pass) and
+    distance_and_gradient (one pass for both) give exactly what one obstacle and one path
+    at a time give."""
+    from tdmp.geometry import min_signed_distance_each
+
+    lists = []
+    for _ in range(30):
+        obstacles = []
+        for _ in range(rng.integers(0, 3)):
+            if rng.random() < 0.6:
+                obstacles.append(tdmp.Ellipse(rng.normal(size=2), rng.uniform(0.1, 3, size=2),
+                                              rng.normal()))
+            else:
+                obstacles.append(tdmp.Circle(rng.normal(size=2), rng.uniform(0.1, 2)))
+        lists.append(obstacles)
+    paths = rng.normal(size=(30, 25, 2)) * 2
+    expected = np.stack([tdmp.min_signed_distance(o, p) for o, p in zip(lists, paths)])
+    np.testing.assert_array_equal(min_signed_distance_each(lists, paths), expected)
+    for obstacle in [o for group in lists for o in group][:10]:
+        distance, gradient = obstacle.distance_and_gradient(paths)
+        np.testing.assert_array_equal(distance, obstacle.signed_distance(paths))
+        np.testing.assert_array_equal(gradient, obstacle.gradient(paths))
