@@ -330,11 +330,13 @@ class Ellipse(Obstacle):
 
         if len(coords) != self.dim:
             raise TdmpError(f"Ellipse: expected 2 coordinates, got {len(coords)}")
-        u, v = self._local(coords)
+        u, v = (w if isinstance(w, (ca.SX, ca.MX)) else ca.DM(w) for w in self._local(coords))
         a, b = max(self.radii), min(self.radii)
-        rows, columns = getattr(u, "shape", (1, 1))
+        rows, columns = u.shape
         count = rows * columns
         function = _ellipse_frame_function()
+        if count == 0:
+            return 0 * u
         if count == 1:
             return function(u, v, a, b)
         mapped = function.map(count)(ca.reshape(u, 1, count), ca.reshape(v, 1, count), a, b)
