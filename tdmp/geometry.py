@@ -253,14 +253,14 @@ class Ellipse(Obstacle):
         return (u, v) if self.radii[0] >= self.radii[1] else (v, -u)
 
     @staticmethod
-    def _closest_angle(y0, y1, a, b, ops):
+    def _closest_angle(y0, y1, a, b, r, ops, steps=None):
         """Angle t of the closest boundary point (a cos t, b sin t) of (y0, y1) >= 0, for
-        half-axes a >= b."""
-        r = (a / b) ** 2
+        half-axes a >= b and r = (a / b)^2 (given, so that every caller rounds it alike);
+        ``steps`` Newton steps (default :data:`ELLIPSE_NEWTON_STEPS`)."""
         z0, z1 = y0 / a, y1 / b
         lowest = ops.fmax(z1 - 1.0, r * z0 - r)
         s = lowest
-        for _ in range(ELLIPSE_NEWTON_STEPS):
+        for _ in range(ELLIPSE_NEWTON_STEPS if steps is None else steps):
             shifted0, shifted1 = ops.fmax(s + r, EPS), ops.fmax(s + 1.0, EPS)
             p0 = r * z0 / shifted0
             p1 = z1 / shifted1
@@ -278,29 +278,41 @@ class Ellipse(Obstacle):
         return ops.atan2(p1, p0)
 
     @staticmethod
-    def _frame_distance(u, v, a, b, ops, angle=None):
-        """The signed distance of (u, v) in the ellipse's frame (major axis first, a >= b);
-        ``angle``: the closest point's, if known."""
+    def _frame_distance(u, v, a, b, r, ops, angle=None, steps=None):
+        """The signed distance of (u, v) in the ellipse's frame (major axis first, a >= b,
+        r = (a / b)^2); ``angle``: the closest point's, if known."""
         y0, y1 = ops.fabs(u), ops.fabs(v)
-        t = Ellipse._closest_angle(y0, y1, a, b, ops) if angle is None else angle
+        t = (Ellipse._closest_angle(y0, y1, a, b, r, ops, steps) if angle is None
+             else angle)
         cos_t, sin_t = ops.cos(t), ops.sin(t)
         n0, n1 = cos_t / a, sin_t / b
         norm = ops.sqrt(n0 * n0 + n1 * n1)
         return ((y0 - a * cos_t) * n0 + (y1 - b * sin_t) * n1) / norm
 
+    def _half_axes(self) -> tuple[float, float, float]:
+        """a >= b and r = (a / b)^2, as Python floats."""
+        a, b = max(self.radii), min(self.radii)
+        return a, b, (a / b) ** 2
+
     def _distance(self, coords, ops):
-        return self._frame_distance(*self._local(coords), max(self.radii), min(self.radii),
-                                    ops)
+        return self._frame_distance(*self._local(coords), *self._half_axes(), ops)
+
+    def _is_plain(self) -> bool:
+        """Whether this obstacle's distance is Ellipse's own (a subclass may redefine it;
+        the batched and compiled forms below are of Ellipse's)."""
+        return type(self)._distance is Ellipse._distance
 
     def distance_and_gradient(self, points):
         """:meth:`signed_distance` and :meth:`gradient` together, the Newton steps once."""
+        if not self._is_plain():
+            return super().distance_and_gradient(points)
         points = _as_points(points, self.dim)
         coords = [points[..., 0], points[..., 1]]
-        a, b = max(self.radii), min(self.radii)
+        a, b, r = self._half_axes()
         with np.errstate(divide="ignore", invalid="ignore"):
             u, v = self._local(coords)
-            t = self._closest_angle(np.abs(u), np.abs(v), a, b, NUMPY_OPS)
-            distance = self._frame_distance(u, v, a, b, NUMPY_OPS, angle=t)
+            t = self._closest_angle(np.abs(u), np.abs(v), a, b, r, NUMPY_OPS)
+            distance = self._frame_distance(u, v, a, b, r, NUMPY_OPS, angle=t)
             parts = self._gradient(coords, angle=t)
         return distance, np.stack(np.broadcast_arrays(*parts), axis=-1)
 
@@ -309,14 +321,14 @@ class Ellipse(Obstacle):
         """Signed distances of ``points[i]`` (shape (K, T, 2)) to ``ellipses[i]``, in one
         pass of the Newton steps for all K (the same arithmetic as :meth:`_distance`)."""
         parameters = np.array([(*e.center, math.cos(e.angle), math.sin(e.angle),
-                                max(e.radii), min(e.radii), e.radii[0] < e.radii[1])
+                                *e._half_axes(), e.radii[0] < e.radii[1])
                                for e in ellipses])[:, :, None]
-        cx, cy, c, s, a, b, swapped = parameters.transpose(1, 0, 2)
+        cx, cy, c, s, a, b, r, swapped = parameters.transpose(1, 0, 2)
         dx, dy = points[..., 0] - cx, points[..., 1] - cy
         u, v = c * dx + s * dy, -s * dx + c * dy
         u, v = np.where(swapped > 0, v, u), np.where(swapped > 0, -u, v)
         with np.errstate(divide="ignore", invalid="ignore"):
-            return Ellipse._frame_distance(u, v, a, b, NUMPY_OPS)
+            return Ellipse._frame_distance(u, v, a, b, r, NUMPY_OPS)
 
     def signed_distance_casadi(self, *coords):
         """The same signed distance on CasADi expressions, one per coordinate (elementwise).
@@ -330,22 +342,26 @@ class Ellipse(Obstacle):
 
         if len(coords) != self.dim:
             raise TdmpError(f"Ellipse: expected 2 coordinates, got {len(coords)}")
+        if not self._is_plain():
+            return super().signed_distance_casadi(*coords)
         u, v = (w if isinstance(w, (ca.SX, ca.MX)) else ca.DM(w) for w in self._local(coords))
-        a, b = max(self.radii), min(self.radii)
+        a, b, r = self._half_axes()
         rows, columns = u.shape
         count = rows * columns
-        function = _ellipse_frame_function()
+        function = _ellipse_frame_function(ELLIPSE_NEWTON_STEPS)
         if count == 0:
             return 0 * u
         if count == 1:
-            return function(u, v, a, b)
-        mapped = function.map(count)(ca.reshape(u, 1, count), ca.reshape(v, 1, count), a, b)
+            return function(u, v, a, b, r)
+        mapped = function.map(count)(ca.reshape(u, 1, count), ca.reshape(v, 1, count), a, b,
+                                     r)
         return ca.reshape(mapped, rows, columns)
 
     def _gradient(self, coords, angle=None):
-        a, b = max(self.radii), min(self.radii)
+        a, b, r = self._half_axes()
         u, v = self._local(coords)
-        t = self._closest_angle(np.abs(u), np.abs(v), a, b, NUMPY_OPS) if angle is None else angle
+        t = (self._closest_angle(np.abs(u), np.abs(v), a, b, r, NUMPY_OPS) if angle is None
+             else angle)
         n0, n1 = np.cos(t) / a, np.sin(t) / b
         norm = np.sqrt(n0 * n0 + n1 * n1)
         gu = np.where(u >= 0, 1.0, -1.0) * n0 / norm
@@ -357,13 +373,14 @@ class Ellipse(Obstacle):
 
 
 @functools.cache
-def _ellipse_frame_function():
-    """``(u, v, a, b) -> signed distance`` of :meth:`Ellipse._frame_distance` on SX scalars."""
+def _ellipse_frame_function(steps: int):
+    """``(u, v, a, b, r) -> signed distance`` of :meth:`Ellipse._frame_distance` on SX
+    scalars, with ``steps`` Newton steps."""
     import casadi as ca
 
-    u, v, a, b = (ca.SX.sym(name) for name in ("u", "v", "a", "b"))
-    return ca.Function("ellipse_frame_distance", [u, v, a, b],
-                       [Ellipse._frame_distance(u, v, a, b, _casadi_ops())])
+    u, v, a, b, r = (ca.SX.sym(name) for name in ("u", "v", "a", "b", "r"))
+    return ca.Function("ellipse_frame_distance", [u, v, a, b, r],
+                       [Ellipse._frame_distance(u, v, a, b, r, _casadi_ops(), steps=steps)])
 
 
 def check_obstacles(obstacles, dim: int, where: str = "obstacles") -> list[Obstacle]:
@@ -397,19 +414,23 @@ def min_signed_distance_each(obstacle_lists: Sequence[Sequence[Obstacle]],
     the ellipses of all paths go through the Newton steps together, once, instead of once
     per path and ellipse (whose numpy overhead was most of a verification grid's time).
     """
-    paths = np.asarray(paths, dtype=float)
+    paths = _as_points(paths, 2)
+    if paths.ndim != 3 or len(obstacle_lists) != len(paths):
+        raise TdmpError(f"min_signed_distance_each: expected paths of shape (K, T, 2) for "
+                        f"K = {len(obstacle_lists)} obstacle lists, got {paths.shape}")
     result = np.full(paths.shape[:-1], np.inf)
     ellipses, rows = [], []
     for i, obstacles in enumerate(obstacle_lists):
-        for obstacle in obstacles:
-            if isinstance(obstacle, Ellipse):
+        for obstacle in check_obstacles(obstacles, 2, f"obstacle_lists[{i}]"):
+            if isinstance(obstacle, Ellipse) and obstacle._is_plain():
                 ellipses.append(obstacle)
                 rows.append(i)
             else:
                 np.minimum(result[i], obstacle.signed_distance(paths[i]), out=result[i])
     if ellipses:
-        rows = np.array(rows)
-        np.minimum.at(result, rows, Ellipse._batch_distance(ellipses, paths[rows]))
+        distances = Ellipse._batch_distance(ellipses, paths[rows])
+        for distance, i in zip(distances, rows):
+            np.minimum(result[i], distance, out=result[i])
     return result
 
 

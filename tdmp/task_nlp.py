@@ -79,7 +79,7 @@ class ConstrainedQuery:
 LOG_PRECISION_PULL_RATIO = 10.0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class NLPSettings:
     """What the task-oriented NLP is besides its queries and its target space.
 

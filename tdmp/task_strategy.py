@@ -177,7 +177,8 @@ class FitContext:
         Mean task-space path length of the demonstrations.
     settings : tdmp.task_nlp.NLPSettings
         The NLP's objective weights, clearance (the task's plus the safety margin) and
-        arrival term, shared by the fixed-kernel SCP and IPOPT.
+        arrival term (here always a :class:`tdmp.task_cost.Arrival`, possibly inactive),
+        shared by the fixed-kernel SCP and IPOPT.
     initial : tuple
         LWR's (centers, log-precisions, coordinates), normalised.
     items : list of ConstrainedQuery

@@ -216,8 +216,10 @@ def test_batched_distances_are_the_per_obstacle_ones(rng):
     at a time give."""
     from tdmp.geometry import min_signed_distance_each
 
-    lists = []
-    for _ in range(30):
+    # Half-axes whose ratio squared rounds differently by pow and by x * x (a reviewer's
+    # find: the batch once squared an array, one obstacle a float).
+    lists = [[tdmp.Ellipse((0.0, 0.0), (6.957038037755682, 1.0))]]
+    for _ in range(29):
         obstacles = []
         for _ in range(rng.integers(0, 3)):
             if rng.random() < 0.6:
@@ -233,3 +235,28 @@ def test_batched_distances_are_the_per_obstacle_ones(rng):
         distance, gradient = obstacle.distance_and_gradient(paths)
         np.testing.assert_array_equal(distance, obstacle.signed_distance(paths))
         np.testing.assert_array_equal(gradient, obstacle.gradient(paths))
+
+
+def test_batched_distances_refuse_what_they_cannot_pair_and_keep_subclasses_own_distance():
+    from tdmp.geometry import min_signed_distance_each
+
+    ellipse = tdmp.Ellipse((0.0, 0.0), (2.0, 1.0))
+    with pytest.raises(tdmp.TdmpError, match="min_signed_distance_each"):
+        min_signed_distance_each([[ellipse]], np.zeros((2, 5, 2)))
+    with pytest.raises(tdmp.TdmpError, match="min_signed_distance_each"):
+        min_signed_distance_each([[ellipse]] * 3, np.zeros((3, 2)))
+    with pytest.raises(tdmp.TdmpError, match="points"):
+        min_signed_distance_each([[ellipse]], np.full((1, 5, 2), np.nan))
+    with pytest.raises(tdmp.TdmpError, match=r"obstacle_lists\[0\]"):
+        min_signed_distance_each([["rock"]], np.zeros((1, 5, 2)))
+
+    class Padded(tdmp.Ellipse):
+        def _distance(self, coords, ops):
+            return super()._distance(coords, ops) - 0.5
+
+    padded = Padded((0.0, 0.0), (2.0, 1.0))
+    point = np.array([[[3.0, 0.0]]])
+    assert padded.signed_distance(point[0, 0]) == pytest.approx(0.5)
+    assert min_signed_distance_each([[padded]], point)[0, 0] == pytest.approx(0.5)
+    assert padded.distance_and_gradient(point)[0][0, 0] == pytest.approx(0.5)
+    assert float(padded.signed_distance_casadi(3.0, 0.0)) == pytest.approx(0.5)

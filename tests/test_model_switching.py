@@ -290,7 +290,7 @@ def test_m_step_options_are_validated():
     assert "LWR M-step" in lwr.summary()
 
 
-def test_one_sided_family_gives_one_model_plus_outliers_collision_free():
+def test_one_sided_family_gives_one_model_collision_free_and_no_good_demo_flagged():
     """Held-out one-sided problems (not the shipped scenarios): with the task M-step every
     one is served by a single model, collision-free on a dense grid, and no demonstration
     but the one bent through the obstacle is taken for an outlier.
