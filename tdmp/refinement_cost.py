@@ -515,8 +515,12 @@ class Linearisation:
                           and matrix.indptr[first_distance_column] == matrix.nnz)
         self._last = None
 
-    def evaluate(self, w: np.ndarray) -> dict:
+    def evaluate(self, w: np.ndarray, row_gradients: bool = False) -> dict:
         """Cost, residuals and distances at flat weights ``w`` (no weight Jacobians).
+
+        With ``row_gradients`` the rows' gradients with respect to the positions are kept
+        in the result (``row_gradients``) for :meth:`jacobians`, which otherwise computes
+        the distances again (for an ellipse, its Newton steps).
 
         Returns
         -------
@@ -533,12 +537,14 @@ class Linearisation:
         accelerations = ((self.acceleration_jacobian @ w).reshape(d, self.n_t).T
                          + self.acceleration_offset)
         path = positions if self.arm is None else self.arm.forward(positions)
-        groups = cost.rows.values(positions)                                    # (G, T)
+        groups, gradients = cost.rows.values_and_gradients(positions,           # (G, T)
+                                                           gradients=row_gradients)
         by_sample = groups[:cost.rows.n_obstacles].T
         e = np.concatenate([cost.weighted_residuals(accelerations, path, by_sample),
                             self.arrival_jacobian @ w + self.arrival_offset])
         return {"w": w, "positions": positions, "accelerations": accelerations, "path": path,
                 "by_sample": by_sample, "distances": groups.ravel(), "e": e,
+                "row_gradients": gradients,
                 "cost": float(cost.regulariser(weights)[0] + e @ e),
                 "min_clearance": float(groups.min()) if len(cost.rows) else np.inf}
 
@@ -565,7 +571,9 @@ class Linearisation:
                     kinematics[:, c, j, None] * rows for j, rows in enumerate(position_rows))
         rows = self.cost.rows
         if len(rows):
-            _, gradients = rows.values_and_gradients(point["positions"])      # (G, T, d)
+            gradients = point.get("row_gradients")                            # (G, T, d)
+            if gradients is None:
+                _, gradients = rows.values_and_gradients(point["positions"])
             distances = np.vstack([sum(gradients[g, :, j, None] * block
                                        for j, block in enumerate(position_rows))
                                    for g in range(len(rows))])

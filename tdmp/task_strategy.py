@@ -296,7 +296,7 @@ class FixedKernelSCP:
         basis = context.basis
         for j, item in enumerate(items):
             linearisation = self.linearisations(item)
-            point = linearisation.evaluate(weights[j])
+            point = linearisation.evaluate(weights[j], row_gradients=want_jacobians)
             value += coefficient_task * float(point["e"] @ point["e"])
             n_t = linearisation.n_t
             n_obstacles = len(linearisation.cost.rows) if item.indices.size else 0
