@@ -313,7 +313,7 @@ class Ellipse(Obstacle):
             u, v = self._local(coords)
             t = self._closest_angle(np.abs(u), np.abs(v), a, b, r, NUMPY_OPS)
             distance = self._frame_distance(u, v, a, b, r, NUMPY_OPS, angle=t)
-            parts = self._gradient(coords, angle=t)
+            parts = self._frame_gradient(u, v, t)
         return distance, np.stack(np.broadcast_arrays(*parts), axis=-1)
 
     @staticmethod
@@ -357,11 +357,16 @@ class Ellipse(Obstacle):
                                      r)
         return ca.reshape(mapped, rows, columns)
 
-    def _gradient(self, coords, angle=None):
+    def _gradient(self, coords):
         a, b, r = self._half_axes()
         u, v = self._local(coords)
-        t = (self._closest_angle(np.abs(u), np.abs(v), a, b, r, NUMPY_OPS) if angle is None
-             else angle)
+        return self._frame_gradient(u, v, self._closest_angle(np.abs(u), np.abs(v), a, b, r,
+                                                              NUMPY_OPS))
+
+    def _frame_gradient(self, u, v, t):
+        """The world-frame gradient at frame coordinates (u, v) whose closest boundary point
+        is at angle ``t``."""
+        a, b, _ = self._half_axes()
         n0, n1 = np.cos(t) / a, np.sin(t) / b
         norm = np.sqrt(n0 * n0 + n1 * n1)
         gu = np.where(u >= 0, 1.0, -1.0) * n0 / norm

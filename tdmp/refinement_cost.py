@@ -460,7 +460,7 @@ class Linearisation:
     (:meth:`tdmp.constraints.ConstraintRows.values_and_gradients`; both pinned to CasADi and to
     finite differences by tests) and the residuals' own Jacobian (:class:`ResidualJacobian`).
     Differentiating the whole symbolic rollout instead cost more than the refinement itself
-(docs/benchmarks.md).
+    (docs/benchmarks.md).
 
     Parameters
     ----------

@@ -595,7 +595,6 @@ class TaskFitStrategy:
             self.check_sides()
         fresh = [copy.copy(item) for item in context.items]
         if context.problem.task.goal is not None:
-            retry_items = [copy.copy(item) for item in context.items]
             outcome = self.feasibility(context.items)
             if (not outcome.verified and context.settings.arrival.active
                     and self.optimize_kernels is not False):
@@ -608,7 +607,8 @@ class TaskFitStrategy:
                 weak = dataclasses.replace(context, settings=dataclasses.replace(
                     context.settings,
                     arrival=context.settings.arrival.scaled(ARRIVAL_RETRY_FACTOR)))
-                retry = self.feasibility(retry_items, weak, "feasibility, weak arrival")
+                retry = self.feasibility([copy.copy(item) for item in fresh], weak,
+                                         "feasibility, weak arrival")
                 if retry.verified:
                     outcome = retry
         else:
