@@ -1,11 +1,12 @@
 """Benchmark: fitting and predicting with KR and RBF-LWR.
 
 Fits on the ellipse-outlier scenario (M = 25 demonstrations, 2-D queries, 20 basis functions,
-2-D DMP) with the full leave-one-out hyperparameter search (every N from 1 to 24 screened, the
-best three optimised with L-BFGS-B), then predicts weights for 10,000 random queries.
+2-D DMP) with the full leave-one-out hyperparameter search (every N from 1 to 24, each with a
+lattice of 25 shared precisions, in closed form), then predicts weights for 10,000 random
+queries.
 
-The first LWR fit in a process also builds CasADi's LOO objectives (cached per problem size);
-it is reported separately.
+The first LWR fit in a process is reported separately (first-call costs: imports, the DMP's
+rollout map).
 
 Usage::
 

@@ -225,6 +225,7 @@ class DMP(Parameterised):
             self.widths = np.ones(1)
         self._maps: dict[bytes, RolloutMap] = {}
         self._imitation: dict[bytes, np.ndarray] = {}
+        self._arrival: dict[bytes, np.ndarray] = {}
 
     # ------------------------------------------------------------------ settings
 
@@ -271,6 +272,7 @@ class DMP(Parameterised):
             if len(self._maps) > 32:
                 self._maps.clear()
                 self._imitation.clear()
+                self._arrival.clear()
             self._maps[key] = cached
         return cached
 
@@ -338,7 +340,67 @@ class DMP(Parameterised):
             self._imitation[key] = matrix
         return matrix
 
+    def _arrival_gain(self, rollout_map: RolloutMap) -> np.ndarray:
+        """G^-1 A^T (A G^-1 A^T)^+, shape (n_basis, 2): the least change of the weights, in
+        the path metric G = R^T R of the position basis R (regularised as in imitation),
+        that changes the final position and velocity (rows A of the map) by a unit each."""
+        key = rollout_map.times.tobytes()
+        gain = self._arrival.get(key)
+        if gain is None:
+            basis = rollout_map.basis[0]
+            rows = np.stack([rollout_map.basis[0][-1], rollout_map.basis[1][-1]])
+            normal = basis.T @ basis
+            normal += self.regularization * np.trace(normal) / self.n_basis * np.eye(
+                self.n_basis) + 1e-12 * np.trace(normal) / self.n_basis * np.eye(self.n_basis)
+            solved = np.linalg.solve(normal, rows.T)                  # G^-1 A^T
+            gain = solved @ np.linalg.pinv(rows @ solved, rcond=1e-12)
+            gain.setflags(write=False)
+            self._arrival[key] = gain
+        return gain
+
     # ------------------------------------------------------------------ public API
+    def arrive(self, weights, start, goal, times) -> np.ndarray:
+        """Weights whose movement ends exactly at ``goal`` and at rest.
+
+        The rollout is affine in the weights, so the final position y_T and velocity v_T
+        are linear in them (the last rows A of the rollout map); the correction is the
+        least change of the movement's path (in the sense of sum_t |y_t - y'_t|^2) that
+        makes y_T = g and v_T = 0 in every dimension. Where the weights already arrive it
+        changes them only by rounding. Every generated movement of every method goes
+        through it (:meth:`tdmp.estimator.Generalizer.movement_parameters`): the arrival
+        does not depend on the optimum a fit found, nor on the machine.
+
+        With ``goal_scaling`` the forcing term is zero in a dimension where g = y0, and that
+        dimension is left as it is. With ``n_basis`` = 1, both conditions cannot hold at once:
+        the correction is then their least-squares compromise.
+
+        Parameters
+        ----------
+        weights : array_like, shape (..., d, n_basis)
+        start, goal : array_like, shape (..., d)
+        times : array_like, shape (T,)
+
+        Returns
+        -------
+        ndarray, shape of the broadcast weights
+        """
+        weights = as_float_array(weights, "weights")
+        if weights.ndim < 2 or weights.shape[-1] != self.n_basis:
+            raise TdmpError(f"weights: expected shape (..., d, {self.n_basis}), "
+                            f"got {weights.shape}")
+        start, goal = as_float_array(start, "start"), as_float_array(goal, "goal")
+        rollout_map = self.rollout_map(times)
+        positions, velocities = self.rollout(weights, start, goal, times, derivatives=True)[:2]
+        # errors (..., d, 2): what the final position and velocity miss
+        errors = np.stack([goal - positions[..., -1, :], -velocities[..., -1, :]], axis=-1)
+        change = errors @ self._arrival_gain(rollout_map).T            # (..., d, n_basis)
+        if self.goal_scaling:
+            span = np.broadcast_to(goal - start, change.shape[:-1])
+            usable = np.abs(span) > 1e-9 * max(1.0, float(np.max(np.abs(goal), initial=0.0)))
+            change = np.where(usable[..., None], change / np.where(usable, span, 1.0)[..., None],
+                              0.0)
+        return weights + change
+
     def imitate(self, times, trajectories) -> np.ndarray:
         """Weights that reproduce demonstrations, by least squares on the rollout map.
 

@@ -153,6 +153,9 @@ class Generalizer(Parameterised, ABC):
         Returns
         -------
         weights : ndarray, shape (n, d, n_basis)
+            The regression's weights. :meth:`generate` rolls out these weights corrected by
+            :meth:`tdmp.DMP.arrive` (the movement ends at its goal, at rest), which needs the
+            query's start and goal.
         goals : ndarray, shape (n, d), or None
             The regressed goals, or ``None`` when the task gives them.
         """
@@ -204,11 +207,18 @@ class Generalizer(Parameterised, ABC):
 
     def movement_parameters(self, problem: Problem, queries, targets):
         """(weights, starts, goals) of the DMPs that regression ``targets`` describe at
-        ``queries``: goals from the targets when regressed, from the task otherwise."""
+        ``queries``: goals from the targets when regressed, from the task otherwise.
+
+        The weights are the regressed ones corrected by :meth:`tdmp.DMP.arrive`, so that
+        every generated movement ends exactly at its goal and at rest (docs/contract.md),
+        whichever method and optimum produced them; a fit that verifies its movements
+        verifies these.
+        """
         weights, goals = self.split_targets(targets)
         if goals is None:
             goals = problem.goals(queries)
-        return weights, problem.starts(queries), goals
+        starts = problem.starts(queries)
+        return problem.dmp.arrive(weights, starts, goals, problem.times), starts, goals
 
     def _problem_for(self, problem: Problem | None) -> Problem:
         if problem is None:

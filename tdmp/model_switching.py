@@ -50,6 +50,7 @@ import time
 
 import numpy as np
 
+from .choices import TIE_TOLERANCE, nearest
 from .em import EMResult, likelihood, local_support_prior, run_em
 from .estimator import Generalizer
 from .grid import query_grid
@@ -451,9 +452,12 @@ class ModelSwitching(Generalizer):
     def _interior(z: np.ndarray) -> np.ndarray:
         """Which samples lie within the other samples' range in every query dimension."""
         inside = np.ones(len(z), dtype=bool)
+        # on a sample's boundary (a regular grid, an axis that does not vary) is inside
+        slack = TIE_TOLERANCE * max(1.0, float(np.abs(z).max()))
         for j in range(len(z)):
             others = np.delete(z, j, axis=0)
-            inside[j] = np.all((z[j] >= others.min(axis=0)) & (z[j] <= others.max(axis=0)))
+            inside[j] = np.all((z[j] >= others.min(axis=0) - slack)
+                               & (z[j] <= others.max(axis=0) + slack))
         return inside
 
     def _self_scores(self, group) -> np.ndarray:
@@ -591,8 +595,10 @@ class ModelSwitching(Generalizer):
         z_grid = self._normalise(grid) * scale
         owned = labels >= 0
         z_train = self._normalise(self.problem_.demos.queries[owned]) * scale
-        nearest = np.argmin(np.linalg.norm(z_grid[:, None] - z_train[None], axis=2), axis=1)
-        owner = labels[owned][nearest]
+        # a grid query midway between two samples goes to the first, whatever the rounding
+        closest = nearest(np.linalg.norm(z_grid[:, None] - z_train[None], axis=2),
+                          scale=float(np.linalg.norm(scale)))
+        owner = labels[owned][closest]
         cells = []
         for g in range(k):
             points = grid[owner == g]

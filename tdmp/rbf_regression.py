@@ -11,8 +11,22 @@ centers and spreads are fixed. With N < M kernels it smooths; with N = M it woul
 Hyperparameters theta = ({c_i, Sigma_i}, N) minimise the leave-one-out error: eq. 16 in weight
 space, or eq. 17 in trajectory space (DTW between the rolled-out movements, dtaidistance). For
 a linear smoother with fixed features, leaving sample i out changes its residual to
-r_i / (1 - H_ii) with H the hat matrix, so the weight-space criterion is exact in closed form;
-CasADi differentiates it for L-BFGS-B over centers and log-precisions, for each candidate N.
+r_i / (1 - H_ii) with H the hat matrix, so the weight-space criterion is exact in closed form.
+
+The search is built to reach the same answer from the same data, on any CPU: rounding-level
+changes of the demonstrations (another BLAS kernel, a 1e-12 perturbation) must not change N or
+move the model by more than rounding. For each candidate N it is
+
+1. a deterministic global stage: centers by farthest-point sampling of the training queries,
+   one precision shared by every kernel, the best of a lattice of ``_LATTICE_SIZE`` values;
+   every argmin breaks ties (values within ``TIE_TOLERANCE``) by position, not by rounding;
+2. optionally (``optimize=True``) a local polish of one log-precision per query axis, to the
+   minimum itself (L-BFGS-B, then Newton with the exact Hessian from CasADi).
+
+The smallest N within ``tolerance`` of the lowest error wins. A free search over every center
+and spread (the 2Nk parameters), which earlier versions ran with L-BFGS-B, reaches lower
+errors on some problems, but its landscape has flat directions and many minima, and which
+one it reached changed with the last bits of the input (docs/regression.md has the numbers).
 """
 
 from __future__ import annotations
@@ -22,6 +36,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.optimize import minimize
 
+from .choices import TIE_TOLERANCE, first_within, spans
 from .estimator import Generalizer
 from .validation import TdmpError, as_float_array, check_positive
 
@@ -30,6 +45,9 @@ __all__ = ["RBFNetwork", "RBFRegression", "leave_one_out_residuals", "rbf_featur
 # Bounds of the search in queries normalised to [0, 1] over the training range.
 _CENTER_MARGIN = 0.25
 _LOG_PRECISION_BOUNDS = (np.log(0.1), np.log(1e5))
+# The global stage: one precision shared by every kernel, from this many values spread evenly
+# over the log-precision bounds.
+_LATTICE_SIZE = 25
 
 
 def rbf_features(queries: np.ndarray, centers: np.ndarray, precisions: np.ndarray) -> np.ndarray:
@@ -74,11 +92,16 @@ def leave_one_out_residuals(features: np.ndarray, targets: np.ndarray, ridge: fl
 
 
 def _farthest_point_centers(points: np.ndarray, n: int) -> np.ndarray:
-    """n training points spread out: start nearest the mean, then always the farthest."""
-    chosen = [int(np.argmin(np.linalg.norm(points - points.mean(axis=0), axis=1)))]
+    """n training points spread out: start nearest the mean, then always the farthest.
+
+    Ties (regular grids of queries have many) go to the first point in the given order, also
+    when rounding makes the tied distances differ in their last bits.
+    """
+    # distances in the normalised queries' unit box: ties to 1e-9 of its size
+    chosen = [first_within(np.linalg.norm(points - points.mean(axis=0), axis=1), scale=1.0)]
     distance = np.linalg.norm(points - points[chosen[0]], axis=1)
     for _ in range(n - 1):
-        chosen.append(int(np.argmax(distance)))
+        chosen.append(first_within(-distance, TIE_TOLERANCE, scale=1.0))
         distance = np.minimum(distance, np.linalg.norm(points - points[chosen[-1]], axis=1))
     return points[chosen].copy()
 
@@ -89,6 +112,12 @@ def _sum_dtw(paths: np.ndarray, references: np.ndarray) -> float:
 
     return float(sum(dtw_ndim.distance_fast(np.ascontiguousarray(a), np.ascontiguousarray(b))
                      ** 2 for a, b in zip(paths, references)))
+
+
+def _rounded(value: float, digits: int = 8) -> float:
+    """``value`` to ``digits`` significant digits: an order of candidates that rounding in
+    the last bits does not change."""
+    return float(f"{value:.{digits - 1}e}") if np.isfinite(value) else np.inf
 
 
 @lru_cache(maxsize=32)
@@ -130,11 +159,50 @@ class _LooObjective:
         loo = residuals / ca.repmat(ca.fmax(1.0 - hat_diagonal, 1e-12), 1, p)
         centered = targets - ca.repmat(ca.sum1(targets) / m, m, 1)
         value = ca.sumsqr(loo) / ca.fmax(ca.sumsqr(centered), 1e-300)
-        return ca.Function("loo", [x, queries, targets], [value, ca.gradient(value, x)])
+        hessian, gradient = ca.hessian(value, x)
+        return (ca.Function("loo", [x, queries, targets], [value, gradient]),
+                ca.Function("loo_hessian", [x, queries, targets], [value, gradient, hessian]))
 
     def __call__(self, x, queries, targets):
-        value, gradient = self.function(x, queries, targets)
+        value, gradient = self.function[0](x, queries, targets)
         return float(value), np.asarray(gradient).ravel()
+
+    def with_hessian(self, x, queries, targets):
+        """Value, gradient and Hessian (exact, by automatic differentiation) at ``x``."""
+        value, gradient, hessian = self.function[1](x, queries, targets)
+        return float(value), np.asarray(gradient).ravel(), np.asarray(hessian)
+
+
+def _newton_finish(x: np.ndarray, evaluate, bounds: np.ndarray, steps: int = 30) -> np.ndarray:
+    """Newton steps with the exact Hessian from a quasi-Newton end point ``x``.
+
+    L-BFGS-B stops on this ill-conditioned objective with gradients of 1e-5 to 1e-7, at a
+    point that depends on its path; Newton converges quadratically to the minimum itself, so
+    two searches that end in the same basin end at the same point, to rounding. Variables at
+    a bound whose gradient pushes outwards stay there. A step is taken only while the free
+    Hessian is positive definite and the objective does not increase; otherwise ``x`` is
+    returned as it is.
+    """
+    lower, upper = bounds[:, 0], bounds[:, 1]
+    value, gradient, hessian = evaluate(x)
+    for _ in range(steps):
+        free = ~(((x <= lower) & (gradient > 0)) | ((x >= upper) & (gradient < 0)))
+        if not np.any(free):
+            break
+        eigenvalues, vectors = np.linalg.eigh(hessian[np.ix_(free, free)])
+        if not np.all(np.isfinite(eigenvalues)) or eigenvalues.min() <= 0:
+            break
+        step = np.zeros_like(x)
+        step[free] = -vectors @ ((vectors.T @ gradient[free]) / eigenvalues)
+        candidate = np.clip(x + step, lower, upper)
+        new_value, new_gradient, new_hessian = evaluate(candidate)
+        if not np.isfinite(new_value) or new_value > value + 1e-12 * abs(value):
+            break
+        small = np.max(np.abs(candidate - x)) <= 1e-14 * (1.0 + np.max(np.abs(x)))
+        x, value, gradient, hessian = candidate, new_value, new_gradient, new_hessian
+        if small:
+            break
+    return x
 
 
 class RBFNetwork(Generalizer):
@@ -187,15 +255,18 @@ class RBFRegression(RBFNetwork):
     ridge : float
         Ridge term of the output-weight least squares (features lie in [0, 1]).
     optimize : bool
-        Optimise centers and spreads continuously (L-BFGS-B with exact gradients for
-        ``"weights"``, Powell on the DTW error for ``"trajectory"``); otherwise keep the
-        initial placement (training queries spread by farthest-point sampling).
+        After the global stage (farthest-point centers, the best shared precision of a
+        lattice), polish the precisions continuously: one per query axis to the exact
+        minimum for ``"weights"`` (L-BFGS-B then Newton), Powell on every center and spread
+        for ``"trajectory"``. Off by default: on generated families the polish lowers the
+        weight-space error by under 1 % (median), and where the features are
+        ill-conditioned it lets a 1e-12 change of the data move the output weights by 1e-6.
     max_kernels : int, optional
         Largest N tried.
     n_refine : int
-        How many of the best-screened N are optimised continuously.
+        How many of the best-screened N are polished (``optimize=True``).
     max_iterations : int
-        Optimiser iteration limit per candidate N.
+        Iteration limit of each polish.
     tolerance : float
         Choose the smallest N whose leave-one-out error is within ``tolerance`` of the
         lowest found (both criteria are relative errors, see ``loo_error_``); 0 takes the
@@ -222,8 +293,8 @@ class RBFRegression(RBFNetwork):
     method = "lwr"
 
     def __init__(self, n_kernels: int | None = None, *, criterion: str = "weights",
-                 ridge: float = 1e-8, optimize: bool = True, max_kernels: int | None = None,
-                 n_refine: int = 3, max_iterations: int = 200, tolerance: float = 0.005):
+                 ridge: float = 1e-8, optimize: bool = False, max_kernels: int | None = None,
+                 n_refine: int = 3, max_iterations: int = 1000, tolerance: float = 0.005):
         self.n_kernels = (None if n_kernels is None
                           else check_positive(n_kernels, "RBFRegression n_kernels", integer=True))
         if criterion not in ("weights", "trajectory"):
@@ -263,11 +334,17 @@ class RBFRegression(RBFNetwork):
     def _unpack(x, n, k):
         return (x[:n * k].reshape((n, k), order="F"), x[n * k:].reshape((n, k), order="F"))
 
-    def _initial(self, z: np.ndarray, n: int) -> np.ndarray:
+    def _initial(self, z: np.ndarray, n: int, targets: np.ndarray) -> tuple[np.ndarray, float]:
+        """The global stage for ``n`` kernels: farthest-point centers and the best of a
+        lattice of shared precisions, with the criterion's value there."""
         centers = _farthest_point_centers(z, n)
-        width = 1.0 / n ** (1.0 / z.shape[1])
-        log_precision = np.full_like(centers, np.log(1.0 / width**2))
-        return self._pack(centers, np.clip(log_precision, *_LOG_PRECISION_BOUNDS))
+        criterion = self._criterion_function()
+        lattice = np.linspace(*_LOG_PRECISION_BOUNDS, _LATTICE_SIZE)
+        candidates = [self._pack(centers, np.full_like(centers, value)) for value in lattice]
+        values = [criterion(x, z, targets, n) for x in candidates]
+        values = [value if np.isfinite(value) else np.inf for value in values]
+        best = first_within(values)
+        return candidates[best], values[best]
 
     def _bounds(self, n, k):
         centers = [(-_CENTER_MARGIN, 1.0 + _CENTER_MARGIN)] * (n * k)
@@ -303,9 +380,10 @@ class RBFRegression(RBFNetwork):
         if m < 2:
             raise TdmpError(f"RBFRegression: needs at least 2 demonstrations (N < M kernels), "
                             f"got {m}")
-        low, high = queries.min(axis=0), queries.max(axis=0)
-        self.query_offset_ = low
-        self.query_scale_ = np.where(high > low, high - low, 1.0)
+        self.query_offset_ = queries.min(axis=0)
+        # a query axis that does not vary (to rounding) is not stretched over [0, 1]
+        extent = spans(queries)
+        self.query_scale_ = np.where(extent > 0, extent, 1.0)
         z = self._normalise(queries)
         largest = m - 1 if self.max_kernels is None else min(m - 1, self.max_kernels)
         if self.n_kernels is not None:
@@ -320,11 +398,10 @@ class RBFRegression(RBFNetwork):
             self._reference_rollouts_ = self._rollout_targets(targets)
             mean = self._rollout_targets(np.repeat(targets.mean(axis=0, keepdims=True), m, 0))
             self._reference_spread_ = max(_sum_dtw(mean, self._reference_rollouts_), 1e-300)
-        criterion = self._criterion_function()
-        initial = {n: self._initial(z, n) for n in candidates}
-        screened = {n: (initial[n], criterion(initial[n], z, targets, n)) for n in candidates}
+        screened = {n: self._initial(z, n, targets) for n in candidates}
         self.search_ = {int(n): {"initial": value} for n, (_, value) in screened.items()}
-        refine = sorted(candidates, key=lambda n: screened[n][1])[:self.n_refine]
+        order = sorted(candidates, key=lambda n: (_rounded(screened[n][1]), n))
+        refine = order[:self.n_refine]
         results = {}
         for n in candidates:
             x, value = screened[n]
@@ -349,20 +426,54 @@ class RBFRegression(RBFNetwork):
         self.queries_ = queries
 
     def _optimise(self, x0, z, targets, n):
+        """The local polish from the global stage's ``x0``, for the weight criterion: see
+        :meth:`_polish_shared_precisions`; Powell on the DTW error for the trajectory criterion (no
+        gradient). Never worse than ``x0``."""
         if self.criterion == "weights":
-            objective = _LooObjective(len(z), n, z.shape[1], targets.shape[1], self.ridge)
-            result = minimize(objective, x0, args=(z, targets), jac=True, method="L-BFGS-B",
-                              bounds=self._bounds(n, z.shape[1]),
-                              options={"maxiter": self.max_iterations})
+            x = self._polish_shared_precisions(x0, z, targets, n)
         else:
-            result = minimize(self._trajectory_loo, x0, args=(z, targets, n), method="Powell",
-                              bounds=self._bounds(n, z.shape[1]),
-                              options={"maxfev": self.max_iterations * 5, "xtol": 1e-3})
-        x = np.asarray(result.x)
+            x = np.asarray(minimize(self._trajectory_loo, x0, args=(z, targets, n),
+                                    method="Powell", bounds=self._bounds(n, z.shape[1]),
+                                    options={"maxfev": self.max_iterations * 5,
+                                             "xtol": 1e-3}).x)
         criterion = self._criterion_function()
         value, start_value = criterion(x, z, targets, n), criterion(x0, z, targets, n)
         # An optimiser that stops early (or fails) never makes the fit worse than its start.
         return (x, value) if np.isfinite(value) and value <= start_value else (x0, start_value)
+
+    def _polish_shared_precisions(self, x0, z, targets, n) -> np.ndarray:
+        """The polish of the weight criterion: one log-precision per query axis, shared by
+        every kernel, from the global stage's ``x0`` (its centers kept).
+
+        A low-dimensional, smooth search: L-BFGS-B, then Newton with the exact Hessian
+        (:func:`_newton_finish`) to the minimum itself, so that rounding-level changes of
+        the data move the result by rounding-level amounts only. (Moving every center and
+        spread separately, a free search over all 2Nk parameters, finds lower leave-one-out
+        errors on some problems but not reproducibly: that landscape has flat directions and
+        many minima, and which one L-BFGS-B reaches depends on rounding; docs/regression.md.)
+        """
+        k = z.shape[1]
+        objective = _LooObjective(len(z), n, k, targets.shape[1], self.ridge)
+        centers, log_precisions = self._unpack(x0, n, k)
+        # x = base + expand @ s: axis j's log-precision s_j shared by the n kernels
+        expand = np.zeros((2 * n * k, k))
+        for j in range(k):
+            expand[n * k + j * n:n * k + (j + 1) * n, j] = 1.0
+        base = self._pack(centers, np.zeros_like(log_precisions))
+
+        def first_order(s):
+            value, gradient = objective(base + expand @ s, z, targets)
+            return value, expand.T @ gradient
+
+        def second_order(s):
+            value, gradient, hessian = objective.with_hessian(base + expand @ s, z, targets)
+            return value, expand.T @ gradient, expand.T @ hessian @ expand
+
+        bounds = np.array([_LOG_PRECISION_BOUNDS] * k)
+        result = minimize(first_order, log_precisions[0].copy(), jac=True, method="L-BFGS-B",
+                          bounds=bounds, options={"maxiter": self.max_iterations,
+                                                  "ftol": 1e-15, "gtol": 1e-12})
+        return base + expand @ _newton_finish(np.asarray(result.x), second_order, bounds)
 
     def _criterion_function(self):
         return self._weight_loo if self.criterion == "weights" else self._trajectory_loo

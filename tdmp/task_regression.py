@@ -43,6 +43,10 @@ from .validation import (
 
 __all__ = ["TaskOrientedRegression", "closest_approaches"]
 
+#: Smallest singular value of the demonstrations' weights (relative to the largest) whose
+#: direction joins the NLP's weight basis (see TaskOrientedRegression._target_basis).
+_BASIS_CUTOFF = 1e-6
+
 
 def _optional_count(value, name: str) -> int | None:
     """None, or a positive integer setting of TaskOrientedRegression."""
@@ -127,13 +131,15 @@ class TaskOrientedRegression(RBFNetwork):
         What the NLP lifts into variables per constrained query (see :mod:`tdmp.task_nlp`).
     weight_basis : {"demos+smooth", "demos", "full"} or int
         The space predictions may move in. ``"demos"``: the affine span of the training
-        targets (their mean plus every principal direction of their spread): the model class
-        of KR and LWR, whose predictions are combinations of demonstrations, so nothing those
-        methods can express is lost, and the NLP shrinks from p = d * n_basis to at most
-        M - 1 coordinates per prediction. ``"demos+smooth"`` (default) adds, per DMP
-        dimension, the ``smooth_directions`` weight directions that bend the path the most
-        for the least acceleration, so the task cost can move movements away from obstacles
-        where no demonstration shows how. ``"full"``: every weight free (slowest). An int r:
+        targets (their mean plus every principal direction of their spread, down to 1e-6 of
+        the largest: finer ones are rounding noise and would turn with the last bits of the
+        data): the model class of KR and LWR, whose predictions are combinations of
+        demonstrations, so nothing those methods can express is lost, and the NLP shrinks
+        from p = d * n_basis to at most M - 1 coordinates per prediction.
+        ``"demos+smooth"`` (default) adds, per DMP dimension, the ``smooth_directions``
+        weight directions that bend the path the most for the least acceleration, so the
+        task cost can move movements away from obstacles where no demonstration shows how.
+        ``"full"``: every weight free (slowest). An int r:
         the r leading principal directions of the demonstrations only.
     smooth_directions : int
         Smooth directions per DMP dimension for ``"demos+smooth"``.
@@ -428,7 +434,11 @@ class TaskOrientedRegression(RBFNetwork):
             return np.diag(np.where(spread > 1e-9 * max(1.0, np.abs(targets).max()), spread,
                                     1.0))
         _, singular, directions = np.linalg.svd(targets - mean, full_matrices=False)
-        rank = int(np.sum(singular > 1e-9 * max(singular[0], 1e-300)))
+        # Directions in which the demonstrations vary by less than _BASIS_CUTOFF of their main
+        # spread are left out: a singular vector is only determined to (data change) / sigma,
+        # so those would turn with rounding-level changes of the data (1e-12 turns a direction
+        # of sigma = 1e-9 sigma_0 by 1e-3) and take the fitted model with them.
+        rank = int(np.sum(singular > _BASIS_CUTOFF * max(singular[0], 1e-300)))
         if isinstance(self.weight_basis, int):
             rank = min(rank, self.weight_basis)
         vectors = [directions[:rank]]

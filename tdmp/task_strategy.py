@@ -406,7 +406,7 @@ class FixedKernelSCP:
             # relaxation, if not with the best objective.
             return first
 
-    def run(self, eta: np.ndarray, items, max_iterations: int = 30,
+    def run(self, eta: np.ndarray, items, max_iterations: int = 100,
             tolerance: float = _SCP_TOLERANCE) -> tuple[np.ndarray, dict]:
         """SCP from ``eta`` on ``items``: (eta, info with iterations and the worst row)."""
         features = self.features(items)

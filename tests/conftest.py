@@ -17,3 +17,12 @@ def smooth_demo(rng, times, d=2, n_modes=3):
     for k in range(1, n_modes + 1):
         path += rng.normal(size=d) * np.sin(np.pi * k * s)[:, None] ** 2 / k
     return path
+
+
+def pytest_collection_modifyitems(items):
+    """Tests skipped without the robots extra carry the ``robots`` marker too, so that CI can
+    run them alone once the extra is installed (``pytest -m robots``)."""
+    for item in items:
+        if any(mark.kwargs.get("reason", "").startswith("needs the robots extra")
+               for mark in item.iter_markers("skipif")):
+            item.add_marker(pytest.mark.robots)

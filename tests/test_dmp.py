@@ -182,3 +182,59 @@ def test_bad_inputs_name_the_argument():
         dmp.rollout(np.zeros((3, 2, 5)), np.zeros((4, 2)), np.zeros(2), t)
     with pytest.raises(tdmp.TdmpError, match="start: expected numbers"):
         dmp.rollout(np.zeros((2, 5)), "ab", np.zeros(2), t)
+
+
+@pytest.mark.parametrize("goal_scaling", [False, True])
+def test_arrive_ends_at_rest_at_the_goal_with_the_least_change_of_the_path(rng, goal_scaling):
+    """DMP.arrive against an independent solve: the KKT system of min sum_t |y_t - y'_t|^2
+    subject to y'_T = g and v'_T = 0, with the end state from the ODE reference."""
+    dmp = tdmp.DMP(n_basis=12, goal_scaling=goal_scaling, regularization=0.0)
+    times = np.linspace(0.0, 1.0, 120)
+    weights = rng.normal(size=(3, 2, 12)) * 200
+    start, goal = rng.normal(size=(3, 2)), rng.normal(size=(3, 2)) + 3.0
+    arrived = dmp.arrive(weights, start, goal, times)
+    positions, velocities = dmp.rollout(arrived, start, goal, times, derivatives=True)[:2]
+    np.testing.assert_allclose(positions[:, -1], goal, atol=1e-10)
+    np.testing.assert_allclose(velocities[:, -1], 0.0, atol=1e-9)
+    # the end state of the ODE itself (not the map's), to the map's discretisation error
+    # (second order in the step): arrival is a property of the movement
+    y, v = ode_rollout(dmp, arrived[0], start[0], goal[0], times, 1.0)
+    extent = np.abs(y).max()
+    assert np.abs(y[-1] - goal[0]).max() < 1e-4 * extent
+    assert np.abs(v[-1]).max() < 1e-3 * np.abs(v).max()
+    # least change: KKT of the equality-constrained least squares, per movement and dimension
+    # responses to unit (scaled) weights: the same DMP without the scaling
+    plain = tdmp.DMP(n_basis=12, regularization=0.0)
+    basis = np.array([plain.rollout(np.eye(12)[i][None], np.zeros(1), np.zeros(1), times)[:, 0]
+                      for i in range(12)]).T                      # (T, n): position per weight
+    speed = np.array([plain.rollout(np.eye(12)[i][None], np.zeros(1), np.zeros(1), times,
+                                    derivatives=True)[1][-1, 0] for i in range(12)])
+    rows = np.stack([basis[-1], speed])
+    for m in range(3):
+        for j in range(2):
+            scale = goal[m, j] - start[m, j] if goal_scaling else 1.0
+            raw_position, raw_velocity = dmp.rollout(weights[m], start[m], goal[m], times,
+                                                     derivatives=True)[:2]
+            miss = np.array([goal[m, j] - raw_position[-1, j], -raw_velocity[-1, j]])
+            kkt = np.block([[basis.T @ basis, rows.T], [rows, np.zeros((2, 2))]])
+            change = np.linalg.solve(kkt, np.concatenate([np.zeros(12), miss]))[:12]
+            np.testing.assert_allclose(arrived[m, j] - weights[m, j], change / scale,
+                                       rtol=1e-6, atol=1e-6 * np.abs(change).max())
+    # weights that already arrive are kept
+    np.testing.assert_allclose(dmp.arrive(arrived, start, goal, times), arrived,
+                               rtol=1e-10, atol=1e-8)
+
+
+def test_arrive_broadcasts_as_rollout_and_leaves_a_degenerate_scaled_dimension(rng):
+    dmp = tdmp.DMP(n_basis=6, goal_scaling=True)
+    times = np.linspace(0.0, 1.0, 50)
+    weights = rng.normal(size=(4, 2, 6))
+    start = np.array([0.0, 1.0])
+    goal = np.array([2.0, 1.0])            # no movement in dimension 1: forcing has no effect
+    arrived = dmp.arrive(weights, start, goal, times)
+    assert arrived.shape == (4, 2, 6)
+    np.testing.assert_array_equal(arrived[:, 1], weights[:, 1])
+    np.testing.assert_allclose(dmp.rollout(arrived, start, goal, times)[:, -1, 0], 2.0,
+                               atol=1e-10)
+    with pytest.raises(tdmp.TdmpError, match="weights: expected shape"):
+        dmp.arrive(np.zeros((2, 5)), start, goal, times)

@@ -75,6 +75,30 @@ def rerun_rows(results: dict, columns, scenario_label, method_label) -> dict:
 UNPINNED = {"fit s"}
 
 
+def cells_agree(published: str, now: str) -> bool:
+    """Whether a recomputed cell reproduces the published one.
+
+    Counts (collisions, models, outliers, grid queries) and text must be equal. A continuous
+    value is printed rounded (3 decimals, or 3-4 significant digits), and it may lie within
+    rounding of the last printed digit's boundary: on another CPU (other BLAS kernels, other
+    rounding in every matrix product) it can print one unit apart in that digit and no more.
+    So a number printed with a decimal point agrees when it is within one unit of its last
+    printed digit; that is the reproducible precision of every continuous column.
+    """
+    if published == now:
+        return True
+    try:
+        a, b = float(published), float(now)
+    except ValueError:
+        return False
+    if "." not in published or "." not in now:     # counts
+        return False
+    mantissa = published.lower().split("e")[0]
+    exponent = int(published.lower().split("e")[1]) if "e" in published.lower() else 0
+    unit = 10.0 ** (exponent - len(mantissa.split(".")[1]))
+    return abs(a - b) <= unit * (1 + 1e-9)
+
+
 def assert_rows_match(experiment: str, rerun: dict) -> None:
     published = published_rows(experiment)
     assert rerun, "nothing recomputed"
@@ -83,10 +107,18 @@ def assert_rows_match(experiment: str, rerun: dict) -> None:
         for column, value in cells.items():
             if column in UNPINNED:
                 continue
-            assert published[key][column] == value, (
+            assert cells_agree(published[key][column], value), (
                 f"docs table of `tdmp experiment {experiment}` is stale at {key}, {column!r}: "
                 f"published {published[key][column]}, now {value}; rebuild it with "
                 f"`tdmp experiment {experiment} --docs docs`")
+
+
+def test_cells_agree_to_their_last_printed_digit_and_counts_exactly():
+    assert cells_agree("52", "52") and not cells_agree("52", "51")
+    assert cells_agree("0.000149", "0.000148") and not cells_agree("0.000149", "0.000147")
+    assert cells_agree("0.123", "0.124") and not cells_agree("0.123", "0.125")
+    assert cells_agree("1.5e-05", "1.6e-05") and not cells_agree("1.5e-05", "1.7e-05")
+    assert not cells_agree("0.123", "n/a") and cells_agree("2 (0.5)", "2 (0.5)")
 
 
 def test_published_comparison_and_task_tables_match_a_rerun_of_their_cheap_rows():

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from helpers import needs_robots
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -190,7 +191,9 @@ def test_user_problem_file_with_relative_data(tmp_path):
     assert problem.demos.n_demos == 3 and problem.goals(problem.demos.queries).shape == (3, 2)
 
 
-@pytest.mark.parametrize("name", SCENARIOS)
+@pytest.mark.parametrize("name", [pytest.param(name, marks=needs_robots)
+                                  if "tdmp[robots]" in SCENARIOS[name] else name
+                                  for name in SCENARIOS])
 def test_shipped_scenarios_load_imitate_and_are_clear(name):
     problem = tdmp.load_problem(scenario_path(name))
     demos, task = problem.demos, problem.task

@@ -6,8 +6,13 @@ import tdmp
 from tdmp.kernel_regression import KernelRegression, tricube
 from tdmp.models import load_model
 from tdmp.rbf_regression import (
+    _LATTICE_SIZE,
+    _LOG_PRECISION_BOUNDS,
     RBFRegression,
+    _farthest_point_centers,
     _LooObjective,
+    _newton_finish,
+    first_within,
     leave_one_out_residuals,
     rbf_features,
 )
@@ -149,8 +154,8 @@ def test_lwr_beats_kr_at_new_queries_on_irregular_nonlinear_problem():
 
 def test_lwr_loo_search_improves_on_initial_placement():
     problem = make_problem(np.linspace(0, 3, 10))
-    fitted = RBFRegression().fit(problem)
-    plain = RBFRegression(optimize=False).fit(problem)
+    fitted = RBFRegression(optimize=True).fit(problem)
+    plain = RBFRegression().fit(problem)
     assert fitted.loo_error_ <= plain.loo_error_
     assert 1 <= fitted.n_kernels_ < 10
     refined = [v for v in fitted.search_.values() if "optimised" in v]
@@ -159,7 +164,7 @@ def test_lwr_loo_search_improves_on_initial_placement():
     lowest = min(best.values())
     assert fitted.loo_error_ <= lowest + fitted.tolerance
     assert fitted.n_kernels_ == min(n for n, v in best.items() if v <= lowest + fitted.tolerance)
-    exact = RBFRegression(tolerance=0.0).fit(problem)
+    exact = RBFRegression(optimize=True, tolerance=0.0).fit(problem)
     assert exact.loo_error_ == pytest.approx(lowest)
 
 
@@ -282,3 +287,81 @@ def test_estimator_settings_are_validated():
     model = KernelRegression().fit(make_problem(np.linspace(0, 1, 3)))
     with pytest.raises(tdmp.TdmpError, match="expected 1 value"):
         model.predict([[0.0, 1.0]])
+
+
+def test_global_stage_takes_the_best_shared_precision_of_the_lattice():
+    """The screened error of each N is the lowest of the brute-force lattice of shared
+    log-precisions at the farthest-point centers, recomputed here in numpy."""
+    problem = make_problem(np.linspace(0, 3, 9))
+    model = RBFRegression().fit(problem)
+    z = (model.queries_ - model.queries_.min(0)) / np.ptp(model.queries_, axis=0)
+    for n, entry in model.search_.items():
+        centers = _farthest_point_centers(z, n)
+        values = []
+        for log_precision in np.linspace(*_LOG_PRECISION_BOUNDS, _LATTICE_SIZE):
+            features = rbf_features(z, centers, np.full_like(centers, np.exp(log_precision)))
+            _, loo = leave_one_out_residuals(features, model.targets_, model.ridge)
+            centered = model.targets_ - model.targets_.mean(0)
+            values.append(np.sum(loo**2) / np.sum(centered**2))
+        assert entry["initial"] == pytest.approx(min(values), rel=1e-9)
+
+
+def test_ties_go_to_the_first_candidate_whatever_the_rounding(rng):
+    assert first_within([3.0, 1.0, 1.0 + 1e-13, 0.5 + 1e-3]) == 3
+    assert first_within([1.0 + 1e-13, 1.0, 2.0]) == 0
+    assert first_within([1.0, 1.0 - 1e-6]) == 1
+    # A regular grid: every farthest-point choice after the first is a tie; rounding-level
+    # perturbations of the queries must not change which training queries become centers.
+    grid = np.linspace(0.0, 1.0, 9)[:, None]
+    reference = _farthest_point_centers(grid, 5)
+    for _ in range(20):
+        noisy = grid * (1 + 1e-13 * rng.standard_normal(grid.shape))
+        np.testing.assert_allclose(_farthest_point_centers(noisy, 5), reference, atol=1e-12)
+
+
+def test_newton_finish_reaches_the_bounded_minimum_of_a_quadratic():
+    """Against the closed form: the minimum of 1/2 x'Ax - b'x over a box, where one variable
+    ends on its bound (found by brute force over which bounds are active)."""
+    a = np.array([[4.0, 1.0, 0.0], [1.0, 3.0, 0.5], [0.0, 0.5, 2.0]])
+    b = np.array([1.0, -8.0, 2.0])
+    bounds = np.array([[-1.5, 1.5], [-1.0, 1.0], [-1.5, 1.5]])
+
+    def evaluate(x):
+        return 0.5 * x @ a @ x - b @ x, a @ x - b, a
+
+    # x2 would be below -1 unconstrained: it sits on its lower bound -1, the others solve the rest
+    fixed = np.array([0.0, -1.0, 0.0])
+    free = [0, 2]
+    rest = np.linalg.solve(a[np.ix_(free, free)], b[free] - a[np.ix_(free, [1])] @ [-1.0])
+    expected = fixed.copy()
+    expected[free] = rest
+    assert np.all((expected >= bounds[:, 0]) & (expected <= bounds[:, 1]))
+    assert (a @ expected - b)[1] > 0     # the bound holds x2 back: KKT
+    start = np.clip(expected + np.array([0.3, 0.0, -0.2]), bounds[:, 0], bounds[:, 1])
+    start[1] = -1.0
+    np.testing.assert_allclose(_newton_finish(start, evaluate, bounds), expected, atol=1e-13)
+
+
+def test_lwr_reaches_the_same_model_from_data_changed_by_rounding(rng):
+    """The same N and the same arrays to 1e-7 (relative) when every query and trajectory
+    value is multiplied by 1 + 1e-12 N(0, 1): the search does not amplify rounding (the
+    L-BFGS-B search over every center and spread of earlier versions changed N on a third
+    of generated problems). One 1-D and one 2-D generated problem, and a regular grid."""
+    from tdmp.families import random_problem
+
+    problems = [random_problem(seed, query_dim=k).problem for seed, k in ((502, 1), (503, 2))]
+    problems.append(make_problem(np.linspace(0, 3, 11)))
+    for problem in problems:
+        reference = RBFRegression().fit(problem)
+        for _ in range(2):
+            demos = problem.demos
+            noisy = tdmp.Demonstrations(
+                demos.queries * (1 + 1e-12 * rng.standard_normal(demos.queries.shape)),
+                demos.trajectories * (1 + 1e-12 * rng.standard_normal(
+                    demos.trajectories.shape)), demos.times)
+            model = RBFRegression().fit(tdmp.Problem(dmp=problem.dmp, task=problem.task,
+                                                     demos=noisy))
+            assert model.n_kernels_ == reference.n_kernels_
+            for name in ("centers_", "precisions_", "output_weights_"):
+                mine, theirs = getattr(model, name), getattr(reference, name)
+                assert np.abs(mine - theirs).max() <= 1e-7 * np.abs(theirs).max(), name

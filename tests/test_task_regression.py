@@ -87,9 +87,11 @@ def test_beta_zero_with_fixed_kernels_is_lwr_least_squares():
     eta = np.linalg.lstsq(features, targets, rcond=None)[0]
     queries = np.linspace(0.0, 3.0, 15)[:, None]
     expected = (rbf_features(queries, lwr.centers_, lwr.precisions_) @ eta).reshape(-1, 2, 10)
-    paths = problem.dmp.rollout(expected, np.zeros(2), np.stack(
-        [queries[:, 0], np.full(15, 8.0)], axis=1), problem.times)
-    np.testing.assert_allclose(task.generate(queries).trajectories, paths, atol=1e-4)
+    goals = np.stack([queries[:, 0], np.full(15, 8.0)], axis=1)
+    paths = problem.dmp.rollout(expected, np.zeros(2), goals, problem.times)
+    # the regression's own weights (generate adds the arrival correction, tested in test_dmp)
+    np.testing.assert_allclose(problem.dmp.rollout(task.predict(queries)[0], np.zeros(2), goals,
+                                                   problem.times), paths, atol=1e-4)
 
 
 def test_obstacle_on_a_demo_makes_constraints_active_and_met():

@@ -332,3 +332,28 @@ def test_unverified_fixed_kernels_retry_with_a_weak_arrival_term_before_ipopt(
     tdmp.TaskOrientedRegression(optimize_kernels=False, require_verified=False).fit(
         small_one_sided.problem)
     assert [name for name, _ in calls] == ["feasibility"]
+
+
+def test_task_fit_reaches_the_same_model_from_data_changed_by_rounding():
+    """Every query and trajectory value multiplied by 1 + 1e-12 N(0, 1): the same kernels,
+    the same phases and constrained queries, output weights within 1e-5 (relative). The
+    weight basis stops at directions of 1e-6 of the demonstrations' spread: with directions
+    down to 1e-9 in it, such a change turned the basis and moved this model by 1e-2."""
+    problem = random_problem(521, query_dim=1).problem
+    reference = tdmp.TaskOrientedRegression().fit(problem)
+    rng = np.random.default_rng(7)
+    demos = problem.demos
+    noisy = tdmp.Demonstrations(
+        demos.queries * (1 + 1e-12 * rng.standard_normal(demos.queries.shape)),
+        demos.trajectories * (1 + 1e-12 * rng.standard_normal(demos.trajectories.shape)),
+        demos.times)
+    model = tdmp.TaskOrientedRegression().fit(tdmp.Problem(dmp=problem.dmp, task=problem.task,
+                                                           demos=noisy))
+    assert model.verified_ and reference.verified_
+    assert model.weight_basis_rank_ == reference.weight_basis_rank_
+    assert [p["name"] for p in model.phases_] == [p["name"] for p in reference.phases_]
+    assert [r["queries"] for r in model.rounds_] == [r["queries"] for r in reference.rounds_]
+    # the centers are training queries: moved by the 1e-12 itself
+    np.testing.assert_allclose(model.centers_, reference.centers_, rtol=1e-10)
+    scale = np.abs(reference.output_weights_).max()
+    assert np.abs(model.output_weights_ - reference.output_weights_).max() <= 1e-5 * scale
