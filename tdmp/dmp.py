@@ -389,10 +389,19 @@ class DMP(Parameterised):
             raise TdmpError(f"weights: expected shape (..., d, {self.n_basis}), "
                             f"got {weights.shape}")
         start, goal = as_float_array(start, "start"), as_float_array(goal, "goal")
+        d = weights.shape[-2]
+        for name, value in (("start", start), ("goal", goal)):
+            if value.ndim < 1 or value.shape[-1] != d:
+                raise TdmpError(f"{name}: expected shape (..., {d}) to match weights "
+                                f"{weights.shape}, got {value.shape}")
         rollout_map = self.rollout_map(times)
-        positions, velocities = self.rollout(weights, start, goal, times, derivatives=True)[:2]
+        # the final position and velocity only: the last rows of the map, not a rollout
+        final = rollout_map.matrix[:2, -1]                              # (2, n_basis + 2)
+        scaled = weights * (goal - start)[..., None] if self.goal_scaling else weights
+        ends = (np.einsum("...dn,kn->...dk", scaled, final[:, :-2])
+                + start[..., None] * final[:, -2] + goal[..., None] * final[:, -1])
         # errors (..., d, 2): what the final position and velocity miss
-        errors = np.stack([goal - positions[..., -1, :], -velocities[..., -1, :]], axis=-1)
+        errors = np.stack([goal[..., None] - ends[..., :1], -ends[..., 1:]], axis=-1)[..., 0, :]
         change = errors @ self._arrival_gain(rollout_map).T            # (..., d, n_basis)
         if self.goal_scaling:
             span = np.broadcast_to(goal - start, change.shape[:-1])
