@@ -238,3 +238,5 @@ def test_arrive_broadcasts_as_rollout_and_leaves_a_degenerate_scaled_dimension(r
                                atol=1e-10)
     with pytest.raises(tdmp.TdmpError, match="weights: expected shape"):
         dmp.arrive(np.zeros((2, 5)), start, goal, times)
+    with pytest.raises(tdmp.TdmpError, match="start: expected shape"):
+        dmp.arrive(weights, np.zeros(3), goal, times)
