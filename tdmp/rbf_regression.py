@@ -294,7 +294,7 @@ class RBFRegression(RBFNetwork):
 
     def __init__(self, n_kernels: int | None = None, *, criterion: str = "weights",
                  ridge: float = 1e-8, optimize: bool = False, max_kernels: int | None = None,
-                 n_refine: int = 3, max_iterations: int = 1000, tolerance: float = 0.005):
+                 n_refine: int = 3, max_iterations: int = 200, tolerance: float = 0.005):
         self.n_kernels = (None if n_kernels is None
                           else check_positive(n_kernels, "RBFRegression n_kernels", integer=True))
         if criterion not in ("weights", "trajectory"):
