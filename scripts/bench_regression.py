@@ -43,7 +43,7 @@ def main() -> None:
           f"{problem.dmp.n_basis} basis functions x {problem.demos.dim} dimensions")
 
     first, model = timed(lambda: tdmp.RBFRegression().fit(problem))
-    print(f"  LWR fit, first in process (builds CasADi objectives): {first:.3f} s "
+    print(f"  LWR fit, first in process (first-call costs): {first:.3f} s "
           f"-> {model.summary()}")
     for method in ("kr", "lwr"):
         fits = [timed(lambda m=method: tdmp.make_estimator(m).fit(problem)) for _ in
