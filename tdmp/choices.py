@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["TIE_TOLERANCE", "first_within", "nearest", "spans"]
+__all__ = ["TIE_TOLERANCE", "first_within", "nearest", "rounded", "spans"]
 
 #: Two values closer than this, relative to their size, are equal for every choice.
 TIE_TOLERANCE = 1e-9
@@ -37,6 +37,12 @@ def nearest(distances, scale: float, tolerance: float = TIE_TOLERANCE) -> np.nda
     distances = np.asarray(distances, dtype=float)
     close = distances <= distances.min(axis=1, keepdims=True) + tolerance * scale
     return np.argmax(close, axis=1)
+
+
+def rounded(value: float, digits: int = 8) -> float:
+    """``value`` to ``digits`` significant digits (inf where not finite): a sort key whose
+    order of candidates rounding in the last bits does not change."""
+    return float(f"{value:.{digits - 1}e}") if np.isfinite(value) else np.inf
 
 
 def spans(points, tolerance: float = TIE_TOLERANCE) -> np.ndarray:

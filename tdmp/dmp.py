@@ -324,11 +324,9 @@ class DMP(Parameterised):
         key = rollout_map.times.tobytes()
         matrix = self._imitation.get(key)
         if matrix is None:
-            basis = rollout_map.basis[0]
-            normal = basis.T @ basis
-            ridge = self.regularization * np.trace(normal) / self.n_basis
             try:
-                matrix = np.linalg.solve(normal + ridge * np.eye(self.n_basis), basis.T)
+                matrix = np.linalg.solve(self._path_gram(rollout_map),
+                                         rollout_map.basis[0].T)
             except np.linalg.LinAlgError:
                 matrix = None
             if matrix is None or not np.all(np.isfinite(matrix)):
@@ -340,6 +338,36 @@ class DMP(Parameterised):
             self._imitation[key] = matrix
         return matrix
 
+    def _movement_arrays(self, weights, start, goal):
+        """Validated float arrays of a batch of movements, and their broadcast leading
+        shape: weights (..., d, n_basis), start and goal (..., d)."""
+        weights = as_float_array(weights, "weights")
+        if weights.ndim < 2 or weights.shape[-1] != self.n_basis:
+            raise TdmpError(f"weights: expected shape (..., d, {self.n_basis}), "
+                            f"got {weights.shape}")
+        d = weights.shape[-2]
+        start = as_float_array(start, "start")
+        goal = as_float_array(goal, "goal")
+        for name, value in (("start", start), ("goal", goal)):
+            if value.ndim < 1 or value.shape[-1] != d:
+                raise TdmpError(f"{name}: expected shape (..., {d}) to match weights "
+                                f"{weights.shape}, got {value.shape}")
+        try:
+            lead = np.broadcast_shapes(weights.shape[:-2], start.shape[:-1], goal.shape[:-1])
+        except ValueError:
+            raise TdmpError(f"weights {weights.shape}, start {start.shape} and goal "
+                            f"{goal.shape} have leading dimensions that do not broadcast"
+                            ) from None
+        return weights, start, goal, lead
+
+    def _path_gram(self, rollout_map: RolloutMap) -> np.ndarray:
+        """R^T R of the position basis R with the imitation's ridge (``regularization``
+        times its mean diagonal): the path metric of imitation and arrival."""
+        basis = rollout_map.basis[0]
+        normal = basis.T @ basis
+        return normal + self.regularization * np.trace(normal) / self.n_basis * np.eye(
+            self.n_basis)
+
     def _arrival_gain(self, rollout_map: RolloutMap) -> np.ndarray:
         """G^-1 A^T (A G^-1 A^T)^+, shape (n_basis, 2): the least change of the weights, in
         the path metric G = R^T R of the position basis R (regularised as in imitation),
@@ -347,11 +375,10 @@ class DMP(Parameterised):
         key = rollout_map.times.tobytes()
         gain = self._arrival.get(key)
         if gain is None:
-            basis = rollout_map.basis[0]
             rows = np.stack([rollout_map.basis[0][-1], rollout_map.basis[1][-1]])
-            normal = basis.T @ basis
-            normal += self.regularization * np.trace(normal) / self.n_basis * np.eye(
-                self.n_basis) + 1e-12 * np.trace(normal) / self.n_basis * np.eye(self.n_basis)
+            normal = self._path_gram(rollout_map)
+            # solvable also with regularization=0
+            normal += 1e-12 * np.trace(normal) / self.n_basis * np.eye(self.n_basis)
             solved = np.linalg.solve(normal, rows.T)                  # G^-1 A^T
             gain = solved @ np.linalg.pinv(rows @ solved, rcond=1e-12)
             gain.setflags(write=False)
@@ -384,16 +411,7 @@ class DMP(Parameterised):
         -------
         ndarray, shape of the broadcast weights
         """
-        weights = as_float_array(weights, "weights")
-        if weights.ndim < 2 or weights.shape[-1] != self.n_basis:
-            raise TdmpError(f"weights: expected shape (..., d, {self.n_basis}), "
-                            f"got {weights.shape}")
-        start, goal = as_float_array(start, "start"), as_float_array(goal, "goal")
-        d = weights.shape[-2]
-        for name, value in (("start", start), ("goal", goal)):
-            if value.ndim < 1 or value.shape[-1] != d:
-                raise TdmpError(f"{name}: expected shape (..., {d}) to match weights "
-                                f"{weights.shape}, got {value.shape}")
+        weights, start, goal, _ = self._movement_arrays(weights, start, goal)
         rollout_map = self.rollout_map(times)
         # the final position and velocity only: the last rows of the map, not a rollout
         final = rollout_map.matrix[:2, -1]                              # (2, n_basis + 2)
@@ -469,23 +487,8 @@ class DMP(Parameterised):
         velocities, accelerations : ndarray, shape (..., T, d)
             Only when ``derivatives`` is true.
         """
-        weights = as_float_array(weights, "weights")
-        if weights.ndim < 2 or weights.shape[-1] != self.n_basis:
-            raise TdmpError(f"weights: expected shape (..., d, {self.n_basis}), "
-                            f"got {weights.shape}")
+        weights, start, goal, lead = self._movement_arrays(weights, start, goal)
         d = weights.shape[-2]
-        start = as_float_array(start, "start")
-        goal = as_float_array(goal, "goal")
-        for name, value in (("start", start), ("goal", goal)):
-            if value.ndim < 1 or value.shape[-1] != d:
-                raise TdmpError(f"{name}: expected shape (..., {d}) to match weights "
-                                f"{weights.shape}, got {value.shape}")
-        try:
-            lead = np.broadcast_shapes(weights.shape[:-2], start.shape[:-1], goal.shape[:-1])
-        except ValueError:
-            raise TdmpError(f"weights {weights.shape}, start {start.shape} and goal "
-                            f"{goal.shape} have leading dimensions that do not broadcast"
-                            ) from None
         rollout_map = self.rollout_map(times)
 
         def flat(array, tail):

@@ -36,7 +36,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.optimize import minimize
 
-from .choices import TIE_TOLERANCE, first_within, spans
+from .choices import TIE_TOLERANCE, first_within, rounded, spans
 from .estimator import Generalizer
 from .validation import TdmpError, as_float_array, check_positive
 
@@ -112,12 +112,6 @@ def _sum_dtw(paths: np.ndarray, references: np.ndarray) -> float:
 
     return float(sum(dtw_ndim.distance_fast(np.ascontiguousarray(a), np.ascontiguousarray(b))
                      ** 2 for a, b in zip(paths, references)))
-
-
-def _rounded(value: float, digits: int = 8) -> float:
-    """``value`` to ``digits`` significant digits: an order of candidates that rounding in
-    the last bits does not change."""
-    return float(f"{value:.{digits - 1}e}") if np.isfinite(value) else np.inf
 
 
 @lru_cache(maxsize=32)
@@ -400,7 +394,7 @@ class RBFRegression(RBFNetwork):
             self._reference_spread_ = max(_sum_dtw(mean, self._reference_rollouts_), 1e-300)
         screened = {n: self._initial(z, n, targets) for n in candidates}
         self.search_ = {int(n): {"initial": value} for n, (_, value) in screened.items()}
-        order = sorted(candidates, key=lambda n: (_rounded(screened[n][1]), n))
+        order = sorted(candidates, key=lambda n: (rounded(screened[n][1]), n))
         refine = order[:self.n_refine]
         results = {}
         for n in candidates:

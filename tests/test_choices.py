@@ -10,6 +10,8 @@ from tdmp.rbf_regression import RBFRegression
 def test_first_within_breaks_ties_by_position():
     assert first_within([2.0, 1.0 + 1e-12, 1.0, 0.9]) == 3
     assert first_within([1.0 + 1e-12, 1.0, 2.0]) == 0
+    assert first_within([3.0, 1.0, 1.0 + 1e-13, 0.5 + 1e-3]) == 3
+    assert first_within([1.0, 1.0 - 1e-6]) == 1          # not a tie
     # distances whose smallest is zero: the tolerance is the space's size
     assert first_within([1e-12, 0.0, 0.5], scale=1.0) == 0
     assert first_within([1e-12, 0.0, 0.5]) == 1

@@ -12,7 +12,6 @@ from tdmp.rbf_regression import (
     _farthest_point_centers,
     _LooObjective,
     _newton_finish,
-    first_within,
     leave_one_out_residuals,
     rbf_features,
 )
@@ -306,10 +305,7 @@ def test_global_stage_takes_the_best_shared_precision_of_the_lattice():
         assert entry["initial"] == pytest.approx(min(values), rel=1e-9)
 
 
-def test_ties_go_to_the_first_candidate_whatever_the_rounding(rng):
-    assert first_within([3.0, 1.0, 1.0 + 1e-13, 0.5 + 1e-3]) == 3
-    assert first_within([1.0 + 1e-13, 1.0, 2.0]) == 0
-    assert first_within([1.0, 1.0 - 1e-6]) == 1
+def test_farthest_point_ties_go_to_the_first_candidate_whatever_the_rounding(rng):
     # A regular grid: every farthest-point choice after the first is a tie; rounding-level
     # perturbations of the queries must not change which training queries become centers.
     grid = np.linspace(0.0, 1.0, 9)[:, None]
