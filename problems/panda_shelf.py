@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 import tdmp
-from tdmp.robots import panda
+from tdmp.robots.panda import panda
 
 DEMOS = Path(__file__).with_suffix(".npz")
 TIMES = np.linspace(0.0, 2.0, 100)

@@ -4,7 +4,7 @@
   clearance of a table and a sphere; target: under 30 s);
 * whole-arm clearance (:meth:`tdmp.SerialArm.clearance`, the sphere model) of 10,000
   generated movements of 200 samples each (target: under 2 s), and the exact mesh distance
-  (Pinocchio + coal, :class:`tdmp.mesh_check.MeshClearance`) per configuration on a subset,
+  (Pinocchio + coal, :class:`tdmp.robots.mesh_check.MeshClearance`) per configuration on a subset,
   as a ratio measured in the same run.
 
 Usage::
@@ -20,8 +20,8 @@ import time
 import numpy as np
 
 import tdmp
-from tdmp.mesh_check import MeshClearance
-from tdmp.robots import panda_urdf, robot_data_dir
+from tdmp.robots.mesh_check import MeshClearance
+from tdmp.robots.panda import panda_urdf, robot_data_dir
 
 
 def main() -> None:

@@ -57,8 +57,8 @@ def planned_seeds(args) -> list[tuple[int, int]]:
     """(seed, query dimension) of the first ``--n`` problems from ``--seed`` on whose
     demonstrations the planner could make (a draw it cannot plan is skipped, and recorded as
     such so that a rerun skips it too); 1-D and 2-D queries alternate."""
-    from tdmp.families import random_problem
-    from tdmp.validation import TdmpError
+    from tdmp.problem.families import random_problem
+    from tdmp.util.validation import TdmpError
 
     demos_dir = args.out / "demos"
     demos_dir.mkdir(parents=True, exist_ok=True)
@@ -84,7 +84,7 @@ def planned_seeds(args) -> list[tuple[int, int]]:
 def load_item(args, seed: int, query_dim: int, variant: str):
     """The family problem of ``seed`` with the saved demonstrations of ``variant``."""
     import tdmp
-    from tdmp.families import random_problem
+    from tdmp.problem.families import random_problem
 
     item = random_problem(seed, sides=args.sides, query_dim=query_dim)
     with np.load(args.out / "demos" / f"{seed}-{query_dim}d.npz") as data:
@@ -115,7 +115,7 @@ def arrival(problem, generated) -> tuple[float, float]:
 
 def worker(args, variant: str) -> None:
     import tdmp
-    from tdmp.grid import query_grid
+    from tdmp.util.grid import query_grid
 
     folder = args.out / variant
     folder.mkdir(parents=True, exist_ok=True)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from distributed import LocalCluster
 
-from tdmp.sweep import load_sweep, run_sweep
+from tdmp.app.sweep import load_sweep, run_sweep
 
 SWEEP = """
 [sweep]

@@ -27,7 +27,7 @@ import tdmp
 
 
 def run(name: str, out: Path) -> tuple[float, dict]:
-    command = [sys.executable, "-m", "tdmp.cli", "fit", str(tdmp.scenarios.scenario_path(name)),
+    command = [sys.executable, "-m", "tdmp", "fit", str(tdmp.scenarios.scenario_path(name)),
                "--method", "switching", "--out", str(out)]
     started = time.perf_counter()
     subprocess.run(command, check=True, capture_output=True, text=True)

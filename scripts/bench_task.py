@@ -72,9 +72,9 @@ def bench(name, problem, n_kernels, repeats, **settings):
 
 def bench_ellipse_graph(repeats: int) -> None:
     """Inline MX Newton steps vs the mapped SX function, measured side by side."""
-    from tdmp.families import random_problem
-    from tdmp.geometry import Ellipse, Obstacle
-    from tdmp.planner import plan_path
+    from tdmp.geometry.shapes import Ellipse, Obstacle
+    from tdmp.problem.families import random_problem
+    from tdmp.problem.planner import plan_path
 
     problem = random_problem(2, query_dim=2, n_demos=12, n_times=100, n_basis=12).problem
     times = np.linspace(0.0, 1.0, 80)

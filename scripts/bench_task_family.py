@@ -28,8 +28,8 @@ from pathlib import Path
 import numpy as np
 
 import tdmp
-from tdmp.families import problem_family
-from tdmp.grid import query_grid
+from tdmp.problem.families import problem_family
+from tdmp.util.grid import query_grid
 
 
 def dense_check(problem, model, per_axis: int) -> tuple[float, float]:

@@ -10,45 +10,73 @@ command line's ``--help`` do not pay for CasADi, OSQP and scipy until a solver i
 from __future__ import annotations
 
 import importlib
+import importlib.abc
+import importlib.util
+import sys
 
-#: Public name -> the module that defines it.
-_EXPORTS = {
-    "DMP": "dmp", "RolloutMap": "dmp",
-    "Generalizer": "estimator", "Generated": "estimator",
-    "load_model": "models", "make_estimator": "models",
-    "Circle": "geometry", "Ellipse": "geometry", "Obstacle": "geometry",
-    "Sphere": "geometry", "Box": "geometry",
-    "min_signed_distance": "geometry",
-    "read_queries": "io",
-    "KernelRegression": "kernel_regression",
-    "PlanarArm": "kinematics", "SerialArm": "serial_arm",
-    "InverseKinematicsGoal": "serial_arm",
-    "ModelSwitching": "model_switching",
-    "PI2": "pi2",
-    "circle_path": "planner", "line_path": "planner", "min_jerk_profile": "planner",
-    "plan_arm_path": "planner",
-    "plan_demonstrations": "planner", "plan_path": "planner",
-    "Demonstrations": "problem", "Problem": "problem", "Task": "problem",
-    "load_problem": "problem", "load_problem_file": "problem",
-    "QPRefinement": "qp_refinement", "line_search": "qp_refinement",
-    "RBFRegression": "rbf_regression",
-    "RefinedDemonstrations": "refinement", "make_refiner": "refinement",
-    "refine_demonstrations": "refinement",
-    "TaskCost": "task_cost",
-    "TaskOrientedRegression": "task_regression",
-    "TdmpError": "validation",
+#: Module -> the public names it defines.
+_MODULE_EXPORTS = {
+    "dmp": ("DMP", "RolloutMap",),
+    "regression.base": ("Generalizer", "Generated",),
+    "models": ("load_model", "make_estimator",),
+    "geometry.shapes": ("Circle", "Ellipse", "Obstacle", "Sphere", "Box", "min_signed_distance",),
+    "util.io": ("read_queries",),
+    "regression.kernel": ("KernelRegression",),
+    "robots.planar_arm": ("PlanarArm",),
+    "robots.serial_arm": ("SerialArm", "InverseKinematicsGoal",),
+    "switching.model_switching": ("ModelSwitching",),
+    "refine.pi2": ("PI2",),
+    "problem.planner": ("circle_path", "line_path", "min_jerk_profile", "plan_arm_path",
+                       "plan_demonstrations", "plan_path",),
+    "problem.definition": ("Demonstrations", "Problem", "Task", "load_problem",
+                          "load_problem_file",),
+    "refine.qp": ("QPRefinement", "line_search",),
+    "regression.rbf": ("RBFRegression",),
+    "refine.demonstrations": ("RefinedDemonstrations", "make_refiner", "refine_demonstrations",),
+    "problem.cost": ("TaskCost",),
+    "task.regression": ("TaskOrientedRegression",),
+    "util.validation": ("TdmpError",),
 }
-_SUBMODULES = ("scenarios", "families", "experiments", "robots")
+#: Public name -> the module that defines it.
+_EXPORTS = {name: module for module, names in _MODULE_EXPORTS.items() for name in names}
+#: Public submodule name -> where it lives.
+_SUBMODULES = {"scenarios": "problem.scenarios", "families": "problem.families",
+               "experiments": "app.experiments", "robots": "robots", "plotting": "app.plotting"}
+
+
+
+class _PublicSubmoduleFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    """Makes ``import tdmp.plotting`` (and the other public submodule names) import the module
+    where it lives, so that ``from tdmp.families import problem_family`` keeps working."""
+
+    def find_spec(self, fullname, path=None, target=None):
+        short = fullname[len(__name__) + 1:] if fullname.startswith(__name__ + ".") else ""
+        if _SUBMODULES.get(short, short) != short:
+            return importlib.util.spec_from_loader(fullname, self)
+        return None
+
+    def create_module(self, spec):
+        return importlib.import_module(f"{__name__}.{_SUBMODULES[spec.name.rsplit('.', 1)[1]]}")
+
+    def exec_module(self, module):
+        pass   # the real module ran when create_module imported it
+
+
+if not any(isinstance(finder, _PublicSubmoduleFinder) for finder in sys.meta_path):
+    sys.meta_path.append(_PublicSubmoduleFinder())
 
 __all__ = sorted([*_EXPORTS, "scenarios"])
-__version__ = "0.1.0"
 
 
 def __getattr__(name: str):
     if name in _EXPORTS:
         value = getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+    elif name == "__version__":
+        from importlib.metadata import version
+
+        value = version("tdmp")   # pyproject.toml holds the one version number
     elif name in _SUBMODULES:
-        value = importlib.import_module(f"{__name__}.{name}")
+        value = importlib.import_module(f"{__name__}.{_SUBMODULES[name]}")
     else:
         raise AttributeError(f"module 'tdmp' has no attribute {name!r}")
     globals()[name] = value   # the next access is a plain attribute

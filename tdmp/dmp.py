@@ -28,8 +28,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from .params import Parameterised
-from .validation import TdmpError, as_float_array, as_times, check_memory, check_positive
+from .util.params import Parameterised
+from .util.validation import TdmpError, as_float_array, as_times, check_memory, check_positive
 
 __all__ = ["DMP", "RolloutMap"]
 
@@ -394,7 +394,7 @@ class DMP(Parameterised):
         least change of the movement's path (in the sense of sum_t |y_t - y'_t|^2) that
         makes y_T = g and v_T = 0 in every dimension. Where the weights already arrive it
         changes them only by rounding. Every generated movement of every method goes
-        through it (:meth:`tdmp.estimator.Generalizer.movement_parameters`): the arrival
+        through it (:meth:`tdmp.regression.base.Generalizer.movement_parameters`): the arrival
         does not depend on the optimum a fit found, nor on the machine.
 
         With ``goal_scaling`` the forcing term is zero in a dimension where g = y0, and that

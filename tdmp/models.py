@@ -1,6 +1,6 @@
 """The generalisers by name: ``make_estimator``, ``load_model`` and ``method_names``.
 
-This module sits above every generaliser (they import :mod:`tdmp.estimator`, their base, and
+This module sits above every generaliser (they import :mod:`tdmp.regression.base`, their base, and
 nothing here), so that naming them by their command-line names needs no import cycle.
 """
 
@@ -13,13 +13,13 @@ import zipfile
 import numpy as np
 
 from .dmp import DMP
-from .estimator import MODEL_FORMAT, MODEL_VERSION, Generalizer
-from .io import check_input_file
-from .kernel_regression import KernelRegression
-from .model_switching import ModelSwitching
-from .rbf_regression import RBFRegression
-from .task_regression import TaskOrientedRegression
-from .validation import TdmpError, as_float_array, as_path, exception_line
+from .regression.base import MODEL_FORMAT, MODEL_VERSION, Generalizer
+from .regression.kernel import KernelRegression
+from .regression.rbf import RBFRegression
+from .switching.model_switching import ModelSwitching
+from .task.regression import TaskOrientedRegression
+from .util.io import check_input_file
+from .util.validation import TdmpError, as_float_array, as_path, exception_line
 
 __all__ = ["GENERALIZERS", "load_model", "make_estimator", "method_names"]
 

@@ -54,7 +54,7 @@ def _have_robots() -> bool:
 
     if any(importlib.util.find_spec(m) is None for m in ("pinocchio", "coal")):
         return False
-    from tdmp.robots import robot_data_dir
+    from tdmp.robots.panda import robot_data_dir
 
     try:
         robot_data_dir()

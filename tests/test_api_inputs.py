@@ -8,8 +8,8 @@ import pytest
 from helpers import straight_problem
 
 import tdmp
-from tdmp.geometry import min_signed_distance
-from tdmp.refinement import refine_demonstrations
+from tdmp.geometry.shapes import min_signed_distance
+from tdmp.refine.demonstrations import refine_demonstrations
 
 PROBLEM = straight_problem()
 KR = tdmp.KernelRegression().fit(PROBLEM)
@@ -108,7 +108,7 @@ def test_api_bad_input_is_one_line_tdmp_error(name):
 
 
 def test_numpy_error_state_set_by_a_problem_file_does_not_leak(tmp_path):
-    from tdmp.experiments.bad_inputs import _custom
+    from tdmp.app.experiments.bad_inputs import _custom
 
     _custom(tmp_path, before="np.seterr(all='raise')")
     before = np.geterr()
@@ -151,7 +151,7 @@ def test_task_options_are_stored_as_validated_plain_values(tmp_path):
 
 
 def test_arrival_scales_and_scenario_names_are_checked():
-    from tdmp.task_cost import Arrival
+    from tdmp.problem.cost import Arrival
 
     for settings, match in (({"length": float("nan")}, "Arrival length"),
                             ({"duration": -1.0}, "Arrival duration"),

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import tdmp
-from tdmp.cli import main
-from tdmp.experiments import markers
-from tdmp.experiments.bad_inputs import CASES, table_row
+from tdmp.app.cli import main
+from tdmp.app.experiments import markers
+from tdmp.app.experiments.bad_inputs import CASES, table_row
 
 DOCS_PAGE = Path(__file__).resolve().parent.parent / "docs" / "bad_inputs.md"
 

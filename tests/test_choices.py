@@ -3,8 +3,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import tdmp
-from tdmp.choices import first_within, nearest, spans
-from tdmp.rbf_regression import RBFRegression
+from tdmp.regression.rbf import RBFRegression
+from tdmp.util.choices import first_within, nearest, spans
 
 
 def test_first_within_breaks_ties_by_position():

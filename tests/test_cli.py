@@ -1,7 +1,7 @@
 import pytest
 
 import tdmp
-from tdmp.cli import main
+from tdmp.app.cli import main
 
 
 def test_demo_writes_figure_and_reports(tmp_path, capsys):
@@ -26,7 +26,7 @@ def test_cli_error_is_one_line(tmp_path, capsys):
 
 
 def test_experiment_list_and_one_experiment(tmp_path, capsys):
-    from tdmp.experiments import EXPERIMENTS
+    from tdmp.app.experiments import EXPERIMENTS
 
     assert main(["experiment", "--list"]) == 0
     listed = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
@@ -42,7 +42,7 @@ def test_experiment_list_and_one_experiment(tmp_path, capsys):
 
 
 def test_experiment_docs_table_replaced_between_markers(tmp_path, capsys):
-    from tdmp.experiments import markers, update_docs
+    from tdmp.app.experiments import markers, update_docs
 
     out, docs = tmp_path / "out", tmp_path / "docs"
     out.mkdir()
@@ -68,7 +68,7 @@ def test_experiment_docs_table_replaced_between_markers(tmp_path, capsys):
 def test_docs_refinement_page_has_its_markers():
     from pathlib import Path
 
-    from tdmp.experiments import check_docs
+    from tdmp.app.experiments import check_docs
 
     docs = Path(__file__).parent.parent / "docs"
     page, head, tail = check_docs("refinement", docs)
@@ -84,7 +84,7 @@ def test_experiment_all_checks_every_page_first_and_runs_each_into_its_directory
     import shutil
     from pathlib import Path
 
-    import tdmp.experiments as experiments
+    import tdmp.app.experiments as experiments
 
     docs = tmp_path / "docs"
     shutil.copytree(Path(__file__).parent.parent / "docs", docs)
@@ -120,7 +120,7 @@ def test_experiment_refuses_bad_outputs_before_running_or_touching_docs(tmp_path
     import shutil
     from pathlib import Path
 
-    import tdmp.experiments as experiments
+    import tdmp.app.experiments as experiments
 
     docs = tmp_path / "docs"
     shutil.copytree(Path(__file__).parent.parent / "docs", docs)

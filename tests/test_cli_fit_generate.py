@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import tdmp
-from tdmp.cli import main
+from tdmp.app.cli import main
 
 PROBLEM = '''
 from pathlib import Path
@@ -108,7 +108,7 @@ def test_bad_input_one_line_no_output(workdir, capsys, monkeypatch, args, match)
 
 
 def test_unknown_method_is_one_line():
-    result = subprocess.run([sys.executable, "-m", "tdmp.cli", "fit", "p.py", "--method",
+    result = subprocess.run([sys.executable, "-m", "tdmp", "fit", "p.py", "--method",
                              "magic", "--out", "m.npz"], capture_output=True, text=True)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()

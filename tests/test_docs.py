@@ -28,7 +28,7 @@ def test_tutorial_runs(tmp_path, monkeypatch):
 def test_every_figure_is_referenced_and_every_table_has_its_experiment():
     """docs/img holds only figures a page shows, every page's image exists, and every
     regenerated table in docs/ belongs to a registered experiment with that page."""
-    from tdmp.experiments import EXPERIMENTS
+    from tdmp.app.experiments import EXPERIMENTS
 
     pages = {page.name: page.read_text(encoding="utf-8") for page in DOCS.glob("*.md")}
     referenced = {name for text in pages.values()
@@ -45,7 +45,7 @@ def test_every_figure_is_referenced_and_every_table_has_its_experiment():
 
 
 def table_rows(table: str) -> dict:
-    """A markdown table of tdmp.reporting.markdown_table: (scenario, method) -> cells."""
+    """A markdown table of tdmp.app.reporting.markdown_table: (scenario, method) -> cells."""
     lines = table.strip().splitlines()
     header = [cell.strip() for cell in lines[0].strip("|").split("|")]
     rows = {}
@@ -57,7 +57,7 @@ def table_rows(table: str) -> dict:
 
 def published_rows(experiment: str) -> dict:
     """The table ``tdmp experiment NAME --docs`` wrote into its page."""
-    from tdmp.experiments import EXPERIMENTS, markers
+    from tdmp.app.experiments import EXPERIMENTS, markers
 
     text = (DOCS / EXPERIMENTS[experiment].doc).read_text(encoding="utf-8")
     begin, end = markers(experiment)
@@ -66,7 +66,7 @@ def published_rows(experiment: str) -> dict:
 
 def rerun_rows(results: dict, columns, scenario_label, method_label) -> dict:
     """The same table's rows recomputed now."""
-    from tdmp.reporting import markdown_table
+    from tdmp.app.reporting import markdown_table
 
     return table_rows(markdown_table(results, columns, scenario_label, method_label))
 
@@ -125,7 +125,7 @@ def test_published_comparison_and_task_tables_match_a_rerun_of_their_cheap_rows(
     """KR and LWR on every scenario of docs/switching.md and docs/task.md (and the
     task-oriented fit where it takes well under a second) recomputed on the published grids:
     a change that moves a published number fails here."""
-    from tdmp.experiments import comparison, task
+    from tdmp.app.experiments import comparison, task
 
     def label(n):
         return f"{n} ({comparison.SCENARIOS[n][0]})"
@@ -145,7 +145,7 @@ def test_published_comparison_and_task_tables_match_a_rerun_of_their_cheap_rows(
 
 
 def test_published_regression_table_matches_a_rerun():
-    from tdmp.experiments import regression
+    from tdmp.app.experiments import regression
 
     results = {name: regression.run_scenario(name)[3] for name in regression.SCENARIOS}
     assert_rows_match("regression", rerun_rows(

@@ -7,9 +7,9 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import tdmp
-from tdmp.io import read_npz, read_queries
 from tdmp.models import load_model
-from tdmp.rbf_regression import rbf_features
+from tdmp.regression.rbf import rbf_features
+from tdmp.util.io import read_npz, read_queries
 
 TIMES = np.linspace(0.0, 1.0, 50)
 S = TIMES**3 * (10 - 15 * TIMES + 6 * TIMES**2)

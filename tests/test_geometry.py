@@ -214,7 +214,7 @@ def test_batched_distances_are_the_per_obstacle_ones(rng):
     """min_signed_distance_each (ellipses of all paths in one pass) and
     distance_and_gradient (one pass for both) give exactly what one obstacle and one path
     at a time give."""
-    from tdmp.geometry import min_signed_distance_each
+    from tdmp.geometry.shapes import min_signed_distance_each
 
     # Half-axes whose ratio squared rounds differently by pow and by x * x (a reviewer's
     # find: the batch once squared an array, one obstacle a float).
@@ -238,7 +238,7 @@ def test_batched_distances_are_the_per_obstacle_ones(rng):
 
 
 def test_batched_distances_refuse_what_they_cannot_pair_and_keep_subclasses_own_distance():
-    from tdmp.geometry import min_signed_distance_each
+    from tdmp.geometry.shapes import min_signed_distance_each
 
     ellipse = tdmp.Ellipse((0.0, 0.0), (2.0, 1.0))
     with pytest.raises(tdmp.TdmpError, match="min_signed_distance_each"):

@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 
 import tdmp
-from tdmp.cli import main
-from tdmp.em import likelihood, local_support_prior, run_em
-from tdmp.model_switching import ModelSwitching
+from tdmp.app.cli import main
 from tdmp.models import load_model
+from tdmp.switching.em import likelihood, local_support_prior, run_em
+from tdmp.switching.model_switching import ModelSwitching
 
 TIMES = np.linspace(0.0, 1.0, 100)
 S = TIMES**3 * (10 - 15 * TIMES + 6 * TIMES**2)
@@ -299,8 +299,8 @@ def test_one_sided_family_gives_one_model_collision_free_and_no_good_demo_flagge
     of the obstacle, and its score straddles p_min (0.44 or 0.67) with the local optimum
     L-BFGS-B reaches for LWR's spreads (relative perturbations of 1e-12 of the targets
     reach either). test_outlier_demonstration_is_flagged_and_only_it pins a flagged one."""
-    from tdmp.families import random_problem
-    from tdmp.grid import query_grid
+    from tdmp.problem.families import random_problem
+    from tdmp.util.grid import query_grid
 
     for seed in (6, 10):        # two grazing recordings; an outlier beside a good sample
         item = random_problem(seed, sides="one", query_dim=1)
@@ -332,7 +332,7 @@ def test_cells_overlap_so_no_strip_of_the_domain_is_left_unchecked():
 def test_query_metric_is_the_linear_sensitivity_of_the_weights():
     """Against a closed form: weights w0 = z1 + 2 z2, w1 = 2 z1 (z the normalised queries)
     change by sqrt(5) per unit of z1 and by 2 per unit of z2."""
-    from tdmp.families import random_problem
+    from tdmp.problem.families import random_problem
 
     problem = random_problem(3, sides="one", query_dim=2, n_demos=12).problem
     model = ModelSwitching()
@@ -373,7 +373,7 @@ def test_task_options_are_checked_and_optimize_kernels_is_honoured():
 
 
 def test_history_has_the_final_scoring_when_em_stops_at_max_rounds():
-    from tdmp.families import random_problem
+    from tdmp.problem.families import random_problem
 
     problem = random_problem(700, sides="one").problem
     assert len(ModelSwitching().fit(problem).em_history_) == 2   # EM needs 2 rounds here

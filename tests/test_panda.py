@@ -15,7 +15,7 @@ def own_panda_problem():
     """Targets above a low box, the arm starting turned to the right, a sphere where the
     straight joint-space movements would sweep the arm through it (not panda_table's
     numbers: another box, sphere, target height, grid and sampling)."""
-    from tdmp.robots import panda
+    from tdmp.robots.panda import panda
 
     arm = panda()
     block = tdmp.Box(center=(0.6, 0.0, 0.075), half_extents=(0.2, 0.35, 0.075))
@@ -45,7 +45,7 @@ def mesh_clearance(task, trajectories):
     import coal
     import pinocchio as pin
 
-    from tdmp.robots import panda_urdf, robot_data_dir
+    from tdmp.robots.panda import panda_urdf, robot_data_dir
 
     model, collision, _ = pin.buildModelsFromUrdf(str(panda_urdf()), str(robot_data_dir()))
     robot = len(collision.geometryObjects)
@@ -108,7 +108,7 @@ def test_qp_refinement_keeps_the_arm_clear_and_in_its_limits(problem):
 def test_planning_to_a_task_goal_when_the_goal_is_regressed():
     """goal=None: the planner ends anywhere the tip is at task_goal(q), clear and within the
     limits (the initial guess comes from inverse kinematics, from home or else the start)."""
-    from tdmp.robots import panda
+    from tdmp.robots.panda import panda
 
     arm = panda()
     ball = tdmp.Sphere(center=(0.32, 0.22, 0.42), radius=0.07)

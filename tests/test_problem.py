@@ -6,7 +6,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import tdmp
-from tdmp.scenarios import SCENARIOS, scenario_path
+from tdmp.problem.scenarios import SCENARIOS, scenario_path
 
 
 def make_demos(m=3, t=20, d=2, k=1):

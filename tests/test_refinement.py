@@ -5,11 +5,11 @@ from helpers import CIRCLE, brute_clearance, straight_problem
 from helpers import REFINEMENT_TIMES as TIMES
 
 import tdmp
-from tdmp.cli import main
-from tdmp.pi2 import PI2
-from tdmp.qp_refinement import QPRefinement, line_search
-from tdmp.refinement import make_refiner, refine_demonstrations
-from tdmp.refinement_cost import DemoCost, cost_normalisation
+from tdmp.app.cli import main
+from tdmp.refine.cost import DemoCost, cost_normalisation
+from tdmp.refine.demonstrations import make_refiner, refine_demonstrations
+from tdmp.refine.pi2 import PI2
+from tdmp.refine.qp import QPRefinement, line_search
 
 
 def arm_problem():
@@ -196,7 +196,7 @@ def test_step_qp_satisfies_kkt_and_matches_cvxpy(index, delta, box_active):
 
 
 def test_fixed_pattern_qp_falls_back_to_the_box_when_unbounded_without_it():
-    from tdmp.qp_refinement import _FixedPatternQP
+    from tdmp.refine.qp import _FixedPatternQP
 
     qp = _FixedPatternQP(2, 1, settings={"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
                                          "polishing": False, "max_iter": 20000,
@@ -398,7 +398,7 @@ def test_sampling_refinement_never_returns_worse_than_its_start(variant):
 def test_pibb_cma_covariance_update_matches_its_definition():
     """Sigma <- (1 - c) Sigma + c sum_k P_k eps_k eps_k', eigenvalues floored, per dimension;
     samples drawn with that covariance (empirical covariance of many draws)."""
-    from tdmp.pi2 import _Exploration
+    from tdmp.refine.pi2 import _Exploration
 
     rng = np.random.default_rng(0)
     d, n, std0, c, floor = 2, 4, 0.7, 0.3, 0.2
@@ -448,8 +448,8 @@ def test_arrival_term_brings_movements_to_their_goals():
 
 
 def test_reach_reads_the_first_feasible_point_within_tolerance():
-    from tdmp.experiments.refinement import _reach
-    from tdmp.refinement_cost import RefinementResult
+    from tdmp.app.experiments.refinement import _reach
+    from tdmp.refine.cost import RefinementResult
 
     history = [(11, 2.0, 0.5, 0.1), (22, 1.005, -0.1, 0.2), (33, 1.009, 0.3, 0.3),
                (44, 0.9, 0.3, 0.4)]

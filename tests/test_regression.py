@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 import tdmp
-from tdmp.kernel_regression import KernelRegression, tricube
 from tdmp.models import load_model
-from tdmp.rbf_regression import (
+from tdmp.regression.kernel import KernelRegression, tricube
+from tdmp.regression.rbf import (
     _LATTICE_SIZE,
     _LOG_PRECISION_BOUNDS,
     RBFRegression,
@@ -200,7 +200,7 @@ def test_trajectory_criterion_uses_dtw():
     loo = rollouts(model.leave_one_out())[:, ::4]
     mean = rollouts(np.repeat(targets.mean(axis=0, keepdims=True), len(targets), 0))[:, ::4]
     # The model's criterion on the same subsampled times, through its own DTW.
-    from tdmp.rbf_regression import _sum_dtw
+    from tdmp.regression.rbf import _sum_dtw
 
     ours = _sum_dtw(loo, demos) / _sum_dtw(mean, demos)
     brute = (sum(_dtw(a, b) ** 2 for a, b in zip(loo, demos))
@@ -343,7 +343,7 @@ def test_lwr_reaches_the_same_model_from_data_changed_by_rounding(rng):
     value is multiplied by 1 + 1e-12 N(0, 1): the search does not amplify rounding (the
     L-BFGS-B search over every center and spread of earlier versions changed N on a third
     of generated problems). One 1-D and one 2-D generated problem, and a regular grid."""
-    from tdmp.families import random_problem
+    from tdmp.problem.families import random_problem
 
     problems = [random_problem(seed, query_dim=k).problem for seed, k in ((502, 1), (503, 2))]
     problems.append(make_problem(np.linspace(0, 3, 11)))

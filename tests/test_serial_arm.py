@@ -7,8 +7,8 @@ import pytest
 from helpers import needs_robots
 
 import tdmp
-from tdmp.constraints import ConstraintRows
-from tdmp.serial_arm import SerialArm, fit_link_spheres, rpy_matrix, subdivide
+from tdmp.problem.constraints import ConstraintRows
+from tdmp.robots.serial_arm import SerialArm, fit_link_spheres, rpy_matrix, subdivide
 
 TWO_LINK = """\
 <robot name="two_link">
@@ -173,7 +173,7 @@ def test_constraint_rows_numpy_equals_casadi_and_finite_differences(two_link, rn
 def test_panda_kinematics_match_pinocchio(rng):
     import pinocchio as pin
 
-    from tdmp.robots import panda, panda_urdf
+    from tdmp.robots.panda import panda, panda_urdf
 
     arm = panda()
     assert arm.joint_names == tuple(f"panda_joint{i}" for i in range(1, 8))
@@ -200,7 +200,7 @@ def test_panda_spheres_contain_every_mesh_vertex(rng):
     collision geometry, at random configurations, lies in a sphere of its own link."""
     import pinocchio as pin
 
-    from tdmp.robots import panda, panda_urdf, robot_data_dir
+    from tdmp.robots.panda import panda, panda_urdf, robot_data_dir
 
     arm = panda()
     model, collision, _ = pin.buildModelsFromUrdf(str(panda_urdf()), str(robot_data_dir()))

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tdmp.cli import main
-from tdmp.experiments.bad_inputs import _custom, _model, _setup
+from tdmp.app.cli import main
+from tdmp.app.experiments.bad_inputs import _custom, _model, _setup
 
 
 def test_written_files_get_the_umask_mode(tmp_path):
@@ -50,7 +50,7 @@ def test_sigterm_while_writing_leaves_no_file(tmp_path, monkeypatch, capsys):
         time.sleep(1.0)                              # the handler runs here
         real_savez(handle, **arrays)
 
-    monkeypatch.setattr("tdmp.io.np.savez", savez_then_terminated)
+    monkeypatch.setattr("tdmp.util.io.np.savez", savez_then_terminated)
     code = main(["fit", str(problem), "--method", "kr", "--out", str(tmp_path / "m.npz")])
     assert code == 143
     assert capsys.readouterr().err.strip() == "tdmp fit: terminated"
@@ -67,7 +67,7 @@ def test_file_size_limit_is_one_line_and_no_file(tmp_path):
         resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, 200_000))
 
     result = subprocess.run(
-        [sys.executable, "-m", "tdmp.cli", "generate", str(tmp_path / "problem.py"), str(model),
+        [sys.executable, "-m", "tdmp", "generate", str(tmp_path / "problem.py"), str(model),
          "--queries", str(tmp_path / "queries.csv"), "--out", str(tmp_path / "big.npz")],
         capture_output=True, text=True, preexec_fn=limit, timeout=120)
     assert result.returncode == 2
@@ -84,7 +84,7 @@ def test_read_only_directory_is_one_line(tmp_path):
     locked.mkdir()
     locked.chmod(0o555)
     try:
-        result = subprocess.run([sys.executable, "-m", "tdmp.cli", "fit", str(problem),
+        result = subprocess.run([sys.executable, "-m", "tdmp", "fit", str(problem),
                                  "--method", "kr", "--out", str(locked / "m.npz")],
                                 capture_output=True, text=True, timeout=120)
     finally:
@@ -119,7 +119,7 @@ def test_sigterm_to_a_sweep_stops_its_workers(tmp_path):
     sweep = tmp_path / "sweep.toml"   # task fits: several seconds each
     sweep.write_text("[sweep]\nproblems = ['ellipse_outlier', 'singular_obstacle']\n"
                      "methods = ['task']\nseeds = [0, 1, 2, 3]\n")
-    process = subprocess.Popen([sys.executable, "-m", "tdmp.cli", "sweep", str(sweep), "--out",
+    process = subprocess.Popen([sys.executable, "-m", "tdmp", "sweep", str(sweep), "--out",
                                 str(tmp_path / "out"), "--quiet", "--workers", "2"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -145,7 +145,7 @@ def test_sigterm_to_a_sweep_stops_its_workers(tmp_path):
 def test_full_stdout_is_one_line(tmp_path):
     problem = _setup(tmp_path)
     with open("/dev/full", "w") as full:
-        result = subprocess.run([sys.executable, "-m", "tdmp.cli", "fit", str(problem),
+        result = subprocess.run([sys.executable, "-m", "tdmp", "fit", str(problem),
                                  "--method", "kr", "--out", str(tmp_path / "m.npz")],
                                 stdout=full, stderr=subprocess.PIPE, text=True, timeout=120)
     lines = result.stderr.strip().splitlines()
@@ -163,7 +163,7 @@ def test_sweep_whose_worker_dies_says_so_instead_of_waiting(tmp_path):
         "    return goal(q)\n"
         "problem.task.goal = dying_goal\n")
     (tmp_path / "sweep.toml").write_text("[sweep]\nproblems = ['dying.py']\nmethods = ['kr']\n")
-    result = subprocess.run([sys.executable, "-m", "tdmp.cli", "sweep",
+    result = subprocess.run([sys.executable, "-m", "tdmp", "sweep",
                              str(tmp_path / "sweep.toml"), "--out", str(tmp_path / "out"),
                              "--quiet"], capture_output=True, text=True, timeout=120)
     lines = result.stderr.strip().splitlines()

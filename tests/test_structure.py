@@ -63,7 +63,7 @@ def test_no_import_cycle_among_the_modules():
 def test_the_package_and_help_start_fast():
     """Nothing heavy (casadi, osqp, scipy, matplotlib) is imported by `import tdmp`, by
     `tdmp.DMP`'s module or by the command line's parser."""
-    code = ("import sys, tdmp; tdmp.DMP; tdmp.Task; tdmp.TdmpError; from tdmp.cli import "
+    code = ("import sys, tdmp; tdmp.DMP; tdmp.Task; tdmp.TdmpError; from tdmp.app.cli import "
             "build_parser; build_parser(); heavy = [m for m in ('casadi', 'osqp', "
             "'scipy.linalg', 'scipy.optimize', 'matplotlib', 'cvxpy', 'distributed') if m in "
             "sys.modules]; print(heavy)")
@@ -74,8 +74,8 @@ def test_the_package_and_help_start_fast():
 
 def test_method_names_have_one_source():
     from tdmp.models import GENERALIZERS
-    from tdmp.names import GENERALIZER_NAMES, REFINERS
-    from tdmp.refinement import make_refiner
+    from tdmp.refine.demonstrations import make_refiner
+    from tdmp.util.names import GENERALIZER_NAMES, REFINERS
 
     assert tuple(GENERALIZERS) == GENERALIZER_NAMES
     assert [make_refiner(name).method for name in REFINERS] == list(REFINERS)

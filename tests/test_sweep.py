@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import tdmp
-from tdmp.sweep import load_sweep, read_results, run_sweep
+from tdmp.app.sweep import load_sweep, read_results, run_sweep
 
 SWEEP = """
 [sweep]
@@ -103,7 +103,7 @@ ridge = [1e-8, 1e-7, 1e-6, 1e-5]
 
 
 def run_cli(args, **kwargs):
-    return subprocess.Popen([sys.executable, "-m", "tdmp.cli", *args], stdout=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-m", "tdmp", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, **kwargs)
 
 

@@ -5,12 +5,12 @@ from helpers import TASK_TIMES as TIMES
 from helpers import planar_problem
 
 import tdmp
-from tdmp.grid import query_grid
 from tdmp.models import load_model
-from tdmp.rbf_regression import rbf_features
-from tdmp.task_cost import task_cost_values
-from tdmp.task_nlp import ConstrainedQuery, NLPSettings, TaskNLP
-from tdmp.task_regression import closest_approaches
+from tdmp.problem.cost import task_cost_values
+from tdmp.regression.rbf import rbf_features
+from tdmp.task.nlp import ConstrainedQuery, NLPSettings, TaskNLP
+from tdmp.task.regression import closest_approaches
+from tdmp.util.grid import query_grid
 
 
 def brute_clearance(paths, circle):

@@ -1,4 +1,4 @@
-"""The task-oriented fit's solve strategy (tdmp.task_strategy) and the problem families."""
+"""The task-oriented fit's solve strategy (tdmp.task.strategy) and the problem families."""
 
 import dataclasses
 import os
@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 
 import tdmp
-from tdmp import task_strategy
-from tdmp.families import problem_family, random_problem
-from tdmp.geometry import min_signed_distance
-from tdmp.grid import query_grid
-from tdmp.task_nlp import TaskNLP
-from tdmp.task_strategy import FixedKernelSCP, demonstration_sides
+from tdmp.geometry.shapes import min_signed_distance
+from tdmp.problem.families import problem_family, random_problem
+from tdmp.task import strategy as task_strategy
+from tdmp.task.nlp import TaskNLP
+from tdmp.task.strategy import FixedKernelSCP, demonstration_sides
+from tdmp.util.grid import query_grid
 
 
 def capture_strategy(monkeypatch):
@@ -158,7 +158,7 @@ FIT_SCRIPT = textwrap.dedent("""
     import sys
     import numpy as np
     import tdmp
-    from tdmp.families import random_problem
+    from tdmp.problem.families import random_problem
     item = random_problem(11, query_dim=1, n_demos=8, n_times=100, n_basis=12)
     model = tdmp.TaskOrientedRegression().fit(item.problem)
     np.save(sys.argv[1], np.concatenate([model.output_weights_.ravel(),
@@ -188,8 +188,8 @@ INTERRUPT_SCRIPT = textwrap.dedent("""
     # non-interactive shell): Ctrl-C is what is being tested, so restore it.
     signal.signal(signal.SIGINT, signal.default_int_handler)
     import tdmp
-    from tdmp import task_nlp
-    from tdmp.families import random_problem
+    from tdmp.task import nlp as task_nlp
+    from tdmp.problem.families import random_problem
     item = random_problem(2, query_dim=2, n_demos=12, n_times=100, n_basis=12)
     original = task_nlp.TaskNLP.solve
     def solve(self, *args):
@@ -229,7 +229,7 @@ def test_elastic_qp_matches_its_closed_form(scale):
     """min 0.5 x'Hx + g'x over the box |x| <= 2 with the row x1 >= 3 given way: the least
     violation is 1, at x1 = 2; among such steps the objective puts x2 at -0.25. (One QP
     with a slack cost of 3e8 beside this Hessian gave x2 = -0.126, or DualInfeasible.)"""
-    from tdmp.task_strategy import FixedKernelSCP
+    from tdmp.task.strategy import FixedKernelSCP
 
     hessian = scale * np.array([[1.0, 0.0], [0.0, 2.0]])
     gradient = scale * np.array([-1.0, 0.5])
@@ -241,12 +241,12 @@ def test_elastic_qp_matches_its_closed_form(scale):
 
 def test_arrival_term_in_the_fit_is_the_closed_form_in_both_backends(monkeypatch,
                                                                       small_one_sided):
-    """The arrival term A (tdmp.task_cost.Arrival) the fit adds to every constrained query's
+    """The arrival term A (tdmp.problem.cost.Arrival) the fit adds to every constrained query's
     task cost, recomputed from a plain DMP rollout: end_weight ||y_T - g||^2 / L^2 +
     end_velocity_weight ||tau ydot_T||^2 / L^2, times beta / (constrained queries). Both the
     SCP's objective and the NLP's change by exactly that when A is switched off."""
 
-    from tdmp.task_cost import Arrival
+    from tdmp.problem.cost import Arrival
 
     problem = small_one_sided.problem
     captured = capture_strategy(monkeypatch)

@@ -1,0 +1,459 @@
+"""Obstacles with exact signed distances for numpy and CasADi from one definition.
+
+Each obstacle writes its distance once, in :meth:`Obstacle._distance`, with elementwise
+arithmetic only and the few nonlinear functions taken from an ``ops`` namespace
+(:data:`NUMPY_OPS` or :data:`CASADI_OPS`). The numpy methods and the CasADi method call the
+same code, so the cost and constraints the solvers see are the function that the checks and
+reports use. Gradients are analytic in numpy (tests pin them to CasADi's automatic derivative,
+to finite differences and the distances to brute-force sampling).
+
+Planar obstacles (:class:`Circle`, :class:`Ellipse`) have ``dim = 2``; the 3-D ones
+(:class:`Sphere`, :class:`Box`) ``dim = 3``. Every distance here is the exact Euclidean signed
+distance (negative inside) up to the tiny constant ``EPS`` inside square roots, which keeps
+gradients finite where the distance is not differentiable and moves distances by less than
+1e-6.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import ClassVar
+
+import numpy as np
+
+from ..util.validation import TdmpError, as_float_array, check_magnitude, check_positive
+
+__all__ = ["Box", "Circle", "Ellipse", "Obstacle", "Sphere", "check_obstacles",
+           "min_signed_distance", "min_signed_distance_each"]
+
+EPS = 1e-12
+#: Safeguarded Newton steps on the ellipse's closest-point equation: 12 reach 1e-12 at axis
+#: ratios up to 10 and 1e-9 at 100 outside the ellipse and away from its major axis
+#: (tests/test_geometry.py); 16 leave room. Inside, within about b^2 / a of the major axis
+#: of an ellipse more elongated than 100:1 the steps can stop short: the depth is then
+#: overstated (by 1.5e-6 at 100:1, up to 18 % at 1000:1), never understated.
+ELLIPSE_NEWTON_STEPS = 16
+
+NUMPY_OPS = SimpleNamespace(sqrt=np.sqrt, fabs=np.abs, fmax=np.maximum, fmin=np.minimum,
+                            atan2=np.arctan2, cos=np.cos, sin=np.sin, where=np.where)
+
+
+def _casadi_ops():
+    import casadi as ca
+
+    return SimpleNamespace(sqrt=ca.sqrt, fabs=ca.fabs, fmax=ca.fmax, fmin=ca.fmin,
+                           atan2=ca.atan2, cos=ca.cos, sin=ca.sin, where=ca.if_else)
+
+
+class Obstacle:
+    """Base class: a closed region of the plane (``dim = 2``) or of space (``dim = 3``) with
+    a signed distance (negative inside)."""
+
+    dim: ClassVar[int] = 2
+
+    def _distance(self, coords, ops):
+        """Signed distance at coordinates ``coords`` (``dim`` arrays or expressions)."""
+        raise TypeError(f"{type(self).__name__} does not define a distance")
+
+    def _gradient(self, coords) -> list:
+        raise TypeError(f"{type(self).__name__} does not define a gradient")
+
+    def signed_distance(self, points) -> np.ndarray:
+        """Signed distance of ``points`` (shape (..., dim)); negative inside the obstacle."""
+        points = _as_points(points, self.dim)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return self._distance([points[..., i] for i in range(self.dim)], NUMPY_OPS)
+
+    def gradient(self, points) -> np.ndarray:
+        """Gradient of :meth:`signed_distance` with respect to the points: (..., dim)."""
+        points = _as_points(points, self.dim)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            parts = self._gradient([points[..., i] for i in range(self.dim)])
+        return np.stack(np.broadcast_arrays(*parts), axis=-1)
+
+    def distance_and_gradient(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`signed_distance` and :meth:`gradient` of the same points."""
+        return self.signed_distance(points), self.gradient(points)
+
+    def signed_distance_casadi(self, *coords):
+        """The same signed distance on CasADi expressions, one per coordinate (elementwise)."""
+        if len(coords) != self.dim:
+            raise TdmpError(f"{type(self).__name__}: expected {self.dim} coordinates, got "
+                            f"{len(coords)}")
+        return self._distance(list(coords), _casadi_ops())
+
+
+def _as_points(points, dim: int = 2) -> np.ndarray:
+    points = as_float_array(points, "points")
+    if points.ndim < 1 or points.shape[-1] != dim:
+        raise TdmpError(f"points: expected shape (..., {dim}), got {points.shape}")
+    return points
+
+
+def _as_vector(value, name: str, dim: int) -> tuple[float, ...]:
+    value = check_magnitude(as_float_array(value, name, shape=(dim,)), name)
+    return tuple(float(v) for v in value)
+
+
+def _as_lengths(value, name: str, dim: int) -> tuple[float, ...]:
+    lengths = _as_vector(value, name, dim)
+    if min(lengths) <= 1e-100:
+        raise TdmpError(f"{name}: must be > 0 (and above 1e-100), got {lengths}")
+    return lengths
+
+
+class _Ball(Obstacle):
+    """||p - center|| - radius, exact, in any dimension (``dim`` of the subclass)."""
+
+    def __post_init__(self):
+        name = type(self).__name__
+        object.__setattr__(self, "center", _as_vector(self.center, f"{name} center", self.dim))
+        object.__setattr__(self, "radius", check_positive(self.radius, f"{name} radius"))
+
+    def _distance(self, coords, ops):
+        total = EPS
+        for x, c in zip(coords, self.center):
+            total = total + (x - c) * (x - c)
+        return ops.sqrt(total) - self.radius
+
+    def _gradient(self, coords):
+        diffs = [x - c for x, c in zip(coords, self.center)]
+        norm = np.sqrt(EPS + sum(d * d for d in diffs))
+        return [d / norm for d in diffs]
+
+
+@dataclass(frozen=True)
+class Circle(_Ball):
+    """A disc. The signed distance ||p - center|| - radius is exact.
+
+    Parameters
+    ----------
+    center : (float, float)
+    radius : float
+    """
+
+    center: Sequence[float]
+    radius: float
+
+
+@dataclass(frozen=True)
+class Sphere(_Ball):
+    """A ball in 3-D. The signed distance ||p - center|| - radius is exact.
+
+    Parameters
+    ----------
+    center : (float, float, float)
+    radius : float
+    """
+
+    dim: ClassVar[int] = 3
+    center: Sequence[float]
+    radius: float
+
+
+@dataclass(frozen=True)
+class Box(Obstacle):
+    """An axis-aligned box in 3-D, ``|p_i - center_i| <= half_extents_i``.
+
+    The signed distance is exact everywhere. With ``q_i = |p_i - center_i| - h_i``, outside it
+    is ``||max(q, 0)||``: the distance to the nearest face, edge or corner (where one, two or
+    three ``q_i`` are positive), continuously differentiable outside the box. Inside it is
+    ``max_i q_i`` (minus the distance to the nearest face), which has a kink where two faces
+    are equally near; its gradient there is that of one of them. The ``EPS`` under the
+    outside part's square root makes the gradient fade within about 1e-6 outside the
+    surface (to 0 on it), in numpy and CasADi alike; solvers meet a clearance above that.
+
+    Parameters
+    ----------
+    center : (float, float, float)
+    half_extents : (float, float, float)
+    """
+
+    dim: ClassVar[int] = 3
+    center: Sequence[float]
+    half_extents: Sequence[float]
+
+    def __post_init__(self):
+        object.__setattr__(self, "center", _as_vector(self.center, "Box center", 3))
+        object.__setattr__(self, "half_extents",
+                           _as_lengths(self.half_extents, "Box half_extents", 3))
+
+    def _excess(self, coords, ops):
+        return [ops.fabs(x - c) - h for x, c, h in zip(coords, self.center, self.half_extents)]
+
+    def _distance(self, coords, ops):
+        q = self._excess(coords, ops)
+        outside = EPS
+        for qi in q:
+            positive = ops.fmax(qi, 0.0)
+            outside = outside + positive * positive
+        # sqrt(EPS) is subtracted so that the outside part is exactly zero inside.
+        inside = ops.fmin(ops.fmax(ops.fmax(q[0], q[1]), q[2]), 0.0)
+        return ops.sqrt(outside) - math.sqrt(EPS) + inside
+
+    def _gradient(self, coords):
+        q = self._excess(coords, NUMPY_OPS)
+        signs = [np.where(x >= c, 1.0, -1.0) for x, c in zip(coords, self.center)]
+        positive = [np.maximum(qi, 0.0) for qi in q]
+        norm = np.sqrt(EPS + sum(v * v for v in positive))
+        stacked = np.stack(np.broadcast_arrays(*q), axis=0)
+        nearest = np.argmax(stacked, axis=0)
+        inside = np.max(stacked, axis=0) < 0
+        return [s * (v / norm + np.where(inside & (nearest == i), 1.0, 0.0))
+                for i, (s, v) in enumerate(zip(signs, positive))]
+
+
+@dataclass(frozen=True)
+class Ellipse(Obstacle):
+    """An ellipse with half-axes ``radii`` rotated by ``angle`` (radians).
+
+    The signed distance is the exact Euclidean one, inside and outside. In the ellipse's frame,
+    folded into the first quadrant (|u|, |v|) with the major axis first, the closest boundary
+    point solves Eberly's equation G(s) = (r z0 / (s + r))^2 + (z1 / (s + 1))^2 - 1 = 0
+    (z = the point in units of the half-axes, r = (a / b)^2). G is convex and decreasing on
+    s > -1, so Newton's method from s0 = max(z1 - 1, r z0 - r), where G(s0) >= 0, climbs to
+    the root monotonically; :data:`ELLIPSE_NEWTON_STEPS` steps are taken, each clipped to stay
+    at or above s0. The closest point's angle t on the boundary follows, and the signed
+    distance is (p - e(t)) . n(t), n the boundary's outward unit normal at e(t): exact at the
+    root, in error only to second order in t elsewhere, and with gradient n(t) (the
+    envelope theorem), which CasADi's derivative of the same expression reproduces. A point
+    on the major axis inside the ellipse, whose closest point is off the axis (the root is at
+    the pole s = -1), takes that point's closed form. Exact to 1e-9 outside at any axis ratio
+    and everywhere up to 100:1; deep inside very elongated ellipses see
+    :data:`ELLIPSE_NEWTON_STEPS`.
+
+    Parameters
+    ----------
+    center : (float, float)
+    radii : (float, float)
+        Half-axes along the ellipse's own x and y axes.
+    angle : float
+        Rotation of the ellipse's x axis from the world x axis, in radians.
+    """
+
+    center: Sequence[float]
+    radii: Sequence[float]
+    angle: float = 0.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "center", _as_vector(self.center, "Ellipse center", 2))
+        object.__setattr__(self, "radii", _as_lengths(self.radii, "Ellipse radii", 2))
+        angle = as_float_array(self.angle, "Ellipse angle", shape=())
+        object.__setattr__(self, "angle", float(angle))
+
+    def _local(self, coords):
+        """Coordinates along the major axis and the minor axis."""
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        dx, dy = coords[0] - self.center[0], coords[1] - self.center[1]
+        u, v = c * dx + s * dy, -s * dx + c * dy
+        return (u, v) if self.radii[0] >= self.radii[1] else (v, -u)
+
+    @staticmethod
+    def _closest_angle(y0, y1, a, b, r, ops, steps=None):
+        """Angle t of the closest boundary point (a cos t, b sin t) of (y0, y1) >= 0, for
+        half-axes a >= b and r = (a / b)^2 (given, so that every caller rounds it alike);
+        ``steps`` Newton steps (default :data:`ELLIPSE_NEWTON_STEPS`)."""
+        z0, z1 = y0 / a, y1 / b
+        lowest = ops.fmax(z1 - 1.0, r * z0 - r)
+        s = lowest
+        for _ in range(ELLIPSE_NEWTON_STEPS if steps is None else steps):
+            shifted0, shifted1 = ops.fmax(s + r, EPS), ops.fmax(s + 1.0, EPS)
+            p0 = r * z0 / shifted0
+            p1 = z1 / shifted1
+            p0_squared, p1_squared = p0 * p0, p1 * p1
+            g = p0_squared + p1_squared - 1.0
+            slope = 2.0 * (p0_squared / shifted0 + p1_squared / shifted1)
+            s = ops.fmax(s + g / ops.fmax(slope, EPS), lowest)
+        p0 = r * z0 / ops.fmax(s + r, EPS)
+        p1 = z1 / ops.fmax(s + 1.0, EPS)
+        # On (or within rounding of) the major axis inside the ellipse the root sits at the
+        # pole s = -1, where G stays negative: the closest point is off the axis, its x is
+        # still p0, and it lies on the boundary.
+        stuck = p0 * p0 + p1 * p1 < 1.0 - 1e-9
+        p1 = ops.where(stuck, ops.sqrt(ops.fmax(1.0 - p0 * p0, 0.0) + EPS), p1)
+        return ops.atan2(p1, p0)
+
+    @staticmethod
+    def _frame_distance(u, v, a, b, r, ops, angle=None, steps=None):
+        """The signed distance of (u, v) in the ellipse's frame (major axis first, a >= b,
+        r = (a / b)^2); ``angle``: the closest point's, if known."""
+        y0, y1 = ops.fabs(u), ops.fabs(v)
+        t = (Ellipse._closest_angle(y0, y1, a, b, r, ops, steps) if angle is None
+             else angle)
+        cos_t, sin_t = ops.cos(t), ops.sin(t)
+        n0, n1 = cos_t / a, sin_t / b
+        norm = ops.sqrt(n0 * n0 + n1 * n1)
+        return ((y0 - a * cos_t) * n0 + (y1 - b * sin_t) * n1) / norm
+
+    def _half_axes(self) -> tuple[float, float, float]:
+        """a >= b and r = (a / b)^2, as Python floats."""
+        a, b = max(self.radii), min(self.radii)
+        return a, b, (a / b) ** 2
+
+    def _distance(self, coords, ops):
+        return self._frame_distance(*self._local(coords), *self._half_axes(), ops)
+
+    def _is_plain(self) -> bool:
+        """Whether this obstacle's distance is Ellipse's own (a subclass may redefine it;
+        the batched and compiled forms below are of Ellipse's)."""
+        return type(self)._distance is Ellipse._distance
+
+    def distance_and_gradient(self, points):
+        """:meth:`signed_distance` and :meth:`gradient` together, the Newton steps once."""
+        if not self._is_plain():
+            return super().distance_and_gradient(points)
+        points = _as_points(points, self.dim)
+        coords = [points[..., 0], points[..., 1]]
+        a, b, r = self._half_axes()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u, v = self._local(coords)
+            t = self._closest_angle(np.abs(u), np.abs(v), a, b, r, NUMPY_OPS)
+            distance = self._frame_distance(u, v, a, b, r, NUMPY_OPS, angle=t)
+            parts = self._frame_gradient(u, v, t)
+        return distance, np.stack(np.broadcast_arrays(*parts), axis=-1)
+
+    @staticmethod
+    def _batch_distance(ellipses, points) -> np.ndarray:
+        """Signed distances of ``points[i]`` (shape (K, T, 2)) to ``ellipses[i]``, in one
+        pass of the Newton steps for all K (the same arithmetic as :meth:`_distance`)."""
+        parameters = np.array([(*e.center, math.cos(e.angle), math.sin(e.angle),
+                                *e._half_axes(), e.radii[0] < e.radii[1])
+                               for e in ellipses])[:, :, None]
+        cx, cy, c, s, a, b, r, swapped = parameters.transpose(1, 0, 2)
+        dx, dy = points[..., 0] - cx, points[..., 1] - cy
+        u, v = c * dx + s * dy, -s * dx + c * dy
+        u, v = np.where(swapped > 0, v, u), np.where(swapped > 0, -u, v)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return Ellipse._frame_distance(u, v, a, b, r, NUMPY_OPS)
+
+    def signed_distance_casadi(self, *coords):
+        """The same signed distance on CasADi expressions, one per coordinate (elementwise).
+
+        The Newton steps are one SX :class:`casadi.Function` shared by every ellipse (its
+        half-axes are inputs), mapped over the points: written out in an MX graph they made
+        IPOPT's exact Hessian of a task-oriented NLP take 10 s to build where the calls take
+        1 s (docs/benchmarks.md).
+        """
+        import casadi as ca
+
+        if len(coords) != self.dim:
+            raise TdmpError(f"Ellipse: expected 2 coordinates, got {len(coords)}")
+        if not self._is_plain():
+            return super().signed_distance_casadi(*coords)
+        u, v = (w if isinstance(w, (ca.SX, ca.MX)) else ca.DM(w) for w in self._local(coords))
+        a, b, r = self._half_axes()
+        rows, columns = u.shape
+        count = rows * columns
+        function = _ellipse_frame_function(ELLIPSE_NEWTON_STEPS)
+        if count == 0:
+            return 0 * u
+        if count == 1:
+            return function(u, v, a, b, r)
+        mapped = function.map(count)(ca.reshape(u, 1, count), ca.reshape(v, 1, count), a, b,
+                                     r)
+        return ca.reshape(mapped, rows, columns)
+
+    def _gradient(self, coords):
+        a, b, r = self._half_axes()
+        u, v = self._local(coords)
+        return self._frame_gradient(u, v, self._closest_angle(np.abs(u), np.abs(v), a, b, r,
+                                                              NUMPY_OPS))
+
+    def _frame_gradient(self, u, v, t):
+        """The world-frame gradient at frame coordinates (u, v) whose closest boundary point
+        is at angle ``t``."""
+        a, b, _ = self._half_axes()
+        n0, n1 = np.cos(t) / a, np.sin(t) / b
+        norm = np.sqrt(n0 * n0 + n1 * n1)
+        gu = np.where(u >= 0, 1.0, -1.0) * n0 / norm
+        gv = np.where(v >= 0, 1.0, -1.0) * n1 / norm
+        if self.radii[0] < self.radii[1]:   # undo the swap of _local: (u, v) = (v', -u')
+            gu, gv = -gv, gu
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        return [c * gu - s * gv, s * gu + c * gv]
+
+
+@functools.cache
+def _ellipse_frame_function(steps: int):
+    """``(u, v, a, b, r) -> signed distance`` of :meth:`Ellipse._frame_distance` on SX
+    scalars, with ``steps`` Newton steps."""
+    import casadi as ca
+
+    u, v, a, b, r = (ca.SX.sym(name) for name in ("u", "v", "a", "b", "r"))
+    return ca.Function("ellipse_frame_distance", [u, v, a, b, r],
+                       [Ellipse._frame_distance(u, v, a, b, r, _casadi_ops(), steps=steps)])
+
+
+def check_obstacles(obstacles, dim: int, where: str = "obstacles") -> list[Obstacle]:
+    """A task's obstacles as a list, each of the kinds the solvers take in ``dim``
+    dimensions: circles and ellipses in the plane, spheres and boxes in 3-D.
+
+    Only these: the solvers rely on their distances being written for numpy and CasADi
+    alike, with gradients.
+    """
+    try:
+        obstacles = list(obstacles)
+    except TypeError:
+        raise TdmpError(f"{where}: expected a list of obstacles, got "
+                        f"{type(obstacles).__name__}") from None
+    if dim == 2:
+        allowed, wanted = (Circle, Ellipse), "tdmp.Circle or tdmp.Ellipse in the plane"
+    else:
+        allowed, wanted = (Sphere, Box), ("a 3-D obstacle, tdmp.Sphere or tdmp.Box (a serial "
+                                          "arm's workspace)")
+    for i, obstacle in enumerate(obstacles):
+        if not isinstance(obstacle, allowed):
+            raise TdmpError(f"{where}[{i}]: expected {wanted}, got {type(obstacle).__name__}")
+    return obstacles
+
+
+def min_signed_distance_each(obstacle_lists: Sequence[Sequence[Obstacle]],
+                             paths: np.ndarray) -> np.ndarray:
+    """``min_signed_distance(obstacle_lists[i], paths[i])`` for every i: shape (K, T).
+
+    For obstacles that differ between paths (a task whose obstacles depend on the query):
+    the ellipses of all paths go through the Newton steps together, once, instead of once
+    per path and ellipse (whose numpy overhead was most of a verification grid's time).
+    """
+    paths = _as_points(paths, 2)
+    if paths.ndim != 3 or len(obstacle_lists) != len(paths):
+        raise TdmpError(f"min_signed_distance_each: expected paths of shape (K, T, 2) for "
+                        f"K = {len(obstacle_lists)} obstacle lists, got {paths.shape}")
+    result = np.full(paths.shape[:-1], np.inf)
+    ellipses, rows = [], []
+    for i, obstacles in enumerate(obstacle_lists):
+        for obstacle in check_obstacles(obstacles, 2, f"obstacle_lists[{i}]"):
+            if isinstance(obstacle, Ellipse) and obstacle._is_plain():
+                ellipses.append(obstacle)
+                rows.append(i)
+            else:
+                np.minimum(result[i], obstacle.signed_distance(paths[i]), out=result[i])
+    if ellipses:
+        distances = Ellipse._batch_distance(ellipses, paths[rows])
+        for distance, i in zip(distances, rows):
+            np.minimum(result[i], distance, out=result[i])
+    return result
+
+
+def min_signed_distance(obstacles: Sequence[Obstacle], points) -> np.ndarray:
+    """Smallest signed distance of each point to any obstacle: shape ``points.shape[:-1]``.
+
+    With no obstacles the result is +inf everywhere.
+    """
+    if (isinstance(obstacles, (str, bytes, Obstacle)) or not hasattr(obstacles, "__iter__")
+            or not all(isinstance(o, Obstacle) for o in obstacles)):
+        raise TdmpError("min_signed_distance: expected a list of tdmp obstacles")
+    obstacles = list(obstacles)
+    dims = {o.dim for o in obstacles}
+    if len(dims) > 1:
+        raise TdmpError("min_signed_distance: planar and 3-D obstacles mixed")
+    points = _as_points(points, dims.pop() if dims else as_float_array(points, "points").shape[-1]
+                        if np.ndim(points) else 2)
+    result = np.full(points.shape[:-1], np.inf)
+    for obstacle in obstacles:
+        np.minimum(result, obstacle.signed_distance(points), out=result)
+    return result

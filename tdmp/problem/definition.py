@@ -1,0 +1,491 @@
+"""Problem definition: demonstrations, the task, and the problem that binds them to a DMP.
+
+A problem file is a Python file that defines a module-level ``problem``; :func:`load_problem`
+executes it with :func:`runpy.run_path` semantics (``__file__`` is set).
+"""
+
+from __future__ import annotations
+
+import runpy
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..dmp import DMP
+from ..geometry.shapes import (
+    Obstacle,
+    check_obstacles,
+    min_signed_distance,
+    min_signed_distance_each,
+)
+from ..robots.planar_arm import PlanarArm
+from ..robots.serial_arm import SerialArm
+from ..util.io import check_input_file, read_npz, write_npz
+from ..util.validation import (
+    TdmpError,
+    as_float_array,
+    as_path,
+    as_times,
+    call_user_function,
+    check_magnitude,
+    check_positive,
+    exception_line,
+    format_point,
+)
+from .constraints import ConstraintRows, PlaneSpace, has_joint_limits
+from .cost import TaskCost
+
+__all__ = ["Demonstrations", "Problem", "Task", "load_problem", "load_problem_file"]
+
+
+@dataclass
+class Demonstrations:
+    """One demonstrated movement per query, sampled at shared times.
+
+    Parameters
+    ----------
+    queries : array_like, shape (M, k)
+    trajectories : array_like, shape (M, T, d)
+    times : array_like, shape (T,)
+    source : str
+        How error messages name these demonstrations (a file name, say).
+    """
+
+    queries: np.ndarray
+    trajectories: np.ndarray
+    times: np.ndarray
+    source: str = field(default="demonstrations", repr=False, compare=False)
+
+    def __post_init__(self):
+        src = self.source
+        self.queries = check_magnitude(as_float_array(self.queries, f"{src}: queries", ndim=2),
+                                       f"{src}: queries")
+        self.trajectories = check_magnitude(
+            as_float_array(self.trajectories, f"{src}: trajectories", ndim=3),
+            f"{src}: trajectories")
+        self.times = as_times(self.times, f"{src}: times")
+        m, t = self.trajectories.shape[:2]
+        if self.queries.shape[0] != m:
+            raise TdmpError(f"{src}: {self.queries.shape[0]} queries but {m} trajectories; "
+                            f"need one query per demonstration")
+        if t != self.times.size:
+            raise TdmpError(f"{src}: trajectories have {t} samples but times has "
+                            f"{self.times.size}")
+        if m == 0:
+            raise TdmpError(f"{src}: contains no demonstrations")
+        if self.trajectories.shape[2] == 0:
+            raise TdmpError(f"{src}: trajectories have shape {self.trajectories.shape}: "
+                            f"movements of zero dimensions")
+        if self.queries.shape[1] == 0:
+            raise TdmpError(f"{src}: queries have shape {self.queries.shape}: queries of zero "
+                            f"dimensions")
+
+    @property
+    def n_demos(self) -> int:
+        return self.trajectories.shape[0]
+
+    @property
+    def query_dim(self) -> int:
+        return self.queries.shape[1]
+
+    @property
+    def dim(self) -> int:
+        """Dimension d of the DMP space."""
+        return self.trajectories.shape[2]
+
+    def save(self, path, **extra) -> Path:
+        """Write the contract's demonstrations npz (atomically); ``extra`` arrays are added."""
+        return write_npz(path, queries=self.queries, trajectories=self.trajectories,
+                         times=self.times, **extra)
+
+    @classmethod
+    def load(cls, path) -> Demonstrations:
+        """Read a demonstrations npz, validating keys, shapes and values."""
+        data = read_npz(path, {"queries": 2, "trajectories": 3, "times": 1})
+        return cls(data["queries"], data["trajectories"], data["times"], source=str(path))
+
+
+class _Constant:
+    """A start or goal that does not depend on the query (a class, not a lambda, so that
+    tasks and fitted models can be pickled)."""
+
+    def __init__(self, value: np.ndarray):
+        self.value = value
+
+    def __call__(self, q) -> np.ndarray:
+        return self.value
+
+
+def _constant_or_callable(value, name: str) -> Callable:
+    if value is None or callable(value):
+        return value
+    return _Constant(as_float_array(value, f"Task {name}", ndim=1))
+
+
+@dataclass
+class Task:
+    """What the movement must achieve, as functions of the query.
+
+    Parameters
+    ----------
+    start : callable or array_like
+        DMP start for query ``q`` (or a constant), shape (d,).
+    goal : callable, array_like or None
+        DMP goal for query ``q``; ``None`` means the goal is regressed with the weights.
+    obstacles : list of Obstacle, or callable
+        Obstacles of the task space (circles and ellipses in the plane; spheres and boxes in
+        3-D, with a :class:`tdmp.SerialArm`), or a function of the query returning them.
+    query_bounds : sequence of (low, high)
+        The query domain, one pair per query dimension.
+    clearance : float
+        Required margin between the task-space path and every obstacle.
+    task_space : PlanarArm or SerialArm, optional
+        If given, the DMP runs in joint space. With a planar arm obstacles are measured on
+        the end effector's path; with a serial arm against every collision sphere (the
+        whole arm), and its joint limits are constraints too (:mod:`tdmp.problem.constraints`).
+        Task-space goals and via-points are the tip's position either way.
+    cost : TaskCost, optional
+        The task-oriented cost R of eq. 18 (default: ``TaskCost()``, acceleration only).
+    """
+
+    start: Callable | np.ndarray
+    goal: Callable | np.ndarray | None = None
+    obstacles: Sequence[Obstacle] | Callable = ()
+    query_bounds: Sequence[tuple[float, float]] = ()
+    clearance: float = 0.0
+    task_space: PlanarArm | SerialArm | None = None
+    cost: TaskCost | None = None
+    #: The DMP dimension d, set by the :class:`Problem` the task belongs to, so that a start
+    #: or goal of the wrong length is refused at any query, not only at the demonstrations'.
+    _dim: int | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        if self.start is None:
+            raise TdmpError("Task start: required (a function of the query or a constant)")
+        self.start = _constant_or_callable(self.start, "start")
+        self.goal = _constant_or_callable(self.goal, "goal")
+        bounds = check_magnitude(as_float_array(self.query_bounds, "Task query_bounds", ndim=2),
+                                 "Task query_bounds")
+        if bounds.shape[1] != 2 or bounds.shape[0] == 0:
+            raise TdmpError(f"Task query_bounds: expected one (low, high) pair per query "
+                            f"dimension, got shape {bounds.shape}")
+        if np.any(bounds[:, 0] >= bounds[:, 1]):
+            i = int(np.argmax(bounds[:, 0] >= bounds[:, 1]))
+            raise TdmpError(f"Task query_bounds: dimension {i} has low {bounds[i, 0]:g} >= "
+                            f"high {bounds[i, 1]:g}")
+        self.query_bounds = bounds
+        self.clearance = check_positive(self.clearance, "Task clearance", allow_zero=True)
+        if self.task_space is not None and not isinstance(self.task_space,
+                                                          (PlanarArm, SerialArm)):
+            raise TdmpError(f"Task task_space: expected a tdmp.PlanarArm, a tdmp.SerialArm "
+                            f"or None, got {type(self.task_space).__name__}")
+        if not callable(self.obstacles):
+            self.obstacles = self._check_obstacles(self.obstacles)
+        if (isinstance(self.task_space, SerialArm) and not self.task_space.n_spheres
+                and self.has_obstacles):
+            raise TdmpError("Task: the serial arm has no collision spheres (its URDF gives no "
+                            "collision geometry), so nothing of it can keep clear of the "
+                            "obstacles")
+        if self.cost is None:
+            self.cost = TaskCost()
+        elif not isinstance(self.cost, TaskCost):
+            raise TdmpError(f"Task cost: expected a tdmp.TaskCost, got "
+                            f"{type(self.cost).__name__}")
+
+    @property
+    def query_dim(self) -> int:
+        return self.query_bounds.shape[0]
+
+    @property
+    def space(self):
+        """The task space: the arm, or :class:`tdmp.problem.constraints.PlaneSpace` without one."""
+        return PlaneSpace() if self.task_space is None else self.task_space
+
+    @property
+    def workspace_dim(self) -> int:
+        """2 (the plane) or 3 (a serial arm's workspace)."""
+        return self.space.workspace_dim
+
+    def _check_obstacles(self, obstacles, where: str = "Task obstacles") -> list[Obstacle]:
+        return check_obstacles(obstacles, self.workspace_dim, where)
+
+    def _query(self, q) -> np.ndarray:
+        return as_float_array(q, "query", shape=(self.query_dim,))
+
+    def start_for(self, q) -> np.ndarray:
+        """DMP start for query ``q``, validated: shape (d,)."""
+        return self._validated(call_user_function(self.start, self._query(q), "Task start"),
+                               "start", q)
+
+    def goal_for(self, q) -> np.ndarray | None:
+        """DMP goal for query ``q`` (``None`` when the goal is regressed)."""
+        if self.goal is None:
+            return None
+        return self._validated(call_user_function(self.goal, self._query(q), "Task goal"),
+                               "goal", q)
+
+    def _validated(self, value, name: str, q) -> np.ndarray:
+        # The query goes into the message only on failure: formatting it for every call
+        # cost more than the call itself on dense query grids.
+        try:
+            value = as_float_array(value, f"Task {name}", ndim=1)
+        except TdmpError as exc:
+            raise TdmpError(str(exc).replace(f"Task {name}",
+                                             f"Task {name} at query {format_point(q)}", 1)
+                            ) from None
+        if self._dim is not None and value.shape != (self._dim,):
+            raise TdmpError(f"Task {name} at query {format_point(q)}: has shape "
+                            f"{value.shape}, the demonstrations are {self._dim}-D")
+        return value
+
+    def obstacles_for(self, q) -> list[Obstacle]:
+        """The obstacles at query ``q``."""
+        if callable(self.obstacles):
+            found = call_user_function(self.obstacles, self._query(q), "Task obstacles")
+            try:
+                return self._check_obstacles(found, "Task obstacles")
+            except TdmpError as exc:
+                detail = str(exc).replace("Task obstacles", "obstacles", 1)
+                raise TdmpError(f"Task obstacles at query {format_point(q)}: the function's "
+                                f"result is not valid ({detail})") from None
+        return self.obstacles
+
+    def to_task_space(self, trajectories) -> np.ndarray:
+        """The task-space path: (..., T, 2), or (..., T, 3) with a serial arm (its tip);
+        the movement itself without an arm."""
+        trajectories = np.asarray(trajectories, dtype=float)
+        if self.task_space is None:
+            return trajectories
+        return self.task_space.forward(trajectories)
+
+    def constraint_rows(self, q) -> ConstraintRows:
+        """The rows the solvers constrain at query ``q`` (:mod:`tdmp.problem.constraints`)."""
+        return ConstraintRows(self.space, self.obstacles_for(q), self.clearance)
+
+    def clearance_profile(self, queries, trajectories) -> np.ndarray:
+        """Signed distance to the nearest obstacle at every sample: shape (n, T).
+
+        With a serial arm this is the whole arm's: the nearest collision sphere's distance
+        (:meth:`tdmp.SerialArm.clearance`).
+
+        Parameters
+        ----------
+        queries : array_like, shape (n, k)
+        trajectories : array_like, shape (n, T, d)
+            In DMP space. Without obstacles the profile is +inf.
+        """
+        queries = as_float_array(queries, "queries", ndim=2)
+        trajectories = as_float_array(trajectories, "trajectories", ndim=3)
+        if len(queries) != len(trajectories):
+            raise TdmpError(f"clearance: {len(queries)} queries but {len(trajectories)} "
+                            f"trajectories")
+        arm = self.task_space
+        if isinstance(arm, SerialArm):
+            arm._joints(trajectories)
+            if not callable(self.obstacles):
+                return arm.clearance(trajectories, self.obstacles)
+            return np.stack([arm.clearance(path, self.obstacles_for(q))
+                             for q, path in zip(queries, trajectories)])
+        paths = self.to_task_space(trajectories)
+        if paths.shape[-1] != 2 and self.has_obstacles:
+            raise TdmpError(f"obstacles are planar, but the task-space paths have "
+                            f"{paths.shape[-1]} dimensions; give a 2-D DMP or a task_space")
+        if not callable(self.obstacles):   # the same obstacles everywhere: one batched call
+            return min_signed_distance(self.obstacles, paths)
+        return min_signed_distance_each([self.obstacles_for(q) for q in queries], paths)
+
+    @property
+    def has_limits(self) -> bool:
+        """Whether the task space has joint limits (a serial arm)."""
+        return has_joint_limits(self.space)
+
+    def limit_margin(self, trajectories) -> np.ndarray:
+        """How far every sample is inside the joint limits (radians; negative outside):
+        shape (..., T) of trajectories (..., T, d), +inf without limits."""
+        trajectories = as_float_array(trajectories, "trajectories")
+        if not self.has_limits:
+            return np.full(trajectories.shape[:-1], np.inf)
+        space = self.space
+        if trajectories.ndim < 1 or trajectories.shape[-1] != len(space.lower):
+            raise TdmpError(f"trajectories: expected {len(space.lower)} joints in the last "
+                            f"axis, got shape {trajectories.shape}")
+        return np.minimum(trajectories - space.lower, space.upper - trajectories).min(axis=-1)
+
+    def constraint_profile(self, queries, trajectories) -> np.ndarray:
+        """What verification checks, per sample (n, T): the clearance profile, and where a
+        joint is nearer to its limit than that, ``clearance + margin`` (so the profile is
+        below the clearance exactly where an obstacle is too near or a limit is crossed)."""
+        profile = self.clearance_profile(queries, trajectories)
+        if self.has_limits:
+            profile = np.minimum(profile, self.clearance + self.limit_margin(trajectories))
+        return profile
+
+    @property
+    def has_obstacles(self) -> bool:
+        """Whether any query can have obstacles (a callable counts as yes)."""
+        return callable(self.obstacles) or bool(self.obstacles)
+
+    def min_clearance(self, queries, trajectories) -> np.ndarray:
+        """Smallest signed distance to any obstacle along each path (shape (n,)); +inf with
+        none."""
+        return self.clearance_profile(queries, trajectories).min(axis=1)
+
+    def within_limits(self, trajectories) -> np.ndarray:
+        """Whether every sample of each trajectory (n, T, d) is within the joint limits:
+        shape (n,) (all True without limits)."""
+        return self.limit_margin(trajectories).min(axis=-1) >= 0
+
+
+@dataclass
+class Problem:
+    """A DMP, a task and the demonstrations to generalise from.
+
+    Parameters
+    ----------
+    dmp : DMP
+        Shared DMP settings; sample times come from the demonstrations.
+    task : Task
+    demos : Demonstrations
+    """
+
+    dmp: DMP
+    task: Task
+    demos: Demonstrations
+
+    def __post_init__(self):
+        for name, kind in (("dmp", DMP), ("task", Task), ("demos", Demonstrations)):
+            if not isinstance(getattr(self, name), kind):
+                raise TdmpError(f"Problem {name}: expected tdmp.{kind.__name__}, got "
+                                f"{type(getattr(self, name)).__name__}")
+        demos, task = self.demos, self.task
+        if demos.query_dim != task.query_dim:
+            raise TdmpError(f"Problem: demonstrations have {demos.query_dim}-D queries but "
+                            f"task query_bounds has {task.query_dim} dimension(s)")
+        planar_terms = (task.has_obstacles or bool(task.cost.via_points)
+                        or task.cost.task_goal is not None)
+        if task.task_space is None and demos.dim != 2 and planar_terms:
+            raise TdmpError(f"Problem: demonstrations are {demos.dim}-D and the task has no "
+                            f"task_space, but obstacles, via-points and task goals are planar; "
+                            f"give 2-D movements or a tdmp.PlanarArm as the task_space")
+        if task.task_space is not None and demos.dim != task.task_space.n_joints:
+            raise TdmpError(f"Problem: demonstrations are {demos.dim}-D but the task's arm has "
+                            f"{task.task_space.n_joints} joints")
+        ends = []
+        for i, q in enumerate(demos.queries):
+            start, goal = task.start_for(q), task.goal_for(q)
+            for name, value in (("start", start), ("goal", goal)):
+                if value is not None and value.shape != (demos.dim,):
+                    raise TdmpError(f"Problem: task {name} at demonstration {i} (query "
+                                    f"{format_point(q)}) has shape {value.shape}, demonstrations "
+                                    f"are {demos.dim}-D")
+            ends.append({"start": start,
+                         "goal": demos.trajectories[i, -1] if goal is None else goal})
+        task._dim = demos.dim
+        self._check_ends_clear(ends)
+
+    def _check_ends_clear(self, ends: list[dict]) -> None:
+        """Refuse a demonstration whose start or goal (``ends``, per demonstration) lies
+        within the clearance of an obstacle or beyond a joint limit: no movement can begin
+        or end there, and a fit would quietly stop short. Task-space goals and via-points
+        must have the task space's dimension."""
+        task, demos = self.task, self.demos
+        dim = task.workspace_dim
+        for i, q in enumerate(demos.queries):
+            points = []
+            if task.cost.task_goal is not None:
+                points.append(("task_goal", task.cost.task_goal_for(q)))
+            points += [("via point", p) for _, p in task.cost.via_points_for(q)]
+            for name, point in points:
+                if point.shape != (dim,):
+                    raise TdmpError(f"Problem: the TaskCost {name} at demonstration {i} "
+                                    f"(query {format_point(q)}) has {point.size} coordinates; "
+                                    f"the task space is {dim}-D")
+        for i, (q, points) in enumerate(zip(demos.queries, ends)):
+            for name, point in points.items():
+                config = np.asarray(point, dtype=float)[None, None]
+                verb = "begin" if name == "start" else "end"
+                margin = float(task.limit_margin(config)[0, 0])
+                if margin < 0:
+                    raise TdmpError(f"Problem: the {name} of demonstration {i} (query "
+                                    f"{format_point(q)}) is beyond a joint limit (by "
+                                    f"{-margin:.3g} rad): no movement can {verb} there")
+                if not task.has_obstacles:
+                    continue
+                distance = float(task.clearance_profile(q[None], config)[0, 0])
+                if distance < task.clearance:
+                    raise TdmpError(f"Problem: the {name} of demonstration {i} (query "
+                                    f"{format_point(q)}) is {distance:.3g} from an obstacle, "
+                                    f"inside the clearance {task.clearance:g}: no movement "
+                                    f"can {verb} there")
+
+    @property
+    def times(self) -> np.ndarray:
+        return self.demos.times
+
+    def demo_weights(self) -> np.ndarray:
+        """DMP weights imitating each demonstration: shape (M, d, n_basis)."""
+        return self.dmp.imitate(self.demos.times, self.demos.trajectories)
+
+    def starts(self, queries) -> np.ndarray:
+        """Task starts for each query: shape (n, d)."""
+        return np.array([self.task.start_for(q) for q in np.atleast_2d(queries)])
+
+    def goals(self, queries) -> np.ndarray | None:
+        """Task goals for each query (shape (n, d)), or ``None`` when goals are regressed."""
+        if self.task.goal is None:
+            return None
+        return np.array([self.task.goal_for(q) for q in np.atleast_2d(queries)])
+
+
+def load_problem(path) -> Problem:
+    """Execute a problem file and return its module-level ``problem``.
+
+    :func:`load_problem_file` gives the file's other names as well.
+
+    Raises
+    ------
+    TdmpError
+        If the file is missing, raises, or defines no :class:`Problem` named ``problem``.
+    """
+    return load_problem_file(path)["problem"]
+
+
+def load_problem_file(path) -> dict:
+    """Execute a problem file once and return its module namespace.
+
+    Its ``problem`` is checked to be a :class:`Problem`; the other names that
+    ``docs/contract.md`` describes (``TEST_QUERIES``, ``make_demonstrations``) are the
+    file's own.
+
+    Raises
+    ------
+    TdmpError
+        As :func:`load_problem`.
+    """
+    path = as_path(path, "problem file")
+    check_input_file(path, "a problem file (.py)", missing="no such problem file")
+    numpy_errors = np.geterr()   # a problem file that changes them must not change tdmp's
+    try:
+        with warnings.catch_warnings():   # nor its warning filters
+            namespace = runpy.run_path(str(path), run_name="tdmp_problem")
+    except TdmpError as exc:
+        raise TdmpError(f"{path}: {exc}") from None
+    except (KeyboardInterrupt, MemoryError):
+        raise
+    except SystemExit as exc:
+        raise TdmpError(f"{path}: the problem file called sys.exit({exc.code!r}) instead of "
+                        f"defining `problem`") from None
+    except BaseException as exc:  # a user's file can raise anything; report it on one line
+        raise TdmpError(f"{path}: the problem file raised {exception_line(exc)}") from None
+    finally:
+        np.seterr(**numpy_errors)
+    if "problem" not in namespace:
+        raise TdmpError(f"{path}: defines no module-level `problem` (expected "
+                        f"problem = tdmp.Problem(...))")
+    if not isinstance(namespace["problem"], Problem):
+        raise TdmpError(f"{path}: `problem` is a {type(namespace['problem']).__name__}, "
+                        f"expected tdmp.Problem")
+    return namespace

@@ -1,0 +1,280 @@
+"""Seeded families of random planar problems, for tests, benchmarks and stress-testing settings.
+
+Every problem starts at the origin and ends at goals ``(q0, H)`` above one or two obstacles.
+:func:`random_problem` draws one; :func:`problem_family` draws ``n`` from one seed.
+
+*One-sided* problems put the main obstacle (a circle or an ellipse, optionally sized by the
+query) to the left of every goal's straight line, so that every demonstration passes it on its
+right: one smooth model exists by construction. *Two-sided* problems put it on the line to
+goals on both sides, with the singular query in the middle of the domain; demonstrations pass
+on the side of their goal, and no single smooth model exists (the paper's Fig. 1).
+
+Demonstrations are made by the planner (:func:`tdmp.plan_demonstrations`) at random
+("irregular") or regular queries. Optionally one outlier is bent through the obstacle, and a
+few "grazing" demonstrations are pulled towards the straight line until they come within
+``clearance`` of the obstacle or cut into it, as careless recordings do.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..dmp import DMP
+from ..geometry.shapes import Circle, Ellipse
+from ..util.validation import TdmpError, check_flag, check_positive
+from .definition import Demonstrations, Problem, Task
+from .planner import line_path, min_jerk_profile, plan_demonstrations
+
+__all__ = ["FamilyProblem", "problem_family", "random_problem"]
+
+SIDES = ("one", "two")
+
+
+@dataclass
+class FamilyProblem:
+    """A generated problem and how it was drawn.
+
+    Attributes
+    ----------
+    problem : tdmp.Problem
+    name : str
+        ``"<sides>-<k>d-<seed>"``.
+    sides : {"one", "two"}
+        Whether a single smooth model exists (``"one"``) or the domain has a singular query.
+    description : dict
+        Every random choice (JSON-serialisable): obstacle kind and numbers, query bounds,
+        number of demonstrations, which demonstration is the outlier, which ones graze.
+    """
+
+    problem: Problem
+    name: str
+    sides: str
+    description: dict = field(default_factory=dict)
+
+
+def _draw_count(rng, value, low, high) -> int:
+    if value is None:
+        return int(rng.integers(low, high + 1))
+    return check_positive(value, "random_problem n_demos", integer=True)
+
+
+def random_problem(random_state: int = 0, *, sides: str = "one", query_dim: int = 1,
+                   obstacle: str | None = None, n_obstacles: int | None = None,
+                   n_demos: int | None = None, outlier: bool | None = None,
+                   grazing: int | None = None, regular: bool | None = None,
+                   n_basis: int = 20, n_times: int = 200) -> FamilyProblem:
+    """Draw one planar problem.
+
+    Parameters
+    ----------
+    random_state : int
+        Seed; the same seed and settings give the same problem.
+    sides : {"one", "two"}
+        One-sided (a single model exists) or two-sided (singular query mid-domain).
+    query_dim : {1, 2}
+        1: the query is the goal's x. 2: (goal x, obstacle half-width): the main obstacle is
+        then an ellipse whose half-width along x is the second query.
+    obstacle : {"circle", "ellipse"}, optional
+        Kind of the main obstacle for 1-D queries (random by default; 2-D queries always use
+        an ellipse). Circles may grow with the query (drawn at random).
+    n_obstacles : {1, 2}, optional
+        A second, smaller circle on the right of every movement (random by default).
+    n_demos : int, optional
+        Default: random in [5, 30] (at least 8 for 2-D queries).
+    outlier : bool, optional
+        Bend one demonstration through the main obstacle (random by default).
+    grazing : int, optional
+        How many demonstrations graze or cut into the obstacle (default: 0-2 at random).
+    regular : bool, optional
+        Demonstrations on a regular grid of queries instead of random ones (random by
+        default, one in four).
+    n_basis, n_times : int
+        DMP basis functions and samples of the 1 s movements.
+
+    Returns
+    -------
+    FamilyProblem
+    """
+    if sides not in SIDES:
+        raise TdmpError(f"random_problem sides: expected 'one' or 'two', got {sides!r}")
+    if isinstance(query_dim, bool) or query_dim not in (1, 2):
+        raise TdmpError(f"random_problem query_dim: expected 1 or 2, got {query_dim!r}")
+    if n_obstacles is not None and (isinstance(n_obstacles, bool)
+                                    or n_obstacles not in (1, 2)):
+        raise TdmpError(f"random_problem n_obstacles: expected 1 or 2, got {n_obstacles!r}")
+    for name, value in (("outlier", outlier), ("regular", regular)):
+        if value is not None:
+            check_flag(value, f"random_problem {name}")
+    if n_demos is not None:
+        n_demos = check_positive(n_demos, "random_problem n_demos", integer=True)
+        if not 3 <= n_demos <= 1000:
+            raise TdmpError(f"random_problem n_demos: expected 3 to 1000, got {n_demos}")
+    if grazing is not None:
+        grazing = check_positive(grazing, "random_problem grazing", integer=True,
+                                 allow_zero=True)
+        if n_demos is not None and grazing > n_demos // 2:
+            raise TdmpError(f"random_problem grazing: at most half the demonstrations "
+                            f"({n_demos // 2}), got {grazing}")
+    n_times = check_positive(n_times, "random_problem n_times", integer=True)
+    if not 10 <= n_times <= 100000:
+        raise TdmpError(f"random_problem n_times: expected 10 to 100000, got {n_times}")
+    if obstacle not in (None, "circle", "ellipse"):
+        raise TdmpError(f"random_problem obstacle: expected 'circle' or 'ellipse', got "
+                        f"{obstacle!r}")
+    if isinstance(random_state, bool) or not isinstance(random_state, (int, np.integer)) \
+            or random_state < 0:
+        raise TdmpError(f"random_problem random_state: expected an integer >= 0, got "
+                        f"{random_state!r}")
+    rng = np.random.default_rng(random_state)
+    height = float(rng.uniform(7.0, 10.0))
+    center_y = float(height * rng.uniform(0.4, 0.6))
+    kind = "ellipse" if query_dim == 2 else obstacle or str(rng.choice(["circle", "ellipse"]))
+    half_height = float(rng.uniform(0.6, 1.4))
+    base_width = float(rng.uniform(0.8, 1.6))
+    growth = float(rng.choice([0.0, rng.uniform(0.05, 0.15)])) if kind == "circle" else 0.0
+    clearance = float(rng.uniform(0.05, 0.2))
+    if sides == "one":
+        # Goals right of the obstacle: the lowest goals' straight lines cut into it.
+        low = float(rng.uniform(0.2, 0.8)) * base_width
+        bounds = [(low, low + float(rng.uniform(3.0, 6.0)))]
+    else:
+        span = float(rng.uniform(2.5, 5.0))
+        bounds = [(-span, span)]
+    if query_dim == 2:
+        # Half-widths up to about a quarter of the height: movements must bend far round it.
+        width_low = float(rng.uniform(0.6, 1.4))
+        bounds.append((width_low, width_low + float(rng.uniform(0.4, 1.2))))
+    second = (n_obstacles if n_obstacles is not None else int(rng.integers(1, 3))) == 2
+    second_radius = float(rng.uniform(0.3, 0.7))
+    second_y = float(center_y + rng.uniform(-1.0, 1.0))
+
+    def main_obstacle(q):
+        if query_dim == 2:
+            return Ellipse(center=(0.0, center_y), radii=(float(q[1]), half_height))
+        if kind == "circle":
+            return Circle(center=(0.0, center_y), radius=base_width + growth * abs(float(q[0])))
+        return Ellipse(center=(0.0, center_y), radii=(base_width, half_height))
+
+    max_x = max(abs(bounds[0][0]), abs(bounds[0][1]))
+    widest = bounds[1][1] if query_dim == 2 else base_width + growth * max_x
+    # The second circle stands right of every goal's line and of every detour round the first.
+    second_x = float(max(max_x, widest + 1.0) + second_radius + rng.uniform(1.0, 2.0))
+
+    def obstacles(q):
+        found = [main_obstacle(q)]
+        if second:
+            found.append(Circle(center=(second_x, second_y), radius=second_radius))
+        return found
+
+    task = Task(start=np.zeros(2), goal=lambda q: np.array([float(q[0]), height]),
+                obstacles=obstacles, query_bounds=bounds, clearance=clearance)
+    m = _draw_count(rng, n_demos, 8 if query_dim == 2 else 5, 30)
+    is_regular = bool(rng.random() < 0.25) if regular is None else bool(regular)
+    lows, highs = np.array(bounds).T
+    if is_regular:
+        per_axis = max(2, int(round(m ** (1.0 / query_dim))))
+        axes = [np.linspace(lo, hi, per_axis) for lo, hi in bounds]
+        queries = np.stack([a.ravel() for a in np.meshgrid(*axes, indexing="ij")], axis=1)
+    else:
+        queries = lows + rng.random((m, query_dim)) * (highs - lows)
+        # Cover the domain's ends so that extrapolation is not what is being tested.
+        queries[0, 0], queries[1, 0] = lows[0], highs[0]
+    if sides == "two":
+        # Keep demonstrations off the singular query itself: which side would be arbitrary.
+        queries[:, 0] = np.where(np.abs(queries[:, 0]) < 0.05 * max_x,
+                                 np.sign(queries[:, 0] + 1e-12) * 0.05 * max_x, queries[:, 0])
+    times = np.linspace(0.0, 1.0, n_times)
+    margin = float(rng.uniform(0.2, 0.5))
+
+    def waypoints(q):
+        side = 1.0 if sides == "one" or q[0] >= 0 else -1.0
+        reach = main_obstacle(q)
+        width = reach.radius if isinstance(reach, Circle) else reach.radii[0]
+        return [(side * (width + clearance + margin + 0.3), center_y)]
+
+    demos = plan_demonstrations(task, queries, times, waypoints=waypoints, margin=margin)
+    trajectories = demos.trajectories.copy()
+    has_outlier = bool(rng.random() < 0.5) if outlier is None else bool(outlier)
+    outlier_index = None
+    if has_outlier:
+        outlier_index = int(rng.integers(2, len(queries))) if len(queries) > 2 else 0
+        q = queries[outlier_index]
+        line = line_path(task.start_for(q), task.goal_for(q), times)
+        bend = np.sin(np.pi * min_jerk_profile(times)) ** 2
+        # Bent towards the obstacle's center so that it crosses it deep inside.
+        shift = q[0] * center_y / height
+        trajectories[outlier_index] = line - shift * bend[:, None] * np.array([1.0, 0.0])
+    n_grazing = int(rng.integers(0, 3)) if grazing is None else int(grazing)
+    # Only demonstrations whose straight line cuts the obstacle can be pulled onto it.
+    lines = np.stack([line_path(task.start_for(q), task.goal_for(q), times) for q in queries])
+    cutting = task.min_clearance(queries, lines) < 0.0
+    candidates = [i for i in range(len(queries)) if i != outlier_index and cutting[i]]
+    grazing_indices = sorted(int(i) for i in rng.permutation(candidates)[:n_grazing])
+    depths = {}
+    for i in grazing_indices:
+        depth = float(rng.uniform(-0.5, 1.0)) * clearance
+        trajectories[i] = _graze(task, queries[i], trajectories[i], times, depth)
+        depths[i] = float(task.min_clearance(queries[i:i + 1], trajectories[i:i + 1])[0])
+    demos = Demonstrations(queries, trajectories, times)
+    problem = Problem(dmp=DMP(n_basis=n_basis), task=task, demos=demos)
+    name = f"{sides}-{query_dim}d-{random_state}"
+    description = {
+        "sides": sides, "query_dim": query_dim, "obstacle": kind, "height": height,
+        "center_y": center_y, "width": base_width, "half_height": half_height,
+        "growth": growth, "clearance": clearance, "query_bounds": [list(b) for b in bounds],
+        "second_obstacle": ([second_x, second_y, second_radius] if second else None),
+        "n_demos": len(queries), "regular": is_regular, "outlier": outlier_index,
+        "grazing": {str(i): v for i, v in depths.items()},
+    }
+    return FamilyProblem(problem=problem, name=name, sides=sides, description=description)
+
+
+def _graze(task, q, path, times, target: float) -> np.ndarray:
+    """``path`` pulled towards the straight line until its clearance is ``target``.
+
+    Bisection on the blend factor; if even the straight line stays further away, the line.
+    """
+    line = line_path(task.start_for(q), task.goal_for(q), times)
+
+    def clearance_of(blend):
+        blended = (1.0 - blend) * path + blend * line
+        return float(task.min_clearance(q[None], blended[None])[0])
+
+    if clearance_of(1.0) >= target:
+        return line
+    low, high = 0.0, 1.0
+    for _ in range(40):
+        middle = 0.5 * (low + high)
+        if clearance_of(middle) > target:
+            low = middle
+        else:
+            high = middle
+    return (1.0 - low) * path + low * line
+
+
+def problem_family(n: int, *, random_state: int = 0, sides: str = "one",
+                   query_dims=(1, 2), **settings) -> list[FamilyProblem]:
+    """``n`` problems drawn with seeds ``random_state, random_state + 1, ...``.
+
+    Query dimensions alternate over ``query_dims``; other keyword arguments go to
+    :func:`random_problem` (for example ``outlier=False``).
+    """
+    n = check_positive(n, "problem_family n", integer=True)
+    if (isinstance(query_dims, (str, bytes)) or not hasattr(query_dims, "__len__")
+            or len(query_dims) == 0):
+        raise TdmpError(f"problem_family query_dims: expected a non-empty sequence such as "
+                        f"(1, 2), got {query_dims!r}")
+    import inspect
+
+    unknown = sorted(set(settings) - set(inspect.signature(random_problem).parameters))
+    if unknown:
+        raise TdmpError(f"problem_family: unknown setting(s) {unknown} (random_problem's "
+                        f"keywords)")
+    if "query_dim" in settings:
+        raise TdmpError("problem_family: pass query_dims=(k,) (the dimensions alternate), "
+                        "not query_dim")
+    return [random_problem(random_state + i, sides=sides,
+                           query_dim=query_dims[i % len(query_dims)], **settings)
+            for i in range(n)]

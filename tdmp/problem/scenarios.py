@@ -1,0 +1,50 @@
+"""Where the paper's scenarios (the problem files in the repository's ``problems/``) live.
+
+A plain install ships them as ``tdmp/problems/``; in a source checkout they are the
+``problems/`` folder beside ``tdmp/``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..util.validation import TdmpError
+
+__all__ = ["SCENARIOS", "load_scenario", "scenario_path"]
+
+#: Scenario name -> the paper's figures it reproduces.
+SCENARIOS = {
+    "singular_obstacle": "Figs. 1, 6: obstacle on the line to the goals, singular query 0",
+    "boundary": "Fig. 2: regular training queries, tests near the boundary",
+    "irregular": "Fig. 3: irregularly spaced training queries",
+    "ellipse_outlier": "Figs. 4, 5: 2-D query (goal x, ellipse half-width), one outlier demo",
+    "arm_approach": "Figs. 7, 8: two-link arm, joint-space DMP, task-space goal query",
+    "arm_circles": "Figs. 9, 10: two-link arm drawing circles, radius query",
+    "several_obstacles": "Fig. 11: 1-D goal query, several obstacles",
+    "crossing_demos": "refinement: straight-line demonstrations that cut through the obstacle",
+    "panda_table": "Franka Panda (tdmp[robots]): targets on a table past a sphere, whole arm",
+    "panda_shelf": "Franka Panda (tdmp[robots]): reaching into a shelf of boxes, whole arm",
+}
+
+#: The folder of the tdmp package (this module is in its problem/ subpackage).
+_PACKAGE = Path(__file__).resolve().parent.parent
+
+
+def scenario_path(name: str) -> Path:
+    """Path of scenario ``name``'s problem file."""
+    if not isinstance(name, str) or name not in SCENARIOS:
+        raise TdmpError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}")
+    for folder in (_PACKAGE / "problems", _PACKAGE.parent / "problems"):
+        candidate = folder / f"{name}.py"
+        if candidate.is_file():
+            return candidate
+    raise TdmpError(f"scenario {name!r}: problem file not found in the installation; "
+                    f"reinstall tdmp")
+
+
+def load_scenario(name: str) -> dict:
+    """Scenario ``name``'s problem file, executed once: its namespace, with ``problem``,
+    ``TEST_QUERIES`` and ``make_demonstrations`` (see ``docs/contract.md``)."""
+    from .definition import load_problem_file
+
+    return load_problem_file(scenario_path(name))

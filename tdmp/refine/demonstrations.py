@@ -1,0 +1,135 @@
+"""Refine every demonstration of a problem (Algorithm 1, step 1) and write the result.
+
+:func:`refine_demonstrations` runs a refiner (:class:`tdmp.QPRefinement` or
+:class:`tdmp.PI2`) on each demonstration with shared cost scales and returns a
+:class:`RefinedDemonstrations`, whose :meth:`~RefinedDemonstrations.save` writes the contract's
+refined-demonstrations file.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..problem.definition import Demonstrations
+from ..util.names import REFINERS
+from ..util.validation import TdmpError, as_float_array
+from .cost import cost_normalisation
+from .pi2 import PI2
+from .qp import QPRefinement
+
+__all__ = ["REFINERS", "RefinedDemonstrations", "make_refiner", "refine_demonstrations"]
+
+
+
+def make_refiner(method: str, seed: int | None = None, **settings):
+    """A refiner by name (a key of :data:`REFINERS`); ``settings`` go to its constructor."""
+    if method == "qp":
+        return QPRefinement(**settings)
+    if method in REFINERS:
+        return PI2(variant=method, seed=seed, **settings)
+    raise TdmpError(f"unknown refinement method {method!r}; expected one of "
+                    f"{', '.join(REFINERS)}")
+
+
+@dataclass
+class RefinedDemonstrations:
+    """Refined weights and movements of every demonstration.
+
+    Attributes
+    ----------
+    demos : Demonstrations
+        Queries, times and the refined movements (rollouts of ``weights`` from each
+        demonstration's own start to its own goal).
+    weights : ndarray, shape (M, d, n_basis)
+    cost, min_clearance, seconds : ndarray, shape (M,)
+    initial_cost : ndarray, shape (M,)
+        The cost r of each demonstration before refinement (same cost as ``cost``).
+    rollouts : ndarray of int, shape (M,)
+    feasible : ndarray of bool, shape (M,)
+    method : str
+    results : list of RefinementResult
+        Per demonstration, with the learning curve in ``history``.
+    """
+
+    demos: Demonstrations
+    weights: np.ndarray
+    cost: np.ndarray
+    min_clearance: np.ndarray
+    rollouts: np.ndarray
+    seconds: np.ndarray
+    feasible: np.ndarray
+    method: str
+    initial_cost: np.ndarray
+    results: list = field(default_factory=list)
+
+    def save(self, path):
+        """The contract's refined-demonstrations npz (atomically)."""
+        return self.demos.save(path, weights=self.weights, cost=self.cost,
+                               initial_cost=self.initial_cost,
+                               min_clearance=self.min_clearance,
+                               rollouts=self.rollouts.astype(np.int64), seconds=self.seconds,
+                               feasible=self.feasible, method=np.array(self.method))
+
+    def as_problem(self, problem):
+        """A copy of ``problem`` whose demonstrations are the refined movements."""
+        from ..problem.definition import Problem
+
+        return Problem(problem.dmp, problem.task, self.demos)
+
+
+def refine_demonstrations(problem, refiner, *, pull_targets=None,
+                          progress: Callable[[int, int], None] | None = None
+                          ) -> RefinedDemonstrations:
+    """Refine each demonstration of ``problem`` with ``refiner``.
+
+    Parameters
+    ----------
+    problem : tdmp.Problem
+    refiner : QPRefinement or PI2
+    pull_targets : ndarray, shape (M, d, n_basis), optional
+        Model predictions at the demonstrations' queries for eq. 28's pull.
+    progress : callable, optional
+        ``progress(done, total)`` after each demonstration.
+    """
+    from ..problem.definition import Problem
+    from .cost import Refiner
+
+    if not isinstance(problem, Problem):
+        raise TdmpError(f"refine_demonstrations: expected a tdmp.Problem, got "
+                        f"{type(problem).__name__}")
+    if not isinstance(refiner, Refiner):
+        raise TdmpError(f"refine_demonstrations: expected a refiner (tdmp.QPRefinement, "
+                        f"tdmp.PI2 or make_refiner(name)), got {type(refiner).__name__}")
+    if progress is not None and not callable(progress):
+        raise TdmpError("refine_demonstrations: progress must be a function (done, total)")
+    m = problem.demos.n_demos
+    if pull_targets is not None:
+        pull_targets = as_float_array(pull_targets, "refine_demonstrations pull_targets")
+        shape = (m, problem.demos.dim, problem.dmp.n_basis)
+        if pull_targets.shape != shape:
+            raise TdmpError(f"refine_demonstrations pull_targets: expected shape {shape}, "
+                            f"got {pull_targets.shape}")
+    normalisation = cost_normalisation(problem)
+    results = []
+    for i in range(m):
+        target = None if pull_targets is None else pull_targets[i]
+        results.append(refiner.refine(problem, i, normalisation, pull_target=target))
+        if progress is not None:
+            progress(i + 1, m)
+    weights = np.stack([r.weights for r in results])
+    demos = problem.demos
+    movements = problem.dmp.rollout(weights, demos.trajectories[:, 0],
+                                    demos.trajectories[:, -1], demos.times)
+    refined = Demonstrations(demos.queries, np.ascontiguousarray(movements), demos.times,
+                             source=f"{demos.source} refined by {refiner.method}")
+    return RefinedDemonstrations(
+        demos=refined, weights=weights, cost=np.array([r.cost for r in results]),
+        min_clearance=np.array([r.min_clearance for r in results]),
+        rollouts=np.array([r.rollouts for r in results], dtype=int),
+        seconds=np.array([r.seconds for r in results]),
+        feasible=np.array([r.feasible for r in results], dtype=bool), method=refiner.method,
+        initial_cost=np.array([r.initial_cost for r in results]), results=results)
+

@@ -1,0 +1,542 @@
+"""Refinement of one demonstration's weights as a sequence of QPs in OSQP (Algorithm 1, step 1).
+
+Each iteration builds a convex model of the refinement cost r of
+:mod:`tdmp.refine.cost` at the current weights w_k: the regulariser exactly (it is
+quadratic), the task cost R by Gauss-Newton on its residuals, and the obstacle-distance
+constraints linearised at the ``constraint_rows`` samples closest to each obstacle (every
+sample is still checked exactly when a step is judged). The QP, in the step u = (w - w_k) / sigma
+(sigma: the demonstrations' RMS weight spread per coordinate),
+
+    min  1/2 u' P u + g' u
+    s.t. d_j(w_k) + sigma J_j u >= clearance       (chosen samples j, every obstacle)
+         -Delta <= u_i <= Delta                    (trust region)
+
+is set up once per demonstration and then only ``update``-d (fixed sparsity, warm started)
+across its iterations, never across demonstrations (a demonstration's result must not depend
+on what was refined before it). It is solved first without the box and only
+with it when that step leaves the box (see :class:`_FixedPatternQP`). The model comes from
+:class:`tdmp.refine.cost.Linearisation`: constant rollout Jacobians chained with the
+distance gradients, the arm's kinematics and a CasADi Jacobian of the residuals.
+Steps are accepted on the exact merit r + rho * max violation; the trust region grows after
+good steps, shrinks after bad ones, and widens when the linearised constraints cannot be met
+inside it (a movement through an obstacle needs a long first step). For a circle or an
+ellipse (scaled-space bound) the distance is convex in the task-space position, so on planar
+problems a step that meets the linearised constraints meets the true ones.
+
+Also the paper's 1-D line search w <- w + lambda (w_hat - w) (:func:`line_search`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+# osqp is imported with this module, not at first use: its import (~35 ms, jinja2 for code
+# generation) would otherwise be charged to the first refinement of a process.
+import osqp as _osqp_module
+import scipy.sparse as sp
+
+from ..util.validation import (
+    TdmpError,
+    check_fraction,
+    check_positive,
+    exception_line,
+    format_point,
+)
+from .cost import (
+    END_VELOCITY_WEIGHT,
+    END_WEIGHT,
+    CostNormalisation,
+    DemoCost,
+    Linearisation,
+    RefinementResult,
+    Refiner,
+    cost_normalisation,
+    initial_weights,
+    penetration_rows,
+)
+
+__all__ = ["QPRefinement", "line_search"]
+
+
+# The trust-region rules, after Nocedal and Wright's Algorithm 4.1 (its factors 2 and 1/4 and
+# its 3/4 threshold; eta = 0.1, and only rejected steps shrink the region): a step is accepted
+# when the merit falls by at least ACCEPT_RATIO of the model's prediction, the region grows by
+# GROW_FACTOR after a step that met more than GROW_RATIO of it at the region's edge, and
+# shrinks by SHRINK_FACTOR after a rejected one.
+ACCEPT_RATIO = 0.1
+GROW_RATIO = 0.75
+GROW_FACTOR = 2.0
+SHRINK_FACTOR = 0.25
+#: When the linearised constraints cannot be met inside the region, it widens by this much (a
+#: movement through an obstacle may need a long first step), up to MAX_TRUST_REGION_GROWTH
+#: times its initial radius; below MIN_TRUST_REGION times that radius the refinement stops.
+INFEASIBLE_WIDENING = 4.0
+MAX_TRUST_REGION_GROWTH = 1e3
+MIN_TRUST_REGION = 1e-8
+
+
+@dataclass
+class _Context:
+    """What every SCP step of one demonstration's refinement shares."""
+
+    cost: DemoCost
+    linearisation: Linearisation
+    p: int
+    sigma: float
+    clearance: float
+    n_t: int
+    per_obstacle: int
+    n_rows: int
+
+
+class _Infeasible(Exception):
+    """OSQP found the QP primal infeasible."""
+
+
+class _SolverFailure(Exception):
+    """OSQP stopped without a solution (the message says why)."""
+
+
+class _Unbounded(_SolverFailure):
+    """OSQP found the QP dual infeasible (unbounded below)."""
+
+
+class _PatternedOSQP:
+    """One OSQP instance with a fixed sparsity pattern: set up once, then updated.
+
+    Variables: the step u (p). Rows: the linearised distance rows (dense), then, if ``box``,
+    the trust-region box (the identity). P is stored as its dense upper triangle.
+    """
+
+    def __init__(self, p: int, n_rows: int, box: bool, settings: dict):
+        self.p, self.n_rows, self.box = p, n_rows, box
+        self.settings = settings
+        self.solver = None
+        # csc storage order of the upper triangle: column by column, rows 0..j.
+        self.upper_rows, self.upper_cols = _upper_triangle(p)
+        self.column_height = n_rows + int(box)
+
+    def _p_values(self, hessian):
+        return hessian[self.upper_rows, self.upper_cols]
+
+    def _a_values(self, rows):
+        if not self.box:
+            return rows.ravel(order="F")
+        # Column j holds the n_rows distance entries, then the box row n_rows + j.
+        return np.vstack([rows, np.ones((1, self.p))]).ravel(order="F")
+
+    def solve(self, hessian, gradient, rows, lower, upper):
+        """(u, y); raises _Infeasible or _SolverFailure."""
+        p, n_rows, height = self.p, self.n_rows, self.column_height
+        if self.solver is None:
+            # The builtin algebra by name: OSQP otherwise probes for its CUDA and MKL
+            # backends on every instance (failed imports, ~0.3 ms each time), and would pick
+            # MKL where installed, so that results would depend on the machine.
+            self.solver = _osqp_module.OSQP(algebra="builtin")
+            P = sp.csc_matrix((self._p_values(hessian), self.upper_rows,
+                               np.concatenate([[0], np.cumsum(np.arange(1, p + 1))])),
+                              shape=(p, p))
+            # Column j: the distance rows 0..n_rows-1, then (with the box) row n_rows + j.
+            a_rows = np.tile(np.arange(height), p)
+            if self.box:
+                a_rows[n_rows::height] = n_rows + np.arange(p)
+            A = sp.csc_matrix((self._a_values(rows), a_rows,
+                               height * np.arange(p + 1)),
+                              shape=(n_rows + p * self.box, p))
+            try:
+                self.solver.setup(P=P, q=gradient, A=A, l=lower, u=upper, **self.settings)
+            except Exception as exc:  # OSQP's setup refuses data it cannot scale or bound
+                raise _SolverFailure(f"setup failed ({exception_line(exc)})") from None
+        else:
+            # Vectors and matrices together: updating l or u alone after a matrix update
+            # can leave stale bounds in OSQP 1.x (measured: a solve reported on the old
+            # bounds).
+            self.solver.update(q=gradient, l=lower, u=upper, Px=self._p_values(hessian),
+                               Ax=self._a_values(rows))
+        try:
+            result = self.solver.solve(raise_error=False)  # statuses are checked below
+        except Exception as exc:
+            raise _SolverFailure(f"solve failed ({exception_line(exc)})") from None
+        status = result.info.status
+        if status in ("primal infeasible", "primal infeasible inaccurate"):
+            raise _Infeasible(status)
+        if status in ("dual infeasible", "dual infeasible inaccurate"):
+            raise _Unbounded(status)
+        if status not in ("solved", "solved inaccurate"):
+            raise _SolverFailure(status)
+        u = np.asarray(result.x)
+        # OSQP can report "solved" on stale data (seen with 1.x updates): check against our
+        # own matrices.
+        values = np.concatenate([rows @ u, u]) if self.box else rows @ u
+        # A gross-error check: steps are judged on the exact merit, not on QP accuracy.
+        scale = 1.0 + np.abs(np.where(np.isfinite(lower), lower, 0.0))
+        tolerance = (1e-3 + 10.0 * self.settings["eps_rel"]) * scale + 10.0 * self.settings[
+            "eps_abs"]
+        if np.any(values < lower - tolerance) or np.any(values > upper + tolerance):
+            raise _SolverFailure(f"reported '{status}' for a point that violates the QP's "
+                                 f"constraints")
+        return u, np.asarray(result.y)
+
+
+@lru_cache(maxsize=16)
+def _upper_triangle(p: int) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, columns) of a p x p upper triangle in csc storage order: column by column,
+    rows 0..j."""
+    columns, rows = np.triu_indices(p)[::-1]
+    order = np.lexsort((rows, columns))
+    return rows[order], columns[order]
+
+
+class _FixedPatternQP:
+    """One SCP step's QP, solved first without the trust-region box, then with it if needed.
+
+    The box is rarely active, and its p identity rows made OSQP's KKT system, and so
+    every ADMM iteration, about twice as expensive (measured: half the solve time without
+    them on this project's problems). The QP is convex, so a minimiser of the QP without the
+    box that lies inside the box is a minimiser of the QP with it; only otherwise is the
+    boxed QP solved. Each variant is its own fixed-pattern OSQP instance.
+    """
+
+    def __init__(self, p: int, n_rows: int, *, settings: dict):
+        self.p, self.n_rows = p, n_rows
+        self.settings = settings
+        self.relaxed = _PatternedOSQP(p, n_rows, False, settings)
+        self.boxed = None    # set up when a step first needs the box
+        self.solves = {"relaxed": 0, "boxed": 0}
+
+    def solve(self, hessian, gradient, rows, row_lower, delta):
+        """The step u; multipliers in ``self.dual`` (rows, then the box). Raises
+        _Infeasible or _SolverFailure."""
+        p, n_rows = self.p, self.n_rows
+        no_upper = np.full(n_rows, np.inf)
+        self.solves["relaxed"] += 1
+        try:
+            u, y = self.relaxed.solve(hessian, gradient, rows, row_lower, no_upper)
+        except _Unbounded:
+            # Cannot happen in exact arithmetic (P is definite, or alpha = pull = 0 and the
+            # gradient lies in P's range), but the box settles it whatever the rounding.
+            u = None
+        if u is not None and np.max(np.abs(u), initial=0.0) <= delta:
+            self.dual = np.concatenate([y, np.zeros(p)])
+            return u
+        self.solves["boxed"] += 1
+        if self.boxed is None:
+            self.boxed = _PatternedOSQP(p, n_rows, True, self.settings)
+        u, self.dual = self.boxed.solve(hessian, gradient, rows,
+                                        np.concatenate([row_lower, np.full(p, -delta)]),
+                                        np.concatenate([no_upper, np.full(p, delta)]))
+        return u
+
+
+class QPRefinement(Refiner):
+    """Sequential convex refinement of demonstrations with OSQP.
+
+    Parameters
+    ----------
+    beta : float
+        Task-cost weight in [0, 1]; alpha = 1 - beta weights the regulariser.
+    pull : float
+        Weight of eq. 28's pull towards a model prediction (used when a ``pull_target`` is
+        given to :meth:`refine`).
+    max_iterations : int
+        QP solves per demonstration.
+    trust_region : float
+        Initial trust-region radius, in units of the demonstrations' RMS weight spread.
+    tolerance : float
+        Stop when the predicted merit decrease falls below ``tolerance * (1 + |merit|)`` at a
+        feasible point.
+    safety_margin : float
+        Extra clearance required by the QP, as a fraction of the mean path length, so that
+        linearisation and solver tolerances never eat into the task's clearance.
+    penalty : float
+        rho, per unit of violated distance relative to the mean path length.
+    constraint_rows : int
+        Linearised distance constraints per obstacle and QP: the samples closest to it.
+    model_accuracy : float
+        Also stop after a feasible step that stayed inside half the trust region, with no
+        linearised constraint active, when the
+        actual merit decrease was within this fraction of the QP model's prediction (the
+        model is exact there, so the next QP would predict no further decrease).
+    end_weight, end_velocity_weight : float
+        The arrival term's weights (:mod:`tdmp.refine.cost`).
+    osqp : dict, optional
+        OSQP settings merged over the defaults (``eps_abs``/``eps_rel`` 1e-4, no polishing).
+    """
+
+    method = "qp"
+
+    def __init__(self, *, beta: float = 0.5, pull: float = 0.0, max_iterations: int = 50,
+                 trust_region: float = 4.0, tolerance: float = 1e-3,
+                 safety_margin: float = 1e-3, penalty: float = 1e3, constraint_rows: int = 16,
+                 model_accuracy: float = 0.01, end_weight: float = END_WEIGHT,
+                 end_velocity_weight: float = END_VELOCITY_WEIGHT, osqp: dict | None = None):
+        self.beta = check_fraction(beta, "QPRefinement beta")
+        self.pull = check_positive(pull, "QPRefinement pull", allow_zero=True)
+        self.max_iterations = check_positive(max_iterations, "QPRefinement max_iterations",
+                                             integer=True)
+        self.trust_region = check_positive(trust_region, "QPRefinement trust_region")
+        self.tolerance = check_positive(tolerance, "QPRefinement tolerance")
+        self.safety_margin = check_positive(safety_margin, "QPRefinement safety_margin",
+                                            allow_zero=True)
+        self.penalty = check_positive(penalty, "QPRefinement penalty")
+        # Polishing off: OSQP 1.x prints "Polishing not needed" on every solve without active
+        # constraints, verbose or not (osqp/osqp#785); steps are judged on the exact merit.
+        self.osqp = {"verbose": False, "eps_abs": 1e-4, "eps_rel": 1e-4, "polishing": False,
+                     "max_iter": 20000, "warm_starting": True}
+        if osqp is not None and not isinstance(osqp, dict):
+            raise TdmpError(f"QPRefinement osqp: expected a dict of OSQP settings, got "
+                            f"{type(osqp).__name__}")
+        if osqp is not None:
+            known = {name for name in vars(_osqp_module.ext_builtin.OSQPSettings)
+                     if not name.startswith("_")} | {"solver_type", "cg_preconditioner"}
+            unknown = sorted(set(osqp) - known)
+            if unknown:
+                raise TdmpError(f"QPRefinement osqp: unknown OSQP setting(s) {unknown}")
+            for name, value in osqp.items():
+                if name in ("solver_type", "cg_preconditioner"):
+                    continue
+                if isinstance(value, bool) or name == "verbose":
+                    continue
+                check_positive(value, f"QPRefinement osqp {name}", allow_zero=True,
+                               integer=isinstance(getattr(
+                                   _osqp_module.ext_builtin.OSQPSettings(), name, 0.0), int)
+                               and not isinstance(getattr(
+                                   _osqp_module.ext_builtin.OSQPSettings(), name, 0.0), bool))
+            if osqp.get("solver_type", "direct") not in ("direct", "indirect"):
+                raise TdmpError(f"QPRefinement osqp solver_type: expected 'direct' or "
+                                f"'indirect', got {osqp['solver_type']!r}")
+            self.osqp |= dict(osqp)
+        self.constraint_rows = check_positive(constraint_rows, "QPRefinement constraint_rows",
+                                              integer=True)
+        self.model_accuracy = check_positive(model_accuracy, "QPRefinement model_accuracy",
+                                             allow_zero=True)
+        self.end_weight = check_positive(end_weight, "QPRefinement end_weight", allow_zero=True)
+        self.end_velocity_weight = check_positive(end_velocity_weight,
+                                                  "QPRefinement end_velocity_weight",
+                                                  allow_zero=True)
+        # Pure functions of the problem (no solver state): shared across refine() calls.
+        self._residual_jacobians = {}
+
+
+    def _context(self, problem, index, normalisation, pull_target) -> _Context:
+        cost = self.cost(problem, index, normalisation, pull_target)
+        norm = cost.normalisation
+        p = int(np.prod(cost.shape))
+        key = (id(problem), cost.signature())
+        cached = self._residual_jacobians.get(key)
+        if cached is None or cached[0] is not problem:
+            if len(self._residual_jacobians) >= 64:   # bounded: it holds the problems
+                self._residual_jacobians.clear()
+            cached = self._residual_jacobians[key] = (problem, cost.residual_jacobian())
+        n_t = problem.times.size
+        per_obstacle = min(self.constraint_rows, n_t)
+        return _Context(cost=cost, linearisation=cost.linearisation(cached[1]), p=p,
+                        sigma=float(np.sqrt(norm.weight_spread / p)),
+                        clearance=problem.task.clearance + self.safety_margin * norm.length,
+                        n_t=n_t, per_obstacle=per_obstacle,
+                        n_rows=len(cost.rows) * per_obstacle)
+
+    def _step_model(self, context: _Context, point: dict, delta: float) -> dict:
+        """The QP of one SCP step at ``point`` (:meth:`Linearisation.evaluate`)."""
+        cost, sigma, n_t = context.cost, context.sigma, context.n_t
+        spread = cost.normalisation.weight_spread
+        w, e, all_dist = point["w"], point["e"], point["distances"]
+        if "jacobians" not in point:  # kept for the same point after a rejected step
+            point["jacobians"] = context.linearisation.jacobians(point)
+        je, all_jd = point["jacobians"]["residuals"], point["jacobians"]["distances"]
+        all_jd = penetration_rows(cost.rows, point["path"], point["jacobians"]["path"],
+                                  all_dist, all_jd, n_t)
+        # The closest samples to each obstacle carry the linearised constraints; the rest
+        # are checked exactly by the merit of the step.
+        # In time order, so that a row keeps roughly its meaning from one QP to the next
+        # (OSQP warm-starts the multipliers by row).
+        chosen = np.sort(np.argpartition(all_dist.reshape(-1, n_t), context.per_obstacle - 1,
+                                         axis=1)[:, :context.per_obstacle], axis=1)
+        chosen = (chosen + n_t * np.arange(len(cost.rows))[:, None]).ravel()
+        dist, jd = all_dist[chosen], all_jd[chosen]
+        gradient = 2.0 * cost.alpha * (w - cost.demo_weights.ravel()) / spread
+        if cost.pull > 0:
+            gradient = gradient + 2.0 * cost.pull * (w - cost.pull_target.ravel()) / spread
+        quad = 2.0 * (cost.alpha + cost.pull) / spread
+        rows = sigma * jd
+        # Rows that cannot become active inside the trust region are switched off (the
+        # linearised distance moves at most ||sigma J_j||_1 Delta): fewer near-duplicate
+        # rows, which is what slows ADMM down here.
+        reach = np.abs(rows).sum(axis=1) * delta
+        hessian = 2.0 * sigma**2 * point["jacobians"]["gram"]
+        hessian.flat[::context.p + 1] += sigma**2 * quad
+        return {"gradient": sigma * (gradient + 2.0 * je.T @ e), "hessian": hessian,
+                "rows": rows,
+                "row_lower": np.where(dist - context.clearance > reach, -np.inf,
+                                      context.clearance - dist),
+                "delta": delta, "sigma": sigma, "samples": chosen, "residuals": e,
+                "residual_jacobian": je, "distances": all_dist, "jacobian": all_jd}
+
+    def step_qp(self, problem, index: int, weights=None, delta: float | None = None,
+                normalisation: CostNormalisation | None = None) -> dict:
+        """Build and solve one SCP step's QP (for inspection and tests).
+
+        Returns the QP in the step u = (w - weights) / sigma (``hessian`` P, ``gradient`` g,
+        distance ``rows`` with lower bounds ``row_lower``, box ``delta``), its solution ``u``
+        and OSQP's multipliers ``dual`` (rows first, then the box).
+        """
+        context = self._context(problem, index, normalisation, None)
+        cost = context.cost
+        w = (cost.demo_weights if weights is None
+             else initial_weights(weights, cost.shape)).ravel()
+        model = self._step_model(context, context.linearisation.evaluate(w),
+                                 self.trust_region if delta is None else delta)
+        qp = _FixedPatternQP(context.p, context.n_rows, settings=self.osqp)
+        model["u"] = qp.solve(model["hessian"], model["gradient"], model["rows"],
+                              model["row_lower"], model["delta"])
+        model["dual"] = qp.dual
+        return model
+
+    def refine(self, problem, index: int, normalisation: CostNormalisation | None = None,
+               pull_target=None, initial=None) -> RefinementResult:
+        """Refine demonstration ``index`` of ``problem``; see the module docstring.
+
+        Parameters
+        ----------
+        problem : tdmp.Problem
+        index : int
+        normalisation : CostNormalisation, optional
+            Shared scales (computed from the problem when omitted).
+        pull_target : ndarray, shape (d, n_basis), optional
+            w_hat of eq. 28.
+        initial : ndarray, shape (d, n_basis), optional
+            Starting weights (default: the demonstration's).
+        """
+
+        started = time.perf_counter()
+        context = self._context(problem, index, normalisation, pull_target)
+        cost, norm, p, sigma = context.cost, context.cost.normalisation, context.p, context.sigma
+        clearance = context.clearance
+        rho = self.penalty / max(norm.length, 1e-12)
+
+        def merit(point):
+            return point["cost"] + rho * max(clearance - point["min_clearance"], 0.0)
+
+        linearisation = context.linearisation
+        w = (cost.demo_weights if initial is None
+             else initial_weights(initial, cost.shape)).ravel().copy()
+        current = linearisation.evaluate(w)
+        rollouts = 1
+        history = [(rollouts, current["cost"], current["min_clearance"],
+                    time.perf_counter() - started)]
+        # A fresh OSQP per demonstration: warm starts (and OSQP's adapted rho) carried over
+        # from another demonstration would make its result depend on what was refined before.
+        qp = _FixedPatternQP(p, context.n_rows, settings=self.osqp)
+        max_delta = MAX_TRUST_REGION_GROWTH * self.trust_region
+        delta, status, iterations = self.trust_region, "max_iterations", 0
+        for iterations in range(1, self.max_iterations + 1):  # noqa: B007
+            model = self._step_model(context, current, delta)
+            gradient, hessian, rows, row_lower = (model[k] for k in
+                                                  ("gradient", "hessian", "rows", "row_lower"))
+            all_dist = model["distances"]
+            try:
+                u = qp.solve(hessian, gradient, rows, row_lower, delta)
+            except _Infeasible:
+                # The linearised constraints cannot be met inside the trust region: widen it
+                # (a movement through an obstacle may need a long first step).
+                if delta >= max_delta:
+                    raise TdmpError(self._infeasible_message(problem, index, cost, all_dist,
+                                                             model["jacobian"], clearance)
+                                    ) from None
+                delta = min(INFEASIBLE_WIDENING * delta, max_delta)
+                continue
+            except _SolverFailure as exc:
+                raise TdmpError(f"QP refinement of demonstration {index}: OSQP {exc} at "
+                                f"iteration {iterations}") from None
+            violation_now = max(float(np.max(clearance - all_dist, initial=0.0)), 0.0)
+            model_decrease = rho * violation_now - (gradient @ u + 0.5 * u @ hessian @ u)
+            merit_now = merit(current)
+            if model_decrease <= self.tolerance * (1.0 + abs(merit_now)):
+                feasible = current["min_clearance"] >= problem.task.clearance
+                status = "converged" if feasible else "stalled"
+                break
+            trial_w = w + sigma * u
+            trial = linearisation.evaluate(trial_w)
+            rollouts += 1
+            ratio = (merit_now - merit(trial)) / model_decrease
+            if ratio >= ACCEPT_RATIO:
+                w, current = trial_w, trial
+                history.append((rollouts, current["cost"], current["min_clearance"],
+                                time.perf_counter() - started))
+                interior = np.max(np.abs(u)) < 0.5 * delta
+                unconstrained = np.all(rows @ u > row_lower + 1e-6 * norm.length)
+                if (abs(ratio - 1.0) < self.model_accuracy and interior and unconstrained
+                        and current["min_clearance"] >= clearance):
+                    # The convex model predicted this step's merit decrease exactly and its
+                    # minimiser lies inside the trust region, away from every linearised
+                    # constraint: another QP would only confirm it.
+                    status = "converged"
+                    break
+                if ratio > GROW_RATIO and not interior:
+                    delta = min(GROW_FACTOR * delta, max_delta)
+            else:
+                delta *= SHRINK_FACTOR
+                if delta < MIN_TRUST_REGION * self.trust_region:
+                    status = "trust region collapsed"
+                    break
+        min_clearance = current["min_clearance"]
+        return RefinementResult(
+            weights=w.reshape(cost.shape), cost=current["cost"],
+            min_clearance=min_clearance, feasible=min_clearance >= problem.task.clearance,
+            rollouts=rollouts, seconds=time.perf_counter() - started, iterations=iterations,
+            status=status, initial_cost=history[0][1], initial_min_clearance=history[0][2],
+            history=history)
+
+    @staticmethod
+    def _infeasible_message(problem, index, cost, dist, rows, clearance) -> str:
+        """Why no step can meet the clearance: usually a fixed start or goal too close."""
+        n_t = problem.times.size
+        stuck = np.flatnonzero((dist < clearance) & (np.abs(rows).sum(axis=1) < 1e-9))
+        where = ""
+        if stuck.size:
+            obstacle, sample = divmod(int(stuck[0]), n_t)
+            which = "start" if sample == 0 else "goal" if sample == n_t - 1 else f"sample {sample}"
+            where = (f": its {which} is within the clearance of obstacle {obstacle} and no "
+                     f"weight change can move it")
+        return (f"QP refinement of demonstration {index} (query "
+                f"{format_point(cost.query)}): no step meets the clearance "
+                f"{problem.task.clearance:g}{where}")
+
+
+def line_search(problem, index: int, target, *, beta: float = 0.5,
+                normalisation: CostNormalisation | None = None, samples: int = 41,
+                safety_margin: float = 1e-3) -> RefinementResult:
+    """The paper's 1-D refinement w <- w + lambda (w_hat - w), lambda in [0, 1].
+
+    Evaluates ``samples`` values of lambda in one batched rollout and keeps the one with the
+    lowest cost among those that meet the clearance (the lowest violation if none does).
+    """
+    started = time.perf_counter()
+    normalisation = normalisation or cost_normalisation(problem)
+    cost = DemoCost(problem, index, normalisation, beta=beta)
+    target = initial_weights(target, cost.shape)
+    samples = check_positive(samples, "line_search samples", integer=True)
+    if samples < 2:
+        raise TdmpError(f"line_search samples: need at least 2 (lambda 0 and 1), got {samples}")
+    lambdas = np.linspace(0.0, 1.0, samples)
+    candidates = cost.demo_weights[None] + lambdas[:, None, None] * (target - cost.demo_weights)
+    values = cost.evaluate(candidates)
+    clearance = problem.task.clearance + safety_margin * normalisation.length
+    feasible = values["min_clearance"] >= clearance
+    best = (int(np.argmin(np.where(feasible, values["cost"], np.inf))) if feasible.any()
+            else int(np.argmax(values["min_clearance"])))
+    seconds = time.perf_counter() - started
+    history = [(i + 1, float(c), float(m), seconds) for i, (c, m) in
+               enumerate(zip(values["cost"], values["min_clearance"]))]
+    min_clearance = float(values["min_clearance"][best])
+    return RefinementResult(weights=candidates[best], cost=float(values["cost"][best]),
+                            min_clearance=min_clearance,
+                            feasible=min_clearance >= problem.task.clearance,
+                            rollouts=len(lambdas), seconds=time.perf_counter() - started,
+                            iterations=1, status=f"lambda = {lambdas[best]:.3g}",
+                            initial_cost=history[0][1], initial_min_clearance=history[0][2],
+                            history=history)

@@ -1,0 +1,305 @@
+"""The interface every generaliser shares, and the model file format.
+
+A generaliser maps queries to DMP parameters. ``fit(problem)`` learns from a problem's
+demonstrations and returns the estimator; ``predict(queries)`` gives DMP weights (and goals,
+when the task leaves them to the regression); ``generate(queries)`` rolls the movements out in
+DMP space and task space and measures their clearance. Fitted attributes end in ``_``.
+
+Regression target of demonstration i: its DMP weights flattened (d * n_basis values), followed
+by its goal (d values) when the task's ``goal`` is ``None``.
+
+Model files are ``.npz`` archives: a JSON string ``meta`` (format name and version, method,
+hyperparameters, DMP settings, dimensions) beside the fitted arrays, so they load with
+``allow_pickle=False``; :func:`tdmp.models.load_model` reads them (it sits above every
+generaliser, as :func:`tdmp.models.make_estimator` does).
+"""
+
+from __future__ import annotations
+
+import json
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from ..problem.definition import Problem
+from ..util.io import write_npz
+from ..util.params import Parameterised
+from ..util.validation import TdmpError, as_float_array, check_memory
+
+__all__ = ["MODEL_FORMAT", "MODEL_VERSION", "Generalizer", "Generated"]
+
+MODEL_FORMAT = "tdmp-model"
+MODEL_VERSION = 1
+
+
+@dataclass
+class Generated:
+    """Movements generated for a batch of queries (the contract's generated-trajectories file).
+
+    Attributes
+    ----------
+    queries : ndarray, shape (n, k)
+    times : ndarray, shape (T,)
+    weights : ndarray, shape (n, d, n_basis)
+    starts, goals : ndarray, shape (n, d)
+    trajectories : ndarray, shape (n, T, d)
+        In DMP space.
+    task_trajectories : ndarray, shape (n, T, 2 or 3)
+        In task space (equal to ``trajectories`` without a ``task_space`` map).
+    model_index : ndarray of int, shape (n,)
+    min_clearance : ndarray, shape (n,)
+        Smallest signed distance to any obstacle along the task-space path (with a serial
+        arm: of any collision sphere; +inf: none).
+    limit_margin : ndarray, shape (n,)
+        Smallest distance (radians) inside the joint limits along the movement (negative:
+        a limit crossed; +inf: no limits).
+    """
+
+    queries: np.ndarray
+    times: np.ndarray
+    weights: np.ndarray
+    starts: np.ndarray
+    goals: np.ndarray
+    trajectories: np.ndarray
+    task_trajectories: np.ndarray
+    model_index: np.ndarray
+    min_clearance: np.ndarray
+    limit_margin: np.ndarray | None = None
+
+    def save(self, path) -> Path:
+        """Write the contract's generated-trajectories npz atomically."""
+        return write_npz(path, queries=self.queries, times=self.times,
+                         trajectories=np.ascontiguousarray(self.trajectories),
+                         task_trajectories=np.ascontiguousarray(self.task_trajectories),
+                         model_index=self.model_index, min_clearance=self.min_clearance,
+                         weights=self.weights, starts=self.starts, goals=self.goals,
+                         **({} if self.limit_margin is None
+                            else {"limit_margin": self.limit_margin}))
+
+
+class Generalizer(Parameterised, ABC):
+    """Base class of the query-to-DMP regressions.
+
+    Subclasses set ``method`` (the CLI name) and implement the abstract methods.
+    """
+
+    method: str = ""
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, problem: Problem) -> Generalizer:
+        """Learn the query-to-weights map from ``problem``'s demonstrations.
+
+        Returns
+        -------
+        self
+        """
+        if not isinstance(problem, Problem):
+            raise TdmpError(f"fit: expected a tdmp.Problem, got {type(problem).__name__}")
+        self.problem_ = problem
+        self.dmp_ = problem.dmp
+        self.times_ = problem.times
+        self.query_dim_ = problem.demos.query_dim
+        self.dim_ = problem.demos.dim
+        self.goal_regressed_ = problem.task.goal is None
+        # One BLAS/OpenMP thread while fitting: a threaded reduction may add in another
+        # order, and the non-convex solves that follow can amplify a last-bit difference
+        # into another local optimum. The same problem must give the same model whatever
+        # OPENBLAS_NUM_THREADS / OMP_NUM_THREADS say (these matrices are small anyway).
+        with threadpool_limits(limits=1):
+            weights = problem.demo_weights()
+            self.demo_weights_ = weights
+            targets = self.targets_from(weights, problem.demos.trajectories[:, -1])
+            self._fit_targets(problem.demos.queries, targets)
+        return self
+
+    def targets_from(self, weights: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """Regression targets (M, p) from weights (M, d, n) and goals (M, d)."""
+        flat = weights.reshape(weights.shape[0], -1)
+        return np.hstack([flat, goals]) if self.goal_regressed_ else flat
+
+    def split_targets(self, targets: np.ndarray):
+        """Weights (M, d, n_basis) and goals (M, d) or None, from regression targets."""
+        n_w = self.dim_ * self.dmp_.n_basis
+        weights = targets[:, :n_w].reshape(-1, self.dim_, self.dmp_.n_basis)
+        goals = targets[:, n_w:] if self.goal_regressed_ else None
+        return weights, goals
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "dmp_"):
+            raise TdmpError(f"{type(self).__name__}: not fitted; call fit(problem) or load a "
+                            f"model file first")
+
+    def _queries(self, queries) -> np.ndarray:
+        self._check_fitted()
+        queries = as_float_array(queries, "queries", ndim=(1, 2))
+        if queries.ndim == 1:
+            queries = queries.reshape(-1, self.query_dim_)
+        if queries.shape[1] != self.query_dim_:
+            raise TdmpError(f"queries: expected {self.query_dim_} value(s) per query, got "
+                            f"{queries.shape[1]}")
+        return queries
+
+    # ------------------------------------------------------------------ prediction
+    def predict(self, queries):
+        """DMP weights (and regressed goals) for ``queries``.
+
+        Parameters
+        ----------
+        queries : array_like, shape (n, k)
+
+        Returns
+        -------
+        weights : ndarray, shape (n, d, n_basis)
+            The regression's weights. :meth:`generate` rolls out these weights corrected by
+            :meth:`tdmp.DMP.arrive` (the movement ends at its goal, at rest), which needs the
+            query's start and goal.
+        goals : ndarray, shape (n, d), or None
+            The regressed goals, or ``None`` when the task gives them.
+        """
+        queries = self._queries(queries)
+        return self.split_targets(self._predict_targets(queries))
+
+    def predict_weights(self, queries) -> np.ndarray:
+        """DMP weights for ``queries``: shape (n, d, n_basis)."""
+        return self.predict(queries)[0]
+
+    def model_index(self, queries) -> np.ndarray:
+        """Which local model answers each query (always 0 for a single model)."""
+        return np.zeros(len(self._queries(queries)), dtype=int)
+
+    def generate(self, queries, problem: Problem | None = None) -> Generated:
+        """Roll out the movements for ``queries``.
+
+        Parameters
+        ----------
+        queries : array_like, shape (n, k)
+        problem : Problem, optional
+            Supplies starts, goals, obstacles and the task-space map; default the problem
+            the model was fitted on (required after loading a model file).
+        """
+        queries = self._queries(queries)
+        if len(queries) == 0:
+            raise TdmpError("generate: no queries given")
+        problem = self._problem_for(problem)
+        # Trajectories, task-space paths and the rollout's temporaries: about six arrays of
+        # (n, T, d) floats.
+        check_memory(6.0 * 8 * len(queries) * self.times_.size * max(self.dim_, 2),
+                     f"generate for {len(queries)} queries")
+        targets, model_index = self._answer(queries, problem)
+        weights, starts, goals = self.movement_parameters(problem, queries, targets)
+        trajectories = self.dmp_.rollout(weights, starts, goals, self.times_)
+        task = problem.task
+        return Generated(queries=queries, times=self.times_, weights=weights, starts=starts,
+                         goals=goals, trajectories=trajectories,
+                         task_trajectories=task.to_task_space(trajectories),
+                         model_index=model_index,
+                         min_clearance=task.min_clearance(queries, trajectories),
+                         limit_margin=(task.limit_margin(trajectories).min(axis=1)
+                                       if task.has_limits else None))
+
+    def _answer(self, queries: np.ndarray, problem: Problem):
+        """(regression targets, model index) for validated ``queries`` on ``problem``; a
+        model that chooses between local models by their movements overrides this."""
+        return self._predict_targets(queries), np.zeros(len(queries), dtype=int)
+
+    def movement_parameters(self, problem: Problem, queries, targets):
+        """(weights, starts, goals) of the DMPs that regression ``targets`` describe at
+        ``queries``: goals from the targets when regressed, from the task otherwise.
+
+        The weights are the regressed ones corrected by :meth:`tdmp.DMP.arrive`, so that
+        every generated movement ends exactly at its goal and at rest (docs/contract.md),
+        whichever method and optimum produced them; a fit that verifies its movements
+        verifies these.
+        """
+        weights, goals = self.split_targets(targets)
+        if goals is None:
+            goals = problem.goals(queries)
+        starts = problem.starts(queries)
+        return problem.dmp.arrive(weights, starts, goals, problem.times), starts, goals
+
+    def _problem_for(self, problem: Problem | None) -> Problem:
+        if problem is None:
+            problem = getattr(self, "problem_", None)
+            if problem is None:
+                raise TdmpError("generate: this model was loaded from a file; pass the problem")
+            return problem
+        self.check_compatible(problem)
+        return problem
+
+    def check_compatible(self, problem: Problem, where: str = "model") -> None:
+        """Raise unless ``problem`` has this model's DMP settings, times and dimensions."""
+        self._check_fitted()
+        if not isinstance(problem, Problem):
+            raise TdmpError(f"{where}: expected a tdmp.Problem, got {type(problem).__name__}")
+        other = f"{where}: was fitted on another problem"
+        for name, mine, theirs in (("query dimension", self.query_dim_,
+                                    problem.demos.query_dim),
+                                   ("DMP dimension", self.dim_, problem.demos.dim),
+                                   ("goal regressed", self.goal_regressed_,
+                                    problem.task.goal is None)):
+            if mine != theirs:
+                raise TdmpError(f"{other}: its {name} is {mine}, this problem's {theirs}")
+        if problem.dmp.get_params() != self.dmp_.get_params():
+            raise TdmpError(f"{other}: it has {self.dmp_!r}, this problem {problem.dmp!r}")
+        if problem.times.shape != self.times_.shape or not np.allclose(problem.times,
+                                                                        self.times_):
+            raise TdmpError(f"{other}: its movements have {self.times_.size} sample times "
+                            f"{'' if problem.times.size != self.times_.size else 'at other times '}"
+                            f"where this problem's have {problem.times.size}")
+
+    # ------------------------------------------------------------------ model files
+    def save(self, path) -> Path:
+        """Write the fitted model to an ``.npz`` model file (atomically)."""
+        self._check_fitted()
+        meta = {"format": MODEL_FORMAT, "version": MODEL_VERSION, "method": self.method,
+                "params": self.get_params(), "dmp": self.dmp_.get_params(),
+                "query_dim": self.query_dim_, "dim": self.dim_,
+                "goal_regressed": self.goal_regressed_, "fitted": self._fitted_info()}
+        arrays = {f"fitted_{key}": value for key, value in self._fitted_arrays().items()}
+        return write_npz(path, meta=np.array(json.dumps(meta)), times=self.times_, **arrays)
+
+    def summary(self) -> str:
+        """One line on the fitted model, for the command line."""
+        params = ", ".join(f"{key}={value!r}" for key, value in self.get_params().items())
+        return f"{type(self).__name__}({params})"
+
+    def _fitted_info(self) -> dict:
+        """JSON-serialisable facts about the fit (solver statistics, say) for model files."""
+        return {}
+
+    @abstractmethod
+    def _fit_targets(self, queries: np.ndarray, targets: np.ndarray) -> None:
+        """Learn from training queries (M, k) and regression targets (M, p)."""
+
+    @abstractmethod
+    def _predict_targets(self, queries: np.ndarray) -> np.ndarray:
+        """Regression targets (n, p) for validated queries (n, k)."""
+
+    @abstractmethod
+    def _fitted_arrays(self) -> dict:
+        """The fitted state as named arrays, for model files."""
+
+    @abstractmethod
+    def _restore(self, arrays: dict, info: dict) -> None:
+        """Set the fitted state from what :meth:`_fitted_arrays` (``arrays``) and
+        :meth:`_fitted_info` (``info``) recorded, in one step."""
+
+    def _check_restored(self) -> None:
+        """A restored model must predict targets of its own size, finite, at a query: arrays
+        that disagree with the metadata (or with each other) fail here, not in a user's
+        ``generate``."""
+        expected = self.dim_ * self.dmp_.n_basis + (self.dim_ if self.goal_regressed_ else 0)
+        with np.errstate(all="ignore"):
+            targets = np.asarray(self._probe_targets(np.zeros((1, self.query_dim_))))
+        if (targets.ndim != 2 or targets.shape[1] != expected
+                or not np.all(np.isfinite(targets))):
+            raise TdmpError(f"its arrays predict targets of shape {targets.shape} (finite: "
+                            f"{bool(np.all(np.isfinite(targets)))}), the metadata says "
+                            f"(1, {expected})")
+
+    def _probe_targets(self, probe: np.ndarray) -> np.ndarray:
+        """What :meth:`_check_restored` checks: the targets at ``probe`` (1, k)."""
+        return self._predict_targets(probe)

@@ -1,0 +1,929 @@
+"""A serial kinematic chain read from a URDF, with a conservative sphere model of its links.
+
+Forward kinematics is written once (:meth:`SerialArm._frames`): rotations and translations as
+3 x 3 and 3 lists of entries that are either Python floats (the URDF's constant transforms) or
+arrays / CasADi expressions, composed with products that skip the constant zeros and ones.
+The same code serves numpy, batched over any leading axes, and CasADi, on columns of a
+trajectory. The Jacobian is the geometric one (numpy); tests pin both to Pinocchio.
+
+The collision model is a set of spheres per link, in the link's frame. :func:`fit_link_spheres`
+builds it from the link's collision geometry (STL meshes and boxes) so that every triangle of
+the geometry lies inside one sphere: the union of the spheres contains the link, so a sphere
+clear of an obstacle by ``c`` means the link is too.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..geometry.shapes import NUMPY_OPS, check_obstacles
+from ..util.validation import (
+    MAX_MAGNITUDE,
+    TdmpError,
+    as_float_array,
+    as_number,
+    as_path,
+    check_positive,
+    format_point,
+)
+
+__all__ = ["InverseKinematicsGoal", "SerialArm", "fit_link_spheres", "read_stl"]
+
+#: Bădoiu-Clarkson iterations for each sphere's center (the radius is then the exact
+#: farthest vertex, so the sphere contains its triangles whatever the center).
+_BALL_ITERATIONS = 400
+_KMEANS_ITERATIONS = 30
+#: Fraction of the way back to the initial configuration per inverse-kinematics step, in
+#: the null space of the tip's Jacobian (redundant arms only).
+_NULL_SPACE_PULL = 0.1
+#: Configurations per chunk of the numpy kinematics.
+_CHUNK = 8192
+_DISTANCE_CHUNK = 1024
+
+
+# ----------------------------------------------------------------------------- algebra
+def _const(x) -> bool:
+    return isinstance(x, float)
+
+
+def _mul(a, b):
+    if _const(a) and _const(b):
+        return a * b
+    if _const(a):
+        a, b = b, a
+    if _const(b):
+        if b == 0.0:
+            return 0.0
+        if b == 1.0:
+            return a
+        if b == -1.0:
+            return -a
+    return a * b
+
+
+def _add(a, b):
+    if _const(a) and a == 0.0:
+        return b
+    if _const(b) and b == 0.0:
+        return a
+    return a + b
+
+
+def _dot(row, column):
+    total = 0.0
+    for a, b in zip(row, column):
+        total = _add(total, _mul(a, b))
+    return total
+
+
+def _matmul(r1, r2):
+    return [[_dot(r1[i], [r2[k][j] for k in range(3)]) for j in range(3)] for i in range(3)]
+
+
+def _apply(rotation, vector):
+    return [_dot(rotation[i], vector) for i in range(3)]
+
+
+def _clean(value: float) -> float:
+    """Entries within rounding of 0 or +-1 become exact, so products skip them."""
+    for exact in (0.0, 1.0, -1.0):
+        if abs(value - exact) < 1e-14:
+            return exact
+    return float(value)
+
+
+def rpy_matrix(rpy) -> np.ndarray:
+    """URDF's fixed-axis roll-pitch-yaw: Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = (float(v) for v in rpy)
+    cr, sr, cp, sp, cy, sy = (math.cos(r), math.sin(r), math.cos(p), math.sin(p),
+                              math.cos(y), math.sin(y))
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def _constant_transform(rotation: np.ndarray, translation) -> tuple[list, list]:
+    return ([[_clean(v) for v in row] for row in rotation],
+            [_clean(v) for v in translation])
+
+
+def _axis_rotation(axis: np.ndarray, c, s):
+    """Rodrigues' rotation about a unit ``axis`` (floats) by the angle with cos ``c``, sin
+    ``s`` (arrays or expressions): I + s K + (1 - c) K^2."""
+    x, y, z = (_clean(v) for v in axis)
+    k = [[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]
+    k2 = [[_clean(v) for v in row] for row in (np.outer(axis, axis) - np.eye(3)).tolist()]
+    one_minus_c = 1.0 - c
+    return [[_add(_add(1.0 if i == j else 0.0, _mul(k[i][j], s)), _mul(k2[i][j], one_minus_c))
+             for j in range(3)] for i in range(3)]
+
+
+# ----------------------------------------------------------------------------- URDF
+@dataclass(frozen=True)
+class _Joint:
+    name: str
+    kind: str
+    parent: str
+    child: str
+    rotation: np.ndarray      # origin, (3, 3)
+    translation: np.ndarray   # origin, (3,)
+    axis: np.ndarray          # unit, (3,)
+    lower: float
+    upper: float
+    mimic: bool = False
+
+
+def _vector(element, attribute: str, default: str, where: str) -> np.ndarray:
+    text = element.get(attribute, default) if element is not None else default
+    try:
+        value = np.array([float(v) for v in text.split()], dtype=float)
+    except ValueError:
+        raise TdmpError(f"{where}: {attribute}={text!r} is not three numbers") from None
+    if value.shape != (3,) or not np.all(np.isfinite(value)):
+        raise TdmpError(f"{where}: {attribute}={text!r} is not three finite numbers")
+    if np.max(np.abs(value)) > MAX_MAGNITUDE:
+        raise TdmpError(f"{where}: {attribute}={text!r} is too large (keep values within "
+                        f"{MAX_MAGNITUDE:g})")
+    return value
+
+
+def _origin(element, where: str) -> tuple[np.ndarray, np.ndarray]:
+    origin = element.find("origin")
+    return (rpy_matrix(_vector(origin, "rpy", "0 0 0", where)),
+            _vector(origin, "xyz", "0 0 0", where))
+
+
+def _parse_urdf(path: Path):
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise TdmpError(f"{path}: not a readable URDF ({exc})") from None
+    if root.tag != "robot":
+        raise TdmpError(f"{path}: not a URDF (root element <{root.tag}>, expected <robot>)")
+    joints, names = {}, set()
+    links = [link.get("name") for link in root.findall("link")]
+    if len(set(links)) != len(links):
+        twice = sorted({n for n in links if links.count(n) > 1})
+        raise TdmpError(f"{path}: link names used twice: {twice}")
+    for element in root.findall("joint"):
+        name = element.get("name", "?")
+        where = f"{path}: joint {name!r}"
+        if name in names:
+            raise TdmpError(f"{where}: the name is used twice")
+        names.add(name)
+        kind = element.get("type", "")
+        if kind not in ("revolute", "continuous", "prismatic", "fixed"):
+            raise TdmpError(f"{where}: joint type {kind!r} is not supported (revolute, "
+                            f"continuous, prismatic or fixed)")
+        parent, child = element.find("parent"), element.find("child")
+        if parent is None or child is None:
+            raise TdmpError(f"{where}: needs <parent> and <child>")
+        rotation, translation = _origin(element, where)
+        axis = _vector(element.find("axis"), "xyz", "1 0 0", where)
+        norm = float(np.linalg.norm(axis))
+        if kind != "fixed" and norm < 1e-12:
+            raise TdmpError(f"{where}: the axis is zero")
+        limit = element.find("limit")
+        lower, upper = -np.inf, np.inf
+        if kind in ("revolute", "prismatic"):
+            if limit is None:
+                raise TdmpError(f"{where}: a {kind} joint needs <limit lower= upper=>")
+            if limit.get("lower") is None or limit.get("upper") is None:
+                raise TdmpError(f"{where}: <limit> needs lower= and upper= (URDF's default 0 "
+                                f"for both would lock the joint)")
+            try:
+                lower, upper = float(limit.get("lower")), float(limit.get("upper"))
+            except ValueError:
+                raise TdmpError(f"{where}: the limits are not numbers") from None
+            if not lower <= upper or not (np.isfinite(lower) and np.isfinite(upper)):
+                raise TdmpError(f"{where}: limits [{lower:g}, {upper:g}] are not an interval")
+        mimic = element.find("mimic") is not None
+        if child.get("link") in joints:
+            raise TdmpError(f"{where}: link {child.get('link')!r} already has a parent joint "
+                            f"({joints[child.get('link')].name!r}); a URDF is a tree")
+        joints[child.get("link")] = _Joint(name, kind, parent.get("link"), child.get("link"),
+                                           rotation, translation, axis / max(norm, 1e-300),
+                                           lower, upper, mimic)
+    collisions = {}
+    for link in root.findall("link"):
+        collisions[link.get("name")] = link.findall("collision")
+    return joints, collisions
+
+
+def read_stl(path) -> np.ndarray:
+    """Triangles of an STL file (binary or ASCII): shape (m, 3, 3), m >= 1, finite."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise TdmpError(f"{path}: cannot read the mesh ({exc.strerror or exc})") from None
+    triangles = None
+    if len(data) >= 84:
+        count = struct.unpack_from("<I", data, 80)[0]
+        if len(data) == 84 + 50 * count:
+            records = np.frombuffer(data, dtype=np.dtype([("normal", "<f4", 3),
+                                                          ("vertices", "<f4", (3, 3)),
+                                                          ("attribute", "<u2")]),
+                                    count=count, offset=84)
+            triangles = records["vertices"].astype(float)
+    if triangles is None:
+        text = data.decode("ascii", errors="replace")
+        vertices = [line.split()[1:] for line in text.splitlines()
+                    if line.strip().startswith("vertex")]
+        try:
+            triangles = np.array([[float(v) for v in vertex] for vertex in vertices],
+                                 dtype=float)
+        except ValueError:
+            raise TdmpError(f"{path}: not an STL file (a vertex that is not three "
+                            f"numbers)") from None
+        if not vertices or triangles.ndim != 2 or triangles.shape[1] != 3 or len(triangles) % 3:
+            raise TdmpError(f"{path}: not an STL file")
+        triangles = triangles.reshape(-1, 3, 3)
+    if not len(triangles):
+        raise TdmpError(f"{path}: the mesh has no triangles")
+    if not np.all(np.isfinite(triangles)) or np.max(np.abs(triangles)) > MAX_MAGNITUDE:
+        raise TdmpError(f"{path}: the mesh has coordinates that are not finite or above "
+                        f"{MAX_MAGNITUDE:g}")
+    return triangles
+
+
+def _box_triangles(size: np.ndarray) -> np.ndarray:
+    half = np.asarray(size, dtype=float) / 2
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    corners = corners * half
+    # Any triangulation serves: only the vertices matter for containment in a sphere.
+    faces = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1),
+             (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
+    return corners[np.array(faces)]
+
+
+def _collision_triangles(elements, link: str, path: Path, package_dirs) -> np.ndarray:
+    """The link's collision geometry as triangles in the link's frame."""
+    parts = []
+    for element in elements:
+        where = f"{path}: link {link!r} collision"
+        rotation, translation = _origin(element, where)
+        geometry = element.find("geometry")
+        shape = list(geometry)[0] if geometry is not None and len(geometry) else None
+        if shape is None:
+            raise TdmpError(f"{where}: no geometry")
+        if shape.tag == "mesh":
+            scale = _vector(shape, "scale", "1 1 1", where)
+            if not shape.get("filename"):
+                raise TdmpError(f"{where}: <mesh> without a filename")
+            triangles = read_stl(_resolve(shape.get("filename"), path, package_dirs)) * scale
+            if np.max(np.abs(triangles)) > MAX_MAGNITUDE:
+                raise TdmpError(f"{where}: the scaled mesh is too large (coordinates above "
+                                f"{MAX_MAGNITUDE:g})")
+        elif shape.tag == "box":
+            if shape.get("size") is None:
+                raise TdmpError(f"{where}: <box> without a size")
+            triangles = _box_triangles(_vector(shape, "size", "0 0 0", where))
+        else:
+            raise TdmpError(f"{where}: <{shape.tag}> is not supported (meshes and boxes)")
+        parts.append(triangles @ rotation.T + translation)
+    return np.concatenate(parts) if parts else np.empty((0, 3, 3))
+
+
+def _resolve(filename: str, urdf: Path, package_dirs) -> Path:
+    if filename.startswith("package://"):
+        relative = filename[len("package://"):]
+        for base in package_dirs:
+            candidate = Path(base) / relative
+            if candidate.is_file():
+                return candidate
+        raise TdmpError(f"{urdf}: mesh {filename} not found under {list(map(str, package_dirs))}")
+    candidate = Path(filename.removeprefix("file://"))
+    candidate = candidate if candidate.is_absolute() else urdf.parent / candidate
+    if not candidate.is_file():
+        raise TdmpError(f"{urdf}: mesh {filename} not found (or not a file)")
+    return candidate
+
+
+# ----------------------------------------------------------------------------- spheres
+def subdivide(triangles, max_edge: float) -> np.ndarray:
+    """Split triangles at the midpoint of their longest edge until no edge exceeds
+    ``max_edge``: the pieces cover exactly the same surface."""
+    triangles = np.asarray(triangles, dtype=float)
+    done = []
+    while len(triangles):
+        edges = np.linalg.norm(triangles - np.roll(triangles, -1, axis=1), axis=2)  # (m, 3)
+        small = edges.max(axis=1) <= max_edge
+        done.append(triangles[small])
+        big, edges = triangles[~small], edges[~small]
+        longest = np.argmax(edges, axis=1)                 # edge i joins vertex i and i+1
+        index = np.arange(len(big))
+        a = big[index, longest]
+        b = big[index, (longest + 1) % 3]
+        c = big[index, (longest + 2) % 3]
+        middle = (a + b) / 2
+        triangles = np.concatenate([np.stack([a, middle, c], axis=1),
+                                    np.stack([middle, b, c], axis=1)])
+    return np.concatenate(done)
+
+
+def fit_link_spheres(triangles, n_spheres: int) -> tuple[np.ndarray, np.ndarray]:
+    """Spheres whose union contains every triangle: the triangles clustered into
+    ``n_spheres`` groups by their centroids (k-means from a farthest-point start, so the
+    result is deterministic), each sphere the (near-)smallest ball around its group's
+    vertices, enlarged to the farthest one.
+
+    Returns
+    -------
+    centers : ndarray, shape (m, 3)
+    radii : ndarray, shape (m,)
+        ``m <= n_spheres`` (empty groups are dropped).
+    """
+    triangles = np.asarray(triangles, dtype=float)
+    # Small pieces, so that a cluster's ball need not reach along a long sliver.
+    span = np.ptp(triangles.reshape(-1, 3), axis=0).max()
+    triangles = subdivide(triangles, span / (4 * max(1, int(n_spheres))))
+    centroids = triangles.mean(axis=1)
+    n_spheres = max(1, min(int(n_spheres), len(centroids)))
+    seeds = [int(np.argmax(np.linalg.norm(centroids - centroids.mean(axis=0), axis=1)))]
+    nearest = np.linalg.norm(centroids - centroids[seeds[0]], axis=1)
+    while len(seeds) < n_spheres:
+        seeds.append(int(np.argmax(nearest)))
+        nearest = np.minimum(nearest, np.linalg.norm(centroids - centroids[seeds[-1]], axis=1))
+    means = centroids[seeds]
+    for _ in range(_KMEANS_ITERATIONS):
+        group = np.argmin(np.linalg.norm(centroids[:, None] - means[None], axis=2), axis=1)
+        means = np.array([centroids[group == k].mean(axis=0) if np.any(group == k)
+                          else means[k] for k in range(n_spheres)])
+    centers, radii = [], []
+    for k in range(n_spheres):
+        points = triangles[group == k].reshape(-1, 3)
+        if not len(points):
+            continue
+        center = points.mean(axis=0)
+        for i in range(_BALL_ITERATIONS):
+            far = points[np.argmax(np.linalg.norm(points - center, axis=1))]
+            center = center + (far - center) / (i + 2)
+        centers.append(center)
+        radii.append(float(np.max(np.linalg.norm(points - center, axis=1))) * (1 + 1e-9))
+    return np.array(centers), np.array(radii)
+
+
+def _spheres_per_link(triangles: np.ndarray, width: float) -> int:
+    """Two spheres per width of the link's length (at least 1): each sphere then covers a
+    slab half as long as the link is wide, within about 12 % of the width's half."""
+    vertices = triangles.reshape(-1, 3)
+    centered = vertices - vertices.mean(axis=0)
+    spans = np.ptp(centered @ np.linalg.svd(centered, full_matrices=False)[2].T, axis=0)
+    return max(1, int(round(2 * spans[0] / max(spans[1], width, 1e-12))))
+
+
+# ----------------------------------------------------------------------------- the arm
+@dataclass(frozen=True, eq=False)
+class SerialArm:
+    """A kinematic chain: joints from a base link to a tip link, and collision spheres.
+
+    Build one with :meth:`from_urdf`. The DMP runs in the arm's joint space (the joints in
+    the chain's order, base to tip); :meth:`forward` is the tip's position, the task-space
+    path; obstacles are measured against every collision sphere.
+
+    Attributes
+    ----------
+    joint_names : tuple of str
+    lower, upper : ndarray, shape (n,)
+        Joint limits from the URDF (+-inf for continuous joints).
+    sphere_links : tuple of str
+        The link of each collision sphere.
+    sphere_centers : ndarray, shape (S, 3)
+        In the frame of their link's nearest chain frame.
+    sphere_radii : ndarray, shape (S,)
+    home : ndarray, shape (n,)
+        A reference configuration (the start of inverse kinematics by default).
+    """
+
+    name: str
+    joint_names: tuple
+    base_link: str
+    tip_link: str
+    _steps: tuple = field(repr=False)           # (constant R, constant p, joint or None)
+    _sphere_frames: tuple = field(repr=False)   # chain frame index of each sphere
+    sphere_links: tuple = field(repr=False)
+    sphere_centers: np.ndarray = field(repr=False)
+    sphere_radii: np.ndarray = field(repr=False)
+    lower: np.ndarray = field(repr=False)
+    upper: np.ndarray = field(repr=False)
+    home: np.ndarray = field(repr=False)
+    #: Where the arm was read from (for the mesh check, :mod:`tdmp.robots.mesh_check`).
+    urdf: Path | None = field(default=None, repr=False)
+    package_dirs: tuple = field(default=(), repr=False)
+    frozen: dict = field(default_factory=dict, repr=False)
+    #: Sharpness (1/m) of the smooth minimum over spheres that the solvers constrain
+    #: (:mod:`tdmp.problem.constraints`): below the spheres' smallest distance by at most
+    #: log(S) / 300 (1 cm for the Panda's 20 spheres), about 2 mm where two spheres are
+    #: equally near.
+    softmin_sharpness: float = 300.0
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_urdf(cls, path, base_link: str, tip_link: str, *, package_dirs=(),
+                  frozen: dict | None = None, home=None, sphere_width: float = 0.0,
+                  max_spheres: int | None = None,
+                  spheres_per_link: dict | None = None) -> SerialArm:
+        """Read the chain from ``base_link`` to ``tip_link`` and fit its sphere model.
+
+        Parameters
+        ----------
+        path : str or Path
+            The URDF.
+        base_link, tip_link : str
+        package_dirs : sequence of paths
+            Where ``package://`` mesh names are looked up.
+        frozen : dict, optional
+            Joint name -> fixed value for movable joints off the chain (grippers). Links
+            that hang off the chain through fixed or frozen joints join their chain link's
+            collision model. Default: 0 (clipped into the joint's limits).
+        home : array_like, optional
+            Reference configuration (default: the middle of the limits, 0 for continuous
+            joints).
+        sphere_width : float
+            Smallest sphere diameter considered when choosing how many spheres a link gets.
+        max_spheres : int, optional
+            Cap on spheres per link (default 8).
+        spheres_per_link : dict, optional
+            Link name -> its number of spheres, overriding the rule and the cap.
+        """
+        path = as_path(path, "SerialArm URDF")
+        for name, value in (("base_link", base_link), ("tip_link", tip_link)):
+            if not isinstance(value, str):
+                raise TdmpError(f"SerialArm {name}: expected a link name, got {value!r}")
+        if isinstance(package_dirs, (str, Path)):
+            package_dirs = [package_dirs]
+        package_dirs = [as_path(d, "SerialArm package_dirs") for d in (package_dirs or ())]
+        sphere_width = check_positive(sphere_width, "SerialArm sphere_width", allow_zero=True)
+        max_spheres = (8 if max_spheres is None else
+                       check_positive(max_spheres, "SerialArm max_spheres", integer=True))
+        if spheres_per_link is not None and not isinstance(spheres_per_link, dict):
+            raise TdmpError(f"SerialArm spheres_per_link: expected a dict of link name -> "
+                            f"count, got {type(spheres_per_link).__name__}")
+        spheres_per_link = {name: check_positive(count, f"SerialArm spheres_per_link[{name!r}]",
+                                                 integer=True)
+                            for name, count in (spheres_per_link or {}).items()}
+        if frozen is not None and not isinstance(frozen, dict):
+            raise TdmpError(f"SerialArm frozen: expected a dict of joint name -> value, got "
+                            f"{type(frozen).__name__}")
+        frozen = {name: as_number(value, f"SerialArm frozen[{name!r}]")
+                  for name, value in (frozen or {}).items()}
+        joints, collisions = _parse_urdf(path)
+        chain = []
+        link = tip_link
+        while link != base_link:
+            if link not in joints:
+                raise TdmpError(f"{path}: no chain from {base_link!r} to {tip_link!r} (link "
+                                f"{link!r} has no parent joint)")
+            if len(chain) > len(joints):
+                raise TdmpError(f"{path}: the joints from {tip_link!r} towards the base "
+                                f"form a loop (a URDF is a tree)")
+            chain.append(joints[link])
+            link = joints[link].parent
+        chain.reverse()
+        links = [base_link] + [j.child for j in chain]
+        steps, names, lower, upper = [], [], [], []
+        for joint in chain:
+            movable = joint.kind != "fixed"
+            if joint.mimic:
+                raise TdmpError(f"{path}: joint {joint.name!r} of the chain mimics another "
+                                f"joint; coupled joints are not supported")
+            if joint.name in frozen:
+                raise TdmpError(f"{path}: frozen names {joint.name!r}, a joint of the chain "
+                                f"from {base_link!r} to {tip_link!r} (it is a DMP dimension)")
+            steps.append((*_constant_transform(joint.rotation, joint.translation),
+                          joint if movable else None))
+            if movable:
+                names.append(joint.name)
+                lower.append(joint.lower)
+                upper.append(joint.upper)
+        if not names:
+            raise TdmpError(f"{path}: the chain from {base_link!r} to {tip_link!r} has no "
+                            f"movable joint")
+
+        # Every link with collision geometry, attached to its nearest chain link.
+        sphere_frames, sphere_links, centers, radii = [], [], [], []
+        for link_name, elements in collisions.items():
+            if not elements:
+                continue
+            transform = np.eye(4)
+            current = link_name
+            hops = 0
+            while current not in links:
+                joint = joints.get(current)
+                hops += 1
+                if joint is None or hops > len(joints):
+                    transform = None   # not below the chain (above the base, or a loop)
+                    break
+                local = np.eye(4)
+                local[:3, :3], local[:3, 3] = joint.rotation, joint.translation
+                if joint.kind != "fixed":
+                    value = frozen.get(joint.name, float(np.clip(0.0, joint.lower,
+                                                                 joint.upper)))
+                    if not joint.lower <= value <= joint.upper:
+                        raise TdmpError(f"{path}: frozen {joint.name!r} = {value:g} is beyond "
+                                        f"its limits [{joint.lower:g}, {joint.upper:g}]")
+                    motion = np.eye(4)
+                    if joint.kind == "prismatic":
+                        motion[:3, 3] = joint.axis * value
+                    else:
+                        motion[:3, :3] = _rodrigues(joint.axis, value)
+                    local = local @ motion
+                transform = local @ transform
+                current = joint.parent
+            if transform is None:
+                continue   # not connected to the chain (above the base)
+            triangles = _collision_triangles(elements, link_name, path, package_dirs)
+            triangles = triangles @ transform[:3, :3].T + transform[:3, 3]
+            n = min(_spheres_per_link(triangles, sphere_width), max_spheres)
+            c, r = fit_link_spheres(triangles, spheres_per_link.get(link_name, n))
+            frame = links.index(current)
+            sphere_frames += [frame] * len(r)
+            sphere_links += [link_name] * len(r)
+            centers.append(c)
+            radii.append(r)
+        unknown = set(frozen) - {j.name for j in joints.values()}
+        if unknown:
+            raise TdmpError(f"{path}: frozen names joints the URDF does not have: "
+                            f"{sorted(unknown)}")
+        lower, upper = np.array(lower), np.array(upper)
+        bounded = np.isfinite(lower) & np.isfinite(upper)
+        if home is None:
+            home = np.where(bounded, (np.where(bounded, lower, 0) + np.where(bounded, upper, 0))
+                            / 2, 0.0)
+        home = as_float_array(home, "SerialArm home", shape=(len(names),))
+        outside = (home < lower) | (home > upper)
+        if np.any(outside):
+            j = int(np.argmax(outside))
+            raise TdmpError(f"SerialArm home: {names[j]} = {home[j]:g} is beyond its limits "
+                            f"[{lower[j]:g}, {upper[j]:g}]")
+        return cls(name=path.stem, joint_names=tuple(names), base_link=base_link,
+                   tip_link=tip_link, _steps=tuple(steps), _sphere_frames=tuple(sphere_frames),
+                   sphere_links=tuple(sphere_links),
+                   sphere_centers=np.concatenate(centers) if centers else np.zeros((0, 3)),
+                   sphere_radii=np.concatenate(radii) if radii else np.zeros(0),
+                   lower=lower, upper=upper, home=home, urdf=path,
+                   package_dirs=tuple(package_dirs), frozen=dict(frozen))
+
+    def __getstate__(self):
+        # The cached CasADi function is rebuilt on demand, not pickled.
+        return {k: v for k, v in self.__dict__.items() if k != "_tip_cache"}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def workspace_dim(self) -> int:
+        return 3
+
+    @property
+    def n_spheres(self) -> int:
+        return len(self.sphere_radii)
+
+    # ------------------------------------------------------------------ kinematics
+    def _frames(self, joints, cos, sin) -> list[tuple[list, list]]:
+        """Rotation and position of every chain frame (base first) from per-joint values
+        (arrays or expressions); entries may be Python floats."""
+        rotation = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+        position = [0.0, 0.0, 0.0]
+        frames = [(rotation, position)]
+        index = 0
+        for constant_r, constant_p, joint in self._steps:
+            position = [_add(a, b) for a, b in zip(_apply(rotation, constant_p), position)]
+            rotation = _matmul(rotation, constant_r)
+            if joint is not None:
+                value = joints[index]
+                index += 1
+                if joint.kind == "prismatic":
+                    offset = [_mul(float(a), value) for a in joint.axis]
+                    position = [_add(a, b) for a, b in zip(_apply(rotation, offset), position)]
+                else:
+                    rotation = _matmul(rotation, _axis_rotation(joint.axis, cos(value),
+                                                                sin(value)))
+            frames.append((rotation, position))
+        return frames
+
+    def _sphere_points(self, frames, members=None) -> list[list]:
+        points = []
+        members = range(self.n_spheres) if members is None else members
+        for s in members:
+            frame, center = self._sphere_frames[s], self.sphere_centers[s]
+            rotation, position = frames[frame]
+            local = [float(v) for v in center]
+            points.append([_add(a, b) for a, b in zip(_apply(rotation, local), position)])
+        return points
+
+    def _joints(self, q) -> np.ndarray:
+        q = as_float_array(q, "joint angles")
+        if q.ndim < 1 or q.shape[-1] != self.n_joints:
+            raise TdmpError(f"joint angles: expected shape (..., {self.n_joints}), got {q.shape}")
+        return q
+
+    @staticmethod
+    def _stack(entries, shape) -> np.ndarray:
+        return np.stack([np.broadcast_to(np.asarray(e, dtype=float), shape) for e in entries],
+                        axis=-1)
+
+    def forward(self, q) -> np.ndarray:
+        """Tip positions for joint values ``q`` of shape (..., n_joints): (..., 3)."""
+        q = self._joints(q)
+        frames = self._frames(np.moveaxis(q, -1, 0), np.cos, np.sin)
+        return self._stack(frames[-1][1], q.shape[:-1])
+
+    def frames(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Rotations (..., F, 3, 3) and positions (..., F, 3) of the chain frames."""
+        q = self._joints(q)
+        frames = self._frames(np.moveaxis(q, -1, 0), np.cos, np.sin)
+        shape = q.shape[:-1]
+        rotations = np.stack([np.stack([self._stack(row, shape) for row in r], axis=-2)
+                              for r, _ in frames], axis=-3)
+        positions = np.stack([self._stack(p, shape) for _, p in frames], axis=-2)
+        return rotations, positions
+
+    def sphere_positions(self, q) -> np.ndarray:
+        """World centers of the collision spheres: (..., S, 3)."""
+        q = self._joints(q)
+        flat = q.reshape(-1, self.n_joints)
+        out = np.empty((len(flat), self.n_spheres, 3))
+        for start in range(0, len(flat), _CHUNK):
+            coords = self._sphere_coordinates(flat[start:start + _CHUNK])
+            out[start:start + _CHUNK] = np.stack(coords, axis=-1).swapaxes(0, 1)
+        return out.reshape(q.shape[:-1] + (self.n_spheres, 3))
+
+    def clearance(self, q, obstacles) -> np.ndarray:
+        """Signed distance of the whole arm (every sphere) to the nearest obstacle, per
+        configuration: shape ``q.shape[:-1]`` (+inf without obstacles).
+
+        The sphere centers are never stored for all configurations: chunk by chunk, they
+        go straight into the obstacles' distance (:mod:`tdmp.geometry`). (Two threads over
+        the chunks were slower: the operations are too short to hide the GIL.) 10,000
+        movements of 200 samples: docs/benchmarks.md."""
+        q = self._joints(q)
+        obstacles = check_obstacles(obstacles, 3)
+        flat = q.reshape(-1, self.n_joints)
+        out = np.full(len(flat), np.inf)
+        if not len(obstacles) or not self.n_spheres:
+            return out.reshape(q.shape[:-1])
+        # Spheres before the first movable joint (the base's) stand still: their distance
+        # is one number, computed once.
+        moves = self._movable_before()[np.asarray(self._sphere_frames, dtype=int)].any(axis=1)
+        if not np.all(moves):
+            still = self.sphere_positions(self.home)[~moves]
+            out[:] = min(float(np.min(o.signed_distance(still) - self.sphere_radii[~moves]))
+                         for o in obstacles)
+        moving = np.flatnonzero(moves)
+        if not moving.size:
+            return out.reshape(q.shape[:-1])
+        radii = self.sphere_radii[moving][:, None]
+
+        def chunk(start: int) -> None:
+            coords = self._sphere_coordinates(flat[start:start + _CHUNK], moving)  # 3 x (S', m)
+            # The distances in smaller blocks than the kinematics: (S, m) arrays of the full
+            # chunk fell out of the cache (measured 2x slower).
+            for low in range(0, coords[0].shape[1], _DISTANCE_CHUNK):
+                block = [c[:, low:low + _DISTANCE_CHUNK] for c in coords]
+                best = out[start + low:start + low + _DISTANCE_CHUNK]
+                for obstacle in obstacles:
+                    distance = obstacle._distance(block, NUMPY_OPS)
+                    distance -= radii
+                    np.minimum(best, distance.min(axis=0), out=best)
+
+        for start in range(0, len(flat), _CHUNK):
+            chunk(start)
+        return out.reshape(q.shape[:-1])
+
+    def _sphere_coordinates(self, q: np.ndarray, members=None) -> list[np.ndarray]:
+        """x, y and z of every sphere center, each (S, m), for configurations (m, n).
+
+        Elementwise, with the URDF's constants folded in, on chunks small enough for the
+        cache (``_CHUNK``): on millions of configurations at once the same code was
+        memory-bound, and stacked rotations times the spheres by matrix products were
+        slower than this (the products are 3 x 3)."""
+        frames = self._frames(list(q.T), np.cos, np.sin)
+        members = range(self.n_spheres) if members is None else members
+        coords = [np.empty((len(members), len(q))) for _ in range(3)]
+        for row, point in enumerate(self._sphere_points(frames, members)):
+            for i in range(3):
+                coords[i][row] = point[i]
+        return coords
+
+    def forward_casadi(self, q):
+        """Tip (x, y, z) of a CasADi matrix ``q`` of shape (T, n_joints), as columns."""
+        import casadi as ca
+
+        frames = self._frames(self._columns(q), ca.cos, ca.sin)
+        return tuple(self._expression(v, q) for v in frames[-1][1])
+
+    def sphere_positions_casadi(self, q) -> list[tuple]:
+        """Sphere centers of a CasADi matrix ``q`` (T, n_joints): per sphere, (x, y, z)."""
+        import casadi as ca
+
+        frames = self._frames(self._columns(q), ca.cos, ca.sin)
+        return [tuple(self._expression(v, q) for v in point)
+                for point in self._sphere_points(frames)]
+
+    def _columns(self, q):
+        if len(getattr(q, "shape", ())) != 2 or q.shape[1] != self.n_joints:
+            raise TdmpError(f"joint angles: expected {self.n_joints} columns, got {q.shape}")
+        return [q[:, k] for k in range(self.n_joints)]
+
+    @staticmethod
+    def _expression(value, q):
+        import casadi as ca
+
+        return ca.DM.ones(q.shape[0], 1) * value if _const(value) else value
+
+    def _axes_and_origins(self, q):
+        """World axis (..., n, 3) and origin (..., n, 3) of every movable joint."""
+        rotations, positions = self.frames(q)
+        axes, origins, frame = [], [], 0
+        for _, _, joint in self._steps:
+            frame += 1
+            if joint is None:
+                continue
+            # The joint's motion leaves its axis fixed in the child frame, and its origin.
+            axes.append(rotations[..., frame, :, :] @ joint.axis)
+            origins.append(positions[..., frame, :])
+        return np.stack(axes, axis=-2), np.stack(origins, axis=-2), rotations, positions
+
+    def _movable_before(self) -> np.ndarray:
+        """(F, n) mask: movable joint j moves chain frame f."""
+        mask, count = [np.zeros(self.n_joints, bool)], 0
+        for _, _, joint in self._steps:
+            row = mask[-1].copy()
+            if joint is not None:
+                row[count] = True
+                count += 1
+            mask.append(row)
+        return np.array(mask)
+
+    def _point_jacobian(self, points, frames_of_points, axes, origins) -> np.ndarray:
+        """d(points)/dq for points (..., P, 3) fixed in chain frames: (..., P, 3, n)."""
+        kinds = np.array([j.kind == "prismatic" for *_, j in self._steps if j is not None])
+        arm = points[..., :, None, :] - origins[..., None, :, :]          # (..., P, n, 3)
+        columns = np.cross(np.broadcast_to(axes[..., None, :, :], arm.shape), arm)
+        columns = np.where(kinds[:, None], np.broadcast_to(axes[..., None, :, :], arm.shape),
+                           columns)
+        mask = self._movable_before()[np.asarray(frames_of_points, dtype=int)]  # (P, n)
+        return np.swapaxes(columns * mask[..., None], -1, -2)
+
+    def jacobian(self, q) -> np.ndarray:
+        """d(tip)/dq: shape (..., 3, n_joints)."""
+        q = self._joints(q)
+        axes, origins, _, positions = self._axes_and_origins(q)
+        tip = positions[..., -1:, :]
+        return self._point_jacobian(tip, [len(self._steps)], axes, origins)[..., 0, :, :]
+
+    def sphere_jacobian(self, q) -> np.ndarray:
+        """d(sphere centers)/dq: shape (..., S, 3, n_joints)."""
+        q = self._joints(q)
+        axes, origins, rotations, positions = self._axes_and_origins(q)
+        # The centers from the same frames (not a second pass of the kinematics).
+        frames = np.asarray(self._sphere_frames, dtype=int)
+        centers = (np.einsum("...sij,sj->...si", rotations[..., frames, :, :],
+                             self.sphere_centers) + positions[..., frames, :])
+        return self._point_jacobian(centers, self._sphere_frames, axes, origins)
+
+    # -------------------------------------------- the task-space interface (tdmp.problem.constraints)
+    @property
+    def collision_radii(self) -> np.ndarray:
+        return self.sphere_radii
+
+    def collision_points(self, q) -> np.ndarray:
+        """(..., S, 3): the sphere centers."""
+        return self.sphere_positions(q)
+
+    def collision_jacobian(self, q) -> np.ndarray:
+        """(..., S, 3, n_joints)."""
+        return self.sphere_jacobian(q)
+
+    def collision_points_casadi(self, q) -> list[tuple]:
+        return self.sphere_positions_casadi(q)
+
+    # ------------------------------------------------------------------ inverse
+    def _tip_function(self):
+        """CasADi function q (n,) -> (tip (3,), d tip / dq (3, n)), built once per arm: the
+        iterations of inverse kinematics on one or a few targets are dominated by Python's
+        overhead in the numpy kinematics, which this function does not have."""
+        cached = self.__dict__.get("_tip_cache")
+        if cached is None:
+            import casadi as ca
+
+            q = ca.SX.sym("q", 1, self.n_joints)
+            tip = ca.vertcat(*self.forward_casadi(q))
+            cached = ca.Function("tip", [q.T], [tip, ca.jacobian(tip, q)])
+            object.__setattr__(self, "_tip_cache", cached)
+        return cached
+
+    def inverse(self, points, *, initial=None, tolerance: float = 1e-9,
+                max_iterations: int = 200) -> np.ndarray:
+        """Joint values within the limits that put the tip at ``points`` (shape (..., 3)).
+
+        Gauss-Newton from ``initial`` (default :attr:`home`, clipped into the limits), each
+        step projected into the joint limits; the redundancy is resolved by staying near ``initial``
+        (a null-space pull), so neighbouring targets get neighbouring configurations.
+
+        Raises
+        ------
+        TdmpError
+            If some point is not reached within ``tolerance`` (out of reach, or blocked by
+            the limits).
+        """
+        points = as_float_array(points, "points")
+        if points.ndim < 1 or points.shape[-1] != 3:
+            raise TdmpError(f"points: expected shape (..., 3), got {points.shape}")
+        tolerance = check_positive(tolerance, "inverse tolerance")
+        max_iterations = check_positive(max_iterations, "inverse max_iterations", integer=True)
+        initial = self.home if initial is None else self._joints(initial)
+        try:
+            q0 = np.broadcast_to(initial, points.shape[:-1] + (self.n_joints,))
+        except ValueError:
+            raise TdmpError(f"inverse: initial of shape {initial.shape} does not match points "
+                            f"of shape {points.shape}") from None
+        # A start beyond the limits is moved into them first: the result must lie within.
+        q0 = np.clip(q0, self.lower, self.upper)
+        if points.size == 0:
+            return q0.copy()
+        q = q0.copy()
+        flat_q = q.reshape(-1, self.n_joints)
+        tip_and_jacobian = self._tip_function().map(len(flat_q))
+        for _ in range(max_iterations):
+            tip, jac = tip_and_jacobian(flat_q.T)
+            tip = np.asarray(tip).T.reshape(q.shape[:-1] + (3,))
+            jac = np.asarray(jac).reshape(3, len(flat_q), self.n_joints).transpose(1, 0, 2)
+            jac = jac.reshape(q.shape[:-1] + (3, self.n_joints))
+            error = points - tip
+            if np.max(np.abs(error), initial=0.0) < tolerance:
+                return q
+            # Gauss-Newton through the pseudo-inverse (singular values below 1e-6 of the
+            # largest dropped), plus a pull towards ``initial`` in its exact null space.
+            pinv = np.linalg.pinv(jac, rcond=1e-6)
+            step = (pinv @ error[..., None])[..., 0]
+            null = np.eye(self.n_joints) - pinv @ jac
+            step = step + _NULL_SPACE_PULL * (null @ (q0 - q)[..., None])[..., 0]
+            # Long steps far from the target are cut to 0.5 rad: the linearisation holds.
+            longest = np.max(np.abs(step), axis=-1, keepdims=True)
+            step = step * np.minimum(1.0, 0.5 / np.maximum(longest, 1e-300))
+            q = np.clip(q + step, self.lower, self.upper)
+            flat_q = q.reshape(-1, self.n_joints)
+        worst = np.unravel_index(int(np.argmax(np.abs(error).max(axis=-1))),
+                                 error.shape[:-1]) if error.ndim > 1 else ()
+        raise TdmpError(f"inverse kinematics: the tip did not reach "
+                        f"{format_point(points[worst])} within {tolerance:g} in "
+                        f"{max_iterations} iterations (error {np.abs(error).max():.3g}); is it "
+                        f"out of reach or beyond the joint limits?")
+
+
+def _rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
+
+
+class InverseKinematicsGoal:
+    """A task's joint-space goal from a task-space target: ``q -> arm.inverse(target(q))``.
+
+    Use it as ``tdmp.Task(goal=InverseKinematicsGoal(arm, target), ...)``. Each query's
+    solution is kept: the fit and its verification ask for the goals of the same thousands of
+    queries again and again, and one solve takes milliseconds. Picklable when ``target`` is
+    (a module-level function).
+
+    Parameters
+    ----------
+    arm : SerialArm
+    target : callable
+        ``target(q)`` -> the tip's 3-D position at query ``q``.
+    initial : array_like, optional
+        Where every solve starts (default ``arm.home``): the same start for every query, so
+        neighbouring targets get neighbouring configurations.
+    """
+
+    def __init__(self, arm: SerialArm, target, initial=None):
+        if not isinstance(arm, SerialArm):
+            raise TdmpError(f"InverseKinematicsGoal: expected a tdmp.SerialArm, got "
+                            f"{type(arm).__name__}")
+        if not callable(target):
+            raise TdmpError("InverseKinematicsGoal target: expected a function of the query")
+        self.arm, self.target = arm, target
+        self.initial = arm.home if initial is None else arm._joints(initial)
+        self._solved: dict[tuple, np.ndarray] = {}
+
+    def __call__(self, q) -> np.ndarray:
+        key = tuple(float(v) for v in np.ravel(q))
+        if key not in self._solved:
+            from ..util.validation import call_user_function
+
+            point = call_user_function(self.target, np.asarray(q, dtype=float),
+                                       "InverseKinematicsGoal target")
+            self._solved[key] = self.arm.inverse(point, initial=self.initial)
+        return self._solved[key].copy()

@@ -1,0 +1,5 @@
+"""Model switching (Algorithm 1): EM over local models.
+
+:mod:`.em` (the E-step's likelihoods and responsibilities, eqs. 21-27, and the EM loop) and
+:mod:`.model_switching` (:class:`ModelSwitching`, the estimator).
+"""

@@ -1,0 +1,847 @@
+"""Model switching: Algorithm 1 in full (refinement, EM over local models, task models).
+
+:class:`ModelSwitching` (``tdmp fit --method switching``):
+
+1. **Refinement** (step 1): every demonstration's weights are refined for the task cost under
+   the clearance constraints (:class:`tdmp.QPRefinement` by default, PI2, PI^BB or
+   PI^BB-CMA as options), once before the EM loop or, with ``refine_in_loop``, again after
+   every EM round with eq. 28's pull towards the sample's current model prediction.
+2. **Initial models**: training queries are linked to their nearest neighbours (in queries
+   normalised by ``query_bounds``); a link is kept if the two samples' movements pass every
+   obstacle on the same side (:func:`tdmp.task.strategy.passing_sides`), and no link is kept
+   for a movement through an obstacle. The connected components are the initial models (one
+   model when every link holds, as in the paper; a singular point splits the samples into
+   the two sides). Components smaller than ``num_min`` start in D.
+3. **EM** (step 2, :func:`tdmp.switching.em.run_em`): the M-step fits each model (``m_step="task"``,
+   the default: a :class:`tdmp.TaskOrientedRegression`, eq. 18, over the box of the model's
+   samples (:meth:`ModelSwitching._member_box`; a model alone: its cell, the whole domain)
+   with LWR's kernels fixed; ``m_step="lwr"``: RBF-LWR, eq. 26); the E-step scores sample
+   j under model m by eq. 23: the imitation
+   error of the LWR of m's samples (over the whole domain), leave-one-out (closed form) if j
+   is in m and inside the range of m's other queries, plain otherwise (a left-out edge sample
+   would be an extrapolation), and the task cost and clearance of the movement the model
+   generates at q_j, with the cost normalised as
+
+       c = alpha ||w - w_hat||^2 / s_w + beta max(0, R(w_gen) - R(w)) + kappa v / L,
+
+   s_w the demonstrations' weight spread, R the task cost normalised to the demonstrations
+   (R = 1 on average), v the clearance violation of the generated movement, L the mean path
+   length and kappa = 100 (a violation of 1 % of the path costs as much as an error the size
+   of the demonstrations' spread). Then c = 1 is "as bad as using another demonstration", and
+   sigma = 0.5 in eq. 22 puts p = exp(-c^2 / 2 sigma^2) at 0.14 there. New models are made
+   only of unsorted samples linked in step 2's graph that predict each other.
+4. **Task models**: each final model is a :class:`tdmp.TaskOrientedRegression` (eq. 18) on its
+   samples over its cell (:meth:`ModelSwitching._cells`: the box of the grid queries whose
+   nearest training query, in the movements' own query metric, belongs to the model, widened
+   by one grid step), the last EM round's fit where that box is its cell; models are fitted
+   again with the whole task strategy only where the domain-wide check needs it
+   (:meth:`ModelSwitching._fit_task_models`).
+
+Prediction (``model_index``): among the models the prior of eq. 24 allows at the query, the
+one whose own prediction keeps the clearance with the lowest task cost R; if none allowed
+does, any model that does; otherwise the one with the largest clearance. The whole domain is
+checked on a dense grid after fitting (``verified_min_clearance_``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from ..problem.cost import task_cost_values
+from ..problem.definition import Demonstrations, Problem
+from ..refine.cost import cost_normalisation
+from ..refine.demonstrations import REFINERS, make_refiner, refine_demonstrations
+from ..regression.base import Generalizer
+from ..regression.rbf import RBFRegression
+from ..task.regression import TaskOrientedRegression
+from ..task.strategy import passing_sides
+from ..util.choices import TIE_TOLERANCE, nearest
+from ..util.grid import query_grid
+from ..util.validation import (
+    TdmpError,
+    as_float_array,
+    check_flag,
+    check_fraction,
+    check_positive,
+    check_seed,
+    format_point,
+)
+from .em import EMResult, likelihood, local_support_prior, run_em
+
+__all__ = ["ModelSwitching"]
+
+#: Weight of the clearance violation (per unit of mean path length) in the E-step cost.
+VIOLATION_WEIGHT = 100.0
+
+
+def _same_sides(first: tuple, second: tuple) -> bool:
+    """Whether two movements pass every obstacle on the same side (``None``: no side to
+    take, agrees with either; :func:`tdmp.task.strategy.passing_sides`)."""
+    return all(a == b or a is None or b is None for a, b in zip(first, second))
+
+
+def _fit_stats(**extra) -> dict:
+    """Zeroed counters of the task fits of one EM round (or of the final models)."""
+    return dict.fromkeys(("fits", "reused", "nlp_solves", "qp_solves", "ipopt_iterations"),
+                         0) | {"fit_seconds": 0.0} | extra
+
+
+_HISTORY_COUNTS = ("models", "nlp_solves", "qp_solves", "ipopt_iterations", "fits", "reused",
+                   "lwr_fallbacks")
+
+
+def _checked_history(history) -> list[dict]:
+    """``em_history`` as read from a model file: a list of rounds with numeric counts."""
+    if not isinstance(history, list) or not all(isinstance(r, dict) for r in history):
+        raise TdmpError("em_history is not a list of rounds")
+    for i, entry in enumerate(history):
+        for key in _HISTORY_COUNTS:
+            if key in entry and (type(entry[key]) is not int or entry[key] < 0):
+                raise TdmpError(f"em_history round {i}: {key} is not a count")
+        for key in ("seconds", "fit_seconds"):
+            if key in entry and (isinstance(entry[key], bool)
+                                 or not isinstance(entry[key], (int, float))):
+                raise TdmpError(f"em_history round {i}: {key} is not a number")
+    return [dict(entry) for entry in history]
+
+
+class ModelSwitching(Generalizer):
+    """Task-oriented local models with model switching (Algorithm 1).
+
+    Parameters
+    ----------
+    beta : float
+        Task-cost weight in [0, 1) for refinement, the E-step cost and the task models.
+    sigma : float
+        Spread of eq. 22 (0.5 in the paper), on the normalised cost (module docstring).
+    p_min : float
+        Minimum posterior score for a sample to join a model.
+    num_min : int
+        Minimum size of a model (at least 2: a model regresses from two samples); smaller
+        unsorted sets are outliers, and a model that shrinks below it is removed.
+    max_em_rounds : int
+    m_step : {"task", "lwr"}
+        How each EM round fits the models. ``"task"`` (default; the paper's M-phase): eq. 18,
+        a :class:`tdmp.TaskOrientedRegression` per model over its cell, so that the E-step
+        scores samples against the models that will generate movements. ``"lwr"``: RBF-LWR
+        (eq. 26) per model, the faster approximation; its E-step sees LWR's collisions,
+        which can split a problem that one task model serves.
+    refine : {"qp", "pi2", "pibb", "pibb-cma", "none"}
+        (With ``refine_in_loop`` a sampling refiner draws the same noise in every EM round:
+        its seed is ``seed`` and the demonstration's index.)
+    refine_in_loop : bool
+        Refine again after every EM round, pulled towards the model predictions (eq. 28).
+    neighbours : int, optional
+        Links per sample in the initial graph (default 2 per query dimension).
+    verify_resolution : int, optional
+        Grid points per query dimension for the final check (default 201 / 41 / 12).
+    require_verified : bool
+        Raise if some grid query gets a movement closer than the clearance.
+    seed : int
+        For PI2 refinement.
+    task_options : dict, optional
+        Keyword arguments of every local :class:`tdmp.TaskOrientedRegression` (``beta`` is
+        this estimator's). Inside EM the kernels are always fixed; the final models honour
+        ``optimize_kernels=True`` (every final model then runs the whole strategy).
+        ``require_verified`` is this estimator's, over the whole domain: a local model need
+        not verify on all of its cell's box.
+
+    Attributes
+    ----------
+    models_ : list of TaskOrientedRegression
+    labels_ : ndarray of int, shape (M,)
+        Model of each training sample (-1: outlier).
+    outliers_ : ndarray of int
+        Indices of the samples no model took.
+    centers_ : ndarray, shape (K, k)
+        Centers of the models' training queries, normalised by ``query_bounds`` (eq. 24).
+    cells_ : list of ndarray, shape (k, 2)
+        Query box each task model was fitted and checked on.
+    escalated_ : list of int
+        Models fitted again with the whole task strategy because the domain-wide check
+        failed with their fixed-kernel fits (usually empty).
+    task_model_fits_ : dict
+        Fits run and reused for the final models (``reused``: the last EM round's task
+        model, where its box was the model's cell).
+    em_ : EMResult
+    em_history_ : list of dict
+        One entry per EM round: ``models`` (scored), ``nlp_solves`` (solves of the task
+        models fitted in the round), ``qp_solves``, ``ipopt_iterations``, ``fits`` (task
+        models fitted), ``reused`` (groups unchanged since an earlier round, not refitted),
+        ``lwr_fallbacks`` (groups whose task fit failed or did not verify on its cell,
+        scored with LWR), ``fit_seconds`` (in the task fits), ``seconds``,
+        ``labels`` (assignments after the round) and the EM bookkeeping of
+        :class:`tdmp.switching.em.EMResult` ``rounds``.
+    refined_ : RefinedDemonstrations or None
+    initial_labels_ : ndarray of int
+    verified_, verified_min_clearance_, verification_grid_
+        The final check over the whole domain.
+    fit_seconds_ : dict
+        Wall time of refinement, EM, task models and verification.
+    """
+
+    method = "switching"
+
+    def __init__(self, *, beta: float = 0.1, sigma: float = 0.5, p_min: float = 0.5,
+                 num_min: int = 2, max_em_rounds: int = 8, m_step: str = "task",
+                 refine: str = "qp",
+                 refine_in_loop: bool = False, neighbours: int | None = None,
+                 verify_resolution: int | None = None, require_verified: bool = True,
+                 seed: int = 0, task_options: dict | None = None):
+        self.beta = check_fraction(beta, "ModelSwitching beta", below_one=True)
+        self.sigma = check_positive(sigma, "ModelSwitching sigma")
+        self.p_min = check_fraction(p_min, "ModelSwitching p_min")
+        self.num_min = check_positive(num_min, "ModelSwitching num_min", integer=True,
+                                      allow_zero=True)
+        if self.num_min < 2:
+            raise TdmpError(f"ModelSwitching num_min: a model needs at least 2 samples to "
+                            f"regress from, got {self.num_min}")
+        self.max_em_rounds = check_positive(max_em_rounds, "ModelSwitching max_em_rounds",
+                                            integer=True)
+        if not isinstance(m_step, str) or m_step not in ("task", "lwr"):
+            raise TdmpError(f"ModelSwitching m_step: expected 'task' or 'lwr', got {m_step!r}")
+        self.m_step = m_step
+        if refine not in (*REFINERS, "none"):
+            raise TdmpError(f"ModelSwitching refine: expected one of "
+                            f"{', '.join((*REFINERS, 'none'))}, got {refine!r}")
+        self.refine = refine
+        self.refine_in_loop = bool(refine_in_loop)
+        if self.refine_in_loop and refine == "none":
+            raise TdmpError("ModelSwitching refine_in_loop: needs a refine method")
+        self.neighbours = (None if neighbours is None else
+                           check_positive(neighbours, "ModelSwitching neighbours",
+                                          integer=True))
+        self.verify_resolution = (None if verify_resolution is None else
+                                  check_positive(verify_resolution,
+                                                 "ModelSwitching verify_resolution",
+                                                 integer=True))
+        self.require_verified = check_flag(require_verified, "ModelSwitching require_verified")
+        self.seed = check_seed(seed, "ModelSwitching seed")
+        if self.seed is None:
+            raise TdmpError("ModelSwitching seed: expected an integer >= 0, got None")
+        if task_options is not None and not isinstance(task_options, dict):
+            raise TdmpError(f"ModelSwitching task_options: expected a dict of "
+                            f"TaskOrientedRegression settings, got "
+                            f"{type(task_options).__name__}")
+        try:
+            checked = TaskOrientedRegression(beta=self.beta, **dict(task_options or {}))
+        except TypeError as exc:
+            raise TdmpError(f"ModelSwitching task_options: {exc}") from None
+        # The values as TaskOrientedRegression validated them (plain floats and bools, not
+        # numpy scalars or Fractions): model files store them as JSON.
+        settings = checked.get_params()
+        self.task_options = {name: settings[name] for name in (task_options or {})}
+
+
+    # ------------------------------------------------------------------ helpers
+    def _normalise(self, queries) -> np.ndarray:
+        bounds = self.bounds_
+        return (np.atleast_2d(queries) - bounds[:, 0]) / (bounds[:, 1] - bounds[:, 0])
+
+    def _task_costs(self, queries, targets, problem=None, cost_scales=None):
+        """(R, clearance) of the movements of ``targets`` at ``queries`` on ``problem``
+        (default the problem fitted on, and its cost scales)."""
+        if problem is None:
+            problem, cost_scales = self.problem_, self.cost_scales_
+        weights, starts, goals = self.movement_parameters(problem, queries, targets)
+        costs = task_cost_values(problem, cost_scales, queries, weights, starts, goals)
+        paths = problem.dmp.rollout(weights, starts, goals, problem.times)
+        return costs, problem.task.min_clearance(queries, paths)
+
+    def sample_costs(self, targets, predictions, queries, task_predictions=None) -> np.ndarray:
+        """Eq. 23 with the module's normalisation, per sample: shape (n,).
+
+        ``predictions`` give the imitation error; ``task_predictions`` (default the same) the
+        task cost and the clearance violation.
+        """
+        if task_predictions is None:
+            task_predictions = predictions
+        spread = self.weight_spread_
+        n_w = self.dim_ * self.dmp_.n_basis
+        error = np.sum((targets[:, :n_w] - predictions[:, :n_w]) ** 2, axis=1) / spread
+        if self.goal_regressed_:
+            goal_error = np.sum((targets[:, n_w:] - predictions[:, n_w:]) ** 2, axis=1)
+            error = error + goal_error / self.path_length_**2
+        r_pred, clearance = self._task_costs(queries, task_predictions)
+        r_own, _ = self._task_costs(queries, targets)
+        violation = np.maximum(self.problem_.task.clearance - clearance, 0.0)
+        return ((1 - self.beta) * error + self.beta * np.maximum(r_pred - r_own, 0.0)
+                + VIOLATION_WEIGHT * violation / self.path_length_)
+
+    # ------------------------------------------------------------------ fitting
+    def _fit_targets(self, queries, targets) -> None:
+        if len(queries) < 2:
+            raise TdmpError(f"model switching: needs at least 2 demonstrations, got "
+                            f"{len(queries)}")
+        started = time.perf_counter()
+        problem = self.problem_
+        task = problem.task
+        self.bounds_ = task.query_bounds
+        norm = cost_normalisation(problem)
+        self.cost_scales_ = norm.scales
+        self.weight_spread_ = norm.weight_spread
+        self.path_length_ = norm.length
+        seconds = {}
+        self.refined_ = None
+        if self.refine != "none":
+            targets = self._refine(targets, pull_targets=None)
+        seconds["refinement"] = time.perf_counter() - started
+        self.refined_targets_ = targets
+
+        tic = time.perf_counter()
+        # Fits (task models and LWRs) are shared between rounds, and with the final models,
+        # within this fit only: a group whose samples and cell did not change is not
+        # fitted again.
+        self._fits, self._em_stats = {}, []
+        self.initial_labels_ = self._initial_labels(queries, targets)
+        em = run_em(self.initial_labels_, lambda labels: self._e_step(labels, queries),
+                    p_min=self.p_min, num_min=self.num_min, max_rounds=self.max_em_rounds,
+                    adjacency=self.adjacency_, self_scores=self._self_scores)
+        if self.refine_in_loop:
+            for _ in range(self.max_em_rounds):
+                pulls = self._loo_predictions(em.labels, queries, self.refined_targets_)
+                previous = em.labels
+                self.refined_targets_ = self._refine(targets, pull_targets=pulls)
+                self._fits = {}          # fitted on the previous refinement's targets
+                em = run_em(previous, lambda labels: self._e_step(labels, queries),
+                            p_min=self.p_min, num_min=self.num_min,
+                            max_rounds=self.max_em_rounds, adjacency=self.adjacency_,
+                            self_scores=self._self_scores)
+                if np.array_equal(em.labels, previous):
+                    break
+        self.em_ = em
+        self.labels_ = em.labels
+        self.outliers_ = em.outliers
+        self.em_history_ = self._history(em)
+        seconds["em"] = time.perf_counter() - tic
+
+        tic = time.perf_counter()
+        self._round_stats = _fit_stats()
+        self._fit_task_models(queries)
+        self.task_model_fits_ = self._round_stats
+        del self._fits, self._em_stats, self._round_stats
+        seconds["task_models"] = time.perf_counter() - tic
+        seconds["total"] = time.perf_counter() - started
+        self.fit_seconds_ = seconds
+        if not self.verified_ and self.require_verified:
+            bad = self.verification_grid_[self._worst_grid_query]
+            raise TdmpError(f"model switching: with {len(self.models_)} model(s) the movement "
+                            f"for query {format_point(bad)} comes within "
+                            f"{self.verified_min_clearance_:.3g} of an obstacle (clearance "
+                            f"{task.clearance:g}); try a smaller p_min, or more "
+                            f"demonstrations near that query")
+
+    def _history(self, em: EMResult) -> list[dict]:
+        """``em_history_``: the M-/E-step statistics of each round beside EM's bookkeeping.
+
+        With ``refine_in_loop`` EM restarts after each refinement; the history is of the
+        last EM run (its E-steps are the last ``len(em.rounds)`` ones).
+        """
+        extra = 0 if em.stop_reason.startswith("converged") else 1
+        stats = self._em_stats[-(len(em.rounds) + extra):]
+        history = [dict(step) | dict(info) for step, info in zip(stats, em.rounds)]
+        if extra:
+            # max_em_rounds reached: EM scored (and fitted) the final groups once more.
+            history.append(dict(stats[-1]) | {"models": em.n_models, "final_scoring": True,
+                                              "labels": em.labels.tolist()})
+        return history
+
+    def _refine(self, targets, pull_targets):
+        problem = self.problem_
+        refiner = make_refiner(self.refine, seed=self.seed, beta=self.beta)
+        pulls = None
+        if pull_targets is not None:
+            pulls, _ = self.split_targets(pull_targets)
+            refiner = make_refiner(self.refine, seed=self.seed, beta=self.beta, pull=1.0)
+        refined = refine_demonstrations(problem, refiner, pull_targets=pulls)
+        self.refined_ = refined
+        goals = problem.demos.trajectories[:, -1]
+        return self.targets_from(refined.weights, goals)
+
+    def _sub_problem(self, indices, bounds=None) -> Problem:
+        problem = self.problem_
+        demos = problem.demos
+        weights, _ = self.split_targets(self.refined_targets_[indices])
+        trajectories = demos.trajectories[indices]
+        movements = problem.dmp.rollout(weights, trajectories[:, 0], trajectories[:, -1],
+                                        demos.times)
+        sub = Demonstrations(demos.queries[indices], np.ascontiguousarray(movements),
+                             demos.times, source=f"{demos.source} (model samples)")
+        task = problem.task
+        if bounds is not None:
+            task = dataclasses.replace(task, query_bounds=[tuple(b) for b in bounds])
+        return Problem(problem.dmp, task, sub)
+
+    def _initial_labels(self, queries, targets) -> np.ndarray:
+        """Connected components of the neighbour graph of samples passing on the same sides.
+
+        Two samples belong together when their movements pass every obstacle on the same
+        side (:func:`tdmp.task.strategy.passing_sides`): only then can one continuous model
+        blend them without crossing it. A movement through an obstacle is linked to nothing
+        and left out of the graph, so that it does not cut its neighbours apart. Testing the
+        averaged weights at the midpoint query instead (as before) split one-sided problems
+        wherever two refined movements hug a convex obstacle: their average cuts its edge.
+        """
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
+
+        m, k = queries.shape
+        if m == 1:
+            self.adjacency_ = np.zeros((1, 1), dtype=bool)
+            self._sample_sides = [()]
+            return np.zeros(1, dtype=int)
+        problem = self.problem_
+        task = problem.task
+        weights, goals = self.split_targets(targets)
+        goals = problem.goals(queries) if goals is None else goals
+        movements = problem.dmp.rollout(weights, problem.starts(queries), goals, problem.times)
+        sides = passing_sides(task, queries, task.to_task_space(movements), 0.0)
+        self._sample_sides = sides
+        clear = np.array([i for i in range(m) if "through" not in sides[i]], dtype=int)
+        pairs = set()
+        if clear.size > 1:
+            z = self._normalise(queries[clear])
+            n_links = min(self.neighbours or 2 * k, clear.size - 1)
+            distances = np.linalg.norm(z[:, None] - z[None], axis=2)
+            np.fill_diagonal(distances, np.inf)
+            pairs = {tuple(sorted((int(clear[i]), int(clear[j])))) for i in range(clear.size)
+                     for j in np.argsort(distances[i])[:n_links]}
+            # The minimum spanning tree's edges too: nearest neighbours alone leave clusters
+            # of queries on either side of a gap unlinked, and the gap would split a model.
+            # (Zero distances, duplicate queries, would read as "no edge": a tiny one.)
+            weights_graph = np.where(np.isfinite(distances), np.maximum(distances, 1e-300),
+                                     0.0)
+            tree = minimum_spanning_tree(weights_graph).tocoo()
+            pairs |= {tuple(sorted((int(clear[i]), int(clear[j]))))
+                      for i, j in zip(tree.row, tree.col)}
+        pairs = np.array(sorted(pairs), dtype=int).reshape(-1, 2)
+        agree = np.array([_same_sides(sides[i], sides[j]) for i, j in pairs], dtype=bool)
+        keep = pairs[agree]
+        graph = coo_matrix((np.ones(len(keep)), (keep[:, 0], keep[:, 1])), shape=(m, m))
+        # EM makes new models only of samples linked here (neighbours on the same sides).
+        self.adjacency_ = graph.toarray() > 0
+        self.adjacency_ |= self.adjacency_.T
+        _, labels = connected_components(graph, directed=False)
+        sizes = np.bincount(labels)
+        labels = np.where(sizes[labels] >= self.num_min, labels, -1)
+        self.initial_links_ = {"links": len(pairs), "kept": len(keep)}
+        return labels
+
+    def _lwr(self, indices) -> RBFRegression:
+        """RBF-LWR on the samples ``indices`` over the whole domain (once per fit)."""
+        key = ("lwr", tuple(int(i) for i in indices))
+        if key not in self._fits:
+            n = None if len(indices) > 2 else 1
+            self._fits[key] = RBFRegression(n_kernels=n).fit(self._sub_problem(indices))
+        return self._fits[key]
+
+    def _loo_predictions(self, labels, queries, targets) -> np.ndarray:
+        """Each sample's prediction by its own model without it (or its targets if alone)."""
+        predictions = targets.copy()
+        for g in range(int(labels.max()) + 1):
+            members = np.flatnonzero(labels == g)
+            if members.size < 2:
+                continue
+            predictions[members] = self._lwr(members).leave_one_out()
+        return predictions
+
+    @staticmethod
+    def _interior(z: np.ndarray) -> np.ndarray:
+        """Which samples lie within the other samples' range in every query dimension."""
+        inside = np.ones(len(z), dtype=bool)
+        # on a sample's boundary (a regular grid, an axis that does not vary) is inside
+        slack = TIE_TOLERANCE * max(1.0, float(np.abs(z).max()))
+        for j in range(len(z)):
+            others = np.delete(z, j, axis=0)
+            inside[j] = np.all((z[j] >= others.min(axis=0) - slack)
+                               & (z[j] <= others.max(axis=0) + slack))
+        return inside
+
+    def _self_scores(self, group) -> np.ndarray:
+        """Eq. 22's score of each sample of a candidate new model, left out of it (LWR).
+
+        Imitation only (the task terms are those of the sample's own movement): whether the
+        group's samples predict each other, not whether LWR's blend of them collides.
+        """
+        targets = self.refined_targets_[group]
+        loo = self._lwr(group).leave_one_out()
+        costs = self.sample_costs(targets, loo, self.problem_.demos.queries[group], targets)
+        return likelihood(costs, self.sigma)
+
+    def _task_model(self, members, cell, *, full: bool = False) -> TaskOrientedRegression:
+        """Eq. 18 on ``members`` over ``cell``, fitted once per (samples, cell, mode) in a fit.
+
+        ``full=False`` (the EM M-step, and every final model first): LWR's kernels fixed,
+        the SCP of :class:`tdmp.task.strategy.FixedKernelSCP` only, returned even if its
+        cell's grid is not clean (``verified_`` says so): bounded time in every round.
+        ``full=True``: the whole strategy with ``task_options`` (IPOPT if need be), for a
+        final model the domain-wide check found wanting. Raises TdmpError (remembered
+        too: the same group fails the same way again).
+        """
+        bounds = np.array(cell, dtype=float)
+        # A cell that is a single point along a dimension cannot be a query domain.
+        flat = bounds[:, 1] <= bounds[:, 0]
+        span = self.bounds_[:, 1] - self.bounds_[:, 0]
+        bounds[flat, 0] -= 1e-6 * span[flat]
+        bounds[flat, 1] += 1e-6 * span[flat]
+        key = (tuple(int(i) for i in members), bounds.tobytes(), full)
+        if key not in self._fits:
+            # Two samples leave leave-one-out nothing to choose: one kernel.
+            options = ({"n_kernels": 1} | self.task_options if len(members) < 3
+                       else dict(self.task_options))
+            options["require_verified"] = False
+            if not full:
+                options["optimize_kernels"] = False
+            model = TaskOrientedRegression(beta=self.beta, **options)
+            try:
+                self._fits[key] = model.fit(self._sub_problem(members, bounds))
+            except TdmpError as exc:
+                self._fits[key] = exc
+            self._round_stats["fits"] += 1
+            self._round_stats["fit_seconds"] += getattr(model, "fit_seconds_", 0.0)
+            for name, count in model.solve_counts().items():
+                self._round_stats[name] += count
+        else:
+            self._round_stats["reused"] += 1
+        result = self._fits[key]
+        if isinstance(result, TdmpError):
+            raise result
+        return result
+
+    def _m_step(self, members, cell, queries, interior):
+        """The group's model: (its movements' weights at ``queries``, imitation estimates).
+
+        ``m_step="task"``: eq. 18's task model on the group's cell gives the movements (the
+        paper's M-phase); if that fit fails, or does not verify on the cell, the group is
+        scored with LWR this round (counted as a fallback). ``m_step="lwr"``: RBF-LWR
+        (eq. 26) gives them, the faster approximation. The imitation estimates are the
+        LWR's on the group's samples (over the whole domain), leave-one-out (eq. 26, closed
+        form) for members inside the range of the others.
+        """
+        model = None
+        if self.m_step == "task":
+            try:
+                model = self._task_model(members, cell)
+            except TdmpError:
+                self._round_stats["lwr_fallbacks"] += 1
+            else:
+                if not model.verified_:
+                    # Its constraints do not hold on its cell: not a model of eq. 18, and
+                    # the SCP's answer to an impossible cell can be far worse than its
+                    # start (measured: a model of the right side, whose cell reached
+                    # across the singular point, 10^4 spreads off at its own samples,
+                    # which then left it one by one).
+                    self._round_stats["lwr_fallbacks"] += 1
+                    model = None
+        # Over the whole domain, not the cell, as for the LWR M-step: RBF-LWR places its
+        # kernels by the domain, and cells that changed shape changed which samples
+        # scored as outliers.
+        lwr = self._lwr(members)
+        imitated = lwr._predict_targets(queries)
+        generated = imitated.copy() if model is None else model._predict_targets(queries)
+        imitated[members[interior]] = lwr.leave_one_out()[interior]
+        return generated, imitated
+
+    def _e_step(self, labels, queries) -> np.ndarray:
+        """M-step per model and the posterior scores (M, K) of eqs. 21-24."""
+        tic = time.perf_counter()
+        self._round_stats = _fit_stats(lwr_fallbacks=0)
+        targets = self.refined_targets_
+        m = len(queries)
+        k = int(labels.max()) + 1
+        costs = np.full((m, k), np.inf)
+        centers = np.zeros((k, queries.shape[1]))
+        z = self._normalise(queries)
+        # A model alone is fitted over its cell, the whole domain: the final model then is
+        # this fit, and there is no other side for its box to reach into.
+        cells = self._cells(labels, k) if k == 1 else None
+        for g in range(k):
+            members = np.flatnonzero(labels == g)
+            centers[g] = z[members].mean(axis=0)
+            # Imitation (eq. 23's first term) measures whether sample j agrees with the
+            # model's other samples: leave-one-out for a sample inside their range; for a
+            # sample on the edge the left-out prediction is an extrapolation, which says
+            # little about whether it belongs, so its own prediction is used. It is the
+            # LWR's even with the task M-step: a task model bends its fit where the
+            # constraints force it, most where an outlier still in the group drags it into
+            # an obstacle, and scoring imitation on that bend expelled good neighbours
+            # (measured: 2 of 40 one-sided problems split). Task cost and clearance: of
+            # what the model will generate there.
+            box = cells[g] if cells is not None else self._member_box(members)
+            generated, imitated = self._m_step(members, box, queries,
+                                               self._interior(z[members]))
+            costs[:, g] = self.sample_costs(targets, imitated, queries, generated)
+        allowed = local_support_prior(z, centers)
+        self._round_stats["seconds"] = time.perf_counter() - tic
+        self._em_stats.append(self._round_stats)
+        return likelihood(costs, self.sigma) * allowed
+
+    def _cells(self, labels, k: int):
+        """Per model, the query box it is fitted and checked on.
+
+        The box of the grid queries whose nearest training query (in the metric of
+        :meth:`_query_metric`) the model owns, widened
+        by one grid step on every side (within ``query_bounds``): boxes of neighbouring
+        models then overlap, where the bare boxes left a strip one grid step wide between
+        them that no model was checked on (a dense check found movements there 0.005
+        inside the clearance).
+        """
+        resolution = self._resolution()
+        grid = query_grid(self.bounds_, resolution)
+        scale = self._query_metric()
+        z_grid = self._normalise(grid) * scale
+        owned = labels >= 0
+        z_train = self._normalise(self.problem_.demos.queries[owned]) * scale
+        # a grid query midway between two samples goes to the first, whatever the rounding
+        closest = nearest(np.linalg.norm(z_grid[:, None] - z_train[None], axis=2),
+                          scale=float(np.linalg.norm(scale)))
+        owner = labels[owned][closest]
+        cells = []
+        for g in range(k):
+            points = grid[owner == g]
+            cells.append(self._widened_box(points) if len(points) else self.bounds_.copy())
+        return cells
+
+    def _widened_box(self, points) -> np.ndarray:
+        """The box of query ``points`` widened by one verification-grid step on every side,
+        within ``query_bounds``: shape (k, 2)."""
+        step = (self.bounds_[:, 1] - self.bounds_[:, 0]) / max(self._resolution() - 1, 1)
+        box = np.stack([points.min(axis=0) - step, points.max(axis=0) + step], axis=1)
+        return np.clip(box, self.bounds_[:, :1], self.bounds_[:, 1:])
+
+    def _member_box(self, members) -> np.ndarray:
+        """The box of the EM M-step's task model: the queries of every sample whose movement
+        passes the obstacles on the sides its own samples take (:func:`_same_sides`, the
+        test of the neighbour graph), widened by one verification-grid step on every side
+        (within ``query_bounds``).
+
+        Not the model's cell of :meth:`_cells`: in 2-D that box can reach across a singular
+        point (the other side's samples all at one end of the second query), and a model
+        held to be feasible there bent its movements at its own samples (measured: 11 times
+        the demonstrations' task cost at a corner sample, which then left the model and
+        split its side in two). Not its own samples' box alone either: samples of its side
+        outside that box, cut off in the neighbour graph, then scored on an extrapolation
+        and stayed a model of their own (two-2d-1011: three models for two sides).
+        """
+        sides = self._sample_sides
+        side = [j for j in range(len(sides)) if "through" not in sides[j]
+                and any(_same_sides(sides[j], sides[i]) for i in members)]
+        return self._widened_box(
+            self.problem_.demos.queries[np.union1d(members, side).astype(int)])
+
+    def _query_metric(self) -> np.ndarray:
+        """Per normalised query dimension, how much the movements change along it.
+
+        The norms of the columns of the least-squares linear map from normalised queries to
+        the refined weights, over the largest: a query dimension the movements hardly
+        depend on (an obstacle's size beside a goal position) then separates the models'
+        cells little. With plain normalised distances a model's cell reached across a
+        singular point wherever the second query differed more than the goal did, and the
+        model had to be feasible there too (IPOPT was needed in 2 of 40 two-sided problems).
+        """
+        z = self._normalise(self.problem_.demos.queries)
+        design = np.hstack([np.ones((len(z), 1)), z])
+        n_w = self.dim_ * self.dmp_.n_basis
+        slopes = np.linalg.lstsq(design, self.refined_targets_[:, :n_w], rcond=None)[0][1:]
+        norms = np.linalg.norm(slopes, axis=1)
+        if not np.all(np.isfinite(norms)) or norms.max() <= 0:
+            return np.ones(z.shape[1])
+        return np.maximum(norms / norms.max(), 1e-3)
+
+    def _fit_task_models(self, queries) -> None:
+        """The final task models, then the check over the whole domain.
+
+        Each model is first the fixed-kernel fit of the last EM round (the same samples and
+        cell: not solved again). If the domain-wide check fails, the models that did not
+        verify on their own cells are fitted again with the whole strategy of
+        ``task_options`` (IPOPT where the fixed kernels fall short) and the domain is
+        checked again. A model need not verify on all of its box (in 2-D the box of its
+        cell reaches beyond the region where it is selected, at a singular point across
+        the obstacle): what counts is the domain-wide check of the selection rule.
+        """
+        k = self.em_.n_models
+        if k == 0:
+            raise TdmpError("model switching: every sample ended as an outlier")
+        z = self._normalise(queries)
+        self.centers_ = np.stack([z[self.labels_ == g].mean(axis=0) for g in range(k)])
+        self.cells_ = self._cells(self.labels_, k)
+        groups = [np.flatnonzero(self.labels_ == g) for g in range(k)]
+
+        def fitted(g, full):
+            try:
+                return self._task_model(groups[g], self.cells_[g], full=full)
+            except TdmpError as exc:
+                raise TdmpError(f"model switching: local model {g} (queries "
+                                f"{', '.join(format_point(q) for q in queries[groups[g]])}): "
+                                f"{exc}") from None
+
+        # optimize_kernels=True asks for the whole strategy on every final model.
+        full = self.task_options.get("optimize_kernels", "auto") is True
+        self.models_ = [fitted(g, full) for g in range(k)]
+        self._verify()
+        self.escalated_ = []
+        if not self.verified_ and not full:
+            self.escalated_ = [g for g, model in enumerate(self.models_)
+                               if not model.verified_]
+            for g in self.escalated_:
+                self.models_[g] = fitted(g, True)
+            if self.escalated_:
+                self._verify()
+
+    def _resolution(self) -> int:
+        k = self.query_dim_
+        return self.verify_resolution or (201 if k == 1 else 41 if k == 2 else 12)
+
+    def _verify(self) -> None:
+        grid = query_grid(self.bounds_, self._resolution())
+        targets, _, clearance = self._select(grid)
+        self.verification_grid_ = grid
+        self._worst_grid_query = int(np.argmin(clearance))
+        self.verified_min_clearance_ = float(clearance.min())
+        self.verified_ = bool(self.verified_min_clearance_ >= self.problem_.task.clearance)
+
+    # ------------------------------------------------------------------ prediction
+    def _select(self, queries, problem=None):
+        """(targets, model index, clearance) by the selection rule of the module docstring,
+        the movements scored on ``problem`` (default the problem fitted on)."""
+        if problem is None:
+            if not hasattr(self, "problem_"):
+                raise TdmpError("model switching: a loaded model needs the problem to choose "
+                                "between its models; use generate(queries, problem)")
+            problem = self.problem_
+        # A loaded model has no cost scales: the problem's own (what fit computes).
+        cost_scales = self.__dict__.get("cost_scales_") or cost_normalisation(problem).scales
+        n, k = len(queries), len(self.models_)
+        allowed = local_support_prior(self._normalise(queries), self.centers_)
+        all_targets = np.stack([model._predict_targets(queries) for model in self.models_])
+        costs = np.empty((k, n))
+        clearance = np.empty((k, n))
+        for g in range(k):
+            costs[g], clearance[g] = self._task_costs(queries, all_targets[g], problem,
+                                                      cost_scales)
+        feasible = clearance >= problem.task.clearance
+        # Lexicographic: allowed and feasible, then feasible, then the largest clearance.
+        score = np.where(feasible & allowed.T, costs, np.inf)
+        fallback = np.where(feasible, costs, np.inf)
+        choice = np.argmin(score, axis=0)
+        none_allowed = ~np.isfinite(score.min(axis=0))
+        choice[none_allowed] = np.argmin(fallback[:, none_allowed], axis=0)
+        none_feasible = ~np.isfinite(fallback.min(axis=0))
+        choice[none_feasible] = np.argmax(clearance[:, none_feasible], axis=0)
+        index = np.arange(n)
+        return all_targets[choice, index], choice, clearance[choice, index]
+
+    def _predict_targets(self, queries):
+        return self._select(queries)[0]
+
+    def _answer(self, queries, problem):
+        targets, choice, _ = self._select(queries, problem)
+        return targets, choice
+
+    def _probe_targets(self, probe):
+        # Selection needs the problem, which a model file does not hold: every local model's
+        # prediction instead.
+        return np.concatenate([model._predict_targets(probe) for model in self.models_])
+
+    def model_index(self, queries) -> np.ndarray:
+        return self._select(self._queries(queries))[1]
+
+    def summary(self) -> str:
+        self._check_fitted()
+        sizes = [int(np.sum(self.labels_ == g)) for g in range(len(self.models_))]
+        history = self.em_history_
+        solves = sum(r.get("nlp_solves", 0) for r in history)
+        iterations = sum(r.get("ipopt_iterations", 0) for r in history)
+        qps = sum(r.get("qp_solves", 0) for r in history)
+        seconds = sum(r.get("seconds", 0.0) for r in history)
+        fallbacks = sum(r.get("lwr_fallbacks", 0) for r in history)
+        per_round = ", ".join(str(r.get("models", "?")) for r in history)
+        m_step = (f"{self.m_step} M-step: {solves} NLP solve(s) ({qps} QPs, {iterations} "
+                  f"IPOPT iterations)" if self.m_step == "task" else "LWR M-step")
+        return (f"model switching: {len(self.models_)} model(s) of sizes {sizes}, "
+                f"{len(self.outliers_)} outlier(s) {self.outliers_.tolist()}; EM "
+                f"{len(history)} round(s) ({self.em_.stop_reason}; models per round "
+                f"{per_round}; {m_step}"
+                f"{f', {fallbacks} LWR fallback(s)' if fallbacks else ''}, {seconds:.2f} s); "
+                f"{self._escalation_note()}"
+                f"verified minimum clearance {self.verified_min_clearance_:.4g} over "
+                f"{len(self.verification_grid_)} grid queries")
+
+    def _escalation_note(self) -> str:
+        escalated = getattr(self, "escalated_", [])
+        if not escalated:
+            return ""
+        return (f"model(s) {', '.join(map(str, escalated))} refitted with the full task "
+                f"strategy for the domain-wide check; ")
+
+    # ------------------------------------------------------------------ model files
+    def _fitted_arrays(self) -> dict:
+        arrays = {"labels": self.labels_, "centers": self.centers_, "bounds": self.bounds_,
+                  "verification_grid": self.verification_grid_}
+        for g, model in enumerate(self.models_):
+            arrays[f"cell{g}"] = self.cells_[g]
+            for key, value in model._fitted_arrays().items():
+                arrays[f"model{g}_{key}"] = value
+        return arrays
+
+    def _fitted_info(self) -> dict:
+        return {"n_models": len(self.models_),
+                "models": [{"params": m.get_params(), "fitted": m._fitted_info()}
+                           for m in self.models_],
+                "em_history": self.em_history_, "stop_reason": self.em_.stop_reason,
+                "escalated": self.escalated_,
+                "verified": self.verified_,
+                "verified_min_clearance": self.verified_min_clearance_,
+                "fit_seconds": self.fit_seconds_}
+
+    def _restore(self, arrays, info) -> None:
+        labels = as_float_array(arrays["labels"], "labels", ndim=1)
+        if np.any(labels != np.round(labels)) or np.any(labels < -1):
+            raise TdmpError("labels: expected model indices (and -1 for outliers)")
+        self.labels_ = labels.astype(int)
+        self.outliers_ = np.flatnonzero(self.labels_ < 0)
+        self.centers_ = as_float_array(arrays["centers"], "centers", ndim=2)
+        self.bounds_ = as_float_array(arrays["bounds"], "bounds", shape=(self.query_dim_, 2))
+        if np.any(self.bounds_[:, 0] >= self.bounds_[:, 1]):
+            raise TdmpError("bounds: a low end is not below its high end")
+        if not isinstance(info.get("models"), list) or self.centers_.shape != (
+                len(info["models"]), self.query_dim_):
+            raise TdmpError(f"centers have shape {self.centers_.shape}, expected one "
+                            f"{self.query_dim_}-D center per model")
+        self.verification_grid_ = np.asarray(arrays["verification_grid"], dtype=float)
+        self.models_, self.cells_ = [], []
+        for g, entry in enumerate(info["models"]):
+            model = TaskOrientedRegression(**entry["params"])
+            model.dmp_, model.times_ = self.dmp_, self.times_
+            model.query_dim_, model.dim_ = self.query_dim_, self.dim_
+            model.goal_regressed_ = self.goal_regressed_
+            prefix = f"model{g}_"
+            model._restore({key[len(prefix):]: value for key, value in arrays.items()
+                            if key.startswith(prefix)}, entry["fitted"])
+            self.models_.append(model)
+            self.cells_.append(as_float_array(arrays[f"cell{g}"], f"cell{g}",
+                                              shape=(self.query_dim_, 2)))
+        if info.get("n_models", len(self.models_)) != len(self.models_) or not self.models_:
+            raise TdmpError(f"n_models is {info.get('n_models')!r} but the file holds "
+                            f"{len(self.models_)} model(s)")
+        if self.labels_.size and self.labels_.max() >= len(self.models_):
+            raise TdmpError("labels name a model the file does not hold")
+        if "em_history" not in info:
+            raise TdmpError("a model-switching model from an older tdmp (no EM history, "
+                            "which the M-step choice added); refit it")
+        self.em_history_ = _checked_history(info["em_history"])
+        escalated = info.get("escalated")
+        if not isinstance(escalated, list) or not all(
+                type(g) is int and 0 <= g < len(info["models"]) for g in escalated):
+            raise TdmpError("escalated is not a list of model indices")
+        self.escalated_ = escalated
+        if not isinstance(info["stop_reason"], str):
+            raise TdmpError("stop_reason is not a string")
+        self.em_ = EMResult(labels=self.labels_, probabilities=np.zeros((0, 0)),
+                            rounds=self.em_history_, stop_reason=info["stop_reason"])
+        self.verified_ = bool(info["verified"])
+        self.verified_min_clearance_ = float(info["verified_min_clearance"])
+        self.fit_seconds_ = dict(info["fit_seconds"])

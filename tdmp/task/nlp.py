@@ -1,0 +1,359 @@
+"""Eq. 18 as a CasADi NLP over RBF centers, spreads and output weights, solved by IPOPT.
+
+Decision variables (all scaled to order one):
+
+* ``c`` (N x k): kernel centers in queries normalised to [0, 1] over the training range;
+* ``l`` (N x k): log-precisions of the kernels (bounded);
+* ``eta`` (N x r): output weights, as coordinates in a basis of the target space around the
+  training targets' mean (the full space scaled by the targets' spread, or the span of the
+  demonstrations: see ``weight_basis`` of :class:`tdmp.TaskOrientedRegression`);
+* lifted variables for every constrained query j (training and collocation queries), tied to
+  the network by equality constraints. ``lift="weights"`` (default) lifts the prediction
+  ``W_j = softmax(logits_j(c, l)) @ eta`` itself (p values), so that the rollout constraints
+  and the task cost of query j depend on ``W_j`` alone; ``lift="features"`` lifts the
+  normalised kernel activations ``phi_j`` (N values) and keeps ``W_j = phi_j @ eta``
+  bilinear; ``lift="none"`` substitutes everything.
+
+``"weights"`` is the default because it was the fastest by far on the 2-D ellipse scenario
+(``"features"``: the bilinear form is harder for IPOPT; ``"none"``: its MX Hessian
+evaluation dominates); the measurements are in docs/benchmarks.md.
+
+Cost: alpha * mean_i ||W_i - W_i^demo||^2, relative to the demonstrations' own spread, plus
+beta * mean_j (R(W_j) + A(W_j)) over all constrained queries (R from :class:`tdmp.TaskCost`,
+A the arrival term of :class:`tdmp.problem.cost.Arrival`, not in the paper), alpha = 1 - beta.
+Constraints: the rows of :mod:`tdmp.problem.constraints` (obstacle distances of the task space's
+collision geometry, joint limits) >= clearance at the chosen rollout points of each
+constrained query.
+
+Rollouts are the DMP's :class:`tdmp.RolloutMap` matrices as constant ``DM`` blocks times the
+lifted variables, in MX graphs (fast to build; SX graphs of the same NLP took several
+times as long to build).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..util.interrupts import recording_interrupts
+from ..util.validation import TdmpError, format_point
+
+__all__ = ["NLPSettings", "NLPSolution", "TaskNLP"]
+
+LIFT_MODES = ("features", "weights", "none")
+CENTER_BOUNDS = (-0.25, 1.25)
+LOG_PRECISION_LOWER = np.log(0.1)
+#: Tiny penalty on ||eta||^2 that keeps unused kernels' weights determined.
+NLP_RIDGE = 1e-10
+
+
+@dataclass
+class NLPSolution:
+    """What one IPOPT solve returned (only built for a successful solve)."""
+
+    centers: np.ndarray          # normalised, (N, k)
+    log_precisions: np.ndarray   # normalised, (N, k)
+    eta: np.ndarray              # scaled, (N, p)
+    lifted: np.ndarray           # (Q, N) features, (Q, p) scaled weights, or (0, p)
+    objective: float
+    stats: dict = field(default_factory=dict)
+
+
+@dataclass
+class ConstrainedQuery:
+    """A query whose rollout the NLP constrains."""
+
+    query: np.ndarray            # original units, (k,)
+    z: np.ndarray                # normalised, (k,)
+    indices: np.ndarray          # rollout samples that carry obstacle constraints
+    start: np.ndarray            # (d,)
+    goal: np.ndarray | None      # (d,) or None when regressed
+    target: np.ndarray | None    # scaled demo target (p,) for training queries
+
+
+#: How much weaker the pull towards LWR's kernels is on log-precisions than on centers: a
+#: change of 1 in a log-precision (a factor e in sharpness) moves a kernel's reach about as
+#: much as a shift of its center by 1/sqrt(10) of the normalised domain.
+LOG_PRECISION_PULL_RATIO = 10.0
+
+
+@dataclass(frozen=True, eq=False)
+class NLPSettings:
+    """What the task-oriented NLP is besides its queries and its target space.
+
+    Attributes
+    ----------
+    beta : float
+        Weight of the task cost; alpha = 1 - beta weights imitation.
+    cost_scales : dict
+        Normalisers of the task cost terms (:meth:`tdmp.TaskCost.scales`).
+    clearance : float
+        Required signed distance in the NLP (the task's clearance plus a safety margin).
+    optimize_kernels : bool
+        Free the centers and spreads; otherwise they stay at their initial values.
+    ridge : float
+        Tiny penalty on ||eta||^2 that keeps unused kernels' weights determined.
+    lift : {"weights", "features", "none"}
+    kernel_anchor : (centers, log_precisions), optional
+        Where ``kernel_proximity`` pulls the kernel parameters.
+    kernel_proximity : float
+    max_log_precision : float
+        Upper bound of the (normalised) log-precisions: how sharp a kernel may become.
+    imitation_scale : float
+        Factor that turns the mean squared distance of the scaled coordinates into the
+        relative imitation error (1 = as far from the demonstrations as their mean is).
+    arrival : tdmp.problem.cost.Arrival, optional
+        The arrival term added to each constrained query's task cost (default none).
+    max_iterations : int
+        IPOPT's iteration limit (``max_iter``).
+    """
+
+    beta: float
+    cost_scales: dict
+    clearance: float
+    optimize_kernels: bool = True
+    ridge: float = NLP_RIDGE
+    lift: str = "weights"
+    kernel_anchor: tuple | None = None
+    kernel_proximity: float = 0.0
+    max_log_precision: float = float(np.log(1e5))
+    imitation_scale: float = 1.0
+    arrival: object = None
+    max_iterations: int = 500
+
+    def __post_init__(self):
+        if self.lift not in LIFT_MODES:
+            raise TdmpError(f"lift: expected one of {', '.join(LIFT_MODES)}, got {self.lift!r}")
+
+
+class TaskNLP:
+    """Builds and solves the task-oriented NLP for fixed sets of queries and rollout points.
+
+    Parameters
+    ----------
+    problem : tdmp.Problem
+    queries : list of ConstrainedQuery
+    n_kernels : int
+    target_mean : ndarray, shape (p,)
+    target_basis : ndarray, shape (p, r)
+        Predictions live in W = target_mean + target_basis @ W_scaled; the NLP's variables
+        are the r coordinates W_scaled (order one).
+    settings : NLPSettings
+    """
+
+    def __init__(self, problem, queries: list[ConstrainedQuery], n_kernels: int,
+                 target_mean: np.ndarray, target_basis: np.ndarray, settings: NLPSettings):
+        self.problem = problem
+        self.queries = queries
+        self.n = n_kernels
+        self.k = len(queries[0].z)
+        self.p = target_basis.shape[1]
+        self.target_mean = target_mean
+        self.target_basis = target_basis
+        self.settings = settings
+        self.goal_regressed = problem.task.goal is None
+        started = time.perf_counter()
+        self._build()
+        self.build_seconds = time.perf_counter() - started
+
+    def solver_options(self) -> dict:
+        # METIS ordering: MUMPS' default ordering was 3-6x slower on these KKT systems.
+        ipopt = {"print_level": 0, "sb": "yes", "max_iter": int(self.settings.max_iterations),
+                 "tol": 1e-7, "acceptable_tol": 1e-5, "mu_strategy": "adaptive",
+                 "constr_viol_tol": 1e-7, "mumps_pivot_order": 5}
+        options = {"print_time": False, "record_time": True}
+        return options | {"ipopt": ipopt}
+
+    # ------------------------------------------------------------------ construction
+    def _features(self, z, centers, log_precisions):
+        """Normalised RBF activations at one query (1 x N); mirrors rbf_features."""
+        import casadi as ca
+
+        logits = 0
+        for j in range(self.k):
+            diff = z[j] - centers[:, j]
+            logits = logits - 0.5 * ca.exp(log_precisions[:, j]) * diff * diff
+        logits = logits.T
+        activations = ca.exp(logits - ca.mmax(logits))
+        return activations / ca.sum2(activations)
+
+    def movement(self, lifted_scaled, item: ConstrainedQuery):
+        """Start/goal/weight block [s*w, y0, g] (d x (n+2)) of a lifted prediction."""
+        import casadi as ca
+
+        dmp = self.problem.dmp
+        d, n_basis = self.problem.demos.dim, dmp.n_basis
+        values = ca.DM(self.target_mean) + ca.mtimes(ca.DM(self.target_basis), lifted_scaled)
+        weights = ca.reshape(values[:d * n_basis], n_basis, d).T
+        goal = values[d * n_basis:] if self.goal_regressed else ca.DM(item.goal)
+        start = ca.DM(item.start)
+        if dmp.goal_scaling:
+            weights = weights * ca.repmat(goal - start, 1, n_basis)
+        return ca.horzcat(weights, start, goal)
+
+    def task_positions(self, joint_or_plane):
+        """Task-space columns ((x, y), or (x, y, z) for a serial arm's tip) of DMP-space
+        positions (rows)."""
+        return self.problem.task.space.forward_casadi(joint_or_plane)
+
+    def _build(self) -> None:
+        import casadi as ca
+
+        problem, n, k, p = self.problem, self.n, self.k, self.p
+        rollout_map = problem.dmp.rollout_map(problem.times)
+        position_matrix = rollout_map.matrix[0]
+        end_position, end_velocity = (ca.DM(rollout_map.matrix[order][-1:])
+                                      for order in (0, 1))
+        arrival = self.settings.arrival
+        arrival = arrival if arrival is not None and arrival.active else None
+        # ||A x||^2 == ||R x||^2 for A = QR: the acceleration cost through the small
+        # triangular factor instead of all T rows of the acceleration map.
+        acceleration_matrix = ca.DM(np.linalg.qr(rollout_map.matrix[2], mode="r"))
+        cost, times = problem.task.cost, problem.times
+        n_q = len(self.queries)
+
+        centers = ca.MX.sym("c", n, k)
+        log_precisions = ca.MX.sym("l", n, k)
+        eta = ca.MX.sym("eta", n, p)
+        lifted = ca.MX.sym("lifted", *self.lifted_shape())
+        self.variables = [centers, log_precisions, eta, lifted]
+        x = ca.vertcat(*[ca.vec(v) for v in self.variables])
+
+        equalities, inequalities = [], []
+        self.constraint_rows = []
+        self.inequality_owner = []  # (query index, group index, sample index) per row
+        imitation, task_cost = 0, 0
+        n_train = 0
+        for qi, item in enumerate(self.queries):
+            features = self._features(item.z, centers, log_precisions)
+            if self.settings.lift == "features":
+                equalities.append(lifted[qi, :].T - features.T)
+                w = ca.mtimes(lifted[qi, :], eta).T
+            elif self.settings.lift == "weights":
+                w = lifted[qi, :].T
+                equalities.append(w - ca.mtimes(features, eta).T)
+            else:
+                w = ca.mtimes(features, eta).T
+            block = self.movement(w, item)
+            constraint_rows = problem.task.constraint_rows(item.query)
+            self.constraint_rows.append(constraint_rows)
+            distances = []
+            if len(constraint_rows) and item.indices.size:
+                sel = ca.mtimes(ca.DM(position_matrix[item.indices]), block.T)
+                groups = constraint_rows.casadi(sel)
+                distances = groups[:constraint_rows.n_obstacles]
+                for gi, row in enumerate(groups):
+                    inequalities.append(row)
+                    self.inequality_owner += [(qi, gi, int(t)) for t in item.indices]
+            if self.settings.beta > 0:
+                def positions(indices, block=block):
+                    rows = ca.mtimes(ca.DM(position_matrix[indices]), block.T)
+                    return ca.horzcat(*self.task_positions(rows))
+
+                accelerations = ca.mtimes(acceleration_matrix, block.T)
+                terms = cost.raw_terms(item.query, times, accelerations, positions, distances)
+                task_cost = task_cost + cost.combine(terms, self.settings.cost_scales)
+                if arrival is not None:
+                    task_cost = task_cost + ca.sumsqr(arrival.residuals(
+                        ca.mtimes(end_position, block.T).T,
+                        ca.mtimes(end_velocity, block.T).T, block[:, -1]))
+            if item.target is not None:
+                imitation = imitation + ca.sumsqr(w - ca.DM(item.target))
+                n_train += 1
+        imitation = self.settings.imitation_scale * imitation / max(n_train, 1)
+        objective = ((1.0 - self.settings.beta) * imitation + self.settings.beta * task_cost / n_q
+                     + self.settings.ridge * ca.sumsqr(eta) / (max(n_train, 1) * p))
+        if self.settings.kernel_proximity > 0 and self.settings.kernel_anchor is not None:
+            anchor_c, anchor_l = self.settings.kernel_anchor
+            objective = objective + self.settings.kernel_proximity * (
+                ca.sumsqr(centers - ca.DM(anchor_c)) + ca.sumsqr(log_precisions
+                                                                - ca.DM(anchor_l))
+                / LOG_PRECISION_PULL_RATIO)
+        g = ca.vertcat(*equalities, *inequalities)
+        self.n_equalities = int(sum(e.shape[0] for e in equalities))
+        self.n_inequalities = g.shape[0] - self.n_equalities
+        self.nlp = {"x": x, "f": objective, "g": g}
+        self.solver = ca.nlpsol("task_nlp", "ipopt", self.nlp, self.solver_options())
+        self.lbg = np.concatenate([np.zeros(self.n_equalities),
+                                   np.full(self.n_inequalities, self.settings.clearance)])
+        self.ubg = np.concatenate([np.zeros(self.n_equalities),
+                                   np.full(self.n_inequalities, np.inf)])
+
+    def bounds(self, centers0, log_precisions0):
+        """Simple bounds (lbx, ubx); fixed kernels get equal bounds."""
+        n, k, p = self.n, self.k, self.p
+        if self.settings.optimize_kernels:
+            lower = [np.full(n * k, CENTER_BOUNDS[0]), np.full(n * k, LOG_PRECISION_LOWER)]
+            upper = [np.full(n * k, CENTER_BOUNDS[1]),
+                     np.full(n * k, self.settings.max_log_precision)]
+        else:
+            lower = [centers0.ravel(order="F"), log_precisions0.ravel(order="F")]
+            upper = list(lower)
+        free = np.full(n * p + int(np.prod(self.lifted_shape())), np.inf)
+        return np.concatenate(lower + [-free]), np.concatenate(upper + [free])
+
+    # ------------------------------------------------------------------ solving
+    def lifted_shape(self) -> tuple[int, int]:
+        n_q = len(self.queries)
+        return {"features": (n_q, self.n), "weights": (n_q, self.p), "none": (0, self.p)}[
+            self.settings.lift]
+
+    def initial_lifted(self, centers, log_precisions, eta) -> np.ndarray:
+        """The lifted variables consistent with the given network (features or weights)."""
+        from ..regression.rbf import rbf_features
+
+        if self.settings.lift == "none":
+            return np.empty((0, self.p))
+        z = np.stack([item.z for item in self.queries])
+        features = rbf_features(z, centers, np.exp(log_precisions))
+        return features if self.settings.lift == "features" else features @ eta
+
+    def solve(self, centers0, log_precisions0, eta0) -> NLPSolution:
+        """Solve from the given network; raise :class:`TdmpError` unless IPOPT succeeds."""
+        lifted0 = self.initial_lifted(centers0, log_precisions0, eta0)
+        x0 = np.concatenate([np.ravel(v, order="F") for v in
+                             (centers0, log_precisions0, eta0, lifted0)])
+        lbx, ubx = self.bounds(centers0, log_precisions0)
+        x0 = np.clip(x0, lbx, ubx)
+        started = time.perf_counter()
+        with recording_interrupts() as interrupts:
+            result = self.solver(x0=x0, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+        interrupts.raise_if_interrupted()
+        seconds = time.perf_counter() - started
+        stats = self.solver.stats()
+        status = stats.get("return_status", "unknown")
+        info = {"status": status, "iterations": int(stats.get("iter_count", -1)),
+                "seconds": seconds, "build_seconds": self.build_seconds,
+                "variables": int(x0.size), "equalities": int(self.n_equalities),
+                "inequalities": int(self.n_inequalities)}
+        self.stats = info
+        if status == "User_Requested_Stop":
+            # Nothing here asks IPOPT to stop: only CasADi's own interrupt check does.
+            raise KeyboardInterrupt
+        if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+            worst = self._worst_violation(np.asarray(result["g"]).ravel())
+            raise TdmpError(f"task-oriented NLP: IPOPT failed ({status}) after "
+                            f"{info['iterations']} iterations{worst}")
+        x = np.asarray(result["x"]).ravel()
+        n, k, p = self.n, self.k, self.p
+        sizes = np.cumsum([0, n * k, n * k, n * p, int(np.prod(self.lifted_shape()))])
+        parts = [x[a:b] for a, b in zip(sizes[:-1], sizes[1:])]
+        return NLPSolution(centers=parts[0].reshape((n, k), order="F"),
+                           log_precisions=parts[1].reshape((n, k), order="F"),
+                           eta=parts[2].reshape((n, p), order="F"),
+                           lifted=parts[3].reshape(self.lifted_shape(), order="F"),
+                           objective=float(result["f"]), stats=info)
+
+    def _worst_violation(self, g: np.ndarray) -> str:
+        if self.n_inequalities == 0:
+            return ""
+        slack = g[self.n_equalities:] - self.settings.clearance
+        row = int(np.argmin(slack))
+        if slack[row] >= 0:
+            return ""
+        qi, gi, t = self.inequality_owner[row]
+        return (f"; worst constraint: query {format_point(self.queries[qi].query)}, "
+                f"{self.constraint_rows[qi].describe(gi)}, sample {t}, clearance "
+                f"{g[self.n_equalities + row]:.3g} < {self.settings.clearance:.3g}")

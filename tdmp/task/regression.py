@@ -1,0 +1,519 @@
+"""Task-oriented regression (eq. 18) with a verified, domain-wide clearance guarantee.
+
+:class:`TaskOrientedRegression` starts from RBF-LWR (which also chooses N by leave-one-out),
+then solves the NLP of :mod:`tdmp.task.nlp` over centers, spreads and output weights with
+obstacle constraints along the rollouts of the training queries and of collocation queries
+spread over ``query_bounds``. After each solve it checks every rollout sample for a dense grid
+of queries over the whole domain; violating queries become new collocation queries (and
+violating samples of constrained queries new constraint points), and the NLP is solved again,
+until the grid is clean or ``max_rounds`` is reached.
+
+Deviation from the paper, on purpose: the imitation part of eq. 18 is measured on the model's
+own predictions at the training queries, not their leave-one-out estimates; leave-one-out
+already chose N (the model's complexity) in the LWR step, and constraints must hold for the
+model that is returned.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..problem.cost import (
+    FIT_END_VELOCITY_WEIGHT,
+    FIT_END_WEIGHT,
+    Arrival,
+    dmp_path_length,
+    mean_path_length,
+    task_cost_terms,
+)
+from ..regression.rbf import RBFNetwork, RBFRegression
+from ..util.grid import query_grid
+from ..util.validation import (
+    TdmpError,
+    as_float_array,
+    check_flag,
+    check_fraction,
+    check_positive,
+    format_point,
+)
+from .nlp import LIFT_MODES, LOG_PRECISION_LOWER, ConstrainedQuery, NLPSettings, NLPSolution
+from .strategy import FitContext, TaskFitStrategy
+
+__all__ = ["TaskOrientedRegression", "closest_approaches"]
+
+#: Smallest singular value of the demonstrations' weights (relative to the largest) whose
+#: direction joins the NLP's weight basis (see TaskOrientedRegression._target_basis).
+_BASIS_CUTOFF = 1e-6
+
+
+def _optional_count(value, name: str) -> int | None:
+    """None, or a positive integer setting of TaskOrientedRegression."""
+    return None if value is None else check_positive(value, f"TaskOrientedRegression {name}",
+                                                     integer=True)
+
+
+def closest_approaches(profile: np.ndarray, threshold: float, width: int = 2) -> np.ndarray:
+    """Samples around each local minimum of a clearance profile that lies below ``threshold``.
+
+    Constraining these few points (and ``width`` neighbours on either side) instead of every
+    sample keeps the NLP small; the verification pass adds any point the optimiser then
+    pushes below the clearance.
+    """
+    n = profile.size
+    interior = np.ones(n, dtype=bool)
+    interior[1:] &= profile[1:] <= profile[:-1]
+    interior[:-1] &= profile[:-1] <= profile[1:]
+    minima = np.flatnonzero(interior & (profile < threshold))
+    if minima.size == 0:
+        return minima
+    around = (minima[:, None] + np.arange(-width, width + 1)[None, :]).ravel()
+    return np.unique(np.clip(around, 0, n - 1))
+
+
+def _json_records(records: list[dict]) -> list[dict]:
+    """Solve records for the model file's JSON: non-finite floats as null."""
+    return [{key: (None if isinstance(v, float) and not np.isfinite(v) else v)
+             for key, v in record.items()} for record in records]
+
+
+class TaskOrientedRegression(RBFNetwork):
+    """RBF network fitted by eq. 18: imitation plus task cost, under obstacle constraints.
+
+    Parameters
+    ----------
+    n_kernels : int, optional
+        N. Default: chosen by RBF-LWR's leave-one-out search.
+    beta : float
+        Weight of the task cost R in [0, 1); alpha = 1 - beta weights imitation.
+    optimize_kernels : {"auto", True, False}
+        How the fit is solved (phases of :class:`tdmp.task.strategy.TaskFitStrategy`).
+        ``"auto"`` (default): LWR's kernels fixed, eq. 18 as a sequence of convex QPs over
+        the output weights (feasibility first); IPOPT frees the centers and spreads only if
+        that model does not verify within ``fixed_rounds`` rounds, starting from it (at most
+        ``max_rounds // 2`` solves), then once more with everything free from LWR's start.
+        ``True``: always the IPOPT phase over every parameter (from the fixed-kernel model).
+        ``False``: fixed kernels only. ``kernels_optimized_`` records what the returned
+        model used, ``phases_`` the phases, ``rounds_`` every solve.
+    fixed_rounds : int
+        Verification rounds with fixed kernels (each a converged sequence of QPs) before
+        ``"auto"`` frees the kernels.
+    collocation : int, optional
+        Collocation queries per query dimension, on a regular grid over ``query_bounds``
+        (default: 9 for 1-D queries, 5 for 2-D, 3 beyond).
+    verify_resolution : int, optional
+        Verification grid points per query dimension (default: 201 for 1-D, 41 for 2-D,
+        12 beyond, raised to four per narrowest allowed kernel width).
+    max_rounds : int
+        Solve-verify rounds before giving up.
+    max_new_queries : int
+        Violating grid queries added as collocation queries per round (the worst first).
+    constraint_stride : int, optional
+        Also constrain every ``constraint_stride``-th sample (default: none). The samples
+        around each closest approach to an obstacle within ``constraint_band`` are always
+        constrained, and the verification adds the closest approaches it finds violated.
+    constraint_band : float
+        As a fraction of the mean task-space path length.
+    safety_margin : float
+        Extra clearance required in the NLP, as a fraction of the mean path length, so that
+        IPOPT's constraint tolerance never eats into the task's clearance.
+    require_verified : bool
+        Raise if the grid is still violated after ``max_rounds`` (default); otherwise return
+        the model with ``verified_ = False``.
+    max_iterations : int
+        IPOPT iteration limit per solve.
+    kernel_proximity : float
+        Weight of a pull of the centers and log-precisions (normalised) towards LWR's: a
+        trust region that keeps the non-convex kernel placement from wandering where the
+        objective is flat (it cut IPOPT's iterations several-fold in tests).
+    lift : {"weights", "features", "none"}
+        What the NLP lifts into variables per constrained query (see :mod:`tdmp.task.nlp`).
+    weight_basis : {"demos+smooth", "demos", "full"} or int
+        The space predictions may move in. ``"demos"``: the affine span of the training
+        targets (their mean plus every principal direction of their spread, down to 1e-6 of
+        the largest: finer ones are rounding noise and would turn with the last bits of the
+        data): the model class of KR and LWR, whose predictions are combinations of
+        demonstrations, so nothing those methods can express is lost, and the NLP shrinks
+        from p = d * n_basis to at most M - 1 coordinates per prediction.
+        ``"demos+smooth"`` (default) adds, per DMP dimension, the ``smooth_directions``
+        weight directions that bend the path the most for the least acceleration, so the
+        task cost can move movements away from obstacles where no demonstration shows how.
+        ``"full"``: every weight free (slowest). An int r:
+        the r leading principal directions of the demonstrations only.
+    smooth_directions : int
+        Smooth directions per DMP dimension for ``"demos+smooth"``.
+    max_sharpness : float
+        No kernel may be narrower than 1 / (max_sharpness * N^(1/k)) of the query domain
+        (LWR's initial kernels are max_sharpness times wider). Without this bound the NLP can
+        switch sharply between two verification queries and cross an obstacle in between;
+        the verification grid is made fine enough (four queries per narrowest width).
+    end_weight, end_velocity_weight : float
+        Weights of the arrival term A (:class:`tdmp.problem.cost.Arrival`, not in the paper)
+        added to the task cost of every constrained query: eq. 18 alone lets a movement stop
+        short of its goal or arrive still moving where the fit pulls its weights away from
+        the demonstrations. 0 switches a part off (the paper's cost). The defaults
+        (:data:`tdmp.problem.cost.FIT_END_WEIGHT`, ``FIT_END_VELOCITY_WEIGHT``) say why.
+
+    Attributes
+    ----------
+    centers_, precisions_, output_weights_, n_kernels_
+        The fitted network (as for :class:`RBFRegression`).
+    lwr_ : RBFRegression
+        The starting point.
+    collocation_queries_ : ndarray, shape (C, k)
+    verification_grid_ : ndarray, shape (G, k)
+    verified_min_clearance_ : float
+        Smallest signed distance over every sample of every grid query (+inf: no obstacles).
+    verified_ : bool
+    kernels_optimized_ : bool
+        Whether the final model's centers and spreads were optimised (see
+        ``optimize_kernels``).
+    rounds_ : list of dict
+        Per solve: ``solver`` ("quadprog" for a fixed-kernel SCP round, "ipopt"), status,
+        iterations (QPs or IPOPT iterations), seconds, problem size, grid minimum clearance,
+        and ``kernels`` ("fixed" or "free").
+    phases_ : list of dict
+        Per phase of the solve strategy (``sides``, ``feasibility``, ``free``, ``restart``):
+        name, whether it verified, rounds, seconds.
+    cost_scales_ : dict
+        Normalisers of the task-cost terms.
+    weight_basis_rank_ : int
+        Coordinates per prediction in the NLP (the size of ``weight_basis``).
+    fit_seconds_ : float
+        Wall time of the whole fit (LWR start, every solve and verification).
+    """
+
+    method = "task"
+
+    def __init__(self, n_kernels: int | None = None, *, beta: float = 0.1,
+                 optimize_kernels: bool | str = "auto", fixed_rounds: int = 10,
+                 collocation: int | None = None,
+                 verify_resolution: int | None = None, max_rounds: int = 6,
+                 max_new_queries: int = 32, constraint_stride: int | None = None,
+                 constraint_band: float = 0.1, safety_margin: float = 1e-3,
+                 require_verified: bool = True, max_iterations: int = 500,
+                 kernel_proximity: float = 0.1, lift: str = "weights",
+                 weight_basis: str | int = "demos+smooth", smooth_directions: int = 3,
+                 max_sharpness: float = 4.0, end_weight: float = FIT_END_WEIGHT,
+                 end_velocity_weight: float = FIT_END_VELOCITY_WEIGHT):
+        self.n_kernels = _optional_count(n_kernels, "n_kernels")
+        self.beta = check_fraction(beta, "TaskOrientedRegression beta", below_one=True,
+                                   why=" (alpha = 1 - beta weights imitation)")
+        if not (isinstance(optimize_kernels, (bool, np.bool_))
+                or (isinstance(optimize_kernels, str) and optimize_kernels == "auto")):
+            raise TdmpError(f"TaskOrientedRegression optimize_kernels: expected 'auto', True "
+                            f"or False, got {optimize_kernels!r}")
+        self.optimize_kernels = (optimize_kernels if isinstance(optimize_kernels, str)
+                                 else bool(optimize_kernels))
+        counts = {"fixed_rounds": fixed_rounds, "max_rounds": max_rounds,
+                  "max_new_queries": max_new_queries, "max_iterations": max_iterations}
+        for setting, value in counts.items():
+            setattr(self, setting, check_positive(value, f"TaskOrientedRegression {setting}",
+                                                  integer=True))
+        weights = {"constraint_band": constraint_band, "safety_margin": safety_margin,
+                   "kernel_proximity": kernel_proximity, "end_weight": end_weight,
+                   "end_velocity_weight": end_velocity_weight}
+        for setting, value in weights.items():
+            setattr(self, setting, check_positive(value, f"TaskOrientedRegression {setting}",
+                                                  allow_zero=True))
+        self.collocation = (None if collocation is None else
+                            check_positive(collocation, "TaskOrientedRegression collocation",
+                                           integer=True, allow_zero=True))
+        self.verify_resolution = _optional_count(verify_resolution, "verify_resolution")
+        self.constraint_stride = _optional_count(constraint_stride, "constraint_stride")
+        self.require_verified = check_flag(require_verified,
+                                           "TaskOrientedRegression require_verified")
+        if lift not in LIFT_MODES:
+            raise TdmpError(f"TaskOrientedRegression lift: expected one of "
+                            f"{', '.join(LIFT_MODES)}, got {lift!r}")
+        self.lift = lift
+        if weight_basis not in ("demos+smooth", "demos", "full"):
+            weight_basis = check_positive(weight_basis, "TaskOrientedRegression weight_basis "
+                                          "('demos+smooth', 'demos', 'full' or a rank)",
+                                          integer=True)
+        self.weight_basis = weight_basis
+        self.max_sharpness = check_positive(max_sharpness,
+                                            "TaskOrientedRegression max_sharpness")
+        self.smooth_directions = check_positive(smooth_directions,
+                                                "TaskOrientedRegression smooth_directions",
+                                                integer=True, allow_zero=True)
+
+    def solve_counts(self) -> dict:
+        """``nlp_solves`` (rounds in ``rounds_``), ``qp_solves`` and ``ipopt_iterations``."""
+        rounds = getattr(self, "rounds_", [])
+        return {"nlp_solves": len(rounds),
+                "qp_solves": int(sum(r.get("qp_solves", 0) for r in rounds)),
+                "ipopt_iterations": int(sum(max(int(r["iterations"]), 0) for r in rounds
+                                            if r.get("solver", "ipopt") == "ipopt"))}
+
+    def summary(self) -> str:
+        total = sum(r["seconds"] + r["build_seconds"] for r in self.rounds_)
+        counts = self.solve_counts()
+        qps, iterations = counts["qp_solves"], counts["ipopt_iterations"]
+        phases = ", ".join(p["name"] for p in getattr(self, "phases_", []))
+        return (f"task-oriented RBF with N = {self.n_kernels_} kernels, beta = {self.beta}, "
+                f"{len(self.rounds_)} solve(s) ({qps} QPs, {iterations} IPOPT iterations"
+                f"{'; phases ' + phases if phases else ''}), {total:.2f} s in the solvers; "
+                f"verified minimum clearance {self.verified_min_clearance_:.4g} over "
+                f"{len(self.verification_grid_)} grid queries")
+
+    # ------------------------------------------------------------------ helpers
+    def _default_count(self, k: int, one_d: int, two_d: int, more: int) -> int:
+        return one_d if k == 1 else two_d if k == 2 else more
+
+    def _rollouts(self, queries, targets):
+        problem = self.problem_
+        return problem.dmp.rollout(*self.movement_parameters(problem, queries, targets),
+                                   problem.times)
+
+    # ------------------------------------------------------------------ fitting
+    def _fit_targets(self, queries, targets) -> None:
+        problem = self.problem_
+        task = problem.task
+        m, k = queries.shape
+        times = problem.times
+        started = time.perf_counter()
+        self.lwr_ = RBFRegression(n_kernels=self.n_kernels).fit(problem)
+        n = self.lwr_.n_kernels_
+        bounds = task.query_bounds
+        offset, scale = bounds[:, 0], bounds[:, 1] - bounds[:, 0]
+
+        def normalise(q):
+            return (np.asarray(q) - offset) / scale
+
+        mean = targets.mean(axis=0)
+        basis = self._target_basis(targets, mean)
+        self.weight_basis_rank_ = basis.shape[1]
+        # ||W - W_demo||^2 in coordinates, over the demonstrations' total variance: the
+        # imitation term in the same "fraction of the spread" units as the LOO error.
+        spread = max(float(np.sum((targets - mean) ** 2)) / m, 1e-300)
+        imitation_scale = float(np.sum(basis**2, axis=0).mean()) / spread
+
+        def coordinates(values):
+            return np.linalg.lstsq(basis, (np.atleast_2d(values) - mean).T, rcond=None)[0].T
+
+        demo_paths = task.to_task_space(problem.demos.trajectories)
+        length = mean_path_length(demo_paths)
+        demos = problem.demos.trajectories
+        self.cost_scales_ = task.cost.scales(
+            task_cost_terms(problem, queries, self.demo_weights_, demos[:, 0], demos[:, -1]),
+            length)
+        clearance = task.clearance + self.safety_margin * length
+        band = self.constraint_band * length
+
+        initial_centers = normalise(self.lwr_.centers_)
+        # No kernel sharper than max_sharpness x LWR's initial resolution (width 1 / N^(1/k) of
+        # the domain): a smooth model cannot hide a collision between verification queries.
+        max_log_precision = 2.0 * np.log(self.max_sharpness * n ** (1.0 / k))
+        initial_logp = np.clip(np.log(self.lwr_.precisions_ * scale**2), LOG_PRECISION_LOWER,
+                               max_log_precision)
+        initial_eta = coordinates(self.lwr_.output_weights_)
+
+        n_colloc = (self.collocation if self.collocation is not None
+                    else self._default_count(k, 9, 5, 3))
+        collocation = query_grid(bounds, n_colloc) if n_colloc > 0 else np.empty((0, k))
+        # At least four verification queries per narrowest allowed kernel width.
+        resolution = self.verify_resolution or max(
+            self._default_count(k, 201, 41, 12),
+            int(np.ceil(4 * self.max_sharpness * n ** (1.0 / k))) + 1)
+        grid = query_grid(bounds, resolution)
+
+        # Obstacles or joint limits: the rows of tdmp.problem.constraints, checked on the grid.
+        constrained_task = task.has_obstacles or task.has_limits
+
+        def constrained(query, target, indices):
+            goal = task.goal_for(query)
+            return ConstrainedQuery(query=np.asarray(query, dtype=float), z=normalise(query),
+                                    indices=np.asarray(indices, dtype=int),
+                                    start=task.start_for(query), goal=goal, target=target)
+
+        def initial_indices(qs, predicted):
+            if not constrained_task:
+                return [np.empty(0, dtype=int)] * len(qs)
+            profile = task.constraint_profile(qs, self._rollouts(qs, predicted))
+            regular = (np.arange(0, times.size, self.constraint_stride)
+                       if self.constraint_stride else np.empty(0, dtype=int))
+            return [np.union1d(regular, closest_approaches(row, clearance + band))
+                    for row in profile]
+
+        all_queries = np.vstack([queries, collocation])
+        lwr_targets = self.lwr_._predict_targets(all_queries)
+        indices = initial_indices(all_queries, lwr_targets)
+        items = [constrained(q, w, idx)
+                 for q, w, idx in zip(queries, coordinates(targets), indices[:m])]
+        items += [constrained(q, None, idx) for q, idx in zip(collocation, indices[m:])]
+
+        initial_guess = (initial_centers, initial_logp, initial_eta)
+
+        def use_network(centers, log_precisions, eta):
+            self._set_network(NLPSolution(centers, log_precisions, eta, np.empty((0, 0)), 0.0),
+                              offset, scale, mean, basis)
+
+        def verify(centers, log_precisions, eta):
+            use_network(centers, log_precisions, eta)
+            if not constrained_task:
+                return np.full((len(grid), 1), np.inf)
+            return task.constraint_profile(grid, self._rollouts(grid,
+                                                               self._predict_targets(grid)))
+
+        def add_violations(items, grid_profile):
+            return self._add_violations(items, grid, grid_profile, task.clearance,
+                                        clearance + band, constrained)
+
+        arrival = Arrival(self.end_weight, self.end_velocity_weight,
+                          length=dmp_path_length(problem), duration=float(times[-1] - times[0]))
+        settings = NLPSettings(beta=self.beta, cost_scales=self.cost_scales_,
+                               clearance=clearance, arrival=arrival, lift=self.lift,
+                               kernel_anchor=(initial_centers, initial_logp),
+                               kernel_proximity=self.kernel_proximity,
+                               max_log_precision=max_log_precision,
+                               imitation_scale=imitation_scale,
+                               max_iterations=self.max_iterations)
+        context = FitContext(problem=problem, n_train=m, n_kernels=n, mean=mean, basis=basis,
+                             length=length, settings=settings, initial=initial_guess,
+                             items=items, grid=grid, verify=verify,
+                             add_violations=add_violations)
+        strategy = TaskFitStrategy(context, optimize_kernels=self.optimize_kernels,
+                                   feasibility_rounds=self.fixed_rounds,
+                                   max_rounds=self.max_rounds)
+        outcome = strategy.run()
+        self.rounds_ = strategy.rounds
+        self.phases_ = strategy.phases
+        verified, worst, grid_profile, items = (outcome.verified, outcome.worst,
+                                                outcome.grid_profile, outcome.items)
+        free = outcome.kernels == "free"
+        if outcome.solution is not None:
+            # The returned network (its grid check is outcome.grid_profile already).
+            use_network(*outcome.solution)
+        self.kernels_optimized_ = bool(free)
+        self.verified_ = verified
+        self.verified_min_clearance_ = worst
+        self.verification_grid_ = grid
+        self.collocation_queries_ = np.array([it.query for it in items[m:]]).reshape(-1, k)
+        self.queries_ = queries
+        self.targets_ = targets
+        self.fit_seconds_ = time.perf_counter() - started
+        if not verified and self.require_verified:
+            if grid_profile is not None:
+                bad = grid[int(np.argmin(grid_profile.min(axis=1)))]
+                where = (f"the movement for query {format_point(bad)} still comes within "
+                         f"{worst:.3g} of an obstacle (clearance {task.clearance:g})")
+            else:
+                where = "no solve succeeded"
+            raise TdmpError(f"task-oriented regression: not verified, {where}. Tried: "
+                            f"{strategy.summary_of_attempts()}. Try more kernels "
+                            f"(n_kernels), larger max_rounds/fixed_rounds, or a smaller "
+                            f"clearance")
+
+    def _add_violations(self, items, grid, grid_profile, clearance, near, constrained):
+        """New constraint points and collocation queries where the grid check failed."""
+        task = self.problem_.task
+        lifted = np.stack([it.query for it in items])
+        profile = task.constraint_profile(lifted, self._rollouts(
+            lifted, self._predict_targets(lifted)))
+        for item, row in zip(items, profile):
+            item.indices = np.union1d(item.indices, closest_approaches(row, near))
+        worst_per_query = grid_profile.min(axis=1)
+        order = np.argsort(worst_per_query)
+        added = 0
+        for g in order:
+            if worst_per_query[g] >= clearance or added >= self.max_new_queries:
+                break
+            if np.any(np.all(np.isclose(lifted, grid[g]), axis=1)):
+                continue
+            items.append(constrained(grid[g], None, closest_approaches(grid_profile[g], near)))
+            added += 1
+        return items
+
+    def _target_basis(self, targets, mean) -> np.ndarray:
+        """Basis (p x r) of the space the NLP moves predictions in, scaled to order one."""
+        m, p = targets.shape
+        if self.weight_basis == "full":
+            spread = targets.std(axis=0)
+            return np.diag(np.where(spread > 1e-9 * max(1.0, np.abs(targets).max()), spread,
+                                    1.0))
+        _, singular, directions = np.linalg.svd(targets - mean, full_matrices=False)
+        # Directions in which the demonstrations vary by less than _BASIS_CUTOFF of their main
+        # spread are left out: a singular vector is only determined to (data change) / sigma,
+        # so those would turn with rounding-level changes of the data (1e-12 turns a direction
+        # of sigma = 1e-9 sigma_0 by 1e-3) and take the fitted model with them.
+        rank = int(np.sum(singular > _BASIS_CUTOFF * max(singular[0], 1e-300)))
+        if isinstance(self.weight_basis, int):
+            rank = min(rank, self.weight_basis)
+        vectors = [directions[:rank]]
+        if self.weight_basis == "demos+smooth":
+            vectors.append(self._smooth_directions(p))
+        # Orthonormalise the union; one scale for every direction keeps coordinates order one,
+        # the imitation term the Euclidean weight-space error of eq. 16, and no direction flat.
+        stacked = np.vstack(vectors)
+        if stacked.shape[0] == 0:
+            stacked = np.eye(p)[:1]
+        q, r = np.linalg.qr(stacked.T)
+        q = q[:, np.abs(np.diag(r)) > 1e-9]
+        scale = max(float(singular[0]) if singular.size else 1.0, 1e-12) / np.sqrt(m)
+        return q * scale
+
+    def _smooth_directions(self, p: int) -> np.ndarray:
+        """The weight directions whose rollouts bend least sharply, per DMP dimension.
+
+        Smallest generalised eigenvectors of (acceleration map)^T (acceleration map) against
+        (position map)^T (position map): perturbations that move the path the most for the
+        least acceleration. Regressed goal coordinates are added as they are.
+        """
+        from scipy.linalg import eigh
+
+        problem = self.problem_
+        rollout_map = problem.dmp.rollout_map(problem.times)
+        position, acceleration = rollout_map.basis[0], rollout_map.basis[2]
+        n_basis, d = problem.dmp.n_basis, problem.demos.dim
+        gram_p = position.T @ position
+        gram_p += 1e-9 * np.trace(gram_p) / n_basis * np.eye(n_basis)
+        _, vectors = eigh(acceleration.T @ acceleration, gram_p)
+        smooth = vectors[:, :self.smooth_directions]
+        smooth = smooth / np.linalg.norm(smooth, axis=0)
+        rows = []
+        for j in range(d):
+            for k in range(smooth.shape[1]):
+                row = np.zeros(p)
+                row[j * n_basis:(j + 1) * n_basis] = smooth[:, k]
+                rows.append(row)
+        for j in range(p - d * n_basis):
+            row = np.zeros(p)
+            row[d * n_basis + j] = 1.0
+            rows.append(row)
+        return np.array(rows).reshape(-1, p)
+
+    def _set_network(self, solution, offset, scale, mean, basis) -> None:
+        self.centers_ = offset + solution.centers * scale
+        self.precisions_ = np.exp(solution.log_precisions) / scale**2
+        self.output_weights_ = mean + solution.eta @ basis.T
+        self.n_kernels_ = solution.centers.shape[0]
+
+    # ------------------------------------------------------------------ model files
+    def _fitted_arrays(self) -> dict:
+        return super()._fitted_arrays() | {"collocation_queries": self.collocation_queries_,
+                                           "verification_grid": self.verification_grid_}
+
+    def _restore(self, arrays, info) -> None:
+        super()._restore(arrays, info)
+        self.collocation_queries_ = as_float_array(arrays["collocation_queries"],
+                                                   "collocation_queries", ndim=2)
+        self.verification_grid_ = as_float_array(arrays["verification_grid"],
+                                                 "verification_grid", ndim=2)
+        self.verified_ = bool(info["verified"])
+        self.kernels_optimized_ = bool(info["kernels_optimized"])
+        value = info["verified_min_clearance"]
+        self.verified_min_clearance_ = np.inf if value is None else float(value)
+        self.rounds_ = [{key: (np.inf if v is None else v) for key, v in r.items()}
+                        for r in info["rounds"]]
+        self.phases_ = [{key: (-np.inf if v is None else v) for key, v in p.items()}
+                        for p in info.get("phases", [])]
+        self.cost_scales_ = dict(info["cost_scales"])
+
+    def _fitted_info(self) -> dict:
+        return {"verified": self.verified_, "kernels_optimized": self.kernels_optimized_,
+                "verified_min_clearance": (None if not np.isfinite(self.verified_min_clearance_)
+                                           else self.verified_min_clearance_),
+                "rounds": _json_records(self.rounds_), "phases": _json_records(self.phases_),
+                "cost_scales": self.cost_scales_}
