@@ -143,7 +143,7 @@ class PlanarArm:
         raise TdmpError(f"inverse kinematics did not converge in {max_iterations} iterations "
                         f"(largest error {np.max(np.abs(error)):.3g}); is a point out of reach?")
 
-    # -------------------------------------------- the task-space interface (tdmp.problem.constraints)
+    # ----------------------------------- the task-space interface (tdmp.problem.constraints)
     workspace_dim = 2
     lower = upper = None
     softmin_sharpness = np.inf   # one collision point: no minimum to smooth

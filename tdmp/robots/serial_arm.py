@@ -795,7 +795,7 @@ class SerialArm:
                              self.sphere_centers) + positions[..., frames, :])
         return self._point_jacobian(centers, self._sphere_frames, axes, origins)
 
-    # -------------------------------------------- the task-space interface (tdmp.problem.constraints)
+    # ----------------------------------- the task-space interface (tdmp.problem.constraints)
     @property
     def collision_radii(self) -> np.ndarray:
         return self.sphere_radii
