@@ -458,8 +458,8 @@ class Linearisation:
     numpy: the arm's forward kinematics (:meth:`tdmp.PlanarArm.jacobian`,
     :meth:`tdmp.SerialArm.jacobian`), the constraint rows' gradients
     (:meth:`tdmp.problem.constraints.ConstraintRows.values_and_gradients`; both pinned to CasADi
-    and to finite differences by tests)
-    finite differences by tests) and the residuals' own Jacobian (:class:`ResidualJacobian`).
+    and to finite differences by tests) and the residuals' own Jacobian
+    (:class:`ResidualJacobian`).
     Differentiating the whole symbolic rollout instead cost more than the refinement itself
     (docs/benchmarks.md).
 
