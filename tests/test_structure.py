@@ -60,6 +60,91 @@ def test_no_import_cycle_among_the_modules():
     assert cycles == []
 
 
+ARCHITECTURE = PACKAGE.parent / "docs" / "architecture.md"
+
+
+def documented_rooms() -> dict[str, int]:
+    """docs/architecture.md's table of layers: room (a module or subpackage) -> floor."""
+    text = ARCHITECTURE.read_text(encoding="utf-8")
+    table = text.split("<!-- layers: read by tests/test_structure.py -->")[1]
+    table = table.split("<!-- end of layers -->")[0]
+    rooms = {}
+    for line in table.strip().splitlines()[2:]:
+        floor, room = (cell.strip() for cell in line.strip("|").split("|")[:2])
+        rooms[room.strip("`")] = int(floor)
+    return rooms
+
+
+def room_of(module: str, rooms) -> str | None:
+    """The room a module belongs to: the longest documented prefix of its dotted name."""
+    matches = [room for room in rooms if module == room or module.startswith(room + ".")]
+    return max(matches, key=len) if matches else None
+
+
+#: Outside the stack: the lazy public names and ``python -m tdmp``.
+ENTRANCE = {"tdmp", "tdmp.__main__"}
+
+
+def test_every_module_is_in_one_documented_room():
+    rooms = documented_rooms()
+    assert sorted(set(rooms.values())) == list(range(1, max(rooms.values()) + 1))
+    homeless = [m for m in import_graph() if m not in ENTRANCE and room_of(m, rooms) is None]
+    assert homeless == []
+
+
+def layer_violations(graph: dict[str, set[str]], rooms: dict[str, int]) -> list[str]:
+    """Every import of a higher floor or of another room on the same floor."""
+    wrong = []
+    for module, targets in graph.items():
+        if module in ENTRANCE:
+            continue
+        here = room_of(module, rooms)
+        for target in sorted(targets - ENTRANCE):
+            there = room_of(target, rooms)
+            if there != here and rooms[there] <= rooms[here]:
+                wrong.append(f"{module} (floor {rooms[here]}) imports {target} "
+                             f"(floor {rooms[there]})")
+    return wrong
+
+
+def test_imports_point_down_the_documented_floors():
+    """A module imports its own room or lower floors: never up, never sideways."""
+    assert layer_violations(import_graph(), documented_rooms()) == []
+
+
+def test_the_layer_rule_finds_upward_and_sideways_imports():
+    rooms = documented_rooms()
+    graph = {"tdmp.util.io": {"tdmp.app.cli", "tdmp.util.validation"},
+             "tdmp.regression.rbf": {"tdmp.refine.qp", "tdmp.problem.definition"},
+             "tdmp.task.nlp": {"tdmp.task.strategy", "tdmp.dmp"}}
+    assert layer_violations(graph, rooms) == [
+        "tdmp.util.io (floor 9) imports tdmp.app.cli (floor 1)",
+        "tdmp.regression.rbf (floor 5) imports tdmp.refine.qp (floor 5)"]
+    # and the real graph's edges are seen, function-level imports included
+    assert "tdmp.robots.serial_arm" in import_graph()["tdmp.robots.mesh_check"]
+
+
+def test_few_modules_at_the_top_and_documented_subpackages():
+    top = sorted(p.name for p in PACKAGE.glob("*.py"))
+    assert len(top) <= 6, top
+    subpackages = sorted(p.parent.name for p in PACKAGE.glob("*/__init__.py"))
+    assert len(subpackages) >= 5
+    for name in subpackages:
+        assert ast.get_docstring(ast.parse((PACKAGE / name / "__init__.py").read_text())), name
+
+
+def test_no_function_over_100_lines():
+    long = []
+    for path in PACKAGE.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > 100:
+                    long.append(f"{path.relative_to(PACKAGE)}:{node.lineno} {node.name} "
+                                f"({lines})")
+    assert long == []
+
+
 def test_the_package_and_help_start_fast():
     """Nothing heavy (casadi, osqp, scipy, matplotlib) is imported by `import tdmp`, by
     `tdmp.DMP`'s module or by the command line's parser."""
