@@ -8,8 +8,8 @@ import pytest
 
 import tdmp
 from tdmp.app.cli import main
-from tdmp.app.experiments import markers
-from tdmp.app.experiments.bad_inputs import CASES, table_row
+from bad_inputs import CASES, PAGE_MARKERS, table_row
+from tdmp.app.cli import build_parser
 
 DOCS_PAGE = Path(__file__).resolve().parent.parent / "docs" / "bad_inputs.md"
 
@@ -17,7 +17,7 @@ DOCS_PAGE = Path(__file__).resolve().parent.parent / "docs" / "bad_inputs.md"
 def _documented_rows() -> dict:
     """docs/bad_inputs.md's table: case name -> its line."""
     text = DOCS_PAGE.read_text(encoding="utf-8")
-    begin, end = markers("bad-inputs")
+    begin, end = PAGE_MARKERS
     lines = text.split(begin)[1].split(end)[0].strip().splitlines()[2:]
     return {line.split(" | ")[0][2:]: line for line in lines}
 
@@ -58,13 +58,15 @@ def test_bad_input_gets_one_line_and_no_output(name, tmp_path, capsys):
     # What docs/bad_inputs.md says this case gets is what it gets.
     row = table_row(name, argv[0], code, written, err.replace(str(tmp_path), "<tmp>"))
     assert DOCUMENTED.get(name) == row, ("docs/bad_inputs.md is stale; rebuild it with "
-                                         "`tdmp experiment bad-inputs --docs docs`")
+                                         "`python tests/bad_inputs.py`")
 
 
-def test_catalogue_has_the_round_two_kinds_and_the_docs_every_case():
-    # 43 kinds before issue 14; its round adds the tester's kinds and at least 60 more.
-    assert len(CASES) >= 43 + 60
+def test_the_catalogue_reaches_every_command_and_the_docs_every_case():
     assert sorted(DOCUMENTED) == sorted(CASES)
+    commands = {row.split(" | ")[1].strip("`").split()[1] for row in DOCUMENTED.values()}
+    subcommands = next(action for action in build_parser()._actions
+                       if action.dest == "command").choices
+    assert sorted(commands) == sorted(subcommands)
 
 
 def test_forced_solver_failures_are_reported():

@@ -5,9 +5,10 @@ and paper-style PNG figures. The implementations live in :mod:`.comparison` (KR,
 task-oriented and model switching over dense query grids), :mod:`.regression` (KR vs LWR,
 Figs. 2 and 3), :mod:`.task` (KR, LWR and task-oriented, docs/task.md), :mod:`.switching`
 (model switching's task M-step vs its LWR M-step), :mod:`.refinement` (the QP against PI2,
-PI^BB and PI^BB-CMA), :mod:`.panda` (the Franka Panda, whole arm, checked on its meshes) and
-:mod:`.bad_inputs` (the catalogue of bad command-line inputs). Every table and figure in
-``docs/`` comes from one of them: ``tdmp experiment --all --docs docs`` rebuilds them all.
+PI^BB and PI^BB-CMA) and :mod:`.panda` (the Franka Panda, whole arm, checked on its meshes).
+Every table and figure of the methods in ``docs/`` comes from one of them: ``tdmp experiment
+--all --docs docs`` rebuilds them all. (The catalogue of bad inputs, ``docs/bad_inputs.md``,
+is test material: ``python tests/bad_inputs.py`` rebuilds it.)
 """
 
 from __future__ import annotations
@@ -69,9 +70,6 @@ EXPERIMENTS = {
                              "PI^BB-CMA on the paper's problems, crossing demos and a "
                              "generated family", "refinement", (),
                              doc="refinement.md"),
-    "bad-inputs": Experiment("The catalogue of bad command-line inputs and the one-line "
-                             "message each gets (docs/bad_inputs.md)", "bad_inputs", (),
-                             doc="bad_inputs.md"),
 }
 
 #: The experiments whose tables and figures make up ``docs/`` (``tdmp experiment --all``).

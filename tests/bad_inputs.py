@@ -2,14 +2,14 @@
 
 Each case is ``(name, build)``: ``build(tmp)`` writes whatever files the case needs into the
 directory ``tmp`` and returns the command-line arguments; the output files a case could write
-are ``tmp/out*``. ``tdmp experiment bad-inputs --docs docs`` runs them all (:func:`run`) and
-writes the table; ``tests/test_bad_inputs.py`` checks that every one gets a single line on
-stderr, no traceback, a non-zero exit and no output file, and that the table says what the
-command line says today.
+are ``tmp/out*``. ``python tests/bad_inputs.py`` runs them all (:func:`write_page`) and
+rewrites the table of ``docs/bad_inputs.md``; ``tests/test_bad_inputs.py`` checks that every
+one gets a single line on stderr, no traceback, a non-zero exit and no output file, and that
+the table says what the command line says today.
 
-Usage::
+Usage (from the repository's root)::
 
-    tdmp experiment bad-inputs [--out DIR] [--docs docs]
+    python tests/bad_inputs.py [--docs docs]
 """
 
 from __future__ import annotations
@@ -89,6 +89,12 @@ def _model(tmp: Path) -> Path:
     problem = _setup(tmp)
     assert main(["fit", str(problem), "--method", "kr", "--out", str(tmp / "model.npz")]) == 0
     return tmp / "model.npz"
+
+
+def _file_in_the_way(tmp: Path) -> Path:
+    """A plain file where a command's output directory would go."""
+    (tmp / "taken").write_text("a file, not a directory\n")
+    return tmp / "taken"
 
 
 def _generate(tmp: Path, model: Path, queries: str, *extra):
@@ -521,7 +527,6 @@ def case_experiment_results_name_taken_by_a_directory(tmp):
     return ["experiment", "boundary", "--out", str(tmp / "expdir")]
 
 
-# ---------------------------------------------------------------- a second hostile round
 def case_docs_page_not_utf8(tmp):
     from tdmp.app.experiments import markers
 
@@ -543,6 +548,7 @@ def case_docs_img_is_a_file(tmp):
 
 #: The cases that are one call of the helpers above: name -> build(tmp).
 ONE_CALL_CASES = {
+    "demo out is a file": lambda tmp: ["demo", "--out", str(_file_in_the_way(tmp))],
     "bad dmp setting":
         lambda tmp: _fit(_setup(tmp, n_basis='0'), tmp),
     "bounds empty":
@@ -845,7 +851,7 @@ def run_case(build) -> tuple[str, object, list[str], str]:
     import os
     import tempfile
 
-    from ..cli import main
+    from tdmp.app.cli import main
 
     environment, cwd = os.environ.copy(), os.getcwd()
     try:
@@ -874,25 +880,39 @@ def table_row(name: str, command: str, code, written, message: str) -> str:
             f"{cell} |")
 
 
-def run(out, scenarios=None) -> dict:
-    """Run every case; write ``metrics.json`` (per case: command, exit code, message) and
-    ``table.md``. A case that is not handled cleanly (exit 0, an output file left, or not
-    one line) stops the run with its name."""
-    from ...util.io import ensure_directory
-    from ...util.validation import TdmpError
-    from ..reporting import write_results
+#: The lines that enclose the table in docs/bad_inputs.md.
+PAGE_MARKERS = ("<!-- table: python tests/bad_inputs.py (regenerated, do not edit) -->",
+                "<!-- end of table: python tests/bad_inputs.py -->")
 
-    out = ensure_directory(out)
+
+def table() -> str:
+    """Run every case and return the table. A case that is not handled cleanly (exit 0, an
+    output file left, or not one line) stops the run with its name."""
     rows = ["| bad input | command | exit | output file | message |", "|---|---|---|---|---|"]
-    results = {}
     for name, build in CASES.items():
         command, code, written, message = run_case(build)
         if code in (0, None) or written or len(message.splitlines()) != 1:
-            raise TdmpError(f"bad input {name!r} is not handled cleanly (exit {code}, output "
-                            f"{written}, message {message!r})")
-        results[name] = {"command": command, "exit": code, "message": message}
+            raise SystemExit(f"bad input {name!r} is not handled cleanly (exit {code}, "
+                             f"output {written}, message {message!r})")
         rows.append(table_row(name, command, code, written, message))
-    table = "\n".join(rows) + "\n"
-    write_results(out, results, table)
-    print(f"{len(CASES)} bad inputs, each one line and no output file")
-    return results
+    return "\n".join(rows) + "\n"
+
+
+def write_page(docs: Path) -> Path:
+    """Rewrite the table between :data:`PAGE_MARKERS` in ``docs/bad_inputs.md``."""
+    page = Path(docs) / "bad_inputs.md"
+    text = page.read_text(encoding="utf-8")
+    begin, end = PAGE_MARKERS
+    head, rest = text.split(begin)
+    page.write_text(f"{head}{begin}\n{table().strip()}\n{end}{rest.split(end)[1]}",
+                    encoding="utf-8")
+    return page
+
+
+if __name__ == "__main__":
+    import argparse
+
+    parser = argparse.ArgumentParser(description="Rewrite docs/bad_inputs.md's table.")
+    parser.add_argument("--docs", default=str(Path(__file__).resolve().parent.parent / "docs"))
+    page = write_page(Path(parser.parse_args().docs))
+    print(f"{len(CASES)} bad inputs, each one line and no output file: {page}")
