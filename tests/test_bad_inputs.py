@@ -5,11 +5,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bad_inputs import CASES, PAGE_MARKERS, table_row
 
 import tdmp
-from tdmp.app.cli import main
-from bad_inputs import CASES, PAGE_MARKERS, table_row
-from tdmp.app.cli import build_parser
+from tdmp.app.cli import build_parser, main
 
 DOCS_PAGE = Path(__file__).resolve().parent.parent / "docs" / "bad_inputs.md"
 
