@@ -17,6 +17,7 @@ few "grazing" demonstrations are pulled towards the straight line until they com
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -97,6 +98,32 @@ def random_problem(random_state: int = 0, *, sides: str = "one", query_dim: int 
     -------
     FamilyProblem
     """
+    settings = _checked_settings(random_state, sides, query_dim, obstacle, n_obstacles, n_demos,
+                                 outlier, grazing, regular, n_times)
+    rng = np.random.default_rng(random_state)
+    layout = _draw_layout(rng, sides, query_dim, obstacle, n_obstacles)
+    queries, is_regular = _draw_queries(rng, layout, settings["n_demos"], regular)
+    times = np.linspace(0.0, 1.0, settings["n_times"])
+    margin = float(rng.uniform(0.2, 0.5))
+    demos = plan_demonstrations(layout.task, queries, times, waypoints=layout.waypoints(margin),
+                                margin=margin)
+    trajectories = demos.trajectories.copy()
+    outlier_index = _bend_outlier(rng, layout, queries, trajectories, times, outlier)
+    depths = _graze_some(rng, layout, queries, trajectories, times, outlier_index,
+                         settings["grazing"])
+    problem = Problem(dmp=DMP(n_basis=n_basis), task=layout.task,
+                      demos=Demonstrations(queries, trajectories, times))
+    description = {
+        **layout.description(), "n_demos": len(queries), "regular": is_regular,
+        "outlier": outlier_index, "grazing": {str(i): v for i, v in depths.items()},
+    }
+    return FamilyProblem(problem=problem, name=f"{sides}-{query_dim}d-{random_state}",
+                         sides=sides, description=description)
+
+
+def _checked_settings(random_state, sides, query_dim, obstacle, n_obstacles, n_demos, outlier,
+                      grazing, regular, n_times) -> dict:
+    """random_problem's settings checked, with n_demos, grazing and n_times as integers."""
     if sides not in SIDES:
         raise TdmpError(f"random_problem sides: expected 'one' or 'two', got {sides!r}")
     if isinstance(query_dim, bool) or query_dim not in (1, 2):
@@ -127,7 +154,78 @@ def random_problem(random_state: int = 0, *, sides: str = "one", query_dim: int 
             or random_state < 0:
         raise TdmpError(f"random_problem random_state: expected an integer >= 0, got "
                         f"{random_state!r}")
-    rng = np.random.default_rng(random_state)
+    return {"n_demos": n_demos, "grazing": grazing, "n_times": n_times}
+
+
+@dataclass
+class _Layout:
+    """A drawn problem's geometry: heights, the obstacles, the query bounds."""
+
+    sides: str
+    query_dim: int
+    kind: str
+    height: float
+    center_y: float
+    half_height: float
+    base_width: float
+    growth: float
+    clearance: float
+    bounds: list
+    second: bool
+    second_radius: float
+    second_y: float
+    second_x: float = 0.0
+
+    @property
+    def max_x(self) -> float:
+        """The largest goal |x|."""
+        return max(abs(self.bounds[0][0]), abs(self.bounds[0][1]))
+
+    def main_obstacle(self, q):
+        if self.query_dim == 2:
+            return Ellipse(center=(0.0, self.center_y), radii=(float(q[1]), self.half_height))
+        if self.kind == "circle":
+            return Circle(center=(0.0, self.center_y),
+                          radius=self.base_width + self.growth * abs(float(q[0])))
+        return Ellipse(center=(0.0, self.center_y), radii=(self.base_width, self.half_height))
+
+    def obstacles(self, q):
+        found = [self.main_obstacle(q)]
+        if self.second:
+            found.append(Circle(center=(self.second_x, self.second_y),
+                                radius=self.second_radius))
+        return found
+
+    @functools.cached_property
+    def task(self) -> Task:
+        height = self.height
+        return Task(start=np.zeros(2), goal=lambda q: np.array([float(q[0]), height]),
+                    obstacles=self.obstacles, query_bounds=self.bounds,
+                    clearance=self.clearance)
+
+    def waypoints(self, margin: float):
+        """The planner's waypoint per query: beside the main obstacle, on the goal's side."""
+        def waypoint(q):
+            side = 1.0 if self.sides == "one" or q[0] >= 0 else -1.0
+            reach = self.main_obstacle(q)
+            width = reach.radius if isinstance(reach, Circle) else reach.radii[0]
+            return [(side * (width + self.clearance + margin + 0.3), self.center_y)]
+        return waypoint
+
+    def description(self) -> dict:
+        return {
+            "sides": self.sides, "query_dim": self.query_dim, "obstacle": self.kind,
+            "height": self.height, "center_y": self.center_y, "width": self.base_width,
+            "half_height": self.half_height, "growth": self.growth,
+            "clearance": self.clearance, "query_bounds": [list(b) for b in self.bounds],
+            "second_obstacle": ([self.second_x, self.second_y, self.second_radius]
+                                if self.second else None),
+        }
+
+
+def _draw_layout(rng, sides, query_dim, obstacle, n_obstacles) -> _Layout:
+    """The obstacles, goals and query bounds (the draws in a fixed order: a seed's problem
+    must not change)."""
     height = float(rng.uniform(7.0, 10.0))
     center_y = float(height * rng.uniform(0.4, 0.6))
     kind = "ellipse" if query_dim == 2 else obstacle or str(rng.choice(["circle", "ellipse"]))
@@ -147,29 +245,21 @@ def random_problem(random_state: int = 0, *, sides: str = "one", query_dim: int 
         width_low = float(rng.uniform(0.6, 1.4))
         bounds.append((width_low, width_low + float(rng.uniform(0.4, 1.2))))
     second = (n_obstacles if n_obstacles is not None else int(rng.integers(1, 3))) == 2
-    second_radius = float(rng.uniform(0.3, 0.7))
-    second_y = float(center_y + rng.uniform(-1.0, 1.0))
-
-    def main_obstacle(q):
-        if query_dim == 2:
-            return Ellipse(center=(0.0, center_y), radii=(float(q[1]), half_height))
-        if kind == "circle":
-            return Circle(center=(0.0, center_y), radius=base_width + growth * abs(float(q[0])))
-        return Ellipse(center=(0.0, center_y), radii=(base_width, half_height))
-
-    max_x = max(abs(bounds[0][0]), abs(bounds[0][1]))
-    widest = bounds[1][1] if query_dim == 2 else base_width + growth * max_x
+    layout = _Layout(sides=sides, query_dim=query_dim, kind=kind, height=height,
+                     center_y=center_y, half_height=half_height, base_width=base_width,
+                     growth=growth, clearance=clearance, bounds=bounds, second=second,
+                     second_radius=float(rng.uniform(0.3, 0.7)),
+                     second_y=float(center_y + rng.uniform(-1.0, 1.0)))
+    widest = bounds[1][1] if query_dim == 2 else base_width + growth * layout.max_x
     # The second circle stands right of every goal's line and of every detour round the first.
-    second_x = float(max(max_x, widest + 1.0) + second_radius + rng.uniform(1.0, 2.0))
+    layout.second_x = float(max(layout.max_x, widest + 1.0) + layout.second_radius
+                            + rng.uniform(1.0, 2.0))
+    return layout
 
-    def obstacles(q):
-        found = [main_obstacle(q)]
-        if second:
-            found.append(Circle(center=(second_x, second_y), radius=second_radius))
-        return found
 
-    task = Task(start=np.zeros(2), goal=lambda q: np.array([float(q[0]), height]),
-                obstacles=obstacles, query_bounds=bounds, clearance=clearance)
+def _draw_queries(rng, layout: _Layout, n_demos, regular) -> tuple[np.ndarray, bool]:
+    """The demonstrations' queries, random or on a regular grid, and which it was."""
+    query_dim, bounds = layout.query_dim, layout.bounds
     m = _draw_count(rng, n_demos, 8 if query_dim == 2 else 5, 30)
     is_regular = bool(rng.random() < 0.25) if regular is None else bool(regular)
     lows, highs = np.array(bounds).T
@@ -181,31 +271,34 @@ def random_problem(random_state: int = 0, *, sides: str = "one", query_dim: int 
         queries = lows + rng.random((m, query_dim)) * (highs - lows)
         # Cover the domain's ends so that extrapolation is not what is being tested.
         queries[0, 0], queries[1, 0] = lows[0], highs[0]
-    if sides == "two":
+    if layout.sides == "two":
         # Keep demonstrations off the singular query itself: which side would be arbitrary.
-        queries[:, 0] = np.where(np.abs(queries[:, 0]) < 0.05 * max_x,
-                                 np.sign(queries[:, 0] + 1e-12) * 0.05 * max_x, queries[:, 0])
-    times = np.linspace(0.0, 1.0, n_times)
-    margin = float(rng.uniform(0.2, 0.5))
+        near = 0.05 * layout.max_x
+        queries[:, 0] = np.where(np.abs(queries[:, 0]) < near,
+                                 np.sign(queries[:, 0] + 1e-12) * near, queries[:, 0])
+    return queries, is_regular
 
-    def waypoints(q):
-        side = 1.0 if sides == "one" or q[0] >= 0 else -1.0
-        reach = main_obstacle(q)
-        width = reach.radius if isinstance(reach, Circle) else reach.radii[0]
-        return [(side * (width + clearance + margin + 0.3), center_y)]
 
-    demos = plan_demonstrations(task, queries, times, waypoints=waypoints, margin=margin)
-    trajectories = demos.trajectories.copy()
+def _bend_outlier(rng, layout: _Layout, queries, trajectories, times, outlier) -> int | None:
+    """Bend one demonstration (in place) through the main obstacle; its index, or None."""
     has_outlier = bool(rng.random() < 0.5) if outlier is None else bool(outlier)
-    outlier_index = None
-    if has_outlier:
-        outlier_index = int(rng.integers(2, len(queries))) if len(queries) > 2 else 0
-        q = queries[outlier_index]
-        line = line_path(task.start_for(q), task.goal_for(q), times)
-        bend = np.sin(np.pi * min_jerk_profile(times)) ** 2
-        # Bent towards the obstacle's center so that it crosses it deep inside.
-        shift = q[0] * center_y / height
-        trajectories[outlier_index] = line - shift * bend[:, None] * np.array([1.0, 0.0])
+    if not has_outlier:
+        return None
+    index = int(rng.integers(2, len(queries))) if len(queries) > 2 else 0
+    q = queries[index]
+    task = layout.task
+    line = line_path(task.start_for(q), task.goal_for(q), times)
+    bend = np.sin(np.pi * min_jerk_profile(times)) ** 2
+    # Bent towards the obstacle's center so that it crosses it deep inside.
+    shift = q[0] * layout.center_y / layout.height
+    trajectories[index] = line - shift * bend[:, None] * np.array([1.0, 0.0])
+    return index
+
+
+def _graze_some(rng, layout: _Layout, queries, trajectories, times, outlier_index,
+                grazing) -> dict:
+    """Pull a few demonstrations (in place) onto the main obstacle; index -> clearance."""
+    task, clearance = layout.task, layout.clearance
     n_grazing = int(rng.integers(0, 3)) if grazing is None else int(grazing)
     # Only demonstrations whose straight line cuts the obstacle can be pulled onto it.
     lines = np.stack([line_path(task.start_for(q), task.goal_for(q), times) for q in queries])
@@ -217,18 +310,7 @@ def random_problem(random_state: int = 0, *, sides: str = "one", query_dim: int 
         depth = float(rng.uniform(-0.5, 1.0)) * clearance
         trajectories[i] = _graze(task, queries[i], trajectories[i], times, depth)
         depths[i] = float(task.min_clearance(queries[i:i + 1], trajectories[i:i + 1])[0])
-    demos = Demonstrations(queries, trajectories, times)
-    problem = Problem(dmp=DMP(n_basis=n_basis), task=task, demos=demos)
-    name = f"{sides}-{query_dim}d-{random_state}"
-    description = {
-        "sides": sides, "query_dim": query_dim, "obstacle": kind, "height": height,
-        "center_y": center_y, "width": base_width, "half_height": half_height,
-        "growth": growth, "clearance": clearance, "query_bounds": [list(b) for b in bounds],
-        "second_obstacle": ([second_x, second_y, second_radius] if second else None),
-        "n_demos": len(queries), "regular": is_regular, "outlier": outlier_index,
-        "grazing": {str(i): v for i, v in depths.items()},
-    }
-    return FamilyProblem(problem=problem, name=name, sides=sides, description=description)
+    return depths
 
 
 def _graze(task, q, path, times, target: float) -> np.ndarray:
