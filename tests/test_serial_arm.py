@@ -8,7 +8,9 @@ from helpers import needs_robots
 
 import tdmp
 from tdmp.problem.constraints import ConstraintRows
-from tdmp.robots.serial_arm import SerialArm, fit_link_spheres, rpy_matrix, subdivide
+from tdmp.robots.serial_arm import SerialArm
+from tdmp.robots.spheres import fit_link_spheres, subdivide
+from tdmp.robots.urdf import rpy_matrix
 
 TWO_LINK = """\
 <robot name="two_link">

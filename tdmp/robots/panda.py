@@ -58,7 +58,7 @@ def panda() -> SerialArm:
 
     Collision model: spheres fitted to the URDF's collision geometry of every link (the 10
     STL meshes of links 0-7 and the hand, the 8 boxes of the fingers, which join the hand's
-    model), by :func:`tdmp.robots.serial_arm.fit_link_spheres`: every triangle lies inside one
+    model), by :func:`tdmp.robots.spheres.fit_link_spheres`: every triangle lies inside one
     sphere, so sphere clearance implies mesh clearance. 20 spheres: two per link and the
     hand, one per finger (:data:`PANDA_SPHERES_PER_LINK`). ``home`` is :data:`PANDA_HOME`.
     """

@@ -6,7 +6,7 @@ arrays / CasADi expressions, composed with products that skip the constant zeros
 The same code serves numpy, batched over any leading axes, and CasADi, on columns of a
 trajectory. The Jacobian is the geometric one (numpy); tests pin both to Pinocchio.
 
-The collision model is a set of spheres per link, in the link's frame. :func:`fit_link_spheres`
+The collision model is a set of spheres per link, in the link's frame. :func:`.spheres.fit_link_spheres`
 builds it from the link's collision geometry (STL meshes and boxes) so that every triangle of
 the geometry lies inside one sphere: the union of the spheres contains the link, so a sphere
 clear of an obstacle by ``c`` means the link is too.
@@ -14,9 +14,6 @@ clear of an obstacle by ``c`` means the link is too.
 
 from __future__ import annotations
 
-import math
-import struct
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,7 +21,6 @@ import numpy as np
 
 from ..geometry.shapes import NUMPY_OPS, check_obstacles
 from ..util.validation import (
-    MAX_MAGNITUDE,
     TdmpError,
     as_float_array,
     as_number,
@@ -32,13 +28,11 @@ from ..util.validation import (
     check_positive,
     format_point,
 )
+from .spheres import fit_link_spheres, spheres_for
+from .urdf import attachment, chain_joints, collision_triangles, parse_urdf
 
-__all__ = ["InverseKinematicsGoal", "SerialArm", "fit_link_spheres", "read_stl"]
+__all__ = ["InverseKinematicsGoal", "SerialArm"]
 
-#: Bădoiu-Clarkson iterations for each sphere's center (the radius is then the exact
-#: farthest vertex, so the sphere contains its triangles whatever the center).
-_BALL_ITERATIONS = 400
-_KMEANS_ITERATIONS = 30
 #: Fraction of the way back to the initial configuration per inverse-kinematics step, in
 #: the null space of the tip's Jacobian (redundant arms only).
 _NULL_SPACE_PULL = 0.1
@@ -98,16 +92,6 @@ def _clean(value: float) -> float:
     return float(value)
 
 
-def rpy_matrix(rpy) -> np.ndarray:
-    """URDF's fixed-axis roll-pitch-yaw: Rz(yaw) Ry(pitch) Rx(roll)."""
-    r, p, y = (float(v) for v in rpy)
-    cr, sr, cp, sp, cy, sy = (math.cos(r), math.sin(r), math.cos(p), math.sin(p),
-                              math.cos(y), math.sin(y))
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
-
-
 def _constant_transform(rotation: np.ndarray, translation) -> tuple[list, list]:
     return ([[_clean(v) for v in row] for row in rotation],
             [_clean(v) for v in translation])
@@ -124,262 +108,72 @@ def _axis_rotation(axis: np.ndarray, c, s):
              for j in range(3)] for i in range(3)]
 
 
-# ----------------------------------------------------------------------------- URDF
-@dataclass(frozen=True)
-class _Joint:
-    name: str
-    kind: str
-    parent: str
-    child: str
-    rotation: np.ndarray      # origin, (3, 3)
-    translation: np.ndarray   # origin, (3,)
-    axis: np.ndarray          # unit, (3,)
-    lower: float
-    upper: float
-    mimic: bool = False
-
-
-def _vector(element, attribute: str, default: str, where: str) -> np.ndarray:
-    text = element.get(attribute, default) if element is not None else default
-    try:
-        value = np.array([float(v) for v in text.split()], dtype=float)
-    except ValueError:
-        raise TdmpError(f"{where}: {attribute}={text!r} is not three numbers") from None
-    if value.shape != (3,) or not np.all(np.isfinite(value)):
-        raise TdmpError(f"{where}: {attribute}={text!r} is not three finite numbers")
-    if np.max(np.abs(value)) > MAX_MAGNITUDE:
-        raise TdmpError(f"{where}: {attribute}={text!r} is too large (keep values within "
-                        f"{MAX_MAGNITUDE:g})")
-    return value
-
-
-def _origin(element, where: str) -> tuple[np.ndarray, np.ndarray]:
-    origin = element.find("origin")
-    return (rpy_matrix(_vector(origin, "rpy", "0 0 0", where)),
-            _vector(origin, "xyz", "0 0 0", where))
-
-
-def _parse_urdf(path: Path):
-    try:
-        root = ET.parse(path).getroot()
-    except (OSError, ET.ParseError) as exc:
-        raise TdmpError(f"{path}: not a readable URDF ({exc})") from None
-    if root.tag != "robot":
-        raise TdmpError(f"{path}: not a URDF (root element <{root.tag}>, expected <robot>)")
-    joints, names = {}, set()
-    links = [link.get("name") for link in root.findall("link")]
-    if len(set(links)) != len(links):
-        twice = sorted({n for n in links if links.count(n) > 1})
-        raise TdmpError(f"{path}: link names used twice: {twice}")
-    for element in root.findall("joint"):
-        name = element.get("name", "?")
-        where = f"{path}: joint {name!r}"
-        if name in names:
-            raise TdmpError(f"{where}: the name is used twice")
-        names.add(name)
-        kind = element.get("type", "")
-        if kind not in ("revolute", "continuous", "prismatic", "fixed"):
-            raise TdmpError(f"{where}: joint type {kind!r} is not supported (revolute, "
-                            f"continuous, prismatic or fixed)")
-        parent, child = element.find("parent"), element.find("child")
-        if parent is None or child is None:
-            raise TdmpError(f"{where}: needs <parent> and <child>")
-        rotation, translation = _origin(element, where)
-        axis = _vector(element.find("axis"), "xyz", "1 0 0", where)
-        norm = float(np.linalg.norm(axis))
-        if kind != "fixed" and norm < 1e-12:
-            raise TdmpError(f"{where}: the axis is zero")
-        limit = element.find("limit")
-        lower, upper = -np.inf, np.inf
-        if kind in ("revolute", "prismatic"):
-            if limit is None:
-                raise TdmpError(f"{where}: a {kind} joint needs <limit lower= upper=>")
-            if limit.get("lower") is None or limit.get("upper") is None:
-                raise TdmpError(f"{where}: <limit> needs lower= and upper= (URDF's default 0 "
-                                f"for both would lock the joint)")
-            try:
-                lower, upper = float(limit.get("lower")), float(limit.get("upper"))
-            except ValueError:
-                raise TdmpError(f"{where}: the limits are not numbers") from None
-            if not lower <= upper or not (np.isfinite(lower) and np.isfinite(upper)):
-                raise TdmpError(f"{where}: limits [{lower:g}, {upper:g}] are not an interval")
-        mimic = element.find("mimic") is not None
-        if child.get("link") in joints:
-            raise TdmpError(f"{where}: link {child.get('link')!r} already has a parent joint "
-                            f"({joints[child.get('link')].name!r}); a URDF is a tree")
-        joints[child.get("link")] = _Joint(name, kind, parent.get("link"), child.get("link"),
-                                           rotation, translation, axis / max(norm, 1e-300),
-                                           lower, upper, mimic)
-    collisions = {}
-    for link in root.findall("link"):
-        collisions[link.get("name")] = link.findall("collision")
-    return joints, collisions
-
-
-def read_stl(path) -> np.ndarray:
-    """Triangles of an STL file (binary or ASCII): shape (m, 3, 3), m >= 1, finite."""
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise TdmpError(f"{path}: cannot read the mesh ({exc.strerror or exc})") from None
-    triangles = None
-    if len(data) >= 84:
-        count = struct.unpack_from("<I", data, 80)[0]
-        if len(data) == 84 + 50 * count:
-            records = np.frombuffer(data, dtype=np.dtype([("normal", "<f4", 3),
-                                                          ("vertices", "<f4", (3, 3)),
-                                                          ("attribute", "<u2")]),
-                                    count=count, offset=84)
-            triangles = records["vertices"].astype(float)
-    if triangles is None:
-        text = data.decode("ascii", errors="replace")
-        vertices = [line.split()[1:] for line in text.splitlines()
-                    if line.strip().startswith("vertex")]
-        try:
-            triangles = np.array([[float(v) for v in vertex] for vertex in vertices],
-                                 dtype=float)
-        except ValueError:
-            raise TdmpError(f"{path}: not an STL file (a vertex that is not three "
-                            f"numbers)") from None
-        if not vertices or triangles.ndim != 2 or triangles.shape[1] != 3 or len(triangles) % 3:
-            raise TdmpError(f"{path}: not an STL file")
-        triangles = triangles.reshape(-1, 3, 3)
-    if not len(triangles):
-        raise TdmpError(f"{path}: the mesh has no triangles")
-    if not np.all(np.isfinite(triangles)) or np.max(np.abs(triangles)) > MAX_MAGNITUDE:
-        raise TdmpError(f"{path}: the mesh has coordinates that are not finite or above "
-                        f"{MAX_MAGNITUDE:g}")
-    return triangles
-
-
-def _box_triangles(size: np.ndarray) -> np.ndarray:
-    half = np.asarray(size, dtype=float) / 2
-    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-    corners = corners * half
-    # Any triangulation serves: only the vertices matter for containment in a sphere.
-    faces = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1),
-             (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
-    return corners[np.array(faces)]
-
-
-def _collision_triangles(elements, link: str, path: Path, package_dirs) -> np.ndarray:
-    """The link's collision geometry as triangles in the link's frame."""
-    parts = []
-    for element in elements:
-        where = f"{path}: link {link!r} collision"
-        rotation, translation = _origin(element, where)
-        geometry = element.find("geometry")
-        shape = list(geometry)[0] if geometry is not None and len(geometry) else None
-        if shape is None:
-            raise TdmpError(f"{where}: no geometry")
-        if shape.tag == "mesh":
-            scale = _vector(shape, "scale", "1 1 1", where)
-            if not shape.get("filename"):
-                raise TdmpError(f"{where}: <mesh> without a filename")
-            triangles = read_stl(_resolve(shape.get("filename"), path, package_dirs)) * scale
-            if np.max(np.abs(triangles)) > MAX_MAGNITUDE:
-                raise TdmpError(f"{where}: the scaled mesh is too large (coordinates above "
-                                f"{MAX_MAGNITUDE:g})")
-        elif shape.tag == "box":
-            if shape.get("size") is None:
-                raise TdmpError(f"{where}: <box> without a size")
-            triangles = _box_triangles(_vector(shape, "size", "0 0 0", where))
-        else:
-            raise TdmpError(f"{where}: <{shape.tag}> is not supported (meshes and boxes)")
-        parts.append(triangles @ rotation.T + translation)
-    return np.concatenate(parts) if parts else np.empty((0, 3, 3))
-
-
-def _resolve(filename: str, urdf: Path, package_dirs) -> Path:
-    if filename.startswith("package://"):
-        relative = filename[len("package://"):]
-        for base in package_dirs:
-            candidate = Path(base) / relative
-            if candidate.is_file():
-                return candidate
-        raise TdmpError(f"{urdf}: mesh {filename} not found under {list(map(str, package_dirs))}")
-    candidate = Path(filename.removeprefix("file://"))
-    candidate = candidate if candidate.is_absolute() else urdf.parent / candidate
-    if not candidate.is_file():
-        raise TdmpError(f"{urdf}: mesh {filename} not found (or not a file)")
-    return candidate
-
-
-# ----------------------------------------------------------------------------- spheres
-def subdivide(triangles, max_edge: float) -> np.ndarray:
-    """Split triangles at the midpoint of their longest edge until no edge exceeds
-    ``max_edge``: the pieces cover exactly the same surface."""
-    triangles = np.asarray(triangles, dtype=float)
-    done = []
-    while len(triangles):
-        edges = np.linalg.norm(triangles - np.roll(triangles, -1, axis=1), axis=2)  # (m, 3)
-        small = edges.max(axis=1) <= max_edge
-        done.append(triangles[small])
-        big, edges = triangles[~small], edges[~small]
-        longest = np.argmax(edges, axis=1)                 # edge i joins vertex i and i+1
-        index = np.arange(len(big))
-        a = big[index, longest]
-        b = big[index, (longest + 1) % 3]
-        c = big[index, (longest + 2) % 3]
-        middle = (a + b) / 2
-        triangles = np.concatenate([np.stack([a, middle, c], axis=1),
-                                    np.stack([middle, b, c], axis=1)])
-    return np.concatenate(done)
-
-
-def fit_link_spheres(triangles, n_spheres: int) -> tuple[np.ndarray, np.ndarray]:
-    """Spheres whose union contains every triangle: the triangles clustered into
-    ``n_spheres`` groups by their centroids (k-means from a farthest-point start, so the
-    result is deterministic), each sphere the (near-)smallest ball around its group's
-    vertices, enlarged to the farthest one.
-
-    Returns
-    -------
-    centers : ndarray, shape (m, 3)
-    radii : ndarray, shape (m,)
-        ``m <= n_spheres`` (empty groups are dropped).
-    """
-    triangles = np.asarray(triangles, dtype=float)
-    # Small pieces, so that a cluster's ball need not reach along a long sliver.
-    span = np.ptp(triangles.reshape(-1, 3), axis=0).max()
-    triangles = subdivide(triangles, span / (4 * max(1, int(n_spheres))))
-    centroids = triangles.mean(axis=1)
-    n_spheres = max(1, min(int(n_spheres), len(centroids)))
-    seeds = [int(np.argmax(np.linalg.norm(centroids - centroids.mean(axis=0), axis=1)))]
-    nearest = np.linalg.norm(centroids - centroids[seeds[0]], axis=1)
-    while len(seeds) < n_spheres:
-        seeds.append(int(np.argmax(nearest)))
-        nearest = np.minimum(nearest, np.linalg.norm(centroids - centroids[seeds[-1]], axis=1))
-    means = centroids[seeds]
-    for _ in range(_KMEANS_ITERATIONS):
-        group = np.argmin(np.linalg.norm(centroids[:, None] - means[None], axis=2), axis=1)
-        means = np.array([centroids[group == k].mean(axis=0) if np.any(group == k)
-                          else means[k] for k in range(n_spheres)])
-    centers, radii = [], []
-    for k in range(n_spheres):
-        points = triangles[group == k].reshape(-1, 3)
-        if not len(points):
-            continue
-        center = points.mean(axis=0)
-        for i in range(_BALL_ITERATIONS):
-            far = points[np.argmax(np.linalg.norm(points - center, axis=1))]
-            center = center + (far - center) / (i + 2)
-        centers.append(center)
-        radii.append(float(np.max(np.linalg.norm(points - center, axis=1))) * (1 + 1e-9))
-    return np.array(centers), np.array(radii)
-
-
-def _spheres_per_link(triangles: np.ndarray, width: float) -> int:
-    """Two spheres per width of the link's length (at least 1): each sphere then covers a
-    slab half as long as the link is wide, within about 12 % of the width's half."""
-    vertices = triangles.reshape(-1, 3)
-    centered = vertices - vertices.mean(axis=0)
-    spans = np.ptp(centered @ np.linalg.svd(centered, full_matrices=False)[2].T, axis=0)
-    return max(1, int(round(2 * spans[0] / max(spans[1], width, 1e-12))))
-
-
 # ----------------------------------------------------------------------------- the arm
+def _checked_settings(base_link, tip_link, package_dirs, frozen, spheres_per_link,
+                      sphere_width, max_spheres) -> tuple:
+    """SerialArm.from_urdf's settings, checked and normalised."""
+    for name, value in (("base_link", base_link), ("tip_link", tip_link)):
+        if not isinstance(value, str):
+            raise TdmpError(f"SerialArm {name}: expected a link name, got {value!r}")
+    if isinstance(package_dirs, (str, Path)):
+        package_dirs = [package_dirs]
+    package_dirs = [as_path(d, "SerialArm package_dirs") for d in (package_dirs or ())]
+    sphere_width = check_positive(sphere_width, "SerialArm sphere_width", allow_zero=True)
+    max_spheres = (8 if max_spheres is None else
+                   check_positive(max_spheres, "SerialArm max_spheres", integer=True))
+    if spheres_per_link is not None and not isinstance(spheres_per_link, dict):
+        raise TdmpError(f"SerialArm spheres_per_link: expected a dict of link name -> "
+                        f"count, got {type(spheres_per_link).__name__}")
+    spheres_per_link = {name: check_positive(count, f"SerialArm spheres_per_link[{name!r}]",
+                                             integer=True)
+                        for name, count in (spheres_per_link or {}).items()}
+    if frozen is not None and not isinstance(frozen, dict):
+        raise TdmpError(f"SerialArm frozen: expected a dict of joint name -> value, got "
+                        f"{type(frozen).__name__}")
+    frozen = {name: as_number(value, f"SerialArm frozen[{name!r}]")
+              for name, value in (frozen or {}).items()}
+    return package_dirs, frozen, spheres_per_link, sphere_width, max_spheres
+
+
+def _chain_steps(path: Path, chain: list, frozen: dict, base_link: str, tip_link: str):
+    """The chain's constant transforms with their joints, and the movable joints' names and
+    limits."""
+    steps, names, lower, upper = [], [], [], []
+    for joint in chain:
+        movable = joint.kind != "fixed"
+        if joint.mimic:
+            raise TdmpError(f"{path}: joint {joint.name!r} of the chain mimics another "
+                            f"joint; coupled joints are not supported")
+        if joint.name in frozen:
+            raise TdmpError(f"{path}: frozen names {joint.name!r}, a joint of the chain "
+                            f"from {base_link!r} to {tip_link!r} (it is a DMP dimension)")
+        steps.append((*_constant_transform(joint.rotation, joint.translation),
+                      joint if movable else None))
+        if movable:
+            names.append(joint.name)
+            lower.append(joint.lower)
+            upper.append(joint.upper)
+    if not names:
+        raise TdmpError(f"{path}: the chain from {base_link!r} to {tip_link!r} has no "
+                        f"movable joint")
+    return steps, names, lower, upper
+
+
+def _checked_home(home, names, lower, upper) -> np.ndarray:
+    """The reference configuration: given, or the middle of the limits (0 if unbounded)."""
+    bounded = np.isfinite(lower) & np.isfinite(upper)
+    if home is None:
+        home = np.where(bounded, (np.where(bounded, lower, 0) + np.where(bounded, upper, 0))
+                        / 2, 0.0)
+    home = as_float_array(home, "SerialArm home", shape=(len(names),))
+    outside = (home < lower) | (home > upper)
+    if np.any(outside):
+        j = int(np.argmax(outside))
+        raise TdmpError(f"SerialArm home: {names[j]} = {home[j]:g} is beyond its limits "
+                        f"[{lower[j]:g}, {upper[j]:g}]")
+    return home
+
+
 @dataclass(frozen=True, eq=False)
 class SerialArm:
     """A kinematic chain: joints from a base link to a tip link, and collision spheres.
@@ -454,97 +248,24 @@ class SerialArm:
             Link name -> its number of spheres, overriding the rule and the cap.
         """
         path = as_path(path, "SerialArm URDF")
-        for name, value in (("base_link", base_link), ("tip_link", tip_link)):
-            if not isinstance(value, str):
-                raise TdmpError(f"SerialArm {name}: expected a link name, got {value!r}")
-        if isinstance(package_dirs, (str, Path)):
-            package_dirs = [package_dirs]
-        package_dirs = [as_path(d, "SerialArm package_dirs") for d in (package_dirs or ())]
-        sphere_width = check_positive(sphere_width, "SerialArm sphere_width", allow_zero=True)
-        max_spheres = (8 if max_spheres is None else
-                       check_positive(max_spheres, "SerialArm max_spheres", integer=True))
-        if spheres_per_link is not None and not isinstance(spheres_per_link, dict):
-            raise TdmpError(f"SerialArm spheres_per_link: expected a dict of link name -> "
-                            f"count, got {type(spheres_per_link).__name__}")
-        spheres_per_link = {name: check_positive(count, f"SerialArm spheres_per_link[{name!r}]",
-                                                 integer=True)
-                            for name, count in (spheres_per_link or {}).items()}
-        if frozen is not None and not isinstance(frozen, dict):
-            raise TdmpError(f"SerialArm frozen: expected a dict of joint name -> value, got "
-                            f"{type(frozen).__name__}")
-        frozen = {name: as_number(value, f"SerialArm frozen[{name!r}]")
-                  for name, value in (frozen or {}).items()}
-        joints, collisions = _parse_urdf(path)
-        chain = []
-        link = tip_link
-        while link != base_link:
-            if link not in joints:
-                raise TdmpError(f"{path}: no chain from {base_link!r} to {tip_link!r} (link "
-                                f"{link!r} has no parent joint)")
-            if len(chain) > len(joints):
-                raise TdmpError(f"{path}: the joints from {tip_link!r} towards the base "
-                                f"form a loop (a URDF is a tree)")
-            chain.append(joints[link])
-            link = joints[link].parent
-        chain.reverse()
+        package_dirs, frozen, spheres_per_link, sphere_width, max_spheres = _checked_settings(
+            base_link, tip_link, package_dirs, frozen, spheres_per_link, sphere_width,
+            max_spheres)
+        joints, collisions = parse_urdf(path)
+        chain = chain_joints(path, joints, base_link, tip_link)
         links = [base_link] + [j.child for j in chain]
-        steps, names, lower, upper = [], [], [], []
-        for joint in chain:
-            movable = joint.kind != "fixed"
-            if joint.mimic:
-                raise TdmpError(f"{path}: joint {joint.name!r} of the chain mimics another "
-                                f"joint; coupled joints are not supported")
-            if joint.name in frozen:
-                raise TdmpError(f"{path}: frozen names {joint.name!r}, a joint of the chain "
-                                f"from {base_link!r} to {tip_link!r} (it is a DMP dimension)")
-            steps.append((*_constant_transform(joint.rotation, joint.translation),
-                          joint if movable else None))
-            if movable:
-                names.append(joint.name)
-                lower.append(joint.lower)
-                upper.append(joint.upper)
-        if not names:
-            raise TdmpError(f"{path}: the chain from {base_link!r} to {tip_link!r} has no "
-                            f"movable joint")
-
-        # Every link with collision geometry, attached to its nearest chain link.
+        steps, names, lower, upper = _chain_steps(path, chain, frozen, base_link, tip_link)
         sphere_frames, sphere_links, centers, radii = [], [], [], []
         for link_name, elements in collisions.items():
-            if not elements:
-                continue
-            transform = np.eye(4)
-            current = link_name
-            hops = 0
-            while current not in links:
-                joint = joints.get(current)
-                hops += 1
-                if joint is None or hops > len(joints):
-                    transform = None   # not below the chain (above the base, or a loop)
-                    break
-                local = np.eye(4)
-                local[:3, :3], local[:3, 3] = joint.rotation, joint.translation
-                if joint.kind != "fixed":
-                    value = frozen.get(joint.name, float(np.clip(0.0, joint.lower,
-                                                                 joint.upper)))
-                    if not joint.lower <= value <= joint.upper:
-                        raise TdmpError(f"{path}: frozen {joint.name!r} = {value:g} is beyond "
-                                        f"its limits [{joint.lower:g}, {joint.upper:g}]")
-                    motion = np.eye(4)
-                    if joint.kind == "prismatic":
-                        motion[:3, 3] = joint.axis * value
-                    else:
-                        motion[:3, :3] = _rodrigues(joint.axis, value)
-                    local = local @ motion
-                transform = local @ transform
-                current = joint.parent
-            if transform is None:
-                continue   # not connected to the chain (above the base)
-            triangles = _collision_triangles(elements, link_name, path, package_dirs)
+            attached = attachment(path, link_name, links, joints, frozen) if elements else None
+            if attached is None:
+                continue   # no geometry, or not connected to the chain (above the base)
+            transform, chain_link = attached
+            triangles = collision_triangles(elements, link_name, path, package_dirs)
             triangles = triangles @ transform[:3, :3].T + transform[:3, 3]
-            n = min(_spheres_per_link(triangles, sphere_width), max_spheres)
+            n = min(spheres_for(triangles, sphere_width), max_spheres)
             c, r = fit_link_spheres(triangles, spheres_per_link.get(link_name, n))
-            frame = links.index(current)
-            sphere_frames += [frame] * len(r)
+            sphere_frames += [links.index(chain_link)] * len(r)
             sphere_links += [link_name] * len(r)
             centers.append(c)
             radii.append(r)
@@ -553,16 +274,7 @@ class SerialArm:
             raise TdmpError(f"{path}: frozen names joints the URDF does not have: "
                             f"{sorted(unknown)}")
         lower, upper = np.array(lower), np.array(upper)
-        bounded = np.isfinite(lower) & np.isfinite(upper)
-        if home is None:
-            home = np.where(bounded, (np.where(bounded, lower, 0) + np.where(bounded, upper, 0))
-                            / 2, 0.0)
-        home = as_float_array(home, "SerialArm home", shape=(len(names),))
-        outside = (home < lower) | (home > upper)
-        if np.any(outside):
-            j = int(np.argmax(outside))
-            raise TdmpError(f"SerialArm home: {names[j]} = {home[j]:g} is beyond its limits "
-                            f"[{lower[j]:g}, {upper[j]:g}]")
+        home = _checked_home(home, names, lower, upper)
         return cls(name=path.stem, joint_names=tuple(names), base_link=base_link,
                    tip_link=tip_link, _steps=tuple(steps), _sphere_frames=tuple(sphere_frames),
                    sphere_links=tuple(sphere_links),
@@ -883,11 +595,6 @@ class SerialArm:
                         f"{format_point(points[worst])} within {tolerance:g} in "
                         f"{max_iterations} iterations (error {np.abs(error).max():.3g}); is it "
                         f"out of reach or beyond the joint limits?")
-
-
-def _rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
 
 
 class InverseKinematicsGoal:
