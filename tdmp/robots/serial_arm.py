@@ -6,10 +6,11 @@ arrays / CasADi expressions, composed with products that skip the constant zeros
 The same code serves numpy, batched over any leading axes, and CasADi, on columns of a
 trajectory. The Jacobian is the geometric one (numpy); tests pin both to Pinocchio.
 
-The collision model is a set of spheres per link, in the link's frame. :func:`.spheres.fit_link_spheres`
-builds it from the link's collision geometry (STL meshes and boxes) so that every triangle of
-the geometry lies inside one sphere: the union of the spheres contains the link, so a sphere
-clear of an obstacle by ``c`` means the link is too.
+The collision model is a set of spheres per link, in the link's frame.
+:func:`.spheres.fit_link_spheres` builds it from the link's collision geometry (STL meshes and
+boxes, read by :mod:`.urdf`) so that every triangle of the geometry lies inside one sphere: the
+union of the spheres contains the link, so a sphere clear of an obstacle by ``c`` means the
+link is too.
 """
 
 from __future__ import annotations
