@@ -16,7 +16,9 @@ model that is returned.
 
 from __future__ import annotations
 
+import functools
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -39,13 +41,32 @@ from ..util.validation import (
     format_point,
 )
 from .nlp import LIFT_MODES, LOG_PRECISION_LOWER, ConstrainedQuery, NLPSettings, NLPSolution
-from .strategy import FitContext, TaskFitStrategy
+from .strategy import SOLVING_STEPS, TASK_FIT_STEPS, FitContext, TaskFitStrategy
 
 __all__ = ["TaskOrientedRegression", "closest_approaches"]
 
 #: Smallest singular value of the demonstrations' weights (relative to the largest) whose
 #: direction joins the NLP's weight basis (see TaskOrientedRegression._target_basis).
 _BASIS_CUTOFF = 1e-6
+
+
+def _checked_steps(steps, optimize_kernels) -> tuple:
+    """``steps`` as a tuple of known step names, in the order they run."""
+    if isinstance(steps, str) or not hasattr(steps, "__iter__"):
+        raise TdmpError(f"TaskOrientedRegression steps: expected a list of step names "
+                        f"({', '.join(TASK_FIT_STEPS)}), got {steps!r}")
+    steps = list(steps)
+    unknown = [step for step in steps if step not in TASK_FIT_STEPS]
+    if unknown:
+        raise TdmpError(f"TaskOrientedRegression steps: unknown step {unknown[0]!r}; known: "
+                        f"{', '.join(TASK_FIT_STEPS)}")
+    if not any(step in SOLVING_STEPS for step in steps):
+        raise TdmpError(f"TaskOrientedRegression steps: needs at least one of "
+                        f"{', '.join(SOLVING_STEPS)}, got {steps!r}")
+    if optimize_kernels is False and "feasibility" not in steps:
+        raise TdmpError("TaskOrientedRegression steps: optimize_kernels=False runs only the "
+                        "feasibility step, which steps leaves out")
+    return tuple(step for step in TASK_FIT_STEPS if step in steps)
 
 
 def _optional_count(value, name: str) -> int | None:
@@ -76,6 +97,42 @@ def _json_records(records: list[dict]) -> list[dict]:
     """Solve records for the model file's JSON: non-finite floats as null."""
     return [{key: (None if isinstance(v, float) and not np.isfinite(v) else v)
              for key, v in record.items()} for record in records]
+
+
+@dataclass
+class _FitFrame:
+    """One fit's fixed frame: predictions are ``mean + coordinates @ basis.T``, queries are
+    normalised by ``offset`` and ``scale``, constraints hold ``clearance`` (the task's plus the
+    safety margin) and closest approaches within ``near`` are constrained."""
+
+    task: object
+    offset: np.ndarray
+    scale: np.ndarray
+    mean: np.ndarray
+    basis: np.ndarray
+    length: float
+    clearance: float
+    band: float
+    max_log_precision: float
+    initial: tuple = ()
+    imitation_scale: float = 1.0
+
+    @property
+    def near(self) -> float:
+        return self.clearance + self.band
+
+    def normalise(self, q) -> np.ndarray:
+        return (np.asarray(q) - self.offset) / self.scale
+
+    def coordinates(self, values) -> np.ndarray:
+        return np.linalg.lstsq(self.basis, (np.atleast_2d(values) - self.mean).T,
+                               rcond=None)[0].T
+
+    def constrained(self, query, target, indices) -> ConstrainedQuery:
+        return ConstrainedQuery(query=np.asarray(query, dtype=float), z=self.normalise(query),
+                                indices=np.asarray(indices, dtype=int),
+                                start=self.task.start_for(query), goal=self.task.goal_for(query),
+                                target=target)
 
 
 class TaskOrientedRegression(RBFNetwork):
@@ -154,6 +211,15 @@ class TaskOrientedRegression(RBFNetwork):
         short of its goal or arrive still moving where the fit pulls its weights away from
         the demonstrations. 0 switches a part off (the paper's cost). The defaults
         (:data:`tdmp.problem.cost.FIT_END_WEIGHT`, ``FIT_END_VELOCITY_WEIGHT``) say why.
+    steps : tuple of str
+        The optional steps of the fit to run, of :data:`tdmp.task.strategy.TASK_FIT_STEPS`
+        (default: all): ``"sides"`` (refuse demonstrations that pass an obstacle on
+        different sides, and push samples inside an obstacle towards the demonstrations'
+        side), ``"feasibility"`` (the fixed-kernel SCP), ``"weak-arrival"`` (its retry with
+        1 % of the arrival weights), ``"free"`` (IPOPT over every parameter from the
+        feasibility phase's model) and ``"restart"`` (IPOPT from LWR's start). At least one of
+        feasibility, free and restart; ``optimize_kernels=False`` needs feasibility.
+        docs/task.md's ablation table shows what each buys.
 
     Attributes
     ----------
@@ -196,7 +262,9 @@ class TaskOrientedRegression(RBFNetwork):
                  kernel_proximity: float = 0.1, lift: str = "weights",
                  weight_basis: str | int = "demos+smooth", smooth_directions: int = 3,
                  max_sharpness: float = 4.0, end_weight: float = FIT_END_WEIGHT,
-                 end_velocity_weight: float = FIT_END_VELOCITY_WEIGHT):
+                 end_velocity_weight: float = FIT_END_VELOCITY_WEIGHT,
+                 steps: tuple = TASK_FIT_STEPS):
+        self.steps = _checked_steps(steps, optimize_kernels)
         self.n_kernels = _optional_count(n_kernels, "n_kernels")
         self.beta = check_fraction(beta, "TaskOrientedRegression beta", below_one=True,
                                    why=" (alpha = 1 - beta weights imitation)")
@@ -269,47 +337,12 @@ class TaskOrientedRegression(RBFNetwork):
 
     # ------------------------------------------------------------------ fitting
     def _fit_targets(self, queries, targets) -> None:
-        problem = self.problem_
-        task = problem.task
-        m, k = queries.shape
-        times = problem.times
         started = time.perf_counter()
-        self.lwr_ = RBFRegression(n_kernels=self.n_kernels).fit(problem)
+        self.lwr_ = RBFRegression(n_kernels=self.n_kernels).fit(self.problem_)
+        frame = self._fit_frame(queries, targets)
+        k = queries.shape[1]
         n = self.lwr_.n_kernels_
-        bounds = task.query_bounds
-        offset, scale = bounds[:, 0], bounds[:, 1] - bounds[:, 0]
-
-        def normalise(q):
-            return (np.asarray(q) - offset) / scale
-
-        mean = targets.mean(axis=0)
-        basis = self._target_basis(targets, mean)
-        self.weight_basis_rank_ = basis.shape[1]
-        # ||W - W_demo||^2 in coordinates, over the demonstrations' total variance: the
-        # imitation term in the same "fraction of the spread" units as the LOO error.
-        spread = max(float(np.sum((targets - mean) ** 2)) / m, 1e-300)
-        imitation_scale = float(np.sum(basis**2, axis=0).mean()) / spread
-
-        def coordinates(values):
-            return np.linalg.lstsq(basis, (np.atleast_2d(values) - mean).T, rcond=None)[0].T
-
-        demo_paths = task.to_task_space(problem.demos.trajectories)
-        length = mean_path_length(demo_paths)
-        demos = problem.demos.trajectories
-        self.cost_scales_ = task.cost.scales(
-            task_cost_terms(problem, queries, self.demo_weights_, demos[:, 0], demos[:, -1]),
-            length)
-        clearance = task.clearance + self.safety_margin * length
-        band = self.constraint_band * length
-
-        initial_centers = normalise(self.lwr_.centers_)
-        # No kernel sharper than max_sharpness x LWR's initial resolution (width 1 / N^(1/k) of
-        # the domain): a smooth model cannot hide a collision between verification queries.
-        max_log_precision = 2.0 * np.log(self.max_sharpness * n ** (1.0 / k))
-        initial_logp = np.clip(np.log(self.lwr_.precisions_ * scale**2), LOG_PRECISION_LOWER,
-                               max_log_precision)
-        initial_eta = coordinates(self.lwr_.output_weights_)
-
+        bounds = self.problem_.task.query_bounds
         n_colloc = (self.collocation if self.collocation is not None
                     else self._default_count(k, 9, 5, 3))
         collocation = query_grid(bounds, n_colloc) if n_colloc > 0 else np.empty((0, k))
@@ -318,97 +351,134 @@ class TaskOrientedRegression(RBFNetwork):
             self._default_count(k, 201, 41, 12),
             int(np.ceil(4 * self.max_sharpness * n ** (1.0 / k))) + 1)
         grid = query_grid(bounds, resolution)
-
-        # Obstacles or joint limits: the rows of tdmp.problem.constraints, checked on the grid.
-        constrained_task = task.has_obstacles or task.has_limits
-
-        def constrained(query, target, indices):
-            goal = task.goal_for(query)
-            return ConstrainedQuery(query=np.asarray(query, dtype=float), z=normalise(query),
-                                    indices=np.asarray(indices, dtype=int),
-                                    start=task.start_for(query), goal=goal, target=target)
-
-        def initial_indices(qs, predicted):
-            if not constrained_task:
-                return [np.empty(0, dtype=int)] * len(qs)
-            profile = task.constraint_profile(qs, self._rollouts(qs, predicted))
-            regular = (np.arange(0, times.size, self.constraint_stride)
-                       if self.constraint_stride else np.empty(0, dtype=int))
-            return [np.union1d(regular, closest_approaches(row, clearance + band))
-                    for row in profile]
-
-        all_queries = np.vstack([queries, collocation])
-        lwr_targets = self.lwr_._predict_targets(all_queries)
-        indices = initial_indices(all_queries, lwr_targets)
-        items = [constrained(q, w, idx)
-                 for q, w, idx in zip(queries, coordinates(targets), indices[:m])]
-        items += [constrained(q, None, idx) for q, idx in zip(collocation, indices[m:])]
-
-        initial_guess = (initial_centers, initial_logp, initial_eta)
-
-        def use_network(centers, log_precisions, eta):
-            self._set_network(NLPSolution(centers, log_precisions, eta, np.empty((0, 0)), 0.0),
-                              offset, scale, mean, basis)
-
-        def verify(centers, log_precisions, eta):
-            use_network(centers, log_precisions, eta)
-            if not constrained_task:
-                return np.full((len(grid), 1), np.inf)
-            return task.constraint_profile(grid, self._rollouts(grid,
-                                                               self._predict_targets(grid)))
-
-        def add_violations(items, grid_profile):
-            return self._add_violations(items, grid, grid_profile, task.clearance,
-                                        clearance + band, constrained)
-
-        arrival = Arrival(self.end_weight, self.end_velocity_weight,
-                          length=dmp_path_length(problem), duration=float(times[-1] - times[0]))
-        settings = NLPSettings(beta=self.beta, cost_scales=self.cost_scales_,
-                               clearance=clearance, arrival=arrival, lift=self.lift,
-                               kernel_anchor=(initial_centers, initial_logp),
-                               kernel_proximity=self.kernel_proximity,
-                               max_log_precision=max_log_precision,
-                               imitation_scale=imitation_scale,
-                               max_iterations=self.max_iterations)
-        context = FitContext(problem=problem, n_train=m, n_kernels=n, mean=mean, basis=basis,
-                             length=length, settings=settings, initial=initial_guess,
-                             items=items, grid=grid, verify=verify,
-                             add_violations=add_violations)
+        items = self._initial_items(frame, queries, targets, collocation)
+        context = FitContext(problem=self.problem_, n_train=len(queries), n_kernels=n,
+                             mean=frame.mean, basis=frame.basis, length=frame.length,
+                             settings=self._nlp_settings(frame), initial=frame.initial,
+                             items=items, grid=grid,
+                             verify=functools.partial(self._verify_network, frame, grid),
+                             add_violations=functools.partial(self._add_violations, frame,
+                                                              grid))
         strategy = TaskFitStrategy(context, optimize_kernels=self.optimize_kernels,
                                    feasibility_rounds=self.fixed_rounds,
-                                   max_rounds=self.max_rounds)
+                                   max_rounds=self.max_rounds, steps=self.steps)
         outcome = strategy.run()
         self.rounds_ = strategy.rounds
         self.phases_ = strategy.phases
-        verified, worst, grid_profile, items = (outcome.verified, outcome.worst,
-                                                outcome.grid_profile, outcome.items)
-        free = outcome.kernels == "free"
         if outcome.solution is not None:
             # The returned network (its grid check is outcome.grid_profile already).
-            use_network(*outcome.solution)
-        self.kernels_optimized_ = bool(free)
-        self.verified_ = verified
-        self.verified_min_clearance_ = worst
+            self._use_network(frame, *outcome.solution)
+        self.kernels_optimized_ = outcome.kernels == "free"
+        self.verified_ = outcome.verified
+        self.verified_min_clearance_ = outcome.worst
         self.verification_grid_ = grid
-        self.collocation_queries_ = np.array([it.query for it in items[m:]]).reshape(-1, k)
+        self.collocation_queries_ = np.array(
+            [it.query for it in outcome.items[len(queries):]]).reshape(-1, k)
         self.queries_ = queries
         self.targets_ = targets
         self.fit_seconds_ = time.perf_counter() - started
-        if not verified and self.require_verified:
-            if grid_profile is not None:
-                bad = grid[int(np.argmin(grid_profile.min(axis=1)))]
-                where = (f"the movement for query {format_point(bad)} still comes within "
-                         f"{worst:.3g} of an obstacle (clearance {task.clearance:g})")
-            else:
-                where = "no solve succeeded"
-            raise TdmpError(f"task-oriented regression: not verified, {where}. Tried: "
-                            f"{strategy.summary_of_attempts()}. Try more kernels "
-                            f"(n_kernels), larger max_rounds/fixed_rounds, or a smaller "
-                            f"clearance")
+        if not outcome.verified and self.require_verified:
+            self._raise_unverified(outcome, grid, strategy)
 
-    def _add_violations(self, items, grid, grid_profile, clearance, near, constrained):
+    def _fit_frame(self, queries, targets) -> _FitFrame:
+        """What every phase of this fit shares: the query normalisation, the weight basis,
+        LWR's start in those coordinates, the cost scales and the clearance bands."""
+        problem = self.problem_
+        task = problem.task
+        m, k = queries.shape
+        bounds = task.query_bounds
+        offset, scale = bounds[:, 0], bounds[:, 1] - bounds[:, 0]
+        mean = targets.mean(axis=0)
+        basis = self._target_basis(targets, mean)
+        self.weight_basis_rank_ = basis.shape[1]
+        demos = problem.demos.trajectories
+        length = mean_path_length(task.to_task_space(demos))
+        self.cost_scales_ = task.cost.scales(
+            task_cost_terms(problem, queries, self.demo_weights_, demos[:, 0], demos[:, -1]),
+            length)
+        n = self.lwr_.n_kernels_
+        # No kernel sharper than max_sharpness x LWR's initial resolution (width 1 / N^(1/k) of
+        # the domain): a smooth model cannot hide a collision between verification queries.
+        max_log_precision = 2.0 * np.log(self.max_sharpness * n ** (1.0 / k))
+        frame = _FitFrame(task=task, offset=offset, scale=scale, mean=mean, basis=basis,
+                          length=length, clearance=task.clearance + self.safety_margin * length,
+                          band=self.constraint_band * length,
+                          max_log_precision=max_log_precision)
+        initial_logp = np.clip(np.log(self.lwr_.precisions_ * scale**2), LOG_PRECISION_LOWER,
+                               max_log_precision)
+        frame.initial = (frame.normalise(self.lwr_.centers_), initial_logp,
+                         frame.coordinates(self.lwr_.output_weights_))
+        # ||W - W_demo||^2 in coordinates, over the demonstrations' total variance: the
+        # imitation term in the same "fraction of the spread" units as the LOO error.
+        spread = max(float(np.sum((targets - mean) ** 2)) / m, 1e-300)
+        frame.imitation_scale = float(np.sum(basis**2, axis=0).mean()) / spread
+        return frame
+
+    def _initial_items(self, frame: _FitFrame, queries, targets, collocation) -> list:
+        """The training and collocation queries, constrained at the closest approaches of
+        LWR's movements (and every ``constraint_stride``-th sample)."""
+        m = len(queries)
+        all_queries = np.vstack([queries, collocation])
+        predicted = self.lwr_._predict_targets(all_queries)
+        task = frame.task
+        # Obstacles or joint limits: the rows of tdmp.problem.constraints, checked on the grid.
+        if task.has_obstacles or task.has_limits:
+            profile = task.constraint_profile(all_queries,
+                                              self._rollouts(all_queries, predicted))
+            times = self.problem_.times
+            regular = (np.arange(0, times.size, self.constraint_stride)
+                       if self.constraint_stride else np.empty(0, dtype=int))
+            indices = [np.union1d(regular, closest_approaches(row, frame.near))
+                       for row in profile]
+        else:
+            indices = [np.empty(0, dtype=int)] * len(all_queries)
+        items = [frame.constrained(q, w, idx)
+                 for q, w, idx in zip(queries, frame.coordinates(targets), indices[:m])]
+        return items + [frame.constrained(q, None, idx)
+                        for q, idx in zip(collocation, indices[m:])]
+
+    def _nlp_settings(self, frame: _FitFrame) -> NLPSettings:
+        problem = self.problem_
+        times = problem.times
+        arrival = Arrival(self.end_weight, self.end_velocity_weight,
+                          length=dmp_path_length(problem), duration=float(times[-1] - times[0]))
+        return NLPSettings(beta=self.beta, cost_scales=self.cost_scales_,
+                           clearance=frame.clearance, arrival=arrival, lift=self.lift,
+                           kernel_anchor=frame.initial[:2],
+                           kernel_proximity=self.kernel_proximity,
+                           max_log_precision=frame.max_log_precision,
+                           imitation_scale=frame.imitation_scale,
+                           max_iterations=self.max_iterations)
+
+    def _use_network(self, frame: _FitFrame, centers, log_precisions, eta) -> None:
+        self._set_network(NLPSolution(centers, log_precisions, eta, np.empty((0, 0)), 0.0),
+                          frame.offset, frame.scale, frame.mean, frame.basis)
+
+    def _verify_network(self, frame: _FitFrame, grid, centers, log_precisions, eta):
+        """The grid's clearance profile (G, T) of this network, which becomes the current."""
+        self._use_network(frame, centers, log_precisions, eta)
+        task = frame.task
+        if not (task.has_obstacles or task.has_limits):
+            return np.full((len(grid), 1), np.inf)
+        return task.constraint_profile(grid, self._rollouts(grid, self._predict_targets(grid)))
+
+    def _raise_unverified(self, outcome, grid, strategy) -> None:
+        clearance = self.problem_.task.clearance
+        if outcome.grid_profile is not None:
+            bad = grid[int(np.argmin(outcome.grid_profile.min(axis=1)))]
+            where = (f"the movement for query {format_point(bad)} still comes within "
+                     f"{outcome.worst:.3g} of an obstacle (clearance {clearance:g})")
+        else:
+            where = "no solve succeeded"
+        raise TdmpError(f"task-oriented regression: not verified, {where}. Tried: "
+                        f"{strategy.summary_of_attempts()}. Try more kernels "
+                        f"(n_kernels), larger max_rounds/fixed_rounds, or a smaller "
+                        f"clearance")
+
+    def _add_violations(self, frame: _FitFrame, grid, items, grid_profile):
         """New constraint points and collocation queries where the grid check failed."""
-        task = self.problem_.task
+        task = frame.task
+        near = frame.near
         lifted = np.stack([it.query for it in items])
         profile = task.constraint_profile(lifted, self._rollouts(
             lifted, self._predict_targets(lifted)))
@@ -418,11 +488,12 @@ class TaskOrientedRegression(RBFNetwork):
         order = np.argsort(worst_per_query)
         added = 0
         for g in order:
-            if worst_per_query[g] >= clearance or added >= self.max_new_queries:
+            if worst_per_query[g] >= task.clearance or added >= self.max_new_queries:
                 break
             if np.any(np.all(np.isclose(lifted, grid[g]), axis=1)):
                 continue
-            items.append(constrained(grid[g], None, closest_approaches(grid_profile[g], near)))
+            items.append(frame.constrained(grid[g], None,
+                                           closest_approaches(grid_profile[g], near)))
             added += 1
         return items
 

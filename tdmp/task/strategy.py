@@ -60,7 +60,15 @@ from ..regression.rbf import rbf_features
 from ..util.validation import TdmpError, format_point
 from .nlp import NLPSettings, TaskNLP
 
-__all__ = ["TaskFitStrategy", "demonstration_sides", "passing_sides"]
+__all__ = ["TASK_FIT_STEPS", "TaskFitStrategy", "demonstration_sides", "passing_sides"]
+
+#: The optional steps of the fit, in the order they run (``TaskOrientedRegression(steps=...)``
+#: names the ones to run): the side check (and the side that samples inside an obstacle are
+#: pushed to), the fixed-kernel feasibility phase, its retry with a weak arrival term, IPOPT
+#: with free kernels from the feasibility phase's model, and IPOPT from LWR's start.
+TASK_FIT_STEPS = ("sides", "feasibility", "weak-arrival", "free", "restart")
+#: The steps that solve: at least one must run.
+SOLVING_STEPS = ("feasibility", "free", "restart")
 
 #: Trust region of a step, in coordinates (order one: the demonstrations' spread).
 _INITIAL_RADIUS = 4.0
@@ -457,6 +465,8 @@ class TaskFitStrategy:
         Verification rounds with fixed kernels before the kernels are freed.
     max_rounds : int
         IPOPT solve-verify rounds per IPOPT phase.
+    steps : tuple of str
+        The steps of :data:`TASK_FIT_STEPS` to run (default: all).
 
     Attributes
     ----------
@@ -467,8 +477,9 @@ class TaskFitStrategy:
     """
 
     def __init__(self, context: FitContext, *, optimize_kernels, feasibility_rounds: int,
-                 max_rounds: int):
+                 max_rounds: int, steps: tuple = TASK_FIT_STEPS):
         self.context = context
+        self.steps = tuple(steps)
         self.optimize_kernels = optimize_kernels
         self.feasibility_rounds = feasibility_rounds
         self.max_rounds = max_rounds
@@ -588,43 +599,57 @@ class TaskFitStrategy:
         """The phases in order until one verifies; the last outcome otherwise.
 
         ``optimize_kernels="auto"`` returns the fixed-kernel model when it verifies;
-        ``True`` uses it only as IPOPT's (feasible) start; ``False`` stops after it.
+        ``True`` uses it only as IPOPT's (feasible) start; ``False`` stops after it. Steps
+        left out of ``steps`` are skipped (the next one starts where the last one run ended,
+        or from LWR's start).
         """
         context = self.context
-        if context.problem.task.has_obstacles:
+        if context.problem.task.has_obstacles and "sides" in self.steps:
             self.check_sides()
         fresh = [copy.copy(item) for item in context.items]
-        if context.problem.task.goal is not None:
-            outcome = self.feasibility(context.items)
-            if (not outcome.verified and context.settings.arrival.active
-                    and self.optimize_kernels is not False):
-                # A strong arrival term can keep the fixed kernels from a feasible model
-                # (measured: one-2d-1005 stalled 0.82 inside the ellipse with the default
-                # weights and verified with 1 % of them, while two-2d-6005's stalled with
-                # 1 %): from the start once more with ARRIVAL_RETRY_FACTOR of the weights,
-                # before IPOPT frees the kernels (not with fixed kernels only, as model
-                # switching's EM fits are: bounded time per round).
-                weak = dataclasses.replace(context, settings=dataclasses.replace(
-                    context.settings,
-                    arrival=context.settings.arrival.scaled(ARRIVAL_RETRY_FACTOR)))
-                retry = self.feasibility([copy.copy(item) for item in fresh], weak,
-                                         "feasibility, weak arrival")
-                if retry.verified:
-                    outcome = retry
-        else:
-            outcome = self.ipopt("fixed", context.items, context.initial, False,
-                                 self.max_rounds if self.optimize_kernels is False
-                                 else self.feasibility_rounds)
-        if self.optimize_kernels is False or (outcome.verified and
+        outcome = None
+        if "feasibility" in self.steps:
+            outcome = self._fixed_kernels(fresh)
+        if self.optimize_kernels is False or (outcome is not None and outcome.verified and
                                               self.optimize_kernels == "auto"):
             return outcome
-        start = outcome.solution if outcome.solution is not None else context.initial
-        free_rounds = self.max_rounds if self.optimize_kernels is True else max(
-            1, self.max_rounds // 2)
-        outcome = self.ipopt("free", outcome.items, start, True, free_rounds)
-        if outcome.verified:
-            return outcome
-        return self.ipopt("restart", fresh, context.initial, True, self.max_rounds)
+        if "free" in self.steps:
+            start = (outcome.solution if outcome is not None and outcome.solution is not None
+                     else context.initial)
+            items = outcome.items if outcome is not None else context.items
+            free_rounds = self.max_rounds if self.optimize_kernels is True else max(
+                1, self.max_rounds // 2)
+            outcome = self.ipopt("free", items, start, True, free_rounds)
+            if outcome.verified:
+                return outcome
+        if "restart" in self.steps:
+            outcome = self.ipopt("restart", fresh, context.initial, True, self.max_rounds)
+        return outcome
+
+    def _fixed_kernels(self, fresh) -> PhaseOutcome:
+        """The fixed-kernel phase: the SCP (a goal function), or IPOPT with the kernels fixed
+        (a regressed goal); once more with a weak arrival term if that did not verify."""
+        context = self.context
+        if context.problem.task.goal is None:
+            return self.ipopt("fixed", context.items, context.initial, False,
+                              self.max_rounds if self.optimize_kernels is False
+                              else self.feasibility_rounds)
+        outcome = self.feasibility(context.items)
+        if (not outcome.verified and context.settings.arrival.active
+                and self.optimize_kernels is not False and "weak-arrival" in self.steps):
+            # A strong arrival term can keep the fixed kernels from every feasible model
+            # (where the demonstrations bend hard round an obstacle, landing exactly pulls
+            # against the bend): from the start once more with ARRIVAL_RETRY_FACTOR of the
+            # weights, before IPOPT frees the kernels (not with fixed kernels only, as model
+            # switching's EM fits are: bounded time per round).
+            weak = dataclasses.replace(context, settings=dataclasses.replace(
+                context.settings,
+                arrival=context.settings.arrival.scaled(ARRIVAL_RETRY_FACTOR)))
+            retry = self.feasibility([copy.copy(item) for item in fresh], weak,
+                                     "feasibility, weak arrival")
+            if retry.verified:
+                outcome = retry
+        return outcome
 
     def summary_of_attempts(self) -> str:
         """What was tried, for a failure message."""
