@@ -75,6 +75,12 @@ __all__ = ["ModelSwitching"]
 
 #: Weight of the clearance violation (per unit of mean path length) in the E-step cost.
 VIOLATION_WEIGHT = 100.0
+#: The optional steps of model switching (``ModelSwitching(steps=...)`` names the ones to
+#: run): final models fitted on their own cells (else on the whole domain), EM's task models
+#: on their side's member box (else on the box of their own samples), cells measured in the
+#: movements' query metric (else in plain normalised queries), and refitting with the whole
+#: task strategy the final models the domain-wide check finds wanting.
+SWITCHING_STEPS = ("cells", "member-boxes", "query-metric", "escalation")
 
 
 def _same_sides(first: tuple, second: tuple) -> bool:
@@ -142,6 +148,14 @@ class ModelSwitching(Generalizer):
         Raise if some grid query gets a movement closer than the clearance.
     seed : int
         For PI2 refinement.
+    steps : tuple of str
+        The optional steps of :data:`SWITCHING_STEPS` to run (default: all): ``"cells"``
+        (each final model fitted and checked on its own cell, else on the whole domain),
+        ``"member-boxes"`` (EM's task model of a group fitted over the queries of every
+        sample on its side, else over its own samples' box), ``"query-metric"`` (cells
+        measured in the movements' own query metric, else in normalised queries) and
+        ``"escalation"`` (final models refitted with the whole task strategy where the
+        domain-wide check fails). docs/switching.md's ablation table shows what each buys.
     task_options : dict, optional
         Keyword arguments of every local :class:`tdmp.TaskOrientedRegression` (``beta`` is
         this estimator's). Inside EM the kernels are always fixed; the final models honour
@@ -190,8 +204,17 @@ class ModelSwitching(Generalizer):
                  refine: str = "qp",
                  refine_in_loop: bool = False, neighbours: int | None = None,
                  verify_resolution: int | None = None, require_verified: bool = True,
-                 seed: int = 0, task_options: dict | None = None):
+                 seed: int = 0, task_options: dict | None = None,
+                 steps: tuple = SWITCHING_STEPS):
         self.beta = check_fraction(beta, "ModelSwitching beta", below_one=True)
+        if isinstance(steps, str) or not hasattr(steps, "__iter__"):
+            raise TdmpError(f"ModelSwitching steps: expected a list of step names "
+                            f"({', '.join(SWITCHING_STEPS)}), got {steps!r}")
+        unknown = [step for step in steps if step not in SWITCHING_STEPS]
+        if unknown:
+            raise TdmpError(f"ModelSwitching steps: unknown step {unknown[0]!r}; known: "
+                            f"{', '.join(SWITCHING_STEPS)}")
+        self.steps = tuple(step for step in SWITCHING_STEPS if step in steps)
         self.sigma = check_positive(sigma, "ModelSwitching sigma")
         self.p_min = check_fraction(p_min, "ModelSwitching p_min")
         self.num_min = check_positive(num_min, "ModelSwitching num_min", integer=True,
@@ -589,6 +612,8 @@ class ModelSwitching(Generalizer):
         them that no model was checked on (a dense check found movements there 0.005
         inside the clearance).
         """
+        if "cells" not in self.steps:
+            return [self.bounds_.copy() for _ in range(k)]
         resolution = self._resolution()
         grid = query_grid(self.bounds_, resolution)
         scale = self._query_metric()
@@ -626,6 +651,8 @@ class ModelSwitching(Generalizer):
         outside that box, cut off in the neighbour graph, then scored on an extrapolation
         and stayed a model of their own (two-2d-1011: three models for two sides).
         """
+        if "member-boxes" not in self.steps:
+            return self._widened_box(self.problem_.demos.queries[members])
         sides = self._sample_sides
         side = [j for j in range(len(sides)) if "through" not in sides[j]
                 and any(_same_sides(sides[j], sides[i]) for i in members)]
@@ -643,6 +670,8 @@ class ModelSwitching(Generalizer):
         model had to be feasible there too (IPOPT was needed in 2 of 40 two-sided problems).
         """
         z = self._normalise(self.problem_.demos.queries)
+        if "query-metric" not in self.steps:
+            return np.ones(z.shape[1])
         design = np.hstack([np.ones((len(z), 1)), z])
         n_w = self.dim_ * self.dmp_.n_basis
         slopes = np.linalg.lstsq(design, self.refined_targets_[:, :n_w], rcond=None)[0][1:]
@@ -683,7 +712,7 @@ class ModelSwitching(Generalizer):
         self.models_ = [fitted(g, full) for g in range(k)]
         self._verify()
         self.escalated_ = []
-        if not self.verified_ and not full:
+        if not self.verified_ and not full and "escalation" in self.steps:
             self.escalated_ = [g for g, model in enumerate(self.models_)
                                if not model.verified_]
             for g in self.escalated_:
