@@ -128,6 +128,54 @@ def _groups(members: np.ndarray, adjacency: np.ndarray | None) -> list[np.ndarra
     return [members[component == c] for c in range(count)]
 
 
+def _assign(probabilities, outlier, p_min: float, num_min: int):
+    """Each sample to its most probable model if that reaches ``p_min`` (eq. 25), models
+    left with fewer than ``num_min`` samples dissolved: (labels, best probabilities, the
+    round's record)."""
+    m, k = probabilities.shape
+    best = np.argmax(probabilities, axis=1)
+    best_p = probabilities[np.arange(m), best]
+    new = np.where(best_p >= p_min, best, -1)
+    new[outlier] = -1
+    sizes = np.bincount(new[new >= 0], minlength=k)
+    shrunk = np.flatnonzero((sizes > 0) & (sizes < num_min))
+    new[np.isin(new, shrunk)] = -1
+    info = {"models": k, "unsorted": int(np.sum((new < 0) & ~outlier)), "created": 0,
+            "removed": 0, "dissolved": int(shrunk.size)}
+    return new, best_p, info
+
+
+def _create_models(new, unsorted, best_p, outlier, created: list, info: dict, *,
+                   p_min: float, num_min: int, adjacency, self_scores) -> None:
+    """New models (in place in ``new``) from the unsorted samples' connected groups of at
+    least ``num_min`` that explain themselves; the create/remove cycle and incoherent groups
+    lose their least probable sample to the outliers (in place in ``outlier``)."""
+    k = info["models"]
+    pending = _groups(unsorted, adjacency)
+    while pending:
+        group = pending.pop()
+        if group.size < num_min:
+            continue
+        repeated = frozenset(group.tolist()) in created
+        own = None if repeated or self_scores is None else np.asarray(self_scores(group))
+        incoherent = own is not None and bool(np.any(own < p_min))
+        if repeated or incoherent:
+            # The create/remove cycle, or a group that does not explain itself: drop
+            # its least probable sample under the models as they are. (Not the one with
+            # the lowest self-score: of two samples that do not predict each other, each
+            # scores about as badly as the other; the models tell which one is off.)
+            worst = group[np.argmin(best_p[group])]
+            outlier[worst] = True
+            info["dropped"] = info.get("dropped", 0) + 1
+            if incoherent:
+                info["incoherent"] = info.get("incoherent", 0) + 1
+            pending += _groups(group[group != worst], adjacency)
+            continue
+        created.append(frozenset(group.tolist()))
+        new[group] = k + info["created"]
+        info["created"] += 1
+
+
 def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min: float,
            num_min: int, max_rounds: int = 10, adjacency=None,
            self_scores: Callable[[np.ndarray], np.ndarray] | None = None) -> EMResult:
@@ -163,7 +211,6 @@ def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min:
             raise TdmpError(f"model switching: adjacency has shape {adjacency.shape}, "
                             f"expected {(m, m)}")
     outlier = np.zeros(m, dtype=bool)     # dropped for good by the cycle guard
-    created: list[frozenset] = []
     rounds, stop = [], f"max_rounds ({max_rounds}) reached"
     probabilities = np.zeros((m, 0))
     for group in _groups(np.flatnonzero(labels < 0), adjacency):
@@ -171,8 +218,8 @@ def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min:
             labels[group] = labels.max() + 1
     # The initial models count as created: one dissolved and rebuilt from the same samples
     # is the create/remove cycle too.
-    created += [frozenset(np.flatnonzero(labels == g).tolist())
-                for g in range(int(labels.max()) + 1)]
+    created = [frozenset(np.flatnonzero(labels == g).tolist())
+               for g in range(int(labels.max()) + 1)]
     for _ in range(max_rounds):
         if not np.any(labels >= 0):
             raise TdmpError("model switching: no model left (every sample is an outlier); "
@@ -182,39 +229,10 @@ def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min:
         if probabilities.shape != (m, k):
             raise TdmpError(f"model switching: E-step returned shape {probabilities.shape}, "
                             f"expected {(m, k)}")
-        best = np.argmax(probabilities, axis=1)
-        best_p = probabilities[np.arange(m), best]
-        new = np.where(best_p >= p_min, best, -1)
-        new[outlier] = -1
-        sizes = np.bincount(new[new >= 0], minlength=k)
-        shrunk = np.flatnonzero((sizes > 0) & (sizes < num_min))
-        new[np.isin(new, shrunk)] = -1
+        new, best_p, info = _assign(probabilities, outlier, p_min, num_min)
         unsorted = np.flatnonzero((new < 0) & ~outlier)
-        info = {"models": k, "unsorted": int(unsorted.size), "created": 0, "removed": 0,
-                "dissolved": int(shrunk.size)}
-        pending = _groups(unsorted, adjacency)
-        while pending:
-            group = pending.pop()
-            if group.size < num_min:
-                continue
-            repeated = frozenset(group.tolist()) in created
-            own = None if repeated or self_scores is None else np.asarray(self_scores(group))
-            incoherent = own is not None and bool(np.any(own < p_min))
-            if repeated or incoherent:
-                # The create/remove cycle, or a group that does not explain itself: drop
-                # its least probable sample under the models as they are. (Not the one with
-                # the lowest self-score: of two samples that do not predict each other, each
-                # scores about as badly as the other; the models tell which one is off.)
-                worst = group[np.argmin(best_p[group])]
-                outlier[worst] = True
-                info["dropped"] = info.get("dropped", 0) + 1
-                if incoherent:
-                    info["incoherent"] = info.get("incoherent", 0) + 1
-                pending += _groups(group[group != worst], adjacency)
-                continue
-            created.append(frozenset(group.tolist()))
-            new[group] = k + info["created"]
-            info["created"] += 1
+        _create_models(new, unsorted, best_p, outlier, created, info, p_min=p_min,
+                       num_min=num_min, adjacency=adjacency, self_scores=self_scores)
         kept = set(new[new >= 0].tolist())
         info["removed"] = sum(1 for g in range(k) if g not in kept)
         new = _compact(new)
