@@ -6,7 +6,6 @@ nothing here), so that naming them by their command-line names needs no import c
 
 from __future__ import annotations
 
-import inspect
 import json
 import zipfile
 
@@ -19,6 +18,7 @@ from .regression.rbf import RBFRegression
 from .switching.model_switching import ModelSwitching
 from .task.regression import TaskOrientedRegression
 from .util.io import check_input_file
+from .util.params import check_setting_names
 from .util.validation import TdmpError, as_float_array, as_path, exception_line
 
 __all__ = ["GENERALIZERS", "load_model", "make_estimator", "method_names"]
@@ -43,12 +43,8 @@ def make_estimator(method: str, *, seed: int = 0, **params) -> Generalizer:
     if method not in methods:
         raise TdmpError(f"unknown method {method!r}; known: {', '.join(methods)}")
     cls = methods[method]
-    accepted = inspect.signature(cls).parameters
-    unknown = sorted(set(params) - set(accepted))
-    if unknown:
-        raise TdmpError(f"{method}: unknown setting(s) {', '.join(unknown)}; known: "
-                        f"{', '.join(name for name in accepted if name != 'seed')}")
-    if "seed" in accepted:
+    check_setting_names(cls, params, method)
+    if "seed" in cls._param_names():
         params = {"seed": seed} | params
     return cls(**params)
 

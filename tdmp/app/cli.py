@@ -109,10 +109,11 @@ def _warn(message: str) -> None:
 def _fit(args) -> None:
     from ..models import make_estimator
     from ..problem.definition import load_problem
+    from ..util.params import parse_settings
 
     problem = load_problem(args.problem)
     _check_not_an_input(args.out, problem, args.problem)
-    model = make_estimator(args.method, seed=args.seed)
+    model = make_estimator(args.method, seed=args.seed, **parse_settings(args.param))
     started = time.perf_counter()
     model.fit(problem)
     seconds = time.perf_counter() - started
@@ -159,10 +160,11 @@ def _refine(args) -> None:
 
     from ..problem.definition import load_problem
     from ..refine.demonstrations import make_refiner, refine_demonstrations
+    from ..util.params import parse_settings
 
     problem = load_problem(args.problem)
     _check_not_an_input(args.out, problem, args.problem)
-    refiner = make_refiner(args.method, seed=args.seed)
+    refiner = make_refiner(args.method, seed=args.seed, **parse_settings(args.param))
     refined = refine_demonstrations(problem, refiner)
     clearance = problem.task.clearance
     bad = np.flatnonzero(~refined.feasible)
@@ -307,6 +309,10 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("--seed", type=int, default=0,
                      help="random seed for methods that sample (switching with PI2 "
                           "refinement; the others are deterministic)")
+    fit.add_argument("--param", action="append", metavar="NAME=VALUE",
+                     help="a setting of the method's estimator (repeatable; VALUE is JSON "
+                          "or a plain word), say --param n_kernels=5 --param m_step=lwr; "
+                          "unknown names are refused")
 
     generate = _command(
         commands, "generate", _generate,
@@ -332,6 +338,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="; ".join(f"{k}: {v}" for k, v in REFINERS.items()))
     refine.add_argument("--out", required=True, help="refined demonstrations file (.npz)")
     refine.add_argument("--seed", type=int, default=0, help="random seed (the sampling methods)")
+    refine.add_argument("--param", action="append", metavar="NAME=VALUE",
+                        help="a setting of the refiner (repeatable; VALUE is JSON or a plain "
+                             "word), say --param n_updates=50")
     refine.add_argument("--allow-infeasible", action="store_true",
                         help="write the file even if some refined movement violates the "
                              "clearance (a warning line names the first)")

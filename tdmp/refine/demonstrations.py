@@ -15,6 +15,7 @@ import numpy as np
 
 from ..problem.definition import Demonstrations
 from ..util.names import REFINERS
+from ..util.params import check_setting_names
 from ..util.validation import TdmpError, as_float_array
 from .cost import cost_normalisation
 from .pi2 import PI2
@@ -25,11 +26,17 @@ __all__ = ["REFINERS", "RefinedDemonstrations", "make_refiner", "refine_demonstr
 
 
 def make_refiner(method: str, seed: int | None = None, **settings):
-    """A refiner by name (a key of :data:`REFINERS`); ``settings`` go to its constructor."""
+    """A refiner by name (a key of :data:`REFINERS`); ``settings`` go to its constructor
+    (unknown ones are an error)."""
     if method == "qp":
+        check_setting_names(QPRefinement, settings, method)
         return QPRefinement(**settings)
     if method in REFINERS:
-        return PI2(variant=method, seed=seed, **settings)
+        check_setting_names(PI2, settings, method)
+        if "variant" in settings:
+            raise TdmpError(f"{method}: the method name is the PI2 variant; variant is not a "
+                            f"setting here")
+        return PI2(**({"variant": method, "seed": seed} | settings))
     raise TdmpError(f"unknown refinement method {method!r}; expected one of "
                     f"{', '.join(REFINERS)}")
 

@@ -59,6 +59,12 @@ from .cost import (
     penetration_rows,
 )
 
+#: The OSQP settings of every refinement QP (``QPRefinement(osqp=...)`` overrides them).
+#: Polishing off: OSQP 1.x prints "Polishing not needed" on every solve without active
+#: constraints, verbose or not (osqp/osqp#785); steps are judged on the exact merit.
+OSQP_DEFAULTS = {"verbose": False, "eps_abs": 1e-4, "eps_rel": 1e-4, "polishing": False,
+                 "max_iter": 20000, "warm_starting": True}
+
 __all__ = ["QPRefinement", "line_search"]
 
 
@@ -264,7 +270,8 @@ class QPRefinement(Refiner):
     end_weight, end_velocity_weight : float
         The arrival term's weights (:mod:`tdmp.refine.cost`).
     osqp : dict, optional
-        OSQP settings merged over the defaults (``eps_abs``/``eps_rel`` 1e-4, no polishing).
+        OSQP settings over :data:`OSQP_DEFAULTS` (``eps_abs``/``eps_rel`` 1e-4, no polishing);
+        stored as given (:attr:`osqp_settings` is what the QPs use).
     """
 
     method = "qp"
@@ -283,10 +290,6 @@ class QPRefinement(Refiner):
         self.safety_margin = check_positive(safety_margin, "QPRefinement safety_margin",
                                             allow_zero=True)
         self.penalty = check_positive(penalty, "QPRefinement penalty")
-        # Polishing off: OSQP 1.x prints "Polishing not needed" on every solve without active
-        # constraints, verbose or not (osqp/osqp#785); steps are judged on the exact merit.
-        self.osqp = {"verbose": False, "eps_abs": 1e-4, "eps_rel": 1e-4, "polishing": False,
-                     "max_iter": 20000, "warm_starting": True}
         if osqp is not None and not isinstance(osqp, dict):
             raise TdmpError(f"QPRefinement osqp: expected a dict of OSQP settings, got "
                             f"{type(osqp).__name__}")
@@ -309,7 +312,7 @@ class QPRefinement(Refiner):
             if osqp.get("solver_type", "direct") not in ("direct", "indirect"):
                 raise TdmpError(f"QPRefinement osqp solver_type: expected 'direct' or "
                                 f"'indirect', got {osqp['solver_type']!r}")
-            self.osqp |= dict(osqp)
+        self.osqp = None if osqp is None else dict(osqp)
         self.constraint_rows = check_positive(constraint_rows, "QPRefinement constraint_rows",
                                               integer=True)
         self.model_accuracy = check_positive(model_accuracy, "QPRefinement model_accuracy",
@@ -322,6 +325,11 @@ class QPRefinement(Refiner):
         self._residual_jacobians = {}
 
 
+
+    @property
+    def osqp_settings(self) -> dict:
+        """OSQP's settings: :data:`OSQP_DEFAULTS` with ``osqp``'s on top."""
+        return OSQP_DEFAULTS | (self.osqp or {})
     def _context(self, problem, index, normalisation, pull_target) -> _Context:
         cost = self.cost(problem, index, normalisation, pull_target)
         norm = cost.normalisation
@@ -390,7 +398,7 @@ class QPRefinement(Refiner):
              else initial_weights(weights, cost.shape)).ravel()
         model = self._step_model(context, context.linearisation.evaluate(w),
                                  self.trust_region if delta is None else delta)
-        qp = _FixedPatternQP(context.p, context.n_rows, settings=self.osqp)
+        qp = _FixedPatternQP(context.p, context.n_rows, settings=self.osqp_settings)
         model["u"] = qp.solve(model["hessian"], model["gradient"], model["rows"],
                               model["row_lower"], model["delta"])
         model["dual"] = qp.dual
@@ -430,7 +438,7 @@ class QPRefinement(Refiner):
                     time.perf_counter() - started)]
         # A fresh OSQP per demonstration: warm starts (and OSQP's adapted rho) carried over
         # from another demonstration would make its result depend on what was refined before.
-        qp = _FixedPatternQP(p, context.n_rows, settings=self.osqp)
+        qp = _FixedPatternQP(p, context.n_rows, settings=self.osqp_settings)
         max_delta = MAX_TRUST_REGION_GROWTH * self.trust_region
         delta, status, iterations = self.trust_region, "max_iterations", 0
         for iterations in range(1, self.max_iterations + 1):  # noqa: B007

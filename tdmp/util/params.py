@@ -1,16 +1,22 @@
-"""``get_params`` derived from the constructor's signature (scikit-learn's convention).
+"""``get_params`` and ``set_params`` derived from the constructor's signature (scikit-learn's
+convention), and ``NAME=VALUE`` settings from the command line.
 
 Every setting a constructor accepts is stored under its own name, so the settings can be read
 back from the signature instead of from a hand-written list that drifts when a parameter is
-added (``QPRefinement`` once omitted ``osqp``).
+added. The constructor is the one place a setting is validated: ``set_params`` builds a new
+object from the changed settings (so the same checks run, with the same messages) and copies
+its settings over.
 """
 
 from __future__ import annotations
 
 import copy
 import inspect
+import json
 
-__all__ = ["Parameterised"]
+from .validation import TdmpError
+
+__all__ = ["Parameterised", "check_setting_names", "parse_settings"]
 
 
 class Parameterised:
@@ -26,3 +32,46 @@ class Parameterised:
     def get_params(self) -> dict:
         """The settings, as keyword arguments that rebuild an equal object (copies)."""
         return {name: copy.deepcopy(getattr(self, name)) for name in self._param_names()}
+
+    def set_params(self, **params):
+        """Change settings, checked as the constructor checks them; returns ``self``.
+
+        Raises
+        ------
+        TdmpError
+            For a name the constructor does not take, or a value it refuses.
+        """
+        check_setting_names(type(self), params, type(self).__name__)
+        checked = type(self)(**(self.get_params() | params))
+        for name in self._param_names():
+            setattr(self, name, getattr(checked, name))
+        return self
+
+
+def check_setting_names(cls, settings: dict, where: str) -> None:
+    """Refuse settings that ``cls``'s constructor does not take, naming the ones it does."""
+    known = cls._param_names() if hasattr(cls, "_param_names") else [
+        name for name in inspect.signature(cls).parameters]
+    unknown = sorted(set(settings) - set(known))
+    if unknown:
+        raise TdmpError(f"{where}: unknown setting(s) {', '.join(unknown)}; known: "
+                        f"{', '.join(known)}")
+
+
+def parse_settings(pairs, option: str = "--param") -> dict:
+    """``NAME=VALUE`` strings as a dict; VALUE is read as JSON (``5``, ``true``, ``null``,
+    ``[1, 2]``, ``{"max_iter": 50}``), or kept as a string where it is not JSON (``lwr``)."""
+    settings = {}
+    for pair in pairs or ():
+        name, equals, text = pair.partition("=")
+        name = name.strip()
+        if not equals or not name.isidentifier():
+            raise TdmpError(f"{option} {pair!r}: expected NAME=VALUE, say n_kernels=5")
+        if name in settings:
+            raise TdmpError(f"{option} {name}: given twice")
+        try:
+            value = json.loads(text)
+        except ValueError:
+            value = text
+        settings[name] = value
+    return settings

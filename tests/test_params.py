@@ -1,0 +1,108 @@
+"""Estimator conventions: get_params rebuilds an equal object, set_params checks and returns it,
+and the command line's --param reaches every setting."""
+
+import json
+
+import numpy as np
+import pytest
+
+import tdmp
+from tdmp.app.cli import main
+from tdmp.util.params import parse_settings
+
+#: Per class: settings that differ from the defaults, a setting to change with set_params,
+#: and a value its constructor refuses.
+CASES = {
+    tdmp.KernelRegression: ({"bandwidth": [0.7], "outside": "error"},
+                            ("bandwidth_factor", 3.0), ("outside", "wrap")),
+    tdmp.RBFRegression: ({"n_kernels": 4, "criterion": "trajectory"}, ("ridge", 1e-6),
+                         ("n_kernels", 0)),
+    tdmp.TaskOrientedRegression: ({"beta": 0.3, "steps": ["feasibility", "free"],
+                                   "optimize_kernels": True},
+                                  ("max_rounds", 3), ("steps", ["nonsense"])),
+    tdmp.ModelSwitching: ({"m_step": "lwr", "task_options": {"max_rounds": 2},
+                           "steps": ["cells"]}, ("p_min", 0.3), ("sigma", -1.0)),
+    tdmp.QPRefinement: ({"beta": 0.2, "osqp": {"max_iter": 500}}, ("penalty", 10.0),
+                        ("beta", 2.0)),
+    tdmp.PI2: ({"variant": "pibb", "n_updates": 7, "seed": 3}, ("exploration", 0.2),
+               ("n_updates", 0)),
+    tdmp.DMP: ({"n_basis": 9, "goal_scaling": True}, ("stiffness", 50.0), ("n_basis", -2)),
+}
+
+
+def same(a, b) -> bool:
+    return json.dumps(a, sort_keys=True, default=lambda v: np.asarray(v).tolist()) == \
+        json.dumps(b, sort_keys=True, default=lambda v: np.asarray(v).tolist())
+
+
+@pytest.mark.parametrize("cls", list(CASES), ids=lambda c: c.__name__)
+def test_get_params_rebuilds_an_equal_object(cls):
+    settings, _, _ = CASES[cls]
+    for obj in (cls(), cls(**settings)):
+        params = obj.get_params()
+        assert same(type(obj)(**params).get_params(), params)
+    # what was asked is what is stored (validated, in the same units)
+    stored = cls(**settings).get_params()
+    assert same({name: stored[name] for name in settings}, settings)
+
+
+@pytest.mark.parametrize("cls", list(CASES), ids=lambda c: c.__name__)
+def test_set_params_checks_like_the_constructor_and_returns_the_object(cls):
+    _, (name, value), (bad_name, bad_value) = CASES[cls]
+    obj = cls()
+    assert obj.set_params(**{name: value}) is obj
+    assert same(obj.get_params()[name], value)
+    before = obj.get_params()
+    with pytest.raises(tdmp.TdmpError) as refused:
+        obj.set_params(**{bad_name: bad_value})
+    # the constructor's own message, and nothing changed
+    with pytest.raises(tdmp.TdmpError) as constructed:
+        cls(**{bad_name: bad_value})
+    assert str(refused.value) == str(constructed.value)
+    assert same(obj.get_params(), before)
+    with pytest.raises(tdmp.TdmpError, match="unknown setting.*bogus"):
+        obj.set_params(bogus=1)
+
+
+@pytest.mark.parametrize("text, expected", [
+    (["n_kernels=5"], {"n_kernels": 5}), (["m_step=lwr"], {"m_step": "lwr"}),
+    (["optimize_kernels=true", "beta=0.25"], {"optimize_kernels": True, "beta": 0.25}),
+    (['steps=["feasibility"]'], {"steps": ["feasibility"]}), (["n_kernels=null"],
+                                                                {"n_kernels": None}),
+    (['osqp={"max_iter": 5}'], {"osqp": {"max_iter": 5}}), (["name=a=b"], {"name": "a=b"}),
+])
+def test_parse_settings(text, expected):
+    assert parse_settings(text) == expected
+
+
+@pytest.mark.parametrize("text, message", [
+    (["n_kernels"], "expected NAME=VALUE"), (["=3"], "expected NAME=VALUE"),
+    (["a b=3"], "expected NAME=VALUE"), (["x=1", "x=2"], "given twice")])
+def test_parse_settings_refuses(text, message):
+    with pytest.raises(tdmp.TdmpError, match=message):
+        parse_settings(text)
+
+
+def test_fit_param_reaches_the_estimator_and_its_model_file(tmp_path, capsys):
+    path = str(tdmp.scenarios.scenario_path("boundary"))
+    out = tmp_path / "model.npz"
+    assert main(["fit", path, "--method", "lwr", "--param", "n_kernels=2", "--param",
+                 "criterion=trajectory", "--out", str(out)]) == 0
+    model = tdmp.load_model(out)
+    assert model.n_kernels_ == 2
+    assert model.get_params()["criterion"] == "trajectory"
+    assert main(["fit", path, "--method", "lwr", "--param", "kernels=2", "--out",
+                 str(tmp_path / "other.npz")]) == 2
+    assert "unknown setting(s) kernels" in capsys.readouterr().err
+    assert not (tmp_path / "other.npz").exists()
+
+
+def test_refine_param_reaches_the_refiner(tmp_path, capsys):
+    path = str(tdmp.scenarios.scenario_path("boundary"))
+    assert main(["refine", path, "--method", "pibb", "--param", "n_updates=3", "--out",
+                 str(tmp_path / "r.npz")]) == 0
+    # 3 updates of the default 10 rollouts per demonstration, plus the first evaluation
+    assert "rollouts" in capsys.readouterr().out
+    assert main(["refine", path, "--method", "pibb", "--param", "variant=pi2", "--out",
+                 str(tmp_path / "s.npz")]) == 2
+    assert "variant is not a setting" in capsys.readouterr().err
