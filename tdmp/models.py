@@ -17,7 +17,7 @@ from .regression.kernel import KernelRegression
 from .regression.rbf import RBFRegression
 from .switching.model_switching import ModelSwitching
 from .task.regression import TaskOrientedRegression
-from .util.io import check_input_file
+from .util.io import check_input_file, from_json
 from .util.params import check_setting_names
 from .util.validation import TdmpError, as_float_array, as_path, exception_line
 
@@ -64,7 +64,7 @@ def load_model(path) -> Generalizer:
             if "meta" not in data.files:
                 raise TdmpError(f"{path}: not a tdmp model file (no 'meta' entry)")
             try:
-                meta = json.loads(str(data["meta"]))
+                meta = from_json(json.loads(str(data["meta"])))
             except RecursionError:
                 raise TdmpError(f"{path}: corrupt model file (its metadata is nested too "
                                 f"deep to read)") from None

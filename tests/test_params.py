@@ -106,3 +106,51 @@ def test_refine_param_reaches_the_refiner(tmp_path, capsys):
     assert main(["refine", path, "--method", "pibb", "--param", "variant=pi2", "--out",
                  str(tmp_path / "s.npz")]) == 2
     assert "variant is not a setting" in capsys.readouterr().err
+
+
+from hypothesis import given  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from tdmp.util.io import from_json, to_json  # noqa: E402
+
+JSON_VALUES = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats(allow_nan=True, allow_infinity=True)
+    | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=5), inner,
+                                                                max_size=4),
+    max_leaves=20)
+
+
+def _identical(a, b) -> bool:
+    """Equal, with NaN equal to NaN and floats kept apart from ints."""
+    if isinstance(a, float) and isinstance(b, float):
+        return (np.isnan(a) and np.isnan(b)) or a == b
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_identical(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(map(_identical, a, b))
+    return type(a) is type(b) and a == b
+
+
+@given(JSON_VALUES)
+def test_to_json_is_standard_json_and_exact(value):
+    text = json.dumps(to_json(value), allow_nan=False)   # raises on NaN or Infinity
+    assert _identical(from_json(json.loads(text)), value)
+
+
+def test_model_files_keep_non_finite_numbers(tmp_path):
+    """NaN stays NaN and infinities keep their sign, in a model file of standard JSON."""
+    from helpers import planar_problem
+
+    problem = planar_problem(np.linspace(0, 3, 5), None)   # no obstacles: clearance +inf
+    model = tdmp.TaskOrientedRegression(n_kernels=2).fit(problem)
+    assert model.verified_min_clearance_ == np.inf
+    model.rounds_[0]["objective"] = float("nan")
+    model.rounds_[0]["grid_min_clearance"] = -np.inf
+    model.save(tmp_path / "m.npz")
+    with np.load(tmp_path / "m.npz") as data:
+        json.loads(str(data["meta"]), parse_constant=lambda token: pytest.fail(token))
+    loaded = tdmp.load_model(tmp_path / "m.npz")
+    assert loaded.verified_min_clearance_ == np.inf
+    assert np.isnan(loaded.rounds_[0]["objective"])
+    assert loaded.rounds_[0]["grid_min_clearance"] == -np.inf

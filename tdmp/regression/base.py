@@ -25,7 +25,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from ..problem.definition import Problem
-from ..util.io import write_npz
+from ..util.io import to_json, write_npz
 from ..util.params import Parameterised
 from ..util.validation import TdmpError, as_float_array, check_memory
 
@@ -259,7 +259,8 @@ class Generalizer(Parameterised, ABC):
                 "query_dim": self.query_dim_, "dim": self.dim_,
                 "goal_regressed": self.goal_regressed_, "fitted": self._fitted_info()}
         arrays = {f"fitted_{key}": value for key, value in self._fitted_arrays().items()}
-        return write_npz(path, meta=np.array(json.dumps(meta)), times=self.times_, **arrays)
+        return write_npz(path, meta=np.array(json.dumps(to_json(meta), allow_nan=False)),
+                         times=self.times_, **arrays)
 
     def summary(self) -> str:
         """One line on the fitted model, for the command line."""

@@ -93,12 +93,6 @@ def closest_approaches(profile: np.ndarray, threshold: float, width: int = 2) ->
     return np.unique(np.clip(around, 0, n - 1))
 
 
-def _json_records(records: list[dict]) -> list[dict]:
-    """Solve records for the model file's JSON: non-finite floats as null."""
-    return [{key: (None if isinstance(v, float) and not np.isfinite(v) else v)
-             for key, v in record.items()} for record in records]
-
-
 @dataclass
 class _FitFrame:
     """One fit's fixed frame: predictions are ``mean + coordinates @ basis.T``, queries are
@@ -574,6 +568,7 @@ class TaskOrientedRegression(RBFNetwork):
                                                  "verification_grid", ndim=2)
         self.verified_ = bool(info["verified"])
         self.kernels_optimized_ = bool(info["kernels_optimized"])
+        # null: a file that wrote non-finite numbers as null (before tdmp.util.io.to_json)
         value = info["verified_min_clearance"]
         self.verified_min_clearance_ = np.inf if value is None else float(value)
         self.rounds_ = [{key: (np.inf if v is None else v) for key, v in r.items()}
@@ -584,7 +579,6 @@ class TaskOrientedRegression(RBFNetwork):
 
     def _fitted_info(self) -> dict:
         return {"verified": self.verified_, "kernels_optimized": self.kernels_optimized_,
-                "verified_min_clearance": (None if not np.isfinite(self.verified_min_clearance_)
-                                           else self.verified_min_clearance_),
-                "rounds": _json_records(self.rounds_), "phases": _json_records(self.phases_),
+                "verified_min_clearance": self.verified_min_clearance_,
+                "rounds": self.rounds_, "phases": self.phases_,
                 "cost_scales": self.cost_scales_}

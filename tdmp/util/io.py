@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import errno
+import math
 import os
 import tempfile
 import zipfile
@@ -15,6 +16,38 @@ from .validation import TdmpError, as_float_array, as_path
 
 __all__ = ["atomic_write", "check_input_file", "ensure_directory", "read_npz", "read_queries",
            "write_npz"]
+
+
+#: How a non-finite float is written in standard JSON (which has no NaN or infinity).
+_NON_FINITE = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
+
+
+def to_json(value):
+    """``value`` with every non-finite float as ``{"float": "nan" | "inf" | "-inf"}``, numpy
+    scalars and arrays as plain numbers and lists: standard JSON that :func:`from_json` reads
+    back exactly."""
+    if isinstance(value, dict):
+        return {key: to_json(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_json(item) for item in value]
+    if isinstance(value, np.ndarray):
+        return to_json(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return {"float": "nan" if math.isnan(value) else "inf" if value > 0 else "-inf"}
+    return value
+
+
+def from_json(value):
+    """The inverse of :func:`to_json`."""
+    if isinstance(value, dict):
+        if len(value) == 1 and value.get("float") in _NON_FINITE:
+            return _NON_FINITE[value["float"]]
+        return {key: from_json(item) for key, item in value.items()}
+    if isinstance(value, list):
+        return [from_json(item) for item in value]
+    return value
 
 
 def atomic_write(path, write: Callable, *, binary: bool = True) -> Path:
