@@ -14,28 +14,30 @@ import importlib.abc
 import importlib.util
 import sys
 
-#: Module -> the public names it defines.
+#: Module -> the public names it defines (what users call and the results they get back).
 _MODULE_EXPORTS = {
-    "dmp": ("DMP", "RolloutMap",),
-    "regression.base": ("Generalizer", "Generated",),
-    "models": ("load_model", "make_estimator",),
-    "geometry.shapes": ("Circle", "Ellipse", "Obstacle", "Sphere", "Box", "min_signed_distance",),
-    "util.io": ("read_queries",),
-    "regression.kernel": ("KernelRegression",),
-    "robots.planar_arm": ("PlanarArm",),
-    "robots.serial_arm": ("SerialArm", "InverseKinematicsGoal",),
-    "switching.model_switching": ("ModelSwitching",),
-    "refine.pi2": ("PI2",),
-    "problem.planner": ("circle_path", "line_path", "min_jerk_profile", "plan_arm_path",
-                       "plan_demonstrations", "plan_path",),
-    "problem.definition": ("Demonstrations", "Problem", "Task", "load_problem",
-                          "load_problem_file",),
-    "refine.qp": ("QPRefinement", "line_search",),
-    "regression.rbf": ("RBFRegression",),
-    "refine.demonstrations": ("RefinedDemonstrations", "make_refiner", "refine_demonstrations",),
-    "problem.cost": ("TaskCost",),
-    "task.regression": ("TaskOrientedRegression",),
-    "util.validation": ("TdmpError",),
+    "dmp": ["DMP", "RolloutMap"],
+    "geometry.shapes": ["Box", "Circle", "Ellipse", "Obstacle", "Sphere", "min_signed_distance"],
+    "robots.planar_arm": ["PlanarArm"],
+    "robots.serial_arm": ["InverseKinematicsGoal", "SerialArm"],
+    "problem.definition": ["Demonstrations", "Problem", "Task", "load_problem",
+                           "load_problem_file"],
+    "problem.cost": ["Arrival", "TaskCost"],
+    "problem.planner": ["circle_path", "line_path", "min_jerk_profile", "plan_arm_path",
+                        "plan_demonstrations", "plan_path"],
+    "regression.base": ["Generalizer", "Generated"],
+    "regression.kernel": ["KernelRegression"],
+    "regression.rbf": ["RBFRegression"],
+    "refine.cost": ["RefinementResult"],
+    "refine.qp": ["QPRefinement", "line_search"],
+    "refine.pi2": ["PI2"],
+    "refine.demonstrations": ["RefinedDemonstrations", "make_refiner", "refine_demonstrations"],
+    "task.regression": ["TaskOrientedRegression"],
+    "switching.em": ["EMResult"],
+    "switching.model_switching": ["ModelSwitching"],
+    "models": ["load_model", "make_estimator"],
+    "util.io": ["read_queries"],
+    "util.validation": ["TdmpError"],
 }
 #: Public name -> the module that defines it.
 _EXPORTS = {name: module for module, names in _MODULE_EXPORTS.items() for name in names}
