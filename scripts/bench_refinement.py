@@ -31,7 +31,7 @@ def bench(name: str, rounds: int) -> dict:
     for round_ in range(rounds):
         for variant, totals in sampling.items():
             started = time.perf_counter()
-            tdmp.refine_demonstrations(problem, tdmp.PI2(variant=variant, seed=round_))
+            tdmp.refine_demonstrations(problem, tdmp.PI2(variant=variant, random_state=round_))
             totals.append(time.perf_counter() - started)
         for _ in range(3):
             refiner = tdmp.QPRefinement()

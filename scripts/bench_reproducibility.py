@@ -136,7 +136,7 @@ def worker(args, variant: str) -> None:
             started = time.perf_counter()
             record = {"name": name, "method": method, "query_dim": k, "blas": kernels}
             try:
-                model = tdmp.make_estimator(method, seed=0).fit(problem)
+                model = tdmp.make_estimator(method, random_state=0).fit(problem)
             except tdmp.TdmpError as exc:
                 record |= {"ok": False, "error": str(exc)}
             else:

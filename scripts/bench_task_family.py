@@ -54,7 +54,7 @@ def run_one(item, method: str, grid: int, seed: int, params: dict) -> dict:
               "outlier": item.description["outlier"],
               "grazing": len(item.description["grazing"])}
     try:
-        model = tdmp.make_estimator(method, seed=seed, **params).fit(problem)
+        model = tdmp.make_estimator(method, random_state=seed, **params).fit(problem)
     except tdmp.TdmpError as exc:
         record |= {"ok": False, "seconds": time.perf_counter() - started, "error": str(exc)}
         return record

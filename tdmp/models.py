@@ -33,10 +33,10 @@ def method_names() -> tuple[str, ...]:
     return tuple(GENERALIZERS)
 
 
-def make_estimator(method: str, *, seed: int = 0, **params) -> Generalizer:
+def make_estimator(method: str, *, random_state: int = 0, **params) -> Generalizer:
     """A generaliser by its command-line name (``kr``, ``lwr``, ``task``, ``switching``).
 
-    ``params`` are its keyword settings (unknown ones are an error); ``seed`` goes to
+    ``params`` are its keyword settings (unknown ones are an error); ``random_state`` goes to
     estimators that sample, the deterministic ones ignore it.
     """
     methods = GENERALIZERS
@@ -44,8 +44,8 @@ def make_estimator(method: str, *, seed: int = 0, **params) -> Generalizer:
         raise TdmpError(f"unknown method {method!r}; known: {', '.join(methods)}")
     cls = methods[method]
     check_setting_names(cls, params, method)
-    if "seed" in cls._param_names():
-        params = {"seed": seed} | params
+    if "random_state" in cls._param_names():
+        params = {"random_state": random_state} | params
     return cls(**params)
 
 
@@ -89,7 +89,10 @@ def load_model(path) -> Generalizer:
     if cls is None:
         raise TdmpError(f"{path}: unknown method {meta.get('method')!r}")
     try:
-        model = cls(**meta["params"])
+        params = dict(meta["params"])
+        if "seed" in params and "random_state" not in params:
+            params["random_state"] = params.pop("seed")   # the name in tdmp 0.1's files
+        model = cls(**params)
         model.dmp_ = DMP(**meta["dmp"])
         if times is None:
             raise TdmpError("no 'times' entry")

@@ -64,8 +64,8 @@ CASES = {
                                                       query_bounds=[(-1e308, 1e308)]),
     "times lasting 1e-300 s": lambda: tdmp.Demonstrations(
         [[0.0]], np.zeros((1, 3, 2)), np.array([0.0, 1e-300, 2e-300])),
-    "ModelSwitching(seed='abc')": lambda: tdmp.ModelSwitching(seed="abc"),
-    "ModelSwitching(seed=-1)": lambda: tdmp.ModelSwitching(seed=-1),
+    "ModelSwitching(random_state='abc')": lambda: tdmp.ModelSwitching(random_state="abc"),
+    "ModelSwitching(random_state=-1)": lambda: tdmp.ModelSwitching(random_state=-1),
     "ModelSwitching(require_verified='no')": lambda: tdmp.ModelSwitching(require_verified="no"),
     "TaskOrientedRegression(optimize_kernels=array)": lambda: tdmp.TaskOrientedRegression(
         optimize_kernels=np.array([1, 2])),
@@ -93,7 +93,7 @@ CASES = {
     "QPRefinement osqp solver_type bogus": lambda: tdmp.QPRefinement(
         osqp={"solver_type": "bogus"}),
     "PI2 with 10**8 rollouts per update": lambda: tdmp.PI2(n_rollouts=10**8, n_updates=1,
-                                                           seed=0).refine(PROBLEM, 0),
+                                                           random_state=0).refine(PROBLEM, 0),
     "Circle radius 1e40 (beyond OSQP's infinity)": lambda: tdmp.Circle((0.0, 4.0), 1e40),
     "check_positive(True)": lambda: tdmp.KernelRegression(bandwidth_factor=True),
     "check_positive('2')": lambda: tdmp.KernelRegression(bandwidth_factor="2"),
@@ -108,7 +108,7 @@ def test_api_bad_input_is_one_line_tdmp_error(name):
 
 
 def test_numpy_error_state_set_by_a_problem_file_does_not_leak(tmp_path):
-    from tdmp.app.experiments.bad_inputs import _custom
+    from bad_inputs import _custom
 
     _custom(tmp_path, before="np.seterr(all='raise')")
     before = np.geterr()

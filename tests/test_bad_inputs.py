@@ -84,7 +84,7 @@ def test_forced_solver_failures_are_reported():
         tdmp.QPRefinement(osqp={"max_iter": 1, "check_termination": 1}).refine(crossing, 1)
     # PI2: an exploration so large that rollout costs would overflow is refused up front.
     with pytest.raises(tdmp.TdmpError, match="too large"):
-        tdmp.PI2(exploration=1e200, n_updates=2, seed=0)
+        tdmp.PI2(exploration=1e200, n_updates=2, random_state=0)
 
 
 from hypothesis import HealthCheck, given, settings  # noqa: E402

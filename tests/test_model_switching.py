@@ -183,7 +183,7 @@ def test_cli_fit_switching_on_the_singular_scenario(tmp_path, capsys):
 def test_refinement_inside_the_loop_and_with_pi2():
     problem = singular_problem()
     grid = np.linspace(-2, 2, 201)[:, None]
-    for model in (ModelSwitching(refine_in_loop=True), ModelSwitching(refine="pi2", seed=1)):
+    for model in (ModelSwitching(refine_in_loop=True), ModelSwitching(refine="pi2", random_state=1)):
         model.fit(problem)
         assert len(model.models_) == 2
         assert brute_clearance(model.generate(grid).task_trajectories).min() >= 0.05 - 1e-9

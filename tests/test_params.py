@@ -24,7 +24,7 @@ CASES = {
                            "steps": ["cells"]}, ("p_min", 0.3), ("sigma", -1.0)),
     tdmp.QPRefinement: ({"beta": 0.2, "osqp": {"max_iter": 500}}, ("penalty", 10.0),
                         ("beta", 2.0)),
-    tdmp.PI2: ({"variant": "pibb", "n_updates": 7, "seed": 3}, ("exploration", 0.2),
+    tdmp.PI2: ({"variant": "pibb", "n_updates": 7, "random_state": 3}, ("exploration", 0.2),
                ("n_updates", 0)),
     tdmp.DMP: ({"n_basis": 9, "goal_scaling": True}, ("stiffness", 50.0), ("n_basis", -2)),
 }

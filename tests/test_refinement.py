@@ -228,7 +228,7 @@ def test_qp_refinement_repairs_movements_through_the_obstacle():
 def test_qp_cost_no_higher_than_pi2():
     problem = straight_problem()
     qp = refine_demonstrations(problem, QPRefinement())
-    pi2 = refine_demonstrations(problem, PI2(n_updates=40, seed=3))
+    pi2 = refine_demonstrations(problem, PI2(n_updates=40, random_state=3))
     assert qp.cost.mean() <= pi2.cost.mean()
     assert qp.rollouts.sum() < pi2.rollouts.sum()
 
@@ -247,14 +247,14 @@ def via_point_problem():
 @pytest.mark.parametrize("variant", ["pi2", "pibb", "pibb-cma"])
 def test_pi2_lowers_via_point_cost_from_a_bad_start(variant):
     problem = via_point_problem()
-    result = PI2(variant=variant, beta=0.9, n_updates=60, seed=7).refine(problem, 0)
+    result = PI2(variant=variant, beta=0.9, n_updates=60, random_state=7).refine(problem, 0)
     start_cost = result.initial_cost
     assert start_cost == pytest.approx(
         DemoCost(problem, 0, cost_normalisation(problem), beta=0.9).evaluate(
             problem.demo_weights()[:1])["cost"][0], rel=1e-12)
     assert result.cost < 0.75 * start_cost
     # Same seed, same run.
-    again = PI2(variant=variant, beta=0.9, n_updates=60, seed=7).refine(problem, 0)
+    again = PI2(variant=variant, beta=0.9, n_updates=60, random_state=7).refine(problem, 0)
     np.testing.assert_array_equal(result.weights, again.weights)
     # Rollouts: K per update plus one noise-free evaluation per update, and the last mean.
     assert result.rollouts == 60 * 11 + 1
@@ -285,7 +285,7 @@ def test_refiner_settings_are_validated():
     with pytest.raises(TypeError):
         QPRefinement(trust=1.0)
     problem = straight_problem()
-    for refiner in (QPRefinement(), PI2(n_updates=2, seed=0)):
+    for refiner in (QPRefinement(), PI2(n_updates=2, random_state=0)):
         with pytest.raises(tdmp.TdmpError, match="demonstration index: expected an integer"):
             refiner.refine(problem, 1.5)
         with pytest.raises(tdmp.TdmpError, match="demonstration index"):
@@ -293,11 +293,11 @@ def test_refiner_settings_are_validated():
         with pytest.raises(tdmp.TdmpError, match=r"initial weights: expected shape \(2, 12\)"):
             refiner.refine(problem, 0, initial=np.zeros(3))
     with pytest.raises(tdmp.TdmpError, match="underflows"):
-        PI2(exploration=1e-320, seed=0)
+        PI2(exploration=1e-320, random_state=0)
     with pytest.raises(tdmp.TdmpError, match="at least 2"):
         line_search(problem, 0, problem.demo_weights()[1], samples=1)
-    with pytest.raises(tdmp.TdmpError, match="seed"):
-        PI2(seed=-1)
+    with pytest.raises(tdmp.TdmpError, match="random_state"):
+        PI2(random_state=-1)
 
 
 def test_cli_refine_writes_contract_keys(tmp_path):
@@ -361,13 +361,13 @@ def test_qp_refinement_answer_does_not_depend_on_call_history():
 @pytest.mark.parametrize("variant", ["pi2", "pibb", "pibb-cma"])
 def test_sampling_refinement_answer_does_not_depend_on_call_history(variant):
     problem = straight_problem()
-    refiner = PI2(variant=variant, n_updates=5, seed=11)
+    refiner = PI2(variant=variant, n_updates=5, random_state=11)
     first = refine_demonstrations(problem, refiner)
     np.testing.assert_array_equal(refine_demonstrations(problem, refiner).weights,
                                   first.weights)
-    np.testing.assert_array_equal(PI2(variant=variant, n_updates=5, seed=11).refine(
+    np.testing.assert_array_equal(PI2(variant=variant, n_updates=5, random_state=11).refine(
         problem, 3).weights, first.weights[3])
-    other = PI2(variant=variant, n_updates=5, seed=12).refine(problem, 3)
+    other = PI2(variant=variant, n_updates=5, random_state=12).refine(problem, 3)
     assert not np.array_equal(other.weights, first.weights[3])
 
 
@@ -379,7 +379,7 @@ def test_sampling_refinement_never_returns_worse_than_its_start(variant):
     norm = cost_normalisation(problem)
     starts = brute_clearance(problem.demos.trajectories, CIRCLE)
     for i in (0, 2):
-        result = PI2(variant=variant, n_updates=4, exploration=50.0, seed=0).refine(
+        result = PI2(variant=variant, n_updates=4, exploration=50.0, random_state=0).refine(
             problem, i, norm)
         assert result.initial_min_clearance == pytest.approx(starts[i], abs=1e-2)  # imitated
         if i == 0:    # starts clear of the circle: never worse, still clear
@@ -438,7 +438,7 @@ def test_arrival_term_brings_movements_to_their_goals():
         positions = problem.dmp.rollout(weights, paths[0, 0], goal, times)
         return np.linalg.norm(positions[-1] - goal) / 10.0
 
-    for refiner, loose in ((QPRefinement, {}), (PI2, {"variant": "pibb", "seed": 0})):
+    for refiner, loose in ((QPRefinement, {}), (PI2, {"variant": "pibb", "random_state": 0})):
         without = refiner(beta=1.0, end_weight=0.0, end_velocity_weight=0.0, **loose)
         with_arrival = refiner(beta=1.0, **loose)
         off = end_error(without.refine(problem, 0).weights)
@@ -470,7 +470,7 @@ def test_every_setting_round_trips_through_get_params():
                tdmp.TaskOrientedRegression(beta=0.2, max_rounds=3),
                tdmp.ModelSwitching(num_min=3, task_options={"max_rounds": 2}),
                QPRefinement(osqp={"eps_abs": 1e-5}, end_weight=5.0),
-               PI2(variant="pibb-cma", reuse=2, seed=4)]
+               PI2(variant="pibb-cma", reuse=2, random_state=4)]
     for obj in objects:
         params = obj.get_params()
         signature = inspect.signature(type(obj).__init__).parameters
@@ -504,6 +504,6 @@ def test_refinement_of_movements_that_are_not_planar(dim):
                      query_bounds=[(0.0, 1.0)])
     problem = tdmp.Problem(tdmp.DMP(n_basis=8), task, tdmp.Demonstrations(queries, paths, times))
     for method in ("qp", "pibb-cma"):
-        refined = refine_demonstrations(problem, make_refiner(method, seed=0))
+        refined = refine_demonstrations(problem, make_refiner(method, random_state=0))
         assert refined.weights.shape == (2, dim, 8)
         assert np.all(refined.cost <= refined.initial_cost + 1e-12)

@@ -113,7 +113,7 @@ def _fit(args) -> None:
 
     problem = load_problem(args.problem)
     _check_not_an_input(args.out, problem, args.problem)
-    model = make_estimator(args.method, seed=args.seed, **parse_settings(args.param))
+    model = make_estimator(args.method, random_state=args.seed, **parse_settings(args.param))
     started = time.perf_counter()
     model.fit(problem)
     seconds = time.perf_counter() - started
@@ -164,7 +164,7 @@ def _refine(args) -> None:
 
     problem = load_problem(args.problem)
     _check_not_an_input(args.out, problem, args.problem)
-    refiner = make_refiner(args.method, seed=args.seed, **parse_settings(args.param))
+    refiner = make_refiner(args.method, random_state=args.seed, **parse_settings(args.param))
     refined = refine_demonstrations(problem, refiner)
     clearance = problem.task.clearance
     bad = np.flatnonzero(~refined.feasible)
@@ -307,7 +307,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "over local task-oriented models)")
     fit.add_argument("--out", required=True, help="model file to write (.npz)")
     fit.add_argument("--seed", type=int, default=0,
-                     help="random seed for methods that sample (switching with PI2 "
+                     help="random_state of methods that sample (switching with PI2 "
                           "refinement; the others are deterministic)")
     fit.add_argument("--param", action="append", metavar="NAME=VALUE",
                      help="a setting of the method's estimator (repeatable; VALUE is JSON "
@@ -337,7 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     refine.add_argument("--method", required=True, choices=list(REFINERS),
                         help="; ".join(f"{k}: {v}" for k, v in REFINERS.items()))
     refine.add_argument("--out", required=True, help="refined demonstrations file (.npz)")
-    refine.add_argument("--seed", type=int, default=0, help="random seed (the sampling methods)")
+    refine.add_argument("--seed", type=int, default=0, help="random_state of the sampling methods")
     refine.add_argument("--param", action="append", metavar="NAME=VALUE",
                         help="a setting of the refiner (repeatable; VALUE is JSON or a plain "
                              "word), say --param n_updates=50")

@@ -169,12 +169,12 @@ def load_sweep(path) -> list[SweepTask]:
 
 
 def _samples(method: str) -> bool:
-    """Whether the generaliser ``method`` draws random numbers (takes a ``seed``)."""
+    """Whether the generaliser ``method`` draws random numbers (takes a ``random_state``)."""
     import inspect
 
     from ..models import GENERALIZERS
 
-    return "seed" in inspect.signature(GENERALIZERS[method]).parameters
+    return "random_state" in inspect.signature(GENERALIZERS[method]).parameters
 
 
 def _check_grid_size(entry: str, grid: int, path: Path) -> None:
@@ -205,7 +205,7 @@ def run_task(task: SweepTask) -> dict:
     try:
         path = scenario_path(task.problem) if task.problem in SCENARIOS else task.problem
         problem = load_problem(path)
-        model = make_estimator(task.method, seed=task.seed, **dict(task.params))
+        model = make_estimator(task.method, random_state=task.seed, **dict(task.params))
         model.fit(problem)
         fit_seconds = time.perf_counter() - started
         grid = query_grid(problem.task.query_bounds, task.grid)

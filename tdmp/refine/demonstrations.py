@@ -25,9 +25,10 @@ __all__ = ["REFINERS", "RefinedDemonstrations", "make_refiner", "refine_demonstr
 
 
 
-def make_refiner(method: str, seed: int | None = None, **settings):
+def make_refiner(method: str, *, random_state: int = 0, **settings):
     """A refiner by name (a key of :data:`REFINERS`); ``settings`` go to its constructor
-    (unknown ones are an error)."""
+    (unknown ones are an error); ``random_state`` seeds the sampling refiners, the QP
+    ignores it."""
     if method == "qp":
         check_setting_names(QPRefinement, settings, method)
         return QPRefinement(**settings)
@@ -36,7 +37,7 @@ def make_refiner(method: str, seed: int | None = None, **settings):
         if "variant" in settings:
             raise TdmpError(f"{method}: the method name is the PI2 variant; variant is not a "
                             f"setting here")
-        return PI2(**({"variant": method, "seed": seed} | settings))
+        return PI2(**({"variant": method, "random_state": random_state} | settings))
     raise TdmpError(f"unknown refinement method {method!r}; expected one of "
                     f"{', '.join(REFINERS)}")
 

@@ -109,9 +109,10 @@ class PI2(Refiner):
         Extra clearance the penalty asks for, as a fraction of the mean path length.
     end_weight, end_velocity_weight : float
         The arrival term's weights (:mod:`tdmp.refine.cost`).
-    seed : int, optional
+    random_state : int
         Seeds every :meth:`refine` call afresh (with the demonstration's index), so the same
-        refiner gives the same answer twice and in any order of demonstrations.
+        refiner gives the same answer twice and in any order of demonstrations (default 0:
+        deterministic; each value draws other noise).
     """
 
     def __init__(self, *, n_updates: int = 100, n_rollouts: int = 10, exploration: float = 0.5,
@@ -120,7 +121,7 @@ class PI2(Refiner):
                  beta: float = 0.5,
                  pull: float = 0.0, penalty: float = 1e4, safety_margin: float = 1e-3,
                  end_weight: float = END_WEIGHT,
-                 end_velocity_weight: float = END_VELOCITY_WEIGHT, seed: int | None = None):
+                 end_velocity_weight: float = END_VELOCITY_WEIGHT, random_state: int = 0):
         self.n_updates = check_positive(n_updates, "PI2 n_updates", integer=True)
         self.n_rollouts = check_positive(n_rollouts, "PI2 n_rollouts", integer=True)
         if self.n_rollouts < 2:
@@ -151,7 +152,7 @@ class PI2(Refiner):
         self.end_weight = check_positive(end_weight, "PI2 end_weight", allow_zero=True)
         self.end_velocity_weight = check_positive(end_velocity_weight,
                                                   "PI2 end_velocity_weight", allow_zero=True)
-        self.seed = check_seed(seed, "PI2 seed")
+        self.random_state = check_seed(random_state, "PI2 random_state", optional=False)
 
     @property
     def method(self) -> str:
@@ -177,7 +178,7 @@ class PI2(Refiner):
                      * max(problem.demos.dim, 2) * max(1, len(cost.rows))
                      * max(1, cost.rows.radii.size),
                      f"{self.variant} with {self.n_rollouts} rollouts per update")
-        rng = np.random.default_rng(None if self.seed is None else [self.seed, int(index)])
+        rng = np.random.default_rng([self.random_state, int(index)])
         norm = cost.normalisation
         d, n_basis = cost.shape
         clearance = problem.task.clearance + self.safety_margin * norm.length

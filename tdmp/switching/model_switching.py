@@ -137,7 +137,7 @@ class ModelSwitching(Generalizer):
         which can split a problem that one task model serves.
     refine : {"qp", "pi2", "pibb", "pibb-cma", "none"}
         (With ``refine_in_loop`` a sampling refiner draws the same noise in every EM round:
-        its seed is ``seed`` and the demonstration's index.)
+        its seed is ``random_state`` and the demonstration's index.)
     refine_in_loop : bool
         Refine again after every EM round, pulled towards the model predictions (eq. 28).
     neighbours : int, optional
@@ -146,8 +146,8 @@ class ModelSwitching(Generalizer):
         Grid points per query dimension for the final check (default 201 / 41 / 12).
     require_verified : bool
         Raise if some grid query gets a movement closer than the clearance.
-    seed : int
-        For PI2 refinement.
+    random_state : int
+        Seed of a sampling refiner (PI2, PI^BB, PI^BB-CMA); default 0, deterministic.
     steps : tuple of str
         The optional steps of :data:`SWITCHING_STEPS` to run (default: all): ``"cells"``
         (each final model fitted and checked on its own cell, else on the whole domain),
@@ -204,7 +204,7 @@ class ModelSwitching(Generalizer):
                  refine: str = "qp",
                  refine_in_loop: bool = False, neighbours: int | None = None,
                  verify_resolution: int | None = None, require_verified: bool = True,
-                 seed: int = 0, task_options: dict | None = None,
+                 random_state: int = 0, task_options: dict | None = None,
                  steps: tuple = SWITCHING_STEPS):
         self.beta = check_fraction(beta, "ModelSwitching beta", below_one=True)
         if isinstance(steps, str) or not hasattr(steps, "__iter__"):
@@ -242,9 +242,8 @@ class ModelSwitching(Generalizer):
                                                  "ModelSwitching verify_resolution",
                                                  integer=True))
         self.require_verified = check_flag(require_verified, "ModelSwitching require_verified")
-        self.seed = check_seed(seed, "ModelSwitching seed")
-        if self.seed is None:
-            raise TdmpError("ModelSwitching seed: expected an integer >= 0, got None")
+        self.random_state = check_seed(random_state, "ModelSwitching random_state",
+                                       optional=False)
         if task_options is not None and not isinstance(task_options, dict):
             raise TdmpError(f"ModelSwitching task_options: expected a dict of "
                             f"TaskOrientedRegression settings, got "
@@ -374,11 +373,12 @@ class ModelSwitching(Generalizer):
 
     def _refine(self, targets, pull_targets):
         problem = self.problem_
-        refiner = make_refiner(self.refine, seed=self.seed, beta=self.beta)
+        refiner = make_refiner(self.refine, random_state=self.random_state, beta=self.beta)
         pulls = None
         if pull_targets is not None:
             pulls, _ = self.split_targets(pull_targets)
-            refiner = make_refiner(self.refine, seed=self.seed, beta=self.beta, pull=1.0)
+            refiner = make_refiner(self.refine, random_state=self.random_state, beta=self.beta,
+                                   pull=1.0)
         refined = refine_demonstrations(problem, refiner, pull_targets=pulls)
         self.refined_ = refined
         goals = problem.demos.trajectories[:, -1]

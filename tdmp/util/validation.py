@@ -235,10 +235,14 @@ def check_memory(estimated_bytes: float, what: str) -> None:
                         f"the {budget:g} GiB budget (TDMP_MAX_MEMORY_GB); use smaller sizes")
 
 
-def check_seed(seed, where: str):
-    """None or a non-negative integer (numpy's generators refuse negative seeds)."""
+def check_seed(seed, where: str, *, optional: bool = True):
+    """A non-negative integer (numpy's generators refuse negative seeds), or None where
+    ``optional``."""
+    if seed is None and not optional:
+        raise TdmpError(f"{where}: expected an integer >= 0, got None")
     if seed is None:
         return None
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise TdmpError(f"{where}: expected None or an integer >= 0, got {seed!r}")
+        expected = "None or an integer >= 0" if optional else "an integer >= 0"
+        raise TdmpError(f"{where}: expected {expected}, got {seed!r}")
     return int(seed)

@@ -60,7 +60,7 @@ REACH_COLUMNS = [("reached", "demos within 1 % of the QP's cost", "{}"),
 
 def _refine(problem, method: str):
     settings = {} if method == "qp" else {"n_updates": SAMPLING_UPDATES}
-    return refine_demonstrations(problem, make_refiner(method, seed=0, **settings))
+    return refine_demonstrations(problem, make_refiner(method, random_state=0, **settings))
 
 
 def _end_errors(problem, refined) -> np.ndarray:
@@ -202,7 +202,7 @@ def run(out, scenarios=None, family: bool = True) -> dict:
     # include what a process pays once (first calls into CasADi, OSQP and numpy's kernels).
     warm = next(iter(groups.values()))[0]
     for method in METHODS:
-        make_refiner(method, seed=0, **({} if method == "qp" else {"n_updates": 2})).refine(
+        make_refiner(method, random_state=0, **({} if method == "qp" else {"n_updates": 2})).refine(
             warm, 0)
     all_results, curves = {}, {}
     for name, problems in groups.items():
