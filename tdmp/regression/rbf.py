@@ -24,9 +24,9 @@ move the model by more than rounding. For each candidate N it is
    minimum itself (L-BFGS-B, then Newton with the exact Hessian from CasADi).
 
 The smallest N within ``tolerance`` of the lowest error wins. A free search over every center
-and spread (the 2Nk parameters), which earlier versions ran with L-BFGS-B, reaches lower
-errors on some problems, but its landscape has flat directions and many minima, and which
-one it reached changed with the last bits of the input (docs/regression.md has the numbers).
+and spread (the 2Nk parameters, by L-BFGS-B) reaches lower errors on some problems, but its
+landscape has flat directions and many minima, and which one it reaches changes with the
+last bits of the input (docs/regression.md has the numbers).
 """
 
 from __future__ import annotations

@@ -649,7 +649,8 @@ class ModelSwitching(Generalizer):
         the demonstrations' task cost at a corner sample, which then left the model and
         split its side in two). Not its own samples' box alone either: samples of its side
         outside that box, cut off in the neighbour graph, then scored on an extrapolation
-        and stayed a model of their own (two-2d-1011: three models for two sides).
+        and stayed a model of their own (a 2-D two-sided problem whose side's samples form
+        two clusters got three models for two sides).
         """
         if "member-boxes" not in self.steps:
             return self._widened_box(self.problem_.demos.queries[members])

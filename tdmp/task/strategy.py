@@ -388,11 +388,10 @@ class FixedKernelSCP:
         by more than its stage-1 slack (plus 1e-9 relative), so a step that gets out of
         the obstacle is never traded for objective. Every row may give way in stage 1, met
         ones too: trading a little violation of one row for a large reduction of another is
-        what lets a movement leave an obstacle when the rows disagree (measured: slacks on
-        the violated rows alone left the SCP stalled). Before: one QP with a slack
-        variable per row and a huge slack cost (Clarabel); it lost the objective below the
-        solver's tolerances, once reported DualInfeasible, and was far slower
-        (docs/benchmarks.md).
+        what lets a movement leave an obstacle when the rows disagree (slacks on the
+        violated rows alone leave the SCP stalled). One QP with a slack variable per row
+        and a huge slack cost instead loses the objective below the solver's tolerances
+        and is far slower (docs/benchmarks.md compares them).
         """
         nx, n_rows = hessian.shape[0], rows.shape[0]
         cost = np.concatenate([np.zeros(nx), np.ones(n_rows)])
