@@ -333,11 +333,6 @@ class Task:
         none."""
         return self.clearance_profile(queries, trajectories).min(axis=1)
 
-    def within_limits(self, trajectories) -> np.ndarray:
-        """Whether every sample of each trajectory (n, T, d) is within the joint limits:
-        shape (n,) (all True without limits)."""
-        return self.limit_margin(trajectories).min(axis=-1) >= 0
-
 
 @dataclass
 class Problem:

@@ -81,12 +81,6 @@ class RefinedDemonstrations:
                                rollouts=self.rollouts.astype(np.int64), seconds=self.seconds,
                                feasible=self.feasible, method=np.array(self.method))
 
-    def as_problem(self, problem):
-        """A copy of ``problem`` whose demonstrations are the refined movements."""
-        from ..problem.definition import Problem
-
-        return Problem(problem.dmp, problem.task, self.demos)
-
 
 def refine_demonstrations(problem, refiner, *, pull_targets=None,
                           progress: Callable[[int, int], None] | None = None

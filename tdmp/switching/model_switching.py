@@ -309,7 +309,7 @@ class ModelSwitching(Generalizer):
         seconds = {}
         self.refined_ = None
         if self.refine != "none":
-            targets = self._refine(targets, pull_targets=None)
+            targets = self._refine()
         seconds["refinement"] = time.perf_counter() - started
         self.refined_targets_ = targets
 
@@ -326,7 +326,7 @@ class ModelSwitching(Generalizer):
             for _ in range(self.max_em_rounds):
                 pulls = self._loo_predictions(em.labels, queries, self.refined_targets_)
                 previous = em.labels
-                self.refined_targets_ = self._refine(targets, pull_targets=pulls)
+                self.refined_targets_ = self._refine(pull_targets=pulls)
                 self._fits = {}          # fitted on the previous refinement's targets
                 em = run_em(previous, lambda labels: self._e_step(labels, queries),
                             p_min=self.p_min, num_min=self.num_min,
@@ -371,7 +371,7 @@ class ModelSwitching(Generalizer):
                                               "labels": em.labels.tolist()})
         return history
 
-    def _refine(self, targets, pull_targets):
+    def _refine(self, pull_targets=None):
         problem = self.problem_
         refiner = make_refiner(self.refine, random_state=self.random_state, beta=self.beta)
         pulls = None
