@@ -237,7 +237,7 @@ def case_sweep_bad_workers(tmp):
 
 
 
-# ---------------------------------------------------------------- round two (issue 14)
+# ---------------------------------------------------------------- files, limits and sweeps
 CUSTOM_TEMPLATE = """
 import numpy as np
 import tdmp
@@ -454,7 +454,7 @@ def case_refine_pibb_cma_start_in_obstacle(tmp):
 
 
 
-# ---------------------------------------------------------------- found by a hostile tester
+# ---------------------------------------------------------------- shapes, names and special files
 def case_movements_one_dimensional_with_planar_obstacles(tmp):
     _good_demos(tmp, trajectories=_paths(DEMO_QUERIES)[:, :, :1])
     return _fit(_custom(tmp, start="np.zeros(1)", goal="lambda q: np.array([q[0]])"), tmp,

@@ -1,6 +1,7 @@
 """Bad inputs through the Python API: a one-line tdmp.TdmpError, never a numpy or pathlib
-error from deep inside (found by a hostile tester; each line is one kind)."""
+error from deep inside (each line is one kind)."""
 
+import functools
 import io
 
 import numpy as np
@@ -12,7 +13,13 @@ from tdmp.geometry.shapes import min_signed_distance
 from tdmp.refine.demonstrations import refine_demonstrations
 
 PROBLEM = straight_problem()
-KR = tdmp.KernelRegression().fit(PROBLEM)
+
+
+@functools.cache
+def kr():
+    """A fitted KernelRegression, fitted on first use (not when the tests are collected)."""
+    return tdmp.KernelRegression().fit(PROBLEM)
+
 ONE_DEMO = tdmp.Problem(tdmp.DMP(n_basis=6), PROBLEM.task, tdmp.Demonstrations(
     PROBLEM.demos.queries[:1], PROBLEM.demos.trajectories[:1], PROBLEM.demos.times))
 
@@ -21,8 +28,8 @@ CASES = {
     "load_problem(123)": lambda: tdmp.load_problem(123),
     "read_queries(bytes)": lambda: tdmp.read_queries(b"queries.csv"),
     "Demonstrations.load(open file)": lambda: tdmp.Demonstrations.load(io.BytesIO(b"x")),
-    "generate(problem='x')": lambda: KR.generate([[1.0]], problem="x"),
-    "check_compatible(42)": lambda: KR.check_compatible(42),
+    "generate(problem='x')": lambda: kr().generate([[1.0]], problem="x"),
+    "check_compatible(42)": lambda: kr().check_compatible(42),
     "refine_demonstrations(refiner='qp')": lambda: refine_demonstrations(PROBLEM, "qp"),
     "refine_demonstrations(problem='P')": lambda: refine_demonstrations(
         "P", tdmp.QPRefinement()),
@@ -70,7 +77,7 @@ CASES = {
     "TaskOrientedRegression(optimize_kernels=array)": lambda: tdmp.TaskOrientedRegression(
         optimize_kernels=np.array([1, 2])),
     "summary() before fit": lambda: tdmp.RBFRegression().summary(),
-    "generate with no queries": lambda: KR.generate(np.zeros((0, 1))),
+    "generate with no queries": lambda: kr().generate(np.zeros((0, 1))),
     "problem_family(query_dims=())": lambda: tdmp.families.problem_family(2, query_dims=()),
     "problem_family(bogus=1)": lambda: tdmp.families.problem_family(2, bogus=1),
     "random_problem(n_obstacles='2')": lambda: tdmp.families.random_problem(0,

@@ -30,6 +30,14 @@ def singular_problem(queries=(-2.0, -1.5, -1.0, -0.5, 0.5, 1.0, 1.5, 2.0), outli
                         tdmp.Demonstrations(queries[:, None], np.stack(paths), TIMES))
 
 
+@pytest.fixture(scope="module")
+def singular():
+    """The singular problem and model switching fitted on it, shared by the tests that only
+    read the fitted model."""
+    problem = singular_problem()
+    return problem, ModelSwitching().fit(problem)
+
+
 def brute_clearance(paths):
     return (np.min(np.linalg.norm(paths - np.array(CIRCLE.center), axis=-1), axis=-1)
             - CIRCLE.radius)
@@ -102,9 +110,8 @@ def test_guard_stops_a_create_remove_cycle():
     assert any(r.get("dropped") for r in result.rounds)
 
 
-def test_singular_problem_two_models_collision_free_near_the_singular_point():
-    problem = singular_problem()
-    model = ModelSwitching().fit(problem)
+def test_singular_problem_two_models_collision_free_near_the_singular_point(singular):
+    problem, model = singular
     assert len(model.models_) >= 2
     assert model.outliers_.size == 0
     # Dense grid with queries within 0.02 of the singular point q = 0.
@@ -139,9 +146,8 @@ def test_outlier_demonstration_is_flagged_and_only_it():
     assert brute_clearance(repaired.refined_.demos.trajectories).min() >= 0.05
 
 
-def test_model_file_round_trip(tmp_path):
-    problem = singular_problem()
-    model = ModelSwitching().fit(problem)
+def test_model_file_round_trip(singular, tmp_path):
+    problem, model = singular
     model.save(tmp_path / "switching.npz")
     loaded = load_model(tmp_path / "switching.npz")
     queries = np.linspace(-2, 2, 37)[:, None]
@@ -183,7 +189,8 @@ def test_cli_fit_switching_on_the_singular_scenario(tmp_path, capsys):
 def test_refinement_inside_the_loop_and_with_pi2():
     problem = singular_problem()
     grid = np.linspace(-2, 2, 201)[:, None]
-    for model in (ModelSwitching(refine_in_loop=True), ModelSwitching(refine="pi2", random_state=1)):
+    for model in (ModelSwitching(refine_in_loop=True),
+                  ModelSwitching(refine="pi2", random_state=1)):
         model.fit(problem)
         assert len(model.models_) == 2
         assert brute_clearance(model.generate(grid).task_trajectories).min() >= 0.05 - 1e-9
@@ -259,9 +266,8 @@ def test_a_new_model_must_explain_its_own_samples():
     assert without.rounds[0]["created"] == 1          # the paper's rule makes {3, 4} a model
 
 
-def test_task_m_step_runs_eq18_inside_em_and_records_each_round(tmp_path):
-    problem = singular_problem()
-    model = ModelSwitching().fit(problem)
+def test_task_m_step_runs_eq18_inside_em_and_records_each_round(singular, tmp_path):
+    problem, model = singular
     assert model.m_step == "task"
     history = model.em_history_
     assert history and all(r["nlp_solves"] >= 1 or r["reused"] >= 1 for r in history)
@@ -316,10 +322,9 @@ def test_one_sided_family_gives_one_model_collision_free_and_no_good_demo_flagge
         assert worst >= problem.task.clearance - 1e-9
 
 
-def test_cells_overlap_so_no_strip_of_the_domain_is_left_unchecked():
+def test_cells_overlap_so_no_strip_of_the_domain_is_left_unchecked(singular):
     """Neighbouring cells share at least a grid step; together they cover query_bounds."""
-    problem = singular_problem()
-    model = ModelSwitching().fit(problem)
+    problem, model = singular
     assert len(model.cells_) == 2
     (low_a, high_a), (low_b, high_b) = sorted(c[0].tolist() for c in model.cells_)
     step = 4.0 / (model._resolution() - 1)
@@ -345,10 +350,10 @@ def test_query_metric_is_the_linear_sensitivity_of_the_weights():
     np.testing.assert_allclose(model._query_metric(), [1.0, 1e-3])
 
 
-def test_a_switching_model_file_without_em_history_asks_for_a_refit(tmp_path):
+def test_a_switching_model_file_without_em_history_asks_for_a_refit(singular, tmp_path):
     import json
 
-    model = ModelSwitching().fit(singular_problem())
+    model = singular[1]
     path = model.save(tmp_path / "switching.npz")
     with np.load(path, allow_pickle=False) as data:
         arrays = {key: data[key] for key in data.files}
@@ -365,8 +370,9 @@ def test_task_options_are_checked_and_optimize_kernels_is_honoured():
         ModelSwitching(task_options="abc")
     with pytest.raises(tdmp.TdmpError, match="at least 2"):
         ModelSwitching(num_min=0)
-    params = ModelSwitching(task_options={"n_kernels": 2}).get_params()
-    params["task_options"]["n_kernels"] = 3                 # a copy, not the estimator's
+    estimator = ModelSwitching(task_options={"n_kernels": 2})
+    estimator.get_params()["task_options"]["n_kernels"] = 3     # a copy, not the estimator's
+    assert estimator.task_options == {"n_kernels": 2}
     model = ModelSwitching(task_options={"optimize_kernels": True}).fit(singular_problem())
     assert all(m.kernels_optimized_ for m in model.models_)
     assert model.verified_
@@ -392,10 +398,10 @@ def test_history_has_the_final_scoring_when_em_stops_at_max_rounds():
     ("em_history", [{"nlp_solves": "x"}], "round 0: nlp_solves is not a count"),
     ("stop_reason", 3, "stop_reason is not a string"),
 ])
-def test_tampered_switching_fields_are_refused(tmp_path, field, value, message):
+def test_tampered_switching_fields_are_refused(singular, tmp_path, field, value, message):
     import json
 
-    path = ModelSwitching().fit(singular_problem()).save(tmp_path / "m.npz")
+    path = singular[1].save(tmp_path / "m.npz")
     with np.load(path, allow_pickle=False) as data:
         arrays = {key: data[key] for key in data.files}
     meta = json.loads(str(arrays["meta"]))
@@ -406,12 +412,11 @@ def test_tampered_switching_fields_are_refused(tmp_path, field, value, message):
         load_model(tmp_path / "bad.npz")
 
 
-def test_m_step_box_covers_its_side_and_stops_short_of_the_other():
+def test_m_step_box_covers_its_side_and_stops_short_of_the_other(singular):
     """The EM M-step's task model is fitted over the box of the samples that pass on its
     side (its own and those cut off from it in the neighbour graph), never over the other
     side's queries (there a model of this side would have to bend round the obstacle)."""
-    problem = singular_problem()
-    model = ModelSwitching().fit(problem)
+    problem, model = singular
     queries = problem.demos.queries[:, 0]
     for g in range(len(model.models_)):
         members = np.flatnonzero(model.labels_ == g)

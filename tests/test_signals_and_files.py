@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tdmp.app.experiments.bad_inputs import _custom, _model, _setup
 
 from tdmp.app.cli import main
-from tdmp.app.experiments.bad_inputs import _custom, _model, _setup
 
 
 def test_written_files_get_the_umask_mode(tmp_path):

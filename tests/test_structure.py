@@ -166,7 +166,22 @@ def test_method_names_have_one_source():
     assert [make_refiner(name).method for name in REFINERS] == list(REFINERS)
 
 
-def test_every_public_name_resolves():
+def test_every_public_name_is_what_its_module_defines():
+    """tdmp.X is the object of the module the export table names, defined there (not a
+    re-export of a re-export), and the result types users get back are public too."""
+    import importlib
+    import importlib.metadata
+
+    from tdmp import _EXPORTS
+
+    assert sorted(tdmp.__all__) == tdmp.__all__ and len(set(tdmp.__all__)) == len(tdmp.__all__)
     for name in tdmp.__all__:
-        assert getattr(tdmp, name) is not None
+        value = getattr(tdmp, name)
+        if name in _EXPORTS:
+            module = importlib.import_module(f"tdmp.{_EXPORTS[name]}")
+            assert value is getattr(module, name)
+            assert getattr(value, "__module__", module.__name__) == module.__name__, name
     assert set(dir(tdmp)) >= set(tdmp.__all__)
+    # what fit, refine and EM return
+    assert {"Generated", "RefinementResult", "EMResult", "Arrival"} <= set(tdmp.__all__)
+    assert tdmp.__version__ == importlib.metadata.version("tdmp")
