@@ -25,7 +25,7 @@ _MODULE_EXPORTS = {
     "problem.cost": ["Arrival", "TaskCost"],
     "problem.planner": ["circle_path", "line_path", "min_jerk_profile", "plan_arm_path",
                         "plan_demonstrations", "plan_path"],
-    "regression.base": ["Generalizer", "Generated"],
+    "regression.base": ["Generalizer", "Generated", "Prediction"],
     "regression.kernel": ["KernelRegression"],
     "regression.rbf": ["RBFRegression"],
     "refine.cost": ["RefinementResult"],

@@ -183,5 +183,6 @@ def test_every_public_name_is_what_its_module_defines():
             assert getattr(value, "__module__", module.__name__) == module.__name__, name
     assert set(dir(tdmp)) >= set(tdmp.__all__)
     # what fit, refine and EM return
-    assert {"Generated", "RefinementResult", "EMResult", "Arrival"} <= set(tdmp.__all__)
+    returned = {"Generated", "Prediction", "RefinementResult", "EMResult", "Arrival"}
+    assert returned <= set(tdmp.__all__)
     assert tdmp.__version__ == importlib.metadata.version("tdmp")

@@ -20,6 +20,7 @@ import json
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -29,10 +30,25 @@ from ..util.io import to_json, write_npz
 from ..util.params import Parameterised
 from ..util.validation import TdmpError, as_float_array, check_memory
 
-__all__ = ["MODEL_FORMAT", "MODEL_VERSION", "Generalizer", "Generated"]
+__all__ = ["MODEL_FORMAT", "MODEL_VERSION", "Generalizer", "Generated", "Prediction"]
 
 MODEL_FORMAT = "tdmp-model"
 MODEL_VERSION = 1
+
+
+class Prediction(NamedTuple):
+    """What :meth:`Generalizer.predict` returns; unpacks as ``weights, goals = ...``.
+
+    Attributes
+    ----------
+    weights : ndarray, shape (n, d, n_basis)
+        The regression's weights (before :meth:`tdmp.DMP.arrive`).
+    goals : ndarray, shape (n, d), or None
+        The regressed goals, or ``None`` when the task gives them.
+    """
+
+    weights: np.ndarray
+    goals: np.ndarray | None
 
 
 @dataclass
@@ -152,15 +168,14 @@ class Generalizer(Parameterised, ABC):
 
         Returns
         -------
-        weights : ndarray, shape (n, d, n_basis)
-            The regression's weights. :meth:`generate` rolls out these weights corrected by
-            :meth:`tdmp.DMP.arrive` (the movement ends at its goal, at rest), which needs the
-            query's start and goal.
-        goals : ndarray, shape (n, d), or None
-            The regressed goals, or ``None`` when the task gives them.
+        Prediction
+            ``weights`` (n, d, n_basis), the regression's weights, and ``goals`` (n, d), the
+            regressed goals or ``None`` when the task gives them. :meth:`generate` rolls out
+            these weights corrected by :meth:`tdmp.DMP.arrive` (the movement ends at its
+            goal, at rest), which needs the query's start and goal.
         """
         queries = self._queries(queries)
-        return self.split_targets(self._predict_targets(queries))
+        return Prediction(*self.split_targets(self._predict_targets(queries)))
 
     def predict_weights(self, queries) -> np.ndarray:
         """DMP weights for ``queries``: shape (n, d, n_basis)."""
