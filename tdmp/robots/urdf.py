@@ -31,7 +31,6 @@ def rpy_matrix(rpy) -> np.ndarray:
                      [-sp, cp * sr, cp * cr]])
 
 
-
 # ----------------------------------------------------------------------------- URDF
 @dataclass(frozen=True)
 class _Joint:
@@ -61,15 +60,16 @@ def _vector(element, attribute: str, default: str, where: str) -> np.ndarray:
     return value
 
 
-
 def _origin(element, where: str) -> tuple[np.ndarray, np.ndarray]:
     origin = element.find("origin")
     return (rpy_matrix(_vector(origin, "rpy", "0 0 0", where)),
             _vector(origin, "xyz", "0 0 0", where))
 
 
-
 def parse_urdf(path: Path):
+    """The URDF's joints by child link name, and its links' ``<collision>`` elements by link
+    name; refuses what the kinematics cannot represent (loops, mimic chains are checked by
+    the caller, unknown joint types, missing limits)."""
     try:
         root = ET.parse(path).getroot()
     except (OSError, ET.ParseError) as exc:
@@ -126,7 +126,6 @@ def parse_urdf(path: Path):
     return joints, collisions
 
 
-
 def read_stl(path) -> np.ndarray:
     """Triangles of an STL file (binary or ASCII): shape (m, 3, 3), m >= 1, finite."""
     path = Path(path)
@@ -164,7 +163,6 @@ def read_stl(path) -> np.ndarray:
     return triangles
 
 
-
 def _box_triangles(size: np.ndarray) -> np.ndarray:
     half = np.asarray(size, dtype=float) / 2
     corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
@@ -173,7 +171,6 @@ def _box_triangles(size: np.ndarray) -> np.ndarray:
     faces = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1),
              (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
     return corners[np.array(faces)]
-
 
 
 def collision_triangles(elements, link: str, path: Path, package_dirs) -> np.ndarray:
@@ -190,7 +187,7 @@ def collision_triangles(elements, link: str, path: Path, package_dirs) -> np.nda
             scale = _vector(shape, "scale", "1 1 1", where)
             if not shape.get("filename"):
                 raise TdmpError(f"{where}: <mesh> without a filename")
-            triangles = read_stl(_resolve(shape.get("filename"), path, package_dirs)) * scale
+            triangles = read_stl(resolve_mesh(shape.get("filename"), path, package_dirs)) * scale
             if np.max(np.abs(triangles)) > MAX_MAGNITUDE:
                 raise TdmpError(f"{where}: the scaled mesh is too large (coordinates above "
                                 f"{MAX_MAGNITUDE:g})")
@@ -204,8 +201,8 @@ def collision_triangles(elements, link: str, path: Path, package_dirs) -> np.nda
     return np.concatenate(parts) if parts else np.empty((0, 3, 3))
 
 
-
-def _resolve(filename: str, urdf: Path, package_dirs) -> Path:
+def resolve_mesh(filename: str, urdf: Path, package_dirs) -> Path:
+    """The file a URDF mesh name (``package://...``, relative or absolute) refers to."""
     if filename.startswith("package://"):
         relative = filename[len("package://"):]
         for base in package_dirs:
@@ -218,7 +215,6 @@ def _resolve(filename: str, urdf: Path, package_dirs) -> Path:
     if not candidate.is_file():
         raise TdmpError(f"{urdf}: mesh {filename} not found (or not a file)")
     return candidate
-
 
 
 def chain_joints(path: Path, joints: dict, base_link: str, tip_link: str) -> list:
@@ -236,7 +232,6 @@ def chain_joints(path: Path, joints: dict, base_link: str, tip_link: str) -> lis
         link = joints[link].parent
     chain.reverse()
     return chain
-
 
 
 def attachment(path: Path, link_name: str, links: list, joints: dict, frozen: dict):
@@ -266,7 +261,6 @@ def attachment(path: Path, link_name: str, links: list, joints: dict, frozen: di
         transform = local @ transform
         current = joint.parent
     return transform, current
-
 
 
 def _rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:
