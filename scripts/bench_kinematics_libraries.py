@@ -41,7 +41,7 @@ def main() -> None:
     from adam.casadi import KinDynComputations
 
     from tdmp.robots import panda, panda_urdf
-    from tdmp.robots.urdf import parse_urdf, read_stl, resolve_mesh
+    from tdmp.robots.urdf import chain_joints, parse_urdf, read_stl, resolve_mesh
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--configurations", type=int, default=200)
@@ -51,7 +51,7 @@ def main() -> None:
     rng = np.random.default_rng(0)
     q = arm.lower + rng.random((args.configurations, arm.n_joints)) * (arm.upper - arm.lower)
     urdf = str(panda_urdf())
-    adam = KinDynComputations(urdf, list(arm.joint_names), root_link=arm.base_link)
+    adam = KinDynComputations(urdf, list(arm.joint_names))
     rows = ["| what | tdmp | library | agreement |", "|---|---|---|---|"]
 
     # Tip pose: adam's homogeneous transform of the tip link.
@@ -62,13 +62,17 @@ def main() -> None:
     rows.append(f"| Panda tip position, {len(q)} configurations | SerialArm.forward | adam "
                 f"forward_kinematics | max difference {np.abs(ours - theirs).max():.1e} m |")
 
-    # Sphere centers: adam's link frames times each sphere's fixed offset.
-    links = sorted(set(arm.sphere_links))
-    link_fk = {link: adam.forward_kinematics_fun(link) for link in links}
+    # Sphere centers: adam's frame of each sphere's chain link (the links that hang off the
+    # chain, fingers and hand, are carried in their chain link's frame) times its offset.
+    joints, _ = parse_urdf(panda_urdf())
+    chain_links = [arm.base_link] + [j.child for j in chain_joints(panda_urdf(), joints,
+                                                                   arm.base_link, arm.tip_link)]
+    frame_links = [chain_links[f] for f in arm._sphere_frames]
+    link_fk = {link: adam.forward_kinematics_fun(link) for link in set(frame_links)}
     local = arm.sphere_centers
     ours_centers = arm.sphere_positions(q)
     worst = 0.0
-    for s, link in enumerate(arm.sphere_links):
+    for s, link in enumerate(frame_links):
         for i in range(0, len(q), max(1, len(q) // 20)):
             transform = np.array(link_fk[link](eye, q[i]))
             center = transform[:3, :3] @ local[s] + transform[:3, 3]
@@ -81,7 +85,7 @@ def main() -> None:
     ours_expr = ca.vertcat(*[ca.vertcat(*c) for c in arm.sphere_positions_casadi(x.T)])
     ours_fun = ca.Function("ours", [x], [ours_expr, ca.jacobian(ours_expr, x)])
     theirs_expr = []
-    for s, link in enumerate(arm.sphere_links):
+    for s, link in enumerate(frame_links):
         transform = link_fk[link](ca.SX.eye(4), x)
         theirs_expr.append(transform[:3, :3] @ ca.DM(local[s]) + transform[:3, 3])
     theirs_expr = ca.vertcat(*theirs_expr)
