@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from tdmp.app.experiments.bad_inputs import _custom, _model, _setup
+from bad_inputs import _custom, _model, _setup
 
 from tdmp.app.cli import main
 
