@@ -97,8 +97,12 @@ def run_problem(family: str, seed: int, todo: list[str], dense: int) -> list[dic
 
 
 def table(records: list[dict]) -> str:
-    rows = ["| family | variant | success | dense check held | median s | total s |",
-            "|---|---|---|---|---|---|"]
+    """Per family and variant: successes, what the fits ended in, the dense check, the number
+    of models (switching) and the fit time."""
+    from collections import Counter
+
+    rows = ["| family | variant | success | outcomes | dense check held | models | phases run "
+            "| median s | total s |", "|---|---|---|---|---|---|---|---|---|"]
     for family, (method, _) in FAMILIES.items():
         for variant in variants(method):
             done = [r for r in records if r["family"] == family and r["variant"] == variant]
@@ -106,11 +110,20 @@ def table(records: list[dict]) -> str:
                 continue
             seconds = np.array([r["seconds"] for r in done])
             ok = sum(r["success"] for r in done)
+            outcomes = Counter(r["outcome"] for r in done)
             checked = [r for r in done if "dense_ok" in r]
             held = (f"{sum(r['dense_ok'] for r in checked)}/{len(checked)}" if checked
                     else "-")
-            rows.append(f"| {family} | {variant} | {ok}/{len(done)} | {held} | "
-                        f"{np.median(seconds):.1f} | {seconds.sum():.0f} |")
+            models = Counter(r["models"] for r in done if "models" in r)
+            escalated = sum(bool(r.get("escalated")) for r in done)
+            phases = Counter(p for r in done for p in r.get("phases", []) if p != "sides")
+            ran = (", ".join(f"{name} {n}" for name, n in phases.items()) if phases else
+                   f"escalated in {escalated}" if method == "switching" else "-")
+            rows.append(f"| {family} | {variant} | {ok}/{len(done)} | "
+                        + ", ".join(f"{n} {name}" for name, n in sorted(outcomes.items()))
+                        + f" | {held} | "
+                        + (", ".join(f"{k}: {n}" for k, n in sorted(models.items())) or "-")
+                        + f" | {ran} | {np.median(seconds):.1f} | {seconds.sum():.0f} |")
     return "\n".join(rows) + "\n"
 
 
