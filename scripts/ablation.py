@@ -116,7 +116,8 @@ def table(records: list[dict]) -> str:
                     else "-")
             models = Counter(r["models"] for r in done if "models" in r)
             escalated = sum(bool(r.get("escalated")) for r in done)
-            phases = Counter(p for r in done for p in r.get("phases", []) if p != "sides")
+            phases = Counter(p.replace("feasibility, weak arrival", "weak-arrival")
+                             for r in done for p in r.get("phases", []) if p != "sides")
             ran = (", ".join(f"{name} {n}" for name, n in phases.items()) if phases else
                    f"escalated in {escalated}" if method == "switching" else "-")
             rows.append(f"| {family} | {variant} | {ok}/{len(done)} | "
