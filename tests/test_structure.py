@@ -60,7 +60,9 @@ def test_no_import_cycle_among_the_modules():
     assert cycles == []
 
 
-ARCHITECTURE = PACKAGE.parent / "docs" / "architecture.md"
+#: The repository (the tests run against an installed tdmp too: its source is not beside it).
+REPOSITORY = Path(__file__).resolve().parent.parent
+ARCHITECTURE = REPOSITORY / "docs" / "architecture.md"
 
 
 def documented_rooms() -> dict[str, int]:
@@ -186,3 +188,17 @@ def test_every_public_name_is_what_its_module_defines():
     returned = {"Generated", "Prediction", "RefinementResult", "EMResult", "Arrival"}
     assert returned <= set(tdmp.__all__)
     assert tdmp.__version__ == importlib.metadata.version("tdmp")
+
+
+def test_every_subpackage_is_in_the_wheel():
+    """pyproject.toml lists its packages: a new subpackage missing there would be left out
+    of a plain (non-editable) install."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:   # Python 3.10
+        import tomli as tomllib
+
+    pyproject = REPOSITORY / "pyproject.toml"
+    listed = set(tomllib.loads(pyproject.read_text())["tool"]["setuptools"]["packages"])
+    found = {_module_name(p) for p in PACKAGE.rglob("__init__.py")}
+    assert found <= listed, sorted(found - listed)
