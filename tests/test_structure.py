@@ -1,6 +1,7 @@
 """The package's structure: imports that only point down, a fast start, names in one place."""
 
 import ast
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -33,6 +34,44 @@ def import_graph() -> dict[str, set[str]]:
                 continue
             graph[name] |= {c for c in candidates if c in modules and c != name}
     return graph
+
+
+def test_every_tdmp_import_names_a_module_or_a_name_that_exists():
+    """An import of a module that does not exist would drop out of the import graph (which
+    keeps only edges between modules), so it is caught here, function-level imports too."""
+    import importlib
+
+    modules = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+    missing = []
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                base = package.split(".")[:len(package.split(".")) - node.level + 1]
+                target = (".".join(base + ([node.module] if node.module else []))
+                          if node.level else node.module or "")
+                if not target.startswith("tdmp"):
+                    continue
+                if target not in modules:
+                    missing.append(f"{name}:{node.lineno} {target}")
+                    continue
+                if node.names[0].name == "*":
+                    continue
+                text = modules[target].read_text()
+                for alias in node.names:
+                    if f"{target}.{alias.name}" in modules:
+                        continue
+                    if not re.search(rf"^(def|class) {alias.name}\b|^{alias.name}\b.*=|"
+                                     rf"import .*\b{alias.name}\b|^\s+{alias.name},?$",
+                                     text, re.MULTILINE):
+                        missing.append(f"{name}:{node.lineno} {target}.{alias.name}")
+            elif isinstance(node, ast.Import):
+                missing += [f"{name}:{node.lineno} {alias.name}" for alias in node.names
+                            if alias.name.startswith("tdmp.") and alias.name not in modules]
+    assert missing == []
+    # and each module imports (the robots extra's modules import pinocchio lazily)
+    for name in sorted(modules):
+        importlib.import_module(name)
 
 
 def test_no_import_cycle_among_the_modules():

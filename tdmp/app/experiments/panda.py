@@ -24,7 +24,7 @@ import numpy as np
 import tdmp
 from tdmp.app.plotting import save_figure
 from tdmp.app.reporting import report_scenarios
-from tdmp.robots.panda.mesh_check import MeshClearance
+from tdmp.robots.mesh_check import MeshClearance
 from tdmp.util.grid import query_grid
 
 SCENARIOS = ("panda_table", "panda_shelf")

@@ -26,7 +26,7 @@ from matplotlib.ticker import MaxNLocator
 import tdmp
 from tdmp.app.plotting import save_figure
 from tdmp.app.reporting import markdown_table, write_results
-from tdmp.problem.definition.families import problem_family
+from tdmp.problem.families import problem_family
 from tdmp.util.grid import query_grid
 from tdmp.util.io import ensure_directory
 
