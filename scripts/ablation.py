@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -60,9 +59,13 @@ def dense_check(problem, model, n: int, seed: int) -> float:
 
 def run_problem(family: str, seed: int, todo: list[str], dense: int) -> list[dict]:
     """Plan one problem, then fit every variant of ``todo`` on it."""
+    from threadpoolctl import threadpool_limits
+
     import tdmp
 
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    # One BLAS thread per worker (the fits limit themselves; planning does not): two workers
+    # on two cores must not oversubscribe them.
+    threadpool_limits(limits=1)
     method, settings = FAMILIES[family]
     drawn = tdmp.families.random_problem(seed, **settings)
     problem = drawn.problem

@@ -207,7 +207,9 @@ class DMP(Parameterised):
                  regularization: float = 1e-9):
         self.n_basis = check_positive(n_basis, "DMP n_basis", integer=True)
         self.stiffness = check_positive(stiffness, "DMP stiffness")
-        self.damping = (2.0 * float(np.sqrt(self.stiffness)) if damping is None
+        # None (critical damping) is kept as given, so that set_params(stiffness=...) keeps
+        # the system critically damped; resolved_damping gives the value.
+        self.damping = (None if damping is None
                         else check_positive(damping, "DMP damping", allow_zero=True))
         self.alpha = check_positive(alpha, "DMP alpha")
         self.tau = None if tau is None else check_positive(tau, "DMP tau")
@@ -228,6 +230,18 @@ class DMP(Parameterised):
         self._arrival: dict[bytes, np.ndarray] = {}
 
     # ------------------------------------------------------------------ settings
+    @property
+    def resolved_damping(self) -> float:
+        """D: ``damping``, or 2 sqrt(K) (critical damping) when it is None."""
+        return (2.0 * float(np.sqrt(self.stiffness)) if self.damping is None
+                else self.damping)
+
+    def same_system(self, other: DMP) -> bool:
+        """Whether ``other`` is the same dynamical system (critical damping given as None
+        or as its value alike)."""
+        mine, theirs = self.get_params(), other.get_params()
+        mine["damping"], theirs["damping"] = self.resolved_damping, other.resolved_damping
+        return mine == theirs
 
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
@@ -282,7 +296,7 @@ class DMP(Parameterised):
         n, sub = self.n_basis, self.substeps
         check_memory(8.0 * times.size * sub * (n + 2) * 8,
                      f"DMP(n_basis={n}, substeps={sub}) on {times.size} sample times")
-        stiffness, damping = self.stiffness, self.damping
+        stiffness, damping = self.stiffness, self.resolved_damping
         steps = np.diff(rel) / sub
         # Midpoints of every sub-interval, in order, and the forcing inputs there.
         midpoints = (rel[:-1, None] + (np.arange(sub) + 0.5) * steps[:, None]).ravel()

@@ -17,7 +17,8 @@ def ode_rollout(dmp, weights, start, goal, times, tau):
         scale = (goal - start) if dmp.goal_scaling else 1.0
         forcing = scale * x * (weights @ phi) / phi.sum()
         y, z = state[:d], state[d:]
-        return np.concatenate([z, dmp.stiffness * (goal - y) - dmp.damping * z + forcing]) / tau
+        acceleration = dmp.stiffness * (goal - y) - dmp.resolved_damping * z + forcing
+        return np.concatenate([z, acceleration]) / tau
 
     sol = solve_ivp(rhs, (times[0], times[-1]), np.concatenate([start, np.zeros(d)]),
                     t_eval=times, rtol=1e-11, atol=1e-12, method="DOP853")

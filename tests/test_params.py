@@ -116,8 +116,8 @@ from tdmp.util.io import from_json, to_json  # noqa: E402
 JSON_VALUES = st.recursive(
     st.none() | st.booleans() | st.integers() | st.floats(allow_nan=True, allow_infinity=True)
     | st.text(max_size=8),
-    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=5), inner,
-                                                                max_size=4),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(
+        st.text(max_size=6), inner, max_size=4).filter(lambda d: list(d) != ["$float"]),
     max_leaves=20)
 
 
@@ -138,6 +138,12 @@ def test_to_json_is_standard_json_and_exact(value):
     assert _identical(from_json(json.loads(text)), value)
 
 
+def test_to_json_refuses_the_reserved_object():
+    with pytest.raises(tdmp.TdmpError, match="reserved"):
+        to_json({"a": [{"$float": "nan"}]})
+    assert to_json({"$float": "nan", "b": 1}) == {"$float": "nan", "b": 1}   # not alone
+
+
 def test_model_files_keep_non_finite_numbers(tmp_path):
     """NaN stays NaN and infinities keep their sign, in a model file of standard JSON."""
     from helpers import planar_problem
@@ -154,3 +160,26 @@ def test_model_files_keep_non_finite_numbers(tmp_path):
     assert loaded.verified_min_clearance_ == np.inf
     assert np.isnan(loaded.rounds_[0]["objective"])
     assert loaded.rounds_[0]["grid_min_clearance"] == -np.inf
+
+
+def test_set_params_rebuilds_what_the_constructor_derives():
+    """A DMP's basis and caches follow its new settings, and critical damping stays critical:
+    the changed object rolls out as a new one with those settings does."""
+    times = np.linspace(0.0, 1.0, 50)
+    weights = np.random.default_rng(0).normal(size=(2, 10))
+    dmp = tdmp.DMP(n_basis=5)
+    dmp.rollout(np.zeros((2, 5)), np.zeros(2), np.ones(2), times)      # fills its caches
+    dmp.set_params(n_basis=10, stiffness=400.0)
+    fresh = tdmp.DMP(n_basis=10, stiffness=400.0)
+    assert dmp.resolved_damping == 40.0 and dmp.damping is None
+    np.testing.assert_array_equal(dmp.rollout(weights, np.zeros(2), np.ones(2), times),
+                                  fresh.rollout(weights, np.zeros(2), np.ones(2), times))
+    assert dmp.same_system(tdmp.DMP(n_basis=10, stiffness=400.0, damping=40.0))
+    assert not dmp.same_system(tdmp.DMP(n_basis=10, stiffness=400.0, damping=30.0))
+
+
+def test_random_state_comes_from_the_seed_option(tmp_path, capsys):
+    path = str(tdmp.scenarios.scenario_path("boundary"))
+    assert main(["fit", path, "--method", "switching", "--param", "random_state=3", "--out",
+                 str(tmp_path / "m.npz")]) == 2
+    assert "--param random_state: give it as --seed" in capsys.readouterr().err

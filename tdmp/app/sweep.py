@@ -12,6 +12,9 @@ A sweep file::
     [params.lwr]                     # optional, per method: lists are swept, scalars fixed
     n_kernels = [3, 5]
 
+    [params.task]                    # a setting whose value is a list: a list of lists
+    steps = [["feasibility", "free"], ["sides", "feasibility", "free", "restart"]]
+
 Every task fits one estimator on one problem and measures its movements over a grid of test
 queries across ``query_bounds``: collisions, queries below the clearance, the minimum
 clearance, and the fit time. Each finished task is appended to ``OUT/results.jsonl`` as one
@@ -145,6 +148,9 @@ def load_sweep(path) -> list[SweepTask]:
             raise TdmpError(f"{path}: unknown method {method!r}; known: "
                             f"{', '.join(method_names())}")
         table = params.get(method, {})
+        if "random_state" in table:
+            raise TdmpError(f"{path}: [params.{method}] random_state: the sweep's seeds set it "
+                            f"(seeds = [...])")
         names = sorted(table)
         choices = [table[n] if isinstance(table[n], list) else [table[n]] for n in names]
         for combination in itertools.product(*choices):
@@ -153,7 +159,8 @@ def load_sweep(path) -> list[SweepTask]:
                 make_estimator(method, **settings)
             except TdmpError as exc:
                 raise TdmpError(f"{path}: [params.{method}]: {exc}") from None
-            # Seeds multiply only the methods that sample (their constructor takes a seed):
+            # Seeds multiply only the methods that sample (their constructor takes a
+            # random_state):
             # a deterministic method would write the same result once per seed.
             method_seeds = seeds if _samples(method) else seeds[:1]
             for problem, seed in itertools.product(resolved, method_seeds):

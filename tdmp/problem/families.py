@@ -159,7 +159,10 @@ def _checked_settings(random_state, sides, query_dim, obstacle, n_obstacles, n_d
 
 @dataclass
 class _Layout:
-    """A drawn problem's geometry: heights, the obstacles, the query bounds."""
+    """A drawn problem's geometry: heights, the obstacles, the query bounds.
+
+    ``second_x`` is set by :func:`_draw_layout` after the rest (it depends on the widest
+    detour); ``task`` is built once and cached."""
 
     sides: str
     query_dim: int

@@ -257,7 +257,7 @@ class Generalizer(Parameterised, ABC):
                                     problem.task.goal is None)):
             if mine != theirs:
                 raise TdmpError(f"{other}: its {name} is {mine}, this problem's {theirs}")
-        if problem.dmp.get_params() != self.dmp_.get_params():
+        if not problem.dmp.same_system(self.dmp_):
             raise TdmpError(f"{other}: it has {self.dmp_!r}, this problem {problem.dmp!r}")
         if problem.times.shape != self.times_.shape or not np.allclose(problem.times,
                                                                         self.times_):

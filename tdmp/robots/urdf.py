@@ -1,8 +1,10 @@
 """Reading a URDF: its joints, its links' collision geometry (STL meshes, boxes) and the tree.
 
 :func:`parse_urdf` gives the joints by child link and the collision elements by link;
-:func:`collision_triangles` turns a link's elements into triangles in the link's frame;
-:func:`attachment` walks from a link to the chain through fixed and frozen joints.
+:func:`chain_joints` the joints from a base link to a tip link; :func:`collision_triangles`
+turns a link's elements into triangles in the link's frame (meshes found by
+:func:`resolve_mesh`, read by :func:`read_stl`); :func:`attachment` walks from a link to the
+chain through fixed and frozen joints.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import numpy as np
 from ..util.validation import MAX_MAGNITUDE, TdmpError
 
 __all__ = ["attachment", "chain_joints", "collision_triangles", "parse_urdf", "read_stl",
-           "rpy_matrix"]
+           "resolve_mesh", "rpy_matrix"]
 
 
 def rpy_matrix(rpy) -> np.ndarray:
@@ -68,8 +70,9 @@ def _origin(element, where: str) -> tuple[np.ndarray, np.ndarray]:
 
 def parse_urdf(path: Path):
     """The URDF's joints by child link name, and its links' ``<collision>`` elements by link
-    name; refuses what the kinematics cannot represent (loops, mimic chains are checked by
-    the caller, unknown joint types, missing limits)."""
+    name. Refuses what is not a tree of supported joints: unknown joint types, missing or
+    empty limits, zero axes, names used twice and a link with two parents (loops and mimic
+    joints in the chain are refused by :func:`chain_joints` and the arm)."""
     try:
         root = ET.parse(path).getroot()
     except (OSError, ET.ParseError) as exc:

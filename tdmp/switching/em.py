@@ -129,7 +129,7 @@ def _groups(members: np.ndarray, adjacency: np.ndarray | None) -> list[np.ndarra
 
 
 def _assign(probabilities, outlier, p_min: float, num_min: int):
-    """Each sample to its most probable model if that reaches ``p_min`` (eq. 25), models
+    """Each sample to its most probable model if that reaches ``p_min`` (eq. 27), models
     left with fewer than ``num_min`` samples dissolved: (labels, best probabilities, the
     round's record)."""
     m, k = probabilities.shape

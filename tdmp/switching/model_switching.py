@@ -67,6 +67,7 @@ from ..util.validation import (
     check_fraction,
     check_positive,
     check_seed,
+    check_steps,
     format_point,
 )
 from .em import EMResult, likelihood, local_support_prior, run_em
@@ -207,14 +208,7 @@ class ModelSwitching(Generalizer):
                  random_state: int = 0, task_options: dict | None = None,
                  steps: tuple = SWITCHING_STEPS):
         self.beta = check_fraction(beta, "ModelSwitching beta", below_one=True)
-        if isinstance(steps, str) or not hasattr(steps, "__iter__"):
-            raise TdmpError(f"ModelSwitching steps: expected a list of step names "
-                            f"({', '.join(SWITCHING_STEPS)}), got {steps!r}")
-        unknown = [step for step in steps if step not in SWITCHING_STEPS]
-        if unknown:
-            raise TdmpError(f"ModelSwitching steps: unknown step {unknown[0]!r}; known: "
-                            f"{', '.join(SWITCHING_STEPS)}")
-        self.steps = tuple(step for step in SWITCHING_STEPS if step in steps)
+        self.steps = check_steps(steps, SWITCHING_STEPS, "ModelSwitching steps")
         self.sigma = check_positive(sigma, "ModelSwitching sigma")
         self.p_min = check_fraction(p_min, "ModelSwitching p_min")
         self.num_min = check_positive(num_min, "ModelSwitching num_min", integer=True,
@@ -255,6 +249,9 @@ class ModelSwitching(Generalizer):
         # The values as TaskOrientedRegression validated them (plain floats and bools, not
         # numpy scalars or Fractions): model files store them as JSON.
         settings = checked.get_params()
+        if "feasibility" not in settings["steps"]:
+            raise TdmpError("ModelSwitching task_options steps: EM's task models run the "
+                            "feasibility step (fixed kernels, bounded time); keep it")
         self.task_options = {name: settings[name] for name in (task_options or {})}
 
 

@@ -38,6 +38,7 @@ from ..util.validation import (
     check_flag,
     check_fraction,
     check_positive,
+    check_steps,
     format_point,
 )
 from .nlp import LIFT_MODES, LOG_PRECISION_LOWER, ConstrainedQuery, NLPSettings, NLPSolution
@@ -51,15 +52,9 @@ _BASIS_CUTOFF = 1e-6
 
 
 def _checked_steps(steps, optimize_kernels) -> tuple:
-    """``steps`` as a tuple of known step names, in the order they run."""
-    if isinstance(steps, str) or not hasattr(steps, "__iter__"):
-        raise TdmpError(f"TaskOrientedRegression steps: expected a list of step names "
-                        f"({', '.join(TASK_FIT_STEPS)}), got {steps!r}")
-    steps = list(steps)
-    unknown = [step for step in steps if step not in TASK_FIT_STEPS]
-    if unknown:
-        raise TdmpError(f"TaskOrientedRegression steps: unknown step {unknown[0]!r}; known: "
-                        f"{', '.join(TASK_FIT_STEPS)}")
+    """``steps`` as a tuple of known step names, in the order they run (``optimize_kernels``
+    already checked)."""
+    steps = check_steps(steps, TASK_FIT_STEPS, "TaskOrientedRegression steps")
     if not any(step in SOLVING_STEPS for step in steps):
         raise TdmpError(f"TaskOrientedRegression steps: needs at least one of "
                         f"{', '.join(SOLVING_STEPS)}, got {steps!r}")
@@ -110,6 +105,8 @@ class _FitFrame:
     max_log_precision: float
     initial: tuple = ()
     imitation_scale: float = 1.0
+    #: Whether a network was set and checked on the grid in this fit.
+    checked: bool = False
 
     @property
     def near(self) -> float:
@@ -209,8 +206,9 @@ class TaskOrientedRegression(RBFNetwork):
         The optional steps of the fit to run, of :data:`tdmp.task.strategy.TASK_FIT_STEPS`
         (default: all): ``"sides"`` (refuse demonstrations that pass an obstacle on
         different sides, and push samples inside an obstacle towards the demonstrations'
-        side), ``"feasibility"`` (the fixed-kernel SCP), ``"weak-arrival"`` (its retry with
-        1 % of the arrival weights), ``"free"`` (IPOPT over every parameter from the
+        side), ``"feasibility"`` (the fixed-kernel phase: the SCP, or for a regressed goal
+        IPOPT with the kernels fixed), ``"weak-arrival"`` (the SCP's retry with 1 % of the
+        arrival weights), ``"free"`` (IPOPT over every parameter from the
         feasibility phase's model) and ``"restart"`` (IPOPT from LWR's start). At least one of
         feasibility, free and restart; ``optimize_kernels=False`` needs feasibility.
         docs/task.md's ablation table shows what each buys.
@@ -234,7 +232,8 @@ class TaskOrientedRegression(RBFNetwork):
         iterations (QPs or IPOPT iterations), seconds, problem size, grid minimum clearance,
         and ``kernels`` ("fixed" or "free").
     phases_ : list of dict
-        Per phase of the solve strategy (``sides``, ``feasibility``, ``free``, ``restart``):
+        Per phase of the solve strategy that ran (``sides``, ``feasibility`` or, for a
+        regressed goal, ``fixed``, ``feasibility, weak arrival``, ``free``, ``restart``):
         name, whether it verified, rounds, seconds.
     cost_scales_ : dict
         Normalisers of the task-cost terms.
@@ -258,7 +257,6 @@ class TaskOrientedRegression(RBFNetwork):
                  max_sharpness: float = 4.0, end_weight: float = FIT_END_WEIGHT,
                  end_velocity_weight: float = FIT_END_VELOCITY_WEIGHT,
                  steps: tuple = TASK_FIT_STEPS):
-        self.steps = _checked_steps(steps, optimize_kernels)
         self.n_kernels = _optional_count(n_kernels, "n_kernels")
         self.beta = check_fraction(beta, "TaskOrientedRegression beta", below_one=True,
                                    why=" (alpha = 1 - beta weights imitation)")
@@ -268,6 +266,7 @@ class TaskOrientedRegression(RBFNetwork):
                             f"or False, got {optimize_kernels!r}")
         self.optimize_kernels = (optimize_kernels if isinstance(optimize_kernels, str)
                                  else bool(optimize_kernels))
+        self.steps = _checked_steps(steps, self.optimize_kernels)
         counts = {"fixed_rounds": fixed_rounds, "max_rounds": max_rounds,
                   "max_new_queries": max_new_queries, "max_iterations": max_iterations}
         for setting, value in counts.items():
@@ -362,6 +361,12 @@ class TaskOrientedRegression(RBFNetwork):
         if outcome.solution is not None:
             # The returned network (its grid check is outcome.grid_profile already).
             self._use_network(frame, *outcome.solution)
+        elif not frame.checked:
+            # No step produced a network at all (IPOPT failed at its first solve in every
+            # step that ran): nothing to return, verified or not.
+            raise TdmpError(f"task-oriented regression: no solve succeeded. Tried: "
+                            f"{strategy.summary_of_attempts()}")
+        # Otherwise the last network checked on the grid stays (an unverified model).
         self.kernels_optimized_ = outcome.kernels == "free"
         self.verified_ = outcome.verified
         self.verified_min_clearance_ = outcome.worst
@@ -451,6 +456,7 @@ class TaskOrientedRegression(RBFNetwork):
     def _verify_network(self, frame: _FitFrame, grid, centers, log_precisions, eta):
         """The grid's clearance profile (G, T) of this network, which becomes the current."""
         self._use_network(frame, centers, log_precisions, eta)
+        frame.checked = True
         task = frame.task
         if not (task.has_obstacles or task.has_limits):
             return np.full((len(grid), 1), np.inf)

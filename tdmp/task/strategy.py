@@ -599,8 +599,9 @@ class TaskFitStrategy:
 
         ``optimize_kernels="auto"`` returns the fixed-kernel model when it verifies;
         ``True`` uses it only as IPOPT's (feasible) start; ``False`` stops after it. Steps
-        left out of ``steps`` are skipped (the next one starts where the last one run ended,
-        or from LWR's start).
+        left out of ``steps`` are skipped: ``free`` then starts from LWR's model when the
+        fixed-kernel phase did not run; ``restart`` always starts from LWR's model and the
+        initial constrained queries.
         """
         context = self.context
         if context.problem.task.has_obstacles and "sides" in self.steps:
@@ -623,11 +624,16 @@ class TaskFitStrategy:
                 return outcome
         if "restart" in self.steps:
             outcome = self.ipopt("restart", fresh, context.initial, True, self.max_rounds)
+        if outcome is None:
+            raise TdmpError(f"task-oriented regression: steps {self.steps} ran no solve")
         return outcome
 
     def _fixed_kernels(self, fresh) -> PhaseOutcome:
         """The fixed-kernel phase: the SCP (a goal function), or IPOPT with the kernels fixed
-        (a regressed goal); once more with a weak arrival term if that did not verify."""
+        (a regressed goal: the phase ``fixed``). The SCP runs once more from LWR's start with
+        a weak arrival term (the phase ``feasibility, weak arrival``) when it did not verify,
+        the step ``weak-arrival`` is on, the fit has an arrival term and the kernels may
+        be freed (``optimize_kernels`` is not False)."""
         context = self.context
         if context.problem.task.goal is None:
             return self.ipopt("fixed", context.items, context.initial, False,

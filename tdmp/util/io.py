@@ -18,15 +18,26 @@ __all__ = ["atomic_write", "check_input_file", "ensure_directory", "read_npz", "
            "write_npz"]
 
 
-#: How a non-finite float is written in standard JSON (which has no NaN or infinity).
+#: How a non-finite float is written in standard JSON (which has no NaN or infinity): an
+#: object whose only key is this one (reserved: no other object may be just that).
+NON_FINITE_KEY = "$float"
 _NON_FINITE = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
 
 
 def to_json(value):
-    """``value`` with every non-finite float as ``{"float": "nan" | "inf" | "-inf"}``, numpy
+    """``value`` with every non-finite float as ``{"$float": "nan" | "inf" | "-inf"}``, numpy
     scalars and arrays as plain numbers and lists: standard JSON that :func:`from_json` reads
-    back exactly."""
+    back exactly (tuples come back as lists, as JSON has no tuples).
+
+    Raises
+    ------
+    TdmpError
+        For an object whose only key is ``"$float"`` (it would read back as a number).
+    """
     if isinstance(value, dict):
+        if list(value) == [NON_FINITE_KEY]:
+            raise TdmpError(f"to_json: {value!r}: an object with the only key "
+                            f"{NON_FINITE_KEY!r} is reserved for non-finite numbers")
         return {key: to_json(item) for key, item in value.items()}
     if isinstance(value, (list, tuple)):
         return [to_json(item) for item in value]
@@ -35,15 +46,16 @@ def to_json(value):
     if isinstance(value, np.generic):
         value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
-        return {"float": "nan" if math.isnan(value) else "inf" if value > 0 else "-inf"}
+        return {NON_FINITE_KEY: ("nan" if math.isnan(value) else "inf" if value > 0
+                                 else "-inf")}
     return value
 
 
 def from_json(value):
     """The inverse of :func:`to_json`."""
     if isinstance(value, dict):
-        if len(value) == 1 and value.get("float") in _NON_FINITE:
-            return _NON_FINITE[value["float"]]
+        if list(value) == [NON_FINITE_KEY] and value[NON_FINITE_KEY] in _NON_FINITE:
+            return _NON_FINITE[value[NON_FINITE_KEY]]
         return {key: from_json(item) for key, item in value.items()}
     if isinstance(value, list):
         return [from_json(item) for item in value]

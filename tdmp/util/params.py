@@ -43,8 +43,9 @@ class Parameterised:
         """
         check_setting_names(type(self), params, type(self).__name__)
         checked = type(self)(**(self.get_params() | params))
-        for name in self._param_names():
-            setattr(self, name, getattr(checked, name))
+        # Everything the constructor set (settings and what it derived from them: a DMP's
+        # basis, empty caches); fitted attributes stay, as in scikit-learn.
+        self.__dict__.update(checked.__dict__)
         return self
 
 
@@ -60,7 +61,8 @@ def check_setting_names(cls, settings: dict, where: str) -> None:
 
 def parse_settings(pairs, option: str = "--param") -> dict:
     """``NAME=VALUE`` strings as a dict; VALUE is read as JSON (``5``, ``true``, ``null``,
-    ``[1, 2]``, ``{"max_iter": 50}``), or kept as a string where it is not JSON (``lwr``)."""
+    ``[1, 2]``, ``{"max_iter": 50}``), or kept as a string where it is not JSON (``lwr``).
+    ``random_state`` is refused: the command line's ``--seed`` sets it."""
     settings = {}
     for pair in pairs or ():
         name, equals, text = pair.partition("=")
@@ -69,6 +71,8 @@ def parse_settings(pairs, option: str = "--param") -> dict:
             raise TdmpError(f"{option} {pair!r}: expected NAME=VALUE, say n_kernels=5")
         if name in settings:
             raise TdmpError(f"{option} {name}: given twice")
+        if name == "random_state":
+            raise TdmpError(f"{option} random_state: give it as --seed")
         try:
             value = json.loads(text)
         except ValueError:

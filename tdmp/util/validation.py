@@ -10,7 +10,7 @@ import numpy as np
 
 __all__ = ["MAX_MAGNITUDE", "TdmpError", "as_float_array", "as_path", "as_times",
            "call_user_function", "check_flag", "check_magnitude", "check_memory",
-           "check_positive", "check_seed", "exception_line", "format_point"]
+           "check_positive", "check_seed", "check_steps", "exception_line", "format_point"]
 
 
 class TdmpError(ValueError):
@@ -233,6 +233,18 @@ def check_memory(estimated_bytes: float, what: str) -> None:
     if estimated_bytes > budget * 2**30:
         raise TdmpError(f"{what} would need about {estimated_bytes / 2**30:.3g} GiB, more than "
                         f"the {budget:g} GiB budget (TDMP_MAX_MEMORY_GB); use smaller sizes")
+
+
+def check_steps(steps, known: tuple, where: str) -> tuple:
+    """A list of step names, each one of ``known``, as a tuple in ``known``'s order."""
+    if isinstance(steps, str) or not hasattr(steps, "__iter__"):
+        raise TdmpError(f"{where}: expected a list of step names ({', '.join(known)}), got "
+                        f"{steps!r}")
+    steps = list(steps)
+    unknown = [step for step in steps if not isinstance(step, str) or step not in known]
+    if unknown:
+        raise TdmpError(f"{where}: unknown step {unknown[0]!r}; known: {', '.join(known)}")
+    return tuple(step for step in known if step in steps)
 
 
 def check_seed(seed, where: str, *, optional: bool = True):
