@@ -33,6 +33,8 @@ FAMILIES = {
     "task one-1d": ("task", {"sides": "one", "query_dim": 1}),
     "task one-2d": ("task", {"sides": "one", "query_dim": 2}),
     "task two-1d": ("task", {"sides": "two", "query_dim": 1}),
+    "task one-2d outlier+grazing": ("task", {"sides": "one", "query_dim": 2, "outlier": True,
+                                             "grazing": 2}),
     "switching two-1d": ("switching", {"sides": "two", "query_dim": 1}),
     "switching two-2d": ("switching", {"sides": "two", "query_dim": 2}),
 }
@@ -99,14 +101,16 @@ def run_problem(family: str, seed: int, todo: list[str], dense: int) -> list[dic
     return records
 
 
-def table(records: list[dict]) -> str:
-    """Per family and variant: successes, what the fits ended in, the dense check, the number
-    of models (switching) and the fit time."""
+def table(records: list[dict], methods=("task", "switching")) -> str:
+    """Per family (of ``methods``) and variant: successes, what the fits ended in, the dense
+    check, the number of models (switching) and the fit time."""
     from collections import Counter
 
     rows = ["| family | variant | success | outcomes | dense check held | models | phases run "
             "| median s | total s |", "|---|---|---|---|---|---|---|---|---|"]
     for family, (method, _) in FAMILIES.items():
+        if method not in methods:
+            continue
         for variant in variants(method):
             done = [r for r in records if r["family"] == family and r["variant"] == variant]
             if not done:
@@ -139,6 +143,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--dense", type=int, default=2000, help="random queries per check")
     parser.add_argument("--families", nargs="*", default=list(FAMILIES), choices=FAMILIES)
+    parser.add_argument("--variants", nargs="*", help="only these variants (default: all)")
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -150,7 +155,8 @@ def main() -> None:
     for family in args.families:
         method = FAMILIES[family][0]
         for seed in range(args.seed, args.seed + args.n):
-            todo = [v for v in variants(method) if (family, seed, v) not in done]
+            todo = [v for v in variants(method) if (family, seed, v) not in done
+                    and (not args.variants or v in args.variants)]
             if todo:
                 jobs.append((family, seed, todo))
     print(f"{len(jobs)} problem(s) to run ({len(done)} result(s) kept)", flush=True)
@@ -168,9 +174,10 @@ def main() -> None:
                                   for r in new), flush=True)
     except KeyboardInterrupt:
         print("interrupted: the finished problems are kept; rerun to resume")
-    text = table(records)
-    (out / "table.md").write_text(text)
-    print(text)
+    for name, methods in (("table.md", ("task", "switching")), ("table_task.md", ("task",)),
+                          ("table_switching.md", ("switching",))):
+        (out / name).write_text(table(records, methods))
+    print(table(records))
 
 
 if __name__ == "__main__":
