@@ -16,9 +16,16 @@ def _module_name(path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
+def package_modules() -> dict[str, Path]:
+    """The package's modules (dotted name -> file), the shipped problem files left out."""
+    modules = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+    return {name: path for name, path in modules.items()
+            if name != DATA and not name.startswith(DATA + ".")}
+
+
 def import_graph() -> dict[str, set[str]]:
     """tdmp module -> the tdmp modules it imports, anywhere in its code (functions too)."""
-    modules = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+    modules = package_modules()
     graph = {name: set() for name in modules}
     for name, path in modules.items():
         package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
@@ -41,7 +48,7 @@ def test_every_tdmp_import_names_a_module_or_a_name_that_exists():
     keeps only edges between modules), so it is caught here, function-level imports too."""
     import importlib
 
-    modules = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+    modules = package_modules()
     missing = []
     for name, path in modules.items():
         package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
@@ -124,6 +131,9 @@ def room_of(module: str, rooms) -> str | None:
 
 #: Outside the stack: the lazy public names and ``python -m tdmp``.
 ENTRANCE = {"tdmp", "tdmp.__main__"}
+#: Data, not code of the stack: the shipped problem files, which an install puts inside the
+#: package as tdmp.problems (the repository keeps them in problems/).
+DATA = "tdmp.problems"
 
 
 def test_every_module_is_in_one_documented_room():
@@ -176,7 +186,7 @@ def test_few_modules_at_the_top_and_documented_subpackages():
 
 def test_no_function_over_100_lines():
     long = []
-    for path in PACKAGE.rglob("*.py"):
+    for path in package_modules().values():
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 lines = node.end_lineno - node.lineno + 1
@@ -239,5 +249,5 @@ def test_every_subpackage_is_in_the_wheel():
 
     pyproject = REPOSITORY / "pyproject.toml"
     listed = set(tomllib.loads(pyproject.read_text())["tool"]["setuptools"]["packages"])
-    found = {_module_name(p) for p in PACKAGE.rglob("__init__.py")}
+    found = {_module_name(p) for p in PACKAGE.rglob("__init__.py")} - {DATA}
     assert found <= listed, sorted(found - listed)
