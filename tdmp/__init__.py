@@ -5,6 +5,8 @@ weights; a task-oriented cost keeps generated movements feasible for unseen quer
 
 The public names below are imported on first use (PEP 562), so ``import tdmp`` and the
 command line's ``--help`` do not pay for CasADi, OSQP and scipy until a solver is needed.
+They live in subpackages stacked in layers (``util`` at the bottom, ``app`` at the top);
+docs/architecture.md has the order, which tests/test_structure.py enforces.
 """
 
 from __future__ import annotations
@@ -44,7 +46,6 @@ _EXPORTS = {name: module for module, names in _MODULE_EXPORTS.items() for name i
 #: Public submodule name -> where it lives.
 _SUBMODULES = {"scenarios": "problem.scenarios", "families": "problem.families",
                "experiments": "app.experiments", "robots": "robots", "plotting": "app.plotting"}
-
 
 
 class _PublicSubmoduleFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
