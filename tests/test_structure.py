@@ -1,7 +1,6 @@
 """The package's structure: imports that only point down, a fast start, names in one place."""
 
 import ast
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -23,22 +22,27 @@ def package_modules() -> dict[str, Path]:
             if name != DATA and not name.startswith(DATA + ".")}
 
 
+def imports(name: str, path: Path):
+    """Every import statement of module ``name`` (functions too): (node, the absolute module
+    a ``from ... import`` names, or None for a plain ``import``)."""
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            base = package.split(".")[:len(package.split(".")) - node.level + 1]
+            yield node, (".".join(base + ([node.module] if node.module else []))
+                         if node.level else node.module or "")
+        elif isinstance(node, ast.Import):
+            yield node, None
+
+
 def import_graph() -> dict[str, set[str]]:
     """tdmp module -> the tdmp modules it imports, anywhere in its code (functions too)."""
     modules = package_modules()
     graph = {name: set() for name in modules}
     for name, path in modules.items():
-        package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.ImportFrom):
-                base = package.split(".")[:len(package.split(".")) - node.level + 1]
-                target = (".".join(base + ([node.module] if node.module else []))
-                          if node.level else node.module or "")
-                candidates = [target] + [f"{target}.{alias.name}" for alias in node.names]
-            elif isinstance(node, ast.Import):
-                candidates = [alias.name for alias in node.names]
-            else:
-                continue
+        for node, target in imports(name, path):
+            candidates = ([alias.name for alias in node.names] if target is None else
+                          [target] + [f"{target}.{alias.name}" for alias in node.names])
             graph[name] |= {c for c in candidates if c in modules and c != name}
     return graph
 
@@ -51,30 +55,20 @@ def test_every_tdmp_import_names_a_module_or_a_name_that_exists():
     modules = package_modules()
     missing = []
     for name, path in modules.items():
-        package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.ImportFrom):
-                base = package.split(".")[:len(package.split(".")) - node.level + 1]
-                target = (".".join(base + ([node.module] if node.module else []))
-                          if node.level else node.module or "")
-                if not target.startswith("tdmp"):
-                    continue
-                if target not in modules:
-                    missing.append(f"{name}:{node.lineno} {target}")
-                    continue
-                if node.names[0].name == "*":
-                    continue
-                text = modules[target].read_text()
-                for alias in node.names:
-                    if f"{target}.{alias.name}" in modules:
-                        continue
-                    if not re.search(rf"^(def|class) {alias.name}\b|^{alias.name}\b.*=|"
-                                     rf"import .*\b{alias.name}\b|^\s+{alias.name},?$",
-                                     text, re.MULTILINE):
-                        missing.append(f"{name}:{node.lineno} {target}.{alias.name}")
-            elif isinstance(node, ast.Import):
+        for node, target in imports(name, path):
+            if target is None:
                 missing += [f"{name}:{node.lineno} {alias.name}" for alias in node.names
                             if alias.name.startswith("tdmp.") and alias.name not in modules]
+                continue
+            if not target.startswith("tdmp"):
+                continue
+            if target not in modules:
+                missing.append(f"{name}:{node.lineno} {target}")
+                continue
+            module = importlib.import_module(target)
+            missing += [f"{name}:{node.lineno} {target}.{alias.name}" for alias in node.names
+                        if alias.name != "*" and f"{target}.{alias.name}" not in modules
+                        and not hasattr(module, alias.name)]
     assert missing == []
     # and each module imports (the robots extra's modules import pinocchio lazily)
     for name in sorted(modules):
