@@ -168,6 +168,19 @@ class TaskCost:
         task's arm, for joint-space DMPs).
     task_goal_weight : float
         Weight of the task-space goal term.
+    task_path : callable, optional
+        ``task_path(q)`` -> the task-space positions (T, 2 or 3) the movement should follow
+        at the problem's T sample times: the task's shape (a circle of the queried radius,
+        a straight approach to the queried goal). Adds (1/T) sum_t ||p(t) - P_t||^2,
+        P = task_path(q), over every sample (p through the task's arm, for joint-space
+        DMPs). Without it nothing in R says what shape the movement has, and
+        the acceleration term alone rewards shrinking it (a smaller circle, a shorter
+        reach: docs/equations.md, "The arm experiments").
+    task_path_weight : float
+        Weight of the task-path term. Like the other spatial terms it is divided by the
+        demonstrations' mean path length squared, so a deviation of 1 % of that length all
+        along the movement costs 1e-4 times this weight (1e4: as much as the
+        demonstrations' whole acceleration cost).
     """
 
     acceleration: float = 1.0
@@ -177,15 +190,20 @@ class TaskCost:
     via_weight: float = 1.0
     task_goal: Callable | None = None
     task_goal_weight: float = 1.0
+    task_path: Callable | None = None
+    task_path_weight: float = 1.0
 
     def __post_init__(self):
-        for name in ("acceleration", "proximity", "via_weight", "task_goal_weight"):
+        for name in ("acceleration", "proximity", "via_weight", "task_goal_weight",
+                     "task_path_weight"):
             object.__setattr__(self, name, check_positive(getattr(self, name),
                                                           f"TaskCost {name}", allow_zero=True))
         object.__setattr__(self, "proximity_margin",
                            check_positive(self.proximity_margin, "TaskCost proximity_margin"))
         if self.task_goal is not None and not callable(self.task_goal):
             raise TdmpError("TaskCost task_goal: expected a function of the query")
+        if self.task_path is not None and not callable(self.task_path):
+            raise TdmpError("TaskCost task_path: expected a function of the query")
         if not callable(self.via_points):
             self.via_points_for(None)  # validate the constant list once
 
@@ -218,6 +236,15 @@ class TaskCost:
             raise TdmpError(f"TaskCost task_goal: expected a 2-D or 3-D point, got "
                             f"{goal.size} coordinates")
         return goal
+
+    def task_path_for(self, q, n_samples: int) -> np.ndarray:
+        """The task-space reference path at query ``q``, (n_samples, 2 or 3), validated."""
+        path = as_float_array(call_user_function(self.task_path, q, "TaskCost task_path"),
+                              "TaskCost task_path", ndim=2)
+        if path.shape[0] != n_samples or path.shape[1] not in (2, 3):
+            raise TdmpError(f"TaskCost task_path: expected {n_samples} samples of a 2-D or "
+                            f"3-D point (one per sample time), got shape {path.shape}")
+        return path
 
     def residuals(self, q, times, accelerations, positions, distances,
                   distance_samples=None) -> dict:
@@ -270,6 +297,13 @@ class TaskCost:
             goal = self.task_goal_for(q)
             last = len(times) - 1
             terms["task_goal"] = [(positions([last]) - goal[None, :], np.array([last]))]
+        if self.task_path is not None and self.task_path_weight > 0:
+            # Every sample with weight 1/T: the time mean of the squared deviation, so the
+            # term does not grow with the sampling rate.
+            samples = np.arange(len(times))
+            reference = self.task_path_for(q, len(times))
+            terms["task_path"] = [((positions(list(samples)) - reference)
+                                   / np.sqrt(len(times)), samples)]
         return terms
 
     def raw_terms(self, q, times, accelerations, positions, distances,
@@ -293,7 +327,8 @@ class TaskCost:
 
     def weights(self) -> dict:
         return {"acceleration": self.acceleration, "proximity": self.proximity,
-                "via": self.via_weight, "task_goal": self.task_goal_weight}
+                "via": self.via_weight, "task_goal": self.task_goal_weight,
+                "task_path": self.task_path_weight}
 
     def combine(self, terms: dict, scales: dict):
         """R = sum of weight * term / scale (numpy float or CasADi expression)."""
@@ -315,7 +350,7 @@ class TaskCost:
         """
         length_scale = max(length, 1e-9) ** 2
         scales = {"proximity": self.proximity_margin**2, "via": length_scale,
-                  "task_goal": length_scale}
+                  "task_goal": length_scale, "task_path": length_scale}
         accelerations = [t["acceleration"] for t in demo_terms if "acceleration" in t]
         scales["acceleration"] = max(float(np.mean(accelerations)) if accelerations else 1.0,
                                      1e-12)

@@ -393,7 +393,7 @@ class Problem:
             raise TdmpError(f"Problem: demonstrations have {demos.query_dim}-D queries but "
                             f"task query_bounds has {task.query_dim} dimension(s)")
         spatial_terms = (task.has_obstacles or bool(task.cost.via_points)
-                         or task.cost.task_goal is not None)
+                         or task.cost.task_goal is not None or task.cost.task_path is not None)
         if task.task_space is None and demos.dim not in (2, 3) and spatial_terms:
             raise TdmpError(f"Problem: demonstrations are {demos.dim}-D and the task has no "
                             f"task_space, but obstacles, via-points and task goals live in "
@@ -432,6 +432,9 @@ class Problem:
             if task.cost.task_goal is not None:
                 points.append(("task_goal", task.cost.task_goal_for(q)))
             points += [("via point", p) for _, p in task.cost.via_points_for(q)]
+            if task.cost.task_path is not None:
+                path = task.cost.task_path_for(q, demos.times.size)
+                points.append(("task_path", path[0]))
             for name, point in points:
                 if point.shape != (dim,):
                     raise TdmpError(f"Problem: the TaskCost {name} at demonstration {i} "

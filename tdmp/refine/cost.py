@@ -338,9 +338,9 @@ class DemoCost:
         """What :meth:`residual_jacobian` depends on: demonstrations with equal signatures
         share it (a cache key).
 
-        The residuals are affine in the query's via-point positions and task goal (they are
-        targets subtracted from the path), so the Jacobian depends on where the via points
-        are sampled, not on their positions.
+        The residuals are affine in the query's via-point positions, task goal and task path
+        (they are targets subtracted from the path), so the Jacobian depends on where the via
+        points are sampled, not on their positions.
         """
         cost = self.problem.task.cost
         times = self.problem.times
@@ -348,7 +348,7 @@ class DemoCost:
                      for t, _ in cost.via_points_for(self.query))
         factors = tuple(sorted(self.factors.items()))
         return (self.rows.n_obstacles, self.rows.n_groups, vias, cost.task_goal is not None,
-                self.beta, factors, self.shape)
+                cost.task_path is not None, self.beta, factors, self.shape)
 
     def residual_jacobian(self) -> ResidualJacobian:
         """de/dz of :meth:`weighted_residuals`, z = [vec(accelerations); vec(path);

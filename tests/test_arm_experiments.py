@@ -1,0 +1,107 @@
+"""The paper's two-link arm experiments (Figs. 7-10) and the task-path term they need.
+
+Every movement is measured here by forward kinematics written out in this file (not
+tdmp's), against the circle or goal each query asks for.
+"""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import tdmp
+from tdmp.problem.cost import task_cost_values
+
+#: The arm of both problem files: two links of length 1 (reach 2).
+LINKS = (1.0, 1.0)
+REACH = sum(LINKS)
+
+
+def hand(joints):
+    """Tip of the planar two-link arm at joint angles (..., 2)."""
+    a, b = joints[..., 0], joints[..., 1]
+    return np.stack([LINKS[0] * np.cos(a) + LINKS[1] * np.cos(a + b),
+                     LINKS[0] * np.sin(a) + LINKS[1] * np.sin(a + b)], axis=-1)
+
+
+@pytest.fixture(scope="module")
+def circles():
+    return tdmp.scenarios.load_scenario("arm_circles")
+
+
+@pytest.fixture(scope="module")
+def approach():
+    return tdmp.scenarios.load_scenario("arm_approach")
+
+
+def worst_radius_errors(module, method, radii):
+    """Largest |distance from the center - radius| along each generated circle."""
+    model = tdmp.make_estimator(method).fit(module["problem"])
+    tips = hand(model.generate(radii[:, None]).trajectories)
+    return np.max(np.abs(np.linalg.norm(tips - module["CENTER"], axis=2) - radii[:, None]),
+                  axis=1)
+
+
+def test_task_fit_draws_interpolated_circles_at_least_as_well_as_lwr(circles):
+    """Figs. 9, 10: between the training radii 0.3 and 0.7 (the paper's test radius 0.6 and
+    a dense grid) the task-oriented circles are no worse than LWR's. Before the task path
+    was part of the cost the task fit drew every circle too small: 0.195 off at 0.6."""
+    inside = np.linspace(0.3, 0.7, 41)[1:-1]
+    lwr = worst_radius_errors(circles, "lwr", inside)
+    task = worst_radius_errors(circles, "task", inside)
+    assert task.max() <= lwr.max()
+    at_test = worst_radius_errors(circles, "task", np.array([0.6]))[0]
+    assert at_test <= worst_radius_errors(circles, "lwr", np.array([0.6]))[0]
+    assert at_test < 0.02
+
+
+def test_task_fit_reaches_the_papers_test_goals(approach):
+    """Figs. 7, 8: the goals (q, 0.4) at the paper's test queries 0.4, 0.9, 1.4 (two of
+    them outside the training range) are reached within 1 % of the arm's reach. Before, the
+    task fit missed the goal at 0.4 by 0.040 (2 % of the reach)."""
+    queries = approach["TEST_QUERIES"]
+    model = tdmp.make_estimator("task").fit(approach["problem"])
+    ends = hand(model.generate(queries).trajectories[:, -1])
+    goals = np.stack([(q[0], 0.4) for q in queries])
+    assert np.all(np.linalg.norm(ends - goals, axis=1) < 0.01 * REACH)
+
+
+def test_task_path_term_is_the_time_mean_of_the_squared_deviation(rng):
+    """Closed form: a path offset by a constant vector c from the reference costs |c|^2,
+    in numpy and in CasADi alike."""
+    times = np.linspace(0.0, 1.0, 50)
+    reference = np.stack([np.cos(times), np.sin(3 * times)], axis=1)
+    offset = np.array([0.3, -0.4])
+    cost = tdmp.TaskCost(acceleration=0.0, task_path=lambda q: reference)
+    terms = cost.raw_terms(np.array([0.0]), times, np.zeros((50, 2)),
+                           lambda idx: (reference + offset)[idx], [])
+    assert terms == {"task_path": pytest.approx(0.25)}
+    noise = rng.normal(size=(50, 2))
+    path = ca.DM(reference + noise)
+    symbolic = cost.raw_terms(np.array([0.0]), times, ca.DM.zeros(50, 2),
+                              lambda idx: path[idx, :], [])
+    assert float(symbolic["task_path"]) == pytest.approx(np.mean(np.sum(noise**2, axis=1)))
+
+
+def test_task_path_through_the_arm_in_the_fits_cost(circles):
+    """R of a demonstration: its acceleration term plus the task-path term, whose value is
+    the mean squared distance of the hand (forward kinematics here) from the circle."""
+    problem = circles["problem"]
+    weights = problem.demo_weights()
+    demos = problem.demos.trajectories
+    q = problem.demos.queries[:1]
+    scales = {"acceleration": 1e30, "task_path": 1.0}
+    value = task_cost_values(problem, scales, q, weights[:1], demos[:1, 0], demos[:1, -1])[0]
+    rollout = problem.dmp.rollout(weights[:1], demos[:1, 0], demos[:1, -1], problem.times)
+    deviation = hand(rollout[0]) - tdmp.circle_path(circles["CENTER"], q[0, 0], problem.times)
+    expected = 1e4 * np.mean(np.sum(deviation**2, axis=1))
+    assert value == pytest.approx(expected, rel=1e-6)
+
+
+def test_bad_task_paths_fail_in_one_line():
+    with pytest.raises(tdmp.TdmpError, match="task_path: expected a function of the query"):
+        tdmp.TaskCost(task_path=np.zeros((5, 2)))
+    cost = tdmp.TaskCost(task_path=lambda q: np.zeros((4, 2)))
+    with pytest.raises(tdmp.TdmpError, match=r"expected 5 samples .* got shape \(4, 2\)"):
+        cost.task_path_for(np.array([0.0]), 5)
+    with pytest.raises(tdmp.TdmpError, match="task_path"):
+        tdmp.TaskCost(task_path_weight=-1.0)
