@@ -59,11 +59,20 @@ def test_prior_matches_brute_force():
     assert np.all(local_support_prior(queries, centers[:1]))
 
 
-def test_likelihood_is_the_peak_normalised_gaussian():
-    costs = np.array([0.0, 0.5, 1.0])
+def test_likelihood_is_eq22_divided_by_its_peak():
+    """The paper's eq. 22, 1 / (sqrt(2 pi) sigma) exp(-c / 2 sigma), over its value at c = 0;
+    and the squared form, the Gaussian density of c over its peak."""
+    costs = np.array([0.0, 0.5, 1.0, 3.0])
     sigma = 0.5
+    paper = np.exp(-costs / (2 * sigma)) / (np.sqrt(2 * np.pi) * sigma)
+    np.testing.assert_allclose(likelihood(costs, sigma), paper * np.sqrt(2 * np.pi) * sigma)
     density = np.exp(-costs**2 / (2 * sigma**2)) / (np.sqrt(2 * np.pi) * sigma)
-    np.testing.assert_allclose(likelihood(costs, sigma), density * np.sqrt(2 * np.pi) * sigma)
+    np.testing.assert_allclose(likelihood(costs, sigma, "squared"),
+                               density * np.sqrt(2 * np.pi) * sigma)
+    # p_min = 0.5 with sigma = 0.5: c <= ln 2 (the paper's form), c <= 0.589 (squared)
+    assert likelihood(np.log(2.0), 0.5) == pytest.approx(0.5)
+    with pytest.raises(tdmp.TdmpError, match="likelihood form"):
+        likelihood(costs, sigma, "cubic")
 
 
 def cluster_e_step(values, sigma=1.0, centre=np.mean):
@@ -71,7 +80,7 @@ def cluster_e_step(values, sigma=1.0, centre=np.mean):
     def e_step(labels):
         k = labels.max() + 1
         centres = np.array([centre(values[labels == g]) for g in range(k)])
-        return likelihood(np.abs(values[:, None] - centres[None]), sigma)
+        return likelihood(np.abs(values[:, None] - centres[None]), sigma, "squared")
     return e_step
 
 
@@ -162,7 +171,76 @@ def test_model_file_round_trip(singular, tmp_path):
     assert not hasattr(loaded, "problem_")
 
 
+def test_em_merges_linked_models_whose_union_explains_itself():
+    """Two models of one cluster (linked) merge; the other cluster, not linked to them and
+    far off, stays its own model."""
+    values = np.array([0.0, 0.1, 0.2, 0.3, 6.0, 6.1])
+    adjacency = np.zeros((6, 6), dtype=bool)
+    for i, j in ((0, 1), (1, 2), (2, 3), (4, 5)):
+        adjacency[i, j] = adjacency[j, i] = True
+
+    def union_scores(union):
+        spread = values[union].max() - values[union].min()
+        return np.full(len(union), np.exp(-spread))
+
+    result = run_em([0, 0, 1, 1, 2, 2], cluster_e_step(values, sigma=0.5), p_min=0.5,
+                    num_min=2, adjacency=adjacency, merge_scores=union_scores)
+    np.testing.assert_array_equal(result.labels, [0, 0, 0, 0, 1, 1])
+    assert result.rounds[0]["merged"] == 1
+
+
+def test_a_small_unsorted_group_grows_with_its_nearest_linked_samples():
+    """Sample 3 leaves model 0 alone (below num_min = 2): it takes its nearest linked
+    sample (2, not the farther 1) and the two become a model."""
+    values = np.array([0.0, 0.1, 0.2, 0.3])
+
+    def e_step(labels):
+        k = labels.max() + 1
+        probabilities = np.zeros((4, k))
+        for g in range(k):
+            probabilities[labels == g, g] = 1.0
+        if k == 1:
+            probabilities[3, 0] = 0.0       # the first model serves sample 3 badly
+        return probabilities
+
+    adjacency = np.ones((4, 4), dtype=bool) & ~np.eye(4, dtype=bool)
+    distances = np.abs(values[:, None] - values[None])
+    result = run_em([0, 0, 0, 0], e_step, p_min=0.5, num_min=2, adjacency=adjacency,
+                    distances=distances)
+    np.testing.assert_array_equal(result.labels, [0, 0, 1, 1])
+    assert result.rounds[0]["grown"] == 1
+    with pytest.raises(tdmp.TdmpError, match="distances"):
+        run_em([0, 0, 0, 0], e_step, p_min=0.5, num_min=2, distances=distances)
+
+
+@pytest.mark.parametrize("make", [singular_problem, "pillar"])
+def test_em_from_one_model_discovers_one_model_per_side(make):
+    """Algorithm 1's start (every sample in one model): EM splits the singular problem
+    into its two sides, the same models as the passing graph's components give; the side
+    of each demonstration is its goal's sign by construction. The 3-D pillar too."""
+    if make == "pillar":
+        from tdmp.scenarios import load_scenario
+
+        problem = load_scenario("pillar_3d")["problem"]
+    else:
+        problem = make()
+    single = ModelSwitching(init="single").fit(problem)
+    sides = ModelSwitching(init="sides").fit(problem)
+    assert single.em_history_[0]["models"] == 1
+    assert single.initial_labels_.tolist() == [0] * problem.demos.n_demos
+    np.testing.assert_array_equal(single.labels_, sides.labels_)
+    goal_side = np.sign(problem.demos.queries[:, 0])
+    assert len(single.models_) == 2
+    for g in range(2):
+        assert len(set(goal_side[single.labels_ == g].tolist())) == 1
+    grid = np.linspace(*problem.task.query_bounds[0], 801)[:, None]
+    clearance = problem.task.min_clearance(grid, single.generate(grid).trajectories)
+    assert clearance.min() >= problem.task.clearance - 1e-9
+
+
 def test_settings_are_validated():
+    with pytest.raises(tdmp.TdmpError, match="init: expected one of single, sides"):
+        ModelSwitching(init="one")
     with pytest.raises(tdmp.TdmpError, match="refine"):
         ModelSwitching(refine="sgd")
     with pytest.raises(tdmp.TdmpError, match="task_options"):

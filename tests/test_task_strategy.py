@@ -107,8 +107,9 @@ def test_two_sided_problem_fails_fast_and_names_both_sides():
     for q in sides[0]["left"]:
         assert q[0] < 0
     started = time.perf_counter()
-    with pytest.raises(tdmp.TdmpError, match=r"different sides \(left at queries .*; right at "
-                                             r"queries .*switching"):
+    with pytest.raises(tdmp.TdmpError, match=r"the movements at queries \(-[0-9.]+\) and "
+                                             r"\([0-9.]+\) pass obstacle 0 different ways.*"
+                                             r"switching"):
         tdmp.TaskOrientedRegression().fit(item.problem)
     assert time.perf_counter() - started < 30
 

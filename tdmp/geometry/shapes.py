@@ -66,6 +66,13 @@ class Obstacle:
     def _gradient(self, coords) -> list:
         raise TypeError(f"{type(self).__name__} does not define a gradient")
 
+    @property
+    def depth(self) -> float:
+        """The largest depth inside: the radius of the largest ball it contains (the most
+        negative signed distance, negated). :mod:`tdmp.problem.passing` measures by it how
+        far a blend of two movements cuts into the obstacle."""
+        raise TypeError(f"{type(self).__name__} does not define a depth")
+
     def signed_distance(self, points) -> np.ndarray:
         """Signed distance of ``points`` (shape (..., dim)); negative inside the obstacle."""
         points = _as_points(points, self.dim)
@@ -123,6 +130,10 @@ class _Ball(Obstacle):
         for x, c in zip(coords, self.center):
             total = total + (x - c) * (x - c)
         return ops.sqrt(total) - self.radius
+
+    @property
+    def depth(self) -> float:
+        return self.radius
 
     def _gradient(self, coords):
         diffs = [x - c for x, c in zip(coords, self.center)]
@@ -250,6 +261,10 @@ class Box(Obstacle):
     def dim(self) -> int:
         return len(self.center)
 
+    @property
+    def depth(self) -> float:
+        return min(self.half_extents)
+
     def _local(self, coords):
         """Coordinates along the box's axes, relative to its center."""
         offsets = [x - c for x, c in zip(coords, self.center)]
@@ -327,6 +342,10 @@ class Capsule(Obstacle):
     @property
     def dim(self) -> int:
         return len(self.start)
+
+    @property
+    def depth(self) -> float:
+        return self.radius
 
     @property
     def center(self) -> tuple[float, ...]:
@@ -437,6 +456,10 @@ class Ellipse(Obstacle):
         n0, n1 = cos_t / a, sin_t / b
         norm = ops.sqrt(n0 * n0 + n1 * n1)
         return ((y0 - a * cos_t) * n0 + (y1 - b * sin_t) * n1) / norm
+
+    @property
+    def depth(self) -> float:
+        return min(self.radii)
 
     def _half_axes(self) -> tuple[float, float, float]:
         """a >= b and r = (a / b)^2, as Python floats."""

@@ -24,6 +24,7 @@ SCENARIOS = {
     "crossing_demos": "refinement: straight-line demonstrations that cut through the obstacle",
     "rectangle_wall": "planar rectangle (tdmp.Box in the plane): a turned wall on the way",
     "point_post": "3-D point task: past a slanted post (capsule) and a turned box, 2-D query",
+    "pillar_3d": "3-D point task past a pillar too tall to pass over: a singular query in space",
     "panda_table": "Franka Panda (tdmp[robots]): targets on a table past a sphere, whole arm",
     "panda_shelf": "Franka Panda (tdmp[robots]): reaching into a shelf of boxes, whole arm",
 }

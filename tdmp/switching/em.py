@@ -41,7 +41,7 @@ import numpy as np
 
 from ..util.validation import TdmpError, check_fraction, check_positive
 
-__all__ = ["EMResult", "likelihood", "local_support_prior", "run_em"]
+__all__ = ["LIKELIHOODS", "EMResult", "likelihood", "local_support_prior", "run_em"]
 
 
 def local_support_prior(queries: np.ndarray, centers: np.ndarray) -> np.ndarray:
@@ -67,13 +67,25 @@ def local_support_prior(queries: np.ndarray, centers: np.ndarray) -> np.ndarray:
     return ~np.any(products < 0, axis=2)
 
 
-def likelihood(costs: np.ndarray, sigma: float) -> np.ndarray:
-    """Eq. 22 divided by its peak: exp(-c^2 / (2 sigma^2)), in (0, 1].
+#: The forms of eq. 22 (:func:`likelihood`): the paper's, and the Gaussian of the cost.
+LIKELIHOODS = ("paper", "squared")
 
-    Dividing by the Gaussian's peak 1 / (sqrt(2 pi) sigma) makes ``p_min`` a threshold on this
-    number (a sample whose model reproduces it exactly scores 1).
+
+def likelihood(costs: np.ndarray, sigma: float, form: str = "paper") -> np.ndarray:
+    """Eq. 22 divided by its peak, in (0, 1].
+
+    ``form="paper"``: exp(-c / (2 sigma)), as the paper writes eq. 22 (the cost c of eq. 23
+    is already a squared error). ``form="squared"``: exp(-c^2 / (2 sigma^2)), a Gaussian
+    density of the cost itself (tdmp's form before; docs/equations.md compares the two).
+    Dividing by the peak 1 / (sqrt(2 pi) sigma) makes ``p_min`` a threshold on this number
+    (a sample whose model reproduces it exactly scores 1).
     """
-    return np.exp(-np.square(costs) / (2.0 * sigma**2))
+    costs = np.asarray(costs, dtype=float)
+    if form == "paper":
+        return np.exp(-costs / (2.0 * sigma))
+    if form == "squared":
+        return np.exp(-np.square(costs) / (2.0 * sigma**2))
+    raise TdmpError(f"likelihood form: expected one of {', '.join(LIKELIHOODS)}, got {form!r}")
 
 
 @dataclass
@@ -145,15 +157,33 @@ def _assign(probabilities, outlier, p_min: float, num_min: int):
     return new, best_p, info
 
 
+def _grown(group, new, adjacency, distances, num_min: int) -> np.ndarray:
+    """``group`` with its nearest linked samples that are in a model, up to ``num_min``."""
+    group = list(group.tolist())
+    while len(group) < num_min:
+        linked = np.flatnonzero(adjacency[group].any(axis=0) & (new >= 0))
+        linked = np.setdiff1d(linked, group)
+        if linked.size == 0:
+            break
+        nearest = linked[np.argmin(distances[np.ix_(group, linked)].min(axis=0))]
+        group.append(int(nearest))
+    return np.array(sorted(group), dtype=int)
+
+
 def _create_models(new, unsorted, best_p, outlier, created: list, info: dict, *,
-                   p_min: float, num_min: int, adjacency, self_scores) -> None:
+                   p_min: float, num_min: int, adjacency, self_scores,
+                   distances=None) -> None:
     """New models (in place in ``new``) from the unsorted samples' connected groups of at
     least ``num_min`` that explain themselves; the create/remove cycle and incoherent groups
-    lose their least probable sample to the outliers (in place in ``outlier``)."""
+    lose their least probable sample to the outliers (in place in ``outlier``). Given
+    ``distances``, a smaller group first takes its nearest linked samples from the models
+    (:func:`_grown`)."""
     k = info["models"]
     pending = _groups(unsorted, adjacency)
     while pending:
-        group = pending.pop()
+        group = seed = pending.pop()
+        if group.size < num_min and distances is not None and adjacency is not None:
+            group = _grown(seed, new, adjacency, distances, num_min)
         if group.size < num_min:
             continue
         repeated = frozenset(group.tolist()) in created
@@ -164,21 +194,56 @@ def _create_models(new, unsorted, best_p, outlier, created: list, info: dict, *,
             # its least probable sample under the models as they are. (Not the one with
             # the lowest self-score: of two samples that do not predict each other, each
             # scores about as badly as the other; the models tell which one is off.)
-            worst = group[np.argmin(best_p[group])]
+            # (Of a grown group, only its unsorted samples can be dropped.)
+            worst = seed[np.argmin(best_p[seed])]
             outlier[worst] = True
             info["dropped"] = info.get("dropped", 0) + 1
             if incoherent:
                 info["incoherent"] = info.get("incoherent", 0) + 1
-            pending += _groups(group[group != worst], adjacency)
+            pending += _groups(seed[seed != worst], adjacency)
             continue
+        if group.size > seed.size:
+            info["grown"] = info.get("grown", 0) + 1
         created.append(frozenset(group.tolist()))
         new[group] = k + info["created"]
         info["created"] += 1
 
 
+def _merge_models(new, adjacency, merge_scores, merged: set, info: dict, *,
+                  p_min: float) -> None:
+    """Merge (in place in ``new``) linked models whose union explains each of its samples
+    (every ``merge_scores(union)`` at least ``p_min``), best union first, each model once a
+    round; a union merged before is not merged again (EM split it since)."""
+    k = int(new.max()) + 1 if np.any(new >= 0) else 0
+    candidates = []
+    for a in range(k):
+        for b in range(a + 1, k):
+            in_a, in_b = new == a, new == b
+            if not (in_a.any() and in_b.any()) or not np.any(adjacency[np.ix_(in_a, in_b)]):
+                continue
+            union = np.flatnonzero(in_a | in_b)
+            key = frozenset(union.tolist())
+            if key in merged:
+                continue
+            worst = float(np.min(merge_scores(union)))
+            if worst >= p_min:
+                candidates.append((-worst, a, b, key))
+    used = set()
+    # best union first; ties by the models' order, on any CPU
+    for _, a, b, key in sorted(candidates, key=lambda c: (round(c[0], 9), c[1], c[2])):
+        if a in used or b in used:
+            continue
+        used |= {a, b}
+        merged.add(key)
+        new[new == b] = a
+        info["merged"] = info.get("merged", 0) + 1
+
+
 def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min: float,
            num_min: int, max_rounds: int = 10, adjacency=None,
-           self_scores: Callable[[np.ndarray], np.ndarray] | None = None) -> EMResult:
+           self_scores: Callable[[np.ndarray], np.ndarray] | None = None,
+           distances=None,
+           merge_scores: Callable[[np.ndarray], np.ndarray] | None = None) -> EMResult:
     """Algorithm 1's model-switching loop; see the module docstring.
 
     Parameters
@@ -199,6 +264,17 @@ def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min:
     self_scores : callable, optional
         ``self_scores(group)`` -> the leave-one-out scores (len(group),) of the samples of a
         candidate new model under a model fitted on that group alone.
+    distances : array_like, shape (M, M), optional
+        Distances between the samples (with ``adjacency``): an unsorted group smaller than
+        ``num_min`` then takes its nearest linked samples from the models it borders until
+        it has ``num_min``, and is a candidate model like the others.
+    merge_scores : callable, optional
+        ``merge_scores(union)`` -> the scores (len(union),) of the samples of two linked
+        models under one model of their union (with ``adjacency``). After the new models of
+        a round are made, linked models whose union scores every sample at least ``p_min``
+        merge (:func:`_merge_models`): starting from one model, EM peels the samples it
+        serves badly into new models a few at a time, and without merging two models of
+        one side would stay two.
     """
     p_min = check_fraction(p_min, "p_min")
     num_min = check_positive(num_min, "num_min", integer=True)
@@ -210,7 +286,13 @@ def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min:
         if adjacency.shape != (m, m):
             raise TdmpError(f"model switching: adjacency has shape {adjacency.shape}, "
                             f"expected {(m, m)}")
+    if distances is not None:
+        distances = np.asarray(distances, dtype=float)
+        if adjacency is None or distances.shape != (m, m):
+            raise TdmpError(f"model switching: distances need an adjacency and shape "
+                            f"{(m, m)}, got {distances.shape}")
     outlier = np.zeros(m, dtype=bool)     # dropped for good by the cycle guard
+    merged: set = set()                   # unions merged once (never merged again)
     rounds, stop = [], f"max_rounds ({max_rounds}) reached"
     probabilities = np.zeros((m, 0))
     for group in _groups(np.flatnonzero(labels < 0), adjacency):
@@ -232,7 +314,16 @@ def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min:
         new, best_p, info = _assign(probabilities, outlier, p_min, num_min)
         unsorted = np.flatnonzero((new < 0) & ~outlier)
         _create_models(new, unsorted, best_p, outlier, created, info, p_min=p_min,
-                       num_min=num_min, adjacency=adjacency, self_scores=self_scores)
+                       num_min=num_min, adjacency=adjacency, self_scores=self_scores,
+                       distances=distances)
+        if merge_scores is not None and adjacency is not None:
+            _merge_models(new, adjacency, merge_scores, merged, info, p_min=p_min)
+        # Grown models took samples from the others: one left below num_min is dissolved.
+        sizes = np.bincount(new[new >= 0], minlength=k)
+        shrunk = np.flatnonzero((sizes[:k] > 0) & (sizes[:k] < num_min))
+        if shrunk.size:
+            new[np.isin(new, shrunk)] = -1
+            info["dissolved"] += int(shrunk.size)
         kept = set(new[new >= 0].tolist())
         info["removed"] = sum(1 for g in range(k) if g not in kept)
         new = _compact(new)

@@ -52,12 +52,12 @@ import numpy as np
 
 from ..problem.cost import task_cost_values
 from ..problem.definition import Demonstrations, Problem
+from ..problem.passing import neighbour_links, passing_graph
 from ..refine.cost import cost_normalisation
 from ..refine.demonstrations import REFINERS, make_refiner, refine_demonstrations
 from ..regression.base import Generalizer
 from ..regression.rbf import RBFRegression
 from ..task.regression import TaskOrientedRegression
-from ..task.strategy import passing_sides
 from ..util.choices import TIE_TOLERANCE, nearest
 from ..util.grid import query_grid
 from ..util.validation import (
@@ -70,7 +70,7 @@ from ..util.validation import (
     check_steps,
     format_point,
 )
-from .em import EMResult, likelihood, local_support_prior, run_em
+from .em import LIKELIHOODS, EMResult, likelihood, local_support_prior, run_em
 
 __all__ = ["ModelSwitching"]
 
@@ -82,12 +82,9 @@ VIOLATION_WEIGHT = 100.0
 #: movements' query metric (else in plain normalised queries), and refitting with the whole
 #: task strategy the final models the domain-wide check finds wanting.
 SWITCHING_STEPS = ("cells", "member-boxes", "query-metric", "escalation")
-
-
-def _same_sides(first: tuple, second: tuple) -> bool:
-    """Whether two movements pass every obstacle on the same side (``None``: no side to
-    take, agrees with either; :func:`tdmp.task.strategy.passing_sides`)."""
-    return all(a == b or a is None or b is None for a, b in zip(first, second))
+#: How EM starts (``ModelSwitching(init=...)``): one model holding every sample (Algorithm 1),
+#: or one model per connected component of the passing graph.
+SWITCHING_INITS = ("single", "sides")
 
 
 def _fit_stats(**extra) -> dict:
@@ -124,12 +121,23 @@ class ModelSwitching(Generalizer):
         Task-cost weight in [0, 1) for refinement, the E-step cost and the task models.
     sigma : float
         Spread of eq. 22 (0.5 in the paper), on the normalised cost (module docstring).
+    likelihood : {"paper", "squared"}
+        The form of eq. 22 (:func:`tdmp.switching.em.likelihood`): exp(-c / 2 sigma) as the
+        paper writes it, or the Gaussian of the cost exp(-c^2 / 2 sigma^2).
     p_min : float
         Minimum posterior score for a sample to join a model.
     num_min : int
         Minimum size of a model (at least 2: a model regresses from two samples); smaller
         unsorted sets are outliers, and a model that shrinks below it is removed.
     max_em_rounds : int
+        Rounds per EM run (EM runs again after each merge of two models).
+    init : {"sides", "single"}
+        EM's first models. ``"single"``: one model holding every sample, as Algorithm 1
+        starts (eta(i, m0) = 1); EM discovers the others. ``"sides"``: one model per
+        connected component of the passing graph (samples linked when neighbours and their
+        movements pass the obstacles the same way, :mod:`tdmp.problem.passing`), which saves
+        EM the rounds of peeling a singular point's sides apart. docs/switching.md compares
+        the two.
     m_step : {"task", "lwr"}
         How each EM round fits the models. ``"task"`` (default; the paper's M-phase): eq. 18,
         a :class:`tdmp.TaskOrientedRegression` per model over its cell, so that the E-step
@@ -200,8 +208,10 @@ class ModelSwitching(Generalizer):
 
     method = "switching"
 
-    def __init__(self, *, beta: float = 0.1, sigma: float = 0.5, p_min: float = 0.5,
-                 num_min: int = 2, max_em_rounds: int = 8, m_step: str = "task",
+    def __init__(self, *, beta: float = 0.1, sigma: float = 0.5, likelihood: str = "paper",
+                 p_min: float = 0.5,
+                 num_min: int = 2, max_em_rounds: int = 8, init: str = "sides",
+                 m_step: str = "task",
                  refine: str = "qp",
                  refine_in_loop: bool = False, neighbours: int | None = None,
                  verify_resolution: int | None = None, require_verified: bool = True,
@@ -210,6 +220,10 @@ class ModelSwitching(Generalizer):
         self.beta = check_fraction(beta, "ModelSwitching beta", below_one=True)
         self.steps = check_steps(steps, SWITCHING_STEPS, "ModelSwitching steps")
         self.sigma = check_positive(sigma, "ModelSwitching sigma")
+        if not isinstance(likelihood, str) or likelihood not in LIKELIHOODS:
+            raise TdmpError(f"ModelSwitching likelihood: expected one of "
+                            f"{', '.join(LIKELIHOODS)}, got {likelihood!r}")
+        self.likelihood = likelihood
         self.p_min = check_fraction(p_min, "ModelSwitching p_min")
         self.num_min = check_positive(num_min, "ModelSwitching num_min", integer=True,
                                       allow_zero=True)
@@ -218,6 +232,10 @@ class ModelSwitching(Generalizer):
                             f"regress from, got {self.num_min}")
         self.max_em_rounds = check_positive(max_em_rounds, "ModelSwitching max_em_rounds",
                                             integer=True)
+        if not isinstance(init, str) or init not in SWITCHING_INITS:
+            raise TdmpError(f"ModelSwitching init: expected one of {', '.join(SWITCHING_INITS)}, "
+                            f"got {init!r}")
+        self.init = init
         if not isinstance(m_step, str) or m_step not in ("task", "lwr"):
             raise TdmpError(f"ModelSwitching m_step: expected 'task' or 'lwr', got {m_step!r}")
         self.m_step = m_step
@@ -270,11 +288,14 @@ class ModelSwitching(Generalizer):
         paths = problem.dmp.rollout(weights, starts, goals, problem.times)
         return costs, problem.task.min_clearance(queries, paths)
 
-    def sample_costs(self, targets, predictions, queries, task_predictions=None) -> np.ndarray:
+    def sample_costs(self, targets, predictions, queries, task_predictions=None,
+                     neighbourhood_violation=None) -> np.ndarray:
         """Eq. 23 with the module's normalisation, per sample: shape (n,).
 
         ``predictions`` give the imitation error; ``task_predictions`` (default the same) the
-        task cost and the clearance violation.
+        task cost and the clearance violation; ``neighbourhood_violation`` (n,), if given,
+        the violation counted where it is larger than the sample's own (the model's
+        movements between the sample and its neighbours, :meth:`_neighbourhood_violation`).
         """
         if task_predictions is None:
             task_predictions = predictions
@@ -287,6 +308,8 @@ class ModelSwitching(Generalizer):
         r_pred, clearance = self._task_costs(queries, task_predictions)
         r_own, _ = self._task_costs(queries, targets)
         violation = np.maximum(self.problem_.task.clearance - clearance, 0.0)
+        if neighbourhood_violation is not None:
+            violation = np.maximum(violation, neighbourhood_violation)
         return ((1 - self.beta) * error + self.beta * np.maximum(r_pred - r_own, 0.0)
                 + VIOLATION_WEIGHT * violation / self.path_length_)
 
@@ -316,25 +339,20 @@ class ModelSwitching(Generalizer):
         # fitted again.
         self._fits, self._em_stats = {}, []
         self.initial_labels_ = self._initial_labels(queries, targets)
-        em = run_em(self.initial_labels_, lambda labels: self._e_step(labels, queries),
-                    p_min=self.p_min, num_min=self.num_min, max_rounds=self.max_em_rounds,
-                    adjacency=self.adjacency_, self_scores=self._self_scores)
+        em, history = self._em(self.initial_labels_, queries)
         if self.refine_in_loop:
             for _ in range(self.max_em_rounds):
                 pulls = self._loo_predictions(em.labels, queries, self.refined_targets_)
                 previous = em.labels
                 self.refined_targets_ = self._refine(pull_targets=pulls)
                 self._fits = {}          # fitted on the previous refinement's targets
-                em = run_em(previous, lambda labels: self._e_step(labels, queries),
-                            p_min=self.p_min, num_min=self.num_min,
-                            max_rounds=self.max_em_rounds, adjacency=self.adjacency_,
-                            self_scores=self._self_scores)
+                em, history = self._em(previous, queries)
                 if np.array_equal(em.labels, previous):
                     break
         self.em_ = em
         self.labels_ = em.labels
         self.outliers_ = em.outliers
-        self.em_history_ = self._history(em)
+        self.em_history_ = history
         seconds["em"] = time.perf_counter() - tic
 
         tic = time.perf_counter()
@@ -353,16 +371,41 @@ class ModelSwitching(Generalizer):
                             f"{task.clearance:g}); try a smaller p_min, or more "
                             f"demonstrations near that query")
 
-    def _history(self, em: EMResult) -> list[dict]:
-        """``em_history_``: the M-/E-step statistics of each round beside EM's bookkeeping.
+    def _em(self, initial_labels, queries) -> tuple[EMResult, list[dict]]:
+        """EM (:func:`tdmp.switching.em.run_em`) from ``initial_labels``: (result, the history
+        of its rounds). New models are made of samples linked in the passing graph (a group
+        smaller than ``num_min`` takes its nearest linked samples), and linked models whose
+        union explains every one of its samples (:meth:`_union_scores`) merge."""
+        first = len(self._em_stats)
+        z = self._normalise(queries)
+        em = run_em(initial_labels, lambda current: self._e_step(current, queries),
+                    p_min=self.p_min, num_min=self.num_min, max_rounds=self.max_em_rounds,
+                    adjacency=self.adjacency_, self_scores=self._self_scores,
+                    distances=np.linalg.norm(z[:, None] - z[None], axis=2),
+                    merge_scores=self._union_scores)
+        return em, self._history(em, self._em_stats[first:])
 
-        With ``refine_in_loop`` EM restarts after each refinement; the history is of the
-        last EM run (its E-steps are the last ``len(em.rounds)`` ones).
-        """
-        extra = 0 if em.stop_reason.startswith("converged") else 1
-        stats = self._em_stats[-(len(em.rounds) + extra):]
+    def _union_scores(self, group) -> np.ndarray:
+        """Eq. 22's score of each sample of ``group`` under the LWR of the group, as the
+        E-step scores a model without a feasible task model: leave-one-out (eq. 26) for a
+        sample inside the others' range, its own prediction on the edge, with the task cost
+        and clearance of that prediction (eq. 23, the obstacle terms as a penalty)."""
+        queries = self.problem_.demos.queries[group]
+        lwr = self._lwr(group)
+        predictions = lwr._predict_targets(queries)
+        interior = self._interior(self._normalise(queries))
+        predictions[interior] = lwr.leave_one_out()[interior]
+        every = self.problem_.demos.queries
+        violation = self._neighbourhood_violation(lwr, group, every)[group]
+        costs = self.sample_costs(self.refined_targets_[group], predictions, queries,
+                                  neighbourhood_violation=violation)
+        return likelihood(costs, self.sigma, self.likelihood)
+
+    def _history(self, em: EMResult, stats: list[dict]) -> list[dict]:
+        """The M-/E-step statistics of each round of one EM run (``stats``: its E-steps)
+        beside EM's bookkeeping."""
         history = [dict(step) | dict(info) for step, info in zip(stats, em.rounds)]
-        if extra:
+        if len(stats) > len(em.rounds):
             # max_em_rounds reached: EM scored (and fitted) the final groups once more.
             history.append(dict(stats[-1]) | {"models": em.n_models, "final_scoring": True,
                                               "labels": em.labels.tolist()})
@@ -396,59 +439,33 @@ class ModelSwitching(Generalizer):
         return Problem(problem.dmp, task, sub)
 
     def _initial_labels(self, queries, targets) -> np.ndarray:
-        """Connected components of the neighbour graph of samples passing on the same sides.
+        """The passing graph of the samples' movements, and EM's first models from it.
 
-        Two samples belong together when their movements pass every obstacle on the same
-        side (:func:`tdmp.task.strategy.passing_sides`): only then can one continuous model
-        blend them without crossing it. A movement through an obstacle is linked to nothing
-        and left out of the graph, so that it does not cut its neighbours apart. Testing the
-        averaged weights at the midpoint query instead (as before) split one-sided problems
-        wherever two refined movements hug a convex obstacle: their average cuts its edge.
+        Two samples are linked when they are neighbours in query space and their movements
+        pass the obstacles the same way (:func:`tdmp.problem.passing.passing_graph`: the
+        blend of the two stays out of every obstacle's core), in any dimension and for an
+        arm; a movement through an obstacle is linked to nothing, so that it does not cut
+        its neighbours apart. EM makes new models only of linked samples.
+        ``init="single"``: one model holds every sample (Algorithm 1's eta(i, m0) = 1).
+        ``init="sides"``: the graph's connected components are the first models (smaller
+        ones than ``num_min`` start in D).
         """
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
-
-        m, k = queries.shape
-        if m == 1:
-            self.adjacency_ = np.zeros((1, 1), dtype=bool)
-            self._sample_sides = [()]
-            return np.zeros(1, dtype=int)
+        m = len(queries)
         problem = self.problem_
-        task = problem.task
         weights, goals = self.split_targets(targets)
         goals = problem.goals(queries) if goals is None else goals
         movements = problem.dmp.rollout(weights, problem.starts(queries), goals, problem.times)
-        sides = passing_sides(task, queries, task.to_task_space(movements), 0.0)
-        self._sample_sides = sides
-        clear = np.array([i for i in range(m) if "through" not in sides[i]], dtype=int)
-        pairs = set()
-        if clear.size > 1:
-            z = self._normalise(queries[clear])
-            n_links = min(self.neighbours or 2 * k, clear.size - 1)
-            distances = np.linalg.norm(z[:, None] - z[None], axis=2)
-            np.fill_diagonal(distances, np.inf)
-            pairs = {tuple(sorted((int(clear[i]), int(clear[j])))) for i in range(clear.size)
-                     for j in np.argsort(distances[i])[:n_links]}
-            # The minimum spanning tree's edges too: nearest neighbours alone leave clusters
-            # of queries on either side of a gap unlinked, and the gap would split a model.
-            # (Zero distances, duplicate queries, would read as "no edge": a tiny one.)
-            weights_graph = np.where(np.isfinite(distances), np.maximum(distances, 1e-300),
-                                     0.0)
-            tree = minimum_spanning_tree(weights_graph).tocoo()
-            pairs |= {tuple(sorted((int(clear[i]), int(clear[j]))))
-                      for i, j in zip(tree.row, tree.col)}
-        pairs = np.array(sorted(pairs), dtype=int).reshape(-1, 2)
-        agree = np.array([_same_sides(sides[i], sides[j]) for i, j in pairs], dtype=bool)
-        keep = pairs[agree]
-        graph = coo_matrix((np.ones(len(keep)), (keep[:, 0], keep[:, 1])), shape=(m, m))
-        # EM makes new models only of samples linked here (neighbours on the same sides).
-        self.adjacency_ = graph.toarray() > 0
-        self.adjacency_ |= self.adjacency_.T
-        _, labels = connected_components(graph, directed=False)
-        sizes = np.bincount(labels)
-        labels = np.where(sizes[labels] >= self.num_min, labels, -1)
-        self.initial_links_ = {"links": len(pairs), "kept": len(keep)}
-        return labels
+        graph = passing_graph(problem.task, queries, movements, neighbours=self.neighbours)
+        self.adjacency_ = graph.adjacency
+        self.passing_labels_ = graph.labels
+        self.initial_links_ = {"links": len(graph.links), "kept": int(np.sum(graph.crossed < 0)),
+                               "components": graph.n_components}
+        if self.init == "single":
+            return np.zeros(m, dtype=int)
+        labels = graph.labels
+        sizes = np.bincount(labels[labels >= 0], minlength=graph.n_components)
+        return np.where((labels >= 0) & (sizes[np.maximum(labels, 0)] >= self.num_min),
+                        labels, -1)
 
     def _lwr(self, indices) -> RBFRegression:
         """RBF-LWR on the samples ``indices`` over the whole domain (once per fit)."""
@@ -489,7 +506,7 @@ class ModelSwitching(Generalizer):
         targets = self.refined_targets_[group]
         loo = self._lwr(group).leave_one_out()
         costs = self.sample_costs(targets, loo, self.problem_.demos.queries[group], targets)
-        return likelihood(costs, self.sigma)
+        return likelihood(costs, self.sigma, self.likelihood)
 
     def _task_model(self, members, cell, *, full: bool = False) -> TaskOrientedRegression:
         """Eq. 18 on ``members`` over ``cell``, fitted once per (samples, cell, mode) in a fit.
@@ -532,7 +549,8 @@ class ModelSwitching(Generalizer):
         return result
 
     def _m_step(self, members, cell, queries, interior):
-        """The group's model: (its movements' weights at ``queries``, imitation estimates).
+        """The group's model: (its movements' weights at ``queries``, imitation estimates,
+        the model that generates them: the task model, or the LWR).
 
         ``m_step="task"``: eq. 18's task model on the group's cell gives the movements (the
         paper's M-phase); if that fit fails, or does not verify on the cell, the group is
@@ -561,9 +579,15 @@ class ModelSwitching(Generalizer):
         # scored as outliers.
         lwr = self._lwr(members)
         imitated = lwr._predict_targets(queries)
-        generated = imitated.copy() if model is None else model._predict_targets(queries)
         imitated[members[interior]] = lwr.leave_one_out()[interior]
-        return generated, imitated
+        # Without a feasible model of eq. 18 the group is scored as Algorithm 1 writes it:
+        # eq. 26's leave-one-out prediction, its task cost and clearance (eq. 18's obstacle
+        # terms as a penalty, the soft form). Scored on the plain prediction instead, each
+        # member would be its own movement again (p = 1 everywhere), and one model holding
+        # both sides of a singular point would never split.
+        generator = lwr if model is None else model
+        generated = imitated.copy() if model is None else model._predict_targets(queries)
+        return generated, imitated, generator
 
     def _e_step(self, labels, queries) -> np.ndarray:
         """M-step per model and the posterior scores (M, K) of eqs. 21-24."""
@@ -591,13 +615,52 @@ class ModelSwitching(Generalizer):
             # (measured: 2 of 40 one-sided problems split). Task cost and clearance: of
             # what the model will generate there.
             box = cells[g] if cells is not None else self._member_box(members)
-            generated, imitated = self._m_step(members, box, queries,
-                                               self._interior(z[members]))
-            costs[:, g] = self.sample_costs(targets, imitated, queries, generated)
+            generated, imitated, generator = self._m_step(members, box, queries,
+                                                          self._interior(z[members]))
+            costs[:, g] = self.sample_costs(
+                targets, imitated, queries, generated,
+                self._neighbourhood_violation(generator, members, queries))
         allowed = local_support_prior(z, centers)
         self._round_stats["seconds"] = time.perf_counter() - tic
         self._em_stats.append(self._round_stats)
-        return likelihood(costs, self.sigma) * allowed
+        return likelihood(costs, self.sigma, self.likelihood) * allowed
+
+    def _neighbourhood_violation(self, generator, members, queries) -> np.ndarray:
+        """Per sample j, the clearance violation of ``generator``'s movements halfway between
+        q_j and its neighbours in the model: shape (M,).
+
+        A member's neighbours are its links among the members (nearest neighbours and the
+        minimum spanning tree, :func:`tdmp.problem.passing.neighbour_links`, in normalised
+        queries); another sample's, its nearest members. Eq. 18 holds its model to the
+        clearance between the training queries too (its collocation queries); scoring only
+        at the samples' own queries missed the one place where a model holding both sides of
+        a singular point fails: between them. (An LWR with leave-one-out kernels steps from
+        one side to the other between two samples, and predicts each of them, left out or
+        not, on its own side.) A violation between two members is charged to both, the
+        samples a model serving them would bend.
+        """
+        m = len(queries)
+        violation = np.zeros(m)
+        if not self.problem_.task.has_obstacles or members.size == 0:
+            return violation
+        z = self._normalise(queries)
+        n_links = self.neighbours or 2 * queries.shape[1]
+        own = members[neighbour_links(z[members], n_links)]
+        others = np.setdiff1d(np.arange(m), members)
+        nearest_members = np.argsort(
+            np.linalg.norm(z[others][:, None] - z[members][None], axis=2), axis=1,
+            kind="stable")[:, :n_links]
+        outside = np.stack([np.repeat(others, nearest_members.shape[1]),
+                            members[nearest_members].ravel()], axis=1)
+        links = np.concatenate([own, outside]).astype(int)
+        if links.size == 0:
+            return violation
+        midpoints = 0.5 * (queries[links[:, 0]] + queries[links[:, 1]])
+        _, clearance = self._task_costs(midpoints, generator._predict_targets(midpoints))
+        shortfall = np.maximum(self.problem_.task.clearance - clearance, 0.0)
+        np.maximum.at(violation, links[:, 0], shortfall)
+        np.maximum.at(violation, links[:len(own), 1], shortfall[:len(own)])
+        return violation
 
     def _cells(self, labels, k: int):
         """Per model, the query box it is fitted and checked on.
@@ -636,8 +699,8 @@ class ModelSwitching(Generalizer):
 
     def _member_box(self, members) -> np.ndarray:
         """The box of the EM M-step's task model: the queries of every sample whose movement
-        passes the obstacles on the sides its own samples take (:func:`_same_sides`, the
-        test of the neighbour graph), widened by one verification-grid step on every side
+        passes the obstacles the way its own samples do (in the same component of the
+        passing graph, :meth:`_initial_labels`), widened by one verification-grid step on every side
         (within ``query_bounds``).
 
         Not the model's cell of :meth:`_cells`: in 2-D that box can reach across a singular
@@ -651,9 +714,9 @@ class ModelSwitching(Generalizer):
         """
         if "member-boxes" not in self.steps:
             return self._widened_box(self.problem_.demos.queries[members])
-        sides = self._sample_sides
-        side = [j for j in range(len(sides)) if "through" not in sides[j]
-                and any(_same_sides(sides[j], sides[i]) for i in members)]
+        passing = self.passing_labels_
+        own = set(passing[members].tolist()) - {-1}
+        side = np.flatnonzero(np.isin(passing, sorted(own)))
         return self._widened_box(
             self.problem_.demos.queries[np.union1d(members, side).astype(int)])
 

@@ -3,7 +3,8 @@
 :class:`TaskFitStrategy` runs named phases and records each in ``phases``:
 
 ``sides``
-    Demonstrations that stay clear of an obstacle but pass it on different sides: no single
+    Demonstrations that stay clear of an obstacle but pass it different ways (neighbours
+    whose blend runs through it, :mod:`tdmp.problem.passing`, in any dimension): no single
     continuous model over a connected query domain can keep every movement clear and imitate
     both groups (a path cannot jump from one side to the other without crossing), so the fit
     stops at once and names the sides (use model switching).
@@ -55,9 +56,10 @@ import quadprog
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
+from ..problem.passing import passing_graph
 from ..refine.cost import CostNormalisation, DemoCost, penetration_rows
 from ..regression.rbf import rbf_features
-from ..util.validation import TdmpError, format_point
+from ..util.validation import TdmpError
 from .nlp import NLPSettings, TaskNLP
 
 __all__ = ["TASK_FIT_STEPS", "TaskFitStrategy", "demonstration_sides", "passing_sides"]
@@ -488,26 +490,26 @@ class TaskFitStrategy:
 
     # ------------------------------------------------------------------ phases
     def check_sides(self) -> None:
-        """Phase ``sides``: refuse at once when the demonstrations disagree on a side."""
+        """Phase ``sides``: refuse at once when the demonstrations pass an obstacle different
+        ways (:func:`tdmp.problem.passing.passing_graph`: neighbours whose blend runs
+        through it, in any dimension and for an arm); demonstrations closer than the
+        clearance are not counted. In the plane, the side most demonstrations take is kept
+        for pushing samples inside an obstacle out (:func:`demonstration_sides`)."""
         started = time.perf_counter()
-        sides = demonstration_sides(self.context.problem, self.context.problem.task.clearance)
-        split = [(oi, entry) for oi, entry in sides.items() if entry["left"] and entry["right"]]
+        problem = self.context.problem
+        clearance = problem.task.clearance
+        graph = passing_graph(problem.task, problem.demos.queries, problem.demos.trajectories,
+                              clearance=clearance)
+        split = graph.n_components > 1
+        sides = demonstration_sides(problem, clearance)
         self.sides = {oi: "right" if len(entry["right"]) >= len(entry["left"]) else "left"
                       for oi, entry in sides.items()}
         self.phases.append({"name": "sides", "verified": not split, "rounds": 0,
                             "seconds": time.perf_counter() - started})
         if split:
-            oi, entry = split[0]
-
-            def listed(queries):
-                shown = ", ".join(format_point(q) for q in queries[:4])
-                return shown + (f" and {len(queries) - 4} more" if len(queries) > 4 else "")
-
             raise TdmpError(
-                f"task-oriented regression: the demonstrations pass obstacle "
-                f"{oi} on different sides (left at queries "
-                f"{listed(entry['left'])}; right at queries {listed(entry['right'])}); one "
-                f"continuous model cannot follow both without crossing it: use --method "
+                f"task-oriented regression: {graph.describe_split(problem.demos.queries)}; "
+                f"one continuous model cannot follow both without crossing it: use --method "
                 f"switching (model switching)")
 
     def feasibility(self, items, context=None, name: str = "feasibility") -> PhaseOutcome:
