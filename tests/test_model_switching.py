@@ -460,7 +460,9 @@ def test_history_has_the_final_scoring_when_em_stops_at_max_rounds():
     from tdmp.problem.families import random_problem
 
     problem = random_problem(700, sides="one").problem
-    assert len(ModelSwitching().fit(problem).em_history_) == 2   # EM needs 2 rounds here
+    full = ModelSwitching().fit(problem)
+    # EM needs 2 rounds here, and the guard drops a sample: one more run gives it its chance
+    assert len(full.em_history_) == 3 and full.em_history_[0]["dropped"] == 1
     model = ModelSwitching(max_em_rounds=1).fit(problem)
     assert model.em_.stop_reason.startswith("max_rounds")
     assert len(model.em_history_) == 2 and model.em_history_[-1]["final_scoring"]

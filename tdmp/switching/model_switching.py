@@ -6,12 +6,14 @@
    the clearance constraints (:class:`tdmp.QPRefinement` by default, PI2, PI^BB or
    PI^BB-CMA as options), once before the EM loop or, with ``refine_in_loop``, again after
    every EM round with eq. 28's pull towards the sample's current model prediction.
-2. **Initial models**: training queries are linked to their nearest neighbours (in queries
-   normalised by ``query_bounds``); a link is kept if the two samples' movements pass every
-   obstacle on the same side (:func:`tdmp.task.strategy.passing_sides`), and no link is kept
-   for a movement through an obstacle. The connected components are the initial models (one
-   model when every link holds, as in the paper; a singular point splits the samples into
-   the two sides). Components smaller than ``num_min`` start in D.
+2. **Passing graph** (:meth:`ModelSwitching._initial_labels`): training queries are linked to
+   their nearest neighbours (in queries normalised by ``query_bounds``) where the two
+   samples' movements pass the obstacles the same way
+   (:func:`tdmp.problem.passing.passing_graph`: their blend stays out of every obstacle's
+   core, in any dimension and for an arm); a movement through an obstacle is linked to
+   nothing. ``init="single"``: EM starts with one model holding every sample (Algorithm 1);
+   ``init="sides"`` (default): with the graph's connected components (components smaller
+   than ``num_min`` start in D).
 3. **EM** (step 2, :func:`tdmp.switching.em.run_em`): the M-step fits each model (``m_step="task"``,
    the default: a :class:`tdmp.TaskOrientedRegression`, eq. 18, over the box of the model's
    samples (:meth:`ModelSwitching._member_box`; a model alone: its cell, the whole domain)
@@ -25,11 +27,17 @@
        c = alpha ||w - w_hat||^2 / s_w + beta max(0, R(w_gen) - R(w)) + kappa v / L,
 
    s_w the demonstrations' weight spread, R the task cost normalised to the demonstrations
-   (R = 1 on average), v the clearance violation of the generated movement, L the mean path
-   length and kappa = 100 (a violation of 1 % of the path costs as much as an error the size
-   of the demonstrations' spread). Then c = 1 is "as bad as using another demonstration", and
-   sigma = 0.5 in eq. 22 puts p = exp(-c^2 / 2 sigma^2) at 0.14 there. New models are made
-   only of unsorted samples linked in step 2's graph that predict each other.
+   (R = 1 on average), v the clearance violation of the generated movement at q_j or of the
+   model's movements halfway to j's neighbours in the model
+   (:meth:`ModelSwitching._neighbourhood_violation`), L the mean path length and kappa = 100
+   (a violation of 1 % of the path costs as much as an error the size of the demonstrations'
+   spread). Then c = 1 is "as bad as using another demonstration", and sigma = 0.5 in eq. 22
+   (exp(-c / 2 sigma), the paper's form) puts p at 0.37 there. A group without a feasible
+   task model is scored by eq. 26's leave-one-out prediction, its task cost and violation
+   (the soft form of eq. 18, as Algorithm 1 writes the E-step). New models are made only of
+   unsorted samples linked in step 2's graph that predict each other (a group smaller than
+   ``num_min`` first takes its nearest linked samples), and linked models whose union
+   explains each of its samples merge (:meth:`ModelSwitching._union_scores`).
 4. **Task models**: each final model is a :class:`tdmp.TaskOrientedRegression` (eq. 18) on its
    samples over its cell (:meth:`ModelSwitching._cells`: the box of the grid queries whose
    nearest training query, in the movements' own query metric, belongs to the model, widened
@@ -376,14 +384,25 @@ class ModelSwitching(Generalizer):
         of its rounds). New models are made of samples linked in the passing graph (a group
         smaller than ``num_min`` takes its nearest linked samples), and linked models whose
         union explains every one of its samples (:meth:`_union_scores`) merge."""
-        first = len(self._em_stats)
         z = self._normalise(queries)
-        em = run_em(initial_labels, lambda current: self._e_step(current, queries),
-                    p_min=self.p_min, num_min=self.num_min, max_rounds=self.max_em_rounds,
-                    adjacency=self.adjacency_, self_scores=self._self_scores,
-                    distances=np.linalg.norm(z[:, None] - z[None], axis=2),
-                    merge_scores=self._union_scores)
-        return em, self._history(em, self._em_stats[first:])
+        distances = np.linalg.norm(z[:, None] - z[None], axis=2)
+        history, labels = [], initial_labels
+        # A second run from the first's result gives the samples the create/remove guard
+        # dropped for good while the models were still being found (peeling one model apart
+        # makes and unmakes small ones) one more chance against the final models.
+        for _ in range(2):
+            first = len(self._em_stats)
+            em = run_em(labels, lambda current: self._e_step(current, queries),
+                        p_min=self.p_min, num_min=self.num_min,
+                        max_rounds=self.max_em_rounds, adjacency=self.adjacency_,
+                        self_scores=self._self_scores, distances=distances,
+                        merge_scores=self._union_scores)
+            history += self._history(em, self._em_stats[first:])
+            dropped = any(info.get("dropped") for info in em.rounds)
+            if not (dropped and em.stop_reason.startswith("converged")):
+                break
+            labels = em.labels
+        return em, history
 
     def _union_scores(self, group) -> np.ndarray:
         """Eq. 22's score of each sample of ``group`` under the LWR of the group, as the
@@ -501,8 +520,18 @@ class ModelSwitching(Generalizer):
         """Eq. 22's score of each sample of a candidate new model, left out of it (LWR).
 
         Imitation only (the task terms are those of the sample's own movement): whether the
-        group's samples predict each other, not whether LWR's blend of them collides.
+        group's samples predict each other, not whether LWR's blend of them collides. A
+        group that is a whole connected component of the passing graph scores 1: it is a
+        model ``init="sides"`` starts with (EM from one model reaches it when the model
+        serves none of its samples; with few samples per side, neighbours that far apart do
+        not predict each other).
         """
+        group = np.asarray(group, dtype=int)
+        passing = self.passing_labels_
+        component = passing[group[0]]
+        if component >= 0 and np.array_equal(np.sort(group),
+                                              np.flatnonzero(passing == component)):
+            return np.ones(group.size)
         targets = self.refined_targets_[group]
         loo = self._lwr(group).leave_one_out()
         costs = self.sample_costs(targets, loo, self.problem_.demos.queries[group], targets)
