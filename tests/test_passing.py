@@ -142,3 +142,16 @@ def test_neighbour_links_are_the_nearest_and_the_spanning_tree():
     # nearest neighbours (0-1, 1-0/2, 2-1, 3-4) and the tree's bridge over the gap (2-3)
     assert {tuple(p) for p in links} == {(0, 1), (1, 2), (2, 3), (3, 4)}
     assert neighbour_links(z[:1], 2).shape == (0, 2)
+
+
+def test_task_fit_refuses_a_pillar_passed_on_both_sides_in_space():
+    """The task fit's `sides` check works in 3-D now: the demonstrations at -0.5 and 0.5
+    are named, before any solve."""
+    task = _pillar_task()
+    queries = np.array([[-1.5], [-1.0], [-0.5], [0.5], [1.0], [1.5]])
+    paths = np.stack([_pillar_path(q[0], np.sign(q[0])) for q in queries])
+    problem = tdmp.Problem(tdmp.DMP(n_basis=8), task, tdmp.Demonstrations(queries, paths, TIMES))
+    with pytest.raises(tdmp.TdmpError, match=r"queries \(-0\.5\) and \(0\.5\) pass obstacle 0 "
+                                             r"different ways"):
+        tdmp.TaskOrientedRegression().fit(problem)
+    assert passing_graph(task, queries[3:], paths[3:]).n_components == 1

@@ -58,6 +58,9 @@ EXPERIMENTS = {
                             "task-oriented, switching", "comparison", ("rectangle_wall",)),
     "point-3d": Experiment("A 3-D point task past a slanted post and a turned box; KR, LWR, "
                            "task-oriented, switching", "comparison", ("point_post",)),
+    "pillar-3d": Experiment("A 3-D point past a pillar too tall to pass over (a singular "
+                            "query in space); KR, LWR, task-oriented, switching", "comparison",
+                            ("pillar_3d",)),
     "task": Experiment("Figs. 4, 5 and 11: KR, LWR and task-oriented regression, with the "
                        "imitation error; the table and figures of docs/task.md", "task",
                        ("ellipse_outlier", "several_obstacles"), doc="task.md"),

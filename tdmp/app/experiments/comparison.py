@@ -31,7 +31,7 @@ from tdmp.util.grid import query_grid
 SCENARIOS = {"singular_obstacle": ("Figs. 1, 6", 201), "ellipse_outlier": ("Figs. 4, 5", 41),
              "arm_approach": ("Figs. 7, 8", 201), "arm_circles": ("Figs. 9, 10", 201),
              "several_obstacles": ("Fig. 11", 401), "rectangle_wall": ("rectangle", 401),
-             "point_post": ("3-D point", 41)}
+             "point_post": ("3-D point", 41), "pillar_3d": ("3-D singular", 401)}
 METHODS = {"kr": ("KR", "tab:blue"), "lwr": ("LWR", "tab:orange"),
            "task": ("task-oriented", "tab:green"), "switching": ("switching", "tab:red")}
 COLUMNS = [("grid_queries", "grid queries", "{:d}"), ("grid_collisions", "collisions", "{:d}"),
