@@ -4,7 +4,10 @@
 with the obstacles' signed distances as hard constraints; the side on which it passes each
 obstacle is chosen by the waypoints its initial guess runs through (IPOPT, a local method,
 keeps that homotopy class). :func:`plan_demonstrations` does this for every query of a task.
-For arms, :func:`min_jerk_profile` times straight lines and circles in task space, and
+For a :class:`tdmp.SerialArm`, :func:`plan_arm_path` plans the joint trajectory with the whole
+arm's clearance, from its own initial guesses or through waypoints of the tip (which choose
+the side on which the arm passes an obstacle, as they do for points). For a planar arm,
+:func:`min_jerk_profile` times straight lines and circles in task space, and
 :meth:`tdmp.PlanarArm.inverse` turns them into joint trajectories.
 """
 
@@ -16,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry.shapes import Obstacle, min_signed_distance
+from ..geometry.shapes import Box, Capsule, Obstacle, min_signed_distance
 from ..robots.serial_arm import SerialArm
 from ..util.interrupts import recording_interrupts
 from ..util.validation import (
@@ -201,6 +204,8 @@ class _ArmQuery:
     rows: ConstraintRows
     clearance: float
     max_iterations: int
+    #: Tip positions, (3,) each, the initial guess runs through in order (may be empty).
+    waypoints: tuple = ()
 
     @property
     def arm(self) -> SerialArm:
@@ -211,8 +216,9 @@ class _ArmQuery:
         return f"for the arm at query {format_point(self.q)}"
 
 
-def _arm_query(task, q, times, clearance, max_iterations) -> _ArmQuery:
-    """plan_arm_path's inputs checked: start, goal or target, the constraint rows."""
+def _arm_query(task, q, times, clearance, max_iterations, waypoints=()) -> _ArmQuery:
+    """plan_arm_path's inputs checked: start, goal or target, the constraint rows, the
+    waypoints of the tip."""
     from .definition import Task
 
     if not isinstance(task, Task) or not isinstance(task.task_space, SerialArm):
@@ -237,13 +243,20 @@ def _arm_query(task, q, times, clearance, max_iterations) -> _ArmQuery:
         clearance, "plan_arm_path clearance", allow_zero=True)
     max_iterations = check_positive(max_iterations, "plan_arm_path max_iterations",
                                     integer=True)
+    if isinstance(waypoints, (str, bytes)) or not hasattr(waypoints, "__iter__"):
+        raise TdmpError(f"plan_arm_path waypoints at query {format_point(q)}: expected a "
+                        f"list of 3-D tip positions, got {type(waypoints).__name__}")
+    # The tip's positions: a serial arm's waypoints live in task space, whatever its joints.
+    waypoints = tuple(as_float_array(w, f"waypoints[{i}] at query {format_point(q)}",
+                                     shape=(3,)) for i, w in enumerate(waypoints))
     return _ArmQuery(task=task, q=q, times=times, start=start, goal=goal, target=target,
                      rows=ConstraintRows(arm, task.obstacles_for(q), task.clearance),
-                     clearance=clearance + PLAN_MARGIN, max_iterations=max_iterations)
+                     clearance=clearance + PLAN_MARGIN, max_iterations=max_iterations,
+                     waypoints=waypoints)
 
 
 def plan_arm_path(task, q, times, *, clearance: float | None = None,
-                  max_iterations: int = 1000) -> np.ndarray:
+                  waypoints: Sequence = (), max_iterations: int = 1000) -> np.ndarray:
     """A smooth rest-to-rest joint trajectory of a :class:`tdmp.SerialArm` task at query
     ``q``: from the task's start to its goal, or, when the task regresses the goal, to any
     configuration whose tip is at the task cost's ``task_goal(q)``.
@@ -256,11 +269,18 @@ def plan_arm_path(task, q, times, *, clearance: float | None = None,
     (inverse kinematics as a small constrained problem, from the home pose, then from the
     start). Initial guesses, in a fixed order: the straight joint-space line, then lines
     through a via-configuration with the tip lifted above the target and above the start
-    (over the highest obstacle). Each gets a short solve first; if none converges, each is
-    solved again with the full iteration limit, and if that fails too, first at a smaller
-    clearance and then, warm-started from that, at the full one. The first path that
-    converges is returned, after the check of :func:`plan_demonstrations`. Deterministic:
-    the same inputs give the same path, and nothing is kept from one call to the next.
+    (over the highest obstacle). With ``waypoints``, the only initial guess is the line
+    through one via-configuration per waypoint instead (each the clear configuration with
+    the tip at the waypoint nearest the inverse kinematics from the previous one, the
+    first from the start), and without a goal the end configuration is sought from the
+    last of them: that is how a user chooses the side on which the arm passes an obstacle
+    (IPOPT, a local method, keeps the side of its initial guess in practice, not by
+    guarantee: check the result if it matters). Each gets a short solve first; if none
+    converges, each is solved again with the full iteration limit, and if that fails too,
+    first at a smaller clearance and then, warm-started from that, at the full one. The
+    first path that converges is returned, after the check of :func:`plan_demonstrations`.
+    Deterministic: the same inputs give the same path, and nothing is kept from one call to
+    the next.
 
     Parameters
     ----------
@@ -270,6 +290,10 @@ def plan_arm_path(task, q, times, *, clearance: float | None = None,
     times : array_like, shape (T,)
     clearance : float, optional
         Default: ``task.clearance``.
+    waypoints : sequence of array_like, shape (3,) each
+        Positions of the tip (in the arm's base frame, as ``arm.forward``) that the initial
+        guess runs through in order; the planned path does not pass through them exactly.
+        Empty (the default): the planner's own initial guesses.
     max_iterations : int
         IPOPT iteration limit of each solve.
 
@@ -281,10 +305,11 @@ def plan_arm_path(task, q, times, *, clearance: float | None = None,
     ------
     TdmpError
         If the task's own start (or goal) is within the clearance or beyond a joint limit,
-        or no initial guess converges to a path the task's :class:`tdmp.Problem` accepts.
+        a waypoint has no configuration clear of the obstacles and within the limits, or no
+        initial guess converges to a path the task's :class:`tdmp.Problem` accepts.
     """
     times = as_times(times)
-    query = _arm_query(task, q, times, clearance, max_iterations)
+    query = _arm_query(task, q, times, clearance, max_iterations, waypoints)
     _check_task_ends(task, query.q, times)
     failures, tried = [], []
     # First every initial guess with a short solve (most converge in 15-30 iterations),
@@ -330,7 +355,14 @@ def _advice(query: _ArmQuery) -> str:
 
 def _initial_guesses(query: _ArmQuery, failures: list):
     """(label, initial joint trajectory) for every end configuration and path guess, in
-    the order tried."""
+    the order tried; with waypoints, only the path through them (the planner's other
+    guesses would not keep the side they choose)."""
+    if query.waypoints:
+        vias = _via_configurations(query)
+        for end_name, end in _end_configurations(query, failures, after=vias[-1]):
+            yield (f"the path through the waypoints to {end_name}",
+                   _guess_through(query.start, end, vias, query.times))
+        return
     for end_name, end in _end_configurations(query, failures):
         for guess_name, guess in _path_guesses(query, end):
             yield f"{guess_name} to {end_name}", guess
@@ -342,25 +374,57 @@ def _status(exc: TdmpError) -> str:
     return text[text.index("(") + 1:text.index(")")] if "IPOPT failed (" in text else text
 
 
-def _end_configurations(query: _ArmQuery, failures: list):
+def _via_configurations(query: _ArmQuery) -> list[np.ndarray]:
+    """One clear configuration per waypoint, the tip at it: each from the inverse
+    kinematics started at the previous one (the first at the start), so that the arm moves
+    on continuously from one to the next."""
+    vias, previous = [], query.start
+    for i, point in enumerate(query.waypoints):
+        seed = _inverse_or_clipped(query.arm, point, previous)
+        via = _clear_configuration(query, point, seed)
+        if via is None:
+            raise TdmpError(f"planner: no configuration with the tip at waypoints[{i}] "
+                            f"{format_point(point)} is clear by {query.clearance:.4g} and "
+                            f"within the joint limits {query.context}; move the waypoint "
+                            f"further from the obstacles or nearer the arm")
+        vias.append(via)
+        previous = via
+    return vias
+
+
+def _inverse_or_clipped(arm: SerialArm, point, initial) -> np.ndarray:
+    """The inverse kinematics of ``point`` from ``initial``, or ``initial`` clipped into the
+    limits where it does not converge (a seed for :func:`_clear_configuration`, which
+    holds the tip at the point itself)."""
+    try:
+        return arm.inverse(point, initial=initial, tolerance=1e-6, max_iterations=1000)
+    except TdmpError:
+        return np.clip(initial, arm.lower, arm.upper)
+
+
+def _end_configurations(query: _ArmQuery, failures: list, after: np.ndarray | None = None):
     """(name, configuration) of the planner's end: the goal, or clear configurations with
-    the tip at the target, from deterministic initial guesses (home, then the start)."""
+    the tip at the target, from deterministic initial guesses (home, then the start; only
+    ``after``, the last waypoint's configuration, when it is given)."""
     if query.goal is not None:
         yield "the goal", query.goal
         return
     arm, found = query.arm, []
-    for name, initial in (("home", arm.home), ("start", query.start)):
-        try:
-            seed = arm.inverse(query.target, initial=initial, tolerance=1e-6,
-                               max_iterations=1000)
-        except TdmpError:
-            seed = np.clip(initial, arm.lower, arm.upper)
+    initials = ((("the last waypoint's configuration", after),) if after is not None
+                else (("home", arm.home), ("start", query.start)))
+    for name, initial in initials:
+        seed = _inverse_or_clipped(arm, query.target, initial)
         end = _clear_configuration(query, query.target, seed)
         if end is None:
-            failures.append(f"no clear end configuration from the {name} pose")
+            failures.append(f"no clear end configuration from {_pose(name)}")
         elif not any(np.allclose(end, other, atol=1e-3) for other in found):
             found.append(end)
-            yield f"the end from the {name} pose", end
+            yield f"the end from {_pose(name)}", end
+
+
+def _pose(name: str) -> str:
+    """``"the home pose"`` for a named pose, a described configuration as it is."""
+    return name if name.startswith("the ") else f"the {name} pose"
 
 
 def _clear_configuration(query: _ArmQuery, point, seed) -> np.ndarray | None:
@@ -400,9 +464,14 @@ def _path_guesses(query: _ArmQuery, end: np.ndarray):
 
 
 def _top(obstacle) -> float:
-    """The highest z of a 3-D obstacle."""
-    if hasattr(obstacle, "half_extents"):
-        return obstacle.center[2] + obstacle.half_extents[2]
+    """The highest z of a 3-D obstacle: a box's highest corner (turned or not), a
+    capsule's higher end plus its radius, a sphere's top."""
+    if isinstance(obstacle, Capsule):
+        return max(obstacle.start[2], obstacle.end[2]) + obstacle.radius
+    if isinstance(obstacle, Box):
+        # Row 2 of the rotation (the box's axes as columns) gives each axis's share of z.
+        axes = np.eye(3) if obstacle._axes is None else np.asarray(obstacle._axes)
+        return obstacle.center[2] + float(np.abs(axes[2]) @ np.asarray(obstacle.half_extents))
     return obstacle.center[2] + obstacle.radius
 
 
@@ -510,9 +579,6 @@ def _checked_plan_settings(task, queries, times, waypoints, margin) -> tuple:
         raise TdmpError("plan_demonstrations: plans paths of points (2-D or 3-D) and serial "
                         "arms; for a planar arm, plan task-space lines or circles and map "
                         "them with PlanarArm.inverse")
-    if arm and waypoints is not None:
-        raise TdmpError("plan_demonstrations: waypoints are for paths of points; a serial "
-                        "arm's plan starts from its own initial guesses")
     if task.goal is None and not arm:
         raise TdmpError("plan_demonstrations: the task must give a goal to plan towards")
     queries = as_float_array(queries, "queries", ndim=2)
@@ -546,8 +612,10 @@ def plan_demonstrations(task, queries, times, *,
     queries : array_like, shape (M, k)
     times : array_like, shape (T,)
     waypoints : callable, optional
-        ``waypoints(q)`` -> list of points for the initial guess (see :func:`plan_path`;
-        tasks of points only).
+        ``waypoints(q)`` -> list of points for the initial guess: points of the movement's
+        dimension (see :func:`plan_path`), or for a serial arm 3-D positions of the tip
+        (see :func:`plan_arm_path`). They choose the side on which a movement passes an
+        obstacle.
     margin : float
         Extra clearance on top of ``task.clearance`` so demonstrations are comfortably clear.
     progress : bool
@@ -570,12 +638,12 @@ def plan_demonstrations(task, queries, times, *,
     clearance = task.clearance + margin
     paths = []
     for i, q in enumerate(queries):
+        guide = (call_user_function(waypoints, q, "plan_demonstrations waypoints")
+                 if waypoints else ())
         if kind == "arm":
-            paths.append(plan_arm_path(task, q, times, clearance=clearance))
+            paths.append(plan_arm_path(task, q, times, clearance=clearance, waypoints=guide))
         else:
             _check_task_ends(task, q, times)
-            guide = (call_user_function(waypoints, q, "plan_demonstrations waypoints")
-                     if waypoints else ())
             path = plan_path(task.start_for(q), task.goal_for(q), times, task.obstacles_for(q),
                              clearance=clearance, waypoints=guide)
             _verify(task, q, path, times, tolerance=1e-6)
