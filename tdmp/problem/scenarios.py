@@ -26,6 +26,8 @@ SCENARIOS = {
     "point_post": "3-D point task: past a slanted post (capsule) and a turned box, 2-D query",
     "panda_table": "Franka Panda (tdmp[robots]): targets on a table past a sphere, whole arm",
     "panda_shelf": "Franka Panda (tdmp[robots]): reaching into a shelf of boxes, whole arm",
+    "panda_post": "Franka Panda (tdmp[robots]): targets behind a post, passed left or right "
+                  "(singular query 0), whole arm",
 }
 
 #: The folder of the tdmp package (this module is in its problem/ subpackage).
