@@ -22,7 +22,8 @@ Numbers chosen here: post radius 6 cm, its axis at (0.5, 0), from z = -0.1 to z 
 targets at x = 0.68, z = 0.35, y in [-0.25, 0.25]; clearance 2 cm; 10 training targets
 evenly spaced over y (5 per side, the nearest 2.8 cm from the singular query); waypoints at
 (0.33, +-0.15, 0.5), (0.5, +-0.23, 0.48) and (0.64, +-max(0.17, |y|), 0.43); 2 s at 100
-samples; demonstrations planned with 1 cm more than the clearance. The home pose is 6.2 cm
+samples; demonstrations planned with 1 cm more than the clearance; the task cost's
+``task_goal_weight`` 1000. The home pose is 6.2 cm
 from the post (the sphere model).
 Run ``python panda_post.py`` to regenerate ``panda_post.npz``.
 """
@@ -75,7 +76,9 @@ task = tdmp.Task(
     query_bounds=BOUNDS,
     clearance=0.02,
     task_space=ARM,
-    cost=tdmp.TaskCost(acceleration=1.0, task_goal=task_goal),
+    # The tip's miss at the end weighs 1000 per m^2: with 1, the acceleration term wins and
+    # the regressed goals miss the targets by 1-3 cm; with 1000, by under a millimetre.
+    cost=tdmp.TaskCost(acceleration=1.0, task_goal=task_goal, task_goal_weight=1000.0),
 )
 
 
