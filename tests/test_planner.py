@@ -261,3 +261,30 @@ def test_arm_planner_falls_back_on_lifted_guesses_and_the_clearance_continuation
     full = task.clearance + PLAN_MARGIN
     assert solves[len(labels) + 1] < full and solves[len(labels) + 2] == full  # continuation
     tdmp.Problem(tdmp.DMP(n_basis=5), task, tdmp.Demonstrations(q[None], path[None], times))
+
+
+@needs_robots
+def test_arm_waypoints_choose_the_side_on_which_the_arm_passes_a_post():
+    """The target straight behind panda_post's post, planned through waypoints of the tip
+    on the post's left and on its right: the hand passes the post on that side each time,
+    and the plan is accepted; waypoints that are not 3-D, or that no clear configuration
+    reaches, are refused in one line."""
+    scenario = tdmp.scenarios.load_scenario("panda_post")
+    task, post_x, arm = scenario["task"], scenario["POST_X"], scenario["ARM"]
+    # The scenario's sampling and margin: the clearance holds at the samples, and much
+    # coarser samples of a 2 s movement could step past the 12 cm post between two.
+    q, times = np.array([0.0]), scenario["TIMES"]
+    for side in (-1.0, 1.0):
+        demos = tdmp.plan_demonstrations(
+            task, [q], times, margin=0.01,
+            waypoints=lambda q, s=side: [(x, s * y, z) for x, y, z in scenario["WAYPOINTS"]])
+        tips = arm.forward(demos.trajectories[0])
+        assert np.sign(tips[np.argmax(tips[:, 0] >= post_x), 1]) == side
+        np.testing.assert_allclose(tips[-1], scenario["task_goal"](q), atol=1e-6)
+        assert task.min_clearance(demos.queries, demos.trajectories)[0] >= task.clearance
+    with pytest.raises(tdmp.TdmpError, match=r"^waypoints\[0\] at query \(0\): expected "
+                       r"shape \(3,\)"):
+        tdmp.plan_demonstrations(task, [q], times, waypoints=lambda q: [(0.4, 0.2)])
+    with pytest.raises(tdmp.TdmpError, match=r"^planner: no configuration with the tip at "
+                       r"waypoints\[0\] \(2, 0, 0\.5\) is clear"):
+        tdmp.plan_demonstrations(task, [q], times, waypoints=lambda q: [(2.0, 0.0, 0.5)])
