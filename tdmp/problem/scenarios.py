@@ -27,6 +27,8 @@ SCENARIOS = {
     "pillar_3d": "3-D point task past a pillar too tall to pass over: a singular query in space",
     "panda_table": "Franka Panda (tdmp[robots]): targets on a table past a sphere, whole arm",
     "panda_shelf": "Franka Panda (tdmp[robots]): reaching into a shelf of boxes, whole arm",
+    "panda_post": "Franka Panda (tdmp[robots]): targets behind a post, passed left or right "
+                  "(singular query 0), whole arm",
 }
 
 #: The folder of the tdmp package (this module is in its problem/ subpackage).
