@@ -30,10 +30,11 @@ obstacle: on neither side, linked to nothing.
 
 :func:`passing_graph` links every sample to its nearest neighbours in query space (and
 along the minimum spanning tree, so that clusters separated by a gap stay linked) and keeps
-the links whose blend stays clear: its connected components are the groups of samples one
-continuous model can serve. Model switching starts from them (``init="sides"``) and makes
-new models only of linked samples; the task-oriented fit refuses demonstrations that fall
-into more than one component.
+the links whose blend stays clear, then tests the nearest pair of samples of every two
+components the same way (a bridge) until no bridge holds: its connected components are the
+groups of samples one continuous model can serve. Model switching starts from them
+(``init="sides"``) and makes new models only of linked samples; the task-oriented fit
+refuses demonstrations that fall into more than one component.
 """
 
 from __future__ import annotations
@@ -196,20 +197,53 @@ def passing_graph(task, queries, trajectories, *, neighbours: int | None = None,
     links = clear[neighbour_links(z[clear], neighbours or 2 * k)]
     crossed = blend_crossings(task, queries[links[:, 0]], queries[links[:, 1]],
                               trajectories[links[:, 0]], trajectories[links[:, 1]])
-    kept = links[crossed < 0]
     adjacency = np.zeros((m, m), dtype=bool)
+    kept = links[crossed < 0]
     adjacency[kept[:, 0], kept[:, 1]] = True
     adjacency |= adjacency.T
-    labels = np.full(m, -1, dtype=int)
-    for i in clear:
+    labels = _components(adjacency, clear)
+    # Bridges: the nearest pair of samples of two components, tested like a link. Nearest
+    # neighbours and the spanning tree can leave two clusters of one side unlinked when the
+    # tree's edge between them runs to the other side (measured: a 2-D two-sided problem
+    # whose side fell into two components, and two models for it).
+    tried = {tuple(pair) for pair in links.tolist()}
+    while True:
+        bridges = []
+        for a in range(labels.max() + 1):
+            for b in range(a + 1, labels.max() + 1):
+                in_a, in_b = np.flatnonzero(labels == a), np.flatnonzero(labels == b)
+                gaps = np.linalg.norm(z[in_a][:, None] - z[in_b][None], axis=2)
+                i, j = np.unravel_index(np.argmin(gaps), gaps.shape)
+                pair = tuple(sorted((int(in_a[i]), int(in_b[j]))))
+                if pair not in tried:
+                    bridges.append(pair)
+        if not bridges:
+            break
+        bridges = np.array(bridges, dtype=int)
+        tried |= {tuple(pair) for pair in bridges.tolist()}
+        result = blend_crossings(task, queries[bridges[:, 0]], queries[bridges[:, 1]],
+                                 trajectories[bridges[:, 0]], trajectories[bridges[:, 1]])
+        links = np.concatenate([links, bridges])
+        crossed = np.concatenate([crossed, result])
+        joined = bridges[result < 0]
+        if joined.size == 0:
+            break
+        adjacency[joined[:, 0], joined[:, 1]] = adjacency[joined[:, 1], joined[:, 0]] = True
+        labels = _components(adjacency, clear)
+    return PassingGraph(links=links, crossed=crossed, through=through, adjacency=adjacency,
+                        labels=labels)
+
+
+def _components(adjacency: np.ndarray, members: np.ndarray) -> np.ndarray:
+    """Connected components of ``members`` (0..C-1 in order of first sample; -1 others)."""
+    labels = np.full(len(adjacency), -1, dtype=int)
+    for i in members:
         if labels[i] >= 0:
             continue
-        # flood fill: the components in order of their first sample
         component, stack = labels.max() + 1, [int(i)]
         labels[i] = component
         while stack:
             for j in np.flatnonzero(adjacency[stack.pop()] & (labels < 0)):
                 labels[j] = component
                 stack.append(int(j))
-    return PassingGraph(links=links, crossed=crossed, through=through, adjacency=adjacency,
-                        labels=labels)
+    return labels

@@ -405,20 +405,21 @@ class ModelSwitching(Generalizer):
         return em, history
 
     def _union_scores(self, group) -> np.ndarray:
-        """Eq. 22's score of each sample of ``group`` under the LWR of the group, as the
-        E-step scores a model without a feasible task model: leave-one-out (eq. 26) for a
-        sample inside the others' range, its own prediction on the edge, with the task cost
-        and clearance of that prediction (eq. 23, the obstacle terms as a penalty)."""
-        queries = self.problem_.demos.queries[group]
-        lwr = self._lwr(group)
-        predictions = lwr._predict_targets(queries)
-        interior = self._interior(self._normalise(queries))
-        predictions[interior] = lwr.leave_one_out()[interior]
-        every = self.problem_.demos.queries
-        violation = self._neighbourhood_violation(lwr, group, every)[group]
-        costs = self.sample_costs(self.refined_targets_[group], predictions, queries,
-                                  neighbourhood_violation=violation)
-        return likelihood(costs, self.sigma, self.likelihood)
+        """Eq. 22's score of each sample of ``group`` under one model of the group, scored as
+        the E-step would score it (for merging two models): the M-step's model of the group
+        over its member box (:meth:`_m_step`: the task model, or the LWR where no feasible
+        task model exists), its movements at the samples and between them and their
+        neighbours in the group. Scored with the LWR alone instead, two pieces of one side
+        stayed apart: the LWR's blend of two neighbours cut into the obstacle where the task
+        model keeps clear (measured: 0.06 for two corner samples of a regular grid)."""
+        group = np.asarray(group, dtype=int)
+        queries = self.problem_.demos.queries
+        z = self._normalise(queries)
+        generated, imitated, generator = self._m_step(group, self._member_box(group), queries,
+                                                      self._interior(z[group]))
+        costs = self.sample_costs(self.refined_targets_, imitated, queries, generated,
+                                  self._neighbourhood_violation(generator, group, queries))
+        return likelihood(costs[group], self.sigma, self.likelihood)
 
     def _history(self, em: EMResult, stats: list[dict]) -> list[dict]:
         """The M-/E-step statistics of each round of one EM run (``stats``: its E-steps)
