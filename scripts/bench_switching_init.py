@@ -111,6 +111,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=5000)
     parser.add_argument("--grid", type=int, default=401)
     parser.add_argument("--families", default="two,one")
+    parser.add_argument("--inits", default=",".join(INITS),
+                        help="the initialisations to run (default both)")
     parser.add_argument("--out", type=Path, default=Path("bench-switching-init.jsonl"))
     parser.add_argument("--param", action="append", default=[], metavar="NAME=JSON",
                         help="another ModelSwitching setting, e.g. likelihood='\"squared\"'")
@@ -125,7 +127,7 @@ def main() -> None:
     for family in args.families.split(","):
         for i, item in enumerate(problem_family(2 * args.n, random_state=args.seed,
                                                 sides=family)):
-            for init in INITS:
+            for init in args.inits.split(","):
                 if (item.name, init) in done:
                     continue
                 record = run_one(item, init, args.grid, params)

@@ -243,7 +243,8 @@ def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min:
            num_min: int, max_rounds: int = 10, adjacency=None,
            self_scores: Callable[[np.ndarray], np.ndarray] | None = None,
            distances=None,
-           merge_scores: Callable[[np.ndarray], np.ndarray] | None = None) -> EMResult:
+           merge_scores: Callable[[np.ndarray], np.ndarray] | None = None,
+           unsorted_models: bool = True) -> EMResult:
     """Algorithm 1's model-switching loop; see the module docstring.
 
     Parameters
@@ -275,6 +276,10 @@ def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min:
         merge (:func:`_merge_models`): starting from one model, EM peels the samples it
         serves badly into new models a few at a time, and without merging two models of
         one side would stay two.
+    unsorted_models : bool
+        Whether the groups of ``initial_labels``' D (-1) of at least ``num_min`` samples start
+        as models (the caller's groups); otherwise they start unsorted and face the tests of
+        any new model.
     """
     p_min = check_fraction(p_min, "p_min")
     num_min = check_positive(num_min, "num_min", integer=True)
@@ -296,7 +301,7 @@ def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min:
     rounds, stop = [], f"max_rounds ({max_rounds}) reached"
     probabilities = np.zeros((m, 0))
     for group in _groups(np.flatnonzero(labels < 0), adjacency):
-        if group.size >= num_min:         # an initial D group large enough is a model
+        if group.size >= num_min and unsorted_models:  # an initial D group large enough
             labels[group] = labels.max() + 1
     # The initial models count as created: one dissolved and rebuilt from the same samples
     # is the create/remove cycle too.

@@ -390,13 +390,14 @@ class ModelSwitching(Generalizer):
         # A second run from the first's result gives the samples the create/remove guard
         # dropped for good while the models were still being found (peeling one model apart
         # makes and unmakes small ones) one more chance against the final models.
-        for _ in range(2):
+        for attempt in range(2):
             first = len(self._em_stats)
+            # the second run's unsorted samples are the dropped ones: not a model by default
             em = run_em(labels, lambda current: self._e_step(current, queries),
                         p_min=self.p_min, num_min=self.num_min,
                         max_rounds=self.max_em_rounds, adjacency=self.adjacency_,
                         self_scores=self._self_scores, distances=distances,
-                        merge_scores=self._union_scores)
+                        merge_scores=self._union_scores, unsorted_models=attempt == 0)
             history += self._history(em, self._em_stats[first:])
             dropped = any(info.get("dropped") for info in em.rounds)
             if not (dropped and em.stop_reason.startswith("converged")):
