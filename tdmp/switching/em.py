@@ -239,6 +239,31 @@ def _merge_models(new, adjacency, merge_scores, merged: set, info: dict, *,
         info["merged"] = info.get("merged", 0) + 1
 
 
+def _checked_graph(adjacency, distances, m: int):
+    """``adjacency`` (bool) and ``distances`` (float) as arrays of shape (m, m), or None."""
+    if adjacency is not None:
+        adjacency = np.asarray(adjacency, dtype=bool)
+        if adjacency.shape != (m, m):
+            raise TdmpError(f"model switching: adjacency has shape {adjacency.shape}, "
+                            f"expected {(m, m)}")
+    if distances is not None:
+        distances = np.asarray(distances, dtype=float)
+        if adjacency is None or distances.shape != (m, m):
+            raise TdmpError(f"model switching: distances need an adjacency and shape "
+                            f"{(m, m)}, got {distances.shape}")
+    return adjacency, distances
+
+
+def _dissolve_shrunk(new, k: int, num_min: int, info: dict) -> None:
+    """Grown models took samples from the others: one of the round's first ``k`` models left
+    below ``num_min`` is dissolved (in place in ``new``)."""
+    sizes = np.bincount(new[new >= 0], minlength=k)
+    shrunk = np.flatnonzero((sizes[:k] > 0) & (sizes[:k] < num_min))
+    if shrunk.size:
+        new[np.isin(new, shrunk)] = -1
+        info["dissolved"] += int(shrunk.size)
+
+
 def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min: float,
            num_min: int, max_rounds: int = 10, adjacency=None,
            self_scores: Callable[[np.ndarray], np.ndarray] | None = None,
@@ -286,16 +311,7 @@ def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min:
     max_rounds = check_positive(max_rounds, "max_rounds", integer=True)
     labels = _compact(np.asarray(initial_labels, dtype=int).copy())
     m = labels.size
-    if adjacency is not None:
-        adjacency = np.asarray(adjacency, dtype=bool)
-        if adjacency.shape != (m, m):
-            raise TdmpError(f"model switching: adjacency has shape {adjacency.shape}, "
-                            f"expected {(m, m)}")
-    if distances is not None:
-        distances = np.asarray(distances, dtype=float)
-        if adjacency is None or distances.shape != (m, m):
-            raise TdmpError(f"model switching: distances need an adjacency and shape "
-                            f"{(m, m)}, got {distances.shape}")
+    adjacency, distances = _checked_graph(adjacency, distances, m)
     outlier = np.zeros(m, dtype=bool)     # dropped for good by the cycle guard
     merged: set = set()                   # unions merged once (never merged again)
     rounds, stop = [], f"max_rounds ({max_rounds}) reached"
@@ -323,12 +339,7 @@ def run_em(initial_labels, e_step: Callable[[np.ndarray], np.ndarray], *, p_min:
                        distances=distances)
         if merge_scores is not None and adjacency is not None:
             _merge_models(new, adjacency, merge_scores, merged, info, p_min=p_min)
-        # Grown models took samples from the others: one left below num_min is dissolved.
-        sizes = np.bincount(new[new >= 0], minlength=k)
-        shrunk = np.flatnonzero((sizes[:k] > 0) & (sizes[:k] < num_min))
-        if shrunk.size:
-            new[np.isin(new, shrunk)] = -1
-            info["dissolved"] += int(shrunk.size)
+        _dissolve_shrunk(new, k, num_min, info)
         kept = set(new[new >= 0].tolist())
         info["removed"] = sum(1 for g in range(k) if g not in kept)
         new = _compact(new)
