@@ -21,8 +21,14 @@ alternates
   Without this test an outlier and its good neighbour, both badly explained while the
   outlier drags the model, became a model together, and eq. 24's prior then gave that model
   the neighbourhood. (The initial unsorted groups become models without the test: they are
-  the caller's.)
-  Samples of D left over count as outliers.
+  the caller's, unless ``unsorted_models=False``.) Given ``distances`` too, a connected
+  group of D smaller than ``num_min`` first takes its nearest linked samples from the
+  models until it has ``num_min`` (:func:`_grown`): from one model holding both sides of a
+  singular point, the samples next to it leave one per side, and alone they would never be a
+  model. Samples of D left over count as outliers;
+* **merging** (given ``merge_scores``, not in the paper): linked models whose union scores
+  every one of its samples at least ``p_min`` become one (:func:`_merge_models`), so that
+  the pieces one side was peeled into join again.
 
 It stops when the labels no longer change, or after ``max_rounds`` rounds. The paper warns that
 a model can be created from D and removed again forever (when D holds outliers that no model
@@ -39,6 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..util.choices import rounded
 from ..util.validation import TdmpError, check_fraction, check_positive
 
 __all__ = ["LIKELIHOODS", "EMResult", "likelihood", "local_support_prior", "run_em"]
@@ -230,7 +237,7 @@ def _merge_models(new, adjacency, merge_scores, merged: set, info: dict, *,
                 candidates.append((-worst, a, b, key))
     used = set()
     # best union first; ties by the models' order, on any CPU
-    for _, a, b, key in sorted(candidates, key=lambda c: (round(c[0], 9), c[1], c[2])):
+    for _, a, b, key in sorted(candidates, key=lambda c: (rounded(c[0]), c[1], c[2])):
         if a in used or b in used:
             continue
         used |= {a, b}
