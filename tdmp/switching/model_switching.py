@@ -138,7 +138,8 @@ class ModelSwitching(Generalizer):
         Minimum size of a model (at least 2: a model regresses from two samples); smaller
         unsorted sets are outliers, and a model that shrinks below it is removed.
     max_em_rounds : int
-        Rounds per EM run (EM runs again after each merge of two models).
+        Rounds per EM run (a second run follows when the create/remove guard dropped
+        samples while the models were found).
     init : {"sides", "single"}
         EM's first models. ``"single"``: one model holding every sample, as Algorithm 1
         starts (eta(i, m0) = 1); EM discovers the others. ``"sides"``: one model per
