@@ -15,6 +15,9 @@ def test_demo_writes_figure_and_reports(tmp_path, capsys):
     assert int(rows["kr"][0]) > 0 and int(rows["lwr"][0]) > 0      # they collide near q = 0
     assert rows["switching"][:2] == ["0", "0"]                      # switching does not
     assert float(rows["switching"][2]) >= 0.1
+    # the task fit's failure is reported with its own message (issue 31)
+    assert rows["task"][:2] == ["fit", "failed"]
+    assert "pass obstacle 0 different ways" in text and "use --method switching" in text
 
 
 def test_cli_error_is_one_line(tmp_path, capsys):

@@ -211,3 +211,21 @@ def test_shipped_scenarios_load_imitate_and_are_clear(name):
         assert np.sum(clearance < 0) == 7  # straight lines through the circle, by design
     else:
         assert np.all(clearance >= task.clearance)
+
+
+def test_missing_demonstrations_say_how_to_make_them(tmp_path):
+    """Issue 31: a problem file whose npz is missing says to run the file where it writes
+    its demonstrations when run as a script (the shipped convention), and what to do
+    otherwise."""
+    copy = tmp_path / "my_pillar.py"
+    copy.write_text(scenario_path("pillar_3d").read_text())
+    with pytest.raises(tdmp.TdmpError) as caught:
+        tdmp.load_problem(copy)
+    message = str(caught.value)
+    assert message.endswith(f"my_pillar.npz: no such file; run `python {copy}` first, which "
+                            f"writes its demonstrations")
+    plain = tmp_path / "plain.py"
+    plain.write_text(f"import numpy as np\ndata = np.load({str(tmp_path / 'none.npz')!r})\n")
+    with pytest.raises(tdmp.TdmpError, match=r"FileNotFoundError.*none\.npz.*; record or plan "
+                                             r"the demonstrations first"):
+        tdmp.load_problem(plain)

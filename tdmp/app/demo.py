@@ -60,8 +60,9 @@ def run_demo(out: Path) -> dict:
         except TdmpError as exc:
             seconds = time.perf_counter() - started
             results[name] = {"error": str(exc), "fit_seconds": seconds}
-            print(f"{name:<10} {'fit failed (no single smooth model exists here)':>49} "
-                  f"{seconds:7.2f}")
+            # The fit's own reason, not a guess at it: the task fit names the two
+            # demonstrations that pass the obstacle different ways.
+            print(f"{name:<10} {'fit failed':>49} {seconds:7.2f}\n{'':<10} {exc}")
             continue
         seconds = time.perf_counter() - started
         generated = model.generate(grid)

@@ -490,6 +490,19 @@ def load_problem(path) -> Problem:
     return load_problem_file(path)["problem"]
 
 
+def _missing_data_hint(path: Path) -> str:
+    """How to make a problem file's missing demonstrations: by running the file, where it
+    writes them when run as a script (the shipped problems' convention), else by hand."""
+    try:
+        runs_as_script = "__main__" in path.read_text(errors="replace")
+    except OSError:
+        runs_as_script = False
+    if runs_as_script:
+        return f"; run `python {path}` first, which writes its demonstrations"
+    return ("; record or plan the demonstrations first (tdmp.plan_demonstrations, then "
+            "Demonstrations.save)")
+
+
 def load_problem_file(path) -> dict:
     """Execute a problem file once and return its module namespace.
 
@@ -509,14 +522,18 @@ def load_problem_file(path) -> dict:
         with warnings.catch_warnings():   # nor its warning filters
             namespace = runpy.run_path(str(path), run_name="tdmp_problem")
     except TdmpError as exc:
-        raise TdmpError(f"{path}: {exc}") from None
+        missing = str(exc).endswith(".npz: no such file")
+        raise TdmpError(f"{path}: {exc}{_missing_data_hint(path) if missing else ''}") from None
     except (KeyboardInterrupt, MemoryError):
         raise
     except SystemExit as exc:
         raise TdmpError(f"{path}: the problem file called sys.exit({exc.code!r}) instead of "
                         f"defining `problem`") from None
     except BaseException as exc:  # a user's file can raise anything; report it on one line
-        raise TdmpError(f"{path}: the problem file raised {exception_line(exc)}") from None
+        missing = (isinstance(exc, FileNotFoundError)
+                   and str(getattr(exc, "filename", "") or "").endswith(".npz"))
+        raise TdmpError(f"{path}: the problem file raised {exception_line(exc)}"
+                        f"{_missing_data_hint(path) if missing else ''}") from None
     finally:
         np.seterr(**numpy_errors)
     if "problem" not in namespace:
