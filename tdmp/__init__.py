@@ -41,7 +41,7 @@ _MODULE_EXPORTS = {
     "switching.model_switching": ["ModelSwitching"],
     "models": ["load_model", "make_estimator"],
     "util.io": ["read_queries"],
-    "util.validation": ["TdmpError"],
+    "util.validation": ["ExtrapolationWarning", "TdmpError"],
 }
 #: Public name -> the module that defines it.
 _EXPORTS = {name: module for module, names in _MODULE_EXPORTS.items() for name in names}

@@ -182,3 +182,28 @@ def test_a_problem_files_warning_filters_do_not_leak(tmp_path):
     with pytest.raises(tdmp.TdmpError, match="expected tdmp.Problem"):
         tdmp.load_problem_file(path)
     assert list(warnings.filters) == before
+
+
+def test_generate_warns_outside_query_bounds_and_strict_refuses():
+    """Issue 31: Python's generate says what the command line says about extrapolation."""
+    import warnings
+
+    from tdmp.scenarios import load_scenario
+
+    problem = load_scenario("pillar_3d")["problem"]
+    model = tdmp.RBFRegression().fit(problem)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")          # inside the bounds: no warning at all
+        model.generate([[0.5], [-2.5], [2.5]])
+    with pytest.warns(tdmp.ExtrapolationWarning,
+                      match=r"1 of 2 queries lie outside query_bounds \(first: query 2, "
+                            r"\(5\.0\)\); generating them anyway"):
+        generated = model.generate([[0.5], [5.0]])
+    assert generated.trajectories.shape[0] == 2
+    assert issubclass(tdmp.ExtrapolationWarning, UserWarning)
+    with pytest.raises(tdmp.TdmpError, match=r"generate: 1 of 2 queries .*refused with "
+                                             r"strict=True"):
+        model.generate([[0.5], [5.0]], strict=True)
+    model.generate([[0.5]], strict=True)
+    with pytest.raises(tdmp.TdmpError, match="generate strict"):
+        model.generate([[0.5]], strict="yes")

@@ -42,7 +42,8 @@ def test_far_queries_do_not_overflow_the_rbf_softmax():
 @pytest.mark.parametrize("method", ["kr", "lwr"])
 def test_predictions_far_outside_the_domain_are_finite(method):
     model = tdmp.make_estimator(method).fit(line_problem(np.linspace(0, 3, 6)))
-    generated = model.generate([[1e8], [-1e8]])
+    with pytest.warns(tdmp.ExtrapolationWarning, match="2 of 2 queries lie outside"):
+        generated = model.generate([[1e8], [-1e8]])
     assert np.all(np.isfinite(generated.weights))
 
 

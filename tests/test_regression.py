@@ -234,12 +234,14 @@ def test_model_file_round_trip(tmp_path, make):
     model = make().fit(problem)
     path = model.save(tmp_path / "model.npz")
     loaded = load_model(path)
-    queries = np.linspace(-0.5, 3.5, 9)[:, None]
+    queries = np.linspace(-0.5, 3.5, 9)[:, None]       # two of them beyond the bounds
     np.testing.assert_allclose(loaded.predict_weights(queries), model.predict_weights(queries))
     with pytest.raises(tdmp.TdmpError, match="pass the problem"):
         loaded.generate(queries)
-    a = loaded.generate(queries, problem=problem)
-    np.testing.assert_allclose(a.trajectories, model.generate(queries).trajectories)
+    with pytest.warns(tdmp.ExtrapolationWarning):
+        a = loaded.generate(queries, problem=problem)
+        b = model.generate(queries)
+    np.testing.assert_allclose(a.trajectories, b.trajectories)
     other = tdmp.Problem(tdmp.DMP(n_basis=10), problem.task, problem.demos)
     with pytest.raises(tdmp.TdmpError, match="was fitted on another problem: it has DMP"):
         loaded.generate(queries, problem=other)

@@ -16,7 +16,13 @@ import warnings
 from contextlib import contextmanager
 from pathlib import Path
 
-from ..util.validation import TdmpError, exception_line, format_point
+from ..util.validation import (
+    ExtrapolationWarning,
+    TdmpError,
+    exception_line,
+    format_point,
+    outside_bounds,
+)
 
 __all__ = ["main"]
 
@@ -134,17 +140,14 @@ def _generate(args) -> None:
     model = load_model(args.model)
     model.check_compatible(problem, where=str(args.model))
     queries = read_queries(args.queries, query_dim=problem.task.query_dim)
-    bounds = problem.task.query_bounds
-    outside = np.any((queries < bounds[:, 0]) | (queries > bounds[:, 1]), axis=1)
-    if np.any(outside):
-        first = int(np.argmax(outside))
-        exact = ", ".join(repr(float(v)) for v in queries[first])
-        message = (f"{int(outside.sum())} of {len(queries)} queries lie outside query_bounds "
-                   f"(first: query {first + 1}, ({exact}))")
+    _, message = outside_bounds(queries, problem.task.query_bounds)
+    if message:
         if args.strict:
             raise TdmpError(f"{args.queries}: {message}; refused under --strict")
         _warn(f"{message}; generating them anyway (extrapolation)")
-    generated = model.generate(queries, problem=problem)
+    with warnings.catch_warnings():   # said above, in the command line's words
+        warnings.simplefilter("ignore", ExtrapolationWarning)
+        generated = model.generate(queries, problem=problem)
     generated.save(args.out)
     collisions = int(np.sum(generated.min_clearance < 0))
     close = int(np.sum(generated.min_clearance < problem.task.clearance))

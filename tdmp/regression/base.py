@@ -17,7 +17,9 @@ generaliser, as :func:`tdmp.models.make_estimator` does).
 from __future__ import annotations
 
 import json
+import warnings
 from abc import ABC, abstractmethod
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
@@ -28,12 +30,28 @@ from threadpoolctl import threadpool_limits
 from ..problem.definition import Problem
 from ..util.io import to_json, write_npz
 from ..util.params import Parameterised
-from ..util.validation import TdmpError, as_float_array, check_memory
+from ..util.validation import (
+    ExtrapolationWarning,
+    TdmpError,
+    as_float_array,
+    check_flag,
+    check_memory,
+    outside_bounds,
+)
 
 __all__ = ["MODEL_FORMAT", "MODEL_VERSION", "Generalizer", "Generated", "Prediction"]
 
 MODEL_FORMAT = "tdmp-model"
 MODEL_VERSION = 1
+
+
+@contextmanager
+def extrapolation_expected():
+    """Silence :class:`tdmp.ExtrapolationWarning` inside: for callers that generate outside
+    ``query_bounds`` on purpose (the paper's test queries beyond the training range)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ExtrapolationWarning)
+        yield
 
 
 class Prediction(NamedTuple):
@@ -185,7 +203,8 @@ class Generalizer(Parameterised, ABC):
         """Which local model answers each query (always 0 for a single model)."""
         return np.zeros(len(self._queries(queries)), dtype=int)
 
-    def generate(self, queries, problem: Problem | None = None) -> Generated:
+    def generate(self, queries, problem: Problem | None = None, *,
+                 strict: bool = False) -> Generated:
         """Roll out the movements for ``queries``.
 
         Parameters
@@ -194,11 +213,22 @@ class Generalizer(Parameterised, ABC):
         problem : Problem, optional
             Supplies starts, goals, obstacles and the task-space map; default the problem
             the model was fitted on (required after loading a model file).
+        strict : bool
+            Refuse queries outside the task's ``query_bounds`` (TdmpError). Otherwise they
+            are generated with a :class:`tdmp.ExtrapolationWarning`: the model extrapolates
+            there, and no fit checked its clearance.
         """
+        strict = check_flag(strict, "generate strict")
         queries = self._queries(queries)
         if len(queries) == 0:
             raise TdmpError("generate: no queries given")
         problem = self._problem_for(problem)
+        _, outside = outside_bounds(queries, problem.task.query_bounds)
+        if outside and strict:
+            raise TdmpError(f"generate: {outside}; refused with strict=True")
+        if outside:
+            warnings.warn(f"{outside}; generating them anyway (extrapolation)",
+                          ExtrapolationWarning, stacklevel=2)
         # Trajectories, task-space paths and the rollout's temporaries: about six arrays of
         # (n, T, d) floats.
         check_memory(6.0 * 8 * len(queries) * self.times_.size * max(self.dim_, 2),

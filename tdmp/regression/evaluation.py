@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..problem.definition import Problem
-from .base import Generalizer
+from .base import Generalizer, extrapolation_expected
 
 __all__ = ["dtw_distances", "leave_one_out_rollouts", "max_deviation", "regression_metrics"]
 
@@ -73,7 +73,8 @@ def regression_metrics(model: Generalizer, problem: Problem, test_queries=None,
         "loo_dtw": float(np.mean(dtw_distances(loo_paths, demo_paths))),
     }
     if test_queries is not None:
-        generated = model.generate(test_queries, problem=problem)
+        with extrapolation_expected():     # test queries may lie beyond the bounds
+            generated = model.generate(test_queries, problem=problem)
         metrics["test_min_clearance"] = float(np.min(generated.min_clearance))
         metrics["test_collisions"] = int(np.sum(generated.min_clearance < 0))
         if test_truth is not None:

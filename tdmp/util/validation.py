@@ -8,9 +8,29 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["MAX_MAGNITUDE", "TdmpError", "as_float_array", "as_path", "as_times",
-           "call_user_function", "check_flag", "check_magnitude", "check_memory",
-           "check_positive", "check_seed", "check_steps", "exception_line", "format_point"]
+__all__ = ["MAX_MAGNITUDE", "ExtrapolationWarning", "TdmpError", "as_float_array", "as_path",
+           "as_times", "call_user_function", "check_flag", "check_magnitude", "check_memory",
+           "check_positive", "check_seed", "check_steps", "exception_line", "format_point",
+           "outside_bounds"]
+
+
+class ExtrapolationWarning(UserWarning):
+    """Queries outside the task's ``query_bounds``: the model extrapolates there, and the
+    task-oriented fits' clearance checks covered only the bounds. ``generate(...,
+    strict=True)`` (``tdmp generate --strict``) refuses them instead."""
+
+
+def outside_bounds(queries: np.ndarray, bounds) -> tuple[np.ndarray, str]:
+    """Which ``queries`` (n, k) lie outside ``bounds`` (k, 2), and a one-line account of
+    them ("" if none): the same words for the command line and the Python API."""
+    bounds = np.asarray(bounds, dtype=float)
+    outside = np.any((queries < bounds[:, 0]) | (queries > bounds[:, 1]), axis=1)
+    if not np.any(outside):
+        return outside, ""
+    first = int(np.argmax(outside))
+    exact = ", ".join(repr(float(v)) for v in queries[first])
+    return outside, (f"{int(outside.sum())} of {len(queries)} queries lie outside "
+                     f"query_bounds (first: query {first + 1}, ({exact}))")
 
 
 class TdmpError(ValueError):

@@ -25,6 +25,7 @@ import numpy as np
 import tdmp
 from tdmp.app.plotting import draw_obstacles, draw_obstacles_3d, draw_paths, save_figure
 from tdmp.app.reporting import report_scenarios
+from tdmp.regression.base import extrapolation_expected
 from tdmp.regression.evaluation import max_deviation
 from tdmp.util.grid import query_grid
 
@@ -108,7 +109,8 @@ def evaluate(name: str, methods=tuple(METHODS)):
             continue
         seconds = time.perf_counter() - started
         on_grid = model.generate(grid)
-        at_tests = model.generate(tests)
+        with extrapolation_expected():     # the paper's tests extrapolate on purpose
+            at_tests = model.generate(tests)
         at_demos = model.generate(problem.demos.queries)
         finite = np.isfinite(on_grid.min_clearance)
         shape = shape_error(name, module, tests, at_tests.task_trajectories)
@@ -184,7 +186,8 @@ def figure(name, problem, tests, models, out: Path, filename: str | None = None,
         if not np.all(clean):
             draw_paths(ax, demos[~clean], color="tab:red", linewidth=1.5,
                        label="outlier demonstration", endpoints=False)
-        generated = models[method].generate(shown)
+        with extrapolation_expected():
+            generated = models[method].generate(shown)
         if method == "switching" and len(models[method].models_) > 1:
             index = generated.model_index
             for m in np.unique(index):

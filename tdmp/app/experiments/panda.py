@@ -24,6 +24,7 @@ import numpy as np
 import tdmp
 from tdmp.app.plotting import save_figure
 from tdmp.app.reporting import report_scenarios
+from tdmp.regression.base import extrapolation_expected
 from tdmp.robots.mesh_check import MeshClearance
 from tdmp.util.grid import query_grid
 
@@ -82,7 +83,8 @@ def figure(name, problem, models, out: Path) -> Path:
                 r, c = obstacle.radius, obstacle.center
                 ax.plot_surface(c[0] + r * np.cos(u) * np.sin(v), c[1] + r * np.sin(u) * np.sin(v),
                                 c[2] + r * np.cos(v), color="0.6", alpha=0.5, linewidth=0)
-        generated = models[method].generate(shown)
+        with extrapolation_expected():
+            generated = models[method].generate(shown)
         label, color = METHODS[method]
         close = generated.min_clearance < task.clearance
         for k, path in enumerate(generated.task_trajectories):

@@ -20,6 +20,7 @@ import numpy as np
 import tdmp
 from tdmp.app.plotting import draw_obstacles, draw_paths, save_figure
 from tdmp.app.reporting import report_scenarios
+from tdmp.regression.base import extrapolation_expected
 from tdmp.regression.evaluation import leave_one_out_rollouts, regression_metrics
 
 SCENARIOS = {"boundary": "Fig. 2", "irregular": "Fig. 3"}
@@ -63,8 +64,10 @@ def figure(name, problem, test_queries, truth, models, out: Path) -> Path:
         model = models[method]
         draw_paths(axes[0], leave_one_out_rollouts(model, problem), color=color, label=label,
                    linestyle=":", linewidth=1.8, endpoints=False)
-        draw_paths(axes[1], model.generate(test_queries).task_trajectories, color=color,
-                   label=label, linestyle=":", linewidth=1.8, endpoints=False)
+        with extrapolation_expected():     # Fig. 2's tests lie near and beyond the bounds
+            tested = model.generate(test_queries).task_trajectories
+        draw_paths(axes[1], tested, color=color, label=label, linestyle=":", linewidth=1.8,
+                   endpoints=False)
     for ax in axes:
         ax.legend(loc="lower right", fontsize=8)
     return save_figure(fig, out / f"regression_{name}.png")
