@@ -236,14 +236,11 @@ def passing_graph(task, queries, trajectories, *, neighbours: int | None = None,
 
 def _components(adjacency: np.ndarray, members: np.ndarray) -> np.ndarray:
     """Connected components of ``members`` (0..C-1 in order of first sample; -1 others)."""
+    from scipy.sparse.csgraph import connected_components
+
     labels = np.full(len(adjacency), -1, dtype=int)
-    for i in members:
-        if labels[i] >= 0:
-            continue
-        component, stack = labels.max() + 1, [int(i)]
-        labels[i] = component
-        while stack:
-            for j in np.flatnonzero(adjacency[stack.pop()] & (labels < 0)):
-                labels[j] = component
-                stack.append(int(j))
+    if members.size:
+        # scipy numbers the components in the order of their first node
+        _, labels[members] = connected_components(adjacency[np.ix_(members, members)],
+                                                  directed=False)
     return labels
