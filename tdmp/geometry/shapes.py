@@ -27,6 +27,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..util.validation import TdmpError, as_float_array, check_magnitude, check_positive
+from .quaternion import _matrix
 
 __all__ = ["Box", "Capsule", "Circle", "Ellipse", "Obstacle", "Sphere", "check_obstacles",
            "min_signed_distance", "min_signed_distance_each"]
@@ -191,10 +192,7 @@ def _rotation_matrix(rotation, angle, dim: int, name: str):
         if abs(norm - 1.0) > ROTATION_TOLERANCE:
             raise TdmpError(f"{name} rotation: a quaternion (w, x, y, z) must have unit norm, "
                             f"got norm {norm:.6g}")
-        w, x, y, z = value / norm
-        value = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                          [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                          [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+        value = _matrix(value / norm)
     if value.shape != (dim, dim):
         wanted = "a 3x3 matrix or a quaternion (w, x, y, z)" if dim == 3 else "a 2x2 matrix"
         raise TdmpError(f"{name} rotation: expected {wanted}, got shape {value.shape}")

@@ -6,8 +6,7 @@ angles, sign continuity); ``cartesian_dmp`` holds :class:`QuaternionDMP` (orient
 :class:`CartesianDMP` (position through :class:`tdmp.DMP` plus orientation, on one phase).
 """
 
-from .cartesian_dmp import CartesianDMP, QuaternionDMP
-from .quaternion import (
+from ..geometry.quaternion import (
                          as_quaternions,
                          from_rotation_matrix,
                          from_rotation_vector,
@@ -21,6 +20,7 @@ from .quaternion import (
                          rotation_vector,
                          sign_continuous,
 )
+from .cartesian_dmp import CartesianDMP, QuaternionDMP
 
 __all__ = ["CartesianDMP", "QuaternionDMP", "as_quaternions", "from_rotation_matrix",
            "from_rotation_vector", "normalise", "orientation_angle", "quaternion_conjugate",

@@ -10,7 +10,7 @@ alpha_z beta_z, damping D = alpha_z of the paper):
     tau * dx/dt     = -alpha x,
 
 so eta = tau omega, omega the angular velocity in the fixed frame. 2 log(g * conj(q)) is the
-rotation vector taking q to g the short way (:func:`tdmp.pose.quaternion.rotation_vector`).
+rotation vector taking q to g the short way (:func:`tdmp.geometry.quaternion.rotation_vector`).
 The forcing term is the position DMP's, on the same phase x and basis:
 
     f(x) = s * x * sum_i phi_i(x) w_i / sum_i phi_i(x),
@@ -36,9 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..dmp import DMP
-from ..util.params import Parameterised
-from ..util.validation import TdmpError, as_float_array, as_times, check_flag, check_positive
-from .quaternion import (
+from ..geometry.quaternion import (
     _check_last_axis,
     _check_nonzero,
     _exp,
@@ -47,6 +45,8 @@ from .quaternion import (
     _sign_continuous,
     as_quaternions,
 )
+from ..util.params import Parameterised
+from ..util.validation import TdmpError, as_float_array, as_times, check_flag, check_positive
 
 __all__ = ["CartesianDMP", "QuaternionDMP"]
 
