@@ -20,6 +20,10 @@ separate one, tdmp from the source tree::
     python3 -m venv /tmp/mpvenv && /tmp/mpvenv/bin/pip install movement_primitives \\
         pytransform3d numpy scipy
     PYTHONPATH=. /tmp/mpvenv/bin/python scripts/bench_pose.py [--demos 5] [--n-basis 25]
+    PYTHONPATH=. /tmp/mpvenv/bin/python scripts/bench_pose.py --scenario pose_pour
+
+``--scenario NAME`` takes the demonstrations of a shipped pose scenario (its poses, sample
+times and the DMP's n_basis) instead of drawing them.
 
 Without movement_primitives it says so and reports tdmp's rows alone.
 """
@@ -120,9 +124,20 @@ def main() -> None:
     parser.add_argument("--n-basis", type=int, default=25)
     parser.add_argument("--samples", type=int, default=201)
     parser.add_argument("--duration", type=float, default=2.0)
+    parser.add_argument("--scenario", help="a shipped pose scenario's demonstrations instead")
     args = parser.parse_args()
-    times = np.linspace(0.0, args.duration, args.samples)
-    demos = recorded_poses(times, args.demos)
+    if args.scenario:
+        import tdmp
+
+        problem = tdmp.scenarios.load_scenario(args.scenario)["problem"]
+        if not problem.is_pose:
+            parser.error(f"--scenario {args.scenario}: not a pose task")
+        times, demos = problem.times, problem.demos.trajectories
+        args.demos, args.samples = len(demos), times.size
+        args.duration, args.n_basis = float(times[-1] - times[0]), problem.dmp.n_basis
+    else:
+        times = np.linspace(0.0, args.duration, args.samples)
+        demos = recorded_poses(times, args.demos)
     rows = tdmp_rows(times, demos, args.n_basis)
     try:
         import movement_primitives

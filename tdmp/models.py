@@ -14,6 +14,7 @@ import numpy as np
 from .dmp import DMP
 from .regression.base import MODEL_FORMAT, MODEL_VERSION, Generalizer
 from .regression.kernel import KernelRegression
+from .regression.orientation import OrientationRegression
 from .regression.rbf import RBFRegression
 from .switching.model_switching import ModelSwitching
 from .task.regression import TaskOrientedRegression
@@ -70,6 +71,8 @@ def load_model(path) -> Generalizer:
                                 f"deep to read)") from None
             arrays = {key[len("fitted_"):]: data[key] for key in data.files
                       if key.startswith("fitted_")}
+            orientation_arrays = {key[len("orientation_"):]: data[key] for key in data.files
+                                  if key.startswith("orientation_")}
             times = data["times"] if "times" in data.files else None
     except TdmpError:
         raise
@@ -111,6 +114,11 @@ def load_model(path) -> Generalizer:
             raise TdmpError(f"'fitted' is a {type(info).__name__}, expected an object")
         model._restore(arrays, info)
         model._check_restored()
+        model.orientation_ = None
+        if "orientation" in meta:
+            model.orientation_ = OrientationRegression.restore(
+                meta["orientation"], orientation_arrays, model,
+                {kind.method: kind for kind in (KernelRegression, RBFRegression)})
     except TdmpError as exc:
         raise TdmpError(f"{path}: corrupt model file ({exc})") from None
     except (KeyboardInterrupt, MemoryError):

@@ -52,6 +52,11 @@ __all__ = ["CartesianDMP", "QuaternionDMP"]
 
 #: Rollouts evaluated at once by the finite-difference Jacobian of the path refinement.
 _JACOBIAN_BATCH = 4096
+#: Corrections of :meth:`QuaternionDMP.arrive`'s fast stage before the exact steps take over.
+FAST_ARRIVAL_STEPS = 10
+#: What :meth:`QuaternionDMP.arrive` leaves of the end's orientation error (rad) and angular
+#: velocity (rad/s).
+ARRIVAL_TOLERANCE = 1e-12
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -328,13 +333,18 @@ class QuaternionDMP(Parameterised):
     def arrive(self, weights, start, goal, times, *, iterations: int = 2) -> np.ndarray:
         """Weights whose orientation ends at ``goal`` and at rest (eta_T = 0).
 
-        The counterpart of :meth:`tdmp.DMP.arrive`: the least change of the path (in the
-        metric sum_t |2 log(q_t * conj(q'_t))|^2, linearised, with the imitation's ridge)
-        that makes 2 log(g * conj(q_T)) = 0 and eta_T = 0. The end is nearly linear in the
-        weights; each of ``iterations`` steps linearises it again (by forward differences,
-        all perturbed rollouts in one batch), and two leave errors of rounding size. With
-        ``goal_scaling`` and g = q0 about an axis, that axis' forcing is zero and the
-        correction the least-squares compromise.
+        The counterpart of :meth:`tdmp.DMP.arrive`. Near its end the quaternion DMP is the
+        linear DMP of the rotation vector to the goal, e = 2 log(g * conj(q)) (its rate is
+        minus the angular velocity up to terms of order |e|): so the position DMP's arrival
+        correction (the least change of the path that moves the end by a unit, per axis),
+        applied to what the rollout's end misses (e_T and eta_T / tau), nearly zeroes it.
+        Repeated on the new rollout it converges fast: each correction leaves under 1 % of
+        the error (measured on goals 0.4 rad from the demonstrated ones: 1e-3 rad, 4e-6,
+        2e-8, 1e-10, ...). Movements whose end is not within 1e-12 after
+        :data:`FAST_ARRIVAL_STEPS` corrections take ``iterations`` exact steps: the least
+        change of the path in the metric sum_t |2 log(q_t * conj(q'_t))|^2, linearised by
+        forward differences (all perturbed rollouts in one batch). With ``goal_scaling``
+        and g = q0 about an axis, that axis' forcing is zero and left as it is.
 
         Parameters
         ----------
@@ -343,7 +353,7 @@ class QuaternionDMP(Parameterised):
             Quaternions (w, x, y, z), scalar first.
         times : array_like, shape (T,)
         iterations : int
-            Linearisations.
+            Exact linearisations for the movements the fast correction leaves short.
 
         Returns
         -------
@@ -352,13 +362,47 @@ class QuaternionDMP(Parameterised):
         iterations = check_positive(iterations, "arrive iterations", integer=True)
         weights, start, goal, lead = self._movement_arrays(weights, start, goal)
         times = as_times(times)
-        flat = weights.reshape(weights.shape[0], 3 * self.n_basis).copy()
-        block = max(1, _JACOBIAN_BATCH // (3 * self.n_basis + 1))
-        for first in range(0, flat.shape[0], block):
-            part = slice(first, first + block)
-            for _ in range(iterations):
-                flat[part] += self._arrival_step(flat[part], start[part], goal[part], times)
-        return flat.reshape(lead + (3, self.n_basis))
+        weights = weights.copy()
+        short = self._fast_arrival(weights, start, goal, times)
+        if np.any(short):
+            flat = weights[short].reshape(-1, 3 * self.n_basis)
+            block = max(1, _JACOBIAN_BATCH // (3 * self.n_basis + 1))
+            for first in range(0, flat.shape[0], block):
+                part = slice(first, first + block)
+                for _ in range(iterations):
+                    flat[part] += self._arrival_step(flat[part], start[short][part],
+                                                     goal[short][part], times)
+            weights[short] = flat.reshape(-1, 3, self.n_basis)
+        return weights.reshape(lead + (3, self.n_basis))
+
+    def _fast_arrival(self, weights, start, goal, times) -> np.ndarray:
+        """Correct ``weights`` (B, 3, n) in place by the linear DMP's arrival gain until
+        the ends are within :data:`ARRIVAL_TOLERANCE`; returns which are not."""
+        basis = self.basis_dmp
+        gain = basis._arrival_gain(basis.rollout_map(times))            # (n_basis, 2)
+        tau = self._tau_for(times)
+        scale = self._scale(start, goal)                                 # (B, 3)
+        usable = np.abs(scale) > 1e-9
+        active = np.arange(len(weights))
+        for _ in range(FAST_ARRIVAL_STEPS + 1):
+            q, eta = self._integrate(weights[active], start[active], goal[active], times)[:2]
+            miss = _rotation_vector(_product(goal[active], q[:, -1] * [1.0, -1.0, -1.0, -1.0]))
+            speed = eta[:, -1] / tau
+            done = ~np.any((np.abs(miss) > ARRIVAL_TOLERANCE)
+                           | (np.abs(speed) > ARRIVAL_TOLERANCE), axis=1)
+            active = active[~done]
+            miss, speed = miss[~done], speed[~done]
+            if not active.size:
+                break
+            change = np.stack([miss, -speed], axis=-1) @ gain.T          # (b, 3, n_basis)
+            if self.goal_scaling:
+                ok = usable[active]
+                change = np.where(ok[..., None],
+                                  change / np.where(ok, scale[active], 1.0)[..., None], 0.0)
+            weights[active] += change
+        short = np.zeros(len(weights), dtype=bool)
+        short[active] = True
+        return short
 
     def _perturbed(self, flat, start, goal, times):
         """Rollouts of every movement of a block and of its weights perturbed one at a time:

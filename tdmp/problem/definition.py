@@ -6,6 +6,7 @@ executes it with :func:`runpy.run_path` semantics (``__file__`` is set).
 
 from __future__ import annotations
 
+import dataclasses
 import runpy
 import warnings
 from collections.abc import Callable, Sequence
@@ -15,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..dmp import DMP
+from ..geometry.quaternion import as_quaternions
 from ..geometry.shapes import (
     Obstacle,
     check_obstacles,
@@ -152,6 +154,16 @@ class Task:
         Task-space goals and via-points are the tip's position either way.
     cost : TaskCost, optional
         The task-oriented cost R of eq. 18 (default: ``TaskCost()``, acceleration only).
+    start_orientation, goal_orientation : callable or array_like, optional
+        A *pose task*: the movement is a 3-D position (``start`` and ``goal``) and an
+        orientation, the unit quaternion (w, x, y, z), scalar first, from
+        ``start_orientation`` to ``goal_orientation`` (functions of the query or
+        constants; normalised, a zero quaternion is an error). Give both or neither. The
+        demonstrations are then poses (M, T, 7): position (x, y, z), then quaternion
+        (w, x, y, z); the orientation is the quaternion DMP of Ude et al. 2014
+        (:class:`tdmp.QuaternionDMP`, with the problem DMP's settings). Obstacles act on
+        the position. For an arm, a pose target is the goal configuration instead:
+        ``goal=tdmp.InverseKinematicsGoal(arm, target, orientation=...)``.
     """
 
     start: Callable | np.ndarray
@@ -161,6 +173,8 @@ class Task:
     clearance: float = 0.0
     task_space: PlanarArm | SerialArm | None = None
     cost: TaskCost | None = None
+    start_orientation: Callable | np.ndarray | None = None
+    goal_orientation: Callable | np.ndarray | None = None
     #: The DMP dimension d, set by the :class:`Problem` the task belongs to, so that a start
     #: or goal of the wrong length is refused at any query, not only at the demonstrations'.
     _dim: int | None = field(default=None, init=False, repr=False, compare=False)
@@ -170,6 +184,7 @@ class Task:
             raise TdmpError("Task start: required (a function of the query or a constant)")
         self.start = _constant_or_callable(self.start, "start")
         self.goal = _constant_or_callable(self.goal, "goal")
+        self._check_orientations()
         bounds = check_magnitude(as_float_array(self.query_bounds, "Task query_bounds", ndim=2),
                                  "Task query_bounds")
         if bounds.shape[1] != 2 or bounds.shape[0] == 0:
@@ -197,6 +212,60 @@ class Task:
         elif not isinstance(self.cost, TaskCost):
             raise TdmpError(f"Task cost: expected a tdmp.TaskCost, got "
                             f"{type(self.cost).__name__}")
+
+    def _check_orientations(self) -> None:
+        given = [self.start_orientation is not None, self.goal_orientation is not None]
+        if not any(given):
+            return
+        if not all(given):
+            missing = "goal_orientation" if given[0] else "start_orientation"
+            raise TdmpError(f"Task {missing}: a pose task needs both start_orientation and "
+                            f"goal_orientation (unit quaternions (w, x, y, z), or functions "
+                            f"of the query)")
+        if self.task_space is not None:
+            raise TdmpError("Task goal_orientation: with an arm the movement is in joint "
+                            "space; give the tip's orientation to the goal instead, "
+                            "goal=tdmp.InverseKinematicsGoal(arm, target, orientation=...)")
+        for name in ("start_orientation", "goal_orientation"):
+            value = getattr(self, name)
+            if not callable(value):
+                value = _Constant(as_quaternions(value, f"Task {name}", ndim=1))
+            setattr(self, name, value)
+        if isinstance(self.start, _Constant) and self.start.value.size != 3:
+            raise TdmpError(f"Task start: a pose task's start is the 3-D position, got "
+                            f"{self.start.value.size} values")
+
+    @property
+    def is_pose(self) -> bool:
+        """Whether the movement is a pose (3-D position and orientation)."""
+        return self.start_orientation is not None
+
+    def start_orientation_for(self, q) -> np.ndarray:
+        """Start orientation at query ``q``: a unit quaternion (w, x, y, z)."""
+        return self._orientation("start_orientation", q)
+
+    def goal_orientation_for(self, q) -> np.ndarray:
+        """Goal orientation at query ``q``: a unit quaternion (w, x, y, z)."""
+        return self._orientation("goal_orientation", q)
+
+    def _orientation(self, name: str, q) -> np.ndarray:
+        function = getattr(self, name)
+        if function is None:
+            raise TdmpError(f"Task {name}: this task has no orientation (not a pose task)")
+        value = call_user_function(function, self._query(q), f"Task {name}")
+        try:
+            return as_quaternions(value, f"Task {name}", ndim=1)
+        except TdmpError as exc:
+            raise TdmpError(str(exc).replace(f"Task {name}",
+                                             f"Task {name} at query {format_point(q)}", 1)
+                            ) from None
+
+    def position_task(self) -> Task:
+        """The task without its orientation: what the position of a pose task must do (the
+        task itself when it is no pose task)."""
+        if not self.is_pose:
+            return self
+        return dataclasses.replace(self, start_orientation=None, goal_orientation=None)
 
     @property
     def query_dim(self) -> int:
@@ -382,12 +451,21 @@ class Problem:
     dmp: DMP
     task: Task
     demos: Demonstrations
+    #: A pose task's position part (the problem itself otherwise), and the orientation's
+    #: imitated weights once computed.
+    _position: Problem | None = field(default=None, init=False, repr=False, compare=False)
+    _orientation_weights: np.ndarray | None = field(default=None, init=False, repr=False,
+                                                    compare=False)
 
     def __post_init__(self):
         for name, kind in (("dmp", DMP), ("task", Task), ("demos", Demonstrations)):
             if not isinstance(getattr(self, name), kind):
                 raise TdmpError(f"Problem {name}: expected tdmp.{kind.__name__}, got "
                                 f"{type(getattr(self, name)).__name__}")
+        if self.task.is_pose:
+            self._check_pose()
+            return
+        self._position = self
         demos, task = self.demos, self.task
         if demos.query_dim != task.query_dim:
             raise TdmpError(f"Problem: demonstrations have {demos.query_dim}-D queries but "
@@ -419,6 +497,64 @@ class Problem:
                          "goal": demos.trajectories[i, -1] if goal is None else goal})
         task._dim = demos.dim
         self._check_ends_clear(ends)
+
+    def _check_pose(self) -> None:
+        """A pose task: the position part is checked as a problem of its own, and every
+        demonstrated quaternion must be one."""
+        demos = self.demos
+        if demos.dim != 7:
+            raise TdmpError(f"Problem: the task is a pose task (it has orientations), so its "
+                            f"demonstrations are poses (M, T, 7): position (x, y, z), then "
+                            f"quaternion (w, x, y, z); {demos.source} has {demos.dim} "
+                            f"values per sample")
+        as_quaternions(demos.trajectories[..., 3:],
+                       f"{demos.source}: trajectories (the quaternion part, entries 3-6)")
+        positions = Demonstrations(demos.queries, demos.trajectories[..., :3], demos.times,
+                                   source=demos.source)
+        self._position = Problem(self.dmp, self.task.position_task(), positions)
+        for q in demos.queries:   # the orientation functions answer at every demonstration
+            self.task.start_orientation_for(q)
+            self.task.goal_orientation_for(q)
+        self.task._dim = 3
+
+    @property
+    def is_pose(self) -> bool:
+        """Whether the movements are poses (3-D position, then quaternion (w, x, y, z))."""
+        return self.task.is_pose
+
+    @property
+    def position_problem(self) -> Problem:
+        """The problem of the positions: for a pose task, its 3-D position movements and the
+        task without orientation (what every regression and refinement fits); otherwise the
+        problem itself."""
+        return self._position
+
+    @property
+    def orientation_dmp(self):
+        """The orientation's :class:`tdmp.QuaternionDMP` (the DMP's settings, one phase and
+        basis with the position); ``None`` for a problem without orientation."""
+        if not self.is_pose:
+            return None
+        from ..pose.cartesian_dmp import QuaternionDMP
+
+        return QuaternionDMP(**self.dmp.get_params())
+
+    def orientation_weights(self) -> np.ndarray:
+        """Orientation weights imitating each demonstration (M, 3, n_basis), computed once."""
+        if not self.is_pose:
+            raise TdmpError("orientation_weights: this problem has no orientation")
+        if self._orientation_weights is None:
+            self._orientation_weights = self.orientation_dmp.imitate(
+                self.demos.times, self.demos.trajectories[..., 3:])
+        return self._orientation_weights.copy()
+
+    def start_orientations(self, queries) -> np.ndarray:
+        """Start orientations (n, 4) of a pose task for each query."""
+        return np.array([self.task.start_orientation_for(q) for q in np.atleast_2d(queries)])
+
+    def goal_orientations(self, queries) -> np.ndarray:
+        """Goal orientations (n, 4) of a pose task for each query."""
+        return np.array([self.task.goal_orientation_for(q) for q in np.atleast_2d(queries)])
 
     def _check_ends_clear(self, ends: list[dict]) -> None:
         """Refuse a demonstration whose start or goal (``ends``, per demonstration) lies
@@ -463,7 +599,12 @@ class Problem:
         return self.demos.times
 
     def demo_weights(self) -> np.ndarray:
-        """DMP weights imitating each demonstration: shape (M, d, n_basis)."""
+        """DMP weights imitating each demonstration: shape (M, d, n_basis); for a pose task
+        (M, 6, n_basis), the position rows then the orientation rows (as
+        :meth:`tdmp.CartesianDMP.imitate`)."""
+        if self.is_pose:
+            return np.concatenate([self._position.demo_weights(),
+                                   self.orientation_weights()], axis=1)
         return self.dmp.imitate(self.demos.times, self.demos.trajectories)
 
     def starts(self, queries) -> np.ndarray:

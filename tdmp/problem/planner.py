@@ -19,6 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry.quaternion import (
+    as_quaternions,
+    from_rotation_vector,
+    quaternion_conjugate,
+    quaternion_product,
+    rotation_vector,
+    sign_continuous,
+)
 from ..geometry.shapes import Box, Capsule, Obstacle, min_signed_distance
 from ..robots.serial_arm import SerialArm
 from ..util.interrupts import recording_interrupts
@@ -33,7 +41,7 @@ from ..util.validation import (
 from .constraints import ConstraintRows
 
 __all__ = ["PLAN_MARGIN", "circle_path", "line_path", "min_jerk_profile", "plan_arm_path",
-           "plan_demonstrations", "plan_path"]
+           "plan_demonstrations", "plan_path", "slerp_path"]
 
 
 def min_jerk_profile(times) -> np.ndarray:
@@ -41,6 +49,17 @@ def min_jerk_profile(times) -> np.ndarray:
     times = as_times(times)
     u = (times - times[0]) / (times[-1] - times[0])
     return u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
+
+
+def slerp_path(start, goal, times) -> np.ndarray:
+    """Orientations from ``start`` to ``goal`` (unit quaternions (w, x, y, z)) the short way
+    about one fixed axis, with minimum-jerk timing: (T, 4), the counterpart of
+    :func:`line_path` on SO(3)."""
+    start = as_quaternions(start, "start", ndim=1)
+    goal = as_quaternions(goal, "goal", ndim=1)
+    turn = rotation_vector(quaternion_product(goal, quaternion_conjugate(start)))
+    steps = from_rotation_vector(min_jerk_profile(times)[:, None] * turn)
+    return sign_continuous(quaternion_product(steps, start))
 
 
 def line_path(start, goal, times) -> np.ndarray:
@@ -624,6 +643,9 @@ def plan_demonstrations(task, queries, times, *,
     Returns
     -------
     tdmp.Demonstrations
+        For a pose task, poses (M, T, 7): the planned positions, and orientations turning
+        from the task's start orientation to its goal orientation about one axis with the
+        same minimum-jerk timing (:func:`slerp_path`); obstacles do not concern them.
 
     Raises
     ------
@@ -636,6 +658,7 @@ def plan_demonstrations(task, queries, times, *,
     kind, queries, times, margin = _checked_plan_settings(task, queries, times, waypoints,
                                                           margin)
     clearance = task.clearance + margin
+    pose_task, task = task, task.position_task()   # a pose task's positions are planned
     paths = []
     for i, q in enumerate(queries):
         guide = (call_user_function(waypoints, q, "plan_demonstrations waypoints")
@@ -651,4 +674,8 @@ def plan_demonstrations(task, queries, times, *,
         if progress:
             print(f"planned demonstration {i + 1}/{len(queries)} for query {format_point(q)}",
                   flush=True)
+    if pose_task.is_pose:
+        paths = [np.hstack([path, slerp_path(pose_task.start_orientation_for(q),
+                                             pose_task.goal_orientation_for(q), times)])
+                 for q, path in zip(queries, paths)]
     return Demonstrations(queries, np.stack(paths), times)

@@ -25,6 +25,8 @@ SCENARIOS = {
     "rectangle_wall": "planar rectangle (tdmp.Box in the plane): a turned wall on the way",
     "point_post": "3-D point task: past a slanted post (capsule) and a turned box, 2-D query",
     "pillar_3d": "3-D point task past a pillar too tall to pass over: a singular query in space",
+    "pose_pour": "Cartesian pose task: a cup carried over a sphere and tipped to pour; the "
+                 "goal orientation depends on the 2-D query",
     "panda_table": "Franka Panda (tdmp[robots]): targets on a table past a sphere, whole arm",
     "panda_shelf": "Franka Panda (tdmp[robots]): reaching into a shelf of boxes, whole arm",
     "panda_post": "Franka Panda (tdmp[robots]): targets behind a post, passed left or right "

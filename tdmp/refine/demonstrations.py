@@ -95,6 +95,13 @@ def refine_demonstrations(problem, refiner, *, pull_targets=None,
         Model predictions at the demonstrations' queries for eq. 28's pull.
     progress : callable, optional
         ``progress(done, total)`` after each demonstration.
+
+    Notes
+    -----
+    For a pose task the positions are refined (the obstacles and the cost R act on them)
+    and the orientations are kept: the result's weights are (M, 6, n_basis), the refined
+    position rows then the imitated orientation rows, and its movements are poses. Pull
+    targets may then have 6 rows (a pose model's prediction); the position rows pull.
     """
     from ..problem.definition import Problem
     from .cost import Refiner
@@ -107,9 +114,12 @@ def refine_demonstrations(problem, refiner, *, pull_targets=None,
                         f"tdmp.PI2 or make_refiner(name)), got {type(refiner).__name__}")
     if progress is not None and not callable(progress):
         raise TdmpError("refine_demonstrations: progress must be a function (done, total)")
+    pose, problem = problem, problem.position_problem
     m = problem.demos.n_demos
     if pull_targets is not None:
         pull_targets = as_float_array(pull_targets, "refine_demonstrations pull_targets")
+        if pose.is_pose and pull_targets.shape[1:2] == (6,):
+            pull_targets = pull_targets[:, :3]
         shape = (m, problem.demos.dim, problem.dmp.n_basis)
         if pull_targets.shape != shape:
             raise TdmpError(f"refine_demonstrations pull_targets: expected shape {shape}, "
@@ -125,6 +135,12 @@ def refine_demonstrations(problem, refiner, *, pull_targets=None,
     demos = problem.demos
     movements = problem.dmp.rollout(weights, demos.trajectories[:, 0],
                                     demos.trajectories[:, -1], demos.times)
+    if pose.is_pose:
+        orientation = pose.orientation_weights()
+        quaternions = pose.demos.trajectories[..., 3:]
+        movements = np.concatenate([movements, pose.orientation_dmp.rollout(
+            orientation, quaternions[:, 0], quaternions[:, -1], demos.times)], axis=2)
+        weights = np.concatenate([weights, orientation], axis=1)
     refined = Demonstrations(demos.queries, np.ascontiguousarray(movements), demos.times,
                              source=f"{demos.source} refined by {refiner.method}")
     return RefinedDemonstrations(

@@ -38,6 +38,7 @@ from ..util.validation import (
     check_memory,
     outside_bounds,
 )
+from .orientation import OrientationRegression
 
 __all__ = ["MODEL_FORMAT", "MODEL_VERSION", "Generalizer", "Generated", "Prediction"]
 
@@ -78,11 +79,16 @@ class Generated:
     queries : ndarray, shape (n, k)
     times : ndarray, shape (T,)
     weights : ndarray, shape (n, d, n_basis)
+        After :meth:`tdmp.DMP.arrive`. For a pose task (n, 6, n_basis): position rows,
+        then orientation rows.
     starts, goals : ndarray, shape (n, d)
+        For a pose task (n, 7): position, then quaternion (w, x, y, z).
     trajectories : ndarray, shape (n, T, d)
-        In DMP space.
+        In DMP space; for a pose task the poses (n, T, 7): position, then the unit
+        quaternion (w, x, y, z).
     task_trajectories : ndarray, shape (n, T, 2 or 3)
-        In task space (equal to ``trajectories`` without a ``task_space`` map).
+        In task space (equal to ``trajectories`` without a ``task_space`` map; a pose
+        task's positions).
     model_index : ndarray of int, shape (n,)
     min_clearance : ndarray, shape (n,)
         Smallest signed distance to any obstacle along the task-space path (with a serial
@@ -132,6 +138,11 @@ class Generalizer(Parameterised, ABC):
         """
         if not isinstance(problem, Problem):
             raise TdmpError(f"fit: expected a tdmp.Problem, got {type(problem).__name__}")
+        # A pose task: the method fits the positions as a 3-D point problem, then the
+        # orientation weights are regressed beside them (tdmp.regression.orientation).
+        self.pose_problem_ = problem if problem.is_pose else None
+        self.orientation_ = None
+        problem = problem.position_problem
         self.problem_ = problem
         self.dmp_ = problem.dmp
         self.times_ = problem.times
@@ -147,7 +158,21 @@ class Generalizer(Parameterised, ABC):
             self.demo_weights_ = weights
             targets = self.targets_from(weights, problem.demos.trajectories[:, -1])
             self._fit_targets(problem.demos.queries, targets)
+        if self.pose_problem_ is not None:
+            self.orientation_ = OrientationRegression.fit(self._orientation_estimator(),
+                                                          self.pose_problem_)
         return self
+
+    def _orientation_estimator(self) -> Generalizer:
+        """The unfitted regressor of a pose task's orientation weights for this method
+        (:mod:`tdmp.regression.orientation` says which)."""
+        raise TdmpError(f"{type(self).__name__}: has no regression of orientation weights, "
+                        f"so it cannot fit a pose task")
+
+    @property
+    def is_pose(self) -> bool:
+        """Whether the model generates poses (it was fitted on a pose task)."""
+        return getattr(self, "orientation_", None) is not None
 
     def targets_from(self, weights: np.ndarray, goals: np.ndarray) -> np.ndarray:
         """Regression targets (M, p) from weights (M, d, n) and goals (M, d)."""
@@ -190,10 +215,15 @@ class Generalizer(Parameterised, ABC):
             ``weights`` (n, d, n_basis), the regression's weights, and ``goals`` (n, d), the
             regressed goals or ``None`` when the task gives them. :meth:`generate` rolls out
             these weights corrected by :meth:`tdmp.DMP.arrive` (the movement ends at its
-            goal, at rest), which needs the query's start and goal.
+            goal, at rest), which needs the query's start and goal. For a pose task the
+            weights are (n, 6, n_basis): the 3 position rows, then the 3 orientation rows
+            (as :meth:`tdmp.CartesianDMP.imitate`); goals are positions.
         """
         queries = self._queries(queries)
-        return Prediction(*self.split_targets(self._predict_targets(queries)))
+        weights, goals = self.split_targets(self._predict_targets(queries))
+        if self.is_pose:
+            weights = np.concatenate([weights, self.orientation_.predict(queries)], axis=1)
+        return Prediction(weights, goals)
 
     def predict_weights(self, queries) -> np.ndarray:
         """DMP weights for ``queries``: shape (n, d, n_basis)."""
@@ -233,17 +263,36 @@ class Generalizer(Parameterised, ABC):
         # (n, T, d) floats.
         check_memory(6.0 * 8 * len(queries) * self.times_.size * max(self.dim_, 2),
                      f"generate for {len(queries)} queries")
+        pose_problem, problem = problem, problem.position_problem
         targets, model_index = self._answer(queries, problem)
         weights, starts, goals = self.movement_parameters(problem, queries, targets)
         trajectories = self.dmp_.rollout(weights, starts, goals, self.times_)
         task = problem.task
-        return Generated(queries=queries, times=self.times_, weights=weights, starts=starts,
-                         goals=goals, trajectories=trajectories,
-                         task_trajectories=task.to_task_space(trajectories),
-                         model_index=model_index,
-                         min_clearance=task.min_clearance(queries, trajectories),
-                         limit_margin=(task.limit_margin(trajectories).min(axis=1)
-                                       if task.has_limits else None))
+        generated = Generated(queries=queries, times=self.times_, weights=weights,
+                              starts=starts, goals=goals, trajectories=trajectories,
+                              task_trajectories=task.to_task_space(trajectories),
+                              model_index=model_index,
+                              min_clearance=task.min_clearance(queries, trajectories),
+                              limit_margin=(task.limit_margin(trajectories).min(axis=1)
+                                            if task.has_limits else None))
+        if self.is_pose:
+            self._add_orientations(generated, pose_problem)
+        return generated
+
+    def _add_orientations(self, generated: Generated, problem: Problem) -> None:
+        """Make ``generated`` poses: the regressed orientation weights corrected by
+        :meth:`tdmp.QuaternionDMP.arrive` (the orientation ends exactly at its goal, at
+        rest), rolled out beside the positions."""
+        queries = generated.queries
+        dmp = problem.orientation_dmp
+        starts = problem.start_orientations(queries)
+        goals = problem.goal_orientations(queries)
+        weights = dmp.arrive(self.orientation_.predict(queries), starts, goals, self.times_)
+        quaternions = dmp.rollout(weights, starts, goals, self.times_)
+        generated.weights = np.concatenate([generated.weights, weights], axis=1)
+        generated.starts = np.concatenate([generated.starts, starts], axis=1)
+        generated.goals = np.concatenate([generated.goals, goals], axis=1)
+        generated.trajectories = np.concatenate([generated.trajectories, quaternions], axis=2)
 
     def _answer(self, queries: np.ndarray, problem: Problem):
         """(regression targets, model index) for validated ``queries`` on ``problem``; a
@@ -267,7 +316,7 @@ class Generalizer(Parameterised, ABC):
 
     def _problem_for(self, problem: Problem | None) -> Problem:
         if problem is None:
-            problem = getattr(self, "problem_", None)
+            problem = getattr(self, "pose_problem_", None) or getattr(self, "problem_", None)
             if problem is None:
                 raise TdmpError("generate: this model was loaded from a file; pass the problem")
             return problem
@@ -280,6 +329,11 @@ class Generalizer(Parameterised, ABC):
         if not isinstance(problem, Problem):
             raise TdmpError(f"{where}: expected a tdmp.Problem, got {type(problem).__name__}")
         other = f"{where}: was fitted on another problem"
+        if problem.is_pose != self.is_pose:
+            kinds = ("a pose task (position and orientation)", "a task without orientation")
+            mine, theirs = (kinds if self.is_pose else kinds[::-1])
+            raise TdmpError(f"{other}: it was fitted on {mine}, this problem is {theirs}")
+        problem = problem.position_problem
         for name, mine, theirs in (("query dimension", self.query_dim_,
                                     problem.demos.query_dim),
                                    ("DMP dimension", self.dim_, problem.demos.dim),
@@ -304,6 +358,9 @@ class Generalizer(Parameterised, ABC):
                 "query_dim": self.query_dim_, "dim": self.dim_,
                 "goal_regressed": self.goal_regressed_, "fitted": self._fitted_info()}
         arrays = {f"fitted_{key}": value for key, value in self._fitted_arrays().items()}
+        if self.is_pose:
+            meta["orientation"], orientation = self.orientation_.to_file()
+            arrays |= {f"orientation_{key}": value for key, value in orientation.items()}
         return write_npz(path, meta=np.array(json.dumps(to_json(meta), allow_nan=False)),
                          times=self.times_, **arrays)
 

@@ -49,7 +49,8 @@ def regression_metrics(model: Generalizer, problem: Problem, test_queries=None,
     problem : Problem
     test_queries : array_like, shape (n, k), optional
     test_truth : array_like, shape (n, T, d), optional
-        Ground-truth movements (in DMP space) at the test queries.
+        Ground-truth movements (in DMP space) at the test queries (poses for a pose task:
+        the metrics measure their positions).
 
     Returns
     -------
@@ -60,12 +61,15 @@ def regression_metrics(model: Generalizer, problem: Problem, test_queries=None,
         ``test_max_deviation`` (mean), ``test_worst_deviation``, ``test_dtw``,
         ``test_min_clearance`` and ``test_collisions``.
     """
-    demos, task = problem.demos, problem.task
-    targets = model.targets_from(problem.demo_weights(), demos.trajectories[:, -1])
+    # A pose task's metrics are its positions' (the regression's leave-one-out is the
+    # position model's); the test movements are generated as poses.
+    positions = problem.position_problem
+    demos, task = positions.demos, positions.task
+    targets = model.targets_from(positions.demo_weights(), demos.trajectories[:, -1])
     residual = model.leave_one_out() - targets
     spread = np.sum((targets - targets.mean(axis=0)) ** 2)
     demo_paths = task.to_task_space(demos.trajectories)
-    loo_paths = leave_one_out_rollouts(model, problem)
+    loo_paths = leave_one_out_rollouts(model, positions)
     metrics = {
         "loo_weight_error": float(np.sum(residual**2) / max(spread, 1e-300)),
         "loo_weight_rms": float(np.sqrt(np.mean(residual**2))),
@@ -78,7 +82,8 @@ def regression_metrics(model: Generalizer, problem: Problem, test_queries=None,
         metrics["test_min_clearance"] = float(np.min(generated.min_clearance))
         metrics["test_collisions"] = int(np.sum(generated.min_clearance < 0))
         if test_truth is not None:
-            truth = task.to_task_space(np.asarray(test_truth))
+            truth = np.asarray(test_truth)
+            truth = task.to_task_space(truth[..., :3] if problem.is_pose else truth)
             deviation = max_deviation(generated.task_trajectories, truth)
             metrics["test_max_deviation"] = float(np.mean(deviation))
             metrics["test_worst_deviation"] = float(np.max(deviation))

@@ -133,6 +133,9 @@ class KernelRegression(Generalizer):
         m = len(self.queries_)
         return self.kernel_weights(self.queries_, exclude=np.arange(m)) @ self.targets_
 
+    def _orientation_estimator(self):
+        return KernelRegression(**self.get_params())
+
     def _fitted_arrays(self) -> dict:
         return {"queries": self.queries_, "targets": self.targets_, "bandwidth": self.bandwidth_}
 

@@ -214,6 +214,11 @@ class RBFNetwork(Generalizer):
     def _predict_targets(self, queries):
         return rbf_features(queries, self.centers_, self.precisions_) @ self.output_weights_
 
+    def _orientation_estimator(self):
+        # eq. 18 without constraints or task cost on the orientation is LWR's fit
+        n_kernels = getattr(self, "n_kernels", None)
+        return RBFRegression(n_kernels=n_kernels if isinstance(n_kernels, int) else None)
+
     def _fitted_arrays(self) -> dict:
         return {"centers": self.centers_, "precisions": self.precisions_,
                 "output_weights": self.output_weights_, "queries": self.queries_,
@@ -309,6 +314,10 @@ class RBFRegression(RBFNetwork):
                                              integer=True)
         self.tolerance = check_positive(tolerance, "RBFRegression tolerance", allow_zero=True)
 
+
+    def _orientation_estimator(self):
+        # the trajectory criterion's DTW is defined on positions
+        return RBFRegression(**(self.get_params() | {"criterion": "weights"}))
 
     def summary(self) -> str:
         self._check_fitted()

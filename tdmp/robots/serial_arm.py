@@ -20,6 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..geometry.quaternion import (
+    _conjugate,
+    _product,
+    _rotation_vector,
+    as_quaternions,
+    from_rotation_matrix,
+)
 from ..geometry.shapes import NUMPY_OPS, check_obstacles
 from ..util.validation import (
     TdmpError,
@@ -498,6 +505,19 @@ class SerialArm:
         tip = positions[..., -1:, :]
         return self._point_jacobian(tip, [len(self._steps)], axes, origins)[..., 0, :, :]
 
+    def tip_orientation(self, q) -> np.ndarray:
+        """Orientation of the tip link's frame: unit quaternions (w, x, y, z), (..., 4)."""
+        rotations, _ = self.frames(q)
+        return from_rotation_matrix(rotations[..., -1, :, :])
+
+    def angular_jacobian(self, q) -> np.ndarray:
+        """The tip frame's angular velocity per joint velocity, in the base frame: shape
+        (..., 3, n_joints) (a revolute joint's world axis, zero for a prismatic one)."""
+        q = self._joints(q)
+        axes = self._axes_and_origins(q)[0]
+        kinds = np.array([j.kind == "prismatic" for *_, j in self._steps if j is not None])
+        return np.swapaxes(np.where(kinds[:, None], 0.0, axes), -1, -2)
+
     def sphere_jacobian(self, q) -> np.ndarray:
         """d(sphere centers)/dq: shape (..., S, 3, n_joints)."""
         q = self._joints(q)
@@ -539,13 +559,25 @@ class SerialArm:
             object.__setattr__(self, "_tip_cache", cached)
         return cached
 
-    def inverse(self, points, *, initial=None, tolerance: float = 1e-9,
+    def inverse(self, points, *, orientations=None, initial=None, tolerance: float = 1e-9,
                 max_iterations: int = 200) -> np.ndarray:
-        """Joint values within the limits that put the tip at ``points`` (shape (..., 3)).
+        """Joint values within the limits that put the tip at ``points`` (shape (..., 3)),
+        and with ``orientations`` its frame at those orientations too (a pose).
 
         Gauss-Newton from ``initial`` (default :attr:`home`, clipped into the limits), each
         step projected into the joint limits; the redundancy is resolved by staying near ``initial``
         (a null-space pull), so neighbouring targets get neighbouring configurations.
+
+        Parameters
+        ----------
+        points : array_like, shape (..., 3)
+        orientations : array_like, shape (..., 4), optional
+            Unit quaternions (w, x, y, z) of the tip link's frame (:meth:`tip_orientation`).
+            The error is then the 6-vector of the position's and the rotation vector's
+            (radians) from the tip's pose to the target's, and ``tolerance`` bounds both.
+        initial : array_like, shape (n_joints,) or (..., n_joints), optional
+        tolerance : float
+        max_iterations : int
 
         Raises
         ------
@@ -556,6 +588,12 @@ class SerialArm:
         points = as_float_array(points, "points")
         if points.ndim < 1 or points.shape[-1] != 3:
             raise TdmpError(f"points: expected shape (..., 3), got {points.shape}")
+        if orientations is not None:
+            orientations = as_quaternions(orientations, "orientations")
+            if orientations.shape[:-1] != points.shape[:-1]:
+                raise TdmpError(f"inverse: orientations of shape {orientations.shape} for "
+                                f"points of shape {points.shape}; give one quaternion per "
+                                f"point")
         tolerance = check_positive(tolerance, "inverse tolerance")
         max_iterations = check_positive(max_iterations, "inverse max_iterations", integer=True)
         initial = self.home if initial is None else self._joints(initial)
@@ -568,6 +606,8 @@ class SerialArm:
         q0 = np.clip(q0, self.lower, self.upper)
         if points.size == 0:
             return q0.copy()
+        if orientations is not None:
+            return self._inverse_pose(points, orientations, q0, tolerance, max_iterations)
         q = q0.copy()
         flat_q = q.reshape(-1, self.n_joints)
         tip_and_jacobian = self._tip_function().map(len(flat_q))
@@ -598,6 +638,40 @@ class SerialArm:
                         f"out of reach or beyond the joint limits?")
 
 
+    def _inverse_pose(self, points, orientations, q0, tolerance, max_iterations):
+        """:meth:`inverse` for poses: Gauss-Newton on the 6-D error with the geometric
+        Jacobian (the tip's position Jacobian over its angular one), the same projection
+        into the limits, null-space pull and step cut as for positions."""
+        q = q0.copy()
+        for _ in range(max_iterations):
+            axes, origins, rotations, positions = self._axes_and_origins(q)
+            tip = positions[..., -1, :]
+            linear = self._point_jacobian(tip[..., None, :], [len(self._steps)], axes,
+                                          origins)[..., 0, :, :]
+            jac = np.concatenate([linear, self.angular_jacobian(q)], axis=-2)
+            current = from_rotation_matrix(rotations[..., -1, :, :])
+            turn = _rotation_vector(_product(orientations, _conjugate(current)))
+            error = np.concatenate([points - tip, turn], axis=-1)
+            if np.max(np.abs(error), initial=0.0) < tolerance:
+                return q
+            pinv = np.linalg.pinv(jac, rcond=1e-6)
+            step = (pinv @ error[..., None])[..., 0]
+            null = np.eye(self.n_joints) - pinv @ jac
+            step = step + _NULL_SPACE_PULL * (null @ (q0 - q)[..., None])[..., 0]
+            longest = np.max(np.abs(step), axis=-1, keepdims=True)
+            step = step * np.minimum(1.0, 0.5 / np.maximum(longest, 1e-300))
+            q = np.clip(q + step, self.lower, self.upper)
+        worst = np.unravel_index(int(np.argmax(np.abs(error).max(axis=-1))),
+                                 error.shape[:-1]) if error.ndim > 1 else ()
+        position, angle = (float(np.abs(error[worst][:3]).max()),
+                           float(np.linalg.norm(error[worst][3:])))
+        raise TdmpError(f"inverse kinematics: the tip did not reach the pose at "
+                        f"{format_point(points[worst])} within {tolerance:g} in "
+                        f"{max_iterations} iterations (position error {position:.3g} m, "
+                        f"orientation error {angle:.3g} rad); is it out of reach, beyond the "
+                        f"joint limits, or an orientation the arm cannot take there?")
+
+
 class InverseKinematicsGoal:
     """A task's joint-space goal from a task-space target: ``q -> arm.inverse(target(q))``.
 
@@ -614,15 +688,22 @@ class InverseKinematicsGoal:
     initial : array_like, optional
         Where every solve starts (default ``arm.home``): the same start for every query, so
         neighbouring targets get neighbouring configurations.
+    orientation : callable or array_like, optional
+        The tip frame's orientation at the goal, a unit quaternion (w, x, y, z), as a
+        function of the query or a constant: the goal is then a pose (position and
+        orientation), reached through :meth:`SerialArm.inverse` with ``orientations``.
     """
 
-    def __init__(self, arm: SerialArm, target, initial=None):
+    def __init__(self, arm: SerialArm, target, initial=None, orientation=None):
         if not isinstance(arm, SerialArm):
             raise TdmpError(f"InverseKinematicsGoal: expected a tdmp.SerialArm, got "
                             f"{type(arm).__name__}")
         if not callable(target):
             raise TdmpError("InverseKinematicsGoal target: expected a function of the query")
-        self.arm, self.target = arm, target
+        if orientation is not None and not callable(orientation):
+            orientation = as_quaternions(orientation, "InverseKinematicsGoal orientation",
+                                         ndim=1)
+        self.arm, self.target, self.orientation = arm, target, orientation
         self.initial = arm.home if initial is None else arm._joints(initial)
         self._solved: dict[tuple, np.ndarray] = {}
 
@@ -631,7 +712,13 @@ class InverseKinematicsGoal:
         if key not in self._solved:
             from ..util.validation import call_user_function
 
-            point = call_user_function(self.target, np.asarray(q, dtype=float),
-                                       "InverseKinematicsGoal target")
-            self._solved[key] = self.arm.inverse(point, initial=self.initial)
+            q = np.asarray(q, dtype=float)
+            point = call_user_function(self.target, q, "InverseKinematicsGoal target")
+            orientation = self.orientation
+            if callable(orientation):
+                orientation = as_quaternions(
+                    call_user_function(orientation, q, "InverseKinematicsGoal orientation"),
+                    "InverseKinematicsGoal orientation", ndim=1)
+            self._solved[key] = self.arm.inverse(point, orientations=orientation,
+                                                 initial=self.initial)
         return self._solved[key].copy()

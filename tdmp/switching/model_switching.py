@@ -323,6 +323,10 @@ class ModelSwitching(Generalizer):
                 + VIOLATION_WEIGHT * violation / self.path_length_)
 
     # ------------------------------------------------------------------ fitting
+    def _orientation_estimator(self):
+        # one LWR over the whole domain: an orientation has no side of an obstacle to take
+        return RBFRegression()
+
     def _fit_targets(self, queries, targets) -> None:
         if len(queries) < 2:
             raise TdmpError(f"model switching: needs at least 2 demonstrations, got "
