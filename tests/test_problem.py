@@ -6,6 +6,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import tdmp
+from tdmp.geometry.quaternion import orientation_angle
 from tdmp.problem.scenarios import SCENARIOS, scenario_path
 
 
@@ -196,6 +197,16 @@ def test_user_problem_file_with_relative_data(tmp_path):
                                   for name in SCENARIOS])
 def test_shipped_scenarios_load_imitate_and_are_clear(name):
     problem = tdmp.load_problem(scenario_path(name))
+    if problem.is_pose:   # the orientations imitated to 0.05 degrees; the positions below
+        dmp, quaternions = problem.orientation_dmp, problem.demos.trajectories[..., 3:]
+        rolled = dmp.rollout(problem.orientation_weights(), quaternions[:, 0],
+                             quaternions[:, -1], problem.times)
+        assert orientation_angle(rolled, quaternions, degrees=True).max() < 0.05
+        positions = problem.demos.trajectories[..., :3]
+        assert np.array_equal(problem.task.min_clearance(problem.demos.queries,
+                                                         problem.demos.trajectories),
+                              problem.task.min_clearance(problem.demos.queries, positions))
+        problem = problem.position_problem
     demos, task = problem.demos, problem.task
     weights = problem.demo_weights()
     reproduced = problem.dmp.rollout(weights, demos.trajectories[:, 0],

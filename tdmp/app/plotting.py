@@ -126,3 +126,18 @@ def save_figure(fig, path):
                                                   bbox_inches="tight"))
     plt.close(fig)
     return path
+
+
+def draw_orientations(ax, poses, *, samples: int = 6, length: float = 0.08,
+                      color: str = "k", label=None) -> None:
+    """Draw the z axis of a pose's frame (a cup's up direction, a tool's approach) as a short
+    segment at ``samples`` points along each (n, T, 7) pose path on a 3-D axis."""
+    from ..geometry.quaternion import rotation_matrix
+
+    poses = np.asarray(poses)
+    every = np.linspace(0, poses.shape[1] - 1, samples).round().astype(int)
+    points = poses[:, every, :3].reshape(-1, 3)
+    axes = rotation_matrix(poses[:, every, 3:].reshape(-1, 4))[..., :, 2] * length
+    for i, (p, a) in enumerate(zip(points, axes)):
+        ax.plot(*np.stack([p, p + a], axis=1), color=color, linewidth=1.0,
+                label=label if i == 0 else None)

@@ -357,9 +357,12 @@ class Task:
 
     def to_task_space(self, trajectories) -> np.ndarray:
         """The task-space path: (..., T, 2), or (..., T, 3) with a serial arm (its tip);
-        the movement itself without an arm."""
+        the movement itself without an arm (a pose task's poses (..., T, 7): their
+        positions)."""
         trajectories = np.asarray(trajectories, dtype=float)
         if self.task_space is None:
+            if self.is_pose and trajectories.shape[-1:] == (7,):
+                return trajectories[..., :3]   # a pose's position
             return trajectories
         return self.task_space.forward(trajectories)
 

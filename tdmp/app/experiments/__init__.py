@@ -5,7 +5,8 @@ and paper-style PNG figures. The implementations live in :mod:`.comparison` (KR,
 task-oriented and model switching over dense query grids), :mod:`.regression` (KR vs LWR,
 Figs. 2 and 3), :mod:`.task` (KR, LWR and task-oriented, docs/task.md), :mod:`.switching`
 (model switching's task M-step vs its LWR M-step), :mod:`.refinement` (the QP against PI2,
-PI^BB and PI^BB-CMA) and :mod:`.panda` (the Franka Panda, whole arm, checked on its meshes).
+PI^BB and PI^BB-CMA), :mod:`.panda` (the Franka Panda, whole arm, checked on its meshes) and
+:mod:`.pose` (a Cartesian pose task: orientations as well as positions).
 Every table and figure of the methods in ``docs/`` comes from one of them: ``tdmp experiment
 --all --docs docs`` rebuilds them all. (The catalogue of bad inputs, ``docs/bad_inputs.md``,
 is test material: ``python tests/bad_inputs.py`` rebuilds it.)
@@ -61,6 +62,9 @@ EXPERIMENTS = {
     "pillar-3d": Experiment("A 3-D point past a pillar too tall to pass over (a singular "
                             "query in space); KR, LWR, task-oriented, switching", "comparison",
                             ("pillar_3d",)),
+    "pose": Experiment("A Cartesian pose task (a cup tipped to pour, the goal orientation "
+                       "depending on the query); KR, LWR, task-oriented, switching: the table "
+                       "and figure of docs/pose.md", "pose", ("pose_pour",), doc="pose.md"),
     "task": Experiment("Figs. 4, 5 and 11: KR, LWR and task-oriented regression, with the "
                        "imitation error; the table and figures of docs/task.md", "task",
                        ("ellipse_outlier", "several_obstacles"), doc="task.md"),
