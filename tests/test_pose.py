@@ -482,3 +482,27 @@ def test_bad_dmp_inputs_are_refused_with_where():
         with pytest.raises(TdmpError) as caught:
             call()
         one_line(caught, fragment)
+
+
+def test_arrival_without_the_fast_stage_takes_the_exact_steps(monkeypatch):
+    """The exact forward-difference steps (what the fast correction hands over when it does
+    not converge) also land on the goal at rest, on about the same path."""
+    import tdmp.pose.cartesian_dmp as module
+
+    times = np.linspace(0.0, 1.0, 81)
+    demos = _recorded_demos(times, count=2, seed=11)
+    dmp = QuaternionDMP(n_basis=12)
+    weights = dmp.imitate(times, demos)
+    rng = np.random.default_rng(12)
+    goals = from_scipy(Rotation.from_rotvec(rng.normal(scale=0.4, size=(2, 3)))
+                       * Rotation.from_quat(to_scipy(demos[:, -1])))
+    fast = dmp.arrive(weights, demos[:, 0], goals, times)
+    monkeypatch.setattr(module, "FAST_ARRIVAL_STEPS", 0)
+    exact = dmp.arrive(weights, demos[:, 0], goals, times)
+    for arrived in (fast, exact):
+        q, omega, _ = dmp.rollout(arrived, demos[:, 0], goals, times, derivatives=True)
+        assert np.degrees(scipy_angle(q[:, -1], goals)).max() < 1e-9
+        assert np.abs(omega[:, -1]).max() < 1e-9
+    q_fast = dmp.rollout(fast, demos[:, 0], goals, times)
+    q_exact = dmp.rollout(exact, demos[:, 0], goals, times)
+    assert np.degrees(scipy_angle(q_fast, q_exact)).max() < 0.01
