@@ -619,16 +619,7 @@ class SerialArm:
             error = points - tip
             if np.max(np.abs(error), initial=0.0) < tolerance:
                 return q
-            # Gauss-Newton through the pseudo-inverse (singular values below 1e-6 of the
-            # largest dropped), plus a pull towards ``initial`` in its exact null space.
-            pinv = np.linalg.pinv(jac, rcond=1e-6)
-            step = (pinv @ error[..., None])[..., 0]
-            null = np.eye(self.n_joints) - pinv @ jac
-            step = step + _NULL_SPACE_PULL * (null @ (q0 - q)[..., None])[..., 0]
-            # Long steps far from the target are cut to 0.5 rad: the linearisation holds.
-            longest = np.max(np.abs(step), axis=-1, keepdims=True)
-            step = step * np.minimum(1.0, 0.5 / np.maximum(longest, 1e-300))
-            q = np.clip(q + step, self.lower, self.upper)
+            q = self._inverse_step(q, q0, jac, error)
             flat_q = q.reshape(-1, self.n_joints)
         worst = np.unravel_index(int(np.argmax(np.abs(error).max(axis=-1))),
                                  error.shape[:-1]) if error.ndim > 1 else ()
@@ -637,6 +628,19 @@ class SerialArm:
                         f"{max_iterations} iterations (error {np.abs(error).max():.3g}); is it "
                         f"out of reach or beyond the joint limits?")
 
+    def _inverse_step(self, q, q0, jac, error):
+        """One step of inverse kinematics from ``q`` towards removing ``error`` (Jacobian
+        ``jac``): Gauss-Newton through the pseudo-inverse (singular values below 1e-6 of the
+        largest dropped), plus a pull towards ``q0`` in its exact null space, cut to 0.5 rad
+        (far from the target the linearisation holds no further) and projected into the
+        limits."""
+        pinv = np.linalg.pinv(jac, rcond=1e-6)
+        step = (pinv @ error[..., None])[..., 0]
+        null = np.eye(self.n_joints) - pinv @ jac
+        step = step + _NULL_SPACE_PULL * (null @ (q0 - q)[..., None])[..., 0]
+        longest = np.max(np.abs(step), axis=-1, keepdims=True)
+        step = step * np.minimum(1.0, 0.5 / np.maximum(longest, 1e-300))
+        return np.clip(q + step, self.lower, self.upper)
 
     def _inverse_pose(self, points, orientations, q0, tolerance, max_iterations):
         """:meth:`inverse` for poses: Gauss-Newton on the 6-D error with the geometric
@@ -654,13 +658,7 @@ class SerialArm:
             error = np.concatenate([points - tip, turn], axis=-1)
             if np.max(np.abs(error), initial=0.0) < tolerance:
                 return q
-            pinv = np.linalg.pinv(jac, rcond=1e-6)
-            step = (pinv @ error[..., None])[..., 0]
-            null = np.eye(self.n_joints) - pinv @ jac
-            step = step + _NULL_SPACE_PULL * (null @ (q0 - q)[..., None])[..., 0]
-            longest = np.max(np.abs(step), axis=-1, keepdims=True)
-            step = step * np.minimum(1.0, 0.5 / np.maximum(longest, 1e-300))
-            q = np.clip(q + step, self.lower, self.upper)
+            q = self._inverse_step(q, q0, jac, error)
         worst = np.unravel_index(int(np.argmax(np.abs(error).max(axis=-1))),
                                  error.shape[:-1]) if error.ndim > 1 else ()
         position, angle = (float(np.abs(error[worst][:3]).max()),
