@@ -227,3 +227,32 @@ def test_inverse_kinematics_reaches_poses_and_its_jacobian_is_the_derivative():
     assert orientation_angle(arm.tip_orientation(reached), orientations[0]) < 1e-8
     with pytest.raises(tdmp.TdmpError, match="one quaternion per point"):
         arm.inverse(points, orientations=orientations[:2])
+
+
+@pytest.mark.robots
+def test_the_panda_grasp_scenario_ends_every_movement_at_its_queried_pose():
+    """An arm's pose target (problems/panda_grasp.py): the hand turned by the query about
+    the vertical. The demonstrations and every generated movement end with the hand at the
+    queried position and orientation, by the arm's own forward kinematics."""
+    module = tdmp.scenarios.load_scenario("panda_grasp")
+    problem, arm = module["problem"], module["ARM"]
+
+    def pose_errors(queries, configurations):
+        targets = np.stack([module["task_goal"](q) for q in queries])
+        wanted = np.stack([module["hand_orientation"](q) for q in queries])
+        # the wanted orientation turns the home one about the vertical by q1 (scipy)
+        turned = Rotation.from_rotvec(np.outer(queries[:, 1], [0.0, 0.0, 1.0])) * \
+            Rotation.from_quat(np.roll(arm.tip_orientation(arm.home), -1))
+        assert orientation_angle(wanted, np.roll(turned.as_quat(), 1, axis=1)).max() < 1e-12
+        return (np.abs(arm.forward(configurations) - targets).max(),
+                orientation_angle(arm.tip_orientation(configurations), wanted).max())
+
+    position, angle = pose_errors(problem.demos.queries, problem.demos.trajectories[:, -1])
+    assert position < 1e-6 and angle < 1e-6
+    queries = np.array([[0.47, -0.7], [0.58, 0.25], [0.69, 0.75]])
+    for method in ("lwr", "switching"):
+        model = tdmp.make_estimator(method).fit(problem)
+        generated = model.generate(queries)
+        position, angle = pose_errors(queries, generated.trajectories[:, -1])
+        assert position < 1e-6 and angle < 1e-6, (method, position, angle)
+    assert generated.min_clearance.min() >= problem.task.clearance - 1e-6

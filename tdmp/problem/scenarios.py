@@ -31,6 +31,8 @@ SCENARIOS = {
     "panda_shelf": "Franka Panda (tdmp[robots]): reaching into a shelf of boxes, whole arm",
     "panda_post": "Franka Panda (tdmp[robots]): targets behind a post, passed left or right "
                   "(singular query 0), whole arm",
+    "panda_grasp": "Franka Panda (tdmp[robots]): a pose goal, the hand turned by the query "
+                   "about the vertical (inverse kinematics of position and orientation)",
 }
 
 #: The folder of the tdmp package (this module is in its problem/ subpackage).

@@ -292,8 +292,9 @@ class SerialArm:
                    package_dirs=tuple(package_dirs), frozen=dict(frozen))
 
     def __getstate__(self):
-        # The cached CasADi function is rebuilt on demand, not pickled.
-        return {k: v for k, v in self.__dict__.items() if k != "_tip_cache"}
+        # The cached CasADi functions are rebuilt on demand, not pickled.
+        return {k: v for k, v in self.__dict__.items()
+                if k not in ("_tip_cache", "_pose_cache")}
 
     def __setstate__(self, state):
         self.__dict__.update(state)
@@ -559,6 +560,23 @@ class SerialArm:
             object.__setattr__(self, "_tip_cache", cached)
         return cached
 
+    def _pose_function(self):
+        """CasADi function q (n,) -> (tip (3,), R (9,) row-major, d tip / dq (3, n),
+        d R / dq (9, n)), built once per arm, for the inverse kinematics of poses (as
+        :meth:`_tip_function` is for positions)."""
+        cached = self.__dict__.get("_pose_cache")
+        if cached is None:
+            import casadi as ca
+
+            q = ca.SX.sym("q", 1, self.n_joints)
+            rotation, position = self._frames(self._columns(q), ca.cos, ca.sin)[-1]
+            tip = ca.vertcat(*(self._expression(v, q) for v in position))
+            flat = ca.vertcat(*(self._expression(v, q) for row in rotation for v in row))
+            cached = ca.Function("pose", [q.T], [tip, flat, ca.jacobian(tip, q),
+                                                 ca.jacobian(flat, q)])
+            object.__setattr__(self, "_pose_cache", cached)
+        return cached
+
     def inverse(self, points, *, orientations=None, initial=None, tolerance: float = 1e-9,
                 max_iterations: int = 200) -> np.ndarray:
         """Joint values within the limits that put the tip at ``points`` (shape (..., 3)),
@@ -644,21 +662,30 @@ class SerialArm:
 
     def _inverse_pose(self, points, orientations, q0, tolerance, max_iterations):
         """:meth:`inverse` for poses: Gauss-Newton on the 6-D error with the geometric
-        Jacobian (the tip's position Jacobian over its angular one), the same projection
-        into the limits, null-space pull and step cut as for positions."""
+        Jacobian (the tip's position Jacobian over its angular one, omega_j =
+        vee(dR/dq_j R^T)), the same projection into the limits, null-space pull and step cut
+        as for positions."""
         q = q0.copy()
+        lead, n = q.shape[:-1], self.n_joints
+        flat_q = q.reshape(-1, n)
+        pose_and_jacobians = self._pose_function().map(len(flat_q))
         for _ in range(max_iterations):
-            axes, origins, rotations, positions = self._axes_and_origins(q)
-            tip = positions[..., -1, :]
-            linear = self._point_jacobian(tip[..., None, :], [len(self._steps)], axes,
-                                          origins)[..., 0, :, :]
-            jac = np.concatenate([linear, self.angular_jacobian(q)], axis=-2)
-            current = from_rotation_matrix(rotations[..., -1, :, :])
+            tip, rotation, d_tip, d_rotation = (np.asarray(v) for v in
+                                                pose_and_jacobians(flat_q.T))
+            tip = tip.T.reshape(lead + (3,))
+            rotation = rotation.T.reshape(lead + (3, 3))
+            linear = d_tip.reshape(3, -1, n).transpose(1, 0, 2).reshape(lead + (3, n))
+            d_rotation = d_rotation.reshape(3, 3, -1, n).transpose(2, 3, 0, 1)
+            spin = d_rotation @ np.swapaxes(rotation.reshape(-1, 3, 3), -1, -2)[:, None]
+            angular = np.stack([spin[..., 2, 1], spin[..., 0, 2], spin[..., 1, 0]], axis=-2)
+            jac = np.concatenate([linear, angular.reshape(lead + (3, n))], axis=-2)
+            current = from_rotation_matrix(rotation)
             turn = _rotation_vector(_product(orientations, _conjugate(current)))
             error = np.concatenate([points - tip, turn], axis=-1)
             if np.max(np.abs(error), initial=0.0) < tolerance:
                 return q
             q = self._inverse_step(q, q0, jac, error)
+            flat_q = q.reshape(-1, n)
         worst = np.unravel_index(int(np.argmax(np.abs(error).max(axis=-1))),
                                  error.shape[:-1]) if error.ndim > 1 else ()
         position, angle = (float(np.abs(error[worst][:3]).max()),
