@@ -59,7 +59,11 @@ def main() -> None:
 
     started = time.perf_counter()
     rollout_map = dmp.rollout_map(times)
-    results = {"map_build_s": time.perf_counter() - started}
+    # the first build of the process pays for any lazy import (scipy.signal until issue 31);
+    # then a new DMP builds its map from scratch each time
+    results = {"map_build_first_s": time.perf_counter() - started}
+    results |= median_times({"map_build_s": lambda: tdmp.DMP(n_basis=basis).rollout_map(times)},
+                            args.repeats)
     matrix = np.ascontiguousarray(rollout_map.basis[0])  # the best case for BLAS
     flat = weights.reshape(n * d, basis)
 
@@ -99,7 +103,8 @@ def main() -> None:
         results["movement_primitives_s"] = elapsed * n / count
 
     print(f"{n} rollouts x {steps} steps, {d}-D, {basis} basis functions")
-    rows = [("rollout map build (once per times/settings)", "map_build_s"),
+    rows = [("rollout map build, first in the process", "map_build_first_s"),
+            ("rollout map build (once per times/settings)", "map_build_s"),
             ("bare numpy product", "numpy_product_s"),
             ("tdmp.DMP.rollout", "tdmp_rollout_s"),
             ("tdmp.DMP.rollout, made contiguous", "tdmp_rollout_contiguous_s")]

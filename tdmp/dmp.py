@@ -125,43 +125,60 @@ class RolloutMap:
         return ca.mtimes(ca.DM(self.matrix[order]), stacked.T)
 
 
+def _expm(matrix: np.ndarray) -> np.ndarray:
+    """exp(matrix) of a small square matrix: Taylor series with scaling and squaring.
+
+    Not scipy.linalg.expm: importing scipy.linalg costs a fresh process ~0.25 s, more than
+    every rollout map of a fit together. Scaled to a 1-norm of at most 1/2, twenty terms
+    leave a remainder below 0.5^21 / 21! ~ 1e-26 of the result; the squarings of a stable
+    system's transition lose no more than rounding (tests/test_dmp.py pins it to scipy's).
+    """
+    norm = float(np.abs(matrix).sum(axis=0).max())
+    squarings = max(0, int(np.ceil(np.log2(norm / 0.5)))) if norm > 0.5 else 0
+    scaled = matrix / 2.0**squarings
+    term = np.eye(matrix.shape[0])
+    result = term.copy()
+    for k in range(1, 21):
+        term = term @ scaled / k
+        result = result + term
+    for _ in range(squarings):
+        result = result @ result
+    return result
+
+
 @lru_cache(maxsize=256)
 def _discretise(stiffness: float, damping: float, tau: float, step: float):
     """Exact zero-order-hold discretisation of tau*z' = -K y - D z + u, tau*y' = z."""
-    from scipy.linalg import expm  # here: scipy.linalg costs ~0.25 s to import
-
     system = np.zeros((3, 3))
     system[:2, :2] = np.array([[0.0, 1.0], [-stiffness, -damping]]) / tau
     system[1, 2] = 1.0 / tau
-    transition = expm(system * step)
+    transition = _expm(system * step)
     return transition[:2, :2], transition[:2, 2]
 
 
 def _simulate_uniform(transition, input_gain, initial, inputs) -> np.ndarray:
-    """States of s_{k+1} = A s_k + b u_k for every input column at once, in compiled loops.
+    """States of s_{k+1} = A s_k + b u_k, s_0 = ``initial``, for every input column at once.
 
-    The input response of each state component is a second-order recursive filter
-    (:func:`scipy.signal.lfilter`); the free response from ``initial`` uses matrix powers built
-    by repeated doubling. Returns shape (N + 1, 2, columns).
+    A scan by doubling (Hillis and Steele): with e_0 = s_0 and e_k = b u_{k-1}, s_k is
+    sum_i A^i e_{k-i}, and after the passes with offsets 1, 2, 4, ... each entry holds the
+    sum over the last 2^p terms: log2(N) vectorised products instead of N small ones in a
+    Python loop (or scipy.signal.lfilter, whose import alone took ~0.9 s of a fresh process).
+    Returns shape (N + 1, 2, columns).
     """
-    # Imported here: scipy.signal takes over a second to import, most of tdmp's import time.
-    from scipy.signal import lfilter, ss2tf
-
     n_steps = inputs.shape[0]
-    numerators, denominator = ss2tf(transition, input_gain[:, None], np.eye(2),
-                                    np.zeros((2, 1)))
-    padded = np.vstack([inputs, np.zeros((1, inputs.shape[1]))])
-    forced = np.stack([lfilter(numerators[r], denominator, padded, axis=0) for r in range(2)],
-                      axis=1)
-    powers = np.empty((n_steps + 1, 2, 2))
-    powers[0] = np.eye(2)
-    filled, block = 1, transition
-    while filled < n_steps + 1:
-        count = min(filled, n_steps + 1 - filled)
-        powers[filled:filled + count] = powers[:count] @ block
-        filled += count
+    # (state component, time, column): each pass is then one (2, 2) @ (2, N * columns)
+    # product, not N stacked 2 x 2 ones
+    states = np.empty((2, n_steps + 1, inputs.shape[1]))
+    states[:, 0] = initial
+    states[:, 1:] = input_gain[:, None, None] * inputs[None]
+    offset, block = 1, transition
+    while offset <= n_steps:
+        earlier = states[:, :-offset].reshape(2, -1)
+        # the right side is evaluated from the previous pass's values before assignment
+        states[:, offset:] += (block @ earlier).reshape(2, n_steps + 1 - offset, -1)
+        offset *= 2
         block = block @ block
-    return forced + powers @ initial
+    return states.transpose(1, 0, 2)
 
 
 class DMP(Parameterised):

@@ -8,44 +8,80 @@ from __future__ import annotations
 
 import json
 import zipfile
+from collections.abc import Mapping
 
 import numpy as np
 
 from .dmp import DMP
 from .regression.base import MODEL_FORMAT, MODEL_VERSION, Generalizer
-from .regression.kernel import KernelRegression
-from .regression.rbf import RBFRegression
-from .switching.model_switching import ModelSwitching
-from .task.regression import TaskOrientedRegression
 from .util.io import check_input_file, from_json
+from .util.names import GENERALIZER_NAMES
 from .util.params import check_setting_names
 from .util.validation import TdmpError, as_float_array, as_path, exception_line
 
-__all__ = ["GENERALIZERS", "load_model", "make_estimator", "method_names"]
+__all__ = ["GENERALIZERS", "generalizer_class", "load_model", "make_estimator",
+           "method_names"]
 
-#: Command-line name -> generaliser class.
-GENERALIZERS = {cls.method: cls for cls in (KernelRegression, RBFRegression,
-                                            TaskOrientedRegression, ModelSwitching)}
+
+def generalizer_class(method: str) -> type:
+    """The generaliser class of a command-line name, its module imported only now.
+
+    One import per method: a KR or LWR fit (or a KR model read back) in a fresh process does
+    not pay for CasADi, OSQP and quadprog, which only the task-oriented fit and model
+    switching use (docs/benchmarks.md, cold start).
+    """
+    if method == "kr":
+        from .regression.kernel import KernelRegression as cls
+    elif method == "lwr":
+        from .regression.rbf import RBFRegression as cls
+    elif method == "task":
+        from .task.regression import TaskOrientedRegression as cls
+    elif method == "switching":
+        from .switching.model_switching import ModelSwitching as cls
+    else:
+        raise TdmpError(f"unknown method {method!r}; known: {', '.join(GENERALIZER_NAMES)}")
+    return cls
+
+
+class _Generalizers(Mapping):
+    """Command-line name -> generaliser class, each class imported when it is looked up."""
+
+    def __getitem__(self, method):
+        if method not in GENERALIZER_NAMES:
+            raise KeyError(method)
+        return generalizer_class(method)
+
+    def __iter__(self):
+        return iter(GENERALIZER_NAMES)
+
+    def __len__(self):
+        return len(GENERALIZER_NAMES)
+
+
+#: Command-line name -> generaliser class (a mapping that imports a class when it is read).
+GENERALIZERS = _Generalizers()
 
 
 def method_names() -> tuple[str, ...]:
     """Command-line names of the available generalisers."""
-    return tuple(GENERALIZERS)
+    return GENERALIZER_NAMES
 
 
-def make_estimator(method: str, *, random_state: int = 0, **params) -> Generalizer:
+def make_estimator(method: str, *, random_state: int = 0, progress: bool = False,
+                   **params) -> Generalizer:
     """A generaliser by its command-line name (``kr``, ``lwr``, ``task``, ``switching``).
 
     ``params`` are its keyword settings (unknown ones are an error); ``random_state`` goes to
-    estimators that sample, the deterministic ones ignore it.
+    estimators that sample and ``progress`` to those whose fits take seconds (``task``,
+    ``switching``); the others ignore them.
     """
-    methods = GENERALIZERS
-    if method not in methods:
-        raise TdmpError(f"unknown method {method!r}; known: {', '.join(methods)}")
-    cls = methods[method]
+    cls = generalizer_class(method)
     check_setting_names(cls, params, method)
-    if "random_state" in cls._param_names():
+    names = cls._param_names()
+    if "random_state" in names:
         params = {"random_state": random_state} | params
+    if "progress" in names:
+        params = {"progress": progress} | params
     return cls(**params)
 
 
@@ -83,11 +119,10 @@ def load_model(path) -> Generalizer:
     if type(meta.get("version")) is not int or meta.get("version") != MODEL_VERSION:
         raise TdmpError(f"{path}: model format version {meta.get('version')!r}, this tdmp "
                         f"reads version {MODEL_VERSION}; refit the model")
-    methods = GENERALIZERS
     method = meta.get("method")
-    cls = methods.get(method) if isinstance(method, str) else None
-    if cls is None:
+    if not isinstance(method, str) or method not in GENERALIZER_NAMES:
         raise TdmpError(f"{path}: unknown method {meta.get('method')!r}")
+    cls = generalizer_class(method)
     try:
         params = dict(meta["params"])
         if "seed" in params and "random_state" not in params:

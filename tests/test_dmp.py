@@ -241,3 +241,120 @@ def test_arrive_broadcasts_as_rollout_and_leaves_a_degenerate_scaled_dimension(r
         dmp.arrive(np.zeros((2, 5)), start, goal, times)
     with pytest.raises(tdmp.TdmpError, match="start: expected shape"):
         dmp.arrive(weights, np.zeros(3), goal, times)
+
+
+def _scipy_rollout_matrix(dmp, times):
+    """The rollout map as tdmp built it until issue 31: scipy.linalg.expm for the
+    discretisation, the input response by scipy.signal.lfilter of ss2tf's transfer function."""
+    from scipy.linalg import expm
+    from scipy.signal import lfilter, ss2tf
+
+    from tdmp import dmp as module
+
+    def discretise(stiffness, damping, tau, step):
+        system = np.zeros((3, 3))
+        system[:2, :2] = np.array([[0.0, 1.0], [-stiffness, -damping]]) / tau
+        system[1, 2] = 1.0 / tau
+        transition = expm(system * step)
+        return transition[:2, :2], transition[:2, 2]
+
+    def simulate(transition, gain, initial, inputs):
+        n = inputs.shape[0]
+        numerators, denominator = ss2tf(transition, gain[:, None], np.eye(2), np.zeros((2, 1)))
+        padded = np.vstack([inputs, np.zeros((1, inputs.shape[1]))])
+        forced = np.stack([lfilter(numerators[r], denominator, padded, axis=0)
+                           for r in range(2)], axis=1)
+        powers = np.stack([np.linalg.matrix_power(transition, k) for k in range(n + 1)])
+        return forced + powers @ initial
+
+    saved = module._discretise, module._simulate_uniform
+    module._discretise, module._simulate_uniform = discretise, simulate
+    try:
+        return tdmp.DMP(**dmp.get_params()).rollout_map(times).matrix
+    finally:
+        module._discretise, module._simulate_uniform = saved
+
+
+def _extended_precision_matrix(dmp, times):
+    """The rollout map from the same discretisation (tdmp's ``_discretise``), the recursion
+    s_{k+1} = A s_k + b u_k run step by step in long double, velocities and accelerations
+    from it as :meth:`tdmp.DMP._build_map` forms them: the map without the rounding of any
+    fast method."""
+    from tdmp import dmp as module
+
+    rel = times - times[0]
+    tau, n, sub = dmp._tau_for(times), dmp.n_basis, dmp.substeps
+    stiffness, damping = dmp.stiffness, dmp.resolved_damping
+    step = float(rel[1] - rel[0]) / sub
+    midpoints = (rel[:-1, None] + (np.arange(sub) + 0.5) * step).ravel()
+    inputs = np.zeros((midpoints.size, n + 2))
+    inputs[:, 1] = stiffness
+    inputs[:, 2:] = dmp.forcing_basis(np.exp(-dmp.alpha * midpoints / tau))
+    transition, gain = module._discretise(stiffness, damping, tau, step)
+    a, b = transition.astype(np.longdouble), gain.astype(np.longdouble)
+    state = np.zeros((2, n + 2), dtype=np.longdouble)
+    state[0, 0] = 1.0
+    states = [state]
+    for u in inputs.astype(np.longdouble):
+        states.append(a @ states[-1] + b[:, None] * u[None, :])
+    states = np.stack(states)[::sub]
+    position, velocity = states[:, 0], states[:, 1]
+    forcing = np.zeros((times.size, n + 2), dtype=np.longdouble)
+    forcing[:, 1] = stiffness
+    forcing[:, 2:] = dmp.forcing_basis(np.exp(-dmp.alpha * rel / tau))
+    acceleration = (forcing - stiffness * position - damping * velocity) / (tau * tau)
+    stacked = np.stack([position, velocity / tau, acceleration])
+    return np.concatenate([stacked[:, :, 2:], stacked[:, :, :2]], axis=2)
+
+
+#: DMP settings and sample counts: the shipped problems' (20 basis functions, 120-200
+#: samples), stiff ones, undamped ones with substeps, and long horizons.
+MAP_CASES = [({"n_basis": 20}, 200), ({"n_basis": 20}, 120), ({"n_basis": 15}, 150),
+             ({"n_basis": 10, "stiffness": 1e4, "substeps": 2}, 60),
+             ({"n_basis": 5, "damping": 0.0, "substeps": 3}, 101), ({"n_basis": 25}, 1000),
+             ({"n_basis": 30, "stiffness": 25.0, "damping": 3.0, "tau": 2.0}, 5000)]
+
+
+@pytest.mark.parametrize("settings, steps", MAP_CASES)
+def test_rollout_map_is_the_recursion_to_rounding(settings, steps):
+    """Built with numpy alone (a fresh process no longer imports scipy.signal and
+    scipy.linalg for it, issue 31): every derivative order within 1e-13 of its largest
+    entry of the recursion in long double, up to 5000 samples."""
+    dmp = tdmp.DMP(**settings)
+    times = np.linspace(0.0, settings.get("tau", 1.0), steps)
+    ours, exact = dmp.rollout_map(times).matrix, _extended_precision_matrix(dmp, times)
+    for order in range(3):
+        scale = float(np.abs(exact[order]).max())
+        assert float(np.abs(ours[order] - exact[order]).max()) <= 1e-13 * scale
+
+
+@pytest.mark.parametrize("settings, steps", MAP_CASES)
+def test_rollout_map_is_scipys_within_scipys_own_error(settings, steps):
+    """The map scipy built (lfilter of ss2tf's transfer function, expm) and this one agree
+    to 1e-12 of the largest entry, or where they differ more (1.1e-12 to 2.5e-12 on the
+    shipped problems' sizes, 6e-11 at 1000 samples, 4e-9 at 5000), by scipy's own error
+    against the long-double recursion, not this map's."""
+    dmp = tdmp.DMP(**settings)
+    times = np.linspace(0.0, settings.get("tau", 1.0), steps)
+    ours, theirs = dmp.rollout_map(times).matrix, _scipy_rollout_matrix(dmp, times)
+    exact = _extended_precision_matrix(dmp, times)
+    for order in range(3):
+        scale = float(np.abs(exact[order]).max())
+        difference = float(np.abs(ours[order] - theirs[order]).max()) / scale
+        theirs_off = float(np.abs(theirs[order] - exact[order]).max()) / scale
+        assert difference <= max(1e-12, theirs_off + 1e-13)
+
+
+@pytest.mark.parametrize("stiffness, damping, step", [
+    (100.0, 20.0, 1e-3), (100.0, 20.0, 1 / 199), (1e4, 200.0, 1 / 118), (1e4, 200.0, 0.05),
+    (25.0, 0.0, 0.3), (400.0, 40.0, 0.02), (1e6, 2000.0, 0.01)])
+def test_discretisation_is_scipys(stiffness, damping, step):
+    """The exact discretisation by a numpy matrix exponential (Taylor, scaling and
+    squaring) is scipy.linalg.expm's to 1e-12, stiff systems included."""
+    from scipy.linalg import expm
+
+    from tdmp.dmp import _expm
+
+    matrix = np.array([[0.0, 1.0, 0.0], [-stiffness, -damping, 1.0], [0.0, 0.0, 0.0]]) * step
+    expected = expm(matrix)
+    assert np.abs(_expm(matrix) - expected).max() <= 1e-12 * np.abs(expected).max()

@@ -202,12 +202,43 @@ def test_the_package_and_help_start_fast():
     assert result.stdout.strip() == "[]"
 
 
+#: What a KR fit or an LWR fit must not import in a fresh process (issue 31, cold start):
+#: the task-oriented fit's and model switching's solvers, and what no fit of theirs needs.
+NOT_FOR_KR_OR_LWR = ("casadi", "osqp", "quadprog", "cvxpy", "pinocchio", "scipy.signal",
+                     "scipy.linalg", "scipy.sparse", "matplotlib", "tqdm")
+
+
+def test_a_kr_or_lwr_fit_imports_no_solver_it_does_not_use(tmp_path):
+    """``tdmp fit --method kr`` (and generating with its model) in a fresh process imports
+    neither scipy nor any solver; ``--method lwr`` at most scipy.optimize (its L-BFGS-B
+    polish, where the search needs it)."""
+    problem = tdmp.scenarios.scenario_path("irregular")
+    (tmp_path / "queries.csv").write_text("0.4\n2.5\n")
+    code = ("import sys\nfrom tdmp.app.cli import main\n"
+            "assert main(sys.argv[1:5] + ['--out', sys.argv[5]]) == 0\n"
+            "if sys.argv[4] == 'kr':\n"
+            "    assert main(['generate', sys.argv[1 + 1], sys.argv[5], '--queries', "
+            "sys.argv[6], '--out', sys.argv[5] + '.gen.npz']) == 0\n"
+            f"print([m for m in {NOT_FOR_KR_OR_LWR!r} if m in sys.modules], "
+            "'scipy' in sys.modules)")
+    for method in ("kr", "lwr"):
+        result = subprocess.run(
+            [sys.executable, "-c", code, "fit", str(problem), "--method", method,
+             str(tmp_path / f"{method}.npz"), str(tmp_path / "queries.csv")],
+            capture_output=True, text=True, check=True)
+        heavy, scipy = result.stdout.strip().splitlines()[-1].rsplit(" ", 1)
+        assert heavy == "[]", result.stdout
+        if method == "kr":
+            assert scipy == "False"
+
+
 def test_method_names_have_one_source():
     from tdmp.models import GENERALIZERS
     from tdmp.refine.demonstrations import make_refiner
     from tdmp.util.names import GENERALIZER_NAMES, REFINERS
 
     assert tuple(GENERALIZERS) == GENERALIZER_NAMES
+    assert [GENERALIZERS[name].method for name in GENERALIZER_NAMES] == list(GENERALIZER_NAMES)
     assert [make_refiner(name).method for name in REFINERS] == list(REFINERS)
 
 

@@ -34,7 +34,6 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from scipy.optimize import minimize
 
 from ..util.choices import TIE_TOLERANCE, first_within, rounded, spans
 from ..util.validation import TdmpError, as_float_array, check_positive
@@ -426,6 +425,8 @@ class RBFRegression(RBFNetwork):
         if self.criterion == "weights":
             x = self._polish_shared_precisions(x0, z, targets, n)
         else:
+            from scipy.optimize import minimize
+
             x = np.asarray(minimize(self._trajectory_loo, x0, args=(z, targets, n),
                                     method="Powell", bounds=self._bounds(n, z.shape[1]),
                                     options={"maxfev": self.max_iterations * 5,
@@ -462,6 +463,9 @@ class RBFRegression(RBFNetwork):
         def second_order(s):
             value, gradient, hessian = objective.with_hessian(base + expand @ s, z, targets)
             return value, expand.T @ gradient, expand.T @ hessian @ expand
+
+        # here, not at the top: predicting with a fitted or loaded model needs no scipy
+        from scipy.optimize import minimize
 
         bounds = np.array([_LOG_PRECISION_BOUNDS] * k)
         result = minimize(first_order, log_precisions[0].copy(), jac=True, method="L-BFGS-B",
