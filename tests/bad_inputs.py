@@ -103,6 +103,13 @@ def _generate(tmp: Path, model: Path, queries: str, *extra):
             str(tmp / "queries.csv"), "--out", str(tmp / "out.npz"), *extra]
 
 
+def _plot_queries(tmp: Path, queries: str, *extra):
+    model = _model(tmp)
+    (tmp / "queries.csv").write_text(queries)
+    return ["plot", str(tmp / "problem.py"), str(model), "--queries", str(tmp / "queries.csv"),
+            *extra, "--out", str(tmp / "out.png")]
+
+
 def case_problem_syntax_error(tmp):
     (tmp / "problem.py").write_text("import tdmp\nproblem = (\n")
     return _fit(tmp / "problem.py", tmp)
@@ -712,6 +719,25 @@ ONE_CALL_CASES = {
         lambda tmp: ["fit", str(_setup(tmp)), "--method", "kr", "--out", str(tmp / ("o" * 300))],
     "out under proc":
         lambda tmp: ["fit", str(_setup(tmp)), "--method", "kr", "--out", "/proc/tdmp-out.npz"],
+    "plot out not a figure format":
+        lambda tmp: ["plot", str(_setup(tmp)), "--out", str(tmp / "out.jpg")],
+    "plot grid without a model":
+        lambda tmp: ["plot", str(_setup(tmp)), "--grid", "5", "--out", str(tmp / "out.png")],
+    "plot grid of one":
+        lambda tmp: ["plot", str(_setup(tmp)), str(_model(tmp)), "--grid", "1", "--out",
+                     str(tmp / "out.png")],
+    "plot model missing":
+        lambda tmp: ["plot", str(_setup(tmp)), str(tmp / "nowhere.npz"), "--out",
+                     str(tmp / "out.png")],
+    "plot queries of another dimension":
+        lambda tmp: _plot_queries(tmp, "1.0,2.0\n"),
+    "plot queries and grid":
+        lambda tmp: _plot_queries(tmp, "1.0\n", "--grid", "5"),
+    "plot out is the model":
+        lambda tmp: ["plot", str(_setup(tmp)), str(_model(tmp).rename(tmp / "model.png")),
+                     "--out", str(tmp / "model.png")],
+    "plot unknown scenario":
+        lambda tmp: ["plot", "singular_obstacles", "--out", str(tmp / "out.png")],
     "problem calls sys exit 0":
         lambda tmp: _write_problem(tmp, 'import sys\nsys.exit(0)\n'),
     "problem exception str raises":
@@ -760,6 +786,12 @@ ONE_CALL_CASES = {
                      str(tmp / "out.npz")],
     "refine out is the demonstrations file":
         lambda tmp: ["refine", str(_setup(tmp)), "--method", "qp", "--out", str(tmp / "demos.npz")],
+    "refine variant contradicts the method":
+        lambda tmp: ["refine", str(_setup(tmp)), "--method", "pibb", "--param", "variant=pi2",
+                     "--out", str(tmp / "out.npz")],
+    "fit param progress":
+        lambda tmp: ["fit", str(_setup(tmp)), "--method", "task", "--param", "progress=false",
+                     "--out", str(tmp / "out.npz")],
     "refine unknown method":
         lambda tmp: ["refine", str(_setup(tmp)), "--method", "cma", "--out", str(tmp / "out.npz")],
     "seed not an integer":

@@ -23,6 +23,20 @@ def test_forward_is_the_sum_of_links():
                                atol=1e-12)
 
 
+def test_joint_positions_are_the_links_ends(rng):
+    """The drawing's polyline: the base, each joint, the end effector; every link as long
+    as it is, the last point the forward kinematics."""
+    arm = tdmp.PlanarArm(link_lengths=(2.0, 1.0, 0.5))
+    np.testing.assert_allclose(arm.joint_positions([np.pi / 2, -np.pi / 2, np.pi]),
+                               [[0.0, 0.0], [0.0, 2.0], [1.0, 2.0], [0.5, 2.0]], atol=1e-12)
+    q = rng.uniform(-np.pi, np.pi, size=(4, 6, 3))
+    points = arm.joint_positions(q)
+    assert points.shape == (4, 6, 4, 2)
+    np.testing.assert_allclose(points[..., -1, :], arm.forward(q), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(np.diff(points, axis=-2), axis=-1),
+                               np.broadcast_to([2.0, 1.0, 0.5], (4, 6, 3)), atol=1e-12)
+
+
 def test_jacobian_matches_finite_differences_and_casadi(rng):
     arm = tdmp.PlanarArm(link_lengths=(1.0, 0.8, 0.3))
     q = rng.uniform(-np.pi, np.pi, size=(20, 3))

@@ -103,9 +103,18 @@ def test_refine_param_reaches_the_refiner(tmp_path, capsys):
                  str(tmp_path / "r.npz")]) == 0
     # 3 updates of the default 10 rollouts per demonstration, plus the first evaluation
     assert "rollouts" in capsys.readouterr().out
+    # one name for one thing: the Python spelling PI2(variant="pibb") works too, and gives
+    # the same file as the command line's name for it
+    assert main(["refine", path, "--method", "pi2", "--param", "variant=pibb", "--param",
+                 "n_updates=3", "--out", str(tmp_path / "t.npz")]) == 0
+    with np.load(tmp_path / "r.npz") as short, np.load(tmp_path / "t.npz") as spelled:
+        assert str(spelled["method"]) == "pibb"
+        assert np.array_equal(short["weights"], spelled["weights"])
     assert main(["refine", path, "--method", "pibb", "--param", "variant=pi2", "--out",
                  str(tmp_path / "s.npz")]) == 2
-    assert "variant is not a setting" in capsys.readouterr().err
+    assert "pibb: is PI2(variant='pibb'), but variant='pi2' was given too" in \
+        capsys.readouterr().err
+    assert not (tmp_path / "s.npz").exists()
 
 
 from hypothesis import given  # noqa: E402

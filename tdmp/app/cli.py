@@ -62,7 +62,7 @@ def _check_not_an_input(out, problem, *inputs) -> None:
 #: calls os.chdir must not move the output elsewhere).
 _PATH_ARGUMENTS = ("problem", "model", "queries", "out", "sweep", "docs")
 #: Commands whose --out is a file (not a directory).
-_FILE_OUTPUT = ("fit", "generate", "refine")
+_FILE_OUTPUT = ("fit", "generate", "refine", "plot")
 
 
 def _resolve_paths(args) -> None:
@@ -81,9 +81,29 @@ def _resolve_paths(args) -> None:
         if name == "out" and args.command in _FILE_OUTPUT and value.endswith(("/", os.sep)):
             raise TdmpError(f"--out {value}: names a directory; give a file name (say "
                             f"{value}model.npz)")
+        if name == "problem":
+            value = _scenario_or_path(value)
         setattr(args, name, str(Path(value).absolute()))
     if getattr(args, "seed", None) is not None and args.seed < 0:
         raise TdmpError(f"--seed: expected an integer >= 0, got {args.seed}")
+
+
+def _scenario_or_path(value: str) -> str:
+    """A problem argument: a path, or the name of a shipped scenario (``singular_obstacle``)
+    where no file of that name exists, as in sweep files."""
+    from ..problem.scenarios import SCENARIOS, scenario_path
+
+    try:
+        if Path(value).exists():
+            return value
+    except OSError:      # unreadable: loading it says so, with the file's name
+        return value
+    if value in SCENARIOS:
+        return str(scenario_path(value))
+    if os.sep not in value and "/" not in value and not Path(value).suffix:
+        raise TdmpError(f"{value}: no such problem file, nor a shipped scenario (known: "
+                        f"{', '.join(SCENARIOS)})")
+    return value
 
 
 class Terminated(KeyboardInterrupt):
@@ -112,6 +132,11 @@ def _warn(message: str) -> None:
     print(f"tdmp: warning: {message}", file=sys.stderr)
 
 
+def _duration(seconds: float) -> str:
+    """A wall time as people read it: milliseconds below a second."""
+    return f"{seconds * 1e3:.1f} ms" if seconds < 1.0 else f"{seconds:.2f} s"
+
+
 def _fit(args) -> None:
     from ..models import make_estimator
     from ..problem.definition import load_problem
@@ -119,13 +144,16 @@ def _fit(args) -> None:
 
     problem = load_problem(args.problem)
     _check_not_an_input(args.out, problem, args.problem)
-    model = make_estimator(args.method, random_state=args.seed, **parse_settings(args.param))
+    model = make_estimator(args.method, random_state=args.seed, progress=not args.quiet,
+                           **parse_settings(args.param))
+    # The fit alone (imitating the demonstrations included): not the interpreter's start,
+    # the imports, loading the problem or writing the model.
     started = time.perf_counter()
     model.fit(problem)
     seconds = time.perf_counter() - started
     model.save(args.out)
-    print(f"fitted {args.method} on {problem.demos.n_demos} demonstrations in {seconds:.2f} s: "
-          f"{model.summary()}; wrote {args.out}")
+    print(f"fitted {args.method} on {problem.demos.n_demos} demonstrations in "
+          f"{_duration(seconds)}: {model.summary()}; wrote {args.out}")
 
 
 def _generate(args) -> None:
@@ -168,7 +196,7 @@ def _refine(args) -> None:
     problem = load_problem(args.problem)
     _check_not_an_input(args.out, problem, args.problem)
     refiner = make_refiner(args.method, random_state=args.seed, **parse_settings(args.param))
-    refined = refine_demonstrations(problem, refiner)
+    refined = refine_demonstrations(problem, refiner, progress=not args.quiet)
     clearance = problem.task.clearance
     bad = np.flatnonzero(~refined.feasible)
     if bad.size:
@@ -188,6 +216,56 @@ def _refine(args) -> None:
           f"{refined.initial_cost.mean():.4g} -> {refined.cost.mean():.4g} (lower on {lower}, "
           f"higher on {higher}), minimum clearance {refined.min_clearance.min():.4g}; "
           f"wrote {args.out}")
+
+
+def _plot(args) -> None:
+    from ..problem.definition import load_problem
+    from ..util.grid import query_grid
+    from ..util.io import read_queries
+    from .plotting import FIGURE_FORMATS
+
+    suffix = Path(args.out).suffix.lower()
+    if suffix not in FIGURE_FORMATS:
+        raise TdmpError(f"--out {args.out}: expected a figure file ending in "
+                        f"{', '.join(FIGURE_FORMATS)}")
+    if args.model is None and (args.queries is not None or args.grid is not None):
+        raise TdmpError(f"--{'queries' if args.queries is not None else 'grid'}: says where "
+                        f"to draw a model's movements; name a MODEL file too")
+    if args.grid is not None and not 2 <= args.grid <= 1000:
+        raise TdmpError(f"--grid: expected an integer from 2 to 1000, got {args.grid}")
+    problem = load_problem(args.problem)
+    _check_not_an_input(args.out, problem, args.problem, args.model, args.queries)
+    model = queries = None
+    if args.model is not None:
+        from ..models import load_model
+
+        model = load_model(args.model)
+        model.check_compatible(problem, where=str(args.model))
+        k = problem.task.query_dim
+        if args.queries is not None:
+            queries = read_queries(args.queries, query_dim=k)
+            _, message = outside_bounds(queries, problem.task.query_bounds)
+            if message:
+                _warn(f"{message}; drawing them anyway (extrapolation)")
+        else:
+            # a 2-D query: a few panels (values of its second component), many queries each
+            default = (25, 9, 4)[min(k, 3) - 1]
+            queries = query_grid(problem.task.query_bounds, args.grid or default)
+    from .plotting import plot_problem, save_figure
+
+    with warnings.catch_warnings():   # said above, in the command line's words
+        warnings.simplefilter("ignore", ExtrapolationWarning)
+        fig, summary = plot_problem(problem, model, queries, name=Path(args.problem).stem)
+    save_figure(fig, args.out)
+    what = f"{problem.demos.n_demos} demonstrations"
+    if model is not None:
+        drawn = ("" if summary["drawn"] == summary["movements"] else
+                 f" ({summary['drawn']} of them drawn, in {summary['panels']} panels)")
+        what += f" and {summary['movements']} movements of {model.method}{drawn}"
+        if problem.task.has_obstacles:
+            what += (f": {summary['collisions']} collide, {summary['below_clearance']} come "
+                     f"within the clearance {problem.task.clearance:g}")
+    print(f"plotted {what}; wrote {args.out}")
 
 
 def _experiment(args) -> None:
@@ -300,7 +378,8 @@ def build_parser() -> argparse.ArgumentParser:
         commands, "fit", _fit,
         help="fit a generaliser to a problem's demonstrations",
         description="Fit a query-to-DMP generaliser and write a model file.")
-    fit.add_argument("problem", help="problem file (Python, defines `problem`)")
+    fit.add_argument("problem", help="problem file (Python, defines `problem`), or a shipped "
+                                     "scenario's name")
     from ..util.names import GENERALIZER_NAMES
 
     fit.add_argument("--method", required=True, choices=GENERALIZER_NAMES,
@@ -316,12 +395,16 @@ def build_parser() -> argparse.ArgumentParser:
                      help="a setting of the method's estimator (repeatable; VALUE is JSON "
                           "or a plain word), say --param n_kernels=5 --param m_step=lwr; "
                           "unknown names are refused")
+    fit.add_argument("--quiet", action="store_true",
+                     help="no progress lines on stderr (the task fit's solves, model "
+                          "switching's EM rounds); only the final line")
 
     generate = _command(
         commands, "generate", _generate,
         help="generate movements for queries with a fitted model",
         description="Roll out a fitted model's movements for the queries in a CSV file.")
-    generate.add_argument("problem", help="problem file the model was fitted on")
+    generate.add_argument("problem", help="problem file the model was fitted on (or the "
+                                          "shipped scenario's name)")
     generate.add_argument("model", help="model file written by `tdmp fit`")
     generate.add_argument("--queries", required=True, help="queries CSV, one query per line")
     generate.add_argument("--out", required=True, help="trajectories file to write (.npz)")
@@ -336,7 +419,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Adjust each demonstration's DMP weights for the task cost under the "
                     "clearance constraints (Algorithm 1, step 1) and write a demonstrations "
                     "file with the refined movements.")
-    refine.add_argument("problem", help="problem file (Python, defines `problem`)")
+    refine.add_argument("problem", help="problem file (Python, defines `problem`), or a "
+                                        "shipped scenario's name")
     refine.add_argument("--method", required=True, choices=list(REFINERS),
                         help="; ".join(f"{k}: {v}" for k, v in REFINERS.items()))
     refine.add_argument("--out", required=True, help="refined demonstrations file (.npz)")
@@ -344,10 +428,38 @@ def build_parser() -> argparse.ArgumentParser:
     refine.add_argument("--param", action="append", metavar="NAME=VALUE",
                         help="a setting of the refiner (repeatable; VALUE is JSON or a plain "
                              "word), say --param n_updates=50")
+    refine.add_argument("--quiet", action="store_true",
+                        help="no progress on stderr; only the final line")
     refine.add_argument("--allow-infeasible", action="store_true",
                         help="write the file even if some refined movement violates the "
                              "clearance (a warning line names the first)")
+    _add_plot(commands)
+    _add_experiment_and_sweep(commands)
+    return parser
 
+
+def _add_plot(commands) -> None:
+    plot = _command(
+        commands, "plot", _plot,
+        help="draw a problem's obstacles and demonstrations, and a model's movements",
+        description="Draw a problem's obstacles and demonstrations and, with a model file, "
+                    "its movements over queries, coloured by their clearance (colliding ones "
+                    "red and dashed, model switching's local models by their end markers); "
+                    "a 2-D query gets a panel per value of its second component, a 3-D "
+                    "task 3-D axes.")
+    plot.add_argument("problem", help="problem file (Python, defines `problem`), or a shipped "
+                                      "scenario's name")
+    plot.add_argument("model", nargs="?", help="model file written by `tdmp fit` (optional)")
+    where_to_draw = plot.add_mutually_exclusive_group()
+    where_to_draw.add_argument("--queries", help="queries CSV, one query per line, where the "
+                                                 "model's movements are drawn")
+    where_to_draw.add_argument("--grid", type=int, metavar="N",
+                               help="a grid of N queries per query dimension over "
+                                    "query_bounds (default 25 for 1-D queries, 9 for 2-D)")
+    plot.add_argument("--out", required=True, help="figure to write: .png, .pdf or .svg")
+
+
+def _add_experiment_and_sweep(commands) -> None:
     experiment = _command(
         commands, "experiment", _experiment,
         help="run one of the paper's experiments (metrics.json and figures)",
@@ -376,7 +488,6 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--scheduler",
                        help="address of a Dask distributed scheduler (needs tdmp[dask])")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
-    return parser
 
 
 def main(argv=None) -> int:

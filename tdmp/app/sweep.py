@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from ..util.io import ensure_directory
+from ..util.progress import Progress
 from ..util.validation import TdmpError, check_memory, exception_line
 
 __all__ = ["SweepTask", "load_sweep", "read_results", "run_sweep", "run_task"]
@@ -292,8 +293,6 @@ def run_sweep(tasks: list[SweepTask], out, *, workers: int = 1, scheduler: str |
 
 
 def _run(tasks, out, workers, client, progress) -> list[dict]:
-    from tqdm import tqdm
-
     out = ensure_directory(out)
     results_path = out / "results.jsonl"
     done = read_results(results_path)
@@ -302,16 +301,17 @@ def _run(tasks, out, workers, client, progress) -> list[dict]:
         _repair(results_path, done)
     finished = {r["key"] for r in done}
     todo = [t for t in tasks if t.key not in finished]
-    bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), disable=not progress,
-               desc="sweep", unit="task", file=sys.stderr)
+    # a bar on a terminal, a line every few seconds in a log (tdmp.util.progress)
+    counter = Progress(progress, "sweep").counter(len(tasks), "tasks done", "task",
+                                                  initial=len(tasks) - len(todo))
     fd = os.open(results_path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
     try:
         for record in _execute(todo, workers, client):
             _append(fd, record)
-            bar.update(1)
+            counter.update(note=f"{record.get('method')} on {Path(record.get('problem', '')).stem}")
     finally:
         os.close(fd)
-        bar.close()
+        counter.close()
     return read_results(results_path)
 
 

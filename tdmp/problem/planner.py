@@ -22,11 +22,13 @@ import numpy as np
 from ..geometry.shapes import Box, Capsule, Obstacle, min_signed_distance
 from ..robots.serial_arm import SerialArm
 from ..util.interrupts import recording_interrupts
+from ..util.progress import Progress
 from ..util.validation import (
     TdmpError,
     as_float_array,
     as_times,
     call_user_function,
+    check_flag,
     check_positive,
     format_point,
 )
@@ -619,7 +621,8 @@ def plan_demonstrations(task, queries, times, *,
     margin : float
         Extra clearance on top of ``task.clearance`` so demonstrations are comfortably clear.
     progress : bool
-        Print one line per planned demonstration.
+        "planning n of M" on stderr as each demonstration is planned (a bar on a terminal,
+        a line per demonstration elsewhere; :class:`tdmp.util.progress.Progress`).
 
     Returns
     -------
@@ -635,20 +638,23 @@ def plan_demonstrations(task, queries, times, *,
 
     kind, queries, times, margin = _checked_plan_settings(task, queries, times, waypoints,
                                                           margin)
+    # every demonstration takes about a second or more to plan: a line for each
+    report = Progress(check_flag(progress, "plan_demonstrations progress"), "planning",
+                      interval=0.0)
     clearance = task.clearance + margin
     paths = []
-    for i, q in enumerate(queries):
-        guide = (call_user_function(waypoints, q, "plan_demonstrations waypoints")
-                 if waypoints else ())
-        if kind == "arm":
-            paths.append(plan_arm_path(task, q, times, clearance=clearance, waypoints=guide))
-        else:
-            _check_task_ends(task, q, times)
-            path = plan_path(task.start_for(q), task.goal_for(q), times, task.obstacles_for(q),
-                             clearance=clearance, waypoints=guide)
-            _verify(task, q, path, times, tolerance=1e-6)
-            paths.append(path)
-        if progress:
-            print(f"planned demonstration {i + 1}/{len(queries)} for query {format_point(q)}",
-                  flush=True)
+    with report.counter(len(queries), "planned", "demo") as counter:
+        for q in queries:
+            guide = (call_user_function(waypoints, q, "plan_demonstrations waypoints")
+                     if waypoints else ())
+            if kind == "arm":
+                paths.append(plan_arm_path(task, q, times, clearance=clearance,
+                                           waypoints=guide))
+            else:
+                _check_task_ends(task, q, times)
+                path = plan_path(task.start_for(q), task.goal_for(q), times,
+                                 task.obstacles_for(q), clearance=clearance, waypoints=guide)
+                _verify(task, q, path, times, tolerance=1e-6)
+                paths.append(path)
+            counter.update(note=f"query {format_point(q)}")
     return Demonstrations(queries, np.stack(paths), times)

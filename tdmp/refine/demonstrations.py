@@ -16,6 +16,7 @@ import numpy as np
 from ..problem.definition import Demonstrations
 from ..util.names import REFINERS
 from ..util.params import check_setting_names
+from ..util.progress import Progress
 from ..util.validation import TdmpError, as_float_array
 from .cost import cost_normalisation
 from .pi2 import PI2
@@ -28,16 +29,26 @@ __all__ = ["REFINERS", "RefinedDemonstrations", "make_refiner", "refine_demonstr
 def make_refiner(method: str, *, random_state: int = 0, **settings):
     """A refiner by name (a key of :data:`REFINERS`); ``settings`` go to its constructor
     (unknown ones are an error); ``random_state`` seeds the sampling refiners, the QP
-    ignores it."""
+    ignores it.
+
+    One name for one thing: ``"pi2"``, ``"pibb"`` and ``"pibb-cma"`` are the values of
+    :class:`tdmp.PI2`'s ``variant`` (``make_refiner("pibb-cma")`` is
+    ``PI2(variant="pibb-cma")``), so ``make_refiner("pi2", variant="pibb-cma")`` (the
+    Python spelling, ``tdmp refine --method pi2 --param variant=pibb-cma`` on the command
+    line) is the same refiner too; a variant that contradicts the method name is refused.
+    """
     if method == "qp":
         check_setting_names(QPRefinement, settings, method)
         return QPRefinement(**settings)
     if method in REFINERS:
         check_setting_names(PI2, settings, method)
-        if "variant" in settings:
-            raise TdmpError(f"{method}: the method name is the PI2 variant; variant is not a "
-                            f"setting here")
-        return PI2(**({"variant": method, "random_state": random_state} | settings))
+        variant = settings.pop("variant", method)
+        if method != "pi2" and variant != method:
+            other = "" if variant == "pi2" else f" (or 'pi2' with variant={variant!r})"
+            raise TdmpError(f"{method}: is PI2(variant={method!r}), but variant={variant!r} "
+                            f"was given too; for PI2(variant={variant!r}) use the method "
+                            f"{variant!r}{other}")
+        return PI2(**({"variant": variant, "random_state": random_state} | settings))
     raise TdmpError(f"unknown refinement method {method!r}; expected one of "
                     f"{', '.join(REFINERS)}")
 
@@ -83,7 +94,7 @@ class RefinedDemonstrations:
 
 
 def refine_demonstrations(problem, refiner, *, pull_targets=None,
-                          progress: Callable[[int, int], None] | None = None
+                          progress: bool | Callable[[int, int], None] | None = False
                           ) -> RefinedDemonstrations:
     """Refine each demonstration of ``problem`` with ``refiner``.
 
@@ -93,8 +104,10 @@ def refine_demonstrations(problem, refiner, *, pull_targets=None,
     refiner : QPRefinement or PI2
     pull_targets : ndarray, shape (M, d, n_basis), optional
         Model predictions at the demonstrations' queries for eq. 28's pull.
-    progress : callable, optional
-        ``progress(done, total)`` after each demonstration.
+    progress : bool or callable
+        True: "refining n of M" on stderr (:class:`tdmp.util.progress.Progress`); a
+        function: ``progress(done, total)`` after each demonstration; False or None
+        (default): nothing.
     """
     from ..problem.definition import Problem
     from .cost import Refiner
@@ -105,8 +118,9 @@ def refine_demonstrations(problem, refiner, *, pull_targets=None,
     if not isinstance(refiner, Refiner):
         raise TdmpError(f"refine_demonstrations: expected a refiner (tdmp.QPRefinement, "
                         f"tdmp.PI2 or make_refiner(name)), got {type(refiner).__name__}")
-    if progress is not None and not callable(progress):
-        raise TdmpError("refine_demonstrations: progress must be a function (done, total)")
+    if not (progress is None or callable(progress) or isinstance(progress, (bool, np.bool_))):
+        raise TdmpError(f"refine_demonstrations: progress must be True, False or a function "
+                        f"(done, total), got {progress!r}")
     m = problem.demos.n_demos
     if pull_targets is not None:
         pull_targets = as_float_array(pull_targets, "refine_demonstrations pull_targets")
@@ -116,11 +130,15 @@ def refine_demonstrations(problem, refiner, *, pull_targets=None,
                             f"got {pull_targets.shape}")
     normalisation = cost_normalisation(problem)
     results = []
-    for i in range(m):
-        target = None if pull_targets is None else pull_targets[i]
-        results.append(refiner.refine(problem, i, normalisation, pull_target=target))
-        if progress is not None:
-            progress(i + 1, m)
+    report = Progress(isinstance(progress, (bool, np.bool_)) and bool(progress), "refinement")
+    with report.counter(m, f"refining ({refiner.method})", "demo") as counter:
+        for i in range(m):
+            target = None if pull_targets is None else pull_targets[i]
+            results.append(refiner.refine(problem, i, normalisation, pull_target=target))
+            counter.update(note=f"cost {results[-1].initial_cost:.4g} -> "
+                                f"{results[-1].cost:.4g}")
+            if callable(progress):
+                progress(i + 1, m)
     weights = np.stack([r.weights for r in results])
     demos = problem.demos
     movements = problem.dmp.rollout(weights, demos.trajectories[:, 0],

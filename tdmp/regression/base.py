@@ -43,6 +43,9 @@ __all__ = ["MODEL_FORMAT", "MODEL_VERSION", "Generalizer", "Generated", "Predict
 
 MODEL_FORMAT = "tdmp-model"
 MODEL_VERSION = 1
+#: Settings of how a fit reports, not of the model it makes: model files leave them out, so
+#: a model fitted with progress lines and one without are the same file.
+REPORTING_SETTINGS = ("progress",)
 
 
 @contextmanager
@@ -300,12 +303,18 @@ class Generalizer(Parameterised, ABC):
         """Write the fitted model to an ``.npz`` model file (atomically)."""
         self._check_fitted()
         meta = {"format": MODEL_FORMAT, "version": MODEL_VERSION, "method": self.method,
-                "params": self.get_params(), "dmp": self.dmp_.get_params(),
+                "params": self.model_params(), "dmp": self.dmp_.get_params(),
                 "query_dim": self.query_dim_, "dim": self.dim_,
                 "goal_regressed": self.goal_regressed_, "fitted": self._fitted_info()}
         arrays = {f"fitted_{key}": value for key, value in self._fitted_arrays().items()}
         return write_npz(path, meta=np.array(json.dumps(to_json(meta), allow_nan=False)),
                          times=self.times_, **arrays)
+
+    def model_params(self) -> dict:
+        """The settings that define the model: :meth:`get_params` without those of
+        :data:`REPORTING_SETTINGS` (what model files record)."""
+        return {name: value for name, value in self.get_params().items()
+                if name not in REPORTING_SETTINGS}
 
     def summary(self) -> str:
         """One line on the fitted model, for the command line."""

@@ -68,6 +68,16 @@ class PlanarArm:
         x, y = self._forward(np.moveaxis(q, -1, 0), np.cos, np.sin)
         return np.stack([x, y], axis=-1)
 
+    def joint_positions(self, q) -> np.ndarray:
+        """The base, every joint and the end effector for joint angles ``q`` of shape
+        (..., n_joints): (..., n_joints + 1, 2), the links' ends in order (for drawing)."""
+        q = self._joints(q)
+        absolute = np.cumsum(q, axis=-1)
+        lengths = np.asarray(self.link_lengths)
+        links = np.stack([lengths * np.cos(absolute), lengths * np.sin(absolute)], axis=-1)
+        base = np.zeros(q.shape[:-1] + (1, 2))
+        return np.concatenate([base, np.cumsum(links, axis=-2)], axis=-2)
+
     def forward_casadi(self, q):
         """Forward kinematics of a CasADi matrix ``q`` of shape (T, n_joints): (x, y) columns."""
         import casadi as ca

@@ -68,6 +68,7 @@ from ..regression.rbf import RBFRegression
 from ..task.regression import TaskOrientedRegression
 from ..util.choices import TIE_TOLERANCE, nearest
 from ..util.grid import query_grid
+from ..util.progress import Progress
 from ..util.validation import (
     TdmpError,
     as_float_array,
@@ -180,6 +181,12 @@ class ModelSwitching(Generalizer):
         ``optimize_kernels=True`` (every final model then runs the whole strategy).
         ``require_verified`` is this estimator's, over the whole domain: a local model need
         not verify on all of its cell's box.
+    progress : bool
+        Write lines on stderr as the fit goes: the refinement (n of M demonstrations), each
+        EM round with its number of models and task fits, the final models and the
+        domain-wide check (and the lines of a final model refitted with the whole task
+        strategy). Off by default; ``tdmp fit`` turns it on (``--quiet`` off). It changes
+        nothing in the fit, and model files do not record it.
 
     Attributes
     ----------
@@ -225,7 +232,7 @@ class ModelSwitching(Generalizer):
                  refine_in_loop: bool = False, neighbours: int | None = None,
                  verify_resolution: int | None = None, require_verified: bool = True,
                  random_state: int = 0, task_options: dict | None = None,
-                 steps: tuple = SWITCHING_STEPS):
+                 steps: tuple = SWITCHING_STEPS, progress: bool = False):
         self.beta = check_fraction(beta, "ModelSwitching beta", below_one=True)
         self.steps = check_steps(steps, SWITCHING_STEPS, "ModelSwitching steps")
         self.sigma = check_positive(sigma, "ModelSwitching sigma")
@@ -280,9 +287,17 @@ class ModelSwitching(Generalizer):
             raise TdmpError("ModelSwitching task_options steps: EM's task models run the "
                             "feasibility step (fixed kernels, bounded time); keep it")
         self.task_options = {name: settings[name] for name in (task_options or {})}
+        if "progress" in self.task_options:
+            raise TdmpError("ModelSwitching task_options progress: give it as "
+                            "ModelSwitching(progress=...)")
+        self.progress = check_flag(progress, "ModelSwitching progress")
 
 
     # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _sizes(labels, k: int) -> list[int]:
+        return [int(np.sum(labels == g)) for g in range(k)]
+
     def _normalise(self, queries) -> np.ndarray:
         bounds = self.bounds_
         return (np.atleast_2d(queries) - bounds[:, 0]) / (bounds[:, 1] - bounds[:, 0])
@@ -330,6 +345,7 @@ class ModelSwitching(Generalizer):
         started = time.perf_counter()
         problem = self.problem_
         task = problem.task
+        self._report = report = Progress(self.progress, "switching")
         self.bounds_ = task.query_bounds
         norm = cost_normalisation(problem)
         self.cost_scales_ = norm.scales
@@ -348,6 +364,9 @@ class ModelSwitching(Generalizer):
         # fitted again.
         self._fits, self._em_stats = {}, []
         self.initial_labels_ = self._initial_labels(queries, targets)
+        report.line(f"passing graph of {len(queries)} demonstrations: "
+                    f"{self.initial_links_['components']} component(s); EM starts with "
+                    f"{int(self.initial_labels_.max()) + 1} model(s) (init={self.init!r})")
         em, history = self._em(self.initial_labels_, queries)
         if self.refine_in_loop:
             for _ in range(self.max_em_rounds):
@@ -363,12 +382,15 @@ class ModelSwitching(Generalizer):
         self.outliers_ = em.outliers
         self.em_history_ = history
         seconds["em"] = time.perf_counter() - tic
+        report.line(f"EM {em.stop_reason}: {em.n_models} model(s) of sizes "
+                    f"{self._sizes(em.labels, em.n_models)}, {len(em.outliers)} outlier(s), "
+                    f"{seconds['em']:.1f} s")
 
         tic = time.perf_counter()
         self._round_stats = _fit_stats()
         self._fit_task_models(queries)
         self.task_model_fits_ = self._round_stats
-        del self._fits, self._em_stats, self._round_stats
+        del self._fits, self._em_stats, self._round_stats, self._report
         seconds["task_models"] = time.perf_counter() - tic
         seconds["total"] = time.perf_counter() - started
         self.fit_seconds_ = seconds
@@ -418,7 +440,8 @@ class ModelSwitching(Generalizer):
         queries = self.problem_.demos.queries
         z = self._normalise(queries)
         generated, imitated, generator = self._m_step(group, self._member_box(group), queries,
-                                                      self._interior(z[group]))
+                                                      self._interior(z[group]),
+                                                      label="merge check")
         costs = self.sample_costs(self.refined_targets_, imitated, queries, generated,
                                   self._neighbourhood_violation(generator, group, queries))
         return likelihood(costs[group], self.sigma, self.likelihood)
@@ -441,7 +464,11 @@ class ModelSwitching(Generalizer):
             pulls, _ = self.split_targets(pull_targets)
             refiner = make_refiner(self.refine, random_state=self.random_state, beta=self.beta,
                                    pull=1.0)
-        refined = refine_demonstrations(problem, refiner, pull_targets=pulls)
+        what = (f"refining ({self.refine}"
+                f"{', pulled towards the models' if pulls is not None else ''})")
+        with self._report.counter(problem.demos.n_demos, what, "demo") as counter:
+            refined = refine_demonstrations(problem, refiner, pull_targets=pulls,
+                                            progress=lambda done, total: counter.update())
         self.refined_ = refined
         goals = problem.demos.trajectories[:, -1]
         return self.targets_from(refined.weights, goals)
@@ -540,7 +567,8 @@ class ModelSwitching(Generalizer):
         costs = self.sample_costs(targets, loo, self.problem_.demos.queries[group], targets)
         return likelihood(costs, self.sigma, self.likelihood)
 
-    def _task_model(self, members, cell, *, full: bool = False) -> TaskOrientedRegression:
+    def _task_model(self, members, cell, *, full: bool = False,
+                    label: str = "task model") -> TaskOrientedRegression:
         """Eq. 18 on ``members`` over ``cell``, fitted once per (samples, cell, mode) in a fit.
 
         ``full=False`` (the EM M-step, and every final model first): LWR's kernels fixed,
@@ -548,7 +576,9 @@ class ModelSwitching(Generalizer):
         cell's grid is not clean (``verified_`` says so): bounded time in every round.
         ``full=True``: the whole strategy with ``task_options`` (IPOPT if need be), for a
         final model the domain-wide check found wanting. Raises TdmpError (remembered
-        too: the same group fails the same way again).
+        too: the same group fails the same way again). ``label`` names the fit in the
+        progress lines: every line of a full fit, a line of an EM fit only after seconds
+        of silence.
         """
         bounds = np.array(cell, dtype=float)
         # A cell that is a single point along a dimension cannot be a query domain.
@@ -565,6 +595,9 @@ class ModelSwitching(Generalizer):
             if not full:
                 options["optimize_kernels"] = False
             model = TaskOrientedRegression(beta=self.beta, **options)
+            # the one long fit of model switching (IPOPT) says everything it does
+            model._report = self._report.nested(f"{label} ({len(members)} samples)",
+                                                quiet=not full)
             try:
                 self._fits[key] = model.fit(self._sub_problem(members, bounds))
             except TdmpError as exc:
@@ -580,7 +613,7 @@ class ModelSwitching(Generalizer):
             raise result
         return result
 
-    def _m_step(self, members, cell, queries, interior):
+    def _m_step(self, members, cell, queries, interior, *, label: str = "task model"):
         """The group's model: (its movements' weights at ``queries``, imitation estimates,
         the model that generates them: the task model, or the LWR).
 
@@ -594,7 +627,7 @@ class ModelSwitching(Generalizer):
         model = None
         if self.m_step == "task":
             try:
-                model = self._task_model(members, cell)
+                model = self._task_model(members, cell, label=label)
             except TdmpError:
                 self._round_stats["lwr_fallbacks"] += 1
             else:
@@ -647,14 +680,23 @@ class ModelSwitching(Generalizer):
             # (measured: 2 of 40 one-sided problems split). Task cost and clearance: of
             # what the model will generate there.
             box = cells[g] if cells is not None else self._member_box(members)
-            generated, imitated, generator = self._m_step(members, box, queries,
-                                                          self._interior(z[members]))
+            generated, imitated, generator = self._m_step(
+                members, box, queries, self._interior(z[members]),
+                label=f"EM round {len(self._em_stats) + 1}, model {g}")
             costs[:, g] = self.sample_costs(
                 targets, imitated, queries, generated,
                 self._neighbourhood_violation(generator, members, queries))
         allowed = local_support_prior(z, centers)
-        self._round_stats["seconds"] = time.perf_counter() - tic
-        self._em_stats.append(self._round_stats)
+        stats = self._round_stats
+        stats["seconds"] = time.perf_counter() - tic
+        self._em_stats.append(stats)
+        fallbacks = stats["lwr_fallbacks"]
+        self._report.line(
+            f"EM round {len(self._em_stats)}: {k} model(s) of sizes {self._sizes(labels, k)}, "
+            f"{int(np.sum(labels < 0))} unsorted; {stats['fits']} task fit(s) "
+            f"({stats['reused']} reused, {stats['qp_solves']} QPs"
+            f"{f', {fallbacks} LWR fallback(s)' if fallbacks else ''}), "
+            f"{stats['seconds']:.1f} s")
         return likelihood(costs, self.sigma, self.likelihood) * allowed
 
     def _neighbourhood_violation(self, generator, members, queries) -> np.ndarray:
@@ -794,7 +836,8 @@ class ModelSwitching(Generalizer):
 
         def fitted(g, full):
             try:
-                return self._task_model(groups[g], self.cells_[g], full=full)
+                return self._task_model(groups[g], self.cells_[g], full=full,
+                                        label=f"final model {g}")
             except TdmpError as exc:
                 raise TdmpError(f"model switching: local model {g} (queries "
                                 f"{', '.join(format_point(q) for q in queries[groups[g]])}): "
@@ -802,12 +845,20 @@ class ModelSwitching(Generalizer):
 
         # optimize_kernels=True asks for the whole strategy on every final model.
         full = self.task_options.get("optimize_kernels", "auto") is True
+        report = self._report
+        started = time.perf_counter()
         self.models_ = [fitted(g, full) for g in range(k)]
+        report.line(f"{k} final task model(s) ({self._round_stats['reused']} from EM's last "
+                    f"round, {self._round_stats['fits']} fitted), "
+                    f"{time.perf_counter() - started:.1f} s")
         self._verify()
         self.escalated_ = []
         if not self.verified_ and not full and "escalation" in self.steps:
             self.escalated_ = [g for g, model in enumerate(self.models_)
                                if not model.verified_]
+            if self.escalated_:
+                report.line(f"model(s) {', '.join(map(str, self.escalated_))} did not verify "
+                            f"on their cells: refitting with the whole task strategy")
             for g in self.escalated_:
                 self.models_[g] = fitted(g, True)
             if self.escalated_:
@@ -818,12 +869,17 @@ class ModelSwitching(Generalizer):
         return self.verify_resolution or (201 if k == 1 else 41 if k == 2 else 12)
 
     def _verify(self) -> None:
+        started = time.perf_counter()
         grid = query_grid(self.bounds_, self._resolution())
         targets, _, clearance = self._select(grid)
         self.verification_grid_ = grid
         self._worst_grid_query = int(np.argmin(clearance))
         self.verified_min_clearance_ = float(clearance.min())
-        self.verified_ = bool(self.verified_min_clearance_ >= self.problem_.task.clearance)
+        needed = self.problem_.task.clearance
+        self.verified_ = bool(self.verified_min_clearance_ >= needed)
+        self._report.line(f"checked {len(grid)} grid queries over the whole domain: worst "
+                          f"clearance {self.verified_min_clearance_:.4g} (needs {needed:g}), "
+                          f"{time.perf_counter() - started:.1f} s")
 
     # ------------------------------------------------------------------ prediction
     def _select(self, queries, problem=None):
@@ -911,7 +967,7 @@ class ModelSwitching(Generalizer):
 
     def _fitted_info(self) -> dict:
         return {"n_models": len(self.models_),
-                "models": [{"params": m.get_params(), "fitted": m._fitted_info()}
+                "models": [{"params": m.model_params(), "fitted": m._fitted_info()}
                            for m in self.models_],
                 "em_history": self.em_history_, "stop_reason": self.em_.stop_reason,
                 "escalated": self.escalated_,

@@ -31,7 +31,9 @@ from ..problem.cost import (
     task_cost_terms,
 )
 from ..regression.rbf import RBFNetwork, RBFRegression
+from ..robots.serial_arm import InverseKinematicsGoal
 from ..util.grid import query_grid
+from ..util.progress import Progress
 from ..util.validation import (
     TdmpError,
     as_float_array,
@@ -212,6 +214,11 @@ class TaskOrientedRegression(RBFNetwork):
         feasibility phase's model) and ``"restart"`` (IPOPT from LWR's start). At least one of
         feasibility, free and restart; ``optimize_kernels=False`` needs feasibility.
         docs/task.md's ablation table shows what each buys.
+    progress : bool
+        Write a line on stderr per solve (the phase, QPs or IPOPT iterations, and the
+        verification grid's worst clearance after it) and per phase. Off by default (as
+        scikit-learn's ``verbose``); ``tdmp fit`` turns it on (``--quiet`` off). It changes
+        nothing in the fit, and model files do not record it.
 
     Attributes
     ----------
@@ -256,7 +263,7 @@ class TaskOrientedRegression(RBFNetwork):
                  weight_basis: str | int = "demos+smooth", smooth_directions: int = 3,
                  max_sharpness: float = 4.0, end_weight: float = FIT_END_WEIGHT,
                  end_velocity_weight: float = FIT_END_VELOCITY_WEIGHT,
-                 steps: tuple = TASK_FIT_STEPS):
+                 steps: tuple = TASK_FIT_STEPS, progress: bool = False):
         self.n_kernels = _optional_count(n_kernels, "n_kernels")
         self.beta = check_fraction(beta, "TaskOrientedRegression beta", below_one=True,
                                    why=" (alpha = 1 - beta weights imitation)")
@@ -299,6 +306,7 @@ class TaskOrientedRegression(RBFNetwork):
         self.smooth_directions = check_positive(smooth_directions,
                                                 "TaskOrientedRegression smooth_directions",
                                                 integer=True, allow_zero=True)
+        self.progress = check_flag(progress, "TaskOrientedRegression progress")
 
     def solve_counts(self) -> dict:
         """``nlp_solves`` (rounds in ``rounds_``), ``qp_solves`` and ``ipopt_iterations``."""
@@ -331,6 +339,8 @@ class TaskOrientedRegression(RBFNetwork):
     # ------------------------------------------------------------------ fitting
     def _fit_targets(self, queries, targets) -> None:
         started = time.perf_counter()
+        # A fit inside another (model switching's) reports through the outer one's progress.
+        report = self.__dict__.pop("_report", None) or Progress(self.progress, "task fit")
         self.lwr_ = RBFRegression(n_kernels=self.n_kernels).fit(self.problem_)
         frame = self._fit_frame(queries, targets)
         k = queries.shape[1]
@@ -344,7 +354,11 @@ class TaskOrientedRegression(RBFNetwork):
             self._default_count(k, 201, 41, 12),
             int(np.ceil(4 * self.max_sharpness * n ** (1.0 / k))) + 1)
         grid = query_grid(bounds, resolution)
+        self._solve_grid_goals(grid, report)
         items = self._initial_items(frame, queries, targets, collocation)
+        report.line(f"{len(queries)} demonstrations; LWR's start with N = {n} kernels, "
+                    f"{len(items)} constrained queries, {len(grid)} verification queries, "
+                    f"{time.perf_counter() - started:.1f} s")
         context = FitContext(problem=self.problem_, n_train=len(queries), n_kernels=n,
                              mean=frame.mean, basis=frame.basis, length=frame.length,
                              settings=self._nlp_settings(frame), initial=frame.initial,
@@ -354,7 +368,8 @@ class TaskOrientedRegression(RBFNetwork):
                                                               grid))
         strategy = TaskFitStrategy(context, optimize_kernels=self.optimize_kernels,
                                    feasibility_rounds=self.fixed_rounds,
-                                   max_rounds=self.max_rounds, steps=self.steps)
+                                   max_rounds=self.max_rounds, steps=self.steps,
+                                   progress=report)
         outcome = strategy.run()
         self.rounds_ = strategy.rounds
         self.phases_ = strategy.phases
@@ -378,6 +393,25 @@ class TaskOrientedRegression(RBFNetwork):
         self.fit_seconds_ = time.perf_counter() - started
         if not outcome.verified and self.require_verified:
             self._raise_unverified(outcome, grid, strategy)
+
+    def _solve_grid_goals(self, grid, report: Progress) -> None:
+        """An arm's goals on the verification grid by inverse kinematics, with progress.
+
+        The first verification needs them all, thousands of solves that take seconds
+        (the Panda: about 9 s for 41 x 41 queries) and would show as one silent round;
+        :class:`tdmp.InverseKinematicsGoal` keeps every answer, so solving them here in
+        chunks changes nothing but what the user sees. Other goals are left alone (a
+        user's function may keep nothing: solving it twice would cost twice).
+        """
+        goal = self.problem_.task.goal
+        if not report.enabled or not isinstance(goal, InverseKinematicsGoal):
+            return
+        chunks = np.array_split(grid, max(1, len(grid) // 50))
+        with report.counter(len(grid), "goals of the verification grid (inverse "
+                                       "kinematics)", "query") as counter:
+            for chunk in chunks:
+                self.problem_.goals(chunk)
+                counter.update(len(chunk))
 
     def _fit_frame(self, queries, targets) -> _FitFrame:
         """What every phase of this fit shares: the query normalisation, the weight basis,

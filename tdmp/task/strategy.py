@@ -59,6 +59,7 @@ from scipy.optimize import linprog
 from ..problem.passing import passing_graph
 from ..refine.cost import CostNormalisation, DemoCost, penetration_rows
 from ..regression.rbf import rbf_features
+from ..util.progress import Progress
 from ..util.validation import TdmpError
 from .nlp import NLPSettings, TaskNLP
 
@@ -468,6 +469,9 @@ class TaskFitStrategy:
         IPOPT solve-verify rounds per IPOPT phase.
     steps : tuple of str
         The steps of :data:`TASK_FIT_STEPS` to run (default: all).
+    progress : tdmp.util.progress.Progress, optional
+        Where each solve's line goes (its phase, solver, iterations and the grid's worst
+        clearance after it); default none.
 
     Attributes
     ----------
@@ -478,8 +482,10 @@ class TaskFitStrategy:
     """
 
     def __init__(self, context: FitContext, *, optimize_kernels, feasibility_rounds: int,
-                 max_rounds: int, steps: tuple = TASK_FIT_STEPS):
+                 max_rounds: int, steps: tuple = TASK_FIT_STEPS,
+                 progress: Progress | None = None):
         self.context = context
+        self.progress = progress if progress is not None else Progress(False, "task fit")
         self.steps = tuple(steps)
         self.optimize_kernels = optimize_kernels
         self.feasibility_rounds = feasibility_rounds
@@ -521,7 +527,9 @@ class TaskFitStrategy:
         scp = FixedKernelSCP(context, centers, log_precisions, sides=self.sides)
         worst, grid_profile, verified = -np.inf, None, False
         rounds, best = 0, []
-        def scp_round(eta, tolerance):
+        clearance = context.problem.task.clearance
+
+        def scp_round(eta, tolerance, label):
             round_started = time.perf_counter()
             solves_before = scp.qp_solves
             eta, info = scp.run(eta, items, tolerance=tolerance)
@@ -535,16 +543,22 @@ class TaskFitStrategy:
                                 "variables": int(eta.size), "inequalities": info["rows"],
                                 "objective": info["objective"],
                                 "grid_min_clearance": worst})
+            self.progress.line(
+                f"{label}: {scp.qp_solves - solves_before} QPs ({info['status']}), "
+                f"{len(items)} constrained queries, worst clearance on the grid "
+                f"{worst:.4g} (needs {clearance:g}), {time.perf_counter() - round_started:.1f} s")
             return eta, grid_profile, worst
 
         for rounds in range(1, self.feasibility_rounds + 1):  # noqa: B007
-            eta, grid_profile, worst = scp_round(eta, _ROUND_TOLERANCE)
-            if worst >= context.problem.task.clearance:
+            eta, grid_profile, worst = scp_round(eta, _ROUND_TOLERANCE,
+                                                 f"{name}, round {rounds}")
+            if worst >= clearance:
                 verified = True
                 # Polish: the same constrained queries to a tight tolerance; kept only if
                 # the grid is still clean (otherwise the looser verified model is returned).
-                polished, polished_profile, polished_worst = scp_round(eta, _SCP_TOLERANCE)
-                if polished_worst >= context.problem.task.clearance:
+                polished, polished_profile, polished_worst = scp_round(
+                    eta, _SCP_TOLERANCE, f"{name}, polish")
+                if polished_worst >= clearance:
                     eta, grid_profile, worst = polished, polished_profile, polished_worst
                 break
             best.append(worst)
@@ -554,9 +568,9 @@ class TaskFitStrategy:
                 # flexible enough here, and IPOPT should move them now rather than later.
                 break
             items = context.add_violations(items, grid_profile)
-        self.phases.append({"name": name, "verified": verified, "rounds": rounds,
-                            "qp_solves": scp.qp_solves, "grid_min_clearance": worst,
-                            "seconds": time.perf_counter() - started})
+        self._record({"name": name, "verified": verified, "rounds": rounds,
+                      "qp_solves": scp.qp_solves, "grid_min_clearance": worst,
+                      "seconds": time.perf_counter() - started})
         return PhaseOutcome(verified, worst, grid_profile, items,
                             (centers, log_precisions, eta), "fixed")
 
@@ -567,7 +581,13 @@ class TaskFitStrategy:
         guess = start
         worst, grid_profile, verified, message = -np.inf, None, False, ""
         solves = 0
+        kernels = "free" if free else "fixed"
+        clearance = context.problem.task.clearance
         for solves in range(1, max_rounds + 1):  # noqa: B007
+            solve_started = time.perf_counter()
+            label = f"{name}, IPOPT solve {solves} (kernels {kernels})"
+            # before the solve too: building and solving one NLP can take many seconds
+            self.progress.line(f"{label}: {len(items)} constrained queries ...")
             nlp = TaskNLP(context.problem, items, context.n_kernels, context.mean,
                           context.basis,
                           dataclasses.replace(context.settings, optimize_kernels=free))
@@ -576,24 +596,36 @@ class TaskFitStrategy:
             except TdmpError as exc:
                 message = str(exc)
                 self.rounds.append(dict(nlp.stats, queries=len(items), solver="ipopt",
-                                        kernels="free" if free else "fixed", error=message))
+                                        kernels=kernels, error=message))
+                self.progress.line(f"{label}: {message}")
                 break
             guess = (solution.centers, solution.log_precisions, solution.eta)
             grid_profile = context.verify(*guess)
             worst = float(grid_profile.min())
             self.rounds.append(dict(solution.stats, queries=len(items), solver="ipopt",
-                                    grid_min_clearance=worst,
-                                    kernels="free" if free else "fixed"))
-            if worst >= context.problem.task.clearance:
+                                    grid_min_clearance=worst, kernels=kernels))
+            self.progress.line(
+                f"{label}: {solution.stats['iterations']} iterations "
+                f"({solution.stats['status']}), worst clearance on the grid {worst:.4g} "
+                f"(needs {clearance:g}), {time.perf_counter() - solve_started:.1f} s")
+            if worst >= clearance:
                 verified = True
                 break
             items = context.add_violations(items, grid_profile)
-        self.phases.append({"name": name, "verified": verified, "rounds": solves,
-                            "grid_min_clearance": worst, "error": message,
-                            "seconds": time.perf_counter() - started})
+        self._record({"name": name, "verified": verified, "rounds": solves,
+                      "grid_min_clearance": worst, "error": message,
+                      "seconds": time.perf_counter() - started})
         return PhaseOutcome(verified, worst, grid_profile, items,
                             guess if verified or grid_profile is not None else None,
-                            "free" if free else "fixed", message)
+                            kernels, message)
+
+    def _record(self, phase: dict) -> None:
+        """Keep a phase in ``phases`` and say how it ended."""
+        self.phases.append(phase)
+        how = ("verified" if phase["verified"] else
+               f"not verified (worst clearance {phase['grid_min_clearance']:.4g})")
+        self.progress.line(f"{phase['name']}: {how} after {phase['rounds']} round(s), "
+                           f"{phase['seconds']:.1f} s")
 
     # ------------------------------------------------------------------ driver
     def run(self) -> PhaseOutcome:

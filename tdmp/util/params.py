@@ -62,7 +62,8 @@ def check_setting_names(cls, settings: dict, where: str) -> None:
 def parse_settings(pairs, option: str = "--param") -> dict:
     """``NAME=VALUE`` strings as a dict; VALUE is read as JSON (``5``, ``true``, ``null``,
     ``[1, 2]``, ``{"max_iter": 50}``), or kept as a string where it is not JSON (``lwr``).
-    ``random_state`` is refused: the command line's ``--seed`` sets it."""
+    ``random_state`` and ``progress`` are refused: the command line's ``--seed`` and
+    ``--quiet`` set them."""
     settings = {}
     for pair in pairs or ():
         name, equals, text = pair.partition("=")
@@ -73,6 +74,9 @@ def parse_settings(pairs, option: str = "--param") -> dict:
             raise TdmpError(f"{option} {name}: given twice")
         if name == "random_state":
             raise TdmpError(f"{option} random_state: give it as --seed")
+        if name == "progress":
+            raise TdmpError(f"{option} progress: the command line shows progress on stderr; "
+                            f"--quiet turns it off")
         try:
             value = json.loads(text)
         except ValueError:

@@ -23,7 +23,15 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import tdmp
-from tdmp.app.plotting import draw_obstacles, draw_obstacles_3d, draw_paths, save_figure
+from tdmp.app.plotting import (
+    LEGEND_FONTSIZE,
+    TITLE_FONTSIZE,
+    draw_obstacles,
+    draw_obstacles_3d,
+    draw_paths,
+    equal_aspect,
+    save_figure,
+)
 from tdmp.app.reporting import report_scenarios
 from tdmp.regression.base import extrapolation_expected
 from tdmp.regression.evaluation import max_deviation
@@ -135,14 +143,6 @@ def evaluate(name: str, methods=tuple(METHODS)):
     return problem, module, tests, truth, results, models, grid, clean
 
 
-def _equal_aspect(ax, paths, spatial: bool) -> None:
-    """Equal scales on every axis (a 3-D axis: by the paths' extent)."""
-    if not spatial:
-        ax.set_aspect("equal")
-        return
-    ax.set_box_aspect(np.ptp(paths.reshape(-1, 3), axis=0) + 1e-9)
-
-
 #: Colours of model switching's local models in the figures.
 MODEL_COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:olive")
 #: Colliding grid movements drawn per panel (the table counts all of them).
@@ -177,9 +177,9 @@ def figure(name, problem, tests, models, out: Path, filename: str | None = None,
         (draw_obstacles_3d if spatial else draw_obstacles)(ax,
                                                             problem.task.obstacles_for(shown[0]))
         if method not in models:
-            ax.set_title(f"{SCENARIOS[name][0]}: {label} (fit failed)", fontsize=9)
+            ax.set_title(f"{SCENARIOS[name][0]}: {label} (fit failed)", fontsize=TITLE_FONTSIZE)
             draw_paths(ax, demos, color="0.7", linewidth=0.8, endpoints=False)
-            _equal_aspect(ax, demos, spatial)
+            equal_aspect(ax, demos if spatial else None)
             continue
         draw_paths(ax, demos[clean], color="0.7", linewidth=0.8, label="demonstrations",
                    endpoints=False)
@@ -216,10 +216,10 @@ def figure(name, problem, tests, models, out: Path, filename: str | None = None,
                     colliding_label += f" ({drawn.size} of them drawn)"
                 draw_paths(ax, dense.task_trajectories[drawn], color="k", linewidth=1.0,
                            endpoints=False, label=colliding_label)
-        ax.set_title(f"{SCENARIOS[name][0]}: {label}", fontsize=9)
-        _equal_aspect(ax, demos, spatial)
+        ax.set_title(f"{SCENARIOS[name][0]}: {label}", fontsize=TITLE_FONTSIZE)
+        equal_aspect(ax, demos if spatial else None)
         # Below the panel: inside, it hid the obstacle.
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.06), fontsize=6)
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.06), fontsize=LEGEND_FONTSIZE)
     return save_figure(fig, out / (filename or f"switching_{name}.png"))
 
 

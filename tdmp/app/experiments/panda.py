@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import tdmp
-from tdmp.app.plotting import save_figure
+from tdmp.app.plotting import draw_arm, save_figure
 from tdmp.app.reporting import report_scenarios
 from tdmp.regression.base import extrapolation_expected
 from tdmp.robots.mesh_check import MeshClearance
@@ -101,9 +101,7 @@ def figure(name, problem, models, out: Path) -> Path:
         poses = [generated.trajectories[0, 0]] + [generated.trajectories[i, -1]
                                                   for i in (0, 6, 15)]
         for k, pose in enumerate(poses):
-            joints = arm.frames(pose)[1]
-            ax.plot(*joints.T, color="tab:orange", marker="o", markersize=2.5, linewidth=2.0,
-                    label="arm (start, three targets)" if k == 0 else None)
+            draw_arm(ax, arm, pose, label="arm (start, three targets)" if k == 0 else None)
         clearance = generated.min_clearance.min()
         ax.set_title(f"{name}: {label} (min clearance {clearance:.3f} m)", fontsize=9)
         ax.set_xlabel("x (m)")
