@@ -506,3 +506,14 @@ def test_arrival_without_the_fast_stage_takes_the_exact_steps(monkeypatch):
     q_fast = dmp.rollout(fast, demos[:, 0], goals, times)
     q_exact = dmp.rollout(exact, demos[:, 0], goals, times)
     assert np.degrees(scipy_angle(q_fast, q_exact)).max() < 0.01
+
+
+@pytest.mark.parametrize("tiny", [3.8258608e-159, 2.22507386e-311])
+def test_log_near_the_antipode_keeps_its_angle_when_the_vector_part_underflows(tiny):
+    """Found by hypothesis: near w = -1 a vector part whose squares underflow into
+    subnormals gave the angle pi + 2.4e-7 (and overflowed for 1e-311)."""
+    q = np.array([-1.0, tiny, tiny, tiny])
+    u = quaternion_log(q)
+    assert abs(np.linalg.norm(u) - np.pi) < 1e-15
+    assert np.allclose(u, np.pi / np.sqrt(3.0), atol=1e-15)
+    assert np.allclose(quaternion_exp(u), normalise(q), atol=1e-12)

@@ -170,14 +170,22 @@ def normalise(q, name: str = "quaternion") -> np.ndarray:
 def _log(q: np.ndarray) -> np.ndarray:
     """Ude's log of unit quaternions (w, x, y, z): arccos(w) v / |v|, unchecked."""
     w, v = q[..., 0], q[..., 1:]
-    s = np.linalg.norm(v, axis=-1)
+    # The direction v / |v| from v scaled by its largest entry: squares of entries below
+    # 1e-154 underflow into subnormals, and the norm (so the angle near w = -1) would lose
+    # its digits, or 1 / |v| overflow.
+    largest = np.max(np.abs(v), axis=-1)
+    scaled = v / np.where(largest > 0, largest, 1.0)[..., None]
+    length = np.linalg.norm(scaled, axis=-1)
+    s = largest * length
     series = (w > 0) & (s < _SERIES_BELOW)
     # (-1, 0, 0, 0): a half-turn about any axis; x is chosen
     antipode = (s == 0) & (w < 0)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):   # unused branches
-        factor = np.where(series, (1.0 - s * s / (3.0 * w * w)) / w,
-                          np.where(antipode, 0.0, np.arctan2(s, w) / s))
-    out = factor[..., None] * v
+        direction = scaled / length[..., None]
+        out = np.where(series[..., None],
+                       ((1.0 - s * s / (3.0 * w * w)) / w)[..., None] * v,
+                       np.arctan2(s, w)[..., None] * direction)
+    out[s == 0] = 0.0
     if np.any(antipode):
         out[antipode] = (np.pi, 0.0, 0.0)
     return out
