@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import needs_robots
 from scipy.spatial.transform import Rotation, Slerp
 
 import tdmp
@@ -198,7 +199,7 @@ def test_plan_demonstrations_of_a_pose_task_gives_poses_its_problem_accepts():
 
 
 # ---------------------------------------------------------------- an arm's pose goal
-@pytest.mark.robots
+@needs_robots
 def test_inverse_kinematics_reaches_poses_and_its_jacobian_is_the_derivative():
     arm = tdmp.robots.panda()
     rng = np.random.default_rng(3)
@@ -229,7 +230,7 @@ def test_inverse_kinematics_reaches_poses_and_its_jacobian_is_the_derivative():
         arm.inverse(points, orientations=orientations[:2])
 
 
-@pytest.mark.robots
+@needs_robots
 def test_the_panda_grasp_scenario_ends_every_movement_at_its_queried_pose():
     """An arm's pose target (problems/panda_grasp.py): the hand turned by the query about
     the vertical. The demonstrations and every generated movement end with the hand at the
