@@ -128,7 +128,7 @@ def test_model_from_another_problem_is_refused(workdir, tmp_path, capsys):
 def test_task_method_end_to_end(workdir, capsys):
     model = workdir / "task.npz"
     assert run("fit", workdir / "problem.py", "--method", "task", "--out", model) == 0
-    assert "verified minimum clearance" in capsys.readouterr().out
+    assert "minimum clearance" in capsys.readouterr().out
     (workdir / "dense.csv").write_text("\n".join(f"{q:.4f}" for q in np.linspace(0, 3, 61)))
     out = workdir / "gen_task.npz"
     assert run("generate", workdir / "problem.py", model, "--queries", workdir / "dense.csv",

@@ -40,7 +40,8 @@ from ..util.validation import (
 from .constraints import ConstraintRows, PointSpace, has_joint_limits
 from .cost import TaskCost
 
-__all__ = ["Demonstrations", "Problem", "Task", "load_problem", "load_problem_file"]
+__all__ = ["AffineMap", "Demonstrations", "Lipschitz", "Problem", "Task", "load_problem",
+           "load_problem_file"]
 
 
 @dataclass
@@ -119,6 +120,63 @@ class _Constant:
 
     def __call__(self, q) -> np.ndarray:
         return self.value
+
+
+class AffineMap:
+    """A start or goal that is affine in the query, ``matrix @ q + offset``, declared so.
+
+    Use it where a task's start or goal is affine (a goal at (q0, 10): ``AffineMap([[1], [0]],
+    [0, 10])``): the clearance certificate (:mod:`tdmp.task.certificate`) then bounds how the
+    movement moves with the query exactly. A plain function gives the same movements, but no
+    certificate.
+
+    Parameters
+    ----------
+    matrix : array_like, shape (d, k)
+    offset : array_like, shape (d,)
+    """
+
+    def __init__(self, matrix, offset):
+        self.matrix = as_float_array(matrix, "AffineMap matrix", ndim=2)
+        self.offset = as_float_array(offset, "AffineMap offset",
+                                     shape=(self.matrix.shape[0],))
+
+    def __call__(self, q) -> np.ndarray:
+        q = as_float_array(q, "AffineMap query", shape=(self.matrix.shape[1],))
+        return self.matrix @ q + self.offset
+
+    def __repr__(self) -> str:
+        return f"AffineMap(matrix={self.matrix.tolist()}, offset={self.offset.tolist()})"
+
+
+class Lipschitz:
+    """A function of the query with a declared Lipschitz constant, for the clearance
+    certificate (:mod:`tdmp.task.certificate`).
+
+    For a start or goal: ``|f(q) - f(q')| <= constant |q - q'|`` (Euclidean norms, query
+    units). For the obstacles (a function of the query returning the same list of obstacles,
+    in the same order, at every query): every obstacle's signed distance to every point moves
+    by at most ``constant |q - q'|`` (a circle whose center moves by 1 per unit of q2 and
+    whose radius grows by 1 per unit of q3: sqrt(2)). The constant is the problem file's
+    promise; the certificate is as good as it is.
+
+    Parameters
+    ----------
+    function : callable
+    constant : float
+    """
+
+    def __init__(self, function, constant: float):
+        if not callable(function):
+            raise TdmpError("Lipschitz function: expected a function of the query")
+        self.function = function
+        self.constant = check_positive(constant, "Lipschitz constant", allow_zero=True)
+
+    def __call__(self, q):
+        return self.function(q)
+
+    def __repr__(self) -> str:
+        return f"Lipschitz({self.function!r}, {self.constant:g})"
 
 
 def _constant_or_callable(value, name: str) -> Callable:

@@ -25,7 +25,7 @@ import numpy as np
 from ..dmp import DMP
 from ..geometry.shapes import Box, Circle, Ellipse
 from ..util.validation import TdmpError, check_flag, check_positive
-from .definition import Demonstrations, Problem, Task
+from .definition import AffineMap, Demonstrations, Lipschitz, Problem, Task
 from .planner import line_path, min_jerk_profile, plan_demonstrations
 
 __all__ = ["FamilyProblem", "problem_family", "random_problem"]
@@ -224,12 +224,24 @@ class _Layout:
                                 radius=self.second_radius))
         return found
 
+    @property
+    def obstacle_lipschitz(self) -> float:
+        """How fast any obstacle's signed distance can move with the query: the circle's
+        radius grows by ``growth`` per unit of |q0|; the ellipse of a 2-D query has the
+        half-width q1 (a change of one radius by r moves the boundary by at most r)."""
+        if self.query_dim == 2:
+            return 1.0
+        return self.growth if self.kind == "circle" else 0.0
+
     @functools.cached_property
     def task(self) -> Task:
-        height = self.height
-        return Task(start=np.zeros(2), goal=lambda q: np.array([float(q[0]), height]),
-                    obstacles=self.obstacles, query_bounds=self.bounds,
-                    clearance=self.clearance)
+        # the goal (q0, height), declared affine, and the obstacles' Lipschitz constant: what
+        # the clearance certificate needs (tdmp.task.certificate)
+        matrix = np.zeros((2, self.query_dim))
+        matrix[0, 0] = 1.0
+        return Task(start=np.zeros(2), goal=AffineMap(matrix, [0.0, self.height]),
+                    obstacles=Lipschitz(self.obstacles, self.obstacle_lipschitz),
+                    query_bounds=self.bounds, clearance=self.clearance)
 
     def waypoints(self, margin: float):
         """The planner's waypoint per query: beside the main obstacle, on the goal's side."""

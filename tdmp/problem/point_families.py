@@ -30,7 +30,7 @@ import numpy as np
 from ..dmp import DMP
 from ..geometry.shapes import Box, Capsule, Sphere
 from ..util.validation import TdmpError, check_positive
-from .definition import Demonstrations, Problem, Task
+from .definition import AffineMap, Demonstrations, Problem, Task
 from .families import FamilyProblem, _checked_draw_settings, _draw_count, _graze_some
 from .planner import plan_demonstrations
 
@@ -57,12 +57,13 @@ class _PointLayout:
 
     @functools.cached_property
     def task(self) -> Task:
-        height, goal_z, two = self.height, self.goal_z, self.query_dim == 2
-
-        def goal(q):
-            return np.array([float(q[0]), height, float(q[1]) if two else goal_z])
-
-        return Task(start=np.zeros(3), goal=goal, obstacles=[self.obstacle],
+        # the goal (q0, height, q1 or goal_z), declared affine for the clearance certificate
+        matrix = np.zeros((3, self.query_dim))
+        matrix[0, 0] = 1.0
+        if self.query_dim == 2:
+            matrix[2, 1] = 1.0
+        offset = [0.0, self.height, 0.0 if self.query_dim == 2 else self.goal_z]
+        return Task(start=np.zeros(3), goal=AffineMap(matrix, offset), obstacles=[self.obstacle],
                     query_bounds=self.bounds, clearance=self.clearance)
 
     def waypoints(self, margin: float):

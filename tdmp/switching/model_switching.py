@@ -277,7 +277,8 @@ class ModelSwitching(Generalizer):
                             f"TaskOrientedRegression settings, got "
                             f"{type(task_options).__name__}")
         try:
-            checked = TaskOrientedRegression(beta=self.beta, **dict(task_options or {}))
+            checked = TaskOrientedRegression(beta=self.beta, **({"certify": False}
+                                                                 | dict(task_options or {})))
         except TypeError as exc:
             raise TdmpError(f"ModelSwitching task_options: {exc}") from None
         # The values as TaskOrientedRegression validated them (plain floats and bools, not
@@ -598,7 +599,9 @@ class ModelSwitching(Generalizer):
             options["require_verified"] = False
             if not full:
                 options["optimize_kernels"] = False
-            model = TaskOrientedRegression(beta=self.beta, **options)
+            # the cells are checked on their grids; one network's certificate is not
+            # model switching's (tdmp.task.certificate)
+            model = TaskOrientedRegression(beta=self.beta, **({"certify": False} | options))
             # the one long fit of model switching (IPOPT) says everything it does
             model._report = self._report.nested(f"{label} ({len(members)} samples)",
                                                 quiet=not full)

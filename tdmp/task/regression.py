@@ -1,4 +1,5 @@
-"""Task-oriented regression (eq. 18) with a verified, domain-wide clearance guarantee.
+"""Task-oriented regression (eq. 18), checked on a dense grid of queries and certified by a
+branch-and-bound bound over the whole query box where the certificate applies.
 
 :class:`TaskOrientedRegression` starts from RBF-LWR (which also chooses N by leave-one-out),
 then solves the NLP of :mod:`tdmp.task.nlp` over centers, spreads and output weights with
@@ -6,7 +7,11 @@ obstacle constraints along the rollouts of the training queries and of collocati
 spread over ``query_bounds``. After each solve it checks every rollout sample for a dense grid
 of queries over the whole domain; violating queries become new collocation queries (and
 violating samples of constrained queries new constraint points), and the NLP is solved again,
-until the grid is clean or ``max_rounds`` is reached.
+until the grid is clean or ``max_rounds`` is reached. The grid check is a sampled check (the
+grid's queries at the movement's sample times). Then :mod:`tdmp.task.certificate` bounds the
+clearance from below over the whole query box and in continuous time: ``certified_clearance_``
+where that bound holds, and ``certificate_.reason`` says why not where it does not (an arm,
+query functions without a declared bound, a bound that stays below the clearance).
 
 Deviation from the paper, on purpose: the imitation part of eq. 18 is measured on the model's
 own predictions at the training queries, not their leave-one-out estimates; leave-one-out
@@ -128,6 +133,10 @@ class _FitFrame:
                                 target=target)
 
 
+#: Fits again with a counterexample of the certificate on the verification grid, at most.
+CERTIFY_ROUNDS = 3
+
+
 class TaskOrientedRegression(RBFNetwork):
     """RBF network fitted by eq. 18: imitation plus task cost, under obstacle constraints.
 
@@ -219,6 +228,11 @@ class TaskOrientedRegression(RBFNetwork):
         verification grid's worst clearance after it) and per phase. Off by default (as
         scikit-learn's ``verbose``); ``tdmp fit`` turns it on (``--quiet`` off). It changes
         nothing in the fit, and model files do not record it.
+    certify : bool
+        After the fit, bound the clearance over the whole query box and in continuous time
+        (:mod:`tdmp.task.certificate`): ``certified_clearance_``.
+    certify_seconds : float
+        The certificate's time budget; past it the fit says it is not certified and why.
 
     Attributes
     ----------
@@ -229,7 +243,14 @@ class TaskOrientedRegression(RBFNetwork):
     collocation_queries_ : ndarray, shape (C, k)
     verification_grid_ : ndarray, shape (G, k)
     verified_min_clearance_ : float
-        Smallest signed distance over every sample of every grid query (+inf: no obstacles).
+        Smallest signed distance over every sample of every grid query (+inf: no obstacles):
+        a sampled check, between grid queries and sample times nothing is said.
+    certified_clearance_ : float or None
+        A lower bound on the clearance of every movement over the whole query box and at
+        every instant (:mod:`tdmp.task.certificate`), at least the task's clearance; ``None``
+        where there is no certificate (``certificate_.reason`` says why; then what holds is
+        the grid check, ``verified_min_clearance_``).
+    certificate_ : tdmp.task.certificate.ClearanceCertificate
     verified_ : bool
     kernels_optimized_ : bool
         Whether the final model's centers and spreads were optimised (see
@@ -263,7 +284,8 @@ class TaskOrientedRegression(RBFNetwork):
                  weight_basis: str | int = "demos+smooth", smooth_directions: int = 3,
                  max_sharpness: float = 4.0, end_weight: float = FIT_END_WEIGHT,
                  end_velocity_weight: float = FIT_END_VELOCITY_WEIGHT,
-                 steps: tuple = TASK_FIT_STEPS, progress: bool = False):
+                 steps: tuple = TASK_FIT_STEPS, progress: bool = False,
+                 certify: bool = True, certify_seconds: float = 10.0):
         self.n_kernels = _optional_count(n_kernels, "n_kernels")
         self.beta = check_fraction(beta, "TaskOrientedRegression beta", below_one=True,
                                    why=" (alpha = 1 - beta weights imitation)")
@@ -307,6 +329,9 @@ class TaskOrientedRegression(RBFNetwork):
                                                 "TaskOrientedRegression smooth_directions",
                                                 integer=True, allow_zero=True)
         self.progress = check_flag(progress, "TaskOrientedRegression progress")
+        self.certify = check_flag(certify, "TaskOrientedRegression certify")
+        self.certify_seconds = check_positive(certify_seconds,
+                                              "TaskOrientedRegression certify_seconds")
 
     def solve_counts(self) -> dict:
         """``nlp_solves`` (rounds in ``rounds_``), ``qp_solves`` and ``ipopt_iterations``."""
@@ -324,8 +349,15 @@ class TaskOrientedRegression(RBFNetwork):
         return (f"task-oriented RBF with N = {self.n_kernels_} kernels, beta = {self.beta}, "
                 f"{len(self.rounds_)} solve(s) ({qps} QPs, {iterations} IPOPT iterations"
                 f"{'; phases ' + phases if phases else ''}), {total:.2f} s in the solvers; "
-                f"verified minimum clearance {self.verified_min_clearance_:.4g} over "
-                f"{len(self.verification_grid_)} grid queries")
+                f"minimum clearance {self.verified_min_clearance_:.4g} at the sample times "
+                f"of {len(self.verification_grid_)} grid queries; "
+                f"{self._certificate_line()}")
+
+    def _certificate_line(self) -> str:
+        found = getattr(self, "certificate_", None)
+        if found is None:
+            return "no clearance certificate (a model file from before certificates)"
+        return found.describe()
 
     # ------------------------------------------------------------------ helpers
     def _default_count(self, k: int, one_d: int, two_d: int, more: int) -> int:
@@ -349,12 +381,63 @@ class TaskOrientedRegression(RBFNetwork):
         n_colloc = (self.collocation if self.collocation is not None
                     else self._default_count(k, 9, 5, 3))
         collocation = query_grid(bounds, n_colloc) if n_colloc > 0 else np.empty((0, k))
-        # At least four verification queries per narrowest allowed kernel width.
-        resolution = self.verify_resolution or max(
-            self._default_count(k, 201, 41, 12),
-            int(np.ceil(4 * self.max_sharpness * n ** (1.0 / k))) + 1)
+        resolution, dense = self._verify_resolution(k, n)
         grid = query_grid(bounds, resolution)
         self._solve_grid_goals(grid, report)
+        for attempt in range(CERTIFY_ROUNDS + 1):
+            outcome, strategy = self._solve(frame, queries, targets, collocation, grid, n,
+                                            report, started)
+            self.verification_grid_ = grid
+            self.collocation_queries_ = np.array(
+                [it.query for it in outcome.items[len(queries):]]).reshape(-1, k)
+            if not outcome.verified and self.require_verified:
+                self._raise_unverified(outcome, grid, strategy)
+            self._certify(report)
+            found = self.certificate_
+            if found.certified or found.counterexample is None or attempt == CERTIFY_ROUNDS:
+                break
+            # A query the grid missed where a sample comes too near: into the grid, and
+            # the fit again (from its own start: nothing of this solve carries over).
+            report.line(f"the certificate found {found.reason}; fitting again with it on "
+                        f"the verification grid")
+            extra = np.clip(found.counterexample, bounds[:, 0], bounds[:, 1])[None]
+            self._solve_grid_goals(extra, report)
+            grid = np.vstack([grid, extra])
+        if not self.certificate_.certified and resolution < dense:
+            # The grid was coarse because the certificate was to check between its queries;
+            # without one, the fit is checked as it would have been: on the dense grid.
+            grid = query_grid(bounds, dense)
+            report.line(f"no certificate: checking on the dense grid of {len(grid)} queries "
+                        f"instead")
+            self._solve_grid_goals(grid, report)
+            outcome, strategy = self._solve(frame, queries, targets, collocation, grid, n,
+                                            report, started)
+            self.verification_grid_ = grid
+            self.collocation_queries_ = np.array(
+                [it.query for it in outcome.items[len(queries):]]).reshape(-1, k)
+            if not outcome.verified and self.require_verified:
+                self._raise_unverified(outcome, grid, strategy)
+            self._certify(report)
+        self.fit_seconds_ = time.perf_counter() - started
+
+    def _verify_resolution(self, k: int, n: int) -> tuple[int, int]:
+        """Verification grid points per query dimension: (the one to fit with, the dense
+        one). Dense: at least four queries per narrowest allowed kernel width. Where the
+        certificate applies it checks between grid queries, so a 3-D or larger query (whose
+        dense grid has tens of thousands to millions of queries) is fitted on 9 per axis, and
+        the dense grid is used only if the certificate fails."""
+        if self.verify_resolution:
+            return self.verify_resolution, self.verify_resolution
+        from .certificate import certificate_unsupported
+
+        dense = max(self._default_count(k, 201, 41, 12),
+                    int(np.ceil(4 * self.max_sharpness * n ** (1.0 / k))) + 1)
+        if k >= 3 and self.certify and not certificate_unsupported(self.problem_):
+            return min(dense, 9), dense
+        return dense, dense
+
+    def _solve(self, frame, queries, targets, collocation, grid, n, report, started):
+        """One run of the fit's strategy on ``grid``; the model takes its network."""
         items = self._initial_items(frame, queries, targets, collocation)
         report.line(f"{len(queries)} demonstrations; LWR's start with N = {n} kernels, "
                     f"{len(items)} constrained queries, {len(grid)} verification queries, "
@@ -385,14 +468,27 @@ class TaskOrientedRegression(RBFNetwork):
         self.kernels_optimized_ = outcome.kernels == "free"
         self.verified_ = outcome.verified
         self.verified_min_clearance_ = outcome.worst
-        self.verification_grid_ = grid
-        self.collocation_queries_ = np.array(
-            [it.query for it in outcome.items[len(queries):]]).reshape(-1, k)
         self.queries_ = queries
         self.targets_ = targets
-        self.fit_seconds_ = time.perf_counter() - started
-        if not outcome.verified and self.require_verified:
-            self._raise_unverified(outcome, grid, strategy)
+        return outcome, strategy
+
+    def _certify(self, report: Progress) -> None:
+        """The clearance certificate of the fitted network (:mod:`tdmp.task.certificate`):
+        ``certificate_``, and ``certified_clearance_`` where it holds."""
+        from .certificate import ClearanceCertificate, certify_clearance
+
+        required = self.problem_.task.clearance
+        if not self.certify:
+            found = ClearanceCertificate(False, -np.inf, required,
+                                         reason="not asked for (certify=False)")
+        elif not self.verified_:
+            found = ClearanceCertificate(False, -np.inf, required,
+                                         reason="the grid check failed already")
+        else:
+            found = certify_clearance(self, seconds=self.certify_seconds)
+        self.certificate_ = found
+        self.certified_clearance_ = found.bound if found.certified else None
+        report.line(found.describe())
 
     def _solve_grid_goals(self, grid, report: Progress) -> None:
         """An arm's goals on the verification grid by inverse kinematics, with progress.
@@ -616,9 +712,35 @@ class TaskOrientedRegression(RBFNetwork):
         self.phases_ = [{key: (-np.inf if v is None else v) for key, v in p.items()}
                         for p in info.get("phases", [])]
         self.cost_scales_ = dict(info["cost_scales"])
+        saved = info.get("certificate")
+        self.certificate_ = None if saved is None else _certificate_from(saved)
+        self.certified_clearance_ = (self.certificate_.bound
+                                     if self.certificate_ is not None
+                                     and self.certificate_.certified else None)
 
     def _fitted_info(self) -> dict:
+        found = getattr(self, "certificate_", None)
         return {"verified": self.verified_, "kernels_optimized": self.kernels_optimized_,
                 "verified_min_clearance": self.verified_min_clearance_,
                 "rounds": self.rounds_, "phases": self.phases_,
-                "cost_scales": self.cost_scales_}
+                "cost_scales": self.cost_scales_,
+                "certificate": None if found is None else found.to_json()}
+
+
+def _certificate_from(saved: dict):
+    """A ClearanceCertificate from a model file's entry (non-finite numbers as null)."""
+    from .certificate import ClearanceCertificate
+
+    def number(value, missing):
+        return missing if value is None else float(value)
+
+    if not isinstance(saved, dict):
+        raise TdmpError(f"certificate is a {type(saved).__name__}, expected an object")
+    example = saved.get("counterexample")
+    return ClearanceCertificate(
+        certified=bool(saved["certified"]), bound=number(saved["bound"], -np.inf),
+        required=number(saved["required"], 0.0),
+        sampled_min=number(saved.get("sampled_min"), np.inf),
+        boxes=int(saved.get("boxes", 0)), seconds=number(saved.get("seconds"), 0.0),
+        counterexample=None if example is None else np.asarray(example, dtype=float),
+        reason=str(saved.get("reason", "")))

@@ -1,0 +1,144 @@
+"""The clearance certificate (tdmp.task.certificate): its enclosure against brute force, its
+bound against dense random queries integrated independently in continuous time, and a model
+whose grid check passes but that collides between grid points."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import tdmp
+from tdmp.problem.families import random_problem
+from tdmp.task import certificate
+from tdmp.task.certificate import certify_clearance
+
+
+def test_the_weighted_average_range_is_exact_against_every_vertex():
+    rng = np.random.default_rng(0)
+
+    class Linear:   # the shape _average_ranges reads
+        pass
+
+    for _ in range(20):
+        n = int(rng.integers(1, 7))
+        values = rng.normal(size=(3, n))
+        linear = Linear()
+        linear.order = np.argsort(-values, axis=1, kind="stable")
+        linear.sorted = np.take_along_axis(values, linear.order, axis=1)
+        lo = rng.uniform(0.0, 1.0, size=(2, n))
+        hi = lo + rng.uniform(0.0, 1.0, size=(2, n))
+        low, high = certificate._average_ranges(linear, lo, hi)
+        for b in range(2):
+            vertices = np.array(list(itertools.product(*zip(lo[b], hi[b]))))   # (2^n, n)
+            averages = vertices @ values.T / vertices.sum(axis=1, keepdims=True)
+            assert np.allclose(low[b], averages.min(axis=0), atol=1e-12)
+            assert np.allclose(high[b], averages.max(axis=0), atol=1e-12)
+            inside = rng.uniform(lo[b], hi[b], size=(200, n))
+            sampled = inside @ values.T / inside.sum(axis=1, keepdims=True)
+            assert np.all(sampled >= low[b] - 1e-12) and np.all(sampled <= high[b] + 1e-12)
+
+
+def _continuous_clearance(model, problem, queries, per_interval=8):
+    """The movements between samples by scipy's ODE solver from each sample's state, with
+    the forcing held per sub-interval as tdmp integrates it (independent of the rollout
+    map's matrix exponential), and their smallest clearance."""
+    dmp, times, task = problem.dmp, problem.times, problem.task
+    generated = model.generate(queries)
+    tau, K, D = dmp._tau_for(times), dmp.stiffness, dmp.resolved_damping
+    rel = times - times[0]
+    worst = np.inf
+    y_all, v_all = dmp.rollout(generated.weights, generated.starts, generated.goals, times,
+                               derivatives=True)[:2]
+    for i, q in enumerate(queries):
+        w, g = generated.weights[i], generated.goals[i]
+        obstacles = task.obstacles_for(q)
+        for j in range(len(times) - 1):
+            middle = 0.5 * (rel[j] + rel[j + 1])
+            f = dmp.forcing_basis(np.exp(-dmp.alpha * middle / tau)) @ w.T     # (d,)
+
+            def rhs(_, state, g=g, f=f):
+                y, z = state[:len(g)], state[len(g):]
+                return np.concatenate([z / tau, (K * (g - y) - D * z + f) / tau])
+
+            state = np.concatenate([y_all[i, j], tau * v_all[i, j]])
+            inner = np.linspace(times[j], times[j + 1], per_interval + 1)
+            path = solve_ivp(rhs, (times[j], times[j + 1]), state, t_eval=inner,
+                             rtol=1e-10, atol=1e-12).y[:len(g)].T
+            worst = min(worst, min(float(np.min(o.signed_distance(path))) for o in obstacles))
+    return worst
+
+
+@pytest.mark.parametrize("seed, query_dim, n_times", [(0, 1, 60), (3, 1, 60), (1, 2, 200)])
+def test_the_bound_holds_for_random_queries_in_continuous_time(seed, query_dim, n_times):
+    problem = random_problem(seed, query_dim=query_dim, n_times=n_times).problem
+    model = tdmp.TaskOrientedRegression().fit(problem)
+    found = certify_clearance(model, seconds=60)
+    assert found.certified, found.reason
+    assert found.bound >= problem.task.clearance
+    bounds = problem.task.query_bounds
+    rng = np.random.default_rng(seed)
+    queries = rng.uniform(bounds[:, 0], bounds[:, 1], size=(6, query_dim))
+    assert _continuous_clearance(model, problem, queries) >= found.bound
+    assert found.sampled_min >= found.bound
+
+
+def test_a_collision_between_time_samples_that_the_samples_miss_is_refused():
+    """Found by the certificate: on a generated 2-D problem with 60 sample times, the fit's
+    grid check passes (every sample keeps the clearance), but between samples the movement
+    cuts nearer. The certificate refuses, and says where; the independent integration
+    there confirms it."""
+    problem = random_problem(1, query_dim=2, n_times=60).problem
+    model = tdmp.TaskOrientedRegression().fit(problem)
+    assert model.verified_
+    found = certify_clearance(model, seconds=60)
+    assert not found.certified and found.where is not None
+    assert "between them" in found.reason
+    at = np.clip(found.where, *problem.task.query_bounds.T)[None]
+    assert model.generate(at).min_clearance[0] >= problem.task.clearance
+    assert _continuous_clearance(model, problem, at, per_interval=50) < problem.task.clearance
+
+
+def test_a_spike_between_grid_queries_is_refused():
+    """A narrow kernel between two verification queries that drives the movement into the
+    obstacle: the grid check passes, the certificate finds the collision."""
+    problem = random_problem(0, query_dim=1, n_times=60).problem
+    model = tdmp.TaskOrientedRegression().fit(problem)
+    grid = model.verification_grid_[:, 0]
+    spike = 0.5 * (grid[100] + grid[101])
+    spacing = grid[101] - grid[100]
+    # the spike's targets: at its center the model's weights become those of a movement
+    # through the obstacle's center (the normalised features mix the spike with the rest)
+    from tdmp.problem.planner import min_jerk_profile
+    from tdmp.regression.rbf import rbf_features
+
+    query = np.array([spike])
+    obstacle = problem.task.obstacles_for(query)[0]
+    start, goal = problem.task.start_for(query), problem.task.goal_for(query)
+    s = min_jerk_profile(problem.times)[:, None]
+    through = np.where(s < 0.5, start + 2 * s * (np.asarray(obstacle.center) - start),
+                       np.asarray(obstacle.center) + (2 * s - 1) * (goal - obstacle.center))
+    wanted = problem.dmp.imitate(problem.times, through).ravel()
+    others = model._predict_targets(query[None])[0]
+    model.centers_ = np.vstack([model.centers_, [[spike]]])
+    model.precisions_ = np.vstack([model.precisions_, [[(0.02 * spacing) ** -2]]])
+    share = rbf_features(query[None], model.centers_, model.precisions_)[0, -1]
+    model.output_weights_ = np.vstack([model.output_weights_,
+                                       (wanted - (1 - share) * others)[None] / share])
+    on_grid = model.generate(model.verification_grid_).min_clearance
+    assert on_grid.min() >= problem.task.clearance - 1e-9       # the grid sees nothing
+    assert model.generate([[spike]]).min_clearance[0] < 0        # it collides
+    found = certify_clearance(model, seconds=60)
+    assert not found.certified
+    assert found.counterexample is not None
+    assert abs(found.counterexample[0] - spike) < spacing
+
+
+def test_what_cannot_be_certified_says_why():
+    scenario = tdmp.scenarios.load_scenario("singular_obstacle")["problem"]
+    model = tdmp.RBFRegression().fit(scenario)
+    found = certify_clearance(model)
+    assert not found.certified and "plain function of the query" in found.reason
+    assert "no clearance certificate" in found.describe()
