@@ -27,8 +27,10 @@ TEST_QUERIES = np.array([(x, w) for x in (13.0, 17.0, 19.0) for w in (7.5, 9.5, 
 
 task = tdmp.Task(
     start=np.zeros(2),
-    goal=lambda q: np.array([q[0], 40.0]),
-    obstacles=lambda q: [tdmp.Ellipse(center=(0.0, 20.0), radii=(q[1], 2.5))],
+    goal=tdmp.AffineMap([[1.0, 0.0], [0.0, 0.0]], [0.0, 40.0]),   # (q0, 40), declared affine
+    # the half-width is q1: the boundary (so every signed distance) moves by at most |dq1|
+    obstacles=tdmp.Lipschitz(lambda q: [tdmp.Ellipse(center=(0.0, 20.0), radii=(q[1], 2.5))],
+                             1.0),
     query_bounds=[(12.0, 20.0), (7.0, 11.0)],
     clearance=0.2,
 )

@@ -28,7 +28,7 @@ ROTATION = np.array([0.95, 0.1, 0.0, 0.296]) / np.linalg.norm([0.95, 0.1, 0.0, 0
 
 task = tdmp.Task(
     start=np.zeros(3),
-    goal=lambda q: np.array([q[0], 8.0, q[1]]),
+    goal=tdmp.AffineMap([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]], [0.0, 8.0, 0.0]),  # (q0, 8, q1)
     obstacles=[tdmp.Capsule(start=(-0.3, 3.8, -3.0), end=(0.3, 4.2, 3.0), radius=0.7),
                tdmp.Box(center=(3.6, 5.5, 0.0), half_extents=(0.5, 0.4, 0.8),
                         rotation=ROTATION)],

@@ -24,7 +24,7 @@ TEST_QUERIES = np.array([0.7, 1.6, 2.4, 3.3, 4.1, 4.9])[:, None]
 
 task = tdmp.Task(
     start=np.zeros(2),
-    goal=lambda q: np.array([q[0], 9.0]),
+    goal=tdmp.AffineMap([[1.0], [0.0]], [0.0, 9.0]),    # (q0, 9), declared affine
     obstacles=[tdmp.Box(center=(-0.4, 4.5), half_extents=(1.6, 0.35), angle=0.3),
                tdmp.Circle(center=(4.2, 6.8), radius=0.6)],
     query_bounds=[(0.5, 5.0)],

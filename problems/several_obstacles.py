@@ -23,7 +23,7 @@ TEST_QUERIES = np.array([-3.5, -2.5, -1.5, -0.5, 0.5, 1.5, 2.5, 3.5])[:, None]
 
 task = tdmp.Task(
     start=np.zeros(2),
-    goal=lambda q: np.array([q[0], 10.0]),
+    goal=tdmp.AffineMap([[1.0], [0.0]], [0.0, 10.0]),   # (q0, 10), declared affine
     obstacles=[tdmp.Circle(center=(-2.2, 4.0), radius=1.3),
                tdmp.Circle(center=(2.2, 4.0), radius=1.3),
                tdmp.Circle(center=(3.2, 7.5), radius=1.0)],

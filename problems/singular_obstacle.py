@@ -23,7 +23,7 @@ TEST_QUERIES = np.array([-4.5, -2.5, -1.5, -0.25, -0.02, 0.02, 0.25, 1.5, 2.5, 4
 
 task = tdmp.Task(
     start=np.zeros(2),
-    goal=lambda q: np.array([q[0], 10.0]),
+    goal=tdmp.AffineMap([[1.0], [0.0]], [0.0, 10.0]),   # (q0, 10), declared affine
     obstacles=[tdmp.Circle(center=(0.0, 5.0), radius=1.5)],
     query_bounds=[(-5.0, 5.0)],
     clearance=0.1,
