@@ -91,11 +91,14 @@ def test_torn_last_line_is_rerun_and_every_task_appears_once(tmp_path):
 
 
 def slow_sweep(tmp_path):
+    # Slow enough per task (a dense grid to generate and check) that a kill after the
+    # first two results lands part-way: with grid = 201 a whole LWR sweep now finishes
+    # in well under the polling interval.
     return write_sweep(tmp_path, """
 [sweep]
 problems = ["boundary", "irregular", "several_obstacles"]
 methods = ["lwr"]
-grid = 201
+grid = 20001
 
 [params.lwr]
 ridge = [1e-8, 1e-7, 1e-6, 1e-5]
