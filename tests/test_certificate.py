@@ -137,8 +137,14 @@ def test_a_spike_between_grid_queries_is_refused():
 
 
 def test_what_cannot_be_certified_says_why():
+    import dataclasses
+
     scenario = tdmp.scenarios.load_scenario("singular_obstacle")["problem"]
-    model = tdmp.RBFRegression().fit(scenario)
-    found = certify_clearance(model)
-    assert not found.certified and "plain function of the query" in found.reason
+    plain = dataclasses.replace(scenario.task, goal=lambda q: np.array([q[0], 10.0]))
+    problem = tdmp.Problem(scenario.dmp, plain, scenario.demos)
+    found = certify_clearance(tdmp.RBFRegression().fit(problem))
+    assert not found.certified and "goal is a plain function of the query" in found.reason
     assert "no clearance certificate" in found.describe()
+    arm = tdmp.scenarios.load_scenario("arm_approach")["problem"]
+    found = certify_clearance(tdmp.RBFRegression().fit(arm))
+    assert not found.certified and "arm" in found.reason
