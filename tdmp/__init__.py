@@ -47,7 +47,8 @@ _MODULE_EXPORTS = {
 _EXPORTS = {name: module for module, names in _MODULE_EXPORTS.items() for name in names}
 #: Public submodule name -> where it lives.
 _SUBMODULES = {"scenarios": "problem.scenarios", "families": "problem.families",
-               "experiments": "app.experiments", "robots": "robots", "plotting": "app.plotting"}
+               "experiments": "app.experiments", "robots": "robots", "plotting": "app.plotting",
+               "pose": "pose"}
 
 
 class _PublicSubmoduleFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):

@@ -148,3 +148,11 @@ def test_what_cannot_be_certified_says_why():
     arm = tdmp.scenarios.load_scenario("arm_approach")["problem"]
     found = certify_clearance(tdmp.RBFRegression().fit(arm))
     assert not found.certified and "arm" in found.reason
+
+
+def test_too_few_sample_times_are_refused_at_once_with_what_to_do():
+    problem = random_problem(0, query_dim=1, n_times=15).problem
+    model = tdmp.RBFRegression().fit(problem)
+    found = certify_clearance(model, seconds=60)
+    assert not found.certified and found.boxes == 0
+    assert "sample the movement more densely" in found.reason

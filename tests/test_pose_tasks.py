@@ -226,6 +226,8 @@ def test_inverse_kinematics_reaches_poses_and_its_jacobian_is_the_derivative():
                                       orientation=lambda q: orientations[0])
     reached = goal(np.array([0.0]))
     assert orientation_angle(arm.tip_orientation(reached), orientations[0]) < 1e-8
+    constant = tdmp.InverseKinematicsGoal(arm, points[0], orientation=orientations[0])
+    assert np.allclose(constant(np.array([0.3])), reached, atol=1e-9)
     with pytest.raises(tdmp.TdmpError, match="one quaternion per point"):
         arm.inverse(points, orientations=orientations[:2])
 
@@ -257,3 +259,13 @@ def test_the_panda_grasp_scenario_ends_every_movement_at_its_queried_pose():
         position, angle = pose_errors(queries, generated.trajectories[:, -1])
         assert position < 1e-6 and angle < 1e-6, (method, position, angle)
     assert generated.min_clearance.min() >= problem.task.clearance - 1e-6
+
+
+def test_tdmp_pose_is_there_after_import_tdmp_alone():
+    import subprocess
+    import sys
+
+    code = "import tdmp; print(tdmp.pose.from_rotation_vector([0.0, 0.0, 0.0]))"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert "1." in result.stdout

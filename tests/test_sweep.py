@@ -91,9 +91,9 @@ def test_torn_last_line_is_rerun_and_every_task_appears_once(tmp_path):
 
 
 def slow_sweep(tmp_path):
-    # Slow enough per task (a dense grid to generate and check) that a kill after the
-    # first two results lands part-way: with grid = 201 a whole LWR sweep now finishes
-    # in well under the polling interval.
+    # Slow enough per task (a dense grid to generate and check) and long enough (36 tasks)
+    # that a kill after the first two results lands part-way: with 12 tasks on grids of
+    # 201 a whole LWR sweep finished before the kill took effect (in CI, under load).
     return write_sweep(tmp_path, """
 [sweep]
 problems = ["boundary", "irregular", "several_obstacles"]
@@ -101,7 +101,7 @@ methods = ["lwr"]
 grid = 20001
 
 [params.lwr]
-ridge = [1e-8, 1e-7, 1e-6, 1e-5]
+ridge = [1e-9, 2e-9, 5e-9, 1e-8, 2e-8, 5e-8, 1e-7, 2e-7, 5e-7, 1e-6, 2e-6, 5e-6]
 """)
 
 

@@ -157,8 +157,10 @@ class Lipschitz:
     units). For the obstacles (a function of the query returning the same list of obstacles,
     in the same order, at every query): every obstacle's signed distance to every point moves
     by at most ``constant |q - q'|`` (a circle whose center moves by 1 per unit of q2 and
-    whose radius grows by 1 per unit of q3: sqrt(2)). The constant is the problem file's
-    promise; the certificate is as good as it is.
+    whose radius grows by 1 per unit of q3: sqrt(2); an obstacle that turns with the query
+    by w radians per unit moves its farthest point from the pivot, at distance r, by w r per
+    unit, so that, not w, is its constant). The constant is the problem file's promise; the
+    certificate is as good as it is.
 
     Parameters
     ----------

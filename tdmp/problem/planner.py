@@ -636,7 +636,10 @@ def plan_demonstrations(task, queries, times, *,
         ``waypoints(q)`` -> list of points for the initial guess: points of the movement's
         dimension (see :func:`plan_path`), or for a serial arm 3-D positions of the tip
         (see :func:`plan_arm_path`). They choose the side on which a movement passes an
-        obstacle.
+        obstacle as far as the optimiser keeps to it: a guess, not a constraint. In 3-D a
+        guess over an obstacle may end beside it when that is shorter; check the result
+        (or add an obstacle that closes the way you do not want, as
+        ``problems/pose_pour.py``'s table does).
     margin : float
         Extra clearance on top of ``task.clearance`` so demonstrations are comfortably clear.
     progress : bool

@@ -697,6 +697,16 @@ class SerialArm:
                         f"joint limits, or an orientation the arm cannot take there?")
 
 
+class _ConstantPoint:
+    """A target that does not depend on the query (picklable, unlike a lambda)."""
+
+    def __init__(self, point: np.ndarray):
+        self.point = point
+
+    def __call__(self, q) -> np.ndarray:
+        return self.point
+
+
 class InverseKinematicsGoal:
     """A task's joint-space goal from a task-space target: ``q -> arm.inverse(target(q))``.
 
@@ -708,8 +718,8 @@ class InverseKinematicsGoal:
     Parameters
     ----------
     arm : SerialArm
-    target : callable
-        ``target(q)`` -> the tip's 3-D position at query ``q``.
+    target : callable or array_like
+        ``target(q)`` -> the tip's 3-D position at query ``q``, or a constant position.
     initial : array_like, optional
         Where every solve starts (default ``arm.home``): the same start for every query, so
         neighbouring targets get neighbouring configurations.
@@ -724,7 +734,8 @@ class InverseKinematicsGoal:
             raise TdmpError(f"InverseKinematicsGoal: expected a tdmp.SerialArm, got "
                             f"{type(arm).__name__}")
         if not callable(target):
-            raise TdmpError("InverseKinematicsGoal target: expected a function of the query")
+            point = as_float_array(target, "InverseKinematicsGoal target", shape=(3,))
+            target = _ConstantPoint(point)
         if orientation is not None and not callable(orientation):
             orientation = as_quaternions(orientation, "InverseKinematicsGoal orientation",
                                          ndim=1)

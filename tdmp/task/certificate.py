@@ -50,7 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry.shapes import Circle, Sphere
+from ..geometry.shapes import EPS, Box, Circle, Sphere
 from ..problem.definition import AffineMap, Lipschitz, _Constant
 
 __all__ = ["ClearanceCertificate", "certificate_unsupported", "certify_clearance"]
@@ -102,7 +102,7 @@ class ClearanceCertificate:
     def describe(self) -> str:
         """One line for the command line."""
         if self.certified:
-            return (f"certified minimum clearance {self.bound:.4g} over the whole query box "
+            return (f"certified minimum clearance {self.bound:.6g} over the whole query box "
                     f"and continuous time ({self.boxes} boxes, {self.seconds:.2f} s)")
         return f"no clearance certificate: {self.reason}"
 
@@ -235,6 +235,13 @@ def _ball_distance(obstacle, low, high):
     return np.linalg.norm(gap, axis=-1) - obstacle.radius
 
 
+#: How far an obstacle's signed distance may lie below its tangents: a box's distance is the
+#: convex one smoothed by sqrt(EPS) at its surface (tdmp.geometry.shapes), so its tangents hold
+#: to 2 sqrt(EPS); the balls' and capsules' smoothing keeps them convex.
+def _tangent_slack(obstacle) -> float:
+    return 2.0 * np.sqrt(EPS) if isinstance(obstacle, Box) else 0.0
+
+
 def _box_distance(obstacle, low, high):
     """A lower bound on an obstacle's signed distance to points in boxes (..., dim)."""
     if isinstance(obstacle, (Circle, Sphere)):
@@ -313,7 +320,7 @@ class _Evaluator:
                 distance, gradient = obstacle.distance_and_gradient(m[b])
                 interval[b] = np.minimum(interval[b], _chord_minimum(
                     distance[:-1], distance[1:], np.sum(gradient[:-1] * chord, axis=1),
-                    np.sum(gradient[1:] * chord, axis=1)))
+                    np.sum(gradient[1:] * chord, axis=1)) - _tangent_slack(obstacle))
                 sampled[b] = min(sampled[b],
                                  float(np.min(obstacle.signed_distance(y_mid[b]))))
         interval -= widest
@@ -342,6 +349,20 @@ def _normalised(model, queries):
     from ..regression.rbf import rbf_features
 
     return rbf_features(queries, model.centers_, model.precisions_)
+
+
+def _sparse_sampling(evaluator) -> str:
+    """Why the sample times are too far apart for the bound between them ("" if they are
+    not): Gronwall over a sample interval needs K dt^2 + D tau dt < tau^2, and no box of any
+    size can hold without it."""
+    dt, tau = evaluator.dt, evaluator.tau
+    k, d = evaluator.stiffness, evaluator.damping
+    if not np.any(k * dt**2 + d * tau * dt >= tau**2):
+        return ""
+    largest = (-d * tau + np.sqrt((d * tau) ** 2 + 4 * k * tau**2)) / (2 * k)
+    return (f"the sample times are too far apart for the bound between them (a step of "
+            f"{dt.max():.3g} s; it needs less than {largest:.3g} s with this DMP's stiffness "
+            f"and damping): sample the movement more densely")
 
 
 def certificate_unsupported(problem) -> str:
@@ -401,6 +422,9 @@ def certify_clearance(model, problem=None, *, max_boxes: int = 200_000,
     if not task.has_obstacles:
         return ClearanceCertificate(True, np.inf, required, seconds=0.0)
     evaluator = _Evaluator(model, problem)
+    sparse = _sparse_sampling(evaluator)
+    if sparse:
+        return _refused(required, sparse)
     bounds = task.query_bounds
     span = bounds[:, 1] - bounds[:, 0]
     heap, counter = [], 0
