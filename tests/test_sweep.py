@@ -4,6 +4,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -91,9 +92,8 @@ def test_torn_last_line_is_rerun_and_every_task_appears_once(tmp_path):
 
 
 def slow_sweep(tmp_path):
-    # Slow enough per task (a dense grid to generate and check) and long enough (36 tasks)
-    # that a kill after the first two results lands part-way: with 12 tasks on grids of
-    # 201 a whole LWR sweep finished before the kill took effect (in CI, under load).
+    # Slow enough per task (a dense grid to generate and check) that a kill after the
+    # first two results lands part-way.
     return write_sweep(tmp_path, """
 [sweep]
 problems = ["boundary", "irregular", "several_obstacles"]
@@ -101,13 +101,23 @@ methods = ["lwr"]
 grid = 20001
 
 [params.lwr]
-ridge = [1e-9, 2e-9, 5e-9, 1e-8, 2e-8, 5e-8, 1e-7, 2e-7, 5e-7, 1e-6, 2e-6, 5e-6]
+ridge = [1e-8, 1e-7, 1e-6, 1e-5]
 """)
+
+
+def _default_sigint():
+    # A child inherits SIGINT's disposition and mask: ignored in a background job of a
+    # non-interactive shell (Python then installs no KeyboardInterrupt handler), and in the
+    # whole suite something before this test left it so (the sweep ran to its end after the
+    # signal, in CI only). The sweep under test must see SIGINT as a user's Ctrl-C.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 def run_cli(args, **kwargs):
     return subprocess.Popen([sys.executable, "-m", "tdmp", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kwargs)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint,
+                            **kwargs)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
@@ -122,10 +132,14 @@ def test_interrupted_sweep_resumes_with_every_task_once(tmp_path, sig):
         if results.exists() and len(read_results(results)) >= 2:
             break
         time.sleep(0.05)
+    status = Path(f"/proc/{process.pid}/status")
+    signals = ([line for line in status.read_text().splitlines() if line.startswith("Sig")]
+               if status.exists() else [])
     process.send_signal(sig)
     _, err = process.communicate(timeout=60)
     partial = read_results(results)
-    assert 2 <= len(partial) < len(tasks), "the sweep must be killed part-way"
+    assert 2 <= len(partial) < len(tasks), ("the sweep must be killed part-way; its "
+                                             f"signal state: {signals}; stderr: {err[-500:]}")
     if sig == signal.SIGINT:
         assert process.returncode == 130 and "rerun" in err
     rerun = run_cli(["sweep", str(sweep), "--out", str(out), "--quiet"])
