@@ -265,8 +265,7 @@ class _Evaluator:
                      else _query_map(task.goal, d, k, "goal"))
         times = problem.times
         self.dt = np.diff(times)
-        self.tau = dmp._tau_for(times) if hasattr(dmp, "_tau_for") else float(
-            times[-1] - times[0])
+        self.tau = dmp._tau_for(times)
         self.stiffness, self.damping = dmp.stiffness, dmp.resolved_damping
         self.phase = dmp.phase(times)
         if callable(task.obstacles):

@@ -385,14 +385,7 @@ class TaskOrientedRegression(RBFNetwork):
         grid = query_grid(bounds, resolution)
         self._solve_grid_goals(grid, report)
         for attempt in range(CERTIFY_ROUNDS + 1):
-            outcome, strategy = self._solve(frame, queries, targets, collocation, grid, n,
-                                            report, started)
-            self.verification_grid_ = grid
-            self.collocation_queries_ = np.array(
-                [it.query for it in outcome.items[len(queries):]]).reshape(-1, k)
-            if not outcome.verified and self.require_verified:
-                self._raise_unverified(outcome, grid, strategy)
-            self._certify(report)
+            self._solve(frame, queries, targets, collocation, grid, n, report, started)
             found = self.certificate_
             if found.certified or found.counterexample is None or attempt == CERTIFY_ROUNDS:
                 break
@@ -410,14 +403,7 @@ class TaskOrientedRegression(RBFNetwork):
             report.line(f"no certificate: checking on the dense grid of {len(grid)} queries "
                         f"instead")
             self._solve_grid_goals(grid, report)
-            outcome, strategy = self._solve(frame, queries, targets, collocation, grid, n,
-                                            report, started)
-            self.verification_grid_ = grid
-            self.collocation_queries_ = np.array(
-                [it.query for it in outcome.items[len(queries):]]).reshape(-1, k)
-            if not outcome.verified and self.require_verified:
-                self._raise_unverified(outcome, grid, strategy)
-            self._certify(report)
+            self._solve(frame, queries, targets, collocation, grid, n, report, started)
         self.fit_seconds_ = time.perf_counter() - started
 
     def _verify_resolution(self, k: int, n: int) -> tuple[int, int]:
@@ -437,7 +423,8 @@ class TaskOrientedRegression(RBFNetwork):
         return dense, dense
 
     def _solve(self, frame, queries, targets, collocation, grid, n, report, started):
-        """One run of the fit's strategy on ``grid``; the model takes its network."""
+        """One run of the fit's strategy on ``grid``; the model takes its network, is
+        checked (raising if unverified and ``require_verified``) and certified."""
         items = self._initial_items(frame, queries, targets, collocation)
         report.line(f"{len(queries)} demonstrations; LWR's start with N = {n} kernels, "
                     f"{len(items)} constrained queries, {len(grid)} verification queries, "
@@ -470,7 +457,12 @@ class TaskOrientedRegression(RBFNetwork):
         self.verified_min_clearance_ = outcome.worst
         self.queries_ = queries
         self.targets_ = targets
-        return outcome, strategy
+        self.verification_grid_ = grid
+        self.collocation_queries_ = np.array(
+            [it.query for it in outcome.items[len(queries):]]).reshape(-1, queries.shape[1])
+        if not outcome.verified and self.require_verified:
+            self._raise_unverified(outcome, grid, strategy)
+        self._certify(report)
 
     def _certify(self, report: Progress) -> None:
         """The clearance certificate of the fitted network (:mod:`tdmp.task.certificate`):
