@@ -23,16 +23,14 @@ BOUNDS = [(0.5, 3.0), (8.0, 10.0), (-0.6, 0.2), (0.8, 1.2)]
 CLEARANCE = 0.1
 
 
-def circle(q):
-    return [tdmp.Circle(center=(float(q[2]), 5.0), radius=float(q[3]))]
-
-
-# the circle's center moves by 1 per unit of q2 and its radius by 1 per unit of q3: every
-# signed distance moves by at most |dq2| + |dq3| <= sqrt(2) |dq|
+# the circle's center moves with q2 and its radius is q3, declared affine so that the
+# certificate's tangent planes follow the circle exactly (tdmp.AffineObstacle)
+CIRCLE = tdmp.AffineObstacle(tdmp.Circle(center=(0.0, 5.0), radius=1.0),
+                             center=tdmp.AffineMap([[0, 0, 1, 0], [0, 0, 0, 0]], [0.0, 5.0]),
+                             radius=tdmp.AffineMap([[0, 0, 0, 1]], [0.0]))
 TASK = tdmp.Task(start=np.zeros(2),
                  goal=tdmp.AffineMap([[1, 0, 0, 0], [0, 1, 0, 0]], [0.0, 0.0]),
-                 obstacles=tdmp.Lipschitz(circle, np.sqrt(2.0)),
-                 query_bounds=BOUNDS, clearance=CLEARANCE)
+                 obstacles=[CIRCLE], query_bounds=BOUNDS, clearance=CLEARANCE)
 TIMES = np.linspace(0.0, 1.0, 150)
 
 

@@ -5,12 +5,14 @@ whose grid check passes but that collides between grid points."""
 from __future__ import annotations
 
 import itertools
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
 import tdmp
+from tdmp.problem.cost import mean_path_length
 from tdmp.problem.families import random_problem
 from tdmp.task import certificate
 from tdmp.task.certificate import certify_clearance
@@ -156,3 +158,146 @@ def test_too_few_sample_times_are_refused_at_once_with_what_to_do():
     found = certify_clearance(model, seconds=60)
     assert not found.certified and found.boxes == 0
     assert "sample the movement more densely" in found.reason
+
+
+def _network_outputs(model, evaluator, queries):
+    """Every output row's network part at ``queries``, straight from the features."""
+    features = certificate._normalised(model, queries)
+    return features @ evaluator.linear.kernels.T
+
+
+@pytest.mark.parametrize("seed, query_dim, method", [(2, 1, "lwr"), (1, 2, "lwr"),
+                                                    (5, 2, "task"), (3, 4, "synthetic")])
+def test_the_taylor_form_has_the_true_derivatives_and_its_remainder_holds(seed, query_dim,
+                                                                          method):
+    """The Taylor form's gradient and Hessian against central differences of the network's
+    own values, and its third-order remainder bound against those values at random queries
+    of random boxes (every output row)."""
+    rng = np.random.default_rng(seed)
+    if method == "synthetic":
+        # a 4-D query and an ill-conditioned network: wide kernels of one precision whose
+        # values of +-1e4 nearly cancel, and narrow ones of their own precisions
+        bounds = np.array([[0.0, 2.0], [-1.0, 1.0], [0.5, 1.5], [3.0, 4.0]])
+        wide = rng.uniform(bounds[:, 0], bounds[:, 1], size=(6, 4))
+        narrow = rng.uniform(bounds[:, 0], bounds[:, 1], size=(4, 4))
+        model = SimpleNamespace(centers_=np.vstack([wide, narrow]), precisions_=np.vstack(
+            [np.full((6, 4), 0.2), rng.uniform(5.0, 40.0, size=(4, 4))]))
+        kernels = rng.normal(size=(30, 10))
+        kernels[:, :6] = 1e4 * (kernels[:, :6] - kernels[:, :6].mean(axis=1, keepdims=True))
+        evaluator = SimpleNamespace(linear=SimpleNamespace(kernels=kernels))
+    else:
+        problem = random_problem(seed, query_dim=query_dim, n_times=40).problem
+        model = (tdmp.RBFRegression() if method == "lwr"
+                 else tdmp.TaskOrientedRegression(certify=False)).fit(problem)
+        evaluator = certificate._Evaluator(model, problem)
+        bounds = problem.task.query_bounds
+    span = bounds[:, 1] - bounds[:, 0]
+
+    def outputs(q):
+        return _network_outputs(model, evaluator, q)
+
+    for width in (0.3, 0.05, 0.005):
+        middle = rng.uniform(bounds[:, 0], bounds[:, 1], size=(5, query_dim))
+        half = 0.5 * width * span * np.ones((5, query_dim))
+        low, high = middle - half, middle + half
+        act_lo, act_hi = certificate._activation_ranges(model.centers_, model.precisions_,
+                                                        low, high)
+        values, gradient, hessian, third = certificate._taylor_network(
+            model, evaluator.linear, middle, half, low, high, act_lo, act_hi)
+        assert np.allclose(values, outputs(middle), rtol=0, atol=1e-9 * np.abs(values).max())
+        step = 1e-4 * span
+        scale = np.abs(values).max() + 1.0
+        for k in range(query_dim):
+            e_k = np.zeros(query_dim)
+            e_k[k] = step[k]
+            central = (outputs(middle + e_k) - outputs(middle - e_k)) / (2 * step[k])
+            assert np.abs(gradient[:, k] - central).max() < 1e-5 * scale
+            for m in range(query_dim):
+                e_m = np.zeros(query_dim)
+                e_m[m] = step[m]
+                mixed = (outputs(middle + e_k + e_m) - outputs(middle + e_k - e_m)
+                         - outputs(middle - e_k + e_m) + outputs(middle - e_k - e_m)) / (
+                    4 * step[k] * step[m])
+                assert np.abs(hessian[:, :, k, m] - mixed).max() < 1e-4 * scale
+        for b in range(5):
+            inside = rng.uniform(low[b], high[b], size=(50, query_dim))
+            delta = inside - middle[b]
+            taylor = (values[b] + delta @ gradient[b]
+                      + 0.5 * np.einsum("nk,okl,nl->no", delta, hessian[b], delta))
+            error = np.abs(outputs(inside) - taylor)
+            assert np.all(error <= third[b] * (1 + 1e-9) + 1e-9 * scale)
+
+
+def test_an_affine_obstacle_moves_as_declared_and_its_distance_gradient_is_exact():
+    moving = tdmp.AffineObstacle(tdmp.Circle(center=(0.0, 5.0), radius=1.0),
+                                 center=tdmp.AffineMap([[1.0, 0.5], [0.0, -1.0]], [0.0, 5.0]),
+                                 radius=tdmp.AffineMap([[0.0, 0.2]], [1.0]))
+    q = np.array([0.3, 0.7])
+    circle = moving(q)
+    assert np.allclose(circle.center, [0.65, 4.3]) and np.isclose(circle.radius, 1.14)
+    points = np.array([[2.0, 1.0], [-1.0, 6.0]])
+    _, normals = circle.distance_and_gradient(points)
+    analytic = moving.query_gradient(normals)
+    for k in range(2):
+        dq = np.zeros(2)
+        dq[k] = 1e-6
+        central = (moving(q + dq).signed_distance(points)
+                   - moving(q - dq).signed_distance(points)) / 2e-6
+        assert np.allclose(analytic[:, k], central, atol=1e-7)
+    with pytest.raises(tdmp.TdmpError, match="only a circle's or a sphere's radius"):
+        tdmp.AffineObstacle(tdmp.Box(center=(0, 0), half_extents=(1, 1)),
+                            radius=tdmp.AffineMap([[1.0]], [1.0]))
+    with pytest.raises(tdmp.TdmpError, match="expected a tdmp.AffineMap"):
+        tdmp.AffineObstacle(tdmp.Circle(center=(0, 0), radius=1.0), center=lambda q: q)
+    with pytest.raises(tdmp.TdmpError, match=r"obstacles\[0\].*1 query value"):
+        tdmp.Task(start=np.zeros(2), goal=np.ones(2), query_bounds=[(0, 1), (0, 1)],
+                  obstacles=[tdmp.AffineObstacle(tdmp.Circle(center=(0, 0), radius=1.0),
+                                                 center=tdmp.AffineMap([[1.0], [0.0]],
+                                                                       [0.0, 0.0]))])
+
+
+def test_a_moving_circle_declared_affine_certifies_and_the_bound_holds():
+    """A 2-D query: the goal's x and the circle's radius. Declared affine the certificate
+    holds, and random queries integrated between samples keep the certified bound."""
+    circle = tdmp.AffineObstacle(tdmp.Circle(center=(0.0, 5.0), radius=1.0),
+                                 radius=tdmp.AffineMap([[0.0, 1.0]], [0.0]))
+    task = tdmp.Task(start=np.zeros(2), goal=tdmp.AffineMap([[1.0, 0.0], [0.0, 0.0]],
+                                                            [0.0, 10.0]),
+                     obstacles=[circle], query_bounds=[(1.5, 3.0), (0.8, 1.1)],
+                     clearance=0.1)
+    times = np.linspace(0.0, 1.0, 80)
+    queries = np.array([[a, r] for a in (1.5, 2.25, 3.0) for r in (0.8, 0.95, 1.1)])
+    demos = tdmp.plan_demonstrations(task, queries, times, margin=0.15,
+                                     waypoints=lambda q: [(float(q[1]) + 0.6, 5.0)])
+    problem = tdmp.Problem(tdmp.DMP(n_basis=15), task, demos)
+    model = tdmp.TaskOrientedRegression().fit(problem)
+    found = model.certificate_
+    assert found.certified, found.reason
+    rng = np.random.default_rng(0)
+    probe = rng.uniform(*task.query_bounds.T, size=(5, 2))
+    assert _continuous_clearance(model, problem, probe) >= found.bound
+
+
+def test_a_fit_too_tight_to_certify_is_fitted_again_with_room_and_then_certifies(tmp_path):
+    """A generated 2-D problem whose plain fit keeps the clearance by too little for the
+    certificate's budget: the default fit makes room (``certify_margin`` of the mean path
+    length on its grid) and certifies; the bound holds between samples at random queries;
+    without the margin there is no certificate, and the reason says the budget ran out.
+    Decided by a count of boxes, so the same on every machine."""
+    problem = random_problem(21, query_dim=2, n_times=100, n_basis=12, n_demos=10).problem
+    plain = tdmp.TaskOrientedRegression(certify_margin=0.0).fit(problem)
+    assert not plain.certificate_.certified and "box budget" in plain.certificate_.reason
+    assert plain.grid_margin_ == 0.0
+    model = tdmp.TaskOrientedRegression().fit(problem)
+    found = model.certificate_
+    assert found.certified and model.certified_clearance_ >= problem.task.clearance
+    length = mean_path_length(problem.demos.trajectories)
+    assert np.isclose(model.grid_margin_, 1e-3 * length)
+    assert model.verified_min_clearance_ >= problem.task.clearance + model.grid_margin_
+    rng = np.random.default_rng(4)
+    queries = rng.uniform(*problem.task.query_bounds.T, size=(4, 2))
+    assert _continuous_clearance(model, problem, queries) >= found.bound
+    model.save(tmp_path / "model.json")
+    loaded = tdmp.load_model(tmp_path / "model.json")
+    assert loaded.grid_margin_ == model.grid_margin_
+    assert loaded.certified_clearance_ == model.certified_clearance_

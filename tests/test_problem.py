@@ -240,3 +240,43 @@ def test_missing_demonstrations_say_how_to_make_them(tmp_path):
     with pytest.raises(tdmp.TdmpError, match=r"FileNotFoundError.*none\.npz.*; record or plan "
                                              r"the demonstrations first"):
         tdmp.load_problem(plain)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 4), st.integers(0, 2**31 - 1),
+       st.sampled_from(["circle", "sphere", "box", "ellipse"]), st.booleans())
+def test_an_affine_obstacle_is_the_shape_at_its_maps_values_or_a_one_line_error(
+        k, seed, kind, with_radius):
+    """Any affine center (and radius) map of any query size: at a query the obstacle is the
+    shape moved there; a radius for a shape that has none, a map of the wrong size or a
+    Task whose query does not match are refused with one line naming the field."""
+    rng = np.random.default_rng(seed)
+    shape = {"circle": tdmp.Circle(center=(0.0, 1.0), radius=1.0),
+             "sphere": tdmp.Sphere(center=(0.0, 1.0, 2.0), radius=1.0),
+             "box": tdmp.Box(center=(0.0, 1.0), half_extents=(1.0, 0.5), angle=0.3),
+             "ellipse": tdmp.Ellipse(center=(0.0, 1.0), radii=(1.0, 0.5))}[kind]
+    center = tdmp.AffineMap(rng.normal(size=(shape.dim, k)), rng.normal(size=shape.dim))
+    radius = tdmp.AffineMap(0.1 * rng.normal(size=(1, k)), [5.0]) if with_radius else None
+    if with_radius and kind in ("box", "ellipse"):
+        with pytest.raises(tdmp.TdmpError, match="AffineObstacle radius") as info:
+            tdmp.AffineObstacle(shape, center=center, radius=radius)
+        assert "\n" not in str(info.value)
+        return
+    moving = tdmp.AffineObstacle(shape, center=center, radius=radius)
+    q = rng.uniform(-1, 1, size=k)
+    moved = moving(q)
+    assert type(moved) is type(shape)
+    assert np.allclose(moved.center, center.matrix @ q + center.offset)
+    if with_radius:
+        assert np.isclose(moved.radius, radius.matrix[0] @ q + 5.0)
+    wrong = tdmp.AffineMap(np.ones((shape.dim + 1, k)), np.zeros(shape.dim + 1))
+    with pytest.raises(tdmp.TdmpError, match="AffineObstacle center: the map gives"):
+        tdmp.AffineObstacle(shape, center=wrong)
+    start = np.zeros(shape.dim)
+    with pytest.raises(tdmp.TdmpError, match=r"Task obstacles\[0\]"):
+        tdmp.Task(start=start, goal=start + 1, obstacles=[moving],
+                  query_bounds=[(0.0, 1.0)] * (k + 1))
+    task = tdmp.Task(start=start, goal=start + 1, obstacles=[moving, shape],
+                     query_bounds=[(-1.0, 1.0)] * k)
+    found = task.obstacles_for(q)
+    assert found[1] == shape and np.allclose(found[0].center, moved.center)

@@ -181,6 +181,117 @@ class Lipschitz:
         return f"Lipschitz({self.function!r}, {self.constant:g})"
 
 
+class AffineObstacle:
+    """An obstacle that moves with the query, its center (and a circle's or sphere's
+    radius) an affine function of it, declared so, for the clearance certificate.
+
+    At query q it is ``shape`` with its center replaced by ``center(q)`` and, when given, its
+    radius by ``radius(q)``. Its signed distance is then jointly convex in the point and the
+    query (a convex shape's, moved affinely), so the certificate bounds it by tangent planes
+    in both: second order in the query box, where a :class:`tdmp.Lipschitz` obstacle loses
+    its constant times the box's size. Give a list of them (static obstacles may be mixed in)
+    as the task's ``obstacles``.
+
+    Parameters
+    ----------
+    shape : Circle, Sphere, Box or Ellipse
+        The obstacle; its other fields (a box's size and orientation, an ellipse's radii)
+        stay as they are.
+    center : AffineMap, optional
+        q -> the center, shape (dim,).
+    radius : AffineMap, optional
+        q -> the radius, shape (1,); circles and spheres only.
+
+    Examples
+    --------
+    >>> import tdmp
+    >>> moving = tdmp.AffineObstacle(tdmp.Circle(center=(0.0, 5.0), radius=1.0),
+    ...                              center=tdmp.AffineMap([[1.0, 0.0], [0.0, 0.0]], [0.0, 5.0]),
+    ...                              radius=tdmp.AffineMap([[0.0, 1.0]], [0.0]))
+    >>> moving([0.5, 1.2])
+    Circle(center=(0.5, 5.0), radius=1.2)
+    """
+
+    def __init__(self, shape, *, center: AffineMap | None = None,
+                 radius: AffineMap | None = None):
+        from ..geometry.shapes import Box, Circle, Ellipse, Sphere
+
+        if not isinstance(shape, (Circle, Sphere, Box, Ellipse)):
+            raise TdmpError(f"AffineObstacle shape: expected a tdmp.Circle, Sphere, Box or "
+                            f"Ellipse, got {type(shape).__name__}")
+        for name, value, rows in (("center", center, shape.dim), ("radius", radius, 1)):
+            if value is not None and not isinstance(value, AffineMap):
+                raise TdmpError(f"AffineObstacle {name}: expected a tdmp.AffineMap or None, "
+                                f"got {type(value).__name__}")
+            if value is not None and value.matrix.shape[0] != rows:
+                raise TdmpError(f"AffineObstacle {name}: the map gives "
+                                f"{value.matrix.shape[0]} value(s), expected {rows}")
+        if radius is not None and not isinstance(shape, (Circle, Sphere)):
+            raise TdmpError(f"AffineObstacle radius: only a circle's or a sphere's radius can "
+                            f"move, not a {type(shape).__name__}'s")
+        if center is None and radius is None:
+            raise TdmpError("AffineObstacle: give a center or a radius map (a fixed obstacle "
+                            "goes into the list as it is)")
+        dims = {m.matrix.shape[1] for m in (center, radius) if m is not None}
+        if len(dims) > 1:
+            raise TdmpError(f"AffineObstacle: the center and radius maps take queries of "
+                            f"different sizes ({sorted(dims)})")
+        self.shape, self.center, self.radius = shape, center, radius
+        self.query_dim = dims.pop()
+
+    def __call__(self, q):
+        import dataclasses
+
+        changes = {}
+        if self.center is not None:
+            changes["center"] = tuple(float(v) for v in self.center(q))
+        if self.radius is not None:
+            changes["radius"] = float(self.radius(q)[0])
+        return dataclasses.replace(self.shape, **changes)
+
+    def query_gradient(self, normals) -> np.ndarray:
+        """d sd / d q at points whose signed-distance gradients are ``normals`` (..., dim):
+        the center moves the distance by -n . dcenter/dq, the radius by -dradius/dq."""
+        normals = np.asarray(normals, dtype=float)
+        out = np.zeros(normals.shape[:-1] + (self.query_dim,))
+        if self.center is not None:
+            out -= normals @ self.center.matrix
+        if self.radius is not None:
+            out -= self.radius.matrix[0]
+        return out
+
+    @property
+    def lipschitz(self) -> float:
+        """How fast its signed distance at a fixed point can move with the query."""
+        return sum(float(np.linalg.norm(m.matrix, 2)) for m in (self.center, self.radius)
+                   if m is not None)
+
+    def __repr__(self) -> str:
+        return (f"AffineObstacle({self.shape!r}, center={self.center!r}, "
+                f"radius={self.radius!r})")
+
+
+class _AffineObstacles:
+    """A task's obstacle list with :class:`AffineObstacle` entries, as a function of the
+    query (static entries stay as they are)."""
+
+    def __init__(self, items):
+        self.items = list(items)
+        self.constant = max((it.lipschitz for it in self.items
+                             if isinstance(it, AffineObstacle)), default=0.0)
+
+    def __call__(self, q):
+        return [it(q) if isinstance(it, AffineObstacle) else it for it in self.items]
+
+    def query_gradient(self, index: int, normals) -> np.ndarray | None:
+        """d sd / d q of obstacle ``index`` at points with these gradients (None: static)."""
+        item = self.items[index]
+        return item.query_gradient(normals) if isinstance(item, AffineObstacle) else None
+
+    def __repr__(self) -> str:
+        return repr(self.items)
+
+
 def _constant_or_callable(value, name: str) -> Callable:
     if value is None or callable(value):
         return value
@@ -201,7 +312,9 @@ class Task:
         Obstacles of the task space, or a function of the query returning them: circles,
         ellipses, rectangles (:class:`tdmp.Box`) and capsules in the plane; spheres, boxes
         and capsules in 3-D (a :class:`tdmp.SerialArm`'s workspace, or a 3-D point movement
-        without an arm).
+        without an arm). Entries of the list may be :class:`tdmp.AffineObstacle` (moving
+        with the query, declared affine); for the clearance certificate a function is
+        wrapped in :class:`tdmp.Lipschitz`.
     query_bounds : sequence of (low, high)
         The query domain, one pair per query dimension.
     clearance : float
@@ -260,6 +373,14 @@ class Task:
                                                           (PlanarArm, SerialArm)):
             raise TdmpError(f"Task task_space: expected a tdmp.PlanarArm, a tdmp.SerialArm "
                             f"or None, got {type(self.task_space).__name__}")
+        if isinstance(self.obstacles, (list, tuple)) and any(
+                isinstance(it, AffineObstacle) for it in self.obstacles):
+            for i, item in enumerate(self.obstacles):
+                if isinstance(item, AffineObstacle) and item.query_dim != self.query_dim:
+                    raise TdmpError(f"Task obstacles[{i}]: the AffineObstacle's maps take "
+                                    f"{item.query_dim} query value(s), the query has "
+                                    f"{self.query_dim}")
+            self.obstacles = _AffineObstacles(self.obstacles)
         if not callable(self.obstacles):
             self.obstacles = self._check_obstacles(self.obstacles)
         if (isinstance(self.task_space, SerialArm) and not self.task_space.n_spheres

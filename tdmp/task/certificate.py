@@ -8,38 +8,50 @@ s(q) and goal g(q): :meth:`tdmp.DMP.arrive` and the rollout map are linear in (t
 
     O(q) = sum_i psi_i(q) (C_t eta_i) + C_s s(q) + C_g g(q)
 
-with fixed matrices C. Over a box of queries:
+with fixed matrices C. Over a box of queries (center c, half-widths h), two enclosures of
+every such row, intersected:
 
-- **The features.** Each kernel's activation exp(-1/2 sum_k p_ik (q_k - c_ik)^2) has an exact
-  range over the box (it is separable); the normalised average sum_i psi_i z_i of any numbers
-  z_i then has an exact range too: with positive weights in [lo_i, hi_i], the extreme of
-  sum w_i z_i / sum w_i sets w_i = hi_i for the largest z_i and lo_i for the rest, at one of
-  N + 1 thresholds (a linear-fractional program).
-- **Start and goal.** Constant, or :class:`tdmp.AffineMap` (exact: |C_s S| h for half-widths
-  h), or :class:`tdmp.Lipschitz` (|row of C_s| L |h|).
-- **Positions at the sample times** lie in a box per sample; the distance to a circle or
-  sphere over a box is exact, to any other obstacle the center's distance less the box's
-  half-diagonal (distances are 1-Lipschitz). Obstacles that are a :class:`tdmp.Lipschitz`
-  function of the query lose L |h| more.
-- **Between samples** the DMP is what tdmp integrates: the spring-damper exactly with the
-  forcing term held on each sub-interval, tau^2 y'' = K (g - y) - D tau y' + f_m with f_m
-  the held value of sub-interval m. The path is within dt^2 / 8 max|y''| of the chord
-  between its two samples (linear interpolation's error), and the chord of every query of
-  the box lies in the box spanned by the two samples' boxes. On the interval
-  y'' = a0 - (K (y - y_j) + D tau (y' - y'_j)) / tau^2, where a0 = (K (g - y_j) - D tau y'_j
-  + f_m) / tau^2 is linear in the model like the positions (so it has its own exact
-  enclosure); with |y - y_j| <= dt (V + dt A), |y' - y'_j| <= dt A (Gronwall),
-  A <= (|a0| + K dt V / tau^2) / (1 - (K dt^2 + D tau dt) / tau^2), V the speed at t_j.
-  So the bound holds at every instant.
+- **The Taylor form** (what decides small boxes). The derivatives of a normalised average
+  are joint cumulants of the kernel values and the logits' gradients under psi(q): the
+  gradient and the Hessian at c are exact, and the third-order remainder is bounded over the
+  box by the moment expansion of the fourth-order cumulants (:func:`_taylor_network`). The
+  linear and quadratic parts keep the cancellation of large kernel values of opposite sign
+  (an ill-conditioned network), and the error shrinks with the cube of the box.
+- **The exact range of the average** (wide boxes only). Each kernel's activation has an
+  exact range over the box (it is separable); with positive weights in [lo_i, hi_i] the
+  extreme of sum w_i z_i / sum w_i sets w_i = hi_i for the largest z_i and lo_i for the
+  rest, at one of N + 1 thresholds (a linear-fractional program).
+- **Start and goal.** Constant, or :class:`tdmp.AffineMap` (exact: in the linear part), or
+  :class:`tdmp.Lipschitz` (|row of C_s| L |h| added to the error).
 
-A box whose bound is below the clearance is split in two along its widest side (in units of
-the query bounds); the worst boxes go first. The certificate holds up to floating-point
-rounding: a margin of 1e-9 times the movement's scale is taken off.
+The clearance. A convex obstacle's signed distance lies above its tangent planes: with P the
+center's position at a sample and n the distance's gradient there, sd(y(q)) >= sd(P) +
+n . (y(q) - P), and n . y(q) is a combination of rows with its own Taylor form (its
+gradient and Hessian again exact). A :class:`tdmp.AffineObstacle`'s distance is jointly
+convex in the point and the query, so its tangent planes have an exact query part; a
+:class:`tdmp.Lipschitz` obstacle loses L |h|.
+
+Between samples the DMP is what tdmp integrates: the spring-damper exactly with the forcing
+term held on each sub-interval, tau^2 y'' = K (g - y) - D tau y' + f_m. The path is within
+dt^2 / 8 max|y''| of the chord between its two samples (linear interpolation's error), and
+along the chord the larger of the tangent planes at both ends bounds a convex distance (each
+plane applied to both samples through the Taylor form). On the interval
+y'' = a0 - (K (y - y_j) + D tau (y' - y'_j)) / tau^2, where a0 = (K (g - y_j) - D tau y'_j
++ f_m) / tau^2 is linear in the model like the positions (so it has its own enclosure); with
+|y - y_j| <= dt (V + dt A), |y' - y'_j| <= dt A (Gronwall),
+A <= (|a0| + K dt V / tau^2) / (1 - (K dt^2 + D tau dt) / tau^2), V the speed at t_j.
+So the bound holds at every instant. (Wide boxes also use the chord of the boxes' middles
+within the samples' box half-diagonals, with the tangents at its ends.)
+
+A box whose bound is below the clearance is split in two along the axis whose share of what
+the tightest tangent bound loses is largest (or its widest side, relative to the query
+bounds, if that is four times as wide); the worst boxes go first. The certificate holds up to
+floating-point rounding: a margin of 1e-9 times the movement's scale is taken off.
 
 What is not certified (``reason`` says which): arms (their rows are not positions of the
 movement), ``goal_scaling``, starts, goals or obstacles that are plain functions of the query
-(wrap them: :class:`tdmp.AffineMap`, :class:`tdmp.Lipschitz`), models that are not one RBF
-network (model switching's cells).
+(wrap them: :class:`tdmp.AffineMap`, :class:`tdmp.Lipschitz`, :class:`tdmp.AffineObstacle`),
+models that are not one RBF network (model switching's cells).
 """
 
 from __future__ import annotations
@@ -51,14 +63,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..geometry.shapes import EPS, Box, Circle, Sphere
-from ..problem.definition import AffineMap, Lipschitz, _Constant
+from ..problem.definition import AffineMap, Lipschitz, _AffineObstacles, _Constant
 
 __all__ = ["ClearanceCertificate", "certificate_unsupported", "certify_clearance"]
 
-#: Boxes evaluated together (one batch of the enclosure's arrays).
+#: Boxes evaluated together (one batch of the enclosure's arrays), at most; fewer where a
+#: batch's (boxes, rows, kernels) arrays would pass ``BATCH_VALUES`` numbers.
 BATCH = 64
+BATCH_VALUES = 4_000_000
 #: Relative margin taken off every bound for floating-point rounding.
 ROUNDING = 1e-9
+#: Boxes at least this wide on some side (relative to the query bounds) are also enclosed by
+#: the exact range of the normalised average (besides the Taylor form).
+RANGE_WIDTH = 0.25
 
 
 @dataclass
@@ -98,6 +115,8 @@ class ClearanceCertificate:
     #: The query of the (narrow) box where the bound stayed below the clearance, if that
     #: is why there is no certificate: between its samples the movement may come nearer.
     where: np.ndarray | None = None
+    #: Whether the time or box budget ran out (nothing found against the clearance).
+    exhausted: bool = False
 
     def describe(self) -> str:
         """One line for the command line."""
@@ -263,6 +282,12 @@ class _Evaluator:
         self.start = _query_map(task.start, d, k, "start")
         self.goal = (("affine", np.zeros((d, k))) if task.goal is None
                      else _query_map(task.goal, d, k, "goal"))
+        # the exact gradient of the affine start's and goal's part of every output row
+        self.shift_gradient = np.zeros((len(self.linear.kernels), k))
+        for (kind, data), rows in ((self.start, self.linear.start_map),
+                                   (self.goal, self.linear.goal_map)):
+            if kind == "affine":
+                self.shift_gradient += rows @ data
         times = problem.times
         self.dt = np.diff(times)
         self.tau = dmp._tau_for(times)
@@ -273,6 +298,8 @@ class _Evaluator:
         else:
             self.obstacle_lipschitz = 0.0
         self.scale = max(1.0, float(np.abs(problem.demos.trajectories).max()))
+        bounds = task.query_bounds
+        self.span = bounds[:, 1] - bounds[:, 0]
 
     def _deviation(self, kind_data, matrix_out, half):
         """Radius (B, O) of C x(q) - C x(q_c) over boxes of half-widths ``half`` (B, k)."""
@@ -282,48 +309,182 @@ class _Evaluator:
         rows = np.linalg.norm(matrix_out, axis=1)                    # (O,)
         return np.outer(np.linalg.norm(half, axis=1) * data, rows)
 
-    def bounds(self, low, high):
-        """(lower bound (B,), sampled clearance at the centers (B,)) for boxes."""
-        lin, task = self.linear, self.task
-        model = self.model
+    def _lipschitz_radius(self, half):
+        """What the start and goal that are only :class:`tdmp.Lipschitz` add to every row's
+        deviation over the boxes (B, O); their affine parts are in the Taylor form's linear
+        term."""
+        lin = self.linear
+        radius = np.zeros((len(half), len(lin.kernels)))
+        for kind_data, rows in ((self.start, lin.start_map), (self.goal, lin.goal_map)):
+            if kind_data[0] == "lipschitz":
+                radius += self._deviation(kind_data, rows, half)
+        return radius
+
+    def _enclosures(self, low, high):
+        """Every output row over the boxes: its value at the centers, the Taylor form's
+        gradient there and its error bound, and the intersection of the two enclosures
+        (the exact range of the average, the Taylor form) as low and high (B, O)."""
+        lin, task, model = self.linear, self.task, self.model
         middle, half = 0.5 * (low + high), 0.5 * (high - low)
         act_lo, act_hi = _activation_ranges(model.centers_, model.precisions_, low, high)
-        avg_lo, avg_hi = _average_ranges(lin, act_lo, act_hi)
+        # The exact range of the average treats the activations as independent, which only
+        # pays on wide boxes; on narrow ones the Taylor form is far tighter (and the range
+        # costs as much again)
+        span = np.where(self.span > 0, self.span, 1.0)
+        wide = np.flatnonzero(((high - low) / span).max(axis=1) >= RANGE_WIDTH)
+        avg_lo = np.full((len(low), len(lin.kernels)), -np.inf)
+        avg_hi = np.full((len(low), len(lin.kernels)), np.inf)
+        if wide.size:
+            avg_lo[wide], avg_hi[wide] = _average_ranges(lin, act_lo[wide], act_hi[wide])
         starts = np.stack([task.start_for(q) for q in middle])
         goals = (np.zeros((len(middle), lin.d)) if task.goal is None
                  else np.stack([task.goal_for(q) for q in middle]))
         shift = starts @ lin.start_map.T + goals @ lin.goal_map.T          # (B, O)
         radius = (self._deviation(self.start, lin.start_map, half)
                   + self._deviation(self.goal, lin.goal_map, half))
-        out_lo, out_hi = avg_lo + shift - radius, avg_hi + shift + radius
-        # the centers' own movements (their sampled clearance)
-        features = _normalised(model, middle)
-        center_out = features @ lin.kernels.T + shift
+        values, gradient, hessian, third = _taylor_network(model, lin, middle, half, low,
+                                                           high, act_lo, act_hi)
+        gradient = gradient + self.shift_gradient.T[None]                  # (B, k, O)
+        # beyond the linear part: what holds for any combination of rows (the third order
+        # and the Lipschitz start and goal), and each row's own quadratic part
+        error = third + self._lipschitz_radius(half)                       # (B, O)
+        squares = half[:, :, None] * half[:, None, :]
+        quadratic = 0.5 * np.einsum("bokl,bkl->bo", np.abs(hessian), squares)
+        center = values + shift
+        spread = np.einsum("bko,bk->bo", np.abs(gradient), half) + quadratic + error
+        out_lo = np.maximum(avg_lo + shift - radius, center - spread)
+        out_hi = np.minimum(avg_hi + shift + radius, center + spread)
+        return {"center": center, "gradient": gradient, "hessian": hessian, "error": error,
+                "squares": squares, "low": out_lo, "high": out_hi, "half": half,
+                "middle": middle}
+
+    def _along(self, found, weights, rows, extra=None):
+        """Lower bound over the boxes of w . (y(q) - y(c)) + e . (q - c) for per-box weights
+        w (B, M, d) of the position rows ``rows`` (M, d) (indices into the outputs) and an
+        exact gradient e (B, M, k) (an obstacle's motion), or none: the Taylor form of the
+        combination (its gradient and Hessian at the center exact), its third order through
+        |w|. Also each query axis's share of the linear and quadratic parts (B, M, k)."""
+        gradient = found["gradient"][:, :, rows]                           # (B, k, M, d)
+        linear = np.einsum("bkmd,bmd->bmk", gradient, weights)
+        if extra is not None:
+            linear = linear + extra
+        quadratic = np.abs(np.einsum("bmdkl,bmd->bmkl", found["hessian"][:, rows], weights))
+        half = found["half"]
+        shares = (np.abs(linear) * half[:, None, :]
+                  + 0.5 * np.einsum("bmkl,bkl->bmk", quadratic, found["squares"]))
+        third = np.einsum("bmd,bmd->bm", np.abs(weights), found["error"][:, rows])
+        return -(shares.sum(axis=2) + third), shares
+
+    def _tangent_interval(self, found, distance, normal, moving):
+        """Lower bounds (B, T-1) of one obstacle's signed distance along every chord between
+        samples, for every query of each box, from the tangent planes of the (convex) signed
+        distance at the center's samples, sd(x) >= sd(P) + n_P . (x - P) (``distance`` and
+        ``normal`` there, (B, T) and (B, T, d)), each applied to both samples of the box's
+        movements through the Taylor form; ``moving`` (B, T, k), the distance's exact
+        gradient in the query of an :class:`tdmp.AffineObstacle` (its distance is jointly
+        convex in the point and the query), or None. Also each query axis's share (B, k) of
+        what the bound loses at each box's tightest sample."""
+        lin = self.linear
+        t, d = lin.t, lin.d
+        rows = np.arange(t * d).reshape(t, d)
+        points = found["center"][:, lin.slices["y"]].reshape(-1, t, d)
+
+        def part(where):
+            return None if moving is None else moving[:, where]
+
+        # tangent at each sample, applied to the same sample and to its neighbours
+        lost, shares = self._along(found, normal, rows, part(slice(None)))
+        own = distance + lost
+        ahead = (distance[:, :-1] + np.sum(normal[:, :-1] * (points[:, 1:] - points[:, :-1]),
+                                           axis=2)
+                 + self._along(found, normal[:, :-1], rows[1:], part(slice(None, -1)))[0])
+        behind = (distance[:, 1:] + np.sum(normal[:, 1:] * (points[:, :-1] - points[:, 1:]),
+                                           axis=2)
+                  + self._along(found, normal[:, 1:], rows[:-1], part(slice(1, None)))[0])
+        # along the chord: the larger of the two tangents' lines, (1-s) a0 + s a1 and
+        # (1-s) b0 + s b1, whose minimum over s in [0, 1] is at an end or where they cross
+        a0, a1, b0, b1 = own[:, :-1], ahead, behind, own[:, 1:]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cross = np.clip((b0 - a0) / ((a1 - a0) - (b1 - b0)), 0.0, 1.0)
+        cross = np.where(np.isfinite(cross), cross, 0.0)
+
+        def larger(s):
+            return np.maximum((1 - s) * a0 + s * a1, (1 - s) * b0 + s * b1)
+
+        bound = np.minimum(np.minimum(larger(0.0), larger(1.0)), larger(cross))
+        tightest = np.argmin(own, axis=1)
+        return bound, shares[np.arange(len(own)), tightest]
+
+    def bounds(self, low, high):
+        """Lower bounds (B,) of the clearance over boxes, the sampled clearance at their
+        centers (B,), and the query axis each box is best split along (B,): the one whose
+        share of what the tightest tangent bound loses is largest."""
+        lin, task = self.linear, self.task
+        found = self._enclosures(low, high)
+        middle, half = found["middle"], found["half"]
+        out_lo, out_hi = found["low"], found["high"]
         t, d = lin.t, lin.d
         y_lo = out_lo[:, lin.slices["y"]].reshape(-1, t, d)
         y_hi = out_hi[:, lin.slices["y"]].reshape(-1, t, d)
-        y_mid = center_out[:, lin.slices["y"]].reshape(-1, t, d)
+        y_mid = found["center"][:, lin.slices["y"]].reshape(-1, t, d)
         # Between samples the path is within dt^2 / 8 max|y''| of its chord (linear
-        # interpolation's error); the chord of every query of the box within the larger
-        # half-diagonal of the two samples' boxes of the chord of their centers; and along
-        # that chord a convex obstacle's signed distance (convex) is above its tangents at
-        # both ends.
+        # interpolation's error). Two bounds on the chord of every query of the box, the
+        # larger kept: (1) it lies within the larger half-diagonal of the two samples' boxes
+        # of the chord of their middles, along which a convex obstacle's signed distance is
+        # above its tangents at both ends; (2) the tangent planes at the center's samples,
+        # through the Taylor form (second order in the box: what decides small boxes).
         m = 0.5 * (y_lo + y_hi)
         spread = np.linalg.norm(np.maximum(y_hi - y_lo, 0.0), axis=2) * 0.5     # (B, T)
         widest = np.maximum(spread[:, :-1], spread[:, 1:])
+        count = len(middle)
         interval = np.full(widest.shape, np.inf)
-        sampled = np.full(len(middle), np.inf)
-        for b, q in enumerate(middle):
-            chord = m[b, 1:] - m[b, :-1]
-            for obstacle in task.obstacles_for(q):
-                distance, gradient = obstacle.distance_and_gradient(m[b])
-                interval[b] = np.minimum(interval[b], _chord_minimum(
-                    distance[:-1], distance[1:], np.sum(gradient[:-1] * chord, axis=1),
-                    np.sum(gradient[1:] * chord, axis=1)) - _tangent_slack(obstacle))
-                sampled[b] = min(sampled[b],
-                                 float(np.min(obstacle.signed_distance(y_mid[b]))))
-        interval -= widest
-        interval -= self.obstacle_lipschitz * np.linalg.norm(half, axis=1)[:, None]
+        sampled = np.full(count, np.inf)
+        shares = np.zeros_like(half)
+        # how far the obstacles' distances move over each box (what the bounds from the
+        # center's obstacles lose); an AffineObstacle's tangents account for it exactly
+        motion = (self.obstacle_lipschitz * np.linalg.norm(half, axis=1))[:, None]
+        affine = isinstance(task.obstacles, _AffineObstacles)
+        lists = [task.obstacles_for(q) for q in middle]
+        # bound (1) only pays on wide boxes (as the exact range of the average it rests on)
+        wide = ((high - low) / np.where(self.span > 0, self.span, 1.0)).max(axis=1) \
+            >= RANGE_WIDTH
+        for index in range(max(len(found_list) for found_list in lists)):
+            boxes = np.array([b for b in range(count) if index < len(lists[b])])
+            obstacles = [lists[b][index] for b in boxes]
+            at_centers = [o.distance_and_gradient(y_mid[b]) for o, b in zip(obstacles, boxes)]
+            distance, normal = (np.stack([a[0] for a in at_centers]),
+                                np.stack([a[1] for a in at_centers]))
+            sampled[boxes] = np.minimum(sampled[boxes], distance.min(axis=1))
+            boxed = np.full((len(boxes), t - 1), -np.inf)
+            for row, (o, b) in enumerate(zip(obstacles, boxes)):
+                if wide[b]:
+                    distance_m, gradient_m = o.distance_and_gradient(m[b])
+                    chord = m[b, 1:] - m[b, :-1]
+                    boxed[row] = _chord_minimum(
+                        distance_m[:-1], distance_m[1:], np.sum(gradient_m[:-1] * chord, axis=1),
+                        np.sum(gradient_m[1:] * chord, axis=1)) - widest[b] - motion[b]
+            moving = task.obstacles.query_gradient(index, normal) if affine else None
+            sub = {key: found[key][boxes] for key in ("center", "gradient", "hessian",
+                                                       "error", "half", "squares")}
+            tangent, tight = self._tangent_interval(sub, distance, normal, moving)
+            if not affine:
+                tangent = tangent - motion[boxes]
+            slack = np.array([_tangent_slack(o) for o in obstacles])[:, None]
+            this = np.maximum(boxed, tangent) - slack
+            worse = this.min(axis=1) < interval[boxes].min(axis=1)
+            shares[boxes[worse]] = tight[worse]
+            interval[boxes] = np.minimum(interval[boxes], this)
+        interval -= self._interpolation_error(out_lo, out_hi)
+        lower = interval.min(axis=1)
+        return lower - ROUNDING * self.scale, sampled, np.argmax(shares, axis=1)
+
+    def _interpolation_error(self, out_lo, out_hi):
+        """dt^2 / 8 max|y''| over every sample interval (B, T-1): on the interval
+        y'' = a0 - (K (y - y_j) + D tau (y' - y'_j)) / tau^2 with |y - y_j| <= dt (V + dt A)
+        and |y' - y'_j| <= dt A (Gronwall), A <= (|a0| + K dt V / tau^2) / (1 - (K dt^2 +
+        D tau dt) / tau^2)."""
+        lin = self.linear
+        t, d = lin.t, lin.d
         v_lo = out_lo[:, lin.slices["v"]].reshape(-1, t, d)
         v_hi = out_hi[:, lin.slices["v"]].reshape(-1, t, d)
         speed = np.maximum(np.abs(v_lo), np.abs(v_hi))[:, :-1]              # (B, T-1, d)
@@ -331,17 +492,102 @@ class _Evaluator:
         a_hi = out_hi[:, lin.slices["a0"]].reshape(-1, t - 1, lin.sub, d)
         start = np.maximum(np.abs(a_lo), np.abs(a_hi)).max(axis=2)          # (B, T-1, d)
         dt, tau, K, D = self.dt, self.tau, self.stiffness, self.damping
-        # On the interval y'' = a0 - (K (y - y_j) + D tau (y' - y'_j)) / tau^2 with
-        # |y - y_j| <= dt (V + dt A) and |y' - y'_j| <= dt A (Gronwall):
-        # A <= (|a0| + K dt V / tau^2) / (1 - (K dt^2 + D tau dt) / tau^2)
         shrink = 1.0 - (K * dt**2 + D * tau * dt) / tau**2                  # (T-1,)
         with np.errstate(divide="ignore", invalid="ignore"):
             A = np.where(shrink[None, :, None] > 0,
                          (start + K * dt[None, :, None] * speed / tau**2)
                          / shrink[None, :, None], np.inf)
-        interval -= np.linalg.norm(dt[None, :, None] ** 2 / 8.0 * A, axis=2)
-        lower = interval.min(axis=1)
-        return lower - ROUNDING * self.scale, sampled
+        return np.linalg.norm(dt[None, :, None] ** 2 / 8.0 * A, axis=2)
+
+
+def _set_partitions(items):
+    """Every partition of a list into blocks (for the joint cumulants' moment expansion)."""
+    if not items:
+        yield []
+        return
+    first, rest = items[0], items[1:]
+    for partition in _set_partitions(rest):
+        yield [[first]] + partition
+        for i in range(len(partition)):
+            yield partition[:i] + [[first] + partition[i]] + partition[i + 1:]
+
+
+def _cumulant_bound(moment, variables) -> np.ndarray:
+    """A bound on |kappa(variables)|, the joint cumulant, from the moment expansion
+    kappa = sum over partitions pi of (-1)^(|pi|-1) (|pi|-1)! prod_blocks E[prod f]: each
+    E[prod f] by ``moment(block)``, a bound on E[prod |f|]."""
+    from math import factorial
+
+    total = 0.0
+    for partition in _set_partitions(list(variables)):
+        term = float(factorial(len(partition) - 1))
+        for block in partition:
+            term = term * moment(tuple(sorted(block)))
+        total = total + term
+    return total
+
+
+def _taylor_network(model, lin: _Linearised, middle, half, low, high, act_lo, act_hi):
+    """Taylor form of the network part sum_i psi_i(q) z_i of every output row over boxes:
+    its values (B, O), gradients (B, k, O) and Hessians (B, O, k, k) at the centers, and a
+    bound (B, O) on the third-order remainder over each box.
+
+    With g_ik = d logit_i / d q_k = -p_ik (q_k - c_ik) and E the average under the
+    normalised activations psi, the derivatives are joint cumulants (d/dq_m of an average
+    adds g_m to it): the gradient kappa(z, g_k), the Hessian
+    H_kl = kappa(z, g_k, g_l) - delta_kl kappa(z, p_k), and the third derivative
+    kappa(z, g_k, g_l, g_m) - delta_kl kappa(z, p_k, g_m) - delta_km kappa(z, p_k, g_l)
+    - delta_lm kappa(z, g_k, p_l). The first two are exact at the center; the third is
+    bounded over the box by the moment expansion of the cumulants, term by term, with psi_i
+    at most its largest normalised activation there. Cumulants do not change when an
+    argument is shifted by a constant, so z - O(c), g_k - gbar_k(c) and p_k - pbar_k(c)
+    enter (|g_ik - gbar_k(c)| <= its value at the center plus p_ik h_k over the box).
+    Unlike the exact range of the average, whose activations vary independently, the
+    derivatives at the center keep the cancellation of large kernel values (an
+    ill-conditioned network), and the remainder shrinks with the cube of the box."""
+    psi = _normalised(model, middle)                                    # (B, N)
+    centers, precisions = model.centers_, model.precisions_
+    k, count = middle.shape[1], len(middle)
+    g = -precisions[None] * (middle[:, None, :] - centers[None])         # (B, N, k)
+    centred_g = g - np.einsum("bn,bnk->bk", psi, g)[:, None, :]
+    centred_p = precisions[None] - np.einsum("bn,nk->bk", psi, precisions)[:, None, :]
+    values = psi @ lin.kernels.T                                         # (B, O)
+    gradient = np.swapaxes(psi[:, :, None] * centred_g, 1, 2) @ lin.kernels.T
+    # exact Hessians: E[(z - E z) g_k g_l] - delta_kl E[(z - E z) p_k], g and p centred at
+    # the center, as E[z f] - E z E[f] for every f at once: one product with the kernels
+    pairs = centred_g[:, :, :, None] * centred_g[:, :, None, :]
+    factors = psi[:, :, None] * np.concatenate([pairs.reshape(count, -1, k * k), centred_p],
+                                               axis=2)                    # (B, N, F)
+    second = (np.swapaxes(factors, 1, 2).reshape(-1, factors.shape[1]) @ lin.kernels.T
+              ).reshape(count, -1, values.shape[1])                      # (B, F, O)
+    second = np.swapaxes(second - factors.sum(axis=1)[:, :, None] * values[:, None, :], 1, 2)
+    hessian = (second[..., :k * k].reshape(count, -1, k, k)
+               - second[..., k * k:, None] * np.eye(k))
+    # the third derivative along the box's half-widths h, bounded over the box: with
+    # r_i = sum_k h_k |g_ik - gbar_k| and s_i = sum_k h_k^2 |p_ik - pbar_k| (their largest
+    # values there), sum_klm h_k h_l h_m |T_klm| <= |kappa|(x, r, r, r) + 3 |kappa|(x, s, r)
+    upper = act_hi / act_lo.sum(axis=1, keepdims=True)                  # (B, N) >= psi
+    r = np.einsum("bnk,bk->bn", np.abs(centred_g) + precisions[None] * half[:, None, :],
+                  half)
+    s_ = np.einsum("bnk,bk->bn", np.abs(centred_p), half**2)
+    columns = {(): np.ones_like(r), ("r",): r, ("r", "r"): r**2, ("r", "r", "r"): r**3,
+               ("s",): s_, ("r", "s"): r * s_}
+    names = list(columns)
+    x = np.abs(lin.kernels[None] - values[:, :, None])                   # (B, O, N) |z - E z|
+    x *= upper[:, None, :]
+    with_x = x @ np.stack([columns[n] for n in names], axis=2)
+    without_x = {n: np.einsum("bn,bn->b", upper, columns[n])[:, None] for n in names}
+
+    def moment(block):
+        rest = tuple(v.rstrip("0123456789") for v in block if v != "x")
+        key = tuple(sorted(rest))
+        if "x" in block:
+            return with_x[..., names.index(key)]
+        return without_x[key]
+
+    third = (_cumulant_bound(moment, ["x", "r1", "r2", "r3"])
+             + 3.0 * _cumulant_bound(moment, ["x", "s", "r"]))
+    return values, gradient, hessian, third / 6.0
 
 
 def _normalised(model, queries):
@@ -372,9 +618,10 @@ def certificate_unsupported(problem) -> str:
         return "an arm's movement is checked on its rows (the grid check), not certified"
     if problem.dmp.goal_scaling:
         return "goal_scaling makes the movement bilinear in the goal; not certified"
-    if callable(task.obstacles) and not isinstance(task.obstacles, Lipschitz):
+    if callable(task.obstacles) and not isinstance(task.obstacles,
+                                                   (Lipschitz, _AffineObstacles)):
         return ("the obstacles are a plain function of the query (wrap it in tdmp.Lipschitz "
-                "to certify)")
+                "or give tdmp.AffineObstacle entries to certify)")
     for name in ("start", "goal"):
         function = getattr(task, name)
         if function is not None:
@@ -383,6 +630,22 @@ def certificate_unsupported(problem) -> str:
             if isinstance(found, str):
                 return found
     return ""
+
+
+def _evaluator_or_refusal(model, problem):
+    """The box evaluator of ``model`` on ``problem``, or the certificate that needs none (no
+    obstacles) or cannot be had (why, in one line)."""
+    required = problem.task.clearance
+    if not hasattr(model, "centers_"):
+        return _refused(required, "the model is not one RBF network")
+    unsupported = certificate_unsupported(problem)
+    if unsupported:
+        return _refused(required, unsupported)
+    if not problem.task.has_obstacles:
+        return ClearanceCertificate(True, np.inf, required, seconds=0.0)
+    evaluator = _Evaluator(model, problem)
+    sparse = _sparse_sampling(evaluator)
+    return _refused(required, sparse) if sparse else evaluator
 
 
 def certify_clearance(model, problem=None, *, max_boxes: int = 200_000,
@@ -413,19 +676,12 @@ def certify_clearance(model, problem=None, *, max_boxes: int = 200_000,
     problem = model.problem_ if problem is None else problem.position_problem
     task = problem.task
     required = task.clearance
-    if not hasattr(model, "centers_"):
-        return _refused(required, "the model is not one RBF network")
-    unsupported = certificate_unsupported(problem)
-    if unsupported:
-        return _refused(required, unsupported)
-    if not task.has_obstacles:
-        return ClearanceCertificate(True, np.inf, required, seconds=0.0)
-    evaluator = _Evaluator(model, problem)
-    sparse = _sparse_sampling(evaluator)
-    if sparse:
-        return _refused(required, sparse)
+    evaluator = _evaluator_or_refusal(model, problem)
+    if isinstance(evaluator, ClearanceCertificate):
+        return evaluator
     bounds = task.query_bounds
     span = bounds[:, 1] - bounds[:, 0]
+    batch_size = int(np.clip(BATCH_VALUES // evaluator.linear.kernels.size, 1, BATCH))
     heap, counter = [], 0
     boxes, sampled_min = 0, np.inf
     pending = [(bounds[:, 0].copy(), bounds[:, 1].copy())]
@@ -439,11 +695,12 @@ def certify_clearance(model, problem=None, *, max_boxes: int = 200_000,
                 reason=f"the bound stayed below the clearance {required:g} on "
                        f"{len(heap) + len(pending)} boxes after {boxes} boxes "
                        f"({'time' if boxes < max_boxes else 'box'} budget; worst bound "
-                       f"{worst:.3g}, smallest sampled clearance {sampled_min:.4g})")
-        batch, pending = pending[:BATCH], pending[BATCH:]
+                       f"{worst:.3g}, smallest sampled clearance {sampled_min:.4g})",
+                exhausted=True)
+        batch, pending = pending[:batch_size], pending[batch_size:]
         low = np.stack([b[0] for b in batch])
         high = np.stack([b[1] for b in batch])
-        lower, sampled = evaluator.bounds(low, high)
+        lower, sampled, axes = evaluator.bounds(low, high)
         boxes += len(batch)
         sampled_min = min(sampled_min, float(sampled.min()))
         for b in range(len(batch)):
@@ -469,11 +726,15 @@ def certify_clearance(model, problem=None, *, max_boxes: int = 200_000,
                            f"{lower[b]:.4g} is certain (clearance {required:g}): check "
                            f"it with more sample times")
             counter += 1
-            heapq.heappush(heap, (float(lower[b]), counter, low[b], high[b]))
-        # split the worst boxes first
-        while heap and len(pending) < BATCH:
-            _, _, lo, hi = heapq.heappop(heap)
-            axis = int(np.argmax((hi - lo) / np.where(span > 0, span, 1.0)))
+            heapq.heappush(heap, (float(lower[b]), counter, low[b], high[b], int(axes[b])))
+        # split the worst boxes first, along the axis that costs their bound most, unless
+        # another side is four times as wide (relative to the query bounds): what the
+        # third-order and between-sample terms lose shrinks with every side
+        while heap and len(pending) < batch_size:
+            _, _, lo, hi, axis = heapq.heappop(heap)
+            relative = (hi - lo) / np.where(span > 0, span, 1.0)
+            if relative.max() > 4.0 * relative[axis]:
+                axis = int(np.argmax(relative))
             mid = 0.5 * (lo[axis] + hi[axis])
             left_hi, right_lo = hi.copy(), lo.copy()
             left_hi[axis], right_lo[axis] = mid, mid

@@ -110,6 +110,8 @@ class _FitFrame:
     clearance: float
     band: float
     max_log_precision: float
+    #: What the grid check requires (the task's clearance, or more: room for the certificate).
+    grid_clearance: float = 0.0
     initial: tuple = ()
     imitation_scale: float = 1.0
     #: Whether a network was set and checked on the grid in this fit.
@@ -163,7 +165,8 @@ class TaskOrientedRegression(RBFNetwork):
         (default: 9 for 1-D queries, 5 for 2-D, 3 beyond).
     verify_resolution : int, optional
         Verification grid points per query dimension (default: 201 for 1-D, 41 for 2-D,
-        12 beyond, raised to four per narrowest allowed kernel width).
+        12 beyond, raised to four per narrowest allowed kernel width; 9 for a query of 3-D
+        or more where the certificate applies, see ``certify_margin``).
     max_rounds : int
         Solve-verify rounds before giving up.
     max_new_queries : int
@@ -231,8 +234,23 @@ class TaskOrientedRegression(RBFNetwork):
     certify : bool
         After the fit, bound the clearance over the whole query box and in continuous time
         (:mod:`tdmp.task.certificate`): ``certified_clearance_``.
-    certify_seconds : float
-        The certificate's time budget; past it the fit says it is not certified and why.
+    certify_boxes : int
+        The certificate's budget, in boxes of its branch and bound (about 1-3 ms each for a
+        movement of 150 samples); past it the fit says it is not certified and why. A count,
+        not seconds, so that what the fit does next (below) is the same on every machine.
+        The first fit of a query of 1-D or 2-D gets a quarter of it when a fit with
+        ``certify_margin`` may follow.
+    certify_seconds : float, optional
+        A wall-clock limit on each certificate as well (default none). With one, whether a
+        model certifies, and so the fitted model, can depend on the machine's speed.
+    certify_margin : float
+        Room for the certificate, as a fraction of the mean path length: the fit keeps this
+        much more clearance on its grid and in its constraints. Used from the start for a
+        query of 3-D or more (fitted on a coarse grid, which only the certificate makes
+        safe), and otherwise only when the certificate runs out of budget without finding a
+        query that comes too near (the model keeps the clearance, but by too little for the
+        bound to show it); then the fit runs once more with the margin, and the first fit
+        stands if that one does not certify either. 0: never.
 
     Attributes
     ----------
@@ -251,6 +269,9 @@ class TaskOrientedRegression(RBFNetwork):
         where there is no certificate (``certificate_.reason`` says why; then what holds is
         the grid check, ``verified_min_clearance_``).
     certificate_ : tdmp.task.certificate.ClearanceCertificate
+    grid_margin_ : float
+        The clearance the returned fit kept on its grid beyond the task's: 0, or
+        ``certify_margin`` times the mean path length where it made room for the certificate.
     verified_ : bool
     kernels_optimized_ : bool
         Whether the final model's centers and spreads were optimised (see
@@ -285,7 +306,8 @@ class TaskOrientedRegression(RBFNetwork):
                  max_sharpness: float = 4.0, end_weight: float = FIT_END_WEIGHT,
                  end_velocity_weight: float = FIT_END_VELOCITY_WEIGHT,
                  steps: tuple = TASK_FIT_STEPS, progress: bool = False,
-                 certify: bool = True, certify_seconds: float = 10.0):
+                 certify: bool = True, certify_boxes: int = 10_000,
+                 certify_seconds: float | None = None, certify_margin: float = 1e-3):
         self.n_kernels = _optional_count(n_kernels, "n_kernels")
         self.beta = check_fraction(beta, "TaskOrientedRegression beta", below_one=True,
                                    why=" (alpha = 1 - beta weights imitation)")
@@ -330,8 +352,14 @@ class TaskOrientedRegression(RBFNetwork):
                                                 integer=True, allow_zero=True)
         self.progress = check_flag(progress, "TaskOrientedRegression progress")
         self.certify = check_flag(certify, "TaskOrientedRegression certify")
-        self.certify_seconds = check_positive(certify_seconds,
-                                              "TaskOrientedRegression certify_seconds")
+        self.certify_boxes = check_positive(certify_boxes,
+                                            "TaskOrientedRegression certify_boxes",
+                                            integer=True)
+        self.certify_seconds = (None if certify_seconds is None else check_positive(
+            certify_seconds, "TaskOrientedRegression certify_seconds"))
+        self.certify_margin = check_positive(certify_margin,
+                                             "TaskOrientedRegression certify_margin",
+                                             allow_zero=True)
 
     def solve_counts(self) -> dict:
         """``nlp_solves`` (rounds in ``rounds_``), ``qp_solves`` and ``ipopt_iterations``."""
@@ -384,18 +412,18 @@ class TaskOrientedRegression(RBFNetwork):
         resolution, dense = self._verify_resolution(k, n)
         grid = query_grid(bounds, resolution)
         self._solve_grid_goals(grid, report)
-        for attempt in range(CERTIFY_ROUNDS + 1):
-            self._solve(frame, queries, targets, collocation, grid, n, report, started)
-            found = self.certificate_
-            if found.certified or found.counterexample is None or attempt == CERTIFY_ROUNDS:
-                break
-            # A query the grid missed where a sample comes too near: into the grid, and
-            # the fit again (from its own start: nothing of this solve carries over).
-            report.line(f"the certificate found {found.reason}; fitting again with it on "
-                        f"the verification grid")
-            extra = np.clip(found.counterexample, bounds[:, 0], bounds[:, 1])[None]
-            self._solve_grid_goals(extra, report)
-            grid = np.vstack([grid, extra])
+        run = functools.partial(self._solve, frame, queries, targets, collocation, n=n,
+                                report=report, started=started)
+        if resolution < dense and self.certify_margin > 0:
+            # a coarse grid, which only the certificate makes safe: room for it from the start
+            grid = self._fit_with_margin(frame, run, grid, report, first=False)
+        else:
+            # where a fit with a margin may follow, the first one's certificate has a
+            # quarter of the budget: a model that needs more is one too tight to show
+            quarter = max(1, self.certify_boxes // 4) if self.certify_margin > 0 else None
+            grid = self._fit_and_certify(functools.partial(run, boxes=quarter), grid, report)
+            if self.certificate_.exhausted and self.certify_margin > 0:
+                grid = self._fit_with_margin(frame, run, grid, report)
         if not self.certificate_.certified and resolution < dense:
             # The grid was coarse because the certificate was to check between its queries;
             # without one, the fit is checked as it would have been: on the dense grid.
@@ -405,6 +433,56 @@ class TaskOrientedRegression(RBFNetwork):
             self._solve_grid_goals(grid, report)
             self._solve(frame, queries, targets, collocation, grid, n, report, started)
         self.fit_seconds_ = time.perf_counter() - started
+
+    def _fit_and_certify(self, run, grid, report: Progress) -> np.ndarray:
+        """The fit on ``grid`` and its certificate; where the certificate finds a query the
+        grid missed whose movement comes too near at a sample, that query joins the grid
+        and the fit runs again (from its own start: nothing of a solve carries over), at
+        most ``CERTIFY_ROUNDS`` times. Returns the grid."""
+        bounds = self.problem_.task.query_bounds
+        for attempt in range(CERTIFY_ROUNDS + 1):
+            run(grid=grid)
+            found = self.certificate_
+            if found.certified or found.counterexample is None or attempt == CERTIFY_ROUNDS:
+                break
+            report.line(f"the certificate found {found.reason}; fitting again with it on "
+                        f"the verification grid")
+            extra = np.clip(found.counterexample, bounds[:, 0], bounds[:, 1])[None]
+            self._solve_grid_goals(extra, report)
+            grid = np.vstack([grid, extra])
+        return grid
+
+    def _fit_with_margin(self, frame, run, grid, report: Progress, *,
+                         first: bool = True) -> np.ndarray:
+        """The fit with ``certify_margin`` more clearance on the grid and in the constraints
+        (room for the certificate, see the parameter). After a ``first`` fit, that one
+        stands if this one does not certify either."""
+        from .certificate import ClearanceCertificate
+
+        kept = ({key: value for key, value in vars(self).items()
+                 if key.endswith("_") and not key.startswith("_")} if first else None)
+        margin = self.certify_margin * frame.length
+        report.line(("no certificate within its budget: fitting again" if first else
+                     "fitting") + f" with {margin:.3g} more clearance on the grid, room for "
+                                  f"the certificate")
+        plain = (frame.clearance, frame.grid_clearance)
+        frame.clearance, frame.grid_clearance = plain[0] + margin, plain[1] + margin
+        try:
+            grid_used = self._fit_and_certify(run, grid, report)
+        except TdmpError as exc:
+            # not verified with the margin
+            report.line(f"with the margin: {exc}")
+            self.certificate_ = ClearanceCertificate(
+                False, -np.inf, self.problem_.task.clearance,
+                reason=f"the fit with room for the certificate was not verified ({exc})")
+            grid_used = grid
+        finally:
+            frame.clearance, frame.grid_clearance = plain
+        if self.certificate_.certified or kept is None:
+            return grid_used
+        report.line("not certified with the margin either: the first fit stands")
+        vars(self).update(kept)
+        return grid
 
     def _verify_resolution(self, k: int, n: int) -> tuple[int, int]:
         """Verification grid points per query dimension: (the one to fit with, the dense
@@ -422,7 +500,8 @@ class TaskOrientedRegression(RBFNetwork):
             return min(dense, 9), dense
         return dense, dense
 
-    def _solve(self, frame, queries, targets, collocation, grid, n, report, started):
+    def _solve(self, frame, queries, targets, collocation, grid, n, report, started,
+               boxes=None):
         """One run of the fit's strategy on ``grid``; the model takes its network, is
         checked (raising if unverified and ``require_verified``) and certified."""
         items = self._initial_items(frame, queries, targets, collocation)
@@ -435,7 +514,8 @@ class TaskOrientedRegression(RBFNetwork):
                              items=items, grid=grid,
                              verify=functools.partial(self._verify_network, frame, grid),
                              add_violations=functools.partial(self._add_violations, frame,
-                                                              grid))
+                                                              grid),
+                             grid_clearance=frame.grid_clearance)
         strategy = TaskFitStrategy(context, optimize_kernels=self.optimize_kernels,
                                    feasibility_rounds=self.fixed_rounds,
                                    max_rounds=self.max_rounds, steps=self.steps,
@@ -455,6 +535,7 @@ class TaskOrientedRegression(RBFNetwork):
         self.kernels_optimized_ = outcome.kernels == "free"
         self.verified_ = outcome.verified
         self.verified_min_clearance_ = outcome.worst
+        self.grid_margin_ = frame.grid_clearance - self.problem_.task.clearance
         self.queries_ = queries
         self.targets_ = targets
         self.verification_grid_ = grid
@@ -462,9 +543,9 @@ class TaskOrientedRegression(RBFNetwork):
             [it.query for it in outcome.items[len(queries):]]).reshape(-1, queries.shape[1])
         if not outcome.verified and self.require_verified:
             self._raise_unverified(outcome, grid, strategy)
-        self._certify(report)
+        self._certify(report, self.certify_boxes if boxes is None else boxes)
 
-    def _certify(self, report: Progress) -> None:
+    def _certify(self, report: Progress, boxes: int) -> None:
         """The clearance certificate of the fitted network (:mod:`tdmp.task.certificate`):
         ``certificate_``, and ``certified_clearance_`` where it holds."""
         from .certificate import ClearanceCertificate, certify_clearance
@@ -477,7 +558,8 @@ class TaskOrientedRegression(RBFNetwork):
             found = ClearanceCertificate(False, -np.inf, required,
                                          reason="the grid check failed already")
         else:
-            found = certify_clearance(self, seconds=self.certify_seconds)
+            found = certify_clearance(self, max_boxes=boxes,
+                                      seconds=self.certify_seconds)
         self.certificate_ = found
         self.certified_clearance_ = found.bound if found.certified else None
         report.line(found.describe())
@@ -524,7 +606,8 @@ class TaskOrientedRegression(RBFNetwork):
         frame = _FitFrame(task=task, offset=offset, scale=scale, mean=mean, basis=basis,
                           length=length, clearance=task.clearance + self.safety_margin * length,
                           band=self.constraint_band * length,
-                          max_log_precision=max_log_precision)
+                          max_log_precision=max_log_precision,
+                          grid_clearance=task.clearance)
         initial_logp = np.clip(np.log(self.lwr_.precisions_ * scale**2), LOG_PRECISION_LOWER,
                                max_log_precision)
         frame.initial = (frame.normalise(self.lwr_.centers_), initial_logp,
@@ -610,7 +693,7 @@ class TaskOrientedRegression(RBFNetwork):
         order = np.argsort(worst_per_query)
         added = 0
         for g in order:
-            if worst_per_query[g] >= task.clearance or added >= self.max_new_queries:
+            if worst_per_query[g] >= frame.grid_clearance or added >= self.max_new_queries:
                 break
             if np.any(np.all(np.isclose(lifted, grid[g]), axis=1)):
                 continue
@@ -709,6 +792,7 @@ class TaskOrientedRegression(RBFNetwork):
         self.certified_clearance_ = (self.certificate_.bound
                                      if self.certificate_ is not None
                                      and self.certificate_.certified else None)
+        self.grid_margin_ = float(info.get("grid_margin", 0.0))
 
     def _fitted_info(self) -> dict:
         found = getattr(self, "certificate_", None)
@@ -716,7 +800,8 @@ class TaskOrientedRegression(RBFNetwork):
                 "verified_min_clearance": self.verified_min_clearance_,
                 "rounds": self.rounds_, "phases": self.phases_,
                 "cost_scales": self.cost_scales_,
-                "certificate": None if found is None else found.to_json()}
+                "certificate": None if found is None else found.to_json(),
+                "grid_margin": getattr(self, "grid_margin_", 0.0)}
 
 
 def _certificate_from(saved: dict):

@@ -202,6 +202,9 @@ class FitContext:
     add_violations : callable
         ``add_violations(items, grid_profile)`` -> items with new constraint points and
         queries.
+    grid_clearance : float
+        What every grid query must keep: the task's clearance, or more where the fit keeps
+        room for the clearance certificate.
     """
 
     problem: object
@@ -216,6 +219,7 @@ class FitContext:
     grid: np.ndarray
     verify: object
     add_violations: object
+    grid_clearance: float
 
 
 @dataclass
@@ -527,7 +531,7 @@ class TaskFitStrategy:
         scp = FixedKernelSCP(context, centers, log_precisions, sides=self.sides)
         worst, grid_profile, verified = -np.inf, None, False
         rounds, best = 0, []
-        clearance = context.problem.task.clearance
+        clearance = context.grid_clearance
 
         def scp_round(eta, tolerance, label):
             round_started = time.perf_counter()
@@ -582,7 +586,7 @@ class TaskFitStrategy:
         worst, grid_profile, verified, message = -np.inf, None, False, ""
         solves = 0
         kernels = "free" if free else "fixed"
-        clearance = context.problem.task.clearance
+        clearance = context.grid_clearance
         for solves in range(1, max_rounds + 1):  # noqa: B007
             solve_started = time.perf_counter()
             label = f"{name}, IPOPT solve {solves} (kernels {kernels})"
