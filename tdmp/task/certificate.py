@@ -417,8 +417,9 @@ class _Evaluator:
 
     def bounds(self, low, high):
         """Lower bounds (B,) of the clearance over boxes, the sampled clearance at their
-        centers (B,), and the query axis each box is best split along (B,): the one whose
-        share of what the tightest tangent bound loses is largest."""
+        centers (B,), the query axis each box is best split along (B,) (the one whose share
+        of what the tightest tangent bound loses is largest), and what the bound between
+        samples took off at each box's tightest interval (B,)."""
         lin, task = self.linear, self.task
         found = self._enclosures(low, high)
         middle, half = found["middle"], found["half"]
@@ -474,9 +475,12 @@ class _Evaluator:
             worse = this.min(axis=1) < interval[boxes].min(axis=1)
             shares[boxes[worse]] = tight[worse]
             interval[boxes] = np.minimum(interval[boxes], this)
-        interval -= self._interpolation_error(out_lo, out_hi)
-        lower = interval.min(axis=1)
-        return lower - ROUNDING * self.scale, sampled, np.argmax(shares, axis=1)
+        between = self._interpolation_error(out_lo, out_hi)
+        interval -= between
+        worst = np.argmin(interval, axis=1)
+        lower = interval[np.arange(count), worst]
+        return (lower - ROUNDING * self.scale, sampled, np.argmax(shares, axis=1),
+                between[np.arange(count), worst])
 
     def _interpolation_error(self, out_lo, out_hi):
         """dt^2 / 8 max|y''| over every sample interval (B, T-1): on the interval
@@ -689,18 +693,24 @@ def certify_clearance(model, problem=None, *, max_boxes: int = 200_000,
     while pending:
         if boxes >= max_boxes or (seconds is not None
                                   and time.perf_counter() - started > seconds):
-            worst = min(b for b, *_ in heap) if heap else -np.inf
+            worst, _, _, _, _, between = min(heap) if heap else (-np.inf,) + (0.0,) * 5
+            # where the interpolation term alone keeps the worst box below the clearance,
+            # smaller boxes cannot help: it does not shrink with them
+            floor = (f"; the bound between samples takes {between:.3g} off it, more than "
+                     f"the model keeps beyond the clearance: more sample times would tighten "
+                     f"it" if np.isfinite(worst) and worst + between >= required
+                     and sampled_min - between < required else "")
             return ClearanceCertificate(
                 False, -np.inf, required, sampled_min, boxes, time.perf_counter() - started,
                 reason=f"the bound stayed below the clearance {required:g} on "
                        f"{len(heap) + len(pending)} boxes after {boxes} boxes "
                        f"({'time' if boxes < max_boxes else 'box'} budget; worst bound "
-                       f"{worst:.3g}, smallest sampled clearance {sampled_min:.4g})",
+                       f"{worst:.3g}, smallest sampled clearance {sampled_min:.4g}{floor})",
                 exhausted=True)
         batch, pending = pending[:batch_size], pending[batch_size:]
         low = np.stack([b[0] for b in batch])
         high = np.stack([b[1] for b in batch])
-        lower, sampled, axes = evaluator.bounds(low, high)
+        lower, sampled, axes, between = evaluator.bounds(low, high)
         boxes += len(batch)
         sampled_min = min(sampled_min, float(sampled.min()))
         for b in range(len(batch)):
@@ -726,12 +736,13 @@ def certify_clearance(model, problem=None, *, max_boxes: int = 200_000,
                            f"{lower[b]:.4g} is certain (clearance {required:g}): check "
                            f"it with more sample times")
             counter += 1
-            heapq.heappush(heap, (float(lower[b]), counter, low[b], high[b], int(axes[b])))
+            heapq.heappush(heap, (float(lower[b]), counter, low[b], high[b], int(axes[b]),
+                                  float(between[b])))
         # split the worst boxes first, along the axis that costs their bound most, unless
         # another side is four times as wide (relative to the query bounds): what the
         # third-order and between-sample terms lose shrinks with every side
         while heap and len(pending) < batch_size:
-            _, _, lo, hi, axis = heapq.heappop(heap)
+            _, _, lo, hi, axis, _ = heapq.heappop(heap)
             relative = (hi - lo) / np.where(span > 0, span, 1.0)
             if relative.max() > 4.0 * relative[axis]:
                 axis = int(np.argmax(relative))
