@@ -452,9 +452,7 @@ class _Evaluator:
         for index in range(max(len(found_list) for found_list in lists)):
             boxes = np.array([b for b in range(count) if index < len(lists[b])])
             obstacles = [lists[b][index] for b in boxes]
-            at_centers = [o.distance_and_gradient(y_mid[b]) for o, b in zip(obstacles, boxes)]
-            distance, normal = (np.stack([a[0] for a in at_centers]),
-                                np.stack([a[1] for a in at_centers]))
+            distance, normal = _distances_at(obstacles, y_mid[boxes])
             sampled[boxes] = np.minimum(sampled[boxes], distance.min(axis=1))
             boxed = np.full((len(boxes), t - 1), -np.inf)
             for row, (o, b) in enumerate(zip(obstacles, boxes)):
@@ -592,6 +590,23 @@ def _taylor_network(model, lin: _Linearised, middle, half, low, high, act_lo, ac
     third = (_cumulant_bound(moment, ["x", "r1", "r2", "r3"])
              + 3.0 * _cumulant_bound(moment, ["x", "s", "r"]))
     return values, gradient, hessian, third / 6.0
+
+
+def _distances_at(obstacles, points):
+    """Signed distances (B, T) and gradients (B, T, d) of obstacle b at points[b], one call
+    per distinct obstacle (a static one, or a moving one at equal queries, is the same
+    for many boxes; shapes are frozen dataclasses, equal when their fields are)."""
+    groups: dict = {}
+    for row, obstacle in enumerate(obstacles):
+        try:
+            groups.setdefault(obstacle, []).append(row)
+        except TypeError:            # an unhashable user shape: on its own
+            groups.setdefault(id(obstacle), []).append(row)
+    distance = np.empty(points.shape[:2])
+    normal = np.empty(points.shape)
+    for rows in groups.values():
+        distance[rows], normal[rows] = obstacles[rows[0]].distance_and_gradient(points[rows])
+    return distance, normal
 
 
 def _normalised(model, queries):
