@@ -352,8 +352,8 @@ class _Evaluator:
         quadratic = 0.5 * np.einsum("bokl,bkl->bo", np.abs(hessian), squares)
         center = values + shift
         spread = np.einsum("bko,bk->bo", np.abs(gradient), half) + quadratic + error
-        out_lo = np.maximum(avg_lo + shift - radius, center - spread)
-        out_hi = np.minimum(avg_hi + shift + radius, center + spread)
+        out_lo = np.fmax(avg_lo + shift - radius, center - spread)
+        out_hi = np.fmin(avg_hi + shift + radius, center + spread)
         return {"center": center, "gradient": gradient, "hessian": hessian, "error": error,
                 "squares": squares, "low": out_lo, "high": out_hi, "half": half,
                 "middle": middle}
@@ -469,12 +469,13 @@ class _Evaluator:
             if not affine:
                 tangent = tangent - motion[boxes]
             slack = np.array([_tangent_slack(o) for o in obstacles])[:, None]
-            this = np.maximum(boxed, tangent) - slack
+            this = np.fmax(boxed, tangent) - slack
             worse = this.min(axis=1) < interval[boxes].min(axis=1)
             shares[boxes[worse]] = tight[worse]
             interval[boxes] = np.minimum(interval[boxes], this)
         between = self._interpolation_error(out_lo, out_hi)
         interval -= between
+        interval = np.nan_to_num(interval, nan=-np.inf)   # no finite bound: not certain
         worst = np.argmin(interval, axis=1)
         lower = interval[np.arange(count), worst]
         return (lower - ROUNDING * self.scale, sampled, np.argmax(shares, axis=1),
@@ -589,7 +590,8 @@ def _taylor_network(model, lin: _Linearised, middle, half, low, high, act_lo, ac
 
     third = (_cumulant_bound(moment, ["x", "r1", "r2", "r3"])
              + 3.0 * _cumulant_bound(moment, ["x", "s", "r"]))
-    return values, gradient, hessian, third / 6.0
+    # a box so wide that every activation's lowest value underflows has no finite bound
+    return values, gradient, hessian, np.nan_to_num(third / 6.0, nan=np.inf)
 
 
 def _distances_at(obstacles, points):
