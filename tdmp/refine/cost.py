@@ -97,6 +97,9 @@ class RefinementResult:
     history : list of (rollouts, cost, min_clearance, seconds)
         The learning curve: after every accepted step (QP) or update (the sampling methods:
         the best so far), with the rollouts and the wall time spent until then.
+    solver_seconds : list of float
+        The QP refinement: OSQP's own time (setup, update and solve, from its ``info``) of
+        each QP it solved, to set against ``seconds``; empty for the sampling methods.
     """
 
     weights: np.ndarray
@@ -110,6 +113,7 @@ class RefinementResult:
     initial_cost: float
     initial_min_clearance: float
     history: list = field(default_factory=list)
+    solver_seconds: list = field(default_factory=list)
 
 
 def initial_weights(initial, shape: tuple) -> np.ndarray:

@@ -37,7 +37,6 @@ import numpy as np
 # osqp is imported with this module, not at first use: its import (~35 ms, jinja2 for code
 # generation) would otherwise be charged to the first refinement of a process.
 import osqp as _osqp_module
-import scipy.sparse as sp
 
 from ..util.validation import (
     TdmpError,
@@ -111,11 +110,54 @@ class _Unbounded(_SolverFailure):
     """OSQP found the QP dual infeasible (unbounded below)."""
 
 
+class _CSC:
+    """A column-compressed matrix as OSQP's extension reads it (no scipy on the way: its
+    constructors' checks cost more than the QP's setup here). OSQP keeps pointers into
+    these arrays, so the instance that set up a solver holds them."""
+
+    def __init__(self, shape, data, indices, indptr):
+        self.shape, self.data = shape, data
+        self.indices = np.ascontiguousarray(indices, dtype=_INDEX)
+        self.indptr = np.ascontiguousarray(indptr, dtype=_INDEX)
+        self.nnz = data.size
+
+
+#: OSQP's index type (32-bit unless built with OSQP_USE_LONG) and its "infinity".
+_INDEX = np.int64 if _osqp_module.ext_builtin.OSQP_USE_LONG else np.int32
+_OSQP_INFINITY = float(_osqp_module.ext_builtin.OSQP_INFTY)
+
+
+def _osqp_settings(settings: dict):
+    """OSQP's settings struct: its defaults, then ``settings`` (as ``osqp.OSQP.setup`` sets
+    them, with its two names that are not fields: ``solver_type``, ``cg_preconditioner``)."""
+    ext = _osqp_module.ext_builtin
+    struct = ext.OSQPSettings()
+    ext.osqp_set_default_settings(struct)
+    for name, value in settings.items():
+        if name == "solver_type":
+            struct.linsys_solver = (ext.osqp_linsys_solver_type.OSQP_DIRECT_SOLVER
+                                    if value == "direct"
+                                    else ext.osqp_linsys_solver_type.OSQP_INDIRECT_SOLVER)
+        elif name == "cg_preconditioner":
+            struct.cg_precond = (ext.OSQP_DIAGONAL_PRECONDITIONER if value == "diagonal"
+                                 else ext.OSQP_NO_PRECONDITIONER)
+        else:
+            setattr(struct, name, value)
+    return struct
+
+
 class _PatternedOSQP:
     """One OSQP instance with a fixed sparsity pattern: set up once, then updated.
 
     Variables: the step u (p). Rows: the linearised distance rows (dense), then, if ``box``,
     the trust-region box (the identity). P is stored as its dense upper triangle.
+
+    OSQP's extension (``osqp.ext_builtin``, the builtin algebra) is called directly: the
+    ``osqp.OSQP`` wrapper's setup converts and checks its scipy matrices and copies them
+    (tril, triu, astype: about as long as OSQP's own setup on these QPs), and its ``solve``
+    builds a namespace of every info field. The data it hands over are the same (bounds
+    clipped at OSQP's infinity, P's upper triangle, float64), so are the solutions.
+    ``seconds`` collects OSQP's own time (setup, update and solve) of every solve.
     """
 
     def __init__(self, p: int, n_rows: int, box: bool, settings: dict):
@@ -125,6 +167,7 @@ class _PatternedOSQP:
         # csc storage order of the upper triangle: column by column, rows 0..j.
         self.upper_rows, self.upper_cols = _upper_triangle(p)
         self.column_height = n_rows + int(box)
+        self.seconds = []
 
     def _p_values(self, hessian):
         return hessian[self.upper_rows, self.upper_cols]
@@ -135,57 +178,88 @@ class _PatternedOSQP:
         # Column j holds the n_rows distance entries, then the box row n_rows + j.
         return np.vstack([rows, np.ones((1, self.p))]).ravel(order="F")
 
+    def _setup(self, hessian, gradient, rows, lower, upper):
+        p, n_rows, height = self.p, self.n_rows, self.column_height
+        ext = _osqp_module.ext_builtin
+        self.P = _CSC((p, p), self._p_values(hessian), self.upper_rows,
+                      np.concatenate([[0], np.cumsum(np.arange(1, p + 1))]))
+        # Column j: the distance rows 0..n_rows-1, then (with the box) row n_rows + j.
+        a_rows = np.tile(np.arange(height), p)
+        if self.box:
+            a_rows[n_rows::height] = n_rows + np.arange(p)
+        m = n_rows + p * self.box
+        self.A = _CSC((m, p), self._a_values(rows), a_rows, height * np.arange(p + 1))
+        try:
+            # The builtin algebra by name: it gives the same results on every machine
+            # (osqp.OSQP would pick MKL where installed).
+            self.solver = ext.OSQPSolver(ext.CSC(self.P), gradient, ext.CSC(self.A),
+                                         lower, upper, m, p, _osqp_settings(self.settings))
+            if "rho" in self.settings:   # as osqp.OSQP.setup does
+                self.solver.update_rho(self.settings["rho"])
+        except Exception as exc:  # OSQP's setup refuses data it cannot scale or bound
+            self.solver = None
+            raise _SolverFailure(f"setup failed ({exception_line(exc)})") from None
+
     def solve(self, hessian, gradient, rows, lower, upper):
         """(u, y); raises _Infeasible or _SolverFailure."""
-        p, n_rows, height = self.p, self.n_rows, self.column_height
+        gradient = np.ascontiguousarray(gradient, dtype=float)
+        lower = np.maximum(lower, -_OSQP_INFINITY)
+        upper = np.minimum(upper, _OSQP_INFINITY)
         if self.solver is None:
-            # The builtin algebra by name: OSQP otherwise probes for its CUDA and MKL
-            # backends on every instance (failed imports, ~0.3 ms each time), and would pick
-            # MKL where installed, so that results would depend on the machine.
-            self.solver = _osqp_module.OSQP(algebra="builtin")
-            P = sp.csc_matrix((self._p_values(hessian), self.upper_rows,
-                               np.concatenate([[0], np.cumsum(np.arange(1, p + 1))])),
-                              shape=(p, p))
-            # Column j: the distance rows 0..n_rows-1, then (with the box) row n_rows + j.
-            a_rows = np.tile(np.arange(height), p)
-            if self.box:
-                a_rows[n_rows::height] = n_rows + np.arange(p)
-            A = sp.csc_matrix((self._a_values(rows), a_rows,
-                               height * np.arange(p + 1)),
-                              shape=(n_rows + p * self.box, p))
-            try:
-                self.solver.setup(P=P, q=gradient, A=A, l=lower, u=upper, **self.settings)
-            except Exception as exc:  # OSQP's setup refuses data it cannot scale or bound
-                raise _SolverFailure(f"setup failed ({exception_line(exc)})") from None
+            self._setup(hessian, gradient, rows, lower, upper)
         else:
             # Vectors and matrices together: updating l or u alone after a matrix update
             # can leave stale bounds in OSQP 1.x (measured: a solve reported on the old
             # bounds).
-            self.solver.update(q=gradient, l=lower, u=upper, Px=self._p_values(hessian),
-                               Ax=self._a_values(rows))
+            self.solver.update_data_vec(q=gradient, l=lower, u=upper)
+            self.solver.update_data_mat(P_x=self._p_values(hessian), P_i=None,
+                                        A_x=self._a_values(rows), A_i=None)
         try:
-            result = self.solver.solve(raise_error=False)  # statuses are checked below
+            self.solver.solve()
         except Exception as exc:
             raise _SolverFailure(f"solve failed ({exception_line(exc)})") from None
-        status = result.info.status
+        info = self.solver.info
+        self.seconds.append(info.setup_time + info.update_time + info.solve_time)
+        status = info.status
         if status in ("primal infeasible", "primal infeasible inaccurate"):
             raise _Infeasible(status)
         if status in ("dual infeasible", "dual infeasible inaccurate"):
             raise _Unbounded(status)
         if status not in ("solved", "solved inaccurate"):
             raise _SolverFailure(status)
-        u = np.asarray(result.x)
+        solution = self.solver.solution
+        u = np.array(solution.x)
         # OSQP can report "solved" on stale data (seen with 1.x updates): check against our
         # own matrices.
         values = np.concatenate([rows @ u, u]) if self.box else rows @ u
         # A gross-error check: steps are judged on the exact merit, not on QP accuracy.
-        scale = 1.0 + np.abs(np.where(np.isfinite(lower), lower, 0.0))
+        scale = 1.0 + np.abs(np.where(np.abs(lower) < _OSQP_INFINITY, lower, 0.0))
         tolerance = (1e-3 + 10.0 * self.settings["eps_rel"]) * scale + 10.0 * self.settings[
             "eps_abs"]
         if np.any(values < lower - tolerance) or np.any(values > upper + tolerance):
             raise _SolverFailure(f"reported '{status}' for a point that violates the QP's "
                                  f"constraints")
-        return u, np.asarray(result.y)
+        return u, np.array(solution.y)
+
+
+@lru_cache(maxsize=1)
+def _thread_controller():
+    """threadpoolctl's view of the BLAS libraries loaded (found once: it walks them)."""
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def one_blas_thread():
+    """A context with one BLAS/OpenMP thread, for the refinement's small matrix products.
+
+    Its products are of a few hundred rows by a few dozen columns; OpenBLAS splits them
+    over threads all the same, and on a loaded machine the threads' hand-offs cost more than
+    the products (measured: the QP refinement 4-6x slower per demonstration beside another
+    job on a 2-core machine; docs/benchmarks.md). One thread also keeps the sums in one
+    order whatever ``OPENBLAS_NUM_THREADS`` says.
+    """
+    return _thread_controller().limit(limits=1)
 
 
 @lru_cache(maxsize=16)
@@ -213,6 +287,11 @@ class _FixedPatternQP:
         self.relaxed = _PatternedOSQP(p, n_rows, False, settings)
         self.boxed = None    # set up when a step first needs the box
         self.solves = {"relaxed": 0, "boxed": 0}
+
+    @property
+    def seconds(self) -> list:
+        """OSQP's own time of every solve so far (both variants)."""
+        return self.relaxed.seconds + (self.boxed.seconds if self.boxed is not None else [])
 
     def solve(self, hessian, gradient, rows, row_lower, delta):
         """The step u; multipliers in ``self.dual`` (rows, then the box). Raises
@@ -408,6 +487,8 @@ class QPRefinement(Refiner):
                pull_target=None, initial=None) -> RefinementResult:
         """Refine demonstration ``index`` of ``problem``; see the module docstring.
 
+        Runs with one BLAS thread (:func:`one_blas_thread`).
+
         Parameters
         ----------
         problem : tdmp.Problem
@@ -419,7 +500,11 @@ class QPRefinement(Refiner):
         initial : ndarray, shape (d, n_basis), optional
             Starting weights (default: the demonstration's).
         """
+        with one_blas_thread():
+            return self._refine(problem, index, normalisation, pull_target, initial)
 
+    def _refine(self, problem, index, normalisation, pull_target, initial
+                ) -> RefinementResult:
         started = time.perf_counter()
         context = self._context(problem, index, normalisation, pull_target)
         cost, norm, p, sigma = context.cost, context.cost.normalisation, context.p, context.sigma
@@ -497,7 +582,7 @@ class QPRefinement(Refiner):
             min_clearance=min_clearance, feasible=min_clearance >= problem.task.clearance,
             rollouts=rollouts, seconds=time.perf_counter() - started, iterations=iterations,
             status=status, initial_cost=history[0][1], initial_min_clearance=history[0][2],
-            history=history)
+            history=history, solver_seconds=qp.seconds)
 
     @staticmethod
     def _infeasible_message(problem, index, cost, dist, rows, clearance) -> str:
