@@ -164,7 +164,11 @@ class ConstraintRows:
         values, grads = [], []
         if self.obstacles:
             points = self.space.collision_points(positions)               # (..., T, P, D)
-            jacobian = self.space.collision_jacobian(positions) if gradients else None
+            # Without an arm the collision point is the position itself: its Jacobian is
+            # the identity, and the product with it (an einsum per obstacle) is skipped.
+            point_space = isinstance(self.space, PointSpace)
+            jacobian = (self.space.collision_jacobian(positions)
+                        if gradients and not point_space else None)
             for obstacle in self.obstacles:
                 if gradients:
                     distance, normal = obstacle.distance_and_gradient(points)
@@ -176,7 +180,9 @@ class ConstraintRows:
                 else:
                     value, weights = _softmin(distance, self.sharpness, axis=-1)
                 values.append(value)
-                if gradients:
+                if gradients and point_space:
+                    grads.append(normal[..., 0, :])
+                elif gradients:
                     normal = normal * weights[..., None]                      # (..., T, P, D)
                     grads.append(np.einsum("...pc,...pcj->...j", normal, jacobian))
         if self.has_limits:

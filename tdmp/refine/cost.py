@@ -494,6 +494,10 @@ class Linearisation:
                     scale[j] * basis[order])
             jacobians.append(jacobian)
         self.position_jacobian, self.acceleration_jacobian = jacobians
+        # The nonzero blocks of the position Jacobian, (T, d, n_basis): d(q_j at t)/dw of
+        # dimension j's own weights. A gradient chained on (distance, kinematics) is one
+        # broadcast product with them, not a sum over d products with the zero blocks.
+        self.position_blocks = scale[None, :, None] * basis[0][:, None, :]
         # The arrival residuals are affine in w: a constant Jacobian (rows as
         # DemoCost.arrival_residuals: end point, then final velocity, per dimension).
         self.arrival_jacobian = np.zeros((2 * d if cost.arrival.active else 0, self.p))
@@ -516,9 +520,18 @@ class Linearisation:
         self.path_columns = problem.task.workspace_dim if self.arm is not None else d
         first_distance_column = (d + self.path_columns) * n_t
         matrix = residual_jacobian.matrix
-        self._reusable = (self.arm is None
-                          and matrix.indptr[first_distance_column] == matrix.nnz)
+        reads_distances = matrix.indptr[first_distance_column] != matrix.nnz
+        self._reusable = self.arm is None and not reads_distances
         self._last = None
+        # dz/dw, z = [vec(accelerations); vec(path); vec(distances)] as de/dz's columns:
+        # its constant parts written once, the rest at every point (in place); the
+        # distances' rows stay zero when de/dz has no entry in their columns.
+        n_distances = cost.rows.n_obstacles * n_t if reads_distances else 0
+        self._dz = np.zeros((matrix.shape[1], self.p))
+        self._dz[:d * n_t] = self.acceleration_jacobian
+        if self.arm is None:
+            self._dz[d * n_t:first_distance_column] = self.position_jacobian
+        self._dz_distances = n_distances
 
     def evaluate(self, w: np.ndarray, row_gradients: bool = False) -> dict:
         """Cost, residuals and distances at flat weights ``w`` (no weight Jacobians).
@@ -562,37 +575,34 @@ class Linearisation:
             ``residuals`` J_e (len(e), p) and ``gram`` J_e' J_e; ``distances``
             (G * T, p), group-major; ``path`` (cT, p): x at every sample, then y (then z).
         """
-        n_t = self.n_t
-        position_rows = [self.position_jacobian[j * n_t:(j + 1) * n_t]
-                         for j in range(self.cost.shape[0])]
+        n_t, p, blocks = self.n_t, self.p, self.position_blocks
         if self.arm is None:
             path = self.position_jacobian
         else:
             # d(path_c at t)/dw = sum_j dFK_c/dq_j (t) * d(q_j at t)/dw.
             kinematics = self.arm.jacobian(point["positions"])  # (T, c, d)
-            path = np.empty((self.path_columns * n_t, self.p))
-            for c in range(self.path_columns):
-                path[c * n_t:(c + 1) * n_t] = sum(
-                    kinematics[:, c, j, None] * rows for j, rows in enumerate(position_rows))
+            path = (kinematics[..., None] * blocks[:, None]).reshape(n_t, -1, p)
+            path = path.transpose(1, 0, 2).reshape(-1, p)
         rows = self.cost.rows
         if len(rows):
             gradients = point.get("row_gradients")                            # (G, T, d)
             if gradients is None:
                 _, gradients = rows.values_and_gradients(point["positions"])
-            distances = np.vstack([sum(gradients[g, :, j, None] * block
-                                       for j, block in enumerate(position_rows))
-                                   for g in range(len(rows))])
+            distances = (gradients[..., None] * blocks[None]).reshape(-1, p)
         else:
-            distances = np.zeros((0, self.p))
+            distances = np.zeros((0, p))
         values = self.residual_jacobian(point["accelerations"], point["path"],
                                         point["by_sample"])
         last = self._last
         if last is not None and np.array_equal(values.data, last[0]):
             residuals, gram = last[1], last[2]
         else:
-            residuals = np.vstack([values @ np.vstack(
-                [self.acceleration_jacobian, path, distances[:rows.n_obstacles * n_t]]),
-                self.arrival_jacobian])
+            dz, start = self._dz, self.cost.shape[0] * n_t
+            if self.arm is not None:
+                dz[start:start + path.shape[0]] = path
+            if self._dz_distances:
+                dz[-self._dz_distances:] = distances[:self._dz_distances]
+            residuals = np.vstack([values @ dz, self.arrival_jacobian])
             gram = residuals.T @ residuals
             if self._reusable:
                 self._last = (values.data.copy(), residuals, gram)

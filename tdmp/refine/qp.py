@@ -475,7 +475,7 @@ class QPRefinement(Refiner):
         cost = context.cost
         w = (cost.demo_weights if weights is None
              else initial_weights(weights, cost.shape)).ravel()
-        model = self._step_model(context, context.linearisation.evaluate(w),
+        model = self._step_model(context, context.linearisation.evaluate(w, row_gradients=True),
                                  self.trust_region if delta is None else delta)
         qp = _FixedPatternQP(context.p, context.n_rows, settings=self.osqp_settings)
         model["u"] = qp.solve(model["hessian"], model["gradient"], model["rows"],
@@ -517,7 +517,9 @@ class QPRefinement(Refiner):
         linearisation = context.linearisation
         w = (cost.demo_weights if initial is None
              else initial_weights(initial, cost.shape)).ravel().copy()
-        current = linearisation.evaluate(w)
+        # The rows' gradients with every point: most points are linearised next (their
+        # distances would otherwise be computed twice; for an ellipse, its Newton steps).
+        current = linearisation.evaluate(w, row_gradients=True)
         rollouts = 1
         history = [(rollouts, current["cost"], current["min_clearance"],
                     time.perf_counter() - started)]
@@ -553,7 +555,7 @@ class QPRefinement(Refiner):
                 status = "converged" if feasible else "stalled"
                 break
             trial_w = w + sigma * u
-            trial = linearisation.evaluate(trial_w)
+            trial = linearisation.evaluate(trial_w, row_gradients=True)
             rollouts += 1
             ratio = (merit_now - merit(trial)) / model_decrease
             if ratio >= ACCEPT_RATIO:
