@@ -205,7 +205,29 @@ def test_fixed_pattern_qp_falls_back_to_the_box_when_unbounded_without_it():
     u = qp.solve(np.zeros((2, 2)), np.array([1.0, -1.0]), np.array([[1.0, 1.0]]),
                  np.array([-np.inf]), 2.0)
     np.testing.assert_allclose(u, [-2.0, 2.0], atol=1e-5)
-    assert qp.solves == {"relaxed": 1, "boxed": 1}
+    assert qp.solves == {"unconstrained": 0, "relaxed": 1, "boxed": 1}   # P singular
+
+
+def test_fixed_pattern_qp_skips_osqp_only_when_the_unconstrained_minimiser_is_feasible():
+    """min 1/2 u'Pu + g'u, P = diag(2, 4), g = (-2, -4): the unconstrained minimiser is
+    (1, 1). With the row u0 + u1 >= 1 it is the answer (no OSQP); with u0 + u1 >= 3 the row
+    is active and the KKT conditions give u = (1, 1) + P^-1 a (3 - 2) / (a' P^-1 a) =
+    (1 + 2/3, 1 + 1/3)."""
+    from tdmp.refine.qp import OSQP_DEFAULTS, _FixedPatternQP
+
+    P, g, a = np.diag([2.0, 4.0]), np.array([-2.0, -4.0]), np.array([[1.0, 1.0]])
+    qp = _FixedPatternQP(2, 1, settings=OSQP_DEFAULTS | {"eps_abs": 1e-8, "eps_rel": 1e-8})
+    np.testing.assert_allclose(qp.solve(P, g, a, np.array([1.0]), 5.0), [1.0, 1.0], rtol=1e-14)
+    assert qp.solves == {"unconstrained": 1, "relaxed": 0, "boxed": 0}
+    assert qp.seconds == [] and qp.relaxed.solver is None      # no OSQP set up
+    np.testing.assert_array_equal(qp.dual, 0.0)
+    # The same minimiser outside the box: OSQP with the box, |u_i| <= 0.5.
+    np.testing.assert_allclose(qp.solve(P, g, a, np.array([-np.inf]), 0.5), [0.5, 0.5],
+                               atol=1e-6)
+    u = qp.solve(P, g, a, np.array([3.0]), 5.0)
+    np.testing.assert_allclose(u, [5.0 / 3.0, 4.0 / 3.0], atol=1e-6)
+    assert qp.solves == {"unconstrained": 1, "relaxed": 2, "boxed": 1}
+    assert len(qp.seconds) == 3 and all(t > 0 for t in qp.seconds)
 
 
 def test_qp_refinement_repairs_movements_through_the_obstacle():
@@ -356,6 +378,28 @@ def test_qp_refinement_answer_does_not_depend_on_call_history():
                                       first.weights[i])
     alone = QPRefinement().refine(problem, 2)
     np.testing.assert_array_equal(alone.weights, first.weights[2])
+
+
+def test_qp_refinement_answer_does_not_depend_on_other_problems_refined_before():
+    """A refiner that has refined other problems (another obstacle, another cost, so other
+    residual Jacobians and QP sizes) first gives a demonstration the same weights, bit for
+    bit, as a fresh one; and the refinement leaves the caller's BLAS thread limit as it
+    was (it runs with one thread)."""
+    from threadpoolctl import threadpool_info
+
+    problem = straight_problem()
+    fresh = [QPRefinement().refine(problem, i).weights for i in range(problem.demos.n_demos)]
+    refiner = QPRefinement()
+    others = [straight_problem(obstacles=(tdmp.Circle((1.0, 4.0), 1.0),
+                                          tdmp.Circle((-2.0, 7.0), 0.8))),
+              straight_problem(cost=tdmp.TaskCost(acceleration=1.0, proximity=0.5,
+                                                  proximity_margin=0.6))]
+    threads = [info["num_threads"] for info in threadpool_info()]
+    for i in reversed(range(problem.demos.n_demos)):
+        other = others[i % 2]
+        refine_demonstrations(other, refiner)
+        np.testing.assert_array_equal(refiner.refine(problem, i).weights, fresh[i])
+    assert [info["num_threads"] for info in threadpool_info()] == threads
 
 
 @pytest.mark.parametrize("variant", ["pi2", "pibb", "pibb-cma"])

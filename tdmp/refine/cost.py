@@ -189,11 +189,9 @@ class DemoCost:
                             np.asarray(pull_target, dtype=float).reshape(self.shape))
         if self.pull > 0 and self.pull_target is None:
             raise TdmpError("refinement pull > 0 needs a pull_target (w_hat of eq. 28)")
-        self._set_arrival(Arrival(check_positive(end_weight, "refinement end_weight",
-                                                 allow_zero=True),
-                                  check_positive(end_velocity_weight,
-                                                 "refinement end_velocity_weight",
-                                                 allow_zero=True)))
+        self._set_arrival(check_positive(end_weight, "refinement end_weight", allow_zero=True),
+                          check_positive(end_velocity_weight, "refinement end_velocity_weight",
+                                         allow_zero=True))
 
     def _setup(self, problem, index, query, start, goal, normalisation, beta,
                demo_weights) -> None:
@@ -213,13 +211,13 @@ class DemoCost:
         self.rows = problem.task.constraint_rows(query)
         self.obstacles = self.rows.obstacles
         self.factors = problem.task.cost.factors(normalisation.scales)
-        self._set_arrival(Arrival(0.0, 0.0))
+        self.arrival = None   # set by the caller (_set_arrival)
 
-    def _set_arrival(self, weights: Arrival) -> None:
-        """The arrival term with the weights of ``weights``, on this problem's scales (L_q
-        from the normalisation, tau from the times)."""
+    def _set_arrival(self, end_weight: float, end_velocity_weight: float) -> None:
+        """The arrival term with these weights, on this problem's scales (L_q from the
+        normalisation, tau from the times)."""
         times = self.problem.times
-        self.arrival = Arrival(weights.end_weight, weights.end_velocity_weight,
+        self.arrival = Arrival(end_weight, end_velocity_weight,
                                length=self.normalisation.dmp_length,
                                duration=float(times[-1] - times[0]))
 
@@ -259,8 +257,8 @@ class DemoCost:
         cost._setup(problem, None, np.asarray(query, dtype=float), task.start_for(query), goal,
                     normalisation, beta, np.zeros((problem.demos.dim, problem.dmp.n_basis)))
         cost.alpha = 0.0
-        if arrival is not None:
-            cost._set_arrival(arrival)
+        cost._set_arrival(*((0.0, 0.0) if arrival is None
+                            else (arrival.end_weight, arrival.end_velocity_weight)))
         return cost
 
     # ------------------------------------------------------------------ numpy

@@ -179,16 +179,12 @@ class _PatternedOSQP:
         return np.vstack([rows, np.ones((1, self.p))]).ravel(order="F")
 
     def _setup(self, hessian, gradient, rows, lower, upper):
-        p, n_rows, height = self.p, self.n_rows, self.column_height
+        p, n_rows = self.p, self.n_rows
         ext = _osqp_module.ext_builtin
-        self.P = _CSC((p, p), self._p_values(hessian), self.upper_rows,
-                      np.concatenate([[0], np.cumsum(np.arange(1, p + 1))]))
-        # Column j: the distance rows 0..n_rows-1, then (with the box) row n_rows + j.
-        a_rows = np.tile(np.arange(height), p)
-        if self.box:
-            a_rows[n_rows::height] = n_rows + np.arange(p)
+        p_pointers, a_rows, a_pointers = _patterns(p, n_rows, self.box)
+        self.P = _CSC((p, p), self._p_values(hessian), self.upper_rows, p_pointers)
         m = n_rows + p * self.box
-        self.A = _CSC((m, p), self._a_values(rows), a_rows, height * np.arange(p + 1))
+        self.A = _CSC((m, p), self._a_values(rows), a_rows, a_pointers)
         try:
             # The builtin algebra by name: it gives the same results on every machine
             # (osqp.OSQP would pick MKL where installed).
@@ -263,6 +259,23 @@ def one_blas_thread():
 
 
 @lru_cache(maxsize=16)
+def _patterns(p: int, n_rows: int, box: bool) -> tuple:
+    """Index arrays (OSQP's integers) of the QP's fixed patterns: P's column pointers (its
+    dense upper triangle), A's row indices and column pointers (column j: the distance rows
+    0..n_rows-1, then with the box row n_rows + j). Read-only: shared by every instance."""
+    height = n_rows + int(box)
+    a_rows = np.tile(np.arange(height), p)
+    if box:
+        a_rows[n_rows::height] = n_rows + np.arange(p)
+    arrays = (np.concatenate([[0], np.cumsum(np.arange(1, p + 1))]), a_rows,
+              height * np.arange(p + 1))
+    arrays = tuple(np.ascontiguousarray(a, dtype=_INDEX) for a in arrays)
+    for array in arrays:
+        array.setflags(write=False)
+    return arrays
+
+
+@lru_cache(maxsize=16)
 def _upper_triangle(p: int) -> tuple[np.ndarray, np.ndarray]:
     """(rows, columns) of a p x p upper triangle in csc storage order: column by column,
     rows 0..j."""
@@ -272,13 +285,19 @@ def _upper_triangle(p: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 class _FixedPatternQP:
-    """One SCP step's QP, solved first without the trust-region box, then with it if needed.
+    """One SCP step's QP: its unconstrained minimiser if that is feasible, else OSQP without
+    the trust-region box, then with it if needed.
 
-    The box is rarely active, and its p identity rows made OSQP's KKT system, and so
-    every ADMM iteration, about twice as expensive (measured: half the solve time without
-    them on this project's problems). The QP is convex, so a minimiser of the QP without the
-    box that lies inside the box is a minimiser of the QP with it; only otherwise is the
-    boxed QP solved. Each variant is its own fixed-pattern OSQP instance.
+    The QP is convex, so a minimiser of a relaxation that is feasible for the full QP is a
+    minimiser of the full QP. First the relaxation without any row: with P definite (alpha
+    or the pull > 0) its minimiser is one Cholesky solve, and where it meets every
+    linearised row and the box (most steps of movements that pass clear of the obstacles)
+    no OSQP instance is set up or called. It is the exact minimiser, where OSQP's would be
+    within its tolerances. Then OSQP without the box: the box is rarely active, and its p
+    identity rows made OSQP's KKT system, and so every ADMM iteration, about twice as
+    expensive (measured: half the solve time without them on this project's problems).
+    Only if that step leaves the box is the boxed QP solved. Each OSQP variant is its own
+    fixed-pattern instance, set up at its first solve.
     """
 
     def __init__(self, p: int, n_rows: int, *, settings: dict):
@@ -286,7 +305,7 @@ class _FixedPatternQP:
         self.settings = settings
         self.relaxed = _PatternedOSQP(p, n_rows, False, settings)
         self.boxed = None    # set up when a step first needs the box
-        self.solves = {"relaxed": 0, "boxed": 0}
+        self.solves = {"unconstrained": 0, "relaxed": 0, "boxed": 0}
 
     @property
     def seconds(self) -> list:
@@ -297,6 +316,12 @@ class _FixedPatternQP:
         """The step u; multipliers in ``self.dual`` (rows, then the box). Raises
         _Infeasible or _SolverFailure."""
         p, n_rows = self.p, self.n_rows
+        u = _unconstrained_minimiser(hessian, gradient)
+        if (u is not None and np.max(np.abs(u), initial=0.0) <= delta
+                and np.all(rows @ u >= row_lower)):
+            self.solves["unconstrained"] += 1
+            self.dual = np.zeros(n_rows + p)
+            return u
         no_upper = np.full(n_rows, np.inf)
         self.solves["relaxed"] += 1
         try:
@@ -315,6 +340,18 @@ class _FixedPatternQP:
                                         np.concatenate([row_lower, np.full(p, -delta)]),
                                         np.concatenate([no_upper, np.full(p, delta)]))
         return u
+
+
+def _unconstrained_minimiser(hessian, gradient):
+    """argmin 1/2 u' P u + g' u for a definite P (Cholesky), or None if P is not definite
+    (alpha = pull = 0: the Gauss-Newton Gram matrix alone may be singular)."""
+    try:
+        factor = np.linalg.cholesky(hessian)
+    except np.linalg.LinAlgError:
+        return None
+    # Two triangular solves through LAPACK's general solver on the factors (numpy has no
+    # triangular solve; scipy.linalg's import costs a cold start ~0.25 s).
+    return -np.linalg.solve(factor.T, np.linalg.solve(factor, gradient))
 
 
 class QPRefinement(Refiner):
