@@ -144,7 +144,7 @@ class Split:
 
 def split_pass(problems: list) -> dict:
     """Per demonstration: where the QP's wall time goes (ms), and per-QP OSQP time."""
-    demos, wall = 0, 0.0
+    demos, wall, qps = 0, 0.0, 0
     with Split() as split:
         for problem in problems:
             refined = tdmp.refine_demonstrations(problem, tdmp.QPRefinement())
@@ -152,13 +152,15 @@ def split_pass(problems: list) -> dict:
             wall += float(refined.seconds.sum())
             for result in refined.results:
                 split.osqp.extend(getattr(result, "solver_seconds", []))
+                qps += result.iterations
     parts = {label: 1000 * s / demos for label, s in split.seconds.items()}
     osqp_ms = 1000 * sum(split.osqp) / demos
     parts["OSQP call"] = parts.get("OSQP call", 0.0) - osqp_ms
     parts = {"OSQP (its own time)": osqp_ms} | parts
     parts["rest (SCP loop)"] = 1000 * wall / demos - sum(parts.values())
     return {"wall_ms": 1000 * wall / demos, "parts": parts,
-            "qp_ms": 1000 * float(np.median(split.osqp)), "qps": len(split.osqp) / demos}
+            "qp_ms": 1000 * float(np.median(split.osqp)) if split.osqp else 0.0,
+            "qps": qps / demos, "osqp_solves": len(split.osqp) / demos}
 
 
 def report(name: str, problems: list, rounds: int) -> dict:
@@ -170,7 +172,8 @@ def report(name: str, problems: list, rounds: int) -> dict:
     best = min(SAMPLERS, key=lambda m: seconds[m])
     demos = sum(p.demos.n_demos for p in problems)
     print(f"{name}: {len(problems)} problem(s), {demos} demonstrations, "
-          f"{split['qps']:.2f} QPs per demonstration")
+          f"{split['qps']:.2f} QPs per demonstration, {split['osqp_solves']:.2f} of them "
+          f"through OSQP")
     print(f"  QP {1000 * qp / demos:.2f} ms per demonstration (total {qp:.3f} s); "
           + ", ".join(f"{m} {seconds[m]:.2f} s = {seconds[m] / qp:.1f}x" for m in SAMPLERS)
           + f"; fastest sampler {best}: {seconds[best] / qp:.1f}x")

@@ -88,8 +88,14 @@ class Obstacle:
         return np.stack(np.broadcast_arrays(*parts), axis=-1)
 
     def distance_and_gradient(self, points) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`signed_distance` and :meth:`gradient` of the same points."""
-        return self.signed_distance(points), self.gradient(points)
+        """:meth:`signed_distance` and :meth:`gradient` of the same points (the same
+        formulas on the same coordinates, the points checked once)."""
+        points = _as_points(points, self.dim)
+        coords = [points[..., i] for i in range(self.dim)]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            distance = self._distance(coords, NUMPY_OPS)
+            parts = self._gradient(coords)
+        return distance, np.stack(np.broadcast_arrays(*parts), axis=-1)
 
     def signed_distance_casadi(self, *coords):
         """The same signed distance on CasADi expressions, one per coordinate (elementwise)."""
