@@ -246,7 +246,7 @@ def _thread_controller():
     return ThreadpoolController()
 
 
-def one_blas_thread():
+def _one_blas_thread():
     """A context with one BLAS/OpenMP thread, for the refinement's small matrix products.
 
     Its products are of a few hundred rows by a few dozen columns; OpenBLAS splits them
@@ -524,7 +524,7 @@ class QPRefinement(Refiner):
                pull_target=None, initial=None) -> RefinementResult:
         """Refine demonstration ``index`` of ``problem``; see the module docstring.
 
-        Runs with one BLAS thread (:func:`one_blas_thread`).
+        Runs with one BLAS thread (:func:`_one_blas_thread`).
 
         Parameters
         ----------
@@ -537,7 +537,7 @@ class QPRefinement(Refiner):
         initial : ndarray, shape (d, n_basis), optional
             Starting weights (default: the demonstration's).
         """
-        with one_blas_thread():
+        with _one_blas_thread():
             return self._refine(problem, index, normalisation, pull_target, initial)
 
     def _refine(self, problem, index, normalisation, pull_target, initial
