@@ -13,10 +13,13 @@ sample is still checked exactly when a step is judged). The QP, in the step u = 
 
 is set up once per demonstration and then only ``update``-d (fixed sparsity, warm started)
 across its iterations, never across demonstrations (a demonstration's result must not depend
-on what was refined before it). It is solved first without the box and only
-with it when that step leaves the box (see :class:`_FixedPatternQP`). The model comes from
-:class:`tdmp.refine.cost.Linearisation`: constant rollout Jacobians chained with the
-distance gradients, the arm's kinematics and a CasADi Jacobian of the residuals.
+on what was refined before it). A QP whose unconstrained minimiser meets every row and
+the box is not sent to OSQP (that minimiser is its exact solution); otherwise it is solved
+first without the box and only with it when that step leaves the box (see
+:class:`_FixedPatternQP`). The refinement runs with one BLAS thread
+(:func:`_one_blas_thread`). The model comes from :class:`tdmp.refine.cost.Linearisation`:
+constant rollout Jacobians chained with the distance gradients, the arm's kinematics and a
+CasADi Jacobian of the residuals.
 Steps are accepted on the exact merit r + rho * max violation; the trust region grows after
 good steps, shrinks after bad ones, and widens when the linearised constraints cannot be met
 inside it (a movement through an obstacle needs a long first step). For a circle or an
