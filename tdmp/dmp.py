@@ -286,6 +286,13 @@ class DMP(Parameterised):
     # ------------------------------------------------------------------ the affine map
     def rollout_map(self, times) -> RolloutMap:
         """The affine rollout map for these sample times (built once, then cached)."""
+        if (type(times) is np.ndarray and times.dtype == np.float64 and times.ndim == 1
+                and times.flags.c_contiguous):
+            # a map is cached only for validated times: equal bytes need no second check
+            # (this lookup is most of a single-query rollout's cost otherwise)
+            cached = self._maps.get(times.tobytes())
+            if cached is not None:
+                return cached
         times = as_times(times)
         key = times.tobytes()
         cached = self._maps.get(key)
@@ -443,7 +450,13 @@ class DMP(Parameterised):
         ndarray, shape of the broadcast weights
         """
         weights, start, goal, _ = self._movement_arrays(weights, start, goal)
-        rollout_map = self.rollout_map(times)
+        return self._arrive_arrays(weights, start, goal, self.rollout_map(times))
+
+    def _arrive_arrays(self, weights: np.ndarray, start: np.ndarray, goal: np.ndarray,
+                       rollout_map: RolloutMap) -> np.ndarray:
+        """:meth:`arrive` on validated float arrays (weights (..., d, n_basis), start and
+        goal (..., d)) and the map of their times: what a caller that validated them
+        once (a model's single-query ``generate``) calls."""
         # the final position and velocity only: the last rows of the map, not a rollout
         final = rollout_map.matrix[:2, -1]                              # (2, n_basis + 2)
         scaled = weights * (goal - start)[..., None] if self.goal_scaling else weights

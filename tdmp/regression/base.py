@@ -20,7 +20,6 @@ import json
 import warnings
 from abc import ABC, abstractmethod
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
@@ -73,9 +72,17 @@ class Prediction(NamedTuple):
     goals: np.ndarray | None
 
 
-@dataclass
+#: Marks a measurement of :class:`Generated` not taken yet.
+_UNMEASURED = object()
+
+
 class Generated:
     """Movements generated for a batch of queries (the contract's generated-trajectories file).
+
+    The task-space paths, clearances and limit margins are measured on first access (then
+    kept): a robot that executes the movement need not pay for the exact distances to every
+    obstacle along it (most of a single-query ``generate`` otherwise, docs/benchmarks.md);
+    the values are the same whenever they are read.
 
     Attributes
     ----------
@@ -96,21 +103,47 @@ class Generated:
     min_clearance : ndarray, shape (n,)
         Smallest signed distance to any obstacle along the task-space path (with a serial
         arm: of any collision sphere; +inf: none).
-    limit_margin : ndarray, shape (n,)
+    limit_margin : ndarray, shape (n,), or None
         Smallest distance (radians) inside the joint limits along the movement (negative:
-        a limit crossed; +inf: no limits).
+        a limit crossed; +inf: no limits); ``None`` when the task has no joint limits.
     """
 
-    queries: np.ndarray
-    times: np.ndarray
-    weights: np.ndarray
-    starts: np.ndarray
-    goals: np.ndarray
-    trajectories: np.ndarray
-    task_trajectories: np.ndarray
-    model_index: np.ndarray
-    min_clearance: np.ndarray
-    limit_margin: np.ndarray | None = None
+    def __init__(self, *, queries, times, weights, starts, goals, trajectories, model_index,
+                 task, task_trajectories=_UNMEASURED, min_clearance=_UNMEASURED,
+                 limit_margin=_UNMEASURED):
+        self.queries, self.times, self.weights = queries, times, weights
+        self.starts, self.goals, self.trajectories = starts, goals, trajectories
+        self.model_index = model_index
+        # what the measurements are taken on: the DMP-space positions as generated (a pose
+        # task's orientations are added to trajectories afterwards)
+        self._task, self._positions = task, trajectories
+        self._task_trajectories = task_trajectories
+        self._min_clearance = min_clearance
+        self._limit_margin = limit_margin
+
+    @property
+    def task_trajectories(self) -> np.ndarray:
+        if self._task_trajectories is _UNMEASURED:
+            self._task_trajectories = self._task.to_task_space(self._positions)
+        return self._task_trajectories
+
+    @property
+    def min_clearance(self) -> np.ndarray:
+        if self._min_clearance is _UNMEASURED:
+            self._min_clearance = self._task.min_clearance(self.queries, self._positions)
+        return self._min_clearance
+
+    @property
+    def limit_margin(self) -> np.ndarray | None:
+        if self._limit_margin is _UNMEASURED:
+            task = self._task
+            self._limit_margin = (task.limit_margin(self._positions).min(axis=1)
+                                  if task.has_limits else None)
+        return self._limit_margin
+
+    def __repr__(self) -> str:
+        return (f"Generated({len(self.queries)} movement(s) of {self.times.size} samples, "
+                f"{self.trajectories.shape[-1]}-D)")
 
     def save(self, path) -> Path:
         """Write the contract's generated-trajectories npz atomically."""
@@ -269,15 +302,11 @@ class Generalizer(Parameterised, ABC):
         pose_problem, problem = problem, problem.position_problem
         targets, model_index = self._answer(queries, problem)
         weights, starts, goals = self.movement_parameters(problem, queries, targets)
-        trajectories = self.dmp_.rollout(weights, starts, goals, self.times_)
-        task = problem.task
+        # DMP.rollout of validated (n, d, n_basis) and (n, d) arrays is this product
+        trajectories = self.dmp_.rollout_map(self.times_).evaluate(weights, starts, goals)
         generated = Generated(queries=queries, times=self.times_, weights=weights,
                               starts=starts, goals=goals, trajectories=trajectories,
-                              task_trajectories=task.to_task_space(trajectories),
-                              model_index=model_index,
-                              min_clearance=task.min_clearance(queries, trajectories),
-                              limit_margin=(task.limit_margin(trajectories).min(axis=1)
-                                            if task.has_limits else None))
+                              model_index=model_index, task=problem.task)
         if self.is_pose:
             self._add_orientations(generated, pose_problem)
         return generated
@@ -297,6 +326,34 @@ class Generalizer(Parameterised, ABC):
         generated.goals = np.concatenate([generated.goals, goals], axis=1)
         generated.trajectories = np.concatenate([generated.trajectories, quaternions], axis=2)
 
+    def executor(self, query, problem: Problem | None = None, *, goal_filter="default"):
+        """The movement for one ``query``, to execute online one control period at a time.
+
+        Stepping it with nothing changed reproduces :meth:`generate`'s movement for the
+        query (positions, velocities, accelerations, to rounding); a new query, goal or
+        state can be given at any step (:class:`tdmp.regression.online.ModelExecutor`).
+
+        Parameters
+        ----------
+        query : array_like, shape (k,) or (1, k)
+        problem : Problem, optional
+            As in :meth:`generate`.
+        goal_filter : float, None or "default"
+            alpha_g of the goal filter (:class:`tdmp.Executor`).
+
+        Returns
+        -------
+        tdmp.regression.online.ModelExecutor
+        """
+        from .online import ModelExecutor
+
+        return ModelExecutor(self, query, problem, goal_filter=goal_filter)
+
+    def _local_targets(self, model_index: int, queries: np.ndarray) -> np.ndarray:
+        """Regression targets of local model ``model_index`` at validated ``queries`` (a
+        single model: its own)."""
+        return self._predict_targets(queries)
+
     def _answer(self, queries: np.ndarray, problem: Problem):
         """(regression targets, model index) for validated ``queries`` on ``problem``; a
         model that chooses between local models by their movements overrides this."""
@@ -315,7 +372,16 @@ class Generalizer(Parameterised, ABC):
         if goals is None:
             goals = problem.goals(queries)
         starts = problem.starts(queries)
-        return problem.dmp.arrive(weights, starts, goals, problem.times), starts, goals
+        dmp = problem.dmp
+        # what DMP.arrive would check, on arrays made here: the task validated each start
+        # and goal (finite vectors), the regression's targets are float arrays
+        if starts.shape != weights.shape[:2] or goals.shape != weights.shape[:2]:
+            raise TdmpError(f"the task's starts {starts.shape} and goals {goals.shape} do "
+                            f"not match the model's {weights.shape[1]}-D movements")
+        if not np.isfinite(weights).all():
+            raise TdmpError("the model predicts weights that are NaN or infinite")
+        return (dmp._arrive_arrays(weights, starts, goals, dmp.rollout_map(problem.times)),
+                starts, goals)
 
     def _problem_for(self, problem: Problem | None) -> Problem:
         if problem is None:

@@ -45,10 +45,15 @@
    again with the whole task strategy only where the domain-wide check needs it
    (:meth:`ModelSwitching._fit_task_models`).
 
-Prediction (``model_index``): among the models the prior of eq. 24 allows at the query, the
-one whose own prediction keeps the clearance with the lowest task cost R; if none allowed
-does, any model that does; otherwise the one with the largest clearance. The whole domain is
-checked on a dense grid after fitting (``verified_min_clearance_``).
+Prediction (``model_index``), ``selection="checked"``: among the models the prior of eq. 24
+allows at the query, the one whose own prediction keeps the clearance with the lowest task
+cost R; if none allowed does, any model that does; otherwise the one with the largest
+clearance. The whole domain is checked on a dense grid after fitting with this rule
+(``verified_min_clearance_``). ``selection="query"`` (default): from the query alone, among
+the models the prior allows, the one owning the nearest training query in the query metric
+of the cells (no rollout: what a single query in a control loop can afford); the fit
+reports how often, and where, the two rules agree on the grid (``selection_agreement_``,
+``query_selection_min_clearance_``).
 """
 
 from __future__ import annotations
@@ -94,6 +99,10 @@ SWITCHING_STEPS = ("cells", "member-boxes", "query-metric", "escalation")
 #: How EM starts (``ModelSwitching(init=...)``): one model holding every sample (Algorithm 1),
 #: or one model per connected component of the passing graph.
 SWITCHING_INITS = ("single", "sides")
+#: How a query's local model is chosen (``ModelSwitching(selection=...)``): from the query
+#: alone (eq. 24's prior and the nearest training query, no rollout), or by rolling out every
+#: model's movement and checking its clearance and task cost.
+SELECTIONS = ("query", "checked")
 
 
 def _fit_stats(**extra) -> dict:
@@ -181,6 +190,16 @@ class ModelSwitching(Generalizer):
         ``optimize_kernels=True`` (every final model then runs the whole strategy).
         ``require_verified`` is this estimator's, over the whole domain: a local model need
         not verify on all of its cell's box.
+    selection : {"query", "checked"}
+        How ``predict``, ``generate`` and ``model_index`` choose a query's local model.
+        ``"query"`` (default): from the query alone, without a rollout (about 0.05 ms): among
+        the models eq. 24's prior allows, the one owning the nearest training query in the
+        movements' query metric (the rule the cells are drawn by; none allowed: over all
+        models). ``"checked"``: every model's movement is rolled out and the one that keeps
+        the clearance with the lowest task cost chosen (the module docstring; the paper's
+        rule, its cost growing with the number of models, and it needs the problem). The
+        fit's domain-wide check uses the checked rule and reports where the query rule
+        chooses otherwise (``selection_agreement_``).
     progress : bool
         Write lines on stderr as the fit goes: the refinement (n of M demonstrations), each
         EM round with its number of models and task fits, the final models and the
@@ -217,7 +236,14 @@ class ModelSwitching(Generalizer):
     refined_ : RefinedDemonstrations or None
     initial_labels_ : ndarray of int
     verified_, verified_min_clearance_, verification_grid_
-        The final check over the whole domain.
+        The final check over the whole domain (with the checked selection).
+    query_scale_ : ndarray, shape (k,)
+        The query metric of the ``"query"`` selection (per normalised query dimension).
+    selection_agreement_ : float
+        Share of the verification grid's queries where the ``"query"`` selection chooses the
+        model the checked one chooses.
+    query_selection_min_clearance_ : float
+        The smallest clearance over the verification grid with the ``"query"`` selection.
     fit_seconds_ : dict
         Wall time of refinement, EM, task models and verification.
     """
@@ -232,7 +258,8 @@ class ModelSwitching(Generalizer):
                  refine_in_loop: bool = False, neighbours: int | None = None,
                  verify_resolution: int | None = None, require_verified: bool = True,
                  random_state: int = 0, task_options: dict | None = None,
-                 steps: tuple = SWITCHING_STEPS, progress: bool = False):
+                 steps: tuple = SWITCHING_STEPS, selection: str = "query",
+                 progress: bool = False):
         self.beta = check_fraction(beta, "ModelSwitching beta", below_one=True)
         self.steps = check_steps(steps, SWITCHING_STEPS, "ModelSwitching steps")
         self.sigma = check_positive(sigma, "ModelSwitching sigma")
@@ -291,6 +318,10 @@ class ModelSwitching(Generalizer):
         if "progress" in self.task_options:
             raise TdmpError("ModelSwitching task_options progress: give it as "
                             "ModelSwitching(progress=...)")
+        if not isinstance(selection, str) or selection not in SELECTIONS:
+            raise TdmpError(f"ModelSwitching selection: expected one of "
+                            f"{', '.join(SELECTIONS)}, got {selection!r}")
+        self.selection = selection
         self.progress = check_flag(progress, "ModelSwitching progress")
 
 
@@ -838,6 +869,7 @@ class ModelSwitching(Generalizer):
             raise TdmpError("model switching: every sample ended as an outlier")
         z = self._normalise(queries)
         self.centers_ = np.stack([z[self.labels_ == g].mean(axis=0) for g in range(k)])
+        self.query_scale_ = self._query_metric()
         self.cells_ = self._cells(self.labels_, k)
         groups = [np.flatnonzero(self.labels_ == g) for g in range(k)]
 
@@ -878,20 +910,27 @@ class ModelSwitching(Generalizer):
     def _verify(self) -> None:
         started = time.perf_counter()
         grid = query_grid(self.bounds_, self._resolution())
-        targets, _, clearance = self._select(grid)
+        _, choice, clearance, every = self._select(grid, every=True)
         self.verification_grid_ = grid
         self._worst_grid_query = int(np.argmin(clearance))
         self.verified_min_clearance_ = float(clearance.min())
         needed = self.problem_.task.clearance
         self.verified_ = bool(self.verified_min_clearance_ >= needed)
+        by_query = self._select_by_query(grid)
+        self.selection_agreement_ = float(np.mean(by_query == choice))
+        self.query_selection_min_clearance_ = float(
+            every[by_query, np.arange(len(grid))].min())
         self._report.line(f"checked {len(grid)} grid queries over the whole domain: worst "
-                          f"clearance {self.verified_min_clearance_:.4g} (needs {needed:g}), "
-                          f"{time.perf_counter() - started:.1f} s")
+                          f"clearance {self.verified_min_clearance_:.4g} (needs {needed:g}; "
+                          f"{self.query_selection_min_clearance_:.4g} choosing by the query "
+                          f"alone, the same model at {100 * self.selection_agreement_:.1f} % "
+                          f"of them), {time.perf_counter() - started:.1f} s")
 
     # ------------------------------------------------------------------ prediction
-    def _select(self, queries, problem=None):
-        """(targets, model index, clearance) by the selection rule of the module docstring,
-        the movements scored on ``problem`` (default the problem fitted on)."""
+    def _select(self, queries, problem=None, *, every: bool = False):
+        """(targets, model index, clearance) by the checked selection rule of the module
+        docstring, the movements scored on ``problem`` (default the problem fitted on);
+        ``every``: also every model's clearance at each query, (K, n)."""
         if problem is None:
             if not hasattr(self, "problem_"):
                 raise TdmpError("model switching: a loaded model needs the problem to choose "
@@ -917,14 +956,66 @@ class ModelSwitching(Generalizer):
         none_feasible = ~np.isfinite(fallback.min(axis=0))
         choice[none_feasible] = np.argmax(clearance[:, none_feasible], axis=0)
         index = np.arange(n)
-        return all_targets[choice, index], choice, clearance[choice, index]
+        chosen = all_targets[choice, index], choice, clearance[choice, index]
+        return (*chosen, clearance) if every else chosen
+
+    def _training_points(self):
+        """Every local model's training queries, normalised and scaled by the query metric,
+        stacked, and the model of each (built once)."""
+        cached = self.__dict__.get("_training_cache")
+        if cached is None or cached[0] is not self.models_:
+            points = [self._normalise(model.queries_) * self.query_scale_
+                      for model in self.models_]
+            owners = np.concatenate([np.full(len(p), g) for g, p in enumerate(points)])
+            cached = (self.models_, np.concatenate(points), owners)
+            self._training_cache = cached
+        return cached[1], cached[2]
+
+    def _select_by_query(self, queries) -> np.ndarray:
+        """The ``"query"`` selection: per query, among the models eq. 24's prior allows, the
+        one owning the nearest training query in the query metric (none allowed: over all
+        models; equal distances: the lower index). No rollout."""
+        if len(self.models_) == 1:
+            return np.zeros(len(queries), dtype=int)
+        z = self._normalise(queries)
+        allowed = local_support_prior(z, self.centers_)                 # (n, K)
+        points, owners = self._training_points()
+        distance = np.sqrt((((z * self.query_scale_)[:, None, :] - points[None]) ** 2
+                            ).sum(axis=2))                              # (n, M)
+        nearest_of = np.full((len(z), len(self.models_)), np.inf)
+        for g in range(len(self.models_)):
+            nearest_of[:, g] = distance[:, owners == g].min(axis=1)
+        masked = np.where(allowed, nearest_of, np.inf)
+        none = ~allowed.any(axis=1)
+        masked[none] = nearest_of[none]
+        return np.argmin(masked, axis=1)
+
+    def _chosen_targets(self, queries, choice) -> np.ndarray:
+        """Targets of each query's chosen local model, each model predicting its queries at
+        once."""
+        groups = [(g, np.flatnonzero(choice == g)) for g in range(len(self.models_))]
+        parts = [(rows, self.models_[g]._predict_targets(queries[rows]))
+                 for g, rows in groups if rows.size]
+        targets = np.empty((len(queries), parts[0][1].shape[1]))
+        for rows, values in parts:
+            targets[rows] = values
+        return targets
+
+    def _choose(self, queries, problem=None):
+        """(targets, model index) by the ``selection`` setting."""
+        if self.selection == "checked":
+            return self._select(queries, problem)[:2]
+        choice = self._select_by_query(queries)
+        return self._chosen_targets(queries, choice), choice
+
+    def _local_targets(self, model_index, queries):
+        return self.models_[model_index]._predict_targets(queries)
 
     def _predict_targets(self, queries):
-        return self._select(queries)[0]
+        return self._choose(queries)[0]
 
     def _answer(self, queries, problem):
-        targets, choice, _ = self._select(queries, problem)
-        return targets, choice
+        return self._choose(queries, problem)
 
     def _probe_targets(self, probe):
         # Selection needs the problem, which a model file does not hold: every local model's
@@ -932,7 +1023,10 @@ class ModelSwitching(Generalizer):
         return np.concatenate([model._predict_targets(probe) for model in self.models_])
 
     def model_index(self, queries) -> np.ndarray:
-        return self._select(self._queries(queries))[1]
+        queries = self._queries(queries)
+        if self.selection == "checked":
+            return self._select(queries)[1]
+        return self._select_by_query(queries)
 
     def summary(self) -> str:
         self._check_fitted()
@@ -965,7 +1059,8 @@ class ModelSwitching(Generalizer):
     # ------------------------------------------------------------------ model files
     def _fitted_arrays(self) -> dict:
         arrays = {"labels": self.labels_, "centers": self.centers_, "bounds": self.bounds_,
-                  "verification_grid": self.verification_grid_}
+                  "verification_grid": self.verification_grid_,
+                  "query_scale": self.query_scale_}
         for g, model in enumerate(self.models_):
             arrays[f"cell{g}"] = self.cells_[g]
             for key, value in model._fitted_arrays().items():
@@ -980,6 +1075,8 @@ class ModelSwitching(Generalizer):
                 "escalated": self.escalated_,
                 "verified": self.verified_,
                 "verified_min_clearance": self.verified_min_clearance_,
+                "selection_agreement": self.selection_agreement_,
+                "query_selection_min_clearance": self.query_selection_min_clearance_,
                 "fit_seconds": self.fit_seconds_}
 
     def _restore(self, arrays, info) -> None:
@@ -997,6 +1094,10 @@ class ModelSwitching(Generalizer):
             raise TdmpError(f"centers have shape {self.centers_.shape}, expected one "
                             f"{self.query_dim_}-D center per model")
         self.verification_grid_ = np.asarray(arrays["verification_grid"], dtype=float)
+        # a file from before the query selection: plain normalised distances
+        self.query_scale_ = (as_float_array(arrays["query_scale"], "query_scale",
+                                            shape=(self.query_dim_,))
+                             if "query_scale" in arrays else np.ones(self.query_dim_))
         self.models_, self.cells_ = [], []
         for g, entry in enumerate(info["models"]):
             model = TaskOrientedRegression(**entry["params"])
@@ -1029,4 +1130,7 @@ class ModelSwitching(Generalizer):
                             rounds=self.em_history_, stop_reason=info["stop_reason"])
         self.verified_ = bool(info["verified"])
         self.verified_min_clearance_ = float(info["verified_min_clearance"])
+        self.selection_agreement_ = float(info.get("selection_agreement", np.nan))
+        self.query_selection_min_clearance_ = float(
+            info.get("query_selection_min_clearance", np.nan))
         self.fit_seconds_ = dict(info["fit_seconds"])

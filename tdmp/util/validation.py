@@ -24,8 +24,9 @@ def outside_bounds(queries: np.ndarray, bounds) -> tuple[np.ndarray, str]:
     """Which ``queries`` (n, k) lie outside ``bounds`` (k, 2), and a one-line account of
     them ("" if none): the same words for the command line and the Python API."""
     bounds = np.asarray(bounds, dtype=float)
-    outside = np.any((queries < bounds[:, 0]) | (queries > bounds[:, 1]), axis=1)
-    if not np.any(outside):
+    # array methods, not np.any: this runs on every single-query generate
+    outside = ((queries < bounds[:, 0]) | (queries > bounds[:, 1])).any(axis=1)
+    if not outside.any():
         return outside, ""
     first = int(np.argmax(outside))
     exact = ", ".join(repr(float(v)) for v in queries[first])
