@@ -8,7 +8,10 @@ problem). It draws held-out queries inside the query box (none of them a trainin
 and times ``predict`` and ``generate`` for one query at
 a time: the median of ``--calls`` calls, each on the next held-out query. The baseline is one
 bare :meth:`tdmp.DMP.rollout` of the same size (one movement, the problem's sample times, its
-map cached), timed in the same run; the table gives every figure also as a multiple of it.
+map cached), called in the same loop as the method's calls, one each per round; the table
+gives every figure also as a multiple of the baseline timed beside it. Model switching is
+timed with both selections (``selection="query"``, the default, and ``"checked"``) where the
+code has the setting.
 
 The script only uses the public interface, so the same file runs against an older checkout
 (``--before``: a path whose ``tdmp`` package is imported instead of the installed one).
@@ -28,17 +31,19 @@ import warnings
 import numpy as np
 
 
-def median_ms(function, arguments, repeats: int) -> float:
-    """Median wall time in ms of ``function(argument)`` over ``repeats`` calls, cycling
-    through ``arguments`` (the first call of each is a warm-up, not counted)."""
-    function(arguments[0])
-    samples = []
-    for i in range(repeats):
+def interleaved_ms(functions: dict, arguments, repeats: int) -> dict:
+    """Median wall time in ms of each ``function(argument)`` over ``repeats`` rounds; in each
+    round every function is called once, on the round's argument (cycling through
+    ``arguments``), so that the load of the shared machine hits them alike. One warm-up
+    round is not counted."""
+    samples = {name: [] for name in functions}
+    for i in range(repeats + 1):
         argument = arguments[i % len(arguments)]
-        started = time.perf_counter()
-        function(argument)
-        samples.append(time.perf_counter() - started)
-    return 1e3 * float(np.median(samples))
+        for name, function in functions.items():
+            started = time.perf_counter()
+            function(argument)
+            samples[name].append(time.perf_counter() - started)
+    return {name: 1e3 * float(np.median(values[1:])) for name, values in samples.items()}
 
 
 def held_out_queries(problem, count: int, seed: int) -> np.ndarray:
@@ -73,13 +78,14 @@ def main() -> None:
     weights = problem.demo_weights()[0]
     times = problem.times
     dmp = problem.dmp
-    bare = median_ms(lambda _: dmp.rollout(weights, start, goal, times), [None],
-                     args.calls)
     names = ", ".join(f.name for f in families.values())
     print(f"problems {names}: {times.size} samples, {problem.demos.dim}-D DMP, "
           f"{dmp.n_basis} basis functions, {len(problem.demos.queries)} demonstrations")
-    rows = [("one bare DMP.rollout of that size", bare, None)]
-    notes = []
+
+    def bare(_):
+        return dmp.rollout(weights, start, goal, times)
+
+    rows, notes, bare_times = [], [], []
     runs = [(method, "one") for method in args.methods.split(",")]
     if "switching" in args.methods.split(","):
         runs.append(("switching", "two"))
@@ -91,11 +97,18 @@ def main() -> None:
             model = tdmp.make_estimator(method).fit(problem)
         fit = time.perf_counter() - started
         single = [q[None] for q in held_out_queries(problem, 50, seed=12345)]
-        generate = median_ms(model.generate, single, args.calls)
-        predict = median_ms(model.predict, single, args.calls)
         extra = (f", {len(model.models_)} local models" if hasattr(model, "models_") else "")
-        rows.append((f"{method}, {families[sides].name} (fit {fit:.1f} s{extra})", generate,
-                     predict))
+        settings = [("", None)]
+        if "selection" in model.get_params():
+            settings.append((', selection="checked"', "checked"))
+        for label, selection in settings:
+            if selection is not None:
+                model.set_params(selection=selection)
+            timed = interleaved_ms({"bare": bare, "generate": model.generate,
+                                    "predict": model.predict}, single, args.calls)
+            bare_times.append(timed["bare"])
+            rows.append((f"{method}, {families[sides].name}{label} (fit {fit:.1f} s{extra})",
+                         timed))
         if hasattr(model, "selection_agreement_"):
             notes.append(f"{method} on {families[sides].name}: the query selection chooses "
                          f"the checked selection's model at "
@@ -104,18 +117,16 @@ def main() -> None:
                          f"grid clearance {model.query_selection_min_clearance_:.4g} (query) "
                          f"and {model.verified_min_clearance_:.4g} (checked), needed "
                          f"{problem.task.clearance:g}")
-            model.set_params(selection="checked")
-            rows.append((f"{method}, {families[sides].name}, selection=\"checked\"",
-                         median_ms(model.generate, single, args.calls),
-                         median_ms(model.predict, single, args.calls)))
-    print(f"\nmedian of {args.calls} single-query calls (held-out queries); ratios to the "
-          f"bare rollout of the same run")
+    print(f"\nmedian of {args.calls} single-query calls (held-out queries), each method's "
+          f"interleaved with a bare rollout; ratios to the bare rollout timed beside it")
     print("| method | `generate` | `predict` |")
     print("|---|---|---|")
-    for name, generate, predict in rows:
-        cell = f"{generate:.3f} ms ({generate / bare:.1f}x)"
-        other = "—" if predict is None else f"{predict:.3f} ms ({predict / bare:.2f}x)"
-        print(f"| {name} | {cell} | {other} |")
+    low, high = min(bare_times), max(bare_times)
+    print(f"| one bare DMP.rollout of that size | {low:.3f}-{high:.3f} ms (1x) | — |")
+    for name, timed in rows:
+        ratio = {key: timed[key] / timed["bare"] for key in ("generate", "predict")}
+        print(f"| {name} | {timed['generate']:.3f} ms ({ratio['generate']:.1f}x) | "
+              f"{timed['predict']:.3f} ms ({ratio['predict']:.2f}x) |")
     for note in notes:
         print(note)
 

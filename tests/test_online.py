@@ -8,6 +8,7 @@ import scipy.linalg
 
 import tdmp
 from tdmp.switching.model_switching import ModelSwitching
+from tdmp.util.grid import query_grid
 
 RNG = np.random.default_rng(7)
 UNIFORM = np.linspace(0.0, 1.0, 151)
@@ -187,7 +188,7 @@ def test_a_models_executor_reproduces_generate(method):
 def test_generate_measures_clearance_on_demand_with_the_same_values():
     problem = _problem()
     model = tdmp.KernelRegression().fit(problem)
-    queries = tdmp.util.grid.query_grid(problem.task.query_bounds, 4)
+    queries = query_grid(problem.task.query_bounds, 4)
     generated = model.generate(queries)
     np.testing.assert_array_equal(generated.min_clearance,
                                   problem.task.min_clearance(queries, generated.trajectories))

@@ -377,6 +377,33 @@ class Task:
     def _query(self, q) -> np.ndarray:
         return as_float_array(q, "query", shape=(self.query_dim,))
 
+    def points_for(self, function, queries, name: str) -> np.ndarray:
+        """``function`` (the task's start or goal) at every query: shape (n, d), each row as
+        :meth:`start_for` / :meth:`goal_for` gives it.
+
+        A constant or a :class:`AffineMap` on validated queries is evaluated without
+        checking every query and value again (the same arithmetic row by row, so the same
+        numbers): a single-query ``generate`` spent a fifth of its time there.
+        """
+        queries = np.atleast_2d(queries)
+        kind = type(function)
+        plain = (kind in (_Constant, AffineMap) and type(queries) is np.ndarray
+                 and queries.dtype == np.float64 and queries.ndim == 2
+                 and queries.shape[1] == self.query_dim and np.isfinite(queries).all())
+        if plain and kind is _Constant:
+            # validated when the task was made
+            value = function.value
+            if value.ndim == 1 and (self._dim is None or value.size == self._dim):
+                return np.repeat(value[None], len(queries), axis=0)
+        elif plain:
+            values = np.array([function.matrix @ q + function.offset for q in queries])
+            if (values.ndim == 2 and (self._dim is None or values.shape[1] == self._dim)
+                    and np.isfinite(values).all()):
+                return values
+        # anything else (or a value to refuse): query by query, with their messages
+        each = self.start_for if name == "start" else self.goal_for
+        return np.array([each(q) for q in queries])
+
     def start_for(self, q) -> np.ndarray:
         """DMP start for query ``q``, validated: shape (d,)."""
         return self._validated(call_user_function(self.start, self._query(q), "Task start"),
@@ -672,13 +699,13 @@ class Problem:
 
     def starts(self, queries) -> np.ndarray:
         """Task starts for each query: shape (n, d)."""
-        return np.array([self.task.start_for(q) for q in np.atleast_2d(queries)])
+        return self.task.points_for(self.task.start, queries, "start")
 
     def goals(self, queries) -> np.ndarray | None:
         """Task goals for each query (shape (n, d)), or ``None`` when goals are regressed."""
         if self.task.goal is None:
             return None
-        return np.array([self.task.goal_for(q) for q in np.atleast_2d(queries)])
+        return self.task.points_for(self.task.goal, queries, "goal")
 
 
 def load_problem(path) -> Problem:

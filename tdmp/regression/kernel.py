@@ -99,7 +99,8 @@ class KernelRegression(Generalizer):
             For each query, a training sample to leave out (leave-one-out).
         """
         scaled = (queries[:, None, :] - self.queries_[None]) / self.bandwidth_
-        distance = np.linalg.norm(scaled, axis=2)
+        # np.linalg.norm(scaled, axis=2), the same sum of squares, without its dispatch
+        distance = np.sqrt(np.add.reduce(scaled * scaled, axis=2))
         weights = tricube(distance)
         if exclude is not None:
             rows = np.arange(len(queries))

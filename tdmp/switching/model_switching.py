@@ -966,8 +966,9 @@ class ModelSwitching(Generalizer):
         if cached is None or cached[0] is not self.models_:
             points = [self._normalise(model.queries_) * self.query_scale_
                       for model in self.models_]
-            owners = np.concatenate([np.full(len(p), g) for g, p in enumerate(points)])
-            cached = (self.models_, np.concatenate(points), owners)
+            # where each model's points begin in the stack (np.minimum.reduceat's slices)
+            firsts = np.cumsum([0] + [len(p) for p in points[:-1]])
+            cached = (self.models_, np.concatenate(points), firsts)
             self._training_cache = cached
         return cached[1], cached[2]
 
@@ -979,12 +980,10 @@ class ModelSwitching(Generalizer):
             return np.zeros(len(queries), dtype=int)
         z = self._normalise(queries)
         allowed = local_support_prior(z, self.centers_)                 # (n, K)
-        points, owners = self._training_points()
-        distance = np.sqrt((((z * self.query_scale_)[:, None, :] - points[None]) ** 2
-                            ).sum(axis=2))                              # (n, M)
-        nearest_of = np.full((len(z), len(self.models_)), np.inf)
-        for g in range(len(self.models_)):
-            nearest_of[:, g] = distance[:, owners == g].min(axis=1)
+        points, firsts = self._training_points()
+        offsets = (z * self.query_scale_)[:, None, :] - points[None]
+        # squared distances: their order is the distances' (n, M), then each model's least
+        nearest_of = np.minimum.reduceat((offsets * offsets).sum(axis=2), firsts, axis=1)
         masked = np.where(allowed, nearest_of, np.inf)
         none = ~allowed.any(axis=1)
         masked[none] = nearest_of[none]
@@ -993,9 +992,10 @@ class ModelSwitching(Generalizer):
     def _chosen_targets(self, queries, choice) -> np.ndarray:
         """Targets of each query's chosen local model, each model predicting its queries at
         once."""
-        groups = [(g, np.flatnonzero(choice == g)) for g in range(len(self.models_))]
-        parts = [(rows, self.models_[g]._predict_targets(queries[rows]))
-                 for g, rows in groups if rows.size]
+        if len(queries) == 1:   # the control loop's case
+            return self.models_[int(choice[0])]._predict_targets(queries)
+        groups = [(g, np.flatnonzero(choice == g)) for g in np.unique(choice)]
+        parts = [(rows, self.models_[g]._predict_targets(queries[rows])) for g, rows in groups]
         targets = np.empty((len(queries), parts[0][1].shape[1]))
         for rows, values in parts:
             targets[rows] = values
