@@ -463,7 +463,7 @@ class DMP(Parameterised):
         ends = (np.einsum("...dn,kn->...dk", scaled, final[:, :-2])
                 + start[..., None] * final[:, -2] + goal[..., None] * final[:, -1])
         # errors (..., d, 2): what the final position and velocity miss
-        errors = np.stack([goal[..., None] - ends[..., :1], -ends[..., 1:]], axis=-1)[..., 0, :]
+        errors = np.concatenate([goal[..., None] - ends[..., :1], -ends[..., 1:]], axis=-1)
         change = errors @ self._arrival_gain(rollout_map).T            # (..., d, n_basis)
         if self.goal_scaling:
             span = np.broadcast_to(goal - start, change.shape[:-1])

@@ -194,10 +194,10 @@ class ModelSwitching(Generalizer):
         How ``predict``, ``generate`` and ``model_index`` choose a query's local model.
         ``"query"`` (default): from the query alone, without a rollout (about 0.05 ms): among
         the models eq. 24's prior allows, the one owning the nearest training query in the
-        movements' query metric (the rule the cells are drawn by; none allowed: over all
-        models). ``"checked"``: every model's movement is rolled out and the one that keeps
-        the clearance with the lowest task cost chosen (the module docstring; the paper's
-        rule, its cost growing with the number of models, and it needs the problem). The
+        movements' query metric (the rule the cells are drawn by). ``"checked"``: every
+        model's movement is rolled out and the one that keeps the clearance with the lowest
+        task cost chosen (the module docstring; the paper's rule, its cost growing with the
+        number of models, and it needs the problem). The
         fit's domain-wide check uses the checked rule and reports where the query rule
         chooses otherwise (``selection_agreement_``).
     progress : bool
@@ -968,26 +968,29 @@ class ModelSwitching(Generalizer):
                       for model in self.models_]
             # where each model's points begin in the stack (np.minimum.reduceat's slices)
             firsts = np.cumsum([0] + [len(p) for p in points[:-1]])
-            cached = (self.models_, np.concatenate(points), firsts)
+            # c_m - c_j of eq. 24, as local_support_prior forms it
+            towards = self.centers_[:, None, :] - self.centers_[None, :, :]
+            cached = (self.models_, np.concatenate(points), firsts, towards)
             self._training_cache = cached
-        return cached[1], cached[2]
+        return cached[1:]
 
     def _select_by_query(self, queries) -> np.ndarray:
         """The ``"query"`` selection: per query, among the models eq. 24's prior allows, the
-        one owning the nearest training query in the query metric (none allowed: over all
-        models; equal distances: the lower index). No rollout."""
+        one owning the nearest training query in the query metric (equal distances: the
+        lower index). No rollout."""
         if len(self.models_) == 1:
             return np.zeros(len(queries), dtype=int)
         z = self._normalise(queries)
-        allowed = local_support_prior(z, self.centers_)                 # (n, K)
-        points, firsts = self._training_points()
+        points, firsts, towards = self._training_points()
+        # local_support_prior(z, centers_) with c_m - c_j formed once: the same products
+        products = np.einsum("ijk,mjk->imj", z[:, None, :] - self.centers_[None], towards)
+        allowed = ~(products < 0).any(axis=2)                           # (n, K)
         offsets = (z * self.query_scale_)[:, None, :] - points[None]
         # squared distances: their order is the distances' (n, M), then each model's least
         nearest_of = np.minimum.reduceat((offsets * offsets).sum(axis=2), firsts, axis=1)
-        masked = np.where(allowed, nearest_of, np.inf)
-        none = ~allowed.any(axis=1)
-        masked[none] = nearest_of[none]
-        return np.argmin(masked, axis=1)
+        # some model is always allowed: the one of the nearest center (for it every product
+        # is (|q - c_j|^2 + |c_m - c_j|^2 - |q - c_m|^2) / 2 >= 0)
+        return np.argmin(np.where(allowed, nearest_of, np.inf), axis=1)
 
     def _chosen_targets(self, queries, choice) -> np.ndarray:
         """Targets of each query's chosen local model, each model predicting its queries at
