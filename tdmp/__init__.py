@@ -19,7 +19,7 @@ import sys
 #: Module -> the public names it defines (what users call and the results they get back).
 _MODULE_EXPORTS = {
     "dmp": ["DMP", "RolloutMap"],
-    "online": ["Executor", "State"],
+    "online": ["Executor", "OrientationExecutor", "State"],
     "geometry.shapes": ["Box", "Capsule", "Circle", "Ellipse", "Obstacle", "Sphere",
                         "min_signed_distance"],
     "pose.cartesian_dmp": ["CartesianDMP", "QuaternionDMP"],

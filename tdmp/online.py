@@ -10,7 +10,8 @@ velocities and accelerations up to rounding (the rollout map sums the same recur
 scan, in another order).
 
 At any step the caller may give a new goal, new weights (a new query's), or a perturbed
-state (a push): the movement continues from there.
+state (a push): the movement continues from there. :class:`OrientationExecutor` does the same
+for the quaternion DMP of a pose's orientation (:class:`tdmp.QuaternionDMP`).
 
 Goal changes go through the goal filter of Ijspeert et al. (2013, sec. 2.1.3)::
 
@@ -49,7 +50,7 @@ import numpy as np
 from .dmp import DMP, _discretise
 from .util.validation import TdmpError, as_float_array, as_times, check_positive
 
-__all__ = ["Executor", "State"]
+__all__ = ["Executor", "OrientationExecutor", "State"]
 
 
 class State(NamedTuple):
@@ -104,8 +105,8 @@ class Executor:
 
     def __init__(self, dmp: DMP, weights, start, goal, times, *, goal_filter="default"):
         if not isinstance(dmp, DMP):
-            raise TdmpError(f"Executor: expected a tdmp.DMP, got {type(dmp).__name__} (a "
-                            f"pose DMP has no online executor)")
+            raise TdmpError(f"Executor: expected a tdmp.DMP, got {type(dmp).__name__} (an "
+                            f"orientation steps in a tdmp.OrientationExecutor)")
         self.dmp = dmp
         self.times = as_times(times).copy()
         self.tau = dmp._tau_for(self.times)
@@ -314,6 +315,199 @@ class Executor:
         if steps is None:
             steps = max(self.times.size - 1 - self._index, 0)
         steps = check_positive(steps, "Executor.run steps", integer=True, allow_zero=True)
+        visited = [self.state] + [self.step() for _ in range(steps)]
+        return (np.array([s.time for s in visited]),
+                *(np.stack([s[i] for s in visited]) for i in (1, 2, 3)))
+
+
+class OrientationExecutor:
+    """Steps one orientation movement of a :class:`tdmp.QuaternionDMP` online.
+
+    The rollout's integration step by step: per sample interval, ``substeps``
+    Runge-Kutta-Munthe-Kaas steps (:meth:`tdmp.QuaternionDMP._step`) with the forcing term at
+    each step's start, middle and end from the same forcing profile, so that stepping through
+    the sample times with nothing changed gives the rollout's quaternions, angular velocities
+    and accelerations to rounding. A new goal goes through the goal filter on the rotation
+    group: the rotation r = 2 log(g_f * conj(g)) from the goal to the filtered goal relaxes as
+    in :class:`Executor`, g_f = exp(r exp(-alpha_g h / tau) / 2) * g, and g_f is held at its
+    value at each step's midpoint inside the step.
+
+    Parameters
+    ----------
+    dmp : tdmp.QuaternionDMP
+    weights : array_like, shape (3, n_basis)
+    start, goal : array_like, shape (4,)
+        Unit quaternions (w, x, y, z) (normalised here).
+    times : array_like, shape (T,)
+    goal_filter : float, None or "default"
+        As :class:`Executor`.
+    """
+
+    def __init__(self, dmp, weights, start, goal, times, *, goal_filter="default"):
+        from .pose.cartesian_dmp import QuaternionDMP
+
+        if not isinstance(dmp, QuaternionDMP):
+            raise TdmpError(f"OrientationExecutor: expected a tdmp.QuaternionDMP, got "
+                            f"{type(dmp).__name__}")
+        self.dmp = dmp
+        weights, start, goal, _ = dmp._movement_arrays(weights, start, goal)
+        if weights.shape[0] != 1:
+            raise TdmpError(f"OrientationExecutor: one movement at a time, got "
+                            f"{weights.shape[0]}")
+        self.times = as_times(times).copy()
+        self._steps, self._basis, self.tau = dmp._forcing_profile(self.times)
+        self._weights, self.start, self._goal = weights, start, goal        # (1, 3, n), (1, 4)
+        self._filtered = goal.copy()
+        if goal_filter == "default":
+            goal_filter = dmp.resolved_damping / 2.0
+        self.goal_filter = (None if goal_filter is None
+                            else check_positive(goal_filter, "OrientationExecutor goal_filter"))
+        self._index = 0
+        self._time = float(self.times[0])
+        self._q, self._eta = start.copy(), np.zeros((1, 3))
+
+    # ------------------------------------------------------------------ state
+    @property
+    def index(self) -> int:
+        return self._index
+
+    @property
+    def time(self) -> float:
+        return self._time
+
+    @property
+    def done(self) -> bool:
+        return self._index >= self.times.size - 1
+
+    @property
+    def orientation(self) -> np.ndarray:
+        """The current unit quaternion (w, x, y, z): shape (4,)."""
+        return self._q[0].copy()
+
+    @property
+    def angular_velocity(self) -> np.ndarray:
+        return self._eta[0] / self.tau
+
+    @property
+    def angular_acceleration(self) -> np.ndarray:
+        return self._angular_acceleration(self._sample_basis(self._index))
+
+    @property
+    def goal(self) -> np.ndarray:
+        return self._goal[0].copy()
+
+    @property
+    def filtered_goal(self) -> np.ndarray:
+        return self._filtered[0].copy()
+
+    @property
+    def weights(self) -> np.ndarray:
+        return self._weights[0].copy()
+
+    @property
+    def state(self) -> State:
+        return State(self._time, self.orientation, self.angular_velocity,
+                     self.angular_acceleration)
+
+    def _scaled(self, filtered) -> np.ndarray:
+        return self._weights * self.dmp._scale(self.start, filtered)[:, :, None]
+
+    def _profile(self, k: int):
+        """(step length, forcing basis at its start, middle and end (3, n)) of RKMK step
+        ``k``; past the last sample, the last interval's steps continued."""
+        if k < self._steps.size:
+            return self._steps[k], self._basis[2 * k:2 * k + 3]
+        step = float(self._steps[-1])
+        begin = float(self.times[-1] - self.times[0]) + (k - self._steps.size) * step
+        grid = begin + np.array([0.0, 0.5, 1.0]) * step
+        basis = self.dmp.basis_dmp.forcing_basis(np.exp(-self.dmp.alpha * grid / self.tau))
+        return step, basis
+
+    def _sample_basis(self, index: int) -> np.ndarray:
+        k = index * self.dmp.substeps
+        if k < self._steps.size:
+            return self._basis[2 * k]
+        return self._profile(k)[1][0]
+
+    def _angular_acceleration(self, basis) -> np.ndarray:
+        forcing = np.einsum("bdn,kn->kbd", self._scaled(self._filtered), basis[None])[0]
+        return self.dmp._acceleration(self._q, self._eta, self._filtered, forcing,
+                                      self.tau)[0] / self.tau
+
+    # ------------------------------------------------------------------ changes
+    def set_goal(self, goal) -> None:
+        """A new goal orientation from now on, through the goal filter."""
+        from .geometry.quaternion import as_quaternions
+
+        self._goal = as_quaternions(goal, "OrientationExecutor goal", ndim=1)[None]
+        self._goal = self._goal / np.linalg.norm(self._goal)
+        if self.goal_filter is None:
+            self._filtered = self._goal.copy()
+
+    def set_weights(self, weights) -> None:
+        weights = as_float_array(weights, "OrientationExecutor weights", ndim=2)
+        if weights.shape != self._weights.shape[1:]:
+            raise TdmpError(f"OrientationExecutor weights: expected shape "
+                            f"{self._weights.shape[1:]}, got {weights.shape}")
+        self._weights = weights[None].copy()
+
+    def push(self, orientation=None, angular_velocity=None) -> None:
+        """Replace the current orientation and/or angular velocity (rad/s)."""
+        from .geometry.quaternion import as_quaternions
+
+        if orientation is not None:
+            q = as_quaternions(orientation, "OrientationExecutor orientation", ndim=1)
+            self._q = (q / np.linalg.norm(q))[None]
+        if angular_velocity is not None:
+            omega = as_float_array(angular_velocity, "OrientationExecutor angular_velocity",
+                                   shape=(3,))
+            self._eta = omega[None] * self.tau
+
+    def _relaxed(self, filtered, duration: float) -> np.ndarray:
+        from .geometry.quaternion import _from_rotation_vector, _product, _rotation_vector
+
+        away = _rotation_vector(_product(filtered, self._goal * [1.0, -1.0, -1.0, -1.0]))
+        decay = np.exp(-self.goal_filter * duration / self.tau)
+        return _product(_from_rotation_vector(away * decay), self._goal)
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, *, goal=None, weights=None, orientation=None,
+             angular_velocity=None) -> State:
+        """Advance one control period; returns (time, quaternion, angular velocity,
+        angular acceleration) at its end. Changes take effect before the step."""
+        if goal is not None:
+            self.set_goal(goal)
+        if weights is not None:
+            self.set_weights(weights)
+        if orientation is not None or angular_velocity is not None:
+            self.push(orientation, angular_velocity)
+        sub = self.dmp.substeps
+        filtered = self._filtered
+        settled = np.array_equal(filtered, self._goal)
+        scaled = self._scaled(filtered)
+        for k in range(self._index * sub, (self._index + 1) * sub):
+            step, basis = self._profile(k)
+            middle = filtered
+            if not settled:
+                middle = self._relaxed(filtered, 0.5 * step)
+                filtered = self._relaxed(filtered, step)
+                scaled = self._scaled(middle)
+            forcings = np.einsum("bdn,kn->kbd", scaled, basis)
+            self._q, self._eta = self.dmp._step(self._q, self._eta, middle, forcings, step,
+                                                self.tau)
+        self._filtered = filtered
+        self._index += 1
+        self._time = (float(self.times[self._index]) if self._index < self.times.size
+                      else self._time + float(self.times[-1] - self.times[-2]))
+        return self.state
+
+    def run(self, steps: int | None = None):
+        """As :meth:`Executor.run`: (times, quaternions, angular velocities, angular
+        accelerations)."""
+        if steps is None:
+            steps = max(self.times.size - 1 - self._index, 0)
+        steps = check_positive(steps, "OrientationExecutor.run steps", integer=True,
+                               allow_zero=True)
         visited = [self.state] + [self.step() for _ in range(steps)]
         return (np.array([s.time for s in visited]),
                 *(np.stack([s[i] for s in visited]) for i in (1, 2, 3)))

@@ -137,7 +137,7 @@ def test_executor_inputs_are_checked():
         tdmp.Executor(dmp, np.zeros((2, 8)), [0, 0], [1, 1, 1], UNIFORM)
     with pytest.raises(tdmp.TdmpError, match="goal_filter"):
         tdmp.Executor(dmp, np.zeros((2, 8)), [0, 0], [1, 1], UNIFORM, goal_filter=-1.0)
-    with pytest.raises(tdmp.TdmpError, match="pose DMP"):
+    with pytest.raises(tdmp.TdmpError, match="OrientationExecutor"):
         tdmp.Executor(tdmp.QuaternionDMP(n_basis=8), np.zeros((3, 8)), [1, 0, 0, 0],
                       [1, 0, 0, 0], UNIFORM)
     run = tdmp.Executor(dmp, np.zeros((2, 8)), [0, 0], [1, 1], UNIFORM)
@@ -247,10 +247,70 @@ def test_switching_executor_keeps_its_local_model_when_the_query_changes(two_sid
     np.testing.assert_array_equal(run.weights, weights[0])
 
 
-def test_a_pose_models_executor_is_refused():
+# ---------------------------------------------------------------------- orientation
+@pytest.mark.parametrize("times", [UNIFORM, IRREGULAR], ids=["uniform", "irregular"])
+@pytest.mark.parametrize("substeps", [1, 2])
+@pytest.mark.parametrize("goal_scaling", [False, True])
+def test_orientation_stepping_reproduces_the_quaternion_rollout(times, substeps, goal_scaling):
+    from tdmp.pose import from_rotation_vector
+
+    dmp = tdmp.QuaternionDMP(n_basis=10, substeps=substeps, goal_scaling=goal_scaling)
+    weights = RNG.normal(scale=20.0, size=(3, 10))
+    start = from_rotation_vector([0.1, 0.2, -0.3])
+    goal = from_rotation_vector([0.8, -0.4, 0.5])
+    quaternions, omega, alpha = dmp.rollout(weights, start, goal, times, derivatives=True)
+    _, q, w, a = tdmp.OrientationExecutor(dmp, weights, start, goal, times).run()
+    assert np.abs(q - quaternions).max() < 1e-12
+    assert np.abs(w - omega).max() < 1e-12
+    assert np.abs(a - alpha).max() < 1e-12 * max(1.0, np.abs(alpha).max())
+
+
+def test_an_orientation_goal_changed_halfway_is_reached_within_the_bound():
+    from tdmp.pose import from_rotation_vector, orientation_angle
+
+    dmp = tdmp.QuaternionDMP(n_basis=10)
+    weights = RNG.normal(scale=20.0, size=(3, 10))
+    start, goal = from_rotation_vector([0.1, 0.2, -0.3]), from_rotation_vector([0.8, -0.4, 0.5])
+    new_goal = from_rotation_vector([0.2, 0.9, 0.1])
+    kept, changed, raw = (tdmp.OrientationExecutor(dmp, weights, start, goal, UNIFORM,
+                                                   goal_filter=f)
+                          for f in ("default", "default", None))
+    for run in (kept, changed, raw):
+        run.run(75)
+    first = [run.step(goal=new_goal if run is not kept else None).acceleration
+             for run in (kept, changed, raw)]
+    tau, dt = 1.0, UNIFORM[1] - UNIFORM[0]
+    # the position bound with the angle between the goals for |Delta g|
+    bound = (dmp.stiffness * orientation_angle(goal, new_goal)
+             * -np.expm1(-changed.goal_filter * dt / tau) / tau**2)
+    assert np.linalg.norm(first[1] - first[0]) <= bound
+    assert np.linalg.norm(first[2] - first[0]) > 3 * bound      # no filter: a jump
+    changed.run(300)
+    assert orientation_angle(changed.orientation, new_goal) < 1e-4
+    assert np.abs(changed.angular_velocity).max() < 1e-3
+
+
+def test_a_pose_models_executor_reproduces_generate():
     from test_pose_tasks import _demos, _task
 
     problem = tdmp.Problem(tdmp.DMP(n_basis=10), _task(), _demos())
     model = tdmp.KernelRegression().fit(problem)
-    with pytest.raises(tdmp.TdmpError, match="quaternion DMP, which has no online executor"):
-        model.executor([0.1])
+    query = np.array([0.13])
+    generated = model.generate(query[None])
+    run = model.executor(query)
+    _, poses, velocities, accelerations = run.run()
+    dmp = tdmp.CartesianDMP(**problem.dmp.get_params())
+    reference = dmp.rollout(generated.weights[0], generated.starts[0], generated.goals[0],
+                            problem.times, derivatives=True)
+    np.testing.assert_array_equal(reference[0], generated.trajectories[0])
+    for stepped, rolled in zip((poses, velocities, accelerations), reference):
+        assert stepped.shape == rolled.shape
+        assert np.abs(stepped - rolled).max() < 1e-12 * max(1.0, np.abs(rolled).max())
+    # a new query: both parts take its weights and goals
+    run = model.executor(query)
+    run.run(20)
+    run.step(query=[-0.3])
+    other = model.generate(np.array([[-0.3]]))
+    np.testing.assert_array_equal(run.weights, other.weights[0, :3])
+    np.testing.assert_array_equal(run.orientation.weights, other.weights[0, 3:])
+    np.testing.assert_allclose(run.orientation.goal, other.goals[0, 3:], atol=1e-15)

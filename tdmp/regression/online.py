@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..online import Executor
+from ..online import Executor, OrientationExecutor, State
 from ..util.validation import TdmpError
 
 __all__ = ["ModelExecutor"]
@@ -30,7 +30,8 @@ class ModelExecutor(Executor):
     Parameters
     ----------
     model : tdmp.Generalizer
-        Fitted, not on a pose task.
+        Fitted; on a pose task the orientation steps beside the position
+        (:attr:`orientation`).
     query : array_like, shape (k,) or (1, k)
     problem : tdmp.Problem, optional
         Supplies starts and goals (default: the problem the model was fitted on).
@@ -43,22 +44,38 @@ class ModelExecutor(Executor):
         The current query.
     model_index : int
         The local model that answers (0 for a single model), chosen for the first query.
+    orientation : tdmp.online.OrientationExecutor or None
+        A pose task's orientation movement (None otherwise).
     """
 
     def __init__(self, model, query, problem=None, *, goal_filter="default"):
-        if model.is_pose:
-            raise TdmpError(f"{type(model).__name__}.executor: a pose task's orientation "
-                            f"runs on the quaternion DMP, which has no online executor; "
-                            f"execute its position DMP and take orientations from generate")
         queries = self._one(model, query)
         self.model = model
-        self.problem = model._problem_for(problem).position_problem
+        self.pose_problem = model._problem_for(problem)
+        self.problem = self.pose_problem.position_problem
         targets, index = model._answer(queries, self.problem)
         self.model_index = int(index[0])
         weights, starts, goals = model.movement_parameters(self.problem, queries, targets)
         self.query = queries[0].copy()
-        super().__init__(self.problem.dmp, weights[0], starts[0], goals[0],
-                         self.problem.times, goal_filter=goal_filter)
+        # the model's sample times: those generate rolls out on
+        super().__init__(self.problem.dmp, weights[0], starts[0], goals[0], model.times_,
+                         goal_filter=goal_filter)
+        self.orientation = None
+        if model.is_pose:
+            weights, starts, goals = self._orientation_parameters(queries)
+            self.orientation = OrientationExecutor(
+                self.pose_problem.orientation_dmp, weights[0], starts[0], goals[0],
+                model.times_, goal_filter=goal_filter)
+
+    def _orientation_parameters(self, queries):
+        """A pose task's orientation weights, starts and goals at ``queries``, as
+        :meth:`tdmp.Generalizer.generate` makes them (after :meth:`tdmp.QuaternionDMP.arrive`)."""
+        problem = self.pose_problem
+        starts = problem.start_orientations(queries)
+        goals = problem.goal_orientations(queries)
+        weights = problem.orientation_dmp.arrive(self.model.orientation_.predict(queries),
+                                                 starts, goals, self.model.times_)
+        return weights, starts, goals
 
     @staticmethod
     def _one(model, query) -> np.ndarray:
@@ -77,9 +94,34 @@ class ModelExecutor(Executor):
         self.query = queries[0].copy()
         self.set_weights(weights[0])
         self.set_goal(goals[0])
+        if self.orientation is not None:
+            weights, _, goals = self._orientation_parameters(queries)
+            self.orientation.set_weights(weights[0])
+            self.orientation.set_goal(goals[0])
+
+    @property
+    def state(self) -> State:
+        """As :attr:`tdmp.Executor.state`; for a pose task the pose (7,) (position, then
+        quaternion), the linear and angular velocity (6,) and acceleration (6,)."""
+        moved = super().state
+        return moved if self.orientation is None else self._pose(moved,
+                                                                 self.orientation.state)
+
+    @staticmethod
+    def _pose(moved: State, turned: State) -> State:
+        return State(moved.time, *(np.concatenate([a, b]) for a, b in zip(moved[1:],
+                                                                          turned[1:])))
 
     def step(self, *, query=None, goal=None, weights=None, position=None, velocity=None):
-        """As :meth:`tdmp.Executor.step`, and ``query`` (first) as :meth:`set_query`."""
+        """As :meth:`tdmp.Executor.step`, and ``query`` (first) as :meth:`set_query`.
+
+        For a pose task ``goal``, ``weights``, ``position`` and ``velocity`` are the position
+        part's (the orientation's through :attr:`orientation`, a
+        :class:`tdmp.online.OrientationExecutor`), and the state returned is the pose's
+        (:attr:`state`)."""
         if query is not None:
             self.set_query(query)
-        return super().step(goal=goal, weights=weights, position=position, velocity=velocity)
+        moved = super().step(goal=goal, weights=weights, position=position, velocity=velocity)
+        if self.orientation is None:
+            return moved
+        return self._pose(moved, self.orientation.step())

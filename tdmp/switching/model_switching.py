@@ -960,8 +960,9 @@ class ModelSwitching(Generalizer):
         return (*chosen, clearance) if every else chosen
 
     def _training_points(self):
-        """Every local model's training queries, normalised and scaled by the query metric,
-        stacked, and the model of each (built once)."""
+        """What the query selection needs, built once: every local model's training queries,
+        normalised and scaled by the query metric, stacked; where each model's begin; the
+        c_m - c_j of eq. 24; the low ends and spans of the query bounds."""
         cached = self.__dict__.get("_training_cache")
         if cached is None or cached[0] is not self.models_:
             points = [self._normalise(model.queries_) * self.query_scale_
@@ -970,7 +971,8 @@ class ModelSwitching(Generalizer):
             firsts = np.cumsum([0] + [len(p) for p in points[:-1]])
             # c_m - c_j of eq. 24, as local_support_prior forms it
             towards = self.centers_[:, None, :] - self.centers_[None, :, :]
-            cached = (self.models_, np.concatenate(points), firsts, towards)
+            low, span = self.bounds_[:, 0], self.bounds_[:, 1] - self.bounds_[:, 0]
+            cached = (self.models_, np.concatenate(points), firsts, towards, low, span)
             self._training_cache = cached
         return cached[1:]
 
@@ -980,8 +982,8 @@ class ModelSwitching(Generalizer):
         lower index). No rollout."""
         if len(self.models_) == 1:
             return np.zeros(len(queries), dtype=int)
-        z = self._normalise(queries)
-        points, firsts, towards = self._training_points()
+        points, firsts, towards, low, span = self._training_points()
+        z = (queries - low) / span                     # _normalise, its bounds taken once
         # local_support_prior(z, centers_) with c_m - c_j formed once: the same products
         products = np.einsum("ijk,mjk->imj", z[:, None, :] - self.centers_[None], towards)
         allowed = ~(products < 0).any(axis=2)                           # (n, K)
