@@ -85,7 +85,7 @@ def main() -> None:
     def bare(_):
         return dmp.rollout(weights, start, goal, times)
 
-    rows, notes, bare_times = [], [], []
+    rows, notes, bare_times, steps = [], [], [], []
     runs = [(method, "one") for method in args.methods.split(",")]
     if "switching" in args.methods.split(","):
         runs.append(("switching", "two"))
@@ -109,6 +109,12 @@ def main() -> None:
             bare_times.append(timed["bare"])
             rows.append((f"{method}, {families[sides].name}{label} (fit {fit:.1f} s{extra})",
                          timed))
+        if method == "kr" and hasattr(model, "executor"):
+            run = model.executor(single[0][0])
+            timed = interleaved_ms({"bare": bare, "step": lambda _, run=run: run.step()},
+                                   single, args.calls)
+            steps.append((f"one `{method}` executor step (`model.executor(q).step()`)",
+                          timed))
         if hasattr(model, "selection_agreement_"):
             notes.append(f"{method} on {families[sides].name}: the query selection chooses "
                          f"the checked selection's model at "
@@ -127,6 +133,9 @@ def main() -> None:
         ratio = {key: timed[key] / timed["bare"] for key in ("generate", "predict")}
         print(f"| {name} | {timed['generate']:.3f} ms ({ratio['generate']:.1f}x) | "
               f"{timed['predict']:.3f} ms ({ratio['predict']:.2f}x) |")
+    for name, timed in steps:
+        print(f"{name}: {timed['step']:.3f} ms ({timed['step'] / timed['bare']:.2f}x the bare "
+              f"rollout of the whole movement)")
     for note in notes:
         print(note)
 

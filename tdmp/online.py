@@ -53,6 +53,16 @@ from .util.validation import TdmpError, as_float_array, as_times, check_positive
 __all__ = ["Executor", "OrientationExecutor", "State"]
 
 
+def _goal_filter(value, dmp, where: str) -> float | None:
+    """alpha_g from the ``goal_filter`` setting: "default" (D / 2), None, or a number > 0."""
+    if isinstance(value, str):
+        if value != "default":
+            raise TdmpError(f"{where} goal_filter: expected a number > 0, None or "
+                            f"'default', got {value!r}")
+        return dmp.resolved_damping / 2.0
+    return None if value is None else check_positive(value, f"{where} goal_filter")
+
+
 class State(NamedTuple):
     """The executor's state after a step.
 
@@ -119,10 +129,7 @@ class Executor:
         self._weights = weights.copy()
         self._goal = self._vector(goal, "goal")
         self._filtered = self._goal.copy()
-        if goal_filter == "default":
-            goal_filter = dmp.resolved_damping / 2.0
-        self.goal_filter = (None if goal_filter is None
-                            else check_positive(goal_filter, "Executor goal_filter"))
+        self.goal_filter = _goal_filter(goal_filter, dmp, "Executor")
         self._prepare_periods()
         self._index = 0
         self._time = float(self.times[0])
@@ -358,10 +365,7 @@ class OrientationExecutor:
         self._steps, self._basis, self.tau = dmp._forcing_profile(self.times)
         self._weights, self.start, self._goal = weights, start, goal        # (1, 3, n), (1, 4)
         self._filtered = goal.copy()
-        if goal_filter == "default":
-            goal_filter = dmp.resolved_damping / 2.0
-        self.goal_filter = (None if goal_filter is None
-                            else check_positive(goal_filter, "OrientationExecutor goal_filter"))
+        self.goal_filter = _goal_filter(goal_filter, dmp, "OrientationExecutor")
         self._index = 0
         self._time = float(self.times[0])
         self._q, self._eta = start.copy(), np.zeros((1, 3))

@@ -137,6 +137,8 @@ def test_executor_inputs_are_checked():
         tdmp.Executor(dmp, np.zeros((2, 8)), [0, 0], [1, 1, 1], UNIFORM)
     with pytest.raises(tdmp.TdmpError, match="goal_filter"):
         tdmp.Executor(dmp, np.zeros((2, 8)), [0, 0], [1, 1], UNIFORM, goal_filter=-1.0)
+    with pytest.raises(tdmp.TdmpError, match="goal_filter: expected a number"):
+        tdmp.Executor(dmp, np.zeros((2, 8)), [0, 0], [1, 1], UNIFORM, goal_filter="fast")
     with pytest.raises(tdmp.TdmpError, match="OrientationExecutor"):
         tdmp.Executor(tdmp.QuaternionDMP(n_basis=8), np.zeros((3, 8)), [1, 0, 0, 0],
                       [1, 0, 0, 0], UNIFORM)
