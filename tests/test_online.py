@@ -187,6 +187,19 @@ def test_a_models_executor_reproduces_generate(method):
     assert np.abs(run.position - target.goals[0]).max() < 1e-3
 
 
+def test_an_arm_models_executor_steps_in_joint_space():
+    problem = tdmp.load_problem(tdmp.scenarios.scenario_path("arm_approach"))
+    assert problem.task.task_space is not None
+    model = tdmp.KernelRegression().fit(problem)
+    query = np.asarray(problem.task.query_bounds).mean(axis=1)
+    generated = model.generate(query[None])
+    _, joints, _, _ = model.executor(query).run()
+    assert np.abs(joints - generated.trajectories[0]).max() < 1e-12
+    # the task-space path of the stepped joints is generate's
+    np.testing.assert_allclose(problem.task.to_task_space(joints[None])[0],
+                               generated.task_trajectories[0], atol=1e-12)
+
+
 def test_generate_measures_clearance_on_demand_with_the_same_values():
     problem = _problem()
     model = tdmp.KernelRegression().fit(problem)
