@@ -236,6 +236,8 @@ def test_query_selection_against_the_checked_one(two_sided):
                    for g, m in enumerate(model.models_) if allowed[i, g]
                    for p in model._normalise(m.queries_))
         assert by_query[i] == best[1]
+    # one query at a time (the control loop's shortcuts) chooses as the batch does
+    np.testing.assert_array_equal([model.model_index(q[None])[0] for q in grid], by_query)
     # the query selection's movements keep the clearance on the grid
     generated = model.generate(grid)
     assert generated.min_clearance.min() == pytest.approx(

@@ -959,6 +959,13 @@ class ModelSwitching(Generalizer):
         chosen = all_targets[choice, index], choice, clearance[choice, index]
         return (*chosen, clearance) if every else chosen
 
+    def __getstate__(self):
+        # the query selection's arrays are rebuilt from the fitted state where needed: a
+        # pickle (or deep copy) does not carry them, nor their layout, to other code
+        state = self.__dict__.copy()
+        state.pop("_training_cache", None)
+        return state
+
     def _training_points(self):
         """What the query selection needs, built once: every local model's training queries,
         normalised and scaled by the query metric, stacked; where each model's begin; the
@@ -987,6 +994,9 @@ class ModelSwitching(Generalizer):
         # local_support_prior(z, centers_) with c_m - c_j formed once: the same products
         products = np.einsum("ijk,mjk->imj", z[:, None, :] - self.centers_[None], towards)
         allowed = ~(products < 0).any(axis=2)                           # (n, K)
+        if len(z) == 1 and allowed.sum() == 1:
+            # the control loop's query where the prior leaves one model: no distances needed
+            return allowed[0].nonzero()[0]
         offsets = (z * self.query_scale_)[:, None, :] - points[None]
         # squared distances: their order is the distances' (n, M), then each model's least
         nearest_of = np.minimum.reduceat((offsets * offsets).sum(axis=2), firsts, axis=1)
