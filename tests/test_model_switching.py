@@ -510,3 +510,28 @@ def test_m_step_box_covers_its_side_and_stops_short_of_the_other(singular):
         other = queries[(model.labels_ >= 0) & (model.labels_ != g)]
         assert box[0] <= own.min() and box[1] >= own.max()
         assert not np.any((other >= box[0]) & (other <= box[1]))
+
+
+def test_a_query_rule_that_comes_within_the_clearance_falls_back_to_the_checked_rule(
+        monkeypatch):
+    """Predictions only use the query rule where the fit's grid check holds for it: here a
+    query rule made to pick the worst model at every query, which collides, so the fitted
+    model predicts by checking every model, says so, and its verified clearance is the
+    checked rule's (each movement then checked against an independent distance)."""
+    problem = singular_problem()
+
+    def worst_model(self, queries):
+        _, _, _, every = self._select(queries, every=True)
+        return np.argmin(every, axis=0)
+
+    monkeypatch.setattr(ModelSwitching, "_select_by_query", worst_model)
+    model = ModelSwitching().fit(problem)
+    assert len(model.models_) >= 2
+    assert model.query_selection_min_clearance_ < problem.task.clearance
+    assert model.selection == "query" and model.selection_ == "checked"
+    assert "predictions check every model" in model.summary()
+    assert model.verified_ and model.verified_min_clearance_ >= problem.task.clearance
+    grid = np.linspace(-2, 2, 201)[:, None]
+    generated = model.generate(grid)
+    assert np.array_equal(generated.model_index, model._select(grid)[1])
+    assert brute_clearance(generated.task_trajectories).min() >= problem.task.clearance - 1e-9

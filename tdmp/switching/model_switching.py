@@ -197,9 +197,10 @@ class ModelSwitching(Generalizer):
         movements' query metric (the rule the cells are drawn by). ``"checked"``: every
         model's movement is rolled out and the one that keeps the clearance with the lowest
         task cost chosen (the module docstring; the paper's rule, its cost growing with the
-        number of models, and it needs the problem). The
-        fit's domain-wide check uses the checked rule and reports where the query rule
-        chooses otherwise (``selection_agreement_``).
+        number of models, and it needs the problem). The fit's domain-wide check holds for
+        the rule predictions use: the query rule where it keeps the clearance on the whole
+        grid, otherwise the checked one (``selection_``); it reports where the two rules
+        choose differently (``selection_agreement_``).
     progress : bool
         Write lines on stderr as the fit goes: the refinement (n of M demonstrations), each
         EM round with its number of models and task fits, the final models and the
@@ -239,6 +240,10 @@ class ModelSwitching(Generalizer):
         The final check over the whole domain (with the checked selection).
     query_scale_ : ndarray, shape (k,)
         The query metric of the ``"query"`` selection (per normalised query dimension).
+    selection_ : {"query", "checked"}
+        The rule predictions use: ``selection``, except that a ``"query"`` selection whose
+        choices come within the clearance somewhere on the verification grid falls back to
+        ``"checked"`` (the summary says so). ``verified_min_clearance_`` is that rule's.
     selection_agreement_ : float
         Share of the verification grid's queries where the ``"query"`` selection chooses the
         model the checked one chooses.
@@ -912,19 +917,27 @@ class ModelSwitching(Generalizer):
         grid = query_grid(self.bounds_, self._resolution())
         _, choice, clearance, every = self._select(grid, every=True)
         self.verification_grid_ = grid
-        self._worst_grid_query = int(np.argmin(clearance))
-        self.verified_min_clearance_ = float(clearance.min())
         needed = self.problem_.task.clearance
-        self.verified_ = bool(self.verified_min_clearance_ >= needed)
         by_query = self._select_by_query(grid)
         self.selection_agreement_ = float(np.mean(by_query == choice))
-        self.query_selection_min_clearance_ = float(
-            every[by_query, np.arange(len(grid))].min())
+        by_query_clearance = every[by_query, np.arange(len(grid))]
+        self.query_selection_min_clearance_ = float(by_query_clearance.min())
+        # The rule predictions use is the one the grid check holds for: the query rule
+        # where it keeps the clearance on the whole grid, otherwise the checked one (which
+        # the prediction then pays for with a rollout of every model).
+        self.selection_ = ("query" if self.selection == "query"
+                           and self.query_selection_min_clearance_ >= needed else "checked")
+        used = by_query_clearance if self.selection_ == "query" else clearance
+        self._worst_grid_query = int(np.argmin(used))
+        self.verified_min_clearance_ = float(used.min())
+        self.verified_ = bool(self.verified_min_clearance_ >= needed)
+        fallback = (" (not kept by the query rule: predictions choose by checking every "
+                    "model)" if self.selection != self.selection_ else "")
         self._report.line(f"checked {len(grid)} grid queries over the whole domain: worst "
-                          f"clearance {self.verified_min_clearance_:.4g} (needs {needed:g}; "
+                          f"clearance {float(clearance.min()):.4g} (needs {needed:g}; "
                           f"{self.query_selection_min_clearance_:.4g} choosing by the query "
                           f"alone, the same model at {100 * self.selection_agreement_:.1f} % "
-                          f"of them), {time.perf_counter() - started:.1f} s")
+                          f"of them){fallback}, {time.perf_counter() - started:.1f} s")
 
     # ------------------------------------------------------------------ prediction
     def _select(self, queries, problem=None, *, every: bool = False):
@@ -1016,9 +1029,14 @@ class ModelSwitching(Generalizer):
             targets[rows] = values
         return targets
 
+    def _rule(self) -> str:
+        """The selection rule predictions use: ``"checked"`` where asked for (also after the
+        fit, by ``set_params``), else the one the fit's grid check holds for."""
+        return "checked" if self.selection == "checked" else self.selection_
+
     def _choose(self, queries, problem=None):
-        """(targets, model index) by the ``selection`` setting."""
-        if self.selection == "checked":
+        """(targets, model index) by the rule in effect (:meth:`_rule`)."""
+        if self._rule() == "checked":
             return self._select(queries, problem)[:2]
         choice = self._select_by_query(queries)
         return self._chosen_targets(queries, choice), choice
@@ -1039,7 +1057,7 @@ class ModelSwitching(Generalizer):
 
     def model_index(self, queries) -> np.ndarray:
         queries = self._queries(queries)
-        if self.selection == "checked":
+        if self._rule() == "checked":
             return self._select(queries)[1]
         return self._select_by_query(queries)
 
@@ -1062,7 +1080,14 @@ class ModelSwitching(Generalizer):
                 f"{f', {fallbacks} LWR fallback(s)' if fallbacks else ''}, {seconds:.2f} s); "
                 f"{self._escalation_note()}"
                 f"verified minimum clearance {self.verified_min_clearance_:.4g} over "
-                f"{len(self.verification_grid_)} grid queries")
+                f"{len(self.verification_grid_)} grid queries"
+                f"{self._selection_note()}")
+
+    def _selection_note(self) -> str:
+        if self.selection == self.selection_:
+            return ""
+        return (" (the query rule came within the clearance on the grid: predictions check "
+                "every model)")
 
     def _escalation_note(self) -> str:
         escalated = getattr(self, "escalated_", [])
@@ -1090,6 +1115,7 @@ class ModelSwitching(Generalizer):
                 "escalated": self.escalated_,
                 "verified": self.verified_,
                 "verified_min_clearance": self.verified_min_clearance_,
+                "selection_in_effect": self.selection_,
                 "selection_agreement": self.selection_agreement_,
                 "query_selection_min_clearance": self.query_selection_min_clearance_,
                 "fit_seconds": self.fit_seconds_}
@@ -1145,6 +1171,11 @@ class ModelSwitching(Generalizer):
                             rounds=self.em_history_, stop_reason=info["stop_reason"])
         self.verified_ = bool(info["verified"])
         self.verified_min_clearance_ = float(info["verified_min_clearance"])
+        # a file from before the query rule was checked: the checked rule it was fitted with
+        self.selection_ = info.get("selection_in_effect", "checked")
+        if self.selection_ not in SELECTIONS:
+            raise TdmpError(f"selection_in_effect: expected one of {', '.join(SELECTIONS)}, "
+                            f"got {self.selection_!r}")
         self.selection_agreement_ = float(info.get("selection_agreement", np.nan))
         self.query_selection_min_clearance_ = float(
             info.get("query_selection_min_clearance", np.nan))
