@@ -78,7 +78,25 @@ class State(NamedTuple):
     acceleration: np.ndarray
 
 
-class Executor:
+class _Clock:
+    """Where a stepped movement is: the steps taken and the time (both executors)."""
+
+    @property
+    def index(self) -> int:
+        """Steps taken: the current time is ``times[index]`` (past the end, extrapolated)."""
+        return self._index
+
+    @property
+    def time(self) -> float:
+        return self._time
+
+    @property
+    def done(self) -> bool:
+        """Whether the movement's last sample time has been reached."""
+        return self._index >= self.times.size - 1
+
+
+class Executor(_Clock):
     """Steps one DMP movement online (module docstring): the rollout one control period at
     a time, with goal, weights or state changed between any two steps.
 
@@ -183,20 +201,6 @@ class Executor:
         return step, basis, end, period
 
     # ------------------------------------------------------------------ state
-    @property
-    def index(self) -> int:
-        """Steps taken: the current time is ``times[index]`` (past the end, extrapolated)."""
-        return self._index
-
-    @property
-    def time(self) -> float:
-        return self._time
-
-    @property
-    def done(self) -> bool:
-        """Whether the movement's last sample time has been reached."""
-        return self._index >= self.times.size - 1
-
     @property
     def position(self) -> np.ndarray:
         return self._y.copy()
@@ -327,7 +331,7 @@ class Executor:
                 *(np.stack([s[i] for s in visited]) for i in (1, 2, 3)))
 
 
-class OrientationExecutor:
+class OrientationExecutor(_Clock):
     """Steps one orientation movement of a :class:`tdmp.QuaternionDMP` online.
 
     The rollout's integration step by step: per sample interval, ``substeps``
@@ -371,18 +375,6 @@ class OrientationExecutor:
         self._q, self._eta = start.copy(), np.zeros((1, 3))
 
     # ------------------------------------------------------------------ state
-    @property
-    def index(self) -> int:
-        return self._index
-
-    @property
-    def time(self) -> float:
-        return self._time
-
-    @property
-    def done(self) -> bool:
-        return self._index >= self.times.size - 1
-
     @property
     def orientation(self) -> np.ndarray:
         """The current unit quaternion (w, x, y, z): shape (4,)."""
