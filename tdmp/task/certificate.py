@@ -547,7 +547,8 @@ def _taylor_network(model, lin: _Linearised, middle, half, low, high, act_lo, ac
     enter (|g_ik - gbar_k(c)| <= its value at the center plus p_ik h_k over the box).
     Unlike the exact range of the average, whose activations vary independently, the
     derivatives at the center keep the cancellation of large kernel values (an
-    ill-conditioned network), and the remainder shrinks with the cube of the box."""
+    ill-conditioned network), and the remainder shrinks with the cube of the box. The
+    remainder bound includes the rounding of the three sums."""
     psi = _normalised(model, middle)                                    # (B, N)
     centers, precisions = model.centers_, model.precisions_
     k, count = middle.shape[1], len(middle)
@@ -590,8 +591,19 @@ def _taylor_network(model, lin: _Linearised, middle, half, low, high, act_lo, ac
 
     third = (_cumulant_bound(moment, ["x", "r1", "r2", "r3"])
              + 3.0 * _cumulant_bound(moment, ["x", "s", "r"]))
+    # Rounding: the value, gradient and Hessian are sums over the kernels of terms up to
+    # |z_i| times their factors, and the Hessian a difference of two such sums, so their
+    # floating-point error is at most a few N eps of the sums of absolute terms. An
+    # ill-conditioned network's |z_i| are 1e2-1e4 times the movement: not negligible
+    # against the rounding margin on a wide box, so it is added (weighted by the box).
+    size = np.abs(lin.kernels[None]) * psi[:, None, :]                   # (B, O, N)
+    spread = (np.abs(centred_g) @ half[..., None])[..., 0]              # (B, N)
+    quad = np.einsum("bnkl,bkl->bn", np.abs(pairs) + np.abs(centred_p)[..., None]
+                     * np.eye(k), half[:, :, None] * half[:, None, :])
+    rounding = 4.0 * len(psi[0]) * np.finfo(float).eps * (
+        size @ (1.0 + spread + 0.5 * quad)[..., None])[..., 0]
     # a box so wide that every activation's lowest value underflows has no finite bound
-    return values, gradient, hessian, np.nan_to_num(third / 6.0, nan=np.inf)
+    return values, gradient, hessian, np.nan_to_num(third / 6.0 + rounding, nan=np.inf)
 
 
 def _distances_at(obstacles, points):
