@@ -68,3 +68,35 @@ HAVE_ROBOTS = _have_robots()
 needs_robots = __import__("pytest").mark.skipif(
     not HAVE_ROBOTS, reason="needs the robots extra: pip install \"tdmp[robots]\" "
                             "(pin, example-robot-data)")
+
+
+def continuous_clearance(model, problem, queries, per_interval=8):
+    """The movements between samples by scipy's ODE solver from each sample's state, with
+    the forcing held per sub-interval as tdmp integrates it (independent of the rollout
+    map's matrix exponential), and their smallest clearance."""
+    from scipy.integrate import solve_ivp
+
+    dmp, times, task = problem.dmp, problem.times, problem.task
+    generated = model.generate(queries, problem)
+    tau, K, D = dmp._tau_for(times), dmp.stiffness, dmp.resolved_damping
+    rel = times - times[0]
+    worst = np.inf
+    y_all, v_all = dmp.rollout(generated.weights, generated.starts, generated.goals, times,
+                               derivatives=True)[:2]
+    for i, q in enumerate(queries):
+        w, g = generated.weights[i], generated.goals[i]
+        obstacles = task.obstacles_for(q)
+        for j in range(len(times) - 1):
+            middle = 0.5 * (rel[j] + rel[j + 1])
+            f = dmp.forcing_basis(np.exp(-dmp.alpha * middle / tau)) @ w.T     # (d,)
+
+            def rhs(_, state, g=g, f=f):
+                y, z = state[:len(g)], state[len(g):]
+                return np.concatenate([z / tau, (K * (g - y) - D * z + f) / tau])
+
+            state = np.concatenate([y_all[i, j], tau * v_all[i, j]])
+            inner = np.linspace(times[j], times[j + 1], per_interval + 1)
+            path = solve_ivp(rhs, (times[j], times[j + 1]), state, t_eval=inner,
+                             rtol=1e-10, atol=1e-12).y[:len(g)].T
+            worst = min(worst, min(float(np.min(o.signed_distance(path))) for o in obstacles))
+    return worst

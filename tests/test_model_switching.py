@@ -535,3 +535,34 @@ def test_a_query_rule_that_comes_within_the_clearance_falls_back_to_the_checked_
     generated = model.generate(grid)
     assert np.array_equal(generated.model_index, model._select(grid)[1])
     assert brute_clearance(generated.task_trajectories).min() >= problem.task.clearance - 1e-9
+
+
+def test_certify_bounds_each_local_model_over_its_cell(tmp_path):
+    """A generated two-sided problem (declared goal and obstacles): with certify=True each
+    local model's certificate holds over its own cell, the bound checked by an independent
+    integration between samples at random queries of the cell; the grid's queries all get
+    a model certified on a cell that holds them; the model file keeps the certificates."""
+    from helpers import continuous_clearance
+
+    from tdmp.problem.families import random_problem
+
+    problem = random_problem(0, sides="two", query_dim=1).problem
+    model = ModelSwitching(certify=True).fit(problem)
+    assert len(model.models_) == 2
+    rng = np.random.default_rng(0)
+    for local, cell in zip(model.models_, model.cells_):
+        found = local.certificate_
+        assert found.certified, found.reason
+        assert np.array_equal(local.problem_.task.query_bounds, cell)
+        assert local.certified_clearance_ >= problem.task.clearance
+        queries = rng.uniform(cell[:, 0], cell[:, 1], size=(3, 1))
+        assert continuous_clearance(local, local.problem_, queries) >= found.bound
+    assert model.certified_share_ == 1.0
+    assert "2 of 2 local model(s) certified over their cells" in model.summary()
+    model.save(tmp_path / "switching.json")
+    loaded = load_model(tmp_path / "switching.json")
+    assert loaded.certified_share_ == 1.0
+    assert [m.certified_clearance_ for m in loaded.models_] == [
+        m.certified_clearance_ for m in model.models_]
+    plain = ModelSwitching().fit(problem)
+    assert plain.certified_share_ is None and "certified over" not in plain.summary()

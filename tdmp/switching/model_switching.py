@@ -201,6 +201,15 @@ class ModelSwitching(Generalizer):
         the rule predictions use: the query rule where it keeps the clearance on the whole
         grid, otherwise the checked one (``selection_``); it reports where the two rules
         choose differently (``selection_agreement_``).
+    certify : bool
+        After the fit, certify each local model's clearance over its own cell, every query
+        of the cell and every instant (:mod:`tdmp.task.certificate`; each model's
+        ``certificate_``), and measure on the verification grid how many queries get a model
+        certified on a cell that holds them (``certified_share_``). Off by default (it costs
+        up to ``certify_boxes`` boxes per model). Which model a query gets is the
+        selection's, checked on the grid only: this certifies the models, not the switching.
+    certify_boxes : int
+        The budget of each local model's certificate, in boxes.
     progress : bool
         Write lines on stderr as the fit goes: the refinement (n of M demonstrations), each
         EM round with its number of models and task fits, the final models and the
@@ -249,6 +258,10 @@ class ModelSwitching(Generalizer):
         model the checked one chooses.
     query_selection_min_clearance_ : float
         The smallest clearance over the verification grid with the ``"query"`` selection.
+    certified_share_ : float or None
+        With ``certify``: the share of the verification grid's queries whose chosen local
+        model is certified (``models_[g].certificate_``) on a cell that holds the query.
+        ``None`` without.
     fit_seconds_ : dict
         Wall time of refinement, EM, task models and verification.
     """
@@ -264,6 +277,7 @@ class ModelSwitching(Generalizer):
                  verify_resolution: int | None = None, require_verified: bool = True,
                  random_state: int = 0, task_options: dict | None = None,
                  steps: tuple = SWITCHING_STEPS, selection: str = "query",
+                 certify: bool = False, certify_boxes: int = 10_000,
                  progress: bool = False):
         self.beta = check_fraction(beta, "ModelSwitching beta", below_one=True)
         self.steps = check_steps(steps, SWITCHING_STEPS, "ModelSwitching steps")
@@ -327,6 +341,9 @@ class ModelSwitching(Generalizer):
             raise TdmpError(f"ModelSwitching selection: expected one of "
                             f"{', '.join(SELECTIONS)}, got {selection!r}")
         self.selection = selection
+        self.certify = check_flag(certify, "ModelSwitching certify")
+        self.certify_boxes = check_positive(certify_boxes, "ModelSwitching certify_boxes",
+                                            integer=True)
         self.progress = check_flag(progress, "ModelSwitching progress")
 
 
@@ -430,6 +447,7 @@ class ModelSwitching(Generalizer):
         tic = time.perf_counter()
         self._round_stats = _fit_stats()
         self._fit_task_models(queries)
+        self._certify_cells()
         self.task_model_fits_ = self._round_stats
         del self._fits, self._em_stats, self._round_stats, self._report
         seconds["task_models"] = time.perf_counter() - tic
@@ -1029,6 +1047,35 @@ class ModelSwitching(Generalizer):
             targets[rows] = values
         return targets
 
+    def _certify_cells(self) -> None:
+        """With ``certify``: each local model's clearance certificate over its own cell
+        (:func:`tdmp.task.certificate.certify_clearance` on the cell's problem, kept as the
+        model's ``certificate_``), and ``certified_share_``, the share of the verification
+        grid whose chosen model is certified on a cell that holds the query. What is
+        certified is each model over its cell; which model a query gets is checked on the
+        grid only (the selection's regions are not boxes)."""
+        if not self.certify:
+            self.certified_share_ = None
+            return
+        from ..task.certificate import certify_clearance
+
+        started = time.perf_counter()
+        for g, model in enumerate(self.models_):
+            found = certify_clearance(model, max_boxes=self.certify_boxes, seconds=None)
+            model.certificate_ = found
+            model.certified_clearance_ = found.bound if found.certified else None
+            self._report.line(f"local model {g} over its cell: {found.describe()}")
+        grid = self.verification_grid_
+        choice = self.model_index(grid)
+        cells = np.stack(self.cells_)[choice]                              # (G, k, 2)
+        inside = np.all((grid >= cells[:, :, 0]) & (grid <= cells[:, :, 1]), axis=1)
+        certified = np.array([m.certified_clearance_ is not None for m in self.models_])
+        self.certified_share_ = float(np.mean(inside & certified[choice]))
+        self._report.line(f"cell certificates: {int(certified.sum())} of {len(certified)}; "
+                          f"{100 * self.certified_share_:.1f} % of the grid's queries get a "
+                          f"model certified on a cell that holds them, "
+                          f"{time.perf_counter() - started:.1f} s")
+
     def _rule(self) -> str:
         """The selection rule predictions use: ``"checked"`` where asked for (also after the
         fit, by ``set_params``), else the one the fit's grid check holds for."""
@@ -1081,7 +1128,17 @@ class ModelSwitching(Generalizer):
                 f"{self._escalation_note()}"
                 f"verified minimum clearance {self.verified_min_clearance_:.4g} over "
                 f"{len(self.verification_grid_)} grid queries"
-                f"{self._selection_note()}")
+                f"{self._selection_note()}{self._certificate_note()}")
+
+    def _certificate_note(self) -> str:
+        share = getattr(self, "certified_share_", None)
+        if share is None:
+            return ""
+        bounds = [m.certified_clearance_ for m in self.models_]
+        held = [f"{b:.4g}" for b in bounds if b is not None]
+        return (f"; {len(held)} of {len(bounds)} local model(s) certified over their cells"
+                f"{' (' + ', '.join(held) + ')' if held else ''}, {100 * share:.1f} % of the "
+                f"grid's queries get one on a cell that holds them")
 
     def _selection_note(self) -> str:
         if self.selection == self.selection_:
@@ -1118,6 +1175,7 @@ class ModelSwitching(Generalizer):
                 "selection_in_effect": self.selection_,
                 "selection_agreement": self.selection_agreement_,
                 "query_selection_min_clearance": self.query_selection_min_clearance_,
+                "certified_share": getattr(self, "certified_share_", None),
                 "fit_seconds": self.fit_seconds_}
 
     def _restore(self, arrays, info) -> None:
@@ -1176,6 +1234,8 @@ class ModelSwitching(Generalizer):
         if self.selection_ not in SELECTIONS:
             raise TdmpError(f"selection_in_effect: expected one of {', '.join(SELECTIONS)}, "
                             f"got {self.selection_!r}")
+        share = info.get("certified_share")
+        self.certified_share_ = None if share is None else float(share)
         self.selection_agreement_ = float(info.get("selection_agreement", np.nan))
         self.query_selection_min_clearance_ = float(
             info.get("query_selection_min_clearance", np.nan))
