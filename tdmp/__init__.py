@@ -38,11 +38,12 @@ _MODULE_EXPORTS = {
     "refine.pi2": ["PI2"],
     "refine.demonstrations": ["RefinedDemonstrations", "make_refiner", "refine_demonstrations"],
     "task.regression": ["TaskOrientedRegression"],
+    "task.certificate": ["ClearanceCertificate", "certify_clearance"],
     "switching.em": ["EMResult"],
     "switching.model_switching": ["ModelSwitching"],
     "models": ["load_model", "make_estimator"],
     "util.io": ["read_queries"],
-    "util.validation": ["ExtrapolationWarning", "TdmpError"],
+    "util.validation": ["ClearanceWarning", "ExtrapolationWarning", "TdmpError"],
 }
 #: Public name -> the module that defines it.
 _EXPORTS = {name: module for module, names in _MODULE_EXPORTS.items() for name in names}

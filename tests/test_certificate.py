@@ -63,8 +63,9 @@ def test_a_collision_between_time_samples_that_the_samples_miss_is_refused():
     cuts nearer. The certificate refuses, and says where; the independent integration
     there confirms it."""
     problem = random_problem(1, query_dim=2, n_times=60).problem
-    model = tdmp.TaskOrientedRegression().fit(problem)
-    assert model.verified_
+    with pytest.warns(tdmp.ClearanceWarning, match="between sample times"):
+        model = tdmp.TaskOrientedRegression().fit(problem)
+    assert model.verified_ and model.certificate_.where is not None
     found = certify_clearance(model, seconds=60)
     assert not found.certified and found.where is not None
     assert "between them" in found.reason
@@ -219,6 +220,14 @@ def test_an_affine_obstacle_moves_as_declared_and_its_distance_gradient_is_exact
                             radius=tdmp.AffineMap([[1.0]], [1.0]))
     with pytest.raises(tdmp.TdmpError, match="expected a tdmp.AffineMap"):
         tdmp.AffineObstacle(tdmp.Circle(center=(0, 0), radius=1.0), center=lambda q: q)
+    # a radius that would pass zero somewhere in the query box: refused by the Task, where
+    # the box is known (the smallest value of an affine map is at a corner)
+    shrinking = tdmp.AffineObstacle(tdmp.Circle(center=(0, 5), radius=1.0),
+                                    radius=tdmp.AffineMap([[-1.0, 0.5]], [1.5]))
+    assert np.isclose(shrinking.smallest_radius([(0, 2), (0, 1)]), -0.5)
+    with pytest.raises(tdmp.TdmpError, match=r"obstacles\[0\].*radius comes down to -0.5"):
+        tdmp.Task(start=np.zeros(2), goal=np.ones(2), query_bounds=[(0, 2), (0, 1)],
+                  obstacles=[shrinking])
     with pytest.raises(tdmp.TdmpError, match=r"obstacles\[0\].*1 query value"):
         tdmp.Task(start=np.zeros(2), goal=np.ones(2), query_bounds=[(0, 1), (0, 1)],
                   obstacles=[tdmp.AffineObstacle(tdmp.Circle(center=(0, 0), radius=1.0),

@@ -331,3 +331,25 @@ def test_a_pose_models_executor_reproduces_generate():
     np.testing.assert_array_equal(run.weights, other.weights[0, :3])
     np.testing.assert_array_equal(run.orientation.weights, other.weights[0, 3:])
     np.testing.assert_allclose(run.orientation.goal, other.goals[0, 3:], atol=1e-15)
+
+
+def test_a_models_executor_checks_its_queries_as_generate_does():
+    """A query of the wrong size is one clear line (from the executor and from generate);
+    outside the bounds it is executed with an ExtrapolationWarning, or refused with
+    strict=True, at the start and at a later query."""
+    problem = _problem()
+    model = tdmp.make_estimator("kr").fit(problem)
+    bounds = np.asarray(problem.task.query_bounds)
+    inside, outside = bounds.mean(axis=1), bounds[:, 1] + 1.0
+    short = np.ones(bounds.shape[0] + 1)
+    for call in (lambda: model.executor(short), lambda: model.generate(short),
+                 lambda: model.executor(inside).step(query=short)):
+        with pytest.raises(tdmp.TdmpError, match=r"queries: expected \d value\(s\) per query"):
+            call()
+    with pytest.warns(tdmp.ExtrapolationWarning):
+        model.executor(outside)
+    with pytest.raises(tdmp.TdmpError, match="refused with strict=True"):
+        model.executor(outside, strict=True)
+    run = model.executor(inside, strict=True)
+    with pytest.raises(tdmp.TdmpError, match="refused with strict=True"):
+        run.step(query=outside)

@@ -227,8 +227,9 @@ class AffineObstacle:
                 raise TdmpError(f"AffineObstacle {name}: the map gives "
                                 f"{value.matrix.shape[0]} value(s), expected {rows}")
         if radius is not None and not isinstance(shape, (Circle, Sphere)):
+            name = type(shape).__name__
             raise TdmpError(f"AffineObstacle radius: only a circle's or a sphere's radius can "
-                            f"move, not a {type(shape).__name__}'s")
+                            f"move, not {'an' if name[0] in 'AEIOU' else 'a'} {name}'s")
         if center is None and radius is None:
             raise TdmpError("AffineObstacle: give a center or a radius map (a fixed obstacle "
                             "goes into the list as it is)")
@@ -259,6 +260,16 @@ class AffineObstacle:
         if self.radius is not None:
             out -= self.radius.matrix[0]
         return out
+
+    def smallest_radius(self, bounds) -> float | None:
+        """The radius map's smallest value over the query box ``bounds`` (k, 2) (an affine
+        map's is at a corner), or None without one."""
+        if self.radius is None:
+            return None
+        bounds = np.asarray(bounds, dtype=float)
+        row = self.radius.matrix[0]
+        return float(self.radius.offset[0]
+                     + np.sum(np.minimum(row * bounds[:, 0], row * bounds[:, 1])))
 
     @property
     def lipschitz(self) -> float:
@@ -376,10 +387,17 @@ class Task:
         if isinstance(self.obstacles, (list, tuple)) and any(
                 isinstance(it, AffineObstacle) for it in self.obstacles):
             for i, item in enumerate(self.obstacles):
-                if isinstance(item, AffineObstacle) and item.query_dim != self.query_dim:
+                if not isinstance(item, AffineObstacle):
+                    continue
+                if item.query_dim != self.query_dim:
                     raise TdmpError(f"Task obstacles[{i}]: the AffineObstacle's maps take "
                                     f"{item.query_dim} query value(s), the query has "
                                     f"{self.query_dim}")
+                smallest = item.smallest_radius(self.query_bounds)
+                if smallest is not None and smallest <= 0:
+                    raise TdmpError(f"Task obstacles[{i}]: the AffineObstacle's radius comes "
+                                    f"down to {smallest:.4g} within the query bounds; it "
+                                    f"must stay > 0")
             self.obstacles = _AffineObstacles(self.obstacles)
         if not callable(self.obstacles):
             self.obstacles = self._check_obstacles(self.obstacles)
@@ -559,8 +577,11 @@ class Task:
                 return self._check_obstacles(found, "Task obstacles")
             except TdmpError as exc:
                 detail = str(exc).replace("Task obstacles", "obstacles", 1)
-                raise TdmpError(f"Task obstacles at query {format_point(q)}: the function's "
-                                f"result is not valid ({detail})") from None
+                what = ("the obstacles there are" if isinstance(self.obstacles,
+                                                                _AffineObstacles)
+                        else "the function's result is")
+                raise TdmpError(f"Task obstacles at query {format_point(q)}: {what} not "
+                                f"valid ({detail})") from None
         return self.obstacles
 
     def to_task_space(self, trajectories) -> np.ndarray:

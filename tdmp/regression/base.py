@@ -231,6 +231,9 @@ class Generalizer(Parameterised, ABC):
         self._check_fitted()
         queries = as_float_array(queries, "queries", ndim=(1, 2))
         if queries.ndim == 1:
+            if queries.size % self.query_dim_:
+                raise TdmpError(f"queries: expected {self.query_dim_} value(s) per query, "
+                                f"got {queries.size}")
             queries = queries.reshape(-1, self.query_dim_)
         if queries.shape[1] != self.query_dim_:
             raise TdmpError(f"queries: expected {self.query_dim_} value(s) per query, got "
@@ -326,7 +329,8 @@ class Generalizer(Parameterised, ABC):
         generated.goals = np.concatenate([generated.goals, goals], axis=1)
         generated.trajectories = np.concatenate([generated.trajectories, quaternions], axis=2)
 
-    def executor(self, query, problem: Problem | None = None, *, goal_filter="default"):
+    def executor(self, query, problem: Problem | None = None, *, goal_filter="default",
+                 strict: bool = False):
         """The movement for one ``query``, to execute online one control period at a time.
 
         Stepping it with nothing changed reproduces :meth:`generate`'s movement for the
@@ -340,6 +344,10 @@ class Generalizer(Parameterised, ABC):
             As in :meth:`generate`.
         goal_filter : float, None or "default"
             alpha_g of the goal filter (:class:`tdmp.Executor`).
+        strict : bool
+            As in :meth:`generate`: refuse a query outside ``query_bounds`` (here and at
+            every later query); otherwise it is executed with an
+            :class:`tdmp.ExtrapolationWarning`.
 
         Returns
         -------
@@ -347,7 +355,7 @@ class Generalizer(Parameterised, ABC):
         """
         from .online import ModelExecutor
 
-        return ModelExecutor(self, query, problem, goal_filter=goal_filter)
+        return ModelExecutor(self, query, problem, goal_filter=goal_filter, strict=strict)
 
     def _local_targets(self, model_index: int, queries: np.ndarray) -> np.ndarray:
         """Regression targets of local model ``model_index`` at validated ``queries`` (a

@@ -16,10 +16,12 @@ singular query). A new movement (a new executor) chooses again.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from ..online import Executor, OrientationExecutor, State
-from ..util.validation import TdmpError
+from ..util.validation import ExtrapolationWarning, TdmpError, check_flag, outside_bounds
 
 __all__ = ["ModelExecutor"]
 
@@ -37,6 +39,13 @@ class ModelExecutor(Executor):
         Supplies starts and goals (default: the problem the model was fitted on).
     goal_filter : float, None or "default"
         As :class:`tdmp.Executor`.
+    strict : bool
+        Refuse queries outside ``query_bounds`` (TdmpError), at the start and at every
+        later query; otherwise they are executed with an :class:`tdmp.ExtrapolationWarning`,
+        as :meth:`tdmp.Generalizer.generate` does.
+
+    Explicit arguments of :meth:`step` win over a new query's: ``step(query=q, goal=g)``
+    moves towards ``g``, ``step(query=q, weights=w)`` uses ``w``.
 
     Attributes
     ----------
@@ -48,10 +57,12 @@ class ModelExecutor(Executor):
         A pose task's orientation movement (None otherwise).
     """
 
-    def __init__(self, model, query, problem=None, *, goal_filter="default"):
-        queries = self._one(model, query)
+    def __init__(self, model, query, problem=None, *, goal_filter="default",
+                 strict: bool = False):
         self.model = model
+        self.strict = check_flag(strict, "executor strict")
         self.pose_problem = model._problem_for(problem)
+        queries = self._one(query)
         self.problem = self.pose_problem.position_problem
         targets, index = model._answer(queries, self.problem)
         self.model_index = int(index[0])
@@ -77,18 +88,24 @@ class ModelExecutor(Executor):
                                                  starts, goals, self.model.times_)
         return weights, starts, goals
 
-    @staticmethod
-    def _one(model, query) -> np.ndarray:
-        queries = model._queries(query)
+    def _one(self, query) -> np.ndarray:
+        """One validated query (1, k), refused or warned about outside the query bounds."""
+        queries = self.model._queries(query)
         if len(queries) != 1:
             raise TdmpError(f"executor: expected one query, got {len(queries)}")
+        _, outside = outside_bounds(queries, self.pose_problem.task.query_bounds)
+        if outside and self.strict:
+            raise TdmpError(f"executor: {outside}; refused with strict=True")
+        if outside:
+            warnings.warn(f"{outside}; executing it anyway (extrapolation)",
+                          ExtrapolationWarning, stacklevel=3)
         return queries
 
     def set_query(self, query) -> None:
         """A new query from now on: its weights (the chosen local model's prediction, after
         :meth:`tdmp.DMP.arrive` for the query's own start and goal) and its goal, through
         the goal filter."""
-        queries = self._one(self.model, query)
+        queries = self._one(query)
         targets = self.model._local_targets(self.model_index, queries)
         weights, _, goals = self.model.movement_parameters(self.problem, queries, targets)
         self.query = queries[0].copy()

@@ -250,9 +250,14 @@ class ModelSwitching(Generalizer):
     query_scale_ : ndarray, shape (k,)
         The query metric of the ``"query"`` selection (per normalised query dimension).
     selection_ : {"query", "checked"}
-        The rule predictions use: ``selection``, except that a ``"query"`` selection whose
-        choices come within the clearance somewhere on the verification grid falls back to
-        ``"checked"`` (the summary says so). ``verified_min_clearance_`` is that rule's.
+        The rule the fit's grid check holds for, which predictions use: ``selection``,
+        except that a ``"query"`` selection whose choices come within the clearance
+        somewhere on the verification grid falls back to ``"checked"`` (the summary says so).
+        ``verified_min_clearance_`` is that rule's. ``set_params(selection="checked")`` after
+        the fit makes predictions use the checked rule whatever ``selection_`` says; its
+        grid clearance is ``checked_selection_min_clearance_``.
+    checked_selection_min_clearance_ : float
+        The smallest clearance over the verification grid with the ``"checked"`` selection.
     selection_agreement_ : float
         Share of the verification grid's queries where the ``"query"`` selection chooses the
         model the checked one chooses.
@@ -940,6 +945,7 @@ class ModelSwitching(Generalizer):
         self.selection_agreement_ = float(np.mean(by_query == choice))
         by_query_clearance = every[by_query, np.arange(len(grid))]
         self.query_selection_min_clearance_ = float(by_query_clearance.min())
+        self.checked_selection_min_clearance_ = float(clearance.min())
         # The rule predictions use is the one the grid check holds for: the query rule
         # where it keeps the clearance on the whole grid, otherwise the checked one (which
         # the prediction then pays for with a rollout of every model).
@@ -1175,6 +1181,8 @@ class ModelSwitching(Generalizer):
                 "selection_in_effect": self.selection_,
                 "selection_agreement": self.selection_agreement_,
                 "query_selection_min_clearance": self.query_selection_min_clearance_,
+                "checked_selection_min_clearance": getattr(
+                    self, "checked_selection_min_clearance_", self.verified_min_clearance_),
                 "certified_share": getattr(self, "certified_share_", None),
                 "fit_seconds": self.fit_seconds_}
 
@@ -1234,6 +1242,8 @@ class ModelSwitching(Generalizer):
         if self.selection_ not in SELECTIONS:
             raise TdmpError(f"selection_in_effect: expected one of {', '.join(SELECTIONS)}, "
                             f"got {self.selection_!r}")
+        self.checked_selection_min_clearance_ = float(info.get(
+            "checked_selection_min_clearance", self.verified_min_clearance_))
         share = info.get("certified_share")
         self.certified_share_ = None if share is None else float(share)
         self.selection_agreement_ = float(info.get("selection_agreement", np.nan))

@@ -64,6 +64,7 @@ import numpy as np
 
 from ..geometry.shapes import EPS, Box, Circle, Sphere
 from ..problem.definition import AffineMap, Lipschitz, _AffineObstacles, _Constant
+from ..util.validation import TdmpError
 
 __all__ = ["ClearanceCertificate", "certificate_unsupported", "certify_clearance"]
 
@@ -88,12 +89,15 @@ class ClearanceCertificate:
         Every query of the box and every instant keep at least ``required``.
     bound : float
         The certified lower bound on the clearance over the whole query box and continuous
-        time (the smallest bound of the final boxes); ``-inf`` when not certified.
+        time (the smallest bound of the final boxes); ``-inf`` when not certified (the
+        ``reason`` may quote the worst bound reached: it is not a bound on the whole box).
     required : float
         The task's clearance.
     sampled_min : float
-        The smallest clearance at the sample times over the centers of every box evaluated
-        (an upper bound on the true minimum: the bound's tightness is their difference).
+        The smallest clearance at the sample times of the movements of the box centers
+        evaluated (not of the fit's grid: the centers are where the branch and bound looked;
+        an upper bound on the true minimum, so the bound's tightness is at most their
+        difference).
     boxes : int
         Boxes evaluated.
     seconds : float
@@ -131,6 +135,11 @@ class ClearanceCertificate:
                 "seconds": self.seconds, "reason": self.reason,
                 "counterexample": (None if self.counterexample is None
                                    else self.counterexample.tolist())}
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}es" if noun.endswith("x") else \
+        f"{n} {noun}s"
 
 
 def _refused(required: float, reason: str) -> ClearanceCertificate:
@@ -681,6 +690,24 @@ def _evaluator_or_refusal(model, problem):
     return _refused(required, sparse) if sparse else evaluator
 
 
+def _budget_reason(heap, pending: int, boxes: int, budget: str, required: float,
+                   sampled_min: float) -> str:
+    """Why the branch and bound stopped without a certificate when its budget ran out."""
+    if not boxes:
+        return f"no box evaluated within the {budget} budget"
+    worst, _, _, _, _, between = min(heap) if heap else (-np.inf,) + (0.0,) * 5
+    # where the interpolation term alone keeps the worst box below the clearance, smaller
+    # boxes cannot help: it does not shrink with them
+    floor = (f"; the bound between samples takes {between:.3g} off it, more than the model "
+             f"keeps beyond the clearance: more sample times would tighten it"
+             if np.isfinite(worst) and worst + between >= required
+             and sampled_min - between < required else "")
+    return (f"the bound stayed below the clearance {required:g} on "
+            f"{_count(len(heap) + pending, 'box')} after {_count(boxes, 'box')} ({budget} "
+            f"budget; worst bound {worst:.3g}, smallest clearance at a box center's samples "
+            f"{sampled_min:.4g}{floor})")
+
+
 def certify_clearance(model, problem=None, *, max_boxes: int = 200_000,
                       seconds: float | None = 60.0,
                       min_width: float = 1e-6) -> ClearanceCertificate:
@@ -706,6 +733,9 @@ def certify_clearance(model, problem=None, *, max_boxes: int = 200_000,
     ClearanceCertificate
     """
     started = time.perf_counter()
+    if problem is None and not hasattr(model, "problem_"):
+        raise TdmpError(f"certify_clearance: the {type(model).__name__} has no problem (a "
+                        f"loaded model file holds none); pass the problem it was fitted on")
     problem = model.problem_ if problem is None else problem.position_problem
     task = problem.task
     required = task.clearance
@@ -722,20 +752,12 @@ def certify_clearance(model, problem=None, *, max_boxes: int = 200_000,
     while pending:
         if boxes >= max_boxes or (seconds is not None
                                   and time.perf_counter() - started > seconds):
-            worst, _, _, _, _, between = min(heap) if heap else (-np.inf,) + (0.0,) * 5
-            # where the interpolation term alone keeps the worst box below the clearance,
-            # smaller boxes cannot help: it does not shrink with them
-            floor = (f"; the bound between samples takes {between:.3g} off it, more than "
-                     f"the model keeps beyond the clearance: more sample times would tighten "
-                     f"it" if np.isfinite(worst) and worst + between >= required
-                     and sampled_min - between < required else "")
+            reason = _budget_reason(heap, len(pending), boxes,
+                                    "time" if boxes < max_boxes else "box", required,
+                                    sampled_min)
             return ClearanceCertificate(
                 False, -np.inf, required, sampled_min, boxes, time.perf_counter() - started,
-                reason=f"the bound stayed below the clearance {required:g} on "
-                       f"{len(heap) + len(pending)} boxes after {boxes} boxes "
-                       f"({'time' if boxes < max_boxes else 'box'} budget; worst bound "
-                       f"{worst:.3g}, smallest sampled clearance {sampled_min:.4g}{floor})",
-                exhausted=True)
+                reason=reason, exhausted=True)
         batch, pending = pending[:batch_size], pending[batch_size:]
         low = np.stack([b[0] for b in batch])
         high = np.stack([b[1] for b in batch])

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import functools
 import time
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +41,7 @@ from ..robots.serial_arm import InverseKinematicsGoal
 from ..util.grid import query_grid
 from ..util.progress import Progress
 from ..util.validation import (
+    ClearanceWarning,
     TdmpError,
     as_float_array,
     check_flag,
@@ -247,10 +249,11 @@ class TaskOrientedRegression(RBFNetwork):
         Room for the certificate, as a fraction of the mean path length: the fit keeps this
         much more clearance on its grid and in its constraints. Used from the start for a
         query of 3-D or more (fitted on a coarse grid, which only the certificate makes
-        safe), and otherwise only when the certificate runs out of budget without finding a
-        query that comes too near (the model keeps the clearance, but by too little for the
-        bound to show it); then the fit runs once more with the margin, and the first fit
-        stands if that one does not certify either. 0: never.
+        safe), and otherwise only when the certificate fails with every sample clear: its
+        budget ran out (the model keeps the clearance, but by too little for the bound to
+        show it), or between two sample times the movement may come too near. Then the fit
+        runs once more with the margin, and the first fit stands if that one does not
+        certify either. 0: never.
 
     Attributes
     ----------
@@ -422,7 +425,7 @@ class TaskOrientedRegression(RBFNetwork):
             # quarter of the budget: a model that needs more is one too tight to show
             quarter = max(1, self.certify_boxes // 4) if self.certify_margin > 0 else None
             grid = self._fit_and_certify(functools.partial(run, boxes=quarter), grid, report)
-            if self.certificate_.exhausted and self.certify_margin > 0:
+            if self.certify_margin > 0 and _room_would_help(self.certificate_):
                 grid = self._fit_with_margin(frame, run, grid, report)
         if not self.certificate_.certified and resolution < dense:
             # The grid was coarse because the certificate was to check between its queries;
@@ -433,6 +436,12 @@ class TaskOrientedRegression(RBFNetwork):
             self._solve_grid_goals(grid, report)
             self._solve(frame, queries, targets, collocation, grid, n, report, started)
         self.fit_seconds_ = time.perf_counter() - started
+        where = self.certificate_.where
+        if where is not None and not self.certificate_.certified:
+            warnings.warn(f"task-oriented regression: every grid query keeps the clearance at "
+                          f"its samples, but near query {format_point(where)} only less is "
+                          f"certain between sample times ({self.certificate_.reason}); "
+                          f"sample the movement more densely", ClearanceWarning, stacklevel=3)
 
     def _fit_and_certify(self, run, grid, report: Progress) -> np.ndarray:
         """The fit on ``grid`` and its certificate; where the certificate finds a query the
@@ -462,9 +471,11 @@ class TaskOrientedRegression(RBFNetwork):
         kept = ({key: value for key, value in vars(self).items()
                  if key.endswith("_") and not key.startswith("_")} if first else None)
         margin = self.certify_margin * frame.length
-        report.line(("no certificate within its budget: fitting again" if first else
-                     "fitting") + f" with {margin:.3g} more clearance on the grid, room for "
-                                  f"the certificate")
+        why = ("no certificate within its budget" if self.certificate_.exhausted else
+               "between sample times less than the clearance is certain") if first else ""
+        report.line((f"{why}: fitting again" if first else "fitting")
+                    + f" with {margin:.3g} more clearance on the grid, room for the "
+                      f"certificate")
         plain = (frame.clearance, frame.grid_clearance)
         frame.clearance, frame.grid_clearance = plain[0] + margin, plain[1] + margin
         try:
@@ -802,6 +813,15 @@ class TaskOrientedRegression(RBFNetwork):
                 "cost_scales": self.cost_scales_,
                 "certificate": None if found is None else found.to_json(),
                 "grid_margin": getattr(self, "grid_margin_", 0.0)}
+
+
+def _room_would_help(found) -> bool:
+    """Whether a fit with more clearance may give a certificate where this one has none: the
+    budget ran out, or a narrow box stayed below the clearance between sample times (both
+    with every sample clear); not where a sample came too near (that query is fitted
+    again instead) or the problem cannot be certified at all."""
+    return (not found.certified and found.counterexample is None
+            and (found.exhausted or found.where is not None))
 
 
 def _certificate_from(saved: dict):

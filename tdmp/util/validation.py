@@ -11,7 +11,13 @@ import numpy as np
 __all__ = ["MAX_MAGNITUDE", "ExtrapolationWarning", "TdmpError", "as_float_array", "as_path",
            "as_times", "call_user_function", "check_flag", "check_magnitude", "check_memory",
            "check_positive", "check_seed", "check_steps", "exception_line", "format_point",
-           "outside_bounds"]
+           "outside_bounds", "ClearanceWarning"]
+
+
+class ClearanceWarning(UserWarning):
+    """A fitted model whose movements keep the clearance at every sample of its grid check,
+    but perhaps not between sample times: the clearance certificate found a query where only
+    less is certain there (``certificate_.where``). Sample the movement more densely."""
 
 
 class ExtrapolationWarning(UserWarning):
