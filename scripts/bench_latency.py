@@ -55,6 +55,12 @@ def held_out_queries(problem, count: int, seed: int) -> np.ndarray:
     return rng.uniform(low + margin, high - margin, size=(count, len(low)))
 
 
+def checked_clearance(model) -> float:
+    """The checked selection's worst grid clearance (``verified_min_clearance_`` is the rule
+    in effect's; code from before the query rule had only the checked one)."""
+    return getattr(model, "checked_selection_min_clearance_", model.verified_min_clearance_)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=300)
@@ -121,7 +127,7 @@ def main() -> None:
                          f"{100 * model.selection_agreement_:.1f} % of the "
                          f"{len(model.verification_grid_)} verification grid queries; worst "
                          f"grid clearance {model.query_selection_min_clearance_:.4g} (query) "
-                         f"and {model.verified_min_clearance_:.4g} (checked), needed "
+                         f"and {checked_clearance(model):.4g} (checked), needed "
                          f"{problem.task.clearance:g}")
     print(f"\nmedian of {args.calls} single-query calls (held-out queries), each method's "
           f"interleaved with a bare rollout; ratios to the bare rollout timed beside it")
