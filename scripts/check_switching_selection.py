@@ -24,12 +24,6 @@ from tdmp.families import problem_family
 import tdmp
 
 
-def checked_clearance(model) -> float:
-    """The checked selection's worst grid clearance (``verified_min_clearance_`` is the rule
-    in effect's; code from before the query rule had only the checked one)."""
-    return getattr(model, "checked_selection_min_clearance_", model.verified_min_clearance_)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--problems", type=int, default=6)
@@ -57,7 +51,7 @@ def main() -> None:
         print(f"| {family.name} | {len(model.models_)} | {len(grid)} | "
               f"{100 * model.selection_agreement_:.1f} % ({differ} differ) | "
               f"{model.query_selection_min_clearance_:.4g} | "
-              f"{checked_clearance(model):.4g} | {needed:.4g} |  "
+              f"{model.checked_selection_min_clearance_:.4g} | {needed:.4g} |  "
               f"({time.perf_counter() - started:.0f} s)")
     print(f"problems where the query rule's worst grid clearance is below the clearance: "
           f"{below}")

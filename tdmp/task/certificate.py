@@ -318,16 +318,21 @@ class _Evaluator:
         rows = np.linalg.norm(matrix_out, axis=1)                    # (O,)
         return np.outer(np.linalg.norm(half, axis=1) * data, rows)
 
-    def _lipschitz_radius(self, half):
-        """What the start and goal that are only :class:`tdmp.Lipschitz` add to every row's
-        deviation over the boxes (B, O); their affine parts are in the Taylor form's linear
-        term."""
+    def _deviations(self, half):
+        """How far the start's and goal's part of every row can move over the boxes (B, O):
+        (from the affine ones, from the :class:`tdmp.Lipschitz` ones). The affine part is
+        also in the Taylor form's linear term, exactly; the Lipschitz part is only a
+        radius."""
         lin = self.linear
-        radius = np.zeros((len(half), len(lin.kernels)))
+        affine = np.zeros((len(half), len(lin.kernels)))
+        lipschitz = np.zeros_like(affine)
         for kind_data, rows in ((self.start, lin.start_map), (self.goal, lin.goal_map)):
+            part = self._deviation(kind_data, rows, half)
             if kind_data[0] == "lipschitz":
-                radius += self._deviation(kind_data, rows, half)
-        return radius
+                lipschitz += part
+            else:
+                affine += part
+        return affine, lipschitz
 
     def _enclosures(self, low, high):
         """Every output row over the boxes: its value at the centers, the Taylor form's
@@ -340,7 +345,8 @@ class _Evaluator:
         # pays on wide boxes; on narrow ones the Taylor form is far tighter (and the range
         # costs as much again)
         span = np.where(self.span > 0, self.span, 1.0)
-        wide = np.flatnonzero(((high - low) / span).max(axis=1) >= RANGE_WIDTH)
+        is_wide = ((high - low) / span).max(axis=1) >= RANGE_WIDTH
+        wide = np.flatnonzero(is_wide)
         avg_lo = np.full((len(low), len(lin.kernels)), -np.inf)
         avg_hi = np.full((len(low), len(lin.kernels)), np.inf)
         if wide.size:
@@ -349,14 +355,14 @@ class _Evaluator:
         goals = (np.zeros((len(middle), lin.d)) if task.goal is None
                  else np.stack([task.goal_for(q) for q in middle]))
         shift = starts @ lin.start_map.T + goals @ lin.goal_map.T          # (B, O)
-        radius = (self._deviation(self.start, lin.start_map, half)
-                  + self._deviation(self.goal, lin.goal_map, half))
+        affine_radius, lipschitz_radius = self._deviations(half)
+        radius = affine_radius + lipschitz_radius
         values, gradient, hessian, third = _taylor_network(model, lin, middle, half, low,
                                                            high, act_lo, act_hi)
         gradient = gradient + self.shift_gradient.T[None]                  # (B, k, O)
         # beyond the linear part: what holds for any combination of rows (the third order
         # and the Lipschitz start and goal), and each row's own quadratic part
-        error = third + self._lipschitz_radius(half)                       # (B, O)
+        error = third + lipschitz_radius                                   # (B, O)
         squares = half[:, :, None] * half[:, None, :]
         quadratic = 0.5 * np.einsum("bokl,bkl->bo", np.abs(hessian), squares)
         center = values + shift
@@ -365,7 +371,7 @@ class _Evaluator:
         out_hi = np.fmin(avg_hi + shift + radius, center + spread)
         return {"center": center, "gradient": gradient, "hessian": hessian, "error": error,
                 "squares": squares, "low": out_lo, "high": out_hi, "half": half,
-                "middle": middle}
+                "middle": middle, "wide": is_wide}
 
     def _along(self, found, weights, rows, extra=None):
         """Lower bound over the boxes of w . (y(q) - y(c)) + e . (q - c) for per-box weights
@@ -456,8 +462,7 @@ class _Evaluator:
         affine = isinstance(task.obstacles, _AffineObstacles)
         lists = [task.obstacles_for(q) for q in middle]
         # bound (1) only pays on wide boxes (as the exact range of the average it rests on)
-        wide = ((high - low) / np.where(self.span > 0, self.span, 1.0)).max(axis=1) \
-            >= RANGE_WIDTH
+        wide = found["wide"]
         for index in range(max(len(found_list) for found_list in lists)):
             boxes = np.array([b for b in range(count) if index < len(lists[b])])
             obstacles = [lists[b][index] for b in boxes]
