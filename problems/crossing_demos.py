@@ -35,4 +35,7 @@ def make_demonstrations(queries=TRAIN_QUERIES) -> tdmp.Demonstrations:
     return tdmp.Demonstrations(np.atleast_2d(queries), paths, TIMES)
 
 
-problem = tdmp.Problem(dmp=tdmp.DMP(n_basis=20), task=task, demos=make_demonstrations())
+# The demonstrations cut through the obstacle on purpose (what refinement repairs): no
+# DemonstrationWarning about them on every load.
+problem = tdmp.Problem(dmp=tdmp.DMP(n_basis=20), task=task, demos=make_demonstrations(),
+                       warn=False)

@@ -53,5 +53,7 @@ if __name__ == "__main__":
     make_demonstrations().save(DEMOS)
     print(f"wrote {DEMOS}")
 else:
+    # The outlier demonstration runs through the ellipse on purpose (the scenario is about
+    # fitting past it): no DemonstrationWarning about it on every load.
     problem = tdmp.Problem(dmp=tdmp.DMP(n_basis=20), task=task,
-                           demos=tdmp.Demonstrations.load(DEMOS))
+                           demos=tdmp.Demonstrations.load(DEMOS), warn=False)

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 import tdmp
-from tdmp.problem.definition import load_problem_file
+from tdmp.problem.files import load_problem_file
 
 METHODS = {"kr": "KR", "lwr": "LWR", "task": "task-oriented", "switching": "switching"}
 #: Radii strictly between the training radii 0.3 and 0.7 (the interpolated ones).

@@ -26,7 +26,8 @@ _MODULE_EXPORTS = {
     "robots.planar_arm": ["PlanarArm"],
     "robots.serial_arm": ["InverseKinematicsGoal", "SerialArm"],
     "problem.definition": ["AffineMap", "AffineObstacle", "Demonstrations", "Lipschitz",
-                           "Problem", "Task", "load_problem", "load_problem_file"],
+                           "Problem", "Task"],
+    "problem.files": ["load_problem", "load_problem_file"],
     "problem.cost": ["Arrival", "TaskCost"],
     "problem.planner": ["circle_path", "line_path", "min_jerk_profile", "plan_arm_path",
                         "plan_demonstrations", "plan_path"],
@@ -43,7 +44,8 @@ _MODULE_EXPORTS = {
     "switching.model_switching": ["ModelSwitching"],
     "models": ["load_model", "make_estimator"],
     "util.io": ["read_queries"],
-    "util.validation": ["ClearanceWarning", "ExtrapolationWarning", "TdmpError"],
+    "util.validation": ["ClearanceWarning", "DemonstrationWarning", "ExtrapolationWarning",
+                        "TdmpError"],
 }
 #: Public name -> the module that defines it.
 _EXPORTS = {name: module for module, names in _MODULE_EXPORTS.items() for name in names}

@@ -400,7 +400,9 @@ def case_model_other_sample_times(tmp):
     times = np.linspace(0.0, 1.0, 70)
     queries = np.array([[0.5], [1.0], [1.5], [2.0]])
     s = times**3 * (10 - 15 * times + 6 * times**2)
-    paths = np.stack([np.stack([q * s, 8.0 * s], axis=1) for q in queries[:, 0]])
+    # the good demonstrations' paths (clear of the circle), on other sample times
+    paths = np.stack([np.stack([q * s + 1.5 * np.sin(np.pi * s) ** 2, 8.0 * s], axis=1)
+                      for q in queries[:, 0]])
     np.savez(tmp / "demos.npz", queries=queries, trajectories=paths, times=times)
     return _generate(tmp, model, "1.0\n")
 
@@ -867,6 +869,53 @@ ONE_CALL_CASES = {
     "via points function returns junk":
         lambda tmp: _refine(_custom(tmp, cost="via_points=lambda q: [(0.5,)]"), tmp, "qp"),
 }
+
+def _recording(tmp: Path, name: str, rows: list[str]) -> Path:
+    """A CSV recording: a header naming t, x and y, then ``rows``."""
+    (tmp / name).write_text("t,x,y\n" + "\n".join(rows) + "\n")
+    return tmp / name
+
+
+_GOOD_ROWS = [f"{0.01 * i:.2f},{0.01 * i:.4f},{0.005 * i:.4f}" for i in range(30)]
+
+
+def _import(tmp: Path, *recordings: Path, queries: str = "0\n1\n", extra=()):
+    (tmp / "queries.csv").write_text(queries)
+    return ["import", *map(str, recordings), "--queries", str(tmp / "queries.csv"), "--out",
+            str(tmp / "out.npz"), *extra]
+
+
+def case_import_time_backwards(tmp):
+    rows = list(_GOOD_ROWS)
+    rows[5], rows[6] = rows[6], rows[5]
+    return _import(tmp, _recording(tmp, "a.csv", _GOOD_ROWS), _recording(tmp, "b.csv", rows))
+
+
+def case_import_nan_sample(tmp):
+    rows = list(_GOOD_ROWS)
+    rows[3] = "0.03,nan,0.0"
+    return _import(tmp, _recording(tmp, "a.csv", _GOOD_ROWS), _recording(tmp, "b.csv", rows))
+
+
+def case_import_one_sample(tmp):
+    return _import(tmp, _recording(tmp, "a.csv", _GOOD_ROWS),
+                   _recording(tmp, "b.csv", _GOOD_ROWS[:1]))
+
+
+def case_import_no_time_column(tmp):
+    (tmp / "b.csv").write_text("x,y\n0,0\n1,1\n")
+    return _import(tmp, _recording(tmp, "a.csv", _GOOD_ROWS), tmp / "b.csv")
+
+
+def case_import_queries_count(tmp):
+    return _import(tmp, _recording(tmp, "a.csv", _GOOD_ROWS), queries="0\n1\n2\n")
+
+
+def case_import_not_a_bag(tmp):
+    bag = tmp / "take.bag"
+    bag.write_bytes(b"#ROSBAG V2.0\n")
+    return _import(tmp, bag, queries="0\n", extra=("--topic", "/hand"))
+
 
 CASES = dict(sorted(
     [(name[len("case_"):].replace("_", " "), function)

@@ -47,6 +47,34 @@ def brute_clearance(paths, circle):
     return np.min(np.linalg.norm(paths - np.array(circle.center), axis=-1), axis=-1) - circle.radius
 
 
+def segment_circle_clearance(paths, center, radius):
+    """The smallest distance of polylines (..., T, 2 or 3) to a circle or sphere, in closed
+    form: per segment, the distance of its point nearest the center (the projection,
+    clipped to the segment) minus the radius."""
+    paths = np.asarray(paths, dtype=float)
+    a, b = paths[..., :-1, :], paths[..., 1:, :]
+    c = np.asarray(center, dtype=float)
+    direction = b - a
+    length = np.maximum(np.sum(direction**2, axis=-1), 1e-300)
+    t = np.clip(np.sum((c - a) * direction, axis=-1) / length, 0.0, 1.0)
+    nearest = a + t[..., None] * direction
+    return np.min(np.linalg.norm(nearest - c, axis=-1), axis=-1) - radius
+
+
+def dense_clearance(task, queries, trajectories, per_segment=400):
+    """The smallest clearance of each movement (n,) on its straight segments between
+    samples (in DMP space: joint angles for an arm), sampled ``per_segment`` times each and
+    measured at those points only: independent of tdmp.geometry.polyline and
+    tdmp.robots.swept, an upper bound on the true minimum within the sampling's error."""
+    trajectories = np.asarray(trajectories, dtype=float)
+    queries = np.atleast_2d(np.asarray(queries, dtype=float))
+    s = np.linspace(0.0, 1.0, per_segment + 1)[None, None, :, None]
+    dense = (trajectories[:, :-1, None] + s * (trajectories[:, 1:, None]
+                                              - trajectories[:, :-1, None]))
+    dense = dense.reshape(len(trajectories), -1, trajectories.shape[-1])
+    return task.clearance_profile(queries, dense, between_samples=False).min(axis=1)
+
+
 
 
 def _have_robots() -> bool:

@@ -10,6 +10,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from helpers import continuous_clearance as _continuous_clearance
+from helpers import dense_clearance
 
 import tdmp
 from tdmp.problem.cost import mean_path_length
@@ -57,21 +58,27 @@ def test_the_bound_holds_for_random_queries_in_continuous_time(seed, query_dim, 
     assert found.sampled_min >= found.bound
 
 
-def test_a_collision_between_time_samples_that_the_samples_miss_is_refused():
-    """Found by the certificate: on a generated 2-D problem with 60 sample times, the fit's
-    grid check passes (every sample keeps the clearance), but between samples the movement
-    cuts nearer. The certificate refuses, and says where; the independent integration
-    there confirms it."""
+def test_a_collision_between_time_samples_is_kept_out_by_the_grid_check():
+    """Found by the certificate: on a generated 2-D problem with 60 sample times, every
+    sample of the grid kept the clearance, but between samples the movement cut nearer.
+    The grid check now measures the segments between samples: the fit keeps the clearance
+    there (the segments sampled densely agree), and the DMP's own path, integrated between
+    samples, stays within the linear interpolation's error dt^2 / 8 max|y''| of them."""
     problem = random_problem(1, query_dim=2, n_times=60).problem
-    with pytest.warns(tdmp.ClearanceWarning, match="between sample times"):
-        model = tdmp.TaskOrientedRegression().fit(problem)
-    assert model.verified_ and model.certificate_.where is not None
-    found = certify_clearance(model, seconds=60)
-    assert not found.certified and found.where is not None
-    assert "between them" in found.reason
-    at = np.clip(found.where, *problem.task.query_bounds.T)[None]
-    assert model.generate(at).min_clearance[0] >= problem.task.clearance
-    assert _continuous_clearance(model, problem, at, per_interval=50) < problem.task.clearance
+    model = tdmp.TaskOrientedRegression().fit(problem)
+    assert model.verified_
+    grid = model.verification_grid_
+    generated = model.generate(grid)
+    dense = dense_clearance(problem.task, grid, generated.trajectories, per_segment=200)
+    assert model.verified_min_clearance_ <= dense.min() + 1e-9
+    assert dense.min() >= problem.task.clearance - 1e-9
+    worst = grid[[int(np.argmin(dense))]]
+    times = problem.times
+    _, _, accelerations = problem.dmp.rollout(generated.weights, generated.starts,
+                                              generated.goals, times, derivatives=True)
+    bound = np.diff(times).max() ** 2 / 8 * 2.0 * np.abs(accelerations).max()
+    assert (_continuous_clearance(model, problem, worst, per_interval=50)
+            >= problem.task.clearance - bound)
 
 
 def test_a_spike_between_grid_queries_is_refused():
@@ -262,12 +269,12 @@ def test_a_fit_too_tight_to_certify_is_fitted_again_with_room_and_then_certifies
     certificate's budget: the default fit makes room (``certify_margin`` of the mean path
     length on its grid) and certifies; the bound holds between samples at random queries;
     without the margin there is no certificate, and the reason says the budget ran out.
-    Decided by a count of boxes, so the same on every machine."""
-    problem = random_problem(21, query_dim=2, n_times=100, n_basis=12, n_demos=10).problem
-    plain = tdmp.TaskOrientedRegression(certify_margin=0.0).fit(problem)
+    Decided by a count of boxes (a budget of 1,000 here), so the same on every machine."""
+    problem = random_problem(22, query_dim=2, n_times=100, n_basis=12, n_demos=10).problem
+    plain = tdmp.TaskOrientedRegression(certify_margin=0.0, certify_boxes=1000).fit(problem)
     assert not plain.certificate_.certified and "box budget" in plain.certificate_.reason
     assert plain.grid_margin_ == 0.0
-    model = tdmp.TaskOrientedRegression().fit(problem)
+    model = tdmp.TaskOrientedRegression(certify_boxes=1000).fit(problem)
     found = model.certificate_
     assert found.certified and model.certified_clearance_ >= problem.task.clearance
     length = mean_path_length(problem.demos.trajectories)

@@ -3,6 +3,7 @@ import sys
 
 import numpy as np
 import pytest
+from helpers import segment_circle_clearance
 
 import tdmp
 from tdmp.app.cli import main
@@ -63,9 +64,9 @@ def test_fit_generate_contract_and_lwr_beats_kr(workdir, capsys):
         assert data["trajectories"].shape == (n, t, 2)
         np.testing.assert_array_equal(data["task_trajectories"], data["trajectories"])
         assert data["model_index"].dtype.kind == "i" and np.all(data["model_index"] == 0)
-        # clearance recomputed independently: distance to the circle's center minus radius
+        # clearance recomputed independently: the segments between samples, in closed form
         paths = data["trajectories"]
-        clearance = np.min(np.linalg.norm(paths - (3.5, 3.0), axis=2), axis=1) - 0.5
+        clearance = segment_circle_clearance(paths, (3.5, 3.0), 0.5)
         np.testing.assert_allclose(data["min_clearance"], clearance, atol=1e-6)
         expected = np.stack([truth(q, data["times"]) for q in data["queries"][:, 0]])
         errors[method] = np.abs(paths - expected).max(axis=(1, 2)).mean()

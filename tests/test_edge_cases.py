@@ -70,14 +70,16 @@ def test_duplicate_queries_are_averaged():
         assert np.all(np.isfinite(at_duplicate))
     kr = tdmp.KernelRegression().fit(problem)
     mean = problem.demo_weights()[1:3].mean(axis=0)
-    np.testing.assert_allclose(kr.predict_weights([[1.0]])[0], mean, atol=1e-9 * np.abs(
+    np.testing.assert_allclose(kr.regression_weights([[1.0]]).weights[0], mean,
+                               atol=1e-9 * np.abs(
         mean).max() + 1e-9)
 
 
 def test_a_single_demonstration():
     problem = line_problem([1.0])
     kr = tdmp.KernelRegression().fit(problem)                     # reproduces it everywhere
-    np.testing.assert_allclose(kr.predict_weights([[1.0]])[0], problem.demo_weights()[0])
+    np.testing.assert_allclose(kr.regression_weights([[1.0]]).weights[0],
+                               problem.demo_weights()[0])
     with pytest.raises(tdmp.TdmpError, match="at least 2 demonstrations"):
         tdmp.RBFRegression().fit(problem)
 

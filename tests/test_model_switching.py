@@ -165,11 +165,12 @@ def test_model_file_round_trip(singular, tmp_path):
     np.testing.assert_array_equal(a.model_index, b.model_index)
     # the default selection needs no problem: a loaded model predicts as the fitted one
     fresh = load_model(tmp_path / "switching.npz")
-    np.testing.assert_array_equal(fresh.predict(queries).weights, model.predict(queries).weights)
+    np.testing.assert_array_equal(fresh.regression_weights(queries).weights,
+                                  model.regression_weights(queries).weights)
     np.testing.assert_array_equal(fresh.query_scale_, model.query_scale_)
     # the checked selection rolls out every model's movement on the problem
     with pytest.raises(tdmp.TdmpError, match="needs the problem"):
-        fresh.set_params(selection="checked").predict(queries)
+        fresh.set_params(selection="checked").regression_weights(queries)
     # generate(problem=...) does not leave the problem behind in the model.
     with pytest.raises(tdmp.TdmpError, match="pass the problem"):
         loaded.generate(queries)

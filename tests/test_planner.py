@@ -243,11 +243,11 @@ def test_arm_planner_falls_back_on_lifted_guesses_and_the_clearance_continuation
     solves, labels = [], []
     original, guesses = planner._optimise_path, planner._initial_guesses
 
-    def failing_first_long_solve(query, guess, clearance, max_iterations):
+    def failing_first_long_solve(query, guess, clearance, max_iterations, between=()):
         solves.append(clearance)
         if len(solves) == len(labels) + 1:     # the first solve after the short ones
             raise tdmp.TdmpError("planner: IPOPT failed (made to fail)")
-        return original(query, guess, clearance, max_iterations)
+        return original(query, guess, clearance, max_iterations, between)
 
     def recorded(query, failures):
         for label, guess in guesses(query, failures):

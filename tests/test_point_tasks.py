@@ -4,7 +4,7 @@ distance computed here, independently of tdmp's geometry."""
 
 import numpy as np
 import pytest
-from helpers import needs_robots
+from helpers import needs_robots, segment_circle_clearance
 
 import tdmp
 from tdmp.models import make_estimator
@@ -15,8 +15,9 @@ from tdmp.util.grid import query_grid
 
 
 def sphere_clearance(paths, center, radius):
-    """Closed form: the distance of every sample to the ball, the smallest per path."""
-    return np.min(np.linalg.norm(paths - np.asarray(center), axis=-1), axis=-1) - radius
+    """Closed form: the distance of every segment between samples to the ball, the smallest
+    per path."""
+    return segment_circle_clearance(paths, center, radius)
 
 
 def rectangle_clearance(paths, box):

@@ -133,7 +133,7 @@ def test_kernel_regression_of_the_orientation_weights_is_the_tricube_mean(proble
     kernel = np.where(distance < 1.0, (1.0 - distance**3) ** 3, 0.0)
     kernel /= kernel.sum(axis=1, keepdims=True)
     expected = np.einsum("nm,mdk->ndk", kernel, problem.orientation_weights())
-    assert np.allclose(model.predict(queries).weights[:, 3:], expected, atol=1e-12)
+    assert np.allclose(model.regression_weights(queries).weights[:, 3:], expected, atol=1e-12)
 
 
 def test_a_pose_model_file_round_trips(problem, tmp_path):

@@ -1,7 +1,7 @@
 import cvxpy as cp
 import numpy as np
 import pytest
-from helpers import CIRCLE, brute_clearance, straight_problem
+from helpers import CIRCLE, brute_clearance, dense_clearance, straight_problem
 from helpers import REFINEMENT_TIMES as TIMES
 
 import tdmp
@@ -63,7 +63,15 @@ def test_linearisation_matches_numpy_cost_and_finite_differences(which):
     assert np.sum(point["e"] ** 2) == pytest.approx(cost.beta * values["task"][0] + arrival,
                                                     rel=1e-9)
     assert point["cost"] == pytest.approx(values["cost"][0], rel=1e-9)
-    np.testing.assert_allclose(point["distances"], values["distances"][0].ravel(), atol=1e-12)
+    # The linearisation's rows are the samples' distances; the cost's (PI2's penalty and
+    # the reported clearance) are the least of each segment, between samples too.
+    at_samples = cost.rows.values(positions)
+    np.testing.assert_allclose(point["distances"], at_samples.ravel(), atol=1e-12)
+    assert np.all(values["distances"][0] <= at_samples + 1e-12)
+    if which == "planar":   # an arm's rows are its samples' (the swept motion is checked)
+        np.testing.assert_allclose(values["distances"][0].min(axis=1),
+                                   cost.problem.task.constraint_profile(
+                                       cost.query[None], positions[None]).min(), atol=1e-12)
     assert np.any(values["distances"][0] < cost.problem.task.cost.proximity_margin)
     jacobians = linearisation.jacobians(point)
     je, jd = jacobians["residuals"], jacobians["distances"]
@@ -79,9 +87,14 @@ def test_linearisation_matches_numpy_cost_and_finite_differences(which):
         down = cost.evaluate((w - step).reshape(cost.shape)[None])
         assert gradient[i] == pytest.approx((up["cost"][0] - down["cost"][0]) / (2 * h),
                                             rel=1e-4, abs=1e-8)
-        # Distance Jacobian vs finite differences of the numpy distances.
-        np.testing.assert_allclose(jd[:, i], (up["distances"][0].ravel()
-                                              - down["distances"][0].ravel()) / (2 * h),
+        # Distance Jacobian vs finite differences of the numpy distances at the samples.
+        def sample_distances(weights):
+            moved = problem.dmp.rollout(weights.reshape(cost.shape), cost.start, cost.goal,
+                                        problem.times)
+            return cost.rows.values(moved).ravel()
+
+        np.testing.assert_allclose(jd[:, i], (sample_distances(w + step)
+                                              - sample_distances(w - step)) / (2 * h),
                                    atol=1e-6)
         # Task-space path Jacobian (x at every sample, then y).
         path_up, path_down = up["paths"][0].T.ravel(), down["paths"][0].T.ravel()
@@ -116,7 +129,18 @@ def test_batched_cost_equals_cost_of_each_movement(which):
             cost.beta * expected + values["arrival"][k], rel=1e-12)
         assert values["cost"][k] == pytest.approx(
             values["regulariser"][k] + cost.beta * expected + values["arrival"][k], rel=1e-12)
-        np.testing.assert_allclose(values["distances"][k], np.stack(distances), atol=0)
+        if which == "arm":
+            np.testing.assert_allclose(values["distances"][k], np.stack(distances), atol=0)
+            continue
+        # each sample's value: the least distance on its segment to the next sample (the
+        # last sample's own), against the segment sampled densely
+        s = np.linspace(0.0, 1.0, 2001)[:, None, None]
+        dense = path[:-1] + s * (path[1:] - path[:-1])                     # (S, T-1, 2)
+        for o, obstacle in enumerate(cost.obstacles):
+            expected = np.append(obstacle.signed_distance(dense).min(axis=0), distances[o][-1])
+            found = values["distances"][k][o]
+            assert np.all(found <= expected + 1e-12)
+            np.testing.assert_allclose(found, expected, atol=1e-6)
 
 
 def test_residual_jacobian_is_shared_between_demonstrations_only_when_valid():
@@ -238,7 +262,11 @@ def test_qp_refinement_repairs_movements_through_the_obstacle():
     # Independent check on the refined movements: distance to the circle at every sample.
     after = brute_clearance(refined.demos.trajectories, CIRCLE)
     assert np.all(after >= problem.task.clearance - 1e-9)
-    np.testing.assert_allclose(after, refined.min_clearance, atol=1e-9)
+    # the reported clearance is the whole movement's: its segments between samples too
+    dense = dense_clearance(problem.task, problem.demos.queries, refined.demos.trajectories)
+    assert np.all(refined.min_clearance <= dense + 1e-12)
+    np.testing.assert_allclose(refined.min_clearance, dense, atol=1e-5)
+    assert np.all(refined.min_clearance >= problem.task.clearance - 1e-9)
     # Starts are kept; the refined weights reproduce the saved movements.
     np.testing.assert_allclose(refined.demos.trajectories[:, 0], problem.demos.trajectories[:, 0])
     demos = problem.demos.trajectories
@@ -421,7 +449,8 @@ def test_sampling_refinement_never_returns_worse_than_its_start(variant):
     best so far is still the starting movement (or better), feasible where it was."""
     problem = straight_problem()
     norm = cost_normalisation(problem)
-    starts = brute_clearance(problem.demos.trajectories, CIRCLE)
+    # along the whole movement (a straight one through the circle's center: -radius)
+    starts = dense_clearance(problem.task, problem.demos.queries, problem.demos.trajectories)
     for i in (0, 2):
         result = PI2(variant=variant, n_updates=4, exploration=50.0, random_state=0).refine(
             problem, i, norm)

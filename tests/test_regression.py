@@ -51,14 +51,16 @@ def test_kernel_regression_equals_brute_force_average(rng):
             d = abs(q - qk) / 1.1
             k = (1 - d**3) ** 3 if d < 1 else 0.0
             numerator, denominator = numerator + k * wk, denominator + k
-        np.testing.assert_allclose(model.predict_weights([[q]])[0], numerator / denominator,
+        np.testing.assert_allclose(model.regression_weights([[q]]).weights[0],
+                                   numerator / denominator,
                                    rtol=1e-10)
 
 
 def test_kernel_regression_outside_bandwidth():
     problem = make_problem([0.0, 1.0, 2.0])
     near = KernelRegression(bandwidth=0.5).fit(problem)
-    np.testing.assert_allclose(near.predict_weights([[10.0]])[0], near.demo_weights_[2])
+    np.testing.assert_allclose(near.regression_weights([[10.0]]).weights[0],
+                               near.demo_weights_[2])
     assert list(near.covered([[0.1], [10.0]])) == [True, False]
     strict = KernelRegression(bandwidth=0.5, outside="error").fit(problem)
     with pytest.raises(tdmp.TdmpError, match=r"no training query within the bandwidth"):
@@ -235,9 +237,16 @@ def test_model_file_round_trip(tmp_path, make):
     path = model.save(tmp_path / "model.npz")
     loaded = load_model(path)
     queries = np.linspace(-0.5, 3.5, 9)[:, None]       # two of them beyond the bounds
-    np.testing.assert_allclose(loaded.predict_weights(queries), model.predict_weights(queries))
+    np.testing.assert_allclose(loaded.regression_weights(queries).weights,
+                               model.regression_weights(queries).weights)
+    with tdmp.regression.base.extrapolation_expected():
+        np.testing.assert_allclose(loaded.predict_weights(queries, problem),
+                                   model.predict_weights(queries))
     with pytest.raises(tdmp.TdmpError, match="pass the problem"):
         loaded.generate(queries)
+    with pytest.raises(tdmp.TdmpError, match=r"^predict: this model was loaded from a file; "
+                                              r"pass the problem"):
+        loaded.predict(queries)
     with pytest.warns(tdmp.ExtrapolationWarning):
         a = loaded.generate(queries, problem=problem)
         b = model.generate(queries)

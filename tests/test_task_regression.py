@@ -90,7 +90,8 @@ def test_beta_zero_with_fixed_kernels_is_lwr_least_squares():
     goals = np.stack([queries[:, 0], np.full(15, 8.0)], axis=1)
     paths = problem.dmp.rollout(expected, np.zeros(2), goals, problem.times)
     # the regression's own weights (generate adds the arrival correction, tested in test_dmp)
-    np.testing.assert_allclose(problem.dmp.rollout(task.predict(queries)[0], np.zeros(2), goals,
+    np.testing.assert_allclose(problem.dmp.rollout(task.regression_weights(queries)[0],
+                                                   np.zeros(2), goals,
                                                    problem.times), paths, atol=1e-4)
 
 
@@ -162,7 +163,8 @@ def test_task_model_file_round_trip(tmp_path):
     model = tdmp.TaskOrientedRegression().fit(problem)
     loaded = load_model(model.save(tmp_path / "task.npz"))
     queries = np.linspace(0, 3, 11)[:, None]
-    np.testing.assert_allclose(loaded.predict_weights(queries), model.predict_weights(queries))
+    np.testing.assert_allclose(loaded.predict_weights(queries, problem),
+                               model.predict_weights(queries))
     assert loaded.verified_ == model.verified_
     assert loaded.verified_min_clearance_ == pytest.approx(model.verified_min_clearance_)
     assert loaded.summary() == model.summary()

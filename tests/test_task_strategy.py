@@ -38,7 +38,7 @@ def capture_strategy(monkeypatch):
 def dense_min_clearance(problem, model, per_axis):
     """Smallest signed distance over every sample of a dense query grid, from scratch."""
     grid = query_grid(problem.task.query_bounds, per_axis)
-    weights, goals = model.predict(grid)
+    weights, goals = model.predict(grid)     # the movement generate gives
     goals = problem.goals(grid) if goals is None else goals
     paths = problem.dmp.rollout(weights, problem.starts(grid), goals, problem.times)
     return min(float(min_signed_distance(problem.task.obstacles_for(q), path).min())
@@ -51,17 +51,19 @@ def small_one_sided():
                           n_basis=12)
 
 
+@pytest.mark.parametrize("effort", ["relative", "absolute"])
 def test_scp_objective_is_the_nlps_and_its_optimum_matches_ipopt(monkeypatch,
-                                                                  small_one_sided):
+                                                                  small_one_sided, effort):
     """The numpy objective of the fixed-kernel SCP equals the CasADi NLP's at the same point,
     and the SCP's converged point is a local optimum IPOPT cannot improve: IPOPT, started from
     it on the same constrained queries with the kernels fixed, ends at the same objective."""
     problem = small_one_sided.problem
     captured = capture_strategy(monkeypatch)
-    model = tdmp.TaskOrientedRegression(optimize_kernels=False).fit(problem)
+    model = tdmp.TaskOrientedRegression(optimize_kernels=False, effort=effort).fit(problem)
     assert model.verified_ and model.rounds_[-1]["status"] == "SCP converged"
     strategy = captured[-1]
     context, items = strategy.context, strategy.outcome.items
+    assert all((item.reference is not None) == (effort == "relative") for item in items)
     centers, log_precisions, eta = strategy.outcome.solution
     scp = FixedKernelSCP(context, centers, log_precisions, sides=strategy.sides)
     ours = scp._terms(eta, items, scp.features(items), False)["value"]
@@ -76,8 +78,12 @@ def test_scp_objective_is_the_nlps_and_its_optimum_matches_ipopt(monkeypatch,
         + np.sum((log_precisions - context.initial[1]) ** 2) / 10.0)
     assert float(objective(x)) == pytest.approx(ours + kernel_pull, rel=1e-9, abs=1e-12)
     solution = nlp.solve(centers, log_precisions, eta)
-    assert solution.objective == pytest.approx(ours + kernel_pull, rel=2e-3)
-    assert solution.objective >= (ours + kernel_pull) * (1 - 2e-3)
+    # the SCP stops once a step changes its merit by less than 1e-5 of it: within a few
+    # 1e-3 of the optimum (relative effort's objective is the smaller, so the same gap is
+    # a larger part of it)
+    tolerance = 2e-3 if effort == "absolute" else 3e-3
+    assert solution.objective == pytest.approx(ours + kernel_pull, rel=tolerance)
+    assert solution.objective >= (ours + kernel_pull) * (1 - tolerance)
 
 
 def test_one_sided_family_fits_verify_without_ipopt(monkeypatch):
@@ -240,8 +246,9 @@ def test_elastic_qp_matches_its_closed_form(scale):
     np.testing.assert_allclose(step, [2.0, -0.25], atol=1e-6)
 
 
+@pytest.mark.parametrize("effort", ["absolute", "relative"])
 def test_arrival_term_in_the_fit_is_the_closed_form_in_both_backends(monkeypatch,
-                                                                      small_one_sided):
+                                                                      small_one_sided, effort):
     """The arrival term A (tdmp.problem.cost.Arrival) the fit adds to every constrained query's
     task cost, recomputed from a plain DMP rollout: end_weight ||y_T - g||^2 / L^2 +
     end_velocity_weight ||tau ydot_T||^2 / L^2, times beta / (constrained queries). Both the
@@ -252,21 +259,30 @@ def test_arrival_term_in_the_fit_is_the_closed_form_in_both_backends(monkeypatch
     problem = small_one_sided.problem
     captured = capture_strategy(monkeypatch)
     model = tdmp.TaskOrientedRegression(optimize_kernels=False, end_weight=50.0,
-                                        end_velocity_weight=3.0).fit(problem)
+                                        end_velocity_weight=3.0, effort=effort).fit(problem)
     strategy = captured[-1]
     context, items = strategy.context, strategy.outcome.items
     centers, log_precisions, eta = strategy.outcome.solution
     queries = np.stack([item.query for item in items])
-    weights, _ = model.predict(queries)
-    positions, velocities = problem.dmp.rollout(weights, problem.starts(queries),
-                                                problem.goals(queries), problem.times,
-                                                derivatives=True)[:2]
+    starts, goals = problem.starts(queries), problem.goals(queries)
+
+    def ends(weights):
+        positions, velocities = problem.dmp.rollout(weights, starts, goals, problem.times,
+                                                    derivatives=True)[:2]
+        return positions[:, -1] - goals, velocities[:, -1]
+
+    missed, moving = ends(model.regression_weights(queries).weights)
+    if effort == "relative":
+        # what the movement misses its goal by and still moves at the end beyond what LWR's
+        # own movement (the fit's reference) does
+        reference_missed, reference_moving = ends(model.lwr_.regression_weights(queries).weights)
+        missed, moving = missed - reference_missed, moving - reference_moving
     length = np.mean([np.sum(np.linalg.norm(np.diff(t, axis=0), axis=1))
                       for t in problem.demos.trajectories])
     tau = problem.times[-1] - problem.times[0]
     expected = context.settings.beta / len(items) * np.sum(
-        50.0 * np.sum((positions[:, -1] - problem.goals(queries)) ** 2, axis=1) / length**2
-        + 3.0 * np.sum((tau * velocities[:, -1]) ** 2, axis=1) / length**2)
+        50.0 * np.sum(missed ** 2, axis=1) / length**2
+        + 3.0 * np.sum((tau * moving) ** 2, axis=1) / length**2)
     assert expected > 0
     without = dataclasses.replace(context, settings=dataclasses.replace(
         context.settings, arrival=Arrival(0.0, 0.0, length=length)))

@@ -44,9 +44,9 @@ def _check_not_an_input(out, problem, *inputs) -> None:
     """Refuse an output path that names one of the command's inputs (it would be replaced):
     the problem file, the demonstrations file it loaded, a model, the queries."""
     out = Path(out)
-    source = Path(problem.demos.source)
     named = [Path(p) for p in inputs if p is not None]
-    if source.is_file():
+    source = None if problem is None else Path(problem.demos.source)
+    if source is not None and source.is_file():
         named.append(source)
     for path in named:
         try:
@@ -62,7 +62,7 @@ def _check_not_an_input(out, problem, *inputs) -> None:
 #: calls os.chdir must not move the output elsewhere).
 _PATH_ARGUMENTS = ("problem", "model", "queries", "out", "sweep", "docs")
 #: Commands whose --out is a file (not a directory).
-_FILE_OUTPUT = ("fit", "generate", "refine", "plot")
+_FILE_OUTPUT = ("fit", "generate", "refine", "plot", "import")
 
 
 def _resolve_paths(args) -> None:
@@ -91,19 +91,9 @@ def _resolve_paths(args) -> None:
 def _scenario_or_path(value: str) -> str:
     """A problem argument: a path, or the name of a shipped scenario (``singular_obstacle``)
     where no file of that name exists, as in sweep files."""
-    from ..problem.scenarios import SCENARIOS, scenario_path
+    from ..problem.scenarios import problem_path
 
-    try:
-        if Path(value).exists():
-            return value
-    except OSError:      # unreadable: loading it says so, with the file's name
-        return value
-    if value in SCENARIOS:
-        return str(scenario_path(value))
-    if os.sep not in value and "/" not in value and not Path(value).suffix:
-        raise TdmpError(f"{value}: no such problem file, nor a shipped scenario (known: "
-                        f"{', '.join(SCENARIOS)})")
-    return value
+    return str(problem_path(value))
 
 
 class Terminated(KeyboardInterrupt):
@@ -132,6 +122,12 @@ def _warn(message: str) -> None:
     print(f"tdmp: warning: {message}", file=sys.stderr)
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A warning as the command line's one line (``tdmp: warning: ...``), not Python's two
+    (the source line that raised it is of no use to a user of the command)."""
+    _warn(_one_line(str(message)))
+
+
 def _duration(seconds: float) -> str:
     """A wall time as people read it: milliseconds below a second."""
     return f"{seconds * 1e3:.1f} ms" if seconds < 1.0 else f"{seconds:.2f} s"
@@ -139,7 +135,7 @@ def _duration(seconds: float) -> str:
 
 def _fit(args) -> None:
     from ..models import make_estimator
-    from ..problem.definition import load_problem
+    from ..problem.files import load_problem
     from ..util.params import parse_settings
 
     problem = load_problem(args.problem)
@@ -160,7 +156,7 @@ def _generate(args) -> None:
     import numpy as np
 
     from ..models import load_model
-    from ..problem.definition import load_problem
+    from ..problem.files import load_problem
     from ..util.io import read_queries
 
     problem = load_problem(args.problem)
@@ -181,15 +177,39 @@ def _generate(args) -> None:
     close = int(np.sum(generated.min_clearance < problem.task.clearance))
     limits = ("" if generated.limit_margin is None else
               f"; {int(np.sum(generated.limit_margin < 0))} cross a joint limit")
-    print(f"generated {len(queries)} movements with {model.method}; {collisions} collide, "
-          f"{close} come within the clearance {problem.task.clearance:g}{limits}; "
-          f"wrote {args.out}")
+    print(f"generated {len(queries)} movements with {model.method}: {close} come within the "
+          f"clearance {problem.task.clearance:g} between their samples or at them, "
+          f"{collisions} of these collide{limits}; wrote {args.out}")
+
+
+def _import(args) -> None:
+    from ..problem.definition import Demonstrations
+    from ..problem.recordings import read_recordings
+    from ..util.io import read_queries
+
+    _check_not_an_input(args.out, None, args.queries, *args.recordings)
+    columns = None if args.columns is None else [c.strip() for c in args.columns.split(",")]
+    times, positions, names = read_recordings(args.recordings, topic=args.topic,
+                                              columns=columns)
+    queries = read_queries(args.queries)
+    if len(queries) != len(args.recordings):
+        raise TdmpError(f"{args.queries}: {len(queries)} queries for "
+                        f"{len(args.recordings)} recording(s); the i-th line is the i-th "
+                        f"recording's query")
+    demos = Demonstrations.from_recordings(
+        queries, positions, times, samples=args.samples, trim=args.trim,
+        smoothing=None if args.no_smoothing else "auto",
+        source=f"{len(args.recordings)} recordings", names=args.recordings)
+    demos.save(args.out)
+    print(f"imported {demos.n_demos} recordings ({', '.join(names)}): {demos.times.size} "
+          f"samples over {demos.times[-1]:.3g} s each (recorded: "
+          f"{demos.durations.min():.3g} to {demos.durations.max():.3g} s); wrote {args.out}")
 
 
 def _refine(args) -> None:
     import numpy as np
 
-    from ..problem.definition import load_problem
+    from ..problem.files import load_problem
     from ..refine.demonstrations import make_refiner, refine_demonstrations
     from ..util.params import parse_settings
 
@@ -219,7 +239,7 @@ def _refine(args) -> None:
 
 
 def _plot(args) -> None:
-    from ..problem.definition import load_problem
+    from ..problem.files import load_problem
     from ..util.grid import query_grid
     from ..util.io import read_queries
     from .plotting import FIGURE_FORMATS
@@ -434,8 +454,38 @@ def build_parser() -> argparse.ArgumentParser:
                         help="write the file even if some refined movement violates the "
                              "clearance (a warning line names the first)")
     _add_plot(commands)
+    _add_import(commands)
     _add_experiment_and_sweep(commands)
     return parser
+
+
+def _add_import(commands) -> None:
+    command = _command(
+        commands, "import", _import,
+        help="demonstrations from recordings (CSV files, ROS bags)",
+        description="Read one demonstration per recording, a CSV file (a header line naming "
+                    "t and the position columns) or a ROS 1/ROS 2 bag (rosbags, the ros "
+                    "extra), each with its own length, rate and duration; trim the rest at "
+                    "either end, smooth out noise and put them on one time grid "
+                    "(tdmp.Demonstrations.from_recordings); write the demonstrations file.")
+    command.add_argument("recordings", nargs="+", help="CSV files or bags, one per "
+                                                       "demonstration")
+    command.add_argument("--queries", required=True,
+                         help="queries CSV: the i-th line is the i-th recording's query")
+    command.add_argument("--out", required=True, help="demonstrations file to write (.npz)")
+    command.add_argument("--topic", help="a bag's topic (PoseStamped, PointStamped, "
+                                         "TransformStamped, Odometry or JointState); needed "
+                                         "when the bag has several")
+    command.add_argument("--columns", help="a CSV's position columns, comma-separated "
+                                           "(default: every column but t)")
+    command.add_argument("--samples", type=int,
+                         help="samples of the shared time grid (default: the recordings' "
+                              "median, within 20 to 200)")
+    command.add_argument("--trim", type=float, default=0.02,
+                         help="rest at either end: below this fraction of a recording's "
+                              "peak speed (default %(default)s; 0 keeps everything)")
+    command.add_argument("--no-smoothing", action="store_true",
+                         help="linear interpolation instead of the smoothing spline")
 
 
 def _add_plot(commands) -> None:
@@ -502,6 +552,7 @@ def main(argv=None) -> int:
         # to the contract's one-line errors; results are checked for finiteness instead.
         with _terminate_as_interrupt(), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
+            warnings.showwarning = _show_warning
             _resolve_paths(args)
             args.run(args)
     except TdmpError as exc:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..problem.definition import load_problem
+from ..problem.files import load_problem
 from ..problem.scenarios import scenario_path
 from ..util.io import ensure_directory
 from ..util.validation import TdmpError

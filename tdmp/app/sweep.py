@@ -187,7 +187,7 @@ def _samples(method: str) -> bool:
 
 def _check_grid_size(entry: str, grid: int, path: Path) -> None:
     """Refuse a grid whose movements would not fit in memory, before any task runs."""
-    from ..problem.definition import load_problem
+    from ..problem.files import load_problem
     from ..problem.scenarios import SCENARIOS, scenario_path
 
     problem = load_problem(scenario_path(entry) if entry in SCENARIOS else entry)
@@ -203,7 +203,7 @@ def _check_grid_size(entry: str, grid: int, path: Path) -> None:
 def run_task(task: SweepTask) -> dict:
     """Fit and evaluate one task; failures are results too (status "error")."""
     from ..models import make_estimator
-    from ..problem.definition import load_problem
+    from ..problem.files import load_problem
     from ..util.grid import query_grid
 
     record = {"key": task.key} | task.describe()

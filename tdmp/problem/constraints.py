@@ -200,6 +200,35 @@ class ConstraintRows:
         stacked = np.stack(values, axis=-2)
         return stacked, (np.stack(grads, axis=-3) if gradients else None)
 
+    def along(self, positions, gradients: bool = True):
+        """The group values between samples too, for movements (..., T, d): values
+        (..., G, T), their gradients w.r.t. the positions where each is attained (..., G, T,
+        d) or None, and where, as fractional sample positions (..., G, T).
+
+        Without an arm an obstacle's value at sample k is the least distance of the path's
+        segments near it (:func:`tdmp.geometry.polyline.polyline_profile`), attained at
+        ``(1 - f) y_j + f y_{j+1}`` with ``j + f`` the position given: its gradient w.r.t.
+        the positions is the distance's gradient there times ``1 - f`` (sample j) and ``f``
+        (sample j + 1). With an arm the values are the samples' (the solvers' rows; the
+        swept motion between samples is checked by :meth:`tdmp.Task.constraint_profile`).
+        """
+        positions = np.asarray(positions, dtype=float)
+        samples = np.broadcast_to(np.arange(positions.shape[-2], dtype=float),
+                                  positions.shape[:-2] + (self.n_groups, positions.shape[-2]))
+        if not isinstance(self.space, PointSpace) or not self.obstacles:
+            values, grads = self.values_and_gradients(positions, gradients)
+            return values, grads, samples.copy()
+        from ..geometry.polyline import polyline_profile
+
+        values, grads, where = [], [], []
+        for obstacle in self.obstacles:
+            found = polyline_profile(obstacle, positions, gradients)
+            values.append(found.values)
+            grads.append(found.gradients)
+            where.append(found.positions)
+        return (np.stack(values, axis=-2), np.stack(grads, axis=-3) if gradients else None,
+                np.stack(where, axis=-2))
+
     def _compiled(self, positions: np.ndarray, gradients: bool):
         """A serial arm's rows by the SX function of :meth:`casadi`, mapped over the
         configurations: the numpy kinematics of the arm's spheres spent milliseconds per

@@ -1,13 +1,12 @@
 """Problem definition: demonstrations, the task, and the problem that binds them to a DMP.
 
-A problem file is a Python file that defines a module-level ``problem``; :func:`load_problem`
-executes it with :func:`runpy.run_path` semantics (``__file__`` is set).
+Problem files (a Python file that defines a module-level ``problem``) and the shipped
+scenarios are loaded by :mod:`tdmp.problem.files`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import runpy
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -25,23 +24,22 @@ from ..geometry.shapes import (
 )
 from ..robots.planar_arm import PlanarArm
 from ..robots.serial_arm import SerialArm
-from ..util.io import check_input_file, read_npz, write_npz
+from ..util.io import read_npz, write_npz
 from ..util.validation import (
+    DemonstrationWarning,
     TdmpError,
     as_float_array,
-    as_path,
     as_times,
     call_user_function,
+    check_flag,
     check_magnitude,
     check_positive,
-    exception_line,
     format_point,
 )
 from .constraints import ConstraintRows, PointSpace, has_joint_limits
 from .cost import TaskCost
 
-__all__ = ["AffineMap", "Demonstrations", "Lipschitz", "Problem", "Task", "load_problem",
-           "load_problem_file"]
+__all__ = ["AffineMap", "Demonstrations", "Lipschitz", "Problem", "Task"]
 
 
 @dataclass
@@ -55,12 +53,19 @@ class Demonstrations:
     times : array_like, shape (T,)
     source : str
         How error messages name these demonstrations (a file name, say).
+    durations : array_like, shape (M,), optional
+        Each demonstration's own duration where it was recorded with one
+        (:meth:`from_recordings`; saved and loaded with the file). Informative: every
+        demonstration is on the shared ``times``.
+
+    Recordings of their own lengths, rates and durations: :meth:`from_recordings`.
     """
 
     queries: np.ndarray
     trajectories: np.ndarray
     times: np.ndarray
     source: str = field(default="demonstrations", repr=False, compare=False)
+    durations: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         src = self.source
@@ -85,6 +90,60 @@ class Demonstrations:
         if self.queries.shape[1] == 0:
             raise TdmpError(f"{src}: queries have shape {self.queries.shape}: queries of zero "
                             f"dimensions")
+        if self.durations is not None:
+            self.durations = as_float_array(self.durations, f"{src}: durations", shape=(m,))
+            if np.any(self.durations <= 0):
+                raise TdmpError(f"{src}: durations must be > 0")
+
+    @classmethod
+    def from_recordings(cls, queries, trajectories, times, *, samples: int | None = None,
+                        trim: float = 0.02, smoothing: str | None = "auto",
+                        source: str = "recordings", names=None) -> Demonstrations:
+        """Demonstrations from recordings as they come: each with its own length, rate,
+        duration, irregular steps, repeated or dropped samples, rest before and after the
+        motion, and noise.
+
+        What is done to them (:func:`tdmp.problem.recordings.resample_recordings`): checked
+        (finite samples, time never going back; repeated time stamps averaged), smoothed by a
+        spline whose smoothing generalised cross-validation chooses (``smoothing``; clean
+        recordings stay as they are), the rest at either end trimmed (``trim``), and put
+        on one normalised time grid of ``samples`` samples spanning the median duration
+        (a DMP's duration changes its speed, not its path); each recording's own duration
+        is kept in ``durations``.
+
+        Parameters
+        ----------
+        queries : array_like, shape (M, k)
+        trajectories : sequence of array_like, each (T_i, d)
+        times : sequence of array_like, each (T_i,)
+            Seconds, any origin.
+        samples : int, optional
+            Default: the recordings' median count, within 20 to 200.
+        trim : float
+            Below this fraction of its peak speed a recording's ends count as rest (default
+            0.02); 0 keeps every sample.
+        smoothing : {"auto", None}
+            ``None``: linear interpolation, no smoothing.
+        source : str
+            How messages name the demonstrations.
+        names : sequence of str, optional
+            How messages name each recording (default ``source[i]``).
+
+        Returns
+        -------
+        Demonstrations
+        """
+        from .recordings import resample_recordings
+
+        found = resample_recordings(trajectories, times, samples=samples, trim=trim,
+                                    smoothing=smoothing, where=source, names=names)
+        queries = as_float_array(queries, f"{source}: queries", ndim=2)
+        if len(queries) != len(found.trajectories):
+            raise TdmpError(f"{source}: {len(queries)} queries but "
+                            f"{len(found.trajectories)} recordings; need one query per "
+                            f"recording")
+        return cls(queries, found.trajectories, found.times, source=source,
+                   durations=found.durations)
 
     @property
     def n_demos(self) -> int:
@@ -100,15 +159,20 @@ class Demonstrations:
         return self.trajectories.shape[2]
 
     def save(self, path, **extra) -> Path:
-        """Write the contract's demonstrations npz (atomically); ``extra`` arrays are added."""
+        """Write the contract's demonstrations npz (atomically); ``extra`` arrays are added
+        (and ``durations``, where known)."""
+        if self.durations is not None:
+            extra = {"durations": self.durations} | extra
         return write_npz(path, queries=self.queries, trajectories=self.trajectories,
                          times=self.times, **extra)
 
     @classmethod
     def load(cls, path) -> Demonstrations:
         """Read a demonstrations npz, validating keys, shapes and values."""
-        data = read_npz(path, {"queries": 2, "trajectories": 3, "times": 1})
-        return cls(data["queries"], data["trajectories"], data["times"], source=str(path))
+        data = read_npz(path, {"queries": 2, "trajectories": 3, "times": 1},
+                        optional={"durations": 1})
+        return cls(data["queries"], data["trajectories"], data["times"], source=str(path),
+                   durations=data.get("durations"))
 
 
 class _Constant:
@@ -599,8 +663,17 @@ class Task:
         """The rows the solvers constrain at query ``q`` (:mod:`tdmp.problem.constraints`)."""
         return ConstraintRows(self.space, self.obstacles_for(q), self.clearance)
 
-    def clearance_profile(self, queries, trajectories) -> np.ndarray:
-        """Signed distance to the nearest obstacle at every sample: shape (n, T).
+    def clearance_profile(self, queries, trajectories, *, between_samples: bool = True,
+                          care: float | None = None) -> np.ndarray:
+        """Signed distance to the nearest obstacle near every sample: shape (n, T).
+
+        A movement is the polyline through its samples (in the DMP's space: straight
+        segments of the point's path, or of the joint angles for an arm). With
+        ``between_samples`` (default) sample k's value is the smallest distance on the
+        movement from sample k to sample k + 1, both included (the last sample: its own;
+        :mod:`tdmp.geometry.polyline`: exact for a point's path; for an arm a lower bound
+        on the swept collision points, :mod:`tdmp.robots.swept`), so the profile's minimum
+        is the movement's; without it, the distance at the sample alone.
 
         With a serial arm this is the whole arm's: the nearest collision sphere's distance
         (:meth:`tdmp.SerialArm.clearance`).
@@ -610,26 +683,61 @@ class Task:
         queries : array_like, shape (n, k)
         trajectories : array_like, shape (n, T, d)
             In DMP space. Without obstacles the profile is +inf.
+        between_samples : bool
+        care : float, optional
+            For an arm: values below this are bounded tightly on every segment (by default
+            only near each movement's smallest one; elsewhere they are valid, looser lower
+            bounds). A point's path is exact everywhere.
         """
+        return self._clearance_along(queries, trajectories, between_samples, care)[0]
+
+    def clearance_points(self, queries, trajectories) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`clearance_profile` (between samples) and where each value is attained, as
+        fractional sample positions (n, T) in [k, k + 1] (a point's path; an arm's values
+        are given at the samples)."""
+        return self._clearance_along(queries, trajectories, True, None)
+
+    def _clearance_along(self, queries, trajectories, between_samples, care):
+        from ..geometry.polyline import min_distance_along
+        from ..robots.swept import swept_clearance_profile
+
         queries = as_float_array(queries, "queries", ndim=2)
         trajectories = as_float_array(trajectories, "trajectories", ndim=3)
         if len(queries) != len(trajectories):
             raise TdmpError(f"clearance: {len(queries)} queries but {len(trajectories)} "
                             f"trajectories")
+        samples = np.broadcast_to(np.arange(trajectories.shape[1], dtype=float),
+                                  trajectories.shape[:2])
         arm = self.task_space
-        if isinstance(arm, SerialArm):
+        if arm is not None:
             arm._joints(trajectories)
-            if not callable(self.obstacles):
-                return arm.clearance(trajectories, self.obstacles)
-            return np.stack([arm.clearance(path, self.obstacles_for(q))
-                             for q, path in zip(queries, trajectories)])
+            if not between_samples:
+                if isinstance(arm, SerialArm):
+                    if not callable(self.obstacles):
+                        return arm.clearance(trajectories, self.obstacles), samples
+                    return np.stack([arm.clearance(path, self.obstacles_for(q))
+                                     for q, path in zip(queries, trajectories)]), samples
+            else:
+                shared = not callable(self.obstacles)
+                obstacles = (self.obstacles if shared
+                             else [self.obstacles_for(q) for q in queries])
+                return swept_clearance_profile(arm, trajectories, obstacles, shared=shared,
+                                               care=care), samples
         paths = self.to_task_space(trajectories)
         if paths.shape[-1] != self.workspace_dim and self.has_obstacles:
             raise TdmpError(f"clearance: the obstacles are {self.workspace_dim}-D, but the "
                             f"task-space paths have {paths.shape[-1]} dimensions")
-        if not callable(self.obstacles):   # the same obstacles everywhere: one batched call
-            return min_signed_distance(self.obstacles, paths)
-        return min_signed_distance_each([self.obstacles_for(q) for q in queries], paths)
+        if not between_samples:
+            if not callable(self.obstacles):   # the same obstacles everywhere: one batched call
+                return min_signed_distance(self.obstacles, paths), samples
+            return min_signed_distance_each([self.obstacles_for(q) for q in queries],
+                                            paths), samples
+        if not callable(self.obstacles):
+            found = min_distance_along(self.obstacles, paths)
+        else:
+            found = min_distance_along([self.obstacles_for(q) for q in queries], paths,
+                                       each=True)
+        return found.values, found.positions
 
     @property
     def has_limits(self) -> bool:
@@ -648,11 +756,15 @@ class Task:
                             f"axis, got shape {trajectories.shape}")
         return np.minimum(trajectories - space.lower, space.upper - trajectories).min(axis=-1)
 
-    def constraint_profile(self, queries, trajectories) -> np.ndarray:
-        """What verification checks, per sample (n, T): the clearance profile, and where a
-        joint is nearer to its limit than that, ``clearance + margin`` (so the profile is
-        below the clearance exactly where an obstacle is too near or a limit is crossed)."""
-        profile = self.clearance_profile(queries, trajectories)
+    def constraint_profile(self, queries, trajectories, *, between_samples: bool = True,
+                           care: float | None = None) -> np.ndarray:
+        """What verification checks, per sample (n, T): the clearance profile
+        (:meth:`clearance_profile`, between samples by default), and where a joint is nearer
+        to its limit than that, ``clearance + margin`` (so the profile is below the
+        clearance exactly where an obstacle is too near or a limit is crossed; the joints
+        move linearly between samples, so the samples' limit margins are the movement's)."""
+        profile = self.clearance_profile(queries, trajectories,
+                                         between_samples=between_samples, care=care)
         if self.has_limits:
             profile = np.minimum(profile, self.clearance + self.limit_margin(trajectories))
         return profile
@@ -663,8 +775,8 @@ class Task:
         return callable(self.obstacles) or bool(self.obstacles)
 
     def min_clearance(self, queries, trajectories) -> np.ndarray:
-        """Smallest signed distance to any obstacle along each path (shape (n,)); +inf with
-        none."""
+        """Smallest signed distance to any obstacle along each movement, between its samples
+        too (shape (n,); :meth:`clearance_profile`); +inf with none."""
         return self.clearance_profile(queries, trajectories).min(axis=1)
 
 
@@ -678,11 +790,18 @@ class Problem:
         Shared DMP settings; sample times come from the demonstrations.
     task : Task
     demos : Demonstrations
+    warn : bool
+        Warn (:class:`tdmp.DemonstrationWarning`, one line per kind) about demonstrations
+        that contradict the task: a start or end away from the task's start or goal at their
+        query (by more than 2 % of their path length), or a movement that comes within the
+        clearance, between samples too (:func:`tdmp.problem.feasibility.demonstration_warnings`).
+        Nothing is refused for it: refinement repairs crossing demonstrations.
     """
 
     dmp: DMP
     task: Task
     demos: Demonstrations
+    warn: bool = field(default=True, repr=False, compare=False)
     #: A pose task's position part (the problem itself otherwise), and the orientation's
     #: imitated weights once computed.
     _position: Problem | None = field(default=None, init=False, repr=False, compare=False)
@@ -694,6 +813,7 @@ class Problem:
             if not isinstance(getattr(self, name), kind):
                 raise TdmpError(f"Problem {name}: expected tdmp.{kind.__name__}, got "
                                 f"{type(getattr(self, name)).__name__}")
+        self.warn = check_flag(self.warn, "Problem warn")
         if self.task.is_pose:
             self._check_pose()
             return
@@ -729,6 +849,11 @@ class Problem:
                          "goal": demos.trajectories[i, -1] if goal is None else goal})
         task._dim = demos.dim
         self._check_ends_clear(ends)
+        if self.warn:
+            from .feasibility import demonstration_warnings
+
+            for line in demonstration_warnings(self):
+                warnings.warn(line, DemonstrationWarning, stacklevel=3)
 
     def _check_pose(self) -> None:
         """A pose task: the position part is checked as a problem of its own, and every
@@ -743,7 +868,8 @@ class Problem:
                        f"{demos.source}: trajectories (the quaternion part, entries 3-6)")
         positions = Demonstrations(demos.queries, demos.trajectories[..., :3], demos.times,
                                    source=demos.source)
-        self._position = Problem(self.dmp, self.task.position_task(), positions)
+        self._position = Problem(self.dmp, self.task.position_task(), positions,
+                                 warn=self.warn)
         for q in demos.queries:   # the orientation functions answer at every demonstration
             self.task.start_orientation_for(q)
             self.task.goal_orientation_for(q)
@@ -819,7 +945,8 @@ class Problem:
                                     f"{-margin:.3g} rad): no movement can {verb} there")
                 if not task.has_obstacles:
                     continue
-                distance = float(task.clearance_profile(q[None], config)[0, 0])
+                distance = float(task.clearance_profile(q[None], config,
+                                                        between_samples=False)[0, 0])
                 if distance < task.clearance:
                     raise TdmpError(f"Problem: the {name} of demonstration {i} (query "
                                     f"{format_point(q)}) is {distance:.3g} from an obstacle, "
@@ -848,71 +975,3 @@ class Problem:
         if self.task.goal is None:
             return None
         return self.task.points_for(self.task.goal, queries, "goal")
-
-
-def load_problem(path) -> Problem:
-    """Execute a problem file and return its module-level ``problem``.
-
-    :func:`load_problem_file` gives the file's other names as well.
-
-    Raises
-    ------
-    TdmpError
-        If the file is missing, raises, or defines no :class:`Problem` named ``problem``.
-    """
-    return load_problem_file(path)["problem"]
-
-
-def _missing_data_hint(path: Path) -> str:
-    """How to make a problem file's missing demonstrations: by running the file, where it
-    writes them when run as a script (the shipped problems' convention), else by hand."""
-    try:
-        runs_as_script = "__main__" in path.read_text(errors="replace")
-    except OSError:
-        runs_as_script = False
-    if runs_as_script:
-        return f"; run `python {path}` first, which writes its demonstrations"
-    return ("; record or plan the demonstrations first (tdmp.plan_demonstrations, then "
-            "Demonstrations.save)")
-
-
-def load_problem_file(path) -> dict:
-    """Execute a problem file once and return its module namespace.
-
-    Its ``problem`` is checked to be a :class:`Problem`; the other names that
-    ``docs/contract.md`` describes (``TEST_QUERIES``, ``make_demonstrations``) are the
-    file's own.
-
-    Raises
-    ------
-    TdmpError
-        As :func:`load_problem`.
-    """
-    path = as_path(path, "problem file")
-    check_input_file(path, "a problem file (.py)", missing="no such problem file")
-    numpy_errors = np.geterr()   # a problem file that changes them must not change tdmp's
-    try:
-        with warnings.catch_warnings():   # nor its warning filters
-            namespace = runpy.run_path(str(path), run_name="tdmp_problem")
-    except TdmpError as exc:
-        missing = str(exc).endswith(".npz: no such file")
-        raise TdmpError(f"{path}: {exc}{_missing_data_hint(path) if missing else ''}") from None
-    except (KeyboardInterrupt, MemoryError):
-        raise
-    except SystemExit as exc:
-        raise TdmpError(f"{path}: the problem file called sys.exit({exc.code!r}) instead of "
-                        f"defining `problem`") from None
-    except BaseException as exc:  # a user's file can raise anything; report it on one line
-        missing = (isinstance(exc, FileNotFoundError)
-                   and str(getattr(exc, "filename", "") or "").endswith(".npz"))
-        raise TdmpError(f"{path}: the problem file raised {exception_line(exc)}"
-                        f"{_missing_data_hint(path) if missing else ''}") from None
-    finally:
-        np.seterr(**numpy_errors)
-    if "problem" not in namespace:
-        raise TdmpError(f"{path}: defines no module-level `problem` (expected "
-                        f"problem = tdmp.Problem(...))")
-    if not isinstance(namespace["problem"], Problem):
-        raise TdmpError(f"{path}: `problem` is a {type(namespace['problem']).__name__}, "
-                        f"expected tdmp.Problem")
-    return namespace

@@ -114,8 +114,10 @@ def random_problem(random_state: int = 0, *, sides: str = "one", query_dim: int 
     outlier_index = _bend_outlier(rng, layout, queries, trajectories, times, outlier)
     depths = _graze_some(rng, layout, queries, trajectories, times, outlier_index,
                          settings["grazing"])
+    # the outlier and the grazing demonstrations are planted (their description names
+    # them): no DemonstrationWarning about them
     problem = Problem(dmp=DMP(n_basis=n_basis), task=layout.task,
-                      demos=Demonstrations(queries, trajectories, times))
+                      demos=Demonstrations(queries, trajectories, times), warn=False)
     description = {
         **layout.description(), "n_demos": len(queries), "regular": is_regular,
         "outlier": outlier_index, "grazing": {str(i): v for i, v in depths.items()},

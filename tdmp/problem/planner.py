@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -42,7 +42,7 @@ from ..util.validation import (
 )
 from .constraints import ConstraintRows
 
-__all__ = ["PLAN_MARGIN", "circle_path", "line_path", "min_jerk_profile", "plan_arm_path",
+__all__ = ["DETOUR", "PLAN_MARGIN", "circle_path", "line_path", "min_jerk_profile", "plan_arm_path",
            "plan_demonstrations", "plan_path", "slerp_path"]
 
 
@@ -131,15 +131,129 @@ def _checked_points(start, goal, waypoints, obstacles) -> tuple:
     return start, goal, waypoints, obstacles
 
 
+#: The point planner's detour limit, in start-to-goal distances: a task whose only clear ways
+#: run further than this from the start and the goal is refused before planning.
+DETOUR = 10.0
+#: Rounds of constraints added where the planned path dips below the clearance between
+#: samples (each adds the points where it dips, then solves again from the last path).
+_CHORD_ROUNDS = 8
+#: Configurations per segment at which the arm planner looks for where a segment dips.
+_SEGMENT_PROBES = 33
+
+
+@dataclass
+class _BetweenSamples:
+    """What :func:`plan_path` constrains besides every sample's clearance, built up where a
+    solution came too near between two samples."""
+
+    #: extra clearance per sample (a segment that grazes an obstacle beside active samples:
+    #: another row nearly equal to theirs would make IPOPT's steps degenerate)
+    margins: np.ndarray
+    #: fractional sample positions whose points of the segment are constrained (a segment
+    #: that grazes an obstacle, e.g. a corner, away from its samples)
+    points: list = field(default_factory=list)
+    #: samples kept at least half their segments' length further out (a segment that ran
+    #: through an obstacle: a sample that far out keeps the whole segment clear, since a
+    #: distance changes by at most the distance moved, so the path cannot hop across)
+    tube: set = field(default_factory=set)
+    #: per obstacle, extra clearance of every sample from the start: what a segment of the
+    #: guess's longest step dips between two samples at the clearance of a smooth obstacle
+    #: (its boundary bends no tighter than its smallest radius of curvature), so that most
+    #: paths need one solve
+    prior: tuple = ()
+
+    def add(self, found, clearance: float, samples: np.ndarray) -> bool:
+        """Record the dips of a solution (``found``, its polyline profile; ``samples`` its
+        samples' own distances): whether anything was added."""
+        n = len(samples)
+        dips = np.flatnonzero((found.values < clearance - 1e-9)
+                              & (found.positions != np.round(found.positions)))
+        for k in dips:
+            low = min(int(np.floor(found.positions[k])), n - 2)
+            if found.values[k] < 0:
+                self.tube.update(range(max(low - 3, 1), min(low + 5, n - 1)))
+            elif min(samples[low], samples[low + 1]) <= clearance + self.margins[
+                    [low, low + 1]].max() + 1e-6:
+                self.margins[[low, low + 1]] += clearance - found.values[k] + 1e-9
+            else:
+                self.points.append(float(found.positions[k]))
+        return bool(dips.size)
+
+
+def _chord_dip(obstacle, clearance: float, step: float) -> float:
+    """How far a segment of length ``step`` dips below its ends when both lie ``clearance``
+    from a smooth obstacle (a ball, a capsule or an ellipse; the tightest bend of its
+    boundary, radius rho, offset by the clearance): rho + c - sqrt((rho + c)^2 - step^2 / 4).
+    0 for a box (its corners are handled as they come)."""
+    if isinstance(obstacle, (Box,)):
+        return 0.0
+    if isinstance(obstacle, Capsule):
+        radius = obstacle.radius
+    elif hasattr(obstacle, "radii"):
+        a, b = max(obstacle.radii), min(obstacle.radii)
+        radius = b * b / a
+    else:
+        radius = obstacle.radius
+    bend = radius + clearance
+    half = min(0.5 * step, bend)
+    return float(bend - np.sqrt(bend * bend - half * half))
+
+
+def _minimum_jerk(start, goal, times, obstacles, clearance, between: _BetweenSamples,
+                  initial, max_iterations, scale, context) -> np.ndarray:
+    """One IPOPT solve of :func:`plan_path`'s problem: every inner sample at least
+    ``clearance`` plus its margin from every obstacle, and what ``between`` adds."""
+    import casadi as ca
+
+    n, d = times.size, start.size
+    opti = ca.Opti()
+    inner = opti.variable(n - 2, d)
+    path = ca.vertcat(ca.DM(np.tile(start, (3, 1))), inner, ca.DM(np.tile(goal, (3, 1))))
+    jerk = path[3:, :] - 3 * path[2:-1, :] + 3 * path[1:-2, :] - path[:-3, :]
+    opti.minimize(ca.sumsqr(jerk) / scale**2 * n**5)
+
+    def sample(i):   # sample i is row i + 2 of ``path`` (start and goal padded twice)
+        return path[i + 2, :]
+
+    points = [(1.0 - (p - np.floor(p))) * sample(int(p)) + (p - np.floor(p)) * sample(
+        int(p) + 1) for p in between.points]
+    for index, obstacle in enumerate(obstacles):
+        def distance(rows, obstacle=obstacle):
+            return obstacle.signed_distance_casadi(*[rows[:, j] for j in range(d)])
+
+        extra = between.prior[index] if between.prior else 0.0
+        # a scalar bound where no sample has a margin (IPOPT solved those faster)
+        margins = between.margins[1:-1]
+        bound = clearance + extra + (ca.DM(margins) if margins.any() else 0.0)
+        opti.subject_to(distance(inner) >= bound)
+        if points:
+            opti.subject_to(distance(ca.vertcat(*points)) >= clearance)
+        for i in sorted(between.tube):
+            for other in (i - 1, i + 1):
+                step = sample(other) - sample(i)
+                opti.subject_to(distance(sample(i))
+                                >= clearance + 0.5 * ca.sqrt(ca.sumsqr(step) + 1e-12))
+    opti.set_initial(inner, initial[1:-1])
+    solution = _solve(opti, max_iterations, 1e-9, context)
+    return np.vstack([start, np.asarray(solution.value(inner)).reshape(n - 2, d), goal])
+
+
 def plan_path(start, goal, times, obstacles: Sequence[Obstacle] = (), *,
               clearance: float = 0.0, waypoints: Sequence = (),
               max_iterations: int = 500) -> np.ndarray:
     """A smooth rest-to-rest path from ``start`` to ``goal`` that keeps clear of obstacles,
-    in the plane or in 3-D.
+    in the plane or in 3-D, along its whole length.
 
     Minimises the summed squared third differences (jerk) of the sampled path, padded with
     the start and goal repeated twice so that it begins and ends at rest, subject to
-    ``signed_distance >= clearance`` for every obstacle at every sample.
+    ``signed_distance >= clearance`` for every obstacle at every sample and along the
+    straight segments between samples: where a solution dips below the clearance between
+    two samples (:mod:`tdmp.geometry.polyline`), the point where it dips is constrained too
+    and the path solved again, until no segment dips.
+
+    Where planning fails, a grid of the free space (:mod:`tdmp.geometry.free_space`) says
+    why when the start is cut off from its goal at this clearance, within :data:`DETOUR`
+    times their distance: an enclosed start, a wall with no way round.
 
     Parameters
     ----------
@@ -162,35 +276,58 @@ def plan_path(start, goal, times, obstacles: Sequence[Obstacle] = (), *,
     Raises
     ------
     TdmpError
-        If IPOPT does not converge or the result violates the clearance.
+        If no clear path can exist, IPOPT does not converge or the result violates the
+        clearance.
     """
-    import casadi as ca
+    from ..geometry.free_space import separation
 
     times = as_times(times)
     start, goal, waypoints, obstacles = _checked_points(start, goal, waypoints, obstacles)
     clearance = check_positive(clearance, "clearance", allow_zero=True)
+    where = f"from {format_point(start)} to {format_point(goal)}"
     guess = _guess_through(start, goal, waypoints, times)
-    n, d = times.size, start.size
-    scale = max(float(np.linalg.norm(goal - start)), 1e-3)
+    try:
+        return _plan_clear_path(start, goal, times, obstacles, clearance, guess,
+                                max_iterations, where)
+    except TdmpError:
+        # why: a start cut off from its goal (an enclosed start, a wall with no way round)
+        # has a reason no solver can change; the grid of the free space finds it in tens of
+        # milliseconds, so it is only asked when planning failed
+        if obstacles:
+            distance = float(np.linalg.norm(goal - start))
+            reason = separation(obstacles, [(start, goal)], clearance,
+                                within=DETOUR * max(distance, clearance, 1e-9))[0]
+            if reason is not None:
+                raise TdmpError(f"planner: no path {where} keeps the clearance "
+                                f"{clearance:g}: {reason}") from None
+        raise
 
-    opti = ca.Opti()
-    inner = opti.variable(n - 2, d)
-    path = ca.vertcat(ca.DM(np.tile(start, (3, 1))), inner, ca.DM(np.tile(goal, (3, 1))))
-    jerk = path[3:, :] - 3 * path[2:-1, :] + 3 * path[1:-2, :] - path[:-3, :]
-    opti.minimize(ca.sumsqr(jerk) / scale**2 * n**5)
-    for obstacle in obstacles:
-        coordinates = [inner[:, j] for j in range(d)]
-        opti.subject_to(obstacle.signed_distance_casadi(*coordinates) >= clearance)
-    opti.set_initial(inner, guess[1:-1])
-    solution = _solve(opti, max_iterations, 1e-9,
-                      f"for start {format_point(start)}, goal {format_point(goal)}; try other "
-                      f"waypoints or a smaller clearance")
-    result = np.vstack([start, np.asarray(solution.value(inner)).reshape(n - 2, d), goal])
+
+def _plan_clear_path(start, goal, times, obstacles, clearance, guess, max_iterations,
+                     where) -> np.ndarray:
+    """:func:`plan_path`'s solves: the samples constrained, then what dips between them,
+    until nothing does (or :data:`_CHORD_ROUNDS` rounds)."""
+    from ..geometry.polyline import min_distance_along
+
+    n = times.size
+    scale = max(float(np.linalg.norm(goal - start)), 1e-3)
+    context = f"{where}; try other waypoints or a smaller clearance"
+    step = 1.25 * float(np.max(np.linalg.norm(np.diff(guess, axis=0), axis=1), initial=0.0))
+    between = _BetweenSamples(np.zeros(n), prior=tuple(_chord_dip(o, clearance, step)
+                                                       for o in obstacles))
+    for _ in range(_CHORD_ROUNDS + 1):
+        # from the initial guess every time: IPOPT started at the last solution (its active
+        # constraints moved a little) failed to converge on these problems
+        result = _minimum_jerk(start, goal, times, obstacles, clearance, between, guess,
+                               max_iterations, scale, context)
+        if not obstacles or not between.add(min_distance_along(obstacles, result), clearance,
+                                            min_signed_distance(obstacles, result)):
+            break
     if obstacles:
-        worst = float(np.min(min_signed_distance(obstacles, result)))
+        worst = float(np.min(min_distance_along(obstacles, result).values))
         if worst < clearance - 1e-6:
-            raise TdmpError(f"planner: path from {format_point(start)} to "
-                            f"{format_point(goal)} has clearance {worst:.4g} < {clearance:g}")
+            raise TdmpError(f"planner: path {where} has clearance {worst:.4g} < {clearance:g} "
+                            f"between its samples; sample it more densely")
     return result
 
 
@@ -345,6 +482,7 @@ def plan_arm_path(task, q, times, *, clearance: float | None = None,
         except TdmpError as exc:
             failures.append(f"{label}: {_status(exc)}")
             continue
+        path = _clear_between_samples(query, path)
         _verify(task, query.q, path, times)
         return path
     for label, guess in tried:
@@ -353,6 +491,7 @@ def plan_arm_path(task, q, times, *, clearance: float | None = None,
         except TdmpError as exc:
             failures.append(f"{label}, by continuation: {_status(exc)}")
             continue
+        path = _clear_between_samples(query, path)
         _verify(task, query.q, path, times)
         return path
     raise TdmpError(f"planner: no path {query.context} ({'; '.join(failures)}); "
@@ -496,6 +635,34 @@ def _top(obstacle) -> float:
     return obstacle.center[2] + obstacle.radius
 
 
+def _clear_between_samples(query: _ArmQuery, path: np.ndarray) -> np.ndarray:
+    """``path``, solved again with more configurations constrained where the swept arm's
+    bound (:meth:`tdmp.Task.constraint_profile`) comes below the clearance between samples
+    (every sample keeps the planning clearance already): on each such segment, the one of
+    :data:`_SEGMENT_PROBES` evenly spaced configurations whose rows are least; at most
+    :data:`_CHORD_ROUNDS` times."""
+    between: list[float] = []
+    n = len(path)
+    fractions = np.linspace(0.0, 1.0, _SEGMENT_PROBES)
+    for _ in range(_CHORD_ROUNDS):
+        profile = query.task.constraint_profile(query.q[None], path[None])[0]
+        low = np.flatnonzero(profile < query.task.clearance)
+        segments = sorted({k for i in low for k in (i - 1, i) if 0 <= k < n - 1})
+        added = []
+        for k in segments:
+            probes = path[k] + fractions[:, None] * (path[k + 1] - path[k])
+            values = query.rows.values(probes).min(axis=0)
+            position = k + float(fractions[int(np.argmin(values))])
+            if values.min() < query.task.clearance and all(
+                    abs(position - p) > 1e-6 for p in between + added):
+                added.append(position)
+        if not added:
+            break
+        between += added
+        path = _optimise_path(query, path, query.clearance, query.max_iterations, between)
+    return path
+
+
 def _optimise_with_continuation(query: _ArmQuery, guess: np.ndarray) -> np.ndarray:
     """The minimum-jerk path from ``guess``: at the full clearance; if that fails, first at
     a clearance lowered to what the guess already has (at least 0), then warm-started."""
@@ -510,10 +677,11 @@ def _optimise_with_continuation(query: _ArmQuery, guess: np.ndarray) -> np.ndarr
 
 
 def _optimise_path(query: _ArmQuery, guess: np.ndarray, clearance: float,
-                   max_iterations: int) -> np.ndarray:
+                   max_iterations: int, between: Sequence[float] = ()) -> np.ndarray:
     """One IPOPT solve: minimum jerk from ``guess`` (T, d) with every sample's rows, the
-    start's and the end's included, ``>= clearance``; the end free when there is no goal
-    (its tip held at the target)."""
+    start's and the end's included, ``>= clearance``, and those of the configurations at the
+    fractional sample positions ``between`` (on the joint-space segments); the end free when
+    there is no goal (its tip held at the target)."""
     import casadi as ca
 
     arm, start, n, d = query.arm, query.start, query.times.size, query.arm.n_joints
@@ -527,6 +695,12 @@ def _optimise_path(query: _ArmQuery, guess: np.ndarray, clearance: float,
     # A given goal is the task's own (checked before planning): a constant, no constraint.
     for row in query.rows.casadi(inner if query.goal is not None else ca.vertcat(inner, end)):
         opti.subject_to(row >= clearance)
+    if len(between):
+        # sample i is row i + 2 of ``path`` (the start and the end are padded by copies)
+        rows = [(1.0 - (p - int(p))) * path[int(p) + 2, :] + (p - int(p)) * path[int(p) + 3, :]
+                for p in between]
+        for row in query.rows.casadi(ca.vertcat(*rows)):
+            opti.subject_to(row >= clearance)
     if query.goal is None:
         opti.subject_to(ca.horzcat(*arm.forward_casadi(end)) == ca.DM(query.target[None]))
         opti.set_initial(end, guess[-1][None])
@@ -545,7 +719,7 @@ def _refusal(task, q, path: np.ndarray, times: np.ndarray) -> str | None:
 
     dim = task._dim
     try:
-        Problem(DMP(n_basis=2), task, Demonstrations(q[None], path[None], times))
+        Problem(DMP(n_basis=2), task, Demonstrations(q[None], path[None], times), warn=False)
     except TdmpError as exc:
         return str(exc)
     finally:

@@ -191,8 +191,10 @@ def random_point_problem(random_state: int = 0, *, sides: str = "one", query_dim
                                 margin=margin)
     trajectories = demos.trajectories.copy()
     depths = _graze_some(rng, layout, queries, trajectories, times, None, grazing)
+    # the outlier and the grazing demonstrations are planted (their description names
+    # them): no DemonstrationWarning about them
     problem = Problem(dmp=DMP(n_basis=n_basis), task=layout.task,
-                      demos=Demonstrations(queries, trajectories, times))
+                      demos=Demonstrations(queries, trajectories, times), warn=False)
     description = {**layout.description(), "n_demos": len(queries),
                    "grazing": {str(i): v for i, v in depths.items()}}
     return FamilyProblem(problem=problem, name=f"point-{sides}-{query_dim}d-{random_state}",

@@ -44,7 +44,7 @@ from ..util.params import Parameterised
 from ..util.validation import TdmpError, as_float_array, check_fraction, check_positive
 
 __all__ = ["CostNormalisation", "DemoCost", "Linearisation", "RefinementResult", "Refiner",
-           "ResidualJacobian", "cost_normalisation", "penetration_rows"]
+           "ResidualJacobian", "cost_normalisation", "movement_clearance", "penetration_rows"]
 
 
 @dataclass(frozen=True)
@@ -114,6 +114,19 @@ class RefinementResult:
     initial_min_clearance: float
     history: list = field(default_factory=list)
     solver_seconds: list = field(default_factory=list)
+
+
+def movement_clearance(cost: DemoCost, weights) -> float:
+    """The smallest constraint value of ``cost``'s movement with ``weights`` along its whole
+    length (:meth:`tdmp.Task.constraint_profile`: between samples too, an arm's swept
+    motion, the joint limits); +inf without obstacles or limits."""
+    problem = cost.problem
+    task = problem.task
+    if not (task.has_obstacles or task.has_limits):
+        return np.inf
+    weights = np.asarray(weights, dtype=float).reshape(cost.shape)
+    positions = problem.dmp.rollout(weights, cost.start, cost.goal, problem.times)
+    return float(task.constraint_profile(cost.query[None], positions[None]).min())
 
 
 def initial_weights(initial, shape: tuple) -> np.ndarray:
@@ -208,6 +221,7 @@ class DemoCost:
         self.shape = (problem.demos.dim, problem.dmp.n_basis)
         self.demo_weights = demo_weights
         self.pull, self.pull_target = 0.0, None
+        self.reference = None
         self.rows = problem.task.constraint_rows(query)
         self.obstacles = self.rows.obstacles
         self.factors = problem.task.cost.factors(normalisation.scales)
@@ -239,14 +253,17 @@ class DemoCost:
 
     @classmethod
     def at_query(cls, problem, query, normalisation: CostNormalisation, *,
-                 beta: float = 1.0, arrival: Arrival | None = None) -> DemoCost:
+                 beta: float = 1.0, arrival: Arrival | None = None,
+                 reference=None) -> DemoCost:
         """The task-cost part of r at any query (start, goal and obstacles from the task),
         with the arrival term's weights of ``arrival`` (default none).
 
         For the task-oriented fit's Gauss-Newton steps (:mod:`tdmp.task.strategy`): only
         :meth:`weighted_residuals`, :meth:`residual_jacobian` and :meth:`linearisation` are
         meaningful; there is no demonstration to imitate (alpha = 0, index None). The task
-        must give the goal.
+        must give the goal. ``reference``: a movement block [s * w, y0, g] (d, n_basis +
+        2); the acceleration term and the arrival term are then measured on the movement
+        less it (relative effort, :class:`tdmp.TaskOrientedRegression`).
         """
         task = problem.task
         goal = task.goal_for(query)
@@ -259,6 +276,7 @@ class DemoCost:
         cost.alpha = 0.0
         cost._set_arrival(*((0.0, 0.0) if arrival is None
                             else (arrival.end_weight, arrival.end_velocity_weight)))
+        cost.reference = None if reference is None else np.asarray(reference, dtype=float)
         return cost
 
     # ------------------------------------------------------------------ numpy
@@ -282,8 +300,8 @@ class DemoCost:
             (K,); ``arrival`` (K,) A; ``steps`` (K, T) beta times R spread over the samples
             its residuals belong to, plus A at the last sample;
             ``distances`` (K, G, T) the constraint groups (:mod:`tdmp.problem.constraints`: the
-            obstacles' distances, then the joint limits); ``min_clearance`` (K,) their
-            smallest value; ``paths`` (K, T, 2 or 3).
+            obstacles' distances, between samples too, then the joint limits);
+            ``min_clearance`` (K,) their smallest value; ``paths`` (K, T, 2 or 3).
         """
         weights = np.asarray(weights, dtype=float).reshape((-1,) + self.shape)
         problem = self.problem
@@ -292,11 +310,14 @@ class DemoCost:
             weights, self.start, self.goal, times, derivatives=True)
         paths = problem.task.to_task_space(positions)
         n_batch = len(weights)
-        distances = self.rows.values(positions)
+        # the constraints between samples too; the task cost's proximity term at the samples
+        distances = self.rows.along(positions, gradients=False)[0]
+        at_samples = (self.rows.values(positions) if problem.task.cost.proximity > 0
+                      else distances)
         # The whole batch at once: residual blocks then carry the batch axis first.
         blocks = problem.task.cost.residuals(
             self.query, times, accelerations, lambda idx: paths[:, idx],
-            list(distances[:, :self.rows.n_obstacles].swapaxes(0, 1)))
+            list(at_samples[:, :self.rows.n_obstacles].swapaxes(0, 1)))
         steps = np.zeros((n_batch, times.size))
         for name, parts in blocks.items():
             for residual, samples in parts:
@@ -511,7 +532,16 @@ class Linearisation:
         start, goal = cost.start[None], cost.goal[None]
         self.position_offset, velocity_offset, self.acceleration_offset = (
             self.rollout_map.evaluate(zero, start, goal, order)[0] for order in (0, 1, 2))
+        if cost.reference is not None:
+            # relative effort: the residuals see what the movement accelerates, misses its
+            # goal by and still moves at the end beyond its reference
+            matrix = self.rollout_map.matrix
+            self.acceleration_offset = self.acceleration_offset - matrix[2] @ cost.reference.T
         self.arrival_offset = cost.arrival_residuals(self.position_offset, velocity_offset)
+        if cost.reference is not None and cost.arrival.active:
+            self.arrival_offset = self.arrival_offset - cost.arrival.residuals(
+                matrix[0][-1] @ cost.reference.T, matrix[1][-1] @ cost.reference.T,
+                cost.reference[:, -1])
         # Without an arm, and with no residual reading the distances (no proximity term), J_e
         # depends on the point only through de/dz: unchanged when de/dz is, as for residuals
         # affine in the movement; then J_e and its Gram matrix are reused.
@@ -531,20 +561,28 @@ class Linearisation:
             self._dz[d * n_t:first_distance_column] = self.position_jacobian
         self._dz_distances = n_distances
 
-    def evaluate(self, w: np.ndarray, row_gradients: bool = False) -> dict:
+    def evaluate(self, w: np.ndarray, row_gradients: bool = False, between=()) -> dict:
         """Cost, residuals and distances at flat weights ``w`` (no weight Jacobians).
 
         With ``row_gradients`` the rows' gradients with respect to the positions are kept
         in the result (``row_gradients``) for :meth:`jacobians`, which otherwise computes
         the distances again (for an ellipse, its Newton steps).
 
+        ``between``: fractional sample positions (P,) whose points on the straight segment
+        between their two samples are constrained too (where a movement dipped below its
+        samples' distances: :meth:`dips`). A convex obstacle's distance at a fixed point of
+        the segment is convex in the samples, so its linearisation, like a sample's, is a
+        conservative restriction.
+
         Returns
         -------
         dict
             ``w``; ``positions`` and ``accelerations`` (T, d) in DMP space; ``path`` (T, 2
-            or 3); ``distances`` (G * T,), group-major (:mod:`tdmp.problem.constraints`); ``e``
+            or 3); ``distances`` (G * T,), group-major (:mod:`tdmp.problem.constraints`);
+            ``between_distances`` (G * P,), the same at the points ``between``; ``e``
             (||e||^2 = beta R + A: the task-cost residuals, then the arrival residuals);
-            ``cost`` = regulariser + ||e||^2; ``min_clearance`` (the smallest group value).
+            ``cost`` = regulariser + ||e||^2; ``min_clearance`` (the smallest group value of
+            the samples and the points between).
         """
         cost = self.cost
         weights = w.reshape((1,) + cost.shape)
@@ -553,16 +591,46 @@ class Linearisation:
         accelerations = ((self.acceleration_jacobian @ w).reshape(d, self.n_t).T
                          + self.acceleration_offset)
         path = positions if self.arm is None else self.arm.forward(positions)
-        groups, gradients = cost.rows.values_and_gradients(positions,           # (G, T)
-                                                           gradients=row_gradients)
+        between = np.asarray(between, dtype=float)
+        n_t = self.n_t
+        if between.size:   # the samples and the points between them in one evaluation
+            low, fraction = _segment_points(between, n_t)
+            points = (1.0 - fraction)[:, None] * positions[low] + fraction[:, None] * positions[
+                np.minimum(low + 1, n_t - 1)]
+            both, both_gradients = cost.rows.values_and_gradients(
+                np.vstack([positions, points]), gradients=row_gradients)
+            groups, extra = both[:, :n_t], both[:, n_t:]
+            gradients, extra_gradients = ((both_gradients[:, :n_t], both_gradients[:, n_t:])
+                                          if row_gradients else (None, None))
+        else:
+            groups, gradients = cost.rows.values_and_gradients(positions,       # (G, T)
+                                                               gradients=row_gradients)
+            extra, extra_gradients = np.zeros((len(cost.rows), 0)), None
         by_sample = groups[:cost.rows.n_obstacles].T
         e = np.concatenate([cost.weighted_residuals(accelerations, path, by_sample),
                             self.arrival_jacobian @ w + self.arrival_offset])
+        smallest = min(float(groups.min(initial=np.inf)), float(extra.min(initial=np.inf)))
         return {"w": w, "positions": positions, "accelerations": accelerations, "path": path,
                 "by_sample": by_sample, "distances": groups.ravel(), "e": e,
-                "row_gradients": gradients,
+                "row_gradients": gradients, "between": between,
+                "between_distances": extra.ravel(), "between_gradients": extra_gradients,
                 "cost": float(cost.regulariser(weights)[0] + e @ e),
-                "min_clearance": float(groups.min()) if len(cost.rows) else np.inf}
+                "min_clearance": smallest if len(cost.rows) else np.inf}
+
+    def dips(self, point: dict, below: float) -> np.ndarray:
+        """Where the movement at an :meth:`evaluate` result comes below ``below`` between two
+        samples, nearer than at either sample (the least point of each such segment, as
+        fractional sample positions), among the points not in ``point["between"]``: what
+        :meth:`evaluate` should constrain too (none for an arm, whose rows are its
+        samples')."""
+        task = self.cost.problem.task
+        if task.task_space is not None or not len(self.cost.rows.obstacles):
+            return np.zeros(0)
+        values, where = task.clearance_points(self.cost.query[None], point["positions"][None])
+        where = where[0][values[0] < below]
+        found = where[where != np.round(where)]
+        known = point["between"]
+        return np.array([x for x in found if not np.any(np.abs(known - x) < 1e-9)])
 
     def jacobians(self, point: dict) -> dict:
         """Weight Jacobians at an :meth:`evaluate` result.
@@ -571,7 +639,8 @@ class Linearisation:
         -------
         dict
             ``residuals`` J_e (len(e), p) and ``gram`` J_e' J_e; ``distances``
-            (G * T, p), group-major; ``path`` (cT, p): x at every sample, then y (then z).
+            (G * T, p), group-major; ``between_distances`` (G * P, p), the points between
+            samples; ``path`` (cT, p): x at every sample, then y (then z).
         """
         n_t, p, blocks = self.n_t, self.p, self.position_blocks
         if self.arm is None:
@@ -582,11 +651,25 @@ class Linearisation:
             path = (kinematics[..., None] * blocks[:, None]).reshape(n_t, -1, p)
             path = path.transpose(1, 0, 2).reshape(-1, p)
         rows = self.cost.rows
+        between = point["between"]
+        extra = np.zeros((0, p))
         if len(rows):
             gradients = point.get("row_gradients")                            # (G, T, d)
             if gradients is None:
                 _, gradients = rows.values_and_gradients(point["positions"])
             distances = (gradients[..., None] * blocks[None]).reshape(-1, p)
+            if between.size:
+                extra_gradients = point.get("between_gradients")              # (G, P, d)
+                low, fraction = _segment_points(between, n_t)
+                if extra_gradients is None:
+                    positions = point["positions"]
+                    points = ((1.0 - fraction)[:, None] * positions[low]
+                              + fraction[:, None] * positions[np.minimum(low + 1, n_t - 1)])
+                    _, extra_gradients = rows.values_and_gradients(points)
+                # a point of a segment moves with both its samples
+                blended = ((1.0 - fraction)[:, None, None] * blocks[low]
+                           + fraction[:, None, None] * blocks[np.minimum(low + 1, n_t - 1)])
+                extra = (extra_gradients[..., None] * blended[None]).reshape(-1, p)
         else:
             distances = np.zeros((0, p))
         values = self.residual_jacobian(point["accelerations"], point["path"],
@@ -604,7 +687,15 @@ class Linearisation:
             gram = residuals.T @ residuals
             if self._reusable:
                 self._last = (values.data.copy(), residuals, gram)
-        return {"residuals": residuals, "gram": gram, "distances": distances, "path": path}
+        return {"residuals": residuals, "gram": gram, "distances": distances,
+                "between_distances": extra, "path": path}
+
+
+def _segment_points(between: np.ndarray, n_t: int) -> tuple[np.ndarray, np.ndarray]:
+    """The first sample (int) and the fraction towards the next of fractional sample
+    positions."""
+    low = np.clip(np.floor(between).astype(int), 0, max(n_t - 2, 0))
+    return low, np.clip(between - low, 0.0, 1.0)
 
 
 class _BufferedFunction:

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..problem.definition import Demonstrations
+from ..problem.feasibility import check_feasible, check_moving
 from ..util.names import REFINERS
 from ..util.params import check_setting_names
 from ..util.progress import Progress
@@ -138,6 +139,9 @@ def refine_demonstrations(problem, refiner, *, pull_targets=None,
         if pull_targets.shape != shape:
             raise TdmpError(f"refine_demonstrations pull_targets: expected shape {shape}, "
                             f"got {pull_targets.shape}")
+    # the demonstrations' own queries: one line for a task no movement can keep there
+    check_moving(problem, "refine_demonstrations")
+    check_feasible(problem, problem.demos.queries, "refine_demonstrations")
     normalisation = cost_normalisation(problem)
     results = []
     report = Progress(isinstance(progress, (bool, np.bool_)) and bool(progress), "refinement")

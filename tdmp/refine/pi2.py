@@ -65,6 +65,7 @@ from .cost import (
     RefinementResult,
     Refiner,
     initial_weights,
+    movement_clearance,
 )
 
 __all__ = ["PI2"]
@@ -228,9 +229,11 @@ class PI2(Refiner):
         rollouts += 1
         best.offer(theta[None], values["cost"], values["min_clearance"])
         history.append((rollouts, best.cost, best.min_clearance, time.perf_counter() - started))
+        # the whole movement's: between samples too (an arm's swept motion included)
+        min_clearance = min(best.min_clearance, movement_clearance(cost, best.weights))
         return RefinementResult(
-            weights=best.weights, cost=best.cost, min_clearance=best.min_clearance,
-            feasible=best.min_clearance >= problem.task.clearance, rollouts=rollouts,
+            weights=best.weights, cost=best.cost, min_clearance=min_clearance,
+            feasible=min_clearance >= problem.task.clearance, rollouts=rollouts,
             seconds=time.perf_counter() - started, iterations=self.n_updates,
             status="updates done", initial_cost=initial_values[0],
             initial_min_clearance=initial_values[1], history=history)

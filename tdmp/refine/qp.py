@@ -58,6 +58,7 @@ from .cost import (
     Refiner,
     cost_normalisation,
     initial_weights,
+    movement_clearance,
     penetration_rows,
 )
 
@@ -85,6 +86,9 @@ SHRINK_FACTOR = 0.25
 INFEASIBLE_WIDENING = 4.0
 MAX_TRUST_REGION_GROWTH = 1e3
 MIN_TRUST_REGION = 1e-8
+#: Points between samples (where the movement dipped nearer than at its samples) that a
+#: refinement constrains besides its samples, at most.
+MAX_BETWEEN = 64
 
 
 @dataclass
@@ -477,13 +481,26 @@ class QPRefinement(Refiner):
         je, all_jd = point["jacobians"]["residuals"], point["jacobians"]["distances"]
         all_jd = penetration_rows(cost.rows, point["path"], point["jacobians"]["path"],
                                   all_dist, all_jd, n_t)
-        # The closest samples to each obstacle carry the linearised constraints; the rest
+        # The points between samples where the movement dipped (``between``) are candidates
+        # too: per group, the samples and then those points.
+        groups, n_between = len(cost.rows), point["between"].size
+        if n_between:
+            all_dist = np.hstack([all_dist.reshape(groups, n_t),
+                                  point["between_distances"].reshape(groups, n_between)]
+                                 ).ravel()
+            all_jd = np.hstack([all_jd.reshape(groups, n_t, -1),
+                                point["jacobians"]["between_distances"].reshape(
+                                    groups, n_between, -1)]).reshape(groups * (n_t + n_between),
+                                                                     -1)
+        n_points = n_t + n_between
+        # The closest points to each obstacle carry the linearised constraints; the rest
         # are checked exactly by the merit of the step.
         # In time order, so that a row keeps roughly its meaning from one QP to the next
         # (OSQP warm-starts the multipliers by row).
-        chosen = np.sort(np.argpartition(all_dist.reshape(-1, n_t), context.per_obstacle - 1,
+        chosen = np.sort(np.argpartition(all_dist.reshape(-1, n_points),
+                                         context.per_obstacle - 1,
                                          axis=1)[:, :context.per_obstacle], axis=1)
-        chosen = (chosen + n_t * np.arange(len(cost.rows))[:, None]).ravel()
+        chosen = (chosen + n_points * np.arange(len(cost.rows))[:, None]).ravel()
         dist, jd = all_dist[chosen], all_jd[chosen]
         gradient = 2.0 * cost.alpha * (w - cost.demo_weights.ravel()) / spread
         if cost.pull > 0:
@@ -559,6 +576,7 @@ class QPRefinement(Refiner):
              else initial_weights(initial, cost.shape)).ravel().copy()
         # The rows' gradients with every point: most points are linearised next (their
         # distances would otherwise be computed twice; for an ellipse, its Newton steps).
+        between = np.zeros(0)   # points between samples constrained too (where it dipped)
         current = linearisation.evaluate(w, row_gradients=True)
         rollouts = 1
         history = [(rollouts, current["cost"], current["min_clearance"],
@@ -579,9 +597,9 @@ class QPRefinement(Refiner):
                 # The linearised constraints cannot be met inside the trust region: widen it
                 # (a movement through an obstacle may need a long first step).
                 if delta >= max_delta:
-                    raise TdmpError(self._infeasible_message(problem, index, cost, all_dist,
-                                                             model["jacobian"], clearance)
-                                    ) from None
+                    raise TdmpError(self._infeasible_message(
+                        problem, index, cost, all_dist, model["jacobian"], clearance,
+                        problem.times.size + between.size)) from None
                 delta = min(INFEASIBLE_WIDENING * delta, max_delta)
                 continue
             except _SolverFailure as exc:
@@ -591,11 +609,15 @@ class QPRefinement(Refiner):
             model_decrease = rho * violation_now - (gradient @ u + 0.5 * u @ hessian @ u)
             merit_now = merit(current)
             if model_decrease <= self.tolerance * (1.0 + abs(merit_now)):
+                current, between, more = self._with_dips(linearisation, current, between,
+                                                         clearance)
+                if more:
+                    continue
                 feasible = current["min_clearance"] >= problem.task.clearance
                 status = "converged" if feasible else "stalled"
                 break
             trial_w = w + sigma * u
-            trial = linearisation.evaluate(trial_w, row_gradients=True)
+            trial = linearisation.evaluate(trial_w, row_gradients=True, between=between)
             rollouts += 1
             ratio = (merit_now - merit(trial)) / model_decrease
             if ratio >= ACCEPT_RATIO:
@@ -609,6 +631,10 @@ class QPRefinement(Refiner):
                     # The convex model predicted this step's merit decrease exactly and its
                     # minimiser lies inside the trust region, away from every linearised
                     # constraint: another QP would only confirm it.
+                    current, between, more = self._with_dips(linearisation, current,
+                                                             between, clearance)
+                    if more:
+                        continue
                     status = "converged"
                     break
                 if ratio > GROW_RATIO and not interior:
@@ -618,7 +644,8 @@ class QPRefinement(Refiner):
                 if delta < MIN_TRUST_REGION * self.trust_region:
                     status = "trust region collapsed"
                     break
-        min_clearance = current["min_clearance"]
+        # the whole movement's: between samples too (an arm's swept motion included)
+        min_clearance = min(current["min_clearance"], movement_clearance(cost, w))
         return RefinementResult(
             weights=w.reshape(cost.shape), cost=current["cost"],
             min_clearance=min_clearance, feasible=min_clearance >= problem.task.clearance,
@@ -627,14 +654,29 @@ class QPRefinement(Refiner):
             history=history, solver_seconds=qp.seconds)
 
     @staticmethod
-    def _infeasible_message(problem, index, cost, dist, rows, clearance) -> str:
+    def _with_dips(linearisation, current: dict, between: np.ndarray, clearance: float):
+        """Where the movement at ``current`` dips below ``clearance`` between samples at
+        points not yet constrained: (current evaluated with them, the points, whether any
+        were added). Up to :data:`MAX_BETWEEN` points in all."""
+        found = linearisation.dips(current, clearance)
+        if not found.size or between.size >= MAX_BETWEEN:
+            return current, between, False
+        between = np.union1d(between, found[:MAX_BETWEEN - between.size])
+        return (linearisation.evaluate(current["w"], row_gradients=True, between=between),
+                between, True)
+
+    @staticmethod
+    def _infeasible_message(problem, index, cost, dist, rows, clearance,
+                            n_points: int | None = None) -> str:
         """Why no step can meet the clearance: usually a fixed start or goal too close."""
         n_t = problem.times.size
+        n_points = n_t if n_points is None else n_points
         stuck = np.flatnonzero((dist < clearance) & (np.abs(rows).sum(axis=1) < 1e-9))
         where = ""
         if stuck.size:
-            obstacle, sample = divmod(int(stuck[0]), n_t)
-            which = "start" if sample == 0 else "goal" if sample == n_t - 1 else f"sample {sample}"
+            obstacle, sample = divmod(int(stuck[0]), n_points)
+            which = ("start" if sample == 0 else "goal" if sample == n_t - 1
+                     else f"sample {sample}" if sample < n_t else "a point between samples")
             where = (f": its {which} is within the clearance of obstacle {obstacle} and no "
                      f"weight change can move it")
         return (f"QP refinement of demonstration {index} (query "
@@ -667,7 +709,8 @@ def line_search(problem, index: int, target, *, beta: float = 0.5,
     seconds = time.perf_counter() - started
     history = [(i + 1, float(c), float(m), seconds) for i, (c, m) in
                enumerate(zip(values["cost"], values["min_clearance"]))]
-    min_clearance = float(values["min_clearance"][best])
+    min_clearance = min(float(values["min_clearance"][best]),
+                        movement_clearance(cost, candidates[best]))
     return RefinementResult(weights=candidates[best], cost=float(values["cost"][best]),
                             min_clearance=min_clearance,
                             feasible=min_clearance >= problem.task.clearance,

@@ -27,6 +27,8 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from ..problem.definition import Problem
+from ..problem.feasibility import check_moving
+from ..util.grid import check_batch_memory
 from ..util.io import to_json, write_npz
 from ..util.params import Parameterised
 from ..util.validation import (
@@ -34,7 +36,6 @@ from ..util.validation import (
     TdmpError,
     as_float_array,
     check_flag,
-    check_memory,
     outside_bounds,
 )
 from .orientation import OrientationRegression
@@ -63,7 +64,8 @@ class Prediction(NamedTuple):
     Attributes
     ----------
     weights : ndarray, shape (n, d, n_basis)
-        The regression's weights (before :meth:`tdmp.DMP.arrive`).
+        The weights of the movement (:meth:`Generalizer.predict`: after :meth:`tdmp.DMP.arrive`;
+        :meth:`Generalizer.regression_weights`: before it).
     goals : ndarray, shape (n, d), or None
         The regressed goals, or ``None`` when the task gives them.
     """
@@ -174,6 +176,7 @@ class Generalizer(Parameterised, ABC):
         """
         if not isinstance(problem, Problem):
             raise TdmpError(f"fit: expected a tdmp.Problem, got {type(problem).__name__}")
+        check_moving(problem, f"{type(self).__name__} fit")
         # A pose task: the method fits the positions as a 3-D point problem, then the
         # orientation weights are regressed beside them (tdmp.regression.orientation).
         self.pose_problem_ = problem if problem.is_pose else None
@@ -241,32 +244,56 @@ class Generalizer(Parameterised, ABC):
         return queries
 
     # ------------------------------------------------------------------ prediction
-    def predict(self, queries):
-        """DMP weights (and regressed goals) for ``queries``.
+    def predict(self, queries, problem: Problem | None = None) -> Prediction:
+        """The DMP weights (and regressed goals) of the movements :meth:`generate` rolls out
+        for ``queries``: ``DMP.rollout(weights, start, goal, times)`` with the task's start
+        and goal (the regressed goal where the task has none) is ``generate``'s movement.
+
+        The weights are the regression's corrected by :meth:`tdmp.DMP.arrive` (the movement
+        ends at its goal, at rest), which needs the query's start and goal: a model loaded
+        from a file needs ``problem``. :meth:`regression_weights` is the regression's own
+        output, before that correction.
 
         Parameters
         ----------
         queries : array_like, shape (n, k)
+        problem : Problem, optional
+            As in :meth:`generate`.
 
         Returns
         -------
         Prediction
-            ``weights`` (n, d, n_basis), the regression's weights, and ``goals`` (n, d), the
-            regressed goals or ``None`` when the task gives them. :meth:`generate` rolls out
-            these weights corrected by :meth:`tdmp.DMP.arrive` (the movement ends at its
-            goal, at rest), which needs the query's start and goal. For a pose task the
-            weights are (n, 6, n_basis): the 3 position rows, then the 3 orientation rows
-            (as :meth:`tdmp.CartesianDMP.imitate`); goals are positions.
+            ``weights`` (n, d, n_basis) and ``goals`` (n, d), the regressed goals or ``None``
+            when the task gives them. For a pose task the weights are (n, 6, n_basis): the 3
+            position rows, then the 3 orientation rows (as :meth:`tdmp.CartesianDMP.imitate`,
+            both arrived); goals are positions.
         """
+        queries = self._queries(queries)
+        pose_problem = self._problem_for(problem, "predict")
+        problem = pose_problem.position_problem
+        targets, _ = self._answer(queries, problem)
+        weights, starts, goals = self.movement_parameters(problem, queries, targets)
+        if self.is_pose:
+            dmp = pose_problem.orientation_dmp
+            orientation = dmp.arrive(self.orientation_.predict(queries),
+                                     pose_problem.start_orientations(queries),
+                                     pose_problem.goal_orientations(queries), self.times_)
+            weights = np.concatenate([weights, orientation], axis=1)
+        return Prediction(weights, goals if self.goal_regressed_ else None)
+
+    def regression_weights(self, queries) -> Prediction:
+        """The regression's own output for ``queries``: weights (n, d, n_basis) and regressed
+        goals (or ``None``), before :meth:`tdmp.DMP.arrive` (so a movement rolled out from
+        them need not end at its goal or at rest; :meth:`predict` gives the movement's)."""
         queries = self._queries(queries)
         weights, goals = self.split_targets(self._predict_targets(queries))
         if self.is_pose:
             weights = np.concatenate([weights, self.orientation_.predict(queries)], axis=1)
         return Prediction(weights, goals)
 
-    def predict_weights(self, queries) -> np.ndarray:
-        """DMP weights for ``queries``: shape (n, d, n_basis)."""
-        return self.predict(queries)[0]
+    def predict_weights(self, queries, problem: Problem | None = None) -> np.ndarray:
+        """The weights of :meth:`predict`: shape (n, d, n_basis)."""
+        return self.predict(queries, problem)[0]
 
     def model_index(self, queries) -> np.ndarray:
         """Which local model answers each query (always 0 for a single model)."""
@@ -298,10 +325,8 @@ class Generalizer(Parameterised, ABC):
         if outside:
             warnings.warn(f"{outside}; generating them anyway (extrapolation)",
                           ExtrapolationWarning, stacklevel=2)
-        # Trajectories, task-space paths and the rollout's temporaries: about six arrays of
-        # (n, T, d) floats.
-        check_memory(6.0 * 8 * len(queries) * self.times_.size * max(self.dim_, 2),
-                     f"generate for {len(queries)} queries")
+        check_batch_memory(len(queries), self.times_.size, self.dim_,
+                           f"generate for {len(queries)} queries")
         pose_problem, problem = problem, problem.position_problem
         targets, model_index = self._answer(queries, problem)
         weights, starts, goals = self.movement_parameters(problem, queries, targets)
@@ -391,11 +416,12 @@ class Generalizer(Parameterised, ABC):
         return (dmp._arrive_arrays(weights, starts, goals, dmp.rollout_map(problem.times)),
                 starts, goals)
 
-    def _problem_for(self, problem: Problem | None) -> Problem:
+    def _problem_for(self, problem: Problem | None, where: str = "generate") -> Problem:
         if problem is None:
             problem = getattr(self, "pose_problem_", None) or getattr(self, "problem_", None)
             if problem is None:
-                raise TdmpError("generate: this model was loaded from a file; pass the problem")
+                raise TdmpError(f"{where}: this model was loaded from a file; pass the "
+                                f"problem ({where}(queries, problem=...))")
             return problem
         self.check_compatible(problem)
         return problem

@@ -46,6 +46,13 @@ class PlanarArm:
     def reach(self) -> float:
         return float(sum(self.link_lengths))
 
+    def lever_arms(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds on the end effector's motion per joint (:mod:`tdmp.robots.swept`): the
+        speed ``|d tip / d q_j| <= first[0, j]`` and the curvature lever ``second[0, j]``
+        (here both the reach from joint j outwards: the links from j on)."""
+        outwards = np.cumsum(np.asarray(self.link_lengths)[::-1])[::-1]
+        return outwards[None, :].copy(), outwards[None, :].copy()
+
     def _forward(self, joints, cos, sin):
         """End effector (x, y) from a sequence of per-joint angles (arrays or expressions)."""
         x = y = 0.0

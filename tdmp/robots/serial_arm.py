@@ -312,6 +312,46 @@ class SerialArm:
     def n_spheres(self) -> int:
         return len(self.sphere_radii)
 
+    def lever_arms(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds on every sphere center's motion per joint, over all configurations
+        (:mod:`tdmp.robots.swept`): shapes (S, n).
+
+        ``first[s, j]`` bounds ``|d c_s / d q_j|``: for a revolute joint the distance of the
+        center from the joint's axis, at most the chain's constant offsets from the joint to
+        the sphere's frame (prismatic travel in between at its largest) plus the center's
+        offset in that frame; 1 for a prismatic joint. ``second[s, j]`` is the lever r_j of
+        the curvature bound ``|d^2 c_s / d q_i d q_j| <= 2 r_max(i, j)``: the same
+        distance for a revolute joint, 1/2 for a prismatic one; 0 where joint j does not
+        move the sphere."""
+        found = self.__dict__.get("_lever_arms")
+        if found is None:
+            lengths, travel, joint_steps, prismatic = [], [], [], []
+            limit = 0
+            for i, (_, translation, joint) in enumerate(self._steps):
+                lengths.append(float(np.linalg.norm(translation)))
+                moves = 0.0
+                if joint is not None:
+                    joint_steps.append(i)
+                    prismatic.append(joint.kind == "prismatic")
+                    if joint.kind == "prismatic":
+                        moves = float(max(abs(self.lower[limit]), abs(self.upper[limit])))
+                    limit += 1
+                travel.append(moves)
+            first = np.zeros((self.n_spheres, self.n_joints))
+            second = np.zeros_like(first)
+            for s, frame in enumerate(self._sphere_frames):
+                reach = float(np.linalg.norm(self.sphere_centers[s]))
+                for j, step in enumerate(joint_steps):
+                    if frame < step + 1:
+                        continue
+                    distance = (sum(lengths[step + 1:frame]) + sum(travel[step + 1:frame])
+                                + reach)
+                    first[s, j], second[s, j] = (1.0, 0.5) if prismatic[j] else (distance,
+                                                                                 distance)
+            found = (first, second)
+            self.__dict__["_lever_arms"] = found   # frozen: cached by hand
+        return found[0].copy(), found[1].copy()
+
     # ------------------------------------------------------------------ kinematics
     def _frames(self, joints, cos, sin) -> list[tuple[list, list]]:
         """Rotation and position of every chain frame (base first) from per-joint values

@@ -65,6 +65,7 @@ import numpy as np
 
 from ..problem.cost import task_cost_values
 from ..problem.definition import Demonstrations, Problem
+from ..problem.feasibility import check_feasible
 from ..problem.passing import neighbour_links, passing_graph
 from ..refine.cost import cost_normalisation
 from ..refine.demonstrations import REFINERS, make_refiner, refine_demonstrations
@@ -72,7 +73,7 @@ from ..regression.base import Generalizer
 from ..regression.rbf import RBFRegression
 from ..task.regression import TaskOrientedRegression
 from ..util.choices import TIE_TOLERANCE, nearest
-from ..util.grid import query_grid
+from ..util.grid import check_batch_memory, query_grid
 from ..util.progress import Progress
 from ..util.validation import (
     TdmpError,
@@ -410,6 +411,14 @@ class ModelSwitching(Generalizer):
         task = problem.task
         self._report = report = Progress(self.progress, "switching")
         self.bounds_ = task.query_bounds
+        resolution = self._resolution()
+        check_batch_memory(float(resolution) ** len(self.bounds_), problem.times.size,
+                           problem.demos.dim, f"model switching: the verification grid of "
+                                              f"{resolution} queries per dimension "
+                                              f"(verify_resolution)")
+        # no EM for a task no movement can keep: one line before anything is solved
+        check_feasible(problem, np.vstack([queries, query_grid(self.bounds_, resolution)]),
+                       "model switching")
         norm = cost_normalisation(problem)
         self.cost_scales_ = norm.scales
         self.weight_spread_ = norm.weight_spread
@@ -549,7 +558,7 @@ class ModelSwitching(Generalizer):
         task = problem.task
         if bounds is not None:
             task = dataclasses.replace(task, query_bounds=[tuple(b) for b in bounds])
-        return Problem(problem.dmp, task, sub)
+        return Problem(problem.dmp, task, sub, warn=False)
 
     def _initial_labels(self, queries, targets) -> np.ndarray:
         """The passing graph of the samples' movements, and EM's first models from it.

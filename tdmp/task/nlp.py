@@ -21,6 +21,10 @@ evaluation dominates); the measurements are in docs/benchmarks.md.
 Cost: alpha * mean_i ||W_i - W_i^demo||^2, relative to the demonstrations' own spread, plus
 beta * mean_j (R(W_j) + A(W_j)) over all constrained queries (R from :class:`tdmp.TaskCost`,
 A the arrival term of :class:`tdmp.problem.cost.Arrival`, not in the paper), alpha = 1 - beta.
+Where a constrained query carries a ``reference`` movement (``effort="relative"`` of
+:class:`tdmp.TaskOrientedRegression`), R's acceleration term and A are those of the difference
+between the movement and its reference (what it accelerates, misses its goal by and still
+moves at the end beyond the reference).
 Constraints: the rows of :mod:`tdmp.problem.constraints` (obstacle distances of the task space's
 collision geometry, joint limits) >= clearance at the chosen rollout points of each
 constrained query.
@@ -71,6 +75,29 @@ class ConstrainedQuery:
     start: np.ndarray            # (d,)
     goal: np.ndarray | None      # (d,) or None when regressed
     target: np.ndarray | None    # scaled demo target (p,) for training queries
+    #: Points between samples that carry obstacle constraints too, as fractional sample
+    #: positions (where the path dipped between two samples when it was last checked).
+    between: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: The movement block [s * w, y0, g] (d, n_basis + 2) that the task cost's acceleration
+    #: term and the arrival term are measured against (``effort="relative"``), or None.
+    reference: np.ndarray | None = None
+
+
+    def constrained_rows(self, position_matrix: np.ndarray) -> np.ndarray:
+        """The rollout map's rows (one per constrained point) of the samples ``indices``,
+        then of the points ``between`` (the straight line between their two samples)."""
+        if not self.between.size:
+            return position_matrix[self.indices]
+        low = np.minimum(np.floor(self.between).astype(int), len(position_matrix) - 2)
+        fraction = (self.between - low)[:, None]
+        blended = (1.0 - fraction) * position_matrix[low] + fraction * position_matrix[low + 1]
+        return np.vstack([position_matrix[self.indices], blended])
+
+    @property
+    def points(self) -> np.ndarray:
+        """Every constrained point's sample position, in the order of
+        :meth:`constrained_rows`."""
+        return np.concatenate([np.asarray(self.indices, dtype=float), self.between])
 
 
 #: How much weaker the pull towards LWR's kernels is on log-precisions than on centers: a
@@ -241,24 +268,29 @@ class TaskNLP:
             self.constraint_rows.append(constraint_rows)
             distances = []
             if len(constraint_rows) and item.indices.size:
-                sel = ca.mtimes(ca.DM(position_matrix[item.indices]), block.T)
+                sel = ca.mtimes(ca.DM(item.constrained_rows(position_matrix)), block.T)
                 groups = constraint_rows.casadi(sel)
-                distances = groups[:constraint_rows.n_obstacles]
+                # the task cost's proximity term reads the samples' distances
+                distances = [row[:item.indices.size] for row in
+                             groups[:constraint_rows.n_obstacles]]
                 for gi, row in enumerate(groups):
                     inequalities.append(row)
-                    self.inequality_owner += [(qi, gi, int(t)) for t in item.indices]
+                    self.inequality_owner += [(qi, gi, float(t)) for t in item.points]
             if self.settings.beta > 0:
                 def positions(indices, block=block):
                     rows = ca.mtimes(ca.DM(position_matrix[indices]), block.T)
                     return ca.horzcat(*self.task_positions(rows))
 
-                accelerations = ca.mtimes(acceleration_matrix, block.T)
+                # relative effort: what the movement accelerates beyond its reference's
+                moved = block if item.reference is None else block - ca.DM(item.reference)
+                accelerations = ca.mtimes(acceleration_matrix, moved.T)
                 terms = cost.raw_terms(item.query, times, accelerations, positions, distances)
                 task_cost = task_cost + cost.combine(terms, self.settings.cost_scales)
                 if arrival is not None:
+                    # relative: the end's error and velocity beyond the reference's
                     task_cost = task_cost + ca.sumsqr(arrival.residuals(
-                        ca.mtimes(end_position, block.T).T,
-                        ca.mtimes(end_velocity, block.T).T, block[:, -1]))
+                        ca.mtimes(end_position, moved.T).T,
+                        ca.mtimes(end_velocity, moved.T).T, moved[:, -1]))
             if item.target is not None:
                 imitation = imitation + ca.sumsqr(w - ca.DM(item.target))
                 n_train += 1
@@ -355,5 +387,5 @@ class TaskNLP:
             return ""
         qi, gi, t = self.inequality_owner[row]
         return (f"; worst constraint: query {format_point(self.queries[qi].query)}, "
-                f"{self.constraint_rows[qi].describe(gi)}, sample {t}, clearance "
+                f"{self.constraint_rows[qi].describe(gi)}, sample {t:g}, clearance "
                 f"{g[self.n_equalities + row]:.3g} < {self.settings.clearance:.3g}")

@@ -4,14 +4,16 @@ branch-and-bound bound over the whole query box where the certificate applies.
 :class:`TaskOrientedRegression` starts from RBF-LWR (which also chooses N by leave-one-out),
 then solves the NLP of :mod:`tdmp.task.nlp` over centers, spreads and output weights with
 obstacle constraints along the rollouts of the training queries and of collocation queries
-spread over ``query_bounds``. After each solve it checks every rollout sample for a dense grid
-of queries over the whole domain; violating queries become new collocation queries (and
-violating samples of constrained queries new constraint points), and the NLP is solved again,
-until the grid is clean or ``max_rounds`` is reached. The grid check is a sampled check (the
-grid's queries at the movement's sample times). Then :mod:`tdmp.task.certificate` bounds the
-clearance from below over the whole query box and in continuous time: ``certified_clearance_``
-where that bound holds, and ``certificate_.reason`` says why not where it does not (an arm,
-query functions without a declared bound, a bound that stays below the clearance).
+spread over ``query_bounds``. After each solve it checks the movements of a dense grid of
+queries over the whole domain along their whole length (the straight segments between samples
+too, :meth:`tdmp.Task.constraint_profile`); violating queries become new collocation queries
+(and violating samples of constrained queries new constraint points, the point of a segment
+where it dipped included), and the NLP is solved again, until the grid is clean or
+``max_rounds`` is reached. The grid check samples the query domain, not time. Then
+:mod:`tdmp.task.certificate` bounds the clearance from below over the whole query box and in
+continuous time: ``certified_clearance_`` where that bound holds, and ``certificate_.reason``
+says why not where it does not (an arm, query functions without a declared bound, a bound that
+stays below the clearance).
 
 Deviation from the paper, on purpose: the imitation part of eq. 18 is measured on the model's
 own predictions at the training queries, not their leave-one-out estimates; leave-one-out
@@ -36,14 +38,16 @@ from ..problem.cost import (
     mean_path_length,
     task_cost_terms,
 )
+from ..problem.feasibility import check_feasible
 from ..regression.rbf import RBFNetwork, RBFRegression
 from ..robots.serial_arm import InverseKinematicsGoal
-from ..util.grid import query_grid
+from ..util.grid import check_batch_memory, query_grid
 from ..util.progress import Progress
 from ..util.validation import (
     ClearanceWarning,
     TdmpError,
     as_float_array,
+    check_choice,
     check_flag,
     check_fraction,
     check_positive,
@@ -118,6 +122,8 @@ class _FitFrame:
     imitation_scale: float = 1.0
     #: Whether a network was set and checked on the grid in this fit.
     checked: bool = False
+    #: query -> the reference movement block (d, n_basis + 2) of relative effort, or None.
+    reference: object = None
 
     @property
     def near(self) -> float:
@@ -130,15 +136,40 @@ class _FitFrame:
         return np.linalg.lstsq(self.basis, (np.atleast_2d(values) - self.mean).T,
                                rcond=None)[0].T
 
-    def constrained(self, query, target, indices) -> ConstrainedQuery:
-        return ConstrainedQuery(query=np.asarray(query, dtype=float), z=self.normalise(query),
-                                indices=np.asarray(indices, dtype=int),
-                                start=self.task.start_for(query), goal=self.task.goal_for(query),
-                                target=target)
+    def constrained(self, query, target, indices, where=None) -> ConstrainedQuery:
+        """A constrained query at samples ``indices``, and at the points between samples
+        where the movement was least near them (``where``: the profile's positions, T)."""
+        indices = np.asarray(indices, dtype=int)
+        query = np.asarray(query, dtype=float)
+        return ConstrainedQuery(query=query, z=self.normalise(query),
+                                indices=indices, start=self.task.start_for(query),
+                                goal=self.task.goal_for(query), target=target,
+                                between=_between(indices, where),
+                                reference=None if self.reference is None
+                                else self.reference(query))
+
+
+def _between(indices: np.ndarray, where) -> np.ndarray:
+    """The positions ``where[indices]`` that lie between samples (a dip of the path)."""
+    if where is None or not indices.size:
+        return np.zeros(0)
+    found = np.asarray(where)[indices]
+    return np.unique(found[found != indices])
+
+
+def _profile_with_points(task, queries, rollouts) -> tuple[np.ndarray, np.ndarray]:
+    """The constraint profile (n, T) of rollouts, between samples too, and where each value
+    is attained (fractional sample positions; an arm's at its samples)."""
+    if task.task_space is None:
+        return task.clearance_points(queries, rollouts)
+    profile = task.constraint_profile(queries, rollouts)
+    return profile, np.broadcast_to(np.arange(profile.shape[1], dtype=float), profile.shape)
 
 
 #: Fits again with a counterexample of the certificate on the verification grid, at most.
 CERTIFY_ROUNDS = 3
+#: How the task cost's acceleration term is measured (``TaskOrientedRegression(effort=)``).
+EFFORTS = ("relative", "absolute")
 
 
 class TaskOrientedRegression(RBFNetwork):
@@ -212,6 +243,15 @@ class TaskOrientedRegression(RBFNetwork):
         (LWR's initial kernels are max_sharpness times wider). Without this bound the NLP can
         switch sharply between two verification queries and cross an obstacle in between;
         the verification grid is made fine enough (four queries per narrowest width).
+    effort : {"relative", "absolute"}
+        How the task cost's acceleration term is measured. ``"relative"`` (default, not in
+        the paper): on the difference between a movement and what imitation alone gives at
+        its query (LWR's movement, the fit's start), so the fit departs from the
+        demonstrations only where the task asks it to (an obstacle, a via-point, a goal);
+        recorded demonstrations are not of minimum acceleration, and the absolute term pulls
+        every movement towards a straight line, flattening the demonstrated shape.
+        ``"absolute"``: eq. 18 as the paper writes it, R on the movement's own
+        accelerations (docs/task.md measures both).
     end_weight, end_velocity_weight : float
         Weights of the arrival term A (:class:`tdmp.problem.cost.Arrival`, not in the paper)
         added to the task cost of every constrained query: eq. 18 alone lets a movement stop
@@ -264,8 +304,9 @@ class TaskOrientedRegression(RBFNetwork):
     collocation_queries_ : ndarray, shape (C, k)
     verification_grid_ : ndarray, shape (G, k)
     verified_min_clearance_ : float
-        Smallest signed distance over every sample of every grid query (+inf: no obstacles):
-        a sampled check, between grid queries and sample times nothing is said.
+        Smallest signed distance along the movement of every grid query, on the straight
+        segments between its samples too (:meth:`tdmp.Task.constraint_profile`; +inf: no
+        obstacles): between grid queries nothing is said (the certificate says it).
     certified_clearance_ : float or None
         A lower bound on the clearance of every movement over the whole query box and at
         every instant (:mod:`tdmp.task.certificate`), at least the task's clearance; ``None``
@@ -306,7 +347,8 @@ class TaskOrientedRegression(RBFNetwork):
                  require_verified: bool = True, max_iterations: int = 500,
                  kernel_proximity: float = 0.1, lift: str = "weights",
                  weight_basis: str | int = "demos+smooth", smooth_directions: int = 3,
-                 max_sharpness: float = 4.0, end_weight: float = FIT_END_WEIGHT,
+                 max_sharpness: float = 4.0, effort: str = "relative",
+                 end_weight: float = FIT_END_WEIGHT,
                  end_velocity_weight: float = FIT_END_VELOCITY_WEIGHT,
                  steps: tuple = TASK_FIT_STEPS, progress: bool = False,
                  certify: bool = True, certify_boxes: int = 10_000,
@@ -350,6 +392,7 @@ class TaskOrientedRegression(RBFNetwork):
         self.weight_basis = weight_basis
         self.max_sharpness = check_positive(max_sharpness,
                                             "TaskOrientedRegression max_sharpness")
+        self.effort = check_choice(effort, EFFORTS, "TaskOrientedRegression effort")
         self.smooth_directions = check_positive(smooth_directions,
                                                 "TaskOrientedRegression smooth_directions",
                                                 integer=True, allow_zero=True)
@@ -380,8 +423,9 @@ class TaskOrientedRegression(RBFNetwork):
         return (f"task-oriented RBF with N = {self.n_kernels_} kernels, beta = {self.beta}, "
                 f"{len(self.rounds_)} solve(s) ({qps} QPs, {iterations} IPOPT iterations"
                 f"{'; phases ' + phases if phases else ''}), {total:.2f} s in the solvers; "
-                f"minimum clearance {self.verified_min_clearance_:.4g} at the sample times "
-                f"of {len(self.verification_grid_)} grid queries; "
+                f"minimum clearance {self.verified_min_clearance_:.4g} along the movements "
+                f"of {len(self.verification_grid_)} grid queries (between their samples "
+                f"too); "
                 f"{self._certificate_line()}")
 
     def _certificate_line(self) -> str:
@@ -413,8 +457,15 @@ class TaskOrientedRegression(RBFNetwork):
                     else self._default_count(k, 9, 5, 3))
         collocation = query_grid(bounds, n_colloc) if n_colloc > 0 else np.empty((0, k))
         resolution, dense = self._verify_resolution(k, n)
+        problem = self.problem_
+        check_batch_memory(float(dense) ** k, problem.times.size, problem.demos.dim,
+                           f"task-oriented regression: the verification grid of {dense} "
+                           f"queries per dimension (verify_resolution)")
         grid = query_grid(bounds, resolution)
         self._solve_grid_goals(grid, report)
+        # no solve for a task no movement can keep (an end inside an obstacle, an enclosed
+        # start): one line now, not a failure after every phase has tried
+        check_feasible(self.problem_, np.vstack([queries, grid]), "task-oriented regression")
         run = functools.partial(self._solve, frame, queries, targets, collocation, n=n,
                                 report=report, started=started)
         if resolution < dense and self.certify_margin > 0:
@@ -613,7 +664,11 @@ class TaskOrientedRegression(RBFNetwork):
         n = self.lwr_.n_kernels_
         # No kernel sharper than max_sharpness x LWR's initial resolution (width 1 / N^(1/k) of
         # the domain): a smooth model cannot hide a collision between verification queries.
+        # With nothing to collide with, LWR's own kernels stand (they imitate best).
         max_log_precision = 2.0 * np.log(self.max_sharpness * n ** (1.0 / k))
+        if not (task.has_obstacles or task.has_limits):
+            max_log_precision = max(max_log_precision, float(np.max(np.log(
+                self.lwr_.precisions_ * scale**2))))
         frame = _FitFrame(task=task, offset=offset, scale=scale, mean=mean, basis=basis,
                           length=length, clearance=task.clearance + self.safety_margin * length,
                           band=self.constraint_band * length,
@@ -623,11 +678,25 @@ class TaskOrientedRegression(RBFNetwork):
                                max_log_precision)
         frame.initial = (frame.normalise(self.lwr_.centers_), initial_logp,
                          frame.coordinates(self.lwr_.output_weights_))
+        if self.effort == "relative":
+            frame.reference = self._reference_block
         # ||W - W_demo||^2 in coordinates, over the demonstrations' total variance: the
         # imitation term in the same "fraction of the spread" units as the LOO error.
         spread = max(float(np.sum((targets - mean) ** 2)) / m, 1e-300)
         frame.imitation_scale = float(np.sum(basis**2, axis=0).mean()) / spread
         return frame
+
+    def _reference_block(self, query) -> np.ndarray:
+        """LWR's movement block [s * w, y0, g] (d, n_basis + 2) at ``query``: what relative
+        effort measures accelerations against (its regression weights, as the NLP's)."""
+        query = np.asarray(query, dtype=float)[None]
+        weights, goals = self.split_targets(self.lwr_._predict_targets(query))
+        goal = goals[0] if goals is not None else self.problem_.goals(query)[0]
+        start = self.problem_.starts(query)[0]
+        weights = weights[0]
+        if self.problem_.dmp.goal_scaling:
+            weights = weights * (goal - start)[:, None]
+        return np.hstack([weights, start[:, None], goal[:, None]])
 
     def _initial_items(self, frame: _FitFrame, queries, targets, collocation) -> list:
         """The training and collocation queries, constrained at the closest approaches of
@@ -638,19 +707,20 @@ class TaskOrientedRegression(RBFNetwork):
         task = frame.task
         # Obstacles or joint limits: the rows of tdmp.problem.constraints, checked on the grid.
         if task.has_obstacles or task.has_limits:
-            profile = task.constraint_profile(all_queries,
-                                              self._rollouts(all_queries, predicted))
+            profile, where = _profile_with_points(task, all_queries,
+                                                  self._rollouts(all_queries, predicted))
             times = self.problem_.times
             regular = (np.arange(0, times.size, self.constraint_stride)
                        if self.constraint_stride else np.empty(0, dtype=int))
-            indices = [np.union1d(regular, closest_approaches(row, frame.near))
+            indices = [np.union1d(regular, closest_approaches(row, frame.near)).astype(int)
                        for row in profile]
         else:
             indices = [np.empty(0, dtype=int)] * len(all_queries)
-        items = [frame.constrained(q, w, idx)
-                 for q, w, idx in zip(queries, frame.coordinates(targets), indices[:m])]
-        return items + [frame.constrained(q, None, idx)
-                        for q, idx in zip(collocation, indices[m:])]
+            where = [None] * len(all_queries)
+        items = [frame.constrained(q, w, idx, at) for q, w, idx, at in
+                 zip(queries, frame.coordinates(targets), indices[:m], where[:m])]
+        return items + [frame.constrained(q, None, idx, at)
+                        for q, idx, at in zip(collocation, indices[m:], where[m:])]
 
     def _nlp_settings(self, frame: _FitFrame) -> NLPSettings:
         problem = self.problem_
@@ -696,21 +766,28 @@ class TaskOrientedRegression(RBFNetwork):
         task = frame.task
         near = frame.near
         lifted = np.stack([it.query for it in items])
-        profile = task.constraint_profile(lifted, self._rollouts(
+        profile, where = _profile_with_points(task, lifted, self._rollouts(
             lifted, self._predict_targets(lifted)))
-        for item, row in zip(items, profile):
-            item.indices = np.union1d(item.indices, closest_approaches(row, near))
+        for item, row, at in zip(items, profile, where):
+            found = closest_approaches(row, near)
+            item.indices = np.union1d(item.indices, found).astype(int)
+            item.between = np.union1d(item.between, _between(found, at))
         worst_per_query = grid_profile.min(axis=1)
         order = np.argsort(worst_per_query)
-        added = 0
+        chosen = []
         for g in order:
-            if worst_per_query[g] >= frame.grid_clearance or added >= self.max_new_queries:
+            if worst_per_query[g] >= frame.grid_clearance or len(chosen) >= self.max_new_queries:
                 break
             if np.any(np.all(np.isclose(lifted, grid[g]), axis=1)):
                 continue
-            items.append(frame.constrained(grid[g], None,
-                                           closest_approaches(grid_profile[g], near)))
-            added += 1
+            chosen.append(g)
+        if chosen:
+            new = grid[chosen]
+            _, where = _profile_with_points(task, new, self._rollouts(
+                new, self._predict_targets(new)))
+            for g, at in zip(chosen, where):
+                items.append(frame.constrained(grid[g], None,
+                                               closest_approaches(grid_profile[g], near), at))
         return items
 
     def _target_basis(self, targets, mean) -> np.ndarray:

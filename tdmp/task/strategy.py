@@ -251,8 +251,10 @@ class _QueryLinearisations:
         key = np.asarray(item.query, dtype=float).tobytes()
         found = self.by_query.get(key)
         if found is None:
-            cost = DemoCost.at_query(self.context.problem, item.query, self.normalisation,
-                                     beta=1.0, arrival=self.context.settings.arrival)
+            problem = self.context.problem
+            cost = DemoCost.at_query(problem, item.query, self.normalisation,
+                                     beta=1.0, arrival=self.context.settings.arrival,
+                                     reference=item.reference)
             signature = cost.signature()
             jacobian = self.jacobians.get(signature)
             if jacobian is None:
@@ -311,12 +313,15 @@ class FixedKernelSCP:
         basis = context.basis
         for j, item in enumerate(items):
             linearisation = self.linearisations(item)
-            point = linearisation.evaluate(weights[j], row_gradients=want_jacobians)
+            point = linearisation.evaluate(weights[j], row_gradients=want_jacobians,
+                                           between=item.between)
             value += coefficient_task * float(point["e"] @ point["e"])
-            n_t = linearisation.n_t
+            n_t, n_between = linearisation.n_t, item.between.size
             n_obstacles = len(linearisation.cost.rows) if item.indices.size else 0
             for o in range(n_obstacles):
                 row_values.append(point["distances"][o * n_t + item.indices])
+                row_values.append(point["between_distances"][o * n_between:
+                                                             (o + 1) * n_between])
             if not want_jacobians:
                 continue
             jac = linearisation.jacobians(point)
@@ -329,8 +334,11 @@ class FixedKernelSCP:
                     linearisation.cost.rows, point["path"], jac["path"],
                     point["distances"], jac["distances"], n_t, self.sides)
                 phi = features[j]
+                between_rows = jac["between_distances"]
                 for o in range(n_obstacles):
-                    block = distance_rows[o * n_t + item.indices] @ basis  # (rows, r)
+                    block = np.vstack([distance_rows[o * n_t + item.indices],
+                                       between_rows[o * n_between:(o + 1) * n_between]]
+                                      ) @ basis                             # (rows, r)
                     rows.append((phi[None, :, None] * block[:, None, :]).reshape(-1, nx))
         distances = np.concatenate(row_values) if row_values else np.zeros(0)
         hessian = gradient = None

@@ -6,7 +6,19 @@ import numpy as np
 
 from .validation import check_memory
 
-__all__ = ["query_grid"]
+__all__ = ["check_batch_memory", "query_grid"]
+
+#: (n, T, d) float arrays a batch of movements holds at once while it is rolled out and its
+#: clearance measured between samples (positions, task-space paths, distances, gradients
+#: and the temporaries of their products).
+BATCH_ARRAYS = 12.0
+
+
+def check_batch_memory(n_movements: int, n_samples: int, dim: int, what: str) -> None:
+    """Refuse, naming ``what``, a batch of movements (rolled out and checked) that would not
+    fit the memory budget (:func:`tdmp.util.validation.check_memory`), before any of it is
+    allocated."""
+    check_memory(BATCH_ARRAYS * 8.0 * float(n_movements) * n_samples * max(dim, 3), what)
 
 
 def query_grid(bounds: np.ndarray, per_dimension: int) -> np.ndarray:

@@ -149,7 +149,8 @@ def write_npz(path, **arrays) -> Path:
     return atomic_write(path, lambda handle: np.savez(handle, **arrays))
 
 
-def read_npz(path, required: dict[str, int | tuple[int, ...]]) -> dict[str, np.ndarray]:
+def read_npz(path, required: dict[str, int | tuple[int, ...]],
+             optional: dict[str, int | tuple[int, ...]] | None = None) -> dict[str, np.ndarray]:
     """Read float arrays from an npz file, checking keys, dimensions and finiteness.
 
     Parameters
@@ -157,6 +158,8 @@ def read_npz(path, required: dict[str, int | tuple[int, ...]]) -> dict[str, np.n
     path : path-like
     required : dict
         Key -> allowed number(s) of dimensions. Other keys in the file are ignored.
+    optional : dict, optional
+        Keys read (and checked) where the file has them.
 
     Raises
     ------
@@ -176,6 +179,8 @@ def read_npz(path, required: dict[str, int | tuple[int, ...]]) -> dict[str, np.n
                 raise TdmpError(f"{path}: missing key(s) {', '.join(map(repr, missing))} "
                                 f"(has {', '.join(map(repr, data.files)) or 'none'})")
             raw = {key: data[key] for key in required}
+            wanted = {key: ndim for key, ndim in (optional or {}).items() if key in data.files}
+            raw |= {key: data[key] for key in wanted}
     except TdmpError:
         raise
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as exc:
@@ -185,7 +190,7 @@ def read_npz(path, required: dict[str, int | tuple[int, ...]]) -> dict[str, np.n
         raise TdmpError(f"{path}: an array in it claims more memory than there is (a corrupt "
                         f"or hostile header)") from None
     return {key: as_float_array(raw[key], f"{path}: key '{key}'", ndim=ndim)
-            for key, ndim in required.items()}
+            for key, ndim in (required | wanted).items()}
 
 
 def read_queries(path, query_dim: int | None = None) -> np.ndarray:
@@ -217,8 +222,11 @@ def read_queries(path, query_dim: int | None = None) -> np.ndarray:
         try:
             values = [float(field) for field in stripped.split(",")]
         except ValueError:
+            words = any(character.isalpha() for character in stripped.replace("e", ""))
+            hint = ("; a header line? start it with # (lines starting with # are comments)"
+                    if rows == [] and words else "")
             raise TdmpError(f"{path}:{number}: expected comma-separated numbers, got "
-                            f"{stripped[:60]!r}") from None
+                            f"{stripped[:60]!r}{hint}") from None
         if not all(np.isfinite(values)):
             raise TdmpError(f"{path}:{number}: NaN or infinity in {stripped[:60]!r}")
         width = query_dim if query_dim is not None else (len(rows[0]) if rows else len(values))

@@ -8,16 +8,25 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["MAX_MAGNITUDE", "ExtrapolationWarning", "TdmpError", "as_float_array", "as_path",
-           "as_times", "call_user_function", "check_flag", "check_magnitude", "check_memory",
-           "check_positive", "check_seed", "check_steps", "exception_line", "format_point",
-           "outside_bounds", "ClearanceWarning"]
+__all__ = ["MAX_MAGNITUDE", "ClearanceWarning", "DemonstrationWarning", "ExtrapolationWarning",
+           "TdmpError", "as_float_array", "as_path", "as_times", "call_user_function",
+           "check_choice", "check_flag", "check_magnitude", "check_memory", "check_positive",
+           "check_seed", "check_steps", "exception_line", "format_point", "outside_bounds"]
 
 
 class ClearanceWarning(UserWarning):
     """A fitted model whose movements keep the clearance at every sample of its grid check,
     but perhaps not between sample times: the clearance certificate found a query where only
     less is certain there (``certificate_.where``). Sample the movement more densely."""
+
+
+class DemonstrationWarning(UserWarning):
+    """Demonstrations that contradict their task, found when the :class:`tdmp.Problem` is
+    built: a demonstration that starts or ends away from the task's start or goal at its
+    query, or comes within the clearance of an obstacle (between its samples too). Not an
+    error: crossing demonstrations are what refinement (``tdmp refine``, model switching's
+    first step) repairs, and every generated movement starts and ends at the task's own
+    start and goal."""
 
 
 class ExtrapolationWarning(UserWarning):
@@ -260,6 +269,15 @@ def check_memory(estimated_bytes: float, what: str) -> None:
     if estimated_bytes > budget * 2**30:
         raise TdmpError(f"{what} would need about {estimated_bytes / 2**30:.3g} GiB, more than "
                         f"the {budget:g} GiB budget (TDMP_MAX_MEMORY_GB); use smaller sizes")
+
+
+def check_choice(value, choices: tuple, where: str):
+    """``value`` if it is one of ``choices`` (compared by equality, of the same type), else
+    a :class:`TdmpError` naming ``where`` and every choice."""
+    if not any(type(value) is type(choice) and value == choice for choice in choices):
+        listed = ", ".join(repr(choice) for choice in choices)
+        raise TdmpError(f"{where}: expected one of {listed}, got {value!r}")
+    return value
 
 
 def check_steps(steps, known: tuple, where: str) -> tuple:

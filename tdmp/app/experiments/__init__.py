@@ -5,8 +5,9 @@ and paper-style PNG figures. The implementations live in :mod:`.comparison` (KR,
 task-oriented and model switching over dense query grids), :mod:`.regression` (KR vs LWR,
 Figs. 2 and 3), :mod:`.task` (KR, LWR and task-oriented, docs/task.md), :mod:`.switching`
 (model switching's task M-step vs its LWR M-step), :mod:`.refinement` (the QP against PI2,
-PI^BB and PI^BB-CMA), :mod:`.panda` (the Franka Panda, whole arm, checked on its meshes) and
-:mod:`.pose` (a Cartesian pose task: orientations as well as positions).
+PI^BB and PI^BB-CMA), :mod:`.panda` (the Franka Panda, whole arm, checked on its meshes),
+:mod:`.pose` (a Cartesian pose task: orientations as well as positions) and :mod:`.lasa` (real
+recordings: the LASA handwriting demonstrations).
 Every table and figure of the methods in ``docs/`` comes from one of them: ``tdmp experiment
 --all --docs docs`` rebuilds them all. (The catalogue of bad inputs, ``docs/bad_inputs.md``,
 is test material: ``python tests/bad_inputs.py`` rebuilds it.)
@@ -78,6 +79,10 @@ EXPERIMENTS = {
     "panda": Experiment("Franka Panda (tdmp[robots]): KR, LWR, task-oriented and switching, "
                         "whole-arm clearance checked on the collision meshes", "panda",
                         ("panda_table", "panda_shelf"), doc="robots.md"),
+    "lasa": Experiment("Real recordings: six LASA handwriting shapes as recorded; KR, LWR, "
+                       "task-oriented and eq. 18 as written, leave-one-out and with an "
+                       "obstacle; the table and figures of docs/lasa.md", "lasa", (),
+                       doc="lasa.md"),
     "refinement": Experiment("Algorithm 1 step 1: QP refinement (OSQP) vs PI2, PI^BB and "
                              "PI^BB-CMA on the paper's problems, crossing demos and a "
                              "generated family", "refinement", (),

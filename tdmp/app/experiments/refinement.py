@@ -24,8 +24,8 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ...problem.definition import load_problem
 from ...problem.families import problem_family
+from ...problem.files import load_problem
 from ...problem.scenarios import scenario_path
 from ...refine.demonstrations import make_refiner, refine_demonstrations
 from ...util.io import ensure_directory
