@@ -129,6 +129,10 @@ def load_model(path) -> Generalizer:
         params = dict(meta["params"])
         if "seed" in params and "random_state" not in params:
             params["random_state"] = params.pop("seed")   # the name in tdmp 0.1's files
+        if params.get("task_options") is not None and "task_model" not in params:
+            # model switching's local settings before task_model: the same local models
+            params["task_model"] = {"beta": params.get("beta", 0.1)} | params.pop(
+                "task_options")
         model = cls(**params)
         model.dmp_ = DMP(**meta["dmp"])
         if times is None:

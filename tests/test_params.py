@@ -20,7 +20,8 @@ CASES = {
     tdmp.TaskOrientedRegression: ({"beta": 0.3, "steps": ["feasibility", "free"],
                                    "optimize_kernels": True},
                                   ("max_rounds", 3), ("steps", ["nonsense"])),
-    tdmp.ModelSwitching: ({"m_step": "lwr", "task_options": {"max_rounds": 2},
+    tdmp.ModelSwitching: ({"m_step": "lwr",
+                           "task_model": tdmp.TaskOrientedRegression(max_rounds=2),
                            "steps": ["cells"]}, ("p_min", 0.3), ("sigma", -1.0)),
     tdmp.QPRefinement: ({"beta": 0.2, "osqp": {"max_iter": 500}}, ("penalty", 10.0),
                         ("beta", 2.0)),
@@ -30,9 +31,16 @@ CASES = {
 }
 
 
+def _plain(value):
+    """JSON of a setting: an estimator (a meta-estimator's) by its settings."""
+    if hasattr(value, "get_params"):
+        return [type(value).__name__, value.get_params()]
+    return np.asarray(value).tolist()
+
+
 def same(a, b) -> bool:
-    return json.dumps(a, sort_keys=True, default=lambda v: np.asarray(v).tolist()) == \
-        json.dumps(b, sort_keys=True, default=lambda v: np.asarray(v).tolist())
+    return json.dumps(a, sort_keys=True, default=_plain) == \
+        json.dumps(b, sort_keys=True, default=_plain)
 
 
 @pytest.mark.parametrize("cls", list(CASES), ids=lambda c: c.__name__)

@@ -49,7 +49,8 @@ def test_plot_writes_a_figure_of_every_kind_of_problem(tmp_path, capsys, problem
     assert line.endswith(f"wrote {out}") and len(line.splitlines()) == 1
     collide, close = collisions(problem, model, grid)
     if problem != "arm_approach":   # it has no obstacles to count
-        assert f": {collide} collide, {close} come within the clearance" in line
+        assert f": {close} come within the clearance" in line
+        assert f", {collide} of these collide" in line
     if problem == "singular_obstacle":
         assert collide > 0          # LWR drives through the obstacle near q = 0
 

@@ -283,8 +283,8 @@ def _plot(args) -> None:
                  f" ({summary['drawn']} of them drawn, in {summary['panels']} panels)")
         what += f" and {summary['movements']} movements of {model.method}{drawn}"
         if problem.task.has_obstacles:
-            what += (f": {summary['collisions']} collide, {summary['below_clearance']} come "
-                     f"within the clearance {problem.task.clearance:g}")
+            what += (f": {summary['below_clearance']} come within the clearance "
+                     f"{problem.task.clearance:g}, {summary['collisions']} of these collide")
     print(f"plotted {what}; wrote {args.out}")
 
 

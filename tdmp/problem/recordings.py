@@ -11,13 +11,20 @@ every DMP rollout map) has, in four steps, each with a default and a way to turn
 2. **Smoothed** (``smoothing="auto"``, default; ``None`` interpolates linearly). Each
    coordinate is fitted by a cubic smoothing spline whose smoothing is chosen by generalised
    cross-validation (:func:`scipy.interpolate.make_smoothing_spline`): sensor noise is taken
-   out, and clean recordings (GCV then chooses almost no smoothing) are left as they are. It
-   is evaluated on the common grid, so irregular steps and gaps are handled by the spline.
+   out, and clean recordings (GCV then chooses almost no smoothing) are left as they are.
+   A recording whose noise (estimated from its second differences) is below 1e-4 of its
+   range is interpolated (a natural cubic spline); so is one where GCV leaves residuals far
+   above that noise (it over-smooths a clean, densely sampled stroke now and then). The spline is evaluated on
+   the common grid, so irregular steps and gaps are handled by it.
 3. **Rest trimmed** (``trim``, default 0.02; 0 keeps everything). A recording usually starts
-   before the motion and ends after it. The motion runs from the first to the last sample
-   whose speed (the spline's derivative; finite differences without smoothing) is above
-   ``trim`` times the peak speed, one sample of rest kept on either side: where a motion
-   starts from rest it has moved a tiny fraction of its path by then.
+   before the motion and ends after it. The motion starts at the first sample whose speed
+   (the spline's derivative; finite differences without smoothing) is above ``trim`` times
+   the peak speed, or that is farther from the first sample than ``trim / 4`` of the
+   recording's extent, whichever comes first, and ends at the last sample faster than that
+   or farther than that from the last sample, whichever comes last; one sample of rest is
+   kept on either side. A motion that leaves its rest has moved a tiny fraction of its path
+   by then, and one that creeps into its goal (LASA's) keeps its approach to within
+   ``trim / 4`` of the extent.
 4. **One time grid** (``samples``, default the recordings' median count, within 20 to 200).
    The trimmed recordings are put on a common normalised time: sample k of every
    demonstration is at the same fraction k / (T - 1) of its own motion, and the shared times
@@ -52,6 +59,11 @@ __all__ = ["BAG_TYPES", "Resampled", "read_bag_recording", "read_csv_recording",
 SAMPLES_RANGE = (20, 200)
 #: Fewest samples the smoothing spline is fitted to (below: linear interpolation).
 SPLINE_SAMPLES = 5
+#: Residuals of the cross-validated spline above this many times the samples' noise level
+#: count as over-smoothing (then the samples are interpolated instead).
+SMOOTHING_TRUST = 3.0
+#: A recording whose noise level is below this fraction of its range is clean: interpolated.
+CLEAN = 1e-4
 
 
 @dataclass(frozen=True)
@@ -114,6 +126,32 @@ def _checked_recording(trajectory, times, where: str) -> tuple[np.ndarray, np.nd
     return stamps, positions
 
 
+def _noise_level(values: np.ndarray) -> float:
+    """The white noise's standard deviation in densely sampled values: from the median
+    absolute deviation of their second differences (a smooth signal's are near zero; white
+    noise's have variance 6 sigma^2)."""
+    second = np.diff(values, 2)
+    return float(np.median(np.abs(second - np.median(second))) / 0.6745 / np.sqrt(6.0))
+
+
+def _smoothing_spline(x: np.ndarray, values: np.ndarray):
+    """A cubic smoothing spline of ``values`` at ``x``: its smoothing chosen by generalised
+    cross-validation (:func:`scipy.interpolate.make_smoothing_spline`), unless that leaves
+    residuals far above the noise the samples show: GCV over-smooths clean, densely sampled
+    recordings now and then, and those are then interpolated (a natural cubic spline
+    through every sample)."""
+    from scipy.interpolate import CubicSpline, make_smoothing_spline
+
+    noise = _noise_level(values)
+    if noise <= CLEAN * float(np.ptp(values)):   # no noise to take out (and GCV is slow)
+        return CubicSpline(x, values, bc_type="natural")
+    spline = make_smoothing_spline(x, values)
+    residual = float(np.sqrt(np.mean((spline(x) - values) ** 2)))
+    if residual <= SMOOTHING_TRUST * noise:
+        return spline
+    return CubicSpline(x, values, bc_type="natural")
+
+
 class _Curve:
     """A recording as a function of time: the smoothing spline of each coordinate (its
     smoothing chosen by generalised cross-validation) or linear interpolation."""
@@ -123,12 +161,10 @@ class _Curve:
         self.origin, self.span = stamps[0], stamps[-1] - stamps[0]
         self.splines = None
         if smoothing == "auto" and len(stamps) >= SPLINE_SAMPLES:
-            from scipy.interpolate import make_smoothing_spline
-
             # on time relative to the span: the smoothing is then of the same order for
             # every recording, whatever its duration
             x = (stamps - self.origin) / self.span
-            self.splines = [None if np.ptp(column) == 0.0 else make_smoothing_spline(x, column)
+            self.splines = [None if np.ptp(column) == 0.0 else _smoothing_spline(x, column)
                             for column in positions.T]
 
     def __call__(self, at: np.ndarray) -> np.ndarray:
@@ -153,16 +189,25 @@ class _Curve:
 
 
 def _motion_window(curve: _Curve, trim: float) -> tuple[float, float]:
-    """The time span of the motion: from the first to the last sample whose speed is above
-    ``trim`` times the peak speed (one sample of rest kept on either side)."""
+    """The time span of the motion (module docstring): from the first sample that moves
+    faster than ``trim`` times the peak speed or is farther than ``trim`` / 4 of the
+    recording's extent from the first sample, to the last that is faster than that or farther
+    than that from the last sample; one sample of rest kept on either side."""
     stamps = curve.stamps
     if trim <= 0:
         return stamps[0], stamps[-1]
+    positions = curve(stamps)       # smoothed: noise at rest does not count as motion
     speeds = curve.speeds()
-    moving = np.flatnonzero(speeds > trim * speeds.max())
-    if not moving.size:
+    fast = np.flatnonzero(speeds > trim * speeds.max())
+    from_start = np.linalg.norm(positions - positions[0], axis=1)
+    from_end = np.linalg.norm(positions - positions[-1], axis=1)
+    near = 0.25 * trim * max(float(from_start.max()), float(from_end.max()))
+    left = np.flatnonzero(from_start > near)
+    away = np.flatnonzero(from_end > near)
+    if not fast.size or not left.size or not away.size:
         return stamps[0], stamps[-1]
-    first, last = max(int(moving[0]) - 1, 0), min(int(moving[-1]) + 1, len(stamps) - 1)
+    first = max(min(int(fast[0]), int(left[0])) - 1, 0)
+    last = min(max(int(fast[-1]), int(away[-1])) + 1, len(stamps) - 1)
     return (stamps[first], stamps[last]) if last > first else (stamps[0], stamps[-1])
 
 

@@ -36,6 +36,7 @@ from ..util.validation import (
     TdmpError,
     as_float_array,
     check_flag,
+    check_magnitude,
     outside_bounds,
 )
 from .orientation import OrientationRegression
@@ -232,7 +233,7 @@ class Generalizer(Parameterised, ABC):
 
     def _queries(self, queries) -> np.ndarray:
         self._check_fitted()
-        queries = as_float_array(queries, "queries", ndim=(1, 2))
+        queries = check_magnitude(as_float_array(queries, "queries", ndim=(1, 2)), "queries")
         if queries.ndim == 1:
             if queries.size % self.query_dim_:
                 raise TdmpError(f"queries: expected {self.query_dim_} value(s) per query, "

@@ -98,9 +98,13 @@ class KernelRegression(Generalizer):
         exclude : ndarray of int, shape (n,), optional
             For each query, a training sample to leave out (leave-one-out).
         """
-        scaled = (queries[:, None, :] - self.queries_[None]) / self.bandwidth_
-        # np.linalg.norm(scaled, axis=2), the same sum of squares, without its dispatch
-        distance = np.sqrt(np.add.reduce(scaled * scaled, axis=2))
+        with np.errstate(over="ignore"):   # a query of 1e300: its distance is inf, and far
+            scaled = (queries[:, None, :] - self.queries_[None]) / self.bandwidth_
+        # np.linalg.norm(scaled, axis=2) without its dispatch, scaled by the largest entry
+        # so that the squares of a far query (1e200) do not overflow to a tie at inf
+        largest = np.max(np.abs(scaled), axis=2, keepdims=True)
+        unit = np.divide(scaled, largest, out=np.zeros_like(scaled), where=largest > 0)
+        distance = largest[..., 0] * np.sqrt(np.add.reduce(unit * unit, axis=2))
         weights = tricube(distance)
         if exclude is not None:
             rows = np.arange(len(queries))

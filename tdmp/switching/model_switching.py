@@ -60,6 +60,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 
 import numpy as np
 
@@ -185,12 +186,19 @@ class ModelSwitching(Generalizer):
         measured in the movements' own query metric, else in normalised queries) and
         ``"escalation"`` (final models refitted with the whole task strategy where the
         domain-wide check fails). docs/switching.md's ablation table shows what each buys.
+    task_model : tdmp.TaskOrientedRegression, optional
+        The settings of every local model, as an estimator (scikit-learn's meta-estimator
+        convention): ``ModelSwitching(task_model=tdmp.TaskOrientedRegression(beta=0.2))``
+        fits local models with beta 0.2 (this estimator's ``beta`` weighs the E-step's
+        posterior). Default: ``TaskOrientedRegression(beta=beta)``. Inside EM the kernels are
+        always fixed; the final models honour ``optimize_kernels=True`` (every final model
+        then runs the whole strategy). ``require_verified`` and the certificate are this
+        estimator's, over the whole domain: a local model need not verify on all of its
+        cell's box. A dict of its settings (``--param task_model={"beta": 0.2}``, model
+        files) is taken too.
     task_options : dict, optional
-        Keyword arguments of every local :class:`tdmp.TaskOrientedRegression` (``beta`` is
-        this estimator's). Inside EM the kernels are always fixed; the final models honour
-        ``optimize_kernels=True`` (every final model then runs the whole strategy).
-        ``require_verified`` is this estimator's, over the whole domain: a local model need
-        not verify on all of its cell's box.
+        The older spelling (a ``FutureWarning``): keyword arguments of every local model,
+        ``beta`` this estimator's.
     selection : {"query", "checked"}
         How ``predict``, ``generate`` and ``model_index`` choose a query's local model.
         ``"query"`` (default): from the query alone, without a rollout (about 0.05 ms): among
@@ -281,7 +289,7 @@ class ModelSwitching(Generalizer):
                  refine: str = "qp",
                  refine_in_loop: bool = False, neighbours: int | None = None,
                  verify_resolution: int | None = None, require_verified: bool = True,
-                 random_state: int = 0, task_options: dict | None = None,
+                 random_state: int = 0, task_model=None, task_options: dict | None = None,
                  steps: tuple = SWITCHING_STEPS, selection: str = "query",
                  certify: bool = False, certify_boxes: int = 10_000,
                  progress: bool = False):
@@ -324,25 +332,8 @@ class ModelSwitching(Generalizer):
         self.require_verified = check_flag(require_verified, "ModelSwitching require_verified")
         self.random_state = check_seed(random_state, "ModelSwitching random_state",
                                        optional=False)
-        if task_options is not None and not isinstance(task_options, dict):
-            raise TdmpError(f"ModelSwitching task_options: expected a dict of "
-                            f"TaskOrientedRegression settings, got "
-                            f"{type(task_options).__name__}")
-        try:
-            checked = TaskOrientedRegression(beta=self.beta, **({"certify": False}
-                                                                 | dict(task_options or {})))
-        except TypeError as exc:
-            raise TdmpError(f"ModelSwitching task_options: {exc}") from None
-        # The values as TaskOrientedRegression validated them (plain floats and bools, not
-        # numpy scalars or Fractions): model files store them as JSON.
-        settings = checked.get_params()
-        if "feasibility" not in settings["steps"]:
-            raise TdmpError("ModelSwitching task_options steps: EM's task models run the "
-                            "feasibility step (fixed kernels, bounded time); keep it")
-        self.task_options = {name: settings[name] for name in (task_options or {})}
-        if "progress" in self.task_options:
-            raise TdmpError("ModelSwitching task_options progress: give it as "
-                            "ModelSwitching(progress=...)")
+        self.task_model, self.task_options = task_model, task_options
+        self._local = self._local_settings(task_model, task_options)
         if not isinstance(selection, str) or selection not in SELECTIONS:
             raise TdmpError(f"ModelSwitching selection: expected one of "
                             f"{', '.join(SELECTIONS)}, got {selection!r}")
@@ -352,6 +343,67 @@ class ModelSwitching(Generalizer):
                                             integer=True)
         self.progress = check_flag(progress, "ModelSwitching progress")
 
+
+    def _local_settings(self, task_model, task_options) -> dict:
+        """The settings of every local TaskOrientedRegression, checked: those of
+        ``task_model`` (an estimator, or a dict of its settings as model files and
+        ``--param task_model=...`` give it), or ``beta`` and ``task_options`` (the older
+        spelling); ``self.task_model`` and ``self.task_options`` are set to what was given
+        (``task_model`` as an estimator, ``task_options`` as validated values)."""
+        if task_model is not None and task_options is not None:
+            raise TdmpError("ModelSwitching: give the local models' settings as task_model "
+                            "(a tdmp.TaskOrientedRegression) or task_options, not both")
+        if task_options is not None:
+            warnings.warn("ModelSwitching task_options is the older spelling; give "
+                          "task_model=tdmp.TaskOrientedRegression(...) instead", FutureWarning,
+                          stacklevel=4)
+            if not isinstance(task_options, dict):
+                raise TdmpError(f"ModelSwitching task_options: expected a dict of "
+                                f"TaskOrientedRegression settings, got "
+                                f"{type(task_options).__name__}")
+            if "progress" in task_options:
+                raise TdmpError("ModelSwitching task_options progress: give it as "
+                                "ModelSwitching(progress=...)")
+            try:
+                checked = TaskOrientedRegression(beta=self.beta, **task_options)
+            except TypeError as exc:
+                raise TdmpError(f"ModelSwitching task_options: {exc}") from None
+        elif task_model is None:
+            checked = TaskOrientedRegression(beta=self.beta)
+        elif isinstance(task_model, dict):
+            from ..util.params import check_setting_names
+
+            check_setting_names(TaskOrientedRegression, task_model,
+                                "ModelSwitching task_model")
+            checked = TaskOrientedRegression(**task_model)
+        elif isinstance(task_model, TaskOrientedRegression):
+            checked = task_model
+        else:
+            raise TdmpError(f"ModelSwitching task_model: expected a "
+                            f"tdmp.TaskOrientedRegression, got {type(task_model).__name__}")
+        # The values as TaskOrientedRegression validated them (plain floats and bools, not
+        # numpy scalars or Fractions): model files store them as JSON.
+        settings = checked.get_params()
+        if "feasibility" not in settings["steps"]:
+            raise TdmpError("ModelSwitching task_model steps: EM's task models run the "
+                            "feasibility step (fixed kernels, bounded time); keep it")
+        if task_options is not None:
+            self.task_model, self.task_options = None, {
+                name: settings[name] for name in task_options}
+            return {"beta": self.beta} | self.task_options
+        if task_model is not None:
+            self.task_model = TaskOrientedRegression(**settings)
+            settings.pop("progress")
+            return settings
+        return {"beta": self.beta}
+
+    def model_params(self) -> dict:
+        """:meth:`Generalizer.model_params`, the local models' estimator as its settings
+        (model files are JSON)."""
+        params = super().model_params()
+        if params["task_model"] is not None:
+            params["task_model"] = params["task_model"].model_params()
+        return params
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
@@ -662,14 +714,14 @@ class ModelSwitching(Generalizer):
         key = (tuple(int(i) for i in members), bounds.tobytes(), full)
         if key not in self._fits:
             # Two samples leave leave-one-out nothing to choose: one kernel.
-            options = ({"n_kernels": 1} | self.task_options if len(members) < 3
-                       else dict(self.task_options))
+            options = ({"n_kernels": 1} | self._local if len(members) < 3
+                       else dict(self._local))
             options["require_verified"] = False
             if not full:
                 options["optimize_kernels"] = False
             # the cells are checked on their grids; one network's certificate is not
             # model switching's (tdmp.task.certificate)
-            model = TaskOrientedRegression(beta=self.beta, **({"certify": False} | options))
+            model = TaskOrientedRegression(**({"certify": False} | options))
             # the one long fit of model switching (IPOPT) says everything it does
             model._report = self._report.nested(f"{label} ({len(members)} samples)",
                                                 quiet=not full)
@@ -920,7 +972,7 @@ class ModelSwitching(Generalizer):
                                 f"{exc}") from None
 
         # optimize_kernels=True asks for the whole strategy on every final model.
-        full = self.task_options.get("optimize_kernels", "auto") is True
+        full = self._local.get("optimize_kernels", "auto") is True
         report = self._report
         started = time.perf_counter()
         self.models_ = [fitted(g, full) for g in range(k)]
