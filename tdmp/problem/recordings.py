@@ -14,8 +14,8 @@ every DMP rollout map) has, in four steps, each with a default and a way to turn
    out, and clean recordings (GCV then chooses almost no smoothing) are left as they are.
    A recording whose noise (estimated from its second differences) is below 1e-4 of its
    range is interpolated (a natural cubic spline); so is one where GCV leaves residuals far
-   above that noise (it over-smooths a clean, densely sampled stroke now and then). The spline is evaluated on
-   the common grid, so irregular steps and gaps are handled by it.
+   above that noise (it over-smooths a clean, densely sampled stroke now and then). The
+   spline is evaluated on the common grid, so irregular steps and gaps are handled by it.
 3. **Rest trimmed** (``trim``, default 0.02; 0 keeps everything). A recording usually starts
    before the motion and ends after it. The motion starts at the first sample whose speed
    (the spline's derivative; finite differences without smoothing) is above ``trim`` times
