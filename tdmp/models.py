@@ -13,7 +13,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from .dmp import DMP
-from .regression.base import MODEL_FORMAT, MODEL_VERSION, Generalizer
+from .regression.base import MODEL_FORMAT, READABLE_VERSIONS, Generalizer, model_digest
 from .util.io import check_input_file, from_json
 from .util.names import GENERALIZER_NAMES
 from .util.params import check_setting_names
@@ -104,6 +104,7 @@ def load_model(path) -> Generalizer:
             except RecursionError:
                 raise TdmpError(f"{path}: corrupt model file (its metadata is nested too "
                                 f"deep to read)") from None
+            stored = {key: data[key] for key in data.files if key != "meta"}
             arrays = {key[len("fitted_"):]: data[key] for key in data.files
                       if key.startswith("fitted_")}
             orientation_arrays = {key[len("orientation_"):]: data[key] for key in data.files
@@ -118,9 +119,17 @@ def load_model(path) -> Generalizer:
                         f"there is)") from None
     if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
         raise TdmpError(f"{path}: not a tdmp model file")
-    if type(meta.get("version")) is not int or meta.get("version") != MODEL_VERSION:
+    if type(meta.get("version")) is not int or meta.get("version") not in READABLE_VERSIONS:
         raise TdmpError(f"{path}: model format version {meta.get('version')!r}, this tdmp "
-                        f"reads version {MODEL_VERSION}; refit the model")
+                        f"reads versions {', '.join(map(str, READABLE_VERSIONS))}; refit the "
+                        f"model")
+    if meta["version"] >= 2 and meta.get("digest") != model_digest(meta, stored):
+        # its fitted arrays or metadata were changed after it was written: the claims it
+        # carries (verified and certified clearances, the model switching's rule) are of
+        # another model
+        raise TdmpError(f"{path}: edited after it was written (its content does not match "
+                        f"its digest), so its claims (a verified or certified clearance) do "
+                        f"not hold for it; refit the model")
     method = meta.get("method")
     if not isinstance(method, str) or method not in GENERALIZER_NAMES:
         raise TdmpError(f"{path}: unknown method {meta.get('method')!r}")

@@ -372,3 +372,38 @@ def test_lwr_reaches_the_same_model_from_data_changed_by_rounding(rng):
             for name in ("centers_", "precisions_", "output_weights_"):
                 mine, theirs = getattr(model, name), getattr(reference, name)
                 assert np.abs(mine - theirs).max() <= 1e-7 * np.abs(theirs).max(), name
+
+
+def test_the_papers_averaged_output_weights_and_their_leave_one_out():
+    """RBFRegression(output_weights="average"), eqs. 8-10: each kernel's eta the
+    psi-weighted average of the targets; its leave-one-out residuals against refitting by
+    hand without each sample; every prediction a convex combination of the targets."""
+    from tdmp.regression.rbf import averaged_output_weights
+
+    problem = make_problem(np.linspace(0, 3, 7))
+    model = RBFRegression(output_weights="average").fit(problem)
+    assert 1 <= model.n_kernels_ <= 7
+    queries = (problem.demos.queries - model.query_offset_) / model.query_scale_
+    centers = (model.centers_ - model.query_offset_) / model.query_scale_
+    precisions = model.precisions_ * model.query_scale_**2
+    targets = model.targets_
+
+    def by_hand(q, c, p, t):
+        psi = np.exp(-0.5 * np.sum((q[:, None] - c[None]) ** 2 * p[None], axis=2))  # (M, N)
+        eta = (psi.T @ t) / psi.sum(axis=0)[:, None]
+        return eta
+
+    np.testing.assert_allclose(model.output_weights_, by_hand(queries, centers, precisions,
+                                                              targets), rtol=1e-9, atol=1e-9)
+    _, loo = averaged_output_weights(queries, centers, precisions, targets)
+    for j in range(len(targets)):
+        keep = np.delete(np.arange(len(targets)), j)
+        eta = by_hand(queries[keep], centers, precisions, targets[keep])
+        psi = np.exp(-0.5 * np.sum((queries[j] - centers) ** 2 * precisions, axis=1))
+        np.testing.assert_allclose(loo[j], targets[j] - (psi / psi.sum()) @ eta, rtol=1e-9,
+                                   atol=1e-9)
+    predicted = model.regression_weights([[1.3]]).weights.reshape(-1)
+    low, high = targets.min(axis=0), targets.max(axis=0)
+    assert np.all(predicted >= low - 1e-9) and np.all(predicted <= high + 1e-9)
+    with pytest.raises(tdmp.TdmpError, match="keep optimize=False"):
+        RBFRegression(output_weights="average", optimize=True)

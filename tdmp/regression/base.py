@@ -29,7 +29,7 @@ from threadpoolctl import threadpool_limits
 from ..problem.definition import Problem
 from ..problem.feasibility import check_moving
 from ..util.grid import check_batch_memory
-from ..util.io import to_json, write_npz
+from ..util.io import from_json, to_json, write_npz
 from ..util.params import Parameterised
 from ..util.validation import (
     ExtrapolationWarning,
@@ -41,10 +41,32 @@ from ..util.validation import (
 )
 from .orientation import OrientationRegression
 
-__all__ = ["MODEL_FORMAT", "MODEL_VERSION", "Generalizer", "Generated", "Prediction"]
+__all__ = ["MODEL_FORMAT", "MODEL_VERSION", "READABLE_VERSIONS", "Generalizer", "Generated",
+           "Prediction", "model_digest"]
 
 MODEL_FORMAT = "tdmp-model"
-MODEL_VERSION = 1
+#: 2: with the content's digest (``meta["digest"]``), checked when the file is read; files
+#: of version 1 (before the digest) still load, as they were written.
+MODEL_VERSION = 2
+#: Model file versions this tdmp reads.
+READABLE_VERSIONS = (1, 2)
+
+
+def model_digest(meta: dict, arrays: dict) -> str:
+    """SHA-256 of a model file's content: its metadata (as JSON, keys sorted, without the
+    digest) and every array (name, dtype, shape and bytes, by name). A file edited after it
+    was written (weights scaled, an array of another shape, a field removed) no longer has
+    it, and its claims (a verified or certified clearance) are not trusted."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    plain = {key: value for key, value in meta.items() if key != "digest"}
+    digest.update(json.dumps(to_json(plain), sort_keys=True, allow_nan=False).encode())
+    for name in sorted(arrays):
+        array = np.ascontiguousarray(arrays[name])
+        digest.update(f"{name}|{array.dtype.str}|{array.shape}|".encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()
 #: Settings of how a fit reports, not of the model it makes: model files leave them out, so
 #: a model fitted with progress lines and one without are the same file.
 REPORTING_SETTINGS = ("progress",)
@@ -465,8 +487,13 @@ class Generalizer(Parameterised, ABC):
         if self.is_pose:
             meta["orientation"], orientation = self.orientation_.to_file()
             arrays |= {f"orientation_{key}": value for key, value in orientation.items()}
+        arrays = {key: np.asarray(value) for key, value in arrays.items()} | {
+            "times": np.asarray(self.times_)}
+        # the digest of what is written, JSON as it will be read back
+        meta = from_json(json.loads(json.dumps(to_json(meta), allow_nan=False)))
+        meta["digest"] = model_digest(meta, arrays)
         return write_npz(path, meta=np.array(json.dumps(to_json(meta), allow_nan=False)),
-                         times=self.times_, **arrays)
+                         **arrays)
 
     def model_params(self) -> dict:
         """The settings that define the model: :meth:`get_params` without those of
@@ -505,6 +532,12 @@ class Generalizer(Parameterised, ABC):
         that disagree with the metadata (or with each other) fail here, not in a user's
         ``generate``."""
         expected = self.dim_ * self.dmp_.n_basis + (self.dim_ if self.goal_regressed_ else 0)
+        for name in ("queries_", "centers_", "precisions_"):
+            array = getattr(self, name, None)
+            if array is not None and (np.ndim(array) != 2
+                                      or np.shape(array)[1] != self.query_dim_):
+                raise TdmpError(f"its {name.rstrip('_')} have shape {np.shape(array)}, the "
+                                f"metadata says {self.query_dim_}-D queries")
         with np.errstate(all="ignore"):
             targets = np.asarray(self._probe_targets(np.zeros((1, self.query_dim_))))
         if (targets.ndim != 2 or targets.shape[1] != expected

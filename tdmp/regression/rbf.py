@@ -36,10 +36,14 @@ from functools import lru_cache
 import numpy as np
 
 from ..util.choices import TIE_TOLERANCE, first_within, rounded, spans
-from ..util.validation import TdmpError, as_float_array, check_positive
+from ..util.validation import TdmpError, as_float_array, check_choice, check_positive
 from .base import Generalizer
 
-__all__ = ["RBFNetwork", "RBFRegression", "leave_one_out_residuals", "rbf_features"]
+__all__ = ["OUTPUT_WEIGHTS", "RBFNetwork", "RBFRegression", "averaged_output_weights",
+           "leave_one_out_residuals", "rbf_features"]
+
+#: How the network's output weights are fitted (``RBFRegression(output_weights=...)``).
+OUTPUT_WEIGHTS = ("least-squares", "average")
 
 # Bounds of the search in queries normalised to [0, 1] over the training range.
 _CENTER_MARGIN = 0.25
@@ -88,6 +92,37 @@ def leave_one_out_residuals(features: np.ndarray, targets: np.ndarray, ridge: fl
     residuals = targets - features @ output_weights
     leverage = np.maximum(1.0 - hat_diagonal, 1e-12)
     return output_weights, residuals / leverage[:, None]
+
+
+def averaged_output_weights(queries: np.ndarray, centers: np.ndarray,
+                            precisions: np.ndarray, targets: np.ndarray):
+    """Eqs. 8-9: each kernel's output weights the average of the targets weighted by its
+    (unnormalised) Gaussian at the training queries, eta_i = sum_k psi_i(q_k) w_k / sum_k
+    psi_i(q_k), and the exact leave-one-out residuals of that model.
+
+    Each kernel's weights over the samples are a softmax of its logits, shifted by their
+    largest, so a kernel far from every sample still averages (its nearest ones) instead of
+    dividing 0 by 0.
+
+    Returns
+    -------
+    output_weights : ndarray, shape (N, p)
+    loo_residuals : ndarray, shape (M, p)
+    """
+    diff = queries[:, None, :] - centers[None, :, :]
+    logits = -0.5 * np.einsum("mik,ik->im", diff * diff, precisions)        # (N, M)
+    weights = np.exp(logits - logits.max(axis=1, keepdims=True))
+    output_weights = (weights @ targets) / weights.sum(axis=1, keepdims=True)
+    features = rbf_features(queries, centers, precisions)                    # (M, N)
+    m = len(queries)
+    residuals = np.empty_like(targets)
+    for j in range(m):   # sample j left out: every kernel's average over the others
+        others = np.delete(np.arange(m), j)
+        shifted = logits[:, others]
+        kept = np.exp(shifted - shifted.max(axis=1, keepdims=True))
+        eta = (kept @ targets[others]) / kept.sum(axis=1, keepdims=True)
+        residuals[j] = targets[j] - features[j] @ eta
+    return output_weights, residuals
 
 
 def _farthest_point_centers(points: np.ndarray, n: int) -> np.ndarray:
@@ -269,6 +304,13 @@ class RBFRegression(RBFNetwork):
         Choose the smallest N whose leave-one-out error is within ``tolerance`` of the
         lowest found (both criteria are relative errors, see ``loo_error_``); 0 takes the
         lowest.
+    output_weights : {"least-squares", "average"}
+        How eta is fitted once the kernels are placed. ``"least-squares"`` (default, not the
+        paper's): the network's least-squares fit of the targets (a normalised RBF network;
+        N < M, or it would interpolate every sample). ``"average"``: eqs. 8-10 as the paper
+        writes them, each kernel's eta the average of the targets weighted by its Gaussian
+        at the training queries (every prediction a combination of the demonstrations; N up
+        to M). docs/regression.md measures both.
 
     Attributes
     ----------
@@ -292,7 +334,8 @@ class RBFRegression(RBFNetwork):
 
     def __init__(self, n_kernels: int | None = None, *, criterion: str = "weights",
                  ridge: float = 1e-8, optimize: bool = False, max_kernels: int | None = None,
-                 n_refine: int = 3, max_iterations: int = 200, tolerance: float = 0.005):
+                 n_refine: int = 3, max_iterations: int = 200, tolerance: float = 0.005,
+                 output_weights: str = "least-squares"):
         self.n_kernels = (None if n_kernels is None
                           else check_positive(n_kernels, "RBFRegression n_kernels", integer=True))
         if criterion not in ("weights", "trajectory"):
@@ -312,6 +355,11 @@ class RBFRegression(RBFNetwork):
         self.max_iterations = check_positive(max_iterations, "RBFRegression max_iterations",
                                              integer=True)
         self.tolerance = check_positive(tolerance, "RBFRegression tolerance", allow_zero=True)
+        self.output_weights = check_choice(output_weights, OUTPUT_WEIGHTS,
+                                           "RBFRegression output_weights")
+        if self.output_weights == "average" and self.optimize:
+            raise TdmpError("RBFRegression optimize: the polish is of the least-squares "
+                            "network; with output_weights='average' keep optimize=False")
 
 
     def _orientation_estimator(self):
@@ -352,19 +400,24 @@ class RBFRegression(RBFNetwork):
         centers = [(-_CENTER_MARGIN, 1.0 + _CENTER_MARGIN)] * (n * k)
         return centers + [_LOG_PRECISION_BOUNDS] * (n * k)
 
-    def _weight_loo(self, x, z, targets, n) -> float:
+    def _network(self, x, z, targets, n):
+        """Output weights and leave-one-out residuals of the network ``x`` (packed centers
+        and log-precisions, normalised queries): eta as ``output_weights`` says."""
         centers, log_precisions = self._unpack(x, n, z.shape[1])
+        if self.output_weights == "average":
+            return averaged_output_weights(z, centers, np.exp(log_precisions), targets)
         features = rbf_features(z, centers, np.exp(log_precisions))
-        _, loo = leave_one_out_residuals(features, targets, self.ridge)
+        return leave_one_out_residuals(features, targets, self.ridge)
+
+    def _weight_loo(self, x, z, targets, n) -> float:
+        _, loo = self._network(x, z, targets, n)
         centered = targets - targets.mean(axis=0)
         return float(np.sum(loo**2) / max(np.sum(centered**2), 1e-300))
 
     # ------------------------------------------------------------------ trajectory criterion
     def _trajectory_loo(self, x, z, targets, n) -> float:
         """Relative DTW error between LOO-predicted and demonstrated DMP rollouts (eq. 17)."""
-        centers, log_precisions = self._unpack(x, n, z.shape[1])
-        features = rbf_features(z, centers, np.exp(log_precisions))
-        _, loo = leave_one_out_residuals(features, targets, self.ridge)
+        _, loo = self._network(x, z, targets, n)
         return _sum_dtw(self._rollout_targets(targets - loo),
                         self._reference_rollouts_) / self._reference_spread_
 
@@ -387,12 +440,17 @@ class RBFRegression(RBFNetwork):
         extent = spans(queries)
         self.query_scale_ = np.where(extent > 0, extent, 1.0)
         z = self._normalise(queries)
-        largest = m - 1 if self.max_kernels is None else min(m - 1, self.max_kernels)
+        # an average does not interpolate: up to one kernel per sample
+        most = m if self.output_weights == "average" else m - 1
+        largest = most if self.max_kernels is None else min(most, self.max_kernels)
         if self.n_kernels is not None:
-            if self.n_kernels >= m:
-                raise TdmpError(f"RBFRegression n_kernels: must be < the number of "
-                                f"demonstrations ({m}), got {self.n_kernels}; N >= M "
-                                f"interpolates every sample")
+            if self.n_kernels > most:
+                raise TdmpError(
+                    f"RBFRegression n_kernels: must be < the number of demonstrations ({m}), "
+                    f"got {self.n_kernels}; N >= M interpolates every sample"
+                    if self.output_weights == "least-squares" else
+                    f"RBFRegression n_kernels: at most one per demonstration ({m}), got "
+                    f"{self.n_kernels}")
             candidates = [self.n_kernels]
         else:
             candidates = list(range(1, largest + 1))
@@ -418,8 +476,7 @@ class RBFRegression(RBFNetwork):
         best = (n, *results[n])
         n, x, value = best
         centers, log_precisions = self._unpack(x, n, k)
-        features = rbf_features(z, centers, np.exp(log_precisions))
-        self.output_weights_, _ = leave_one_out_residuals(features, targets, self.ridge)
+        self.output_weights_, _ = self._network(x, z, targets, n)
         self.centers_ = self.query_offset_ + centers * self.query_scale_
         self.precisions_ = np.exp(log_precisions) / self.query_scale_**2
         self.n_kernels_ = int(n)
@@ -488,6 +545,10 @@ class RBFRegression(RBFNetwork):
     def leave_one_out(self) -> np.ndarray:
         """Each training sample predicted by the model refitted without it: shape (M, p)."""
         self._check_fitted()
-        features = rbf_features(self.queries_, self.centers_, self.precisions_)
-        _, loo = leave_one_out_residuals(features, self.targets_, self.ridge)
+        if self.output_weights == "average":
+            _, loo = averaged_output_weights(self.queries_, self.centers_, self.precisions_,
+                                             self.targets_)
+        else:
+            features = rbf_features(self.queries_, self.centers_, self.precisions_)
+            _, loo = leave_one_out_residuals(features, self.targets_, self.ridge)
         return self.targets_ - loo

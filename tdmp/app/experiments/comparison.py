@@ -42,7 +42,10 @@ SCENARIOS = {"singular_obstacle": ("Figs. 1, 6", 201), "ellipse_outlier": ("Figs
              "several_obstacles": ("Fig. 11", 401), "rectangle_wall": ("rectangle", 401),
              "point_post": ("3-D point", 41), "pillar_3d": ("3-D singular", 401)}
 METHODS = {"kr": ("KR", "tab:blue"), "lwr": ("LWR", "tab:orange"),
-           "task": ("task-oriented", "tab:green"), "switching": ("switching", "tab:red")}
+           "task": ("task-oriented", "tab:green"), "switching": ("switching", "tab:red"),
+           "task-absolute": ("task-oriented, eq. 18's R as written", "tab:purple")}
+#: The estimators that are not a method's defaults (:func:`tdmp.make_estimator`).
+ESTIMATORS = {"task-absolute": lambda: tdmp.TaskOrientedRegression(effort="absolute")}
 COLUMNS = [("grid_queries", "grid queries", "{:d}"), ("grid_collisions", "collisions", "{:d}"),
            ("grid_below_clearance", "below clearance", "{:d}"),
            ("grid_min_clearance", "min clearance", "{:.3f}"), ("models", "models", "{}"),
@@ -93,7 +96,7 @@ def outlier_mask(module, problem) -> np.ndarray:
     return np.all(np.isclose(problem.demos.queries, module["OUTLIER_QUERY"]), axis=1)
 
 
-def evaluate(name: str, methods=tuple(METHODS)):
+def evaluate(name: str, methods=("kr", "lwr", "task", "switching")):
     module = tdmp.scenarios.load_scenario(name)
     problem = module["problem"]
     tests = module["TEST_QUERIES"]
@@ -107,7 +110,8 @@ def evaluate(name: str, methods=tuple(METHODS)):
     for method in methods:
         started = time.perf_counter()
         try:
-            model = tdmp.make_estimator(method).fit(problem)
+            model = ESTIMATORS.get(method, lambda m=method: tdmp.make_estimator(m))().fit(
+                problem)
         except tdmp.TdmpError as exc:  # one smooth model cannot serve a singular task
             seconds = time.perf_counter() - started
             results[method] = {key: "-" for key, _, _ in COLUMNS} | {
@@ -150,7 +154,7 @@ MAX_COLLIDING_SHOWN = 25
 
 
 def figure(name, problem, tests, models, out: Path, filename: str | None = None,
-           grid=None, clean=None, methods=tuple(METHODS)) -> Path:
+           grid=None, clean=None, methods=("kr", "lwr", "task", "switching")) -> Path:
     """One panel per method: demonstrations (planted outliers, where ``clean`` is False, in
     red), the movements at sample queries (model switching's coloured by local model), and
     the movements of the dense ``grid`` that collide (the ones the table counts), in black."""
@@ -223,7 +227,7 @@ def figure(name, problem, tests, models, out: Path, filename: str | None = None,
     return save_figure(fig, out / (filename or f"switching_{name}.png"))
 
 
-def run(out, scenarios=None, methods=tuple(METHODS), columns=COLUMNS,
+def run(out, scenarios=None, methods=("kr", "lwr", "task", "switching"), columns=COLUMNS,
         prefix="switching") -> dict:
     """Evaluate ``scenarios`` (default all) with ``methods``; write one figure per scenario
     (``PREFIX_SCENARIO.png``), metrics.json and table.md (``columns``)."""

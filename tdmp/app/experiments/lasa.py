@@ -46,7 +46,7 @@ from tdmp.util.grid import query_grid
 
 SHAPES = ("Angle", "CShape", "GShape", "Leaf_2", "Sine", "Worm")
 METHODS = {"kr": "KR", "lwr": "LWR", "task": "task-oriented",
-           "task-paper": "task-oriented, eq. 18 as written"}
+           "task-absolute": "task-oriented, eq. 18 as written"}
 COLUMNS = [("loo_error", "LOO err. (% path)", "{:.2f}"),
            ("train_error", "train err. (% path, worst)", "{:.2f}"),
            ("obstacle_below", "obstacle: within clearance (of 81)", "{:d}"),
@@ -67,7 +67,7 @@ def load_recordings(shape: str) -> tuple[list, list]:
 
 
 def estimator(method: str):
-    if method == "task-paper":
+    if method == "task-absolute":
         return tdmp.TaskOrientedRegression(effort="absolute")
     return tdmp.make_estimator(method)
 
@@ -146,7 +146,7 @@ def evaluate(shape: str, out: Path):
 def figure(shape, demos, results, circle, drawn, out: Path) -> Path:
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.6))
     colors = {"kr": "tab:blue", "lwr": "tab:green", "task": "tab:orange",
-              "task-paper": "tab:purple"}
+              "task-absolute": "tab:purple"}
     axes[0].set_title(f"LASA {shape}: each demonstration left out")
     draw_paths(axes[0], demos.trajectories, color="0.2", label="demonstrations",
                linewidth=2.0)

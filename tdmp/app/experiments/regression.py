@@ -24,7 +24,11 @@ from tdmp.regression.base import extrapolation_expected
 from tdmp.regression.evaluation import leave_one_out_rollouts, regression_metrics
 
 SCENARIOS = {"boundary": "Fig. 2", "irregular": "Fig. 3"}
-METHODS = {"kr": ("KR", "tab:blue"), "lwr": ("LWR", "tab:green")}
+METHODS = {"kr": ("KR", "tab:blue"), "lwr": ("LWR", "tab:green"),
+           "lwr-average": ("LWR, eq. 10 (averaged eta)", "tab:olive")}
+#: Each method's estimator: eq. 10 as the paper writes it beside tdmp's least-squares LWR.
+ESTIMATORS = {"kr": tdmp.KernelRegression, "lwr": tdmp.RBFRegression,
+              "lwr-average": lambda: tdmp.RBFRegression(output_weights="average")}
 COLUMNS = [("loo_weight_error", "LOO weight err. (rel.)", "{:.3g}"),
            ("loo_max_deviation", "LOO max dev.", "{:.3f}"),
            ("loo_dtw", "LOO DTW", "{:.3f}"),
@@ -41,7 +45,7 @@ def run_scenario(name: str):
     truth = module["make_demonstrations"](test_queries)
     results, models = {}, {}
     for method in METHODS:
-        model = tdmp.make_estimator(method).fit(problem)
+        model = ESTIMATORS[method]().fit(problem)
         results[method] = regression_metrics(model, problem, test_queries, truth.trajectories)
         results[method]["model"] = model.summary()
         models[method] = model

@@ -2,7 +2,9 @@
 
 The table and figures of ``docs/task.md``: :mod:`.comparison`'s evaluation without model
 switching, with the imitation error at the training queries (largest deviation from each
-demonstration, the planted outlier excluded) beside the error at the test queries.
+demonstration, the planted outlier excluded) beside the error at the test queries; and the
+task-oriented fit with eq. 18's cost as the paper writes it (``effort="absolute"``) beside
+tdmp's default.
 
 Usage::
 
@@ -15,7 +17,8 @@ from . import comparison
 
 #: The scenarios of docs/task.md.
 SCENARIOS = ("ellipse_outlier", "several_obstacles")
-METHODS = ("kr", "lwr", "task")
+#: tdmp's task-oriented fit beside eq. 18's cost as the paper writes it (effort="absolute").
+METHODS = ("kr", "lwr", "task", "task-absolute")
 COLUMNS = [("grid_queries", "grid queries", "{:d}"), ("grid_collisions", "collisions", "{:d}"),
            ("grid_below_clearance", "below clearance", "{:d}"),
            ("grid_min_clearance", "min clearance", "{:.3f}"),

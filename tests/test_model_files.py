@@ -1,0 +1,89 @@
+"""Model files (issue 42): a real format version, files of the version before still load,
+and a file edited by hand is refused in one line instead of loading with claims that are no
+longer its own."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import tdmp
+
+FIXTURES = Path(__file__).with_name("fixtures")
+METHODS = ("kr", "lwr", "task", "switching")
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return tdmp.load_problem("irregular")
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_files_of_version_1_still_load_and_generate_as_they_did(problem, method):
+    """Written by tdmp before the digest (version 1, tests/fixtures): they load, and their
+    movements are the ones that tdmp generated from them (kept beside them)."""
+    model = tdmp.load_model(FIXTURES / f"model_v1_{method}.npz")
+    expected = np.load(FIXTURES / "model_v1_generated.npz")
+    generated = model.generate(expected["queries"], problem)
+    np.testing.assert_allclose(generated.trajectories, expected[method], rtol=0, atol=1e-9)
+
+
+def _edit(path: Path, out: Path, change) -> Path:
+    data = dict(np.load(path))
+    change(data)
+    np.savez(out, **data)
+    return out
+
+
+@pytest.mark.parametrize("edit", [
+    "weights times 3", "weights times 1e300", "queries of another width", "field removed",
+    "claim changed"])
+def test_an_edited_file_is_refused_in_one_line(problem, tmp_path, edit):
+    model = tdmp.TaskOrientedRegression().fit(problem)
+    path = model.save(tmp_path / "task.npz")
+    assert tdmp.load_model(path).verified_
+
+    def change(data):
+        meta = json.loads(str(data["meta"]))
+        if edit == "weights times 3":
+            data["fitted_output_weights"] = data["fitted_output_weights"] * 3
+        elif edit == "weights times 1e300":
+            data["fitted_output_weights"] = data["fitted_output_weights"] * 1e300
+        elif edit == "queries of another width":
+            data["fitted_queries"] = np.hstack([data["fitted_queries"]] * 2)
+        elif edit == "field removed":
+            del meta["fitted"]["verified_min_clearance"]
+        else:
+            meta["fitted"]["verified_min_clearance"] = 10.0
+        data["meta"] = np.array(json.dumps(meta))
+
+    edited = _edit(path, tmp_path / "edited.npz", change)
+    with pytest.raises(tdmp.TdmpError) as refused:
+        tdmp.load_model(edited)
+    assert str(refused.value).count("\n") == 0
+    assert "edited after it was written" in str(refused.value)
+
+
+def test_a_version_1_file_whose_arrays_contradict_its_metadata_is_refused(tmp_path):
+    """Version 1 has no digest; what can be checked still is: fitted queries of another
+    width than the metadata's query dimension."""
+    def change(data):
+        data["fitted_queries"] = np.hstack([data["fitted_queries"]] * 2)
+
+    edited = _edit(FIXTURES / "model_v1_kr.npz", tmp_path / "kr.npz", change)
+    with pytest.raises(tdmp.TdmpError, match=r"its queries have shape \(\d+, 2\), the metadata "
+                                              r"says 1-D queries"):
+        tdmp.load_model(edited)
+
+
+def test_new_files_are_version_2_and_round_trip(problem, tmp_path):
+    from tdmp.regression.base import MODEL_VERSION
+
+    model = tdmp.RBFRegression().fit(problem)
+    path = model.save(tmp_path / "lwr.npz")
+    meta = json.loads(str(np.load(path)["meta"]))
+    assert meta["version"] == MODEL_VERSION == 2 and len(meta["digest"]) == 64
+    loaded = tdmp.load_model(path)
+    np.testing.assert_array_equal(loaded.predict([[1.0]], problem).weights,
+                                  model.predict([[1.0]]).weights)
