@@ -28,6 +28,7 @@ _MODULE_EXPORTS = {
     "problem.definition": ["AffineMap", "AffineObstacle", "Demonstrations", "Lipschitz",
                            "Problem", "Task"],
     "problem.files": ["load_problem", "load_problem_file"],
+    "problem.recordings": ["read_recordings"],
     "problem.cost": ["Arrival", "TaskCost"],
     "problem.planner": ["circle_path", "line_path", "min_jerk_profile", "plan_arm_path",
                         "plan_demonstrations", "plan_path"],

@@ -318,13 +318,22 @@ def _array_edit(key: str, function):
     return lambda arrays, meta: arrays.update({key: function(arrays[key])})
 
 
-def _model_with(tmp: Path, change) -> list[str]:
-    """A KR model whose file is rewritten by ``change(arrays, meta)``."""
+def _model_with(tmp: Path, change, digest: bool = True) -> list[str]:
+    """A KR model whose file is rewritten by ``change(arrays, meta)``: with ``digest``, its
+    digest made to match again (as a writer that got the structure wrong would), so that
+    the checks behind the digest's are what the case reaches."""
+    from tdmp.regression.base import model_digest
+    from tdmp.util.io import from_json
+
     model = _model(tmp)
     with np.load(model) as data:
         arrays = dict(data)
     meta = json.loads(str(arrays["meta"]))
     text = change(arrays, meta)
+    if digest and not isinstance(text, str):
+        meta.pop("digest", None)
+        meta["digest"] = model_digest(from_json(meta), {key: value for key, value in
+                                                        arrays.items() if key != "meta"})
     arrays["meta"] = np.array(text if isinstance(text, str) else json.dumps(meta))
     np.savez(model, **arrays)
     return _generate(tmp, model, "1.0\n")
@@ -662,6 +671,9 @@ ONE_CALL_CASES = {
         lambda tmp: _model_with(tmp, lambda arrays, meta: meta.update(dim=0)),
     "model dmp params invalid":
         lambda tmp: _model_with(tmp, lambda arrays, meta: meta["dmp"].update(n_basis=-3)),
+    "model edited after it was written":
+        lambda tmp: _model_with(tmp, _array_edit("fitted_targets", lambda a: 3 * a),
+                                digest=False),
     "model fitted info wrong type":
         lambda tmp: _model_with(tmp, lambda arrays, meta: meta.update(fitted=[1, 2])),
     "model meta a list":

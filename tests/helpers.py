@@ -128,3 +128,24 @@ def continuous_clearance(model, problem, queries, per_interval=8):
                              rtol=1e-10, atol=1e-12).y[:len(g)].T
             worst = min(worst, min(float(np.min(o.signed_distance(path))) for o in obstacles))
     return worst
+
+
+def rewrite_model_file(source, target, change, digest=True):
+    """Write ``target`` as the model file ``source`` with ``change(meta, arrays)`` applied to
+    its metadata (a dict) and arrays (a dict, without ``meta``); with ``digest``, the digest
+    made to match again, as a writer that got the structure wrong would, so that the checks
+    behind the digest's are what a load reaches."""
+    import json
+
+    from tdmp.regression.base import model_digest
+    from tdmp.util.io import from_json
+
+    with np.load(source, allow_pickle=False) as data:
+        arrays = {key: data[key] for key in data.files if key != "meta"}
+        meta = json.loads(str(data["meta"]))
+    change(meta, arrays)
+    if digest:
+        meta.pop("digest", None)
+        meta["digest"] = model_digest(from_json(meta), arrays)
+    np.savez(target, meta=np.array(json.dumps(meta)), **arrays)
+    return target

@@ -50,6 +50,33 @@ def test_reported_clearance_is_the_segments_not_the_samples(kind):
     assert np.any(reported < at_samples - 0.05)    # coarse paths dip between their samples
 
 
+
+@pytest.mark.parametrize("kind", sorted(SHAPES))
+def test_a_floor_keeps_every_value_below_it_exact_and_none_above_the_segments(kind):
+    """polyline_profile(floor=...): below the floor the values are the exact ones; at or
+    above it they may be lower bounds, never above the segment's minimum (the densely
+    sampled segment)."""
+    from tdmp.geometry.polyline import polyline_profile
+
+    obstacle = SHAPES[kind]
+    paths = np.random.default_rng(1).normal(size=(60, 12, obstacle.dim)) * 1.5
+    exact = polyline_profile(obstacle, paths).values
+    floor = float(np.quantile(exact, 0.3))
+    floored = polyline_profile(obstacle, paths, floor=floor).values
+    below = exact < floor
+    assert below.any() and (~below).any()
+    np.testing.assert_array_equal(floored[below], exact[below])
+    assert np.all(floored[~below] >= floor) and np.all(floored <= exact)
+    # the exact values themselves: the segments sampled densely, never above them and below
+    # them by at most half a sampling step (a signed distance is 1-Lipschitz)
+    s = np.linspace(0.0, 1.0, 2001)[:, None]
+    segment = paths[:, :-1, None] + s * (paths[:, 1:, None] - paths[:, :-1, None])
+    dense = obstacle.signed_distance(segment.reshape(-1, obstacle.dim)).reshape(
+        segment.shape[:-1]).min(axis=-1)
+    step = np.linalg.norm(np.diff(paths, axis=1), axis=2) / 2000
+    assert np.all(exact[:, :-1] <= dense + 1e-12)
+    assert np.all(exact[:, :-1] >= dense - 0.5 * step - 1e-12)
+
 @pytest.mark.parametrize("kind", ["circle", "rectangle", "sphere", "capsule-3d"])
 def test_generated_clearance_against_the_dmp_integrated_between_samples(kind):
     """A KR model's movements sampled 15 times: generate's clearance is the segments'; the

@@ -151,3 +151,16 @@ def test_published_regression_table_matches_a_rerun():
     assert_rows_match("regression", rerun_rows(
         results, regression.COLUMNS, lambda n: f"{n} ({regression.SCENARIOS[n]})",
         lambda m: regression.METHODS[m][0]))
+
+
+def test_published_lasa_table_matches_a_rerun_of_its_cheap_rows():
+    """KR and LWR on every shape of docs/lasa.md, and the task-oriented fit on two, from the
+    shipped recordings: a change to the recordings' loading (smoothing, trimming) or to an
+    estimator that moves a published number fails here."""
+    from tdmp.app.experiments import lasa
+
+    results = {shape: lasa.evaluate(shape, None, ("kr", "lwr"))[0] for shape in lasa.SHAPES}
+    for shape in ("CShape", "Worm"):
+        results[shape].update(lasa.evaluate(shape, None, ("task",))[0])
+    assert_rows_match("lasa", rerun_rows(results, lasa.COLUMNS, lambda n: f"LASA {n}",
+                                         lambda m: lasa.METHODS[m]))

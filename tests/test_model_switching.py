@@ -435,16 +435,15 @@ def test_query_metric_is_the_linear_sensitivity_of_the_weights():
 
 
 def test_a_switching_model_file_without_em_history_asks_for_a_refit(singular, tmp_path):
-    import json
+    from helpers import rewrite_model_file
 
-    model = singular[1]
-    path = model.save(tmp_path / "switching.npz")
-    with np.load(path, allow_pickle=False) as data:
-        arrays = {key: data[key] for key in data.files}
-    meta = json.loads(str(arrays["meta"]))
-    del meta["fitted"]["em_history"]
-    arrays["meta"] = np.array(json.dumps(meta))
-    np.savez(tmp_path / "old.npz", **arrays)
+    def as_an_older_file(meta, arrays):                 # version 1: before the digest
+        del meta["fitted"]["em_history"]
+        meta["version"] = 1
+        meta.pop("digest", None)
+
+    path = singular[1].save(tmp_path / "switching.npz")
+    rewrite_model_file(path, tmp_path / "old.npz", as_an_older_file, digest=False)
     with pytest.raises(tdmp.TdmpError, match="older tdmp.*refit"):
         load_model(tmp_path / "old.npz")
 
@@ -485,17 +484,18 @@ def test_history_has_the_final_scoring_when_em_stops_at_max_rounds():
     ("stop_reason", 3, "stop_reason is not a string"),
 ])
 def test_tampered_switching_fields_are_refused(singular, tmp_path, field, value, message):
-    import json
+    from helpers import rewrite_model_file
 
     path = singular[1].save(tmp_path / "m.npz")
-    with np.load(path, allow_pickle=False) as data:
-        arrays = {key: data[key] for key in data.files}
-    meta = json.loads(str(arrays["meta"]))
-    meta["fitted"][field] = value
-    arrays["meta"] = np.array(json.dumps(meta))
-    np.savez(tmp_path / "bad.npz", **arrays)
+    rewrite_model_file(path, tmp_path / "bad.npz",
+                       lambda meta, arrays: meta["fitted"].update({field: value}))
     with pytest.raises(tdmp.TdmpError, match=message):
         load_model(tmp_path / "bad.npz")
+    # without the digest made to match, the edit is what is refused
+    rewrite_model_file(path, tmp_path / "edited.npz",
+                       lambda meta, arrays: meta["fitted"].update({field: value}), digest=False)
+    with pytest.raises(tdmp.TdmpError, match="edited after it was written"):
+        load_model(tmp_path / "edited.npz")
 
 
 def test_m_step_box_covers_its_side_and_stops_short_of_the_other(singular):

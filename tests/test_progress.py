@@ -51,13 +51,15 @@ def test_a_long_fit_prints_progress_while_it_runs(tmp_path):
 
 @pytest.fixture
 def problem_file(tmp_path):
-    problem = planar_problem(np.linspace(0.0, 3.0, 5), tdmp.Circle(center=(0.4, 4.0),
+    # an obstacle the demonstrations pass clear of (between their samples too): the fit's
+    # progress lines are then all it writes to stderr
+    problem = planar_problem(np.linspace(0.0, 3.0, 5), tdmp.Circle(center=(1.6, 4.0),
                                                                     radius=0.5))
     problem.demos.save(tmp_path / "demos.npz")
     (tmp_path / "problem.py").write_text(
         "from pathlib import Path\nimport numpy as np\nimport tdmp\n"
         "task = tdmp.Task(start=np.zeros(2), goal=lambda q: np.array([q[0], 8.0]),\n"
-        "                 obstacles=[tdmp.Circle(center=(0.4, 4.0), radius=0.5)],\n"
+        "                 obstacles=[tdmp.Circle(center=(1.6, 4.0), radius=0.5)],\n"
         "                 query_bounds=[(0.0, 3.0)], clearance=0.05)\n"
         "problem = tdmp.Problem(tdmp.DMP(n_basis=10), task,\n"
         "    tdmp.Demonstrations.load(Path(__file__).with_name('demos.npz')))\n")
@@ -98,7 +100,9 @@ def same_model_settings(a, b) -> bool:
 
 
 def test_progress_is_a_setting_off_by_default_that_changes_nothing(capsys):
-    problem = planar_problem(np.linspace(0.0, 3.0, 5), tdmp.Circle(center=(0.4, 4.0),
+    # an obstacle the demonstrations pass clear of (between their samples too): the fit's
+    # progress lines are then all it writes to stderr
+    problem = planar_problem(np.linspace(0.0, 3.0, 5), tdmp.Circle(center=(1.6, 4.0),
                                                                     radius=0.5))
     for cls in (tdmp.TaskOrientedRegression, tdmp.ModelSwitching):
         assert cls().get_params()["progress"] is False

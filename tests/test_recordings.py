@@ -22,8 +22,8 @@ def _recording(duration, rate, rest=0.3, noise=0.0, seed=0, scale=1.0):
     return t, path + rng.normal(scale=noise, size=path.shape)
 
 
-def _truth(samples=200):
-    s = np.linspace(0.0, 1.0, 2001)
+def _truth(points=2001):
+    s = np.linspace(0.0, 1.0, points)
     return np.stack([s, np.sin(np.pi * s), 0.3 * s], axis=1)
 
 
@@ -84,9 +84,40 @@ def test_noise_is_smoothed_and_clean_recordings_are_kept():
     assert kept.durations[0] == pytest.approx(t[-1] - t[0])
 
 
+@pytest.mark.parametrize("rate", [50, 1000, 2000])
+def test_noisy_rest_is_trimmed_at_any_rate_with_or_without_smoothing(rate):
+    # half a second of noisy rest at each end (0.5 mm white noise): the motion found is the
+    # stroke's (speed above 2 % of its peak), whatever the rate and whether or not the output
+    # is smoothed
+    recordings = [_recording(2.0 + 0.4 * i, rate, rest=0.5, noise=5e-4, seed=10 + i)
+                  for i in range(2)]
+    paths, times = [p for _, p in recordings], [t for t, _ in recordings]
+    # the stroke's speed in closed form, densely: ds/du = 30u^2(1-u)^2 along the bent path
+    u = np.linspace(0.0, 1.0, 200001)
+    s = u**3 * (10 - 15 * u + 6 * u**2)
+    tangent = np.stack([np.ones_like(s), np.pi * np.cos(np.pi * s), np.full_like(s, 0.3)])
+    speed = 30 * u**2 * (1 - u)**2 * np.linalg.norm(tangent, axis=0)
+    fast = u[speed > 0.02 * speed.max()]
+    kept = fast[-1] - fast[0]
+    truth = _truth(40001)        # 0.06 mm apart
+    for smoothing in ("auto", None):
+        demos = tdmp.Demonstrations.from_recordings([[0.0], [1.0]], paths, times,
+                                                    smoothing=smoothing)
+        np.testing.assert_allclose(demos.durations, kept * np.array([2.0, 2.4]), rtol=0.05)
+        for path in demos.trajectories:
+            assert _distance_to_path(path[[0, -1]], truth).max() < 3e-3
+            np.testing.assert_allclose(path[0], 0.0, atol=3e-3)
+            np.testing.assert_allclose(path[-1], [1.0, 0.0, 0.3], atol=3e-3)
+        if smoothing == "auto":
+            # the noise is taken out: closer to the stroke than the noise itself
+            assert max(_distance_to_path(p, truth).mean() for p in demos.trajectories) < 3e-4
+
+
 @pytest.mark.parametrize("case, message", [
-    ("backwards", r"recordings\[0\]: time goes backwards at sample 5 \(5\.03 s after 5\.04 s\)"),
-    ("nan", r"recordings\[0\]: sample 7 is not a finite number \(a position is \[ 0\. nan"),
+    ("backwards", r"recordings\[0\]: time goes backwards at sample 5 \(counting from 0; "
+                  r"5\.03 s after 5\.04 s\)"),
+    ("nan", r"recordings\[0\]: sample 7 \(counting from 0\) is not a finite number \(a "
+            r"position is \[ 0\. nan"),
     ("one", r"recordings\[0\]: a recording of 1 sample; it needs two or more"),
     ("dims", r"recordings: recordings of different dimensions \[2, 3\]"),
     ("count", r"recordings: 2 recordings but 1 time vectors"),
@@ -222,8 +253,8 @@ def test_import_ros2_bags_and_fit_them(tmp_path, capsys):
 
 @pytest.mark.parametrize("edit, message", [
     (lambda lines: lines[:2] + ["1.0,0,0,0", "0.5,0,0,0"] + lines[4:],
-     r"time goes backwards at sample 1"),
-    (lambda lines: lines[:3] + ["5.02,nan,0,0"] + lines[4:], r"sample 1 is not a finite number"),
+     r"bad\.csv:4: time goes backwards \(0\.5 s after 1 s on line 3\)"),
+    (lambda lines: lines[:3] + ["5.02,nan,0,0"] + lines[4:], r"bad\.csv:4: not a finite number"),
     (lambda lines: lines[:3], r"a recording of 1 sample"),
     (lambda lines: lines[:1] + ["x,y,z"] + lines[2:], r"names no time column"),
     (lambda lines: lines[:3] + ["5.02,abc,0,0"] + lines[4:], r":4: 'abc' is not a number"),

@@ -1,6 +1,7 @@
 import casadi as ca  # noqa: F401  (imported early: CasADi objective tests below)
 import numpy as np
 import pytest
+from helpers import rewrite_model_file
 
 import tdmp
 from tdmp.models import load_model
@@ -262,8 +263,7 @@ def test_model_file_errors(tmp_path):
     data = dict(np.load(path))
     meta = str(data["meta"])
     for name, change, match in [
-        ("version", meta.replace('"version": 1', '"version": 99'), "format version 99"),
-        ("method", meta.replace('"method": "lwr"', '"method": "magic"'), "unknown method"),
+        ("version", meta.replace('"version": 2', '"version": 99'), "format version 99"),
         ("format", meta.replace("tdmp-model", "other"), "not a tdmp model"),
         ("json", "{broken", "not a readable model file"),
     ]:
@@ -271,8 +271,19 @@ def test_model_file_errors(tmp_path):
         np.savez(bad, **(data | {"meta": np.array(change)}))
         with pytest.raises(tdmp.TdmpError, match=match):
             load_model(bad)
+    assert '"version": 2' in meta
+    # an unknown method behind a matching digest (a writer of another program)
+    rewrite_model_file(path, tmp_path / "method.npz",
+                       lambda meta, arrays: meta.update(method="magic"))
+    with pytest.raises(tdmp.TdmpError, match="unknown method 'magic'"):
+        load_model(tmp_path / "method.npz")
+    # an array missing: refused by the digest, and (with the digest made to match, as a
+    # writer that got the structure wrong would) by the structural check behind it
     missing = tmp_path / "missing.npz"
     np.savez(missing, **{k: v for k, v in data.items() if k != "fitted_centers"})
+    with pytest.raises(tdmp.TdmpError, match="edited after it was written"):
+        load_model(missing)
+    rewrite_model_file(path, missing, lambda meta, arrays: arrays.pop("fitted_centers"))
     with pytest.raises(tdmp.TdmpError, match="corrupt model file"):
         load_model(missing)
     garbage = tmp_path / "garbage.npz"

@@ -184,10 +184,11 @@ def _generate(args) -> None:
 
 def _import(args) -> None:
     from ..problem.definition import Demonstrations
-    from ..problem.recordings import read_recordings
+    from ..problem.recordings import check_resampling, read_recordings
     from ..util.io import read_queries
 
     _check_not_an_input(args.out, None, args.queries, *args.recordings)
+    check_resampling(args.samples, args.trim, None, "--{}")
     columns = None if args.columns is None else [c.strip() for c in args.columns.split(",")]
     times, positions, names = read_recordings(args.recordings, topic=args.topic,
                                               columns=columns)
@@ -199,11 +200,12 @@ def _import(args) -> None:
     demos = Demonstrations.from_recordings(
         queries, positions, times, samples=args.samples, trim=args.trim,
         smoothing=None if args.no_smoothing else "auto",
-        source=f"{len(args.recordings)} recordings", names=args.recordings)
+        source="tdmp import", names=args.recordings)
     demos.save(args.out)
     print(f"imported {demos.n_demos} recordings ({', '.join(names)}): {demos.times.size} "
-          f"samples over {demos.times[-1]:.3g} s each (recorded: "
-          f"{demos.durations.min():.3g} to {demos.durations.max():.3g} s); wrote {args.out}")
+          f"samples over {demos.times[-1]:.3g} s each (their motions, the rest trimmed, "
+          f"last {demos.durations.min():.3g} to {demos.durations.max():.3g} s); wrote "
+          f"{args.out}")
 
 
 def _refine(args) -> None:
@@ -485,7 +487,7 @@ def _add_import(commands) -> None:
                          help="rest at either end: below this fraction of a recording's "
                               "peak speed (default %(default)s; 0 keeps everything)")
     command.add_argument("--no-smoothing", action="store_true",
-                         help="linear interpolation instead of the smoothing spline")
+                         help="keep the samples as recorded (no noise taken out)")
 
 
 def _add_plot(commands) -> None:

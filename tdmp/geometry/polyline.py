@@ -7,9 +7,10 @@ obstacle of :mod:`.shapes` is convex, so its signed distance ``sd`` is a convex 
 position, and along a segment ``a + s (b - a)``, ``s`` in [0, 1], the function
 ``g(s) = sd(a + s (b - a))`` is convex: its minimum over the segment is at an end where
 ``g'(0) >= 0`` or ``g'(1) <= 0``, otherwise inside, where ``g'`` changes sign. Balls have it in
-closed form (the segment's closest point to the center); every other shape by bisection on
-the sign of ``g'(s) = grad sd . (b - a)`` (:data:`BISECTION_STEPS` halvings: the minimiser to
-within 2^-52 of the segment, the minimum to rounding).
+closed form (the segment's closest point to the center); every other shape by a search on
+the sign of ``g'(s) = grad sd . (b - a)`` (regula falsi, Illinois rule), stopped once the
+tangents at the bracket's ends (below a convex ``g``) bound the minimum to within 1e-12 of
+its size: the value given is that bound, never above the minimum.
 
 :func:`polyline_profile` returns, per sample k, the least distance on the segment from sample
 k to sample k + 1, both ends included (the last sample: its own distance): ``min`` over the
@@ -30,11 +31,14 @@ import numpy as np
 
 from .shapes import EPS, NUMPY_OPS, Ellipse, Obstacle, _Ball, check_obstacles
 
-__all__ = ["BISECTION_STEPS", "PolylineProfile", "min_distance_along", "polyline_profile",
-           "segment_minima", "segment_profile"]
+__all__ = ["SEARCH_STEPS", "SEARCH_TOLERANCE", "PolylineProfile", "min_distance_along",
+           "polyline_profile", "segment_minima", "segment_profile"]
 
-#: Halvings of the bisection on a segment's interior minimiser.
-BISECTION_STEPS = 52
+#: Most steps of the search for a segment's interior minimum (:func:`_segment_minima`).
+SEARCH_STEPS = 60
+#: The search stops once the minimum is bracketed to within this fraction of its
+#: magnitude plus the segment's length.
+SEARCH_TOLERANCE = 1e-12
 
 
 class PolylineProfile(NamedTuple):
@@ -116,12 +120,23 @@ def segment_minima(obstacle: Obstacle, starts: np.ndarray, ends: np.ndarray,
 
     Returns ``(values (C,), fractions (C,), gradients (C, dim) or None)``.
     """
-    values, fraction, normal = _segment_minima(_Evaluator([obstacle]), starts, ends,
-                                               np.zeros(len(starts), dtype=int))
+    evaluate = _Evaluator([obstacle])
+    rows = np.zeros(len(starts), dtype=int)
+    values, fraction, normal = _segment_minima(evaluate, starts, ends, rows,
+                                               evaluate(starts, rows), evaluate(ends, rows))
     return values, fraction, normal if gradients else None
 
 
-def _segment_minima(evaluate: _Evaluator, starts, ends, rows):
+def _segment_minima(evaluate: _Evaluator, starts, ends, rows, at_starts, at_ends):
+    """The interior minima of segments whose convex ``g`` falls at the start and rises at
+    the end, given ``at_starts`` and ``at_ends`` = (values, gradients) there.
+
+    Balls in closed form. Every other shape by a search on the sign of ``g'``: regula falsi
+    with the Illinois rule (the end kept twice in a row has its slope halved; superlinear
+    on a smooth ``g``, and it brackets throughout, so a kink does not stop it), stopped once
+    the two tangents at the bracket's ends (lines below a convex ``g``) meet within
+    :data:`SEARCH_TOLERANCE` of the lower end value: the value returned is where they meet,
+    below the minimum by at most that, never above it."""
     direction = ends - starts
     if evaluate.balls:
         length_squared = np.einsum("cj,cj->c", direction, direction)
@@ -129,24 +144,63 @@ def _segment_minima(evaluate: _Evaluator, starts, ends, rows):
             fraction = np.einsum("cj,cj->c", evaluate.centers_of(rows) - starts,
                                  direction) / length_squared
         fraction = np.clip(np.nan_to_num(fraction, nan=0.0), 0.0, 1.0)
-    else:
-        low = np.zeros(len(starts))
-        high = np.ones(len(starts))
-        for _ in range(BISECTION_STEPS):
-            middle = 0.5 * (low + high)
-            _, normal = evaluate(starts + middle[:, None] * direction, rows)
-            falling = np.einsum("cj,cj->c", normal, direction) < 0
-            low = np.where(falling, middle, low)
-            high = np.where(falling, high, middle)
-        fraction = 0.5 * (low + high)
-    values, normal = evaluate(starts + fraction[:, None] * direction, rows)
-    return values, fraction, normal
+        values, normal = evaluate(starts + fraction[:, None] * direction, rows)
+        return values, fraction, normal
+    n = len(starts)
+    low, high = np.zeros(n), np.ones(n)
+    (value_low, normal_low), (value_high, normal_high) = at_starts, at_ends
+    value_low, value_high = np.array(value_low, dtype=float), np.array(value_high, dtype=float)
+    normal_low, normal_high = np.array(normal_low), np.array(normal_high)
+    slope_low = np.einsum("cj,cj->c", normal_low, direction)       # < 0
+    slope_high = np.einsum("cj,cj->c", normal_high, direction)     # > 0
+    scaled_low, scaled_high = slope_low.copy(), slope_high.copy()
+    kept = np.zeros(n, dtype=int)         # the end kept by the last step: -1 low, +1 high
+    scale = np.abs(np.minimum(value_low, value_high)) + np.sqrt(
+        np.einsum("cj,cj->c", direction, direction))
+    bound = np.full(n, -np.inf)           # the tightest of the tangents' meeting values
+    active = np.arange(n)
+    for _ in range(SEARCH_STEPS):
+        a = active
+        with np.errstate(divide="ignore", invalid="ignore"):
+            meet = (value_high[a] - value_low[a] + slope_low[a] * low[a]
+                    - slope_high[a] * high[a]) / (slope_low[a] - slope_high[a])
+        below = value_low[a] + slope_low[a] * (meet - low[a])
+        bound[a] = np.where(np.isfinite(below), np.maximum(below, bound[a]), bound[a])
+        gap = np.minimum(value_low[a], value_high[a]) - bound[a]
+        open_ = (gap > SEARCH_TOLERANCE * scale[a]) & (high[a] - low[a] > 2.0**-52)
+        active = a[open_]
+        if not active.size:
+            break
+        a = active
+        width = high[a] - low[a]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            trial = low[a] - scaled_low[a] * width / (scaled_high[a] - scaled_low[a])
+        inside = np.isfinite(trial) & (trial > low[a]) & (trial < high[a])
+        trial = np.where(inside, trial, low[a] + 0.5 * width)
+        value, normal = evaluate(starts[a] + trial[:, None] * direction[a], rows[a])
+        slope = np.einsum("cj,cj->c", normal, direction[a])
+        falling = slope < 0
+        lo, hi = a[falling], a[~falling]
+        # Illinois: an end kept a second time in a row has its slope halved
+        scaled_high[lo] = np.where(kept[lo] == 1, 0.5 * scaled_high[lo], scaled_high[lo])
+        scaled_low[hi] = np.where(kept[hi] == -1, 0.5 * scaled_low[hi], scaled_low[hi])
+        low[lo], value_low[lo], slope_low[lo] = trial[falling], value[falling], slope[falling]
+        normal_low[lo], scaled_low[lo], kept[lo] = normal[falling], slope[falling], 1
+        high[hi], value_high[hi] = trial[~falling], value[~falling]
+        slope_high[hi], normal_high[hi] = slope[~falling], normal[~falling]
+        scaled_high[hi], kept[hi] = slope[~falling], -1
+    nearer_low = value_low <= value_high
+    bound = np.minimum(bound, np.minimum(value_low, value_high))
+    fraction = np.where(nearer_low, low, high)
+    normal = np.where(nearer_low[:, None], normal_low, normal_high)
+    return bound, fraction, normal
 
 
-def _dips(evaluate: _Evaluator, paths: np.ndarray):
+def _dips(evaluate: _Evaluator, paths: np.ndarray, floor: float = -np.inf):
     """Distances and gradients at the samples of paths (B, T, dim), and the segments whose
     minimum lies inside: their path and segment indices, that minimum, where and its
-    gradient."""
+    gradient. A segment whose minimum the tangents at its ends already bound to ``floor``
+    or more gets that bound (at its nearer end) without a search."""
     values, normal = evaluate(paths, np.arange(len(paths)))
     if paths.shape[1] < 2:
         empty = np.zeros(0, dtype=int)
@@ -158,14 +212,34 @@ def _dips(evaluate: _Evaluator, paths: np.ndarray):
     b, k = np.nonzero((leaving < 0) & (arriving > 0))
     if b.size == 0:
         return values, normal, (b, k, np.zeros(0), np.zeros(0), np.zeros((0, paths.shape[2])))
-    dip, fraction, dip_normal = _segment_minima(evaluate, paths[b, k], paths[b, k + 1], b)
+    start, end = values[b, k], values[b, k + 1]
+    later = end < start
+    dip = np.minimum(start, end)
+    fraction = later.astype(float)
+    dip_normal = np.where(later[:, None], normal[b, k + 1], normal[b, k])
+    if floor > -np.inf:
+        slope_start, slope_end = leaving[b, k], arriving[b, k]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            meet = (end - start - slope_end) / (slope_start - slope_end)
+        tangents = start + slope_start * meet
+        known = np.isfinite(tangents) & (tangents >= floor)
+        dip[known] = np.minimum(tangents[known], dip[known])
+        search = np.flatnonzero(~known)
+    else:
+        search = np.arange(b.size)
+    if search.size:
+        bs, ks = b[search], k[search]
+        dip[search], fraction[search], dip_normal[search] = _segment_minima(
+            evaluate, paths[bs, ks], paths[bs, ks + 1], bs, (values[bs, ks], normal[bs, ks]),
+            (values[bs, ks + 1], normal[bs, ks + 1]))
     return values, normal, (b, k, dip, fraction, dip_normal)
 
 
-def _profile_one(evaluate: _Evaluator, paths: np.ndarray, gradients: bool) -> PolylineProfile:
+def _profile_one(evaluate: _Evaluator, paths: np.ndarray, gradients: bool,
+                 floor: float = -np.inf) -> PolylineProfile:
     """:func:`polyline_profile` for paths (B, T, dim), the obstacle(s) of ``evaluate``."""
     n_batch, n_t, _ = paths.shape
-    values, normal, (b, k, dip, fraction, dip_normal) = _dips(evaluate, paths)
+    values, normal, (b, k, dip, fraction, dip_normal) = _dips(evaluate, paths, floor)
     positions = np.broadcast_to(np.arange(n_t, dtype=float), (n_batch, n_t)).copy()
     if n_t < 2:
         return PolylineProfile(values, positions, normal if gradients else None)
@@ -202,7 +276,8 @@ def segment_profile(obstacle: Obstacle, paths) -> np.ndarray:
     return segments.reshape(paths.shape[:-2] + (paths.shape[-2] - 1,))
 
 
-def polyline_profile(obstacle: Obstacle, paths, gradients: bool = False) -> PolylineProfile:
+def polyline_profile(obstacle: Obstacle, paths, gradients: bool = False,
+                     floor: float | None = None) -> PolylineProfile:
     """The least signed distance to ``obstacle`` near every sample of polylines (module
     docstring).
 
@@ -213,6 +288,12 @@ def polyline_profile(obstacle: Obstacle, paths, gradients: bool = False) -> Poly
         Samples in time order along axis -2.
     gradients : bool
         Also the distance's gradient where each value is attained.
+    floor : float, optional
+        Exact only below this value: a segment whose minimum is bound to ``floor`` or more
+        by the tangents at its ends (the distance is convex along it) gets that lower bound,
+        not the minimum itself, and no search (a cost that only charges distances below
+        ``floor`` needs no more). Values below ``floor`` are exact; none is ever above the
+        segment's minimum.
 
     Returns
     -------
@@ -221,14 +302,16 @@ def polyline_profile(obstacle: Obstacle, paths, gradients: bool = False) -> Poly
     paths = np.asarray(paths, dtype=float)
     if paths.ndim < 2 or paths.shape[-1] != obstacle.dim:
         raise ValueError(f"paths: expected shape (..., T, {obstacle.dim}), got {paths.shape}")
-    return _reshaped(_Evaluator([obstacle]), paths, gradients)
+    return _reshaped(_Evaluator([obstacle]), paths, gradients,
+                     -np.inf if floor is None else float(floor))
 
 
-def _reshaped(evaluate: _Evaluator, paths: np.ndarray, gradients: bool) -> PolylineProfile:
+def _reshaped(evaluate: _Evaluator, paths: np.ndarray, gradients: bool,
+              floor: float = -np.inf) -> PolylineProfile:
     lead = paths.shape[:-2]
     flat = paths.reshape((-1,) + paths.shape[-2:])
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        found = _profile_one(evaluate, flat, gradients)
+        found = _profile_one(evaluate, flat, gradients, floor)
     shape = lead + paths.shape[-2:-1]
     return PolylineProfile(found.values.reshape(shape), found.positions.reshape(shape),
                            None if found.gradients is None

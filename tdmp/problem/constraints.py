@@ -200,10 +200,12 @@ class ConstraintRows:
         stacked = np.stack(values, axis=-2)
         return stacked, (np.stack(grads, axis=-3) if gradients else None)
 
-    def along(self, positions, gradients: bool = True):
+    def along(self, positions, gradients: bool = True, floor: float | None = None):
         """The group values between samples too, for movements (..., T, d): values
         (..., G, T), their gradients w.r.t. the positions where each is attained (..., G, T,
-        d) or None, and where, as fractional sample positions (..., G, T).
+        d) or None, and where, as fractional sample positions (..., G, T). With ``floor``,
+        obstacle values at or above it may be lower bounds of the segments' minima
+        (:func:`tdmp.geometry.polyline.polyline_profile`); below it they are exact.
 
         Without an arm an obstacle's value at sample k is the least distance of the path's
         segments near it (:func:`tdmp.geometry.polyline.polyline_profile`), attained at
@@ -222,7 +224,7 @@ class ConstraintRows:
 
         values, grads, where = [], [], []
         for obstacle in self.obstacles:
-            found = polyline_profile(obstacle, positions, gradients)
+            found = polyline_profile(obstacle, positions, gradients, floor)
             values.append(found.values)
             grads.append(found.gradients)
             where.append(found.positions)

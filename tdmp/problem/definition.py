@@ -104,12 +104,11 @@ class Demonstrations:
         motion, and noise.
 
         What is done to them (:func:`tdmp.problem.recordings.resample_recordings`): checked
-        (finite samples, time never going back; repeated time stamps averaged), smoothed by a
-        spline whose smoothing generalised cross-validation chooses (``smoothing``; clean
-        recordings stay as they are), the rest at either end trimmed (``trim``), and put
-        on one normalised time grid of ``samples`` samples spanning the median duration
-        (a DMP's duration changes its speed, not its path); each recording's own duration
-        is kept in ``durations``.
+        (finite samples, time never going back; repeated time stamps averaged), white sensor
+        noise taken out (``smoothing``; clean recordings stay as they are), the rest at
+        either end trimmed (``trim``), and put on one normalised time grid of ``samples``
+        samples spanning the median duration (a DMP's duration changes its speed, not its
+        path); each recording's own duration is kept in ``durations``.
 
         Parameters
         ----------
@@ -121,9 +120,12 @@ class Demonstrations:
             Default: the recordings' median count, within 20 to 200.
         trim : float
             Below this fraction of its peak speed a recording's ends count as rest (default
-            0.02); 0 keeps every sample.
+            0.02; module docstring of :mod:`tdmp.problem.recordings`); 0 keeps every
+            sample.
         smoothing : {"auto", None}
-            ``None``: linear interpolation, no smoothing.
+            ``"auto"``: white sensor noise taken out of each coordinate (the Whittaker-Eilers
+            smoother, as strong as the noise the samples show); ``None``: the samples as
+            recorded. Either way a cubic spline goes through them.
         source : str
             How messages name the demonstrations.
         names : sequence of str, optional

@@ -134,7 +134,8 @@ def demonstration_warnings(problem) -> list[str]:
             lines.append(f"Problem: demonstration {i} (query {format_point(queries[i])}) "
                          f"{name}s at {format_point(paths[i, sample])}, "
                          f"{off[i]:.3g} from the task's {what} {format_point(points[i])} "
-                         f"there{more}; generated movements {name} at the task's")
+                         f"there{more}; generated movements {name} at the task's {what}, "
+                         f"not where this demonstration does")
     if task.has_obstacles or task.has_limits:
         profile = task.constraint_profile(queries, paths)
         low = np.flatnonzero(profile.min(axis=1) < task.clearance)

@@ -7,24 +7,34 @@ every DMP rollout map) has, in four steps, each with a default and a way to turn
 
 1. **Checked and cleaned.** Every recording needs two or more finite samples and times that
    never go backwards; samples with the same time stamp (a logger that repeats one) are
-   averaged into one. A gap (dropped samples) needs nothing: step 3 interpolates across it.
-2. **Smoothed** (``smoothing="auto"``, default; ``None`` interpolates linearly). Each
-   coordinate is fitted by a cubic smoothing spline whose smoothing is chosen by generalised
-   cross-validation (:func:`scipy.interpolate.make_smoothing_spline`): sensor noise is taken
-   out, and clean recordings (GCV then chooses almost no smoothing) are left as they are.
-   A recording whose noise (estimated from its second differences) is below 1e-4 of its
-   range is interpolated (a natural cubic spline); so is one where GCV leaves residuals far
-   above that noise (it over-smooths a clean, densely sampled stroke now and then). The
-   spline is evaluated on the common grid, so irregular steps and gaps are handled by it.
+   averaged into one. A gap (dropped samples) needs nothing: step 2's spline interpolates
+   across it.
+2. **Smoothed** (``smoothing="auto"``, default; ``None`` keeps the samples as recorded).
+   White sensor noise is taken out of each coordinate by the Whittaker-Eilers smoother
+   (least squares with a penalty on the second differences, a pentadiagonal solve), its
+   strength set by the discrepancy principle: the residuals' RMS is the noise level the
+   samples show, estimated from the median absolute deviation of their third differences
+   (which a smooth motion's samples hardly have, white noise's have with variance 20
+   sigma^2). The smoother works on the samples in their order (uneven steps count as
+   even there; a logger's jitter and a few dropped samples change little), and a clean
+   recording (noise below 1e-5 of its range) is kept as it is. The
+   recording is then a natural cubic spline through its (smoothed) samples, evaluated on the
+   common grid, so irregular steps and gaps are handled by it. (Generalised cross-validation
+   of a smoothing spline, :func:`scipy.interpolate.make_smoothing_spline`, took about 1 s
+   per 1000 samples and coordinate, over-smoothed clean LASA strokes and under-smoothed
+   recordings at 500 Hz or more.)
 3. **Rest trimmed** (``trim``, default 0.02; 0 keeps everything). A recording usually starts
-   before the motion and ends after it. The motion starts at the first sample whose speed
-   (the spline's derivative; finite differences without smoothing) is above ``trim`` times
-   the peak speed, or that is farther from the first sample than ``trim / 4`` of the
-   recording's extent, whichever comes first, and ends at the last sample faster than that
-   or farther than that from the last sample, whichever comes last; one sample of rest is
-   kept on either side. A motion that leaves its rest has moved a tiny fraction of its path
-   by then, and one that creeps into its goal (LASA's) keeps its approach to within
-   ``trim / 4`` of the extent.
+   before the motion and ends after it. The motion is found on the smoothed recording
+   (whether or not the output is smoothed: sensor noise at rest is no motion). It has begun
+   by the first sample that is farther from the first sample than ``trim / 4`` of the
+   recording's extent, or faster than ``trim`` times the peak speed (the spline's
+   derivative) and farther from the first sample than four times the noise level; it
+   started where, before that, the speed last rose above ``trim`` times the peak. The end
+   likewise, from the last sample; one slow sample is kept on either side. A motion that
+   leaves its rest has moved a tiny fraction of its path by the time it is that fast, one
+   that creeps into its goal (LASA's) keeps its approach, and the smoothed speed at rest,
+   which wanders above a small threshold now and then, comes with no displacement beyond
+   the noise.
 4. **One time grid** (``samples``, default the recordings' median count, within 20 to 200).
    The trimmed recordings are put on a common normalised time: sample k of every
    demonstration is at the same fraction k / (T - 1) of its own motion, and the shared times
@@ -52,18 +62,19 @@ import numpy as np
 from ..util.io import check_input_file
 from ..util.validation import TdmpError, as_path, check_positive
 
-__all__ = ["BAG_TYPES", "Resampled", "read_bag_recording", "read_csv_recording",
-           "read_recording", "read_recordings", "resample_recordings"]
+__all__ = ["BAG_TYPES", "Resampled", "check_resampling", "read_bag_recording", "read_csv_recording",
+           "read_recording", "read_recordings", "resample_recordings", "smooth"]
 
 #: Default bounds of the shared number of samples.
 SAMPLES_RANGE = (20, 200)
-#: Fewest samples the smoothing spline is fitted to (below: linear interpolation).
-SPLINE_SAMPLES = 5
-#: Residuals of the cross-validated spline above this many times the samples' noise level
-#: count as over-smoothing (then the samples are interpolated instead).
-SMOOTHING_TRUST = 3.0
-#: A recording whose noise level is below this fraction of its range is clean: interpolated.
-CLEAN = 1e-4
+#: Fewest samples in which noise is looked for (fewer: used as they are).
+SMOOTHING_SAMPLES = 8
+#: A recording whose noise level is below this fraction of its range is clean: used as is.
+CLEAN = 1e-5
+#: Samples at rest stay within this many times the noise level of where they rest.
+NOISE_MARGIN = 4.0
+#: Bisection steps on the logarithm of the smoother's strength (over 20 decades).
+DISCREPANCY_STEPS = 36
 
 
 @dataclass(frozen=True)
@@ -106,14 +117,14 @@ def _checked_recording(trajectory, times, where: str) -> tuple[np.ndarray, np.nd
     if bad.any():
         j = int(np.argmax(bad))
         what = "its time" if not np.isfinite(stamps[j]) else "a position"
-        raise TdmpError(f"{where}: sample {j} is not a finite number ({what} is "
-                        f"{stamps[j] if not np.isfinite(stamps[j]) else positions[j]}); "
-                        f"drop or fill such samples before importing")
+        value = stamps[j] if not np.isfinite(stamps[j]) else positions[j]
+        raise TdmpError(f"{where}: sample {j} (counting from 0) is not a finite number "
+                        f"({what} is {value}); drop or fill such samples before importing")
     steps = np.diff(stamps)
     if np.any(steps < 0):
         j = int(np.argmax(steps < 0)) + 1
-        raise TdmpError(f"{where}: time goes backwards at sample {j} ({stamps[j]:g} s after "
-                        f"{stamps[j - 1]:g} s)")
+        raise TdmpError(f"{where}: time goes backwards at sample {j} (counting from 0; "
+                        f"{stamps[j]:g} s after {stamps[j - 1]:g} s)")
     unique, index = np.unique(stamps, return_inverse=True)
     if len(unique) < len(stamps):   # a repeated time stamp: one sample, the mean
         counts = np.bincount(index)
@@ -128,87 +139,122 @@ def _checked_recording(trajectory, times, where: str) -> tuple[np.ndarray, np.nd
 
 def _noise_level(values: np.ndarray) -> float:
     """The white noise's standard deviation in densely sampled values: from the median
-    absolute deviation of their second differences (a smooth signal's are near zero; white
-    noise's have variance 6 sigma^2)."""
-    second = np.diff(values, 2)
-    return float(np.median(np.abs(second - np.median(second))) / 0.6745 / np.sqrt(6.0))
+    absolute deviation of their third differences (a smooth signal's are near zero, down by
+    the cube of the step; white noise's have variance 20 sigma^2)."""
+    third = np.diff(values, 3)
+    return float(np.median(np.abs(third - np.median(third))) / 0.6745 / np.sqrt(20.0))
 
 
-def _smoothing_spline(x: np.ndarray, values: np.ndarray):
-    """A cubic smoothing spline of ``values`` at ``x``: its smoothing chosen by generalised
-    cross-validation (:func:`scipy.interpolate.make_smoothing_spline`), unless that leaves
-    residuals far above the noise the samples show: GCV over-smooths clean, densely sampled
-    recordings now and then, and those are then interpolated (a natural cubic spline
-    through every sample)."""
-    from scipy.interpolate import CubicSpline, make_smoothing_spline
+def _whittaker(values: np.ndarray, smoothing: float) -> np.ndarray:
+    """The Whittaker-Eilers smoother: z minimising ||values - z||^2 + smoothing ||D2 z||^2
+    (D2 the second differences), a pentadiagonal system solved in O(n)."""
+    from scipy.linalg import solveh_banded
 
-    noise = _noise_level(values)
-    if noise <= CLEAN * float(np.ptp(values)):   # no noise to take out (and GCV is slow)
-        return CubicSpline(x, values, bc_type="natural")
-    spline = make_smoothing_spline(x, values)
-    residual = float(np.sqrt(np.mean((spline(x) - values) ** 2)))
-    if residual <= SMOOTHING_TRUST * noise:
-        return spline
-    return CubicSpline(x, values, bc_type="natural")
+    n = len(values)
+    bands = np.zeros((3, n))           # upper banded form of I + smoothing D2' D2
+    main = np.full(n, 6.0)
+    main[[0, -1]], main[[1, -2]] = 1.0, 5.0
+    first = np.full(n - 1, -4.0)
+    first[[0, -1]] = -2.0
+    bands[2] = 1.0 + smoothing * main
+    bands[1, 1:] = smoothing * first
+    bands[0, 2:] = smoothing
+    return solveh_banded(bands, values)
+
+
+def smooth(values: np.ndarray) -> np.ndarray:
+    """White sensor noise taken out of densely sampled values (module docstring): the
+    Whittaker-Eilers smoother, its strength by the discrepancy principle (the residuals'
+    RMS is the noise level :func:`_noise_level` finds, by bisection on the logarithm of the
+    strength); values with no noise to find (below :data:`CLEAN` of their range) as they
+    are."""
+    values = np.asarray(values, dtype=float)
+    noise = _noise_level(values) if len(values) >= SMOOTHING_SAMPLES else 0.0
+    if noise <= CLEAN * float(np.ptp(values)):
+        return values.copy()
+    low, high = -6.0, 14.0
+    for _ in range(DISCREPANCY_STEPS):
+        middle = 0.5 * (low + high)
+        residual = values - _whittaker(values, 10.0**middle)
+        if np.sqrt(np.mean(residual**2)) > noise:
+            high = middle
+        else:
+            low = middle
+    return _whittaker(values, 10.0**low)
 
 
 class _Curve:
-    """A recording as a function of time: the smoothing spline of each coordinate (its
-    smoothing chosen by generalised cross-validation) or linear interpolation."""
+    """A recording as a function of time: the natural cubic spline through its samples,
+    smoothed (:func:`smooth`) or as recorded."""
 
-    def __init__(self, stamps: np.ndarray, positions: np.ndarray, smoothing):
-        self.stamps, self.positions = stamps, positions
-        self.origin, self.span = stamps[0], stamps[-1] - stamps[0]
-        self.splines = None
-        if smoothing == "auto" and len(stamps) >= SPLINE_SAMPLES:
-            # on time relative to the span: the smoothing is then of the same order for
-            # every recording, whatever its duration
-            x = (stamps - self.origin) / self.span
-            self.splines = [None if np.ptp(column) == 0.0 else _smoothing_spline(x, column)
-                            for column in positions.T]
+    def __init__(self, stamps: np.ndarray, positions: np.ndarray, smoothed: bool):
+        from scipy.interpolate import CubicSpline
+
+        self.stamps = stamps
+        #: the white noise the samples show (all coordinates together; 0 when too few)
+        self.noise = (float(np.sqrt(sum(_noise_level(column)**2 for column in positions.T)))
+                      if len(stamps) >= SMOOTHING_SAMPLES else 0.0)
+        self.positions = (np.stack([smooth(column) for column in positions.T], axis=1)
+                          if smoothed else positions)
+        self.spline = CubicSpline(stamps, self.positions, bc_type="natural")
 
     def __call__(self, at: np.ndarray) -> np.ndarray:
         """Positions (len(at), d) at times ``at``."""
-        if self.splines is None:
-            return np.stack([np.interp(at, self.stamps, column) for column in
-                             self.positions.T], axis=1)
-        x = (at - self.origin) / self.span
-        return np.stack([np.full(len(at), column[0]) if spline is None else spline(x)
-                         for spline, column in zip(self.splines, self.positions.T)], axis=1)
+        return self.spline(at)
 
     def speeds(self) -> np.ndarray:
-        """The speed at every sample: the spline's derivative, or finite differences."""
-        if self.splines is None:
-            velocity = np.gradient(self.positions, self.stamps, axis=0)
-        else:
-            x = (self.stamps - self.origin) / self.span
-            velocity = np.stack([np.zeros(len(x)) if spline is None
-                                 else spline.derivative()(x) / self.span
-                                 for spline in self.splines], axis=1)
-        return np.linalg.norm(velocity, axis=1)
+        """The speed at every sample: the spline's derivative."""
+        return np.linalg.norm(self.spline.derivative()(self.stamps), axis=1)
 
 
 def _motion_window(curve: _Curve, trim: float) -> tuple[float, float]:
-    """The time span of the motion (module docstring): from the first sample that moves
-    faster than ``trim`` times the peak speed or is farther than ``trim`` / 4 of the
-    recording's extent from the first sample, to the last that is faster than that or farther
-    than that from the last sample; one sample of rest kept on either side."""
+    """The time span of the motion (module docstring): it has begun by the first sample that
+    is farther than ``trim`` / 4 of the recording's extent from the first sample, or that
+    is faster than ``trim`` times the peak speed and farther from the first sample than
+    :data:`NOISE_MARGIN` times the noise the samples show; it started where, before that,
+    the speed last rose above ``trim`` times the peak. The end likewise, from the last
+    sample. One slow sample is kept on either side.
+
+    The noise margin keeps sensor noise out: at rest the smoothed speed still wanders above
+    a small threshold now and then, but the smoothed position stays within the noise."""
     stamps = curve.stamps
     if trim <= 0:
         return stamps[0], stamps[-1]
-    positions = curve(stamps)       # smoothed: noise at rest does not count as motion
+    positions = curve.positions     # smoothed: noise at rest does not count as motion
     speeds = curve.speeds()
-    fast = np.flatnonzero(speeds > trim * speeds.max())
+    fast = speeds > trim * speeds.max()
     from_start = np.linalg.norm(positions - positions[0], axis=1)
     from_end = np.linalg.norm(positions - positions[-1], axis=1)
     near = 0.25 * trim * max(float(from_start.max()), float(from_end.max()))
-    left = np.flatnonzero(from_start > near)
-    away = np.flatnonzero(from_end > near)
-    if not fast.size or not left.size or not away.size:
+    margin = NOISE_MARGIN * curve.noise
+    begun = np.flatnonzero((from_start > near) | (fast & (from_start > margin)))
+    going = np.flatnonzero((from_end > near) | (fast & (from_end > margin)))
+    if not begun.size or not going.size:
         return stamps[0], stamps[-1]
-    first = max(min(int(fast[0]), int(left[0])) - 1, 0)
-    last = min(max(int(fast[-1]), int(away[-1])) + 1, len(stamps) - 1)
+    before = np.flatnonzero(~fast[:begun[0]])
+    after = np.flatnonzero(~fast[going[-1] + 1:])
+    first = int(before[-1]) if before.size else 0
+    last = int(going[-1]) + 1 + int(after[0]) if after.size else len(stamps) - 1
     return (stamps[first], stamps[last]) if last > first else (stamps[0], stamps[-1])
+
+
+def check_resampling(samples, trim, smoothing, label: str = "{}") -> tuple[int | None, float]:
+    """The settings of :func:`resample_recordings` checked in one place: ``samples`` None or
+    an integer of at least 4, ``trim`` a fraction in [0, 0.5), ``smoothing`` "auto" or
+    None. ``label`` names a setting in messages (``label.format("trim")``)."""
+    if samples is not None:
+        samples = check_positive(samples, label.format("samples"), integer=True)
+        if samples < 4:
+            raise TdmpError(f"{label.format('samples')}: need at least 4 samples per "
+                            f"demonstration, got {samples}")
+    trim = check_positive(trim, label.format("trim"), allow_zero=True)
+    if trim >= 0.5:
+        raise TdmpError(f"{label.format('trim')}: expected a fraction below 0.5, got "
+                        f"{trim:g}")
+    if smoothing not in ("auto", None):
+        raise TdmpError(f"{label.format('smoothing')}: expected 'auto' or None, got "
+                        f"{smoothing!r}")
+    return samples, trim
 
 
 def resample_recordings(trajectories: Sequence, times: Sequence, *, samples: int | None = None,
@@ -231,8 +277,9 @@ def resample_recordings(trajectories: Sequence, times: Sequence, *, samples: int
         speed is above this fraction of the recording's peak speed (default 0.02); 0 keeps
         the whole recording.
     smoothing : {"auto", None}
-        ``"auto"``: a smoothing spline per coordinate, its smoothing chosen by generalised
-        cross-validation; ``None``: linear interpolation.
+        ``"auto"``: white noise taken out of each coordinate (:func:`smooth`); ``None``:
+        the samples as recorded (the spline through them). The rest is found on the
+        smoothed recording either way.
     where : str
         How messages name the recordings.
     names : sequence of str, optional
@@ -251,11 +298,7 @@ def resample_recordings(trajectories: Sequence, times: Sequence, *, samples: int
     if len(times) != len(trajectories):
         raise TdmpError(f"{where}: {len(trajectories)} recordings but {len(times)} time "
                         f"vectors; need one per recording")
-    if smoothing not in ("auto", None):
-        raise TdmpError(f"{where} smoothing: expected 'auto' or None, got {smoothing!r}")
-    trim = check_positive(trim, f"{where} trim", allow_zero=True)
-    if trim >= 0.5:
-        raise TdmpError(f"{where} trim: expected a fraction below 0.5, got {trim:g}")
+    samples, trim = check_resampling(samples, trim, smoothing, f"{where}: {{}}")
     labels = [f"{where}[{i}]" for i in range(len(trajectories))] if names is None else list(
         names)
     cleaned = [_checked_recording(p, t, label)
@@ -264,16 +307,16 @@ def resample_recordings(trajectories: Sequence, times: Sequence, *, samples: int
     if len(dims) > 1:
         raise TdmpError(f"{where}: recordings of different dimensions {sorted(dims)}; every "
                         f"demonstration needs the same coordinates")
-    curves = [_Curve(stamps, positions, smoothing) for stamps, positions in cleaned]
-    windows = [_motion_window(curve, trim) for curve in curves]
+    curves = [_Curve(stamps, positions, smoothing == "auto") for stamps, positions in cleaned]
+    # the motion is found on the smoothed recording, whether or not the output is smoothed:
+    # sensor noise at rest is no motion
+    detectors = (curves if smoothing == "auto" else
+                 [_Curve(stamps, positions, True) for stamps, positions in cleaned])
+    windows = [_motion_window(curve, trim) for curve in detectors]
     if samples is None:
         counts = [np.sum((c.stamps >= a) & (c.stamps <= b)) for c, (a, b) in zip(curves,
                                                                                    windows)]
         samples = int(np.clip(np.median(counts), *SAMPLES_RANGE))
-    samples = check_positive(samples, f"{where} samples", integer=True)
-    if samples < 4:
-        raise TdmpError(f"{where} samples: need at least 4 samples per demonstration, got "
-                        f"{samples}")
     fractions = np.linspace(0.0, 1.0, samples)
     resampled = np.stack([curve(a + fractions * (b - a))
                           for curve, (a, b) in zip(curves, windows)])
@@ -308,7 +351,8 @@ def read_csv_recording(path, columns: Sequence[str] | None = None
     time_column = next((i for i, name in enumerate(lower) if name in ("t", "time")), None)
     if time_column is None:
         raise TdmpError(f"{path}:{rows[0][0]}: the header {','.join(header)!r} names no time "
-                        f"column; the first line must name 't' and the position columns")
+                        f"column; the first line must name 't' (or 'time') and the position "
+                        f"columns")
     if columns is None:
         chosen = [i for i in range(len(header)) if i != time_column]
     else:
@@ -331,6 +375,17 @@ def read_csv_recording(path, columns: Sequence[str] | None = None
     if not values:
         raise TdmpError(f"{path}: a header but no samples")
     table = np.array(values)
+    lines = [number for number, _ in rows[1:]]
+    used = table[:, [time_column, *chosen]]
+    if not np.isfinite(used).all():      # named by line here, by sample index beyond
+        j = int(np.argmax(~np.isfinite(used).all(axis=1)))
+        raise TdmpError(f"{path}:{lines[j]}: not a finite number; drop or fill such samples "
+                        f"before importing")
+    back = np.flatnonzero(np.diff(table[:, time_column]) < 0)
+    if back.size:
+        j = int(back[0]) + 1
+        raise TdmpError(f"{path}:{lines[j]}: time goes backwards ({table[j, time_column]:g} "
+                        f"s after {table[j - 1, time_column]:g} s on line {lines[j - 1]})")
     return table[:, time_column], table[:, chosen], [header[i] for i in chosen]
 
 

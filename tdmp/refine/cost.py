@@ -290,8 +290,10 @@ class DemoCost:
                                                axis=1) / spread
         return value
 
-    def evaluate(self, weights: np.ndarray) -> dict:
-        """Cost parts of a batch of weights (K, d, n_basis).
+    def evaluate(self, weights: np.ndarray, floor: float | None = None) -> dict:
+        """Cost parts of a batch of weights (K, d, n_basis); with ``floor``, constraint
+        values at or above it may be lower bounds, for a caller that charges only what is
+        below it (:meth:`tdmp.problem.constraints.ConstraintRows.along`).
 
         Returns
         -------
@@ -311,7 +313,7 @@ class DemoCost:
         paths = problem.task.to_task_space(positions)
         n_batch = len(weights)
         # the constraints between samples too; the task cost's proximity term at the samples
-        distances = self.rows.along(positions, gradients=False)[0]
+        distances = self.rows.along(positions, gradients=False, floor=floor)[0]
         at_samples = (self.rows.values(positions) if problem.task.cost.proximity > 0
                       else distances)
         # The whole batch at once: residual blocks then carry the batch axis first.

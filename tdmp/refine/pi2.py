@@ -161,7 +161,7 @@ class PI2(Refiner):
 
     def _step_costs(self, cost: DemoCost, weights: np.ndarray, clearance: float):
         """Per-sample costs (K, T) with the penalty, and the evaluation they came from."""
-        values = cost.evaluate(weights)
+        values = cost.evaluate(weights, floor=clearance)   # charged below it only
         steps = values["steps"] + values["regulariser"][:, None] / values["steps"].shape[1]
         if len(cost.rows) and self.penalty > 0:
             length = cost.normalisation.length
@@ -229,8 +229,9 @@ class PI2(Refiner):
         rollouts += 1
         best.offer(theta[None], values["cost"], values["min_clearance"])
         history.append((rollouts, best.cost, best.min_clearance, time.perf_counter() - started))
-        # the whole movement's: between samples too (an arm's swept motion included)
-        min_clearance = min(best.min_clearance, movement_clearance(cost, best.weights))
+        # the whole movement's: between samples too (an arm's swept motion included); the
+        # rollouts' values above the clearance were lower bounds only
+        min_clearance = movement_clearance(cost, best.weights)
         return RefinementResult(
             weights=best.weights, cost=best.cost, min_clearance=min_clearance,
             feasible=min_clearance >= problem.task.clearance, rollouts=rollouts,

@@ -67,6 +67,8 @@ def model_digest(meta: dict, arrays: dict) -> str:
         digest.update(f"{name}|{array.dtype.str}|{array.shape}|".encode())
         digest.update(array.tobytes())
     return digest.hexdigest()
+
+
 #: Settings of how a fit reports, not of the model it makes: model files leave them out, so
 #: a model fitted with progress lines and one without are the same file.
 REPORTING_SETTINGS = ("progress",)

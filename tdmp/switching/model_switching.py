@@ -205,8 +205,9 @@ class ModelSwitching(Generalizer):
         the models eq. 24's prior allows, the one owning the nearest training query in the
         movements' query metric (the rule the cells are drawn by). ``"checked"``: every
         model's movement is rolled out and the one that keeps the clearance with the lowest
-        task cost chosen (the module docstring; the paper's rule, its cost growing with the
-        number of models, and it needs the problem). The fit's domain-wide check holds for
+        task cost chosen (the module docstring; the paper states no rule for a new query,
+        docs/equations.md; its cost grows with the number of models, and it needs the
+        problem). The fit's domain-wide check holds for
         the rule predictions use: the query rule where it keeps the clearance on the whole
         grid, otherwise the checked one (``selection_``); it reports where the two rules
         choose differently (``selection_agreement_``).

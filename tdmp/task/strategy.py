@@ -38,7 +38,8 @@
     rounds as before.
 ``restart``
     If that does not verify either: IPOPT with every parameter free from LWR's start (the
-    paper's formulation from its natural start).
+    kernels and output weights free, from its natural start; the paper optimises the
+    kernels with eta following from the data, which tdmp does not, docs/equations.md).
 
 Tasks whose goal is regressed (no ``goal`` function) skip ``feasibility`` and start with a
 fixed-kernel IPOPT solve: a query alone does not fix their movement's goal.

@@ -101,7 +101,9 @@ def shortcut_obstacle(demos: tdmp.Demonstrations):
     return tdmp.Circle(tuple(center), radius), 0.1 * radius
 
 
-def evaluate(shape: str, out: Path):
+def evaluate(shape: str, out: Path | None, methods=tuple(METHODS)):
+    """Every method of ``methods`` on ``shape``: (metrics per method, the figure's path, or
+    None without ``out``)."""
     positions, times = load_recordings(shape)
     demos = tdmp.Demonstrations.from_recordings([p[0] for p in positions], positions, times,
                                                 source=f"LASA {shape}")
@@ -110,7 +112,7 @@ def evaluate(shape: str, out: Path):
     obstacle_problem = shape_problem(demos, obstacles=[circle], clearance=clearance)
     grid = query_grid(obstacle_problem.task.query_bounds, GRID)
     results, drawn = {}, {}
-    for method in METHODS:
+    for method in methods:
         loo, left_out = [], []
         for i in range(m):
             model = estimator(method).fit(shape_problem(demos, [j for j in range(m) if j != i]))
@@ -137,7 +139,7 @@ def evaluate(shape: str, out: Path):
             "obstacle_clearance": clearance, "fit_seconds": seconds,
             "durations": demos.durations.tolist()}
         results[method]["left_out"] = np.asarray(left_out)
-    figure_path = figure(shape, demos, results, circle, drawn, out)
+    figure_path = None if out is None else figure(shape, demos, results, circle, drawn, out)
     for metrics in results.values():
         metrics.pop("left_out")
     return results, figure_path
