@@ -440,8 +440,13 @@ class FixedKernelSCP:
         radius = _INITIAL_RADIUS
         for iterations in range(1, max_iterations + 1):  # noqa: B007 (reported below)
             accepted = False
+            predicted = None
             while radius > 1e-6:
-                step = self._solve_qp(terms, radius).reshape(eta.shape)
+                flat = self._solve_qp(terms, radius)
+                if predicted is None:     # the model's decrease for the widest step tried
+                    predicted = -float(terms["gradient"] @ flat
+                                       + 0.5 * flat @ terms["hessian"] @ flat)
+                step = flat.reshape(eta.shape)
                 candidate = eta + step
                 trial = self._terms(candidate, items, features, False)
                 trial_merit = self.merit(trial, penalty)
@@ -452,7 +457,15 @@ class FixedKernelSCP:
                     break
                 radius = 0.25 * min(radius, float(np.max(np.abs(step))) or radius)
             if not accepted:
-                status = "SCP stopped: no descent inside the smallest trust region"
+                # At a feasible point whose quadratic model promises less than the tolerance
+                # the point is stationary, and whether the tiny steps left descend is a
+                # matter of rounding (it differs between BLAS kernels): converged.
+                clear = (not terms["distances"].size or float(terms["distances"].min())
+                         >= self.context.settings.clearance)
+                if clear and predicted <= tolerance * max(1.0, abs(merit)):
+                    status = "SCP converged"
+                else:
+                    status = "SCP stopped: no descent inside the smallest trust region"
                 break
             change = merit - trial_merit
             eta, merit = candidate, trial_merit
