@@ -131,7 +131,14 @@ def separation(obstacles: Sequence[Obstacle], pairs: Sequence[tuple], clearance:
     corners = np.stack(np.meshgrid(*edges, indexing="ij"), axis=-1)       # vertices
     owner = np.full(tuple(len(e) - 1 for e in edges), -1)
     for index, obstacle in enumerate(obstacles):
-        inside = obstacle.signed_distance(corners) < clearance
+        # Beyond its bounding box widened by the clearance no point is within the clearance
+        # of an obstacle (it lies inside that box): only the vertices inside are measured,
+        # a small part of the grid for most obstacles (an ellipse's distance is iterative).
+        near = np.all((corners >= boxes[index, 0] - clearance)
+                      & (corners <= boxes[index, 1] + clearance), axis=-1)
+        inside = np.zeros(near.shape, dtype=bool)
+        if near.any():
+            inside[near] = obstacle.signed_distance(corners[near]) < clearance
         # a cell is blocked by this obstacle when every one of its corners is
         covered = np.ones(owner.shape, dtype=bool)
         for offset in np.ndindex(*(2,) * dim):

@@ -696,8 +696,10 @@ class Linearisation:
 def _segment_points(between: np.ndarray, n_t: int) -> tuple[np.ndarray, np.ndarray]:
     """The first sample (int) and the fraction towards the next of fractional sample
     positions."""
-    low = np.clip(np.floor(between).astype(int), 0, max(n_t - 2, 0))
-    return low, np.clip(between - low, 0.0, 1.0)
+    # ufuncs rather than np.clip: called for every evaluation of the SCP, on a few points,
+    # where np.clip's dispatch costs more than the arithmetic
+    low = np.maximum(np.minimum(np.floor(between).astype(int), max(n_t - 2, 0)), 0)
+    return low, np.maximum(np.minimum(between - low, 1.0), 0.0)
 
 
 class _BufferedFunction:
