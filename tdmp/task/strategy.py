@@ -462,7 +462,8 @@ class FixedKernelSCP:
                 # matter of rounding (it differs between BLAS kernels): converged.
                 clear = (not terms["distances"].size or float(terms["distances"].min())
                          >= self.context.settings.clearance)
-                if clear and predicted <= tolerance * max(1.0, abs(merit)):
+                if clear and predicted is not None and predicted <= tolerance * max(
+                        1.0, abs(merit)):
                     status = "SCP converged"
                 else:
                     status = "SCP stopped: no descent inside the smallest trust region"
