@@ -245,7 +245,7 @@ def test_em_from_one_model_discovers_one_model_per_side(make):
 
 
 def test_settings_are_validated():
-    with pytest.raises(tdmp.TdmpError, match="init: expected one of single, sides"):
+    with pytest.raises(tdmp.TdmpError, match="init: expected one of 'single', 'sides'"):
         ModelSwitching(init="one")
     with pytest.raises(tdmp.TdmpError, match="refine"):
         ModelSwitching(refine="sgd")

@@ -88,7 +88,7 @@ def test_point_family_is_reproducible_and_covers_every_kind():
         clear = task.min_clearance(demos.queries, demos.trajectories)
         assert all(clear[i] >= task.clearance - 1e-6 for i in range(len(clear))
                    if i not in grazed)
-    with pytest.raises(tdmp.TdmpError, match="obstacle: expected one of sphere"):
+    with pytest.raises(tdmp.TdmpError, match="obstacle: expected one of 'sphere'"):
         random_point_problem(0, obstacle="cone")
     with pytest.raises(tdmp.TdmpError, match="unknown setting"):
         point_family(2, obstacle="sphere")

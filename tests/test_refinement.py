@@ -330,7 +330,7 @@ def test_refiner_settings_are_validated():
         QPRefinement(osqp={"eps_absolute": 1e-3})
     with pytest.raises(tdmp.TdmpError, match="variant"):
         PI2(variant="pi3")
-    with pytest.raises(tdmp.TdmpError, match="unknown refinement method"):
+    with pytest.raises(tdmp.TdmpError, match="refinement method: expected one of 'qp'"):
         make_refiner("sgd")
     with pytest.raises(TypeError):
         QPRefinement(trust=1.0)

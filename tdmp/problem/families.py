@@ -24,7 +24,7 @@ import numpy as np
 
 from ..dmp import DMP
 from ..geometry.shapes import Box, Circle, Ellipse
-from ..util.validation import TdmpError, check_flag, check_positive
+from ..util.validation import TdmpError, check_choice, check_flag, check_positive
 from .definition import AffineMap, Demonstrations, Lipschitz, Problem, Task
 from .planner import line_path, min_jerk_profile, plan_demonstrations
 
@@ -137,9 +137,7 @@ def _checked_settings(random_state, sides, query_dim, obstacle, n_obstacles, n_d
     for name, value in (("outlier", outlier), ("regular", regular)):
         if value is not None:
             check_flag(value, f"random_problem {name}")
-    if obstacle not in (None, "circle", "ellipse", "rectangle"):
-        raise TdmpError(f"random_problem obstacle: expected 'circle', 'ellipse' or "
-                        f"'rectangle', got {obstacle!r}")
+    check_choice(obstacle, (None, "circle", "ellipse", "rectangle"), "random_problem obstacle")
     return {"n_demos": n_demos, "grazing": grazing, "n_times": n_times}
 
 
@@ -151,8 +149,7 @@ def _checked_draw_settings(where: str, random_state, sides, query_dim, n_demos, 
             or random_state < 0:
         raise TdmpError(f"{where} random_state: expected an integer >= 0, got "
                         f"{random_state!r}")
-    if sides not in SIDES:
-        raise TdmpError(f"{where} sides: expected 'one' or 'two', got {sides!r}")
+    check_choice(sides, SIDES, f"{where} sides")
     if isinstance(query_dim, bool) or query_dim not in (1, 2):
         raise TdmpError(f"{where} query_dim: expected 1 or 2, got {query_dim!r}")
     if n_demos is not None:

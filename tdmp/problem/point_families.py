@@ -29,7 +29,7 @@ import numpy as np
 
 from ..dmp import DMP
 from ..geometry.shapes import Box, Capsule, Sphere
-from ..util.validation import TdmpError, check_positive
+from ..util.validation import TdmpError, check_choice, check_positive
 from .definition import AffineMap, Demonstrations, Problem, Task
 from .families import FamilyProblem, _checked_draw_settings, _draw_count, _graze_some
 from .planner import plan_demonstrations
@@ -206,9 +206,8 @@ def _checked_point_settings(random_state, sides, query_dim, obstacle, n_demos, g
     """random_point_problem's settings checked: n_demos, grazing and n_times as integers."""
     checked = _checked_draw_settings("random_point_problem", random_state, sides, query_dim,
                                      n_demos, grazing, n_times)
-    if obstacle is not None and obstacle not in POINT_OBSTACLES:
-        raise TdmpError(f"random_point_problem obstacle: expected one of "
-                        f"{', '.join(POINT_OBSTACLES)}, got {obstacle!r}")
+    if obstacle is not None:
+        check_choice(obstacle, POINT_OBSTACLES, "random_point_problem obstacle")
     return checked
 
 

@@ -60,7 +60,7 @@ from pathlib import Path
 import numpy as np
 
 from ..util.io import check_input_file
-from ..util.validation import TdmpError, as_path, check_positive
+from ..util.validation import TdmpError, as_path, check_choice, check_positive
 
 __all__ = ["BAG_TYPES", "Resampled", "check_resampling", "read_bag_recording", "read_csv_recording",
            "read_recording", "read_recordings", "resample_recordings", "smooth"]
@@ -251,9 +251,7 @@ def check_resampling(samples, trim, smoothing, label: str = "{}") -> tuple[int |
     if trim >= 0.5:
         raise TdmpError(f"{label.format('trim')}: expected a fraction below 0.5, got "
                         f"{trim:g}")
-    if smoothing not in ("auto", None):
-        raise TdmpError(f"{label.format('smoothing')}: expected 'auto' or None, got "
-                        f"{smoothing!r}")
+    check_choice(smoothing, ("auto", None), label.format("smoothing"))
     return samples, trim
 
 

@@ -18,7 +18,7 @@ from ..problem.feasibility import check_feasible, check_moving
 from ..util.names import REFINERS
 from ..util.params import check_setting_names
 from ..util.progress import Progress
-from ..util.validation import TdmpError, as_float_array
+from ..util.validation import TdmpError, as_float_array, check_choice
 from .cost import cost_normalisation
 from .pi2 import PI2
 from .qp import QPRefinement
@@ -38,20 +38,18 @@ def make_refiner(method: str, *, random_state: int = 0, **settings):
     Python spelling, ``tdmp refine --method pi2 --param variant=pibb-cma`` on the command
     line) is the same refiner too; a variant that contradicts the method name is refused.
     """
+    check_choice(method, tuple(REFINERS), "refinement method")
     if method == "qp":
         check_setting_names(QPRefinement, settings, method)
         return QPRefinement(**settings)
-    if method in REFINERS:
-        check_setting_names(PI2, settings, method)
-        variant = settings.pop("variant", method)
-        if method != "pi2" and variant != method:
-            other = "" if variant == "pi2" else f" (or 'pi2' with variant={variant!r})"
-            raise TdmpError(f"{method}: is PI2(variant={method!r}), but variant={variant!r} "
-                            f"was given too; for PI2(variant={variant!r}) use the method "
-                            f"{variant!r}{other}")
-        return PI2(**({"variant": variant, "random_state": random_state} | settings))
-    raise TdmpError(f"unknown refinement method {method!r}; expected one of "
-                    f"{', '.join(REFINERS)}")
+    check_setting_names(PI2, settings, method)
+    variant = settings.pop("variant", method)
+    if method != "pi2" and variant != method:
+        other = "" if variant == "pi2" else f" (or 'pi2' with variant={variant!r})"
+        raise TdmpError(f"{method}: is PI2(variant={method!r}), but variant={variant!r} "
+                        f"was given too; for PI2(variant={variant!r}) use the method "
+                        f"{variant!r}{other}")
+    return PI2(**({"variant": variant, "random_state": random_state} | settings))
 
 
 @dataclass

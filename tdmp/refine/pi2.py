@@ -56,7 +56,14 @@ import time
 
 import numpy as np
 
-from ..util.validation import TdmpError, check_fraction, check_memory, check_positive, check_seed
+from ..util.validation import (
+    TdmpError,
+    check_choice,
+    check_fraction,
+    check_memory,
+    check_positive,
+    check_seed,
+)
 from .cost import (
     END_VELOCITY_WEIGHT,
     END_WEIGHT,
@@ -132,10 +139,7 @@ class PI2(Refiner):
             raise TdmpError(f"PI2 exploration: {exploration!r} of the weight spread is below "
                             f"the weights' floating-point resolution (it underflows to no "
                             f"noise); give at least 1e-12")
-        if variant not in VARIANTS:
-            raise TdmpError(f"PI2 variant: expected one of {', '.join(VARIANTS)}, got "
-                            f"{variant!r}")
-        self.variant = variant
+        self.variant = check_choice(variant, VARIANTS, "PI2 variant")
         self.decay = None if decay is None else check_positive(decay, "PI2 decay")
         if self.decay is not None and self.decay > 1.0:
             raise TdmpError(f"PI2 decay: must be in (0, 1], got {decay}")

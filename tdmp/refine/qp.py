@@ -43,6 +43,7 @@ import osqp as _osqp_module
 
 from ..util.validation import (
     TdmpError,
+    check_choice,
     check_fraction,
     check_positive,
     exception_line,
@@ -432,9 +433,8 @@ class QPRefinement(Refiner):
                                    _osqp_module.ext_builtin.OSQPSettings(), name, 0.0), int)
                                and not isinstance(getattr(
                                    _osqp_module.ext_builtin.OSQPSettings(), name, 0.0), bool))
-            if osqp.get("solver_type", "direct") not in ("direct", "indirect"):
-                raise TdmpError(f"QPRefinement osqp solver_type: expected 'direct' or "
-                                f"'indirect', got {osqp['solver_type']!r}")
+            check_choice(osqp.get("solver_type", "direct"), ("direct", "indirect"),
+                         "QPRefinement osqp solver_type")
         self.osqp = None if osqp is None else dict(osqp)
         self.constraint_rows = check_positive(constraint_rows, "QPRefinement constraint_rows",
                                               integer=True)

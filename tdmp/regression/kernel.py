@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..util.validation import TdmpError, as_float_array, check_positive, format_point
+from ..util.validation import TdmpError, as_float_array, check_choice, check_positive, format_point
 from .base import Generalizer
 
 __all__ = ["KernelRegression", "tricube"]
@@ -51,10 +51,7 @@ class KernelRegression(Generalizer):
         self.bandwidth = bandwidth
         self.bandwidth_factor = check_positive(bandwidth_factor,
                                                "KernelRegression bandwidth_factor")
-        if outside not in ("nearest", "error"):
-            raise TdmpError(f"KernelRegression outside: expected 'nearest' or 'error', got "
-                            f"{outside!r}")
-        self.outside = outside
+        self.outside = check_choice(outside, ("nearest", "error"), "KernelRegression outside")
 
     def get_params(self) -> dict:
         params = super().get_params()

@@ -23,7 +23,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from ..problem.definition import Problem
-from ..util.validation import TdmpError
+from ..util.validation import TdmpError, check_choice
 
 __all__ = ["OrientationRegression"]
 
@@ -87,10 +87,7 @@ class OrientationRegression:
         the regressor classes an orientation may use."""
         if not isinstance(meta, dict):
             raise TdmpError(f"'orientation' is a {type(meta).__name__}, expected an object")
-        kind = kinds.get(meta.get("method")) if isinstance(meta.get("method"), str) else None
-        if kind is None:
-            raise TdmpError(f"orientation method {meta.get('method')!r}; expected one of "
-                            f"{', '.join(kinds)}")
+        kind = kinds[check_choice(meta.get("method"), tuple(kinds), "orientation method")]
         estimator = kind(**dict(meta["params"]))
         _prepare(estimator, {"dmp": model.dmp_, "times": model.times_,
                              "query_dim": model.query_dim_})

@@ -338,10 +338,8 @@ class RBFRegression(RBFNetwork):
                  output_weights: str = "least-squares"):
         self.n_kernels = (None if n_kernels is None
                           else check_positive(n_kernels, "RBFRegression n_kernels", integer=True))
-        if criterion not in ("weights", "trajectory"):
-            raise TdmpError(f"RBFRegression criterion: expected 'weights' or 'trajectory', "
-                            f"got {criterion!r}")
-        self.criterion = criterion
+        self.criterion = check_choice(criterion, ("weights", "trajectory"),
+                                      "RBFRegression criterion")
         # > 0: with no ridge a kernel that covers one sample alone has leverage exactly 1,
         # and its 0/0 leave-one-out residual would look perfect.
         self.ridge = check_positive(ridge, "RBFRegression ridge")

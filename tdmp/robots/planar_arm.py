@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..util.validation import TdmpError, as_float_array, format_point
+from ..util.validation import TdmpError, as_float_array, check_choice, format_point
 
 __all__ = ["PlanarArm"]
 
@@ -121,8 +121,7 @@ class PlanarArm:
         points = as_float_array(points, "points")
         if points.ndim < 1 or points.shape[-1] != 2:
             raise TdmpError(f"points: expected shape (..., 2), got {points.shape}")
-        if elbow not in ("up", "down"):
-            raise TdmpError(f"elbow: expected 'up' or 'down', got {elbow!r}")
+        check_choice(elbow, ("up", "down"), "elbow")
         if self.n_joints == 2:
             return self._inverse_two_link(points, elbow)
         if initial is None:

@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..util.choices import rounded
-from ..util.validation import TdmpError, check_fraction, check_positive
+from ..util.validation import TdmpError, check_choice, check_fraction, check_positive
 
 __all__ = ["LIKELIHOODS", "EMResult", "likelihood", "local_support_prior", "run_em"]
 
@@ -92,7 +92,8 @@ def likelihood(costs: np.ndarray, sigma: float, form: str = "paper") -> np.ndarr
         return np.exp(-costs / (2.0 * sigma))
     if form == "squared":
         return np.exp(-np.square(costs) / (2.0 * sigma**2))
-    raise TdmpError(f"likelihood form: expected one of {', '.join(LIKELIHOODS)}, got {form!r}")
+    check_choice(form, LIKELIHOODS, "likelihood form")
+    raise AssertionError(f"likelihood form {form!r} has no formula")   # LIKELIHOODS grew
 
 
 @dataclass

@@ -79,6 +79,7 @@ from ..util.progress import Progress
 from ..util.validation import (
     TdmpError,
     as_float_array,
+    check_choice,
     check_flag,
     check_fraction,
     check_positive,
@@ -297,10 +298,7 @@ class ModelSwitching(Generalizer):
         self.beta = check_fraction(beta, "ModelSwitching beta", below_one=True)
         self.steps = check_steps(steps, SWITCHING_STEPS, "ModelSwitching steps")
         self.sigma = check_positive(sigma, "ModelSwitching sigma")
-        if not isinstance(likelihood, str) or likelihood not in LIKELIHOODS:
-            raise TdmpError(f"ModelSwitching likelihood: expected one of "
-                            f"{', '.join(LIKELIHOODS)}, got {likelihood!r}")
-        self.likelihood = likelihood
+        self.likelihood = check_choice(likelihood, LIKELIHOODS, "ModelSwitching likelihood")
         self.p_min = check_fraction(p_min, "ModelSwitching p_min")
         self.num_min = check_positive(num_min, "ModelSwitching num_min", integer=True,
                                       allow_zero=True)
@@ -309,17 +307,9 @@ class ModelSwitching(Generalizer):
                             f"regress from, got {self.num_min}")
         self.max_em_rounds = check_positive(max_em_rounds, "ModelSwitching max_em_rounds",
                                             integer=True)
-        if not isinstance(init, str) or init not in SWITCHING_INITS:
-            raise TdmpError(f"ModelSwitching init: expected one of {', '.join(SWITCHING_INITS)}, "
-                            f"got {init!r}")
-        self.init = init
-        if not isinstance(m_step, str) or m_step not in ("task", "lwr"):
-            raise TdmpError(f"ModelSwitching m_step: expected 'task' or 'lwr', got {m_step!r}")
-        self.m_step = m_step
-        if refine not in (*REFINERS, "none"):
-            raise TdmpError(f"ModelSwitching refine: expected one of "
-                            f"{', '.join((*REFINERS, 'none'))}, got {refine!r}")
-        self.refine = refine
+        self.init = check_choice(init, SWITCHING_INITS, "ModelSwitching init")
+        self.m_step = check_choice(m_step, ("task", "lwr"), "ModelSwitching m_step")
+        self.refine = check_choice(refine, (*REFINERS, "none"), "ModelSwitching refine")
         self.refine_in_loop = bool(refine_in_loop)
         if self.refine_in_loop and refine == "none":
             raise TdmpError("ModelSwitching refine_in_loop: needs a refine method")
@@ -335,10 +325,7 @@ class ModelSwitching(Generalizer):
                                        optional=False)
         self.task_model, self.task_options = task_model, task_options
         self._local = self._local_settings(task_model, task_options)
-        if not isinstance(selection, str) or selection not in SELECTIONS:
-            raise TdmpError(f"ModelSwitching selection: expected one of "
-                            f"{', '.join(SELECTIONS)}, got {selection!r}")
-        self.selection = selection
+        self.selection = check_choice(selection, SELECTIONS, "ModelSwitching selection")
         self.certify = check_flag(certify, "ModelSwitching certify")
         self.certify_boxes = check_positive(certify_boxes, "ModelSwitching certify_boxes",
                                             integer=True)
@@ -1300,10 +1287,8 @@ class ModelSwitching(Generalizer):
         self.verified_ = bool(info["verified"])
         self.verified_min_clearance_ = float(info["verified_min_clearance"])
         # a file from before the query rule was checked: the checked rule it was fitted with
-        self.selection_ = info.get("selection_in_effect", "checked")
-        if self.selection_ not in SELECTIONS:
-            raise TdmpError(f"selection_in_effect: expected one of {', '.join(SELECTIONS)}, "
-                            f"got {self.selection_!r}")
+        self.selection_ = check_choice(info.get("selection_in_effect", "checked"), SELECTIONS,
+                                       "selection_in_effect")
         self.checked_selection_min_clearance_ = float(info.get(
             "checked_selection_min_clearance", self.verified_min_clearance_))
         share = info.get("certified_share")

@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..util.interrupts import recording_interrupts
-from ..util.validation import TdmpError, format_point
+from ..util.validation import TdmpError, check_choice, format_point
 
 __all__ = ["NLPSettings", "NLPSolution", "TaskNLP"]
 
@@ -151,8 +151,7 @@ class NLPSettings:
     max_iterations: int = 500
 
     def __post_init__(self):
-        if self.lift not in LIFT_MODES:
-            raise TdmpError(f"lift: expected one of {', '.join(LIFT_MODES)}, got {self.lift!r}")
+        check_choice(self.lift, LIFT_MODES, "lift")
 
 
 class TaskNLP:

@@ -381,10 +381,7 @@ class TaskOrientedRegression(RBFNetwork):
         self.constraint_stride = _optional_count(constraint_stride, "constraint_stride")
         self.require_verified = check_flag(require_verified,
                                            "TaskOrientedRegression require_verified")
-        if lift not in LIFT_MODES:
-            raise TdmpError(f"TaskOrientedRegression lift: expected one of "
-                            f"{', '.join(LIFT_MODES)}, got {lift!r}")
-        self.lift = lift
+        self.lift = check_choice(lift, LIFT_MODES, "TaskOrientedRegression lift")
         if weight_basis not in ("demos+smooth", "demos", "full"):
             weight_basis = check_positive(weight_basis, "TaskOrientedRegression weight_basis "
                                           "('demos+smooth', 'demos', 'full' or a rank)",
