@@ -93,7 +93,8 @@ def likelihood(costs: np.ndarray, sigma: float, form: str = "paper") -> np.ndarr
     if form == "squared":
         return np.exp(-np.square(costs) / (2.0 * sigma**2))
     check_choice(form, LIKELIHOODS, "likelihood form")
-    raise AssertionError(f"likelihood form {form!r} has no formula")   # LIKELIHOODS grew
+    # a name of LIKELIHOODS with no formula above: a programming error, not an input one
+    raise AssertionError(f"likelihood form {form!r} has no formula")
 
 
 @dataclass
