@@ -581,8 +581,10 @@ class Linearisation:
         dict
             ``w``; ``positions`` and ``accelerations`` (T, d) in DMP space; ``path`` (T, 2
             or 3); ``distances`` (G * T,), group-major (:mod:`tdmp.problem.constraints`);
-            ``between_distances`` (G * P,), the same at the points ``between``; ``e``
-            (||e||^2 = beta R + A: the task-cost residuals, then the arrival residuals);
+            ``between_distances`` (G * P,), the same at the points ``between``;
+            ``between_segments``, (first sample (P,), fraction along the segment (P,)) of
+            those points, or None without them; ``e`` (||e||^2 = beta R + A: the task-cost
+            residuals, then the arrival residuals);
             ``cost`` = regulariser + ||e||^2; ``min_clearance`` (the smallest group value of
             the samples and the points between).
         """
@@ -595,8 +597,9 @@ class Linearisation:
         path = positions if self.arm is None else self.arm.forward(positions)
         between = np.asarray(between, dtype=float)
         n_t = self.n_t
+        segments = None
         if between.size:   # the samples and the points between them in one evaluation
-            low, fraction = _segment_points(between, n_t)
+            segments = low, fraction = _segment_points(between, n_t)
             points = (1.0 - fraction)[:, None] * positions[low] + fraction[:, None] * positions[
                 np.minimum(low + 1, n_t - 1)]
             both, both_gradients = cost.rows.values_and_gradients(
@@ -614,7 +617,7 @@ class Linearisation:
         smallest = min(float(groups.min(initial=np.inf)), float(extra.min(initial=np.inf)))
         return {"w": w, "positions": positions, "accelerations": accelerations, "path": path,
                 "by_sample": by_sample, "distances": groups.ravel(), "e": e,
-                "row_gradients": gradients, "between": between,
+                "row_gradients": gradients, "between": between, "between_segments": segments,
                 "between_distances": extra.ravel(), "between_gradients": extra_gradients,
                 "cost": float(cost.regulariser(weights)[0] + e @ e),
                 "min_clearance": smallest if len(cost.rows) else np.inf}
@@ -662,7 +665,8 @@ class Linearisation:
             distances = (gradients[..., None] * blocks[None]).reshape(-1, p)
             if between.size:
                 extra_gradients = point.get("between_gradients")              # (G, P, d)
-                low, fraction = _segment_points(between, n_t)
+                low, fraction = (point.get("between_segments")
+                                 or _segment_points(between, n_t))
                 if extra_gradients is None:
                     positions = point["positions"]
                     points = ((1.0 - fraction)[:, None] * positions[low]
