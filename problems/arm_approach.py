@@ -7,10 +7,12 @@ left to the regression (``goal=None``): from a task-space query it is not known 
 
 The task cost says what the task is: reach the task-space goal (``task_goal``) along the
 straight task-space line to it (``task_path``), both through the arm's forward kinematics,
-besides low joint acceleration. ``query_bounds`` is the query space the paper asks the model
-to serve, [0.4, 1.4] from its test queries: the task cost is imposed there, so the test
-goals 0.4 and 1.4 (outside the training range) are reached by the task-oriented fit rather
-than left to extrapolation (docs/equations.md, "The arm experiments").
+besides low joint acceleration. ``query_bounds`` covers the paper's test queries, [0.4, 1.4]
+(the paper states no query space; its training queries span [0.6, 1.2]): the task cost is
+imposed there, so the test goals 0.4 and 1.4 are reached by the task-oriented fit rather
+than left to extrapolation (docs/equations.md, "The arm experiments"). Both choices tell
+the fit the answer; ``tdmp experiment paper-terms`` fits the same demonstrations under the
+task-space goal alone, over the training range (docs/experiments.md).
 
 Numbers chosen here: links (1, 1); start point (0.2, 1.5); goals (q, 0.4); the paper's
 training queries {0.6, 0.8, 1.0, 1.2} and test queries {0.4, 0.9, 1.4}; task-goal and

@@ -46,6 +46,17 @@ def dense_check(problem, model, per_axis: int) -> tuple[float, float]:
     return worst - problem.task.clearance, worst, float(100 * end.max() / length)
 
 
+def imitation_error(problem, model) -> float:
+    """The largest task-space distance between the model's movement at a training query and
+    its demonstration (sample by sample), in % of the demonstrations' mean path length."""
+    task = problem.task
+    demos = task.to_task_space(problem.demos.trajectories)
+    generated = task.to_task_space(model.generate(problem.demos.queries,
+                                                  problem).trajectories)
+    length = np.mean(np.linalg.norm(np.diff(demos, axis=1), axis=2).sum(axis=1))
+    return float(100 * np.linalg.norm(generated - demos, axis=2).max() / length)
+
+
 def run_one(item, method: str, grid: int, seed: int, params: dict) -> dict:
     problem = item.problem
     started = time.perf_counter()
@@ -63,6 +74,7 @@ def run_one(item, method: str, grid: int, seed: int, params: dict) -> dict:
     rounds = getattr(model, "rounds_", [])
     record |= {"ok": True, "seconds": seconds, "dense_margin": margin, "dense_min": worst,
                "end_error_percent": end_error,
+               "imitation_percent": imitation_error(problem, model),
                "collision_free": margin >= -1e-9,
                "solves": len(rounds),
                "ipopt_iterations": (model.solve_counts()["ipopt_iterations"]
@@ -83,12 +95,18 @@ def run_one(item, method: str, grid: int, seed: int, params: dict) -> dict:
     return record
 
 
+def imitation(records, statistic) -> float:
+    values = [r["imitation_percent"] for r in records if "imitation_percent" in r]
+    return float(statistic(values)) if values else float("nan")
+
+
 def table(records) -> str:
     switching = any(r.get("models") is not None for r in records)
     lines = ["| query dim | problems | verified fits | collision-free | solves (median / max) "
              "| IPOPT iterations (median / max) | fit s (median / p90 / max) "
-             "| end error % (max) |" + (" models: 1 / 2 / more |" if switching else ""),
-             "|---|---|---|---|---|---|---|---|" + ("---|" if switching else "")]
+             "| end error % (max) | imitation error % (median / max) |"
+             + (" models: 1 / 2 / more |" if switching else ""),
+             "|---|---|---|---|---|---|---|---|---|" + ("---|" if switching else "")]
     for k in sorted({r["query_dim"] for r in records}) + ["all"]:
         rows = [r for r in records if k == "all" or r["query_dim"] == k]
         ok = [r for r in rows if r["ok"]]
@@ -100,7 +118,8 @@ def table(records) -> str:
             f"{np.median(solves):.0f} / {max(solves)} | {np.median(iterations):.0f} / "
             f"{max(iterations)} | {np.median(seconds):.2f} / {np.percentile(seconds, 90):.2f}"
             f" / {seconds.max():.2f} | "
-            f"{max((r.get('end_error_percent', np.nan) for r in ok), default=np.nan):.3f} |"
+            f"{max((r.get('end_error_percent', np.nan) for r in ok), default=np.nan):.3f} | "
+            f"{imitation(ok, np.median):.2f} / {imitation(ok, np.max):.2f} |"
             + (" {} / {} / {} |".format(
                 sum(r["models"] == 1 for r in ok), sum(r["models"] == 2 for r in ok),
                 sum(r["models"] > 2 for r in ok)) if switching else ""))

@@ -6,6 +6,7 @@ nothing here), so that naming them by their command-line names needs no import c
 
 from __future__ import annotations
 
+import copy
 import json
 import zipfile
 from collections.abc import Mapping
@@ -13,7 +14,13 @@ from collections.abc import Mapping
 import numpy as np
 
 from .dmp import DMP
-from .regression.base import MODEL_FORMAT, READABLE_VERSIONS, Generalizer, model_digest
+from .regression.base import (
+    MODEL_FORMAT,
+    MODEL_VERSION,
+    READABLE_VERSIONS,
+    Generalizer,
+    model_digest,
+)
 from .util.io import check_input_file, from_json
 from .util.names import GENERALIZER_NAMES
 from .util.params import check_setting_names
@@ -85,6 +92,33 @@ def make_estimator(method: str, *, random_state: int = 0, progress: bool = False
     return cls(**params)
 
 
+def migrated(meta: dict) -> dict:
+    """A model file's metadata brought to the current version (:data:`MODEL_VERSION`), one
+    version at a time; the file itself is left as it is.
+
+    * 1 -> 2: nothing to change in the fields (version 2 added the digest, which a file of
+      version 1 does not have and is not asked for).
+    * 2 -> 3: task models gain ``kernel_search``, empty: ``parameters="kernels"``, the only
+      fit that searches N, came with version 3.
+    """
+    if meta.get("version", MODEL_VERSION) >= MODEL_VERSION:
+        return meta
+    meta = copy.deepcopy(meta)
+    fitted = meta.get("fitted")
+    task_infos = []
+    if isinstance(fitted, dict):
+        if meta.get("method") == "task":
+            task_infos.append(fitted)
+        elif meta.get("method") == "switching" and isinstance(fitted.get("models"), list):
+            task_infos += [entry.get("fitted") for entry in fitted["models"]
+                           if isinstance(entry, dict)]
+    for info in task_infos:
+        if isinstance(info, dict):
+            info.setdefault("kernel_search", {})
+    meta["version"] = MODEL_VERSION
+    return meta
+
+
 def load_model(path) -> Generalizer:
     """Read a model file written by :meth:`Generalizer.save`.
 
@@ -130,6 +164,7 @@ def load_model(path) -> Generalizer:
         raise TdmpError(f"{path}: edited after it was written (its content does not match "
                         f"its digest), so its claims (a verified or certified clearance) do "
                         f"not hold for it; refit the model")
+    meta = migrated(meta)
     method = meta.get("method")
     if not isinstance(method, str) or method not in GENERALIZER_NAMES:
         raise TdmpError(f"{path}: unknown method {meta.get('method')!r}")

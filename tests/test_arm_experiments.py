@@ -105,3 +105,16 @@ def test_bad_task_paths_fail_in_one_line():
         cost.task_path_for(np.array([0.0]), 5)
     with pytest.raises(tdmp.TdmpError, match="task_path"):
         tdmp.TaskCost(task_path_weight=-1.0)
+
+
+def test_on_the_papers_terms_refinement_shrinks_the_circles(circles):
+    """docs/experiments.md: with the acceleration cost alone (``tdmp experiment
+    paper-terms``), Algorithm 1's refinement draws every demonstrated circle smaller, mean
+    radii 0.230, 0.391 and 0.566 for 0.3, 0.5 and 0.7 (measured by this file's kinematics)."""
+    from tdmp.app.experiments.paper_terms import paper_problem
+
+    problem = paper_problem(circles)
+    assert problem.task.query_bounds.tolist() == [[0.3, 0.7]]
+    refined = tdmp.refine_demonstrations(problem, tdmp.QPRefinement())
+    radii = np.linalg.norm(hand(refined.demos.trajectories) - circles["CENTER"], axis=2)
+    np.testing.assert_allclose(radii.mean(axis=1), [0.2304, 0.3908, 0.5655], atol=1e-3)

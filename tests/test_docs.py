@@ -4,6 +4,9 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pytest
+
+from tdmp.app.experiments.comparison import SCENARIOS as SCENARIO_NAMES
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 
@@ -121,27 +124,49 @@ def test_cells_agree_to_their_last_printed_digit_and_counts_exactly():
     assert not cells_agree("0.123", "n/a") and cells_agree("2 (0.5)", "2 (0.5)")
 
 
-def test_published_comparison_and_task_tables_match_a_rerun_of_their_cheap_rows():
-    """KR and LWR on every scenario of docs/switching.md and docs/task.md (and the
-    task-oriented fit where it takes well under a second) recomputed on the published grids:
-    a change that moves a published number fails here."""
+def _scenario_rows(experiment: str, label: str) -> set:
+    return {key for key in published_rows(experiment) if key[0] == label}
+
+
+@pytest.mark.parametrize("name", list(SCENARIO_NAMES))
+def test_published_comparison_and_task_rows_match_a_rerun(name):
+    """Every row of docs/switching.md's comparison table and of docs/task.md's table (every
+    method: KR, LWR, the task-oriented fit, switching and the paper's forms) recomputed on
+    the published grids: a change that moves a published number fails here."""
     from tdmp.app.experiments import comparison, task
 
-    def label(n):
-        return f"{n} ({comparison.SCENARIOS[n][0]})"
+    label = f"{name} ({comparison.SCENARIOS[name][0]})"
+    shown = ("kr", "lwr", "task", "switching")
+    methods = shown + (tuple(m for m in task.METHODS if m not in shown)
+                       if name in task.SCENARIOS else ())
+    results = comparison.evaluate(name, methods)[4]
 
     def method_label(m):
         return comparison.METHODS[m][0]
 
-    results = {}
-    for name in comparison.SCENARIOS:
-        results[name] = comparison.evaluate(name, ("kr", "lwr"))[4]
-    assert_rows_match("comparison", rerun_rows(results, comparison.COLUMNS, label,
-                                               method_label))
-    task_results = {name: results[name] for name in task.SCENARIOS}
-    task_results["several_obstacles"] = comparison.evaluate("several_obstacles",
-                                                            ("kr", "lwr", "task"))[4]
-    assert_rows_match("task", rerun_rows(task_results, task.COLUMNS, label, method_label))
+    tables = [("comparison", comparison.COLUMNS, shown)]
+    if name in task.SCENARIOS:
+        tables.append(("task", task.COLUMNS, task.METHODS))
+    for experiment, columns, table_methods in tables:
+        rerun = rerun_rows({name: {m: results[m] for m in table_methods}}, columns,
+                           lambda n: label, method_label)
+        assert set(rerun) == _scenario_rows(experiment, label), (
+            f"docs table of `tdmp experiment {experiment}`: other rows for {label} than a "
+            f"rerun gives; rebuild it with `tdmp experiment {experiment} --docs docs`")
+        assert_rows_match(experiment, rerun)
+
+
+@pytest.mark.parametrize("name", ["arm_approach", "arm_circles"])
+def test_published_paper_terms_rows_match_a_rerun(name):
+    """Every row of docs/experiments.md's table of the arm experiments on the paper's terms."""
+    from tdmp.app.experiments import comparison, paper_terms
+
+    label = f"{name} ({comparison.SCENARIOS[name][0]})"
+    results = comparison.evaluate(name, paper_terms.METHODS, paper_terms.paper_problem)[4]
+    rerun = rerun_rows({name: results}, paper_terms.COLUMNS, lambda n: label,
+                       lambda m: comparison.METHODS[m][0])
+    assert set(rerun) == _scenario_rows("paper-terms", label)
+    assert_rows_match("paper-terms", rerun)
 
 
 def test_published_regression_table_matches_a_rerun():

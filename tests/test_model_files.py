@@ -19,14 +19,32 @@ def problem():
     return tdmp.load_problem("irregular")
 
 
+@pytest.mark.parametrize("version", [1, 2])
 @pytest.mark.parametrize("method", METHODS)
-def test_files_of_version_1_still_load_and_generate_as_they_did(problem, method):
-    """Written by tdmp before the digest (version 1, tests/fixtures): they load, and their
+def test_files_of_older_versions_still_load_and_generate_as_they_did(problem, method,
+                                                                      version):
+    """Written by tdmp before the digest (version 1) and before task models recorded their
+    search over N (version 2), kept in tests/fixtures: they load (migrated), and their
     movements are the ones that tdmp generated from them (kept beside them)."""
-    model = tdmp.load_model(FIXTURES / f"model_v1_{method}.npz")
-    expected = np.load(FIXTURES / "model_v1_generated.npz")
+    model = tdmp.load_model(FIXTURES / f"model_v{version}_{method}.npz")
+    expected = np.load(FIXTURES / f"model_v{version}_generated.npz")
     generated = model.generate(expected["queries"], problem)
     np.testing.assert_allclose(generated.trajectories, expected[method], rtol=0, atol=1e-9)
+    task_models = (model.models_ if method == "switching" else
+                   [model] if method == "task" else [])
+    assert all(local.kernel_search_ == {} for local in task_models)
+
+
+def test_migration_leaves_current_files_alone_and_brings_version_2_to_3():
+    from tdmp.models import migrated
+    from tdmp.regression.base import MODEL_VERSION
+
+    meta = json.loads(str(np.load(FIXTURES / "model_v2_switching.npz")["meta"]))
+    assert meta["version"] == 2
+    now = migrated(meta)
+    assert now["version"] == MODEL_VERSION == 3 and "kernel_search" not in str(meta)
+    assert all(entry["fitted"]["kernel_search"] == {} for entry in now["fitted"]["models"])
+    assert migrated(now) is now
 
 
 def _edit(path: Path, out: Path, change) -> Path:
@@ -77,13 +95,13 @@ def test_a_version_1_file_whose_arrays_contradict_its_metadata_is_refused(tmp_pa
         tdmp.load_model(edited)
 
 
-def test_new_files_are_version_2_and_round_trip(problem, tmp_path):
+def test_new_files_are_version_3_and_round_trip(problem, tmp_path):
     from tdmp.regression.base import MODEL_VERSION
 
     model = tdmp.RBFRegression().fit(problem)
     path = model.save(tmp_path / "lwr.npz")
     meta = json.loads(str(np.load(path)["meta"]))
-    assert meta["version"] == MODEL_VERSION == 2 and len(meta["digest"]) == 64
+    assert meta["version"] == MODEL_VERSION == 3 and len(meta["digest"]) == 64
     loaded = tdmp.load_model(path)
     np.testing.assert_array_equal(loaded.predict([[1.0]], problem).weights,
                                   model.predict([[1.0]]).weights)

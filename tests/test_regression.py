@@ -5,6 +5,7 @@ from helpers import rewrite_model_file
 
 import tdmp
 from tdmp.models import load_model
+from tdmp.regression.base import MODEL_VERSION
 from tdmp.regression.kernel import KernelRegression, tricube
 from tdmp.regression.rbf import (
     _LATTICE_SIZE,
@@ -262,8 +263,9 @@ def test_model_file_errors(tmp_path):
     path = RBFRegression().fit(problem).save(tmp_path / "m.npz")
     data = dict(np.load(path))
     meta = str(data["meta"])
+    current = f'"version": {MODEL_VERSION}'
     for name, change, match in [
-        ("version", meta.replace('"version": 2', '"version": 99'), "format version 99"),
+        ("version", meta.replace(current, '"version": 99'), "format version 99"),
         ("format", meta.replace("tdmp-model", "other"), "not a tdmp model"),
         ("json", "{broken", "not a readable model file"),
     ]:
@@ -271,7 +273,7 @@ def test_model_file_errors(tmp_path):
         np.savez(bad, **(data | {"meta": np.array(change)}))
         with pytest.raises(tdmp.TdmpError, match=match):
             load_model(bad)
-    assert '"version": 2' in meta
+    assert current in meta
     # an unknown method behind a matching digest (a writer of another program)
     rewrite_model_file(path, tmp_path / "method.npz",
                        lambda meta, arrays: meta.update(method="magic"))

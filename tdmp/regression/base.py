@@ -47,9 +47,12 @@ __all__ = ["MODEL_FORMAT", "MODEL_VERSION", "READABLE_VERSIONS", "Generalizer", 
 MODEL_FORMAT = "tdmp-model"
 #: 2: with the content's digest (``meta["digest"]``), checked when the file is read; files
 #: of version 1 (before the digest) still load, as they were written.
-MODEL_VERSION = 2
+#: 3: task models (model switching's local ones too) record ``kernel_search``
+#: (``TaskOrientedRegression(parameters="kernels")``); :func:`tdmp.models.migrated` brings
+#: older files to it.
+MODEL_VERSION = 3
 #: Model file versions this tdmp reads.
-READABLE_VERSIONS = (1, 2)
+READABLE_VERSIONS = (1, 2, 3)
 
 
 def model_digest(meta: dict, arrays: dict) -> str:

@@ -40,7 +40,8 @@ from ..util.validation import TdmpError, as_float_array, check_choice, check_pos
 from .base import Generalizer
 
 __all__ = ["OUTPUT_WEIGHTS", "RBFNetwork", "RBFRegression", "averaged_output_weights",
-           "leave_one_out_residuals", "rbf_features"]
+           "casadi_features", "casadi_output_weights", "leave_one_out_residuals",
+           "rbf_features"]
 
 #: How the network's output weights are fitted (``RBFRegression(output_weights=...)``).
 OUTPUT_WEIGHTS = ("least-squares", "average")
@@ -148,6 +149,64 @@ def _sum_dtw(paths: np.ndarray, references: np.ndarray) -> float:
                      ** 2 for a, b in zip(paths, references)))
 
 
+def casadi_features(queries, centers, log_precisions):
+    """:func:`rbf_features` on CasADi expressions: normalised activations (m x N) of the
+    rows of ``queries`` (m x k) for kernels ``centers`` and ``log_precisions`` (N x k)."""
+    import casadi as ca
+
+    m, n = queries.shape[0], centers.shape[0]
+    logits = 0
+    for j in range(queries.shape[1]):
+        diff = ca.repmat(queries[:, j], 1, n) - ca.repmat(centers[:, j].T, m, 1)
+        logits = logits - 0.5 * diff * diff * ca.repmat(ca.exp(log_precisions[:, j]).T, m, 1)
+    shift = ca.vertcat(*[ca.mmax(logits[i, :]) for i in range(m)])
+    activations = ca.exp(logits - ca.repmat(shift, 1, n))
+    return activations / ca.repmat(ca.sum2(activations), 1, n)
+
+
+def casadi_output_weights(queries, centers, log_precisions, targets, output_weights: str,
+                          ridge: float):
+    """eta and the exact leave-one-out residuals of the network on the training data, as
+    CasADi expressions of the kernels: :func:`leave_one_out_residuals` on
+    :func:`rbf_features` (``"least-squares"``) or :func:`averaged_output_weights`
+    (``"average"``, eqs. 8-10). A test pins both to the numpy functions.
+
+    Returns
+    -------
+    output_weights : casadi.MX, shape (N, p)
+    loo_residuals : casadi.MX, shape (M, p)
+    """
+    import casadi as ca
+
+    m, n, p = queries.shape[0], centers.shape[0], targets.shape[1]
+    features = casadi_features(queries, centers, log_precisions)
+    if output_weights == "least-squares":
+        gram = ca.mtimes(features.T, features) + ridge * ca.DM.eye(n)
+        solved = ca.solve(gram, features.T)
+        hat_diagonal = ca.sum2(features * solved.T)
+        eta = ca.mtimes(solved, targets)
+        residuals = targets - ca.mtimes(features, eta)
+        return eta, residuals / ca.repmat(ca.fmax(1.0 - hat_diagonal, 1e-12), 1, p)
+    check_choice(output_weights, OUTPUT_WEIGHTS, "output_weights")
+    # kernel i's logits over the samples (N x M), each row's average shifted by its largest
+    logits = 0
+    for j in range(queries.shape[1]):
+        diff = ca.repmat(centers[:, j], 1, m) - ca.repmat(queries[:, j].T, n, 1)
+        logits = logits - 0.5 * diff * diff * ca.repmat(ca.exp(log_precisions[:, j]), 1, m)
+
+    def average(columns):
+        part = logits[:, columns]
+        shift = ca.vertcat(*[ca.mmax(part[i, :]) for i in range(n)])
+        kept = ca.exp(part - ca.repmat(shift, 1, len(columns)))
+        return ca.mtimes(kept, targets[columns, :]) / ca.repmat(ca.sum2(kept), 1, p)
+
+    eta = average(list(range(m)))
+    residuals = ca.vertcat(*[
+        targets[j, :] - ca.mtimes(features[j, :], average([i for i in range(m) if i != j]))
+        for j in range(m)])
+    return eta, residuals
+
+
 @lru_cache(maxsize=32)
 def _loo_function(m: int, n: int, k: int, p: int, ridge: float):
     """The LOO objective's CasADi function for these sizes (bounded cache: each holds a
@@ -171,22 +230,12 @@ class _LooObjective:
         x = ca.MX.sym("x", 2 * n * k)
         queries = ca.MX.sym("q", m, k)
         targets = ca.MX.sym("y", m, p)
-        logits = 0
-        for j in range(k):
-            center = x[j * n:(j + 1) * n].T
-            precision = ca.exp(x[n * k + j * n:n * k + (j + 1) * n]).T
-            diff = ca.repmat(queries[:, j], 1, n) - ca.repmat(center, m, 1)
-            logits = logits - 0.5 * diff * diff * ca.repmat(precision, m, 1)
-        shift = ca.vertcat(*[ca.mmax(logits[i, :]) for i in range(m)])
-        activations = ca.exp(logits - ca.repmat(shift, 1, n))
-        features = activations / ca.repmat(ca.sum2(activations), 1, n)
-        gram = ca.mtimes(features.T, features) + ridge * ca.DM.eye(n)
-        solved = ca.solve(gram, features.T)
-        hat_diagonal = ca.sum2(features * solved.T)
-        residuals = targets - ca.mtimes(features, ca.mtimes(solved, targets))
-        loo = residuals / ca.repmat(ca.fmax(1.0 - hat_diagonal, 1e-12), 1, p)
+        centers = ca.reshape(x[:n * k], n, k)
+        log_precisions = ca.reshape(x[n * k:], n, k)
+        _, residuals = casadi_output_weights(queries, centers, log_precisions, targets,
+                                             "least-squares", ridge)
         centered = targets - ca.repmat(ca.sum1(targets) / m, m, 1)
-        value = ca.sumsqr(loo) / ca.fmax(ca.sumsqr(centered), 1e-300)
+        value = ca.sumsqr(residuals) / ca.fmax(ca.sumsqr(centered), 1e-300)
         hessian, gradient = ca.hessian(value, x)
         return (ca.Function("loo", [x, queries, targets], [value, gradient]),
                 ca.Function("loo_hessian", [x, queries, targets], [value, gradient, hessian]))

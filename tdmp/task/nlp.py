@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..regression.rbf import OUTPUT_WEIGHTS, casadi_output_weights
 from ..util.interrupts import recording_interrupts
 from ..util.validation import TdmpError, check_choice, format_point
 
@@ -135,6 +136,14 @@ class NLPSettings:
         The arrival term added to each constrained query's task cost (default none).
     max_iterations : int
         IPOPT's iteration limit (``max_iter``).
+    eta_from_data : {None, "least-squares", "average"}
+        None (default): the output weights are variables. Otherwise they follow from the
+        training targets and the kernels (:func:`tdmp.regression.rbf.casadi_output_weights`,
+        eq. 9's least squares or eqs. 8-10's average), the variables are the kernels alone,
+        and the imitation term is the leave-one-out error of eq. 14 (eq. 18 over theta =
+        ({c_i, Sigma_i}, N) as the paper writes it).
+    data_ridge : float
+        The least squares' ridge (``RBFRegression(ridge=)``) where eta follows from the data.
     """
 
     beta: float
@@ -149,9 +158,13 @@ class NLPSettings:
     imitation_scale: float = 1.0
     arrival: object = None
     max_iterations: int = 500
+    eta_from_data: str | None = None
+    data_ridge: float = 1e-8
 
     def __post_init__(self):
         check_choice(self.lift, LIFT_MODES, "lift")
+        if self.eta_from_data is not None:
+            check_choice(self.eta_from_data, OUTPUT_WEIGHTS, "eta_from_data")
 
 
 class TaskNLP:
@@ -242,9 +255,11 @@ class TaskNLP:
 
         centers = ca.MX.sym("c", n, k)
         log_precisions = ca.MX.sym("l", n, k)
-        eta = ca.MX.sym("eta", n, p)
         lifted = ca.MX.sym("lifted", *self.lifted_shape())
-        self.variables = [centers, log_precisions, eta, lifted]
+        from_data = self.settings.eta_from_data
+        eta, loo_residuals = self._output_weights(centers, log_precisions)
+        self.variables = [centers, log_precisions] + ([eta] if from_data is None else []) + [
+            lifted]
         x = ca.vertcat(*[ca.vec(v) for v in self.variables])
 
         equalities, inequalities = [], []
@@ -291,11 +306,16 @@ class TaskNLP:
                         ca.mtimes(end_position, moved.T).T,
                         ca.mtimes(end_velocity, moved.T).T, moved[:, -1]))
             if item.target is not None:
-                imitation = imitation + ca.sumsqr(w - ca.DM(item.target))
+                if from_data is None:
+                    imitation = imitation + ca.sumsqr(w - ca.DM(item.target))
                 n_train += 1
+        if from_data is not None:
+            # eq. 14's leave-one-out predictions, as eq. 16 measures them
+            imitation = ca.sumsqr(loo_residuals)
         imitation = self.settings.imitation_scale * imitation / max(n_train, 1)
-        objective = ((1.0 - self.settings.beta) * imitation + self.settings.beta * task_cost / n_q
-                     + self.settings.ridge * ca.sumsqr(eta) / (max(n_train, 1) * p))
+        objective = (1.0 - self.settings.beta) * imitation + self.settings.beta * task_cost / n_q
+        if from_data is None:
+            objective = objective + self.settings.ridge * ca.sumsqr(eta) / (max(n_train, 1) * p)
         if self.settings.kernel_proximity > 0 and self.settings.kernel_anchor is not None:
             anchor_c, anchor_l = self.settings.kernel_anchor
             objective = objective + self.settings.kernel_proximity * (
@@ -312,6 +332,18 @@ class TaskNLP:
         self.ubg = np.concatenate([np.zeros(self.n_equalities),
                                    np.full(self.n_inequalities, np.inf)])
 
+    def _output_weights(self, centers, log_precisions):
+        """eta (N x r) and, where it follows from the data (eq. 18 over the kernels), the
+        leave-one-out residuals of the training targets (else None); eta free otherwise: a
+        variable."""
+        import casadi as ca
+
+        if self.settings.eta_from_data is None:
+            return ca.MX.sym("eta", self.n, self.p), None
+        z_train, targets = self._training_data()
+        return casadi_output_weights(ca.DM(z_train), centers, log_precisions, ca.DM(targets),
+                                     self.settings.eta_from_data, self.settings.data_ridge)
+
     def bounds(self, centers0, log_precisions0):
         """Simple bounds (lbx, ubx); fixed kernels get equal bounds."""
         n, k, p = self.n, self.k, self.p
@@ -322,8 +354,34 @@ class TaskNLP:
         else:
             lower = [centers0.ravel(order="F"), log_precisions0.ravel(order="F")]
             upper = list(lower)
-        free = np.full(n * p + int(np.prod(self.lifted_shape())), np.inf)
+        n_eta = n * p if self.settings.eta_from_data is None else 0
+        free = np.full(n_eta + int(np.prod(self.lifted_shape())), np.inf)
         return np.concatenate(lower + [-free]), np.concatenate(upper + [free])
+
+    def _training_data(self) -> tuple[np.ndarray, np.ndarray]:
+        """The training queries' normalised queries (M, k) and scaled targets (M, r)."""
+        train = [item for item in self.queries if item.target is not None]
+        if len(train) < 2:
+            raise TdmpError(f"task-oriented NLP: eta from the data needs at least 2 training "
+                            f"queries, got {len(train)}")
+        return (np.stack([item.z for item in train]),
+                np.stack([np.asarray(item.target, dtype=float) for item in train]))
+
+    def output_weights_from_data(self, centers, log_precisions) -> np.ndarray:
+        """eta (N, r) of these kernels where it follows from the data (numpy: the functions
+        :func:`tdmp.regression.rbf.casadi_output_weights` mirrors)."""
+        from ..regression.rbf import (
+            averaged_output_weights,
+            leave_one_out_residuals,
+            rbf_features,
+        )
+
+        z, targets = self._training_data()
+        precisions = np.exp(log_precisions)
+        if self.settings.eta_from_data == "average":
+            return averaged_output_weights(z, centers, precisions, targets)[0]
+        return leave_one_out_residuals(rbf_features(z, centers, precisions), targets,
+                                       self.settings.data_ridge)[0]
 
     # ------------------------------------------------------------------ solving
     def lifted_shape(self) -> tuple[int, int]:
@@ -343,9 +401,12 @@ class TaskNLP:
 
     def solve(self, centers0, log_precisions0, eta0) -> NLPSolution:
         """Solve from the given network; raise :class:`TdmpError` unless IPOPT succeeds."""
+        from_data = self.settings.eta_from_data is not None
+        if from_data:
+            eta0 = self.output_weights_from_data(centers0, log_precisions0)
         lifted0 = self.initial_lifted(centers0, log_precisions0, eta0)
-        x0 = np.concatenate([np.ravel(v, order="F") for v in
-                             (centers0, log_precisions0, eta0, lifted0)])
+        parts0 = (centers0, log_precisions0) + (() if from_data else (eta0,)) + (lifted0,)
+        x0 = np.concatenate([np.ravel(v, order="F") for v in parts0])
         lbx, ubx = self.bounds(centers0, log_precisions0)
         x0 = np.clip(x0, lbx, ubx)
         started = time.perf_counter()
@@ -369,11 +430,15 @@ class TaskNLP:
                             f"{info['iterations']} iterations{worst}")
         x = np.asarray(result["x"]).ravel()
         n, k, p = self.n, self.k, self.p
-        sizes = np.cumsum([0, n * k, n * k, n * p, int(np.prod(self.lifted_shape()))])
+        sizes = np.cumsum([0, n * k, n * k, 0 if from_data else n * p,
+                           int(np.prod(self.lifted_shape()))])
         parts = [x[a:b] for a, b in zip(sizes[:-1], sizes[1:])]
-        return NLPSolution(centers=parts[0].reshape((n, k), order="F"),
-                           log_precisions=parts[1].reshape((n, k), order="F"),
-                           eta=parts[2].reshape((n, p), order="F"),
+        centers = parts[0].reshape((n, k), order="F")
+        log_precisions = parts[1].reshape((n, k), order="F")
+        eta = (self.output_weights_from_data(centers, log_precisions) if from_data
+               else parts[2].reshape((n, p), order="F"))
+        info["objective"] = float(result["f"])
+        return NLPSolution(centers=centers, log_precisions=log_precisions, eta=eta,
                            lifted=parts[3].reshape(self.lifted_shape(), order="F"),
                            objective=float(result["f"]), stats=info)
 

@@ -15,10 +15,12 @@ continuous time: ``certified_clearance_`` where that bound holds, and ``certific
 says why not where it does not (an arm, query functions without a declared bound, a bound that
 stays below the clearance).
 
-Deviation from the paper, on purpose: the imitation part of eq. 18 is measured on the model's
-own predictions at the training queries, not their leave-one-out estimates; leave-one-out
-already chose N (the model's complexity) in the LWR step, and constraints must hold for the
-model that is returned.
+Deviations from the paper, on purpose and each optional: by default eq. 18 is minimised over
+the output weights with LWR's kernels fixed (``parameters="kernels"`` minimises it over the
+kernels, eta following from the data, as the paper writes theta), and its imitation part is
+measured on the model's own predictions at the training queries, not their leave-one-out
+estimates (leave-one-out already chose N in the LWR step; ``parameters="kernels"`` measures
+leave-one-out). docs/equations.md lists every deviation with its measurement.
 """
 
 from __future__ import annotations
@@ -39,8 +41,9 @@ from ..problem.cost import (
     task_cost_terms,
 )
 from ..problem.feasibility import check_feasible
-from ..regression.rbf import RBFNetwork, RBFRegression
+from ..regression.rbf import OUTPUT_WEIGHTS, RBFNetwork, RBFRegression
 from ..robots.serial_arm import InverseKinematicsGoal
+from ..util.choices import rounded
 from ..util.grid import check_batch_memory, query_grid
 from ..util.progress import Progress
 from ..util.validation import (
@@ -170,6 +173,8 @@ def _profile_with_points(task, queries, rollouts) -> tuple[np.ndarray, np.ndarra
 CERTIFY_ROUNDS = 3
 #: How the task cost's acceleration term is measured (``TaskOrientedRegression(effort=)``).
 EFFORTS = ("relative", "absolute")
+#: What eq. 18 is minimised over (``TaskOrientedRegression(parameters=)``).
+PARAMETERS = ("weights", "kernels")
 
 
 class TaskOrientedRegression(RBFNetwork):
@@ -285,6 +290,28 @@ class TaskOrientedRegression(RBFNetwork):
     certify_seconds : float, optional
         A wall-clock limit on each certificate as well (default none). With one, whether a
         model certifies, and so the fitted model, can depend on the machine's speed.
+    parameters : {"weights", "kernels"}
+        What eq. 18 is minimised over. ``"weights"`` (default, not the paper's): the output
+        weights eta, freely (in ``weight_basis``), with LWR's kernels fixed unless
+        ``optimize_kernels`` frees them too; the imitation term measures the model's own
+        predictions at the training queries. ``"kernels"``: eq. 18 as the paper writes it,
+        over theta = ({c_i, Sigma_i}, N): IPOPT moves the centers and spreads, eta follows
+        from the data (``output_weights``), so every prediction stays a combination of the
+        training weights, and the imitation term is the leave-one-out error of eq. 14 (as
+        eq. 16 reads the same symbol). N: ``n_kernels`` if given, otherwise each of the
+        ``kernel_candidates`` N with the lowest leave-one-out errors of LWR's search is
+        fitted and the verified fit with the lowest final objective is kept
+        (``kernel_search_``). ``optimize_kernels``, ``steps`` (but ``"sides"``),
+        ``weight_basis``'s smooth directions and ``fixed_rounds`` do not apply.
+        docs/task.md measures both.
+    output_weights : {"least-squares", "average"}
+        How eta follows from the data and the kernels, in LWR's start and, with
+        ``parameters="kernels"``, throughout the fit (:class:`tdmp.RBFRegression`'s
+        setting: eq. 9's least squares, or eqs. 8-10's average). In the fit the least
+        squares is of the targets' deviations from their mean, so that its ridge shrinks
+        towards the mean, not towards zero.
+    kernel_candidates : int
+        With ``parameters="kernels"`` and no ``n_kernels``: how many N are fitted.
     certify_margin : float
         Room for the certificate, as a fraction of the mean path length: the fit keeps this
         much more clearance on its grid and in its constraints. Used from the start for a
@@ -334,6 +361,9 @@ class TaskOrientedRegression(RBFNetwork):
         Coordinates per prediction in the NLP (the size of ``weight_basis``).
     fit_seconds_ : float
         Wall time of the whole fit (LWR start, every solve and verification).
+    kernel_search_ : dict
+        With ``parameters="kernels"`` and no ``n_kernels``: every N fitted -> its final
+        objective, or the reason it was not kept; empty otherwise.
     """
 
     method = "task"
@@ -352,7 +382,9 @@ class TaskOrientedRegression(RBFNetwork):
                  end_velocity_weight: float = FIT_END_VELOCITY_WEIGHT,
                  steps: tuple = TASK_FIT_STEPS, progress: bool = False,
                  certify: bool = True, certify_boxes: int = 10_000,
-                 certify_seconds: float | None = None, certify_margin: float = 1e-3):
+                 certify_seconds: float | None = None, certify_margin: float = 1e-3,
+                 parameters: str = "weights", output_weights: str = "least-squares",
+                 kernel_candidates: int = 3):
         self.n_kernels = _optional_count(n_kernels, "n_kernels")
         self.beta = check_fraction(beta, "TaskOrientedRegression beta", below_one=True,
                                    why=" (alpha = 1 - beta weights imitation)")
@@ -403,6 +435,13 @@ class TaskOrientedRegression(RBFNetwork):
         self.certify_margin = check_positive(certify_margin,
                                              "TaskOrientedRegression certify_margin",
                                              allow_zero=True)
+        self.parameters = check_choice(parameters, PARAMETERS,
+                                       "TaskOrientedRegression parameters")
+        self.output_weights = check_choice(output_weights, OUTPUT_WEIGHTS,
+                                           "TaskOrientedRegression output_weights")
+        self.kernel_candidates = check_positive(kernel_candidates,
+                                                "TaskOrientedRegression kernel_candidates",
+                                                integer=True)
 
     def solve_counts(self) -> dict:
         """``nlp_solves`` (rounds in ``rounds_``), ``qp_solves`` and ``ipopt_iterations``."""
@@ -445,7 +484,12 @@ class TaskOrientedRegression(RBFNetwork):
         started = time.perf_counter()
         # A fit inside another (model switching's) reports through the outer one's progress.
         report = self.__dict__.pop("_report", None) or Progress(self.progress, "task fit")
-        self.lwr_ = RBFRegression(n_kernels=self.n_kernels).fit(self.problem_)
+        self.kernel_search_ = {}
+        if self.parameters == "kernels" and self.n_kernels is None:
+            self._fit_over_kernel_counts(report, started)
+            return
+        self.lwr_ = RBFRegression(n_kernels=self.n_kernels,
+                                  output_weights=self.output_weights).fit(self.problem_)
         frame = self._fit_frame(queries, targets)
         k = queries.shape[1]
         n = self.lwr_.n_kernels_
@@ -490,6 +534,40 @@ class TaskOrientedRegression(RBFNetwork):
                           f"its samples, but near query {format_point(where)} only less is "
                           f"certain between sample times ({self.certificate_.reason}); "
                           f"sample the movement more densely", ClearanceWarning, stacklevel=3)
+
+    def _fit_over_kernel_counts(self, report: Progress, started: float) -> None:
+        """``parameters="kernels"`` without ``n_kernels``: eq. 18 minimised over N too. The
+        ``kernel_candidates`` N of LWR's leave-one-out search with the lowest errors are
+        each fitted; the verified fit with the lowest final objective is kept (ties: the
+        smaller N), and ``kernel_search_`` says what each gave."""
+        lwr = RBFRegression(output_weights=self.output_weights).fit(self.problem_)
+        loo = {n: entry.get("optimised", entry["initial"]) for n, entry in lwr.search_.items()}
+        candidates = sorted(loo, key=lambda n: (rounded(loo[n]), n))[:self.kernel_candidates]
+        fits, search, failure = {}, {}, None
+        for n in sorted(candidates):
+            report.line(f"eq. 18 over the kernels with N = {n} (of {sorted(candidates)})")
+            sub = TaskOrientedRegression(**(self.get_params() | {"n_kernels": n}))
+            sub.__dict__["_report"] = report
+            try:
+                sub.fit(self.problem_)
+            except TdmpError as exc:
+                search[n] = f"not kept: {exc}"
+                failure = failure or exc
+                continue
+            objective = float(sub.rounds_[-1].get("objective", np.inf))
+            search[n] = objective if sub.verified_ else f"not verified ({objective:.6g})"
+            fits[n] = (not sub.verified_, rounded(objective), n, sub)
+        if not fits:
+            raise failure
+        chosen = min(fits.values(), key=lambda entry: entry[:3])[3]
+        for key, value in vars(chosen).items():
+            if key.endswith("_") and not key.startswith("_"):
+                setattr(self, key, value)
+        self.kernel_search_ = search
+        self.fit_seconds_ = time.perf_counter() - started
+        said = ", ".join(f"N = {n}: {v}" if isinstance(v, str) else f"N = {n}: {v:.6g}"
+                         for n, v in search.items())
+        report.line(f"eq. 18 over the kernels: N = {self.n_kernels_} kept ({said})")
 
     def _fit_and_certify(self, run, grid, report: Progress) -> np.ndarray:
         """The fit on ``grid`` and its certificate; where the certificate finds a query the
@@ -730,7 +808,10 @@ class TaskOrientedRegression(RBFNetwork):
                            kernel_proximity=self.kernel_proximity,
                            max_log_precision=frame.max_log_precision,
                            imitation_scale=frame.imitation_scale,
-                           max_iterations=self.max_iterations)
+                           max_iterations=self.max_iterations,
+                           eta_from_data=(self.output_weights if self.parameters == "kernels"
+                                          else None),
+                           data_ridge=self.lwr_.ridge)
 
     def _use_network(self, frame: _FitFrame, centers, log_precisions, eta) -> None:
         self._set_network(NLPSolution(centers, log_precisions, eta, np.empty((0, 0)), 0.0),
@@ -878,6 +959,11 @@ class TaskOrientedRegression(RBFNetwork):
                                      if self.certificate_ is not None
                                      and self.certificate_.certified else None)
         self.grid_margin_ = float(info.get("grid_margin", 0.0))
+        search = info["kernel_search"]
+        if not isinstance(search, dict):
+            raise TdmpError(f"kernel_search is a {type(search).__name__}, expected an object")
+        self.kernel_search_ = {int(n): value if isinstance(value, str) else float(value)
+                               for n, value in search.items()}
 
     def _fitted_info(self) -> dict:
         found = getattr(self, "certificate_", None)
@@ -886,7 +972,8 @@ class TaskOrientedRegression(RBFNetwork):
                 "rounds": self.rounds_, "phases": self.phases_,
                 "cost_scales": self.cost_scales_,
                 "certificate": None if found is None else found.to_json(),
-                "grid_margin": getattr(self, "grid_margin_", 0.0)}
+                "grid_margin": getattr(self, "grid_margin_", 0.0),
+                "kernel_search": {str(n): value for n, value in self.kernel_search_.items()}}
 
 
 def _room_would_help(found) -> bool:

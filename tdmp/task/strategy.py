@@ -38,8 +38,12 @@
     rounds as before.
 ``restart``
     If that does not verify either: IPOPT with every parameter free from LWR's start (the
-    kernels and output weights free, from its natural start; the paper optimises the
-    kernels with eta following from the data, which tdmp does not, docs/equations.md).
+    kernels and output weights free, from its natural start).
+``kernels``
+    ``TaskOrientedRegression(parameters="kernels")``, eq. 18 as the paper writes its
+    parameters: the only phase after ``sides``. IPOPT over the centers and spreads alone,
+    eta following from the data (:attr:`tdmp.task.nlp.NLPSettings.eta_from_data`), from
+    LWR's start, with verification rounds as before.
 
 Tasks whose goal is regressed (no ``goal`` function) skip ``feasibility`` and start with a
 fixed-kernel IPOPT solve: a query alone does not fix their movement's goal.
@@ -667,6 +671,10 @@ class TaskFitStrategy:
         context = self.context
         if context.problem.task.has_obstacles and "sides" in self.steps:
             self.check_sides()
+        if context.settings.eta_from_data is not None:
+            # eq. 18 over the kernels (eta from the data): IPOPT is the only phase
+            return self.ipopt("kernels", context.items, context.initial, True,
+                              self.max_rounds)
         fresh = [copy.copy(item) for item in context.items]
         outcome = None
         if "feasibility" in self.steps:

@@ -6,8 +6,9 @@ task-oriented and model switching over dense query grids), :mod:`.regression` (K
 Figs. 2 and 3), :mod:`.task` (KR, LWR and task-oriented, docs/task.md), :mod:`.switching`
 (model switching's task M-step vs its LWR M-step), :mod:`.refinement` (the QP against PI2,
 PI^BB and PI^BB-CMA), :mod:`.panda` (the Franka Panda, whole arm, checked on its meshes),
-:mod:`.pose` (a Cartesian pose task: orientations as well as positions) and :mod:`.lasa` (real
-recordings: the LASA handwriting demonstrations).
+:mod:`.pose` (a Cartesian pose task: orientations as well as positions), :mod:`.lasa` (real
+recordings: the LASA handwriting demonstrations) and :mod:`.paper_terms` (the arm experiments
+under the task cost the paper gives).
 Every table and figure of the methods in ``docs/`` comes from one of them: ``tdmp experiment
 --all --docs docs`` rebuilds them all. (The catalogue of bad inputs, ``docs/bad_inputs.md``,
 is test material: ``python tests/bad_inputs.py`` rebuilds it.)
@@ -69,6 +70,12 @@ EXPERIMENTS = {
     "task": Experiment("Figs. 4, 5 and 11: KR, LWR and task-oriented regression, with the "
                        "imitation error; the table and figures of docs/task.md", "task",
                        ("ellipse_outlier", "several_obstacles"), doc="task.md"),
+    "paper-terms": Experiment("Figs. 7-10 on the paper's terms: the arm's demonstrations "
+                              "with the task-space goal and low acceleration as the task "
+                              "cost, the training range as the query space; every method "
+                              "and the paper's forms: the table and figures of "
+                              "docs/experiments.md", "paper_terms",
+                              ("arm_approach", "arm_circles"), doc="experiments.md"),
     "comparison": Experiment("Figs. 1, 6-11, the rectangle and the 3-D point task: KR, LWR, "
                              "task-oriented and switching on every scenario above; the table "
                              "and figures of docs/switching.md",

@@ -16,6 +16,7 @@ Usage::
 
 from __future__ import annotations
 
+import textwrap
 import time
 from pathlib import Path
 
@@ -43,9 +44,15 @@ SCENARIOS = {"singular_obstacle": ("Figs. 1, 6", 201), "ellipse_outlier": ("Figs
              "point_post": ("3-D point", 41), "pillar_3d": ("3-D singular", 401)}
 METHODS = {"kr": ("KR", "tab:blue"), "lwr": ("LWR", "tab:orange"),
            "task": ("task-oriented", "tab:green"), "switching": ("switching", "tab:red"),
-           "task-absolute": ("task-oriented, eq. 18's R as written", "tab:purple")}
-#: The estimators that are not a method's defaults (:func:`tdmp.make_estimator`).
-ESTIMATORS = {"task-absolute": lambda: tdmp.TaskOrientedRegression(effort="absolute")}
+           "task-absolute": ("task-oriented, eq. 18's R as written", "tab:purple"),
+           "lwr-average": ("LWR, eq. 10's averaged eta", "tab:brown"),
+           "task-kernels": ("task-oriented, eq. 18 as written (over the kernels)", "tab:pink")}
+#: The estimators that are not a method's defaults (:func:`tdmp.make_estimator`): the
+#: paper's forms beside tdmp's (docs/equations.md).
+ESTIMATORS = {"task-absolute": lambda: tdmp.TaskOrientedRegression(effort="absolute"),
+              "lwr-average": lambda: tdmp.RBFRegression(output_weights="average"),
+              "task-kernels": lambda: tdmp.TaskOrientedRegression(parameters="kernels",
+                                                                  effort="absolute")}
 COLUMNS = [("grid_queries", "grid queries", "{:d}"), ("grid_collisions", "collisions", "{:d}"),
            ("grid_below_clearance", "below clearance", "{:d}"),
            ("grid_min_clearance", "min clearance", "{:.3f}"), ("models", "models", "{}"),
@@ -96,9 +103,11 @@ def outlier_mask(module, problem) -> np.ndarray:
     return np.all(np.isclose(problem.demos.queries, module["OUTLIER_QUERY"]), axis=1)
 
 
-def evaluate(name: str, methods=("kr", "lwr", "task", "switching")):
+def evaluate(name: str, methods=("kr", "lwr", "task", "switching"), change_problem=None):
+    """Fit ``methods`` on scenario ``name`` (its problem, or ``change_problem(module)``'s:
+    the same demonstrations under other terms) and measure them; see the module."""
     module = tdmp.scenarios.load_scenario(name)
-    problem = module["problem"]
+    problem = module["problem"] if change_problem is None else change_problem(module)
     tests = module["TEST_QUERIES"]
     planner_kwargs = {"outlier": False} if "OUTLIER_QUERY" in module else {}
     truth = problem.task.to_task_space(
@@ -181,7 +190,8 @@ def figure(name, problem, tests, models, out: Path, filename: str | None = None,
         (draw_obstacles_3d if spatial else draw_obstacles)(ax,
                                                             problem.task.obstacles_for(shown[0]))
         if method not in models:
-            ax.set_title(f"{SCENARIOS[name][0]}: {label} (fit failed)", fontsize=TITLE_FONTSIZE)
+            ax.set_title(textwrap.fill(f"{SCENARIOS[name][0]}: {label} (fit failed)", 40),
+                         fontsize=TITLE_FONTSIZE)
             draw_paths(ax, demos, color="0.7", linewidth=0.8, endpoints=False)
             equal_aspect(ax, demos if spatial else None)
             continue
@@ -220,7 +230,9 @@ def figure(name, problem, tests, models, out: Path, filename: str | None = None,
                     colliding_label += f" ({drawn.size} of them drawn)"
                 draw_paths(ax, dense.task_trajectories[drawn], color="k", linewidth=1.0,
                            endpoints=False, label=colliding_label)
-        ax.set_title(f"{SCENARIOS[name][0]}: {label}", fontsize=TITLE_FONTSIZE)
+        # the paper's forms have long names: wrapped, they stay over their own panel
+        ax.set_title(textwrap.fill(f"{SCENARIOS[name][0]}: {label}", 40),
+                     fontsize=TITLE_FONTSIZE)
         equal_aspect(ax, demos if spatial else None)
         # Below the panel: inside, it hid the obstacle.
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.06), fontsize=LEGEND_FONTSIZE)
@@ -228,11 +240,13 @@ def figure(name, problem, tests, models, out: Path, filename: str | None = None,
 
 
 def run(out, scenarios=None, methods=("kr", "lwr", "task", "switching"), columns=COLUMNS,
-        prefix="switching") -> dict:
+        prefix="switching", change_problem=None) -> dict:
     """Evaluate ``scenarios`` (default all) with ``methods``; write one figure per scenario
-    (``PREFIX_SCENARIO.png``), metrics.json and table.md (``columns``)."""
+    (``PREFIX_SCENARIO.png``), metrics.json and table.md (``columns``). ``change_problem``:
+    see :func:`evaluate`."""
     def evaluate_and_draw(name, out):
-        problem, module, tests, truth, results, models, grid, clean = evaluate(name, methods)
+        problem, module, tests, truth, results, models, grid, clean = evaluate(
+            name, methods, change_problem)
         return results, figure(name, problem, tests, models, out, f"{prefix}_{name}.png",
                                grid=grid, clean=clean, methods=methods)
 

@@ -9,9 +9,10 @@ times, as recorded).
 
 Per shape: the recordings become demonstrations as they come
 (:meth:`tdmp.Demonstrations.from_recordings`); the query is the start point, the goal the
-origin, ``DMP(n_basis=30)``, every method at its defaults, and the paper's eq. 18 as written
-(``TaskOrientedRegression(effort="absolute")``) beside the default. Measured, as a fraction of
-the demonstration's path length:
+origin, ``DMP(n_basis=30)``, every method at its defaults, and beside the default the
+paper's forms of eq. 18: its R as written (``TaskOrientedRegression(effort="absolute")``)
+and eq. 18 as written, over the kernels with eta from the data (``parameters="kernels"``
+too). Measured, as a fraction of the demonstration's path length:
 
 * **LOO**: each demonstration left out in turn, generated at its start; the mean distance to it
   (averaged over the 7).
@@ -46,7 +47,8 @@ from tdmp.util.grid import query_grid
 
 SHAPES = ("Angle", "CShape", "GShape", "Leaf_2", "Sine", "Worm")
 METHODS = {"kr": "KR", "lwr": "LWR", "task": "task-oriented",
-           "task-absolute": "task-oriented, eq. 18 as written"}
+           "task-absolute": "task-oriented, eq. 18's R as written",
+           "task-kernels": "task-oriented, eq. 18 as written (over the kernels)"}
 COLUMNS = [("loo_error", "LOO err. (% path)", "{:.2f}"),
            ("train_error", "train err. (% path, worst)", "{:.2f}"),
            ("obstacle_below", "obstacle: within clearance (of 81)", "{:d}"),
@@ -69,6 +71,8 @@ def load_recordings(shape: str) -> tuple[list, list]:
 def estimator(method: str):
     if method == "task-absolute":
         return tdmp.TaskOrientedRegression(effort="absolute")
+    if method == "task-kernels":
+        return tdmp.TaskOrientedRegression(parameters="kernels", effort="absolute")
     return tdmp.make_estimator(method)
 
 
@@ -148,7 +152,7 @@ def evaluate(shape: str, out: Path | None, methods=tuple(METHODS)):
 def figure(shape, demos, results, circle, drawn, out: Path) -> Path:
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.6))
     colors = {"kr": "tab:blue", "lwr": "tab:green", "task": "tab:orange",
-              "task-absolute": "tab:purple"}
+              "task-absolute": "tab:purple", "task-kernels": "tab:pink"}
     axes[0].set_title(f"LASA {shape}: each demonstration left out")
     draw_paths(axes[0], demos.trajectories, color="0.2", label="demonstrations",
                linewidth=2.0)

@@ -17,8 +17,10 @@ from . import comparison
 
 #: The scenarios of docs/task.md.
 SCENARIOS = ("ellipse_outlier", "several_obstacles")
-#: tdmp's task-oriented fit beside eq. 18's cost as the paper writes it (effort="absolute").
-METHODS = ("kr", "lwr", "task", "task-absolute")
+#: tdmp's LWR and task-oriented fit beside the paper's forms: LWR with eq. 10's averaged
+#: output weights, eq. 18's cost as the paper writes it (effort="absolute"), and eq. 18 over
+#: the kernels with eta from the data and that cost (parameters="kernels").
+METHODS = ("kr", "lwr", "lwr-average", "task", "task-absolute", "task-kernels")
 COLUMNS = [("grid_queries", "grid queries", "{:d}"), ("grid_collisions", "collisions", "{:d}"),
            ("grid_below_clearance", "below clearance", "{:d}"),
            ("grid_min_clearance", "min clearance", "{:.3f}"),
