@@ -46,7 +46,7 @@ def main() -> None:
     bounds = task.query_bounds
     queries = rng.uniform(bounds[:, 0], bounds[:, 1], size=(args.movements, task.query_dim))
     weights, starts, goals = model.movement_parameters(problem, queries,
-                                                       model._predict_targets(queries))
+                                                       model.predict_targets(queries))
     times = np.linspace(problem.times[0], problem.times[-1], 200)
     movements = problem.dmp.rollout(weights, starts, goals, times)
     arm = task.task_space

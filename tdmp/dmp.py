@@ -147,7 +147,7 @@ def _expm(matrix: np.ndarray) -> np.ndarray:
 
 
 @lru_cache(maxsize=256)
-def _discretise(stiffness: float, damping: float, tau: float, step: float):
+def discretise(stiffness: float, damping: float, tau: float, step: float):
     """Exact zero-order-hold discretisation of tau*z' = -K y - D z + u, tau*y' = z."""
     system = np.zeros((3, 3))
     system[:2, :2] = np.array([[0.0, 1.0], [-stiffness, -damping]]) / tau
@@ -268,7 +268,7 @@ class DMP(Parameterised):
     def phase(self, times) -> np.ndarray:
         """Canonical system x(t) = exp(-alpha (t - t0) / tau) at ``times``."""
         times = as_times(times)
-        tau = self._tau_for(times)
+        tau = self.tau_for(times)
         return np.exp(-self.alpha * (times - times[0]) / tau)
 
     def forcing_basis(self, x) -> np.ndarray:
@@ -280,7 +280,9 @@ class DMP(Parameterised):
         phi = np.exp(logits)
         return x * phi / phi.sum(axis=-1, keepdims=True)
 
-    def _tau_for(self, times: np.ndarray) -> float:
+    def tau_for(self, times: np.ndarray) -> float:
+        """The temporal scaling tau of a movement sampled at ``times``: ``tau`` when set,
+        otherwise the movement's duration."""
         return self.tau if self.tau is not None else float(times[-1] - times[0])
 
     # ------------------------------------------------------------------ the affine map
@@ -315,7 +317,7 @@ class DMP(Parameterised):
         return cached
 
     def _build_map(self, times: np.ndarray) -> RolloutMap:
-        tau = self._tau_for(times)
+        tau = self.tau_for(times)
         rel = times - times[0]
         n, sub = self.n_basis, self.substeps
         check_memory(8.0 * times.size * sub * (n + 2) * 8,
@@ -331,13 +333,13 @@ class DMP(Parameterised):
         initial = np.zeros((2, n + 2))
         initial[0, 0] = 1.0
         if np.allclose(steps, steps[0], rtol=1e-12, atol=0.0):
-            transition, input_gain = _discretise(stiffness, damping, tau, float(steps[0]))
+            transition, input_gain = discretise(stiffness, damping, tau, float(steps[0]))
             states = _simulate_uniform(transition, input_gain, initial, inputs)[::sub]
         else:
             states = np.empty((midpoints.size + 1, 2, n + 2))
             states[0] = initial
             for row, step in enumerate(np.repeat(steps, sub)):
-                transition, input_gain = _discretise(stiffness, damping, tau, float(step))
+                transition, input_gain = discretise(stiffness, damping, tau, float(step))
                 states[row + 1] = transition @ states[row] + np.outer(input_gain, inputs[row])
             states = states[::sub]
         position, scaled_velocity = states[:, 0], states[:, 1]
@@ -376,7 +378,7 @@ class DMP(Parameterised):
             self._imitation[key] = matrix
         return matrix
 
-    def _movement_arrays(self, weights, start, goal):
+    def movement_arrays(self, weights, start, goal):
         """Validated float arrays of a batch of movements, and their broadcast leading
         shape: weights (..., d, n_basis), start and goal (..., d)."""
         weights = as_float_array(weights, "weights")
@@ -406,7 +408,7 @@ class DMP(Parameterised):
         return normal + self.regularization * np.trace(normal) / self.n_basis * np.eye(
             self.n_basis)
 
-    def _arrival_gain(self, rollout_map: RolloutMap) -> np.ndarray:
+    def arrival_gain(self, rollout_map: RolloutMap) -> np.ndarray:
         """G^-1 A^T (A G^-1 A^T)^+, shape (n_basis, 2): the least change of the weights, in
         the path metric G = R^T R of the position basis R (regularised as in imitation),
         that changes the final position and velocity (rows A of the map) by a unit each."""
@@ -449,10 +451,10 @@ class DMP(Parameterised):
         -------
         ndarray, shape of the broadcast weights
         """
-        weights, start, goal, _ = self._movement_arrays(weights, start, goal)
-        return self._arrive_arrays(weights, start, goal, self.rollout_map(times))
+        weights, start, goal, _ = self.movement_arrays(weights, start, goal)
+        return self.arrive_arrays(weights, start, goal, self.rollout_map(times))
 
-    def _arrive_arrays(self, weights: np.ndarray, start: np.ndarray, goal: np.ndarray,
+    def arrive_arrays(self, weights: np.ndarray, start: np.ndarray, goal: np.ndarray,
                        rollout_map: RolloutMap) -> np.ndarray:
         """:meth:`arrive` on validated float arrays (weights (..., d, n_basis), start and
         goal (..., d)) and the map of their times: what a caller that validated them
@@ -464,7 +466,7 @@ class DMP(Parameterised):
                 + start[..., None] * final[:, -2] + goal[..., None] * final[:, -1])
         # errors (..., d, 2): what the final position and velocity miss
         errors = np.concatenate([goal[..., None] - ends[..., :1], -ends[..., 1:]], axis=-1)
-        change = errors @ self._arrival_gain(rollout_map).T            # (..., d, n_basis)
+        change = errors @ self.arrival_gain(rollout_map).T            # (..., d, n_basis)
         if self.goal_scaling:
             span = np.broadcast_to(goal - start, change.shape[:-1])
             usable = np.abs(span) > 1e-9 * max(1.0, float(np.max(np.abs(goal), initial=0.0)))
@@ -531,7 +533,7 @@ class DMP(Parameterised):
         velocities, accelerations : ndarray, shape (..., T, d)
             Only when ``derivatives`` is true.
         """
-        weights, start, goal, lead = self._movement_arrays(weights, start, goal)
+        weights, start, goal, lead = self.movement_arrays(weights, start, goal)
         d = weights.shape[-2]
         rollout_map = self.rollout_map(times)
 

@@ -194,8 +194,8 @@ def load_model(path) -> Generalizer:
         info = meta.get("fitted", {})
         if not isinstance(info, dict):
             raise TdmpError(f"'fitted' is a {type(info).__name__}, expected an object")
-        model._restore(arrays, info)
-        model._check_restored()
+        model.restore_fitted(arrays, info)
+        model.check_restored()
         model.orientation_ = None
         if "orientation" in meta:
             from .regression.orientation import OrientationRegression

@@ -3,7 +3,7 @@
 :class:`Executor` advances the transformation system (eq. 1) by one sample interval per
 :meth:`Executor.step`, with the discretisation of :meth:`tdmp.DMP.rollout`: the
 spring-damper integrated exactly over each of ``substeps`` equal sub-intervals (the same
-transition matrices, :func:`tdmp.dmp._discretise`), the forcing term held at each
+transition matrices, :func:`tdmp.dmp.discretise`), the forcing term held at each
 sub-interval's midpoint, computed by the same expression at the same phase values. Stepping
 through the sample times with nothing changed therefore gives the rollout's positions,
 velocities and accelerations up to rounding (the rollout map sums the same recursion by a
@@ -47,7 +47,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .dmp import DMP, _discretise
+from .dmp import DMP, discretise
 from .util.validation import TdmpError, as_float_array, as_times, check_positive
 
 __all__ = ["Executor", "OrientationExecutor", "State"]
@@ -137,7 +137,7 @@ class Executor(_Clock):
                             f"orientation steps in a tdmp.OrientationExecutor)")
         self.dmp = dmp
         self.times = as_times(times).copy()
-        self.tau = dmp._tau_for(self.times)
+        self.tau = dmp.tau_for(self.times)
         weights = as_float_array(weights, "Executor weights", ndim=2)
         if weights.shape[1] != dmp.n_basis:
             raise TdmpError(f"Executor weights: expected shape (d, {dmp.n_basis}), got "
@@ -179,7 +179,7 @@ class Executor(_Clock):
     def _transition(self, step: float):
         pair = self._transitions.get(step)
         if pair is None:
-            pair = _discretise(self.dmp.stiffness, self.dmp.resolved_damping, self.tau,
+            pair = discretise(self.dmp.stiffness, self.dmp.resolved_damping, self.tau,
                                float(step))
             self._transitions[step] = pair
         return pair
@@ -335,13 +335,13 @@ class OrientationExecutor(_Clock):
     """Steps one orientation movement of a :class:`tdmp.QuaternionDMP` online.
 
     The rollout's integration step by step: per sample interval, ``substeps``
-    Runge-Kutta-Munthe-Kaas steps (:meth:`tdmp.QuaternionDMP._step`) with the forcing term at
-    each step's start, middle and end from the same forcing profile, so that stepping through
-    the sample times with nothing changed gives the rollout's quaternions, angular velocities
-    and accelerations to rounding. A new goal goes through the goal filter on the rotation
-    group: the rotation r = 2 log(g_f * conj(g)) from the goal to the filtered goal relaxes as
-    in :class:`Executor`, g_f = exp(r exp(-alpha_g h / tau) / 2) * g, and g_f is held at its
-    value at each step's midpoint inside the step.
+    Runge-Kutta-Munthe-Kaas steps (:meth:`tdmp.QuaternionDMP.integration_step`) with the
+    forcing term at each step's start, middle and end from the same forcing profile, so that
+    stepping through the sample times with nothing changed gives the rollout's quaternions,
+    angular velocities and accelerations to rounding. A new goal goes through the goal filter
+    on the rotation group: the rotation r = 2 log(g_f * conj(g)) from the goal to the filtered
+    goal relaxes as in :class:`Executor`, g_f = exp(r exp(-alpha_g h / tau) / 2) * g, and g_f
+    is held at its value at each step's midpoint inside the step.
 
     Parameters
     ----------
@@ -361,12 +361,12 @@ class OrientationExecutor(_Clock):
             raise TdmpError(f"OrientationExecutor: expected a tdmp.QuaternionDMP, got "
                             f"{type(dmp).__name__}")
         self.dmp = dmp
-        weights, start, goal, _ = dmp._movement_arrays(weights, start, goal)
+        weights, start, goal, _ = dmp.movement_arrays(weights, start, goal)
         if weights.shape[0] != 1:
             raise TdmpError(f"OrientationExecutor: one movement at a time, got "
                             f"{weights.shape[0]}")
         self.times = as_times(times).copy()
-        self._steps, self._basis, self.tau = dmp._forcing_profile(self.times)
+        self._steps, self._basis, self.tau = dmp.forcing_profile(self.times)
         self._weights, self.start, self._goal = weights, start, goal        # (1, 3, n), (1, 4)
         self._filtered = goal.copy()
         self.goal_filter = _goal_filter(goal_filter, dmp, "OrientationExecutor")
@@ -460,11 +460,11 @@ class OrientationExecutor(_Clock):
             self._eta = omega[None] * self.tau
 
     def _relaxed(self, filtered, duration: float) -> np.ndarray:
-        from .geometry.quaternion import _from_rotation_vector, _product, _rotation_vector
+        from .geometry.quaternion import raw_from_rotation_vector, raw_product, raw_rotation_vector
 
-        away = _rotation_vector(_product(filtered, self._goal * [1.0, -1.0, -1.0, -1.0]))
+        away = raw_rotation_vector(raw_product(filtered, self._goal * [1.0, -1.0, -1.0, -1.0]))
         decay = np.exp(-self.goal_filter * duration / self.tau)
-        return _product(_from_rotation_vector(away * decay), self._goal)
+        return raw_product(raw_from_rotation_vector(away * decay), self._goal)
 
     # ------------------------------------------------------------------ stepping
     def step(self, *, goal=None, weights=None, orientation=None,
@@ -489,8 +489,8 @@ class OrientationExecutor(_Clock):
                 filtered = self._relaxed(filtered, step)
                 scaled = self._scaled(middle)
             forcings = np.einsum("bdn,kn->kbd", scaled, basis)
-            self._q, self._eta = self.dmp._step(self._q, self._eta, middle, forcings, step,
-                                                self.tau)
+            self._q, self._eta = self.dmp.integration_step(self._q, self._eta, middle,
+                                                           forcings, step, self.tau)
         self._filtered = filtered
         self._index += 1
         self._time = (float(self.times[self._index]) if self._index < self.times.size

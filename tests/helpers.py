@@ -106,7 +106,7 @@ def continuous_clearance(model, problem, queries, per_interval=8):
 
     dmp, times, task = problem.dmp, problem.times, problem.task
     generated = model.generate(queries, problem)
-    tau, K, D = dmp._tau_for(times), dmp.stiffness, dmp.resolved_damping
+    tau, K, D = dmp.tau_for(times), dmp.stiffness, dmp.resolved_damping
     rel = times - times[0]
     worst = np.inf
     y_all, v_all = dmp.rollout(generated.weights, generated.starts, generated.goals, times,

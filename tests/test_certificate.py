@@ -101,7 +101,7 @@ def test_a_spike_between_grid_queries_is_refused():
     through = np.where(s < 0.5, start + 2 * s * (np.asarray(obstacle.center) - start),
                        np.asarray(obstacle.center) + (2 * s - 1) * (goal - obstacle.center))
     wanted = problem.dmp.imitate(problem.times, through).ravel()
-    others = model._predict_targets(query[None])[0]
+    others = model.predict_targets(query[None])[0]
     model.centers_ = np.vstack([model.centers_, [[spike]]])
     model.precisions_ = np.vstack([model.precisions_, [[(0.02 * spacing) ** -2]]])
     share = rbf_features(query[None], model.centers_, model.precisions_)[0, -1]

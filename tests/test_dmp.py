@@ -267,30 +267,30 @@ def _scipy_rollout_matrix(dmp, times):
         powers = np.stack([np.linalg.matrix_power(transition, k) for k in range(n + 1)])
         return forced + powers @ initial
 
-    saved = module._discretise, module._simulate_uniform
-    module._discretise, module._simulate_uniform = discretise, simulate
+    saved = module.discretise, module._simulate_uniform
+    module.discretise, module._simulate_uniform = discretise, simulate
     try:
         return tdmp.DMP(**dmp.get_params()).rollout_map(times).matrix
     finally:
-        module._discretise, module._simulate_uniform = saved
+        module.discretise, module._simulate_uniform = saved
 
 
 def _extended_precision_matrix(dmp, times):
-    """The rollout map from the same discretisation (tdmp's ``_discretise``), the recursion
+    """The rollout map from the same discretisation (tdmp's ``discretise``), the recursion
     s_{k+1} = A s_k + b u_k run step by step in long double, velocities and accelerations
     from it as :meth:`tdmp.DMP._build_map` forms them: the map without the rounding of any
     fast method."""
     from tdmp import dmp as module
 
     rel = times - times[0]
-    tau, n, sub = dmp._tau_for(times), dmp.n_basis, dmp.substeps
+    tau, n, sub = dmp.tau_for(times), dmp.n_basis, dmp.substeps
     stiffness, damping = dmp.stiffness, dmp.resolved_damping
     step = float(rel[1] - rel[0]) / sub
     midpoints = (rel[:-1, None] + (np.arange(sub) + 0.5) * step).ravel()
     inputs = np.zeros((midpoints.size, n + 2))
     inputs[:, 1] = stiffness
     inputs[:, 2:] = dmp.forcing_basis(np.exp(-dmp.alpha * midpoints / tau))
-    transition, gain = module._discretise(stiffness, damping, tau, step)
+    transition, gain = module.discretise(stiffness, damping, tau, step)
     a, b = transition.astype(np.longdouble), gain.astype(np.longdouble)
     state = np.zeros((2, n + 2), dtype=np.longdouble)
     state[0, 0] = 1.0

@@ -358,8 +358,8 @@ def test_batched_distances_refuse_what_they_cannot_pair_and_keep_subclasses_own_
         min_signed_distance_each([["rock"]], np.zeros((1, 5, 2)))
 
     class Padded(tdmp.Ellipse):
-        def _distance(self, coords, ops):
-            return super()._distance(coords, ops) - 0.5
+        def distance_with(self, coords, ops):
+            return super().distance_with(coords, ops) - 0.5
 
     padded = Padded((0.0, 0.0), (2.0, 1.0))
     point = np.array([[[3.0, 0.0]]])

@@ -259,7 +259,7 @@ def test_switching_executor_keeps_its_local_model_when_the_query_changes(two_sid
     run.run(20)
     run.step(query=right)
     assert run.model_index == first
-    targets = model.models_[first]._predict_targets(right[None])
+    targets = model.models_[first].predict_targets(right[None])
     weights, _, _ = model.movement_parameters(problem, right[None], targets)
     np.testing.assert_array_equal(run.weights, weights[0])
 

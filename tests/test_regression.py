@@ -82,7 +82,7 @@ def test_kernel_regression_loo_equals_refitting(rng):
     for i in range(7):
         rest = make_problem(np.delete(queries, i))
         refit = KernelRegression(bandwidth=1.5).fit(rest)
-        np.testing.assert_allclose(loo[i], refit._predict_targets(queries[[i], None])[0],
+        np.testing.assert_allclose(loo[i], refit.predict_targets(queries[[i], None])[0],
                                    rtol=1e-9, atol=1e-9)
 
 

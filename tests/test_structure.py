@@ -276,3 +276,66 @@ def test_every_subpackage_is_in_the_wheel():
     listed = set(tomllib.loads(pyproject.read_text())["tool"]["setuptools"]["packages"])
     found = {_module_name(p) for p in PACKAGE.rglob("__init__.py")} - {DATA}
     assert found <= listed, sorted(found - listed)
+
+
+#: Underscore names of other libraries' objects that tdmp reads, and why.
+FOREIGN_PRIVATE = {
+    ("tdmp/app/sweep.py", "_pool"): "multiprocessing.Pool lists its worker processes only "
+                                    "there, and a worker that died shows only as a new pid",
+}
+
+
+def private_reaches(path: Path, relative: str | None = None) -> list[str]:
+    """Where module ``path`` uses another module's underscore names: a ``from ... import
+    _name`` of a tdmp module, or ``x._name`` for a ``_name`` that this module does not
+    define itself (``self``, ``cls`` and ``super()`` are always its own)."""
+    tree = ast.parse(path.read_text())
+    own = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            own.add(node.name)
+        elif isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store):
+            own.add(node.attr)
+        elif isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+            own.add(node.id)
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str):
+            own.add(node.value)      # object.__setattr__(self, "_name", ...) in a frozen class
+    found = []
+    relative = relative or path.relative_to(PACKAGE.parent).as_posix()
+
+    def private(name: str) -> bool:
+        return name.startswith("_") and not name.startswith("__")
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            if node.level or (node.module or "").startswith("tdmp"):
+                found += [f"{relative}:{node.lineno} imports {a.name}" for a in node.names
+                          if private(a.name)]
+        elif isinstance(node, ast.Attribute) and private(node.attr):
+            base = node.value
+            if isinstance(base, ast.Name) and base.id in ("self", "cls"):
+                continue
+            if (isinstance(base, ast.Call) and isinstance(base.func, ast.Name)
+                    and base.func.id == "super"):
+                continue
+            if node.attr in own or (relative, node.attr) in FOREIGN_PRIVATE:
+                continue
+            found.append(f"{relative}:{node.lineno} reads {ast.unparse(base)}.{node.attr}")
+    return found
+
+
+def test_no_module_reaches_into_another_modules_underscore_names():
+    """What one module offers another is public and documented (the estimator protocol of
+    tdmp.regression.base.Generalizer: fit_targets, predict_targets, fitted_arrays,
+    fitted_info, restore_fitted, check_restored; the DMP's tau_for, movement_arrays, ...)."""
+    found = [line for path in sorted(PACKAGE.rglob("*.py")) for line in private_reaches(path)]
+    assert found == []
+
+
+def test_the_private_name_rule_finds_a_reach(tmp_path):
+    module = tmp_path / "probe.py"
+    module.write_text("from .rbf import _farthest_point_centers\n\n\n"
+                      "def f(model):\n    return model._hidden, model._own\n\n\n"
+                      "def _own():\n    pass\n")
+    assert [line.split(" ", 1)[1] for line in private_reaches(module, "probe.py")] == [
+        "imports _farthest_point_centers", "reads model._hidden"]

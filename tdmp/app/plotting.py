@@ -37,7 +37,7 @@ def outline(obstacle, n: int = 64) -> np.ndarray:
     if isinstance(obstacle, Box):
         h = np.asarray(obstacle.half_extents)
         corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * h
-        axes = np.eye(2) if obstacle._axes is None else np.array(obstacle._axes)
+        axes = np.eye(2) if obstacle.rotation_axes is None else np.array(obstacle.rotation_axes)
         return corners @ axes.T + obstacle.center
     start, end = np.asarray(obstacle.start), np.asarray(obstacle.end)
     direction = (end - start) / np.linalg.norm(end - start)
@@ -83,7 +83,7 @@ def draw_obstacles_3d(ax, obstacles, color: str = "0.6", alpha: float = 0.35) ->
                             linewidth=0)
         elif isinstance(obstacle, Box) and obstacle.dim == 3:
             signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)])
-            axes = np.eye(3) if obstacle._axes is None else np.array(obstacle._axes)
+            axes = np.eye(3) if obstacle.rotation_axes is None else np.array(obstacle.rotation_axes)
             corners = (signs * np.asarray(obstacle.half_extents)) @ axes.T + obstacle.center
             faces = [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4],
                      [1, 3, 7, 5]]

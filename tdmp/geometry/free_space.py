@@ -26,7 +26,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .shapes import Box, Capsule, Ellipse, Obstacle, _Ball
+from .shapes import Ball, Box, Capsule, Ellipse, Obstacle
 
 __all__ = ["FINE_CELLS", "FINE_CELLS_3D", "bounding_box", "separation"]
 
@@ -38,7 +38,7 @@ GROWTH = 1.3
 
 def bounding_box(obstacle: Obstacle) -> tuple[np.ndarray, np.ndarray]:
     """The axis-aligned box (low, high) that contains ``obstacle``."""
-    if isinstance(obstacle, _Ball):
+    if isinstance(obstacle, Ball):
         center = np.asarray(obstacle.center, dtype=float)
         return center - obstacle.radius, center + obstacle.radius
     if isinstance(obstacle, Ellipse):
@@ -48,7 +48,8 @@ def bounding_box(obstacle: Obstacle) -> tuple[np.ndarray, np.ndarray]:
         half = np.array([math.hypot(a * c, b * s), math.hypot(a * s, b * c)])
         return center - half, center + half
     if isinstance(obstacle, Box):
-        axes = np.eye(obstacle.dim) if obstacle._axes is None else np.asarray(obstacle._axes)
+        axes = (np.eye(obstacle.dim) if obstacle.rotation_axes is None
+                else np.asarray(obstacle.rotation_axes))
         half = np.abs(axes) @ np.asarray(obstacle.half_extents, dtype=float)
         center = np.asarray(obstacle.center, dtype=float)
         return center - half, center + half

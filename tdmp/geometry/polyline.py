@@ -29,7 +29,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .shapes import EPS, NUMPY_OPS, Ellipse, Obstacle, _Ball, check_obstacles
+from .shapes import EPS, NUMPY_OPS, Ball, Ellipse, Obstacle, check_obstacles
 
 __all__ = ["SEARCH_STEPS", "SEARCH_TOLERANCE", "PolylineProfile", "min_distance_along",
            "polyline_profile", "segment_minima", "segment_profile"]
@@ -70,7 +70,7 @@ class _Evaluator:
         self.obstacles = list(obstacles)
         first = self.obstacles[0]
         self.single = len(self.obstacles) == 1
-        self.balls = isinstance(first, _Ball)
+        self.balls = isinstance(first, Ball)
         if self.single:
             return
         if self.balls:
@@ -78,7 +78,7 @@ class _Evaluator:
             self.radii = np.array([o.radius for o in self.obstacles], dtype=float)
         else:   # plain ellipses
             self.parameters = np.array([(*o.center, math.cos(o.angle), math.sin(o.angle),
-                                         *o._half_axes(), o.radii[0] < o.radii[1])
+                                         *o.half_axes(), o.radii[0] < o.radii[1])
                                         for o in self.obstacles])
 
     def centers_of(self, rows) -> np.ndarray:
@@ -103,8 +103,8 @@ class _Evaluator:
         u, v = c * dx + s * dy, -s * dx + c * dy
         flip = swapped > 0
         u, v = np.where(flip, v, u), np.where(flip, -u, v)
-        t = Ellipse._closest_angle(np.abs(u), np.abs(v), a, b, r, NUMPY_OPS)
-        values = Ellipse._frame_distance(u, v, a, b, r, NUMPY_OPS, angle=t)
+        t = Ellipse.closest_angle(np.abs(u), np.abs(v), a, b, r, NUMPY_OPS)
+        values = Ellipse.frame_distance(u, v, a, b, r, NUMPY_OPS, angle=t)
         n0, n1 = np.cos(t) / a, np.sin(t) / b
         norm = np.sqrt(n0 * n0 + n1 * n1)
         gu = np.where(u >= 0, 1.0, -1.0) * n0 / norm
@@ -365,9 +365,9 @@ def min_distance_along(obstacle_lists: Sequence[Sequence[Obstacle]] | Sequence[O
     batches: dict = {}
     for i, obstacles in enumerate(obstacle_lists):
         for obstacle in check_obstacles(obstacles, paths.shape[-1], f"obstacle_lists[{i}]"):
-            if isinstance(obstacle, _Ball):
+            if isinstance(obstacle, Ball):
                 key = "balls"
-            elif isinstance(obstacle, Ellipse) and obstacle._is_plain():
+            elif isinstance(obstacle, Ellipse) and obstacle.uses_ellipse_distance():
                 key = "ellipses"
             else:
                 key = obstacle

@@ -17,6 +17,11 @@ so log gives *half* the rotation vector: the rotation vector (axis times angle) 
 is then the other way round the same axis, an angle in [pi, 2 pi]); :func:`rotation_vector`
 is 2 log(q) of the representative with w >= 0, the shortest rotation (angle in [0, pi]),
 and :func:`from_rotation_vector` its inverse exp(r / 2).
+
+The ``raw_*`` functions are the same maps on arrays already checked (finite, of the right
+shape, unit norm where it matters): no validation, for inner loops (the online executors,
+the pose DMP's integration, the arm's kinematics). ``check_last_axis`` and
+``check_nonzero`` are the checks the public functions make.
 """
 
 from __future__ import annotations
@@ -36,14 +41,16 @@ _SERIES_BELOW = 1e-8
 
 
 # ---------------------------------------------------------------- validation
-def _check_last_axis(array: np.ndarray, name: str, length: int, what: str) -> np.ndarray:
+def check_last_axis(array: np.ndarray, name: str, length: int, what: str) -> np.ndarray:
+    """``array`` itself if its last axis has ``length`` entries (``what`` they are, for the
+    message); otherwise a one-line error naming ``name``."""
     if array.ndim < 1 or array.shape[-1] != length:
         raise TdmpError(f"{name}: expected shape (..., {length}) with {what} on the last "
                         f"axis, got {array.shape}")
     return array
 
 
-def _check_nonzero(quaternions: np.ndarray, name: str) -> np.ndarray:
+def check_nonzero(quaternions: np.ndarray, name: str) -> np.ndarray:
     """The norms of (..., 4) quaternions, refusing any below :data:`ZERO_NORM`."""
     norms = np.linalg.norm(quaternions, axis=-1)
     if np.any(norms < ZERO_NORM):
@@ -78,17 +85,17 @@ def as_quaternions(value, name: str = "quaternion", *, ndim=None) -> np.ndarray:
         For a last axis that is not 4 long, NaN or infinity, or a zero quaternion, naming
         where.
     """
-    array = _check_last_axis(as_float_array(value, name, ndim=ndim), name, 4,
+    array = check_last_axis(as_float_array(value, name, ndim=ndim), name, 4,
                              "quaternions (w, x, y, z)")
-    return array / _check_nonzero(array, name)[..., None]
+    return array / check_nonzero(array, name)[..., None]
 
 
 def _as_vectors(value, name: str) -> np.ndarray:
-    return _check_last_axis(as_float_array(value, name), name, 3, "vectors (x, y, z)")
+    return check_last_axis(as_float_array(value, name), name, 3, "vectors (x, y, z)")
 
 
 # ---------------------------------------------------------------- algebra
-def _product(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+def raw_product(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Hamilton product p * q of (w, x, y, z) arrays, unchecked (broadcasts)."""
     pw, px, py, pz = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
     qw, qx, qy, qz = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
@@ -101,7 +108,8 @@ def _product(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     return out
 
 
-def _conjugate(q: np.ndarray) -> np.ndarray:
+def raw_conjugate(q: np.ndarray) -> np.ndarray:
+    """conj(q) = (w, -x, -y, -z) of (w, x, y, z) arrays, unchecked."""
     return q * np.array([1.0, -1.0, -1.0, -1.0])
 
 
@@ -119,14 +127,14 @@ def quaternion_product(p, q) -> np.ndarray:
     -------
     ndarray, shape (..., 4)
     """
-    p = _check_last_axis(as_float_array(p, "p"), "p", 4, "quaternions (w, x, y, z)")
-    q = _check_last_axis(as_float_array(q, "q"), "q", 4, "quaternions (w, x, y, z)")
+    p = check_last_axis(as_float_array(p, "p"), "p", 4, "quaternions (w, x, y, z)")
+    q = check_last_axis(as_float_array(q, "q"), "q", 4, "quaternions (w, x, y, z)")
     try:
         np.broadcast_shapes(p.shape, q.shape)
     except ValueError:
         raise TdmpError(f"quaternion_product: p {p.shape} and q {q.shape} do not "
                         f"broadcast") from None
-    return _product(p, q)
+    return raw_product(p, q)
 
 
 def quaternion_conjugate(q) -> np.ndarray:
@@ -141,7 +149,7 @@ def quaternion_conjugate(q) -> np.ndarray:
     -------
     ndarray, shape (..., 4)
     """
-    return _conjugate(_check_last_axis(as_float_array(q, "q"), "q", 4,
+    return raw_conjugate(check_last_axis(as_float_array(q, "q"), "q", 4,
                                        "quaternions (w, x, y, z)"))
 
 
@@ -191,20 +199,21 @@ def _log(q: np.ndarray) -> np.ndarray:
     return out
 
 
-def _exp(u: np.ndarray) -> np.ndarray:
+def raw_exp(u: np.ndarray) -> np.ndarray:
     """Ude's exp of (..., 3) vectors: (cos |u|, sin |u| u / |u|), unchecked."""
     angle = np.linalg.norm(u, axis=-1)
     return np.concatenate([np.cos(angle)[..., None],
                            np.sinc(angle / np.pi)[..., None] * u], axis=-1)
 
 
-def _rotation_vector(q: np.ndarray) -> np.ndarray:
+def raw_rotation_vector(q: np.ndarray) -> np.ndarray:
     """2 log(q) of the representative with w >= 0, unchecked unit quaternions."""
     return 2.0 * _log(np.where(q[..., :1] < 0, -q, q))
 
 
-def _from_rotation_vector(r: np.ndarray) -> np.ndarray:
-    return _exp(0.5 * r)
+def raw_from_rotation_vector(r: np.ndarray) -> np.ndarray:
+    """exp(r / 2): the unit quaternion of rotation vectors (..., 3), unchecked."""
+    return raw_exp(0.5 * r)
 
 
 def quaternion_log(q) -> np.ndarray:
@@ -243,7 +252,7 @@ def quaternion_exp(u) -> np.ndarray:
     -------
     ndarray, shape (..., 4)
     """
-    return _exp(_as_vectors(u, "u"))
+    return raw_exp(_as_vectors(u, "u"))
 
 
 def rotation_vector(q) -> np.ndarray:
@@ -261,7 +270,7 @@ def rotation_vector(q) -> np.ndarray:
     -------
     ndarray, shape (..., 3)
     """
-    return _rotation_vector(as_quaternions(q, "q"))
+    return raw_rotation_vector(as_quaternions(q, "q"))
 
 
 def from_rotation_vector(r) -> np.ndarray:
@@ -276,11 +285,12 @@ def from_rotation_vector(r) -> np.ndarray:
     -------
     ndarray, shape (..., 4)
     """
-    return _from_rotation_vector(_as_vectors(r, "r"))
+    return raw_from_rotation_vector(_as_vectors(r, "r"))
 
 
 # ---------------------------------------------------------------- rotation matrices
-def _matrix(q: np.ndarray) -> np.ndarray:
+def raw_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4), unchecked."""
     w, x, y, z = np.moveaxis(q, -1, 0)
     rows = [[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
             [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -301,7 +311,7 @@ def rotation_matrix(q) -> np.ndarray:
     -------
     ndarray, shape (..., 3, 3)
     """
-    return _matrix(as_quaternions(q, "q"))
+    return raw_matrix(as_quaternions(q, "q"))
 
 
 def from_rotation_matrix(matrix) -> np.ndarray:
@@ -355,7 +365,7 @@ def from_rotation_matrix(matrix) -> np.ndarray:
 
 # ---------------------------------------------------------------- angles and sequences
 def _angle(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    relative = _product(p, _conjugate(q))
+    relative = raw_product(p, raw_conjugate(q))
     return 2.0 * np.arctan2(np.linalg.norm(relative[..., 1:], axis=-1),
                             np.abs(relative[..., 0]))
 
@@ -387,7 +397,9 @@ def orientation_angle(p, q, *, degrees: bool = False) -> np.ndarray:
     return np.degrees(angle) if degrees else angle
 
 
-def _sign_continuous(q: np.ndarray) -> np.ndarray:
+def raw_sign_continuous(q: np.ndarray) -> np.ndarray:
+    """Quaternion sequences (..., T, 4) with each sign flipped where it keeps the dot
+    product of neighbours non-negative (the same rotations, no jumps), unchecked."""
     dots = np.sum(q[..., 1:, :] * q[..., :-1, :], axis=-1)
     flips = np.cumprod(np.where(dots < 0, -1.0, 1.0), axis=-1)
     signs = np.concatenate([np.ones(flips.shape[:-1] + (1,)), flips], axis=-1)
@@ -414,4 +426,4 @@ def sign_continuous(quaternions) -> np.ndarray:
     if q.ndim < 2:
         raise TdmpError(f"quaternions: expected shape (..., T, 4), a sequence along axis -2, "
                         f"got {q.shape}")
-    return _sign_continuous(q)
+    return raw_sign_continuous(q)

@@ -1,6 +1,6 @@
 """Obstacles with exact signed distances for numpy and CasADi from one definition.
 
-Each obstacle writes its distance once, in :meth:`Obstacle._distance`, with elementwise
+Each obstacle writes its distance once, in :meth:`Obstacle.distance_with`, with elementwise
 arithmetic only and the few nonlinear functions taken from an ``ops`` namespace
 (:data:`NUMPY_OPS` or :data:`CASADI_OPS`). The numpy methods and the CasADi method call the
 same code, so the cost and constraints the solvers see are the function that the checks and
@@ -27,7 +27,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..util.validation import TdmpError, as_float_array, check_magnitude, check_positive
-from .quaternion import _matrix
+from .quaternion import raw_matrix
 
 __all__ = ["Box", "Capsule", "Circle", "Ellipse", "Obstacle", "Sphere", "check_obstacles",
            "min_signed_distance", "min_signed_distance_each"]
@@ -60,7 +60,7 @@ class Obstacle:
 
     dim: ClassVar[int] = 2
 
-    def _distance(self, coords, ops):
+    def distance_with(self, coords, ops):
         """Signed distance at coordinates ``coords`` (``dim`` arrays or expressions)."""
         raise TypeError(f"{type(self).__name__} does not define a distance")
 
@@ -78,7 +78,7 @@ class Obstacle:
         """Signed distance of ``points`` (shape (..., dim)); negative inside the obstacle."""
         points = _as_points(points, self.dim)
         with np.errstate(divide="ignore", invalid="ignore"):
-            return self._distance([points[..., i] for i in range(self.dim)], NUMPY_OPS)
+            return self.distance_with([points[..., i] for i in range(self.dim)], NUMPY_OPS)
 
     def gradient(self, points) -> np.ndarray:
         """Gradient of :meth:`signed_distance` with respect to the points: (..., dim)."""
@@ -93,7 +93,7 @@ class Obstacle:
         points = _as_points(points, self.dim)
         coords = [points[..., i] for i in range(self.dim)]
         with np.errstate(divide="ignore", invalid="ignore"):
-            distance = self._distance(coords, NUMPY_OPS)
+            distance = self.distance_with(coords, NUMPY_OPS)
             parts = self._gradient(coords)
         return distance, np.stack(np.broadcast_arrays(*parts), axis=-1)
 
@@ -102,7 +102,7 @@ class Obstacle:
         if len(coords) != self.dim:
             raise TdmpError(f"{type(self).__name__}: expected {self.dim} coordinates, got "
                             f"{len(coords)}")
-        return self._distance(list(coords), _casadi_ops())
+        return self.distance_with(list(coords), _casadi_ops())
 
 
 def _as_points(points, dim: int = 2) -> np.ndarray:
@@ -124,7 +124,7 @@ def _as_lengths(value, name: str, dim: int) -> tuple[float, ...]:
     return lengths
 
 
-class _Ball(Obstacle):
+class Ball(Obstacle):
     """||p - center|| - radius, exact, in any dimension (``dim`` of the subclass)."""
 
     def __post_init__(self):
@@ -132,7 +132,7 @@ class _Ball(Obstacle):
         object.__setattr__(self, "center", _as_vector(self.center, f"{name} center", self.dim))
         object.__setattr__(self, "radius", check_positive(self.radius, f"{name} radius"))
 
-    def _distance(self, coords, ops):
+    def distance_with(self, coords, ops):
         total = EPS
         for x, c in zip(coords, self.center):
             total = total + (x - c) * (x - c)
@@ -149,7 +149,7 @@ class _Ball(Obstacle):
 
 
 @dataclass(frozen=True)
-class Circle(_Ball):
+class Circle(Ball):
     """A disc. The signed distance ||p - center|| - radius is exact.
 
     Parameters
@@ -163,7 +163,7 @@ class Circle(_Ball):
 
 
 @dataclass(frozen=True)
-class Sphere(_Ball):
+class Sphere(Ball):
     """A ball in 3-D. The signed distance ||p - center|| - radius is exact.
 
     Parameters
@@ -198,7 +198,7 @@ def _rotation_matrix(rotation, angle, dim: int, name: str):
         if abs(norm - 1.0) > ROTATION_TOLERANCE:
             raise TdmpError(f"{name} rotation: a quaternion (w, x, y, z) must have unit norm, "
                             f"got norm {norm:.6g}")
-        value = _matrix(value / norm)
+        value = raw_matrix(value / norm)
     if value.shape != (dim, dim):
         wanted = "a 3x3 matrix or a quaternion (w, x, y, z)" if dim == 3 else "a 2x2 matrix"
         raise TdmpError(f"{name} rotation: expected {wanted}, got shape {value.shape}")
@@ -237,6 +237,12 @@ class Box(Obstacle):
         The box's axes in the world: a rotation matrix (its columns are the box's axes) or,
         in 3-D, a unit quaternion (w, x, y, z), stored as the matrix. Neither ``angle`` nor
         ``rotation``: axis-aligned.
+
+    Attributes
+    ----------
+    rotation_axes : tuple of tuples of float, or None
+        The rotation matrix the box's coordinates are taken in (from ``angle`` or
+        ``rotation``; its columns are the box's axes), None for an axis-aligned box.
     """
 
     center: Sequence[float]
@@ -259,7 +265,7 @@ class Box(Obstacle):
         else:
             object.__setattr__(self, "rotation", axes)
         # Derived from the fields (so equality and hashing by fields still hold).
-        object.__setattr__(self, "_axes", axes)
+        object.__setattr__(self, "rotation_axes", axes)
 
     @property
     def dim(self) -> int:
@@ -272,15 +278,15 @@ class Box(Obstacle):
     def _local(self, coords):
         """Coordinates along the box's axes, relative to its center."""
         offsets = [x - c for x, c in zip(coords, self.center)]
-        if self._axes is None:
+        if self.rotation_axes is None:
             return offsets
-        return [sum(self._axes[j][i] * offsets[j] for j in range(self.dim))
+        return [sum(self.rotation_axes[j][i] * offsets[j] for j in range(self.dim))
                 for i in range(self.dim)]
 
     def _excess(self, coords, ops):
         return [ops.fabs(u) - h for u, h in zip(self._local(coords), self.half_extents)]
 
-    def _distance(self, coords, ops):
+    def distance_with(self, coords, ops):
         q = self._excess(coords, ops)
         outside = EPS
         for qi in q:
@@ -303,9 +309,9 @@ class Box(Obstacle):
         inside = np.max(stacked, axis=0) < 0
         parts = [s * (v / norm + np.where(inside & (nearest == i), 1.0, 0.0))
                  for i, (s, v) in enumerate(zip(signs, positive))]
-        if self._axes is None:
+        if self.rotation_axes is None:
             return parts
-        return [sum(self._axes[i][j] * parts[j] for j in range(self.dim))
+        return [sum(self.rotation_axes[i][j] * parts[j] for j in range(self.dim))
                 for i in range(self.dim)]
 
 
@@ -367,7 +373,7 @@ class Capsule(Obstacle):
         t = ops.fmin(ops.fmax(t / length_squared, 0.0), 1.0)
         return [r - t * v for r, v in zip(relative, axis)]
 
-    def _distance(self, coords, ops):
+    def distance_with(self, coords, ops):
         total = EPS
         for offset in self._offsets(coords, ops):
             total = total + offset * offset
@@ -425,7 +431,7 @@ class Ellipse(Obstacle):
         return (u, v) if self.radii[0] >= self.radii[1] else (v, -u)
 
     @staticmethod
-    def _closest_angle(y0, y1, a, b, r, ops, steps=None):
+    def closest_angle(y0, y1, a, b, r, ops, steps=None):
         """Angle t of the closest boundary point (a cos t, b sin t) of (y0, y1) >= 0, for
         half-axes a >= b and r = (a / b)^2 (given, so that every caller rounds it alike);
         ``steps`` Newton steps (default :data:`ELLIPSE_NEWTON_STEPS`)."""
@@ -450,11 +456,11 @@ class Ellipse(Obstacle):
         return ops.atan2(p1, p0)
 
     @staticmethod
-    def _frame_distance(u, v, a, b, r, ops, angle=None, steps=None):
+    def frame_distance(u, v, a, b, r, ops, angle=None, steps=None):
         """The signed distance of (u, v) in the ellipse's frame (major axis first, a >= b,
         r = (a / b)^2); ``angle``: the closest point's, if known."""
         y0, y1 = ops.fabs(u), ops.fabs(v)
-        t = (Ellipse._closest_angle(y0, y1, a, b, r, ops, steps) if angle is None
+        t = (Ellipse.closest_angle(y0, y1, a, b, r, ops, steps) if angle is None
              else angle)
         cos_t, sin_t = ops.cos(t), ops.sin(t)
         n0, n1 = cos_t / a, sin_t / b
@@ -465,46 +471,46 @@ class Ellipse(Obstacle):
     def depth(self) -> float:
         return min(self.radii)
 
-    def _half_axes(self) -> tuple[float, float, float]:
+    def half_axes(self) -> tuple[float, float, float]:
         """a >= b and r = (a / b)^2, as Python floats."""
         a, b = max(self.radii), min(self.radii)
         return a, b, (a / b) ** 2
 
-    def _distance(self, coords, ops):
-        return self._frame_distance(*self._local(coords), *self._half_axes(), ops)
+    def distance_with(self, coords, ops):
+        return self.frame_distance(*self._local(coords), *self.half_axes(), ops)
 
-    def _is_plain(self) -> bool:
+    def uses_ellipse_distance(self) -> bool:
         """Whether this obstacle's distance is Ellipse's own (a subclass may redefine it;
         the batched and compiled forms below are of Ellipse's)."""
-        return type(self)._distance is Ellipse._distance
+        return type(self).distance_with is Ellipse.distance_with
 
     def distance_and_gradient(self, points):
         """:meth:`signed_distance` and :meth:`gradient` together, the Newton steps once."""
-        if not self._is_plain():
+        if not self.uses_ellipse_distance():
             return super().distance_and_gradient(points)
         points = _as_points(points, self.dim)
         coords = [points[..., 0], points[..., 1]]
-        a, b, r = self._half_axes()
+        a, b, r = self.half_axes()
         with np.errstate(divide="ignore", invalid="ignore"):
             u, v = self._local(coords)
-            t = self._closest_angle(np.abs(u), np.abs(v), a, b, r, NUMPY_OPS)
-            distance = self._frame_distance(u, v, a, b, r, NUMPY_OPS, angle=t)
+            t = self.closest_angle(np.abs(u), np.abs(v), a, b, r, NUMPY_OPS)
+            distance = self.frame_distance(u, v, a, b, r, NUMPY_OPS, angle=t)
             parts = self._frame_gradient(u, v, t)
         return distance, np.stack(np.broadcast_arrays(*parts), axis=-1)
 
     @staticmethod
     def _batch_distance(ellipses, points) -> np.ndarray:
         """Signed distances of ``points[i]`` (shape (K, T, 2)) to ``ellipses[i]``, in one
-        pass of the Newton steps for all K (the same arithmetic as :meth:`_distance`)."""
+        pass of the Newton steps for all K (the same arithmetic as :meth:`distance_with`)."""
         parameters = np.array([(*e.center, math.cos(e.angle), math.sin(e.angle),
-                                *e._half_axes(), e.radii[0] < e.radii[1])
+                                *e.half_axes(), e.radii[0] < e.radii[1])
                                for e in ellipses])[:, :, None]
         cx, cy, c, s, a, b, r, swapped = parameters.transpose(1, 0, 2)
         dx, dy = points[..., 0] - cx, points[..., 1] - cy
         u, v = c * dx + s * dy, -s * dx + c * dy
         u, v = np.where(swapped > 0, v, u), np.where(swapped > 0, -u, v)
         with np.errstate(divide="ignore", invalid="ignore"):
-            return Ellipse._frame_distance(u, v, a, b, r, NUMPY_OPS)
+            return Ellipse.frame_distance(u, v, a, b, r, NUMPY_OPS)
 
     def signed_distance_casadi(self, *coords):
         """The same signed distance on CasADi expressions, one per coordinate (elementwise).
@@ -518,10 +524,10 @@ class Ellipse(Obstacle):
 
         if len(coords) != self.dim:
             raise TdmpError(f"Ellipse: expected 2 coordinates, got {len(coords)}")
-        if not self._is_plain():
+        if not self.uses_ellipse_distance():
             return super().signed_distance_casadi(*coords)
         u, v = (w if isinstance(w, (ca.SX, ca.MX)) else ca.DM(w) for w in self._local(coords))
-        a, b, r = self._half_axes()
+        a, b, r = self.half_axes()
         rows, columns = u.shape
         count = rows * columns
         function = _ellipse_frame_function(ELLIPSE_NEWTON_STEPS)
@@ -534,15 +540,15 @@ class Ellipse(Obstacle):
         return ca.reshape(mapped, rows, columns)
 
     def _gradient(self, coords):
-        a, b, r = self._half_axes()
+        a, b, r = self.half_axes()
         u, v = self._local(coords)
-        return self._frame_gradient(u, v, self._closest_angle(np.abs(u), np.abs(v), a, b, r,
+        return self._frame_gradient(u, v, self.closest_angle(np.abs(u), np.abs(v), a, b, r,
                                                               NUMPY_OPS))
 
     def _frame_gradient(self, u, v, t):
         """The world-frame gradient at frame coordinates (u, v) whose closest boundary point
         is at angle ``t``."""
-        a, b, _ = self._half_axes()
+        a, b, _ = self.half_axes()
         n0, n1 = np.cos(t) / a, np.sin(t) / b
         norm = np.sqrt(n0 * n0 + n1 * n1)
         gu = np.where(u >= 0, 1.0, -1.0) * n0 / norm
@@ -555,13 +561,13 @@ class Ellipse(Obstacle):
 
 @functools.cache
 def _ellipse_frame_function(steps: int):
-    """``(u, v, a, b, r) -> signed distance`` of :meth:`Ellipse._frame_distance` on SX
+    """``(u, v, a, b, r) -> signed distance`` of :meth:`Ellipse.frame_distance` on SX
     scalars, with ``steps`` Newton steps."""
     import casadi as ca
 
     u, v, a, b, r = (ca.SX.sym(name) for name in ("u", "v", "a", "b", "r"))
     return ca.Function("ellipse_frame_distance", [u, v, a, b, r],
-                       [Ellipse._frame_distance(u, v, a, b, r, _casadi_ops(), steps=steps)])
+                       [Ellipse.frame_distance(u, v, a, b, r, _casadi_ops(), steps=steps)])
 
 
 #: The obstacles the solvers take, by dimension (their distances written for numpy and
@@ -634,7 +640,7 @@ def min_signed_distance_each(obstacle_lists: Sequence[Sequence[Obstacle]],
     ellipses, rows = [], []
     for i, obstacles in enumerate(obstacle_lists):
         for obstacle in check_obstacles(obstacles, paths.shape[-1], f"obstacle_lists[{i}]"):
-            if isinstance(obstacle, Ellipse) and obstacle._is_plain():
+            if isinstance(obstacle, Ellipse) and obstacle.uses_ellipse_distance():
                 ellipses.append(obstacle)
                 rows.append(i)
             else:

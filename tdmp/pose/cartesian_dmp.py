@@ -37,13 +37,13 @@ import numpy as np
 
 from ..dmp import DMP
 from ..geometry.quaternion import (
-    _check_last_axis,
-    _check_nonzero,
-    _exp,
-    _product,
-    _rotation_vector,
-    _sign_continuous,
     as_quaternions,
+    check_last_axis,
+    check_nonzero,
+    raw_exp,
+    raw_product,
+    raw_rotation_vector,
+    raw_sign_continuous,
 )
 from ..util.params import Parameterised
 from ..util.validation import TdmpError, as_float_array, as_times, check_flag, check_positive
@@ -163,11 +163,13 @@ class QuaternionDMP(Parameterised):
         """D: ``damping``, or 2 sqrt(K) (critical damping) when it is None."""
         return self.basis_dmp.resolved_damping
 
-    def _tau_for(self, times: np.ndarray) -> float:
+    def tau_for(self, times: np.ndarray) -> float:
+        """The temporal scaling tau of a movement sampled at ``times``: ``tau`` when set,
+        otherwise the movement's duration."""
         return self.tau if self.tau is not None else float(times[-1] - times[0])
 
     # ------------------------------------------------------------------ inputs
-    def _movement_arrays(self, weights, start, goal):
+    def movement_arrays(self, weights, start, goal):
         """Validated weights (..., 3, n_basis) and unit start and goal (..., 4), flattened
         to a batch B, and the broadcast leading shape."""
         weights = as_float_array(weights, "weights")
@@ -192,24 +194,24 @@ class QuaternionDMP(Parameterised):
     def _demonstrations(self, times, quaternions):
         times = as_times(times)
         demos = as_float_array(quaternions, "quaternions", ndim=(2, 3))
-        _check_last_axis(demos, "quaternions", 4, "quaternions (w, x, y, z)")
+        check_last_axis(demos, "quaternions", 4, "quaternions (w, x, y, z)")
         if demos.shape[-2] != times.size:
             raise TdmpError(f"quaternions: has {demos.shape[-2]} samples per demonstration "
                             f"(axis -2), but times has {times.size}")
-        demos = demos / _check_nonzero(demos, "quaternions")[..., None]
-        return times, _sign_continuous(demos)
+        demos = demos / check_nonzero(demos, "quaternions")[..., None]
+        return times, raw_sign_continuous(demos)
 
     # ------------------------------------------------------------------ the dynamics
     def _scale(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """s of the forcing term per batch and axis: 1, or 2 log(g * conj(q0))."""
         if not self.goal_scaling:
             return np.ones(start.shape[:-1] + (3,))
-        return _rotation_vector(_product(goal, start * [1.0, -1.0, -1.0, -1.0]))
+        return raw_rotation_vector(raw_product(goal, start * [1.0, -1.0, -1.0, -1.0]))
 
-    def _forcing_profile(self, times: np.ndarray):
+    def forcing_profile(self, times: np.ndarray):
         """Every step's length and the forcing basis at its start, middle and end, for
         ``substeps`` steps per sample interval: (steps (N,), basis (2N + 1, n_basis))."""
-        tau = self._tau_for(times)
+        tau = self.tau_for(times)
         rel = times - times[0]
         steps = np.repeat(np.diff(rel) / self.substeps, self.substeps)
         ends = np.concatenate([[0.0], np.cumsum(steps)])
@@ -220,10 +222,10 @@ class QuaternionDMP(Parameterised):
 
     def _acceleration(self, q, eta, goal, forcing, tau):
         """tau d(eta)/dt / tau: (K 2 log(g * conj(q)) - D eta + f) / tau."""
-        error = _rotation_vector(_product(goal, q * [1.0, -1.0, -1.0, -1.0]))
+        error = raw_rotation_vector(raw_product(goal, q * [1.0, -1.0, -1.0, -1.0]))
         return (self.stiffness * error - self.resolved_damping * eta + forcing) / tau
 
-    def _step(self, q, eta, goal, forcings, step, tau):
+    def integration_step(self, q, eta, goal, forcings, step, tau):
         """One Runge-Kutta-Munthe-Kaas (RK4) step of (q, eta) of length ``step``; forcings
         at the step's start, middle and end."""
         theta_rates, eta_rates = [], []
@@ -235,20 +237,20 @@ class QuaternionDMP(Parameterised):
             if stage:
                 theta = fraction * step * theta_rates[-1]
                 stage_eta = eta + fraction * step * eta_rates[-1]
-                stage_q = _product(_exp(0.5 * theta), q)
+                stage_q = raw_product(raw_exp(0.5 * theta), q)
             theta_rates.append(_dexp_inverse(theta, stage_eta / tau))
             eta_rates.append(self._acceleration(stage_q, stage_eta, goal, forcing, tau))
         theta = step / 6.0 * (theta_rates[0] + 2 * theta_rates[1] + 2 * theta_rates[2]
                               + theta_rates[3])
         eta = eta + step / 6.0 * (eta_rates[0] + 2 * eta_rates[1] + 2 * eta_rates[2]
                                   + eta_rates[3])
-        q = _product(_exp(0.5 * theta), q)
+        q = raw_product(raw_exp(0.5 * theta), q)
         return q / np.linalg.norm(q, axis=-1, keepdims=True), eta
 
     def _integrate(self, weights, start, goal, times):
         """Quaternions (B, T, 4), eta (B, T, 3) and the forcing term (B, T, 3) at the
         samples, for a flat batch of validated movements."""
-        steps, basis, tau = self._forcing_profile(times)
+        steps, basis, tau = self.forcing_profile(times)
         scaled = weights * self._scale(start, goal)[:, :, None]          # (B, 3, n)
         forcing = np.einsum("bdn,kn->kbd", scaled, basis[0::2 * self.substeps])
         q, eta = start.copy(), np.zeros(start.shape[:-1] + (3,))
@@ -257,7 +259,7 @@ class QuaternionDMP(Parameterised):
         quaternions[:, 0] = q
         for k, step in enumerate(steps):
             forcings = np.einsum("bdn,kn->kbd", scaled, basis[2 * k:2 * k + 3])
-            q, eta = self._step(q, eta, goal, forcings, step, tau)
+            q, eta = self.integration_step(q, eta, goal, forcings, step, tau)
             if (k + 1) % self.substeps == 0:
                 sample = (k + 1) // self.substeps
                 quaternions[:, sample], etas[:, sample] = q, eta
@@ -293,7 +295,7 @@ class QuaternionDMP(Parameterised):
         angular_velocities, angular_accelerations : ndarray, shape (..., T, 3)
             Only when ``derivatives`` is true.
         """
-        weights, start, goal, lead = self._movement_arrays(weights, start, goal)
+        weights, start, goal, lead = self.movement_arrays(weights, start, goal)
         times = as_times(times)
         quaternions, etas, forcing, tau = self._integrate(weights, start, goal, times)
         shape = lead + (times.size,)
@@ -360,7 +362,7 @@ class QuaternionDMP(Parameterised):
         ndarray, shape (broadcast leading shape, 3, n_basis)
         """
         iterations = check_positive(iterations, "arrive iterations", integer=True)
-        weights, start, goal, lead = self._movement_arrays(weights, start, goal)
+        weights, start, goal, lead = self.movement_arrays(weights, start, goal)
         times = as_times(times)
         weights = weights.copy()
         short = self._fast_arrival(weights, start, goal, times)
@@ -379,14 +381,15 @@ class QuaternionDMP(Parameterised):
         """Correct ``weights`` (B, 3, n) in place by the linear DMP's arrival gain until
         the ends are within :data:`ARRIVAL_TOLERANCE`; returns which are not."""
         basis = self.basis_dmp
-        gain = basis._arrival_gain(basis.rollout_map(times))            # (n_basis, 2)
-        tau = self._tau_for(times)
+        gain = basis.arrival_gain(basis.rollout_map(times))            # (n_basis, 2)
+        tau = self.tau_for(times)
         scale = self._scale(start, goal)                                 # (B, 3)
         usable = np.abs(scale) > 1e-9
         active = np.arange(len(weights))
         for _ in range(FAST_ARRIVAL_STEPS + 1):
             q, eta = self._integrate(weights[active], start[active], goal[active], times)[:2]
-            miss = _rotation_vector(_product(goal[active], q[:, -1] * [1.0, -1.0, -1.0, -1.0]))
+            miss = raw_rotation_vector(raw_product(goal[active],
+                                                   q[:, -1] * [1.0, -1.0, -1.0, -1.0]))
             speed = eta[:, -1] / tau
             done = ~np.any((np.abs(miss) > ARRIVAL_TOLERANCE)
                            | (np.abs(speed) > ARRIVAL_TOLERANCE), axis=1)
@@ -422,7 +425,7 @@ class QuaternionDMP(Parameterised):
         that zeroes the end's orientation error and eta (rows A)."""
         q, eta, epsilon = self._perturbed(flat, start, goal, times)
         path = self._residuals(q[:, 1:], q[:, :1]).reshape(q.shape[0], q.shape[1] - 1, -1)
-        ends = np.concatenate([_rotation_vector(_product(goal[:, None], q[:, :, -1]
+        ends = np.concatenate([raw_rotation_vector(raw_product(goal[:, None], q[:, :, -1]
                                                          * [1.0, -1.0, -1.0, -1.0])),
                                eta[:, :, -1]], axis=-1)                    # (m, 1 + W, 6)
         path_jacobian = path / epsilon[:, None, None]                       # (m, W, 3T)
@@ -455,14 +458,14 @@ class QuaternionDMP(Parameterised):
     # ------------------------------------------------------------------ imitation steps
     def _fit_forcing(self, times: np.ndarray, demos: np.ndarray) -> np.ndarray:
         """Ude et al.'s f_target regression: (M, 3, n_basis)."""
-        tau = self._tau_for(times)
+        tau = self.tau_for(times)
         rate = np.gradient(demos, times, axis=-2, edge_order=2)
         curvature = np.gradient(rate, times, axis=-2, edge_order=2)
         inverse = demos * [1.0, -1.0, -1.0, -1.0]
-        omega = 2.0 * _product(rate, inverse)[..., 1:]
-        omega_rate = 2.0 * _product(curvature, inverse)[..., 1:]
+        omega = 2.0 * raw_product(rate, inverse)[..., 1:]
+        omega_rate = 2.0 * raw_product(curvature, inverse)[..., 1:]
         goal = demos[:, -1:, :]
-        error = _rotation_vector(_product(goal, inverse))
+        error = raw_rotation_vector(raw_product(goal, inverse))
         target = (tau * tau * omega_rate + self.resolved_damping * tau * omega
                   - self.stiffness * error)                              # (M, T, 3)
         basis = self.forcing_basis(self.phase(times))                    # (T, n)
@@ -483,7 +486,7 @@ class QuaternionDMP(Parameterised):
     @staticmethod
     def _residuals(rolled: np.ndarray, demos: np.ndarray) -> np.ndarray:
         """2 log(q_t * conj(q_demo_t)): (..., T, 3)."""
-        return _rotation_vector(_product(rolled, demos * [1.0, -1.0, -1.0, -1.0]))
+        return raw_rotation_vector(raw_product(rolled, demos * [1.0, -1.0, -1.0, -1.0]))
 
     def _refine_on_path(self, times, demos, weights):
         """Gauss-Newton (with the imitation's ridge) on the path error, a step kept only
@@ -578,10 +581,10 @@ class CartesianDMP(Parameterised):
     @staticmethod
     def _poses(value, name: str, ndim=None) -> np.ndarray:
         """Validated (..., 7) poses with the quaternion part normalised."""
-        poses = _check_last_axis(as_float_array(value, name, ndim=ndim), name, 7,
+        poses = check_last_axis(as_float_array(value, name, ndim=ndim), name, 7,
                                  "poses (x, y, z, w, qx, qy, qz)")
         out = poses.copy()
-        out[..., 3:] /= _check_nonzero(poses[..., 3:], f"{name} (quaternion part, entries "
+        out[..., 3:] /= check_nonzero(poses[..., 3:], f"{name} (quaternion part, entries "
                                                        f"3-6)")[..., None]
         return out
 

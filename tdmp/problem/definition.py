@@ -177,7 +177,7 @@ class Demonstrations:
                    durations=data.get("durations"))
 
 
-class _Constant:
+class ConstantMap:
     """A start or goal that does not depend on the query (a class, not a lambda, so that
     tasks and fitted models can be pickled)."""
 
@@ -348,7 +348,7 @@ class AffineObstacle:
                 f"radius={self.radius!r})")
 
 
-class _AffineObstacles:
+class AffineObstacleList:
     """A task's obstacle list with :class:`AffineObstacle` entries, as a function of the
     query (static entries stay as they are)."""
 
@@ -372,7 +372,7 @@ class _AffineObstacles:
 def _constant_or_callable(value, name: str) -> Callable:
     if value is None or callable(value):
         return value
-    return _Constant(as_float_array(value, f"Task {name}", ndim=1))
+    return ConstantMap(as_float_array(value, f"Task {name}", ndim=1))
 
 
 @dataclass
@@ -464,7 +464,7 @@ class Task:
                     raise TdmpError(f"Task obstacles[{i}]: the AffineObstacle's radius comes "
                                     f"down to {smallest:.4g} within the query bounds; it "
                                     f"must stay > 0")
-            self.obstacles = _AffineObstacles(self.obstacles)
+            self.obstacles = AffineObstacleList(self.obstacles)
         if not callable(self.obstacles):
             self.obstacles = self._check_obstacles(self.obstacles)
         if (isinstance(self.task_space, SerialArm) and not self.task_space.n_spheres
@@ -494,9 +494,9 @@ class Task:
         for name in ("start_orientation", "goal_orientation"):
             value = getattr(self, name)
             if not callable(value):
-                value = _Constant(as_quaternions(value, f"Task {name}", ndim=1))
+                value = ConstantMap(as_quaternions(value, f"Task {name}", ndim=1))
             setattr(self, name, value)
-        if isinstance(self.start, _Constant) and self.start.value.size != 3:
+        if isinstance(self.start, ConstantMap) and self.start.value.size != 3:
             raise TdmpError(f"Task start: a pose task's start is the 3-D position, got "
                             f"{self.start.value.size} values")
 
@@ -560,7 +560,7 @@ class Task:
         """Without an arm, the movement's dimension where it is known already."""
         if self._dim is not None:
             return self._dim
-        if isinstance(self.start, _Constant):
+        if isinstance(self.start, ConstantMap):
             return self.start.value.size
         return None
 
@@ -592,10 +592,10 @@ class Task:
         """
         queries = np.atleast_2d(queries)
         kind = type(function)
-        plain = (kind in (_Constant, AffineMap) and type(queries) is np.ndarray
+        plain = (kind in (ConstantMap, AffineMap) and type(queries) is np.ndarray
                  and queries.dtype == np.float64 and queries.ndim == 2
                  and queries.shape[1] == self.query_dim and np.isfinite(queries).all())
-        if plain and kind is _Constant:
+        if plain and kind is ConstantMap:
             # validated when the task was made
             value = function.value
             if value.ndim == 1 and (self._dim is None or value.size == self._dim):
@@ -644,7 +644,7 @@ class Task:
             except TdmpError as exc:
                 detail = str(exc).replace("Task obstacles", "obstacles", 1)
                 what = ("the obstacles there are" if isinstance(self.obstacles,
-                                                                _AffineObstacles)
+                                                                AffineObstacleList)
                         else "the function's result is")
                 raise TdmpError(f"Task obstacles at query {format_point(q)}: {what} not "
                                 f"valid ({detail})") from None
@@ -712,7 +712,7 @@ class Task:
                                   trajectories.shape[:2])
         arm = self.task_space
         if arm is not None:
-            arm._joints(trajectories)
+            arm.joint_array(trajectories)
             if not between_samples:
                 if isinstance(arm, SerialArm):
                     if not callable(self.obstacles):

@@ -55,7 +55,9 @@ class FamilyProblem:
     description: dict = field(default_factory=dict)
 
 
-def _draw_count(rng, value, low, high) -> int:
+def draw_count(rng, value, low, high) -> int:
+    """A family's demonstration count: ``value`` (checked) if given, else drawn from
+    ``low`` to ``high`` with ``rng``."""
     if value is None:
         return int(rng.integers(low, high + 1))
     return check_positive(value, "random_problem n_demos", integer=True)
@@ -112,7 +114,7 @@ def random_problem(random_state: int = 0, *, sides: str = "one", query_dim: int 
                                 margin=margin)
     trajectories = demos.trajectories.copy()
     outlier_index = _bend_outlier(rng, layout, queries, trajectories, times, outlier)
-    depths = _graze_some(rng, layout, queries, trajectories, times, outlier_index,
+    depths = graze_some(rng, layout, queries, trajectories, times, outlier_index,
                          settings["grazing"])
     # the outlier and the grazing demonstrations are planted (their description names
     # them): no DemonstrationWarning about them
@@ -129,7 +131,7 @@ def random_problem(random_state: int = 0, *, sides: str = "one", query_dim: int 
 def _checked_settings(random_state, sides, query_dim, obstacle, n_obstacles, n_demos, outlier,
                       grazing, regular, n_times) -> dict:
     """random_problem's settings checked, with n_demos, grazing and n_times as integers."""
-    n_demos, grazing, n_times = _checked_draw_settings("random_problem", random_state, sides,
+    n_demos, grazing, n_times = checked_draw_settings("random_problem", random_state, sides,
                                                        query_dim, n_demos, grazing, n_times)
     if n_obstacles is not None and (isinstance(n_obstacles, bool)
                                     or n_obstacles not in (1, 2)):
@@ -141,7 +143,7 @@ def _checked_settings(random_state, sides, query_dim, obstacle, n_obstacles, n_d
     return {"n_demos": n_demos, "grazing": grazing, "n_times": n_times}
 
 
-def _checked_draw_settings(where: str, random_state, sides, query_dim, n_demos, grazing,
+def checked_draw_settings(where: str, random_state, sides, query_dim, n_demos, grazing,
                            n_times) -> tuple:
     """The settings every family generator shares (``where`` names it in the messages),
     checked: (n_demos, grazing, n_times) as integers (or None where not given)."""
@@ -300,7 +302,7 @@ def _draw_layout(rng, sides, query_dim, obstacle, n_obstacles) -> _Layout:
 def _draw_queries(rng, layout: _Layout, n_demos, regular) -> tuple[np.ndarray, bool]:
     """The demonstrations' queries, random or on a regular grid, and which it was."""
     query_dim, bounds = layout.query_dim, layout.bounds
-    m = _draw_count(rng, n_demos, 8 if query_dim == 2 else 5, 30)
+    m = draw_count(rng, n_demos, 8 if query_dim == 2 else 5, 30)
     is_regular = bool(rng.random() < 0.25) if regular is None else bool(regular)
     lows, highs = np.array(bounds).T
     if is_regular:
@@ -335,7 +337,7 @@ def _bend_outlier(rng, layout: _Layout, queries, trajectories, times, outlier) -
     return index
 
 
-def _graze_some(rng, layout: _Layout, queries, trajectories, times, outlier_index,
+def graze_some(rng, layout: _Layout, queries, trajectories, times, outlier_index,
                 grazing) -> dict:
     """Pull a few demonstrations (in place) onto the main obstacle; index -> clearance."""
     task, clearance = layout.task, layout.clearance

@@ -630,7 +630,7 @@ def _top(obstacle) -> float:
         return max(obstacle.start[2], obstacle.end[2]) + obstacle.radius
     if isinstance(obstacle, Box):
         # Row 2 of the rotation (the box's axes as columns) gives each axis's share of z.
-        axes = np.eye(3) if obstacle._axes is None else np.asarray(obstacle._axes)
+        axes = np.eye(3) if obstacle.rotation_axes is None else np.asarray(obstacle.rotation_axes)
         return obstacle.center[2] + float(np.abs(axes[2]) @ np.asarray(obstacle.half_extents))
     return obstacle.center[2] + obstacle.radius
 

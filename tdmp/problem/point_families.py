@@ -31,7 +31,7 @@ from ..dmp import DMP
 from ..geometry.shapes import Box, Capsule, Sphere
 from ..util.validation import TdmpError, check_choice, check_positive
 from .definition import AffineMap, Demonstrations, Problem, Task
-from .families import FamilyProblem, _checked_draw_settings, _draw_count, _graze_some
+from .families import FamilyProblem, checked_draw_settings, draw_count, graze_some
 from .planner import plan_demonstrations
 
 __all__ = ["POINT_OBSTACLES", "point_family", "random_point_problem"]
@@ -141,7 +141,7 @@ def _draw_point_layout(rng, sides: str, query_dim: int, kind: str | None) -> _Po
 
 def _draw_point_queries(rng, layout: _PointLayout, n_demos) -> np.ndarray:
     """Random queries covering the ends of the first axis, off the singular query."""
-    m = _draw_count(rng, n_demos, 8 if layout.query_dim == 2 else 5, 30)
+    m = draw_count(rng, n_demos, 8 if layout.query_dim == 2 else 5, 30)
     lows, highs = np.array(layout.bounds).T
     queries = lows + rng.random((m, layout.query_dim)) * (highs - lows)
     queries[0, 0], queries[1, 0] = lows[0], highs[0]
@@ -190,7 +190,7 @@ def random_point_problem(random_state: int = 0, *, sides: str = "one", query_dim
     demos = plan_demonstrations(layout.task, queries, times, waypoints=layout.waypoints(margin),
                                 margin=margin)
     trajectories = demos.trajectories.copy()
-    depths = _graze_some(rng, layout, queries, trajectories, times, None, grazing)
+    depths = graze_some(rng, layout, queries, trajectories, times, None, grazing)
     # the outlier and the grazing demonstrations are planted (their description names
     # them): no DemonstrationWarning about them
     problem = Problem(dmp=DMP(n_basis=n_basis), task=layout.task,
@@ -204,7 +204,7 @@ def random_point_problem(random_state: int = 0, *, sides: str = "one", query_dim
 def _checked_point_settings(random_state, sides, query_dim, obstacle, n_demos, grazing,
                             n_times) -> tuple:
     """random_point_problem's settings checked: n_demos, grazing and n_times as integers."""
-    checked = _checked_draw_settings("random_point_problem", random_state, sides, query_dim,
+    checked = checked_draw_settings("random_point_problem", random_state, sides, query_dim,
                                      n_demos, grazing, n_times)
     if obstacle is not None:
         check_choice(obstacle, POINT_OBSTACLES, "random_point_problem obstacle")

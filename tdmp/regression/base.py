@@ -187,9 +187,30 @@ class Generated:
 
 
 class Generalizer(Parameterised, ABC):
-    """Base class of the query-to-DMP regressions.
+    """Base class of the query-to-DMP regressions, and the protocol between estimators.
 
-    Subclasses set ``method`` (the CLI name) and implement the abstract methods.
+    Subclasses set ``method`` (the CLI name) and implement the abstract methods. What one
+    estimator offers the others (model switching's local models, the orientation
+    regression beside a pose model, the online executor, model files) is this protocol,
+    and nothing private (``tests/test_structure.py`` checks that no module uses another's
+    underscore names):
+
+    ``fit_targets(queries, targets)``
+        Learn from training queries (M, k) and regression targets (M, p): flattened DMP
+        weights, and goals where they are regressed (:meth:`targets_from`). :meth:`fit`
+        calls it with the problem's demonstrations.
+    ``predict_targets(queries)``
+        Regression targets (n, p) at queries already checked (:meth:`checked_queries`).
+    ``fitted_arrays()``, ``fitted_info()``
+        The fitted state for a model file: named arrays, and JSON-serialisable facts.
+    ``restore_fitted(arrays, info)``, ``check_restored()``
+        Set the fitted state from what those recorded, in one step; then check that it
+        predicts finite targets of its own size (:func:`tdmp.load_model` calls both).
+    ``predict_targets_and_models(queries, problem)``, ``local_targets(model_index, queries)``
+        Targets and the local model that gives them; a model of one network answers with
+        its own (model switching overrides both).
+    ``resolve_problem(problem, where)``
+        The problem a call generates for (given and checked, or the fitted one).
     """
 
     method: str = ""
@@ -224,7 +245,7 @@ class Generalizer(Parameterised, ABC):
             weights = problem.demo_weights()
             self.demo_weights_ = weights
             targets = self.targets_from(weights, problem.demos.trajectories[:, -1])
-            self._fit_targets(problem.demos.queries, targets)
+            self.fit_targets(problem.demos.queries, targets)
         if self.pose_problem_ is not None:
             self.orientation_ = OrientationRegression.fit(self._orientation_estimator(),
                                                           self.pose_problem_)
@@ -258,7 +279,9 @@ class Generalizer(Parameterised, ABC):
             raise TdmpError(f"{type(self).__name__}: not fitted; call fit(problem) or load a "
                             f"model file first")
 
-    def _queries(self, queries) -> np.ndarray:
+    def checked_queries(self, queries) -> np.ndarray:
+        """``queries`` as a float array (n, k) of this model's query dimension (a flat
+        array of whole queries is reshaped); one line naming what is wrong otherwise."""
         self._check_fitted()
         queries = check_magnitude(as_float_array(queries, "queries", ndim=(1, 2)), "queries")
         if queries.ndim == 1:
@@ -296,10 +319,10 @@ class Generalizer(Parameterised, ABC):
             position rows, then the 3 orientation rows (as :meth:`tdmp.CartesianDMP.imitate`,
             both arrived); goals are positions.
         """
-        queries = self._queries(queries)
-        pose_problem = self._problem_for(problem, "predict")
+        queries = self.checked_queries(queries)
+        pose_problem = self.resolve_problem(problem, "predict")
         problem = pose_problem.position_problem
-        targets, _ = self._answer(queries, problem)
+        targets, _ = self.predict_targets_and_models(queries, problem)
         weights, starts, goals = self.movement_parameters(problem, queries, targets)
         if self.is_pose:
             dmp = pose_problem.orientation_dmp
@@ -313,8 +336,8 @@ class Generalizer(Parameterised, ABC):
         """The regression's own output for ``queries``: weights (n, d, n_basis) and regressed
         goals (or ``None``), before :meth:`tdmp.DMP.arrive` (so a movement rolled out from
         them need not end at its goal or at rest; :meth:`predict` gives the movement's)."""
-        queries = self._queries(queries)
-        weights, goals = self.split_targets(self._predict_targets(queries))
+        queries = self.checked_queries(queries)
+        weights, goals = self.split_targets(self.predict_targets(queries))
         if self.is_pose:
             weights = np.concatenate([weights, self.orientation_.predict(queries)], axis=1)
         return Prediction(weights, goals)
@@ -325,7 +348,7 @@ class Generalizer(Parameterised, ABC):
 
     def model_index(self, queries) -> np.ndarray:
         """Which local model answers each query (always 0 for a single model)."""
-        return np.zeros(len(self._queries(queries)), dtype=int)
+        return np.zeros(len(self.checked_queries(queries)), dtype=int)
 
     def generate(self, queries, problem: Problem | None = None, *,
                  strict: bool = False) -> Generated:
@@ -343,10 +366,10 @@ class Generalizer(Parameterised, ABC):
             there, and no fit checked its clearance.
         """
         strict = check_flag(strict, "generate strict")
-        queries = self._queries(queries)
+        queries = self.checked_queries(queries)
         if len(queries) == 0:
             raise TdmpError("generate: no queries given")
-        problem = self._problem_for(problem)
+        problem = self.resolve_problem(problem)
         _, outside = outside_bounds(queries, problem.task.query_bounds)
         if outside and strict:
             raise TdmpError(f"generate: {outside}; refused with strict=True")
@@ -356,7 +379,7 @@ class Generalizer(Parameterised, ABC):
         check_batch_memory(len(queries), self.times_.size, self.dim_,
                            f"generate for {len(queries)} queries")
         pose_problem, problem = problem, problem.position_problem
-        targets, model_index = self._answer(queries, problem)
+        targets, model_index = self.predict_targets_and_models(queries, problem)
         weights, starts, goals = self.movement_parameters(problem, queries, targets)
         # DMP.rollout of validated (n, d, n_basis) and (n, d) arrays is this product
         trajectories = self.dmp_.rollout_map(self.times_).evaluate(weights, starts, goals)
@@ -410,15 +433,15 @@ class Generalizer(Parameterised, ABC):
 
         return ModelExecutor(self, query, problem, goal_filter=goal_filter, strict=strict)
 
-    def _local_targets(self, model_index: int, queries: np.ndarray) -> np.ndarray:
+    def local_targets(self, model_index: int, queries: np.ndarray) -> np.ndarray:
         """Regression targets of local model ``model_index`` at validated ``queries`` (a
         single model: its own)."""
-        return self._predict_targets(queries)
+        return self.predict_targets(queries)
 
-    def _answer(self, queries: np.ndarray, problem: Problem):
+    def predict_targets_and_models(self, queries: np.ndarray, problem: Problem):
         """(regression targets, model index) for validated ``queries`` on ``problem``; a
         model that chooses between local models by their movements overrides this."""
-        return self._predict_targets(queries), np.zeros(len(queries), dtype=int)
+        return self.predict_targets(queries), np.zeros(len(queries), dtype=int)
 
     def movement_parameters(self, problem: Problem, queries, targets):
         """(weights, starts, goals) of the DMPs that regression ``targets`` describe at
@@ -441,10 +464,13 @@ class Generalizer(Parameterised, ABC):
                             f"not match the model's {weights.shape[1]}-D movements")
         if not np.isfinite(weights).all():
             raise TdmpError("the model predicts weights that are NaN or infinite")
-        return (dmp._arrive_arrays(weights, starts, goals, dmp.rollout_map(problem.times)),
+        return (dmp.arrive_arrays(weights, starts, goals, dmp.rollout_map(problem.times)),
                 starts, goals)
 
-    def _problem_for(self, problem: Problem | None, where: str = "generate") -> Problem:
+    def resolve_problem(self, problem: Problem | None, where: str = "generate") -> Problem:
+        """The problem to generate for: ``problem`` (checked against this model), or the
+        one the model was fitted on; a model loaded from a file needs one (``where`` names
+        the call in the message)."""
         if problem is None:
             problem = getattr(self, "pose_problem_", None) or getattr(self, "problem_", None)
             if problem is None:
@@ -487,8 +513,8 @@ class Generalizer(Parameterised, ABC):
         meta = {"format": MODEL_FORMAT, "version": MODEL_VERSION, "method": self.method,
                 "params": self.model_params(), "dmp": self.dmp_.get_params(),
                 "query_dim": self.query_dim_, "dim": self.dim_,
-                "goal_regressed": self.goal_regressed_, "fitted": self._fitted_info()}
-        arrays = {f"fitted_{key}": value for key, value in self._fitted_arrays().items()}
+                "goal_regressed": self.goal_regressed_, "fitted": self.fitted_info()}
+        arrays = {f"fitted_{key}": value for key, value in self.fitted_arrays().items()}
         if self.is_pose:
             meta["orientation"], orientation = self.orientation_.to_file()
             arrays |= {f"orientation_{key}": value for key, value in orientation.items()}
@@ -511,28 +537,28 @@ class Generalizer(Parameterised, ABC):
         params = ", ".join(f"{key}={value!r}" for key, value in self.get_params().items())
         return f"{type(self).__name__}({params})"
 
-    def _fitted_info(self) -> dict:
+    def fitted_info(self) -> dict:
         """JSON-serialisable facts about the fit (solver statistics, say) for model files."""
         return {}
 
     @abstractmethod
-    def _fit_targets(self, queries: np.ndarray, targets: np.ndarray) -> None:
+    def fit_targets(self, queries: np.ndarray, targets: np.ndarray) -> None:
         """Learn from training queries (M, k) and regression targets (M, p)."""
 
     @abstractmethod
-    def _predict_targets(self, queries: np.ndarray) -> np.ndarray:
+    def predict_targets(self, queries: np.ndarray) -> np.ndarray:
         """Regression targets (n, p) for validated queries (n, k)."""
 
     @abstractmethod
-    def _fitted_arrays(self) -> dict:
+    def fitted_arrays(self) -> dict:
         """The fitted state as named arrays, for model files."""
 
     @abstractmethod
-    def _restore(self, arrays: dict, info: dict) -> None:
-        """Set the fitted state from what :meth:`_fitted_arrays` (``arrays``) and
-        :meth:`_fitted_info` (``info``) recorded, in one step."""
+    def restore_fitted(self, arrays: dict, info: dict) -> None:
+        """Set the fitted state from what :meth:`fitted_arrays` (``arrays``) and
+        :meth:`fitted_info` (``info``) recorded, in one step."""
 
-    def _check_restored(self) -> None:
+    def check_restored(self) -> None:
         """A restored model must predict targets of its own size, finite, at a query: arrays
         that disagree with the metadata (or with each other) fail here, not in a user's
         ``generate``."""
@@ -544,13 +570,13 @@ class Generalizer(Parameterised, ABC):
                 raise TdmpError(f"its {name.rstrip('_')} have shape {np.shape(array)}, the "
                                 f"metadata says {self.query_dim_}-D queries")
         with np.errstate(all="ignore"):
-            targets = np.asarray(self._probe_targets(np.zeros((1, self.query_dim_))))
+            targets = np.asarray(self.probe_targets(np.zeros((1, self.query_dim_))))
         if (targets.ndim != 2 or targets.shape[1] != expected
                 or not np.all(np.isfinite(targets))):
             raise TdmpError(f"its arrays predict targets of shape {targets.shape} (finite: "
                             f"{bool(np.all(np.isfinite(targets)))}), the metadata says "
                             f"(1, {expected})")
 
-    def _probe_targets(self, probe: np.ndarray) -> np.ndarray:
-        """What :meth:`_check_restored` checks: the targets at ``probe`` (1, k)."""
-        return self._predict_targets(probe)
+    def probe_targets(self, probe: np.ndarray) -> np.ndarray:
+        """What :meth:`check_restored` checks: the targets at ``probe`` (1, k)."""
+        return self.predict_targets(probe)

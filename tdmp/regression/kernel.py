@@ -73,7 +73,7 @@ class KernelRegression(Generalizer):
                 bandwidth[j] = factor * np.max(np.diff(values))
         return bandwidth
 
-    def _fit_targets(self, queries, targets) -> None:
+    def fit_targets(self, queries, targets) -> None:
         self.queries_ = queries
         self.targets_ = targets
         if self.bandwidth is None:
@@ -122,11 +122,11 @@ class KernelRegression(Generalizer):
 
     def covered(self, queries) -> np.ndarray:
         """Whether each query has a training query within the bandwidth."""
-        queries = self._queries(queries)
+        queries = self.checked_queries(queries)
         scaled = (queries[:, None, :] - self.queries_[None]) / self.bandwidth_
         return np.any(np.linalg.norm(scaled, axis=2) < 1.0, axis=1)
 
-    def _predict_targets(self, queries):
+    def predict_targets(self, queries):
         return self.kernel_weights(queries) @ self.targets_
 
     def leave_one_out(self) -> np.ndarray:
@@ -138,10 +138,10 @@ class KernelRegression(Generalizer):
     def _orientation_estimator(self):
         return KernelRegression(**self.get_params())
 
-    def _fitted_arrays(self) -> dict:
+    def fitted_arrays(self) -> dict:
         return {"queries": self.queries_, "targets": self.targets_, "bandwidth": self.bandwidth_}
 
-    def _restore(self, arrays, info) -> None:
+    def restore_fitted(self, arrays, info) -> None:
         self.queries_ = as_float_array(arrays["queries"], "queries", ndim=2)
         self.targets_ = as_float_array(arrays["targets"], "targets", ndim=2)
         self.bandwidth_ = as_float_array(arrays["bandwidth"], "bandwidth", ndim=1)

@@ -61,10 +61,10 @@ class ModelExecutor(Executor):
                  strict: bool = False):
         self.model = model
         self.strict = check_flag(strict, "executor strict")
-        self.pose_problem = model._problem_for(problem)
+        self.pose_problem = model.resolve_problem(problem)
         queries = self._one(query)
         self.problem = self.pose_problem.position_problem
-        targets, index = model._answer(queries, self.problem)
+        targets, index = model.predict_targets_and_models(queries, self.problem)
         self.model_index = int(index[0])
         weights, starts, goals = model.movement_parameters(self.problem, queries, targets)
         self.query = queries[0].copy()
@@ -90,7 +90,7 @@ class ModelExecutor(Executor):
 
     def _one(self, query) -> np.ndarray:
         """One validated query (1, k), refused or warned about outside the query bounds."""
-        queries = self.model._queries(query)
+        queries = self.model.checked_queries(query)
         if len(queries) != 1:
             raise TdmpError(f"executor: expected one query, got {len(queries)}")
         _, outside = outside_bounds(queries, self.pose_problem.task.query_bounds)
@@ -106,7 +106,7 @@ class ModelExecutor(Executor):
         :meth:`tdmp.DMP.arrive` for the query's own start and goal) and its goal, through
         the goal filter."""
         queries = self._one(query)
-        targets = self.model._local_targets(self.model_index, queries)
+        targets = self.model.local_targets(self.model_index, queries)
         weights, _, goals = self.model.movement_parameters(self.problem, queries, targets)
         self.query = queries[0].copy()
         self.set_weights(weights[0])

@@ -64,12 +64,12 @@ class OrientationRegression:
                              "query_dim": problem.demos.query_dim})
         weights = problem.orientation_weights()
         with threadpool_limits(limits=1):
-            estimator._fit_targets(problem.demos.queries, weights.reshape(len(weights), -1))
+            estimator.fit_targets(problem.demos.queries, weights.reshape(len(weights), -1))
         return cls(estimator)
 
     def predict(self, queries: np.ndarray) -> np.ndarray:
         """Orientation weights (n, 3, n_basis) for validated queries (n, k)."""
-        targets = self.estimator._predict_targets(queries)
+        targets = self.estimator.predict_targets(queries)
         return targets.reshape(len(queries), 3, self.estimator.dmp_.n_basis)
 
     # ------------------------------------------------------------------ model files
@@ -77,8 +77,8 @@ class OrientationRegression:
         """(JSON-serialisable description, named arrays) for a model file."""
         estimator = self.estimator
         meta = {"method": estimator.method, "params": estimator.get_params(),
-                "fitted": estimator._fitted_info()}
-        return meta, estimator._fitted_arrays()
+                "fitted": estimator.fitted_info()}
+        return meta, estimator.fitted_arrays()
 
     @classmethod
     def restore(cls, meta: dict, arrays: dict, model, kinds: dict) -> OrientationRegression:
@@ -95,6 +95,6 @@ class OrientationRegression:
         if not isinstance(info, dict):
             raise TdmpError(f"orientation 'fitted' is a {type(info).__name__}, expected an "
                             f"object")
-        estimator._restore(arrays, info)
-        estimator._check_restored()
+        estimator.restore_fitted(arrays, info)
+        estimator.check_restored()
         return cls(estimator)

@@ -291,10 +291,10 @@ class RBFNetwork(Generalizer):
 
     def features(self, queries) -> np.ndarray:
         """Normalised kernel activations for ``queries``: shape (n, N)."""
-        queries = self._queries(queries)
+        queries = self.checked_queries(queries)
         return rbf_features(queries, self.centers_, self.precisions_)
 
-    def _predict_targets(self, queries):
+    def predict_targets(self, queries):
         return rbf_features(queries, self.centers_, self.precisions_) @ self.output_weights_
 
     def _orientation_estimator(self):
@@ -302,12 +302,12 @@ class RBFNetwork(Generalizer):
         n_kernels = getattr(self, "n_kernels", None)
         return RBFRegression(n_kernels=n_kernels if isinstance(n_kernels, int) else None)
 
-    def _fitted_arrays(self) -> dict:
+    def fitted_arrays(self) -> dict:
         return {"centers": self.centers_, "precisions": self.precisions_,
                 "output_weights": self.output_weights_, "queries": self.queries_,
                 "targets": self.targets_}
 
-    def _restore(self, arrays, info) -> None:
+    def restore_fitted(self, arrays, info) -> None:
         for key in ("centers", "precisions", "output_weights", "queries", "targets"):
             setattr(self, f"{key}_", as_float_array(arrays[key], key, ndim=2))
         self.n_kernels_ = self.centers_.shape[0]
@@ -477,7 +477,7 @@ class RBFRegression(RBFNetwork):
         return problem.task.to_task_space(self.dmp_.rollout(weights, starts, goals, self.times_))
 
     # ------------------------------------------------------------------ fitting
-    def _fit_targets(self, queries, targets) -> None:
+    def fit_targets(self, queries, targets) -> None:
         m, k = queries.shape
         if m < 2:
             raise TdmpError(f"RBFRegression: needs at least 2 demonstrations (N < M kernels), "

@@ -33,7 +33,7 @@ def coal_placement(obstacle, coal=None):
     if isinstance(obstacle, Sphere):
         return coal.Sphere(obstacle.radius), np.eye(3), np.asarray(obstacle.center, float)
     if isinstance(obstacle, Box) and obstacle.dim == 3:
-        rotation = np.eye(3) if obstacle._axes is None else np.array(obstacle._axes)
+        rotation = np.eye(3) if obstacle.rotation_axes is None else np.array(obstacle.rotation_axes)
         return (coal.Box(*(2.0 * np.asarray(obstacle.half_extents))), rotation,
                 np.asarray(obstacle.center, float))
     if isinstance(obstacle, Capsule) and obstacle.dim == 3:

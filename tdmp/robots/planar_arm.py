@@ -63,7 +63,9 @@ class PlanarArm:
             y = y + length * sin(angle)
         return x, y
 
-    def _joints(self, q) -> np.ndarray:
+    def joint_array(self, q) -> np.ndarray:
+        """Joint angles ``q`` as a float array (..., n_joints), checked: one line naming the
+        shape otherwise."""
         q = as_float_array(q, "joint angles")
         if q.ndim < 1 or q.shape[-1] != self.n_joints:
             raise TdmpError(f"joint angles: expected shape (..., {self.n_joints}), got {q.shape}")
@@ -71,14 +73,14 @@ class PlanarArm:
 
     def forward(self, q) -> np.ndarray:
         """End-effector positions for joint angles ``q`` of shape (..., n_joints): (..., 2)."""
-        q = self._joints(q)
+        q = self.joint_array(q)
         x, y = self._forward(np.moveaxis(q, -1, 0), np.cos, np.sin)
         return np.stack([x, y], axis=-1)
 
     def joint_positions(self, q) -> np.ndarray:
         """The base, every joint and the end effector for joint angles ``q`` of shape
         (..., n_joints): (..., n_joints + 1, 2), the links' ends in order (for drawing)."""
-        q = self._joints(q)
+        q = self.joint_array(q)
         absolute = np.cumsum(q, axis=-1)
         lengths = np.asarray(self.link_lengths)
         links = np.stack([lengths * np.cos(absolute), lengths * np.sin(absolute)], axis=-1)
@@ -95,7 +97,7 @@ class PlanarArm:
 
     def jacobian(self, q) -> np.ndarray:
         """d(end effector)/d(q): shape (..., 2, n_joints)."""
-        q = self._joints(q)
+        q = self.joint_array(q)
         absolute = np.cumsum(q, axis=-1)
         # Column k collects the links from k outwards.
         dx = -np.asarray(self.link_lengths) * np.sin(absolute)
@@ -127,7 +129,7 @@ class PlanarArm:
         if initial is None:
             raise TdmpError(f"inverse kinematics of a {self.n_joints}-link arm needs `initial` "
                             f"joint angles (closed form only for 2 links)")
-        return self._inverse_numeric(points, self._joints(initial), tolerance, max_iterations)
+        return self._inverse_numeric(points, self.joint_array(initial), tolerance, max_iterations)
 
     def _inverse_two_link(self, points: np.ndarray, elbow: str) -> np.ndarray:
         l1, l2 = self.link_lengths

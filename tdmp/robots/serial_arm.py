@@ -21,11 +21,11 @@ from pathlib import Path
 import numpy as np
 
 from ..geometry.quaternion import (
-    _conjugate,
-    _product,
-    _rotation_vector,
     as_quaternions,
     from_rotation_matrix,
+    raw_conjugate,
+    raw_product,
+    raw_rotation_vector,
 )
 from ..geometry.shapes import NUMPY_OPS, check_obstacles
 from ..util.validation import (
@@ -385,7 +385,9 @@ class SerialArm:
             points.append([_add(a, b) for a, b in zip(_apply(rotation, local), position)])
         return points
 
-    def _joints(self, q) -> np.ndarray:
+    def joint_array(self, q) -> np.ndarray:
+        """Joint angles ``q`` as a float array (..., n_joints), checked: one line naming the
+        shape otherwise."""
         q = as_float_array(q, "joint angles")
         if q.ndim < 1 or q.shape[-1] != self.n_joints:
             raise TdmpError(f"joint angles: expected shape (..., {self.n_joints}), got {q.shape}")
@@ -398,13 +400,13 @@ class SerialArm:
 
     def forward(self, q) -> np.ndarray:
         """Tip positions for joint values ``q`` of shape (..., n_joints): (..., 3)."""
-        q = self._joints(q)
+        q = self.joint_array(q)
         frames = self._frames(np.moveaxis(q, -1, 0), np.cos, np.sin)
         return self._stack(frames[-1][1], q.shape[:-1])
 
     def frames(self, q) -> tuple[np.ndarray, np.ndarray]:
         """Rotations (..., F, 3, 3) and positions (..., F, 3) of the chain frames."""
-        q = self._joints(q)
+        q = self.joint_array(q)
         frames = self._frames(np.moveaxis(q, -1, 0), np.cos, np.sin)
         shape = q.shape[:-1]
         rotations = np.stack([np.stack([self._stack(row, shape) for row in r], axis=-2)
@@ -414,7 +416,7 @@ class SerialArm:
 
     def sphere_positions(self, q) -> np.ndarray:
         """World centers of the collision spheres: (..., S, 3)."""
-        q = self._joints(q)
+        q = self.joint_array(q)
         flat = q.reshape(-1, self.n_joints)
         out = np.empty((len(flat), self.n_spheres, 3))
         for start in range(0, len(flat), _CHUNK):
@@ -430,7 +432,7 @@ class SerialArm:
         go straight into the obstacles' distance (:mod:`tdmp.geometry`). (Two threads over
         the chunks were slower: the operations are too short to hide the GIL.) 10,000
         movements of 200 samples: docs/benchmarks.md."""
-        q = self._joints(q)
+        q = self.joint_array(q)
         obstacles = check_obstacles(obstacles, 3)
         flat = q.reshape(-1, self.n_joints)
         out = np.full(len(flat), np.inf)
@@ -456,7 +458,7 @@ class SerialArm:
                 block = [c[:, low:low + _DISTANCE_CHUNK] for c in coords]
                 best = out[start + low:start + low + _DISTANCE_CHUNK]
                 for obstacle in obstacles:
-                    distance = obstacle._distance(block, NUMPY_OPS)
+                    distance = obstacle.distance_with(block, NUMPY_OPS)
                     distance -= radii
                     np.minimum(best, distance.min(axis=0), out=best)
 
@@ -541,7 +543,7 @@ class SerialArm:
 
     def jacobian(self, q) -> np.ndarray:
         """d(tip)/dq: shape (..., 3, n_joints)."""
-        q = self._joints(q)
+        q = self.joint_array(q)
         axes, origins, _, positions = self._axes_and_origins(q)
         tip = positions[..., -1:, :]
         return self._point_jacobian(tip, [len(self._steps)], axes, origins)[..., 0, :, :]
@@ -554,14 +556,14 @@ class SerialArm:
     def angular_jacobian(self, q) -> np.ndarray:
         """The tip frame's angular velocity per joint velocity, in the base frame: shape
         (..., 3, n_joints) (a revolute joint's world axis, zero for a prismatic one)."""
-        q = self._joints(q)
+        q = self.joint_array(q)
         axes = self._axes_and_origins(q)[0]
         kinds = np.array([j.kind == "prismatic" for *_, j in self._steps if j is not None])
         return np.swapaxes(np.where(kinds[:, None], 0.0, axes), -1, -2)
 
     def sphere_jacobian(self, q) -> np.ndarray:
         """d(sphere centers)/dq: shape (..., S, 3, n_joints)."""
-        q = self._joints(q)
+        q = self.joint_array(q)
         axes, origins, rotations, positions = self._axes_and_origins(q)
         # The centers from the same frames (not a second pass of the kinematics).
         frames = np.asarray(self._sphere_frames, dtype=int)
@@ -654,7 +656,7 @@ class SerialArm:
                                 f"point")
         tolerance = check_positive(tolerance, "inverse tolerance")
         max_iterations = check_positive(max_iterations, "inverse max_iterations", integer=True)
-        initial = self.home if initial is None else self._joints(initial)
+        initial = self.home if initial is None else self.joint_array(initial)
         try:
             q0 = np.broadcast_to(initial, points.shape[:-1] + (self.n_joints,))
         except ValueError:
@@ -720,7 +722,7 @@ class SerialArm:
             angular = np.stack([spin[..., 2, 1], spin[..., 0, 2], spin[..., 1, 0]], axis=-2)
             jac = np.concatenate([linear, angular.reshape(lead + (3, n))], axis=-2)
             current = from_rotation_matrix(rotation)
-            turn = _rotation_vector(_product(orientations, _conjugate(current)))
+            turn = raw_rotation_vector(raw_product(orientations, raw_conjugate(current)))
             error = np.concatenate([points - tip, turn], axis=-1)
             if np.max(np.abs(error), initial=0.0) < tolerance:
                 return q
@@ -780,7 +782,7 @@ class InverseKinematicsGoal:
             orientation = as_quaternions(orientation, "InverseKinematicsGoal orientation",
                                          ndim=1)
         self.arm, self.target, self.orientation = arm, target, orientation
-        self.initial = arm.home if initial is None else arm._joints(initial)
+        self.initial = arm.home if initial is None else arm.joint_array(initial)
         self._solved: dict[tuple, np.ndarray] = {}
 
     def __call__(self, q) -> np.ndarray:

@@ -442,7 +442,7 @@ class ModelSwitching(Generalizer):
         # one LWR over the whole domain: an orientation has no side of an obstacle to take
         return RBFRegression()
 
-    def _fit_targets(self, queries, targets) -> None:
+    def fit_targets(self, queries, targets) -> None:
         if len(queries) < 2:
             raise TdmpError(f"model switching: needs at least 2 demonstrations, got "
                             f"{len(queries)}")
@@ -711,8 +711,8 @@ class ModelSwitching(Generalizer):
             # model switching's (tdmp.task.certificate)
             model = TaskOrientedRegression(**({"certify": False} | options))
             # the one long fit of model switching (IPOPT) says everything it does
-            model._report = self._report.nested(f"{label} ({len(members)} samples)",
-                                                quiet=not full)
+            model.report_to(self._report.nested(f"{label} ({len(members)} samples)",
+                                                quiet=not full))
             try:
                 self._fits[key] = model.fit(self._sub_problem(members, bounds))
             except TdmpError as exc:
@@ -758,7 +758,7 @@ class ModelSwitching(Generalizer):
         # kernels by the domain, and cells that changed shape changed which samples
         # scored as outliers.
         lwr = self._lwr(members)
-        imitated = lwr._predict_targets(queries)
+        imitated = lwr.predict_targets(queries)
         imitated[members[interior]] = lwr.leave_one_out()[interior]
         # Without a feasible model of eq. 18 the group is scored as Algorithm 1 writes it:
         # eq. 26's leave-one-out prediction, its task cost and clearance (eq. 18's obstacle
@@ -766,7 +766,7 @@ class ModelSwitching(Generalizer):
         # member would be its own movement again (p = 1 everywhere), and one model holding
         # both sides of a singular point would never split.
         generator = lwr if model is None else model
-        generated = imitated.copy() if model is None else model._predict_targets(queries)
+        generated = imitated.copy() if model is None else model.predict_targets(queries)
         return generated, imitated, generator
 
     def _e_step(self, labels, queries) -> np.ndarray:
@@ -845,7 +845,7 @@ class ModelSwitching(Generalizer):
         if links.size == 0:
             return violation
         midpoints = 0.5 * (queries[links[:, 0]] + queries[links[:, 1]])
-        _, clearance = self._task_costs(midpoints, generator._predict_targets(midpoints))
+        _, clearance = self._task_costs(midpoints, generator.predict_targets(midpoints))
         shortfall = np.maximum(self.problem_.task.clearance - clearance, 0.0)
         np.maximum.at(violation, links[:, 0], shortfall)
         np.maximum.at(violation, links[:len(own), 1], shortfall[:len(own)])
@@ -1026,7 +1026,7 @@ class ModelSwitching(Generalizer):
         cost_scales = self.__dict__.get("cost_scales_") or cost_normalisation(problem).scales
         n, k = len(queries), len(self.models_)
         allowed = local_support_prior(self._normalise(queries), self.centers_)
-        all_targets = np.stack([model._predict_targets(queries) for model in self.models_])
+        all_targets = np.stack([model.predict_targets(queries) for model in self.models_])
         costs = np.empty((k, n))
         clearance = np.empty((k, n))
         for g in range(k):
@@ -1094,9 +1094,9 @@ class ModelSwitching(Generalizer):
         """Targets of each query's chosen local model, each model predicting its queries at
         once."""
         if len(queries) == 1:   # the control loop's case
-            return self.models_[int(choice[0])]._predict_targets(queries)
+            return self.models_[int(choice[0])].predict_targets(queries)
         groups = [(g, np.flatnonzero(choice == g)) for g in np.unique(choice)]
-        parts = [(rows, self.models_[g]._predict_targets(queries[rows])) for g, rows in groups]
+        parts = [(rows, self.models_[g].predict_targets(queries[rows])) for g, rows in groups]
         targets = np.empty((len(queries), parts[0][1].shape[1]))
         for rows, values in parts:
             targets[rows] = values
@@ -1143,22 +1143,22 @@ class ModelSwitching(Generalizer):
         choice = self._select_by_query(queries)
         return self._chosen_targets(queries, choice), choice
 
-    def _local_targets(self, model_index, queries):
-        return self.models_[model_index]._predict_targets(queries)
+    def local_targets(self, model_index, queries):
+        return self.models_[model_index].predict_targets(queries)
 
-    def _predict_targets(self, queries):
+    def predict_targets(self, queries):
         return self._choose(queries)[0]
 
-    def _answer(self, queries, problem):
+    def predict_targets_and_models(self, queries, problem):
         return self._choose(queries, problem)
 
-    def _probe_targets(self, probe):
+    def probe_targets(self, probe):
         # Selection needs the problem, which a model file does not hold: every local model's
         # prediction instead.
-        return np.concatenate([model._predict_targets(probe) for model in self.models_])
+        return np.concatenate([model.predict_targets(probe) for model in self.models_])
 
     def model_index(self, queries) -> np.ndarray:
-        queries = self._queries(queries)
+        queries = self.checked_queries(queries)
         if self._rule() == "checked":
             return self._select(queries)[1]
         return self._select_by_query(queries)
@@ -1209,19 +1209,19 @@ class ModelSwitching(Generalizer):
                 f"strategy for the domain-wide check; ")
 
     # ------------------------------------------------------------------ model files
-    def _fitted_arrays(self) -> dict:
+    def fitted_arrays(self) -> dict:
         arrays = {"labels": self.labels_, "centers": self.centers_, "bounds": self.bounds_,
                   "verification_grid": self.verification_grid_,
                   "query_scale": self.query_scale_}
         for g, model in enumerate(self.models_):
             arrays[f"cell{g}"] = self.cells_[g]
-            for key, value in model._fitted_arrays().items():
+            for key, value in model.fitted_arrays().items():
                 arrays[f"model{g}_{key}"] = value
         return arrays
 
-    def _fitted_info(self) -> dict:
+    def fitted_info(self) -> dict:
         return {"n_models": len(self.models_),
-                "models": [{"params": m.model_params(), "fitted": m._fitted_info()}
+                "models": [{"params": m.model_params(), "fitted": m.fitted_info()}
                            for m in self.models_],
                 "em_history": self.em_history_, "stop_reason": self.em_.stop_reason,
                 "escalated": self.escalated_,
@@ -1235,7 +1235,7 @@ class ModelSwitching(Generalizer):
                 "certified_share": getattr(self, "certified_share_", None),
                 "fit_seconds": self.fit_seconds_}
 
-    def _restore(self, arrays, info) -> None:
+    def restore_fitted(self, arrays, info) -> None:
         labels = as_float_array(arrays["labels"], "labels", ndim=1)
         if np.any(labels != np.round(labels)) or np.any(labels < -1):
             raise TdmpError("labels: expected model indices (and -1 for outliers)")
@@ -1261,7 +1261,7 @@ class ModelSwitching(Generalizer):
             model.query_dim_, model.dim_ = self.query_dim_, self.dim_
             model.goal_regressed_ = self.goal_regressed_
             prefix = f"model{g}_"
-            model._restore({key[len(prefix):]: value for key, value in arrays.items()
+            model.restore_fitted({key[len(prefix):]: value for key, value in arrays.items()
                             if key.startswith(prefix)}, entry["fitted"])
             self.models_.append(model)
             self.cells_.append(as_float_array(arrays[f"cell{g}"], f"cell{g}",

@@ -63,7 +63,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..geometry.shapes import EPS, Box, Circle, Sphere
-from ..problem.definition import AffineMap, Lipschitz, _AffineObstacles, _Constant
+from ..problem.definition import AffineMap, AffineObstacleList, ConstantMap, Lipschitz
 from ..util.validation import TdmpError
 
 __all__ = ["ClearanceCertificate", "certificate_unsupported", "certify_clearance"]
@@ -148,7 +148,7 @@ def _refused(required: float, reason: str) -> ClearanceCertificate:
 
 def _query_map(function, dim: int, k: int, name: str):
     """(center function, deviation radius function) of a start or goal, or a reason."""
-    if isinstance(function, _Constant):
+    if isinstance(function, ConstantMap):
         return ("affine", np.zeros((dim, k)))
     if isinstance(function, AffineMap):
         return ("affine", function.matrix)
@@ -174,7 +174,7 @@ class _Linearised:
         arrived = dmp.arrive(weights, starts, used, times)
         y, v, _ = dmp.rollout(arrived, starts, used, times, derivatives=True)
         t, sub = times.size, dmp.substeps
-        tau, stiffness, damping = dmp._tau_for(times), dmp.stiffness, dmp.resolved_damping
+        tau, stiffness, damping = dmp.tau_for(times), dmp.stiffness, dmp.resolved_damping
         rel = times - times[0]
         steps = np.diff(rel) / sub
         middles = rel[:-1, None] + (np.arange(sub) + 0.5) * steps[:, None]     # (T-1, sub)
@@ -299,7 +299,7 @@ class _Evaluator:
                 self.shift_gradient += rows @ data
         times = problem.times
         self.dt = np.diff(times)
-        self.tau = dmp._tau_for(times)
+        self.tau = dmp.tau_for(times)
         self.stiffness, self.damping = dmp.stiffness, dmp.resolved_damping
         self.phase = dmp.phase(times)
         if callable(task.obstacles):
@@ -459,7 +459,7 @@ class _Evaluator:
         # how far the obstacles' distances move over each box (what the bounds from the
         # center's obstacles lose); an AffineObstacle's tangents account for it exactly
         motion = (self.obstacle_lipschitz * np.linalg.norm(half, axis=1))[:, None]
-        affine = isinstance(task.obstacles, _AffineObstacles)
+        affine = isinstance(task.obstacles, AffineObstacleList)
         lists = [task.obstacles_for(q) for q in middle]
         # bound (1) only pays on wide boxes (as the exact range of the average it rests on)
         wide = found["wide"]
@@ -666,7 +666,7 @@ def certificate_unsupported(problem) -> str:
     if problem.dmp.goal_scaling:
         return "goal_scaling makes the movement bilinear in the goal; not certified"
     if callable(task.obstacles) and not isinstance(task.obstacles,
-                                                   (Lipschitz, _AffineObstacles)):
+                                                   (Lipschitz, AffineObstacleList)):
         return ("the obstacles are a plain function of the query (wrap it in tdmp.Lipschitz "
                 "or give tdmp.AffineObstacle entries to certify)")
     for name in ("start", "goal"):

@@ -443,6 +443,17 @@ class TaskOrientedRegression(RBFNetwork):
                                                 "TaskOrientedRegression kernel_candidates",
                                                 integer=True)
 
+    def report_to(self, progress: Progress) -> TaskOrientedRegression:
+        """Write the next fit's progress lines through ``progress`` (an outer fit's
+        :class:`tdmp.util.progress.Progress`, as model switching's for its local models)
+        instead of a reporter of this model's own; for that one fit the setting ``progress``
+        does not apply. Changes nothing in the fit. Returns ``self``."""
+        if not isinstance(progress, Progress):
+            raise TdmpError(f"TaskOrientedRegression report_to: expected a "
+                            f"tdmp.util.progress.Progress, got {type(progress).__name__}")
+        self._outer_progress = progress
+        return self
+
     def solve_counts(self) -> dict:
         """``nlp_solves`` (rounds in ``rounds_``), ``qp_solves`` and ``ipopt_iterations``."""
         rounds = getattr(self, "rounds_", [])
@@ -480,10 +491,11 @@ class TaskOrientedRegression(RBFNetwork):
                                    problem.times)
 
     # ------------------------------------------------------------------ fitting
-    def _fit_targets(self, queries, targets) -> None:
+    def fit_targets(self, queries, targets) -> None:
         started = time.perf_counter()
         # A fit inside another (model switching's) reports through the outer one's progress.
-        report = self.__dict__.pop("_report", None) or Progress(self.progress, "task fit")
+        report = self.__dict__.pop("_outer_progress", None) or Progress(self.progress,
+                                                                        "task fit")
         self.kernel_search_ = {}
         if self.parameters == "kernels" and self.n_kernels is None:
             self._fit_over_kernel_counts(report, started)
@@ -547,7 +559,7 @@ class TaskOrientedRegression(RBFNetwork):
         for n in sorted(candidates):
             report.line(f"eq. 18 over the kernels with N = {n} (of {sorted(candidates)})")
             sub = TaskOrientedRegression(**(self.get_params() | {"n_kernels": n}))
-            sub.__dict__["_report"] = report
+            sub.report_to(report)
             try:
                 sub.fit(self.problem_)
             except TdmpError as exc:
@@ -765,7 +777,7 @@ class TaskOrientedRegression(RBFNetwork):
         """LWR's movement block [s * w, y0, g] (d, n_basis + 2) at ``query``: what relative
         effort measures accelerations against (its regression weights, as the NLP's)."""
         query = np.asarray(query, dtype=float)[None]
-        weights, goals = self.split_targets(self.lwr_._predict_targets(query))
+        weights, goals = self.split_targets(self.lwr_.predict_targets(query))
         goal = goals[0] if goals is not None else self.problem_.goals(query)[0]
         start = self.problem_.starts(query)[0]
         weights = weights[0]
@@ -778,7 +790,7 @@ class TaskOrientedRegression(RBFNetwork):
         LWR's movements (and every ``constraint_stride``-th sample)."""
         m = len(queries)
         all_queries = np.vstack([queries, collocation])
-        predicted = self.lwr_._predict_targets(all_queries)
+        predicted = self.lwr_.predict_targets(all_queries)
         task = frame.task
         # Obstacles or joint limits: the rows of tdmp.problem.constraints, checked on the grid.
         if task.has_obstacles or task.has_limits:
@@ -824,7 +836,7 @@ class TaskOrientedRegression(RBFNetwork):
         task = frame.task
         if not (task.has_obstacles or task.has_limits):
             return np.full((len(grid), 1), np.inf)
-        return task.constraint_profile(grid, self._rollouts(grid, self._predict_targets(grid)))
+        return task.constraint_profile(grid, self._rollouts(grid, self.predict_targets(grid)))
 
     def _raise_unverified(self, outcome, grid, strategy) -> None:
         clearance = self.problem_.task.clearance
@@ -845,7 +857,7 @@ class TaskOrientedRegression(RBFNetwork):
         near = frame.near
         lifted = np.stack([it.query for it in items])
         profile, where = _profile_with_points(task, lifted, self._rollouts(
-            lifted, self._predict_targets(lifted)))
+            lifted, self.predict_targets(lifted)))
         for item, row, at in zip(items, profile, where):
             found = closest_approaches(row, near)
             item.indices = np.union1d(item.indices, found).astype(int)
@@ -862,7 +874,7 @@ class TaskOrientedRegression(RBFNetwork):
         if chosen:
             new = grid[chosen]
             _, where = _profile_with_points(task, new, self._rollouts(
-                new, self._predict_targets(new)))
+                new, self.predict_targets(new)))
             for g, at in zip(chosen, where):
                 items.append(frame.constrained(grid[g], None,
                                                closest_approaches(grid_profile[g], near), at))
@@ -933,12 +945,12 @@ class TaskOrientedRegression(RBFNetwork):
         self.n_kernels_ = solution.centers.shape[0]
 
     # ------------------------------------------------------------------ model files
-    def _fitted_arrays(self) -> dict:
-        return super()._fitted_arrays() | {"collocation_queries": self.collocation_queries_,
+    def fitted_arrays(self) -> dict:
+        return super().fitted_arrays() | {"collocation_queries": self.collocation_queries_,
                                            "verification_grid": self.verification_grid_}
 
-    def _restore(self, arrays, info) -> None:
-        super()._restore(arrays, info)
+    def restore_fitted(self, arrays, info) -> None:
+        super().restore_fitted(arrays, info)
         self.collocation_queries_ = as_float_array(arrays["collocation_queries"],
                                                    "collocation_queries", ndim=2)
         self.verification_grid_ = as_float_array(arrays["verification_grid"],
@@ -965,7 +977,7 @@ class TaskOrientedRegression(RBFNetwork):
         self.kernel_search_ = {int(n): value if isinstance(value, str) else float(value)
                                for n, value in search.items()}
 
-    def _fitted_info(self) -> dict:
+    def fitted_info(self) -> dict:
         found = getattr(self, "certificate_", None)
         return {"verified": self.verified_, "kernels_optimized": self.kernels_optimized_,
                 "verified_min_clearance": self.verified_min_clearance_,
