@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import tdmp
 from tdmp.app.experiments.comparison import SCENARIOS as SCENARIO_NAMES
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
@@ -75,7 +76,7 @@ def rerun_rows(results: dict, columns, scenario_label, method_label) -> dict:
 
 
 #: Columns that are not results of the method (wall time differs on every run).
-UNPINNED = {"fit s"}
+UNPINNED = {"fit s", "generate s"}
 
 
 def cells_agree(published: str, now: str) -> bool:
@@ -128,32 +129,51 @@ def _scenario_rows(experiment: str, label: str) -> set:
     return {key for key in published_rows(experiment) if key[0] == label}
 
 
-@pytest.mark.parametrize("name", list(SCENARIO_NAMES))
-def test_published_comparison_and_task_rows_match_a_rerun(name):
+#: The methods of docs/switching.md's comparison table, and the task table's scenarios'
+#: further methods (the paper's forms).
+COMPARISON_METHODS = ("kr", "lwr", "task", "switching")
+TASK_ONLY_METHODS = ("lwr-average", "task-absolute", "task-kernels")
+
+
+def _table_methods(name: str) -> list[tuple[str, str]]:
+    """(scenario, method) pairs whose rows the comparison and task tables publish."""
+    from tdmp.app.experiments import task
+
+    extra = TASK_ONLY_METHODS if name in task.SCENARIOS else ()
+    return [(name, m) for m in COMPARISON_METHODS + extra]
+
+
+def test_the_comparison_and_task_tables_have_the_rows_of_their_methods():
+    from tdmp.app.experiments import comparison, task
+
+    assert set(task.METHODS) == set(COMPARISON_METHODS[:3]) | set(TASK_ONLY_METHODS)
+    for name in SCENARIO_NAMES:
+        label = f"{name} ({comparison.SCENARIOS[name][0]})"
+        assert _scenario_rows("comparison", label) == {
+            (label, comparison.METHODS[m][0]) for m in COMPARISON_METHODS}
+        if name in task.SCENARIOS:
+            assert _scenario_rows("task", label) == {
+                (label, comparison.METHODS[m][0]) for m in task.METHODS}
+
+
+@pytest.mark.parametrize(("name", "method"),
+                         [pair for name in SCENARIO_NAMES for pair in _table_methods(name)])
+def test_published_comparison_and_task_rows_match_a_rerun(name, method):
     """Every row of docs/switching.md's comparison table and of docs/task.md's table (every
     method: KR, LWR, the task-oriented fit, switching and the paper's forms) recomputed on
-    the published grids: a change that moves a published number fails here."""
+    the published grids, one method a test (so that the workers share them): a change that
+    moves a published number fails here."""
     from tdmp.app.experiments import comparison, task
 
     label = f"{name} ({comparison.SCENARIOS[name][0]})"
-    shown = ("kr", "lwr", "task", "switching")
-    methods = shown + (tuple(m for m in task.METHODS if m not in shown)
-                       if name in task.SCENARIOS else ())
-    results = comparison.evaluate(name, methods)[4]
-
-    def method_label(m):
-        return comparison.METHODS[m][0]
-
-    tables = [("comparison", comparison.COLUMNS, shown)]
-    if name in task.SCENARIOS:
-        tables.append(("task", task.COLUMNS, task.METHODS))
-    for experiment, columns, table_methods in tables:
-        rerun = rerun_rows({name: {m: results[m] for m in table_methods}}, columns,
-                           lambda n: label, method_label)
-        assert set(rerun) == _scenario_rows(experiment, label), (
-            f"docs table of `tdmp experiment {experiment}`: other rows for {label} than a "
-            f"rerun gives; rebuild it with `tdmp experiment {experiment} --docs docs`")
-        assert_rows_match(experiment, rerun)
+    results = comparison.evaluate(name, (method,))[4]
+    tables = [("comparison", comparison.COLUMNS)] if method in COMPARISON_METHODS else []
+    if name in task.SCENARIOS and method in task.METHODS:
+        tables.append(("task", task.COLUMNS))
+    assert tables
+    for experiment, columns in tables:
+        assert_rows_match(experiment, rerun_rows({name: results}, columns, lambda n: label,
+                                                 lambda m: comparison.METHODS[m][0]))
 
 
 @pytest.mark.parametrize("name", ["arm_approach", "arm_circles"])
@@ -167,6 +187,50 @@ def test_published_paper_terms_rows_match_a_rerun(name):
                        lambda m: comparison.METHODS[m][0])
     assert set(rerun) == _scenario_rows("paper-terms", label)
     assert_rows_match("paper-terms", rerun)
+
+
+@pytest.mark.parametrize("name", list(SCENARIO_NAMES))
+def test_published_m_step_rows_of_the_scenarios_match_a_rerun(name):
+    """docs/switching.md's M-step table, the rows of the paper's scenarios (both M-steps;
+    the generated families' rows, 36 switching fits, are the benchmark's and not rerun)."""
+    from tdmp.app.experiments import switching
+
+    problem = tdmp.load_problem(tdmp.scenarios.scenario_path(name))
+    grid = switching.scenario_grid(name, problem)
+    rows = {m: switching.scenario_row(switching.fit_and_check(problem, grid, m))
+            for m in switching.M_STEPS}
+    label = f"{name} ({switching.SCENARIOS[name][0]})"
+    published = published_rows("switching-m-step")
+    for m_step, row in rows.items():
+        key = (label, switching.M_STEPS[m_step])
+        for field, header, _ in switching.COLUMNS:
+            if header in UNPINNED:
+                continue
+            assert cells_agree(published[key][header], str(row[field])), (
+                f"docs table of `tdmp experiment switching-m-step` is stale at {key}, "
+                f"{header!r}: published {published[key][header]}, now {row[field]}")
+
+
+def test_published_pose_table_matches_a_rerun():
+    """docs/pose.md's table, every method; the orientation errors at the goal and of the
+    norm are rounding (1e-12 and 1e-16 printed), so those hold below 1e-9."""
+    from tdmp.app.experiments import pose
+
+    name = "pose_pour"
+    results = {name: pose.evaluate(name)[2]}
+    rounding = {"goal orientation error (max, deg)", "max abs(norm - 1)"}
+    rerun = rerun_rows(results, pose.COLUMNS, lambda n: f"{n} ({pose.SCENARIOS[n][0]})",
+                       lambda m: pose.METHODS[m][0])
+    published = published_rows("pose")
+    assert set(rerun) == set(published)
+    for key, cells in rerun.items():
+        for column, value in cells.items():
+            if column in UNPINNED:
+                continue
+            if column in rounding:
+                assert float(value) < 1e-9 and float(published[key][column]) < 1e-9
+            else:
+                assert cells_agree(published[key][column], value), (key, column, value)
 
 
 def test_published_regression_table_matches_a_rerun():

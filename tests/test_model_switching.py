@@ -522,10 +522,10 @@ def test_a_query_rule_that_comes_within_the_clearance_falls_back_to_the_checked_
     problem = singular_problem()
 
     def worst_model(self, queries):
-        _, _, _, every = self._select(queries, every=True)
+        _, _, _, every = self._checked_selection(queries, every=True)
         return np.argmin(every, axis=0)
 
-    monkeypatch.setattr(ModelSwitching, "_select_by_query", worst_model)
+    monkeypatch.setattr(ModelSwitching, "_query_selection", worst_model)
     model = ModelSwitching().fit(problem)
     assert len(model.models_) >= 2
     assert model.query_selection_min_clearance_ < problem.task.clearance
@@ -534,7 +534,7 @@ def test_a_query_rule_that_comes_within_the_clearance_falls_back_to_the_checked_
     assert model.verified_ and model.verified_min_clearance_ >= problem.task.clearance
     grid = np.linspace(-2, 2, 201)[:, None]
     generated = model.generate(grid)
-    assert np.array_equal(generated.model_index, model._select(grid)[1])
+    assert np.array_equal(generated.model_index, model._checked_selection(grid)[1])
     assert brute_clearance(generated.task_trajectories).min() >= problem.task.clearance - 1e-9
 
 
@@ -567,3 +567,24 @@ def test_certify_bounds_each_local_model_over_its_cell(tmp_path):
         m.certified_clearance_ for m in model.models_]
     plain = ModelSwitching().fit(problem)
     assert plain.certified_share_ is None and "certified over" not in plain.summary()
+
+
+def test_the_checked_rule_is_lexicographic_per_query():
+    """tdmp.switching.selection.checked_choice against the rule written out query by query:
+    allowed and clear at the lowest cost, else clear at the lowest cost, else the most
+    clearance."""
+    from tdmp.switching.selection import checked_choice
+
+    rng = np.random.default_rng(11)
+    k, n, required = 4, 300, 0.1
+    costs = rng.random((k, n))
+    clearances = rng.uniform(-0.2, 0.3, (k, n))
+    allowed = rng.random((n, k)) < 0.5
+    expected = []
+    for j in range(n):
+        clear = [g for g in range(k) if clearances[g, j] >= required]
+        ok = [g for g in clear if allowed[j, g]]
+        pool = ok or clear
+        expected.append(min(pool, key=lambda g: costs[g, j]) if pool
+                        else int(np.argmax(clearances[:, j])))
+    assert checked_choice(costs, clearances, allowed, required).tolist() == expected

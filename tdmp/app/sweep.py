@@ -349,10 +349,11 @@ def _execute(tasks, workers: int, client):
     import multiprocessing
 
     # Tasks always run in worker processes, even with one worker: compiled solver code can
-    # swallow a Ctrl-C (measured: an LWR fit loop ignored SIGINT), so the parent, which only
-    # waits, handles it and terminates the workers, which ignore SIGINT themselves.
-    # One BLAS/OpenMP thread per worker (as Dask's workers do): with two processes on two
-    # cores, multi-threaded BLAS in each made the pool slower than one process (measured).
+    # swallow a Ctrl-C, so the parent, which only waits, handles it and terminates the
+    # workers, which ignore SIGINT themselves.
+    # One BLAS/OpenMP thread per worker (as Dask's workers do): with as many processes as
+    # cores, multi-threaded BLAS in each oversubscribes them and makes the pool slower than
+    # one process.
     # Fresh ("spawn") processes read these variables when they import numpy.
     saved = {name: os.environ.get(name) for name in _THREAD_VARIABLES}
     os.environ.update({name: "1" for name in _THREAD_VARIABLES})

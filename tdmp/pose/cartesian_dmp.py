@@ -340,9 +340,8 @@ class QuaternionDMP(Parameterised):
         minus the angular velocity up to terms of order |e|): so the position DMP's arrival
         correction (the least change of the path that moves the end by a unit, per axis),
         applied to what the rollout's end misses (e_T and eta_T / tau), nearly zeroes it.
-        Repeated on the new rollout it converges fast: each correction leaves under 1 % of
-        the error (measured on goals 0.4 rad from the demonstrated ones: 1e-3 rad, 4e-6,
-        2e-8, 1e-10, ...). Movements whose end is not within 1e-12 after
+        Repeated on the new rollout it converges fast, each correction leaving a small
+        fraction of the error (docs/pose.md). Movements whose end is not within 1e-12 after
         :data:`FAST_ARRIVAL_STEPS` corrections take ``iterations`` exact steps: the least
         change of the path in the metric sum_t |2 log(q_t * conj(q'_t))|^2, linearised by
         forward differences (all perturbed rollouts in one batch). With ``goal_scaling``

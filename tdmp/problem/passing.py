@@ -204,8 +204,8 @@ def passing_graph(task, queries, trajectories, *, neighbours: int | None = None,
     labels = _components(adjacency, clear)
     # Bridges: the nearest pair of samples of two components, tested like a link. Nearest
     # neighbours and the spanning tree can leave two clusters of one side unlinked when the
-    # tree's edge between them runs to the other side (measured: a 2-D two-sided problem
-    # whose side fell into two components, and two models for it).
+    # tree's edge between them runs to the other side, and the side would become two
+    # components (and model switching two models for it).
     tried = {tuple(pair) for pair in links.tolist()}
     while True:
         bridges = []

@@ -20,9 +20,9 @@ every DMP rollout map) has, in four steps, each with a default and a way to turn
    recording (noise below 1e-5 of its range) is kept as it is. The
    recording is then a natural cubic spline through its (smoothed) samples, evaluated on the
    common grid, so irregular steps and gaps are handled by it. (Generalised cross-validation
-   of a smoothing spline, :func:`scipy.interpolate.make_smoothing_spline`, took about 1 s
-   per 1000 samples and coordinate, over-smoothed clean LASA strokes and under-smoothed
-   recordings at 500 Hz or more.)
+   of a smoothing spline, :func:`scipy.interpolate.make_smoothing_spline`, is slow on long
+   recordings, over-smooths clean strokes and under-smooths fast-sampled noisy ones:
+   docs/recordings.md.)
 3. **Rest trimmed** (``trim``, default 0.02; 0 keeps everything). A recording usually starts
    before the motion and ends after it. The motion is found on the smoothed recording
    (whether or not the output is smoothed: sensor noise at rest is no motion). It has begun

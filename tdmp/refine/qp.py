@@ -213,8 +213,7 @@ class _PatternedOSQP:
             self._setup(hessian, gradient, rows, lower, upper)
         else:
             # Vectors and matrices together: updating l or u alone after a matrix update
-            # can leave stale bounds in OSQP 1.x (measured: a solve reported on the old
-            # bounds).
+            # can leave stale bounds in OSQP 1.x (a solve then reports on the old bounds).
             self.solver.update_data_vec(q=gradient, l=lower, u=upper)
             self.solver.update_data_mat(P_x=self._p_values(hessian), P_i=None,
                                         A_x=self._a_values(rows), A_i=None)
@@ -259,9 +258,8 @@ def _one_blas_thread():
 
     Its products are of a few hundred rows by a few dozen columns; OpenBLAS splits them
     over threads all the same, and on a loaded machine the threads' hand-offs cost more than
-    the products (measured: the QP refinement 4-6x slower per demonstration beside another
-    job on a 2-core machine; docs/benchmarks.md). One thread also keeps the sums in one
-    order whatever ``OPENBLAS_NUM_THREADS`` says.
+    the products (docs/benchmarks.md has the measurement). One thread also keeps the sums in
+    one order whatever ``OPENBLAS_NUM_THREADS`` says.
     """
     return _thread_controller().limit(limits=1)
 
@@ -302,8 +300,8 @@ class _FixedPatternQP:
     linearised row and the box (most steps of movements that pass clear of the obstacles)
     no OSQP instance is set up or called. It is the exact minimiser, where OSQP's would be
     within its tolerances. Then OSQP without the box: the box is rarely active, and its p
-    identity rows made OSQP's KKT system, and so every ADMM iteration, about twice as
-    expensive (measured: half the solve time without them on this project's problems).
+    identity rows make OSQP's KKT system, and so every ADMM iteration, about twice as
+    expensive.
     Only if that step leaves the box is the boxed QP solved. Each OSQP variant is its own
     fixed-pattern instance, set up at its first solve.
     """

@@ -453,7 +453,7 @@ class SerialArm:
         def chunk(start: int) -> None:
             coords = self._sphere_coordinates(flat[start:start + _CHUNK], moving)  # 3 x (S', m)
             # The distances in smaller blocks than the kinematics: (S, m) arrays of the full
-            # chunk fell out of the cache (measured 2x slower).
+            # chunk fall out of the cache.
             for low in range(0, coords[0].shape[1], _DISTANCE_CHUNK):
                 block = [c[:, low:low + _DISTANCE_CHUNK] for c in coords]
                 best = out[start + low:start + low + _DISTANCE_CHUNK]

@@ -88,6 +88,7 @@ from ..util.validation import (
     format_point,
 )
 from .em import LIKELIHOODS, EMResult, likelihood, local_support_prior, run_em
+from .selection import NearestTrainingQuery, checked_choice, gather_targets
 
 __all__ = ["ModelSwitching"]
 
@@ -547,8 +548,8 @@ class ModelSwitching(Generalizer):
         over its member box (:meth:`_m_step`: the task model, or the LWR where no feasible
         task model exists), its movements at the samples and between them and their
         neighbours in the group. Scored with the LWR alone instead, two pieces of one side
-        stayed apart: the LWR's blend of two neighbours cut into the obstacle where the task
-        model keeps clear (measured: 0.06 for two corner samples of a regular grid)."""
+        stayed apart: the LWR's blend of two neighbours can cut into the obstacle where the
+        task model keeps clear (docs/equations.md, "Eq. 23's task terms")."""
         group = np.asarray(group, dtype=int)
         queries = self.problem_.demos.queries
         z = self._normalise(queries)
@@ -748,10 +749,9 @@ class ModelSwitching(Generalizer):
             else:
                 if not model.verified_:
                     # Its constraints do not hold on its cell: not a model of eq. 18, and
-                    # the SCP's answer to an impossible cell can be far worse than its
-                    # start (measured: a model of the right side, whose cell reached
-                    # across the singular point, 10^4 spreads off at its own samples,
-                    # which then left it one by one).
+                    # the SCP's answer to an impossible cell (one that reaches across a
+                    # singular point) can be far worse than its start, driving its own
+                    # samples out of the model one by one.
                     self._round_stats["lwr_fallbacks"] += 1
                     model = None
         # Over the whole domain, not the cell, as for the LWR M-step: RBF-LWR places its
@@ -791,9 +791,9 @@ class ModelSwitching(Generalizer):
             # little about whether it belongs, so its own prediction is used. It is the
             # LWR's even with the task M-step: a task model bends its fit where the
             # constraints force it, most where an outlier still in the group drags it into
-            # an obstacle, and scoring imitation on that bend expelled good neighbours
-            # (measured: 2 of 40 one-sided problems split). Task cost and clearance: of
-            # what the model will generate there.
+            # an obstacle, and scoring imitation on that bend expels good neighbours and
+            # splits one-sided problems. Task cost and clearance: of what the model will
+            # generate there.
             box = cells[g] if cells is not None else self._member_box(members)
             generated, imitated, generator = self._m_step(
                 members, box, queries, self._interior(z[members]),
@@ -894,12 +894,12 @@ class ModelSwitching(Generalizer):
 
         Not the model's cell of :meth:`_cells`: in 2-D that box can reach across a singular
         point (the other side's samples all at one end of the second query), and a model
-        held to be feasible there bent its movements at its own samples (measured: 11 times
-        the demonstrations' task cost at a corner sample, which then left the model and
-        split its side in two). Not its own samples' box alone either: samples of its side
-        outside that box, cut off in the neighbour graph, then scored on an extrapolation
-        and stayed a model of their own (a 2-D two-sided problem whose side's samples form
-        two clusters got three models for two sides).
+        held to be feasible there bends its movements at its own samples, far beyond the
+        demonstrations' task cost at a corner sample, which then leaves the model and splits
+        its side in two (docs/switching.md). Not its own samples' box alone either: samples
+        of its side outside that box, cut off in the neighbour graph, are then scored on an
+        extrapolation and stay a model of their own (a 2-D two-sided problem whose side's
+        samples form two clusters gets three models for two sides).
         """
         if "member-boxes" not in self.steps:
             return self._widened_box(self.problem_.demos.queries[members])
@@ -987,10 +987,10 @@ class ModelSwitching(Generalizer):
     def _verify(self) -> None:
         started = time.perf_counter()
         grid = query_grid(self.bounds_, self._resolution())
-        _, choice, clearance, every = self._select(grid, every=True)
+        _, choice, clearance, every = self._checked_selection(grid, every=True)
         self.verification_grid_ = grid
         needed = self.problem_.task.clearance
-        by_query = self._select_by_query(grid)
+        by_query = self._query_selection(grid)
         self.selection_agreement_ = float(np.mean(by_query == choice))
         by_query_clearance = every[by_query, np.arange(len(grid))]
         self.query_selection_min_clearance_ = float(by_query_clearance.min())
@@ -1013,10 +1013,11 @@ class ModelSwitching(Generalizer):
                           f"of them){fallback}, {time.perf_counter() - started:.1f} s")
 
     # ------------------------------------------------------------------ prediction
-    def _select(self, queries, problem=None, *, every: bool = False):
-        """(targets, model index, clearance) by the checked selection rule of the module
-        docstring, the movements scored on ``problem`` (default the problem fitted on);
-        ``every``: also every model's clearance at each query, (K, n)."""
+    def _checked_selection(self, queries, problem=None, *, every: bool = False):
+        """(targets, model index, clearance) by the ``"checked"`` rule
+        (:func:`tdmp.switching.selection.checked_choice`), the movements scored on
+        ``problem`` (default the problem fitted on); ``every``: also every model's clearance
+        at each query, (K, n)."""
         if problem is None:
             if not hasattr(self, "problem_"):
                 raise TdmpError("model switching: a loaded model needs the problem to choose "
@@ -1032,75 +1033,29 @@ class ModelSwitching(Generalizer):
         for g in range(k):
             costs[g], clearance[g] = self._task_costs(queries, all_targets[g], problem,
                                                       cost_scales)
-        feasible = clearance >= problem.task.clearance
-        # Lexicographic: allowed and feasible, then feasible, then the largest clearance.
-        score = np.where(feasible & allowed.T, costs, np.inf)
-        fallback = np.where(feasible, costs, np.inf)
-        choice = np.argmin(score, axis=0)
-        none_allowed = ~np.isfinite(score.min(axis=0))
-        choice[none_allowed] = np.argmin(fallback[:, none_allowed], axis=0)
-        none_feasible = ~np.isfinite(fallback.min(axis=0))
-        choice[none_feasible] = np.argmax(clearance[:, none_feasible], axis=0)
+        choice = checked_choice(costs, clearance, allowed, problem.task.clearance)
         index = np.arange(n)
         chosen = all_targets[choice, index], choice, clearance[choice, index]
         return (*chosen, clearance) if every else chosen
 
     def __getstate__(self):
-        # the query selection's arrays are rebuilt from the fitted state where needed: a
-        # pickle (or deep copy) does not carry them, nor their layout, to other code
+        # the query rule's index is rebuilt from the fitted state where needed: a pickle
+        # (or deep copy) does not carry it, nor its layout, to other code
         state = self.__dict__.copy()
-        state.pop("_training_cache", None)
+        state.pop("_query_index", None)
         return state
 
-    def _training_points(self):
-        """What the query selection needs, built once: every local model's training queries,
-        normalised and scaled by the query metric, stacked; where each model's begin; the
-        c_m - c_j of eq. 24; the low ends and spans of the query bounds."""
-        cached = self.__dict__.get("_training_cache")
+    def _query_selection(self, queries) -> np.ndarray:
+        """The model index of each query by the ``"query"`` rule
+        (:class:`tdmp.switching.selection.NearestTrainingQuery`, built once per set of
+        models)."""
+        cached = self.__dict__.get("_query_index")
         if cached is None or cached[0] is not self.models_:
-            points = [self._normalise(model.queries_) * self.query_scale_
-                      for model in self.models_]
-            # where each model's points begin in the stack (np.minimum.reduceat's slices)
-            firsts = np.cumsum([0] + [len(p) for p in points[:-1]])
-            # c_m - c_j of eq. 24, as local_support_prior forms it
-            towards = self.centers_[:, None, :] - self.centers_[None, :, :]
-            low, span = self.bounds_[:, 0], self.bounds_[:, 1] - self.bounds_[:, 0]
-            cached = (self.models_, np.concatenate(points), firsts, towards, low, span)
-            self._training_cache = cached
-        return cached[1:]
-
-    def _select_by_query(self, queries) -> np.ndarray:
-        """The ``"query"`` selection: per query, among the models eq. 24's prior allows, the
-        one owning the nearest training query in the query metric (equal distances: the
-        lower index). No rollout."""
-        if len(self.models_) == 1:
-            return np.zeros(len(queries), dtype=int)
-        points, firsts, towards, low, span = self._training_points()
-        z = (queries - low) / span                     # _normalise, its bounds taken once
-        # local_support_prior(z, centers_) with c_m - c_j formed once: the same products
-        products = np.einsum("ijk,mjk->imj", z[:, None, :] - self.centers_[None], towards)
-        allowed = ~(products < 0).any(axis=2)                           # (n, K)
-        if len(z) == 1 and allowed.sum() == 1:
-            # the control loop's query where the prior leaves one model: no distances needed
-            return allowed[0].nonzero()[0]
-        offsets = (z * self.query_scale_)[:, None, :] - points[None]
-        # squared distances: their order is the distances' (n, M), then each model's least
-        nearest_of = np.minimum.reduceat((offsets * offsets).sum(axis=2), firsts, axis=1)
-        # some model is always allowed: the one of the nearest center (for it every product
-        # is (|q - c_j|^2 + |c_m - c_j|^2 - |q - c_m|^2) / 2 >= 0)
-        return np.argmin(np.where(allowed, nearest_of, np.inf), axis=1)
-
-    def _chosen_targets(self, queries, choice) -> np.ndarray:
-        """Targets of each query's chosen local model, each model predicting its queries at
-        once."""
-        if len(queries) == 1:   # the control loop's case
-            return self.models_[int(choice[0])].predict_targets(queries)
-        groups = [(g, np.flatnonzero(choice == g)) for g in np.unique(choice)]
-        parts = [(rows, self.models_[g].predict_targets(queries[rows])) for g, rows in groups]
-        targets = np.empty((len(queries), parts[0][1].shape[1]))
-        for rows, values in parts:
-            targets[rows] = values
-        return targets
+            index = NearestTrainingQuery([model.queries_ for model in self.models_],
+                                         self.centers_, self.bounds_, self.query_scale_)
+            cached = (self.models_, index)
+            self._query_index = cached
+        return cached[1].choose(queries)
 
     def _certify_cells(self) -> None:
         """With ``certify``: each local model's clearance certificate over its own cell
@@ -1131,26 +1086,26 @@ class ModelSwitching(Generalizer):
                           f"model certified on a cell that holds them, "
                           f"{time.perf_counter() - started:.1f} s")
 
-    def _rule(self) -> str:
+    def _selection_rule(self) -> str:
         """The selection rule predictions use: ``"checked"`` where asked for (also after the
         fit, by ``set_params``), else the one the fit's grid check holds for."""
         return "checked" if self.selection == "checked" else self.selection_
 
-    def _choose(self, queries, problem=None):
-        """(targets, model index) by the rule in effect (:meth:`_rule`)."""
-        if self._rule() == "checked":
-            return self._select(queries, problem)[:2]
-        choice = self._select_by_query(queries)
-        return self._chosen_targets(queries, choice), choice
+    def _selected(self, queries, problem=None):
+        """(targets, model index) by the rule in effect (:meth:`_selection_rule`)."""
+        if self._selection_rule() == "checked":
+            return self._checked_selection(queries, problem)[:2]
+        choice = self._query_selection(queries)
+        return gather_targets(self.models_, queries, choice), choice
 
     def local_targets(self, model_index, queries):
         return self.models_[model_index].predict_targets(queries)
 
     def predict_targets(self, queries):
-        return self._choose(queries)[0]
+        return self._selected(queries)[0]
 
     def predict_targets_and_models(self, queries, problem):
-        return self._choose(queries, problem)
+        return self._selected(queries, problem)
 
     def probe_targets(self, probe):
         # Selection needs the problem, which a model file does not hold: every local model's
@@ -1159,9 +1114,9 @@ class ModelSwitching(Generalizer):
 
     def model_index(self, queries) -> np.ndarray:
         queries = self.checked_queries(queries)
-        if self._rule() == "checked":
-            return self._select(queries)[1]
-        return self._select_by_query(queries)
+        if self._selection_rule() == "checked":
+            return self._checked_selection(queries)[1]
+        return self._query_selection(queries)
 
     def summary(self) -> str:
         self._check_fitted()

@@ -1,5 +1,5 @@
 """A certified lower bound on a fitted model's clearance over the whole query box and in
-continuous time, by branch and bound (issue 30).
+continuous time, by branch and bound.
 
 What is bounded. An RBF network's movement for query q is affine in its regression targets
 t(q) = sum_i psi_i(q) eta_i (normalised Gaussian features, eqs. 6-7), and in the task's start

@@ -198,7 +198,8 @@ class TaskNLP:
         self.build_seconds = time.perf_counter() - started
 
     def solver_options(self) -> dict:
-        # METIS ordering: MUMPS' default ordering was 3-6x slower on these KKT systems.
+        # METIS ordering: MUMPS' default ordering is several times slower on these KKT
+        # systems (docs/benchmarks.md).
         ipopt = {"print_level": 0, "sb": "yes", "max_iter": int(self.settings.max_iterations),
                  "tol": 1e-7, "acceptable_tol": 1e-5, "mu_strategy": "adaptive",
                  "constr_viol_tol": 1e-7, "mumps_pivot_order": 5}

@@ -716,8 +716,8 @@ class TaskOrientedRegression(RBFNetwork):
     def _solve_grid_goals(self, grid, report: Progress) -> None:
         """An arm's goals on the verification grid by inverse kinematics, with progress.
 
-        The first verification needs them all, thousands of solves that take seconds
-        (the Panda: about 9 s for 41 x 41 queries) and would show as one silent round;
+        The first verification needs them all, thousands of solves that take seconds and
+        would show as one silent round;
         :class:`tdmp.InverseKinematicsGoal` keeps every answer, so solving them here in
         chunks changes nothing but what the user sees. Other goals are left alone (a
         user's function may keep nothing: solving it twice would cost twice).
