@@ -806,6 +806,15 @@ ONE_CALL_CASES = {
     "fit param progress":
         lambda tmp: ["fit", str(_setup(tmp)), "--method", "task", "--param", "progress=false",
                      "--out", str(tmp / "out.npz")],
+    "fit param parameters misspelt":
+        lambda tmp: ["fit", str(_setup(tmp)), "--method", "task", "--param", "parameters=kernel",
+                     "--out", str(tmp / "out.npz")],
+    "fit kernels with fixed kernels":
+        lambda tmp: ["fit", str(_setup(tmp)), "--method", "task", "--param", "parameters=kernels",
+                     "--param", "optimize_kernels=false", "--out", str(tmp / "out.npz")],
+    "fit kernel candidates zero":
+        lambda tmp: ["fit", str(_setup(tmp)), "--method", "task", "--param",
+                     "kernel_candidates=0", "--out", str(tmp / "out.npz")],
     "refine unknown method":
         lambda tmp: ["refine", str(_setup(tmp)), "--method", "cma", "--out", str(tmp / "out.npz")],
     "seed not an integer":

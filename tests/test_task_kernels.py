@@ -133,3 +133,15 @@ def test_kernel_settings_are_checked():
         tdmp.TaskOrientedRegression(output_weights="mean")
     with pytest.raises(tdmp.TdmpError, match="kernel_candidates"):
         tdmp.TaskOrientedRegression(kernel_candidates=0)
+    with pytest.raises(tdmp.TdmpError, match="choose one"):
+        tdmp.TaskOrientedRegression(parameters="kernels", optimize_kernels=False)
+
+
+def test_a_pose_task_over_the_kernels_keeps_its_orientation():
+    """The search over N fits candidates on the positions; the pose problem's orientation
+    regression is still this model's."""
+    problem = tdmp.load_problem("pose_pour")
+    model = tdmp.TaskOrientedRegression(parameters="kernels", kernel_candidates=1).fit(problem)
+    assert model.pose_problem_ is problem and model.orientation_ is not None
+    generated = model.generate(problem.demos.queries[:2])
+    assert generated.trajectories.shape[-1] == 7

@@ -437,6 +437,9 @@ class TaskOrientedRegression(RBFNetwork):
                                              allow_zero=True)
         self.parameters = check_choice(parameters, PARAMETERS,
                                        "TaskOrientedRegression parameters")
+        if self.parameters == "kernels" and self.optimize_kernels is False:
+            raise TdmpError("TaskOrientedRegression: parameters='kernels' optimises the "
+                            "kernels, optimize_kernels=False keeps them fixed; choose one")
         self.output_weights = check_choice(output_weights, OUTPUT_WEIGHTS,
                                            "TaskOrientedRegression output_weights")
         self.kernel_candidates = check_positive(kernel_candidates,
@@ -552,6 +555,9 @@ class TaskOrientedRegression(RBFNetwork):
         ``kernel_candidates`` N of LWR's leave-one-out search with the lowest errors are
         each fitted; the verified fit with the lowest final objective is kept (ties: the
         smaller N), and ``kernel_search_`` says what each gave."""
+        # a pose problem's parts are this fit's (its orientation is fitted after this), not
+        # the candidate's, which was fitted on the position problem alone
+        set_by_fit = {"pose_problem_", "orientation_"}
         lwr = RBFRegression(output_weights=self.output_weights).fit(self.problem_)
         loo = {n: entry.get("optimised", entry["initial"]) for n, entry in lwr.search_.items()}
         candidates = sorted(loo, key=lambda n: (rounded(loo[n]), n))[:self.kernel_candidates]
@@ -573,7 +579,7 @@ class TaskOrientedRegression(RBFNetwork):
             raise failure
         chosen = min(fits.values(), key=lambda entry: entry[:3])[3]
         for key, value in vars(chosen).items():
-            if key.endswith("_") and not key.startswith("_"):
+            if key.endswith("_") and not key.startswith("_") and key not in set_by_fit:
                 setattr(self, key, value)
         self.kernel_search_ = search
         self.fit_seconds_ = time.perf_counter() - started
