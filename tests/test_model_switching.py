@@ -588,3 +588,17 @@ def test_the_checked_rule_is_lexicographic_per_query():
         expected.append(min(pool, key=lambda g: costs[g, j]) if pool
                         else int(np.argmax(clearances[:, j])))
     assert checked_choice(costs, clearances, allowed, required).tolist() == expected
+
+
+def test_a_failed_fit_leaves_no_working_state_behind(monkeypatch):
+    """The fit's shared fits, counters and progress live as long as the fit, also when it
+    fails after EM (here: the final models' fit refuses)."""
+    def refuse(self, queries):
+        raise tdmp.TdmpError("no final models")
+
+    monkeypatch.setattr(ModelSwitching, "_fit_task_models", refuse)
+    model = ModelSwitching(refine="none")
+    with pytest.raises(tdmp.TdmpError, match="no final models"):
+        model.fit(tdmp.load_problem("singular_obstacle"))
+    assert hasattr(model, "em_history_")       # EM ran
+    assert not {"_fits", "_em_stats", "_round_stats", "_report"} & set(vars(model))

@@ -74,7 +74,7 @@ from ..regression.base import Generalizer
 from ..regression.rbf import RBFRegression
 from ..task.regression import TaskOrientedRegression
 from ..util.choices import TIE_TOLERANCE, nearest
-from ..util.grid import check_batch_memory, query_grid
+from ..util.grid import check_batch_memory, query_grid, verification_resolution
 from ..util.progress import Progress
 from ..util.validation import (
     TdmpError,
@@ -447,6 +447,16 @@ class ModelSwitching(Generalizer):
         if len(queries) < 2:
             raise TdmpError(f"model switching: needs at least 2 demonstrations, got "
                             f"{len(queries)}")
+        try:
+            self._fit_switching(queries, targets)
+        finally:
+            # this fit's working state (its fits shared between rounds, its counters and
+            # progress) never outlives it, whether it ended or failed
+            for name in ("_fits", "_em_stats", "_round_stats", "_report"):
+                self.__dict__.pop(name, None)
+
+    def _fit_switching(self, queries, targets) -> None:
+        """:meth:`fit_targets`' work: refinement, EM, the final models, their checks."""
         started = time.perf_counter()
         problem = self.problem_
         task = problem.task
@@ -504,7 +514,6 @@ class ModelSwitching(Generalizer):
         self._fit_task_models(queries)
         self._certify_cells()
         self.task_model_fits_ = self._round_stats
-        del self._fits, self._em_stats, self._round_stats, self._report
         seconds["task_models"] = time.perf_counter() - tic
         seconds["total"] = time.perf_counter() - started
         self.fit_seconds_ = seconds
@@ -982,7 +991,7 @@ class ModelSwitching(Generalizer):
 
     def _resolution(self) -> int:
         k = self.query_dim_
-        return self.verify_resolution or (201 if k == 1 else 41 if k == 2 else 12)
+        return self.verify_resolution or verification_resolution(k)
 
     def _verify(self) -> None:
         started = time.perf_counter()

@@ -6,7 +6,9 @@ Decision variables (all scaled to order one):
 * ``l`` (N x k): log-precisions of the kernels (bounded);
 * ``eta`` (N x r): output weights, as coordinates in a basis of the target space around the
   training targets' mean (the full space scaled by the targets' spread, or the span of the
-  demonstrations: see ``weight_basis`` of :class:`tdmp.TaskOrientedRegression`);
+  demonstrations: see ``weight_basis`` of :class:`tdmp.TaskOrientedRegression`); or, with
+  ``NLPSettings(eta_from_data=...)`` (eq. 18 over the kernels, as the paper writes it), no
+  variables but a function of the kernels and the training targets;
 * lifted variables for every constrained query j (training and collocation queries), tied to
   the network by equality constraints. ``lift="weights"`` (default) lifts the prediction
   ``W_j = softmax(logits_j(c, l)) @ eta`` itself (p values), so that the rollout constraints
@@ -18,7 +20,8 @@ Decision variables (all scaled to order one):
 (``"features"``: the bilinear form is harder for IPOPT; ``"none"``: its MX Hessian
 evaluation dominates); the measurements are in docs/benchmarks.md.
 
-Cost: alpha * mean_i ||W_i - W_i^demo||^2, relative to the demonstrations' own spread, plus
+Cost: alpha * mean_i ||W_i - W_i^demo||^2 (W_i the leave-one-out prediction of eq. 14 where
+eta follows from the data), relative to the demonstrations' own spread, plus
 beta * mean_j (R(W_j) + A(W_j)) over all constrained queries (R from :class:`tdmp.TaskCost`,
 A the arrival term of :class:`tdmp.problem.cost.Arrival`, not in the paper), alpha = 1 - beta.
 Where a constrained query carries a ``reference`` movement (``effort="relative"`` of

@@ -44,7 +44,7 @@ from ..problem.feasibility import check_feasible
 from ..regression.rbf import OUTPUT_WEIGHTS, RBFNetwork, RBFRegression
 from ..robots.serial_arm import InverseKinematicsGoal
 from ..util.choices import rounded
-from ..util.grid import check_batch_memory, query_grid
+from ..util.grid import check_batch_memory, query_grid, verification_resolution
 from ..util.progress import Progress
 from ..util.validation import (
     ClearanceWarning,
@@ -649,7 +649,7 @@ class TaskOrientedRegression(RBFNetwork):
             return self.verify_resolution, self.verify_resolution
         from .certificate import certificate_unsupported
 
-        dense = max(self._default_count(k, 201, 41, 12),
+        dense = max(verification_resolution(k),
                     int(np.ceil(4 * self.max_sharpness * n ** (1.0 / k))) + 1)
         if k >= 3 and self.certify and not certificate_unsupported(self.problem_):
             return min(dense, 9), dense

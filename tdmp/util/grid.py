@@ -6,7 +6,7 @@ import numpy as np
 
 from .validation import check_memory
 
-__all__ = ["check_batch_memory", "query_grid"]
+__all__ = ["check_batch_memory", "query_grid", "verification_resolution"]
 
 #: (n, T, d) float arrays a batch of movements holds at once while it is rolled out and its
 #: clearance measured between samples (positions, task-space paths, distances, gradients
@@ -28,3 +28,9 @@ def query_grid(bounds: np.ndarray, per_dimension: int) -> np.ndarray:
                  f"a grid of {per_dimension} queries per dimension in {k} dimension(s)")
     axes = [np.linspace(low, high, per_dimension) for low, high in bounds]
     return np.stack([a.ravel() for a in np.meshgrid(*axes, indexing="ij")], axis=1)
+
+
+def verification_resolution(query_dim: int) -> int:
+    """Verification grid points per query dimension by default (the task fit's dense grid
+    and model switching's grid check): 201 for a 1-D query, 41 for 2-D, 12 beyond."""
+    return 201 if query_dim == 1 else 41 if query_dim == 2 else 12
