@@ -153,6 +153,9 @@ def load_model(path) -> Generalizer:
                         f"there is)") from None
     if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
         raise TdmpError(f"{path}: not a tdmp model file")
+    if meta.get("version") is not None and type(meta.get("version")) is not int:
+        raise TdmpError(f"{path}: model format version {meta.get('version')!r} is not an "
+                        f"integer; refit the model")
     if type(meta.get("version")) is not int or meta.get("version") not in READABLE_VERSIONS:
         raise TdmpError(f"{path}: model format version {meta.get('version')!r}, this tdmp "
                         f"reads versions {', '.join(map(str, READABLE_VERSIONS))}; refit the "

@@ -105,3 +105,27 @@ def test_new_files_are_version_3_and_round_trip(problem, tmp_path):
     loaded = tdmp.load_model(path)
     np.testing.assert_array_equal(loaded.predict([[1.0]], problem).weights,
                                   model.predict([[1.0]]).weights)
+
+
+@pytest.mark.parametrize(("search", "message"), [
+    ({"abc": 1.0}, "kernel_search: 'abc' is not a kernel count"),
+    ({"5.0": 1.0}, "kernel_search: '5.0' is not a kernel count"),
+    ({"3": [1.0]}, r"kernel_search\[3\]: expected a final objective or a reason, got list"),
+    ({"3": True}, r"kernel_search\[3\]: expected a final objective or a reason, got bool"),
+    (None, "no kernel_search entry")])
+def test_a_task_models_kernel_search_is_checked_when_read(problem, tmp_path, search, message):
+    """A writer that got kernel_search wrong (its digest made to match): one line that names
+    the entry."""
+    from helpers import rewrite_model_file
+
+    path = tdmp.TaskOrientedRegression().fit(problem).save(tmp_path / "task.npz")
+
+    def change(meta, arrays):
+        if search is None:
+            del meta["fitted"]["kernel_search"]
+        else:
+            meta["fitted"]["kernel_search"] = search
+
+    with pytest.raises(tdmp.TdmpError, match=message) as refused:
+        tdmp.load_model(rewrite_model_file(path, tmp_path / "edited.npz", change))
+    assert "\n" not in str(refused.value)

@@ -121,9 +121,18 @@ def test_kernels_alone_cannot_leave_colliding_demonstrations_and_say_so(output_w
     circle = tdmp.Circle(center=(0.4, 4.0), radius=0.5)   # on the q = 2, 2.5 and 3 demos
     problem = planar_problem(queries, circle, clearance=0.05)
     with pytest.raises(tdmp.TdmpError, match=r"IPOPT failed \(\w+\) after \d+ iterations; "
-                                             r"worst constraint: query"):
+                                             r"worst constraint: query") as refused:
         tdmp.TaskOrientedRegression(parameters="kernels", output_weights=output_weights,
                                     n_kernels=3).fit(problem)
+    # the demonstrations within the clearance are named, and what to do
+    assert "demonstration(s) 3, 4, 5, 6 come within the clearance" in str(refused.value)
+    assert "\n" not in str(refused.value)
+    # without n_kernels: every N tried, and the same advice, once
+    with pytest.raises(tdmp.TdmpError, match=r"verified for no N of \[\d+, \d+\] \(N = ")\
+            as refused:
+        tdmp.TaskOrientedRegression(parameters="kernels", output_weights=output_weights,
+                                    kernel_candidates=2).fit(problem)
+    assert str(refused.value).count("refine them first") == 1
 
 
 def test_kernel_settings_are_checked():
@@ -135,6 +144,13 @@ def test_kernel_settings_are_checked():
         tdmp.TaskOrientedRegression(kernel_candidates=0)
     with pytest.raises(tdmp.TdmpError, match="choose one"):
         tdmp.TaskOrientedRegression(parameters="kernels", optimize_kernels=False)
+    with pytest.raises(tdmp.TdmpError, match="one IPOPT phase over the kernels"):
+        tdmp.TaskOrientedRegression(parameters="kernels", steps=("sides", "feasibility"))
+    tdmp.TaskOrientedRegression(parameters="kernels",
+                                steps=("feasibility", "weak-arrival", "free", "restart"))
+    with pytest.raises(tdmp.TdmpError, match="n_kernels: 9 kernels for 8 demonstrations"):
+        tdmp.TaskOrientedRegression(parameters="kernels", n_kernels=9).fit(
+            tdmp.load_problem("irregular"))
 
 
 def test_a_pose_task_over_the_kernels_keeps_its_orientation():

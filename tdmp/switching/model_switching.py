@@ -715,7 +715,9 @@ class ModelSwitching(Generalizer):
             options = ({"n_kernels": 1} | self._local if len(members) < 3
                        else dict(self._local))
             options["require_verified"] = False
-            if not full:
+            if not full and options.get("parameters", "weights") == "weights":
+                # bounded time per round: the fixed-kernel SCP only (eq. 18 over the
+                # kernels, parameters="kernels", is an IPOPT phase every time)
                 options["optimize_kernels"] = False
             # the cells are checked on their grids; one network's certificate is not
             # model switching's (tdmp.task.certificate)

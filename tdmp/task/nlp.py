@@ -454,6 +454,8 @@ class TaskNLP:
         if slack[row] >= 0:
             return ""
         qi, gi, t = self.inequality_owner[row]
+        found, needed = g[self.n_equalities + row], self.settings.clearance
+        digits = next((d for d in range(3, 10) if f"{found:.{d}g}" != f"{needed:.{d}g}"), 10)
         return (f"; worst constraint: query {format_point(self.queries[qi].query)}, "
                 f"{self.constraint_rows[qi].describe(gi)}, sample {t:g}, clearance "
-                f"{g[self.n_equalities + row]:.3g} < {self.settings.clearance:.3g}")
+                f"{found:.{digits}g} < {needed:.{digits}g}")

@@ -175,6 +175,19 @@ CERTIFY_ROUNDS = 3
 EFFORTS = ("relative", "absolute")
 #: What eq. 18 is minimised over (``TaskOrientedRegression(parameters=)``).
 PARAMETERS = ("weights", "kernels")
+#: Where the advice on a failed ``parameters="kernels"`` fit begins in its message.
+KERNELS_HINT = "; eq. 18 over the kernels moves"
+
+
+def _short_reason(found) -> str:
+    """A candidate N's outcome in a few words: IPOPT's status, or why it was not kept."""
+    import re
+
+    text = str(found)
+    status = re.search(r"IPOPT failed \((\w+)\)", text)
+    if status:
+        return f"IPOPT {status.group(1)}"
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 class TaskOrientedRegression(RBFNetwork):
@@ -440,6 +453,11 @@ class TaskOrientedRegression(RBFNetwork):
         if self.parameters == "kernels" and self.optimize_kernels is False:
             raise TdmpError("TaskOrientedRegression: parameters='kernels' optimises the "
                             "kernels, optimize_kernels=False keeps them fixed; choose one")
+        if self.parameters == "kernels" and (set(self.steps) | {"sides"}) != set(
+                TASK_FIT_STEPS):
+            raise TdmpError(f"TaskOrientedRegression steps: with parameters='kernels' the "
+                            f"fit is one IPOPT phase over the kernels (steps may leave out "
+                            f"'sides' only), got {self.steps!r}")
         self.output_weights = check_choice(output_weights, OUTPUT_WEIGHTS,
                                            "TaskOrientedRegression output_weights")
         self.kernel_candidates = check_positive(kernel_candidates,
@@ -476,7 +494,16 @@ class TaskOrientedRegression(RBFNetwork):
                 f"minimum clearance {self.verified_min_clearance_:.4g} along the movements "
                 f"of {len(self.verification_grid_)} grid queries (between their samples "
                 f"too); "
-                f"{self._certificate_line()}")
+                f"{self._certificate_line()}{self._kernel_search_line()}")
+
+    def _kernel_search_line(self) -> str:
+        search = getattr(self, "kernel_search_", {})
+        if not search:
+            return ""
+        said = ", ".join(f"N = {n}: {_short_reason(v)}" if isinstance(v, str)
+                         else f"N = {n}: {v:.4g}" for n, v in search.items())
+        return (f"; eq. 18 over the kernels, N = {self.n_kernels_} kept of {said} (final "
+                f"objectives), {getattr(self, 'fit_seconds_', 0.0):.1f} s in all")
 
     def _certificate_line(self) -> str:
         found = getattr(self, "certificate_", None)
@@ -495,6 +522,38 @@ class TaskOrientedRegression(RBFNetwork):
 
     # ------------------------------------------------------------------ fitting
     def fit_targets(self, queries, targets) -> None:
+        m = len(queries)
+        most = m if self.output_weights == "average" else m - 1
+        if self.n_kernels is not None and self.n_kernels > most:
+            raise TdmpError(f"TaskOrientedRegression n_kernels: {self.n_kernels} kernels for "
+                            f"{m} demonstrations; at most {most} with output_weights="
+                            f"{self.output_weights!r}")
+        if self.parameters != "kernels":
+            return self._fit_network(queries, targets)
+        try:
+            self._fit_network(queries, targets)
+        except TdmpError as exc:
+            raise TdmpError(f"{exc}{self._kernels_refusal_hint()}") from None
+
+    def _kernels_refusal_hint(self) -> str:
+        """What to do where eq. 18 over the kernels fails: its predictions are combinations
+        of the demonstrations, so demonstrations within the clearance are named."""
+        problem = self.problem_
+        task = problem.task
+        named = ""
+        if task.has_obstacles:
+            clearance = task.min_clearance(problem.demos.queries, problem.demos.trajectories)
+            bad = np.flatnonzero(clearance < task.clearance)
+            if bad.size:
+                listed = ", ".join(str(i) for i in bad[:5]) + (" ..." if bad.size > 5 else "")
+                named = (f"demonstration(s) {listed} come within the clearance "
+                         f"({task.clearance:g}): refine them first (tdmp refine, eq. 19), or ")
+        return (f"{KERNELS_HINT} only the kernels, every prediction a combination of the "
+                f"demonstrations: {named}use parameters='weights' (the default)")
+
+    def _fit_network(self, queries, targets) -> None:
+        """:meth:`fit_targets`' work: LWR's start, the strategy's solves on the grid, the
+        certificate (for one N, or the search over N of ``parameters="kernels"``)."""
         started = time.perf_counter()
         # A fit inside another (model switching's) reports through the outer one's progress.
         report = self.__dict__.pop("_outer_progress", None) or Progress(self.progress,
@@ -561,7 +620,7 @@ class TaskOrientedRegression(RBFNetwork):
         lwr = RBFRegression(output_weights=self.output_weights).fit(self.problem_)
         loo = {n: entry.get("optimised", entry["initial"]) for n, entry in lwr.search_.items()}
         candidates = sorted(loo, key=lambda n: (rounded(loo[n]), n))[:self.kernel_candidates]
-        fits, search, failure = {}, {}, None
+        fits, search = {}, {}
         for n in sorted(candidates):
             report.line(f"eq. 18 over the kernels with N = {n} (of {sorted(candidates)})")
             sub = TaskOrientedRegression(**(self.get_params() | {"n_kernels": n}))
@@ -569,14 +628,15 @@ class TaskOrientedRegression(RBFNetwork):
             try:
                 sub.fit(self.problem_)
             except TdmpError as exc:
-                search[n] = f"not kept: {exc}"
-                failure = failure or exc
+                search[n] = f"not kept: {str(exc).split(KERNELS_HINT)[0]}"
                 continue
             objective = float(sub.rounds_[-1].get("objective", np.inf))
             search[n] = objective if sub.verified_ else f"not verified ({objective:.6g})"
             fits[n] = (not sub.verified_, rounded(objective), n, sub)
         if not fits:
-            raise failure
+            reasons = "; ".join(f"N = {n}: {_short_reason(v)}" for n, v in search.items())
+            raise TdmpError(f"task-oriented regression: eq. 18 over the kernels verified for "
+                            f"no N of {sorted(search)} ({reasons})")
         chosen = min(fits.values(), key=lambda entry: entry[:3])[3]
         for key, value in vars(chosen).items():
             if key.endswith("_") and not key.startswith("_") and key not in set_by_fit:
@@ -977,11 +1037,19 @@ class TaskOrientedRegression(RBFNetwork):
                                      if self.certificate_ is not None
                                      and self.certificate_.certified else None)
         self.grid_margin_ = float(info.get("grid_margin", 0.0))
+        if "kernel_search" not in info:
+            raise TdmpError("no kernel_search entry (task models of format 3 record it)")
         search = info["kernel_search"]
         if not isinstance(search, dict):
             raise TdmpError(f"kernel_search is a {type(search).__name__}, expected an object")
-        self.kernel_search_ = {int(n): value if isinstance(value, str) else float(value)
-                               for n, value in search.items()}
+        self.kernel_search_ = {}
+        for n, value in search.items():
+            if not (isinstance(n, str) and n.isdigit() and 0 < int(n) <= 100_000):
+                raise TdmpError(f"kernel_search: {n!r} is not a kernel count")
+            if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+                raise TdmpError(f"kernel_search[{n}]: expected a final objective or a reason, "
+                                f"got {type(value).__name__}")
+            self.kernel_search_[int(n)] = value if isinstance(value, str) else float(value)
 
     def fitted_info(self) -> dict:
         found = getattr(self, "certificate_", None)

@@ -653,8 +653,12 @@ class TaskFitStrategy:
     def _record(self, phase: dict) -> None:
         """Keep a phase in ``phases`` and say how it ended."""
         self.phases.append(phase)
-        how = ("verified" if phase["verified"] else
-               f"not verified (worst clearance {phase['grid_min_clearance']:.4g})")
+        if phase["verified"]:
+            how = "verified"
+        elif phase.get("error") and not np.isfinite(phase["grid_min_clearance"]):
+            how = f"no solve succeeded ({phase['error']})"
+        else:
+            how = f"not verified (worst clearance {phase['grid_min_clearance']:.4g})"
         self.progress.line(f"{phase['name']}: {how} after {phase['rounds']} round(s), "
                            f"{phase['seconds']:.1f} s")
 
