@@ -309,14 +309,14 @@ class TaskOrientedRegression(RBFNetwork):
         ``optimize_kernels`` frees them too; the imitation term measures the model's own
         predictions at the training queries. ``"kernels"``: eq. 18 as the paper writes it,
         over theta = ({c_i, Sigma_i}, N): IPOPT moves the centers and spreads, eta follows
-        from the data (``output_weights``), so every prediction stays a combination of the
-        training weights, and the imitation term is the leave-one-out error of eq. 14 (as
-        eq. 16 reads the same symbol). N: ``n_kernels`` if given, otherwise each of the
+        from the data (``output_weights``), so the regression's weights stay combinations of
+        the training weights, and the imitation term is the leave-one-out error of eq. 14
+        (as eq. 16 reads the same symbol). N: ``n_kernels`` if given, otherwise each of the
         ``kernel_candidates`` N with the lowest leave-one-out errors of LWR's search is
         fitted and the verified fit with the lowest final objective is kept
-        (``kernel_search_``). ``optimize_kernels``, ``steps`` (but ``"sides"``),
-        ``weight_basis``'s smooth directions and ``fixed_rounds`` do not apply.
-        docs/task.md measures both.
+        (``kernel_search_``). ``optimize_kernels=False`` and ``steps`` other than the
+        default (less ``"sides"``) contradict it and are refused; ``weight_basis``'s smooth
+        directions and ``fixed_rounds`` do not apply. docs/task.md measures both.
     output_weights : {"least-squares", "average"}
         How eta follows from the data and the kernels, in LWR's start and, with
         ``parameters="kernels"``, throughout the fit (:class:`tdmp.RBFRegression`'s
