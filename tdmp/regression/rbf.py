@@ -41,7 +41,7 @@ from .base import Generalizer
 
 __all__ = ["OUTPUT_WEIGHTS", "RBFNetwork", "RBFRegression", "averaged_output_weights",
            "casadi_features", "casadi_output_weights", "leave_one_out_residuals",
-           "rbf_features"]
+           "most_kernels", "rbf_features"]
 
 #: How the network's output weights are fitted (``RBFRegression(output_weights=...)``).
 OUTPUT_WEIGHTS = ("least-squares", "average")
@@ -147,6 +147,13 @@ def _sum_dtw(paths: np.ndarray, references: np.ndarray) -> float:
 
     return float(sum(dtw_ndim.distance_fast(np.ascontiguousarray(a), np.ascontiguousarray(b))
                      ** 2 for a, b in zip(paths, references)))
+
+
+def most_kernels(n_samples: int, output_weights: str) -> int:
+    """The most kernels a network of ``n_samples`` training samples takes: M - 1 for the
+    least squares (with N >= M it interpolates every sample), M for the average (which does
+    not interpolate: up to one kernel per sample)."""
+    return n_samples if output_weights == "average" else n_samples - 1
 
 
 def casadi_features(queries, centers, log_precisions):
@@ -487,8 +494,7 @@ class RBFRegression(RBFNetwork):
         extent = spans(queries)
         self.query_scale_ = np.where(extent > 0, extent, 1.0)
         z = self._normalise(queries)
-        # an average does not interpolate: up to one kernel per sample
-        most = m if self.output_weights == "average" else m - 1
+        most = most_kernels(m, self.output_weights)
         largest = most if self.max_kernels is None else min(most, self.max_kernels)
         if self.n_kernels is not None:
             if self.n_kernels > most:

@@ -41,7 +41,7 @@ from ..problem.cost import (
     task_cost_terms,
 )
 from ..problem.feasibility import check_feasible
-from ..regression.rbf import OUTPUT_WEIGHTS, RBFNetwork, RBFRegression
+from ..regression.rbf import OUTPUT_WEIGHTS, RBFNetwork, RBFRegression, most_kernels
 from ..robots.serial_arm import InverseKinematicsGoal
 from ..util.choices import rounded
 from ..util.grid import check_batch_memory, query_grid, verification_resolution
@@ -177,6 +177,12 @@ EFFORTS = ("relative", "absolute")
 PARAMETERS = ("weights", "kernels")
 #: Where the advice on a failed ``parameters="kernels"`` fit begins in its message.
 KERNELS_HINT = "; eq. 18 over the kernels moves"
+
+
+def _described_search(search: dict) -> str:
+    """``kernel_search_`` in a few words: each N's final objective, or why it was not kept."""
+    return ", ".join(f"N = {n}: {_short_reason(v)}" if isinstance(v, str) else
+                     f"N = {n}: {v:.4g}" for n, v in search.items())
 
 
 def _short_reason(found) -> str:
@@ -500,9 +506,8 @@ class TaskOrientedRegression(RBFNetwork):
         search = getattr(self, "kernel_search_", {})
         if not search:
             return ""
-        said = ", ".join(f"N = {n}: {_short_reason(v)}" if isinstance(v, str)
-                         else f"N = {n}: {v:.4g}" for n, v in search.items())
-        return (f"; eq. 18 over the kernels, N = {self.n_kernels_} kept of {said} (final "
+        return (f"; eq. 18 over the kernels, N = {self.n_kernels_} kept of "
+                f"{_described_search(search)} (final "
                 f"objectives), {getattr(self, 'fit_seconds_', 0.0):.1f} s in all")
 
     def _certificate_line(self) -> str:
@@ -523,7 +528,7 @@ class TaskOrientedRegression(RBFNetwork):
     # ------------------------------------------------------------------ fitting
     def fit_targets(self, queries, targets) -> None:
         m = len(queries)
-        most = m if self.output_weights == "average" else m - 1
+        most = most_kernels(m, self.output_weights)
         if self.n_kernels is not None and self.n_kernels > most:
             raise TdmpError(f"TaskOrientedRegression n_kernels: {self.n_kernels} kernels for "
                             f"{m} demonstrations; at most {most} with output_weights="
@@ -634,18 +639,16 @@ class TaskOrientedRegression(RBFNetwork):
             search[n] = objective if sub.verified_ else f"not verified ({objective:.6g})"
             fits[n] = (not sub.verified_, rounded(objective), n, sub)
         if not fits:
-            reasons = "; ".join(f"N = {n}: {_short_reason(v)}" for n, v in search.items())
             raise TdmpError(f"task-oriented regression: eq. 18 over the kernels verified for "
-                            f"no N of {sorted(search)} ({reasons})")
+                            f"no N of {sorted(search)} ({_described_search(search)})")
         chosen = min(fits.values(), key=lambda entry: entry[:3])[3]
         for key, value in vars(chosen).items():
             if key.endswith("_") and not key.startswith("_") and key not in set_by_fit:
                 setattr(self, key, value)
         self.kernel_search_ = search
         self.fit_seconds_ = time.perf_counter() - started
-        said = ", ".join(f"N = {n}: {v}" if isinstance(v, str) else f"N = {n}: {v:.6g}"
-                         for n, v in search.items())
-        report.line(f"eq. 18 over the kernels: N = {self.n_kernels_} kept ({said})")
+        report.line(f"eq. 18 over the kernels: N = {self.n_kernels_} kept "
+                    f"({_described_search(search)})")
 
     def _fit_and_certify(self, run, grid, report: Progress) -> np.ndarray:
         """The fit on ``grid`` and its certificate; where the certificate finds a query the
