@@ -15,6 +15,7 @@ from helpers import dense_clearance
 import tdmp
 from tdmp.problem.cost import mean_path_length
 from tdmp.problem.families import random_problem
+from tdmp.problem.tracing import declared_task
 from tdmp.task import certificate
 from tdmp.task.certificate import certify_clearance
 
@@ -116,14 +117,25 @@ def test_a_spike_between_grid_queries_is_refused():
     assert abs(found.counterexample[0] - spike) < spacing
 
 
-def test_what_cannot_be_certified_says_why():
+def test_a_plain_goal_is_certified_as_its_declaration_and_one_that_branches_says_why():
     import dataclasses
 
-    scenario = tdmp.scenarios.load_scenario("singular_obstacle")["problem"]
-    plain = dataclasses.replace(scenario.task, goal=lambda q: np.array([q[0], 10.0]))
-    problem = tdmp.Problem(scenario.dmp, plain, scenario.demos)
-    found = certify_clearance(tdmp.RBFRegression().fit(problem))
-    assert not found.certified and "goal is a plain function of the query" in found.reason
+    problem = random_problem(0, query_dim=1, n_times=60).problem
+    task = problem.task
+    model = tdmp.TaskOrientedRegression(certify=False).fit(problem)
+    declared = certify_clearance(model, problem)
+    matrix, offset = task.goal.matrix, task.goal.offset
+    plain = dataclasses.replace(task, goal=lambda q: matrix @ q + offset)
+    traced = certify_clearance(model, tdmp.Problem(problem.dmp, plain, problem.demos))
+    assert declared.certified and traced.certified
+    assert traced.bound == declared.bound and traced.boxes == declared.boxes
+    assert traced.traced == ("goal: affine",) and declared.traced == ()
+    assert "traced from the task's functions: goal: affine" in traced.describe()
+    branching = dataclasses.replace(
+        task, goal=lambda q: np.array([q[0] if q[0] > 0 else 0.0, offset[1]]))
+    found = certify_clearance(model, tdmp.Problem(problem.dmp, branching, problem.demos))
+    assert not found.certified
+    assert "the task's goal branches on the query's value" in found.reason
     assert "no clearance certificate" in found.describe()
     arm = tdmp.scenarios.load_scenario("arm_approach")["problem"]
     found = certify_clearance(tdmp.RBFRegression().fit(arm))
@@ -167,7 +179,7 @@ def test_the_taylor_form_has_the_true_derivatives_and_its_remainder_holds(seed, 
         problem = random_problem(seed, query_dim=query_dim, n_times=40).problem
         model = (tdmp.RBFRegression() if method == "lwr"
                  else tdmp.TaskOrientedRegression(certify=False)).fit(problem)
-        evaluator = certificate._Evaluator(model, problem)
+        evaluator = certificate._Evaluator(model, problem, declared_task(problem.task))
         bounds = problem.task.query_bounds
     span = bounds[:, 1] - bounds[:, 0]
 
@@ -262,6 +274,14 @@ def test_a_moving_circle_declared_affine_certifies_and_the_bound_holds():
     rng = np.random.default_rng(0)
     probe = rng.uniform(*task.query_bounds.T, size=(5, 2))
     assert _continuous_clearance(model, problem, probe) >= found.bound
+    # the same task written with plain functions: traced, the same certificate
+    plain = tdmp.Task(start=np.zeros(2), goal=lambda q: np.array([q[0], 10.0]),
+                      obstacles=lambda q: [tdmp.Circle(center=(0.0, 5.0), radius=q[1])],
+                      query_bounds=task.query_bounds, clearance=task.clearance)
+    traced = certify_clearance(model, tdmp.Problem(problem.dmp, plain, demos))
+    again = certify_clearance(model, problem)
+    assert traced.certified and traced.traced == ("goal: affine", "obstacles: affine")
+    assert (traced.bound, traced.boxes) == (again.bound, again.boxes)
 
 
 def test_a_fit_too_tight_to_certify_is_fitted_again_with_room_and_then_certifies(tmp_path):
@@ -287,3 +307,30 @@ def test_a_fit_too_tight_to_certify_is_fitted_again_with_room_and_then_certifies
     loaded = tdmp.load_model(tmp_path / "model.json")
     assert loaded.grid_margin_ == model.grid_margin_
     assert loaded.certified_clearance_ == model.certified_clearance_
+
+
+def test_a_3d_query_written_with_plain_functions_is_fitted_on_its_coarse_grid_and_certified(
+        monkeypatch):
+    """The goal's x, a circle's x and its radius, as lambdas. Traced, the certificate applies,
+    so the fit checks its 9 x 9 x 9 grid (with room for the certificate) and certifies; the
+    dense grid a fit without the certificate needs is refused by the memory budget in one
+    line, and only that fit is (the budget is checked for the grid a fit uses)."""
+    task = tdmp.Task(start=np.zeros(2), goal=lambda q: np.array([q[0], 10.0]),
+                     obstacles=lambda q: [tdmp.Circle(center=(q[1], 5.0), radius=q[2])],
+                     query_bounds=[(1.5, 3.0), (-0.4, 0.2), (0.8, 1.1)], clearance=0.1)
+    corners = [[a, c, r] for a in (1.5, 3.0) for c in (-0.4, 0.2) for r in (0.8, 1.1)]
+    demos = tdmp.plan_demonstrations(task, np.array(corners + [[2.25, -0.1, 0.95]]),
+                                     np.linspace(0.0, 1.0, 80), margin=0.15,
+                                     waypoints=lambda q: [(float(q[1] + q[2]) + 0.6, 5.0)])
+    problem = tdmp.Problem(tdmp.DMP(n_basis=15), task, demos)
+    monkeypatch.setenv("TDMP_MAX_MEMORY_GB", "0.05")
+    model = tdmp.TaskOrientedRegression().fit(problem)
+    assert model.certificate_.certified, model.certificate_.reason
+    assert model.certificate_.traced == ("goal: affine", "obstacles: affine")
+    assert len(model.verification_grid_) == 9**3
+    rng = np.random.default_rng(0)
+    probe = rng.uniform(*task.query_bounds.T, size=(4, 3))
+    assert _continuous_clearance(model, problem, probe) >= model.certificate_.bound
+    with pytest.raises(tdmp.TdmpError, match="verification grid of .* queries per dimension "
+                                             ".* more than the 0.05 GiB budget"):
+        tdmp.TaskOrientedRegression(certify=False).fit(problem)

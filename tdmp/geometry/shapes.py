@@ -17,6 +17,8 @@ gradients finite where the distance is not differentiable and moves distances by
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import functools
 import math
 from collections.abc import Sequence
@@ -30,7 +32,7 @@ from ..util.validation import TdmpError, as_float_array, check_magnitude, check_
 from .quaternion import raw_matrix
 
 __all__ = ["Box", "Capsule", "Circle", "Ellipse", "Obstacle", "Sphere", "check_obstacles",
-           "min_signed_distance", "min_signed_distance_each"]
+           "min_signed_distance", "min_signed_distance_each", "recording_fields"]
 
 EPS = 1e-12
 #: Safeguarded Newton steps on the ellipse's closest-point equation: 12 reach 1e-12 at axis
@@ -45,6 +47,22 @@ ROTATION_TOLERANCE = 1e-3
 
 NUMPY_OPS = SimpleNamespace(sqrt=np.sqrt, fabs=np.abs, fmax=np.maximum, fmin=np.minimum,
                             atan2=np.arctan2, cos=np.cos, sin=np.sin, where=np.where)
+
+
+#: Set while :mod:`tdmp.problem.tracing` runs a task's obstacle function on a symbolic query:
+#: the shapes made then keep their fields as given (CasADi expressions), unchecked, for the
+#: tracer to read how they depend on the query. Only the tracer sees those shapes.
+_RECORDING = contextvars.ContextVar("tdmp_recording_shapes", default=False)
+
+
+@contextlib.contextmanager
+def recording_fields():
+    """Within it, obstacles keep their fields as given, unvalidated (see ``_RECORDING``)."""
+    token = _RECORDING.set(True)
+    try:
+        yield
+    finally:
+        _RECORDING.reset(token)
 
 
 def _casadi_ops():
@@ -128,6 +146,8 @@ class Ball(Obstacle):
     """||p - center|| - radius, exact, in any dimension (``dim`` of the subclass)."""
 
     def __post_init__(self):
+        if _RECORDING.get():
+            return
         name = type(self).__name__
         object.__setattr__(self, "center", _as_vector(self.center, f"{name} center", self.dim))
         object.__setattr__(self, "radius", check_positive(self.radius, f"{name} radius"))
@@ -251,6 +271,8 @@ class Box(Obstacle):
     rotation: Sequence[Sequence[float]] | None = None
 
     def __post_init__(self):
+        if _RECORDING.get():
+            return
         center = as_float_array(self.center, "Box center")
         if center.shape not in ((2,), (3,)):
             raise TdmpError(f"Box center: expected shape (2,) (a rectangle) or (3,), got "
@@ -337,6 +359,8 @@ class Capsule(Obstacle):
     radius: float
 
     def __post_init__(self):
+        if _RECORDING.get():
+            return
         start = as_float_array(self.start, "Capsule start")
         if start.shape not in ((2,), (3,)):
             raise TdmpError(f"Capsule start: expected shape (2,) or (3,), got {start.shape}")
@@ -418,6 +442,8 @@ class Ellipse(Obstacle):
     angle: float = 0.0
 
     def __post_init__(self):
+        if _RECORDING.get():
+            return
         object.__setattr__(self, "center", _as_vector(self.center, "Ellipse center", 2))
         object.__setattr__(self, "radii", _as_lengths(self.radii, "Ellipse radii", 2))
         angle = as_float_array(self.angle, "Ellipse angle", shape=())

@@ -22,7 +22,9 @@ every such row, intersected:
   extreme of sum w_i z_i / sum w_i sets w_i = hi_i for the largest z_i and lo_i for the
   rest, at one of N + 1 thresholds (a linear-fractional program).
 - **Start and goal.** Constant, or :class:`tdmp.AffineMap` (exact: in the linear part), or
-  :class:`tdmp.Lipschitz` (|row of C_s| L |h| added to the error).
+  :class:`tdmp.Lipschitz` (|row of C_s| L |h| added to the error). Plain functions of the
+  query are traced into one of these (:func:`tdmp.problem.tracing.declared_task`), and so
+  are plain obstacle functions.
 
 The clearance. A convex obstacle's signed distance lies above its tangent planes: with P the
 center's position at a sample and n the distance's gradient there, sd(y(q)) >= sd(P) +
@@ -50,8 +52,8 @@ floating-point rounding: a margin of 1e-9 times the movement's scale is taken of
 
 What is not certified (``reason`` says which): arms (their rows are not positions of the
 movement), ``goal_scaling``, starts, goals or obstacles that are plain functions of the query
-(wrap them: :class:`tdmp.AffineMap`, :class:`tdmp.Lipschitz`, :class:`tdmp.AffineObstacle`),
-models that are not one RBF network (model switching's cells).
+which cannot be traced (declare them: :class:`tdmp.AffineMap`, :class:`tdmp.Lipschitz`,
+:class:`tdmp.AffineObstacle`), models that are not one RBF network (model switching's cells).
 """
 
 from __future__ import annotations
@@ -63,7 +65,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..geometry.shapes import EPS, Box, Circle, Sphere
-from ..problem.definition import AffineMap, AffineObstacleList, ConstantMap, Lipschitz
+from ..problem.definition import AffineMap, AffineObstacleList, ConstantMap
+from ..problem.tracing import declared_task
 from ..util.validation import TdmpError
 
 __all__ = ["ClearanceCertificate", "certificate_unsupported", "certify_clearance"]
@@ -121,18 +124,24 @@ class ClearanceCertificate:
     where: np.ndarray | None = None
     #: Whether the time or box budget ran out (nothing found against the clearance).
     exhausted: bool = False
+    #: What was read from the task's plain functions of the query
+    #: (:func:`tdmp.problem.tracing.declared_task`: "goal: affine", ...); empty where the
+    #: task declared everything.
+    traced: tuple = ()
 
     def describe(self) -> str:
         """One line for the command line."""
         if self.certified:
+            traced = (f"; traced from the task's functions: {', '.join(self.traced)}"
+                      if self.traced else "")
             return (f"certified minimum clearance {self.bound:.6g} over the whole query box "
-                    f"and continuous time ({self.boxes} boxes, {self.seconds:.2f} s)")
+                    f"and continuous time ({self.boxes} boxes, {self.seconds:.2f} s{traced})")
         return f"no clearance certificate: {self.reason}"
 
     def to_json(self) -> dict:
         return {"certified": self.certified, "bound": self.bound, "required": self.required,
                 "sampled_min": self.sampled_min, "boxes": self.boxes,
-                "seconds": self.seconds, "reason": self.reason,
+                "seconds": self.seconds, "reason": self.reason, "traced": list(self.traced),
                 "counterexample": (None if self.counterexample is None
                                    else self.counterexample.tolist())}
 
@@ -146,16 +155,14 @@ def _refused(required: float, reason: str) -> ClearanceCertificate:
     return ClearanceCertificate(False, -np.inf, required, reason=reason)
 
 
-def _query_map(function, dim: int, k: int, name: str):
-    """(center function, deviation radius function) of a start or goal, or a reason."""
-    if isinstance(function, ConstantMap):
+def _query_map(function, dim: int, k: int):
+    """How a start or goal (declared, or traced by :func:`tdmp.problem.tracing.declared_task`)
+    moves with the query: ("affine", its matrix) or ("lipschitz", its constant)."""
+    if function is None or isinstance(function, ConstantMap):
         return ("affine", np.zeros((dim, k)))
     if isinstance(function, AffineMap):
         return ("affine", function.matrix)
-    if isinstance(function, Lipschitz):
-        return ("lipschitz", function.constant)
-    return f"the task's {name} is a plain function of the query (wrap it in tdmp.AffineMap " \
-           f"or tdmp.Lipschitz to certify)"
+    return ("lipschitz", function.constant)
 
 
 class _Linearised:
@@ -282,15 +289,15 @@ def _box_distance(obstacle, low, high):
 class _Evaluator:
     """Lower bounds of the clearance over batches of boxes."""
 
-    def __init__(self, model, problem):
+    def __init__(self, model, problem, declared):
         task, dmp = problem.task, problem.dmp
         self.model, self.problem, self.task = model, problem, task
+        self.declared = declared
         self.linear = _Linearised(model, problem)
         k = task.query_dim
         d = self.linear.d
-        self.start = _query_map(task.start, d, k, "start")
-        self.goal = (("affine", np.zeros((d, k))) if task.goal is None
-                     else _query_map(task.goal, d, k, "goal"))
+        self.start = _query_map(declared.start, d, k)
+        self.goal = _query_map(declared.goal, d, k)
         # the exact gradient of the affine start's and goal's part of every output row
         self.shift_gradient = np.zeros((len(self.linear.kernels), k))
         for (kind, data), rows in ((self.start, self.linear.start_map),
@@ -302,8 +309,8 @@ class _Evaluator:
         self.tau = dmp.tau_for(times)
         self.stiffness, self.damping = dmp.stiffness, dmp.resolved_damping
         self.phase = dmp.phase(times)
-        if callable(task.obstacles):
-            self.obstacle_lipschitz = task.obstacles.constant
+        if callable(declared.obstacles):
+            self.obstacle_lipschitz = declared.obstacles.constant
         else:
             self.obstacle_lipschitz = 0.0
         self.scale = max(1.0, float(np.abs(problem.demos.trajectories).max()))
@@ -459,7 +466,7 @@ class _Evaluator:
         # how far the obstacles' distances move over each box (what the bounds from the
         # center's obstacles lose); an AffineObstacle's tangents account for it exactly
         motion = (self.obstacle_lipschitz * np.linalg.norm(half, axis=1))[:, None]
-        affine = isinstance(task.obstacles, AffineObstacleList)
+        affine = isinstance(self.declared.obstacles, AffineObstacleList)
         lists = [task.obstacles_for(q) for q in middle]
         # bound (1) only pays on wide boxes (as the exact range of the average it rests on)
         wide = found["wide"]
@@ -476,7 +483,8 @@ class _Evaluator:
                     boxed[row] = _chord_minimum(
                         distance_m[:-1], distance_m[1:], np.sum(gradient_m[:-1] * chord, axis=1),
                         np.sum(gradient_m[1:] * chord, axis=1)) - widest[b] - motion[b]
-            moving = task.obstacles.query_gradient(index, normal) if affine else None
+            moving = (self.declared.obstacles.query_gradient(index, normal) if affine
+                      else None)
             sub = {key: found[key][boxes] for key in ("center", "gradient", "hessian",
                                                        "error", "half", "squares")}
             tangent, tight = self._tangent_interval(sub, distance, normal, moving)
@@ -660,23 +668,20 @@ def _sparse_sampling(evaluator) -> str:
 def certificate_unsupported(problem) -> str:
     """Why a problem's movements cannot be certified ("" when they can): see the module
     docstring."""
-    task = problem.position_problem.task
+    return _declared_or_reason(problem)[1]
+
+
+def _declared_or_reason(problem):
+    """(the task's declared or traced structure, "") or (None, why it cannot be
+    certified)."""
+    position = problem.position_problem
+    task = position.task
     if task.task_space is not None:
-        return "an arm's movement is checked on its rows (the grid check), not certified"
+        return None, "an arm's movement is checked on its rows (the grid check), not certified"
     if problem.dmp.goal_scaling:
-        return "goal_scaling makes the movement bilinear in the goal; not certified"
-    if callable(task.obstacles) and not isinstance(task.obstacles,
-                                                   (Lipschitz, AffineObstacleList)):
-        return ("the obstacles are a plain function of the query (wrap it in tdmp.Lipschitz "
-                "or give tdmp.AffineObstacle entries to certify)")
-    for name in ("start", "goal"):
-        function = getattr(task, name)
-        if function is not None:
-            found = _query_map(function, problem.position_problem.demos.dim, task.query_dim,
-                               name)
-            if isinstance(found, str):
-                return found
-    return ""
+        return None, "goal_scaling makes the movement bilinear in the goal; not certified"
+    declared = declared_task(task, position.demos.dim)
+    return (None, declared.reason) if declared.reason else (declared, "")
 
 
 def _evaluator_or_refusal(model, problem):
@@ -685,12 +690,12 @@ def _evaluator_or_refusal(model, problem):
     required = problem.task.clearance
     if not hasattr(model, "centers_"):
         return _refused(required, "the model is not one RBF network")
-    unsupported = certificate_unsupported(problem)
+    declared, unsupported = _declared_or_reason(problem)
     if unsupported:
         return _refused(required, unsupported)
     if not problem.task.has_obstacles:
         return ClearanceCertificate(True, np.inf, required, seconds=0.0)
-    evaluator = _Evaluator(model, problem)
+    evaluator = _Evaluator(model, problem, declared)
     sparse = _sparse_sampling(evaluator)
     return _refused(required, sparse) if sparse else evaluator
 
@@ -743,10 +748,18 @@ def certify_clearance(model, problem=None, *, max_boxes: int = 200_000,
                         f"loaded model file holds none); pass the problem it was fitted on")
     problem = model.problem_ if problem is None else problem.position_problem
     task = problem.task
-    required = task.clearance
     evaluator = _evaluator_or_refusal(model, problem)
     if isinstance(evaluator, ClearanceCertificate):
         return evaluator
+    found = _branch_and_bound(evaluator, task, started, max_boxes, seconds, min_width)
+    found.traced = evaluator.declared.traced
+    return found
+
+
+def _branch_and_bound(evaluator, task, started: float, max_boxes: int,
+                      seconds: float | None, min_width: float) -> ClearanceCertificate:
+    """:func:`certify_clearance`'s search over boxes of queries, the worst first."""
+    required = task.clearance
     bounds = task.query_bounds
     span = bounds[:, 1] - bounds[:, 0]
     batch_size = int(np.clip(BATCH_VALUES // evaluator.linear.kernels.size, 1, BATCH))

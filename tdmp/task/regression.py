@@ -577,10 +577,7 @@ class TaskOrientedRegression(RBFNetwork):
                     else self._default_count(k, 9, 5, 3))
         collocation = query_grid(bounds, n_colloc) if n_colloc > 0 else np.empty((0, k))
         resolution, dense = self._verify_resolution(k, n)
-        problem = self.problem_
-        check_batch_memory(float(dense) ** k, problem.times.size, problem.demos.dim,
-                           f"task-oriented regression: the verification grid of {dense} "
-                           f"queries per dimension (verify_resolution)")
+        self._check_grid_memory(resolution)
         grid = query_grid(bounds, resolution)
         self._solve_grid_goals(grid, report)
         # no solve for a task no movement can keep (an end inside an obstacle, an enclosed
@@ -601,6 +598,8 @@ class TaskOrientedRegression(RBFNetwork):
         if not self.certificate_.certified and resolution < dense:
             # The grid was coarse because the certificate was to check between its queries;
             # without one, the fit is checked as it would have been: on the dense grid.
+            self._check_grid_memory(dense, f" (no clearance certificate: "
+                                           f"{self.certificate_.reason})")
             grid = query_grid(bounds, dense)
             report.line(f"no certificate: checking on the dense grid of {len(grid)} queries "
                         f"instead")
@@ -701,6 +700,15 @@ class TaskOrientedRegression(RBFNetwork):
         report.line("not certified with the margin either: the first fit stands")
         vars(self).update(kept)
         return grid
+
+    def _check_grid_memory(self, resolution: int, why: str = "") -> None:
+        """Refuse, in one line, a verification grid whose movements would not fit the
+        memory budget (before any of it is allocated)."""
+        problem = self.problem_
+        check_batch_memory(float(resolution) ** problem.task.query_dim, problem.times.size,
+                           problem.demos.dim,
+                           f"task-oriented regression: the verification grid of {resolution} "
+                           f"queries per dimension (verify_resolution){why}")
 
     def _verify_resolution(self, k: int, n: int) -> tuple[int, int]:
         """Verification grid points per query dimension: (the one to fit with, the dense
@@ -1084,10 +1092,13 @@ def _certificate_from(saved: dict):
     if not isinstance(saved, dict):
         raise TdmpError(f"certificate is a {type(saved).__name__}, expected an object")
     example = saved.get("counterexample")
+    traced = saved.get("traced", [])
+    if not isinstance(traced, list) or not all(isinstance(t, str) for t in traced):
+        raise TdmpError("certificate traced: expected a list of strings")
     return ClearanceCertificate(
         certified=bool(saved["certified"]), bound=number(saved["bound"], -np.inf),
         required=number(saved["required"], 0.0),
         sampled_min=number(saved.get("sampled_min"), np.inf),
         boxes=int(saved.get("boxes", 0)), seconds=number(saved.get("seconds"), 0.0),
         counterexample=None if example is None else np.asarray(example, dtype=float),
-        reason=str(saved.get("reason", "")))
+        reason=str(saved.get("reason", "")), traced=tuple(traced))

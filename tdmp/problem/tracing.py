@@ -1,0 +1,384 @@
+"""How a task's start, goal and obstacles depend on the query, read from the functions as
+written: the structure the clearance certificate needs, without declarations.
+
+A plain function of the query (``goal=lambda q: np.array([q[0], q[1]])``, ``obstacles=lambda
+q: [tdmp.Circle(center=(q[2], 4.5), radius=q[3])]``) is run once on a symbolic query: an
+object array of CasADi SX scalars, which indexing, slicing, arithmetic with numbers and numpy
+arrays, ``@`` and numpy's elementwise functions (``np.sin``, ``np.sqrt``, ...) pass through.
+The obstacles are made while :func:`tdmp.geometry.shapes.recording_fields` is on, so that
+they keep their fields as the expressions given. Then:
+
+- **affine** (the expression's Jacobian does not depend on the query, decided exactly by
+  CasADi's expression graph): the function is an :class:`tdmp.AffineMap`, an obstacle an
+  :class:`tdmp.AffineObstacle`, exactly what a declaration would give;
+- **otherwise** the function is a :class:`tdmp.Lipschitz` one, its constant the largest norm
+  of its Jacobian over the query box, bounded by interval arithmetic on the Jacobian's
+  expression (:mod:`tdmp.util.intervals`) over a split of the box (for an obstacle: how fast
+  its center, a capsule's ends and its radius move, which bounds how fast its signed
+  distance to any point does).
+
+Every traced function is checked against the function itself at the query box's center,
+its corners (up to 8 query dimensions) and 16 further queries: a function that computes
+something else on symbols than on numbers is not traced. A function that cannot be traced
+gets its reason, naming it: it branches on the query's value (``if``, comparisons, ``min``,
+``np.clip``), turns the query into numbers (``float(q[0])``, ``np.asarray(q, float)``, which
+give nan on a symbol), calls what does not take CasADi symbols (``math.sin``, scipy), or moves
+an obstacle's field other than its center and radius (a box's size or angle).
+:class:`tdmp.AffineMap`, :class:`tdmp.Lipschitz` and :class:`tdmp.AffineObstacle` remain the
+way to declare those.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+
+import numpy as np
+
+from ..geometry.shapes import Box, Capsule, Circle, Ellipse, Obstacle, Sphere, recording_fields
+from ..util.intervals import UnsupportedOperation, interval_bounds, split_box
+from ..util.validation import exception_line, format_point
+from .definition import AffineMap, AffineObstacle, AffineObstacleList, ConstantMap, Lipschitz
+
+__all__ = ["DeclaredTask", "declared_task", "traced_map", "traced_obstacles"]
+
+#: Boxes the query box is split into for the interval bound of a Jacobian, at most.
+SPLIT_BOXES = 256
+#: Further queries (besides the center and the corners) where a traced function is compared
+#: with the function itself.
+CHECK_QUERIES = 16
+#: Relative agreement required there.
+AGREEMENT = 1e-9
+
+#: The fields of each kind of obstacle that may move with the query (and, of those, which an
+#: AffineObstacle can move).
+MOVABLE = {Circle: ("center", "radius"), Sphere: ("center", "radius"), Box: ("center",),
+           Ellipse: ("center",), Capsule: ("start", "end", "radius")}
+AFFINE_MOVABLE = {Circle: ("center", "radius"), Sphere: ("center", "radius"),
+                  Box: ("center",), Ellipse: ("center",)}
+
+
+class Untraceable(ValueError):
+    """A function of the query whose structure could not be read (the message says why)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class DeclaredTask:
+    """A task's start, goal and obstacles in the forms the certificate reads.
+
+    Attributes
+    ----------
+    start, goal : ConstantMap, AffineMap, Lipschitz or None
+        ``goal`` is None where the goal is regressed.
+    obstacles : list, AffineObstacleList or Lipschitz
+    traced : tuple of str
+        What was read from plain functions (``"goal: affine"``, ``"obstacles: Lipschitz
+        1.41"``); empty where everything was declared.
+    reason : str
+        Why the task has no such form ("" when it has): the function and what stopped its
+        tracing.
+    """
+
+    start: object = None
+    goal: object = None
+    obstacles: object = None
+    traced: tuple = ()
+    reason: str = ""
+
+
+def _symbolic_query(k: int):
+    import casadi as ca
+
+    symbol = ca.SX.sym("q", k)
+    return symbol, np.array([symbol[i] for i in range(k)], dtype=object)
+
+
+def _expression(value, what: str):
+    """A value made from the symbolic query, as one SX column."""
+    import casadi as ca
+
+    if isinstance(value, ca.MX):
+        raise Untraceable(f"{what} is a CasADi MX expression (SX or numpy arithmetic traces)")
+    if isinstance(value, (ca.SX, ca.DM)):
+        return ca.vec(ca.SX(value))
+    try:
+        entries = np.asarray(value, dtype=object).ravel()
+        parts = [ca.SX(entry) for entry in entries]
+    except (TypeError, ValueError, NotImplementedError, RuntimeError) as exc:
+        raise Untraceable(f"{what} is not made of numbers and the query "
+                          f"({exception_line(exc)})") from None
+    return ca.vertcat(*parts) if parts else ca.SX(0, 1)
+
+
+def _called(function, symbolic, name: str):
+    """``function(symbolic)``, its failure as the reason it cannot be traced."""
+    try:
+        with recording_fields(), np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return function(symbolic)
+    except (KeyboardInterrupt, MemoryError):
+        raise
+    except Exception as exc:  # anything the user's code raises on a symbol
+        text = str(exc)
+        if "truth value" in text:
+            raise Untraceable(f"the task's {name} branches on the query's value (an if, a "
+                              f"comparison, min, max or np.clip of it)") from None
+        if "to_int" in text or "integer" in text.lower():
+            raise Untraceable(f"the task's {name} turns the query into an integer") from None
+        raise Untraceable(f"the task's {name} does not take a symbolic query "
+                          f"({exception_line(exc)})") from None
+
+
+def _check_queries(bounds: np.ndarray) -> np.ndarray:
+    """The box's center, its corners (up to 8 dimensions) and further fixed queries."""
+    k = len(bounds)
+    low, high = bounds[:, 0], bounds[:, 1]
+    points = [0.5 * (low + high)]
+    if k <= 8:
+        corners = np.array(np.meshgrid(*bounds, indexing="ij")).reshape(k, -1).T
+        points.extend(corners)
+    unit = np.random.default_rng(0).random((CHECK_QUERIES, k))
+    points.extend(low + unit * (high - low))
+    return np.array(points)
+
+
+def _disagreement(traced, actual) -> str:
+    traced = np.asarray(traced, dtype=float).ravel()
+    actual = np.asarray(actual, dtype=float).ravel()
+    if traced.shape != actual.shape:
+        return f"{traced.size} values on a symbolic query, {actual.size} on numbers"
+    if not np.all(np.isfinite(traced)):
+        return ("it turns the query into numbers (float(q[i]), np.asarray(q, dtype=float) or "
+                "math functions give nan on a symbolic query)")
+    if np.any(np.abs(traced - actual) > AGREEMENT * (1.0 + np.abs(actual))):
+        return (f"on a symbolic query it computes something else than on numbers "
+                f"({format_point(traced)} against {format_point(actual)})")
+    return ""
+
+
+def _lipschitz_bound(jacobian, symbol, bounds: np.ndarray, what: str) -> float:
+    """The largest spectral norm of ``jacobian`` over the box, bounded from above: over each
+    part of a split of the box, the norm of the matrix of its entries' largest magnitudes
+    (interval bounds)."""
+    import casadi as ca
+
+    function = ca.Function("jacobian", [symbol], [ca.densify(jacobian)])
+    pieces = max(1, int(np.floor(SPLIT_BOXES ** (1.0 / len(bounds)) + 1e-9)))
+    low, high = split_box(bounds, pieces)
+    try:
+        lower, upper = interval_bounds(function, low, high)
+    except UnsupportedOperation as exc:
+        raise Untraceable(f"{what} is not affine in the query and uses {exc}, which has no "
+                          f"interval bound here") from None
+    # |J x| <= M |x| entrywise for M the entries' largest magnitudes, so ||J|| <= ||M||
+    rows, columns = jacobian.shape
+    largest = np.maximum(np.abs(lower), np.abs(upper)).reshape(len(low), columns, rows)
+    with np.errstate(invalid="ignore"):
+        norms = [np.linalg.norm(m, 2) if np.all(np.isfinite(m)) else np.inf
+                 for m in largest]
+    constant = float(max(norms)) * (1.0 + 1e-12)
+    if not np.isfinite(constant):
+        raise Untraceable(f"{what} is not affine in the query and its derivative has no "
+                          f"finite bound over the query box")
+    return constant
+
+
+def _affine(expression, symbol, k: int) -> AffineMap | None:
+    """``expression`` as an AffineMap of the query, or None where its Jacobian depends on the
+    query (decided on CasADi's expression graph, exactly)."""
+    import casadi as ca
+
+    jacobian = ca.jacobian(expression, symbol)
+    if ca.depends_on(jacobian, symbol):
+        return None
+    evaluate = ca.Function("affine", [symbol], [ca.densify(jacobian), expression])
+    matrix, offset = evaluate(np.zeros(k))
+    return AffineMap(np.array(matrix), np.array(offset).ravel())
+
+
+def _numbers(function, q, name: str):
+    """The user's function on a number query (its failure as the reason)."""
+    try:
+        with np.errstate(all="ignore"):
+            return function(q.copy())
+    except (KeyboardInterrupt, MemoryError):
+        raise
+    except Exception as exc:
+        raise Untraceable(f"the task's {name} at query {format_point(q)} raised "
+                          f"{exception_line(exc)}") from None
+
+
+def traced_map(function, bounds, dim: int | None, name: str):
+    """A start or goal written as a plain function, as an AffineMap or a Lipschitz function.
+
+    Parameters
+    ----------
+    function : callable
+        q (k,) -> (d,).
+    bounds : array_like, shape (k, 2)
+        The query box.
+    dim : int or None
+        The movement's dimension, where it is known.
+    name : str
+        ``"start"`` or ``"goal"`` (for the reasons).
+
+    Returns
+    -------
+    AffineMap or Lipschitz
+
+    Raises
+    ------
+    Untraceable
+        Why not, naming the function.
+    """
+    import casadi as ca
+
+    bounds = np.asarray(bounds, dtype=float)
+    symbol, symbolic = _symbolic_query(len(bounds))
+    expression = _expression(_called(function, symbolic, name), f"the task's {name}")
+    if dim is not None and expression.numel() != dim:
+        raise Untraceable(f"the task's {name} gives {expression.numel()} values on a symbolic "
+                          f"query, the movement is {dim}-D")
+    evaluate = ca.Function("traced", [symbol], [expression])
+    for q in _check_queries(bounds):
+        wrong = _disagreement(np.array(evaluate(q)), _numbers(function, q, name))
+        if wrong:
+            raise Untraceable(f"the task's {name} at query {format_point(q)}: {wrong}")
+    found = _affine(expression, symbol, len(bounds))
+    if found is not None:
+        return found
+    return Lipschitz(function, _lipschitz_bound(ca.jacobian(expression, symbol), symbol,
+                                                bounds, f"the task's {name}"))
+
+
+def _obstacle_fields(item, index: int):
+    """The recorded obstacle's fields as SX columns (None where not given)."""
+    if not isinstance(item, Obstacle) or not dataclasses.is_dataclass(item):
+        raise Untraceable(f"the task's obstacles[{index}] on a symbolic query is "
+                          f"{type(item).__name__}, not a tdmp obstacle")
+    return {field.name: _expression(getattr(item, field.name),
+                                    f"the task's obstacles[{index}] {field.name}")
+            for field in dataclasses.fields(item) if getattr(item, field.name) is not None}
+
+
+def _moving_fields(item, fields, symbol, index: int) -> list[str]:
+    import casadi as ca
+
+    moving = [name for name, value in fields.items() if ca.depends_on(value, symbol)]
+    allowed = MOVABLE.get(type(item), ())
+    for name in moving:
+        if name not in allowed:
+            raise Untraceable(f"the task's obstacles[{index}] ({type(item).__name__}): its "
+                              f"{name} depends on the query; only centers and radii (a "
+                              f"capsule's ends) are traced")
+    return moving
+
+
+def _check_obstacles_traced(function, bounds, recorded, symbol) -> None:
+    """The traced obstacles against the function's at the check queries: the same kinds in
+    the same order, the same movable fields (the rest are checked for numbers: a field made
+    with float(q[i]) is nan on a symbol)."""
+    import casadi as ca
+
+    compared = [[n for n in MOVABLE.get(type(item), ()) if n in fields]
+                for item, fields in recorded]
+    outputs = [fields[n] for (_, fields), names in zip(recorded, compared) for n in names]
+    everything = [value for _, fields in recorded for value in fields.values()]
+    if not everything:
+        return
+    center = bounds.mean(axis=1)
+    if not all(np.all(np.isfinite(np.array(value)))
+               for value in ca.Function("fields", [symbol], everything).call([center])):
+        raise Untraceable("the task's obstacles turn the query into numbers (float(q[i]), "
+                          "np.asarray(q, dtype=float) or math functions give nan on a "
+                          "symbolic query)")
+    evaluate = ca.Function("traced", [symbol], outputs)
+    for q in _check_queries(bounds):
+        actual = _numbers(function, q, "obstacles")
+        actual = list(actual) if isinstance(actual, (list, tuple)) else [actual]
+        if len(actual) != len(recorded) or any(
+                type(a) is not type(item) for a, (item, _) in zip(actual, recorded)):
+            raise Untraceable(f"the task's obstacles at query {format_point(q)}: another "
+                              f"list of obstacles than on a symbolic query")
+        values = iter(evaluate.call([q]))
+        for index, (item, names) in enumerate(zip(actual, compared)):
+            for name in names:
+                wrong = _disagreement(np.array(next(values)),
+                                      np.asarray(getattr(item, name), dtype=float))
+                if wrong:
+                    raise Untraceable(f"the task's obstacles[{index}] {name} at query "
+                                      f"{format_point(q)}: {wrong}")
+
+
+def traced_obstacles(function, bounds):
+    """An obstacle function written plainly, as an AffineObstacleList or a Lipschitz one.
+
+    Returns
+    -------
+    AffineObstacleList or Lipschitz
+
+    Raises
+    ------
+    Untraceable
+        Why not, naming the obstacle and its field where one is the cause.
+    """
+    import casadi as ca
+
+    bounds = np.asarray(bounds, dtype=float)
+    k = len(bounds)
+    symbol, symbolic = _symbolic_query(k)
+    result = _called(function, symbolic, "obstacles")
+    if not isinstance(result, (list, tuple)):
+        raise Untraceable(f"the task's obstacles on a symbolic query are "
+                          f"{type(result).__name__}, not a list of obstacles")
+    recorded = [(item, _obstacle_fields(item, i)) for i, item in enumerate(result)]
+    moving = [_moving_fields(item, fields, symbol, i) for i, (item, fields)
+              in enumerate(recorded)]
+    _check_obstacles_traced(function, bounds, recorded, symbol)
+    maps = [{n: _affine(fields[n], symbol, k) for n in names}
+            for (_, fields), names in zip(recorded, moving)]
+    if all(set(names) <= set(AFFINE_MOVABLE.get(type(item), ()))
+           and all(m is not None for m in found.values())
+           for (item, _), names, found in zip(recorded, moving, maps)):
+        shapes = _numbers(function, bounds.mean(axis=1), "obstacles")
+        return AffineObstacleList([
+            AffineObstacle(shape, center=found.get("center"), radius=found.get("radius"))
+            if found else shape for shape, found in zip(shapes, maps)])
+    constant = 0.0
+    for index, ((_, fields), names) in enumerate(zip(recorded, moving)):
+        rates = {n: _lipschitz_bound(ca.jacobian(fields[n], symbol), symbol, bounds,
+                                     f"the task's obstacles[{index}] {n}") for n in names}
+        ends = max(rates.get("start", 0.0), rates.get("end", 0.0))
+        constant = max(constant, rates.get("center", 0.0) + ends + rates.get("radius", 0.0))
+    return Lipschitz(function, constant)
+
+
+def declared_task(task, dim: int | None = None) -> DeclaredTask:
+    """The task's start, goal and obstacles in the forms the certificate reads: declared
+    ones as they are, plain functions traced (see the module docstring); ``dim`` the
+    movement's dimension, where known."""
+    bounds = task.query_bounds
+    traced, found = [], {}
+    try:
+        for name in ("start", "goal"):
+            value = getattr(task, name)
+            if value is None or isinstance(value, (ConstantMap, AffineMap, Lipschitz)):
+                found[name] = value
+                continue
+            found[name] = traced_map(value, bounds, dim, name)
+            traced.append(f"{name}: {_kind(found[name])}")
+        obstacles = task.obstacles
+        if callable(obstacles) and not isinstance(obstacles, (Lipschitz, AffineObstacleList)):
+            obstacles = traced_obstacles(obstacles, bounds)
+            traced.append(f"obstacles: {_kind(obstacles)}")
+        found["obstacles"] = obstacles
+    except Untraceable as exc:
+        return DeclaredTask(reason=f"{exc} (declare it: tdmp.AffineMap, tdmp.Lipschitz or "
+                                   f"tdmp.AffineObstacle)")
+    return DeclaredTask(found["start"], found["goal"], found["obstacles"], tuple(traced))
+
+
+def _kind(found) -> str:
+    if isinstance(found, (AffineMap, AffineObstacleList)):
+        return "affine"
+    return f"Lipschitz {found.constant:.3g}"
