@@ -60,9 +60,21 @@ def test_task_fit_reaches_the_papers_test_goals(approach):
     task fit missed the goal at 0.4 by 0.040 (2 % of the reach)."""
     queries = approach["TEST_QUERIES"]
     model = tdmp.make_estimator("task").fit(approach["problem"])
-    ends = hand(model.generate(queries).trajectories[:, -1])
+    generated = model.generate(queries)
+    ends = hand(generated.trajectories[:, -1])
     goals = np.stack([(q[0], 0.4) for q in queries])
-    assert np.all(np.linalg.norm(ends - goals, axis=1) < 0.01 * REACH)
+    errors = np.linalg.norm(ends - goals, axis=1)
+    assert np.all(errors < 0.01 * REACH)
+    # what generate and the fit's summary report of the task-space goal: the same distances
+    assert np.allclose(generated.task_goal_error, errors, atol=1e-12)
+    grid = model.verification_grid_
+    on_grid = np.linalg.norm(hand(model.generate(grid).trajectories[:, -1])
+                             - np.stack([(q[0], 0.4) for q in grid]), axis=1)
+    assert np.allclose(model.task_goal_error_, on_grid, atol=1e-12)
+    assert (f"end {np.median(on_grid):.3g} from the task_goal at the median, "
+            f"{on_grid.max():.3g} at most") in model.summary()
+    assert tdmp.RBFRegression().fit(tdmp.scenarios.load_scenario("singular_obstacle")[
+        "problem"]).generate([[0.0]]).task_goal_error is None
 
 
 def test_task_path_term_is_the_time_mean_of_the_squared_deviation(rng):

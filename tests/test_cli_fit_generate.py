@@ -137,3 +137,20 @@ def test_task_method_end_to_end(workdir, capsys):
     data = np.load(out)
     clearance = np.min(np.linalg.norm(data["trajectories"] - (3.5, 3.0), axis=2), axis=1) - 0.5
     assert clearance.min() >= 0.05
+
+
+def test_generate_reports_how_far_the_movements_end_from_the_task_goal(workdir, capsys):
+    """The DMP ends at its goal (path(q)'s end, (q, 6)); a task_goal 0.1 beside it is
+    missed by exactly 0.1 at every query: in the file and in the printed line."""
+    text = PROBLEM.replace("query_bounds=[(0.0, 3.0)], clearance=0.05)",
+                           "query_bounds=[(0.0, 3.0)], clearance=0.05, cost=tdmp.TaskCost("
+                           "task_goal=lambda q: np.array([q[0] + 0.1, 6.0])))")
+    assert text != PROBLEM
+    (workdir / "problem.py").write_text(text)
+    model, out = workdir / "lwr.npz", workdir / "gen.npz"
+    assert run("fit", workdir / "problem.py", "--method", "lwr", "--out", model) == 0
+    assert run("generate", workdir / "problem.py", model, "--queries",
+               workdir / "queries.csv", "--out", out) == 0
+    np.testing.assert_allclose(np.load(out)["task_goal_error"], 0.1, atol=1e-9)
+    assert "they end 0.1 from the task_goal at the median, 0.1 at most" in \
+        capsys.readouterr().out

@@ -177,6 +177,10 @@ def _generate(args) -> None:
     close = int(np.sum(generated.min_clearance < problem.task.clearance))
     limits = ("" if generated.limit_margin is None else
               f"; {int(np.sum(generated.limit_margin < 0))} cross a joint limit")
+    if generated.task_goal_error is not None and len(queries):
+        error = generated.task_goal_error
+        limits += (f"; they end {np.median(error):.3g} from the task_goal at the median, "
+                   f"{error.max():.3g} at most")
     print(f"generated {len(queries)} movements with {model.method}: {close} come within the "
           f"clearance {problem.task.clearance:g} between their samples or at them, "
           f"{collisions} of these collide{limits}; wrote {args.out}")

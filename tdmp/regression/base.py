@@ -136,11 +136,16 @@ class Generated:
     limit_margin : ndarray, shape (n,), or None
         Smallest distance (radians) inside the joint limits along the movement (negative:
         a limit crossed; +inf: no limits); ``None`` when the task has no joint limits.
+    task_goal_error : ndarray, shape (n,), or None
+        How far the task-space path ends from the task cost's ``task_goal(q)`` (with an
+        arm: its tip); ``None`` when the task cost has no ``task_goal``. The paper's
+        task-space goal is a term of the cost, traded against the others, not a
+        constraint: this is what it left.
     """
 
     def __init__(self, *, queries, times, weights, starts, goals, trajectories, model_index,
                  task, task_trajectories=_UNMEASURED, min_clearance=_UNMEASURED,
-                 limit_margin=_UNMEASURED):
+                 limit_margin=_UNMEASURED, task_goal_error=_UNMEASURED):
         self.queries, self.times, self.weights = queries, times, weights
         self.starts, self.goals, self.trajectories = starts, goals, trajectories
         self.model_index = model_index
@@ -150,6 +155,7 @@ class Generated:
         self._task_trajectories = task_trajectories
         self._min_clearance = min_clearance
         self._limit_margin = limit_margin
+        self._task_goal_error = task_goal_error
 
     @property
     def task_trajectories(self) -> np.ndarray:
@@ -171,6 +177,18 @@ class Generated:
                                   if task.has_limits else None)
         return self._limit_margin
 
+    @property
+    def task_goal_error(self) -> np.ndarray | None:
+        if self._task_goal_error is _UNMEASURED:
+            cost = self._task.cost
+            if cost is None or cost.task_goal is None:
+                self._task_goal_error = None
+            else:
+                targets = np.stack([cost.task_goal_for(q) for q in self.queries])
+                self._task_goal_error = np.linalg.norm(
+                    self.task_trajectories[:, -1] - targets, axis=1)
+        return self._task_goal_error
+
     def __repr__(self) -> str:
         return (f"Generated({len(self.queries)} movement(s) of {self.times.size} samples, "
                 f"{self.trajectories.shape[-1]}-D)")
@@ -183,7 +201,9 @@ class Generated:
                          model_index=self.model_index, min_clearance=self.min_clearance,
                          weights=self.weights, starts=self.starts, goals=self.goals,
                          **({} if self.limit_margin is None
-                            else {"limit_margin": self.limit_margin}))
+                            else {"limit_margin": self.limit_margin}),
+                         **({} if self.task_goal_error is None
+                            else {"task_goal_error": self.task_goal_error}))
 
 
 class Generalizer(Parameterised, ABC):

@@ -358,6 +358,9 @@ class TaskOrientedRegression(RBFNetwork):
         every instant (:mod:`tdmp.task.certificate`), at least the task's clearance; ``None``
         where there is no certificate (``certificate_.reason`` says why; then what holds is
         the grid check, ``verified_min_clearance_``).
+    task_goal_error_ : ndarray or None
+        How far the movements of the verification grid's queries end from the task cost's
+        ``task_goal`` (None without one; not kept in model files).
     certificate_ : tdmp.task.certificate.ClearanceCertificate
     grid_margin_ : float
         The clearance the returned fit kept on its grid beyond the task's: 0, or
@@ -500,7 +503,26 @@ class TaskOrientedRegression(RBFNetwork):
                 f"minimum clearance {self.verified_min_clearance_:.4g} along the movements "
                 f"of {len(self.verification_grid_)} grid queries (between their samples "
                 f"too); "
-                f"{self._certificate_line()}{self._kernel_search_line()}")
+                f"{self._certificate_line()}{self._task_goal_line()}"
+                f"{self._kernel_search_line()}")
+
+    def _task_goal_error_on(self, grid) -> np.ndarray | None:
+        """How far the movements of ``grid`` end from the task cost's task_goal (None
+        without one)."""
+        task = self.problem_.task
+        if task.cost is None or task.cost.task_goal is None or not len(grid):
+            return None
+        ends = task.to_task_space(self._rollouts(grid, self.predict_targets(grid)))[:, -1]
+        targets = np.stack([task.cost.task_goal_for(q) for q in grid])
+        return np.linalg.norm(ends - targets, axis=1)
+
+    def _task_goal_line(self) -> str:
+        error = getattr(self, "task_goal_error_", None)
+        if error is None:
+            return ""
+        return (f"; the movements of the grid queries end {np.median(error):.3g} from the "
+                f"task_goal at the median, {error.max():.3g} at most (a term of the cost, "
+                f"not a constraint)")
 
     def _kernel_search_line(self) -> str:
         search = getattr(self, "kernel_search_", {})
@@ -605,6 +627,7 @@ class TaskOrientedRegression(RBFNetwork):
                         f"instead")
             self._solve_grid_goals(grid, report)
             self._solve(frame, queries, targets, collocation, grid, n, report, started)
+        self.task_goal_error_ = self._task_goal_error_on(self.verification_grid_)
         self.fit_seconds_ = time.perf_counter() - started
         where = self.certificate_.where
         if where is not None and not self.certificate_.certified:
