@@ -1,10 +1,13 @@
-"""Issue 30, must-show 1: a held-out-style problem with a 4-D query (the goal's x and y, the
-circle's x position and its radius; 40 demonstrations): the task fit's certificate, its time,
-and random queries checked densely in time against the certified bound.
+"""A held-out-style problem with a 4-D query (the goal's x and y, the circle's x position and
+its radius; 40 demonstrations): the task fit's certificate, its time, and random queries
+checked densely in time against the certified bound. ``--plain`` writes the task as a user
+does, with lambdas (``tdmp.problem.tracing`` reads their structure); by default it is
+declared (``tdmp.AffineMap``, ``tdmp.AffineObstacle``).
 
 Usage::
 
-    python scripts/check_certificate_4d.py [--demos 40] [--random 2000] [--out results/cert4d]
+    python scripts/check_certificate_4d.py [--demos 40] [--random 2000] [--plain]
+        [--out results/cert4d]
 """
 
 from __future__ import annotations
@@ -32,6 +35,10 @@ TASK = tdmp.Task(start=np.zeros(2),
                  goal=tdmp.AffineMap([[1, 0, 0, 0], [0, 1, 0, 0]], [0.0, 0.0]),
                  obstacles=[CIRCLE], query_bounds=BOUNDS, clearance=CLEARANCE)
 TIMES = np.linspace(0.0, 1.0, 150)
+#: The same task written with plain functions of the query.
+PLAIN_TASK = tdmp.Task(start=np.zeros(2), goal=lambda q: np.array([q[0], q[1]]),
+                       obstacles=lambda q: [tdmp.Circle(center=(q[2], 5.0), radius=q[3])],
+                       query_bounds=BOUNDS, clearance=CLEARANCE)
 
 
 def demonstrations(count: int, seed: int = 0) -> tdmp.Demonstrations:
@@ -85,6 +92,8 @@ def main() -> None:
     parser.add_argument("--random", type=int, default=2000)
     parser.add_argument("--dense", type=int, default=100,
                         help="of the random queries, how many are also integrated densely")
+    parser.add_argument("--plain", action="store_true",
+                        help="the task written with lambdas instead of declarations")
     parser.add_argument("--out", default="results/cert4d")
     args = parser.parse_args()
     out = ensure_directory(Path(args.out))
@@ -96,7 +105,7 @@ def main() -> None:
         demos = demonstrations(args.demos)
         demos.save(cache)
         print(f"planned {args.demos} demonstrations in {time.perf_counter() - started:.0f} s")
-    problem = tdmp.Problem(tdmp.DMP(n_basis=20), TASK, demos)
+    problem = tdmp.Problem(tdmp.DMP(n_basis=20), PLAIN_TASK if args.plain else TASK, demos)
     started = time.perf_counter()
     model = tdmp.TaskOrientedRegression(progress=True).fit(problem)
     fit_seconds = time.perf_counter() - started
@@ -108,14 +117,16 @@ def main() -> None:
     queries = rng.uniform(low, high, size=(args.random, 4))
     sampled = model.generate(queries).min_clearance
     dense = dense_clearance(model, problem, queries[:args.dense])
-    result = {"fit_seconds": fit_seconds, "certificate": found.to_json(),
+    result = {"task": "plain" if args.plain else "declared", "fit_seconds": fit_seconds,
+              "certificate": found.to_json(),
               "grid_queries": len(model.verification_grid_),
               "random_queries": args.random, "random_min_sampled": float(sampled.min()),
               "dense_queries": args.dense, "dense_min": float(dense.min())}
     print(json.dumps(result, indent=1))
     if found.certified:
         assert sampled.min() >= found.bound and dense.min() >= found.bound
-    atomic_write(out / "result.json", lambda f: f.write(json.dumps(result, indent=1).encode()))
+    atomic_write(out / f"result_{result['task']}.json",
+                 lambda f: f.write(json.dumps(result, indent=1).encode()))
 
 
 if __name__ == "__main__":

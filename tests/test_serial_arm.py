@@ -105,6 +105,36 @@ def test_inverse_kinematics_reaches_targets_within_limits(two_link, rng):
         two_link.inverse([2.0, 0.0, 0.0])
 
 
+def test_inverse_kinematics_goals_are_the_same_solved_alone_or_in_a_batch(two_link, rng):
+    """A batch's points that converge stop where they would alone: every goal is the one
+    its query gets by itself, to the last bit, in any order and with repeats; a batch with
+    an unreachable target names that query."""
+    q = rng.uniform(-1.0, 1.0, size=(12, 2))
+    targets = two_link.forward(q)
+
+    def target(query):
+        return targets[int(query[0])]
+
+    queries = np.arange(12.0)[:, None]
+    alone = tdmp.InverseKinematicsGoal(two_link, target, initial=np.zeros(2))
+    singly = np.stack([alone(query) for query in queries])
+    batched = tdmp.InverseKinematicsGoal(two_link, target, initial=np.zeros(2))
+    batched(queries[5])                                   # one solved before the batch
+    order = rng.permutation(12)
+    together = batched.solve_many(np.concatenate([queries[order], queries[:3]]))
+    assert np.array_equal(together[:12], singly[order])
+    assert np.array_equal(together[12:], singly[:3])
+    np.testing.assert_allclose(two_link.forward(together[:12]), targets[order], atol=1e-8)
+    task = tdmp.Task(start=np.zeros(2), goal=batched, query_bounds=[(0, 11)],
+                     task_space=two_link)
+    assert np.array_equal(task.points_for(task.goal, queries, "goal"), singly)
+    far = tdmp.InverseKinematicsGoal(
+        two_link, lambda query: [2.0, 0.0, 0.0] if query[0] == 2 else targets[int(query[0])])
+    with pytest.raises(tdmp.TdmpError, match=r"InverseKinematicsGoal at query \(2\): "
+                                             r"inverse kinematics: the tip did not reach"):
+        far.solve_many(queries[:4])
+
+
 def test_fit_link_spheres_covers_every_triangle(rng):
     triangles = rng.normal(size=(40, 3, 3)) * [0.5, 0.1, 0.1]
     centers, radii = fit_link_spheres(triangles, 4)

@@ -23,7 +23,7 @@ from ..geometry.shapes import (
     min_signed_distance_each,
 )
 from ..robots.planar_arm import PlanarArm
-from ..robots.serial_arm import SerialArm
+from ..robots.serial_arm import InverseKinematicsGoal, SerialArm
 from ..util.io import read_npz, write_npz
 from ..util.validation import (
     DemonstrationWarning,
@@ -588,13 +588,16 @@ class Task:
 
         A constant or a :class:`AffineMap` on validated queries is evaluated without
         checking every query and value again (the same arithmetic row by row, so the same
-        numbers): a single-query ``generate`` spent a fifth of its time there.
+        numbers): a single-query ``generate`` spent a fifth of its time there. An
+        :class:`tdmp.InverseKinematicsGoal` solves the queries it has not seen in one batch
+        (:meth:`tdmp.InverseKinematicsGoal.solve_many`).
         """
         queries = np.atleast_2d(queries)
         kind = type(function)
-        plain = (kind in (ConstantMap, AffineMap) and type(queries) is np.ndarray
-                 and queries.dtype == np.float64 and queries.ndim == 2
-                 and queries.shape[1] == self.query_dim and np.isfinite(queries).all())
+        checked = (type(queries) is np.ndarray and queries.dtype == np.float64
+                   and queries.ndim == 2 and queries.shape[1] == self.query_dim
+                   and np.isfinite(queries).all())
+        plain = checked and kind in (ConstantMap, AffineMap)
         if plain and kind is ConstantMap:
             # validated when the task was made
             value = function.value
@@ -604,6 +607,12 @@ class Task:
             values = np.array([function.matrix @ q + function.offset for q in queries])
             if (values.ndim == 2 and (self._dim is None or values.shape[1] == self._dim)
                     and np.isfinite(values).all()):
+                return values
+        elif checked and kind is InverseKinematicsGoal:
+            # one batch of inverse kinematics for every query not solved before (each
+            # query's goal is the one it gets alone)
+            values = function.solve_many(queries)
+            if self._dim is None or values.shape[1:] == (self._dim,):
                 return values
         # anything else (or a value to refuse): query by query, with their messages
         each = self.start_for if name == "start" else self.goal_for

@@ -677,9 +677,9 @@ class SerialArm:
             jac = np.asarray(jac).reshape(3, len(flat_q), self.n_joints).transpose(1, 0, 2)
             jac = jac.reshape(q.shape[:-1] + (3, self.n_joints))
             error = points - tip
-            if np.max(np.abs(error), initial=0.0) < tolerance:
+            q, finished = self._frozen_step(q, q0, jac, error, tolerance)
+            if finished:
                 return q
-            q = self._inverse_step(q, q0, jac, error)
             flat_q = q.reshape(-1, self.n_joints)
         worst = np.unravel_index(int(np.argmax(np.abs(error).max(axis=-1))),
                                  error.shape[:-1]) if error.ndim > 1 else ()
@@ -687,6 +687,15 @@ class SerialArm:
                         f"{format_point(points[worst])} within {tolerance:g} in "
                         f"{max_iterations} iterations (error {np.abs(error).max():.3g}); is it "
                         f"out of reach or beyond the joint limits?")
+
+    def _frozen_step(self, q, q0, jac, error, tolerance: float):
+        """(the next iterate, whether every point is within ``tolerance``): a point that is
+        stays where it is, so that each point's solution is the one it gets alone, whatever
+        else is solved in the same batch."""
+        done = np.max(np.abs(error), axis=-1, initial=0.0) < tolerance
+        if np.all(done):
+            return q, True
+        return np.where(done[..., None], q, self._inverse_step(q, q0, jac, error)), False
 
     def _inverse_step(self, q, q0, jac, error):
         """One step of inverse kinematics from ``q`` towards removing ``error`` (Jacobian
@@ -724,9 +733,9 @@ class SerialArm:
             current = from_rotation_matrix(rotation)
             turn = raw_rotation_vector(raw_product(orientations, raw_conjugate(current)))
             error = np.concatenate([points - tip, turn], axis=-1)
-            if np.max(np.abs(error), initial=0.0) < tolerance:
+            q, finished = self._frozen_step(q, q0, jac, error, tolerance)
+            if finished:
                 return q
-            q = self._inverse_step(q, q0, jac, error)
             flat_q = q.reshape(-1, n)
         worst = np.unravel_index(int(np.argmax(np.abs(error).max(axis=-1))),
                                  error.shape[:-1]) if error.ndim > 1 else ()
@@ -784,6 +793,40 @@ class InverseKinematicsGoal:
         self.arm, self.target, self.orientation = arm, target, orientation
         self.initial = arm.home if initial is None else arm.joint_array(initial)
         self._solved: dict[tuple, np.ndarray] = {}
+
+    def solve_many(self, queries) -> np.ndarray:
+        """The goals of many queries (n, k) at once: shape (n, n_joints), every query not
+        solved before in one batch of :meth:`SerialArm.inverse` (each point's iterations are
+        its own, so a goal is the same solved alone or in a batch). Where the batch fails
+        (a target out of reach), query by query, so that the message names the query."""
+        from ..util.validation import call_user_function
+
+        queries = np.asarray(queries, dtype=float)
+        keys = [tuple(float(v) for v in np.ravel(q)) for q in queries]
+        new = [key for key in dict.fromkeys(keys) if key not in self._solved]
+        if new:
+            points = np.stack([as_float_array(call_user_function(
+                self.target, np.array(key), "InverseKinematicsGoal target"),
+                "InverseKinematicsGoal target", shape=(3,)) for key in new])
+            orientations = self.orientation
+            if callable(orientations):
+                orientations = np.stack([as_quaternions(call_user_function(
+                    orientations, np.array(key), "InverseKinematicsGoal orientation"),
+                    "InverseKinematicsGoal orientation", ndim=1) for key in new])
+            elif orientations is not None:
+                orientations = np.broadcast_to(orientations, (len(new), 4))
+            try:
+                solved = self.arm.inverse(points, orientations=orientations,
+                                          initial=self.initial)
+            except TdmpError:
+                for key in new:
+                    try:
+                        self(np.array(key))
+                    except TdmpError as exc:
+                        raise TdmpError(f"InverseKinematicsGoal at query "
+                                        f"{format_point(key)}: {exc}") from None
+            self._solved.update(zip(new, solved))
+        return np.stack([self._solved[key].copy() for key in keys])
 
     def __call__(self, q) -> np.ndarray:
         key = tuple(float(v) for v in np.ravel(q))

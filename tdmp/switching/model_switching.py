@@ -1139,13 +1139,15 @@ class ModelSwitching(Generalizer):
         seconds = sum(r.get("seconds", 0.0) for r in history)
         fallbacks = sum(r.get("lwr_fallbacks", 0) for r in history)
         per_round = ", ".join(str(r.get("models", "?")) for r in history)
+        round_seconds = ", ".join(f"{r.get('seconds', 0.0):.2f}" for r in history)
         m_step = (f"{self.m_step} M-step: {solves} NLP solve(s) ({qps} QPs, {iterations} "
                   f"IPOPT iterations)" if self.m_step == "task" else "LWR M-step")
         return (f"model switching: {len(self.models_)} model(s) of sizes {sizes}, "
                 f"{len(self.outliers_)} outlier(s) {self.outliers_.tolist()}; EM "
                 f"{len(history)} round(s) ({self.em_.stop_reason}; models per round "
                 f"{per_round}; {m_step}"
-                f"{f', {fallbacks} LWR fallback(s)' if fallbacks else ''}, {seconds:.2f} s); "
+                f"{f', {fallbacks} LWR fallback(s)' if fallbacks else ''}, {seconds:.2f} s: "
+                f"{round_seconds} s per round); "
                 f"{self._escalation_note()}"
                 f"verified minimum clearance {self.verified_min_clearance_:.4g} over "
                 f"{len(self.verification_grid_)} grid queries"
