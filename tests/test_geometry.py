@@ -2,6 +2,8 @@ import casadi as ca
 import numpy as np
 import pytest
 from helpers import needs_robots
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import tdmp
 
@@ -367,3 +369,21 @@ def test_batched_distances_refuse_what_they_cannot_pair_and_keep_subclasses_own_
     assert min_signed_distance_each([[padded]], point)[0, 0] == pytest.approx(0.5)
     assert padded.distance_and_gradient(point)[0][0, 0] == pytest.approx(0.5)
     assert float(padded.signed_distance_casadi(3.0, 0.0)) == pytest.approx(0.5)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64), min_size=1,
+                max_size=4))
+def test_obstacle_fields_from_python_floats_are_checked_as_from_arrays(values):
+    """The fast path for tuples and lists of floats (what obstacle functions build on every
+    grid query) accepts and refuses exactly what the array path does, with its messages."""
+    def outcome(center):
+        try:
+            return tdmp.Circle(center=center, radius=1.0)
+        except tdmp.TdmpError as exc:
+            return str(exc)
+
+    from_array = outcome(np.array(values))
+    assert outcome(tuple(values)) == from_array
+    assert outcome(list(values)) == from_array
+    assert outcome(tuple(np.float64(v) for v in values)) == from_array

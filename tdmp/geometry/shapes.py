@@ -28,7 +28,13 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..util.validation import TdmpError, as_float_array, check_magnitude, check_positive
+from ..util.validation import (
+    MAX_MAGNITUDE,
+    TdmpError,
+    as_float_array,
+    check_magnitude,
+    check_positive,
+)
 from .quaternion import raw_matrix
 
 __all__ = ["Box", "Capsule", "Circle", "Ellipse", "Obstacle", "Sphere", "check_obstacles",
@@ -131,6 +137,14 @@ def _as_points(points, dim: int = 2) -> np.ndarray:
 
 
 def _as_vector(value, name: str, dim: int) -> tuple[float, ...]:
+    # The common case, a tuple or list of floats (an obstacle function builds one on every
+    # query of a grid): the same checks without numpy, which cost more than the rest of the
+    # obstacle
+    if type(value) in (tuple, list) and len(value) == dim and all(
+            isinstance(v, float) for v in value):
+        numbers = tuple(float(v) for v in value)
+        if all(abs(v) <= MAX_MAGNITUDE for v in numbers):   # False for nan
+            return numbers
     value = check_magnitude(as_float_array(value, name, shape=(dim,)), name)
     return tuple(float(v) for v in value)
 
