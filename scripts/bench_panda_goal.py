@@ -1,5 +1,6 @@
 """Benchmark: a task-space target on the Panda, as the paper's cost term (``goal=None`` with
-``TaskCost(task_goal=...)``) and as a goal that is met (``tdmp.InverseKinematicsGoal``): fit
+``TaskCost(task_goal=...)``), as a constraint (``task_goal_tolerance``) and as a goal that is
+met exactly (``tdmp.InverseKinematicsGoal``): fit
 time, how far the hand ends from the target on a 6 x 7 grid of targets inside the training
 range, and the smallest clearance there (needs ``tdmp[robots]``).
 
@@ -43,6 +44,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=3)
     parser.add_argument("--weight", type=float, default=10.0,
                         help="task_goal_weight of the cost-term form")
+    parser.add_argument("--tolerance", type=float, default=0.01,
+                        help="task_goal_tolerance of the constrained form (m)")
     parser.add_argument("--out", default="results/panda-goal")
     args = parser.parse_args()
     out = ensure_directory(Path(args.out))
@@ -60,13 +63,17 @@ def main() -> None:
                      for y in np.linspace(*bounds[1], 7)])
     reached = dataclasses.replace(
         task, goal=tdmp.InverseKinematicsGoal(task.task_space, task.cost.task_goal))
+    constrained = dataclasses.replace(task, cost=dataclasses.replace(
+        task.cost, task_goal_tolerance=args.tolerance))
     rows = []
-    for label, this in (("goal=None (cost term)", task), ("InverseKinematicsGoal", reached)):
+    for label, this in (("goal=None (cost term)", task),
+                        (f"goal=None, task_goal_tolerance={args.tolerance:g}", constrained),
+                        ("InverseKinematicsGoal", reached)):
         with warnings.catch_warnings():
             # the planned ends are the planner's configurations, not the IK goal's
             warnings.simplefilter("ignore", tdmp.DemonstrationWarning)
             problem = tdmp.Problem(tdmp.DMP(n_basis=10), this, demos)
-        for method in ("task", "lwr"):
+        for method in ("task",) if "tolerance" in label else ("task", "lwr"):
             rows.append({"goal": label} | measure(method, problem, grid))
             print(json.dumps(rows[-1]), flush=True)
     print("| goal | method | fit s | hand from the target, median / max (cm) | smallest "

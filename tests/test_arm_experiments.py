@@ -130,3 +130,84 @@ def test_on_the_papers_terms_refinement_shrinks_the_circles(circles):
     refined = tdmp.refine_demonstrations(problem, tdmp.QPRefinement())
     radii = np.linalg.norm(hand(refined.demos.trajectories) - circles["CENTER"], axis=2)
     np.testing.assert_allclose(radii.mean(axis=1), [0.2304, 0.3908, 0.5655], atol=1e-3)
+
+
+def test_a_task_goal_tolerance_is_a_constraint_the_fit_meets_on_its_grid(approach):
+    """The approach with TaskCost(task_goal_tolerance=0.01): every grid query's movement ends
+    within 1 cm of its goal (forward kinematics here), where the cost term alone leaves up
+    to about 1.9 cm; the summary says which form it is, and the verified clearance is the
+    obstacles' (none here: inf), not the task-goal rows'."""
+    import dataclasses
+
+    problem = approach["problem"]
+    soft = tdmp.TaskOrientedRegression().fit(problem)
+    task = dataclasses.replace(problem.task, cost=dataclasses.replace(
+        problem.task.cost, task_goal_tolerance=0.01))
+    reaching = tdmp.Problem(problem.dmp, task, problem.demos)
+    model = tdmp.TaskOrientedRegression().fit(reaching)
+    grid = model.verification_grid_
+
+    def errors(fitted):
+        ends = hand(fitted.generate(grid).trajectories[:, -1])
+        return np.linalg.norm(ends - np.stack([(q[0], 0.4) for q in grid]), axis=1)
+
+    assert errors(soft).max() > 0.015
+    assert model.verified_ and errors(model).max() <= 0.01
+    assert np.allclose(model.task_goal_error_, errors(model), atol=1e-12)
+    assert "within task_goal_tolerance 0.01, a constraint of the fit" in model.summary()
+    assert "a term of the cost, not a constraint" in soft.summary()
+    assert model.verified_min_clearance_ == np.inf
+
+
+def test_the_nlp_task_goal_row_is_the_verified_value_with_its_band(approach):
+    """One source of truth: the NLP's task-goal row at a network is clearance +
+    (b^2 - e^2) / (2 b), b = TASK_GOAL_BAND tol, e the tip's distance from the target by
+    forward kinematics here; the grid check's value is the same form with b = tol."""
+    import dataclasses
+
+    import casadi as ca
+
+    from tdmp.task.nlp import (
+        TASK_GOAL_BAND,
+        TASK_GOAL_ROW,
+        ConstrainedQuery,
+        NLPSettings,
+        TaskNLP,
+    )
+    from tdmp.task.regression import verification_profile
+
+    problem = approach["problem"]
+    task = dataclasses.replace(problem.task, cost=dataclasses.replace(
+        problem.task.cost, task_goal_tolerance=0.01))
+    reaching = tdmp.Problem(problem.dmp, task, problem.demos)
+    model = tdmp.RBFRegression().fit(reaching)
+    queries = np.array([[0.5], [1.3]])
+    targets = model.predict_targets(queries)
+    mean, basis = np.zeros(targets.shape[1]), np.eye(targets.shape[1])
+    items = [ConstrainedQuery(query=q, z=q, start=reaching.starts(q[None])[0], goal=None,
+                              target=None, indices=np.zeros(0, dtype=int))
+             for q in queries]
+    nlp = TaskNLP(reaching, items, 1, mean, basis, NLPSettings(cost_scales={}, clearance=0.05,
+                                                     lift="weights", beta=0.0))
+    g = ca.Function("g", [nlp.nlp["x"]], [nlp.nlp["g"]])
+    x = np.concatenate([np.zeros(2), np.zeros(targets.shape[1]), targets.ravel(order="F")])
+    rows = np.array(g(x)).ravel()[nlp.n_equalities:]
+    goal_rows = [r for r, owner in zip(rows, nlp.inequality_owner) if owner[1] == TASK_GOAL_ROW]
+    ends = hand(targets[:, -2:])
+    e = np.linalg.norm(ends - np.stack([(q[0], 0.4) for q in queries]), axis=1)
+    band = TASK_GOAL_BAND * 0.01
+    assert len(goal_rows) == 2
+    assert np.allclose(goal_rows, nlp.settings.clearance + (band**2 - e**2) / (2 * band),
+                       atol=1e-12)
+    rollouts = reaching.dmp.rollout(*model.movement_parameters(reaching, queries, targets),
+                                    reaching.times)
+    profile = verification_profile(task, queries, rollouts)[0]
+    assert np.allclose(profile[:, -1], np.minimum(
+        task.clearance + (0.01**2 - e**2) / 0.02, profile[:, -1]), atol=1e-12)
+
+
+def test_a_task_goal_tolerance_needs_a_task_goal_and_a_positive_value():
+    with pytest.raises(tdmp.TdmpError, match="task_goal_tolerance: there is no task_goal"):
+        tdmp.TaskCost(task_goal_tolerance=0.01)
+    with pytest.raises(tdmp.TdmpError, match="TaskCost task_goal_tolerance: must be > 0"):
+        tdmp.TaskCost(task_goal=lambda q: q, task_goal_tolerance=0.0)

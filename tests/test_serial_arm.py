@@ -133,6 +133,9 @@ def test_inverse_kinematics_goals_are_the_same_solved_alone_or_in_a_batch(two_li
     with pytest.raises(tdmp.TdmpError, match=r"InverseKinematicsGoal at query \(2\): "
                                              r"inverse kinematics: the tip did not reach"):
         far.solve_many(queries[:4])
+    assert batched.solve_many(np.zeros((0, 1))).shape == (0, 2)
+    with pytest.raises(tdmp.TdmpError, match="solve_many queries: expected 2 dimension"):
+        batched.solve_many(np.array([1.0, 0.5]))      # one query a row, not a flat list
 
 
 def test_fit_link_spheres_covers_every_triangle(rng):

@@ -92,7 +92,7 @@ def test_a_goal_that_is_not_affine_gets_a_lipschitz_constant_that_holds(goal):
     assert isinstance(found, tdmp.Lipschitz)
     sampled = _sampled_largest_norm(goal, BOUNDS)
     # it holds (above every sampled norm) and is not far above (the split box is tight)
-    assert sampled <= found.constant <= 1.6 * sampled
+    assert sampled <= found.constant * (1 + 1e-7) and found.constant <= 1.6 * sampled
 
 
 def test_obstacles_not_affine_get_the_constant_of_their_fastest_point():
@@ -122,6 +122,47 @@ def test_moving_boxes_and_ellipses_trace_to_affine_obstacles_beside_static_ones(
     assert np.array_equal(ellipse.center.matrix, [[1, 0, 0, 0], [2, 0, 0, 0]])
     q = np.array([1.0, 9.0, 0.1, 1.0])
     assert found(q)[0] == tdmp.Box(center=(0.1, 5.0), half_extents=(1.0, 0.5), angle=0.3)
+
+
+@pytest.mark.parametrize("goal", [
+    lambda q: np.array([np.minimum(q[0], 2.0), q[1]]),
+    lambda q: np.array([np.clip(q[0], 1.0, 2.0), np.maximum(q[1], 9.0) - q[2]]),
+    lambda q: np.array([abs(q[0] - 2.0) + abs(q[3] - 1.0), q[1]]),
+])
+def test_a_goal_with_kinks_gets_a_lipschitz_constant_that_holds(goal):
+    """min, max, np.clip of one value and abs are continuous: bounded through
+    (a + b -+ |a - b|) / 2 and sign in [-1, 1], not refused."""
+    found = traced_map(goal, BOUNDS, 2, "goal")
+    assert isinstance(found, tdmp.Lipschitz)
+    # (central differences carry rounding of about 1e-10)
+    assert _sampled_largest_norm(goal, BOUNDS) <= found.constant * (1 + 1e-7)
+    assert found.constant <= 1.6 * math.sqrt(2)
+
+
+def test_a_step_in_a_moving_obstacle_gets_no_certificate():
+    """A circle whose radius jumps by 0.3 at q1 = 1.099: CasADi's derivative of the step is
+    0, so read as affine the certificate would claim a clearance the movement at (2.5, 1.1)
+    does not have; it refuses instead, and says why."""
+    bounds = [(1.5, 3.0), (0.8, 1.1)]
+    task = tdmp.Task(start=np.zeros(2), goal=lambda q: np.array([q[0], 10.0]),
+                     obstacles=lambda q: [tdmp.Circle(center=(0.0, 5.0),
+                                                      radius=q[1] + 0.3 * (q[1] > 1.099))],
+                     query_bounds=bounds, clearance=0.1)
+    found = declared_task(task, 2)
+    assert found.reason.startswith("the task's obstacles[0] radius is not continuous")
+
+
+def test_no_obstacles_certify_whatever_the_goal():
+    from tdmp.task.certificate import certify_clearance
+
+    problem = tdmp.scenarios.load_scenario("singular_obstacle")["problem"]
+    # a goal that branches (cannot be traced) does not matter without obstacles
+    task = tdmp.Task(start=np.zeros(2), goal=lambda q: np.array([q[0] if q[0] > 0 else 0.0,
+                                                                 10.0]),
+                     query_bounds=problem.task.query_bounds, clearance=0.1)
+    bare = tdmp.Problem(problem.dmp, task, problem.demos, warn=False)
+    found = certify_clearance(tdmp.RBFRegression().fit(bare), bare)
+    assert found.certified and found.bound == np.inf
 
 
 def _circle(q):
@@ -155,6 +196,28 @@ def _flip(q):
     (lambda q: q[:2], _flip, "another list of obstacles than on a symbolic query"),
     (lambda q: q[:2], lambda q: tdmp.Circle(center=(q[2], 5.0), radius=1.0),
      "the task's obstacles on a symbolic query are Circle, not a list of obstacles"),
+    # steps: CasADi's derivative of floor, %, a comparison or np.where is 0 (or 1), which
+    # would read them as affine
+    (lambda q: np.array([np.floor(q[0]), q[1]]), _circle,
+     "the task's goal is not continuous in the query (it uses the operation floor"),
+    (lambda q: np.array([q[0] % 1.0, q[1]]), _circle, "not continuous in the query"),
+    (lambda q: np.array([q[0] // 0.5, q[1]]), _circle, "not continuous in the query"),
+    (lambda q: np.array([np.where(q[0] > 1.7, 2.0, 1.0), q[1]]), _circle,
+     "not continuous in the query (it uses the operation lt"),
+    (lambda q: np.array([(q[0] > 1.7) * 3.0, q[1]]), _circle, "not continuous in the query"),
+    (lambda q: np.array([np.sign(q[0] - 1.0), q[1]]), _circle, "not continuous"),
+    (lambda q: np.array([np.round(q[0]), q[1]]), _circle, "not continuous"),
+    (lambda q: q[:2], lambda q: [tdmp.Circle(center=(0.0, 5.0),
+                                             radius=np.where(q[3] > 1.0, 1.0, 0.5))],
+     "the task's obstacles[0] radius is not continuous in the query"),
+    (lambda q: q[:2], lambda q: [tdmp.Circle(center=(np.floor(4 * q[2]), 5.0), radius=1.0)],
+     "the task's obstacles[0] center is not continuous in the query"),
+    # the function's own nan or infinity is said as such
+    (lambda q: np.array([np.sqrt(q[0] - 1.0), q[1]]), _circle,
+     "the task's goal at query (0.5, 8, -0.6, 0.8): it gives nan or infinity there"),
+    (lambda q: np.array([1.0 / (q[0] - 1.0), q[1]]), _circle,
+     "its derivative has no finite bound over the query box"),
+    (lambda q: None, _circle, "the task's goal is a NoneType on a symbolic query"),
 ])
 def test_a_function_that_cannot_be_traced_gets_its_reason(goal, obstacles, reason):
     found = declared_task(_task(goal, obstacles), 2)

@@ -181,6 +181,14 @@ class TaskCost:
         demonstrations' mean path length squared, so a deviation of 1 % of that length all
         along the movement costs 1e-4 times this weight (1e4: as much as the
         demonstrations' whole acceleration cost).
+    task_goal_tolerance : float, optional
+        With a ``task_goal``: the task-oriented fit (and model switching's task models)
+        makes every movement end within this distance of ``task_goal(q)``, a constraint as
+        the clearance is: at the constrained queries of the NLP and on the verification
+        grid (:func:`tdmp.task.regression.verification_profile`). Without it (the paper's
+        form) the task-space goal is a term of the cost alone, traded against the others;
+        ``Generated.task_goal_error`` reports what it leaves either way. For a goal the
+        task gives, a target it does not reach cannot be met: give one or the other.
     """
 
     acceleration: float = 1.0
@@ -192,6 +200,7 @@ class TaskCost:
     task_goal_weight: float = 1.0
     task_path: Callable | None = None
     task_path_weight: float = 1.0
+    task_goal_tolerance: float | None = None
 
     def __post_init__(self):
         for name in ("acceleration", "proximity", "via_weight", "task_goal_weight",
@@ -202,6 +211,12 @@ class TaskCost:
                            check_positive(self.proximity_margin, "TaskCost proximity_margin"))
         if self.task_goal is not None and not callable(self.task_goal):
             raise TdmpError("TaskCost task_goal: expected a function of the query")
+        if self.task_goal_tolerance is not None:
+            object.__setattr__(self, "task_goal_tolerance", check_positive(
+                self.task_goal_tolerance, "TaskCost task_goal_tolerance"))
+            if self.task_goal is None:
+                raise TdmpError("TaskCost task_goal_tolerance: there is no task_goal to reach "
+                                "(give task_goal=lambda q: ... as well)")
         if self.task_path is not None and not callable(self.task_path):
             raise TdmpError("TaskCost task_path: expected a function of the query")
         if not callable(self.via_points):

@@ -750,6 +750,17 @@ class Task:
                                        each=True)
         return found.values, found.positions
 
+    def task_goal_error(self, queries, trajectories) -> np.ndarray | None:
+        """How far each movement's task-space end (an arm's tip) is from the task cost's
+        ``task_goal(q)``: shape (n,), None without a task_goal."""
+        if self.cost is None or self.cost.task_goal is None:
+            return None
+        queries = as_float_array(queries, "queries", ndim=2)
+        ends = self.to_task_space(np.asarray(trajectories, dtype=float)[:, -1:])[:, 0]
+        targets = np.stack([self.cost.task_goal_for(q) for q in queries]) if len(queries) \
+            else np.zeros((0, ends.shape[-1]))
+        return np.linalg.norm(ends - targets, axis=1)
+
     @property
     def has_limits(self) -> bool:
         """Whether the task space has joint limits (a serial arm)."""

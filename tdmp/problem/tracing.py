@@ -37,7 +37,7 @@ import numpy as np
 
 from ..geometry.shapes import Box, Capsule, Circle, Ellipse, Obstacle, Sphere, recording_fields
 from ..util.intervals import UnsupportedOperation, interval_bounds, split_box
-from ..util.validation import exception_line, format_point
+from ..util.validation import TdmpError, exception_line, format_point
 from .definition import AffineMap, AffineObstacle, AffineObstacleList, ConstantMap, Lipschitz
 
 __all__ = ["DeclaredTask", "declared_task", "traced_map", "traced_obstacles"]
@@ -101,6 +101,9 @@ def _expression(value, what: str):
         raise Untraceable(f"{what} is a CasADi MX expression (SX or numpy arithmetic traces)")
     if isinstance(value, (ca.SX, ca.DM)):
         return ca.vec(ca.SX(value))
+    if value is None or isinstance(value, (str, bytes, dict)):
+        raise Untraceable(f"{what} is a {type(value).__name__} on a symbolic query, not "
+                          f"numbers")
     try:
         entries = np.asarray(value, dtype=object).ravel()
         parts = [ca.SX(entry) for entry in entries]
@@ -108,6 +111,28 @@ def _expression(value, what: str):
         raise Untraceable(f"{what} is not made of numbers and the query "
                           f"({exception_line(exc)})") from None
     return ca.vertcat(*parts) if parts else ca.SX(0, 1)
+
+
+#: CasADi operations at which an expression may jump: its derivative says nothing of how
+#: it moves across them (floor, %, //, np.round and np.sign are steps; a comparison or
+#: np.where switches).
+STEPS = ("OP_FLOOR", "OP_CEIL", "OP_SIGN", "OP_COPYSIGN", "OP_FMOD", "OP_REMAINDER", "OP_LT",
+         "OP_LE", "OP_EQ", "OP_NE", "OP_NOT", "OP_AND", "OP_OR", "OP_IF_ELSE_ZERO")
+
+
+def _check_continuous(expression, symbol, what: str) -> None:
+    """Refuse an expression that uses a step (:data:`STEPS`): neither its Jacobian nor an
+    interval bound on it bounds how far it moves."""
+    import casadi as ca
+
+    steps = {getattr(ca, name): name[3:].lower() for name in STEPS if hasattr(ca, name)}
+    function = ca.Function("steps", [symbol], [expression])
+    for k in range(function.n_instructions()):
+        found = steps.get(function.instruction_id(k))
+        if found is not None:
+            raise Untraceable(f"{what} is not continuous in the query (it uses the operation "
+                              f"{found}: floor, %, //, np.round, np.sign, a comparison or "
+                              f"np.where), so no bound follows from its derivative")
 
 
 def _called(function, symbolic, name: str):
@@ -144,7 +169,12 @@ def _check_queries(bounds: np.ndarray) -> np.ndarray:
 
 def _disagreement(traced, actual) -> str:
     traced = np.asarray(traced, dtype=float).ravel()
-    actual = np.asarray(actual, dtype=float).ravel()
+    try:
+        actual = np.asarray(actual, dtype=float).ravel()
+    except (TypeError, ValueError):
+        return "it does not give numbers on a number query"
+    if not np.all(np.isfinite(actual)):
+        return "it gives nan or infinity there (on numbers)"
     if traced.shape != actual.shape:
         return f"{traced.size} values on a symbolic query, {actual.size} on numbers"
     if not np.all(np.isfinite(traced)):
@@ -154,6 +184,36 @@ def _disagreement(traced, actual) -> str:
         return (f"on a symbolic query it computes something else than on numbers "
                 f"({format_point(traced)} against {format_point(actual)})")
     return ""
+
+
+def _kinks_as_absolute_values(expression, symbol):
+    """The same expression with min(a, b) and max(a, b) written (a + b -+ |a - b|) / 2: the
+    same function, whose derivative is bounded through sign(a - b) in [-1, 1] (CasADi's
+    derivative of fmin divides one truth value by a sum of two, which no interval bound
+    keeps finite at the kink)."""
+    import casadi as ca
+
+    function = ca.Function("kinks", [symbol], [ca.densify(expression)])
+    work = [None] * function.sz_w()
+    outputs = [None] * expression.numel()
+    for k in range(function.n_instructions()):
+        op = function.instruction_id(k)
+        inputs, targets = function.instruction_input(k), function.instruction_output(k)
+        if op == ca.OP_INPUT:
+            work[targets[0]] = symbol[inputs[1]]
+        elif op == ca.OP_CONST:
+            work[targets[0]] = ca.SX(function.instruction_constant(k))
+        elif op == ca.OP_OUTPUT:
+            outputs[targets[1]] = work[inputs[0]]
+        elif op in (ca.OP_FMIN, ca.OP_FMAX):
+            a, b = work[inputs[0]], work[inputs[1]]
+            sign = -1.0 if op == ca.OP_FMIN else 1.0
+            work[targets[0]] = 0.5 * (a + b + sign * ca.fabs(a - b))
+        elif len(inputs) == 1:
+            work[targets[0]] = ca.SX.unary(op, work[inputs[0]])
+        else:
+            work[targets[0]] = ca.SX.binary(op, work[inputs[0]], work[inputs[1]])
+    return ca.reshape(ca.vertcat(*outputs), expression.shape)
 
 
 def _lipschitz_bound(jacobian, symbol, bounds: np.ndarray, what: str) -> float:
@@ -183,17 +243,24 @@ def _lipschitz_bound(jacobian, symbol, bounds: np.ndarray, what: str) -> float:
     return constant
 
 
-def _affine(expression, symbol, k: int) -> AffineMap | None:
-    """``expression`` as an AffineMap of the query, or None where its Jacobian depends on the
-    query (decided on CasADi's expression graph, exactly)."""
+def _affine(expression, symbol, bounds: np.ndarray) -> AffineMap | None:
+    """``expression`` (continuous: :func:`_check_continuous`) as an AffineMap of the query,
+    or None where its Jacobian depends on the query (decided on CasADi's expression graph,
+    exactly). The offset is taken at the box's center (the expression need not be defined
+    at q = 0)."""
     import casadi as ca
 
     jacobian = ca.jacobian(expression, symbol)
     if ca.depends_on(jacobian, symbol):
         return None
+    center = bounds.mean(axis=1)
     evaluate = ca.Function("affine", [symbol], [ca.densify(jacobian), expression])
-    matrix, offset = evaluate(np.zeros(k))
-    return AffineMap(np.array(matrix), np.array(offset).ravel())
+    matrix, value = (np.array(v, dtype=float) for v in evaluate(center))
+    offset = value.ravel() - matrix @ center
+    if not (np.all(np.isfinite(matrix)) and np.all(np.isfinite(offset))):
+        raise Untraceable("an affine expression of the query is not finite at the query "
+                          "box's center")
+    return AffineMap(matrix, offset)
 
 
 def _numbers(function, q, name: str):
@@ -239,16 +306,25 @@ def traced_map(function, bounds, dim: int | None, name: str):
     if dim is not None and expression.numel() != dim:
         raise Untraceable(f"the task's {name} gives {expression.numel()} values on a symbolic "
                           f"query, the movement is {dim}-D")
+    _check_continuous(expression, symbol, f"the task's {name}")
     evaluate = ca.Function("traced", [symbol], [expression])
-    for q in _check_queries(bounds):
-        wrong = _disagreement(np.array(evaluate(q)), _numbers(function, q, name))
+    checks = _check_queries(bounds)
+    values = [_numbers(function, q, name) for q in checks]
+    for q, actual in zip(checks, values):
+        wrong = _disagreement(np.array(evaluate(q)), actual)
         if wrong:
             raise Untraceable(f"the task's {name} at query {format_point(q)}: {wrong}")
-    found = _affine(expression, symbol, len(bounds))
+    found = _affine(expression, symbol, bounds)
     if found is not None:
+        for q, actual in zip(checks, values):   # the map itself, not only the expression
+            wrong = _disagreement(found.matrix @ q + found.offset, actual)
+            if wrong:
+                raise Untraceable(f"the task's {name} at query {format_point(q)}: its affine "
+                                  f"form {wrong}")
         return found
-    return Lipschitz(function, _lipschitz_bound(ca.jacobian(expression, symbol), symbol,
-                                                bounds, f"the task's {name}"))
+    return Lipschitz(function, _lipschitz_bound(
+        ca.jacobian(_kinks_as_absolute_values(expression, symbol), symbol), symbol, bounds,
+        f"the task's {name}"))
 
 
 def _obstacle_fields(item, index: int):
@@ -310,6 +386,19 @@ def _check_obstacles_traced(function, bounds, recorded, symbol) -> None:
                                       f"{format_point(q)}: {wrong}")
 
 
+def _check_affine_obstacles(function, bounds, maps) -> None:
+    """The affine maps read for the obstacles' fields against the function's numbers."""
+    for q in _check_queries(bounds):
+        actual = _numbers(function, q, "obstacles")
+        for index, (item, found) in enumerate(zip(actual, maps)):
+            for name, affine in found.items():
+                wrong = _disagreement(affine.matrix @ q + affine.offset,
+                                      np.asarray(getattr(item, name), dtype=float))
+                if wrong:
+                    raise Untraceable(f"the task's obstacles[{index}] {name} at query "
+                                      f"{format_point(q)}: its affine form {wrong}")
+
+
 def traced_obstacles(function, bounds):
     """An obstacle function written plainly, as an AffineObstacleList or a Lipschitz one.
 
@@ -325,8 +414,7 @@ def traced_obstacles(function, bounds):
     import casadi as ca
 
     bounds = np.asarray(bounds, dtype=float)
-    k = len(bounds)
-    symbol, symbolic = _symbolic_query(k)
+    symbol, symbolic = _symbolic_query(len(bounds))
     result = _called(function, symbolic, "obstacles")
     if not isinstance(result, (list, tuple)):
         raise Untraceable(f"the task's obstacles on a symbolic query are "
@@ -334,20 +422,25 @@ def traced_obstacles(function, bounds):
     recorded = [(item, _obstacle_fields(item, i)) for i, item in enumerate(result)]
     moving = [_moving_fields(item, fields, symbol, i) for i, (item, fields)
               in enumerate(recorded)]
+    for index, ((_, fields), names) in enumerate(zip(recorded, moving)):
+        for n in names:
+            _check_continuous(fields[n], symbol, f"the task's obstacles[{index}] {n}")
     _check_obstacles_traced(function, bounds, recorded, symbol)
-    maps = [{n: _affine(fields[n], symbol, k) for n in names}
+    maps = [{n: _affine(fields[n], symbol, bounds) for n in names}
             for (_, fields), names in zip(recorded, moving)]
     if all(set(names) <= set(AFFINE_MOVABLE.get(type(item), ()))
            and all(m is not None for m in found.values())
            for (item, _), names, found in zip(recorded, moving, maps)):
+        _check_affine_obstacles(function, bounds, maps)
         shapes = _numbers(function, bounds.mean(axis=1), "obstacles")
         return AffineObstacleList([
             AffineObstacle(shape, center=found.get("center"), radius=found.get("radius"))
             if found else shape for shape, found in zip(shapes, maps)])
     constant = 0.0
     for index, ((_, fields), names) in enumerate(zip(recorded, moving)):
-        rates = {n: _lipschitz_bound(ca.jacobian(fields[n], symbol), symbol, bounds,
-                                     f"the task's obstacles[{index}] {n}") for n in names}
+        rates = {n: _lipschitz_bound(
+            ca.jacobian(_kinks_as_absolute_values(fields[n], symbol), symbol), symbol,
+            bounds, f"the task's obstacles[{index}] {n}") for n in names}
         ends = max(rates.get("start", 0.0), rates.get("end", 0.0))
         constant = max(constant, rates.get("center", 0.0) + ends + rates.get("radius", 0.0))
     return Lipschitz(function, constant)
@@ -372,7 +465,7 @@ def declared_task(task, dim: int | None = None) -> DeclaredTask:
             obstacles = traced_obstacles(obstacles, bounds)
             traced.append(f"obstacles: {_kind(obstacles)}")
         found["obstacles"] = obstacles
-    except Untraceable as exc:
+    except (Untraceable, TdmpError) as exc:
         return DeclaredTask(reason=f"{exc} (declare it: tdmp.AffineMap, tdmp.Lipschitz or "
                                    f"tdmp.AffineObstacle)")
     return DeclaredTask(found["start"], found["goal"], found["obstacles"], tuple(traced))

@@ -180,13 +180,7 @@ class Generated:
     @property
     def task_goal_error(self) -> np.ndarray | None:
         if self._task_goal_error is _UNMEASURED:
-            cost = self._task.cost
-            if cost is None or cost.task_goal is None:
-                self._task_goal_error = None
-            else:
-                targets = np.stack([cost.task_goal_for(q) for q in self.queries])
-                self._task_goal_error = np.linalg.norm(
-                    self.task_trajectories[:, -1] - targets, axis=1)
+            self._task_goal_error = self._task.task_goal_error(self.queries, self._positions)
         return self._task_goal_error
 
     def __repr__(self) -> str:

@@ -588,6 +588,19 @@ class SerialArm:
         return self.sphere_positions_casadi(q)
 
     # ------------------------------------------------------------------ inverse
+    def tip_function(self):
+        """CasADi function q (n_joints,) -> the tip (3,), built once per arm: called on an
+        NLP's MX symbols it is one node, whose derivatives CasADi takes from this SX
+        function, instead of the whole kinematic chain written out in MX."""
+        cached = self.__dict__.get("_tip_only_cache")
+        if cached is None:
+            import casadi as ca
+
+            q = ca.SX.sym("q", 1, self.n_joints)
+            cached = ca.Function("tip_position", [q.T], [ca.vertcat(*self.forward_casadi(q))])
+            object.__setattr__(self, "_tip_only_cache", cached)
+        return cached
+
     def _tip_function(self):
         """CasADi function q (n,) -> (tip (3,), d tip / dq (3, n)), built once per arm: the
         iterations of inverse kinematics on one or a few targets are dominated by Python's
@@ -795,13 +808,16 @@ class InverseKinematicsGoal:
         self._solved: dict[tuple, np.ndarray] = {}
 
     def solve_many(self, queries) -> np.ndarray:
-        """The goals of many queries (n, k) at once: shape (n, n_joints), every query not
+        """The goals of many queries (n, k) at once (a 2-D array: one query a row): shape
+        (n, n_joints), every query not
         solved before in one batch of :meth:`SerialArm.inverse` (each point's iterations are
         its own, so a goal is the same solved alone or in a batch). Where the batch fails
         (a target out of reach), query by query, so that the message names the query."""
         from ..util.validation import call_user_function
 
-        queries = np.asarray(queries, dtype=float)
+        queries = as_float_array(queries, "InverseKinematicsGoal.solve_many queries", ndim=2)
+        if not len(queries):
+            return np.zeros((0, self.arm.n_joints))
         keys = [tuple(float(v) for v in np.ravel(q)) for q in queries]
         new = [key for key in dict.fromkeys(keys) if key not in self._solved]
         if new:

@@ -665,13 +665,14 @@ def _sparse_sampling(evaluator) -> str:
             f"and damping): sample the movement more densely")
 
 
-def certificate_unsupported(problem) -> str:
+def certificate_unsupported(problem, *, trace: bool = True) -> str:
     """Why a problem's movements cannot be certified ("" when they can): see the module
-    docstring."""
-    return _declared_or_reason(problem)[1]
+    docstring. ``trace=False``: only what does not depend on the task's functions (an arm,
+    ``goal_scaling``)."""
+    return _declared_or_reason(problem, trace)[1]
 
 
-def _declared_or_reason(problem):
+def _declared_or_reason(problem, trace: bool = True):
     """(the task's declared or traced structure, "") or (None, why it cannot be
     certified)."""
     position = problem.position_problem
@@ -680,6 +681,8 @@ def _declared_or_reason(problem):
         return None, "an arm's movement is checked on its rows (the grid check), not certified"
     if problem.dmp.goal_scaling:
         return None, "goal_scaling makes the movement bilinear in the goal; not certified"
+    if not trace:
+        return None, ""
     declared = declared_task(task, position.demos.dim)
     return (None, declared.reason) if declared.reason else (declared, "")
 
@@ -690,11 +693,12 @@ def _evaluator_or_refusal(model, problem):
     required = problem.task.clearance
     if not hasattr(model, "centers_"):
         return _refused(required, "the model is not one RBF network")
+    if not problem.task.has_obstacles and not certificate_unsupported(problem,
+                                                                        trace=False):
+        return ClearanceCertificate(True, np.inf, required, seconds=0.0)
     declared, unsupported = _declared_or_reason(problem)
     if unsupported:
         return _refused(required, unsupported)
-    if not problem.task.has_obstacles:
-        return ClearanceCertificate(True, np.inf, required, seconds=0.0)
     evaluator = _Evaluator(model, problem, declared)
     sparse = _sparse_sampling(evaluator)
     return _refused(required, sparse) if sparse else evaluator

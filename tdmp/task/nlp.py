@@ -170,6 +170,13 @@ class NLPSettings:
             check_choice(self.eta_from_data, OUTPUT_WEIGHTS, "eta_from_data")
 
 
+#: The group index of a task-goal row in :attr:`TaskNLP.inequality_owner`.
+TASK_GOAL_ROW = -1
+#: The share of ``TaskCost.task_goal_tolerance`` the NLP's task-goal rows ask for (the grid
+#: check asks for the whole tolerance).
+TASK_GOAL_BAND = 0.8
+
+
 class TaskNLP:
     """Builds and solves the task-oriented NLP for fixed sets of queries and rollout points.
 
@@ -236,9 +243,36 @@ class TaskNLP:
             weights = weights * ca.repmat(goal - start, 1, n_basis)
         return ca.horzcat(weights, start, goal)
 
+    def _task_goal_row(self, block, item):
+        """With a ``TaskCost(task_goal_tolerance=tol)`` and a regressed goal: the row
+        clearance + (tol^2 - |p(T) - task_goal(q)|^2) / (2 tol) >= clearance, p(T) the goal's
+        task-space position (the movement ends at its goal), as
+        :func:`tdmp.task.regression.verification_profile` checks it; else None."""
+        import casadi as ca
+
+        cost = self.problem.task.cost
+        tolerance = cost.task_goal_tolerance if cost is not None else None
+        if tolerance is None or not self.goal_regressed:
+            return None
+        end = ca.horzcat(*self.task_positions(block[:, -1].T))
+        error = end - ca.DM(cost.task_goal_for(item.query)).T
+        # a band inside the tolerance: the grid's queries between the constrained ones end
+        # a little farther than these, as their clearances come a little nearer
+        tolerance = TASK_GOAL_BAND * tolerance
+        return self.settings.clearance + (tolerance**2 - ca.sumsqr(error)) / (2.0 * tolerance)
+
     def task_positions(self, joint_or_plane):
         """Task-space columns ((x, y), or (x, y, z) for a serial arm's tip) of DMP-space
-        positions (rows)."""
+        positions (rows). A serial arm's tip is its SX function (:meth:`tdmp.SerialArm.
+        tip_function`) mapped over the rows: the kinematic chain written out in the MX graph
+        of every query made IPOPT's Hessian of the task cost the slowest part of a Panda
+        fit."""
+        import casadi as ca
+
+        space = self.problem.task.task_space
+        if hasattr(space, "tip_function") and isinstance(joint_or_plane, ca.MX):
+            tips = space.tip_function().map(joint_or_plane.shape[0])(joint_or_plane.T)
+            return tuple(tips[c, :].T for c in range(3))
         return self.problem.task.space.forward_casadi(joint_or_plane)
 
     def _build(self) -> None:
@@ -294,6 +328,10 @@ class TaskNLP:
                 for gi, row in enumerate(groups):
                     inequalities.append(row)
                     self.inequality_owner += [(qi, gi, float(t)) for t in item.points]
+            reach = self._task_goal_row(block, item)
+            if reach is not None:
+                inequalities.append(reach)
+                self.inequality_owner.append((qi, TASK_GOAL_ROW, float(problem.times.size - 1)))
             if self.settings.beta > 0:
                 def positions(indices, block=block):
                     rows = ca.mtimes(ca.DM(position_matrix[indices]), block.T)
@@ -455,7 +493,13 @@ class TaskNLP:
             return ""
         qi, gi, t = self.inequality_owner[row]
         found, needed = g[self.n_equalities + row], self.settings.clearance
+        where = format_point(self.queries[qi].query)
+        if gi == TASK_GOAL_ROW:
+            tolerance = TASK_GOAL_BAND * self.problem.task.cost.task_goal_tolerance
+            error = np.sqrt(max(tolerance**2 - 2.0 * tolerance * (found - needed), 0.0))
+            return (f"; worst constraint: query {where}, the task_goal: the movement ends "
+                    f"{error:.4g} from it (task_goal_tolerance {tolerance:g})")
         digits = next((d for d in range(3, 10) if f"{found:.{d}g}" != f"{needed:.{d}g}"), 10)
-        return (f"; worst constraint: query {format_point(self.queries[qi].query)}, "
+        return (f"; worst constraint: query {where}, "
                 f"{self.constraint_rows[qi].describe(gi)}, sample {t:g}, clearance "
                 f"{found:.{digits}g} < {needed:.{digits}g}")

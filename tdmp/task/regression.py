@@ -60,7 +60,7 @@ from ..util.validation import (
 from .nlp import LIFT_MODES, LOG_PRECISION_LOWER, ConstrainedQuery, NLPSettings, NLPSolution
 from .strategy import SOLVING_STEPS, TASK_FIT_STEPS, FitContext, TaskFitStrategy
 
-__all__ = ["TaskOrientedRegression", "closest_approaches"]
+__all__ = ["TaskOrientedRegression", "closest_approaches", "verification_profile"]
 
 #: Smallest singular value of the demonstrations' weights (relative to the largest) whose
 #: direction joins the NLP's weight basis (see TaskOrientedRegression._target_basis).
@@ -160,13 +160,32 @@ def _between(indices: np.ndarray, where) -> np.ndarray:
     return np.unique(found[found != indices])
 
 
-def _profile_with_points(task, queries, rollouts) -> tuple[np.ndarray, np.ndarray]:
-    """The constraint profile (n, T) of rollouts, between samples too, and where each value
-    is attained (fractional sample positions; an arm's at its samples)."""
+def verification_profile(task, queries, rollouts) -> tuple[np.ndarray, np.ndarray]:
+    """What the task fit verifies per sample (n, T) of rollouts, and where each value is
+    attained (fractional sample positions; an arm's at its samples).
+
+    The constraint profile (:meth:`tdmp.Task.constraint_profile`: the clearance between
+    samples too, the joint limits), and with a ``TaskCost(task_goal_tolerance=tol)`` at the
+    last sample also clearance + (tol^2 - e^2) / (2 tol), e the distance of the task-space
+    end from ``task_goal(q)``: below the clearance exactly where the movement ends farther
+    than the tolerance from its target (as a joint limit enters the profile), and about
+    clearance + tol - e near the tolerance. The NLP's task-goal rows are the same value.
+    """
     if task.task_space is None:
-        return task.clearance_points(queries, rollouts)
-    profile = task.constraint_profile(queries, rollouts)
-    return profile, np.broadcast_to(np.arange(profile.shape[1], dtype=float), profile.shape)
+        profile, where = task.clearance_points(queries, rollouts)
+    else:
+        profile = task.constraint_profile(queries, rollouts)
+        where = np.broadcast_to(np.arange(profile.shape[1], dtype=float), profile.shape)
+    tolerance = task.cost.task_goal_tolerance if task.cost is not None else None
+    if tolerance is None:
+        return profile, where
+    slack = task.clearance + (tolerance**2 - task.task_goal_error(queries, rollouts)**2) / (
+        2.0 * tolerance)
+    profile, where = np.array(profile, dtype=float), np.array(where, dtype=float)
+    last = slack < profile[:, -1]
+    profile[last, -1] = slack[last]
+    where[last, -1] = profile.shape[1] - 1
+    return profile, where
 
 
 #: Fits again with a counterexample of the certificate on the verification grid, at most.
@@ -506,23 +525,37 @@ class TaskOrientedRegression(RBFNetwork):
                 f"{self._certificate_line()}{self._task_goal_line()}"
                 f"{self._kernel_search_line()}")
 
+    def _clearance_without_goal(self, grid, worst: float) -> float:
+        """The verified minimum clearance: the grid check's worst value, which with a
+        ``task_goal_tolerance`` also holds the task-goal rows; then the obstacles' and the
+        joint limits' part alone."""
+        task = self.problem_.task
+        if task.cost is None or task.cost.task_goal_tolerance is None or not np.isfinite(
+                worst):
+            return worst
+        if not (task.has_obstacles or task.has_limits):
+            return np.inf
+        return float(task.constraint_profile(
+            grid, self._rollouts(grid, self.predict_targets(grid))).min())
+
     def _task_goal_error_on(self, grid) -> np.ndarray | None:
         """How far the movements of ``grid`` end from the task cost's task_goal (None
         without one)."""
         task = self.problem_.task
         if task.cost is None or task.cost.task_goal is None or not len(grid):
             return None
-        ends = task.to_task_space(self._rollouts(grid, self.predict_targets(grid)))[:, -1]
-        targets = np.stack([task.cost.task_goal_for(q) for q in grid])
-        return np.linalg.norm(ends - targets, axis=1)
+        return task.task_goal_error(grid, self._rollouts(grid, self.predict_targets(grid)))
 
     def _task_goal_line(self) -> str:
         error = getattr(self, "task_goal_error_", None)
         if error is None:
             return ""
+        tolerance = self.problem_.task.cost.task_goal_tolerance if hasattr(
+            self, "problem_") else None
+        kind = ("a term of the cost, not a constraint" if tolerance is None else
+                f"within task_goal_tolerance {tolerance:g}, a constraint of the fit")
         return (f"; the movements of the grid queries end {np.median(error):.3g} from the "
-                f"task_goal at the median, {error.max():.3g} at most (a term of the cost, "
-                f"not a constraint)")
+                f"task_goal at the median, {error.max():.3g} at most ({kind})")
 
     def _kernel_search_line(self) -> str:
         search = getattr(self, "kernel_search_", {})
@@ -783,7 +816,7 @@ class TaskOrientedRegression(RBFNetwork):
         # Otherwise the last network checked on the grid stays (an unverified model).
         self.kernels_optimized_ = outcome.kernels == "free"
         self.verified_ = outcome.verified
-        self.verified_min_clearance_ = outcome.worst
+        self.verified_min_clearance_ = self._clearance_without_goal(grid, outcome.worst)
         self.grid_margin_ = frame.grid_clearance - self.problem_.task.clearance
         self.queries_ = queries
         self.targets_ = targets
@@ -894,7 +927,7 @@ class TaskOrientedRegression(RBFNetwork):
         task = frame.task
         # Obstacles or joint limits: the rows of tdmp.problem.constraints, checked on the grid.
         if task.has_obstacles or task.has_limits:
-            profile, where = _profile_with_points(task, all_queries,
+            profile, where = verification_profile(task, all_queries,
                                                   self._rollouts(all_queries, predicted))
             times = self.problem_.times
             regular = (np.arange(0, times.size, self.constraint_stride)
@@ -934,9 +967,11 @@ class TaskOrientedRegression(RBFNetwork):
         self._use_network(frame, centers, log_precisions, eta)
         frame.checked = True
         task = frame.task
-        if not (task.has_obstacles or task.has_limits):
+        reach = task.cost is not None and task.cost.task_goal_tolerance is not None
+        if not (task.has_obstacles or task.has_limits or reach):
             return np.full((len(grid), 1), np.inf)
-        return task.constraint_profile(grid, self._rollouts(grid, self.predict_targets(grid)))
+        return verification_profile(task, grid,
+                                    self._rollouts(grid, self.predict_targets(grid)))[0]
 
     def _raise_unverified(self, outcome, grid, strategy) -> None:
         clearance = self.problem_.task.clearance
@@ -944,6 +979,14 @@ class TaskOrientedRegression(RBFNetwork):
             bad = grid[int(np.argmin(outcome.grid_profile.min(axis=1)))]
             where = (f"the movement for query {format_point(bad)} still comes within "
                      f"{outcome.worst:.3g} of an obstacle (clearance {clearance:g})")
+            task = self.problem_.task
+            tolerance = task.cost.task_goal_tolerance if task.cost is not None else None
+            if tolerance is not None:
+                error = float(self._task_goal_error_on(bad[None])[0])
+                if error > tolerance:
+                    where = (f"the movement for query {format_point(bad)} still ends "
+                             f"{error:.3g} from its task_goal (task_goal_tolerance "
+                             f"{tolerance:g})")
         else:
             where = "no solve succeeded"
         raise TdmpError(f"task-oriented regression: not verified, {where}. Tried: "
@@ -956,7 +999,7 @@ class TaskOrientedRegression(RBFNetwork):
         task = frame.task
         near = frame.near
         lifted = np.stack([it.query for it in items])
-        profile, where = _profile_with_points(task, lifted, self._rollouts(
+        profile, where = verification_profile(task, lifted, self._rollouts(
             lifted, self.predict_targets(lifted)))
         for item, row, at in zip(items, profile, where):
             found = closest_approaches(row, near)
@@ -973,7 +1016,7 @@ class TaskOrientedRegression(RBFNetwork):
             chosen.append(g)
         if chosen:
             new = grid[chosen]
-            _, where = _profile_with_points(task, new, self._rollouts(
+            _, where = verification_profile(task, new, self._rollouts(
                 new, self.predict_targets(new)))
             for g, at in zip(chosen, where):
                 items.append(frame.constrained(grid[g], None,

@@ -9,9 +9,11 @@ The natural extension overestimates where a variable appears more than once (x -
 [0, 1] encloses [-1, 1]); splitting the box (``splits``) shrinks that overestimate with the
 boxes' width.
 
-Operations without an extension here (comparisons, ``if_else``, ``atan2``, calls of other
-functions) raise :class:`UnsupportedOperation`, naming the operation: nothing is bounded by
-guesswork.
+Comparisons, logic and ``if_else`` (where a derivative switches: the Jacobians of ``fmin``,
+``fmax`` and ``fabs``) range over {0, 1} and over the hull of their branches where the box
+does not decide them. Operations without an extension here (``atan2``, ``floor``, calls of
+other functions) raise :class:`UnsupportedOperation`, naming the operation: nothing is
+bounded by guesswork.
 """
 
 from __future__ import annotations
@@ -119,6 +121,8 @@ def _unary(op: int, a):
         ca.OP_TANH: lambda: _monotone(np.tanh, a),
         ca.OP_ATAN: lambda: _monotone(np.arctan, a),
         ca.OP_SINH: lambda: _monotone(np.sinh, a),
+        ca.OP_SIGN: lambda: (np.sign(a[0]), np.sign(a[1])),   # non-decreasing
+        ca.OP_NOT: lambda: _truth(a[0] == 0.0, (a[0] > 0.0) | (a[1] < 0.0)),
         ca.OP_COS: lambda: _periodic(np.cos, a, 0.0),
         ca.OP_SIN: lambda: _periodic(np.sin, a, 0.5 * np.pi),
     }
@@ -127,8 +131,49 @@ def _unary(op: int, a):
     return table[op]()
 
 
+def _truth(certain, impossible):
+    """A truth value's range: 1 where ``certain``, 0 where ``impossible``, else [0, 1]."""
+    return (np.where(certain, 1.0, 0.0), np.where(impossible, 0.0, 1.0))
+
+
+def _logic(op: int, a, b):
+    """Comparisons and logic (0 or 1) over intervals (where a derivative switches: the
+    Jacobians of fmin, fmax and fabs)."""
+    import casadi as ca
+
+    if op == ca.OP_LT:
+        return _truth(a[1] < b[0], a[0] >= b[1])
+    if op == ca.OP_LE:
+        return _truth(a[1] <= b[0], a[0] > b[1])
+    if op == ca.OP_EQ:
+        single = (a[0] == a[1]) & (b[0] == b[1]) & (a[0] == b[0])
+        return _truth(single, (a[1] < b[0]) | (b[1] < a[0]))
+    if op == ca.OP_NE:
+        equal = _logic(ca.OP_EQ, a, b)
+        return 1.0 - equal[1], 1.0 - equal[0]
+    if op in (ca.OP_AND, ca.OP_OR):
+        first, second = _nonzero(a), _nonzero(b)
+        combine = np.minimum if op == ca.OP_AND else np.maximum
+        return combine(first[0], second[0]), combine(first[1], second[1])
+    if op == ca.OP_IF_ELSE_ZERO:
+        condition = _nonzero(a)
+        low, high = np.minimum(b[0], 0.0), np.maximum(b[1], 0.0)
+        return (np.where(condition[0] == 1.0, b[0], np.where(condition[1] == 0.0, 0.0, low)),
+                np.where(condition[0] == 1.0, b[1], np.where(condition[1] == 0.0, 0.0, high)))
+    return None
+
+
+def _nonzero(a):
+    """Whether a value is nonzero (as a truth value), over an interval."""
+    return _truth((a[0] > 0.0) | (a[1] < 0.0), (a[0] == 0.0) & (a[1] == 0.0))
+
+
 def _binary(op: int, a, b):
     import casadi as ca
+
+    logic = _logic(op, a, b)
+    if logic is not None:
+        return logic
 
     if op == ca.OP_ADD:
         return a[0] + b[0], a[1] + b[1]
@@ -210,7 +255,9 @@ def interval_bounds(function, low, high) -> tuple[np.ndarray, np.ndarray]:
             args = [(work_lo[i], work_hi[i]) for i in inputs]
             with np.errstate(invalid="ignore", over="ignore"):
                 result = _unary(op, *args) if len(args) == 1 else _binary(op, *args)
-                exact = op in (ca.OP_ASSIGN, ca.OP_NEG, ca.OP_FABS, ca.OP_FMIN, ca.OP_FMAX)
+                exact = op in (ca.OP_ASSIGN, ca.OP_NEG, ca.OP_FABS, ca.OP_FMIN, ca.OP_FMAX,
+                               ca.OP_SIGN, ca.OP_NOT, ca.OP_LT, ca.OP_LE, ca.OP_EQ, ca.OP_NE,
+                               ca.OP_AND, ca.OP_OR, ca.OP_IF_ELSE_ZERO)
                 lo, hi = result if exact else _widened(*result)
             work_lo[outputs[0]], work_hi[outputs[0]] = lo, hi
     out_lo = np.where(np.isnan(out_lo), -np.inf, out_lo)
