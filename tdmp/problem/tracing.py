@@ -15,15 +15,20 @@ they keep their fields as the expressions given. Then:
   of its Jacobian over the query box, bounded by interval arithmetic on the Jacobian's
   expression (:mod:`tdmp.util.intervals`) over a split of the box (for an obstacle: how fast
   its center, a capsule's ends and its radius move, which bounds how fast its signed
-  distance to any point does).
+  distance to any point does). ``np.minimum``, ``np.maximum``, ``np.clip`` of a value and
+  ``abs`` are continuous, and bounded through (a + b -+ |a - b|) / 2 and sign in [-1, 1].
 
-Every traced function is checked against the function itself at the query box's center,
-its corners (up to 8 query dimensions) and 16 further queries: a function that computes
-something else on symbols than on numbers is not traced. A function that cannot be traced
-gets its reason, naming it: it branches on the query's value (``if``, comparisons, ``min``,
-``np.clip``), turns the query into numbers (``float(q[0])``, ``np.asarray(q, float)``, which
-give nan on a symbol), calls what does not take CasADi symbols (``math.sin``, scipy), or moves
-an obstacle's field other than its center and radius (a box's size or angle).
+Only continuous functions are traced: a step (floor, ``%``, ``//``, ``np.round``,
+``np.sign``, a comparison, ``np.where``) has a derivative of 0 almost everywhere, which says
+nothing of its jump. Every traced function, and every affine map read from one, is checked
+against the function itself at the query box's center, its corners (up to 8 query
+dimensions) and 16 further queries: a function that computes something else on symbols than
+on numbers is not traced. A function that cannot be traced gets its reason, naming it: it
+branches on the query's value (an ``if``, Python's ``min`` or ``max``), is not continuous,
+turns the query into numbers (``float(q[0])``, ``np.asarray(q, float)`` or ``math.sin``, which
+give nan on a symbol), calls what does not take CasADi symbols (scipy), gives nan or
+infinity on numbers, has a derivative without a finite bound over the box, or moves an
+obstacle's field other than its center and radius (a box's size or angle).
 :class:`tdmp.AffineMap`, :class:`tdmp.Lipschitz` and :class:`tdmp.AffineObstacle` remain the
 way to declare those.
 """
