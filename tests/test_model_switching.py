@@ -366,6 +366,8 @@ def test_task_m_step_runs_eq18_inside_em_and_records_each_round(singular, tmp_pa
     assert (model.task_model_fits_["fits"] + model.task_model_fits_["reused"]
             == len(model.models_))
     assert "task M-step" in model.summary() and "NLP solve" in model.summary()
+    rounds = ", ".join(f"{entry['seconds']:.2f}" for entry in history)
+    assert f"rounds of {rounds} s)" in model.summary()
     model.save(tmp_path / "switching.npz")
     assert load_model(tmp_path / "switching.npz").em_history_ == history
 
