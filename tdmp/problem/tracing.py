@@ -151,8 +151,8 @@ def _called(function, symbolic, name: str):
     except Exception as exc:  # anything the user's code raises on a symbol
         text = str(exc)
         if "truth value" in text:
-            raise Untraceable(f"the task's {name} branches on the query's value (an if, a "
-                              f"comparison, min, max or np.clip of it)") from None
+            raise Untraceable(f"the task's {name} branches on the query's value (an if, "
+                              f"Python's min or max, np.clip of the whole query)") from None
         if "to_int" in text or "integer" in text.lower():
             raise Untraceable(f"the task's {name} turns the query into an integer") from None
         raise Untraceable(f"the task's {name} does not take a symbolic query "
@@ -214,10 +214,13 @@ def _kinks_as_absolute_values(expression, symbol):
             a, b = work[inputs[0]], work[inputs[1]]
             sign = -1.0 if op == ca.OP_FMIN else 1.0
             work[targets[0]] = 0.5 * (a + b + sign * ca.fabs(a - b))
-        elif len(inputs) == 1:
-            work[targets[0]] = ca.SX.unary(op, work[inputs[0]])
         else:
-            work[targets[0]] = ca.SX.binary(op, work[inputs[0]], work[inputs[1]])
+            try:
+                work[targets[0]] = (ca.SX.unary(op, work[inputs[0]]) if len(inputs) == 1
+                                    else ca.SX.binary(op, work[inputs[0]], work[inputs[1]]))
+            except Exception as exc:  # an operation SX cannot rebuild (a call, ...)
+                raise Untraceable(f"an expression of the query uses an operation the tracer "
+                                  f"cannot bound ({exception_line(exc)})") from None
     return ca.reshape(ca.vertcat(*outputs), expression.shape)
 
 
