@@ -495,10 +495,12 @@ class TaskNLP:
         found, needed = g[self.n_equalities + row], self.settings.clearance
         where = format_point(self.queries[qi].query)
         if gi == TASK_GOAL_ROW:
-            tolerance = TASK_GOAL_BAND * self.problem.task.cost.task_goal_tolerance
-            error = np.sqrt(max(tolerance**2 - 2.0 * tolerance * (found - needed), 0.0))
+            tolerance = self.problem.task.cost.task_goal_tolerance
+            band = TASK_GOAL_BAND * tolerance
+            error = np.sqrt(max(band**2 - 2.0 * band * (found - needed), 0.0))
             return (f"; worst constraint: query {where}, the task_goal: the movement ends "
-                    f"{error:.4g} from it (task_goal_tolerance {tolerance:g})")
+                    f"{error:.4g} from it (the NLP asks for {band:.4g}, {TASK_GOAL_BAND:g} of "
+                    f"task_goal_tolerance {tolerance:g})")
         digits = next((d for d in range(3, 10) if f"{found:.{d}g}" != f"{needed:.{d}g}"), 10)
         return (f"; worst constraint: query {where}, "
                 f"{self.constraint_rows[qi].describe(gi)}, sample {t:g}, clearance "
