@@ -753,7 +753,7 @@ class Task:
     def task_goal_error(self, queries, trajectories) -> np.ndarray | None:
         """How far each movement's task-space end (an arm's tip) is from the task cost's
         ``task_goal(q)``: shape (n,), None without a task_goal."""
-        if self.cost is None or self.cost.task_goal is None:
+        if self.cost.task_goal is None:
             return None
         queries = as_float_array(queries, "queries", ndim=2)
         ends = self.to_task_space(np.asarray(trajectories, dtype=float)[:, -1:])[:, 0]

@@ -172,6 +172,12 @@ def _check_queries(bounds: np.ndarray) -> np.ndarray:
     return np.array(points)
 
 
+#: Why a traced value is nan: what the function does to the query (float(), np.asarray(q,
+#: float) and math.* give nan on a symbol).
+NUMBERS_FROM_SYMBOLS = ("the query into numbers (float(q[i]), np.asarray(q, dtype=float) or "
+                        "math functions give nan on a symbolic query)")
+
+
 def _disagreement(traced, actual) -> str:
     traced = np.asarray(traced, dtype=float).ravel()
     try:
@@ -183,8 +189,7 @@ def _disagreement(traced, actual) -> str:
     if traced.shape != actual.shape:
         return f"{traced.size} values on a symbolic query, {actual.size} on numbers"
     if not np.all(np.isfinite(traced)):
-        return ("it turns the query into numbers (float(q[i]), np.asarray(q, dtype=float) or "
-                "math functions give nan on a symbolic query)")
+        return f"it turns {NUMBERS_FROM_SYMBOLS}"
     if np.any(np.abs(traced - actual) > AGREEMENT * (1.0 + np.abs(actual))):
         return (f"on a symbolic query it computes something else than on numbers "
                 f"({format_point(traced)} against {format_point(actual)})")
@@ -224,12 +229,14 @@ def _kinks_as_absolute_values(expression, symbol):
     return ca.reshape(ca.vertcat(*outputs), expression.shape)
 
 
-def _lipschitz_bound(jacobian, symbol, bounds: np.ndarray, what: str) -> float:
-    """The largest spectral norm of ``jacobian`` over the box, bounded from above: over each
-    part of a split of the box, the norm of the matrix of its entries' largest magnitudes
-    (interval bounds)."""
+def _lipschitz_bound(expression, symbol, bounds: np.ndarray, what: str) -> float:
+    """The largest spectral norm of the Jacobian of ``expression`` (min and max rewritten,
+    :func:`_kinks_as_absolute_values`) over the box, bounded from above: over each part of a
+    split of the box, the norm of the matrix of its entries' largest magnitudes (interval
+    bounds)."""
     import casadi as ca
 
+    jacobian = ca.jacobian(_kinks_as_absolute_values(expression, symbol), symbol)
     function = ca.Function("jacobian", [symbol], [ca.densify(jacobian)])
     pieces = max(1, int(np.floor(SPLIT_BOXES ** (1.0 / len(bounds)) + 1e-9)))
     low, high = split_box(bounds, pieces)
@@ -330,9 +337,8 @@ def traced_map(function, bounds, dim: int | None, name: str):
                 raise Untraceable(f"the task's {name} at query {format_point(q)}: its affine "
                                   f"form {wrong}")
         return found
-    return Lipschitz(function, _lipschitz_bound(
-        ca.jacobian(_kinks_as_absolute_values(expression, symbol), symbol), symbol, bounds,
-        f"the task's {name}"))
+    return Lipschitz(function, _lipschitz_bound(expression, symbol, bounds,
+                                                f"the task's {name}"))
 
 
 def _obstacle_fields(item, index: int):
@@ -358,10 +364,10 @@ def _moving_fields(item, fields, symbol, index: int) -> list[str]:
     return moving
 
 
-def _check_obstacles_traced(function, bounds, recorded, symbol) -> None:
-    """The traced obstacles against the function's at the check queries: the same kinds in
-    the same order, the same movable fields (the rest are checked for numbers: a field made
-    with float(q[i]) is nan on a symbol)."""
+def _check_obstacles_traced(checks, actuals, bounds, recorded, symbol) -> None:
+    """The traced obstacles against the function's lists ``actuals`` at the queries
+    ``checks``: the same kinds in the same order, the same movable fields (the rest are
+    checked for numbers: a field made with float(q[i]) is nan on a symbol)."""
     import casadi as ca
 
     compared = [[n for n in MOVABLE.get(type(item), ()) if n in fields]
@@ -373,12 +379,9 @@ def _check_obstacles_traced(function, bounds, recorded, symbol) -> None:
     center = bounds.mean(axis=1)
     if not all(np.all(np.isfinite(np.array(value)))
                for value in ca.Function("fields", [symbol], everything).call([center])):
-        raise Untraceable("the task's obstacles turn the query into numbers (float(q[i]), "
-                          "np.asarray(q, dtype=float) or math functions give nan on a "
-                          "symbolic query)")
+        raise Untraceable(f"the task's obstacles turn {NUMBERS_FROM_SYMBOLS}")
     evaluate = ca.Function("traced", [symbol], outputs)
-    for q in _check_queries(bounds):
-        actual = _numbers(function, q, "obstacles")
+    for q, actual in zip(checks, actuals):
         actual = list(actual) if isinstance(actual, (list, tuple)) else [actual]
         if len(actual) != len(recorded) or any(
                 type(a) is not type(item) for a, (item, _) in zip(actual, recorded)):
@@ -394,10 +397,10 @@ def _check_obstacles_traced(function, bounds, recorded, symbol) -> None:
                                       f"{format_point(q)}: {wrong}")
 
 
-def _check_affine_obstacles(function, bounds, maps) -> None:
-    """The affine maps read for the obstacles' fields against the function's numbers."""
-    for q in _check_queries(bounds):
-        actual = _numbers(function, q, "obstacles")
+def _check_affine_obstacles(checks, actuals, maps) -> None:
+    """The affine maps read for the obstacles' fields against the function's lists
+    ``actuals`` at the queries ``checks``."""
+    for q, actual in zip(checks, actuals):
         for index, (item, found) in enumerate(zip(actual, maps)):
             for name, affine in found.items():
                 wrong = _disagreement(affine.matrix @ q + affine.offset,
@@ -419,7 +422,6 @@ def traced_obstacles(function, bounds):
     Untraceable
         Why not, naming the obstacle and its field where one is the cause.
     """
-    import casadi as ca
 
     bounds = np.asarray(bounds, dtype=float)
     symbol, symbolic = _symbolic_query(len(bounds))
@@ -433,22 +435,23 @@ def traced_obstacles(function, bounds):
     for index, ((_, fields), names) in enumerate(zip(recorded, moving)):
         for n in names:
             _check_continuous(fields[n], symbol, f"the task's obstacles[{index}] {n}")
-    _check_obstacles_traced(function, bounds, recorded, symbol)
+    checks = _check_queries(bounds)
+    actuals = [_numbers(function, q, "obstacles") for q in checks]
+    _check_obstacles_traced(checks, actuals, bounds, recorded, symbol)
     maps = [{n: _affine(fields[n], symbol, bounds) for n in names}
             for (_, fields), names in zip(recorded, moving)]
     if all(set(names) <= set(AFFINE_MOVABLE.get(type(item), ()))
            and all(m is not None for m in found.values())
            for (item, _), names, found in zip(recorded, moving, maps)):
-        _check_affine_obstacles(function, bounds, maps)
-        shapes = _numbers(function, bounds.mean(axis=1), "obstacles")
+        _check_affine_obstacles(checks, actuals, maps)
+        shapes = actuals[0]   # the box's center is the first check query
         return AffineObstacleList([
             AffineObstacle(shape, center=found.get("center"), radius=found.get("radius"))
             if found else shape for shape, found in zip(shapes, maps)])
     constant = 0.0
     for index, ((_, fields), names) in enumerate(zip(recorded, moving)):
-        rates = {n: _lipschitz_bound(
-            ca.jacobian(_kinks_as_absolute_values(fields[n], symbol), symbol), symbol,
-            bounds, f"the task's obstacles[{index}] {n}") for n in names}
+        rates = {n: _lipschitz_bound(fields[n], symbol, bounds,
+                                     f"the task's obstacles[{index}] {n}") for n in names}
         ends = max(rates.get("start", 0.0), rates.get("end", 0.0))
         constant = max(constant, rates.get("center", 0.0) + ends + rates.get("radius", 0.0))
     return Lipschitz(function, constant)

@@ -693,12 +693,12 @@ def _evaluator_or_refusal(model, problem):
     required = problem.task.clearance
     if not hasattr(model, "centers_"):
         return _refused(required, "the model is not one RBF network")
-    if not problem.task.has_obstacles and not certificate_unsupported(problem,
-                                                                        trace=False):
-        return ClearanceCertificate(True, np.inf, required, seconds=0.0)
-    declared, unsupported = _declared_or_reason(problem)
+    # without obstacles the task's functions do not matter: nothing to trace
+    declared, unsupported = _declared_or_reason(problem, trace=problem.task.has_obstacles)
     if unsupported:
         return _refused(required, unsupported)
+    if not problem.task.has_obstacles:
+        return ClearanceCertificate(True, np.inf, required, seconds=0.0)
     evaluator = _Evaluator(model, problem, declared)
     sparse = _sparse_sampling(evaluator)
     return _refused(required, sparse) if sparse else evaluator

@@ -251,7 +251,7 @@ class TaskNLP:
         import casadi as ca
 
         cost = self.problem.task.cost
-        tolerance = cost.task_goal_tolerance if cost is not None else None
+        tolerance = cost.task_goal_tolerance
         if tolerance is None or not self.goal_regressed:
             return None
         end = ca.horzcat(*self.task_positions(block[:, -1].T))

@@ -176,7 +176,7 @@ def verification_profile(task, queries, rollouts) -> tuple[np.ndarray, np.ndarra
     else:
         profile = task.constraint_profile(queries, rollouts)
         where = np.broadcast_to(np.arange(profile.shape[1], dtype=float), profile.shape)
-    tolerance = task.cost.task_goal_tolerance if task.cost is not None else None
+    tolerance = task.cost.task_goal_tolerance
     if tolerance is None:
         return profile, where
     slack = task.clearance + (tolerance**2 - task.task_goal_error(queries, rollouts)**2) / (
@@ -530,8 +530,7 @@ class TaskOrientedRegression(RBFNetwork):
         ``task_goal_tolerance`` also holds the task-goal rows; then the obstacles' and the
         joint limits' part alone."""
         task = self.problem_.task
-        if task.cost is None or task.cost.task_goal_tolerance is None or not np.isfinite(
-                worst):
+        if task.cost.task_goal_tolerance is None or not np.isfinite(worst):
             return worst
         if not (task.has_obstacles or task.has_limits):
             return np.inf
@@ -542,7 +541,7 @@ class TaskOrientedRegression(RBFNetwork):
         """How far the movements of ``grid`` end from the task cost's task_goal (None
         without one)."""
         task = self.problem_.task
-        if task.cost is None or task.cost.task_goal is None or not len(grid):
+        if task.cost.task_goal is None or not len(grid):
             return None
         return task.task_goal_error(grid, self._rollouts(grid, self.predict_targets(grid)))
 
@@ -550,8 +549,8 @@ class TaskOrientedRegression(RBFNetwork):
         error = getattr(self, "task_goal_error_", None)
         if error is None:
             return ""
-        tolerance = self.problem_.task.cost.task_goal_tolerance if hasattr(
-            self, "problem_") else None
+        # (set by a fit, which has its problem; a loaded model does not keep it)
+        tolerance = self.problem_.task.cost.task_goal_tolerance
         kind = ("a term of the cost, not a constraint" if tolerance is None else
                 f"within task_goal_tolerance {tolerance:g}, a constraint of the fit")
         return (f"; the movements of the grid queries end {np.median(error):.3g} from the "
@@ -967,7 +966,7 @@ class TaskOrientedRegression(RBFNetwork):
         self._use_network(frame, centers, log_precisions, eta)
         frame.checked = True
         task = frame.task
-        reach = task.cost is not None and task.cost.task_goal_tolerance is not None
+        reach = task.cost.task_goal_tolerance is not None
         if not (task.has_obstacles or task.has_limits or reach):
             return np.full((len(grid), 1), np.inf)
         return verification_profile(task, grid,
@@ -980,7 +979,7 @@ class TaskOrientedRegression(RBFNetwork):
             where = (f"the movement for query {format_point(bad)} still comes within "
                      f"{outcome.worst:.3g} of an obstacle (clearance {clearance:g})")
             task = self.problem_.task
-            tolerance = task.cost.task_goal_tolerance if task.cost is not None else None
+            tolerance = task.cost.task_goal_tolerance
             if tolerance is not None:
                 error = float(self._task_goal_error_on(bad[None])[0])
                 if error > tolerance:

@@ -89,8 +89,8 @@ def _periodic(function, a, phase):
 
 def _power(a, exponent):
     """x ** c for a constant c (an integer: any x; otherwise x >= 0)."""
-    c = float(np.unique(exponent[0])[0]) if np.all(exponent[0] == exponent[1]) else None
-    if c is None or np.any(exponent[0] != c):
+    c = float(exponent[0].flat[0])
+    if np.any(exponent[0] != c) or np.any(exponent[1] != c):
         raise UnsupportedOperation("a power whose exponent is not one constant")
     lo, hi = a
     if c < 0:
