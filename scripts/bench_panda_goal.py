@@ -1,8 +1,11 @@
-"""Benchmark: a task-space target on the Panda, as the paper's cost term (``goal=None`` with
-``TaskCost(task_goal=...)``), as a constraint (``task_goal_tolerance``) and as a goal that is
-met exactly (``tdmp.InverseKinematicsGoal``): fit
-time, how far the hand ends from the target on a 6 x 7 grid of targets inside the training
-range, and the smallest clearance there (needs ``tdmp[robots]``).
+"""Benchmark: a task-space target on the Panda, ``goal=None`` with ``TaskCost(task_goal=...)``
+as users write it: the regressed end configuration moved onto the target (the task fit's
+default, ``end_configuration="reach"``), as the paper's cost term alone
+(``end_configuration="regressed"``), as a constraint (``task_goal_tolerance``), and as a goal
+that is met exactly (``tdmp.InverseKinematicsGoal``): fit time, how far the hand ends from
+the target on a 6 x 7 grid of targets inside the training range, the smallest clearance there
+(the sphere model, between samples too) and the exact mesh clearance at the samples
+(Pinocchio and coal; needs ``tdmp[robots]``).
 
 The problem is :func:`tdmp.problem.arm_families.random_panda_problem` (``--seed``, a 7 x 2
 grid of training targets, 40 samples), its demonstrations planned once and kept in ``--out``.
@@ -25,18 +28,20 @@ import numpy as np
 
 import tdmp
 from tdmp.problem.arm_families import random_panda_problem
+from tdmp.robots.mesh_check import MeshClearance
 from tdmp.util.io import ensure_directory
 
 
-def measure(method: str, problem: tdmp.Problem, grid: np.ndarray) -> dict:
+def measure(method: str, problem: tdmp.Problem, grid: np.ndarray, checker, **params) -> dict:
     started = time.perf_counter()
-    model = tdmp.make_estimator(method).fit(problem)
+    model = tdmp.make_estimator(method, **params).fit(problem)
     seconds = time.perf_counter() - started
     generated = model.generate(grid)
     error = generated.task_goal_error
     return {"method": method, "fit_seconds": seconds, "error_median": float(np.median(error)),
             "error_max": float(error.max()),
-            "min_clearance": float(generated.min_clearance.min())}
+            "min_clearance": float(generated.min_clearance.min()),
+            "mesh_min_clearance": float(checker.distances(generated.trajectories).min())}
 
 
 def main() -> None:
@@ -65,23 +70,32 @@ def main() -> None:
         task, goal=tdmp.InverseKinematicsGoal(task.task_space, task.cost.task_goal))
     constrained = dataclasses.replace(task, cost=dataclasses.replace(
         task.cost, task_goal_tolerance=args.tolerance))
+    arm = task.task_space
+    checker = MeshClearance(arm.urdf, arm.package_dirs, arm.joint_names, task.obstacles,
+                            frozen=arm.frozen)
+    regressed = {"end_configuration": "regressed"}
+    runs = [("goal=None (reached, the default)", task, "task", {}),
+            ("goal=None", task, "lwr", {}),
+            (f"goal=None, end_configuration='regressed', weight {args.weight:g}", task,
+             "task", regressed),
+            (f"goal=None, end_configuration='regressed', task_goal_tolerance="
+             f"{args.tolerance:g}", constrained, "task", regressed),
+            ("InverseKinematicsGoal", reached, "task", {}),
+            ("InverseKinematicsGoal", reached, "lwr", {})]
     rows = []
-    for label, this in (("goal=None (cost term)", task),
-                        (f"goal=None, task_goal_tolerance={args.tolerance:g}", constrained),
-                        ("InverseKinematicsGoal", reached)):
+    for label, this, method, params in runs:
         with warnings.catch_warnings():
             # the planned ends are the planner's configurations, not the IK goal's
             warnings.simplefilter("ignore", tdmp.DemonstrationWarning)
             problem = tdmp.Problem(tdmp.DMP(n_basis=10), this, demos)
-        for method in ("task",) if "tolerance" in label else ("task", "lwr"):
-            rows.append({"goal": label} | measure(method, problem, grid))
-            print(json.dumps(rows[-1]), flush=True)
-    print("| goal | method | fit s | hand from the target, median / max (cm) | smallest "
-          "clearance (cm) |\n|---|---|---|---|---|")
+        rows.append({"goal": label} | measure(method, problem, grid, checker, **params))
+        print(json.dumps(rows[-1]), flush=True)
+    print("| goal | method | fit s | hand from the target, median / max | smallest "
+          "clearance (spheres) | mesh clearance |\n|---|---|---|---|---|---|")
     for row in rows:
         print(f"| {row['goal']} | {row['method']} | {row['fit_seconds']:.1f} | "
-              f"{100 * row['error_median']:.2f} / {100 * row['error_max']:.2f} | "
-              f"{100 * row['min_clearance']:.2f} |")
+              f"{row['error_median']:.2g} m / {row['error_max']:.2g} m | "
+              f"{100 * row['min_clearance']:.2f} cm | {100 * row['mesh_min_clearance']:.2f} cm |")
 
 
 if __name__ == "__main__":

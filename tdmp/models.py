@@ -100,6 +100,9 @@ def migrated(meta: dict) -> dict:
       version 1 does not have and is not asked for).
     * 2 -> 3: task models gain ``kernel_search``, empty: ``parameters="kernels"``, the only
       fit that searches N, came with version 3.
+    * 3 -> 4: task models (model switching's local ones too) gain
+      ``end_configuration="regressed"``: before version 4 an arm's regressed end
+      configuration was rolled out as regressed (the default is now ``"reach"``).
     """
     if meta.get("version", MODEL_VERSION) >= MODEL_VERSION:
         return meta
@@ -112,11 +115,38 @@ def migrated(meta: dict) -> dict:
         elif meta.get("method") == "switching" and isinstance(fitted.get("models"), list):
             task_infos += [entry.get("fitted") for entry in fitted["models"]
                            if isinstance(entry, dict)]
-    for info in task_infos:
-        if isinstance(info, dict):
-            info.setdefault("kernel_search", {})
+    if meta.get("version", 1) < 3:
+        for info in task_infos:
+            if isinstance(info, dict):
+                info.setdefault("kernel_search", {})
+    if meta.get("version", 1) < 4:
+        _regressed_end_configurations(meta)
     meta["version"] = MODEL_VERSION
     return meta
+
+
+def _regressed_end_configurations(meta: dict) -> None:
+    """Version 3 -> 4: ``end_configuration="regressed"`` in the settings of a task model
+    and of model switching's local models (as they were fitted)."""
+    params = meta.get("params")
+    if not isinstance(params, dict):
+        return
+    if meta.get("method") == "task":
+        params.setdefault("end_configuration", "regressed")
+    elif meta.get("method") == "switching":
+        if isinstance(params.get("task_options"), dict):
+            params["task_options"].setdefault("end_configuration", "regressed")
+        elif isinstance(params.get("task_model"), dict):
+            params["task_model"].setdefault("end_configuration", "regressed")
+        elif params.get("task_model") is None and params.get("task_options") is None:
+            params["task_model"] = {"beta": params.get("beta", 0.1),
+                                    "end_configuration": "regressed"}
+    fitted = meta.get("fitted")
+    if meta.get("method") == "switching" and isinstance(fitted, dict) and isinstance(
+            fitted.get("models"), list):
+        for entry in fitted["models"]:
+            if isinstance(entry, dict) and isinstance(entry.get("params"), dict):
+                entry["params"].setdefault("end_configuration", "regressed")
 
 
 def load_model(path) -> Generalizer:

@@ -133,18 +133,19 @@ def test_on_the_papers_terms_refinement_shrinks_the_circles(circles):
 
 
 def test_a_task_goal_tolerance_is_a_constraint_the_fit_meets_on_its_grid(approach):
-    """The approach with TaskCost(task_goal_tolerance=0.01): every grid query's movement ends
-    within 1 cm of its goal (forward kinematics here), where the cost term alone leaves up
-    to about 1.9 cm; the summary says which form it is, and the verified clearance is the
-    obstacles' (none here: inf), not the task-goal rows'."""
+    """The approach with TaskCost(task_goal_tolerance=0.01) and the end configuration as
+    regressed (the paper's form): every grid query's movement ends within 1 cm of its goal
+    (forward kinematics here), where the cost term alone leaves up to about 1.9 cm; the
+    summary says which form it is, and the verified clearance is the obstacles' (none here:
+    inf), not the task-goal rows'."""
     import dataclasses
 
     problem = approach["problem"]
-    soft = tdmp.TaskOrientedRegression().fit(problem)
+    soft = tdmp.TaskOrientedRegression(end_configuration="regressed").fit(problem)
     task = dataclasses.replace(problem.task, cost=dataclasses.replace(
         problem.task.cost, task_goal_tolerance=0.01))
     reaching = tdmp.Problem(problem.dmp, task, problem.demos)
-    model = tdmp.TaskOrientedRegression().fit(reaching)
+    model = tdmp.TaskOrientedRegression(end_configuration="regressed").fit(reaching)
     grid = model.verification_grid_
 
     def errors(fitted):

@@ -35,16 +35,53 @@ def test_files_of_older_versions_still_load_and_generate_as_they_did(problem, me
     assert all(local.kernel_search_ == {} for local in task_models)
 
 
-def test_migration_leaves_current_files_alone_and_brings_version_2_to_3():
+def test_migration_leaves_current_files_alone_and_brings_version_2_to_4():
     from tdmp.models import migrated
     from tdmp.regression.base import MODEL_VERSION
 
     meta = json.loads(str(np.load(FIXTURES / "model_v2_switching.npz")["meta"]))
     assert meta["version"] == 2
     now = migrated(meta)
-    assert now["version"] == MODEL_VERSION == 3 and "kernel_search" not in str(meta)
+    assert now["version"] == MODEL_VERSION == 4 and "kernel_search" not in str(meta)
     assert all(entry["fitted"]["kernel_search"] == {} for entry in now["fitted"]["models"])
+    # version 4: the end configuration as the local models were fitted (regressed)
+    assert "end_configuration" not in str(meta)
+    local = now["params"]["task_model"] or now["params"]["task_options"]
+    assert local["end_configuration"] == "regressed"
+    assert all(entry["params"]["end_configuration"] == "regressed"
+               for entry in now["fitted"]["models"])
     assert migrated(now) is now
+    task = migrated(json.loads(str(np.load(FIXTURES / "model_v2_task.npz")["meta"])))
+    assert task["params"]["end_configuration"] == "regressed"
+
+
+def test_a_version_3_arm_model_generates_its_end_configuration_as_regressed(tmp_path):
+    """A task model of an arm with goal=None written before version 4 (no
+    end_configuration in it) was fitted and verified with the end configuration as
+    regressed; loaded, it generates those movements, not ones moved onto task_goal."""
+    from tdmp.regression.base import model_digest
+    from tdmp.util.io import from_json, to_json
+
+    approach = tdmp.scenarios.load_scenario("arm_approach")
+    problem = approach["problem"]
+    model = tdmp.TaskOrientedRegression(end_configuration="regressed").fit(problem)
+    path = model.save(tmp_path / "v4.npz")
+
+    def as_version_3(data):
+        meta = from_json(json.loads(str(data["meta"])))
+        meta["version"] = 3
+        del meta["params"]["end_configuration"]
+        del meta["digest"]
+        meta["digest"] = model_digest(meta, {k: v for k, v in data.items() if k != "meta"})
+        data["meta"] = np.array(json.dumps(to_json(meta)))
+
+    old = tdmp.load_model(_edit(path, tmp_path / "v3.npz", as_version_3))
+    assert old.end_configuration == "regressed"
+    queries = approach["TEST_QUERIES"]
+    expected = model.generate(queries)
+    np.testing.assert_array_equal(old.generate(queries, problem).trajectories,
+                                  expected.trajectories)
+    assert expected.task_goal_error.max() > 1e-4
 
 
 def _edit(path: Path, out: Path, change) -> Path:
@@ -95,13 +132,13 @@ def test_a_version_1_file_whose_arrays_contradict_its_metadata_is_refused(tmp_pa
         tdmp.load_model(edited)
 
 
-def test_new_files_are_version_3_and_round_trip(problem, tmp_path):
+def test_new_files_are_version_4_and_round_trip(problem, tmp_path):
     from tdmp.regression.base import MODEL_VERSION
 
     model = tdmp.RBFRegression().fit(problem)
     path = model.save(tmp_path / "lwr.npz")
     meta = json.loads(str(np.load(path)["meta"]))
-    assert meta["version"] == MODEL_VERSION == 3 and len(meta["digest"]) == 64
+    assert meta["version"] == MODEL_VERSION == 4 and len(meta["digest"]) == 64
     loaded = tdmp.load_model(path)
     np.testing.assert_array_equal(loaded.predict([[1.0]], problem).weights,
                                   model.predict([[1.0]]).weights)

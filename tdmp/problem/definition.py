@@ -762,6 +762,25 @@ class Task:
         return np.linalg.norm(ends - targets, axis=1)
 
     @property
+    def reaches_task_goal(self) -> bool:
+        """Whether the end configuration can be moved onto ``task_goal(q)``
+        (:mod:`tdmp.problem.goal_reach`): an arm, ``goal=None`` and a
+        ``TaskCost(task_goal=...)``."""
+        return (self.goal is None and self.task_space is not None
+                and self.cost.task_goal is not None)
+
+    def reached_goals(self, queries, goals) -> np.ndarray:
+        """Regressed end configurations ``goals`` (n, d) at ``queries`` moved onto
+        ``task_goal(q)`` (:func:`tdmp.problem.goal_reach.reached_goals`)."""
+        from .goal_reach import reached_goals
+
+        if not self.reaches_task_goal:
+            raise TdmpError("Task.reached_goals: needs an arm, goal=None and a "
+                            "TaskCost(task_goal=...)")
+        targets = np.array([self.cost.task_goal_for(q) for q in queries])
+        return reached_goals(self.task_space, goals, targets)
+
+    @property
     def has_limits(self) -> bool:
         """Whether the task space has joint limits (a serial arm)."""
         return has_joint_limits(self.space)

@@ -50,9 +50,11 @@ MODEL_FORMAT = "tdmp-model"
 #: 3: task models (model switching's local ones too) record ``kernel_search``
 #: (``TaskOrientedRegression(parameters="kernels")``); :func:`tdmp.models.migrated` brings
 #: older files to it.
-MODEL_VERSION = 3
+#: 4: task models (model switching's local ones too) record ``end_configuration``; files
+#: of version 3 or before get ``"regressed"``, how they were fitted.
+MODEL_VERSION = 4
 #: Model file versions this tdmp reads.
-READABLE_VERSIONS = (1, 2, 3)
+READABLE_VERSIONS = (1, 2, 3, 4)
 
 
 def model_digest(meta: dict, arrays: dict) -> str:
@@ -328,8 +330,9 @@ class Generalizer(Parameterised, ABC):
         Returns
         -------
         Prediction
-            ``weights`` (n, d, n_basis) and ``goals`` (n, d), the regressed goals or ``None``
-            when the task gives them. For a pose task the weights are (n, 6, n_basis): the 3
+            ``weights`` (n, d, n_basis) and ``goals`` (n, d), the regressed goals (moved onto
+            ``task_goal(q)`` where :meth:`reaches_task_goal`) or ``None`` when the task
+            gives them. For a pose task the weights are (n, 6, n_basis): the 3
             position rows, then the 3 orientation rows (as :meth:`tdmp.CartesianDMP.imitate`,
             both arrived); goals are positions.
         """
@@ -457,9 +460,17 @@ class Generalizer(Parameterised, ABC):
         model that chooses between local models by their movements overrides this."""
         return self.predict_targets(queries), np.zeros(len(queries), dtype=int)
 
+    def reaches_task_goal(self, problem: Problem) -> bool:
+        """Whether this model's movements end at ``task_goal(q)`` on ``problem``: the
+        regressed end configuration moved onto it (:mod:`tdmp.problem.goal_reach`) before
+        the rollout. KR and LWR regress it only (False); the task-oriented fit and model
+        switching override this."""
+        return False
+
     def movement_parameters(self, problem: Problem, queries, targets):
         """(weights, starts, goals) of the DMPs that regression ``targets`` describe at
-        ``queries``: goals from the targets when regressed, from the task otherwise.
+        ``queries``: goals from the targets when regressed (moved onto ``task_goal(q)``
+        where :meth:`reaches_task_goal`), from the task otherwise.
 
         The weights are the regressed ones corrected by :meth:`tdmp.DMP.arrive`, so that
         every generated movement ends exactly at its goal and at rest (docs/contract.md),
@@ -469,6 +480,8 @@ class Generalizer(Parameterised, ABC):
         weights, goals = self.split_targets(targets)
         if goals is None:
             goals = problem.goals(queries)
+        elif self.reaches_task_goal(problem):
+            goals = problem.task.reached_goals(queries, goals)
         starts = problem.starts(queries)
         dmp = problem.dmp
         # what DMP.arrive would check, on arrays made here: the task validated each start

@@ -1115,6 +1115,12 @@ class ModelSwitching(Generalizer):
     def predict_targets(self, queries):
         return self._selected(queries)[0]
 
+    def reaches_task_goal(self, problem) -> bool:
+        """As the local task models do (``end_configuration``, default ``"reach"``): their
+        fits verified the movements that end at ``task_goal(q)``."""
+        return (self._local.get("end_configuration", "reach") == "reach"
+                and problem.task.reaches_task_goal)
+
     def predict_targets_and_models(self, queries, problem):
         return self._selected(queries, problem)
 

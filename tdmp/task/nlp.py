@@ -85,6 +85,10 @@ class ConstrainedQuery:
     #: The movement block [s * w, y0, g] (d, n_basis + 2) that the task cost's acceleration
     #: term and the arrival term are measured against (``effort="relative"``), or None.
     reference: np.ndarray | None = None
+    #: With ``NLPSettings(reach_task_goal=True)``: the reach onto ``task_goal(q)`` as an
+    #: affine map of the regressed goal g, (g0, reach(g0), d reach / d g at g0)
+    #: (:func:`tdmp.problem.goal_reach.reach_linearisation` at LWR's end configuration).
+    reach: tuple | None = None
 
 
     def constrained_rows(self, position_matrix: np.ndarray) -> np.ndarray:
@@ -147,6 +151,11 @@ class NLPSettings:
         ({c_i, Sigma_i}, N) as the paper writes it).
     data_ridge : float
         The least squares' ridge (``RBFRegression(ridge=)``) where eta follows from the data.
+    reach_task_goal : bool
+        The regressed end configuration moved onto ``task_goal(q)`` before the rollout
+        (:mod:`tdmp.problem.goal_reach`; in the NLP through each constrained query's
+        ``reach``, its linearisation, while the grid check and ``generate`` take the exact
+        reach).
     """
 
     beta: float
@@ -163,6 +172,7 @@ class NLPSettings:
     max_iterations: int = 500
     eta_from_data: str | None = None
     data_ridge: float = 1e-8
+    reach_task_goal: bool = False
 
     def __post_init__(self):
         check_choice(self.lift, LIFT_MODES, "lift")
@@ -213,6 +223,13 @@ class TaskNLP:
         ipopt = {"print_level": 0, "sb": "yes", "max_iter": int(self.settings.max_iterations),
                  "tol": 1e-7, "acceptable_tol": 1e-5, "mu_strategy": "adaptive",
                  "constr_viol_tol": 1e-7, "mumps_pivot_order": 5}
+        if self.settings.reach_task_goal:
+            # The start (LWR's model, its ends moved onto the targets) is feasible and near
+            # the optimum; the reach leaves the end configuration's directions towards the
+            # target weakly curved, and a cold start's barrier (from unit multipliers)
+            # pushed the iterate far along them and back: 20 iterations on a Panda fit,
+            # against 4 from the start as it is (docs/robots.md).
+            ipopt["warm_start_init_point"] = "yes"
         options = {"print_time": False, "record_time": True}
         return options | {"ipopt": ipopt}
 
@@ -237,7 +254,16 @@ class TaskNLP:
         d, n_basis = self.problem.demos.dim, dmp.n_basis
         values = ca.DM(self.target_mean) + ca.mtimes(ca.DM(self.target_basis), lifted_scaled)
         weights = ca.reshape(values[:d * n_basis], n_basis, d).T
-        goal = values[d * n_basis:] if self.goal_regressed else ca.DM(item.goal)
+        if not self.goal_regressed:
+            goal = ca.DM(item.goal)
+        elif self.settings.reach_task_goal:
+            if item.reach is None:
+                raise TdmpError("TaskNLP: reach_task_goal needs every constrained query's "
+                                "reach linearisation (ConstrainedQuery.reach)")
+            at, reached, jacobian = item.reach
+            goal = ca.DM(reached) + ca.mtimes(ca.DM(jacobian), values[d * n_basis:] - ca.DM(at))
+        else:
+            goal = values[d * n_basis:]
         start = ca.DM(item.start)
         if dmp.goal_scaling:
             weights = weights * ca.repmat(goal - start, 1, n_basis)

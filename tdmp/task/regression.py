@@ -41,6 +41,7 @@ from ..problem.cost import (
     task_cost_terms,
 )
 from ..problem.feasibility import check_feasible
+from ..problem.goal_reach import reach_linearisation
 from ..regression.rbf import OUTPUT_WEIGHTS, RBFNetwork, RBFRegression, most_kernels
 from ..robots.serial_arm import InverseKinematicsGoal
 from ..util.choices import rounded
@@ -127,6 +128,8 @@ class _FitFrame:
     checked: bool = False
     #: query -> the reference movement block (d, n_basis + 2) of relative effort, or None.
     reference: object = None
+    #: query -> the reach's linearisation (:attr:`ConstrainedQuery.reach`), or None.
+    reach: object = None
 
     @property
     def near(self) -> float:
@@ -149,7 +152,8 @@ class _FitFrame:
                                 goal=self.task.goal_for(query), target=target,
                                 between=_between(indices, where),
                                 reference=None if self.reference is None
-                                else self.reference(query))
+                                else self.reference(query),
+                                reach=None if self.reach is None else self.reach(query))
 
 
 def _between(indices: np.ndarray, where) -> np.ndarray:
@@ -194,6 +198,9 @@ CERTIFY_ROUNDS = 3
 EFFORTS = ("relative", "absolute")
 #: What eq. 18 is minimised over (``TaskOrientedRegression(parameters=)``).
 PARAMETERS = ("weights", "kernels")
+#: Where an arm's regressed end configuration goes (``TaskOrientedRegression(
+#: end_configuration=)``): onto ``task_goal(q)``, or where the regression puts it.
+END_CONFIGURATIONS = ("reach", "regressed")
 #: Where the advice on a failed ``parameters="kernels"`` fit begins in its message.
 KERNELS_HINT = "; eq. 18 over the kernels moves"
 
@@ -350,6 +357,15 @@ class TaskOrientedRegression(RBFNetwork):
         towards the mean, not towards zero.
     kernel_candidates : int
         With ``parameters="kernels"`` and no ``n_kernels``: how many N are fitted.
+    end_configuration : {"reach", "regressed"}
+        For an arm with ``goal=None`` and a ``TaskCost(task_goal=...)``: ``"reach"``
+        (default) moves the regressed end configuration onto ``task_goal(q)`` by
+        Gauss-Newton steps of the arm's kinematics (:mod:`tdmp.problem.goal_reach`), in the
+        NLP as in ``generate``, so every movement ends at its target (to micrometres where
+        the target is within reach) on the side the regression chose; ``"regressed"``
+        keeps it as regressed, the paper's form: the target is a term of the cost only
+        (``task_goal_weight``) and the hand ends near it (``task_goal_error_`` says how
+        near). Other tasks are not affected.
     certify_margin : float
         Room for the certificate, as a fraction of the mean path length: the fit keeps this
         much more clearance on its grid and in its constraints. Used from the start for a
@@ -425,7 +441,7 @@ class TaskOrientedRegression(RBFNetwork):
                  certify: bool = True, certify_boxes: int = 10_000,
                  certify_seconds: float | None = None, certify_margin: float = 1e-3,
                  parameters: str = "weights", output_weights: str = "least-squares",
-                 kernel_candidates: int = 3):
+                 kernel_candidates: int = 3, end_configuration: str = "reach"):
         self.n_kernels = _optional_count(n_kernels, "n_kernels")
         self.beta = check_fraction(beta, "TaskOrientedRegression beta", below_one=True,
                                    why=" (alpha = 1 - beta weights imitation)")
@@ -491,6 +507,8 @@ class TaskOrientedRegression(RBFNetwork):
         self.kernel_candidates = check_positive(kernel_candidates,
                                                 "TaskOrientedRegression kernel_candidates",
                                                 integer=True)
+        self.end_configuration = check_choice(end_configuration, END_CONFIGURATIONS,
+                                              "TaskOrientedRegression end_configuration")
 
     def report_to(self, progress: Progress) -> TaskOrientedRegression:
         """Write the next fit's progress lines through ``progress`` (an outer fit's
@@ -551,8 +569,13 @@ class TaskOrientedRegression(RBFNetwork):
             return ""
         # (set by a fit, which has its problem; a loaded model does not keep it)
         tolerance = self.problem_.task.cost.task_goal_tolerance
-        kind = ("a term of the cost, not a constraint" if tolerance is None else
-                f"within task_goal_tolerance {tolerance:g}, a constraint of the fit")
+        if self.reaches_task_goal(self.problem_):
+            kind = "the regressed end configuration moved onto it"
+        elif tolerance is None:
+            kind = "a term of the cost, not a constraint"
+        else:
+            kind = f"within task_goal_tolerance {tolerance:g}, a constraint of the fit"
+
         return (f"; the movements of the grid queries end {np.median(error):.3g} from the "
                 f"task_goal at the median, {error.max():.3g} at most ({kind})")
 
@@ -573,6 +596,12 @@ class TaskOrientedRegression(RBFNetwork):
     # ------------------------------------------------------------------ helpers
     def _default_count(self, k: int, one_d: int, two_d: int, more: int) -> int:
         return one_d if k == 1 else two_d if k == 2 else more
+
+    def reaches_task_goal(self, problem) -> bool:
+        """With ``end_configuration="reach"`` on an arm task that regresses its goal
+        towards a ``task_goal``: the movements end at it (:meth:`tdmp.regression.base.
+        Generalizer.reaches_task_goal`)."""
+        return self.end_configuration == "reach" and problem.task.reaches_task_goal
 
     def _rollouts(self, queries, targets):
         problem = self.problem_
@@ -899,18 +928,35 @@ class TaskOrientedRegression(RBFNetwork):
                          frame.coordinates(self.lwr_.output_weights_))
         if self.effort == "relative":
             frame.reference = self._reference_block
+        if self.reaches_task_goal(problem):
+            frame.reach = self._reach_linearisation
         # ||W - W_demo||^2 in coordinates, over the demonstrations' total variance: the
         # imitation term in the same "fraction of the spread" units as the LOO error.
         spread = max(float(np.sum((targets - mean) ** 2)) / m, 1e-300)
         frame.imitation_scale = float(np.sum(basis**2, axis=0).mean()) / spread
         return frame
 
+    def _reach_linearisation(self, query) -> tuple:
+        """The reach onto ``task_goal(query)`` linearised at LWR's end configuration there
+        (:func:`tdmp.problem.goal_reach.reach_linearisation`), for the NLP."""
+        query = np.asarray(query, dtype=float)
+        goal = self.split_targets(self.lwr_.predict_targets(query[None]))[1][0]
+        task = self.problem_.task
+        reached, jacobian = reach_linearisation(task.task_space, goal,
+                                                task.cost.task_goal_for(query))
+        return goal, reached, jacobian
+
     def _reference_block(self, query) -> np.ndarray:
         """LWR's movement block [s * w, y0, g] (d, n_basis + 2) at ``query``: what relative
         effort measures accelerations against (its regression weights, as the NLP's)."""
         query = np.asarray(query, dtype=float)[None]
         weights, goals = self.split_targets(self.lwr_.predict_targets(query))
-        goal = goals[0] if goals is not None else self.problem_.goals(query)[0]
+        if goals is None:
+            goals = self.problem_.goals(query)
+        elif self.reaches_task_goal(self.problem_):
+            # the movement the fit's own would be at LWR's start: it ends at the target
+            goals = self.problem_.task.reached_goals(query, goals)
+        goal = goals[0]
         start = self.problem_.starts(query)[0]
         weights = weights[0]
         if self.problem_.dmp.goal_scaling:
@@ -955,7 +1001,8 @@ class TaskOrientedRegression(RBFNetwork):
                            max_iterations=self.max_iterations,
                            eta_from_data=(self.output_weights if self.parameters == "kernels"
                                           else None),
-                           data_ridge=self.lwr_.ridge)
+                           data_ridge=self.lwr_.ridge,
+                           reach_task_goal=self.reaches_task_goal(problem))
 
     def _use_network(self, frame: _FitFrame, centers, log_precisions, eta) -> None:
         self._set_network(NLPSolution(centers, log_precisions, eta, np.empty((0, 0)), 0.0),

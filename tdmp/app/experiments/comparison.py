@@ -52,10 +52,11 @@ METHODS = {"kr": ("KR", "tab:blue"), "lwr": ("LWR", "tab:orange"),
 ESTIMATORS = {"task-absolute": lambda: tdmp.TaskOrientedRegression(effort="absolute"),
               "lwr-average": lambda: tdmp.RBFRegression(output_weights="average"),
               # the paper has no certificate: its form is checked on the grid, as it
-              # writes it (three N, each certified, took most of the ellipse's fit)
-              "task-kernels": lambda: tdmp.TaskOrientedRegression(parameters="kernels",
-                                                                  effort="absolute",
-                                                                  certify=False)}
+              # writes it (three N, each certified, took most of the ellipse's fit); nor
+              # does it move an arm's regressed end configuration onto the task goal
+              "task-kernels": lambda: tdmp.TaskOrientedRegression(
+                  parameters="kernels", effort="absolute", certify=False,
+                  end_configuration="regressed")}
 COLUMNS = [("grid_queries", "grid queries", "{:d}"), ("grid_collisions", "collisions", "{:d}"),
            ("grid_below_clearance", "below clearance", "{:d}"),
            ("grid_min_clearance", "min clearance", "{:.3f}"), ("models", "models", "{}"),
