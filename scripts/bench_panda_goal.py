@@ -12,7 +12,8 @@ grid of training targets, 40 samples), its demonstrations planned once and kept 
 
 Usage::
 
-    python scripts/bench_panda_goal.py [--seed 3] [--weight 10] [--out results/panda-goal]
+    python scripts/bench_panda_goal.py [--seed 3] [--weight 10] [--two-forms]
+        [--out results/panda-goal]
 """
 
 from __future__ import annotations
@@ -51,6 +52,9 @@ def main() -> None:
                         help="task_goal_weight of the cost-term form")
     parser.add_argument("--tolerance", type=float, default=0.01,
                         help="task_goal_tolerance of the constrained form (m)")
+    parser.add_argument("--two-forms", action="store_true",
+                        help="only the task fit as it comes and with "
+                             "end_configuration='regressed' (docs/benchmarks.md's seeds)")
     parser.add_argument("--out", default="results/panda-goal")
     args = parser.parse_args()
     out = ensure_directory(Path(args.out))
@@ -82,6 +86,8 @@ def main() -> None:
              f"{args.tolerance:g}", constrained, "task", regressed),
             ("InverseKinematicsGoal", reached, "task", {}),
             ("InverseKinematicsGoal", reached, "lwr", {})]
+    if args.two_forms:
+        runs = [runs[0], runs[2]]
     rows = []
     for label, this, method, params in runs:
         with warnings.catch_warnings():

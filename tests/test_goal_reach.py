@@ -116,6 +116,10 @@ def test_the_nlp_moves_the_regressed_goal_by_the_reach_linearised_at_its_point(a
         block = np.array(nlp.movement(ca.DM(moved), item))
         exact = reached_goals(TWO_LINKS, moved[None, -2:], target[None])[0]
         assert np.abs(block[:, -1] - exact).max() <= 10.0 * offset**2 + 1e-14
+        # the task cost's task-goal term, at the regressed configuration (before the reach)
+        term = float(nlp._regressed_goal_term(ca.DM(moved), item))
+        assert term == pytest.approx(np.sum((TWO_LINKS.forward(moved[-2:]) - target) ** 2),
+                                     rel=1e-12, abs=1e-15)
 
 
 def test_model_switching_ends_as_its_local_models_do(approach):

@@ -67,9 +67,10 @@ def reach_function(space):
 def reach_linearisation(space, goal, target) -> tuple[np.ndarray, np.ndarray]:
     """The reach of one regressed end configuration ``goal`` (n,) onto ``target`` (m,) and
     its Jacobian in the configuration: (g' (n,), d g' / d g (n, n)). The task NLP moves the
-    regressed goal through this affine map, taken at LWR's end configuration of each
-    constrained query: exact second derivatives of the Gauss-Newton steps make IPOPT's
-    Hessian indefinite (ten times the iterations on a Panda fit). What the fit verifies and
+    regressed goal through this affine map, taken at each constrained query's regressed
+    end configuration (LWR's, then the last solve's, as a sequence of convex programs takes
+    its model anew): exact second derivatives of the Gauss-Newton steps make IPOPT's
+    Hessian indefinite (25 times the iterations on a Panda fit). What the fit verifies and
     ``generate`` rolls out is the exact reach; the map is only the NLP's model of it."""
     reach_function(space)
     linear = _FUNCTIONS[id(space)][2]

@@ -87,7 +87,8 @@ class ConstrainedQuery:
     reference: np.ndarray | None = None
     #: With ``NLPSettings(reach_task_goal=True)``: the reach onto ``task_goal(q)`` as an
     #: affine map of the regressed goal g, (g0, reach(g0), d reach / d g at g0)
-    #: (:func:`tdmp.problem.goal_reach.reach_linearisation` at LWR's end configuration).
+    #: (:func:`tdmp.problem.goal_reach.reach_linearisation` at the regressed end
+    #: configuration of LWR, or of the network last checked).
     reach: tuple | None = None
 
 
@@ -269,6 +270,20 @@ class TaskNLP:
             weights = weights * ca.repmat(goal - start, 1, n_basis)
         return ca.horzcat(weights, start, goal)
 
+    def _regressed_goal_term(self, lifted_scaled, item):
+        """With ``reach_task_goal``: the task cost's task-goal term measured at the regressed
+        end configuration, before the reach (the movement itself ends on the target). It
+        keeps the regression near the targets, where the reach's linearisation holds: the
+        reach takes back what the configuration moves towards the target, so without the
+        term nothing but imitation held the regressed goal there, and on a Panda fit it
+        drifted until the exact reach left the joint limits by radians."""
+        import casadi as ca
+
+        d, n_basis = self.problem.demos.dim, self.problem.dmp.n_basis
+        values = ca.DM(self.target_mean) + ca.mtimes(ca.DM(self.target_basis), lifted_scaled)
+        tip = ca.horzcat(*self.task_positions(values[d * n_basis:].T))
+        return ca.sumsqr(tip - ca.DM(self.problem.task.cost.task_goal_for(item.query)).T)
+
     def _task_goal_row(self, block, item):
         """With a ``TaskCost(task_goal_tolerance=tol)`` and a regressed goal: the row
         clearance + (tol^2 - |p(T) - task_goal(q)|^2) / (2 tol) >= clearance, p(T) the goal's
@@ -367,6 +382,8 @@ class TaskNLP:
                 moved = block if item.reference is None else block - ca.DM(item.reference)
                 accelerations = ca.mtimes(acceleration_matrix, moved.T)
                 terms = cost.raw_terms(item.query, times, accelerations, positions, distances)
+                if self.settings.reach_task_goal and "task_goal" in terms:
+                    terms["task_goal"] = self._regressed_goal_term(w, item)
                 task_cost = task_cost + cost.combine(terms, self.settings.cost_scales)
                 if arrival is not None:
                     # relative: the end's error and velocity beyond the reference's

@@ -929,18 +929,20 @@ class TaskOrientedRegression(RBFNetwork):
         if self.effort == "relative":
             frame.reference = self._reference_block
         if self.reaches_task_goal(problem):
-            frame.reach = self._reach_linearisation
+            frame.reach = functools.partial(self._reach_linearisation, frame)
         # ||W - W_demo||^2 in coordinates, over the demonstrations' total variance: the
         # imitation term in the same "fraction of the spread" units as the LOO error.
         spread = max(float(np.sum((targets - mean) ** 2)) / m, 1e-300)
         frame.imitation_scale = float(np.sum(basis**2, axis=0).mean()) / spread
         return frame
 
-    def _reach_linearisation(self, query) -> tuple:
-        """The reach onto ``task_goal(query)`` linearised at LWR's end configuration there
-        (:func:`tdmp.problem.goal_reach.reach_linearisation`), for the NLP."""
+    def _reach_linearisation(self, frame: _FitFrame, query) -> tuple:
+        """The reach onto ``task_goal(query)`` linearised at the regressed end configuration
+        there (:func:`tdmp.problem.goal_reach.reach_linearisation`), for the NLP: LWR's
+        before the fit's first network, the current network's after it."""
         query = np.asarray(query, dtype=float)
-        goal = self.split_targets(self.lwr_.predict_targets(query[None]))[1][0]
+        source = self if frame.checked else self.lwr_
+        goal = self.split_targets(source.predict_targets(query[None]))[1][0]
         task = self.problem_.task
         reached, jacobian = reach_linearisation(task.task_space, goal,
                                                 task.cost.task_goal_for(query))
@@ -1035,10 +1037,13 @@ class TaskOrientedRegression(RBFNetwork):
                              f"{tolerance:g})")
         else:
             where = "no solve succeeded"
+        reach = (", or end_configuration='regressed' (the end configuration is then the "
+                 "fit's to move, away from the obstacles too, and the hand ends near its "
+                 "target, not on it)" if self.reaches_task_goal(self.problem_) else "")
         raise TdmpError(f"task-oriented regression: not verified, {where}. Tried: "
                         f"{strategy.summary_of_attempts()}. Try more kernels "
                         f"(n_kernels), larger max_rounds/fixed_rounds, or a smaller "
-                        f"clearance")
+                        f"clearance{reach}")
 
     def _add_violations(self, frame: _FitFrame, grid, items, grid_profile):
         """New constraint points and collocation queries where the grid check failed."""
@@ -1051,6 +1056,11 @@ class TaskOrientedRegression(RBFNetwork):
             found = closest_approaches(row, near)
             item.indices = np.union1d(item.indices, found).astype(int)
             item.between = np.union1d(item.between, _between(found, at))
+            if frame.reach is not None:
+                # linearised anew at this network: the next solve's model of the reach is
+                # then off by the second order of its own step only (at LWR's, a Panda fit
+                # stalled 1 mm inside the clearance that the NLP thought it kept)
+                item.reach = frame.reach(item.query)
         worst_per_query = grid_profile.min(axis=1)
         order = np.argsort(worst_per_query)
         chosen = []
