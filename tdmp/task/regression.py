@@ -360,8 +360,9 @@ class TaskOrientedRegression(RBFNetwork):
     end_configuration : {"reach", "regressed"}
         For an arm with ``goal=None`` and a ``TaskCost(task_goal=...)``: ``"reach"``
         (default) moves the regressed end configuration onto ``task_goal(q)`` by
-        Gauss-Newton steps of the arm's kinematics (:mod:`tdmp.problem.goal_reach`), in the
-        NLP as in ``generate``, so every movement ends at its target (to micrometres where
+        Gauss-Newton steps of the arm's kinematics (:mod:`tdmp.problem.goal_reach`; the
+        grid check and ``generate`` take them exactly, the NLP linearised), so every
+        movement ends at its target (to micrometres where
         the target is within reach) on the side the regression chose; ``"regressed"``
         keeps it as regressed, the paper's form: the target is a term of the cost only
         (``task_goal_weight``) and the hand ends near it (``task_goal_error_`` says how
@@ -1058,8 +1059,8 @@ class TaskOrientedRegression(RBFNetwork):
             item.between = np.union1d(item.between, _between(found, at))
             if frame.reach is not None:
                 # linearised anew at this network: the next solve's model of the reach is
-                # then off by the second order of its own step only (at LWR's, a Panda fit
-                # stalled 1 mm inside the clearance that the NLP thought it kept)
+                # then off by the second order of its own step only, not of its distance
+                # from LWR
                 item.reach = frame.reach(item.query)
         worst_per_query = grid_profile.min(axis=1)
         order = np.argsort(worst_per_query)
