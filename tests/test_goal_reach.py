@@ -113,11 +113,11 @@ def test_the_nlp_moves_the_regressed_goal_by_the_reach_linearised_at_its_point(a
     for offset in (0.0, 1e-3, 1e-2):
         moved = targets.copy()
         moved[-2:] += offset
-        block = np.array(nlp.movement(ca.DM(moved), item))
+        block = np.array(nlp.movement(nlp.prediction(ca.DM(moved)), item))
         exact = reached_goals(TWO_LINKS, moved[None, -2:], target[None])[0]
         assert np.abs(block[:, -1] - exact).max() <= 10.0 * offset**2 + 1e-14
         # the task cost's task-goal term, at the regressed configuration (before the reach)
-        term = float(nlp._regressed_goal_term(ca.DM(moved), item))
+        term = float(nlp._regressed_goal_term(nlp.prediction(ca.DM(moved)), item))
         assert term == pytest.approx(np.sum((TWO_LINKS.forward(moved[-2:]) - target) ** 2),
                                      rel=1e-12, abs=1e-15)
 

@@ -757,9 +757,13 @@ class Task:
             return None
         queries = as_float_array(queries, "queries", ndim=2)
         ends = self.to_task_space(np.asarray(trajectories, dtype=float)[:, -1:])[:, 0]
-        targets = np.stack([self.cost.task_goal_for(q) for q in queries]) if len(queries) \
-            else np.zeros((0, ends.shape[-1]))
-        return np.linalg.norm(ends - targets, axis=1)
+        return np.linalg.norm(ends - self.task_goals(queries), axis=1)
+
+    def task_goals(self, queries) -> np.ndarray:
+        """The task cost's ``task_goal(q)`` of each query: shape (n, workspace_dim)."""
+        if not len(queries):
+            return np.zeros((0, self.workspace_dim))
+        return np.stack([self.cost.task_goal_for(q) for q in queries])
 
     @property
     def reaches_task_goal(self) -> bool:
@@ -777,8 +781,7 @@ class Task:
         if not self.reaches_task_goal:
             raise TdmpError("Task.reached_goals: needs an arm, goal=None and a "
                             "TaskCost(task_goal=...)")
-        targets = np.array([self.cost.task_goal_for(q) for q in queries])
-        return reached_goals(self.task_space, goals, targets)
+        return reached_goals(self.task_space, goals, self.task_goals(queries))
 
     @property
     def has_limits(self) -> bool:

@@ -35,16 +35,15 @@ REACH_DAMPING = 1e-4
 _FUNCTIONS: dict[int, tuple] = {}
 
 
-def reach_function(space):
-    """The CasADi function ``(g (n,), target (m,)) -> g' (n,)`` of :data:`REACH_STEPS`
-    damped Gauss-Newton steps of ``space.forward_casadi`` (an arm of n joints whose tip is
-    m-D), built once per arm."""
+def _functions(space) -> tuple:
+    """(:func:`reach_function`'s function, the function (g, target) -> (g', d g' / d g)),
+    built once per arm."""
     import casadi as ca
 
     key = id(space)
     cached = _FUNCTIONS.get(key)
     if cached is not None and cached[0]() is space:
-        return cached[1]
+        return cached[1:]
     n = space.n_joints
     q = ca.SX.sym("q", n)
     target = ca.SX.sym("target", space.workspace_dim)
@@ -61,7 +60,14 @@ def reach_function(space):
     function = ca.Function("reach", [q, target], [reached])
     linear = ca.Function("reach_linear", [q, target], [reached, ca.jacobian(reached, q)])
     _FUNCTIONS[key] = (weakref.ref(space), function, linear)
-    return function
+    return function, linear
+
+
+def reach_function(space):
+    """The CasADi function ``(g (n,), target (m,)) -> g' (n,)`` of :data:`REACH_STEPS`
+    damped Gauss-Newton steps of ``space.forward_casadi`` (an arm of n joints whose tip is
+    m-D), built once per arm."""
+    return _functions(space)[0]
 
 
 def reach_linearisation(space, goal, target) -> tuple[np.ndarray, np.ndarray]:
@@ -72,8 +78,7 @@ def reach_linearisation(space, goal, target) -> tuple[np.ndarray, np.ndarray]:
     its model anew): exact second derivatives of the Gauss-Newton steps make IPOPT's
     Hessian indefinite (25 times the iterations on a Panda fit). What the fit verifies and
     ``generate`` rolls out is the exact reach; the map is only the NLP's model of it."""
-    reach_function(space)
-    linear = _FUNCTIONS[id(space)][2]
+    linear = _functions(space)[1]
     reached, jacobian = linear(np.asarray(goal, dtype=float), np.asarray(target, dtype=float))
     return np.array(reached).ravel(), np.array(jacobian)
 

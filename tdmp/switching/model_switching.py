@@ -1116,10 +1116,9 @@ class ModelSwitching(Generalizer):
         return self._selected(queries)[0]
 
     def reaches_task_goal(self, problem) -> bool:
-        """As the local task models do (``end_configuration``, default ``"reach"``): their
-        fits verified the movements that end at ``task_goal(q)``."""
-        return (self._local.get("end_configuration", "reach") == "reach"
-                and problem.task.reaches_task_goal)
+        """As the local task models do (their ``end_configuration``): their fits verified
+        the movements that end at ``task_goal(q)``."""
+        return TaskOrientedRegression(**self._local).reaches_task_goal(problem)
 
     def predict_targets_and_models(self, queries, problem):
         return self._selected(queries, problem)

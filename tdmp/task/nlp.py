@@ -247,13 +247,20 @@ class TaskNLP:
         activations = ca.exp(logits - ca.mmax(logits))
         return activations / ca.sum2(activations)
 
-    def movement(self, lifted_scaled, item: ConstrainedQuery):
-        """Start/goal/weight block [s*w, y0, g] (d x (n+2)) of a lifted prediction."""
+    def prediction(self, lifted_scaled):
+        """The regression targets (p x 1: flattened weights, then a regressed goal) of a
+        lifted prediction."""
+        import casadi as ca
+
+        return ca.DM(self.target_mean) + ca.mtimes(ca.DM(self.target_basis), lifted_scaled)
+
+    def movement(self, values, item: ConstrainedQuery):
+        """Start/goal/weight block [s*w, y0, g] (d x (n+2)) of the regression targets
+        ``values`` (:meth:`prediction`)."""
         import casadi as ca
 
         dmp = self.problem.dmp
         d, n_basis = self.problem.demos.dim, dmp.n_basis
-        values = ca.DM(self.target_mean) + ca.mtimes(ca.DM(self.target_basis), lifted_scaled)
         weights = ca.reshape(values[:d * n_basis], n_basis, d).T
         if not self.goal_regressed:
             goal = ca.DM(item.goal)
@@ -270,17 +277,28 @@ class TaskNLP:
             weights = weights * ca.repmat(goal - start, 1, n_basis)
         return ca.horzcat(weights, start, goal)
 
-    def _regressed_goal_term(self, lifted_scaled, item):
+    def _raw_terms(self, item, lifted_scaled, accelerations, positions, distances) -> dict:
+        """The task cost's raw terms of one constrained query (:meth:`tdmp.TaskCost.
+        raw_terms`), the task-goal term at the regressed end configuration of the lifted
+        prediction with ``reach_task_goal`` (:meth:`_regressed_goal_term`)."""
+        terms = self.problem.task.cost.raw_terms(item.query, self.problem.times, accelerations,
+                                                 positions, distances)
+        if self.settings.reach_task_goal and "task_goal" in terms:
+            terms["task_goal"] = self._regressed_goal_term(self.prediction(lifted_scaled),
+                                                           item)
+        return terms
+
+    def _regressed_goal_term(self, values, item):
         """With ``reach_task_goal``: the task cost's task-goal term measured at the regressed
-        end configuration, before the reach (the movement itself ends on the target). It
-        keeps the regression near the targets, where the reach's linearisation holds: the
-        reach takes back what the configuration moves towards the target, so without the
-        term nothing but imitation held the regressed goal there, and on a Panda fit it
-        drifted until the exact reach left the joint limits by radians."""
+        end configuration of the regression targets ``values`` (:meth:`prediction`), before
+        the reach (the movement itself ends on the target). It keeps the regression near the
+        targets, where the reach's linearisation holds: the reach takes back what the
+        configuration moves towards the target, so without the term nothing but imitation
+        held the regressed goal there, and on a Panda fit it drifted until the exact reach
+        left the joint limits by radians."""
         import casadi as ca
 
         d, n_basis = self.problem.demos.dim, self.problem.dmp.n_basis
-        values = ca.DM(self.target_mean) + ca.mtimes(ca.DM(self.target_basis), lifted_scaled)
         tip = ca.horzcat(*self.task_positions(values[d * n_basis:].T))
         return ca.sumsqr(tip - ca.DM(self.problem.task.cost.task_goal_for(item.query)).T)
 
@@ -329,7 +347,7 @@ class TaskNLP:
         # ||A x||^2 == ||R x||^2 for A = QR: the acceleration cost through the small
         # triangular factor instead of all T rows of the acceleration map.
         acceleration_matrix = ca.DM(np.linalg.qr(rollout_map.matrix[2], mode="r"))
-        cost, times = problem.task.cost, problem.times
+        cost = problem.task.cost
         n_q = len(self.queries)
 
         centers = ca.MX.sym("c", n, k)
@@ -356,7 +374,7 @@ class TaskNLP:
                 equalities.append(w - ca.mtimes(features, eta).T)
             else:
                 w = ca.mtimes(features, eta).T
-            block = self.movement(w, item)
+            block = self.movement(self.prediction(w), item)
             constraint_rows = problem.task.constraint_rows(item.query)
             self.constraint_rows.append(constraint_rows)
             distances = []
@@ -381,9 +399,7 @@ class TaskNLP:
                 # relative effort: what the movement accelerates beyond its reference's
                 moved = block if item.reference is None else block - ca.DM(item.reference)
                 accelerations = ca.mtimes(acceleration_matrix, moved.T)
-                terms = cost.raw_terms(item.query, times, accelerations, positions, distances)
-                if self.settings.reach_task_goal and "task_goal" in terms:
-                    terms["task_goal"] = self._regressed_goal_term(w, item)
+                terms = self._raw_terms(item, w, accelerations, positions, distances)
                 task_cost = task_cost + cost.combine(terms, self.settings.cost_scales)
                 if arrival is not None:
                     # relative: the end's error and velocity beyond the reference's
