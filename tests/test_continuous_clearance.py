@@ -119,6 +119,37 @@ def test_the_planar_arms_swept_tip_is_bounded_from_below():
     np.testing.assert_allclose(reported, dense, atol=1e-4)
 
 
+def test_an_arms_dip_between_samples_is_located_on_its_joint_space_segment():
+    """Where the swept bound says an arm comes nearest, the configuration on the joint-space
+    chord there has (within the bound's tolerance) that distance, measured by the sampled
+    distance alone; where no segment dips, the position is the sample's own."""
+    arm = tdmp.PlanarArm((1.0, 1.0))
+    obstacles = [tdmp.Circle((1.2, 0.5), 0.2), tdmp.Box((0.3, 1.4), (0.02, 0.3))]
+    task = tdmp.Task(start=np.zeros(2), goal=np.ones(2), obstacles=obstacles,
+                     query_bounds=[(0.0, 1.0)], task_space=arm)
+    joints = np.cumsum(np.random.default_rng(1).normal(size=(30, 20, 2)) * 0.15, axis=1)
+    queries = np.zeros((30, 1))
+    profile, where = task.clearance_points(queries, joints)
+    np.testing.assert_array_equal(profile, task.clearance_profile(queries, joints))
+    samples = np.arange(joints.shape[1])
+    assert np.all((where >= samples) & (where <= np.minimum(samples + 1, samples[-1])))
+    at_samples = task.clearance_profile(queries, joints, between_samples=False)
+    worst = profile.argmin(axis=1)
+    rows = np.arange(len(joints))
+    dipped = profile[rows, worst] < at_samples[rows, worst] - 1e-6
+    assert dipped.sum() >= 5                 # the check below is about dips between samples
+    position = where[rows, worst]
+    low = np.floor(position).astype(int)
+    fraction = (position - low)[:, None]
+    located = (1 - fraction) * joints[rows, low] + fraction * joints[rows,
+                                                                   np.minimum(low + 1, 19)]
+    there = task.clearance_profile(queries, located[:, None], between_samples=False)[:, 0]
+    assert np.all(there >= profile[rows, worst] - 1e-12)
+    np.testing.assert_allclose(there[dipped], profile[rows, worst][dipped], atol=1e-4)
+    plain = profile >= at_samples - 1e-15
+    np.testing.assert_array_equal(where[plain], np.broadcast_to(samples, where.shape)[plain])
+
+
 @needs_robots
 @pytest.mark.robots
 def test_the_pandas_swept_spheres_are_bounded_from_below():

@@ -122,3 +122,51 @@ def test_planning_to_a_task_goal_when_the_goal_is_regressed():
                                np.c_[np.full(2, 0.5), queries], atol=1e-6)
     worst, within = mesh_clearance(task, demos.trajectories)
     assert within and worst >= task.clearance
+
+
+def test_the_nlps_lifted_configurations_are_its_rollouts(problem):
+    """A serial arm's NLP reads its kinematics from lifted configurations tied to the
+    rollout by equalities; at any network (the lifted values set to its rollout) its cost
+    and its rows are those of the same NLP written on the rollout directly, samples and
+    points between them alike."""
+    import casadi as ca
+
+    from tdmp.task.nlp import ConstrainedQuery, NLPSettings, TaskNLP
+
+    class OnTheRollout(TaskNLP):
+        lifts_configurations = False
+
+    task = problem.task
+    queries = np.array([[0.55, -0.1], [0.6, 0.12], [0.52, 0.0]])
+    items = [ConstrainedQuery(query=q, z=(q - [0.5, -0.15]) / [0.15, 0.3],
+                              indices=np.array(indices), start=task.start_for(q),
+                              goal=task.goal_for(q), target=None,
+                              between=np.array(between, dtype=float))
+             for q, indices, between in zip(queries, ([5, 12, 20], [], [0, 30]),
+                                            ([7.25, 12.5], [], [30.75]))]
+    p = problem.dmp.n_basis * 7
+    rng = np.random.default_rng(3)
+    mean = rng.normal(size=p) * 0.1
+    settings = NLPSettings(cost_scales=task.cost.scales([], 0.5), clearance=0.03, beta=0.5)
+    lifted = TaskNLP(problem, items, 2, mean, np.eye(p), settings)
+    plain = OnTheRollout(problem, items, 2, mean, np.eye(p), settings)
+    assert lifted.configurations_shape() == (7, 2 * problem.times.size)
+    assert plain.configurations_shape() == (7, 0)
+    for _ in range(2):
+        centers, log_precisions = rng.uniform(size=(2, 2)), rng.normal(size=(2, 2))
+        eta = rng.normal(size=(2, p)) * 0.05
+        values = []
+        for nlp in (lifted, plain):
+            parts = (centers, log_precisions, eta,
+                     nlp.initial_lifted(centers, log_precisions, eta))
+            configurations = np.asarray(nlp._rollout_configurations(*parts)).ravel()
+            x = np.concatenate([np.ravel(v, order="F") for v in parts] + [configurations])
+            f, g = ca.Function("fg", [nlp.nlp["x"]], [nlp.nlp["f"], nlp.nlp["g"]])(x)
+            g = np.asarray(g).ravel()
+            values.append((float(f), g[nlp.n_equalities:], g[:nlp.n_equalities]))
+        (f_lifted, rows_lifted, tied), (f_plain, rows_plain, _) = values
+        # two obstacles and the joint limits at 3 + 2 samples and 2 + 1 points between
+        assert rows_lifted.size == rows_plain.size == 3 * (3 + 2 + 2 + 1)
+        assert f_lifted == pytest.approx(f_plain, rel=1e-12)
+        np.testing.assert_allclose(rows_lifted, rows_plain, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(tied, 0.0, atol=1e-12)

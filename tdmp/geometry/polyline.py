@@ -261,19 +261,27 @@ def _profile_one(evaluate: _Evaluator, paths: np.ndarray, gradients: bool,
     return PolylineProfile(profile, where, best)
 
 
-def segment_profile(obstacle: Obstacle, paths) -> np.ndarray:
+def segment_profile(obstacle: Obstacle, paths, positions: bool = False):
     """The smallest signed distance to ``obstacle`` on every segment of polylines, its ends
-    included: shape (..., T - 1) for paths (..., T, dim)."""
+    included: shape (..., T - 1) for paths (..., T, dim); with ``positions`` also where
+    along each segment (a fraction in [0, 1], the same shape)."""
     paths = np.asarray(paths, dtype=float)
     if paths.ndim < 2 or paths.shape[-1] != obstacle.dim or paths.shape[-2] < 2:
         raise ValueError(f"paths: expected shape (..., T >= 2, {obstacle.dim}), got "
                          f"{paths.shape}")
     flat = paths.reshape((-1,) + paths.shape[-2:])
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        values, _, (b, k, dip, _, _) = _dips(_Evaluator([obstacle]), flat)
+        values, _, (b, k, dip, fraction, _) = _dips(_Evaluator([obstacle]), flat)
     segments = np.minimum(values[:, :-1], values[:, 1:])
-    segments[b, k] = np.minimum(segments[b, k], dip)
-    return segments.reshape(paths.shape[:-2] + (paths.shape[-2] - 1,))
+    shape = paths.shape[:-2] + (paths.shape[-2] - 1,)
+    if not positions:
+        segments[b, k] = np.minimum(segments[b, k], dip)
+        return segments.reshape(shape)
+    at = (values[:, 1:] < values[:, :-1]).astype(float)
+    inside = dip < segments[b, k]
+    segments[b, k] = np.where(inside, dip, segments[b, k])
+    at[b[inside], k[inside]] = fraction[inside]
+    return segments.reshape(shape), at.reshape(shape)
 
 
 def polyline_profile(obstacle: Obstacle, paths, gradients: bool = False,

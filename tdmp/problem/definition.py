@@ -704,9 +704,20 @@ class Task:
 
     def clearance_points(self, queries, trajectories) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`clearance_profile` (between samples) and where each value is attained, as
-        fractional sample positions (n, T) in [k, k + 1] (a point's path; an arm's values
-        are given at the samples)."""
+        fractional sample positions (n, T) in [k, k + 1] (for an arm, where its joint-space
+        segment's bound is attained: :func:`tdmp.robots.swept.swept_clearance_profile`)."""
         return self._clearance_along(queries, trajectories, True, None)
+
+    def constraint_points(self, queries, trajectories) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`constraint_profile` (between samples) and where each value is attained
+        (:meth:`clearance_points`; a joint limit's, at its sample)."""
+        profile, where = self.clearance_points(queries, trajectories)
+        if not self.has_limits:
+            return profile, where
+        limits = self.clearance + self.limit_margin(trajectories)
+        nearer = limits < profile
+        samples = np.broadcast_to(np.arange(profile.shape[1], dtype=float), profile.shape)
+        return np.where(nearer, limits, profile), np.where(nearer, samples, where)
 
     def _clearance_along(self, queries, trajectories, between_samples, care):
         from ..geometry.polyline import min_distance_along
@@ -733,7 +744,7 @@ class Task:
                 obstacles = (self.obstacles if shared
                              else [self.obstacles_for(q) for q in queries])
                 return swept_clearance_profile(arm, trajectories, obstacles, shared=shared,
-                                               care=care), samples
+                                               care=care, positions=True)
         paths = self.to_task_space(trajectories)
         if paths.shape[-1] != self.workspace_dim and self.has_obstacles:
             raise TdmpError(f"clearance: the obstacles are {self.workspace_dim}-D, but the "

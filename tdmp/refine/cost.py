@@ -626,10 +626,10 @@ class Linearisation:
         """Where the movement at an :meth:`evaluate` result comes below ``below`` between two
         samples, nearer than at either sample (the least point of each such segment, as
         fractional sample positions), among the points not in ``point["between"]``: what
-        :meth:`evaluate` should constrain too (none for an arm, whose rows are its
-        samples')."""
+        :meth:`evaluate` should constrain too (for an arm, the configuration on the
+        joint-space segment where its swept bound is attained)."""
         task = self.cost.problem.task
-        if task.task_space is not None or not len(self.cost.rows.obstacles):
+        if not len(self.cost.rows.obstacles):
             return np.zeros(0)
         values, where = task.clearance_points(self.cost.query[None], point["positions"][None])
         where = where[0][values[0] < below]

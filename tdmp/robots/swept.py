@@ -55,8 +55,11 @@ def _distances(points: np.ndarray, radii: np.ndarray, obstacles: Sequence[Obstac
 
 def _chord_bounds(levers, radii, qa, qb, pa, pb, da, db, obstacles, threshold):
     """Lower bounds (C,) on the swept distance of segments (qa, qb) with collision points
-    pa, pb (C, P, dim) at distances da, db (C, P) (their radii taken off), and the largest
-    curvature term of the points bounded by their chords (C,; 0 where none needed it).
+    pa, pb (C, P, dim) at distances da, db (C, P) (their radii taken off), the largest
+    curvature term of the points bounded by their chords (C,; 0 where none needed it), and
+    where along the segment (C,; a fraction in [0, 1]) the nearest point's bound is
+    attained (its chord's nearest point, within the curvature term of the curve's; a
+    Lipschitz bound's, at the point's nearer end).
 
     A point whose Lipschitz bound already clears ``threshold`` (C,) keeps it; only the others
     (the few near an obstacle) get the chord and curvature bound."""
@@ -65,38 +68,52 @@ def _chord_bounds(levers, radii, qa, qb, pa, pb, da, db, obstacles, threshold):
     lipschitz = 0.5 * (da + db - u @ first.T)                               # (C, P)
     bounds = lipschitz.copy()
     delta = np.zeros_like(lipschitz)
+    # where along the segment: a Lipschitz bound's at the point's nearer end
+    at = (db < da).astype(float)
     rows, points = np.nonzero(lipschitz < threshold[:, None])
     if rows.size:
         chords = np.stack([pa[rows, points], pb[rows, points]], axis=1)      # (K, 2, dim)
         chord = np.full(len(rows), np.inf)
+        chord_at = np.zeros(len(rows))
         for obstacle in obstacles:
-            np.minimum(chord, segment_profile(obstacle, chords)[:, 0], out=chord)
+            value, fraction = segment_profile(obstacle, chords, positions=True)
+            nearer = value[:, 0] < chord
+            chord[nearer], chord_at[nearer] = value[nearer, 0], fraction[nearer, 0]
         cumulative = np.cumsum(u, axis=1)
         curvature = 0.25 * np.einsum("kj,kj->k", second[points],
                                      (u * (2.0 * cumulative - u))[rows])
-        bounds[rows, points] = np.maximum(lipschitz[rows, points],
-                                          chord - radii[points] - curvature)
+        tight = chord - radii[points] - curvature
+        better = tight > lipschitz[rows, points]
+        bounds[rows, points] = np.where(better, tight, lipschitz[rows, points])
+        at[rows[better], points[better]] = chord_at[better]
         delta[rows, points] = curvature
-    return bounds.min(axis=1), delta.max(axis=1)
+    nearest = bounds.argmin(axis=1)
+    every = np.arange(len(bounds))
+    return bounds[every, nearest], delta.max(axis=1), at[every, nearest]
 
 
 def _tight_bounds(arm, levers, radii, qa, qb, pa, pb, da, db, obstacles, threshold,
                   tolerance):
     """The chord-and-curvature bound of segments (C,), their parts halved while a part's
     bound stays below ``threshold`` (C,) with a curvature term above ``tolerance``: the
-    smallest bound of the parts."""
-    result = np.full(len(qa), np.inf)
+    smallest bound of the parts, and where along the segment (C,; a fraction in [0, 1]) it
+    is attained (:func:`_chord_bounds`' place in the part with the smallest bound)."""
     ids = np.arange(len(qa))
+    low, width = np.zeros(len(qa)), np.ones(len(qa))
+    found_ids, found_bounds, found_at = [], [], []
     for halvings in range(MAX_HALVINGS + 1):
-        bound, delta = _chord_bounds(levers, radii, qa, qb, pa, pb, da, db, obstacles,
-                                     threshold[ids])
-        final = ((bound >= threshold[ids]) | (delta <= tolerance)
-                 | (halvings == MAX_HALVINGS))
-        np.minimum.at(result, ids[final], bound[final])
+        bound, delta, fraction = _chord_bounds(levers, radii, qa, qb, pa, pb, da, db,
+                                               obstacles, threshold[ids])
+        final = (bound >= threshold[ids]) | (delta <= tolerance) | (halvings == MAX_HALVINGS)
+        at = low + width * fraction
+        found_ids.append(ids[final])
+        found_bounds.append(bound[final])
+        found_at.append(at[final])
         again = ~final
         if not np.any(again):
             break
-        ids, qa, qb, pa, pb, da, db = (x[again] for x in (ids, qa, qb, pa, pb, da, db))
+        ids, qa, qb, pa, pb, da, db, low, width = (
+            x[again] for x in (ids, qa, qb, pa, pb, da, db, low, width))
         qm = 0.5 * (qa + qb)
         pm = arm.collision_points(qm)
         dm = _distances(pm, radii, obstacles)
@@ -104,11 +121,24 @@ def _tight_bounds(arm, levers, radii, qa, qb, pa, pb, da, db, obstacles, thresho
         qa, qb = np.concatenate([qa, qm]), np.concatenate([qm, qb])
         pa, pb = np.concatenate([pa, pm]), np.concatenate([pm, pb])
         da, db = np.concatenate([da, dm]), np.concatenate([dm, db])
-    return result
+        width = 0.5 * width
+        low = np.concatenate([low, low + width])
+        width = np.concatenate([width, width])
+    ids, bounds, at = (np.concatenate(x) for x in (found_ids, found_bounds, found_at))
+    # per segment its smallest part's bound (ties: the earliest part along the segment)
+    order = np.lexsort((at, bounds, ids))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = ids[order][1:] != ids[order][:-1]
+    chosen = order[first]
+    result = np.full(len(threshold), np.inf)
+    where = np.zeros(len(threshold))
+    result[ids[chosen]] = bounds[chosen]
+    where[ids[chosen]] = at[chosen]
+    return result, where
 
 
 def swept_clearance_profile(arm, configurations, obstacle_lists, *, shared: bool = True,
-                            care: float | None = None) -> np.ndarray:
+                            care: float | None = None, positions: bool = False):
     """Lower bounds on an arm's clearance near every sample of joint-space movements, the
     motion between samples included (module docstring).
 
@@ -122,21 +152,29 @@ def swept_clearance_profile(arm, configurations, obstacle_lists, *, shared: bool
     care : float, optional
         Values below this are made tight on every segment (default: only near each
         movement's smallest sample distance).
+    positions : bool
+        Also return where each value is attained.
 
     Returns
     -------
-    ndarray, shape (B, T)
+    profile : ndarray, shape (B, T)
         Per sample k: a lower bound on the distance over the segment from sample k to
         sample k + 1, both ends included (the last sample: its own distance); +inf without
         obstacles.
+    where : ndarray, shape (B, T)
+        Only with ``positions``: fractional sample positions in [k, k + 1] of each value
+        (k where the sample's own distance is the value; between samples, where a tight
+        bound's part is, within the tolerance's halvings of the segment; a loose bound's
+        segment, its end nearer an obstacle).
     """
     configurations = np.asarray(configurations, dtype=float)
     n_batch, n_t, _ = configurations.shape
     radii = np.asarray(arm.collision_radii, dtype=float)
     lists = [list(obstacle_lists)] * n_batch if shared else [list(o) for o in obstacle_lists]
     profile = np.full((n_batch, n_t), np.inf)
+    where = np.broadcast_to(np.arange(n_t, dtype=float), (n_batch, n_t)).copy()
     if not any(lists) or not radii.size:
-        return profile
+        return (profile, where) if positions else profile
     levers = arm.lever_arms()
     tolerance = TOLERANCE * max(float(levers[0].max(initial=0.0)), 1e-300)
     groups: dict = {}
@@ -152,14 +190,21 @@ def swept_clearance_profile(arm, configurations, obstacle_lists, *, shared: bool
         if n_t > 1:
             speed = np.einsum("rtj,pj->rtp", np.abs(np.diff(q, axis=1)), levers[0])
             segments = ((sample[:, :-1] + sample[:, 1:] - speed) / 2.0).min(axis=2)
+            # a loose bound's segment: its end nearer an obstacle
+            at = (np.arange(n_t - 1, dtype=float)
+                  + (values[:, 1:] < values[:, :-1]).astype(float))
             floor = values.min(axis=1) if care is None else np.maximum(values.min(axis=1), care)
             threshold = np.broadcast_to(floor[:, None], segments.shape)
             r, k = np.nonzero(segments < threshold)
             if r.size:
-                tight = _tight_bounds(arm, levers, radii, q[r, k], q[r, k + 1],
-                                      points[r, k], points[r, k + 1], sample[r, k],
-                                      sample[r, k + 1], obstacles, threshold[r, k], tolerance)
+                tight, fraction = _tight_bounds(
+                    arm, levers, radii, q[r, k], q[r, k + 1], points[r, k], points[r, k + 1],
+                    sample[r, k], sample[r, k + 1], obstacles, threshold[r, k], tolerance)
+                better = tight > segments[r, k]
                 segments[r, k] = np.maximum(segments[r, k], tight)
-            values[:, :-1] = np.minimum(values[:, :-1], segments)
+                at[r[better], k[better]] = k[better] + fraction[better]
+            dips = segments < values[:, :-1]
+            values[:, :-1] = np.where(dips, segments, values[:, :-1])
+            where[rows, :-1] = np.where(dips, at, where[rows, :-1])
         profile[rows] = values
-    return profile
+    return (profile, where) if positions else profile

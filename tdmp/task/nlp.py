@@ -16,6 +16,14 @@ Decision variables (all scaled to order one):
   normalised kernel activations ``phi_j`` (N values) and keeps ``W_j = phi_j @ eta``
   bilinear; ``lift="none"`` substitutes everything.
 
+* for a serial arm, its configurations at every sample of each query with constrained samples
+  (T x d each), tied to the query's rollout by linear equality constraints: the arm's
+  kinematics (its collision spheres in the rows, its tip in the task cost) then read d
+  variables per configuration instead of the query's p, so IPOPT's exact Hessian of them is
+  a sum of d x d blocks, not of p x p ones (CasADi's colouring of the Hessian needs as many
+  sweeps as the widest block, and each sweep evaluates the kinematics of every
+  configuration).
+
 ``"weights"`` is the default because it was the fastest by far on the 2-D ellipse scenario
 (``"features"``: the bilinear form is harder for IPOPT; ``"none"``: its MX Hessian
 evaluation dominates); the measurements are in docs/benchmarks.md.
@@ -334,6 +342,26 @@ class TaskNLP:
             return tuple(tips[c, :].T for c in range(3))
         return self.problem.task.space.forward_casadi(joint_or_plane)
 
+    def _rollout_samples(self, item, block, position_matrix, configurations,
+                         lifted_configurations: list, equalities: list):
+        """What a query's rollout rows are read from: (the (T x d) matrix its rows select
+        and blend, the rows' map onto it, how that map enters the graph). With lifted
+        configurations (:attr:`lifts_configurations`) the matrix is the query's columns of
+        ``configurations``, tied to the rollout of ``block`` by equalities (appended to
+        ``equalities``; the rollout's values to ``lifted_configurations``), and the map is
+        the identity's rows, sparse; otherwise the block and the rollout map."""
+        import casadi as ca
+
+        if not (self.lifts_configurations and item.indices.size):
+            return block.T, position_matrix, lambda matrix: matrix
+        n_t = position_matrix.shape[0]
+        first = n_t * len(lifted_configurations)
+        at_samples = configurations[:, first:first + n_t].T
+        rollout = ca.mtimes(ca.DM(position_matrix), block.T)
+        equalities.append(ca.vec(at_samples - rollout))
+        lifted_configurations.append(ca.vec(rollout.T))
+        return at_samples, np.eye(n_t), ca.sparsify
+
     def _build(self) -> None:
         import casadi as ca
 
@@ -355,9 +383,11 @@ class TaskNLP:
         lifted = ca.MX.sym("lifted", *self.lifted_shape())
         from_data = self.settings.eta_from_data
         eta, loo_residuals = self._output_weights(centers, log_precisions)
+        configurations = ca.MX.sym("configurations", *self.configurations_shape())
         self.variables = [centers, log_precisions] + ([eta] if from_data is None else []) + [
-            lifted]
+            lifted, configurations]
         x = ca.vertcat(*[ca.vec(v) for v in self.variables])
+        lifted_configurations = []
 
         equalities, inequalities = [], []
         self.constraint_rows = []
@@ -375,11 +405,15 @@ class TaskNLP:
             else:
                 w = ca.mtimes(features, eta).T
             block = self.movement(self.prediction(w), item)
+            at_samples, sample_rows, as_matrix = self._rollout_samples(
+                item, block, position_matrix, configurations, lifted_configurations,
+                equalities)
             constraint_rows = problem.task.constraint_rows(item.query)
             self.constraint_rows.append(constraint_rows)
             distances = []
             if len(constraint_rows) and item.indices.size:
-                sel = ca.mtimes(ca.DM(item.constrained_rows(position_matrix)), block.T)
+                sel = ca.mtimes(as_matrix(ca.DM(item.constrained_rows(sample_rows))),
+                                at_samples)
                 groups = constraint_rows.casadi(sel)
                 # the task cost's proximity term reads the samples' distances
                 distances = [row[:item.indices.size] for row in
@@ -392,8 +426,9 @@ class TaskNLP:
                 inequalities.append(reach)
                 self.inequality_owner.append((qi, TASK_GOAL_ROW, float(problem.times.size - 1)))
             if self.settings.beta > 0:
-                def positions(indices, block=block):
-                    rows = ca.mtimes(ca.DM(position_matrix[indices]), block.T)
+                def positions(indices, at_samples=at_samples, sample_rows=sample_rows,
+                              as_matrix=as_matrix):
+                    rows = ca.mtimes(as_matrix(ca.DM(sample_rows[indices])), at_samples)
                     return ca.horzcat(*self.task_positions(rows))
 
                 # relative effort: what the movement accelerates beyond its reference's
@@ -423,10 +458,22 @@ class TaskNLP:
                 ca.sumsqr(centers - ca.DM(anchor_c)) + ca.sumsqr(log_precisions
                                                                 - ca.DM(anchor_l))
                 / LOG_PRECISION_PULL_RATIO)
+        self._make_solver(x, objective, equalities, inequalities, lifted_configurations)
+
+    def _make_solver(self, x, objective, equalities, inequalities,
+                     lifted_configurations) -> None:
+        """The NLP, its IPOPT solver and constraint bounds (equalities first), and the
+        function that gives the lifted configurations of a start."""
+        import casadi as ca
+
         g = ca.vertcat(*equalities, *inequalities)
         self.n_equalities = int(sum(e.shape[0] for e in equalities))
         self.n_inequalities = g.shape[0] - self.n_equalities
         self.nlp = {"x": x, "f": objective, "g": g}
+        self._rollout_configurations = ca.Function(
+            "rollout_configurations", self.variables[:-1],
+            [ca.vertcat(*lifted_configurations) if lifted_configurations
+             else ca.DM.zeros(0, 1)])
         self.solver = ca.nlpsol("task_nlp", "ipopt", self.nlp, self.solver_options())
         self.lbg = np.concatenate([np.zeros(self.n_equalities),
                                    np.full(self.n_inequalities, self.settings.clearance)])
@@ -456,7 +503,8 @@ class TaskNLP:
             lower = [centers0.ravel(order="F"), log_precisions0.ravel(order="F")]
             upper = list(lower)
         n_eta = n * p if self.settings.eta_from_data is None else 0
-        free = np.full(n_eta + int(np.prod(self.lifted_shape())), np.inf)
+        free = np.full(n_eta + int(np.prod(self.lifted_shape()))
+                       + int(np.prod(self.configurations_shape())), np.inf)
         return np.concatenate(lower + [-free]), np.concatenate(upper + [free])
 
     def _training_data(self) -> tuple[np.ndarray, np.ndarray]:
@@ -485,6 +533,21 @@ class TaskNLP:
                                        self.settings.data_ridge)[0]
 
     # ------------------------------------------------------------------ solving
+    @property
+    def lifts_configurations(self) -> bool:
+        """Whether the arm's configurations are variables (a serial arm's, of the queries
+        with constrained samples: module docstring)."""
+        return hasattr(self.problem.task.task_space, "tip_function")
+
+    def configurations_shape(self) -> tuple[int, int]:
+        """(d, T * Q') lifted configurations, one column per sample of each of the Q'
+        queries with constrained samples, or (d, 0)."""
+        d = self.problem.demos.dim
+        if not self.lifts_configurations:
+            return (d, 0)
+        lifted = sum(1 for item in self.queries if item.indices.size)
+        return (d, self.problem.times.size * lifted)
+
     def lifted_shape(self) -> tuple[int, int]:
         n_q = len(self.queries)
         return {"features": (n_q, self.n), "weights": (n_q, self.p), "none": (0, self.p)}[
@@ -507,7 +570,8 @@ class TaskNLP:
             eta0 = self.output_weights_from_data(centers0, log_precisions0)
         lifted0 = self.initial_lifted(centers0, log_precisions0, eta0)
         parts0 = (centers0, log_precisions0) + (() if from_data else (eta0,)) + (lifted0,)
-        x0 = np.concatenate([np.ravel(v, order="F") for v in parts0])
+        configurations0 = np.asarray(self._rollout_configurations(*parts0)).ravel()
+        x0 = np.concatenate([np.ravel(v, order="F") for v in parts0] + [configurations0])
         lbx, ubx = self.bounds(centers0, log_precisions0)
         x0 = np.clip(x0, lbx, ubx)
         started = time.perf_counter()

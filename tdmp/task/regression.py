@@ -166,7 +166,7 @@ def _between(indices: np.ndarray, where) -> np.ndarray:
 
 def verification_profile(task, queries, rollouts) -> tuple[np.ndarray, np.ndarray]:
     """What the task fit verifies per sample (n, T) of rollouts, and where each value is
-    attained (fractional sample positions; an arm's at its samples).
+    attained (fractional sample positions, :meth:`tdmp.Task.constraint_points`).
 
     The constraint profile (:meth:`tdmp.Task.constraint_profile`: the clearance between
     samples too, the joint limits), and with a ``TaskCost(task_goal_tolerance=tol)`` at the
@@ -175,11 +175,7 @@ def verification_profile(task, queries, rollouts) -> tuple[np.ndarray, np.ndarra
     than the tolerance from its target (as a joint limit enters the profile), and about
     clearance + tol - e near the tolerance. The NLP's task-goal rows are the same value.
     """
-    if task.task_space is None:
-        profile, where = task.clearance_points(queries, rollouts)
-    else:
-        profile = task.constraint_profile(queries, rollouts)
-        where = np.broadcast_to(np.arange(profile.shape[1], dtype=float), profile.shape)
+    profile, where = task.constraint_points(queries, rollouts)
     tolerance = task.cost.task_goal_tolerance
     if tolerance is None:
         return profile, where
