@@ -212,7 +212,9 @@ class ConstraintRows:
         ``(1 - f) y_j + f y_{j+1}`` with ``j + f`` the position given: its gradient w.r.t.
         the positions is the distance's gradient there times ``1 - f`` (sample j) and ``f``
         (sample j + 1). With an arm the values are the samples' (the solvers' rows; the
-        swept motion between samples is checked by :meth:`tdmp.Task.constraint_profile`).
+        swept motion between samples is checked by :meth:`tdmp.Task.constraint_profile`,
+        and where it dips the solvers constrain that configuration too,
+        :meth:`tdmp.Task.constraint_points`).
         """
         positions = np.asarray(positions, dtype=float)
         samples = np.broadcast_to(np.arange(positions.shape[-2], dtype=float),

@@ -570,10 +570,14 @@ class TaskNLP:
             eta0 = self.output_weights_from_data(centers0, log_precisions0)
         lifted0 = self.initial_lifted(centers0, log_precisions0, eta0)
         parts0 = (centers0, log_precisions0) + (() if from_data else (eta0,)) + (lifted0,)
-        configurations0 = np.asarray(self._rollout_configurations(*parts0)).ravel()
-        x0 = np.concatenate([np.ravel(v, order="F") for v in parts0] + [configurations0])
         lbx, ubx = self.bounds(centers0, log_precisions0)
-        x0 = np.clip(x0, lbx, ubx)
+        x0 = np.concatenate([np.ravel(v, order="F") for v in parts0])
+        x0 = np.clip(x0, lbx[:x0.size], ubx[:x0.size])
+        # the lifted configurations of the start as clipped (they follow from it exactly)
+        ends = np.cumsum([np.size(v) for v in parts0])[:-1]
+        clipped = [part.reshape(np.shape(v), order="F")
+                   for part, v in zip(np.split(x0, ends), parts0)]
+        x0 = np.concatenate([x0, np.asarray(self._rollout_configurations(*clipped)).ravel()])
         started = time.perf_counter()
         with recording_interrupts() as interrupts:
             result = self.solver(x0=x0, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
