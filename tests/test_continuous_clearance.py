@@ -106,13 +106,19 @@ def test_generated_clearance_against_the_dmp_integrated_between_samples(kind):
     assert abs(integrated - generated.min_clearance.min()) <= bound
 
 
-def test_the_planar_arms_swept_tip_is_bounded_from_below():
+def random_planar_arm_movements():
+    """A two-link arm past a circle and a thin box, and 30 random joint-space walks of 20
+    samples: (task, queries, joints)."""
     arm = tdmp.PlanarArm((1.0, 1.0))
     obstacles = [tdmp.Circle((1.2, 0.5), 0.2), tdmp.Box((0.3, 1.4), (0.02, 0.3))]
     task = tdmp.Task(start=np.zeros(2), goal=np.ones(2), obstacles=obstacles,
                      query_bounds=[(0.0, 1.0)], task_space=arm)
     joints = np.cumsum(np.random.default_rng(1).normal(size=(30, 20, 2)) * 0.15, axis=1)
-    queries = np.zeros((30, 1))
+    return task, np.zeros((30, 1)), joints
+
+
+def test_the_planar_arms_swept_tip_is_bounded_from_below():
+    task, queries, joints = random_planar_arm_movements()
     reported = task.min_clearance(queries, joints)
     dense = dense_clearance(task, queries, joints, per_segment=2000)
     assert np.all(reported <= dense + 1e-12)
@@ -123,12 +129,7 @@ def test_an_arms_dip_between_samples_is_located_on_its_joint_space_segment():
     """Where the swept bound says an arm comes nearest, the configuration on the joint-space
     chord there has (within the bound's tolerance) that distance, measured by the sampled
     distance alone; where no segment dips, the position is the sample's own."""
-    arm = tdmp.PlanarArm((1.0, 1.0))
-    obstacles = [tdmp.Circle((1.2, 0.5), 0.2), tdmp.Box((0.3, 1.4), (0.02, 0.3))]
-    task = tdmp.Task(start=np.zeros(2), goal=np.ones(2), obstacles=obstacles,
-                     query_bounds=[(0.0, 1.0)], task_space=arm)
-    joints = np.cumsum(np.random.default_rng(1).normal(size=(30, 20, 2)) * 0.15, axis=1)
-    queries = np.zeros((30, 1))
+    task, queries, joints = random_planar_arm_movements()
     profile, where = task.clearance_points(queries, joints)
     np.testing.assert_array_equal(profile, task.clearance_profile(queries, joints))
     samples = np.arange(joints.shape[1])
