@@ -280,3 +280,30 @@ def test_an_affine_obstacle_is_the_shape_at_its_maps_values_or_a_one_line_error(
                      query_bounds=[(-1.0, 1.0)] * k)
     found = task.obstacles_for(q)
     assert found[1] == shape and np.allclose(found[0].center, moved.center)
+
+
+def test_an_obstacle_function_is_called_once_per_query_and_its_answers_kept_apart():
+    """A fit asks for the same queries' obstacles many times: the function runs once per
+    query; each caller gets its own list; a function put in its place is asked anew; a
+    result it refuses is refused every time."""
+    calls = []
+
+    def obstacles(q):
+        calls.append(float(q[0]))
+        return [tdmp.Circle((q[0], 1.0), 0.2)]
+
+    task = tdmp.Task(start=np.zeros(2), goal=np.ones(2), obstacles=obstacles,
+                     query_bounds=[(0.0, 1.0)])
+    first = task.obstacles_for([0.25])
+    first.append(tdmp.Circle((5.0, 5.0), 1.0))
+    assert task.obstacles_for([0.25]) == [tdmp.Circle((0.25, 1.0), 0.2)]
+    assert task.obstacles_for(np.array([0.5])) == [tdmp.Circle((0.5, 1.0), 0.2)]
+    paths = np.zeros((3, 4, 2))
+    task.clearance_profile(np.array([[0.25], [0.5], [0.25]]), paths)
+    assert calls == [0.25, 0.5]
+    task.obstacles = lambda q: [tdmp.Circle((q[0], 2.0), 0.1)]
+    assert task.obstacles_for([0.25]) == [tdmp.Circle((0.25, 2.0), 0.1)]
+    task.obstacles = lambda q: ["not an obstacle"]
+    for _ in range(2):
+        with pytest.raises(tdmp.TdmpError, match=r"Task obstacles at query \(0.25\)"):
+            task.obstacles_for([0.25])

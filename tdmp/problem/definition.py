@@ -375,6 +375,10 @@ def _constant_or_callable(value, name: str) -> Callable:
     return ConstantMap(as_float_array(value, f"Task {name}", ndim=1))
 
 
+#: Queries whose obstacles a task remembers at most (:meth:`Task.obstacles_for`).
+OBSTACLE_MEMORY = 65536
+
+
 @dataclass
 class Task:
     """What the movement must achieve, as functions of the query.
@@ -428,6 +432,11 @@ class Task:
     #: The DMP dimension d, set by the :class:`Problem` the task belongs to, so that a start
     #: or goal of the wrong length is refused at any query, not only at the demonstrations'.
     _dim: int | None = field(default=None, init=False, repr=False, compare=False)
+    #: The obstacles of the queries seen, for obstacles given as a function (the function
+    #: they came from, {query bytes: obstacles}): a fit asks for the same grid queries'
+    #: obstacles in every check, and building them dominated its time on small problems.
+    _obstacles_seen: tuple = field(default_factory=lambda: (None, {}), init=False,
+                                   repr=False, compare=False)
 
     def __post_init__(self):
         if self.start is None:
@@ -645,19 +654,34 @@ class Task:
         return value
 
     def obstacles_for(self, q) -> list[Obstacle]:
-        """The obstacles at query ``q``."""
-        if callable(self.obstacles):
-            found = call_user_function(self.obstacles, self._query(q), "Task obstacles")
-            try:
-                return self._check_obstacles(found, "Task obstacles")
-            except TdmpError as exc:
-                detail = str(exc).replace("Task obstacles", "obstacles", 1)
-                what = ("the obstacles there are" if isinstance(self.obstacles,
-                                                                AffineObstacleList)
-                        else "the function's result is")
-                raise TdmpError(f"Task obstacles at query {format_point(q)}: {what} not "
-                                f"valid ({detail})") from None
-        return self.obstacles
+        """The obstacles at query ``q`` (a function's evaluated once per query: it is taken
+        to be a function of the query alone)."""
+        if not callable(self.obstacles):
+            return self.obstacles
+        q = self._query(q)
+        function, seen = self._obstacles_seen
+        if function is not self.obstacles:
+            seen = {}
+            self._obstacles_seen = (self.obstacles, seen)
+        key = q.tobytes()
+        if key not in seen:
+            if len(seen) >= OBSTACLE_MEMORY:
+                seen.clear()
+            seen[key] = self._evaluated_obstacles(q)
+        return list(seen[key])
+
+    def _evaluated_obstacles(self, q: np.ndarray) -> list[Obstacle]:
+        """The obstacle function's checked result at query ``q``."""
+        found = call_user_function(self.obstacles, q, "Task obstacles")
+        try:
+            return self._check_obstacles(found, "Task obstacles")
+        except TdmpError as exc:
+            detail = str(exc).replace("Task obstacles", "obstacles", 1)
+            what = ("the obstacles there are" if isinstance(self.obstacles,
+                                                            AffineObstacleList)
+                    else "the function's result is")
+            raise TdmpError(f"Task obstacles at query {format_point(q)}: {what} not "
+                            f"valid ({detail})") from None
 
     def to_task_space(self, trajectories) -> np.ndarray:
         """The task-space path: (..., T, 2), or (..., T, 3) with a serial arm (its tip);

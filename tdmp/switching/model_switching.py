@@ -639,12 +639,20 @@ class ModelSwitching(Generalizer):
         return np.where((labels >= 0) & (sizes[np.maximum(labels, 0)] >= self.num_min),
                         labels, -1)
 
-    def _lwr(self, indices) -> RBFRegression:
-        """RBF-LWR on the samples ``indices`` over the whole domain (once per fit)."""
+    def _lwr(self, indices, task_model=None) -> RBFRegression:
+        """RBF-LWR on the samples ``indices`` over the whole domain (once per fit): the
+        start ``task_model`` fitted (its ``lwr_``) where that is the same fit, the same
+        samples with the same settings over the same domain, as a model alone's is."""
         key = ("lwr", tuple(int(i) for i in indices))
         if key not in self._fits:
-            n = None if len(indices) > 2 else 1
-            self._fits[key] = RBFRegression(n_kernels=n).fit(self._sub_problem(indices))
+            lwr = RBFRegression(n_kernels=None if len(indices) > 2 else 1)
+            start = getattr(task_model, "lwr_", None)
+            if (start is not None and start.get_params() == lwr.get_params()
+                    and np.array_equal(np.asarray(task_model.problem_.task.query_bounds),
+                                       self.bounds_)):
+                self._fits[key] = start
+            else:
+                self._fits[key] = lwr.fit(self._sub_problem(indices))
         return self._fits[key]
 
     def _loo_predictions(self, labels, queries, targets) -> np.ndarray:
@@ -751,10 +759,10 @@ class ModelSwitching(Generalizer):
         LWR's on the group's samples (over the whole domain), leave-one-out (eq. 26, closed
         form) for members inside the range of the others.
         """
-        model = None
+        model = fitted = None
         if self.m_step == "task":
             try:
-                model = self._task_model(members, cell, label=label)
+                model = fitted = self._task_model(members, cell, label=label)
             except TdmpError:
                 self._round_stats["lwr_fallbacks"] += 1
             else:
@@ -768,7 +776,7 @@ class ModelSwitching(Generalizer):
         # Over the whole domain, not the cell, as for the LWR M-step: RBF-LWR places its
         # kernels by the domain, and cells that changed shape changed which samples
         # scored as outliers.
-        lwr = self._lwr(members)
+        lwr = self._lwr(members, fitted)
         imitated = lwr.predict_targets(queries)
         imitated[members[interior]] = lwr.leave_one_out()[interior]
         # Without a feasible model of eq. 18 the group is scored as Algorithm 1 writes it:
