@@ -640,9 +640,10 @@ class ModelSwitching(Generalizer):
                         labels, -1)
 
     def _lwr(self, indices, task_model=None) -> RBFRegression:
-        """RBF-LWR on the samples ``indices`` over the whole domain (once per fit): the
-        start ``task_model`` fitted (its ``lwr_``) where that is the same fit, the same
-        samples with the same settings over the same domain, as a model alone's is."""
+        """RBF-LWR on the samples ``indices`` over the whole domain, fitted once per fit.
+        Where ``task_model`` (eq. 18 on the same samples) started from an LWR with the same
+        settings over the same domain (a model alone's cell is the whole domain), that LWR
+        (its ``lwr_``) is this one."""
         key = ("lwr", tuple(int(i) for i in indices))
         if key not in self._fits:
             lwr = RBFRegression(n_kernels=None if len(indices) > 2 else 1)
