@@ -352,7 +352,7 @@ class TaskNLP:
         the identity's rows, sparse; otherwise the block and the rollout map."""
         import casadi as ca
 
-        if not (self.lifts_configurations and item.indices.size):
+        if not self._lifted(item):
             return block.T, position_matrix, lambda matrix: matrix
         n_t = position_matrix.shape[0]
         first = n_t * len(lifted_configurations)
@@ -542,11 +542,12 @@ class TaskNLP:
     def configurations_shape(self) -> tuple[int, int]:
         """(d, T * Q') lifted configurations, one column per sample of each of the Q'
         queries with constrained samples, or (d, 0)."""
-        d = self.problem.demos.dim
-        if not self.lifts_configurations:
-            return (d, 0)
-        lifted = sum(1 for item in self.queries if item.indices.size)
-        return (d, self.problem.times.size * lifted)
+        lifted = sum(1 for item in self.queries if self._lifted(item))
+        return (self.problem.demos.dim, self.problem.times.size * lifted)
+
+    def _lifted(self, item: ConstrainedQuery) -> bool:
+        """Whether the query's configurations are variables (it has constrained samples)."""
+        return self.lifts_configurations and bool(item.indices.size)
 
     def lifted_shape(self) -> tuple[int, int]:
         n_q = len(self.queries)
