@@ -208,12 +208,12 @@ def test_the_taylor_form_has_the_true_derivatives_and_its_remainder_holds(seed, 
                 mixed = (outputs(middle + e_k + e_m) - outputs(middle + e_k - e_m)
                          - outputs(middle - e_k + e_m) + outputs(middle - e_k - e_m)) / (
                     4 * step[k] * step[m])
-                assert np.abs(hessian[:, :, k, m] - mixed).max() < 1e-4 * scale
+                assert np.abs(hessian[:, k, m] - mixed).max() < 1e-4 * scale
         for b in range(5):
             inside = rng.uniform(low[b], high[b], size=(50, query_dim))
             delta = inside - middle[b]
             taylor = (values[b] + delta @ gradient[b]
-                      + 0.5 * np.einsum("nk,okl,nl->no", delta, hessian[b], delta))
+                      + 0.5 * np.einsum("nk,klo,nl->no", delta, hessian[b], delta))
             error = np.abs(outputs(inside) - taylor)
             assert np.all(error <= third[b] * (1 + 1e-9) + 1e-9 * scale)
 

@@ -346,6 +346,27 @@ def test_batched_distances_are_the_per_obstacle_ones(rng):
         np.testing.assert_array_equal(gradient, obstacle.gradient(paths))
 
 
+def test_stacked_balls_give_each_balls_own_distance_and_gradient(rng):
+    """Ball.stacked (the certificate's moving circles and spheres, one call per batch): row
+    b is exactly what ball b gives at its own points; a mixed or empty list is refused."""
+    for kind, dim in ((tdmp.Circle, 2), (tdmp.Sphere, 3)):
+        balls = [kind(tuple(rng.normal(size=dim)), float(rng.uniform(0.1, 2)))
+                 for _ in range(7)]
+        points = rng.normal(size=(7, 11, dim)) * 2
+        points[3, 4] = balls[3].center                  # at a center: the smoothed gradient
+        distance, gradient = kind.stacked(balls).distance_and_gradient(points)
+        for b, ball in enumerate(balls):
+            own_distance, own_gradient = ball.distance_and_gradient(points[b])
+            np.testing.assert_array_equal(distance[b], own_distance)
+            np.testing.assert_array_equal(gradient[b], own_gradient)
+            assert np.allclose(own_distance,
+                               np.linalg.norm(points[b] - ball.center, axis=1) - ball.radius)
+    with pytest.raises(tdmp.TdmpError, match="Circle.stacked"):
+        tdmp.Circle.stacked([tdmp.Circle((0, 0), 1.0), tdmp.Sphere((0, 0, 0), 1.0)])
+    with pytest.raises(tdmp.TdmpError, match="Sphere.stacked"):
+        tdmp.Sphere.stacked([])
+
+
 def test_batched_distances_refuse_what_they_cannot_pair_and_keep_subclasses_own_distance():
     from tdmp.geometry.shapes import min_signed_distance_each
 

@@ -181,6 +181,20 @@ class Ball(Obstacle):
         norm = np.sqrt(EPS + sum(d * d for d in diffs))
         return [d / norm for d in diffs]
 
+    @classmethod
+    def stacked(cls, balls: Sequence[Ball]) -> Ball:
+        """One ball of this type whose center coordinates and radius are columns (B, 1), row
+        b those of ``balls[b]``: its :meth:`distance_and_gradient` of points (B, T, dim) is
+        each ball's own at its row of points, by the same formulas, in one call. Only for
+        that call (its fields are arrays: it is neither validated nor hashable)."""
+        if not balls or any(type(ball) is not cls for ball in balls):
+            raise TdmpError(f"{cls.__name__}.stacked: expected a non-empty list of "
+                            f"{cls.__name__}s")
+        centers = np.array([ball.center for ball in balls], dtype=float)
+        with recording_fields():
+            return cls(center=tuple(centers[:, i, None] for i in range(cls.dim)),
+                       radius=np.array([ball.radius for ball in balls], dtype=float)[:, None])
+
 
 @dataclass(frozen=True)
 class Circle(Ball):

@@ -222,34 +222,31 @@ def _average_ranges(linear: _Linearised, lo, hi):
 
     The largest sets the weights of the k largest values high and the rest low, for the
     best of the N + 1 thresholds k; the smallest is the same on the negated values. (Arrays
-    kernel-first, so that the prefix sums run over the first axis.)"""
+    kernel-first, so that the running sums step along the first axis.)"""
     order = linear.order.T                                 # (N, O), descending values
     z = linear.sorted.T[:, None, :]                        # (N, 1, O)
     lo_s = np.ascontiguousarray(np.swapaxes(lo.T[order], 1, 2))      # (N, B, O)
     hi_s = np.ascontiguousarray(np.swapaxes(hi.T[order], 1, 2))
 
     def best(high_first, low_rest, values):
-        # threshold k: the first k (largest values) at their high weight, the rest low
-        def prefix(a):
-            # N is small and each slice large: a loop of whole-slice additions is much
-            # faster than numpy's cumsum along the first axis
-            out = np.empty((a.shape[0] + 1,) + a.shape[1:])
-            out[0] = 0.0
-            for k in range(a.shape[0]):
-                np.add(out[k], a[k], out=out[k + 1])
-            return out
-
-        high_terms, low_terms = high_first * values, low_rest * values
-        numerator = prefix(high_terms) + (low_terms.sum(axis=0) - prefix(low_terms))
-        denominator = prefix(high_first) + (low_rest.sum(axis=0) - prefix(low_rest))
+        # threshold k: the first k (largest values) at their high weight, the rest low. From
+        # k to k + 1 kernel k moves from its low weight to its high one, so the numerator and
+        # the denominator are running sums, and only the best ratio so far is kept (N is
+        # small and every slice large: whole-slice operations, no (N + 1, B, O) arrays)
+        numerator = (low_rest * values).sum(axis=0)
+        denominator = low_rest.sum(axis=0)
         with np.errstate(invalid="ignore", divide="ignore"):
-            ratio = numerator / denominator
-        return np.nanmax(ratio, axis=0)
+            found = numerator / denominator
+            for k in range(high_first.shape[0]):
+                step = high_first[k] - low_rest[k]
+                numerator += step * values[k]
+                denominator += step
+                np.fmax(found, numerator / denominator, out=found)
+        return found
 
     upper = best(hi_s, lo_s, z)
     # the lowest: the same with the order reversed (largest weights on the smallest values)
-    lower = -best(np.ascontiguousarray(hi_s[::-1]), np.ascontiguousarray(lo_s[::-1]),
-                  -z[::-1])
+    lower = -best(hi_s[::-1], lo_s[::-1], -z[::-1])
     return lower, upper
 
 
@@ -371,7 +368,8 @@ class _Evaluator:
         # and the Lipschitz start and goal), and each row's own quadratic part
         error = third + lipschitz_radius                                   # (B, O)
         squares = half[:, :, None] * half[:, None, :]
-        quadratic = 0.5 * np.einsum("bokl,bkl->bo", np.abs(hessian), squares)
+        quadratic = 0.5 * (squares.reshape(len(half), 1, -1)
+                           @ np.abs(hessian).reshape(len(half), -1, hessian.shape[-1]))[:, 0]
         center = values + shift
         spread = np.einsum("bko,bk->bo", np.abs(gradient), half) + quadratic + error
         out_lo = np.fmax(avg_lo + shift - radius, center - spread)
@@ -380,24 +378,45 @@ class _Evaluator:
                 "squares": squares, "low": out_lo, "high": out_hi, "half": half,
                 "middle": middle, "wide": is_wide}
 
-    def _along(self, found, weights, rows, extra=None):
+    def _positions(self, found):
+        """The position rows of :meth:`_enclosures`' Taylor forms, per sample: the centers'
+        points (B, T, d), gradients (B, k, T, d), Hessians (B, k, k, T, d) and third-order
+        errors (B, T, d) (views), with the boxes' half-widths and their products."""
+        lin = self.linear
+        t, d, rows = lin.t, lin.d, lin.slices["y"]
+        count, k = found["half"].shape
+        return {"center": found["center"][:, rows].reshape(count, t, d),
+                "gradient": found["gradient"][:, :, rows].reshape(count, k, t, d),
+                "hessian": found["hessian"][..., rows].reshape(count, k, k, t, d),
+                "error": found["error"][:, rows].reshape(count, t, d),
+                "half": found["half"], "squares": found["squares"]}
+
+    @staticmethod
+    def _along(positions, weights, samples, extra=None):
         """Lower bound over the boxes of w . (y(q) - y(c)) + e . (q - c) for per-box weights
-        w (B, M, d) of the position rows ``rows`` (M, d) (indices into the outputs) and an
-        exact gradient e (B, M, k) (an obstacle's motion), or none: the Taylor form of the
-        combination (its gradient and Hessian at the center exact), its third order through
-        |w|. Also each query axis's share of the linear and quadratic parts (B, M, k)."""
-        gradient = found["gradient"][:, :, rows]                           # (B, k, M, d)
-        linear = np.einsum("bkmd,bmd->bmk", gradient, weights)
+        w (B, M, d) of the positions at ``samples`` (a slice of M samples, into
+        :meth:`_positions`) and an exact gradient e (B, M, k) (an obstacle's motion), or
+        none: the Taylor form of the combination (its gradient and Hessian at the center
+        exact), its third order through |w|. Also each query axis's share of the linear and
+        quadratic parts (B, M, k)."""
+        gradient = positions["gradient"][:, :, samples]                    # (B, k, M, d)
+        hessian = positions["hessian"][..., samples, :]                     # (B, k, k, M, d)
+        # d is 2 or 3: a sum of whole-array products is faster than einsum's contraction
+        linear = gradient[..., 0] * weights[:, None, :, 0]
+        quadratic = hessian[..., 0] * weights[:, None, None, :, 0]
+        for axis in range(1, weights.shape[2]):
+            linear += gradient[..., axis] * weights[:, None, :, axis]
+            quadratic += hessian[..., axis] * weights[:, None, None, :, axis]
+        linear = np.swapaxes(linear, 1, 2)                                  # (B, M, k)
         if extra is not None:
             linear = linear + extra
-        quadratic = np.abs(np.einsum("bmdkl,bmd->bmkl", found["hessian"][:, rows], weights))
-        half = found["half"]
-        shares = (np.abs(linear) * half[:, None, :]
-                  + 0.5 * np.einsum("bmkl,bkl->bmk", quadratic, found["squares"]))
-        third = np.einsum("bmd,bmd->bm", np.abs(weights), found["error"][:, rows])
+        curvature = (np.abs(quadratic) * positions["squares"][..., None]).sum(axis=2)
+        shares = (np.abs(linear) * positions["half"][:, None, :]
+                  + 0.5 * np.swapaxes(curvature, 1, 2))
+        third = (np.abs(weights) * positions["error"][:, samples]).sum(axis=2)
         return -(shares.sum(axis=2) + third), shares
 
-    def _tangent_interval(self, found, distance, normal, moving):
+    def _tangent_interval(self, positions, distance, normal, moving):
         """Lower bounds (B, T-1) of one obstacle's signed distance along every chord between
         samples, for every query of each box, from the tangent planes of the (convex) signed
         distance at the center's samples, sd(x) >= sd(P) + n_P . (x - P) (``distance`` and
@@ -406,23 +425,21 @@ class _Evaluator:
         gradient in the query of an :class:`tdmp.AffineObstacle` (its distance is jointly
         convex in the point and the query), or None. Also each query axis's share (B, k) of
         what the bound loses at each box's tightest sample."""
-        lin = self.linear
-        t, d = lin.t, lin.d
-        rows = np.arange(t * d).reshape(t, d)
-        points = found["center"][:, lin.slices["y"]].reshape(-1, t, d)
+        points = positions["center"]
+        every, first, last = slice(None), slice(None, -1), slice(1, None)
 
         def part(where):
             return None if moving is None else moving[:, where]
 
         # tangent at each sample, applied to the same sample and to its neighbours
-        lost, shares = self._along(found, normal, rows, part(slice(None)))
+        lost, shares = self._along(positions, normal, every, part(every))
         own = distance + lost
         ahead = (distance[:, :-1] + np.sum(normal[:, :-1] * (points[:, 1:] - points[:, :-1]),
                                            axis=2)
-                 + self._along(found, normal[:, :-1], rows[1:], part(slice(None, -1)))[0])
+                 + self._along(positions, normal[:, :-1], last, part(first))[0])
         behind = (distance[:, 1:] + np.sum(normal[:, 1:] * (points[:, :-1] - points[:, 1:]),
                                            axis=2)
-                  + self._along(found, normal[:, 1:], rows[:-1], part(slice(1, None)))[0])
+                  + self._along(positions, normal[:, 1:], first, part(last))[0])
         # along the chord: the larger of the two tangents' lines, (1-s) a0 + s a1 and
         # (1-s) b0 + s b1, whose minimum over s in [0, 1] is at an end or where they cross
         a0, a1, b0, b1 = own[:, :-1], ahead, behind, own[:, 1:]
@@ -449,7 +466,8 @@ class _Evaluator:
         t, d = lin.t, lin.d
         y_lo = out_lo[:, lin.slices["y"]].reshape(-1, t, d)
         y_hi = out_hi[:, lin.slices["y"]].reshape(-1, t, d)
-        y_mid = found["center"][:, lin.slices["y"]].reshape(-1, t, d)
+        positions = self._positions(found)
+        y_mid = positions["center"]
         # Between samples the path is within dt^2 / 8 max|y''| of its chord (linear
         # interpolation's error). Two bounds on the chord of every query of the box, the
         # larger kept: (1) it lies within the larger half-diagonal of the two samples' boxes
@@ -476,17 +494,18 @@ class _Evaluator:
             distance, normal = _distances_at(obstacles, y_mid[boxes])
             sampled[boxes] = np.minimum(sampled[boxes], distance.min(axis=1))
             boxed = np.full((len(boxes), t - 1), -np.inf)
-            for row, (o, b) in enumerate(zip(obstacles, boxes)):
-                if wide[b]:
-                    distance_m, gradient_m = o.distance_and_gradient(m[b])
-                    chord = m[b, 1:] - m[b, :-1]
-                    boxed[row] = _chord_minimum(
-                        distance_m[:-1], distance_m[1:], np.sum(gradient_m[:-1] * chord, axis=1),
-                        np.sum(gradient_m[1:] * chord, axis=1)) - widest[b] - motion[b]
+            rows = np.flatnonzero(wide[boxes])
+            if rows.size:
+                at = boxes[rows]
+                distance_m, gradient_m = _distances_at([obstacles[row] for row in rows], m[at])
+                chord = m[at, 1:] - m[at, :-1]
+                boxed[rows] = _chord_minimum(
+                    distance_m[:, :-1], distance_m[:, 1:],
+                    np.sum(gradient_m[:, :-1] * chord, axis=2),
+                    np.sum(gradient_m[:, 1:] * chord, axis=2)) - widest[at] - motion[at]
             moving = (self.declared.obstacles.query_gradient(index, normal) if affine
                       else None)
-            sub = {key: found[key][boxes] for key in ("center", "gradient", "hessian",
-                                                       "error", "half", "squares")}
+            sub = {key: value[boxes] for key, value in positions.items()}
             tangent, tight = self._tangent_interval(sub, distance, normal, moving)
             if not affine:
                 tangent = tangent - motion[boxes]
@@ -554,7 +573,7 @@ def _cumulant_bound(moment, variables) -> np.ndarray:
 
 def _taylor_network(model, lin: _Linearised, middle, half, low, high, act_lo, act_hi):
     """Taylor form of the network part sum_i psi_i(q) z_i of every output row over boxes:
-    its values (B, O), gradients (B, k, O) and Hessians (B, O, k, k) at the centers, and a
+    its values (B, O), gradients (B, k, O) and Hessians (B, k, k, O) at the centers, and a
     bound (B, O) on the third-order remainder over each box.
 
     With g_ik = d logit_i / d q_k = -p_ik (q_k - c_ik) and E the average under the
@@ -586,9 +605,11 @@ def _taylor_network(model, lin: _Linearised, middle, half, low, high, act_lo, ac
                                                axis=2)                    # (B, N, F)
     second = (np.swapaxes(factors, 1, 2).reshape(-1, factors.shape[1]) @ lin.kernels.T
               ).reshape(count, -1, values.shape[1])                      # (B, F, O)
-    second = np.swapaxes(second - factors.sum(axis=1)[:, :, None] * values[:, None, :], 1, 2)
-    hessian = (second[..., :k * k].reshape(count, -1, k, k)
-               - second[..., k * k:, None] * np.eye(k))
+    second -= factors.sum(axis=1)[:, :, None] * values[:, None, :]
+    # output rows last, as they come out of the product (no copy of the largest array)
+    hessian = second[:, :k * k].reshape(count, k, k, -1)                 # (B, k, k, O)
+    diagonal = np.arange(k)
+    hessian[:, diagonal, diagonal] -= second[:, k * k:]
     # the third derivative along the box's half-widths h, bounded over the box: with
     # r_i = sum_k h_k |g_ik - gbar_k| and s_i = sum_k h_k^2 |p_ik - pbar_k| (their largest
     # values there), sum_klm h_k h_l h_m |T_klm| <= |kappa|(x, r, r, r) + 3 |kappa|(x, s, r)
@@ -633,13 +654,21 @@ def _distances_at(obstacles, points):
     per distinct obstacle (a static one, or a moving one at equal queries, is the same
     for many boxes; shapes are frozen dataclasses, equal when their fields are)."""
     groups: dict = {}
+    balls: dict = {}
     for row, obstacle in enumerate(obstacles):
+        if type(obstacle) in (Circle, Sphere):
+            # moving balls differ box by box: all of a type in one call instead of B
+            balls.setdefault(type(obstacle), []).append(row)
+            continue
         try:
             groups.setdefault(obstacle, []).append(row)
         except TypeError:            # an unhashable user shape: on its own
             groups.setdefault(id(obstacle), []).append(row)
     distance = np.empty(points.shape[:2])
     normal = np.empty(points.shape)
+    for kind, rows in balls.items():
+        stacked = kind.stacked([obstacles[row] for row in rows])
+        distance[rows], normal[rows] = stacked.distance_and_gradient(points[rows])
     for rows in groups.values():
         distance[rows], normal[rows] = obstacles[rows[0]].distance_and_gradient(points[rows])
     return distance, normal
