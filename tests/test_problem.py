@@ -301,6 +301,15 @@ def test_an_obstacle_function_is_called_once_per_query_and_its_answers_kept_apar
     paths = np.zeros((3, 4, 2))
     task.clearance_profile(np.array([[0.25], [0.5], [0.25]]), paths)
     assert calls == [0.25, 0.5]
+    # many queries at once: the same lists, their own, new queries asked once
+    grid = np.array([[0.25], [0.75], [0.5], [0.75]])
+    each = task.obstacles_for_each(grid)
+    assert each == [task.obstacles_for(q) for q in grid] and each[1] is not each[3]
+    assert task.obstacles_for_each([[0.75], [1.0]]) == [task.obstacles_for([0.75]),
+                                                        task.obstacles_for([1.0])]
+    assert calls == [0.25, 0.5, 0.75, 1.0]
+    with pytest.raises(tdmp.TdmpError, match="query"):
+        task.obstacles_for_each([[np.nan]])
     task.obstacles = lambda q: [tdmp.Circle((q[0], 2.0), 0.1)]
     assert task.obstacles_for([0.25]) == [tdmp.Circle((0.25, 2.0), 0.1)]
     task.obstacles = lambda q: ["not an obstacle"]

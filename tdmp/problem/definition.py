@@ -658,17 +658,36 @@ class Task:
         to be a function of the query alone)."""
         if not callable(self.obstacles):
             return self.obstacles
-        q = self._query(q)
+        return self._remembered_obstacles([self._query(q)])[0]
+
+    def obstacles_for_each(self, queries) -> list[list[Obstacle]]:
+        """:meth:`obstacles_for` at every query (rows of ``queries``), the queries checked
+        once as an array instead of one by one (a grid check asks for thousands)."""
+        if not callable(self.obstacles):
+            return [self.obstacles for _ in range(len(queries))]
+        checked = (type(queries) is np.ndarray and queries.dtype == np.float64
+                   and queries.ndim == 2 and queries.shape[1] == self.query_dim
+                   and np.isfinite(queries).all())
+        return self._remembered_obstacles(queries if checked
+                                          else [self._query(q) for q in queries])
+
+    def _remembered_obstacles(self, queries) -> list[list[Obstacle]]:
+        """The obstacle function's result at checked queries, each query's kept (up to
+        ``OBSTACLE_MEMORY`` queries; asked again when the function is replaced); every
+        caller gets its own list."""
         function, seen = self._obstacles_seen
         if function is not self.obstacles:
             seen = {}
             self._obstacles_seen = (self.obstacles, seen)
-        key = q.tobytes()
-        if key not in seen:
-            if len(seen) >= OBSTACLE_MEMORY:
-                seen.clear()
-            seen[key] = self._evaluated_obstacles(q)
-        return list(seen[key])
+        found = []
+        for q in queries:
+            key = q.tobytes()
+            if key not in seen:
+                if len(seen) >= OBSTACLE_MEMORY:
+                    seen.clear()
+                seen[key] = self._evaluated_obstacles(np.array(q))
+            found.append(list(seen[key]))
+        return found
 
     def _evaluated_obstacles(self, q: np.ndarray) -> list[Obstacle]:
         """The obstacle function's checked result at query ``q``."""
@@ -761,12 +780,13 @@ class Task:
                 if isinstance(arm, SerialArm):
                     if not callable(self.obstacles):
                         return arm.clearance(trajectories, self.obstacles), samples
-                    return np.stack([arm.clearance(path, self.obstacles_for(q))
-                                     for q, path in zip(queries, trajectories)]), samples
+                    return np.stack([arm.clearance(path, obstacles) for obstacles, path
+                                     in zip(self.obstacles_for_each(queries), trajectories)]
+                                    ), samples
             else:
                 shared = not callable(self.obstacles)
                 obstacles = (self.obstacles if shared
-                             else [self.obstacles_for(q) for q in queries])
+                             else self.obstacles_for_each(queries))
                 return swept_clearance_profile(arm, trajectories, obstacles, shared=shared,
                                                care=care, positions=True)
         paths = self.to_task_space(trajectories)
@@ -776,13 +796,12 @@ class Task:
         if not between_samples:
             if not callable(self.obstacles):   # the same obstacles everywhere: one batched call
                 return min_signed_distance(self.obstacles, paths), samples
-            return min_signed_distance_each([self.obstacles_for(q) for q in queries],
+            return min_signed_distance_each(self.obstacles_for_each(queries),
                                             paths), samples
         if not callable(self.obstacles):
             found = min_distance_along(self.obstacles, paths)
         else:
-            found = min_distance_along([self.obstacles_for(q) for q in queries], paths,
-                                       each=True)
+            found = min_distance_along(self.obstacles_for_each(queries), paths, each=True)
         return found.values, found.positions
 
     def task_goal_error(self, queries, trajectories) -> np.ndarray | None:

@@ -355,9 +355,9 @@ class _Evaluator:
         avg_hi = np.full((len(low), len(lin.kernels)), np.inf)
         if wide.size:
             avg_lo[wide], avg_hi[wide] = _average_ranges(lin, act_lo[wide], act_hi[wide])
-        starts = np.stack([task.start_for(q) for q in middle])
+        starts = task.points_for(task.start, middle, "start")
         goals = (np.zeros((len(middle), lin.d)) if task.goal is None
-                 else np.stack([task.goal_for(q) for q in middle]))
+                 else task.points_for(task.goal, middle, "goal"))
         shift = starts @ lin.start_map.T + goals @ lin.goal_map.T          # (B, O)
         affine_radius, lipschitz_radius = self._deviations(half)
         radius = affine_radius + lipschitz_radius
@@ -485,7 +485,7 @@ class _Evaluator:
         # center's obstacles lose); an AffineObstacle's tangents account for it exactly
         motion = (self.obstacle_lipschitz * np.linalg.norm(half, axis=1))[:, None]
         affine = isinstance(self.declared.obstacles, AffineObstacleList)
-        lists = [task.obstacles_for(q) for q in middle]
+        lists = task.obstacles_for_each(middle)
         # bound (1) only pays on wide boxes (as the exact range of the average it rests on)
         wide = found["wide"]
         for index in range(max(len(found_list) for found_list in lists)):
