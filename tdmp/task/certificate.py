@@ -639,12 +639,12 @@ def _taylor_network(model, lin: _Linearised, middle, half, low, high, act_lo, ac
     # floating-point error is at most a few N eps of the sums of absolute terms. An
     # ill-conditioned network's |z_i| are 1e2-1e4 times the movement: not negligible
     # against the rounding margin on a wide box, so it is added (weighted by the box).
-    size = np.abs(lin.kernels[None]) * psi[:, None, :]                   # (B, O, N)
     spread = (np.abs(centred_g) @ half[..., None])[..., 0]              # (B, N)
     quad = np.einsum("bnkl,bkl->bn", np.abs(pairs) + np.abs(centred_p)[..., None]
                      * np.eye(k), half[:, :, None] * half[:, None, :])
+    # sum_i |z_i| psi_i (1 + spread_i + quad_i / 2), every box and row in one product
     rounding = 4.0 * len(psi[0]) * np.finfo(float).eps * (
-        size @ (1.0 + spread + 0.5 * quad)[..., None])[..., 0]
+        (psi * (1.0 + spread + 0.5 * quad)) @ np.abs(lin.kernels).T)
     # a box so wide that every activation's lowest value underflows has no finite bound
     return values, gradient, hessian, np.nan_to_num(third / 6.0 + rounding, nan=np.inf)
 
