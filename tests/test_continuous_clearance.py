@@ -151,25 +151,6 @@ def test_an_arms_dip_between_samples_is_located_on_its_joint_space_segment():
     np.testing.assert_array_equal(where[plain], np.broadcast_to(samples, where.shape)[plain])
 
 
-def test_a_constrained_querys_points_between_samples_are_new_places_only():
-    """An arm's loose segment bound is placed at the segment's nearer end, which may be the
-    next sample: where that sample is constrained already it is not added again (two equal
-    rows for IPOPT); where it is not, it is kept, as is a place between samples."""
-    from tdmp.task.regression import _between
-
-    where = np.arange(10.0)
-    where[3], where[4], where[7] = 4.0, 4.5, 8.0
-    np.testing.assert_array_equal(_between(np.array([3, 4, 7]), where), [4.5, 8.0])
-    np.testing.assert_array_equal(_between(np.array([2]), where), np.zeros(0))
-    task, queries, joints = random_planar_arm_movements()
-    profile, where = task.clearance_points(queries, joints)
-    for row in range(len(joints)):
-        indices = np.flatnonzero(profile[row] < np.quantile(profile[row], 0.3))
-        found = _between(indices, where[row])
-        assert not np.isin(found, indices).any()
-        assert set(found) == set(where[row, indices]) - set(indices.astype(float))
-
-
 @needs_robots
 @pytest.mark.robots
 def test_the_pandas_swept_spheres_are_bounded_from_below():

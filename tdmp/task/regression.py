@@ -157,14 +157,11 @@ class _FitFrame:
 
 
 def _between(indices: np.ndarray, where) -> np.ndarray:
-    """The positions ``where[indices]`` that lie between samples (a dip of the path), or at
-    a sample that ``indices`` does not constrain already (an arm's loose bound on a segment
-    is placed at its nearer end, which may be the next sample: constraining it twice would
-    give IPOPT two equal rows)."""
+    """The positions ``where[indices]`` that lie between samples (a dip of the path)."""
     if where is None or not indices.size:
         return np.zeros(0)
-    found = np.asarray(where, dtype=float)[indices]
-    return np.unique(found[~np.isin(found, indices)])
+    found = np.asarray(where)[indices]
+    return np.unique(found[found != indices])
 
 
 def verification_profile(task, queries, rollouts) -> tuple[np.ndarray, np.ndarray]:
