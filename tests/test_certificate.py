@@ -16,14 +16,14 @@ import tdmp
 from tdmp.problem.cost import mean_path_length
 from tdmp.problem.families import random_problem
 from tdmp.problem.tracing import declared_task
-from tdmp.task import certificate
+from tdmp.task import enclosures
 from tdmp.task.certificate import certify_clearance
 
 
 def test_the_weighted_average_range_is_exact_against_every_vertex():
     rng = np.random.default_rng(0)
 
-    class Linear:   # the shape _average_ranges reads
+    class Linear:   # the shape average_ranges reads
         pass
 
     for _ in range(20):
@@ -34,7 +34,7 @@ def test_the_weighted_average_range_is_exact_against_every_vertex():
         linear.sorted = np.take_along_axis(values, linear.order, axis=1)
         lo = rng.uniform(0.0, 1.0, size=(2, n))
         hi = lo + rng.uniform(0.0, 1.0, size=(2, n))
-        low, high = certificate._average_ranges(linear, lo, hi)
+        low, high = enclosures.average_ranges(linear, lo, hi)
         for b in range(2):
             vertices = np.array(list(itertools.product(*zip(lo[b], hi[b]))))   # (2^n, n)
             averages = vertices @ values.T / vertices.sum(axis=1, keepdims=True)
@@ -152,7 +152,7 @@ def test_too_few_sample_times_are_refused_at_once_with_what_to_do():
 
 def _network_outputs(model, evaluator, queries):
     """Every output row's network part at ``queries``, straight from the features."""
-    features = certificate._normalised(model, queries)
+    features = enclosures.normalised_features(model, queries)
     return features @ evaluator.linear.kernels.T
 
 
@@ -179,7 +179,7 @@ def test_the_taylor_form_has_the_true_derivatives_and_its_remainder_holds(seed, 
         problem = random_problem(seed, query_dim=query_dim, n_times=40).problem
         model = (tdmp.RBFRegression() if method == "lwr"
                  else tdmp.TaskOrientedRegression(certify=False)).fit(problem)
-        evaluator = certificate._Evaluator(model, problem, declared_task(problem.task))
+        evaluator = enclosures.BoxEvaluator(model, problem, declared_task(problem.task))
         bounds = problem.task.query_bounds
     span = bounds[:, 1] - bounds[:, 0]
 
@@ -190,9 +190,9 @@ def test_the_taylor_form_has_the_true_derivatives_and_its_remainder_holds(seed, 
         middle = rng.uniform(bounds[:, 0], bounds[:, 1], size=(5, query_dim))
         half = 0.5 * width * span * np.ones((5, query_dim))
         low, high = middle - half, middle + half
-        act_lo, act_hi = certificate._activation_ranges(model.centers_, model.precisions_,
+        act_lo, act_hi = enclosures.activation_ranges(model.centers_, model.precisions_,
                                                         low, high)
-        values, gradient, hessian, third = certificate._taylor_network(
+        values, gradient, hessian, third = enclosures.taylor_network(
             model, evaluator.linear, middle, half, low, high, act_lo, act_hi)
         assert np.allclose(values, outputs(middle), rtol=0, atol=1e-9 * np.abs(values).max())
         step = 1e-4 * span

@@ -282,6 +282,31 @@ def test_an_affine_obstacle_is_the_shape_at_its_maps_values_or_a_one_line_error(
     assert found[1] == shape and np.allclose(found[0].center, moved.center)
 
 
+def test_a_plain_functions_points_are_each_querys_own_and_bad_values_say_where():
+    """Task.points_for on a plain function: the rows goal_for gives one query at a time, the
+    function called once per query; a value that goal_for refuses (text, a wrong shape, NaN
+    at one query) is refused with that query's message."""
+    calls = []
+
+    def goal(q):
+        calls.append(float(q[0]))
+        return np.array([q[0], 2.0 * q[1]])
+
+    task = tdmp.Task(start=np.zeros(2), goal=goal, query_bounds=[(0.0, 1.0), (0.0, 1.0)])
+    queries = np.random.default_rng(0).uniform(size=(7, 2))
+    points = task.points_for(task.goal, queries, "goal")
+    assert len(calls) == 7
+    np.testing.assert_array_equal(points, np.stack([task.goal_for(q) for q in queries]))
+    for bad, match in ((lambda q: ["1.0", "2.0"], "expected numbers, got text"),
+                       (lambda q: np.ones(3) if q[0] > 0.5 else np.ones(2),
+                        r"Task goal at query \(0\.7\d*, [\d.]+\): has shape \(3,\)"),
+                       (lambda q: np.array([q[0], np.nan]), r"Task goal at query \(0\.1")):
+        task = tdmp.Task(start=np.zeros(2), goal=bad, query_bounds=[(0.0, 1.0), (0.0, 1.0)])
+        task._dim = 2       # as tdmp.Problem sets it from the demonstrations
+        with pytest.raises(tdmp.TdmpError, match=match):
+            task.points_for(task.goal, np.array([[0.1, 0.2], [0.7, 0.3]]), "goal")
+
+
 def test_an_obstacle_function_is_called_once_per_query_and_its_answers_kept_apart():
     """A fit asks for the same queries' obstacles many times: the function runs once per
     query; each caller gets its own list; a function put in its place is asked anew; a

@@ -597,7 +597,8 @@ class Task:
 
         A constant or a :class:`AffineMap` on validated queries is evaluated without
         checking every query and value again (the same arithmetic row by row, so the same
-        numbers): a single-query ``generate`` spent a fifth of its time there. An
+        numbers): a single-query ``generate`` spent a fifth of its time there. A plain
+        function's values are checked together when they are arrays of one shape. An
         :class:`tdmp.InverseKinematicsGoal` solves the queries it has not seen in one batch
         (:meth:`tdmp.InverseKinematicsGoal.solve_many`).
         """
@@ -623,6 +624,17 @@ class Task:
             values = function.solve_many(queries)
             if self._dim is None or values.shape[1:] == (self._dim,):
                 return values
+        elif checked and callable(function):
+            # a plain function: called on every query, its values checked at once when they
+            # are arrays of numbers of one shape (as :meth:`_validated` would pass them)
+            raw = [call_user_function(function, q, f"Task {name}") for q in queries]
+            if all(type(v) is np.ndarray and v.dtype.kind in "fiu" and v.shape == raw[0].shape
+                   for v in raw):
+                values = np.array(raw, dtype=float)
+                if (values.ndim == 2 and (self._dim is None or values.shape[1] == self._dim)
+                        and np.isfinite(values).all()):
+                    return values
+            return np.array([self._validated(v, name, q) for v, q in zip(raw, queries)])
         # anything else (or a value to refuse): query by query, with their messages
         each = self.start_for if name == "start" else self.goal_for
         return np.array([each(q) for q in queries])
