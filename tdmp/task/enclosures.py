@@ -411,16 +411,24 @@ def _set_partitions(items):
 def _cumulant_bound(moment, variables) -> np.ndarray:
     """A bound on |kappa(variables)|, the joint cumulant, from the moment expansion
     kappa = sum over partitions pi of (-1)^(|pi|-1) (|pi|-1)! prod_blocks E[prod f]: each
-    E[prod f] by ``moment(block)``, a bound on E[prod |f|]."""
+    E[prod f] by ``moment(block)``, a bound on E[prod |f|].
+
+    The partitions whose largest factor is the same array (``moment`` gives one object per
+    moment) are summed on their other factors first, and that array multiplied once: the
+    largest factors are (boxes, rows) arrays, the others one number per box."""
     from math import factorial
 
-    total = 0.0
+    by_largest: dict = {}
     for partition in _set_partitions(list(variables)):
+        factors = [moment(tuple(sorted(block))) for block in partition]
+        largest = max(range(len(factors)), key=lambda i: np.size(factors[i]))
         term = float(factorial(len(partition) - 1))
-        for block in partition:
-            term = term * moment(tuple(sorted(block)))
-        total = total + term
-    return total
+        for i, factor in enumerate(factors):
+            if i != largest:
+                term = term * factor
+        entry = by_largest.setdefault(id(factors[largest]), [factors[largest], 0.0])
+        entry[1] = entry[1] + term
+    return sum(largest * term for largest, term in by_largest.values())
 
 
 def taylor_network(model, lin: Linearised, middle, half, low, high, act_lo, act_hi):
@@ -451,13 +459,15 @@ def taylor_network(model, lin: Linearised, middle, half, low, high, act_lo, act_
     values = psi @ lin.kernels.T                                         # (B, O)
     gradient = np.swapaxes(psi[:, :, None] * centred_g, 1, 2) @ lin.kernels.T
     # exact Hessians: E[(z - E z) g_k g_l] - delta_kl E[(z - E z) p_k], g and p centred at
-    # the center, as E[z f] - E z E[f] for every f at once: one product with the kernels
+    # the center
     pairs = centred_g[:, :, :, None] * centred_g[:, :, None, :]
     factors = psi[:, :, None] * np.concatenate([pairs.reshape(count, -1, k * k), centred_p],
                                                axis=2)                    # (B, N, F)
-    second = (np.swapaxes(factors, 1, 2).reshape(-1, factors.shape[1]) @ lin.kernels.T
+    # E[z f] - E z E[f] = sum_i (f_i psi_i - psi_i E[f]) z_i: the centring on the small
+    # factors, then one product with the kernels
+    centred = factors - psi[:, :, None] * factors.sum(axis=1)[:, None, :]
+    second = (np.swapaxes(centred, 1, 2).reshape(-1, factors.shape[1]) @ lin.kernels.T
               ).reshape(count, -1, values.shape[1])                      # (B, F, O)
-    second -= factors.sum(axis=1)[:, :, None] * values[:, None, :]
     # output rows last, as they come out of the product (no copy of the largest array)
     hessian = second[:, :k * k].reshape(count, k, k, -1)                 # (B, k, k, O)
     diagonal = np.arange(k)
@@ -474,15 +484,14 @@ def taylor_network(model, lin: Linearised, middle, half, low, high, act_lo, act_
     names = list(columns)
     x = np.abs(lin.kernels[None] - values[:, :, None])                   # (B, O, N) |z - E z|
     x *= upper[:, None, :]
-    with_x = x @ np.stack([columns[n] for n in names], axis=2)
+    products = x @ np.stack([columns[n] for n in names], axis=2)
+    with_x = {n: products[..., i] for i, n in enumerate(names)}
     without_x = {n: np.einsum("bn,bn->b", upper, columns[n])[:, None] for n in names}
 
     def moment(block):
         rest = tuple(v.rstrip("0123456789") for v in block if v != "x")
         key = tuple(sorted(rest))
-        if "x" in block:
-            return with_x[..., names.index(key)]
-        return without_x[key]
+        return with_x[key] if "x" in block else without_x[key]
 
     third = (_cumulant_bound(moment, ["x", "r1", "r2", "r3"])
              + 3.0 * _cumulant_bound(moment, ["x", "s", "r"]))
