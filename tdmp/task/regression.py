@@ -58,7 +58,8 @@ from ..util.validation import (
     check_steps,
     format_point,
 )
-from .nlp import LIFT_MODES, LOG_PRECISION_LOWER, ConstrainedQuery, NLPSettings, NLPSolution
+from .constrained_query import ConstrainedQuery
+from .nlp import LIFT_MODES, LOG_PRECISION_LOWER, NLPSettings, NLPSolution
 from .strategy import SOLVING_STEPS, TASK_FIT_STEPS, FitContext, TaskFitStrategy
 
 __all__ = ["TaskOrientedRegression", "closest_approaches", "verification_profile"]
