@@ -591,6 +591,13 @@ class Task:
     def _query(self, q) -> np.ndarray:
         return as_float_array(q, "query", shape=(self.query_dim,))
 
+    def _checked_queries(self, queries) -> bool:
+        """Whether ``queries`` is already what :meth:`_query` makes of each row (a finite
+        float64 array of rows of ``query_dim`` values), so its rows need no check."""
+        return (type(queries) is np.ndarray and queries.dtype == np.float64
+                and queries.ndim == 2 and queries.shape[1] == self.query_dim
+                and bool(np.isfinite(queries).all()))
+
     def points_for(self, function, queries, name: str) -> np.ndarray:
         """``function`` (the task's start or goal) at every query: shape (n, d), each row as
         :meth:`start_for` / :meth:`goal_for` gives it.
@@ -604,9 +611,7 @@ class Task:
         """
         queries = np.atleast_2d(queries)
         kind = type(function)
-        checked = (type(queries) is np.ndarray and queries.dtype == np.float64
-                   and queries.ndim == 2 and queries.shape[1] == self.query_dim
-                   and np.isfinite(queries).all())
+        checked = self._checked_queries(queries)
         plain = checked and kind in (ConstantMap, AffineMap)
         if plain and kind is ConstantMap:
             # validated when the task was made
@@ -677,9 +682,7 @@ class Task:
         once as an array instead of one by one (a grid check asks for thousands)."""
         if not callable(self.obstacles):
             return [self.obstacles for _ in range(len(queries))]
-        checked = (type(queries) is np.ndarray and queries.dtype == np.float64
-                   and queries.ndim == 2 and queries.shape[1] == self.query_dim
-                   and np.isfinite(queries).all())
+        checked = self._checked_queries(queries)
         return self._remembered_obstacles(queries if checked
                                           else [self._query(q) for q in queries])
 
