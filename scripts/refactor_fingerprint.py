@@ -66,7 +66,7 @@ def main() -> None:
         queries = np.linspace(*problem.task.query_bounds[0], 7)[:, None]
         # the summary without its timings
         out["switching"] = [digest(model.generate(queries).trajectories),
-                            re.sub(r"[0-9.]+ s\)", "", model.summary())]
+                            re.sub(r"[0-9.]+(, [0-9.]+)* s\b", "", model.summary())]
     if "qp" in which:
         problem = tdmp.load_problem(tdmp.scenarios.scenario_path("crossing_demos"))
         refined = tdmp.refine_demonstrations(problem, tdmp.QPRefinement())

@@ -424,16 +424,14 @@ def test_query_metric_is_the_linear_sensitivity_of_the_weights():
     """Against a closed form: weights w0 = z1 + 2 z2, w1 = 2 z1 (z the normalised queries)
     change by sqrt(5) per unit of z1 and by 2 per unit of z2."""
     from tdmp.problem.families import random_problem
+    from tdmp.switching.cells import normalised, query_metric
 
     problem = random_problem(3, sides="one", query_dim=2, n_demos=12).problem
-    model = ModelSwitching()
-    model.problem_, model.bounds_ = problem, problem.task.query_bounds
-    model.dim_, model.dmp_ = 1, tdmp.DMP(n_basis=2)
-    z = model._normalise(problem.demos.queries)
-    model.refined_targets_ = np.stack([0.3 + z[:, 0] + 2 * z[:, 1], 2 * z[:, 0] - 1], axis=1)
-    np.testing.assert_allclose(model._query_metric(), [1.0, 2 / np.sqrt(5)], rtol=1e-10)
-    model.refined_targets_ = np.stack([z[:, 0], -z[:, 0]], axis=1)     # z2 changes nothing
-    np.testing.assert_allclose(model._query_metric(), [1.0, 1e-3])
+    z = normalised(problem.demos.queries, problem.task.query_bounds)
+    weights = np.stack([0.3 + z[:, 0] + 2 * z[:, 1], 2 * z[:, 0] - 1], axis=1)
+    np.testing.assert_allclose(query_metric(z, weights), [1.0, 2 / np.sqrt(5)], rtol=1e-10)
+    weights = np.stack([z[:, 0], -z[:, 0]], axis=1)                    # z2 changes nothing
+    np.testing.assert_allclose(query_metric(z, weights), [1.0, 1e-3])
 
 
 def test_a_switching_model_file_without_em_history_asks_for_a_refit(singular, tmp_path):
@@ -504,11 +502,16 @@ def test_m_step_box_covers_its_side_and_stops_short_of_the_other(singular):
     """The EM M-step's task model is fitted over the box of the samples that pass on its
     side (its own and those cut off from it in the neighbour graph), never over the other
     side's queries (there a model of this side would have to bend round the obstacle)."""
+    from tdmp.switching.fitting import SwitchingFit
+
     problem, model = singular
+    fit = SwitchingFit(model, model._resolution())
+    targets = model.targets_from(model.refined_.weights, problem.demos.trajectories[:, -1])
+    fit.initial_labels(problem.demos.queries, targets)       # the fit's passing graph
     queries = problem.demos.queries[:, 0]
     for g in range(len(model.models_)):
         members = np.flatnonzero(model.labels_ == g)
-        box = model._member_box(members)[0]
+        box = fit.member_box(members)[0]
         own = queries[members]
         other = queries[(model.labels_ >= 0) & (model.labels_ != g)]
         assert box[0] <= own.min() and box[1] >= own.max()
@@ -521,14 +524,19 @@ def test_a_query_rule_that_comes_within_the_clearance_falls_back_to_the_checked_
     query rule made to pick the worst model at every query, which collides, so the fitted
     model predicts by checking every model, says so, and its verified clearance is the
     checked rule's (each movement then checked against an independent distance)."""
+    from tdmp.refine.cost import cost_normalisation
+    from tdmp.switching.selection import LocalModels
+
     problem = singular_problem()
+    model = ModelSwitching()
+    scales = cost_normalisation(problem).scales
 
     def worst_model(self, queries):
-        _, _, _, every = self._checked_selection(queries, every=True)
+        _, _, _, every = self.by_check(queries, model, problem, scales, every=True)
         return np.argmin(every, axis=0)
 
-    monkeypatch.setattr(ModelSwitching, "_query_selection", worst_model)
-    model = ModelSwitching().fit(problem)
+    monkeypatch.setattr(LocalModels, "by_query", worst_model)
+    model.fit(problem)
     assert len(model.models_) >= 2
     assert model.query_selection_min_clearance_ < problem.task.clearance
     assert model.selection == "query" and model.selection_ == "checked"
@@ -595,12 +603,17 @@ def test_the_checked_rule_is_lexicographic_per_query():
 def test_a_failed_fit_leaves_no_working_state_behind(monkeypatch):
     """The fit's shared fits, counters and progress live as long as the fit, also when it
     fails after EM (here: the final models' fit refuses)."""
-    def refuse(self, queries):
+    from tdmp.switching.fitting import SwitchingFit
+    from tdmp.switching.local_fits import LocalFits
+
+    def refuse(self, em, queries):
         raise tdmp.TdmpError("no final models")
 
-    monkeypatch.setattr(ModelSwitching, "_fit_task_models", refuse)
+    monkeypatch.setattr(SwitchingFit, "final_models", refuse)
     model = ModelSwitching(refine="none")
     with pytest.raises(tdmp.TdmpError, match="no final models"):
         model.fit(tdmp.load_problem("singular_obstacle"))
-    assert hasattr(model, "em_history_")       # EM ran
-    assert not {"_fits", "_em_stats", "_round_stats", "_report"} & set(vars(model))
+    # nothing of the failed fit's working state, nor a half-fitted model, stays behind
+    assert not any(isinstance(value, (SwitchingFit, LocalFits))
+                   for value in vars(model).values())
+    assert not {"em_history_", "models_", "labels_"} & set(vars(model))

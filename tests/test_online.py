@@ -229,12 +229,16 @@ def test_query_selection_against_the_checked_one(two_sided):
     # brute force: the model of the nearest training query among those eq. 24 allows
     from tdmp.switching.em import local_support_prior
 
-    z = model._normalise(grid)
+    def normalise(queries):
+        low, high = model.bounds_[:, 0], model.bounds_[:, 1]
+        return (queries - low) / (high - low)
+
+    z = normalise(grid)
     allowed = local_support_prior(z, model.centers_)
     for i, q in enumerate(z):
         best = min((np.linalg.norm((q - p) * model.query_scale_), g)
                    for g, m in enumerate(model.models_) if allowed[i, g]
-                   for p in model._normalise(m.queries_))
+                   for p in normalise(m.queries_))
         assert by_query[i] == best[1]
     # one query at a time (the control loop's shortcuts) chooses as the batch does
     np.testing.assert_array_equal([model.model_index(q[None])[0] for q in grid], by_query)

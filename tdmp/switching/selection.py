@@ -18,7 +18,11 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["NearestTrainingQuery", "checked_choice", "gather_targets"]
+from .cells import normalised
+from .em import local_support_prior
+from .scoring import movement_task_costs
+
+__all__ = ["LocalModels", "NearestTrainingQuery", "checked_choice", "gather_targets"]
 
 
 def checked_choice(costs: np.ndarray, clearances: np.ndarray, allowed: np.ndarray,
@@ -109,3 +113,53 @@ def gather_targets(models, queries: np.ndarray, choice: np.ndarray) -> np.ndarra
     for rows, values in parts:
         targets[rows] = values
     return targets
+
+
+class LocalModels:
+    """Fitted local models and the two rules that choose one of them at a query.
+
+    Parameters
+    ----------
+    models : list of Generalizer
+        The fitted local models (each with its training ``queries_``).
+    centers : ndarray, shape (K, k)
+        The models' centers of eq. 24, in queries normalised over ``bounds``.
+    bounds : ndarray, shape (k, 2)
+        The query domain the normalisation spans.
+    query_scale : ndarray, shape (k,)
+        The query metric of the ``"query"`` rule.
+    """
+
+    def __init__(self, models, centers, bounds, query_scale):
+        self.models = models
+        self.centers = centers
+        self.bounds = bounds
+        self.query_scale = query_scale
+        self._nearest = None
+
+    def by_query(self, queries: np.ndarray) -> np.ndarray:
+        """The ``"query"`` rule: per query (n, k), the chosen model's index (n,)
+        (:class:`NearestTrainingQuery`, built on first use)."""
+        if self._nearest is None:
+            self._nearest = NearestTrainingQuery([model.queries_ for model in self.models],
+                                                 self.centers, self.bounds, self.query_scale)
+        return self._nearest.choose(queries)
+
+    def by_check(self, queries: np.ndarray, estimator, problem, cost_scales: dict, *,
+                 every: bool = False):
+        """The ``"checked"`` rule (:func:`checked_choice`): (targets, model index, clearance)
+        per query, every model's movement scored on ``problem`` with ``cost_scales``
+        (what ``estimator``'s targets mean: its ``movement_parameters``); ``every``: also
+        every model's clearance at each query, (K, n)."""
+        n, k = len(queries), len(self.models)
+        allowed = local_support_prior(normalised(queries, self.bounds), self.centers)
+        all_targets = np.stack([model.predict_targets(queries) for model in self.models])
+        costs = np.empty((k, n))
+        clearance = np.empty((k, n))
+        for g in range(k):
+            costs[g], clearance[g] = movement_task_costs(estimator, problem, cost_scales,
+                                                         queries, all_targets[g])
+        choice = checked_choice(costs, clearance, allowed, problem.task.clearance)
+        index = np.arange(n)
+        chosen = all_targets[choice, index], choice, clearance[choice, index]
+        return (*chosen, clearance) if every else chosen
