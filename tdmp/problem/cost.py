@@ -185,7 +185,7 @@ class TaskCost:
         With a ``task_goal``: the task-oriented fit (and model switching's task models)
         makes every movement end within this distance of ``task_goal(q)``, a constraint as
         the clearance is: at the constrained queries of the NLP and on the verification
-        grid (:func:`tdmp.task.regression.verification_profile`). Without it (the paper's
+        grid (:func:`tdmp.task.fit_frame.verification_profile`). Without it (the paper's
         form) the task-space goal is a term of the cost alone, traded against the others;
         ``Generated.task_goal_error`` reports what it leaves either way. For a goal the
         task gives, a target it does not reach cannot be met: give one or the other.

@@ -275,7 +275,7 @@ class TaskNLP:
         """With a ``TaskCost(task_goal_tolerance=tol)`` and a regressed goal: the row
         clearance + (tol^2 - |p(T) - task_goal(q)|^2) / (2 tol) >= clearance, p(T) the goal's
         task-space position (the movement ends at its goal), as
-        :func:`tdmp.task.regression.verification_profile` checks it; else None."""
+        :func:`tdmp.task.fit_frame.verification_profile` checks it; else None."""
         import casadi as ca
 
         cost = self.problem.task.cost
