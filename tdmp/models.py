@@ -14,13 +14,8 @@ from collections.abc import Mapping
 import numpy as np
 
 from .dmp import DMP
-from .regression.base import (
-    MODEL_FORMAT,
-    MODEL_VERSION,
-    READABLE_VERSIONS,
-    Generalizer,
-    model_digest,
-)
+from .regression.base import Generalizer
+from .regression.model_file import MODEL_FORMAT, MODEL_VERSION, READABLE_VERSIONS, model_digest
 from .util.io import check_input_file, from_json
 from .util.names import GENERALIZER_NAMES
 from .util.params import check_setting_names

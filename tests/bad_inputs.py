@@ -322,7 +322,7 @@ def _model_with(tmp: Path, change, digest: bool = True) -> list[str]:
     """A KR model whose file is rewritten by ``change(arrays, meta)``: with ``digest``, its
     digest made to match again (as a writer that got the structure wrong would), so that
     the checks behind the digest's are what the case reaches."""
-    from tdmp.regression.base import model_digest
+    from tdmp.regression.model_file import model_digest
     from tdmp.util.io import from_json
 
     model = _model(tmp)

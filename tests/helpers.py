@@ -137,7 +137,7 @@ def rewrite_model_file(source, target, change, digest=True):
     behind the digest's are what a load reaches."""
     import json
 
-    from tdmp.regression.base import model_digest
+    from tdmp.regression.model_file import model_digest
     from tdmp.util.io import from_json
 
     with np.load(source, allow_pickle=False) as data:

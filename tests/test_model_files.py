@@ -37,7 +37,7 @@ def test_files_of_older_versions_still_load_and_generate_as_they_did(problem, me
 
 def test_migration_leaves_current_files_alone_and_brings_version_2_to_4():
     from tdmp.models import migrated
-    from tdmp.regression.base import MODEL_VERSION
+    from tdmp.regression.model_file import MODEL_VERSION
 
     meta = json.loads(str(np.load(FIXTURES / "model_v2_switching.npz")["meta"]))
     assert meta["version"] == 2
@@ -59,7 +59,7 @@ def test_a_version_3_arm_model_generates_its_end_configuration_as_regressed(tmp_
     """A task model of an arm with goal=None written before version 4 (no
     end_configuration in it) was fitted and verified with the end configuration as
     regressed; loaded, it generates those movements, not ones moved onto task_goal."""
-    from tdmp.regression.base import model_digest
+    from tdmp.regression.model_file import model_digest
     from tdmp.util.io import from_json, to_json
 
     approach = tdmp.scenarios.load_scenario("arm_approach")
@@ -133,7 +133,7 @@ def test_a_version_1_file_whose_arrays_contradict_its_metadata_is_refused(tmp_pa
 
 
 def test_new_files_are_version_4_and_round_trip(problem, tmp_path):
-    from tdmp.regression.base import MODEL_VERSION
+    from tdmp.regression.model_file import MODEL_VERSION
 
     model = tdmp.RBFRegression().fit(problem)
     path = model.save(tmp_path / "lwr.npz")

@@ -5,18 +5,17 @@ from helpers import rewrite_model_file
 
 import tdmp
 from tdmp.models import load_model
-from tdmp.regression.base import MODEL_VERSION
 from tdmp.regression.kernel import KernelRegression, tricube
+from tdmp.regression.model_file import MODEL_VERSION
 from tdmp.regression.rbf import (
     _LATTICE_SIZE,
     _LOG_PRECISION_BOUNDS,
     RBFRegression,
     _farthest_point_centers,
-    _LooObjective,
-    _newton_finish,
     leave_one_out_residuals,
     rbf_features,
 )
+from tdmp.regression.rbf_casadi import LooObjective, newton_finish
 
 TIMES = np.linspace(0.0, 1.0, 100)
 
@@ -133,7 +132,7 @@ def test_casadi_loo_objective_matches_numpy_and_finite_differences(rng):
     model = RBFRegression(ridge=1e-4)
     x = rng.uniform(0.0, 1.0, size=2 * 3 * 2)
     x[6:] = rng.uniform(1.0, 3.0, 6)
-    objective = _LooObjective(8, 3, 2, 3, 1e-4)
+    objective = LooObjective(8, 3, 2, 3, 1e-4)
     value, gradient = objective(x, z, targets)
     assert value == pytest.approx(model._weight_loo(x, z, targets, 3), rel=1e-10)
     h = 1e-6
@@ -359,7 +358,7 @@ def test_newton_finish_reaches_the_bounded_minimum_of_a_quadratic():
     assert (a @ expected - b)[1] > 0     # the bound holds x2 back: KKT
     start = np.clip(expected + np.array([0.3, 0.0, -0.2]), bounds[:, 0], bounds[:, 1])
     start[1] = -1.0
-    np.testing.assert_allclose(_newton_finish(start, evaluate, bounds), expected, atol=1e-13)
+    np.testing.assert_allclose(newton_finish(start, evaluate, bounds), expected, atol=1e-13)
 
 
 def test_lwr_reaches_the_same_model_from_data_changed_by_rounding(rng):

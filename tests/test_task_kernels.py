@@ -8,12 +8,8 @@ import pytest
 from helpers import brute_clearance, planar_problem
 
 import tdmp
-from tdmp.regression.rbf import (
-    averaged_output_weights,
-    casadi_output_weights,
-    leave_one_out_residuals,
-    rbf_features,
-)
+from tdmp.regression.rbf import averaged_output_weights, leave_one_out_residuals, rbf_features
+from tdmp.regression.rbf_casadi import casadi_output_weights
 
 
 @pytest.mark.parametrize("mode", ["least-squares", "average"])

@@ -8,20 +8,16 @@ DMP space and task space and measures their clearance. Fitted attributes end in 
 Regression target of demonstration i: its DMP weights flattened (d * n_basis values), followed
 by its goal (d values) when the task's ``goal`` is ``None``.
 
-Model files are ``.npz`` archives: a JSON string ``meta`` (format name and version, method,
-hyperparameters, DMP settings, dimensions) beside the fitted arrays, so they load with
-``allow_pickle=False``; :func:`tdmp.models.load_model` reads them (it sits above every
-generaliser, as :func:`tdmp.models.make_estimator` does).
+What a model file holds, and its format version: :mod:`tdmp.regression.model_file`; what a
+generaliser returns: :mod:`tdmp.regression.generated`.
 """
 
 from __future__ import annotations
 
-import json
 import warnings
 from abc import ABC, abstractmethod
 from contextlib import contextmanager
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -29,7 +25,6 @@ from threadpoolctl import threadpool_limits
 from ..problem.definition import Problem
 from ..problem.feasibility import check_moving
 from ..util.grid import check_batch_memory
-from ..util.io import from_json, to_json, write_npz
 from ..util.params import Parameterised
 from ..util.validation import (
     ExtrapolationWarning,
@@ -39,39 +34,13 @@ from ..util.validation import (
     check_magnitude,
     outside_bounds,
 )
+from .generated import Generated, Prediction
+from .model_file import (
+    write_model_file,
+)
 from .orientation import OrientationRegression
 
-__all__ = ["MODEL_FORMAT", "MODEL_VERSION", "READABLE_VERSIONS", "Generalizer", "Generated",
-           "Prediction", "model_digest"]
-
-MODEL_FORMAT = "tdmp-model"
-#: 2: with the content's digest (``meta["digest"]``), checked when the file is read; files
-#: of version 1 (before the digest) still load, as they were written.
-#: 3: task models (model switching's local ones too) record ``kernel_search``
-#: (``TaskOrientedRegression(parameters="kernels")``); :func:`tdmp.models.migrated` brings
-#: older files to it.
-#: 4: task models (model switching's local ones too) record ``end_configuration``; files
-#: of version 3 or before get ``"regressed"``, how they were fitted.
-MODEL_VERSION = 4
-#: Model file versions this tdmp reads.
-READABLE_VERSIONS = (1, 2, 3, 4)
-
-
-def model_digest(meta: dict, arrays: dict) -> str:
-    """SHA-256 of a model file's content: its metadata (as JSON, keys sorted, without the
-    digest) and every array (name, dtype, shape and bytes, by name). A file edited after it
-    was written (weights scaled, an array of another shape, a field removed) no longer has
-    it, and its claims (a verified or certified clearance) are not trusted."""
-    import hashlib
-
-    digest = hashlib.sha256()
-    plain = {key: value for key, value in meta.items() if key != "digest"}
-    digest.update(json.dumps(to_json(plain), sort_keys=True, allow_nan=False).encode())
-    for name in sorted(arrays):
-        array = np.ascontiguousarray(arrays[name])
-        digest.update(f"{name}|{array.dtype.str}|{array.shape}|".encode())
-        digest.update(array.tobytes())
-    return digest.hexdigest()
+__all__ = ["Generalizer"]
 
 
 #: Settings of how a fit reports, not of the model it makes: model files leave them out, so
@@ -86,120 +55,6 @@ def extrapolation_expected():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ExtrapolationWarning)
         yield
-
-
-class Prediction(NamedTuple):
-    """What :meth:`Generalizer.predict` returns; unpacks as ``weights, goals = ...``.
-
-    Attributes
-    ----------
-    weights : ndarray, shape (n, d, n_basis)
-        The weights of the movement (:meth:`Generalizer.predict`: after :meth:`tdmp.DMP.arrive`;
-        :meth:`Generalizer.regression_weights`: before it).
-    goals : ndarray, shape (n, d), or None
-        The regressed goals, or ``None`` when the task gives them.
-    """
-
-    weights: np.ndarray
-    goals: np.ndarray | None
-
-
-#: Marks a measurement of :class:`Generated` not taken yet.
-_UNMEASURED = object()
-
-
-class Generated:
-    """Movements generated for a batch of queries (the contract's generated-trajectories file).
-
-    The task-space paths, clearances and limit margins are measured on first access (then
-    kept): a robot that executes the movement need not pay for the exact distances to every
-    obstacle along it (most of a single-query ``generate`` otherwise, docs/benchmarks.md);
-    the values are the same whenever they are read.
-
-    Attributes
-    ----------
-    queries : ndarray, shape (n, k)
-    times : ndarray, shape (T,)
-    weights : ndarray, shape (n, d, n_basis)
-        After :meth:`tdmp.DMP.arrive`. For a pose task (n, 6, n_basis): position rows,
-        then orientation rows.
-    starts, goals : ndarray, shape (n, d)
-        For a pose task (n, 7): position, then quaternion (w, x, y, z).
-    trajectories : ndarray, shape (n, T, d)
-        In DMP space; for a pose task the poses (n, T, 7): position, then the unit
-        quaternion (w, x, y, z).
-    task_trajectories : ndarray, shape (n, T, 2 or 3)
-        In task space (equal to ``trajectories`` without a ``task_space`` map; a pose
-        task's positions).
-    model_index : ndarray of int, shape (n,)
-    min_clearance : ndarray, shape (n,)
-        Smallest signed distance to any obstacle along the task-space path (with a serial
-        arm: of any collision sphere; +inf: none).
-    limit_margin : ndarray, shape (n,), or None
-        Smallest distance (radians) inside the joint limits along the movement (negative:
-        a limit crossed; +inf: no limits); ``None`` when the task has no joint limits.
-    task_goal_error : ndarray, shape (n,), or None
-        How far the task-space path ends from the task cost's ``task_goal(q)`` (with an
-        arm: its tip); ``None`` when the task cost has no ``task_goal``. The paper's
-        task-space goal is a term of the cost, traded against the others, not a
-        constraint: this is what it left.
-    """
-
-    def __init__(self, *, queries, times, weights, starts, goals, trajectories, model_index,
-                 task, task_trajectories=_UNMEASURED, min_clearance=_UNMEASURED,
-                 limit_margin=_UNMEASURED, task_goal_error=_UNMEASURED):
-        self.queries, self.times, self.weights = queries, times, weights
-        self.starts, self.goals, self.trajectories = starts, goals, trajectories
-        self.model_index = model_index
-        # what the measurements are taken on: the DMP-space positions as generated (a pose
-        # task's orientations are added to trajectories afterwards)
-        self._task, self._positions = task, trajectories
-        self._task_trajectories = task_trajectories
-        self._min_clearance = min_clearance
-        self._limit_margin = limit_margin
-        self._task_goal_error = task_goal_error
-
-    @property
-    def task_trajectories(self) -> np.ndarray:
-        if self._task_trajectories is _UNMEASURED:
-            self._task_trajectories = self._task.to_task_space(self._positions)
-        return self._task_trajectories
-
-    @property
-    def min_clearance(self) -> np.ndarray:
-        if self._min_clearance is _UNMEASURED:
-            self._min_clearance = self._task.min_clearance(self.queries, self._positions)
-        return self._min_clearance
-
-    @property
-    def limit_margin(self) -> np.ndarray | None:
-        if self._limit_margin is _UNMEASURED:
-            task = self._task
-            self._limit_margin = (task.limit_margin(self._positions).min(axis=1)
-                                  if task.has_limits else None)
-        return self._limit_margin
-
-    @property
-    def task_goal_error(self) -> np.ndarray | None:
-        if self._task_goal_error is _UNMEASURED:
-            self._task_goal_error = self._task.task_goal_error(self.queries, self._positions)
-        return self._task_goal_error
-
-    def __repr__(self) -> str:
-        return (f"Generated({len(self.queries)} movement(s) of {self.times.size} samples, "
-                f"{self.trajectories.shape[-1]}-D)")
-
-    def save(self, path) -> Path:
-        """Write the contract's generated-trajectories npz atomically."""
-        return write_npz(path, queries=self.queries, times=self.times,
-                         trajectories=np.ascontiguousarray(self.trajectories),
-                         task_trajectories=np.ascontiguousarray(self.task_trajectories),
-                         model_index=self.model_index, min_clearance=self.min_clearance,
-                         weights=self.weights, starts=self.starts, goals=self.goals,
-                         **({} if self.limit_margin is None
-                            else {"limit_margin": self.limit_margin}),
-                         **({} if self.task_goal_error is None
-                            else {"task_goal_error": self.task_goal_error}))
 
 
 class Generalizer(Parameterised, ABC):
@@ -535,23 +390,10 @@ class Generalizer(Parameterised, ABC):
 
     # ------------------------------------------------------------------ model files
     def save(self, path) -> Path:
-        """Write the fitted model to an ``.npz`` model file (atomically)."""
+        """Write the fitted model to an ``.npz`` model file (atomically,
+        :func:`tdmp.regression.model_file.write_model_file`)."""
         self._check_fitted()
-        meta = {"format": MODEL_FORMAT, "version": MODEL_VERSION, "method": self.method,
-                "params": self.model_params(), "dmp": self.dmp_.get_params(),
-                "query_dim": self.query_dim_, "dim": self.dim_,
-                "goal_regressed": self.goal_regressed_, "fitted": self.fitted_info()}
-        arrays = {f"fitted_{key}": value for key, value in self.fitted_arrays().items()}
-        if self.is_pose:
-            meta["orientation"], orientation = self.orientation_.to_file()
-            arrays |= {f"orientation_{key}": value for key, value in orientation.items()}
-        arrays = {key: np.asarray(value) for key, value in arrays.items()} | {
-            "times": np.asarray(self.times_)}
-        # the digest of what is written, JSON as it will be read back
-        meta = from_json(json.loads(json.dumps(to_json(meta), allow_nan=False)))
-        meta["digest"] = model_digest(meta, arrays)
-        return write_npz(path, meta=np.array(json.dumps(to_json(meta), allow_nan=False)),
-                         **arrays)
+        return write_model_file(self, path)
 
     def model_params(self) -> dict:
         """The settings that define the model: :meth:`get_params` without those of

@@ -52,7 +52,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..regression.rbf import OUTPUT_WEIGHTS, casadi_output_weights
+from ..regression.rbf_casadi import OUTPUT_WEIGHTS, casadi_output_weights
 from ..util.interrupts import recording_interrupts
 from ..util.validation import TdmpError, check_choice, format_point
 from .constrained_query import ConstrainedQuery
@@ -115,7 +115,7 @@ class NLPSettings:
         IPOPT's iteration limit (``max_iter``).
     eta_from_data : {None, "least-squares", "average"}
         None (default): the output weights are variables. Otherwise they follow from the
-        training targets and the kernels (:func:`tdmp.regression.rbf.casadi_output_weights`,
+        training targets and the kernels (:func:`tdmp.regression.rbf_casadi.casadi_output_weights`,
         eq. 9's least squares or eqs. 8-10's average), the variables are the kernels alone,
         and the imitation term is the leave-one-out error of eq. 14 (eq. 18 over theta =
         ({c_i, Sigma_i}, N) as the paper writes it).
@@ -479,7 +479,7 @@ class TaskNLP:
 
     def output_weights_from_data(self, centers, log_precisions) -> np.ndarray:
         """eta (N, r) of these kernels where it follows from the data (numpy: the functions
-        :func:`tdmp.regression.rbf.casadi_output_weights` mirrors)."""
+        :func:`tdmp.regression.rbf_casadi.casadi_output_weights` mirrors)."""
         from ..regression.rbf import (
             averaged_output_weights,
             leave_one_out_residuals,

@@ -34,7 +34,8 @@ import time
 import numpy as np
 
 from ..problem.cost import FIT_END_VELOCITY_WEIGHT, FIT_END_WEIGHT
-from ..regression.rbf import OUTPUT_WEIGHTS, RBFNetwork, most_kernels
+from ..regression.rbf import RBFNetwork, most_kernels
+from ..regression.rbf_casadi import OUTPUT_WEIGHTS
 from ..util.progress import Progress
 from ..util.validation import (
     TdmpError,
