@@ -168,13 +168,8 @@ def test_the_nlp_task_goal_row_is_the_verified_value_with_its_band(approach):
 
     import casadi as ca
 
-    from tdmp.task.nlp import (
-        TASK_GOAL_BAND,
-        TASK_GOAL_ROW,
-        ConstrainedQuery,
-        NLPSettings,
-        TaskNLP,
-    )
+    from tdmp.task.nlp import TASK_GOAL_BAND, TASK_GOAL_ROW, ConstrainedQuery, TaskNLP
+    from tdmp.task.nlp_settings import NLPSettings
     from tdmp.task.regression import verification_profile
 
     problem = approach["problem"]

@@ -96,7 +96,8 @@ def test_the_nlp_moves_the_regressed_goal_by_the_reach_linearised_at_its_point(a
     in the offset)."""
     import casadi as ca
 
-    from tdmp.task.nlp import ConstrainedQuery, NLPSettings, TaskNLP
+    from tdmp.task.nlp import ConstrainedQuery, TaskNLP
+    from tdmp.task.nlp_settings import NLPSettings
 
     problem = approach["problem"]
     lwr = tdmp.RBFRegression().fit(problem)

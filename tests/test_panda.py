@@ -131,7 +131,8 @@ def test_the_nlps_lifted_configurations_are_its_rollouts(problem):
     points between them alike."""
     import casadi as ca
 
-    from tdmp.task.nlp import ConstrainedQuery, NLPSettings, TaskNLP
+    from tdmp.task.nlp import ConstrainedQuery, TaskNLP
+    from tdmp.task.nlp_settings import NLPSettings
 
     class OnTheRollout(TaskNLP):
         lifts_configurations = False

@@ -8,7 +8,8 @@ import tdmp
 from tdmp.models import load_model
 from tdmp.problem.cost import task_cost_values
 from tdmp.regression.rbf import rbf_features
-from tdmp.task.nlp import ConstrainedQuery, NLPSettings, TaskNLP
+from tdmp.task.nlp import ConstrainedQuery, TaskNLP
+from tdmp.task.nlp_settings import NLPSettings
 from tdmp.task.regression import closest_approaches
 from tdmp.util.grid import query_grid
 

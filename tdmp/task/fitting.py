@@ -34,7 +34,8 @@ from .fit_frame import (
     target_basis,
     verification_profile,
 )
-from .nlp import LOG_PRECISION_LOWER, NLPSettings
+from .nlp import LOG_PRECISION_LOWER
+from .nlp_settings import NLPSettings
 from .strategy import FitContext, TaskFitStrategy
 from .summary import KERNELS_HINT, described_search
 

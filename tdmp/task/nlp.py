@@ -48,34 +48,19 @@ times as long to build).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..regression.rbf_casadi import OUTPUT_WEIGHTS, casadi_output_weights
+from ..regression.rbf_casadi import casadi_output_weights
 from ..util.interrupts import recording_interrupts
-from ..util.validation import TdmpError, check_choice, format_point
+from ..util.validation import TdmpError, format_point
 from .constrained_query import ConstrainedQuery
+from .nlp_settings import NLPSettings, NLPSolution, ipopt_options
 
-__all__ = ["ConstrainedQuery", "NLPSettings", "NLPSolution", "TaskNLP"]
+__all__ = ["ConstrainedQuery", "TaskNLP"]
 
-LIFT_MODES = ("features", "weights", "none")
 CENTER_BOUNDS = (-0.25, 1.25)
 LOG_PRECISION_LOWER = np.log(0.1)
-#: Tiny penalty on ||eta||^2 that keeps unused kernels' weights determined.
-NLP_RIDGE = 1e-10
-
-
-@dataclass
-class NLPSolution:
-    """What one IPOPT solve returned (only built for a successful solve)."""
-
-    centers: np.ndarray          # normalised, (N, k)
-    log_precisions: np.ndarray   # normalised, (N, k)
-    eta: np.ndarray              # scaled, (N, p)
-    lifted: np.ndarray           # (Q, N) features, (Q, p) scaled weights, or (0, p)
-    objective: float
-    stats: dict = field(default_factory=dict)
 
 
 #: How much weaker the pull towards LWR's kernels is on log-precisions than on centers: a
@@ -84,77 +69,40 @@ class NLPSolution:
 LOG_PRECISION_PULL_RATIO = 10.0
 
 
-@dataclass(frozen=True, eq=False)
-class NLPSettings:
-    """What the task-oriented NLP is besides its queries and its target space.
-
-    Attributes
-    ----------
-    beta : float
-        Weight of the task cost; alpha = 1 - beta weights imitation.
-    cost_scales : dict
-        Normalisers of the task cost terms (:meth:`tdmp.TaskCost.scales`).
-    clearance : float
-        Required signed distance in the NLP (the task's clearance plus a safety margin).
-    optimize_kernels : bool
-        Free the centers and spreads; otherwise they stay at their initial values.
-    ridge : float
-        Tiny penalty on ||eta||^2 that keeps unused kernels' weights determined.
-    lift : {"weights", "features", "none"}
-    kernel_anchor : (centers, log_precisions), optional
-        Where ``kernel_proximity`` pulls the kernel parameters.
-    kernel_proximity : float
-    max_log_precision : float
-        Upper bound of the (normalised) log-precisions: how sharp a kernel may become.
-    imitation_scale : float
-        Factor that turns the mean squared distance of the scaled coordinates into the
-        relative imitation error (1 = as far from the demonstrations as their mean is).
-    arrival : tdmp.problem.cost.Arrival, optional
-        The arrival term added to each constrained query's task cost (default none).
-    max_iterations : int
-        IPOPT's iteration limit (``max_iter``).
-    eta_from_data : {None, "least-squares", "average"}
-        None (default): the output weights are variables. Otherwise they follow from the
-        training targets and the kernels (:func:`tdmp.regression.rbf_casadi.casadi_output_weights`,
-        eq. 9's least squares or eqs. 8-10's average), the variables are the kernels alone,
-        and the imitation term is the leave-one-out error of eq. 14 (eq. 18 over theta =
-        ({c_i, Sigma_i}, N) as the paper writes it).
-    data_ridge : float
-        The least squares' ridge (``RBFRegression(ridge=)``) where eta follows from the data.
-    reach_task_goal : bool
-        The regressed end configuration moved onto ``task_goal(q)`` before the rollout
-        (:mod:`tdmp.problem.goal_reach`; in the NLP through each constrained query's
-        ``reach``, its linearisation, while the grid check and ``generate`` take the exact
-        reach).
-    """
-
-    beta: float
-    cost_scales: dict
-    clearance: float
-    optimize_kernels: bool = True
-    ridge: float = NLP_RIDGE
-    lift: str = "weights"
-    kernel_anchor: tuple | None = None
-    kernel_proximity: float = 0.0
-    max_log_precision: float = float(np.log(1e5))
-    imitation_scale: float = 1.0
-    arrival: object = None
-    max_iterations: int = 500
-    eta_from_data: str | None = None
-    data_ridge: float = 1e-8
-    reach_task_goal: bool = False
-
-    def __post_init__(self):
-        check_choice(self.lift, LIFT_MODES, "lift")
-        if self.eta_from_data is not None:
-            check_choice(self.eta_from_data, OUTPUT_WEIGHTS, "eta_from_data")
-
-
 #: The group index of a task-goal row in :attr:`TaskNLP.inequality_owner`.
 TASK_GOAL_ROW = -1
 #: The share of ``TaskCost.task_goal_tolerance`` the NLP's task-goal rows ask for (the grid
 #: check asks for the whole tolerance).
 TASK_GOAL_BAND = 0.8
+
+
+def training_data(queries) -> tuple[np.ndarray, np.ndarray]:
+    """The normalised queries (M, k) and scaled targets (M, r) of the training queries among
+    the constrained ``queries``."""
+    train = [item for item in queries if item.target is not None]
+    if len(train) < 2:
+        raise TdmpError(f"task-oriented NLP: eta from the data needs at least 2 training "
+                        f"queries, got {len(train)}")
+    return (np.stack([item.z for item in train]),
+            np.stack([np.asarray(item.target, dtype=float) for item in train]))
+
+def output_weights_from_data(queries, settings: NLPSettings, centers,
+                             log_precisions) -> np.ndarray:
+    """eta (N, r) of these kernels where it follows from the training data among the
+    constrained ``queries`` (numpy: the functions
+    :func:`tdmp.regression.rbf_casadi.casadi_output_weights` mirrors)."""
+    from ..regression.rbf import (
+        averaged_output_weights,
+        leave_one_out_residuals,
+        rbf_features,
+    )
+
+    z, targets = training_data(queries)
+    precisions = np.exp(log_precisions)
+    if settings.eta_from_data == "average":
+        return averaged_output_weights(z, centers, precisions, targets)[0]
+    return leave_one_out_residuals(rbf_features(z, centers, precisions), targets,
+                                   settings.data_ridge)[0]
 
 
 class TaskNLP:
@@ -186,22 +134,6 @@ class TaskNLP:
         started = time.perf_counter()
         self._build()
         self.build_seconds = time.perf_counter() - started
-
-    def solver_options(self) -> dict:
-        # METIS ordering: MUMPS' default ordering is several times slower on these KKT
-        # systems (docs/benchmarks.md).
-        ipopt = {"print_level": 0, "sb": "yes", "max_iter": int(self.settings.max_iterations),
-                 "tol": 1e-7, "acceptable_tol": 1e-5, "mu_strategy": "adaptive",
-                 "constr_viol_tol": 1e-7, "mumps_pivot_order": 5}
-        if self.settings.reach_task_goal:
-            # The start (LWR's model, its ends moved onto the targets) is feasible and near
-            # the optimum; the reach leaves the end configuration's directions towards the
-            # target weakly curved, and a cold start's barrier (from unit multipliers)
-            # pushed the iterate far along them and back: 20 iterations on a Panda fit,
-            # against 4 from the start as it is (docs/robots.md).
-            ipopt["warm_start_init_point"] = "yes"
-        options = {"print_time": False, "record_time": True}
-        return options | {"ipopt": ipopt}
 
     # ------------------------------------------------------------------ construction
     def _features(self, z, centers, log_precisions):
@@ -435,7 +367,7 @@ class TaskNLP:
             "rollout_configurations", self.variables[:-1],
             [ca.vertcat(*lifted_configurations) if lifted_configurations
              else ca.DM.zeros(0, 1)])
-        self.solver = ca.nlpsol("task_nlp", "ipopt", self.nlp, self.solver_options())
+        self.solver = ca.nlpsol("task_nlp", "ipopt", self.nlp, ipopt_options(self.settings))
         self.lbg = np.concatenate([np.zeros(self.n_equalities),
                                    np.full(self.n_inequalities, self.settings.clearance)])
         self.ubg = np.concatenate([np.zeros(self.n_equalities),
@@ -449,7 +381,7 @@ class TaskNLP:
 
         if self.settings.eta_from_data is None:
             return ca.MX.sym("eta", self.n, self.p), None
-        z_train, targets = self._training_data()
+        z_train, targets = training_data(self.queries)
         return casadi_output_weights(ca.DM(z_train), centers, log_precisions, ca.DM(targets),
                                      self.settings.eta_from_data, self.settings.data_ridge)
 
@@ -467,31 +399,6 @@ class TaskNLP:
         free = np.full(n_eta + int(np.prod(self.lifted_shape()))
                        + int(np.prod(self.configurations_shape())), np.inf)
         return np.concatenate(lower + [-free]), np.concatenate(upper + [free])
-
-    def _training_data(self) -> tuple[np.ndarray, np.ndarray]:
-        """The training queries' normalised queries (M, k) and scaled targets (M, r)."""
-        train = [item for item in self.queries if item.target is not None]
-        if len(train) < 2:
-            raise TdmpError(f"task-oriented NLP: eta from the data needs at least 2 training "
-                            f"queries, got {len(train)}")
-        return (np.stack([item.z for item in train]),
-                np.stack([np.asarray(item.target, dtype=float) for item in train]))
-
-    def output_weights_from_data(self, centers, log_precisions) -> np.ndarray:
-        """eta (N, r) of these kernels where it follows from the data (numpy: the functions
-        :func:`tdmp.regression.rbf_casadi.casadi_output_weights` mirrors)."""
-        from ..regression.rbf import (
-            averaged_output_weights,
-            leave_one_out_residuals,
-            rbf_features,
-        )
-
-        z, targets = self._training_data()
-        precisions = np.exp(log_precisions)
-        if self.settings.eta_from_data == "average":
-            return averaged_output_weights(z, centers, precisions, targets)[0]
-        return leave_one_out_residuals(rbf_features(z, centers, precisions), targets,
-                                       self.settings.data_ridge)[0]
 
     # ------------------------------------------------------------------ solving
     @property
@@ -529,7 +436,8 @@ class TaskNLP:
         """Solve from the given network; raise :class:`TdmpError` unless IPOPT succeeds."""
         from_data = self.settings.eta_from_data is not None
         if from_data:
-            eta0 = self.output_weights_from_data(centers0, log_precisions0)
+            eta0 = output_weights_from_data(self.queries, self.settings, centers0,
+                                            log_precisions0)
         lifted0 = self.initial_lifted(centers0, log_precisions0, eta0)
         parts0 = (centers0, log_precisions0) + (() if from_data else (eta0,)) + (lifted0,)
         lbx, ubx = self.bounds(centers0, log_precisions0)
@@ -566,8 +474,8 @@ class TaskNLP:
         parts = [x[a:b] for a, b in zip(sizes[:-1], sizes[1:])]
         centers = parts[0].reshape((n, k), order="F")
         log_precisions = parts[1].reshape((n, k), order="F")
-        eta = (self.output_weights_from_data(centers, log_precisions) if from_data
-               else parts[2].reshape((n, p), order="F"))
+        eta = (output_weights_from_data(self.queries, self.settings, centers, log_precisions)
+               if from_data else parts[2].reshape((n, p), order="F"))
         info["objective"] = float(result["f"])
         return NLPSolution(centers=centers, log_precisions=log_precisions, eta=eta,
                            lifted=parts[3].reshape(self.lifted_shape(), order="F"),

@@ -48,7 +48,7 @@ from ..util.validation import (
 from .fit_frame import closest_approaches, verification_profile
 from .fitting import CERTIFY_ROUNDS, TaskFit, fit_over_kernel_counts, kernels_refusal_hint
 from .model_file import restore_task_fitted, task_fitted_info
-from .nlp import LIFT_MODES
+from .nlp_settings import LIFT_MODES
 from .strategy import SOLVING_STEPS, TASK_FIT_STEPS
 from .summary import KERNELS_HINT, task_model_summary
 

@@ -66,7 +66,8 @@ from ..refine.cost import CostNormalisation, DemoCost, penetration_rows
 from ..regression.rbf import rbf_features
 from ..util.progress import Progress
 from ..util.validation import TdmpError
-from .nlp import NLPSettings, TaskNLP
+from .nlp import TaskNLP
+from .nlp_settings import NLPSettings
 
 __all__ = ["TASK_FIT_STEPS", "TaskFitStrategy", "demonstration_sides", "passing_sides"]
 
