@@ -15,9 +15,10 @@ import pytest
 import tdmp
 from tdmp.geometry.shapes import min_signed_distance
 from tdmp.problem.families import problem_family, random_problem
+from tdmp.problem.passing import demonstration_sides
 from tdmp.task import strategy as task_strategy
+from tdmp.task.fixed_kernel_scp import FixedKernelSCP
 from tdmp.task.nlp import TaskNLP
-from tdmp.task.strategy import FixedKernelSCP, demonstration_sides
 from tdmp.util.grid import query_grid
 
 
@@ -236,7 +237,7 @@ def test_elastic_qp_matches_its_closed_form(scale):
     """min 0.5 x'Hx + g'x over the box |x| <= 2 with the row x1 >= 3 given way: the least
     violation is 1, at x1 = 2; among such steps the objective puts x2 at -0.25. (One QP
     with a slack cost of 3e8 beside this Hessian gave x2 = -0.126, or DualInfeasible.)"""
-    from tdmp.task.strategy import FixedKernelSCP
+    from tdmp.task.fixed_kernel_scp import FixedKernelSCP
 
     hessian = scale * np.array([[1.0, 0.0], [0.0, 2.0]])
     gradient = scale * np.array([-1.0, 0.5])

@@ -35,6 +35,10 @@ components the same way (a bridge) until no bridge holds: its connected componen
 groups of samples one continuous model can serve. Model switching starts from them
 (``init="sides"``) and makes new models only of linked samples; the task-oriented fit
 refuses demonstrations that fall into more than one component.
+
+In the plane, :func:`passing_sides` names the side (left or right of the direction of
+travel) a movement passes each obstacle on, and :func:`demonstration_sides` collects the
+demonstrations' queries by side (the task fit's check that one model can serve them).
 """
 
 from __future__ import annotations
@@ -46,7 +50,7 @@ import numpy as np
 from ..util.validation import TdmpError, format_point
 
 __all__ = ["BLEND_FRACTIONS", "CORE_FRACTION", "PassingGraph", "blend_crossings",
-           "neighbour_links", "passing_graph"]
+           "demonstration_sides", "neighbour_links", "passing_graph", "passing_sides"]
 
 #: The blend fractions s tested between two movements (the ends are the movements).
 BLEND_FRACTIONS = np.linspace(0.0, 1.0, 17)[1:-1]
@@ -244,3 +248,71 @@ def _components(adjacency: np.ndarray, members: np.ndarray) -> np.ndarray:
         _, labels[members] = connected_components(adjacency[np.ix_(members, members)],
                                                   directed=False)
     return labels
+
+
+def passing_sides(task, queries, paths, clearance: float = 0.0) -> list[tuple]:
+    """On which side each task-space path passes each obstacle.
+
+    The side is the sign of the cross product of the path's direction and the vector to the
+    obstacle's center at the closest approach: ``"right"`` when the obstacle is on the left
+    of the direction of travel (the movement passes on the obstacle's right); ``"through"``
+    where the path comes closer than ``clearance`` (on neither side); ``None`` where the
+    closest approach is the path's first or last sample (the obstacle lies behind its start
+    or beyond its goal: no side to take) and for obstacles without a ``center``. In a 3-D
+    workspace (a serial arm) a path has no left and right of an obstacle: every entry is
+    ``None``.
+
+    Returns
+    -------
+    list of tuple
+        Per path, one entry per obstacle of its query.
+    """
+    signatures = []
+    for q, path in zip(queries, paths):
+        sides = []
+        if task.workspace_dim != 2:
+            signatures.append((None,) * len(task.obstacles_for(q)))
+            continue
+        for obstacle in task.obstacles_for(q):
+            center = getattr(obstacle, "center", None)
+            distance = obstacle.signed_distance(path)
+            t = int(np.argmin(distance))
+            if distance[t] < clearance:
+                sides.append("through")
+                continue
+            if center is None or t in (0, len(path) - 1):
+                sides.append(None)
+                continue
+            sides.append("right" if _passes_right(path, t, center) else "left")
+        signatures.append(tuple(sides))
+    return signatures
+
+
+def _passes_right(path: np.ndarray, t: int, center) -> bool:
+    """Whether the obstacle's center is on the left of the path's direction at sample t."""
+    direction = path[min(t + 1, len(path) - 1)] - path[max(t - 1, 0)]
+    to_center = np.asarray(center, dtype=float) - path[t]
+    return bool(direction[0] * to_center[1] - direction[1] * to_center[0] > 0)
+
+
+def demonstration_sides(problem, clearance: float = 0.0) -> dict[int, dict]:
+    """The queries of the demonstrations passing each obstacle on its left and its right.
+
+    Demonstrations closer than ``clearance`` to an obstacle are not counted (see
+    :func:`passing_sides`).
+
+    Returns
+    -------
+    dict
+        obstacle index -> ``{"left": [queries], "right": [queries]}``.
+    """
+    task = problem.task
+    queries = problem.demos.queries
+    paths = task.to_task_space(problem.demos.trajectories)
+    found: dict[int, dict] = {}
+    for q, sides in zip(queries, passing_sides(task, queries, paths, clearance)):
+        for oi, side in enumerate(sides):
+            if side in ("left", "right"):
+                found.setdefault(oi, {"left": [], "right": []})[side].append(
+                    np.asarray(q, dtype=float))
+    return found

@@ -14,8 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .constrained_query import ConstrainedQuery
+from .nlp_settings import NLPSettings
 
-__all__ = ["BASIS_CUTOFF", "FitFrame", "between_samples", "closest_approaches",
+__all__ = ["BASIS_CUTOFF", "FitContext", "FitFrame", "between_samples", "closest_approaches",
            "smooth_directions", "target_basis", "verification_profile"]
 
 #: Smallest singular value of the demonstrations' weights (relative to the largest) whose
@@ -192,3 +193,52 @@ def smooth_directions(problem, count: int, p: int) -> np.ndarray:
         row[d * n_basis + j] = 1.0
         rows.append(row)
     return np.array(rows).reshape(-1, p)
+
+
+@dataclass
+class FitContext:
+    """What every phase of one fit shares (built by :class:`tdmp.TaskOrientedRegression`).
+
+    Attributes
+    ----------
+    problem : tdmp.Problem
+    n_train : int
+    n_kernels : int
+    mean, basis : ndarray
+        Predictions are ``mean + basis @ coordinates``.
+    length : float
+        Mean task-space path length of the demonstrations.
+    settings : tdmp.task.nlp.NLPSettings
+        The NLP's objective weights, clearance (the task's plus the safety margin) and
+        arrival term (here always a :class:`tdmp.problem.cost.Arrival`, possibly inactive),
+        shared by the fixed-kernel SCP and IPOPT.
+    initial : tuple
+        LWR's (centers, log-precisions, coordinates), normalised.
+    items : list of ConstrainedQuery
+        Training queries first, then the collocation queries.
+    grid : ndarray, shape (G, k)
+        Verification queries.
+    verify : callable
+        ``verify(centers, log_precisions, coordinates)`` -> clearance profile of the grid
+        (G, T) of that network (it also becomes the estimator's current network).
+    add_violations : callable
+        ``add_violations(items, grid_profile)`` -> items with new constraint points and
+        queries.
+    grid_clearance : float
+        What every grid query must keep: the task's clearance, or more where the fit keeps
+        room for the clearance certificate.
+    """
+
+    problem: object
+    n_train: int
+    n_kernels: int
+    mean: np.ndarray
+    basis: np.ndarray
+    length: float
+    settings: NLPSettings
+    initial: tuple
+    items: list
+    grid: np.ndarray
+    verify: object
+    add_violations: object
+    grid_clearance: float

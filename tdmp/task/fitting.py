@@ -27,6 +27,7 @@ from ..util.grid import check_batch_memory, query_grid, verification_resolution
 from ..util.progress import Progress
 from ..util.validation import ClearanceWarning, TdmpError, format_point
 from .fit_frame import (
+    FitContext,
     FitFrame,
     between_samples,
     closest_approaches,
@@ -36,7 +37,7 @@ from .fit_frame import (
 )
 from .nlp import LOG_PRECISION_LOWER
 from .nlp_settings import NLPSettings
-from .strategy import FitContext, TaskFitStrategy
+from .strategy import TaskFitStrategy
 from .summary import KERNELS_HINT, described_search
 
 __all__ = ["CERTIFY_ROUNDS", "TaskFit", "check_grid_memory", "clearance_without_goal",
