@@ -220,9 +220,9 @@ def test_step_qp_satisfies_kkt_and_matches_cvxpy(index, delta, box_active):
 
 
 def test_fixed_pattern_qp_falls_back_to_the_box_when_unbounded_without_it():
-    from tdmp.refine.qp import _FixedPatternQP
+    from tdmp.refine.osqp_qp import FixedPatternQP
 
-    qp = _FixedPatternQP(2, 1, settings={"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
+    qp = FixedPatternQP(2, 1, settings={"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
                                          "polishing": False, "max_iter": 20000,
                                          "warm_starting": True})
     # min u0 - u1 subject to nothing but |u| <= 2: unbounded without the box.
@@ -237,10 +237,10 @@ def test_fixed_pattern_qp_skips_osqp_only_when_the_unconstrained_minimiser_is_fe
     (1, 1). With the row u0 + u1 >= 1 it is the answer (no OSQP); with u0 + u1 >= 3 the row
     is active and the KKT conditions give u = (1, 1) + P^-1 a (3 - 2) / (a' P^-1 a) =
     (1 + 2/3, 1 + 1/3)."""
-    from tdmp.refine.qp import OSQP_DEFAULTS, _FixedPatternQP
+    from tdmp.refine.osqp_qp import OSQP_DEFAULTS, FixedPatternQP
 
     P, g, a = np.diag([2.0, 4.0]), np.array([-2.0, -4.0]), np.array([[1.0, 1.0]])
-    qp = _FixedPatternQP(2, 1, settings=OSQP_DEFAULTS | {"eps_abs": 1e-8, "eps_rel": 1e-8})
+    qp = FixedPatternQP(2, 1, settings=OSQP_DEFAULTS | {"eps_abs": 1e-8, "eps_rel": 1e-8})
     np.testing.assert_allclose(qp.solve(P, g, a, np.array([1.0]), 5.0), [1.0, 1.0], rtol=1e-14)
     assert qp.solves == {"unconstrained": 1, "relaxed": 0, "boxed": 0}
     assert qp.seconds == [] and qp.relaxed.solver is None      # no OSQP set up
