@@ -72,7 +72,8 @@ def bench(name, problem, n_kernels, repeats, **settings):
 
 def bench_ellipse_graph(repeats: int) -> None:
     """Inline MX Newton steps vs the mapped SX function, measured side by side."""
-    from tdmp.geometry.shapes import Ellipse, Obstacle
+    from tdmp.geometry.ellipse import Ellipse
+    from tdmp.geometry.shapes import Obstacle
     from tdmp.problem.families import random_problem
     from tdmp.problem.planner import plan_path
 

@@ -20,8 +20,9 @@ import sys
 _MODULE_EXPORTS = {
     "dmp": ["DMP", "RolloutMap"],
     "online": ["Executor", "OrientationExecutor", "State"],
-    "geometry.shapes": ["Box", "Capsule", "Circle", "Ellipse", "Obstacle", "Sphere",
-                        "min_signed_distance"],
+    "geometry.shapes": ["Box", "Capsule", "Circle", "Obstacle", "Sphere"],
+    "geometry.ellipse": ["Ellipse"],
+    "geometry.distances": ["min_signed_distance"],
     "pose.cartesian_dmp": ["CartesianDMP", "QuaternionDMP"],
     "robots.planar_arm": ["PlanarArm"],
     "robots.serial_arm": ["InverseKinematicsGoal", "SerialArm"],

@@ -9,7 +9,7 @@ import pytest
 from helpers import straight_problem
 
 import tdmp
-from tdmp.geometry.shapes import min_signed_distance
+from tdmp.geometry.distances import min_signed_distance
 from tdmp.refine.demonstrations import refine_demonstrations
 
 PROBLEM = straight_problem()

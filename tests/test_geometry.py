@@ -265,7 +265,7 @@ def test_bad_new_shapes(make, match):
 
 
 def test_obstacles_of_one_dimension_per_task():
-    from tdmp.geometry.shapes import check_obstacles
+    from tdmp.geometry.distances import check_obstacles
 
     planar = [tdmp.Circle((0, 0), 1), tdmp.Box((2, 0), (1, 1)), tdmp.Capsule((0, 3), (1, 3), 1)]
     assert check_obstacles(planar, None) == planar
@@ -323,7 +323,7 @@ def test_batched_distances_are_the_per_obstacle_ones(rng):
     """min_signed_distance_each (ellipses of all paths in one pass) and
     distance_and_gradient (one pass for both) give exactly what one obstacle and one path
     at a time give."""
-    from tdmp.geometry.shapes import min_signed_distance_each
+    from tdmp.geometry.distances import min_signed_distance_each
 
     # Half-axes whose ratio squared rounds differently by pow and by x * x (a reviewer's
     # find: the batch once squared an array, one obstacle a float).
@@ -368,7 +368,7 @@ def test_stacked_balls_give_each_balls_own_distance_and_gradient(rng):
 
 
 def test_batched_distances_refuse_what_they_cannot_pair_and_keep_subclasses_own_distance():
-    from tdmp.geometry.shapes import min_signed_distance_each
+    from tdmp.geometry.distances import min_signed_distance_each
 
     ellipse = tdmp.Ellipse((0.0, 0.0), (2.0, 1.0))
     with pytest.raises(tdmp.TdmpError, match="min_signed_distance_each"):

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import tdmp
-from tdmp.geometry.shapes import min_signed_distance
+from tdmp.geometry.distances import min_signed_distance
 from tdmp.problem.families import problem_family, random_problem
 from tdmp.problem.passing import demonstration_sides
 from tdmp.task import strategy as task_strategy

@@ -16,7 +16,8 @@ import matplotlib.patches as mpatches  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..geometry.shapes import Box, Capsule, Circle, Ellipse, Sphere  # noqa: E402
+from ..geometry.ellipse import Ellipse
+from ..geometry.shapes import Box, Capsule, Circle, Sphere
 
 __all__ = ["FIGURE_FORMATS", "LEGEND_FONTSIZE", "MODEL_MARKERS", "TITLE_FONTSIZE", "draw_arm",
            "draw_generated", "draw_obstacles", "draw_obstacles_3d", "draw_paths", "equal_aspect",

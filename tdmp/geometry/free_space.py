@@ -26,7 +26,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .shapes import Ball, Box, Capsule, Ellipse, Obstacle
+from .ellipse import Ellipse
+from .shapes import Ball, Box, Capsule, Obstacle
 
 __all__ = ["FINE_CELLS", "FINE_CELLS_3D", "bounding_box", "separation"]
 

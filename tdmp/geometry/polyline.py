@@ -29,7 +29,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .shapes import EPS, NUMPY_OPS, Ball, Ellipse, Obstacle, check_obstacles
+from .distances import check_obstacles
+from .ellipse import Ellipse
+from .shapes import EPS, NUMPY_OPS, Ball, Obstacle
 
 __all__ = ["SEARCH_STEPS", "SEARCH_TOLERANCE", "PolylineProfile", "min_distance_along",
            "polyline_profile", "segment_minima", "segment_profile"]

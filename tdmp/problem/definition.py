@@ -15,13 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from ..dmp import DMP
+from ..geometry.distances import check_obstacles, min_signed_distance, min_signed_distance_each
 from ..geometry.quaternion import as_quaternions
-from ..geometry.shapes import (
-    Obstacle,
-    check_obstacles,
-    min_signed_distance,
-    min_signed_distance_each,
-)
+from ..geometry.shapes import Obstacle
 from ..robots.planar_arm import PlanarArm
 from ..robots.serial_arm import InverseKinematicsGoal, SerialArm
 from ..util.io import read_npz, write_npz
@@ -280,7 +276,8 @@ class AffineObstacle:
 
     def __init__(self, shape, *, center: AffineMap | None = None,
                  radius: AffineMap | None = None):
-        from ..geometry.shapes import Box, Circle, Ellipse, Sphere
+        from ..geometry.ellipse import Ellipse
+        from ..geometry.shapes import Box, Circle, Sphere
 
         if not isinstance(shape, (Circle, Sphere, Box, Ellipse)):
             raise TdmpError(f"AffineObstacle shape: expected a tdmp.Circle, Sphere, Box or "

@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..dmp import DMP
-from ..geometry.shapes import Box, Circle, Ellipse
+from ..geometry.ellipse import Ellipse
+from ..geometry.shapes import Box, Circle
 from ..util.validation import TdmpError, check_choice, check_flag, check_positive
 from .definition import AffineMap, Demonstrations, Lipschitz, Problem, Task
 from .planner import line_path, min_jerk_profile, plan_demonstrations

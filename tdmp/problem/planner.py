@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..geometry.distances import min_signed_distance
 from ..geometry.quaternion import (
     as_quaternions,
     from_rotation_vector,
@@ -27,7 +28,7 @@ from ..geometry.quaternion import (
     rotation_vector,
     sign_continuous,
 )
-from ..geometry.shapes import Box, Capsule, Obstacle, min_signed_distance
+from ..geometry.shapes import Box, Capsule, Obstacle
 from ..robots.serial_arm import SerialArm
 from ..util.interrupts import recording_interrupts
 from ..util.progress import Progress

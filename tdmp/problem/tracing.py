@@ -40,7 +40,8 @@ import warnings
 
 import numpy as np
 
-from ..geometry.shapes import Box, Capsule, Circle, Ellipse, Obstacle, Sphere, recording_fields
+from ..geometry.ellipse import Ellipse
+from ..geometry.shapes import Box, Capsule, Circle, Obstacle, Sphere, recording_fields
 from ..util.intervals import UnsupportedOperation, interval_bounds, split_box
 from ..util.validation import TdmpError, exception_line, format_point
 from .definition import AffineMap, AffineObstacle, AffineObstacleList, ConstantMap, Lipschitz

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..geometry.distances import check_obstacles
 from ..geometry.quaternion import (
     as_quaternions,
     from_rotation_matrix,
@@ -27,7 +28,7 @@ from ..geometry.quaternion import (
     raw_product,
     raw_rotation_vector,
 )
-from ..geometry.shapes import NUMPY_OPS, check_obstacles
+from ..geometry.shapes import NUMPY_OPS
 from ..util.validation import (
     TdmpError,
     as_float_array,
