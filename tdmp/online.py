@@ -355,7 +355,7 @@ class OrientationExecutor(_Clock):
     """
 
     def __init__(self, dmp, weights, start, goal, times, *, goal_filter="default"):
-        from .pose.cartesian_dmp import QuaternionDMP
+        from .pose.quaternion_dmp import QuaternionDMP
 
         if not isinstance(dmp, QuaternionDMP):
             raise TdmpError(f"OrientationExecutor: expected a tdmp.QuaternionDMP, got "

@@ -487,7 +487,7 @@ def test_bad_dmp_inputs_are_refused_with_where():
 def test_arrival_without_the_fast_stage_takes_the_exact_steps(monkeypatch):
     """The exact forward-difference steps (what the fast correction hands over when it does
     not converge) also land on the goal at rest, on about the same path."""
-    import tdmp.pose.cartesian_dmp as module
+    import tdmp.pose.quaternion_dmp as module
 
     times = np.linspace(0.0, 1.0, 81)
     demos = _recorded_demos(times, count=2, seed=11)

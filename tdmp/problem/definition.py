@@ -1003,7 +1003,7 @@ class Problem:
         basis with the position); ``None`` for a problem without orientation."""
         if not self.is_pose:
             return None
-        from ..pose.cartesian_dmp import QuaternionDMP
+        from ..pose.quaternion_dmp import QuaternionDMP
 
         return QuaternionDMP(**self.dmp.get_params())
 
