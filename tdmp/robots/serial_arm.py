@@ -1,6 +1,7 @@
 """A serial kinematic chain read from a URDF, with a conservative sphere model of its links.
 
-Forward kinematics is written once (:meth:`SerialArm._frames`): rotations and translations as
+Forward kinematics is written once (:meth:`SerialArm._frames`, on the algebra of
+:mod:`.chain_algebra`): rotations and translations as
 3 x 3 and 3 lists of entries that are either Python floats (the URDF's constant transforms) or
 arrays / CasADi expressions, composed with products that skip the constant zeros and ones.
 The same code serves numpy, batched over any leading axes, and CasADi, on columns of a
@@ -20,167 +21,29 @@ from pathlib import Path
 
 import numpy as np
 
-from ..geometry.distances import check_obstacles
 from ..geometry.quaternion import (
     as_quaternions,
     from_rotation_matrix,
-    raw_conjugate,
-    raw_product,
-    raw_rotation_vector,
 )
-from ..geometry.shapes import NUMPY_OPS
 from ..util.validation import (
     TdmpError,
     as_float_array,
-    as_number,
-    as_path,
-    check_positive,
     format_point,
 )
-from .spheres import fit_link_spheres, spheres_for
-from .urdf import attachment, chain_joints, collision_triangles, parse_urdf
+from .arm_clearance import CHUNK, arm_clearance
+from .chain_algebra import (
+    add,
+    apply,
+    axis_rotation,
+    is_constant,
+    matmul,
+    multiply,
+)
+from .inverse_kinematics import solve_inverse
+from .swept import sphere_lever_arms
+from .urdf_arm import read_arm
 
 __all__ = ["InverseKinematicsGoal", "SerialArm"]
-
-#: Fraction of the way back to the initial configuration per inverse-kinematics step, in
-#: the null space of the tip's Jacobian (redundant arms only).
-_NULL_SPACE_PULL = 0.1
-#: Configurations per chunk of the numpy kinematics.
-_CHUNK = 8192
-_DISTANCE_CHUNK = 1024
-
-
-# ----------------------------------------------------------------------------- algebra
-def _const(x) -> bool:
-    return isinstance(x, float)
-
-
-def _mul(a, b):
-    if _const(a) and _const(b):
-        return a * b
-    if _const(a):
-        a, b = b, a
-    if _const(b):
-        if b == 0.0:
-            return 0.0
-        if b == 1.0:
-            return a
-        if b == -1.0:
-            return -a
-    return a * b
-
-
-def _add(a, b):
-    if _const(a) and a == 0.0:
-        return b
-    if _const(b) and b == 0.0:
-        return a
-    return a + b
-
-
-def _dot(row, column):
-    total = 0.0
-    for a, b in zip(row, column):
-        total = _add(total, _mul(a, b))
-    return total
-
-
-def _matmul(r1, r2):
-    return [[_dot(r1[i], [r2[k][j] for k in range(3)]) for j in range(3)] for i in range(3)]
-
-
-def _apply(rotation, vector):
-    return [_dot(rotation[i], vector) for i in range(3)]
-
-
-def _clean(value: float) -> float:
-    """Entries within rounding of 0 or +-1 become exact, so products skip them."""
-    for exact in (0.0, 1.0, -1.0):
-        if abs(value - exact) < 1e-14:
-            return exact
-    return float(value)
-
-
-def _constant_transform(rotation: np.ndarray, translation) -> tuple[list, list]:
-    return ([[_clean(v) for v in row] for row in rotation],
-            [_clean(v) for v in translation])
-
-
-def _axis_rotation(axis: np.ndarray, c, s):
-    """Rodrigues' rotation about a unit ``axis`` (floats) by the angle with cos ``c``, sin
-    ``s`` (arrays or expressions): I + s K + (1 - c) K^2."""
-    x, y, z = (_clean(v) for v in axis)
-    k = [[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]
-    k2 = [[_clean(v) for v in row] for row in (np.outer(axis, axis) - np.eye(3)).tolist()]
-    one_minus_c = 1.0 - c
-    return [[_add(_add(1.0 if i == j else 0.0, _mul(k[i][j], s)), _mul(k2[i][j], one_minus_c))
-             for j in range(3)] for i in range(3)]
-
-
-# ----------------------------------------------------------------------------- the arm
-def _checked_settings(base_link, tip_link, package_dirs, frozen, spheres_per_link,
-                      sphere_width, max_spheres) -> tuple:
-    """SerialArm.from_urdf's settings, checked and normalised."""
-    for name, value in (("base_link", base_link), ("tip_link", tip_link)):
-        if not isinstance(value, str):
-            raise TdmpError(f"SerialArm {name}: expected a link name, got {value!r}")
-    if isinstance(package_dirs, (str, Path)):
-        package_dirs = [package_dirs]
-    package_dirs = [as_path(d, "SerialArm package_dirs") for d in (package_dirs or ())]
-    sphere_width = check_positive(sphere_width, "SerialArm sphere_width", allow_zero=True)
-    max_spheres = (8 if max_spheres is None else
-                   check_positive(max_spheres, "SerialArm max_spheres", integer=True))
-    if spheres_per_link is not None and not isinstance(spheres_per_link, dict):
-        raise TdmpError(f"SerialArm spheres_per_link: expected a dict of link name -> "
-                        f"count, got {type(spheres_per_link).__name__}")
-    spheres_per_link = {name: check_positive(count, f"SerialArm spheres_per_link[{name!r}]",
-                                             integer=True)
-                        for name, count in (spheres_per_link or {}).items()}
-    if frozen is not None and not isinstance(frozen, dict):
-        raise TdmpError(f"SerialArm frozen: expected a dict of joint name -> value, got "
-                        f"{type(frozen).__name__}")
-    frozen = {name: as_number(value, f"SerialArm frozen[{name!r}]")
-              for name, value in (frozen or {}).items()}
-    return package_dirs, frozen, spheres_per_link, sphere_width, max_spheres
-
-
-def _chain_steps(path: Path, chain: list, frozen: dict, base_link: str, tip_link: str):
-    """The chain's constant transforms with their joints, and the movable joints' names and
-    limits."""
-    steps, names, lower, upper = [], [], [], []
-    for joint in chain:
-        movable = joint.kind != "fixed"
-        if joint.mimic:
-            raise TdmpError(f"{path}: joint {joint.name!r} of the chain mimics another "
-                            f"joint; coupled joints are not supported")
-        if joint.name in frozen:
-            raise TdmpError(f"{path}: frozen names {joint.name!r}, a joint of the chain "
-                            f"from {base_link!r} to {tip_link!r} (it is a DMP dimension)")
-        steps.append((*_constant_transform(joint.rotation, joint.translation),
-                      joint if movable else None))
-        if movable:
-            names.append(joint.name)
-            lower.append(joint.lower)
-            upper.append(joint.upper)
-    if not names:
-        raise TdmpError(f"{path}: the chain from {base_link!r} to {tip_link!r} has no "
-                        f"movable joint")
-    return steps, names, lower, upper
-
-
-def _checked_home(home, names, lower, upper) -> np.ndarray:
-    """The reference configuration: given, or the middle of the limits (0 if unbounded)."""
-    bounded = np.isfinite(lower) & np.isfinite(upper)
-    if home is None:
-        home = np.where(bounded, (np.where(bounded, lower, 0) + np.where(bounded, upper, 0))
-                        / 2, 0.0)
-    home = as_float_array(home, "SerialArm home", shape=(len(names),))
-    outside = (home < lower) | (home > upper)
-    if np.any(outside):
-        j = int(np.argmax(outside))
-        raise TdmpError(f"SerialArm home: {names[j]} = {home[j]:g} is beyond its limits "
-                        f"[{lower[j]:g}, {upper[j]:g}]")
-    return home
 
 
 @dataclass(frozen=True, eq=False)
@@ -196,6 +59,12 @@ class SerialArm:
     joint_names : tuple of str
     lower, upper : ndarray, shape (n,)
         Joint limits from the URDF (+-inf for continuous joints).
+    chain_steps : tuple
+        Per chain joint from the base: its constant rotation and translation (3 x 3 and 3
+        lists of floats, :mod:`tdmp.robots.chain_algebra`) and the joint, or None where it
+        is fixed.
+    sphere_frames : tuple of int
+        The chain frame each collision sphere is fixed in.
     sphere_links : tuple of str
         The link of each collision sphere.
     sphere_centers : ndarray, shape (S, 3)
@@ -209,8 +78,8 @@ class SerialArm:
     joint_names: tuple
     base_link: str
     tip_link: str
-    _steps: tuple = field(repr=False)           # (constant R, constant p, joint or None)
-    _sphere_frames: tuple = field(repr=False)   # chain frame index of each sphere
+    chain_steps: tuple = field(repr=False)
+    sphere_frames: tuple = field(repr=False)
     sphere_links: tuple = field(repr=False)
     sphere_centers: np.ndarray = field(repr=False)
     sphere_radii: np.ndarray = field(repr=False)
@@ -256,41 +125,9 @@ class SerialArm:
         spheres_per_link : dict, optional
             Link name -> its number of spheres, overriding the rule and the cap.
         """
-        path = as_path(path, "SerialArm URDF")
-        package_dirs, frozen, spheres_per_link, sphere_width, max_spheres = _checked_settings(
-            base_link, tip_link, package_dirs, frozen, spheres_per_link, sphere_width,
-            max_spheres)
-        joints, collisions = parse_urdf(path)
-        chain = chain_joints(path, joints, base_link, tip_link)
-        links = [base_link] + [j.child for j in chain]
-        steps, names, lower, upper = _chain_steps(path, chain, frozen, base_link, tip_link)
-        sphere_frames, sphere_links, centers, radii = [], [], [], []
-        for link_name, elements in collisions.items():
-            attached = attachment(path, link_name, links, joints, frozen) if elements else None
-            if attached is None:
-                continue   # no geometry, or not connected to the chain (above the base)
-            transform, chain_link = attached
-            triangles = collision_triangles(elements, link_name, path, package_dirs)
-            triangles = triangles @ transform[:3, :3].T + transform[:3, 3]
-            n = min(spheres_for(triangles, sphere_width), max_spheres)
-            c, r = fit_link_spheres(triangles, spheres_per_link.get(link_name, n))
-            sphere_frames += [links.index(chain_link)] * len(r)
-            sphere_links += [link_name] * len(r)
-            centers.append(c)
-            radii.append(r)
-        unknown = set(frozen) - {j.name for j in joints.values()}
-        if unknown:
-            raise TdmpError(f"{path}: frozen names joints the URDF does not have: "
-                            f"{sorted(unknown)}")
-        lower, upper = np.array(lower), np.array(upper)
-        home = _checked_home(home, names, lower, upper)
-        return cls(name=path.stem, joint_names=tuple(names), base_link=base_link,
-                   tip_link=tip_link, _steps=tuple(steps), _sphere_frames=tuple(sphere_frames),
-                   sphere_links=tuple(sphere_links),
-                   sphere_centers=np.concatenate(centers) if centers else np.zeros((0, 3)),
-                   sphere_radii=np.concatenate(radii) if radii else np.zeros(0),
-                   lower=lower, upper=upper, home=home, urdf=path,
-                   package_dirs=tuple(package_dirs), frozen=dict(frozen))
+        return cls(**read_arm(path, base_link, tip_link, package_dirs=package_dirs,
+                              frozen=frozen, home=home, sphere_width=sphere_width,
+                              max_spheres=max_spheres, spheres_per_link=spheres_per_link))
 
     def __getstate__(self):
         # The cached CasADi functions are rebuilt on demand, not pickled.
@@ -326,30 +163,7 @@ class SerialArm:
         move the sphere."""
         found = self.__dict__.get("_lever_arms")
         if found is None:
-            lengths, travel, joint_steps, prismatic = [], [], [], []
-            limit = 0
-            for i, (_, translation, joint) in enumerate(self._steps):
-                lengths.append(float(np.linalg.norm(translation)))
-                moves = 0.0
-                if joint is not None:
-                    joint_steps.append(i)
-                    prismatic.append(joint.kind == "prismatic")
-                    if joint.kind == "prismatic":
-                        moves = float(max(abs(self.lower[limit]), abs(self.upper[limit])))
-                    limit += 1
-                travel.append(moves)
-            first = np.zeros((self.n_spheres, self.n_joints))
-            second = np.zeros_like(first)
-            for s, frame in enumerate(self._sphere_frames):
-                reach = float(np.linalg.norm(self.sphere_centers[s]))
-                for j, step in enumerate(joint_steps):
-                    if frame < step + 1:
-                        continue
-                    distance = (sum(lengths[step + 1:frame]) + sum(travel[step + 1:frame])
-                                + reach)
-                    first[s, j], second[s, j] = (1.0, 0.5) if prismatic[j] else (distance,
-                                                                                 distance)
-            found = (first, second)
+            found = sphere_lever_arms(self)
             self.__dict__["_lever_arms"] = found   # frozen: cached by hand
         return found[0].copy(), found[1].copy()
 
@@ -361,17 +175,17 @@ class SerialArm:
         position = [0.0, 0.0, 0.0]
         frames = [(rotation, position)]
         index = 0
-        for constant_r, constant_p, joint in self._steps:
-            position = [_add(a, b) for a, b in zip(_apply(rotation, constant_p), position)]
-            rotation = _matmul(rotation, constant_r)
+        for constant_r, constant_p, joint in self.chain_steps:
+            position = [add(a, b) for a, b in zip(apply(rotation, constant_p), position)]
+            rotation = matmul(rotation, constant_r)
             if joint is not None:
                 value = joints[index]
                 index += 1
                 if joint.kind == "prismatic":
-                    offset = [_mul(float(a), value) for a in joint.axis]
-                    position = [_add(a, b) for a, b in zip(_apply(rotation, offset), position)]
+                    offset = [multiply(float(a), value) for a in joint.axis]
+                    position = [add(a, b) for a, b in zip(apply(rotation, offset), position)]
                 else:
-                    rotation = _matmul(rotation, _axis_rotation(joint.axis, cos(value),
+                    rotation = matmul(rotation, axis_rotation(joint.axis, cos(value),
                                                                 sin(value)))
             frames.append((rotation, position))
         return frames
@@ -380,10 +194,10 @@ class SerialArm:
         points = []
         members = range(self.n_spheres) if members is None else members
         for s in members:
-            frame, center = self._sphere_frames[s], self.sphere_centers[s]
+            frame, center = self.sphere_frames[s], self.sphere_centers[s]
             rotation, position = frames[frame]
             local = [float(v) for v in center]
-            points.append([_add(a, b) for a, b in zip(_apply(rotation, local), position)])
+            points.append([add(a, b) for a, b in zip(apply(rotation, local), position)])
         return points
 
     def joint_array(self, q) -> np.ndarray:
@@ -420,58 +234,23 @@ class SerialArm:
         q = self.joint_array(q)
         flat = q.reshape(-1, self.n_joints)
         out = np.empty((len(flat), self.n_spheres, 3))
-        for start in range(0, len(flat), _CHUNK):
-            coords = self._sphere_coordinates(flat[start:start + _CHUNK])
-            out[start:start + _CHUNK] = np.stack(coords, axis=-1).swapaxes(0, 1)
+        for start in range(0, len(flat), CHUNK):
+            coords = self.sphere_coordinates(flat[start:start + CHUNK])
+            out[start:start + CHUNK] = np.stack(coords, axis=-1).swapaxes(0, 1)
         return out.reshape(q.shape[:-1] + (self.n_spheres, 3))
 
     def clearance(self, q, obstacles) -> np.ndarray:
         """Signed distance of the whole arm (every sphere) to the nearest obstacle, per
-        configuration: shape ``q.shape[:-1]`` (+inf without obstacles).
+        configuration: shape ``q.shape[:-1]`` (+inf without obstacles;
+        :func:`tdmp.robots.arm_clearance.arm_clearance`). 10,000 movements of 200 samples:
+        docs/benchmarks.md."""
+        return arm_clearance(self, q, obstacles)
 
-        The sphere centers are never stored for all configurations: chunk by chunk, they
-        go straight into the obstacles' distance (:mod:`tdmp.geometry`). (Two threads over
-        the chunks were slower: the operations are too short to hide the GIL.) 10,000
-        movements of 200 samples: docs/benchmarks.md."""
-        q = self.joint_array(q)
-        obstacles = check_obstacles(obstacles, 3)
-        flat = q.reshape(-1, self.n_joints)
-        out = np.full(len(flat), np.inf)
-        if not len(obstacles) or not self.n_spheres:
-            return out.reshape(q.shape[:-1])
-        # Spheres before the first movable joint (the base's) stand still: their distance
-        # is one number, computed once.
-        moves = self._movable_before()[np.asarray(self._sphere_frames, dtype=int)].any(axis=1)
-        if not np.all(moves):
-            still = self.sphere_positions(self.home)[~moves]
-            out[:] = min(float(np.min(o.signed_distance(still) - self.sphere_radii[~moves]))
-                         for o in obstacles)
-        moving = np.flatnonzero(moves)
-        if not moving.size:
-            return out.reshape(q.shape[:-1])
-        radii = self.sphere_radii[moving][:, None]
-
-        def chunk(start: int) -> None:
-            coords = self._sphere_coordinates(flat[start:start + _CHUNK], moving)  # 3 x (S', m)
-            # The distances in smaller blocks than the kinematics: (S, m) arrays of the full
-            # chunk fall out of the cache.
-            for low in range(0, coords[0].shape[1], _DISTANCE_CHUNK):
-                block = [c[:, low:low + _DISTANCE_CHUNK] for c in coords]
-                best = out[start + low:start + low + _DISTANCE_CHUNK]
-                for obstacle in obstacles:
-                    distance = obstacle.distance_with(block, NUMPY_OPS)
-                    distance -= radii
-                    np.minimum(best, distance.min(axis=0), out=best)
-
-        for start in range(0, len(flat), _CHUNK):
-            chunk(start)
-        return out.reshape(q.shape[:-1])
-
-    def _sphere_coordinates(self, q: np.ndarray, members=None) -> list[np.ndarray]:
+    def sphere_coordinates(self, q: np.ndarray, members=None) -> list[np.ndarray]:
         """x, y and z of every sphere center, each (S, m), for configurations (m, n).
 
         Elementwise, with the URDF's constants folded in, on chunks small enough for the
-        cache (``_CHUNK``): on millions of configurations at once the same code was
+        cache (``CHUNK``): on millions of configurations at once the same code was
         memory-bound, and stacked rotations times the spheres by matrix products were
         slower than this (the products are 3 x 3)."""
         frames = self._frames(list(q.T), np.cos, np.sin)
@@ -506,13 +285,13 @@ class SerialArm:
     def _expression(value, q):
         import casadi as ca
 
-        return ca.DM.ones(q.shape[0], 1) * value if _const(value) else value
+        return ca.DM.ones(q.shape[0], 1) * value if is_constant(value) else value
 
     def _axes_and_origins(self, q):
         """World axis (..., n, 3) and origin (..., n, 3) of every movable joint."""
         rotations, positions = self.frames(q)
         axes, origins, frame = [], [], 0
-        for _, _, joint in self._steps:
+        for _, _, joint in self.chain_steps:
             frame += 1
             if joint is None:
                 continue
@@ -521,10 +300,10 @@ class SerialArm:
             origins.append(positions[..., frame, :])
         return np.stack(axes, axis=-2), np.stack(origins, axis=-2), rotations, positions
 
-    def _movable_before(self) -> np.ndarray:
+    def movable_before(self) -> np.ndarray:
         """(F, n) mask: movable joint j moves chain frame f."""
         mask, count = [np.zeros(self.n_joints, bool)], 0
-        for _, _, joint in self._steps:
+        for _, _, joint in self.chain_steps:
             row = mask[-1].copy()
             if joint is not None:
                 row[count] = True
@@ -534,12 +313,12 @@ class SerialArm:
 
     def _point_jacobian(self, points, frames_of_points, axes, origins) -> np.ndarray:
         """d(points)/dq for points (..., P, 3) fixed in chain frames: (..., P, 3, n)."""
-        kinds = np.array([j.kind == "prismatic" for *_, j in self._steps if j is not None])
+        kinds = np.array([j.kind == "prismatic" for *_, j in self.chain_steps if j is not None])
         arm = points[..., :, None, :] - origins[..., None, :, :]          # (..., P, n, 3)
         columns = np.cross(np.broadcast_to(axes[..., None, :, :], arm.shape), arm)
         columns = np.where(kinds[:, None], np.broadcast_to(axes[..., None, :, :], arm.shape),
                            columns)
-        mask = self._movable_before()[np.asarray(frames_of_points, dtype=int)]  # (P, n)
+        mask = self.movable_before()[np.asarray(frames_of_points, dtype=int)]  # (P, n)
         return np.swapaxes(columns * mask[..., None], -1, -2)
 
     def jacobian(self, q) -> np.ndarray:
@@ -547,7 +326,7 @@ class SerialArm:
         q = self.joint_array(q)
         axes, origins, _, positions = self._axes_and_origins(q)
         tip = positions[..., -1:, :]
-        return self._point_jacobian(tip, [len(self._steps)], axes, origins)[..., 0, :, :]
+        return self._point_jacobian(tip, [len(self.chain_steps)], axes, origins)[..., 0, :, :]
 
     def tip_orientation(self, q) -> np.ndarray:
         """Orientation of the tip link's frame: unit quaternions (w, x, y, z), (..., 4)."""
@@ -559,7 +338,7 @@ class SerialArm:
         (..., 3, n_joints) (a revolute joint's world axis, zero for a prismatic one)."""
         q = self.joint_array(q)
         axes = self._axes_and_origins(q)[0]
-        kinds = np.array([j.kind == "prismatic" for *_, j in self._steps if j is not None])
+        kinds = np.array([j.kind == "prismatic" for *_, j in self.chain_steps if j is not None])
         return np.swapaxes(np.where(kinds[:, None], 0.0, axes), -1, -2)
 
     def sphere_jacobian(self, q) -> np.ndarray:
@@ -567,10 +346,10 @@ class SerialArm:
         q = self.joint_array(q)
         axes, origins, rotations, positions = self._axes_and_origins(q)
         # The centers from the same frames (not a second pass of the kinematics).
-        frames = np.asarray(self._sphere_frames, dtype=int)
+        frames = np.asarray(self.sphere_frames, dtype=int)
         centers = (np.einsum("...sij,sj->...si", rotations[..., frames, :, :],
                              self.sphere_centers) + positions[..., frames, :])
-        return self._point_jacobian(centers, self._sphere_frames, axes, origins)
+        return self._point_jacobian(centers, self.sphere_frames, axes, origins)
 
     # ----------------------------------- the task-space interface (tdmp.problem.constraints)
     @property
@@ -602,7 +381,7 @@ class SerialArm:
             object.__setattr__(self, "_tip_only_cache", cached)
         return cached
 
-    def _tip_function(self):
+    def tip_and_jacobian_function(self):
         """CasADi function q (n,) -> (tip (3,), d tip / dq (3, n)), built once per arm: the
         iterations of inverse kinematics on one or a few targets are dominated by Python's
         overhead in the numpy kinematics, which this function does not have."""
@@ -616,10 +395,10 @@ class SerialArm:
             object.__setattr__(self, "_tip_cache", cached)
         return cached
 
-    def _pose_function(self):
+    def pose_function(self):
         """CasADi function q (n,) -> (tip (3,), R (9,) row-major, d tip / dq (3, n),
         d R / dq (9, n)), built once per arm, for the inverse kinematics of poses (as
-        :meth:`_tip_function` is for positions)."""
+        :meth:`tip_and_jacobian_function` is for positions)."""
         cached = self.__dict__.get("_pose_cache")
         if cached is None:
             import casadi as ca
@@ -659,107 +438,8 @@ class SerialArm:
             If some point is not reached within ``tolerance`` (out of reach, or blocked by
             the limits).
         """
-        points = as_float_array(points, "points")
-        if points.ndim < 1 or points.shape[-1] != 3:
-            raise TdmpError(f"points: expected shape (..., 3), got {points.shape}")
-        if orientations is not None:
-            orientations = as_quaternions(orientations, "orientations")
-            if orientations.shape[:-1] != points.shape[:-1]:
-                raise TdmpError(f"inverse: orientations of shape {orientations.shape} for "
-                                f"points of shape {points.shape}; give one quaternion per "
-                                f"point")
-        tolerance = check_positive(tolerance, "inverse tolerance")
-        max_iterations = check_positive(max_iterations, "inverse max_iterations", integer=True)
-        initial = self.home if initial is None else self.joint_array(initial)
-        try:
-            q0 = np.broadcast_to(initial, points.shape[:-1] + (self.n_joints,))
-        except ValueError:
-            raise TdmpError(f"inverse: initial of shape {initial.shape} does not match points "
-                            f"of shape {points.shape}") from None
-        # A start beyond the limits is moved into them first: the result must lie within.
-        q0 = np.clip(q0, self.lower, self.upper)
-        if points.size == 0:
-            return q0.copy()
-        if orientations is not None:
-            return self._inverse_pose(points, orientations, q0, tolerance, max_iterations)
-        q = q0.copy()
-        flat_q = q.reshape(-1, self.n_joints)
-        tip_and_jacobian = self._tip_function().map(len(flat_q))
-        for _ in range(max_iterations):
-            tip, jac = tip_and_jacobian(flat_q.T)
-            tip = np.asarray(tip).T.reshape(q.shape[:-1] + (3,))
-            jac = np.asarray(jac).reshape(3, len(flat_q), self.n_joints).transpose(1, 0, 2)
-            jac = jac.reshape(q.shape[:-1] + (3, self.n_joints))
-            error = points - tip
-            q, finished = self._frozen_step(q, q0, jac, error, tolerance)
-            if finished:
-                return q
-            flat_q = q.reshape(-1, self.n_joints)
-        worst = np.unravel_index(int(np.argmax(np.abs(error).max(axis=-1))),
-                                 error.shape[:-1]) if error.ndim > 1 else ()
-        raise TdmpError(f"inverse kinematics: the tip did not reach "
-                        f"{format_point(points[worst])} within {tolerance:g} in "
-                        f"{max_iterations} iterations (error {np.abs(error).max():.3g}); is it "
-                        f"out of reach or beyond the joint limits?")
-
-    def _frozen_step(self, q, q0, jac, error, tolerance: float):
-        """(the next iterate, whether every point is within ``tolerance``): a point that is
-        stays where it is, so that each point's solution is the one it gets alone, whatever
-        else is solved in the same batch."""
-        done = np.max(np.abs(error), axis=-1, initial=0.0) < tolerance
-        if np.all(done):
-            return q, True
-        return np.where(done[..., None], q, self._inverse_step(q, q0, jac, error)), False
-
-    def _inverse_step(self, q, q0, jac, error):
-        """One step of inverse kinematics from ``q`` towards removing ``error`` (Jacobian
-        ``jac``): Gauss-Newton through the pseudo-inverse (singular values below 1e-6 of the
-        largest dropped), plus a pull towards ``q0`` in its exact null space, cut to 0.5 rad
-        (far from the target the linearisation holds no further) and projected into the
-        limits."""
-        pinv = np.linalg.pinv(jac, rcond=1e-6)
-        step = (pinv @ error[..., None])[..., 0]
-        null = np.eye(self.n_joints) - pinv @ jac
-        step = step + _NULL_SPACE_PULL * (null @ (q0 - q)[..., None])[..., 0]
-        longest = np.max(np.abs(step), axis=-1, keepdims=True)
-        step = step * np.minimum(1.0, 0.5 / np.maximum(longest, 1e-300))
-        return np.clip(q + step, self.lower, self.upper)
-
-    def _inverse_pose(self, points, orientations, q0, tolerance, max_iterations):
-        """:meth:`inverse` for poses: Gauss-Newton on the 6-D error with the geometric
-        Jacobian (the tip's position Jacobian over its angular one, omega_j =
-        vee(dR/dq_j R^T)), the same projection into the limits, null-space pull and step cut
-        as for positions."""
-        q = q0.copy()
-        lead, n = q.shape[:-1], self.n_joints
-        flat_q = q.reshape(-1, n)
-        pose_and_jacobians = self._pose_function().map(len(flat_q))
-        for _ in range(max_iterations):
-            tip, rotation, d_tip, d_rotation = (np.asarray(v) for v in
-                                                pose_and_jacobians(flat_q.T))
-            tip = tip.T.reshape(lead + (3,))
-            rotation = rotation.T.reshape(lead + (3, 3))
-            linear = d_tip.reshape(3, -1, n).transpose(1, 0, 2).reshape(lead + (3, n))
-            d_rotation = d_rotation.reshape(3, 3, -1, n).transpose(2, 3, 0, 1)
-            spin = d_rotation @ np.swapaxes(rotation.reshape(-1, 3, 3), -1, -2)[:, None]
-            angular = np.stack([spin[..., 2, 1], spin[..., 0, 2], spin[..., 1, 0]], axis=-2)
-            jac = np.concatenate([linear, angular.reshape(lead + (3, n))], axis=-2)
-            current = from_rotation_matrix(rotation)
-            turn = raw_rotation_vector(raw_product(orientations, raw_conjugate(current)))
-            error = np.concatenate([points - tip, turn], axis=-1)
-            q, finished = self._frozen_step(q, q0, jac, error, tolerance)
-            if finished:
-                return q
-            flat_q = q.reshape(-1, n)
-        worst = np.unravel_index(int(np.argmax(np.abs(error).max(axis=-1))),
-                                 error.shape[:-1]) if error.ndim > 1 else ()
-        position, angle = (float(np.abs(error[worst][:3]).max()),
-                           float(np.linalg.norm(error[worst][3:])))
-        raise TdmpError(f"inverse kinematics: the tip did not reach the pose at "
-                        f"{format_point(points[worst])} within {tolerance:g} in "
-                        f"{max_iterations} iterations (position error {position:.3g} m, "
-                        f"orientation error {angle:.3g} rad); is it out of reach, beyond the "
-                        f"joint limits, or an orientation the arm cannot take there?")
+        return solve_inverse(self, points, orientations=orientations, initial=initial,
+                             tolerance=tolerance, max_iterations=max_iterations)
 
 
 class _ConstantPoint:

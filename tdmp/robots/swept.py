@@ -36,7 +36,7 @@ import numpy as np
 from ..geometry.polyline import segment_profile
 from ..geometry.shapes import Obstacle
 
-__all__ = ["MAX_HALVINGS", "TOLERANCE", "swept_clearance_profile"]
+__all__ = ["MAX_HALVINGS", "TOLERANCE", "sphere_lever_arms", "swept_clearance_profile"]
 
 #: How tight the bound is made, relative to the arm's scale (its largest lever arm).
 TOLERANCE = 1e-6
@@ -208,3 +208,29 @@ def swept_clearance_profile(arm, configurations, obstacle_lists, *, shared: bool
             where[rows, :-1] = np.where(dips, at, where[rows, :-1])
         profile[rows] = values
     return (profile, where) if positions else profile
+
+
+def sphere_lever_arms(arm) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`tdmp.SerialArm.lever_arms` of ``arm``, computed: (first, second), (S, n)."""
+    lengths, travel, joint_steps, prismatic = [], [], [], []
+    limit = 0
+    for i, (_, translation, joint) in enumerate(arm.chain_steps):
+        lengths.append(float(np.linalg.norm(translation)))
+        moves = 0.0
+        if joint is not None:
+            joint_steps.append(i)
+            prismatic.append(joint.kind == "prismatic")
+            if joint.kind == "prismatic":
+                moves = float(max(abs(arm.lower[limit]), abs(arm.upper[limit])))
+            limit += 1
+        travel.append(moves)
+    first = np.zeros((arm.n_spheres, arm.n_joints))
+    second = np.zeros_like(first)
+    for s, frame in enumerate(arm.sphere_frames):
+        reach = float(np.linalg.norm(arm.sphere_centers[s]))
+        for j, step in enumerate(joint_steps):
+            if frame < step + 1:
+                continue
+            distance = sum(lengths[step + 1:frame]) + sum(travel[step + 1:frame]) + reach
+            first[s, j], second[s, j] = (1.0, 0.5) if prismatic[j] else (distance, distance)
+    return first, second
