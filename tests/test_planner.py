@@ -235,11 +235,11 @@ def test_arm_planner_falls_back_on_lifted_guesses_and_the_clearance_continuation
     """Every short solve made to fail, and the first long one: the planner goes on to the
     lifted initial guesses and the continuation (a lowered clearance, then warm-started),
     and what it returns is still accepted."""
-    import tdmp.problem.planner as planner
+    import tdmp.problem.arm_planner as planner
 
     task = _table_wall_sphere_task()
     q, times = np.array([0.6, 0.1]), np.linspace(0.0, 2.0, 30)
-    monkeypatch.setattr(planner, "_QUICK_ITERATIONS", 1)
+    monkeypatch.setattr(planner, "QUICK_ITERATIONS", 1)
     solves, labels = [], []
     original, guesses = planner._optimise_path, planner._initial_guesses
 

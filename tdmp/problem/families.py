@@ -27,7 +27,8 @@ from ..geometry.ellipse import Ellipse
 from ..geometry.shapes import Box, Circle
 from ..util.validation import TdmpError, check_choice, check_flag, check_positive
 from .definition import AffineMap, Demonstrations, Lipschitz, Problem, Task
-from .planner import line_path, min_jerk_profile, plan_demonstrations
+from .demo_planner import plan_demonstrations
+from .planner import line_path, min_jerk_profile
 
 __all__ = ["FamilyProblem", "problem_family", "random_problem"]
 

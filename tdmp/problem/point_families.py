@@ -31,8 +31,8 @@ from ..dmp import DMP
 from ..geometry.shapes import Box, Capsule, Sphere
 from ..util.validation import TdmpError, check_choice, check_positive
 from .definition import AffineMap, Demonstrations, Problem, Task
+from .demo_planner import plan_demonstrations
 from .families import FamilyProblem, checked_draw_settings, draw_count, graze_some
-from .planner import plan_demonstrations
 
 __all__ = ["POINT_OBSTACLES", "point_family", "random_point_problem"]
 
