@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import tdmp
-from tdmp.problem.definition import AffineObstacleList
+from tdmp.problem.query_maps import AffineObstacleList
 from tdmp.problem.tracing import declared_task, traced_map, traced_obstacles
 from tdmp.util.intervals import UnsupportedOperation, interval_bounds, split_box
 

@@ -187,7 +187,7 @@ def _generate(args) -> None:
 
 
 def _import(args) -> None:
-    from ..problem.definition import Demonstrations
+    from ..problem.demonstration_data import Demonstrations
     from ..problem.recordings import check_resampling, read_recordings
     from ..util.io import read_queries
 

@@ -21,7 +21,7 @@ import numpy as np
 from ..geometry.shapes import Box, Sphere
 from ..util.validation import TdmpError, check_positive
 from .cost import TaskCost
-from .definition import Task
+from .task import Task
 
 __all__ = ["ArmFamilyProblem", "panda_family", "random_panda_problem"]
 

@@ -77,7 +77,7 @@ class ArmQuery:
 def arm_query(task, q, times, clearance, max_iterations, waypoints=()) -> ArmQuery:
     """plan_arm_path's inputs checked: start, goal or target, the constraint rows, the
     waypoints of the tip."""
-    from .definition import Task
+    from .task import Task
 
     if not isinstance(task, Task) or not isinstance(task.task_space, SerialArm):
         raise TdmpError("plan_arm_path: expected a tdmp.Task with a tdmp.SerialArm as its "

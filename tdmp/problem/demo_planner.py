@@ -30,7 +30,7 @@ __all__ = ["plan_demonstrations"]
 def _checked_plan_settings(task, queries, times, waypoints, margin) -> tuple:
     """plan_demonstrations' settings checked in one place: (kind, queries, times, margin),
     kind "arm" (a serial arm) or "points" (the plane, or 3-D points)."""
-    from .definition import Task
+    from .task import Task
 
     if not isinstance(task, Task):
         raise TdmpError(f"plan_demonstrations: expected a tdmp.Task, got {type(task).__name__}")
@@ -100,7 +100,7 @@ def plan_demonstrations(task, queries, times, *,
         One line naming the query: its start or goal is refused, or no clear path was
         found.
     """
-    from .definition import Demonstrations
+    from .demonstration_data import Demonstrations
 
     kind, queries, times, margin = _checked_plan_settings(task, queries, times, waypoints,
                                                           margin)

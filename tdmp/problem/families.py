@@ -26,9 +26,12 @@ from ..dmp import DMP
 from ..geometry.ellipse import Ellipse
 from ..geometry.shapes import Box, Circle
 from ..util.validation import TdmpError, check_choice, check_flag, check_positive
-from .definition import AffineMap, Demonstrations, Lipschitz, Problem, Task
+from .definition import Problem
 from .demo_planner import plan_demonstrations
+from .demonstration_data import Demonstrations
 from .planner import line_path, min_jerk_profile
+from .query_maps import AffineMap, Lipschitz
+from .task import Task
 
 __all__ = ["FamilyProblem", "problem_family", "random_problem"]
 

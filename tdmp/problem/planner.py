@@ -335,7 +335,8 @@ def _refusal(task, q, path: np.ndarray, times: np.ndarray) -> str | None:
     ``path`` (T, d) at query ``q``, or None: the Problem's own check, run on a copy of its
     state (the task's demonstration dimension is left as it was)."""
     from ..dmp import DMP
-    from .definition import Demonstrations, Problem
+    from .definition import Problem
+    from .demonstration_data import Demonstrations
 
     dim = task._dim
     try:

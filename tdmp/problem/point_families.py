@@ -30,9 +30,12 @@ import numpy as np
 from ..dmp import DMP
 from ..geometry.shapes import Box, Capsule, Sphere
 from ..util.validation import TdmpError, check_choice, check_positive
-from .definition import AffineMap, Demonstrations, Problem, Task
+from .definition import Problem
 from .demo_planner import plan_demonstrations
+from .demonstration_data import Demonstrations
 from .families import FamilyProblem, checked_draw_settings, draw_count, graze_some
+from .query_maps import AffineMap
+from .task import Task
 
 __all__ = ["POINT_OBSTACLES", "point_family", "random_point_problem"]
 

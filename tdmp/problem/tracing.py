@@ -44,7 +44,7 @@ from ..geometry.ellipse import Ellipse
 from ..geometry.shapes import Box, Capsule, Circle, Obstacle, Sphere, recording_fields
 from ..util.intervals import UnsupportedOperation, interval_bounds, split_box
 from ..util.validation import TdmpError, exception_line, format_point
-from .definition import AffineMap, AffineObstacle, AffineObstacleList, ConstantMap, Lipschitz
+from .query_maps import AffineMap, AffineObstacle, AffineObstacleList, ConstantMap, Lipschitz
 
 __all__ = ["DeclaredTask", "declared_task", "traced_map", "traced_obstacles"]
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..problem.definition import Demonstrations
+from ..problem.demonstration_data import Demonstrations
 from ..problem.feasibility import check_feasible, check_moving
 from ..util.names import REFINERS
 from ..util.params import check_setting_names

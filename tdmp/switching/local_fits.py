@@ -12,7 +12,8 @@ import dataclasses
 
 import numpy as np
 
-from ..problem.definition import Demonstrations, Problem
+from ..problem.definition import Problem
+from ..problem.demonstration_data import Demonstrations
 from ..regression.rbf import RBFRegression
 from ..task.regression import TaskOrientedRegression
 from ..util.validation import TdmpError

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry.shapes import EPS, Box, Circle, Sphere
-from ..problem.definition import AffineMap, AffineObstacleList, ConstantMap
+from ..problem.query_maps import AffineMap, AffineObstacleList, ConstantMap
 
 __all__ = ["RANGE_WIDTH", "ROUNDING", "BoxEvaluator", "Linearised", "activation_ranges",
            "average_ranges", "normalised_features", "taylor_network"]
