@@ -190,6 +190,21 @@ def test_no_function_over_100_lines():
     assert long == []
 
 
+def test_no_class_over_400_lines_and_no_module_over_600():
+    """Small modules with one job each: a class that does every job itself (model
+    switching's did: 1,145 lines) is split into modules with names that say what they do."""
+    long = []
+    for path in package_modules().values():
+        text = path.read_text()
+        if len(text.splitlines()) > 600:
+            long.append(f"{path.relative_to(PACKAGE)} ({len(text.splitlines())} lines)")
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.ClassDef) and node.end_lineno - node.lineno + 1 > 400:
+                long.append(f"{path.relative_to(PACKAGE)}:{node.lineno} class {node.name} "
+                            f"({node.end_lineno - node.lineno + 1} lines)")
+    assert long == []
+
+
 def test_the_package_and_help_start_fast():
     """Nothing heavy (casadi, osqp, scipy, matplotlib) is imported by `import tdmp`, by
     `tdmp.DMP`'s module or by the command line's parser."""

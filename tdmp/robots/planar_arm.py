@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..util.validation import TdmpError, as_float_array, check_choice, format_point
+from .joints import joint_angles
 
 __all__ = ["PlanarArm"]
 
@@ -66,10 +67,7 @@ class PlanarArm:
     def joint_array(self, q) -> np.ndarray:
         """Joint angles ``q`` as a float array (..., n_joints), checked: one line naming the
         shape otherwise."""
-        q = as_float_array(q, "joint angles")
-        if q.ndim < 1 or q.shape[-1] != self.n_joints:
-            raise TdmpError(f"joint angles: expected shape (..., {self.n_joints}), got {q.shape}")
-        return q
+        return joint_angles(q, self.n_joints)
 
     def forward(self, q) -> np.ndarray:
         """End-effector positions for joint angles ``q`` of shape (..., n_joints): (..., 2)."""

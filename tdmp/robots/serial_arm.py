@@ -40,6 +40,7 @@ from .chain_algebra import (
     multiply,
 )
 from .inverse_kinematics import solve_inverse
+from .joints import joint_angles
 from .swept import sphere_lever_arms
 from .urdf_arm import read_arm
 
@@ -203,10 +204,7 @@ class SerialArm:
     def joint_array(self, q) -> np.ndarray:
         """Joint angles ``q`` as a float array (..., n_joints), checked: one line naming the
         shape otherwise."""
-        q = as_float_array(q, "joint angles")
-        if q.ndim < 1 or q.shape[-1] != self.n_joints:
-            raise TdmpError(f"joint angles: expected shape (..., {self.n_joints}), got {q.shape}")
-        return q
+        return joint_angles(q, self.n_joints)
 
     @staticmethod
     def _stack(entries, shape) -> np.ndarray:

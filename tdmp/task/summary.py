@@ -72,6 +72,5 @@ def _kernel_search_line(model) -> str:
 
 def _certificate_line(model) -> str:
     found = getattr(model, "certificate_", None)
-    if found is None:
-        return "no clearance certificate (a model file from before certificates)"
-    return found.describe()
+    return ("no clearance certificate (a model file from before certificates)"
+            if found is None else found.describe())
