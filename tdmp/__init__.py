@@ -4,7 +4,9 @@ One DMP is learned per demonstration; a regression maps a query (task parameters
 weights; a task-oriented cost keeps generated movements feasible for unseen queries.
 
 The public names below are imported on first use (PEP 562), so ``import tdmp`` and the
-command line's ``--help`` do not pay for CasADi, OSQP and scipy until a solver is needed.
+command line's ``--help`` do not pay for CasADi, OSQP and scipy until a solver is needed;
+editors and type checkers read them from the ``TYPE_CHECKING`` imports, which name where
+each is defined.
 They live in subpackages stacked in layers (``util`` at the bottom, ``app`` at the top);
 docs/architecture.md has the order, which tests/test_structure.py enforces.
 """
@@ -15,6 +17,7 @@ import importlib
 import importlib.abc
 import importlib.util
 import sys
+from typing import TYPE_CHECKING
 
 #: Module -> the public names it defines (what users call and the results they get back).
 _MODULE_EXPORTS = {
@@ -83,6 +86,75 @@ if not any(isinstance(finder, _PublicSubmoduleFinder) for finder in sys.meta_pat
     sys.meta_path.append(_PublicSubmoduleFinder())
 
 __all__ = sorted([*_EXPORTS, "scenarios"])
+
+if TYPE_CHECKING:
+    # What the lazy exports resolve to, for editors and type checkers (``X as X``: a
+    # re-export; a test keeps this list and _MODULE_EXPORTS equal). At run time
+    # __getattr__ imports each on first use.
+    from . import pose as pose
+    from . import robots as robots
+    from .app import experiments as experiments
+    from .app import plotting as plotting
+    from .dmp import DMP as DMP
+    from .dmp import RolloutMap as RolloutMap
+    from .geometry.distances import min_signed_distance as min_signed_distance
+    from .geometry.ellipse import Ellipse as Ellipse
+    from .geometry.shapes import Box as Box
+    from .geometry.shapes import Capsule as Capsule
+    from .geometry.shapes import Circle as Circle
+    from .geometry.shapes import Obstacle as Obstacle
+    from .geometry.shapes import Sphere as Sphere
+    from .models import load_model as load_model
+    from .models import make_estimator as make_estimator
+    from .online import Executor as Executor
+    from .online import OrientationExecutor as OrientationExecutor
+    from .online import State as State
+    from .pose.cartesian_dmp import CartesianDMP as CartesianDMP
+    from .pose.quaternion_dmp import QuaternionDMP as QuaternionDMP
+    from .problem import families as families
+    from .problem import scenarios as scenarios
+    from .problem.arm_planner import plan_arm_path as plan_arm_path
+    from .problem.cost import Arrival as Arrival
+    from .problem.cost import TaskCost as TaskCost
+    from .problem.definition import Problem as Problem
+    from .problem.demo_planner import plan_demonstrations as plan_demonstrations
+    from .problem.demonstration_data import Demonstrations as Demonstrations
+    from .problem.files import load_problem as load_problem
+    from .problem.files import load_problem_file as load_problem_file
+    from .problem.planner import circle_path as circle_path
+    from .problem.planner import line_path as line_path
+    from .problem.planner import min_jerk_profile as min_jerk_profile
+    from .problem.planner import plan_path as plan_path
+    from .problem.query_maps import AffineMap as AffineMap
+    from .problem.query_maps import AffineObstacle as AffineObstacle
+    from .problem.query_maps import Lipschitz as Lipschitz
+    from .problem.recordings import read_recordings as read_recordings
+    from .problem.task import Task as Task
+    from .refine.cost import RefinementResult as RefinementResult
+    from .refine.demonstrations import RefinedDemonstrations as RefinedDemonstrations
+    from .refine.demonstrations import make_refiner as make_refiner
+    from .refine.demonstrations import refine_demonstrations as refine_demonstrations
+    from .refine.pi2 import PI2 as PI2
+    from .refine.qp import QPRefinement as QPRefinement
+    from .refine.qp import line_search as line_search
+    from .regression.base import Generalizer as Generalizer
+    from .regression.generated import Generated as Generated
+    from .regression.generated import Prediction as Prediction
+    from .regression.kernel import KernelRegression as KernelRegression
+    from .regression.rbf import RBFRegression as RBFRegression
+    from .robots.planar_arm import PlanarArm as PlanarArm
+    from .robots.serial_arm import InverseKinematicsGoal as InverseKinematicsGoal
+    from .robots.serial_arm import SerialArm as SerialArm
+    from .switching.em import EMResult as EMResult
+    from .switching.model_switching import ModelSwitching as ModelSwitching
+    from .task.certificate import ClearanceCertificate as ClearanceCertificate
+    from .task.certificate import certify_clearance as certify_clearance
+    from .task.regression import TaskOrientedRegression as TaskOrientedRegression
+    from .util.io import read_queries as read_queries
+    from .util.validation import ClearanceWarning as ClearanceWarning
+    from .util.validation import DemonstrationWarning as DemonstrationWarning
+    from .util.validation import ExtrapolationWarning as ExtrapolationWarning
+    from .util.validation import TdmpError as TdmpError
 
 
 def __getattr__(name: str):

@@ -279,6 +279,27 @@ def test_every_public_name_is_what_its_module_defines():
     assert tdmp.__version__ == importlib.metadata.version("tdmp")
 
 
+def test_type_checkers_see_every_public_name_where_it_is_defined():
+    """tdmp's TYPE_CHECKING block imports exactly the lazy exports (and public submodules),
+    each from the module the export table names, as re-exports (``X as X``), so that an
+    editor or a type checker resolves ``tdmp.Task`` to tdmp.problem.task.Task."""
+    from tdmp import _EXPORTS, _SUBMODULES
+
+    tree = ast.parse((PACKAGE / "__init__.py").read_text())
+    block = next(node for node in tree.body if isinstance(node, ast.If)
+                 and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING")
+    seen = {}
+    for node in block.body:
+        assert isinstance(node, ast.ImportFrom) and node.level == 1, ast.unparse(node)
+        for alias in node.names:
+            assert alias.asname == alias.name, f"{alias.name}: not marked as a re-export"
+            assert alias.name not in seen, f"{alias.name} imported twice"
+            seen[alias.name] = ".".join(filter(None, [node.module, alias.name]))
+    expected = {name: f"{module}.{name}" for name, module in _EXPORTS.items()}
+    expected |= {name: where for name, where in _SUBMODULES.items()}
+    assert seen == expected
+
+
 def test_every_subpackage_is_in_the_wheel():
     """pyproject.toml lists its packages: a new subpackage missing there would be left out
     of a plain (non-editable) install."""
