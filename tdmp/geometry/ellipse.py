@@ -168,8 +168,8 @@ class Ellipse(Obstacle):
 
         The Newton steps are one SX :class:`casadi.Function` shared by every ellipse (its
         half-axes are inputs), mapped over the points: written out in an MX graph they made
-        IPOPT's exact Hessian of a task-oriented NLP take 10 s to build where the calls take
-        1 s (docs/benchmarks.md).
+        IPOPT's exact Hessian of a task-oriented NLP an order of magnitude slower to build
+        (docs/benchmarks.md).
         """
         import casadi as ca
 

@@ -108,8 +108,8 @@ def ipopt_options(settings: NLPSettings) -> dict:
         # The start (LWR's model, its ends moved onto the targets) is feasible and near
         # the optimum; the reach leaves the end configuration's directions towards the
         # target weakly curved, and a cold start's barrier (from unit multipliers)
-        # pushed the iterate far along them and back: 20 iterations on a Panda fit,
-        # against 4 from the start as it is (docs/robots.md).
+        # pushed the iterate far along them and back (docs/robots.md has the counts of
+        # iterations with and without the warm start).
         ipopt["warm_start_init_point"] = "yes"
     options = {"print_time": False, "record_time": True}
     return options | {"ipopt": ipopt}
