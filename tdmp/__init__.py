@@ -44,7 +44,7 @@ _MODULE_EXPORTS = {
     "regression.generated": ["Generated", "Prediction"],
     "regression.kernel": ["KernelRegression"],
     "regression.rbf": ["RBFRegression"],
-    "refine.cost": ["RefinementResult"],
+    "refine.demo_cost": ["RefinementResult"],
     "refine.qp": ["QPRefinement", "line_search"],
     "refine.pi2": ["PI2"],
     "refine.demonstrations": ["RefinedDemonstrations", "make_refiner", "refine_demonstrations"],
@@ -130,7 +130,7 @@ if TYPE_CHECKING:
     from .problem.query_maps import Lipschitz as Lipschitz
     from .problem.recordings import read_recordings as read_recordings
     from .problem.task import Task as Task
-    from .refine.cost import RefinementResult as RefinementResult
+    from .refine.demo_cost import RefinementResult as RefinementResult
     from .refine.demonstrations import RefinedDemonstrations as RefinedDemonstrations
     from .refine.demonstrations import make_refiner as make_refiner
     from .refine.demonstrations import refine_demonstrations as refine_demonstrations

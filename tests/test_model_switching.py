@@ -524,7 +524,7 @@ def test_a_query_rule_that_comes_within_the_clearance_falls_back_to_the_checked_
     query rule made to pick the worst model at every query, which collides, so the fitted
     model predicts by checking every model, says so, and its verified clearance is the
     checked rule's (each movement then checked against an independent distance)."""
-    from tdmp.refine.cost import cost_normalisation
+    from tdmp.refine.demo_cost import cost_normalisation
     from tdmp.switching.selection import LocalModels
 
     problem = singular_problem()

@@ -6,7 +6,7 @@ from helpers import REFINEMENT_TIMES as TIMES
 
 import tdmp
 from tdmp.app.cli import main
-from tdmp.refine.cost import DemoCost, cost_normalisation
+from tdmp.refine.demo_cost import DemoCost, cost_normalisation
 from tdmp.refine.demonstrations import make_refiner, refine_demonstrations
 from tdmp.refine.pi2 import PI2
 from tdmp.refine.qp import QPRefinement, line_search
@@ -522,7 +522,7 @@ def test_arrival_term_brings_movements_to_their_goals():
 
 def test_reach_reads_the_first_feasible_point_within_tolerance():
     from tdmp.app.experiments.refinement import _reach
-    from tdmp.refine.cost import RefinementResult
+    from tdmp.refine.demo_cost import RefinementResult
 
     history = [(11, 2.0, 0.5, 0.1), (22, 1.005, -0.1, 0.2), (33, 1.009, 0.3, 0.3),
                (44, 0.9, 0.3, 0.4)]

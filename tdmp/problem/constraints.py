@@ -137,7 +137,7 @@ class ConstraintRows:
 
     def planar_obstacle(self, group: int) -> Obstacle | None:
         """The obstacle of a group whose task-space geometry is one planar point (the rows
-        :func:`tdmp.refine.cost.penetration_rows` may push), else None."""
+        :func:`tdmp.refine.demo_cost.penetration_rows` may push), else None."""
         if group < self.n_obstacles and self.radii.size == 1 and self.obstacles[group].dim == 2:
             return self.obstacles[group]
         return None

@@ -19,7 +19,7 @@ from ..util.names import REFINERS
 from ..util.params import check_setting_names
 from ..util.progress import Progress
 from ..util.validation import TdmpError, as_float_array, check_choice
-from .cost import cost_normalisation
+from .demo_cost import cost_normalisation
 from .pi2 import PI2
 from .qp import QPRefinement
 
@@ -116,7 +116,7 @@ def refine_demonstrations(problem, refiner, *, pull_targets=None,
     targets may then have 6 rows (a pose model's prediction); the position rows pull.
     """
     from ..problem.definition import Problem
-    from .cost import Refiner
+    from .demo_cost import Refiner
 
     if not isinstance(problem, Problem):
         raise TdmpError(f"refine_demonstrations: expected a tdmp.Problem, got "

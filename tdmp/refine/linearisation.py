@@ -42,9 +42,9 @@ class Linearisation:
 
     Parameters
     ----------
-    cost : tdmp.refine.cost.DemoCost
+    cost : tdmp.refine.demo_cost.DemoCost
     residual_jacobian : ResidualJacobian
-        :meth:`tdmp.refine.cost.DemoCost.residual_jacobian` of a cost with the same signature.
+        :meth:`tdmp.refine.demo_cost.DemoCost.residual_jacobian` of a cost with the same signature.
     """
 
     def __init__(self, cost, residual_jacobian: ResidualJacobian):

@@ -45,7 +45,7 @@ every noisy rollout): a feasible movement beats an infeasible one, lower cost am
 ones, larger clearance among infeasible ones. It therefore never returns something worse
 than it started from, and its learning curve (``history``) is that of the best so far.
 
-All variants minimise the refinement cost r of :mod:`tdmp.refine.cost` (the QP's cost,
+All variants minimise the refinement cost r of :mod:`tdmp.refine.demo_cost` (the QP's cost,
 with its arrival term) with the clearance constraint as a penalty,
 ``penalty * max(0, clearance - d_t)^2`` per sample, in units of the mean path length.
 """
@@ -64,7 +64,7 @@ from ..util.validation import (
     check_positive,
     check_seed,
 )
-from .cost import (
+from .demo_cost import (
     END_VELOCITY_WEIGHT,
     END_WEIGHT,
     CostNormalisation,
@@ -116,7 +116,7 @@ class PI2(Refiner):
     safety_margin : float
         Extra clearance the penalty asks for, as a fraction of the mean path length.
     end_weight, end_velocity_weight : float
-        The arrival term's weights (:mod:`tdmp.refine.cost`).
+        The arrival term's weights (:mod:`tdmp.refine.demo_cost`).
     random_state : int
         Seeds every :meth:`refine` call afresh (with the demonstration's index), so the same
         refiner gives the same answer twice and in any order of demonstrations (default 0:

@@ -1,7 +1,7 @@
 """Refinement of one demonstration's weights as a sequence of QPs in OSQP (Algorithm 1, step 1).
 
 Each iteration builds a convex model of the refinement cost r of
-:mod:`tdmp.refine.cost` at the current weights w_k: the regulariser exactly (it is
+:mod:`tdmp.refine.demo_cost` at the current weights w_k: the regulariser exactly (it is
 quadratic), the task cost R by Gauss-Newton on its residuals, and the obstacle-distance
 constraints linearised at the ``constraint_rows`` samples closest to each obstacle (every
 sample is still checked exactly when a step is judged). The QP, in the step u = (w - w_k) / sigma
@@ -17,7 +17,7 @@ on what was refined before it). A QP whose unconstrained minimiser meets every r
 the box is not sent to OSQP (that minimiser is its exact solution); otherwise it is solved
 first without the box and only with it when that step leaves the box (see
 :class:`FixedPatternQP`). The refinement runs with one BLAS thread
-(:func:`one_blas_thread`). The model comes from :class:`tdmp.refine.cost.Linearisation`:
+(:func:`one_blas_thread`). The model comes from :class:`tdmp.refine.demo_cost.Linearisation`:
 constant rollout Jacobians chained with the distance gradients, the arm's kinematics and a
 CasADi Jacobian of the residuals.
 Steps are accepted on the exact merit r + rho * max violation; the trust region grows after
@@ -47,7 +47,7 @@ from ..util.validation import (
     check_positive,
     format_point,
 )
-from .cost import (
+from .demo_cost import (
     END_VELOCITY_WEIGHT,
     END_WEIGHT,
     CostNormalisation,
@@ -135,7 +135,7 @@ class QPRefinement(Refiner):
         actual merit decrease was within this fraction of the QP model's prediction (the
         model is exact there, so the next QP would predict no further decrease).
     end_weight, end_velocity_weight : float
-        The arrival term's weights (:mod:`tdmp.refine.cost`).
+        The arrival term's weights (:mod:`tdmp.refine.demo_cost`).
     osqp : dict, optional
         OSQP settings over :data:`OSQP_DEFAULTS` (``eps_abs``/``eps_rel`` 1e-4, no polishing);
         stored as given (:attr:`osqp_settings` is what the QPs use).

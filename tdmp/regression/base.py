@@ -283,7 +283,7 @@ class Generalizer(Parameterised, ABC):
 
         Stepping it with nothing changed reproduces :meth:`generate`'s movement for the
         query (positions, velocities, accelerations, to rounding); a new query, goal or
-        state can be given at any step (:class:`tdmp.regression.online.ModelExecutor`).
+        state can be given at any step (:class:`tdmp.regression.model_executor.ModelExecutor`).
 
         Parameters
         ----------
@@ -299,9 +299,9 @@ class Generalizer(Parameterised, ABC):
 
         Returns
         -------
-        tdmp.regression.online.ModelExecutor
+        tdmp.regression.model_executor.ModelExecutor
         """
-        from .online import ModelExecutor
+        from .model_executor import ModelExecutor
 
         return ModelExecutor(self, query, problem, goal_filter=goal_filter, strict=strict)
 

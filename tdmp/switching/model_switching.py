@@ -70,7 +70,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..refine.cost import cost_normalisation
+from ..refine.demo_cost import cost_normalisation
 from ..refine.demonstrations import REFINERS
 from ..regression.base import Generalizer
 from ..regression.rbf import RBFRegression

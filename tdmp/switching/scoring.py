@@ -18,7 +18,7 @@ import numpy as np
 from ..problem.cost import task_cost_values
 from ..problem.definition import Problem
 from ..problem.passing import neighbour_links
-from ..refine.cost import cost_normalisation
+from ..refine.demo_cost import cost_normalisation
 from .cells import normalised
 
 __all__ = ["VIOLATION_WEIGHT", "SampleCosts", "movement_task_costs"]

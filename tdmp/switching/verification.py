@@ -63,7 +63,7 @@ def check_domain(local: LocalModels, estimator, problem, cost_scales: dict, reso
         What the models' targets mean (its ``movement_parameters``).
     problem : Problem
     cost_scales : dict
-        The task cost's scales (:func:`tdmp.refine.cost.cost_normalisation`).
+        The task cost's scales (:func:`tdmp.refine.demo_cost.cost_normalisation`).
     resolution : int
         Grid points per query dimension.
     selection : {"query", "checked"}

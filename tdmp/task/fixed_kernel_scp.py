@@ -11,7 +11,7 @@ import quadprog
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
-from ..refine.cost import CostNormalisation, DemoCost, penetration_rows
+from ..refine.demo_cost import CostNormalisation, DemoCost, penetration_rows
 from ..regression.rbf import rbf_features
 from ..util.validation import TdmpError
 from .fit_frame import FitContext

@@ -12,7 +12,7 @@
     LWR's kernels fixed. Then the predictions are linear in the output weights and the
     rollouts affine in them, so eq. 18 becomes a sequence of small dense convex QPs
     (quadprog): Gauss-Newton on the task-cost residuals (:meth:`tdmp.TaskCost.residuals`,
-    linearised by :class:`tdmp.refine.cost.Linearisation`, the refinement's own model),
+    linearised by :class:`tdmp.refine.demo_cost.Linearisation`, the refinement's own model),
     the imitation term exactly, and the obstacle-distance constraints linearised at each
     constrained query's closest approaches, inside a trust region. Samples inside an obstacle
     are pushed towards the side the clear demonstrations take. A QP that is inconsistent
