@@ -67,7 +67,7 @@ def main() -> None:
     joints, _ = parse_urdf(panda_urdf())
     chain_links = [arm.base_link] + [j.child for j in chain_joints(panda_urdf(), joints,
                                                                    arm.base_link, arm.tip_link)]
-    frame_links = [chain_links[f] for f in arm._sphere_frames]
+    frame_links = [chain_links[f] for f in arm.sphere_frames]
     link_fk = {link: adam.forward_kinematics_fun(link) for link in set(frame_links)}
     local = arm.sphere_centers
     ours_centers = arm.sphere_positions(q)

@@ -34,7 +34,8 @@ import numpy as np
 
 import tdmp
 from tdmp.problem.families import random_problem
-from tdmp.refine import cost as cost_module
+from tdmp.refine import linearisation as linearisation_module
+from tdmp.refine import osqp_qp as osqp_module
 from tdmp.refine import qp as qp_module
 
 SCENARIOS = ["crossing_demos", "singular_obstacle", "several_obstacles", "ellipse_outlier",
@@ -118,9 +119,9 @@ class Split:
     def __enter__(self):
         self.wrap(qp_module.QPRefinement, "_context", "set-up (cost, Linearisation)")
         self.wrap(qp_module.QPRefinement, "_step_model", "QP assembly")
-        self.wrap(cost_module.Linearisation, "jacobians", "linearisation (Jacobians)")
-        self.wrap(cost_module.Linearisation, "evaluate", "rollouts (evaluate)")
-        self.wrap(qp_module._PatternedOSQP, "solve", "OSQP call")
+        self.wrap(linearisation_module.Linearisation, "jacobians", "linearisation (Jacobians)")
+        self.wrap(linearisation_module.Linearisation, "evaluate", "rollouts (evaluate)")
+        self.wrap(osqp_module.PatternedOSQP, "solve", "OSQP call")
         if "solver_seconds" not in tdmp.RefinementResult.__dataclass_fields__:
             # Earlier versions: OSQP's time from osqp.OSQP.solve's info (this version calls
             # OSQP's extension directly and reports it in RefinementResult.solver_seconds).

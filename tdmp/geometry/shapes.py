@@ -1,11 +1,11 @@
 """Obstacles with exact signed distances for numpy and CasADi from one definition.
 
 Each obstacle writes its distance once, in :meth:`Obstacle.distance_with`, with elementwise
-arithmetic only and the few nonlinear functions taken from an ``ops`` namespace
-(:data:`NUMPY_OPS` or :data:`CASADI_OPS`). The numpy methods and the CasADi method call the
-same code, so the cost and constraints the solvers see are the function that the checks and
-reports use. Gradients are analytic in numpy (tests pin them to CasADi's automatic derivative,
-to finite differences and the distances to brute-force sampling).
+arithmetic only and the few nonlinear functions taken from an ``ops`` namespace (:data:`NUMPY_OPS`,
+or CasADi's from :func:`casadi_ops`). The numpy methods and the CasADi method call the same code, so
+the cost and constraints the solvers see are the function that the checks and reports use. Gradients
+are analytic in numpy (tests pin them to CasADi's automatic derivative, to finite differences and
+the distances to brute-force sampling).
 
 Planar obstacles (:class:`Circle`, :class:`tdmp.geometry.ellipse.Ellipse`) have ``dim = 2``,
 :class:`Sphere`

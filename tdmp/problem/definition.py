@@ -21,6 +21,16 @@ from ..util.validation import (
     format_point,
 )
 from .demonstration_data import Demonstrations
+
+# Where the declared query maps lived before they had a module of their own: code (and
+# pickles) that name them here still find them.
+from .query_maps import (  # noqa: F401
+    AffineMap,
+    AffineObstacle,
+    AffineObstacleList,
+    ConstantMap,
+    Lipschitz,
+)
 from .task import Task
 
 __all__ = ["Problem"]

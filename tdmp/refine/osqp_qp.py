@@ -12,10 +12,10 @@ import osqp as _osqp_module
 
 from ..util.validation import exception_line
 
-__all__ = ["CSCMatrix", "FixedPatternQP", "OSQPFailure", "OSQPInfeasible", "OSQPUnbounded",
-           "OSQP_DEFAULTS", "OSQP_INDEX", "OSQP_INFINITY", "PatternedOSQP", "one_blas_thread",
-           "osqp_settings", "sparsity_patterns", "thread_controller", "unconstrained_minimiser",
-           "upper_triangle"]
+__all__ = ["OSQP_DEFAULTS", "OSQP_INDEX", "OSQP_INFINITY", "CSCMatrix", "FixedPatternQP",
+           "OSQPFailure", "OSQPInfeasible", "OSQPUnbounded", "PatternedOSQP", "one_blas_thread",
+           "osqp_extension_settings", "sparsity_patterns", "thread_controller",
+           "unconstrained_minimiser", "upper_triangle"]
 
 
 #: The OSQP settings of every refinement QP (``QPRefinement(osqp=...)`` overrides them).
@@ -54,7 +54,7 @@ OSQP_INDEX = np.int64 if _osqp_module.ext_builtin.OSQP_USE_LONG else np.int32
 OSQP_INFINITY = float(_osqp_module.ext_builtin.OSQP_INFTY)
 
 
-def osqp_settings(settings: dict):
+def osqp_extension_settings(settings: dict):
     """OSQP's settings struct: its defaults, then ``settings`` (as ``osqp.OSQP.setup`` sets
     them, with its two names that are not fields: ``solver_type``, ``cg_preconditioner``)."""
     ext = _osqp_module.ext_builtin
@@ -116,7 +116,8 @@ class PatternedOSQP:
             # The builtin algebra by name: it gives the same results on every machine
             # (osqp.OSQP would pick MKL where installed).
             self.solver = ext.OSQPSolver(ext.CSC(self.P), gradient, ext.CSC(self.A),
-                                         lower, upper, m, p, osqp_settings(self.settings))
+                                         lower, upper, m, p,
+                                         osqp_extension_settings(self.settings))
             if "rho" in self.settings:   # as osqp.OSQP.setup does
                 self.solver.update_rho(self.settings["rho"])
         except Exception as exc:  # OSQP's setup refuses data it cannot scale or bound

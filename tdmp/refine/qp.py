@@ -17,7 +17,7 @@ on what was refined before it). A QP whose unconstrained minimiser meets every r
 the box is not sent to OSQP (that minimiser is its exact solution); otherwise it is solved
 first without the box and only with it when that step leaves the box (see
 :class:`FixedPatternQP`). The refinement runs with one BLAS thread
-(:func:`one_blas_thread`). The model comes from :class:`tdmp.refine.demo_cost.Linearisation`:
+(:func:`one_blas_thread`). The model comes from :class:`tdmp.refine.linearisation.Linearisation`:
 constant rollout Jacobians chained with the distance gradients, the arm's kinematics and a
 CasADi Jacobian of the residuals.
 Steps are accepted on the exact merit r + rho * max violation; the trust region grows after

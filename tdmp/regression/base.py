@@ -1,4 +1,4 @@
-"""The interface every generaliser shares, and the model file format.
+"""The interface every generaliser shares.
 
 A generaliser maps queries to DMP parameters. ``fit(problem)`` learns from a problem's
 demonstrations and returns the estimator; ``predict(queries)`` gives DMP weights (and goals,

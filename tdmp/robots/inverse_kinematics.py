@@ -100,7 +100,7 @@ def _inverse_step(arm, q, q0, jac, error):
 
 
 def _inverse_pose(arm, points, orientations, q0, tolerance, max_iterations):
-    """:meth:`inverse` for poses: Gauss-Newton on the 6-D error with the geometric
+    """:func:`solve_inverse` for poses: Gauss-Newton on the 6-D error with the geometric
     Jacobian (the tip's position Jacobian over its angular one, omega_j =
     vee(dR/dq_j R^T)), the same projection into the limits, null-space pull and step cut
     as for positions."""

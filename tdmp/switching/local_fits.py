@@ -116,7 +116,7 @@ class LocalFits:
         """Eq. 18 on ``members`` over ``cell``, fitted once per (samples, cell, mode).
 
         ``full=False`` (the EM M-step, and every final model first): LWR's kernels fixed,
-        the SCP of :class:`tdmp.task.strategy.FixedKernelSCP` only, returned even if its
+        the SCP of :class:`tdmp.task.fixed_kernel_scp.FixedKernelSCP` only, returned even if its
         cell's grid is not clean (``verified_`` says so): bounded time in every round.
         ``full=True``: the whole strategy of the local settings (IPOPT if need be), for a
         final model the domain-wide check found wanting. Raises TdmpError (remembered too:

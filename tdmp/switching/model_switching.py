@@ -263,8 +263,6 @@ class ModelSwitching(Generalizer):
 
     method = "switching"
 
-    method = "switching"
-
     def __init__(self, *, beta: float = 0.1, sigma: float = 0.5, likelihood: str = "paper",
                  p_min: float = 0.5,
                  num_min: int = 2, max_em_rounds: int = 8, init: str = "sides",

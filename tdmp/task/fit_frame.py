@@ -208,7 +208,7 @@ class FitContext:
         Predictions are ``mean + basis @ coordinates``.
     length : float
         Mean task-space path length of the demonstrations.
-    settings : tdmp.task.nlp.NLPSettings
+    settings : tdmp.task.nlp_settings.NLPSettings
         The NLP's objective weights, clearance (the task's plus the safety margin) and
         arrival term (here always a :class:`tdmp.problem.cost.Arrival`, possibly inactive),
         shared by the fixed-kernel SCP and IPOPT.

@@ -41,8 +41,8 @@ from .strategy import TaskFitStrategy
 from .summary import KERNELS_HINT, described_search
 
 __all__ = ["CERTIFY_ROUNDS", "TaskFit", "check_grid_memory", "clearance_without_goal",
-           "fit_over_kernel_counts", "kernels_refusal_hint", "movements", "solve_grid_goals",
-           "task_goal_error_on", "verify_resolution"]
+           "fit_over_kernel_counts", "grid_resolutions", "kernels_refusal_hint", "movements",
+           "solve_grid_goals", "task_goal_error_on"]
 
 #: Fits again with a counterexample of the certificate on the verification grid, at most.
 CERTIFY_ROUNDS = 3
@@ -132,7 +132,7 @@ def check_grid_memory(problem, resolution: int, why: str = "") -> None:
                        f"queries per dimension (verify_resolution){why}")
 
 
-def verify_resolution(model, k: int, n: int) -> tuple[int, int]:
+def grid_resolutions(model, k: int, n: int) -> tuple[int, int]:
     """``model``'s verification grid points per query dimension for a ``k``-D query and
     ``n`` kernels: (the one to fit with, the dense one).
 
@@ -227,7 +227,7 @@ class TaskFit:
         n_colloc = (model.collocation if model.collocation is not None
                     else _default_count(k, 9, 5, 3))
         collocation = query_grid(bounds, n_colloc) if n_colloc > 0 else np.empty((0, k))
-        resolution, dense = verify_resolution(model, k, n)
+        resolution, dense = grid_resolutions(model, k, n)
         check_grid_memory(self.problem, resolution)
         grid = query_grid(bounds, resolution)
         solve_grid_goals(self.problem, grid, report)

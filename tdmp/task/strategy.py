@@ -9,23 +9,22 @@
     both groups (a path cannot jump from one side to the other without crossing), so the fit
     stops at once and names the sides (use model switching).
 ``feasibility``
-    LWR's kernels fixed. Then the predictions are linear in the output weights and the
-    rollouts affine in them, so eq. 18 becomes a sequence of small dense convex QPs
-    (quadprog): Gauss-Newton on the task-cost residuals (:meth:`tdmp.TaskCost.residuals`,
-    linearised by :class:`tdmp.refine.demo_cost.Linearisation`, the refinement's own model),
-    the imitation term exactly, and the obstacle-distance constraints linearised at each
-    constrained query's closest approaches, inside a trust region. Samples inside an obstacle
-    are pushed towards the side the clear demonstrations take. A QP that is inconsistent
-    inside the trust region is solved *elastically* instead (a slack per row, least total
-    violation first by an LP in HiGHS, then the objective), so a step exists even from LWR's
-    colliding start. Steps are
-    accepted on the exact merit (objective plus penalty times violation). The signed distance
-    of a circle or an ellipse is convex in the position, so on planar tasks a linearised row
-    of a sample outside the obstacle is a conservative restriction. After each SCP the dense
-    verification grid is checked; violating queries become constrained queries and the SCP
-    continues from where it stopped; once the grid is clean, one tighter SCP polishes the
-    model (kept only if the grid stays clean). The phase ends early when the grid's worst
-    clearance stops improving for ``_STALL_ROUNDS`` rounds.
+    LWR's kernels fixed (:class:`tdmp.task.fixed_kernel_scp.FixedKernelSCP`). Then the predictions
+    are linear in the output weights and the rollouts affine in them, so eq. 18 becomes a sequence
+    of small dense convex QPs (quadprog): Gauss-Newton on the task-cost residuals
+    (:meth:`tdmp.TaskCost.residuals`, linearised by
+    :class:`tdmp.refine.linearisation.Linearisation`, the refinement's own model), the imitation
+    term exactly, and the obstacle-distance constraints linearised at each constrained query's
+    closest approaches, inside a trust region. Samples inside an obstacle are pushed towards the
+    side the clear demonstrations take. A QP that is inconsistent inside the trust region is solved
+    *elastically* instead (a slack per row, least total violation first by an LP in HiGHS, then the
+    objective), so a step exists even from LWR's colliding start. Steps are accepted on the exact
+    merit (objective plus penalty times violation). The signed distance of a circle or an ellipse is
+    convex in the position, so on planar tasks a linearised row of a sample outside the obstacle is
+    a conservative restriction. After each SCP the dense verification grid is checked; violating
+    queries become constrained queries and the SCP continues from where it stopped; once the grid is
+    clean, one tighter SCP polishes the model (kept only if the grid stays clean). The phase ends
+    early when the grid's worst clearance stops improving for ``_STALL_ROUNDS`` rounds.
 ``feasibility, weak arrival``
     If that did not verify and the fit has an arrival term (:class:`tdmp.problem.cost.Arrival`),
     the same phase once more from LWR's start with :data:`ARRIVAL_RETRY_FACTOR` of its
@@ -42,7 +41,7 @@
 ``kernels``
     ``TaskOrientedRegression(parameters="kernels")``, eq. 18 as the paper writes its
     parameters: the only phase after ``sides``. IPOPT over the centers and spreads alone,
-    eta following from the data (:attr:`tdmp.task.nlp.NLPSettings.eta_from_data`), from
+    eta following from the data (:attr:`tdmp.task.nlp_settings.NLPSettings.eta_from_data`), from
     LWR's start, with verification rounds as before.
 
 Tasks whose goal is regressed (no ``goal`` function) skip ``feasibility`` and start with a
