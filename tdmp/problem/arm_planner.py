@@ -174,26 +174,28 @@ def plan_arm_path(task, q, times, *, clearance: float | None = None,
     # then each again with the clearance continuation and the full iteration limit: a
     # guess that needs hundreds of iterations usually ends in a worse local optimum than
     # the next guess reaches quickly.
-    for label, guess in _initial_guesses(query, failures):
-        tried.append((label, guess))
-        try:
-            path = _optimise_path(query, guess, query.clearance,
-                                  min(QUICK_ITERATIONS, query.max_iterations))
-        except TdmpError as exc:
-            failures.append(f"{label}: {_status(exc)}")
-            continue
-        path = _clear_between_samples(query, path)
-        verify_plan(task, query.q, path, times)
-        return path
-    for label, guess in tried:
-        try:
-            path = _optimise_with_continuation(query, guess)
-        except TdmpError as exc:
-            failures.append(f"{label}, by continuation: {_status(exc)}")
-            continue
-        path = _clear_between_samples(query, path)
-        verify_plan(task, query.q, path, times)
-        return path
+    def quick(guess):
+        return _optimise_path(query, guess, query.clearance,
+                              min(QUICK_ITERATIONS, query.max_iterations))
+
+    def recorded(guesses):
+        for label, guess in guesses:
+            tried.append((label, guess))
+            yield label, guess
+
+    rounds = ((recorded(_initial_guesses(query, failures)), quick, ""),
+              (tried, lambda guess: _optimise_with_continuation(query, guess),
+               ", by continuation"))
+    for guesses, solve, how in rounds:
+        for label, guess in guesses:
+            try:
+                path = solve(guess)
+            except TdmpError as exc:
+                failures.append(f"{label}{how}: {_status(exc)}")
+                continue
+            path = _clear_between_samples(query, path)
+            verify_plan(task, query.q, path, times)
+            return path
     raise TdmpError(f"planner: no path {query.context} ({'; '.join(failures)}); "
                     f"{_advice(query)}")
 
