@@ -31,7 +31,7 @@ import numpy as np
 from .util.params import Parameterised
 from .util.validation import TdmpError, as_float_array, as_times, check_memory, check_positive
 
-__all__ = ["DMP", "RolloutMap"]
+__all__ = ["DMP", "RolloutMap", "leading_shape"]
 
 
 @dataclass(frozen=True)
@@ -179,6 +179,18 @@ def _simulate_uniform(transition, input_gain, initial, inputs) -> np.ndarray:
         offset *= 2
         block = block @ block
     return states.transpose(1, 0, 2)
+
+
+
+def leading_shape(weights: np.ndarray, start: np.ndarray, goal: np.ndarray) -> tuple:
+    """The leading (batch) shape that a movement's ``weights`` (..., d, n), ``start`` and
+    ``goal`` (..., d or 4) broadcast to; one line naming the three shapes otherwise."""
+    try:
+        return np.broadcast_shapes(weights.shape[:-2], start.shape[:-1], goal.shape[:-1])
+    except ValueError:
+        raise TdmpError(f"weights {weights.shape}, start {start.shape} and goal "
+                        f"{goal.shape} have leading dimensions that do not broadcast"
+                        ) from None
 
 
 class DMP(Parameterised):
@@ -392,13 +404,7 @@ class DMP(Parameterised):
             if value.ndim < 1 or value.shape[-1] != d:
                 raise TdmpError(f"{name}: expected shape (..., {d}) to match weights "
                                 f"{weights.shape}, got {value.shape}")
-        try:
-            lead = np.broadcast_shapes(weights.shape[:-2], start.shape[:-1], goal.shape[:-1])
-        except ValueError:
-            raise TdmpError(f"weights {weights.shape}, start {start.shape} and goal "
-                            f"{goal.shape} have leading dimensions that do not broadcast"
-                            ) from None
-        return weights, start, goal, lead
+        return weights, start, goal, leading_shape(weights, start, goal)
 
     def _path_gram(self, rollout_map: RolloutMap) -> np.ndarray:
         """R^T R of the position basis R with the imitation's ridge (``regularization``

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dmp import DMP
+from ..dmp import DMP, leading_shape
 from ..geometry.quaternion import (
     as_quaternions,
     check_last_axis,
@@ -260,12 +260,7 @@ class QuaternionDMP(Parameterised):
                             f"rotation axis), got {weights.shape}")
         start = as_quaternions(start, "start")
         goal = as_quaternions(goal, "goal")
-        try:
-            lead = np.broadcast_shapes(weights.shape[:-2], start.shape[:-1], goal.shape[:-1])
-        except ValueError:
-            raise TdmpError(f"weights {weights.shape}, start {start.shape} and goal "
-                            f"{goal.shape} have leading dimensions that do not broadcast"
-                            ) from None
+        lead = leading_shape(weights, start, goal)
 
         def flat(array, tail):
             return np.broadcast_to(array, lead + tail).reshape((-1,) + tail)
