@@ -617,3 +617,20 @@ def test_a_failed_fit_leaves_no_working_state_behind(monkeypatch):
     assert not any(isinstance(value, (SwitchingFit, LocalFits))
                    for value in vars(model).values())
     assert not {"em_history_", "models_", "labels_"} & set(vars(model))
+
+
+def test_the_selection_rules_read_the_fitted_arrays_in_effect(singular):
+    """The rules' arrays are built once, and again when a fitted array they read is replaced
+    (set by hand, or by loading): never a stale copy of the centers or the bounds."""
+    import copy
+
+    _, fitted = singular
+    model = copy.deepcopy(fitted)
+    grid = np.linspace(-2.0, 2.0, 41)[:, None]
+    rules = model.local_models()
+    assert model.local_models() is rules
+    before = model.model_index(grid)
+    model.centers_ = model.centers_[::-1].copy()       # the models' centers swapped
+    assert model.local_models() is not rules and model.local_models().centers is model.centers_
+    # with the centers swapped, eq. 24's prior allows each model where the other was
+    assert not np.array_equal(model.model_index(grid), before)

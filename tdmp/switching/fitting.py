@@ -73,6 +73,10 @@ class SwitchingFit:
         self.resolution = resolution
         self.report = Progress(estimator.progress, "switching")
         self.em_stats = []
+        # set as the fit goes: the refinement, eq. 23's scales, the local fits shared
+        # between rounds, the passing graph
+        self.refined = self.costs = self.fits = None
+        self.adjacency = self.passing_labels = self.links = None
 
     # ------------------------------------------------------------------ the whole fit
     def run(self, queries, targets) -> SwitchingResult:

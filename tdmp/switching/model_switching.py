@@ -377,10 +377,13 @@ class ModelSwitching(Generalizer):
 
     def local_models(self) -> LocalModels:
         """The fitted local models with their two selection rules
-        (:class:`tdmp.switching.selection.LocalModels`, built once per set of models)."""
+        (:class:`tdmp.switching.selection.LocalModels`, built again whenever a fitted array
+        it reads was replaced)."""
+        fitted = (self.models_, self.centers_, self.bounds_, self.query_scale_)
         cached = self.__dict__.get("_local_models")
-        if cached is None or cached.models is not self.models_:
-            cached = LocalModels(self.models_, self.centers_, self.bounds_, self.query_scale_)
+        if cached is None or any(a is not b for a, b in zip(
+                (cached.models, cached.centers, cached.bounds, cached.query_scale), fitted)):
+            cached = LocalModels(*fitted)
             self._local_models = cached
         return cached
 
