@@ -94,7 +94,6 @@ class SwitchingFit:
         self.costs = SampleCosts(est, problem, est.beta,
                                  est.neighbours or 2 * queries.shape[1])
         seconds = {}
-        self.refined = None
         if est.refine != "none":
             targets = self.refine()
         seconds["refinement"] = time.perf_counter() - started
@@ -436,7 +435,8 @@ class SwitchingFit:
         if not est.certify:
             return None
         grid = check.grid
-        if est.selection == "checked" or check.selection == "checked":
+        # the rule predictions use (the checked one wherever it was asked for)
+        if check.selection == "checked":
             choice = local.by_check(grid, est, self.problem, self.costs.cost_scales)[1]
         else:
             choice = local.by_query(grid)

@@ -234,18 +234,17 @@ class TaskFit:
         # no solve for a task no movement can keep (an end inside an obstacle, an enclosed
         # start): one line now, not a failure after every phase has tried
         check_feasible(self.problem, np.vstack([queries, grid]), "task-oriented regression")
-        run = functools.partial(self.solve, frame, queries, targets, collocation, n=n,
-                                report=report, started=started)
+        run = functools.partial(self.solve, frame, queries, targets, collocation, n=n)
         if resolution < dense and model.certify_margin > 0:
             # a coarse grid, which only the certificate makes safe: room for it from the start
-            grid = self.fit_with_margin(frame, run, grid, report, first=False)
+            grid = self.fit_with_margin(frame, run, grid, first=False)
         else:
             # where a fit with a margin may follow, the first one's certificate has a
             # quarter of the budget: a model that needs more is one too tight to show
             quarter = max(1, model.certify_boxes // 4) if model.certify_margin > 0 else None
-            grid = self.fit_and_certify(functools.partial(run, boxes=quarter), grid, report)
+            grid = self.fit_and_certify(functools.partial(run, boxes=quarter), grid)
             if model.certify_margin > 0 and _room_would_help(model.certificate_):
-                grid = self.fit_with_margin(frame, run, grid, report)
+                grid = self.fit_with_margin(frame, run, grid)
         if not model.certificate_.certified and resolution < dense:
             # The grid was coarse because the certificate was to check between its queries;
             # without one, the fit is checked as it would have been: on the dense grid.
@@ -255,7 +254,7 @@ class TaskFit:
             report.line(f"no certificate: checking on the dense grid of {len(grid)} queries "
                         f"instead")
             solve_grid_goals(self.problem, grid, report)
-            self.solve(frame, queries, targets, collocation, grid, n, report, started)
+            self.solve(frame, queries, targets, collocation, grid, n)
         model.task_goal_error_ = task_goal_error_on(model, model.verification_grid_)
         model.fit_seconds_ = time.perf_counter() - started
         where = model.certificate_.where
@@ -265,11 +264,12 @@ class TaskFit:
                           f"certain between sample times ({model.certificate_.reason}); "
                           f"sample the movement more densely", ClearanceWarning, stacklevel=3)
 
-    def fit_and_certify(self, run, grid, report: Progress) -> np.ndarray:
+    def fit_and_certify(self, run, grid) -> np.ndarray:
         """The fit on ``grid`` and its certificate; where the certificate finds a query the
         grid missed whose movement comes too near at a sample, that query joins the grid
         and the fit runs again (from its own start: nothing of a solve carries over), at
         most ``CERTIFY_ROUNDS`` times. Returns the grid."""
+        report = self.report
         model = self.model
         bounds = self.problem.task.query_bounds
         for attempt in range(CERTIFY_ROUNDS + 1):
@@ -284,14 +284,13 @@ class TaskFit:
             grid = np.vstack([grid, extra])
         return grid
 
-    def fit_with_margin(self, frame, run, grid, report: Progress, *,
-                        first: bool = True) -> np.ndarray:
+    def fit_with_margin(self, frame, run, grid, *, first: bool = True) -> np.ndarray:
         """The fit with ``certify_margin`` more clearance on the grid and in the constraints
         (room for the certificate, see the parameter). After a ``first`` fit, that one
         stands if this one does not certify either."""
         from .certificate import ClearanceCertificate
 
-        model = self.model
+        model, report = self.model, self.report
         kept = ({key: value for key, value in vars(model).items()
                  if key.endswith("_") and not key.startswith("_")} if first else None)
         margin = model.certify_margin * frame.length
@@ -303,7 +302,7 @@ class TaskFit:
         plain = (frame.clearance, frame.grid_clearance)
         frame.clearance, frame.grid_clearance = plain[0] + margin, plain[1] + margin
         try:
-            grid_used = self.fit_and_certify(run, grid, report)
+            grid_used = self.fit_and_certify(run, grid)
         except TdmpError as exc:
             # not verified with the margin
             report.line(f"with the margin: {exc}")
@@ -319,10 +318,10 @@ class TaskFit:
         vars(model).update(kept)
         return grid
 
-    def solve(self, frame, queries, targets, collocation, grid, n, report, started,
-              boxes=None):
+    def solve(self, frame, queries, targets, collocation, grid, n, boxes=None):
         """One run of the fit's strategy on ``grid``; the model takes its network, is
         checked (raising if unverified and ``require_verified``) and certified."""
+        report, started = self.report, self.started
         model = self.model
         items = self.initial_items(frame, queries, targets, collocation)
         report.line(f"{len(queries)} demonstrations; LWR's start with N = {n} kernels, "
@@ -363,14 +362,14 @@ class TaskFit:
             [it.query for it in outcome.items[len(queries):]]).reshape(-1, queries.shape[1])
         if not outcome.verified and model.require_verified:
             self.raise_unverified(outcome, grid, strategy)
-        self.certify(report, model.certify_boxes if boxes is None else boxes)
+        self.certify(model.certify_boxes if boxes is None else boxes)
 
-    def certify(self, report: Progress, boxes: int) -> None:
+    def certify(self, boxes: int) -> None:
         """The clearance certificate of the fitted network (:mod:`tdmp.task.certificate`):
         ``certificate_``, and ``certified_clearance_`` where it holds."""
         from .certificate import ClearanceCertificate, certify_clearance
 
-        model = self.model
+        model, report = self.model, self.report
         required = self.problem.task.clearance
         if not model.certify:
             found = ClearanceCertificate(False, -np.inf, required,
