@@ -379,11 +379,29 @@ class _OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def _command(commands, name: str, run, **texts) -> argparse.ArgumentParser:
-    """Subcommand ``name`` (``texts``: its help and description); ``run(args)`` does it."""
+_PROBLEM_HELP = "problem file (Python, defines `problem`), or a shipped scenario's name"
+
+
+def _command(commands, name: str, run, *, problem: str | None = None,
+             **texts) -> argparse.ArgumentParser:
+    """Subcommand ``name`` (``texts``: its help and description); ``run(args)`` does it.
+
+    ``problem``, if given, is the help of its first positional argument, the problem file.
+    """
     parser = commands.add_parser(name, **texts)
     parser.set_defaults(run=run)
+    if problem is not None:
+        parser.add_argument("problem", help=problem)
     return parser
+
+
+def _add_run_options(parser, *, seed: str, param: str, quiet: str) -> None:
+    """The options a solving command shares: its seed, its settings and its progress."""
+    parser.add_argument("--seed", type=int, default=0, help=seed)
+    parser.add_argument("--param", action="append", metavar="NAME=VALUE",
+                        help=f"a setting of the {param} (repeatable; VALUE is JSON or a plain "
+                             f"word)")
+    parser.add_argument("--quiet", action="store_true", help=quiet)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -401,11 +419,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="tdmp-demo", help="output directory (default: %(default)s)")
 
     fit = _command(
-        commands, "fit", _fit,
+        commands, "fit", _fit, problem=_PROBLEM_HELP,
         help="fit a generaliser to a problem's demonstrations",
         description="Fit a query-to-DMP generaliser and write a model file.")
-    fit.add_argument("problem", help="problem file (Python, defines `problem`), or a shipped "
-                                     "scenario's name")
     from ..util.names import GENERALIZER_NAMES
 
     fit.add_argument("--method", required=True, choices=GENERALIZER_NAMES,
@@ -414,23 +430,18 @@ def build_parser() -> argparse.ArgumentParser:
                           "(eq. 18, CasADi/IPOPT); switching: Algorithm 1 (refinement, EM "
                           "over local task-oriented models)")
     fit.add_argument("--out", required=True, help="model file to write (.npz)")
-    fit.add_argument("--seed", type=int, default=0,
-                     help="random_state of methods that sample (switching with PI2 "
-                          "refinement; the others are deterministic)")
-    fit.add_argument("--param", action="append", metavar="NAME=VALUE",
-                     help="a setting of the method's estimator (repeatable; VALUE is JSON "
-                          "or a plain word), say --param n_kernels=5 --param m_step=lwr; "
-                          "unknown names are refused")
-    fit.add_argument("--quiet", action="store_true",
-                     help="no progress lines on stderr (the task fit's solves, model "
-                          "switching's EM rounds); only the final line")
+    _add_run_options(fit, seed="random_state of methods that sample (switching with PI2 "
+                               "refinement; the others are deterministic)",
+                     param="method's estimator, say --param n_kernels=5 --param m_step=lwr; "
+                           "unknown names are refused",
+                     quiet="no progress lines on stderr (the task fit's solves, model "
+                           "switching's EM rounds); only the final line")
 
     generate = _command(
         commands, "generate", _generate,
+        problem="problem file the model was fitted on (or the shipped scenario's name)",
         help="generate movements for queries with a fitted model",
         description="Roll out a fitted model's movements for the queries in a CSV file.")
-    generate.add_argument("problem", help="problem file the model was fitted on (or the "
-                                          "shipped scenario's name)")
     generate.add_argument("model", help="model file written by `tdmp fit`")
     generate.add_argument("--queries", required=True, help="queries CSV, one query per line")
     generate.add_argument("--out", required=True, help="trajectories file to write (.npz)")
@@ -440,22 +451,17 @@ def build_parser() -> argparse.ArgumentParser:
     from ..util.names import REFINERS
 
     refine = _command(
-        commands, "refine", _refine,
+        commands, "refine", _refine, problem=_PROBLEM_HELP,
         help="refine every demonstration for the task cost and constraints",
         description="Adjust each demonstration's DMP weights for the task cost under the "
                     "clearance constraints (Algorithm 1, step 1) and write a demonstrations "
                     "file with the refined movements.")
-    refine.add_argument("problem", help="problem file (Python, defines `problem`), or a "
-                                        "shipped scenario's name")
     refine.add_argument("--method", required=True, choices=list(REFINERS),
                         help="; ".join(f"{k}: {v}" for k, v in REFINERS.items()))
     refine.add_argument("--out", required=True, help="refined demonstrations file (.npz)")
-    refine.add_argument("--seed", type=int, default=0, help="random_state of the sampling methods")
-    refine.add_argument("--param", action="append", metavar="NAME=VALUE",
-                        help="a setting of the refiner (repeatable; VALUE is JSON or a plain "
-                             "word), say --param n_updates=50")
-    refine.add_argument("--quiet", action="store_true",
-                        help="no progress on stderr; only the final line")
+    _add_run_options(refine, seed="random_state of the sampling methods",
+                     param="refiner, say --param n_updates=50",
+                     quiet="no progress on stderr; only the final line")
     refine.add_argument("--allow-infeasible", action="store_true",
                         help="write the file even if some refined movement violates the "
                              "clearance (a warning line names the first)")
@@ -496,15 +502,13 @@ def _add_import(commands) -> None:
 
 def _add_plot(commands) -> None:
     plot = _command(
-        commands, "plot", _plot,
+        commands, "plot", _plot, problem=_PROBLEM_HELP,
         help="draw a problem's obstacles and demonstrations, and a model's movements",
         description="Draw a problem's obstacles and demonstrations and, with a model file, "
                     "its movements over queries, coloured by their clearance (colliding ones "
                     "red and dashed, model switching's local models by their end markers); "
                     "a 2-D query gets a panel per value of its second component, a 3-D "
                     "task 3-D axes.")
-    plot.add_argument("problem", help="problem file (Python, defines `problem`), or a shipped "
-                                      "scenario's name")
     plot.add_argument("model", nargs="?", help="model file written by `tdmp fit` (optional)")
     where_to_draw = plot.add_mutually_exclusive_group()
     where_to_draw.add_argument("--queries", help="queries CSV, one query per line, where the "

@@ -126,6 +126,7 @@ def quaternion_product(p, q) -> np.ndarray:
     Returns
     -------
     ndarray, shape (..., 4)
+        The products, of the broadcast shape.
     """
     p = check_last_axis(as_float_array(p, "p"), "p", 4, "quaternions (w, x, y, z)")
     q = check_last_axis(as_float_array(q, "q"), "q", 4, "quaternions (w, x, y, z)")
@@ -144,10 +145,12 @@ def quaternion_conjugate(q) -> np.ndarray:
     Parameters
     ----------
     q : array_like, shape (..., 4)
+        Quaternions (w, x, y, z), used as given (not normalised).
 
     Returns
     -------
     ndarray, shape (..., 4)
+        (w, -x, -y, -z), a new array.
     """
     return raw_conjugate(check_last_axis(as_float_array(q, "q"), "q", 4,
                                        "quaternions (w, x, y, z)"))
@@ -159,12 +162,14 @@ def normalise(q, name: str = "quaternion") -> np.ndarray:
     Parameters
     ----------
     q : array_like, shape (..., 4)
+        Quaternions (w, x, y, z) of any nonzero norm.
     name : str
         How error messages refer to the input.
 
     Returns
     -------
     ndarray, shape (..., 4)
+        Unit quaternions (a new array).
 
     Raises
     ------
@@ -247,10 +252,12 @@ def quaternion_exp(u) -> np.ndarray:
     Parameters
     ----------
     u : array_like, shape (..., 3)
+        Half rotation vectors, as :func:`quaternion_log` gives them.
 
     Returns
     -------
     ndarray, shape (..., 4)
+        Unit quaternions (w, x, y, z).
     """
     return raw_exp(_as_vectors(u, "u"))
 
@@ -265,10 +272,12 @@ def rotation_vector(q) -> np.ndarray:
     Parameters
     ----------
     q : array_like, shape (..., 4)
+        Orientations (w, x, y, z), nonzero; q and -q give the same vector.
 
     Returns
     -------
     ndarray, shape (..., 3)
+        Axis times angle in radians, the angle in [0, pi].
     """
     return raw_rotation_vector(as_quaternions(q, "q"))
 
@@ -284,6 +293,7 @@ def from_rotation_vector(r) -> np.ndarray:
     Returns
     -------
     ndarray, shape (..., 4)
+        Unit quaternions (w, x, y, z); w >= 0 for angles up to pi.
     """
     return raw_from_rotation_vector(_as_vectors(r, "r"))
 
@@ -306,10 +316,12 @@ def rotation_matrix(q) -> np.ndarray:
     Parameters
     ----------
     q : array_like, shape (..., 4)
+        Orientations (w, x, y, z), nonzero; q and -q give the same matrix.
 
     Returns
     -------
     ndarray, shape (..., 3, 3)
+        Proper rotation matrices.
     """
     return raw_matrix(as_quaternions(q, "q"))
 
@@ -386,6 +398,7 @@ def orientation_angle(p, q, *, degrees: bool = False) -> np.ndarray:
     Returns
     -------
     ndarray, shape (...)
+        Angle of the rotation from p to q, in [0, pi] (or [0, 180] degrees).
     """
     p, q = as_quaternions(p, "p"), as_quaternions(q, "q")
     try:
@@ -416,6 +429,7 @@ def sign_continuous(quaternions) -> np.ndarray:
     Parameters
     ----------
     quaternions : array_like, shape (..., T, 4)
+        Sequences of T quaternions (w, x, y, z) along the second to last axis.
 
     Returns
     -------

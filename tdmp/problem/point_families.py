@@ -164,9 +164,11 @@ def random_point_problem(random_state: int = 0, *, sides: str = "one", query_dim
     Parameters
     ----------
     random_state : int
-        Seed; the same seed and settings give the same problem.
+        Seed of the layout, the queries and the grazing; a rerun with it gives the same
+        problem.
     sides : {"one", "two"}
-        One-sided (a single model exists) or two-sided (singular query mid-domain).
+        ``"one"``: the obstacle left of every goal's line, every demonstration passes it
+        on its right. ``"two"``: on the line, goals on both sides of ``q0 = 0``.
     query_dim : {1, 2}
         1: the query is the goal's x. 2: (goal x, goal z).
     obstacle : {"sphere", "box", "capsule"}, optional

@@ -45,7 +45,7 @@ from ..util.validation import TdmpError, as_float_array, check_fraction, check_p
 from .linearisation import Linearisation, ResidualJacobian
 
 __all__ = ["CostNormalisation", "DemoCost", "RefinementResult", "Refiner", "cost_normalisation",
-           "movement_clearance", "penetration_rows"]
+           "penetration_rows"]
 
 
 @dataclass(frozen=True)
@@ -113,30 +113,8 @@ class RefinementResult:
     status: str
     initial_cost: float
     initial_min_clearance: float
-    history: list = field(default_factory=list)
-    solver_seconds: list = field(default_factory=list)
-
-
-def movement_clearance(cost: DemoCost, weights) -> float:
-    """The smallest constraint value of ``cost``'s movement with ``weights`` along its whole
-    length (:meth:`tdmp.Task.constraint_profile`: between samples too, an arm's swept
-    motion, the joint limits); +inf without obstacles or limits."""
-    problem = cost.problem
-    task = problem.task
-    if not (task.has_obstacles or task.has_limits):
-        return np.inf
-    weights = np.asarray(weights, dtype=float).reshape(cost.shape)
-    positions = problem.dmp.rollout(weights, cost.start, cost.goal, problem.times)
-    return float(task.constraint_profile(cost.query[None], positions[None]).min())
-
-
-def initial_weights(initial, shape: tuple) -> np.ndarray:
-    """Starting weights given to a refiner, checked against the DMP's (d, n_basis)."""
-    weights = as_float_array(initial, "refinement initial weights")
-    if weights.size != int(np.prod(shape)):
-        raise TdmpError(f"refinement initial weights: expected shape {shape}, got "
-                        f"{weights.shape}")
-    return weights.reshape(shape)
+    history: list[tuple[int, float, float, float]] = field(default_factory=list)
+    solver_seconds: list[float] = field(default_factory=list)
 
 
 def cost_normalisation(problem, weights: np.ndarray | None = None) -> CostNormalisation:
@@ -281,6 +259,25 @@ class DemoCost:
         return cost
 
     # ------------------------------------------------------------------ numpy
+    def movement_clearance(self, weights) -> float:
+        """The smallest constraint value of the movement with ``weights`` along its whole
+        length (:meth:`tdmp.Task.constraint_profile`: between samples too, an arm's swept
+        motion, the joint limits); +inf without obstacles or limits."""
+        task = self.problem.task
+        if not (task.has_obstacles or task.has_limits):
+            return np.inf
+        weights = np.asarray(weights, dtype=float).reshape(self.shape)
+        positions = self.problem.dmp.rollout(weights, self.start, self.goal, self.problem.times)
+        return float(task.constraint_profile(self.query[None], positions[None]).min())
+
+    def starting_weights(self, initial) -> np.ndarray:
+        """Starting weights given to a refiner, checked against the DMP's (d, n_basis)."""
+        weights = as_float_array(initial, "refinement initial weights")
+        if weights.size != int(np.prod(self.shape)):
+            raise TdmpError(f"refinement initial weights: expected shape {self.shape}, got "
+                            f"{weights.shape}")
+        return weights.reshape(self.shape)
+
     def regulariser(self, weights: np.ndarray) -> np.ndarray:
         """alpha ||w - w_d||^2 / s_w (+ the pull term), for weights (K, d, n): shape (K,)."""
         flat = weights.reshape(len(weights), -1)

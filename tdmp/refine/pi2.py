@@ -56,6 +56,7 @@ import time
 
 import numpy as np
 
+from ..problem.cost import END_VELOCITY_WEIGHT, END_WEIGHT
 from ..util.validation import (
     TdmpError,
     check_choice,
@@ -65,14 +66,10 @@ from ..util.validation import (
     check_seed,
 )
 from .demo_cost import (
-    END_VELOCITY_WEIGHT,
-    END_WEIGHT,
     CostNormalisation,
     DemoCost,
     RefinementResult,
     Refiner,
-    initial_weights,
-    movement_clearance,
 )
 
 __all__ = ["PI2"]
@@ -187,7 +184,7 @@ class PI2(Refiner):
         norm = cost.normalisation
         d, n_basis = cost.shape
         clearance = problem.task.clearance + self.safety_margin * norm.length
-        theta = cost.demo_weights if initial is None else initial_weights(initial, cost.shape)
+        theta = cost.demo_weights if initial is None else cost.starting_weights(initial)
         theta = theta.copy()
         std0 = self.exploration * np.sqrt(norm.weight_spread / (d * n_basis))
         exploration = _Exploration(self.variant, d, n_basis, std0,
@@ -235,7 +232,7 @@ class PI2(Refiner):
         history.append((rollouts, best.cost, best.min_clearance, time.perf_counter() - started))
         # the whole movement's: between samples too (an arm's swept motion included); the
         # rollouts' values above the clearance were lower bounds only
-        min_clearance = movement_clearance(cost, best.weights)
+        min_clearance = cost.movement_clearance(best.weights)
         return RefinementResult(
             weights=best.weights, cost=best.cost, min_clearance=min_clearance,
             feasible=min_clearance >= problem.task.clearance, rollouts=rollouts,

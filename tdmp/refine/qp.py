@@ -40,6 +40,7 @@ import numpy as np
 # generation) would otherwise be charged to the first refinement of a process.
 import osqp as _osqp_module
 
+from ..problem.cost import END_VELOCITY_WEIGHT, END_WEIGHT
 from ..util.validation import (
     TdmpError,
     check_choice,
@@ -48,15 +49,11 @@ from ..util.validation import (
     format_point,
 )
 from .demo_cost import (
-    END_VELOCITY_WEIGHT,
-    END_WEIGHT,
     CostNormalisation,
     DemoCost,
     RefinementResult,
     Refiner,
     cost_normalisation,
-    initial_weights,
-    movement_clearance,
     penetration_rows,
 )
 from .linearisation import Linearisation
@@ -273,7 +270,7 @@ class QPRefinement(Refiner):
         context = self._context(problem, index, normalisation, None)
         cost = context.cost
         w = (cost.demo_weights if weights is None
-             else initial_weights(weights, cost.shape)).ravel()
+             else cost.starting_weights(weights)).ravel()
         model = self._step_model(context, context.linearisation.evaluate(w, row_gradients=True),
                                  self.trust_region if delta is None else delta)
         qp = FixedPatternQP(context.p, context.n_rows, settings=self.osqp_settings)
@@ -315,7 +312,7 @@ class QPRefinement(Refiner):
 
         linearisation = context.linearisation
         w = (cost.demo_weights if initial is None
-             else initial_weights(initial, cost.shape)).ravel().copy()
+             else cost.starting_weights(initial)).ravel().copy()
         # The rows' gradients with every point: most points are linearised next (their
         # distances would otherwise be computed twice; for an ellipse, its Newton steps).
         between = np.zeros(0)   # points between samples constrained too (where it dipped)
@@ -387,7 +384,7 @@ class QPRefinement(Refiner):
                     status = "trust region collapsed"
                     break
         # the whole movement's: between samples too (an arm's swept motion included)
-        min_clearance = min(current["min_clearance"], movement_clearance(cost, w))
+        min_clearance = min(current["min_clearance"], cost.movement_clearance(w))
         return RefinementResult(
             weights=w.reshape(cost.shape), cost=current["cost"],
             min_clearance=min_clearance, feasible=min_clearance >= problem.task.clearance,
@@ -437,7 +434,7 @@ def line_search(problem, index: int, target, *, beta: float = 0.5,
     started = time.perf_counter()
     normalisation = normalisation or cost_normalisation(problem)
     cost = DemoCost(problem, index, normalisation, beta=beta)
-    target = initial_weights(target, cost.shape)
+    target = cost.starting_weights(target)
     samples = check_positive(samples, "line_search samples", integer=True)
     if samples < 2:
         raise TdmpError(f"line_search samples: need at least 2 (lambda 0 and 1), got {samples}")
@@ -452,7 +449,7 @@ def line_search(problem, index: int, target, *, beta: float = 0.5,
     history = [(i + 1, float(c), float(m), seconds) for i, (c, m) in
                enumerate(zip(values["cost"], values["min_clearance"]))]
     min_clearance = min(float(values["min_clearance"][best]),
-                        movement_clearance(cost, candidates[best]))
+                        cost.movement_clearance(candidates[best]))
     return RefinementResult(weights=candidates[best], cost=float(values["cost"][best]),
                             min_clearance=min_clearance,
                             feasible=min_clearance >= problem.task.clearance,

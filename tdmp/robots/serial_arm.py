@@ -76,12 +76,12 @@ class SerialArm:
     """
 
     name: str
-    joint_names: tuple
+    joint_names: tuple[str, ...]
     base_link: str
     tip_link: str
     chain_steps: tuple = field(repr=False)
-    sphere_frames: tuple = field(repr=False)
-    sphere_links: tuple = field(repr=False)
+    sphere_frames: tuple[int, ...] = field(repr=False)
+    sphere_links: tuple[str, ...] = field(repr=False)
     sphere_centers: np.ndarray = field(repr=False)
     sphere_radii: np.ndarray = field(repr=False)
     lower: np.ndarray = field(repr=False)
