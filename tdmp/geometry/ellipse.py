@@ -169,7 +169,7 @@ class Ellipse(Obstacle):
         The Newton steps are one SX :class:`casadi.Function` shared by every ellipse (its
         half-axes are inputs), mapped over the points: written out in an MX graph they made
         IPOPT's exact Hessian of a task-oriented NLP an order of magnitude slower to build
-        (docs/benchmarks.md).
+        (docs/benchmarks-history.md).
         """
         import casadi as ca
 

@@ -38,7 +38,7 @@ class Linearisation:
     and to finite differences by tests) and the residuals' own Jacobian
     (:class:`ResidualJacobian`).
     Differentiating the whole symbolic rollout instead cost more than the refinement itself
-    (docs/benchmarks.md).
+    (docs/benchmarks-history.md).
 
     Parameters
     ----------

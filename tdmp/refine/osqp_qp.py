@@ -178,7 +178,7 @@ def one_blas_thread():
 
     Its products are of a few hundred rows by a few dozen columns; OpenBLAS splits them
     over threads all the same, and on a loaded machine the threads' hand-offs cost more than
-    the products (docs/benchmarks.md has the measurement). One thread also keeps the sums in
+    the products (docs/benchmarks-history.md has the measurement). One thread also keeps the sums in
     one order whatever ``OPENBLAS_NUM_THREADS`` says.
     """
     return thread_controller().limit(limits=1)

@@ -38,7 +38,7 @@ class Generated:
 
     The task-space paths, clearances and limit margins are measured on first access (then
     kept): a robot that executes the movement need not pay for the exact distances to every
-    obstacle along it (most of a single-query ``generate`` otherwise, docs/benchmarks.md);
+    obstacle along it (most of a single-query ``generate`` otherwise, docs/benchmarks-history.md);
     the values are the same whenever they are read.
 
     Attributes

@@ -241,7 +241,7 @@ class SerialArm:
         """Signed distance of the whole arm (every sphere) to the nearest obstacle, per
         configuration: shape ``q.shape[:-1]`` (+inf without obstacles;
         :func:`tdmp.robots.arm_clearance.arm_clearance`). 10,000 movements of 200 samples:
-        docs/benchmarks.md."""
+        docs/benchmarks-history.md."""
         return arm_clearance(self, q, obstacles)
 
     def sphere_coordinates(self, q: np.ndarray, members=None) -> list[np.ndarray]:

@@ -215,7 +215,7 @@ class FixedKernelSCP:
         what lets a movement leave an obstacle when the rows disagree (slacks on the
         violated rows alone leave the SCP stalled). One QP with a slack variable per row
         and a huge slack cost instead loses the objective below the solver's tolerances
-        and is far slower (docs/benchmarks.md compares them).
+        and is far slower (docs/benchmarks-history.md compares them).
         """
         nx, n_rows = hessian.shape[0], rows.shape[0]
         cost = np.concatenate([np.zeros(nx), np.ones(n_rows)])

@@ -26,7 +26,7 @@ Decision variables (all scaled to order one):
 
 ``"weights"`` is the default because it was the fastest by far on the 2-D ellipse scenario
 (``"features"``: the bilinear form is harder for IPOPT; ``"none"``: its MX Hessian
-evaluation dominates); the measurements are in docs/benchmarks.md.
+evaluation dominates); the measurements are in docs/benchmarks-history.md.
 
 Cost: alpha * mean_i ||W_i - W_i^demo||^2 (W_i the leave-one-out prediction of eq. 14 where
 eta follows from the data), relative to the demonstrations' own spread, plus

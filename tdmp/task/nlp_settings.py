@@ -100,7 +100,7 @@ class NLPSettings:
 def ipopt_options(settings: NLPSettings) -> dict:
     """The options of the task NLP's IPOPT solver for ``settings``."""
     # METIS ordering: MUMPS' default ordering is several times slower on these KKT
-    # systems (docs/benchmarks.md).
+    # systems (docs/benchmarks-history.md).
     ipopt = {"print_level": 0, "sb": "yes", "max_iter": int(settings.max_iterations),
              "tol": 1e-7, "acceptable_tol": 1e-5, "mu_strategy": "adaptive",
              "constr_viol_tol": 1e-7, "mumps_pivot_order": 5}
