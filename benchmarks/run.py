@@ -60,8 +60,8 @@ def stored_commit(name: str, folder: Path) -> str | None:
 def run_module(name: str, folder: Path) -> str:
     """Run one module into ``folder``; "done", "skipped" or "failed" (the old results kept
     unless "done")."""
-    with tempfile.TemporaryDirectory() as folder:
-        output = Path(folder) / "results.json"
+    with tempfile.TemporaryDirectory() as scratch:
+        output = Path(scratch) / "results.json"
         command = [sys.executable, "-m", "pytest", str(HERE / f"test_{name}.py"),
                    "--benchmark-only", f"--benchmark-json={output}", "-p", "no:cacheprovider",
                    "-q", "-rs", "--benchmark-columns=median,rounds",
