@@ -121,3 +121,25 @@ def test_the_suite_collects(tmp_path):
                             cwd=tmp_path)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
     assert "error" not in result.stdout.lower()
+
+
+def test_one_command_runs_a_module_into_its_results_and_leaves_the_page_alone(tmp_path):
+    """``benchmarks/run.py NAME --results DIR``: the module's benchmarks run in their own
+    process, and their results land in DIR/NAME.json, ready for the tables; the published
+    page is only rewritten from benchmarks/results itself."""
+    pytest.importorskip("pytest_benchmark")
+    import subprocess
+
+    page = tables.PAGE.read_text()
+    result = subprocess.run([sys.executable, str(SUITE / "run.py"), "rollout", "--results",
+                             str(tmp_path)], capture_output=True, text=True, cwd=tmp_path)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    assert "rollout done" in result.stdout
+    stored = json.loads((tmp_path / "rollout.json").read_text())
+    assert stored["benchmarks"] and all(row["stats"]["median"] > 0
+                                        for row in stored["benchmarks"])
+    assert "| case | median time |" in tables.results_table(stored)
+    assert tables.PAGE.read_text() == page
+    bad = subprocess.run([sys.executable, str(SUITE / "run.py"), "no_such_module"],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert bad.returncode == 2 and "no module no_such_module" in bad.stderr
