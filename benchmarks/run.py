@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -64,9 +65,14 @@ def run_module(name: str, folder: Path) -> str:
         output = Path(scratch) / "results.json"
         command = [sys.executable, "-m", "pytest", str(HERE / f"test_{name}.py"),
                    "--benchmark-only", f"--benchmark-json={output}", "-p", "no:cacheprovider",
+                   "-p", "no:xdist",   # timings of one process at a time, never parallel
                    "-q", "-rs", "--benchmark-columns=median,rounds",
                    f"--rootdir={HERE}", "-c", str(HERE / "pytest.ini")]
-        finished = subprocess.run(command, cwd=HERE).returncode
+        # run from inside an xdist worker (a test of this script), the child would think
+        # itself one and switch its benchmarks off
+        environment = {key: value for key, value in os.environ.items()
+                       if not key.startswith("PYTEST_XDIST")}
+        finished = subprocess.run(command, cwd=HERE, env=environment).returncode
         if finished not in (0, 5) or not output.is_file():
             return "failed"
         results = json.loads(output.read_text())

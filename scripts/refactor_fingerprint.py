@@ -86,7 +86,7 @@ def task_options() -> dict:
         "arm": ("arm_approach", {}),
         "arm regressed": ("arm_approach", {"end_configuration": "regressed"}),
         "point post": ("point_post", {}),
-        "several free": ("several_obstacles", {"certify": False, "optimize_kernels": True}),
+        "several free": ("several_obstacles", {"certify": False, "optimise_kernels": True}),
     }
     out = {}
     for case, (name, settings) in cases.items():
@@ -105,7 +105,7 @@ def switching_options() -> dict:
     cases = {"default": {}, "lwr": {"m_step": "lwr"}, "single": {"init": "single"},
              "checked certify": {"selection": "checked", "certify": True},
              "loop": {"refine_in_loop": True, "max_em_rounds": 3}, "no steps": {"steps": ()},
-             "full": {"task_model": {"optimize_kernels": True}},
+             "full": {"task_model": {"optimise_kernels": True}},
              "pi2": {"refine": "pi2", "random_state": 1}}
     out = {f"switching-options {case}": _fitted(tdmp.ModelSwitching(**settings), singular)
            for case, settings in cases.items()}

@@ -40,7 +40,7 @@ _MODULE_EXPORTS = {
     "problem.planner": ["circle_path", "line_path", "min_jerk_profile", "plan_path"],
     "problem.arm_planner": ["plan_arm_path"],
     "problem.demo_planner": ["plan_demonstrations"],
-    "regression.base": ["Generalizer"],
+    "regression.base": ["Generaliser"],
     "regression.generated": ["Generated", "Prediction"],
     "regression.kernel": ["KernelRegression"],
     "regression.rbf": ["RBFRegression"],
@@ -137,7 +137,7 @@ if TYPE_CHECKING:
     from .refine.pi2 import PI2 as PI2
     from .refine.qp import QPRefinement as QPRefinement
     from .refine.qp import line_search as line_search
-    from .regression.base import Generalizer as Generalizer
+    from .regression.base import Generaliser as Generaliser
     from .regression.generated import Generated as Generated
     from .regression.generated import Prediction as Prediction
     from .regression.kernel import KernelRegression as KernelRegression
@@ -157,7 +157,18 @@ if TYPE_CHECKING:
     from .util.validation import TdmpError as TdmpError
 
 
+#: Old public names (US spellings) -> their names now, served with a FutureWarning.
+_RENAMED = {"Generalizer": "Generaliser"}
+
+
 def __getattr__(name: str):
+    if name in _RENAMED:
+        import warnings
+
+        warnings.warn(f"tdmp.{name}: renamed tdmp.{_RENAMED[name]} (one spelling throughout "
+                      f"tdmp); the old name will be removed in a later release",
+                      FutureWarning, stacklevel=2)
+        return __getattr__(_RENAMED[name])
     if name in _EXPORTS:
         value = getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
     elif name == "__version__":

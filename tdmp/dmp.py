@@ -214,7 +214,7 @@ class DMP(Parameterised):
     substeps : int
         Integration sub-intervals per sample interval (the forcing is held at each one's
         midpoint). 1 is accurate to well below 1e-3 of the path for 100 or more samples.
-    regularization : float
+    regularisation : float
         Ridge term of the imitation least squares, relative to the mean diagonal of the
         normal equations; keeps badly covered basis functions from taking huge weights.
 
@@ -230,10 +230,13 @@ class DMP(Parameterised):
     True
     """
 
+    #: Old (US) spelling still accepted, with a FutureWarning.
+    renamed = {"regularization": "regularisation"}
+
     def __init__(self, n_basis: int = 25, *, stiffness: float = 100.0,
                  damping: float | None = None, alpha: float = 4.0, tau: float | None = None,
                  goal_scaling: bool = False, substeps: int = 1,
-                 regularization: float = 1e-9):
+                 regularisation: float = 1e-9):
         self.n_basis = check_positive(n_basis, "DMP n_basis", integer=True)
         self.stiffness = check_positive(stiffness, "DMP stiffness")
         # None (critical damping) is kept as given, so that set_params(stiffness=...) keeps
@@ -246,7 +249,7 @@ class DMP(Parameterised):
             raise TdmpError(f"DMP goal_scaling: expected True or False, got {goal_scaling!r}")
         self.goal_scaling = bool(goal_scaling)
         self.substeps = check_positive(substeps, "DMP substeps", integer=True)
-        self.regularization = check_positive(regularization, "DMP regularization",
+        self.regularisation = check_positive(regularisation, "DMP regularisation",
                                              allow_zero=True)
         self.centers = np.exp(-self.alpha * np.linspace(0.0, 1.0, self.n_basis))
         if self.n_basis > 1:
@@ -385,7 +388,7 @@ class DMP(Parameterised):
                 raise TdmpError(f"DMP(n_basis={self.n_basis}, tau={rollout_map.tau:g}): the "
                                 f"forcing basis is singular on these sample times, so no "
                                 f"weights imitate a movement (a tau far below the time "
-                                f"step, or regularization=0 with more basis functions than "
+                                f"step, or regularisation=0 with more basis functions than "
                                 f"samples)")
             self._imitation[key] = matrix
         return matrix
@@ -407,11 +410,11 @@ class DMP(Parameterised):
         return weights, start, goal, leading_shape(weights, start, goal)
 
     def _path_gram(self, rollout_map: RolloutMap) -> np.ndarray:
-        """R^T R of the position basis R with the imitation's ridge (``regularization``
+        """R^T R of the position basis R with the imitation's ridge (``regularisation``
         times its mean diagonal): the path metric of imitation and arrival."""
         basis = rollout_map.basis[0]
         normal = basis.T @ basis
-        return normal + self.regularization * np.trace(normal) / self.n_basis * np.eye(
+        return normal + self.regularisation * np.trace(normal) / self.n_basis * np.eye(
             self.n_basis)
 
     def arrival_gain(self, rollout_map: RolloutMap) -> np.ndarray:
@@ -423,7 +426,7 @@ class DMP(Parameterised):
         if gain is None:
             rows = np.stack([rollout_map.basis[0][-1], rollout_map.basis[1][-1]])
             normal = self._path_gram(rollout_map)
-            # solvable also with regularization=0
+            # solvable also with regularisation=0
             normal += 1e-12 * np.trace(normal) / self.n_basis * np.eye(self.n_basis)
             solved = np.linalg.solve(normal, rows.T)                  # G^-1 A^T
             gain = solved @ np.linalg.pinv(rows @ solved, rcond=1e-12)
@@ -440,7 +443,7 @@ class DMP(Parameterised):
         least change of the movement's path (in the sense of sum_t |y_t - y'_t|^2) that
         makes y_T = g and v_T = 0 in every dimension. Where the weights already arrive it
         changes them only by rounding. Every generated movement of every method goes
-        through it (:meth:`tdmp.regression.base.Generalizer.movement_parameters`): the arrival
+        through it (:meth:`tdmp.regression.base.Generaliser.movement_parameters`): the arrival
         does not depend on the optimum a fit found, nor on the machine.
 
         With ``goal_scaling`` the forcing term is zero in a dimension where g = y0, and that

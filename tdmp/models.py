@@ -14,18 +14,18 @@ from collections.abc import Mapping
 import numpy as np
 
 from .dmp import DMP
-from .regression.base import Generalizer
+from .regression.base import Generaliser
 from .regression.model_file import MODEL_FORMAT, MODEL_VERSION, READABLE_VERSIONS, model_digest
 from .util.io import check_input_file, from_json
-from .util.names import GENERALIZER_NAMES
-from .util.params import check_setting_names
+from .util.names import GENERALISER_NAMES
+from .util.params import check_setting_names, old_module_names
 from .util.validation import TdmpError, as_float_array, as_path, exception_line
 
-__all__ = ["GENERALIZERS", "generalizer_class", "load_model", "make_estimator",
+__all__ = ["GENERALISERS", "generaliser_class", "load_model", "make_estimator",
            "method_names"]
 
 
-def generalizer_class(method: str) -> type:
+def generaliser_class(method: str) -> type:
     """The generaliser class of a command-line name, its module imported only now.
 
     One import per method: a KR or LWR fit (or a KR model read back) in a fresh process does
@@ -41,43 +41,43 @@ def generalizer_class(method: str) -> type:
     elif method == "switching":
         from .switching.model_switching import ModelSwitching as cls
     else:
-        raise TdmpError(f"unknown method {method!r}; known: {', '.join(GENERALIZER_NAMES)}")
+        raise TdmpError(f"unknown method {method!r}; known: {', '.join(GENERALISER_NAMES)}")
     return cls
 
 
-class _Generalizers(Mapping):
+class _Generalisers(Mapping):
     """Command-line name -> generaliser class, each class imported when it is looked up."""
 
     def __getitem__(self, method):
-        if method not in GENERALIZER_NAMES:
+        if method not in GENERALISER_NAMES:
             raise KeyError(method)
-        return generalizer_class(method)
+        return generaliser_class(method)
 
     def __iter__(self):
-        return iter(GENERALIZER_NAMES)
+        return iter(GENERALISER_NAMES)
 
     def __len__(self):
-        return len(GENERALIZER_NAMES)
+        return len(GENERALISER_NAMES)
 
 
 #: Command-line name -> generaliser class (a mapping that imports a class when it is read).
-GENERALIZERS = _Generalizers()
+GENERALISERS = _Generalisers()
 
 
 def method_names() -> tuple[str, ...]:
     """Command-line names of the available generalisers."""
-    return GENERALIZER_NAMES
+    return GENERALISER_NAMES
 
 
 def make_estimator(method: str, *, random_state: int = 0, progress: bool = False,
-                   **params) -> Generalizer:
+                   **params) -> Generaliser:
     """A generaliser by its command-line name (``kr``, ``lwr``, ``task``, ``switching``).
 
     ``params`` are its keyword settings (unknown ones are an error); ``random_state`` goes to
     estimators that sample and ``progress`` to those whose fits take seconds (``task``,
     ``switching``); the others ignore them.
     """
-    cls = generalizer_class(method)
+    cls = generaliser_class(method)
     check_setting_names(cls, params, method)
     names = cls._param_names()
     if "random_state" in names:
@@ -98,6 +98,8 @@ def migrated(meta: dict) -> dict:
     * 3 -> 4: task models (model switching's local ones too) gain
       ``end_configuration="regressed"``: before version 4 an arm's regressed end
       configuration was rolled out as regressed (the default is now ``"reach"``).
+    * 4 -> 5: the settings and fitted fields spelt the US way take their new names
+      (:data:`RENAMED_FIELDS`), wherever they stand in the metadata.
     """
     if meta.get("version", MODEL_VERSION) >= MODEL_VERSION:
         return meta
@@ -116,8 +118,27 @@ def migrated(meta: dict) -> dict:
                 info.setdefault("kernel_search", {})
     if meta.get("version", 1) < 4:
         _regressed_end_configurations(meta)
+    if meta.get("version", 1) < 5:
+        meta = _renamed_fields(meta)
     meta["version"] = MODEL_VERSION
     return meta
+
+
+#: Version 4 -> 5: metadata keys (settings, fitted fields) renamed for one spelling.
+RENAMED_FIELDS = {"optimize_kernels": "optimise_kernels",
+                  "kernels_optimized": "kernels_optimised", "optimize": "optimise",
+                  "regularization": "regularisation"}
+
+
+def _renamed_fields(value):
+    """``value`` (a model file's metadata, or a part of it) with every key of
+    :data:`RENAMED_FIELDS`, at any depth, under its new name."""
+    if isinstance(value, dict):
+        return {RENAMED_FIELDS.get(key, key): _renamed_fields(item)
+                for key, item in value.items()}
+    if isinstance(value, list):
+        return [_renamed_fields(item) for item in value]
+    return value
 
 
 def _regressed_end_configurations(meta: dict) -> None:
@@ -144,8 +165,8 @@ def _regressed_end_configurations(meta: dict) -> None:
                 entry["params"].setdefault("end_configuration", "regressed")
 
 
-def load_model(path) -> Generalizer:
-    """Read a model file written by :meth:`Generalizer.save`.
+def load_model(path) -> Generaliser:
+    """Read a model file written by :meth:`Generaliser.save`.
 
     Raises
     ------
@@ -194,9 +215,9 @@ def load_model(path) -> Generalizer:
                         f"not hold for it; refit the model")
     meta = migrated(meta)
     method = meta.get("method")
-    if not isinstance(method, str) or method not in GENERALIZER_NAMES:
+    if not isinstance(method, str) or method not in GENERALISER_NAMES:
         raise TdmpError(f"{path}: unknown method {meta.get('method')!r}")
-    cls = generalizer_class(method)
+    cls = generaliser_class(method)
     try:
         params = dict(meta["params"])
         if "seed" in params and "random_state" not in params:
@@ -230,7 +251,7 @@ def load_model(path) -> Generalizer:
 
             model.orientation_ = OrientationRegression.restore(
                 meta["orientation"], orientation_arrays, model,
-                {name: generalizer_class(name) for name in ("kr", "lwr")})
+                {name: generaliser_class(name) for name in ("kr", "lwr")})
     except TdmpError as exc:
         raise TdmpError(f"{path}: corrupt model file ({exc})") from None
     except (KeyboardInterrupt, MemoryError):
@@ -239,3 +260,6 @@ def load_model(path) -> Generalizer:
         raise TdmpError(f"{path}: corrupt model file ({exception_line(exc)})") from None
     return model
 
+#: The old (US) spellings, still served with a FutureWarning.
+__getattr__ = old_module_names(__name__, {"GENERALIZERS": "GENERALISERS",
+                                          "generalizer_class": "generaliser_class"})

@@ -105,7 +105,7 @@ class Executor(_Clock):
     dmp : tdmp.DMP
     weights : array_like, shape (d, n_basis)
         The forcing term's weights (for a model's movement: after :meth:`tdmp.DMP.arrive`,
-        as :meth:`tdmp.Generalizer.executor` gives them).
+        as :meth:`tdmp.Generaliser.executor` gives them).
     start, goal : array_like, shape (d,)
     times : array_like, shape (T,)
         The control periods: step k goes from ``times[k]`` to ``times[k + 1]``. After the

@@ -811,7 +811,7 @@ ONE_CALL_CASES = {
                      "--out", str(tmp / "out.npz")],
     "fit kernels with fixed kernels":
         lambda tmp: ["fit", str(_setup(tmp)), "--method", "task", "--param", "parameters=kernels",
-                     "--param", "optimize_kernels=false", "--out", str(tmp / "out.npz")],
+                     "--param", "optimise_kernels=false", "--out", str(tmp / "out.npz")],
     "fit kernel candidates zero":
         lambda tmp: ["fit", str(_setup(tmp)), "--method", "task", "--param",
                      "kernel_candidates=0", "--out", str(tmp / "out.npz")],

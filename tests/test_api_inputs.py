@@ -74,8 +74,8 @@ CASES = {
     "ModelSwitching(random_state='abc')": lambda: tdmp.ModelSwitching(random_state="abc"),
     "ModelSwitching(random_state=-1)": lambda: tdmp.ModelSwitching(random_state=-1),
     "ModelSwitching(require_verified='no')": lambda: tdmp.ModelSwitching(require_verified="no"),
-    "TaskOrientedRegression(optimize_kernels=array)": lambda: tdmp.TaskOrientedRegression(
-        optimize_kernels=np.array([1, 2])),
+    "TaskOrientedRegression(optimise_kernels=array)": lambda: tdmp.TaskOrientedRegression(
+        optimise_kernels=np.array([1, 2])),
     "summary() before fit": lambda: tdmp.RBFRegression().summary(),
     "generate with no queries": lambda: kr().generate(np.zeros((0, 1))),
     "problem_family(query_dims=())": lambda: tdmp.families.problem_family(2, query_dims=()),
@@ -150,11 +150,11 @@ def test_task_options_are_stored_as_validated_plain_values(tmp_path):
 
     model = tdmp.ModelSwitching(task_options={"end_weight": np.int64(5),
                                               "end_velocity_weight": Fraction(1, 2),
-                                              "optimize_kernels": np.True_})
+                                              "optimise_kernels": np.True_})
     assert model.task_options == {"end_weight": 5.0, "end_velocity_weight": 0.5,
-                                  "optimize_kernels": True}
+                                  "optimise_kernels": True}
     assert type(model.task_options["end_weight"]) is float
-    assert model.task_options["optimize_kernels"] is True
+    assert model.task_options["optimise_kernels"] is True
 
 
 def test_arrival_scales_and_scenario_names_are_checked():

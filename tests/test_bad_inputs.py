@@ -74,7 +74,7 @@ def test_forced_solver_failures_are_reported():
 
     problem = planar_problem(np.linspace(0, 3, 6), tdmp.Circle(center=(0.4, 4.0), radius=0.5))
     with pytest.raises(tdmp.TdmpError, match=r"IPOPT failed \(Maximum_Iterations_Exceeded\)"):
-        tdmp.TaskOrientedRegression(n_kernels=3, optimize_kernels=True,
+        tdmp.TaskOrientedRegression(n_kernels=3, optimise_kernels=True,
                                     max_iterations=2).fit(problem)
     # OSQP: iteration limit inside a QP refinement step (a demonstration through the circle).
     from helpers import straight_problem

@@ -127,7 +127,7 @@ def test_imitation_reproduces_own_smooth_demos(rng, n_basis):
 
 
 def test_imitation_recovers_weights_when_goal_is_reached(rng):
-    dmp = tdmp.DMP(n_basis=10, tau=1.0, regularization=0.0)
+    dmp = tdmp.DMP(n_basis=10, tau=1.0, regularisation=0.0)
     times = np.linspace(0, 5, 1000)
     w = rng.normal(size=(2, 10)) * 40
     g = np.array([1.0, 2.0])
@@ -189,7 +189,7 @@ def test_bad_inputs_name_the_argument():
 def test_arrive_ends_at_rest_at_the_goal_with_the_least_change_of_the_path(rng, goal_scaling):
     """DMP.arrive against an independent solve: the KKT system of min sum_t |y_t - y'_t|^2
     subject to y'_T = g and v'_T = 0, with the end state from the ODE reference."""
-    dmp = tdmp.DMP(n_basis=12, goal_scaling=goal_scaling, regularization=0.0)
+    dmp = tdmp.DMP(n_basis=12, goal_scaling=goal_scaling, regularisation=0.0)
     times = np.linspace(0.0, 1.0, 120)
     weights = rng.normal(size=(3, 2, 12)) * 200
     start, goal = rng.normal(size=(3, 2)), rng.normal(size=(3, 2)) + 3.0
@@ -205,7 +205,7 @@ def test_arrive_ends_at_rest_at_the_goal_with_the_least_change_of_the_path(rng, 
     assert np.abs(v[-1]).max() < 1e-3 * np.abs(v).max()
     # least change: KKT of the equality-constrained least squares, per movement and dimension
     # responses to unit (scaled) weights: the same DMP without the scaling
-    plain = tdmp.DMP(n_basis=12, regularization=0.0)
+    plain = tdmp.DMP(n_basis=12, regularisation=0.0)
     basis = np.array([plain.rollout(np.eye(12)[i][None], np.zeros(1), np.zeros(1), times)[:, 0]
                       for i in range(12)]).T                      # (T, n): position per weight
     speed = np.array([plain.rollout(np.eye(12)[i][None], np.zeros(1), np.zeros(1), times,

@@ -19,14 +19,19 @@ def problem():
     return tdmp.load_problem("irregular")
 
 
-@pytest.mark.parametrize("version", [1, 2])
+@pytest.mark.parametrize("version", [1, 2, 4])
 @pytest.mark.parametrize("method", METHODS)
 def test_files_of_older_versions_still_load_and_generate_as_they_did(problem, method,
                                                                       version):
-    """Written by tdmp before the digest (version 1) and before task models recorded their
-    search over N (version 2), kept in tests/fixtures: they load (migrated), and their
-    movements are the ones that tdmp generated from them (kept beside them)."""
-    model = tdmp.load_model(FIXTURES / f"model_v{version}_{method}.npz")
+    """Written by tdmp before the digest (version 1), before task models recorded their
+    search over N (version 2) and before the settings were spelt one way (version 4), kept
+    in tests/fixtures: they load (migrated, without a warning about an old setting name),
+    and their movements are the ones that tdmp generated from them (kept beside them)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FutureWarning)
+        model = tdmp.load_model(FIXTURES / f"model_v{version}_{method}.npz")
     expected = np.load(FIXTURES / f"model_v{version}_generated.npz")
     generated = model.generate(expected["queries"], problem)
     np.testing.assert_allclose(generated.trajectories, expected[method], rtol=0, atol=1e-9)
@@ -35,14 +40,14 @@ def test_files_of_older_versions_still_load_and_generate_as_they_did(problem, me
     assert all(local.kernel_search_ == {} for local in task_models)
 
 
-def test_migration_leaves_current_files_alone_and_brings_version_2_to_4():
+def test_migration_leaves_current_files_alone_and_brings_version_2_to_5():
     from tdmp.models import migrated
     from tdmp.regression.model_file import MODEL_VERSION
 
     meta = json.loads(str(np.load(FIXTURES / "model_v2_switching.npz")["meta"]))
     assert meta["version"] == 2
     now = migrated(meta)
-    assert now["version"] == MODEL_VERSION == 4 and "kernel_search" not in str(meta)
+    assert now["version"] == MODEL_VERSION == 5 and "kernel_search" not in str(meta)
     assert all(entry["fitted"]["kernel_search"] == {} for entry in now["fitted"]["models"])
     # version 4: the end configuration as the local models were fitted (regressed)
     assert "end_configuration" not in str(meta)
@@ -53,6 +58,17 @@ def test_migration_leaves_current_files_alone_and_brings_version_2_to_4():
     assert migrated(now) is now
     task = migrated(json.loads(str(np.load(FIXTURES / "model_v2_task.npz")["meta"])))
     assert task["params"]["end_configuration"] == "regressed"
+    # version 5: one spelling, in the settings, the DMP's settings and the fitted fields
+    old = json.loads(str(np.load(FIXTURES / "model_v4_switching.npz")["meta"]))
+    assert old["version"] == 4
+    text, renamed = json.dumps(old), json.dumps(migrated(old))
+    for us, uk in {"optimize_kernels": "optimise_kernels", "kernels_optimized":
+                   "kernels_optimised", "regularization": "regularisation"}.items():
+        assert f'"{us}"' in text and f'"{us}"' not in renamed and f'"{uk}"' in renamed
+    assert task["params"]["optimise_kernels"] == "auto" and "optimize_kernels" not in task[
+        "params"]
+    lwr = migrated(json.loads(str(np.load(FIXTURES / "model_v4_lwr.npz")["meta"])))
+    assert lwr["params"]["optimise"] is False and "optimize" not in lwr["params"]
 
 
 def test_a_version_3_arm_model_generates_its_end_configuration_as_regressed(tmp_path):
@@ -132,13 +148,13 @@ def test_a_version_1_file_whose_arrays_contradict_its_metadata_is_refused(tmp_pa
         tdmp.load_model(edited)
 
 
-def test_new_files_are_version_4_and_round_trip(problem, tmp_path):
+def test_new_files_are_version_5_and_round_trip(problem, tmp_path):
     from tdmp.regression.model_file import MODEL_VERSION
 
     model = tdmp.RBFRegression().fit(problem)
     path = model.save(tmp_path / "lwr.npz")
     meta = json.loads(str(np.load(path)["meta"]))
-    assert meta["version"] == MODEL_VERSION == 4 and len(meta["digest"]) == 64
+    assert meta["version"] == MODEL_VERSION == 5 and len(meta["digest"]) == 64
     loaded = tdmp.load_model(path)
     np.testing.assert_array_equal(loaded.predict([[1.0]], problem).weights,
                                   model.predict([[1.0]]).weights)

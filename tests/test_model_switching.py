@@ -448,7 +448,7 @@ def test_a_switching_model_file_without_em_history_asks_for_a_refit(singular, tm
         load_model(tmp_path / "old.npz")
 
 
-def test_task_options_are_checked_and_optimize_kernels_is_honoured():
+def test_task_options_are_checked_and_optimise_kernels_is_honoured():
     with pytest.raises(tdmp.TdmpError, match="task_options: expected a dict"):
         ModelSwitching(task_options="abc")
     with pytest.raises(tdmp.TdmpError, match="at least 2"):
@@ -456,8 +456,8 @@ def test_task_options_are_checked_and_optimize_kernels_is_honoured():
     estimator = ModelSwitching(task_options={"n_kernels": 2})
     estimator.get_params()["task_options"]["n_kernels"] = 3     # a copy, not the estimator's
     assert estimator.task_options == {"n_kernels": 2}
-    model = ModelSwitching(task_options={"optimize_kernels": True}).fit(singular_problem())
-    assert all(m.kernels_optimized_ for m in model.models_)
+    model = ModelSwitching(task_options={"optimise_kernels": True}).fit(singular_problem())
+    assert all(m.kernels_optimised_ for m in model.models_)
     assert model.verified_
 
 

@@ -18,7 +18,7 @@ CASES = {
     tdmp.RBFRegression: ({"n_kernels": 4, "criterion": "trajectory"}, ("ridge", 1e-6),
                          ("n_kernels", 0)),
     tdmp.TaskOrientedRegression: ({"beta": 0.3, "steps": ["feasibility", "free"],
-                                   "optimize_kernels": True},
+                                   "optimise_kernels": True},
                                   ("max_rounds", 3), ("steps", ["nonsense"])),
     tdmp.ModelSwitching: ({"m_step": "lwr",
                            "task_model": tdmp.TaskOrientedRegression(max_rounds=2),
@@ -74,7 +74,7 @@ def test_set_params_checks_like_the_constructor_and_returns_the_object(cls):
 
 @pytest.mark.parametrize("text, expected", [
     (["n_kernels=5"], {"n_kernels": 5}), (["m_step=lwr"], {"m_step": "lwr"}),
-    (["optimize_kernels=true", "beta=0.25"], {"optimize_kernels": True, "beta": 0.25}),
+    (["optimise_kernels=true", "beta=0.25"], {"optimise_kernels": True, "beta": 0.25}),
     (['steps=["feasibility"]'], {"steps": ["feasibility"]}), (["n_kernels=null"],
                                                                 {"n_kernels": None}),
     (['osqp={"max_iter": 5}'], {"osqp": {"max_iter": 5}}), (["name=a=b"], {"name": "a=b"}),
@@ -200,3 +200,89 @@ def test_random_state_comes_from_the_seed_option(tmp_path, capsys):
     assert main(["fit", path, "--method", "switching", "--param", "random_state=3", "--out",
                  str(tmp_path / "m.npz")]) == 2
     assert "--param random_state: give it as --seed" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("make", "old", "new", "value"), [
+    (lambda **kw: tdmp.TaskOrientedRegression(**kw), "optimize_kernels", "optimise_kernels",
+     False),
+    (lambda **kw: tdmp.RBFRegression(**kw), "optimize", "optimise", True),
+    (lambda **kw: tdmp.DMP(**kw), "regularization", "regularisation", 1e-6),
+    (lambda **kw: tdmp.QuaternionDMP(**kw), "regularization", "regularisation", 1e-6),
+    (lambda **kw: tdmp.CartesianDMP(**kw), "regularization", "regularisation", 1e-6)])
+def test_a_renamed_setting_is_still_taken_by_its_old_name_with_a_warning(make, old, new,
+                                                                         value):
+    """One spelling (issue 42): the US names of settings still work, everywhere a setting
+    is given (constructor, set_params, attribute), each with a FutureWarning naming the new
+    one; get_params knows the new name only; both names at once are refused."""
+    with pytest.warns(FutureWarning, match=f"{old}: renamed {new}"):
+        obj = make(**{old: value})
+    assert getattr(obj, new) == value
+    assert new in obj.get_params() and old not in obj.get_params()
+    fresh = make()
+    with pytest.warns(FutureWarning, match=f"{old}: renamed {new}"):
+        assert fresh.set_params(**{old: value}) is fresh
+    assert getattr(fresh, new) == value
+    with pytest.warns(FutureWarning, match=f"{old}: renamed {new}"):
+        assert getattr(fresh, old) == value
+    with pytest.raises(tdmp.TdmpError, match=f"{old} is the old name of {new}; give {new} "
+                                             f"only"):
+        make(**{old: value, new: value})
+    with pytest.raises(AttributeError, match="no attribute 'not_a_setting'"):
+        fresh.not_a_setting  # noqa: B018
+
+
+def test_renamed_public_names_and_the_command_line_take_the_old_spelling(tmp_path, capsys):
+    import tdmp.models
+    import tdmp.util.names
+
+    for module, old, new in [(tdmp, "Generalizer", "Generaliser"),
+                             (tdmp.regression.base, "Generalizer", "Generaliser"),
+                             (tdmp.models, "GENERALIZERS", "GENERALISERS"),
+                             (tdmp.models, "generalizer_class", "generaliser_class"),
+                             (tdmp.util.names, "GENERALIZER_NAMES", "GENERALISER_NAMES")]:
+        with pytest.warns(FutureWarning, match=f"{old}: renamed .*{new}"):
+            assert getattr(module, old) is getattr(module, new)
+    with pytest.raises(AttributeError):
+        tdmp.models.NOT_A_NAME  # noqa: B018
+    path = str(tdmp.scenarios.scenario_path("boundary"))
+    capsys.readouterr()
+    assert main(["fit", path, "--method", "lwr", "--param", "optimize=false", "--out",
+                 str(tmp_path / "m.npz")]) == 0
+    assert "tdmp: warning: RBFRegression optimize: renamed optimise" in capsys.readouterr().err
+    assert tdmp.load_model(tmp_path / "m.npz").get_params()["optimise"] is False
+
+
+@pytest.mark.parametrize(("estimator", "settings_module"), [
+    ("TaskOrientedRegression", "tdmp.task.settings"),
+    ("ModelSwitching", "tdmp.switching.settings"),
+    ("PI2", "tdmp.refine.pi2_settings")])
+def test_each_solvers_settings_are_one_dataclass_grouped_with_the_defaults_written_once(
+        estimator, settings_module):
+    """The constructor takes exactly the dataclass's settings, with its defaults; every
+    setting stands in one group, the groups in the dataclass's order; ``.settings`` gives
+    the checked values, set_params included; the dataclass refuses as the estimator does."""
+    import dataclasses
+    import importlib
+    import inspect
+
+    module = importlib.import_module(settings_module)
+    cls = getattr(tdmp, estimator)
+    settings_class = type(module.DEFAULTS)
+    signature = inspect.signature(cls.__init__).parameters
+    assert set(signature) - {"self"} == set(settings_class.names())
+    for name in settings_class.names():
+        assert signature[name].default == getattr(module.DEFAULTS, name), name
+    grouped = [name for names in module.SETTING_GROUPS.values() for name in names]
+    assert grouped == list(settings_class.names())
+    assert not any(field.init is False and field.name in grouped
+                   for field in dataclasses.fields(settings_class))
+    model = cls()
+    assert model.settings == module.DEFAULTS
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        model.settings.beta = 0.3
+    assert model.set_params(beta=0.25).settings.beta == 0.25
+    with pytest.raises(tdmp.TdmpError, match=f"{estimator} beta") as direct:
+        settings_class(beta=1.5)
+    with pytest.raises(tdmp.TdmpError, match=f"{estimator} beta") as through:
+        cls(beta=1.5)
+    assert str(direct.value) == str(through.value)

@@ -350,7 +350,7 @@ def test_settings_are_parameters_and_are_checked():
     dmp = QuaternionDMP(n_basis=5, stiffness=50.0, path_iterations=0)
     assert dmp.get_params() == {"n_basis": 5, "stiffness": 50.0, "damping": None,
                                 "alpha": 4.0, "tau": None, "goal_scaling": False,
-                                "substeps": 1, "regularization": 1e-9, "path_iterations": 0}
+                                "substeps": 1, "regularisation": 1e-9, "path_iterations": 0}
     assert repr(type(dmp)(**dmp.get_params())) == repr(dmp)
     assert dmp.resolved_damping == pytest.approx(2 * np.sqrt(50.0))
     dmp.set_params(stiffness=25.0)

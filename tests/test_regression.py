@@ -156,7 +156,7 @@ def test_lwr_beats_kr_at_new_queries_on_irregular_nonlinear_problem():
 
 def test_lwr_loo_search_improves_on_initial_placement():
     problem = make_problem(np.linspace(0, 3, 10))
-    fitted = RBFRegression(optimize=True).fit(problem)
+    fitted = RBFRegression(optimise=True).fit(problem)
     plain = RBFRegression().fit(problem)
     assert fitted.loo_error_ <= plain.loo_error_
     assert 1 <= fitted.n_kernels_ < 10
@@ -166,7 +166,7 @@ def test_lwr_loo_search_improves_on_initial_placement():
     lowest = min(best.values())
     assert fitted.loo_error_ <= lowest + fitted.tolerance
     assert fitted.n_kernels_ == min(n for n, v in best.items() if v <= lowest + fitted.tolerance)
-    exact = RBFRegression(optimize=True, tolerance=0.0).fit(problem)
+    exact = RBFRegression(optimise=True, tolerance=0.0).fit(problem)
     assert exact.loo_error_ == pytest.approx(lowest)
 
 
@@ -417,5 +417,5 @@ def test_the_papers_averaged_output_weights_and_their_leave_one_out():
     predicted = model.regression_weights([[1.3]]).weights.reshape(-1)
     low, high = targets.min(axis=0), targets.max(axis=0)
     assert np.all(predicted >= low - 1e-9) and np.all(predicted <= high + 1e-9)
-    with pytest.raises(tdmp.TdmpError, match="keep optimize=False"):
-        RBFRegression(output_weights="average", optimize=True)
+    with pytest.raises(tdmp.TdmpError, match="keep optimise=False"):
+        RBFRegression(output_weights="average", optimise=True)

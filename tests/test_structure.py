@@ -248,12 +248,12 @@ def test_a_kr_or_lwr_fit_imports_no_solver_it_does_not_use(tmp_path):
 
 
 def test_method_names_have_one_source():
-    from tdmp.models import GENERALIZERS
+    from tdmp.models import GENERALISERS
     from tdmp.refine.demonstrations import make_refiner
-    from tdmp.util.names import GENERALIZER_NAMES, REFINERS
+    from tdmp.util.names import GENERALISER_NAMES, REFINERS
 
-    assert tuple(GENERALIZERS) == GENERALIZER_NAMES
-    assert [GENERALIZERS[name].method for name in GENERALIZER_NAMES] == list(GENERALIZER_NAMES)
+    assert tuple(GENERALISERS) == GENERALISER_NAMES
+    assert [GENERALISERS[name].method for name in GENERALISER_NAMES] == list(GENERALISER_NAMES)
     assert [make_refiner(name).method for name in REFINERS] == list(REFINERS)
 
 
@@ -362,7 +362,7 @@ def private_reaches(path: Path, relative: str | None = None) -> list[str]:
 
 def test_no_module_reaches_into_another_modules_underscore_names():
     """What one module offers another is public and documented (the estimator protocol of
-    tdmp.regression.base.Generalizer: fit_targets, predict_targets, fitted_arrays,
+    tdmp.regression.base.Generaliser: fit_targets, predict_targets, fitted_arrays,
     fitted_info, restore_fitted, check_restored; the DMP's tau_for, movement_arrays, ...)."""
     found = [line for path in sorted(PACKAGE.rglob("*.py")) for line in private_reaches(path)]
     assert found == []

@@ -139,7 +139,7 @@ def test_kernel_settings_are_checked():
     with pytest.raises(tdmp.TdmpError, match="kernel_candidates"):
         tdmp.TaskOrientedRegression(kernel_candidates=0)
     with pytest.raises(tdmp.TdmpError, match="choose one"):
-        tdmp.TaskOrientedRegression(parameters="kernels", optimize_kernels=False)
+        tdmp.TaskOrientedRegression(parameters="kernels", optimise_kernels=False)
     with pytest.raises(tdmp.TdmpError, match="one IPOPT phase over the kernels"):
         tdmp.TaskOrientedRegression(parameters="kernels", steps=("sides", "feasibility"))
     tdmp.TaskOrientedRegression(parameters="kernels",

@@ -80,7 +80,7 @@ def test_beta_zero_with_fixed_kernels_is_lwr_least_squares():
     weights with LWR's kernels, here solved independently with numpy."""
     problem = planar_problem(np.linspace(0, 3, 7), None)
     lwr = tdmp.RBFRegression().fit(problem)
-    task = tdmp.TaskOrientedRegression(beta=0.0, optimize_kernels=False,
+    task = tdmp.TaskOrientedRegression(beta=0.0, optimise_kernels=False,
                                        weight_basis="full").fit(problem)
     np.testing.assert_allclose(task.centers_, lwr.centers_, atol=1e-9)
     features = rbf_features(problem.demos.queries, lwr.centers_, lwr.precisions_)
@@ -188,11 +188,11 @@ def test_iteration_limit_reaches_ipopt_and_kernel_strategy_is_recorded():
     circle = tdmp.Circle(center=(0.4, 4.0), radius=0.5)
     problem = planar_problem(np.linspace(0, 3, 6), circle)
     with pytest.raises(tdmp.TdmpError, match=r"after 2 iterations"):
-        tdmp.TaskOrientedRegression(n_kernels=3, optimize_kernels=True,
+        tdmp.TaskOrientedRegression(n_kernels=3, optimise_kernels=True,
                                     max_iterations=2).fit(problem)
-    model = tdmp.TaskOrientedRegression(n_kernels=3, optimize_kernels=False).fit(problem)
-    assert not model.kernels_optimized_
+    model = tdmp.TaskOrientedRegression(n_kernels=3, optimise_kernels=False).fit(problem)
+    assert not model.kernels_optimised_
     assert {r["kernels"] for r in model.rounds_} == {"fixed"}
     np.testing.assert_allclose(model.centers_, model.lwr_.centers_)
-    with pytest.raises(tdmp.TdmpError, match="optimize_kernels"):
-        tdmp.TaskOrientedRegression(optimize_kernels="yes")
+    with pytest.raises(tdmp.TdmpError, match="optimise_kernels"):
+        tdmp.TaskOrientedRegression(optimise_kernels="yes")

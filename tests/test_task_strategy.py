@@ -60,7 +60,7 @@ def test_scp_objective_is_the_nlps_and_its_optimum_matches_ipopt(monkeypatch,
     it on the same constrained queries with the kernels fixed, ends at the same objective."""
     problem = small_one_sided.problem
     captured = capture_strategy(monkeypatch)
-    model = tdmp.TaskOrientedRegression(optimize_kernels=False, effort=effort).fit(problem)
+    model = tdmp.TaskOrientedRegression(optimise_kernels=False, effort=effort).fit(problem)
     assert model.verified_ and model.rounds_[-1]["status"] == "SCP converged"
     strategy = captured[-1]
     context, items = strategy.context, strategy.outcome.items
@@ -69,7 +69,7 @@ def test_scp_objective_is_the_nlps_and_its_optimum_matches_ipopt(monkeypatch,
     scp = FixedKernelSCP(context, centers, log_precisions, sides=strategy.sides)
     ours = scp._terms(eta, items, scp.features(items), False)["value"]
     nlp = TaskNLP(problem, items, context.n_kernels, context.mean, context.basis,
-                  dataclasses.replace(context.settings, optimize_kernels=False))
+                  dataclasses.replace(context.settings, optimise_kernels=False))
     objective = ca.Function("f", [nlp.nlp["x"]], [nlp.nlp["f"]])
     lifted = nlp.initial_lifted(centers, log_precisions, eta)
     x = np.concatenate([np.ravel(v, order="F") for v in (centers, log_precisions, eta,
@@ -205,7 +205,7 @@ INTERRUPT_SCRIPT = textwrap.dedent("""
         return original(self, *args)
     task_nlp.TaskNLP.solve = solve
     try:
-        tdmp.TaskOrientedRegression(n_kernels=6, optimize_kernels=True, fixed_rounds=1,
+        tdmp.TaskOrientedRegression(n_kernels=6, optimise_kernels=True, fixed_rounds=1,
                                     max_iterations=100000).fit(item.problem)
     except KeyboardInterrupt:
         sys.exit(130)
@@ -259,7 +259,7 @@ def test_arrival_term_in_the_fit_is_the_closed_form_in_both_backends(monkeypatch
 
     problem = small_one_sided.problem
     captured = capture_strategy(monkeypatch)
-    model = tdmp.TaskOrientedRegression(optimize_kernels=False, end_weight=50.0,
+    model = tdmp.TaskOrientedRegression(optimise_kernels=False, end_weight=50.0,
                                         end_velocity_weight=3.0, effort=effort).fit(problem)
     strategy = captured[-1]
     context, items = strategy.context, strategy.outcome.items
@@ -294,7 +294,7 @@ def test_arrival_term_in_the_fit_is_the_closed_form_in_both_backends(monkeypatch
 
     def nlp_value(ctx):
         nlp = TaskNLP(problem, items, ctx.n_kernels, ctx.mean, ctx.basis,
-                      dataclasses.replace(ctx.settings, optimize_kernels=False))
+                      dataclasses.replace(ctx.settings, optimise_kernels=False))
         lifted = nlp.initial_lifted(centers, log_precisions, eta)
         x = np.concatenate([np.ravel(v, order="F") for v in (centers, log_precisions, eta,
                                                               lifted)])
@@ -325,7 +325,7 @@ def test_unverified_fixed_kernels_retry_with_a_weak_arrival_term_before_ipopt(
         monkeypatch, small_one_sided):
     """When the fixed-kernel phase does not verify, it runs once more from the start with
     ARRIVAL_RETRY_FACTOR of the arrival weights, and that model is returned if it verifies
-    (IPOPT is not reached); fixed kernels only (optimize_kernels=False) skip the retry."""
+    (IPOPT is not reached); fixed kernels only (optimise_kernels=False) skip the retry."""
     calls = []
     original = task_strategy.TaskFitStrategy.feasibility
 
@@ -344,10 +344,10 @@ def test_unverified_fixed_kernels_retry_with_a_weak_arrival_term_before_ipopt(
     factor = task_strategy.ARRIVAL_RETRY_FACTOR
     assert (weak.end_weight, weak.end_velocity_weight) == pytest.approx((2000 * factor,
                                                                          30 * factor))
-    assert model.verified_ and not model.kernels_optimized_
+    assert model.verified_ and not model.kernels_optimised_
     assert [p["name"] for p in model.phases_][-1] == "feasibility, weak arrival"
     calls.clear()
-    tdmp.TaskOrientedRegression(optimize_kernels=False, require_verified=False).fit(
+    tdmp.TaskOrientedRegression(optimise_kernels=False, require_verified=False).fit(
         small_one_sided.problem)
     assert [name for name, _ in calls] == ["feasibility"]
 

@@ -422,9 +422,9 @@ def build_parser() -> argparse.ArgumentParser:
         commands, "fit", _fit, problem=_PROBLEM_HELP,
         help="fit a generaliser to a problem's demonstrations",
         description="Fit a query-to-DMP generaliser and write a model file.")
-    from ..util.names import GENERALIZER_NAMES
+    from ..util.names import GENERALISER_NAMES
 
-    fit.add_argument("--method", required=True, choices=GENERALIZER_NAMES,
+    fit.add_argument("--method", required=True, choices=GENERALISER_NAMES,
                      help="kr: kernel regression (tricube); lwr: RBF-based LWR with "
                           "leave-one-out hyperparameters; task: one task-oriented model "
                           "(eq. 18, CasADi/IPOPT); switching: Algorithm 1 (refinement, EM "

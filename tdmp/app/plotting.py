@@ -284,7 +284,7 @@ def plot_problem(problem, model=None, queries=None, *, name: str = "problem"):
     Parameters
     ----------
     problem : tdmp.Problem
-    model : tdmp.Generalizer, optional
+    model : tdmp.Generaliser, optional
         Fitted or loaded (``tdmp.load_model``); checked against ``problem``.
     queries : array_like, shape (n, k), optional
         Required with a model.

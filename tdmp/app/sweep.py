@@ -180,9 +180,9 @@ def _samples(method: str) -> bool:
     """Whether the generaliser ``method`` draws random numbers (takes a ``random_state``)."""
     import inspect
 
-    from ..models import GENERALIZERS
+    from ..models import GENERALISERS
 
-    return "random_state" in inspect.signature(GENERALIZERS[method]).parameters
+    return "random_state" in inspect.signature(GENERALISERS[method]).parameters
 
 
 def _check_grid_size(entry: str, grid: int, path: Path) -> None:

@@ -29,7 +29,7 @@ class CartesianDMP(Parameterised):
 
     Parameters
     ----------
-    n_basis, stiffness, damping, alpha, tau, goal_scaling, substeps, regularization,
+    n_basis, stiffness, damping, alpha, tau, goal_scaling, substeps, regularisation,
     path_iterations
         As in :class:`QuaternionDMP` and :class:`tdmp.DMP`.
 
@@ -46,12 +46,15 @@ class CartesianDMP(Parameterised):
     >>> y = dmp.rollout(w, poses[0], poses[-1], t)                  # (101, 7)
     """
 
+    #: Old (US) spelling still accepted, with a FutureWarning.
+    renamed = {"regularization": "regularisation"}
+
     def __init__(self, n_basis: int = 25, *, stiffness: float = 100.0,
                  damping: float | None = None, alpha: float = 4.0, tau: float | None = None,
                  goal_scaling: bool = False, substeps: int = 1,
-                 regularization: float = 1e-9, path_iterations: int = 1):
+                 regularisation: float = 1e-9, path_iterations: int = 1):
         settings = pose_dmp_settings("CartesianDMP", n_basis, stiffness, damping, alpha, tau,
-                             goal_scaling, substeps, regularization, path_iterations)
+                             goal_scaling, substeps, regularisation, path_iterations)
         self.__dict__.update(settings)
         #: The orientation part.
         self.orientation = QuaternionDMP(**settings)

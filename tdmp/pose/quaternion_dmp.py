@@ -85,7 +85,7 @@ def _dexp_inverse(theta: np.ndarray, omega: np.ndarray) -> np.ndarray:
 
 
 def pose_dmp_settings(owner: str, n_basis, stiffness, damping, alpha, tau, goal_scaling, substeps,
-              regularization, path_iterations) -> dict:
+              regularisation, path_iterations) -> dict:
     """The checked settings shared by both pose DMPs (``owner`` names them in messages)."""
     return {
         "n_basis": check_positive(n_basis, f"{owner} n_basis", integer=True),
@@ -96,7 +96,7 @@ def pose_dmp_settings(owner: str, n_basis, stiffness, damping, alpha, tau, goal_
         "tau": None if tau is None else check_positive(tau, f"{owner} tau"),
         "goal_scaling": check_flag(goal_scaling, f"{owner} goal_scaling"),
         "substeps": check_positive(substeps, f"{owner} substeps", integer=True),
-        "regularization": check_positive(regularization, f"{owner} regularization",
+        "regularisation": check_positive(regularisation, f"{owner} regularisation",
                                          allow_zero=True),
         "path_iterations": check_positive(path_iterations, f"{owner} path_iterations",
                                           integer=True, allow_zero=True),
@@ -118,7 +118,7 @@ def _fit_forcing(dmp, times: np.ndarray, demos: np.ndarray) -> np.ndarray:
               - dmp.stiffness * error)                              # (M, T, 3)
     basis = dmp.forcing_basis(dmp.phase(times))                    # (T, n)
     normal = basis.T @ basis
-    normal += dmp.regularization * np.trace(normal) / dmp.n_basis * np.eye(dmp.n_basis)
+    normal += dmp.regularisation * np.trace(normal) / dmp.n_basis * np.eye(dmp.n_basis)
     weights = np.einsum("nt,mtd->mdn", np.linalg.solve(normal, basis.T), target)
     if dmp.goal_scaling:
         scale = dmp._scale(demos[:, 0], demos[:, -1])
@@ -171,7 +171,7 @@ def _refine_block(dmp, times, demos, weights):
         values = residuals(candidates)                                # (m, 1 + W, 3T)
         jacobian = (values[:, 1:] - values[:, :1]) / epsilon[:, None, None]
         normal = jacobian @ np.swapaxes(jacobian, 1, 2)               # (m, W, W)
-        ridge = np.maximum(dmp.regularization, 1e-12) * np.trace(
+        ridge = np.maximum(dmp.regularisation, 1e-12) * np.trace(
             normal, axis1=1, axis2=2) / n_weights
         normal += ridge[:, None, None] * eye
         gradient = np.einsum("mwk,mk->mw", jacobian, values[:, 0])
@@ -205,7 +205,7 @@ class QuaternionDMP(Parameterised):
         Scale the forcing term per axis by 2 log(g * conj(q0)).
     substeps : int
         Runge-Kutta-Munthe-Kaas steps per sample interval.
-    regularization : float
+    regularisation : float
         Ridge term of the imitation's least squares, relative to the mean diagonal of the
         normal equations (as in :class:`tdmp.DMP`).
     path_iterations : int
@@ -225,12 +225,15 @@ class QuaternionDMP(Parameterised):
     >>> q = dmp.rollout(w, demo[0], demo[-1], t)                           # (101, 4)
     """
 
+    #: Old (US) spelling still accepted, with a FutureWarning.
+    renamed = {"regularization": "regularisation"}
+
     def __init__(self, n_basis: int = 25, *, stiffness: float = 100.0,
                  damping: float | None = None, alpha: float = 4.0, tau: float | None = None,
                  goal_scaling: bool = False, substeps: int = 1,
-                 regularization: float = 1e-9, path_iterations: int = 1):
+                 regularisation: float = 1e-9, path_iterations: int = 1):
         settings = pose_dmp_settings("QuaternionDMP", n_basis, stiffness, damping, alpha, tau,
-                             goal_scaling, substeps, regularization, path_iterations)
+                             goal_scaling, substeps, regularisation, path_iterations)
         self.__dict__.update(settings)
         settings.pop("path_iterations")
         #: The phase and forcing basis, shared with the position DMP of the same settings.
@@ -507,7 +510,7 @@ class QuaternionDMP(Parameterised):
         path_jacobian = path / epsilon[:, None, None]                       # (m, W, 3T)
         end_jacobian = (ends[:, 1:] - ends[:, :1]) / epsilon[:, None, None]  # (m, W, 6)
         normal = path_jacobian @ np.swapaxes(path_jacobian, 1, 2)
-        normal += (np.maximum(self.regularization, 1e-12) * np.trace(normal, axis1=1, axis2=2)
+        normal += (np.maximum(self.regularisation, 1e-12) * np.trace(normal, axis1=1, axis2=2)
                    / normal.shape[1] + 1e-300)[:, None, None] * np.eye(normal.shape[1])
         solved = np.linalg.solve(normal, end_jacobian)                      # G^-1 A^T
         gain = solved @ np.linalg.pinv(np.swapaxes(end_jacobian, 1, 2) @ solved, rcond=1e-12)

@@ -56,32 +56,25 @@ import time
 
 import numpy as np
 
-from ..problem.cost import END_VELOCITY_WEIGHT, END_WEIGHT
-from ..util.validation import (
-    TdmpError,
-    check_choice,
-    check_fraction,
-    check_memory,
-    check_positive,
-    check_seed,
-)
+from ..util.validation import TdmpError, check_memory
 from .demo_cost import (
     CostNormalisation,
     DemoCost,
     RefinementResult,
     Refiner,
 )
+from .pi2_settings import DEFAULT_DECAY, DEFAULTS, PI2Settings
 
 __all__ = ["PI2"]
 
-VARIANTS = ("pi2", "pibb", "pibb-cma")
-#: Exploration decay per update when ``decay`` is None: PI2 and PI^BB shrink their isotropic
-#: noise; PI^BB-CMA adapts its covariance instead.
-DEFAULT_DECAY = {"pi2": 0.97, "pibb": 0.97, "pibb-cma": 1.0}
 
 
 class PI2(Refiner):
     """Sampling-based refinement of one demonstration's DMP weights (module docstring).
+
+    Every setting is a keyword argument; :class:`tdmp.refine.pi2_settings.PI2Settings`
+    checks them in one place and groups them by what they control (``.settings`` gives
+    them as one).
 
     Parameters
     ----------
@@ -120,41 +113,27 @@ class PI2(Refiner):
         deterministic; each value draws other noise).
     """
 
-    def __init__(self, *, n_updates: int = 100, n_rollouts: int = 10, exploration: float = 0.5,
-                 decay: float | None = None, h: float = 10.0, variant: str = "pi2",
-                 reuse: int = 5, min_exploration: float = 0.05, covariance_rate: float = 0.2,
-                 beta: float = 0.5,
-                 pull: float = 0.0, penalty: float = 1e4, safety_margin: float = 1e-3,
-                 end_weight: float = END_WEIGHT,
-                 end_velocity_weight: float = END_VELOCITY_WEIGHT, random_state: int = 0):
-        self.n_updates = check_positive(n_updates, "PI2 n_updates", integer=True)
-        self.n_rollouts = check_positive(n_rollouts, "PI2 n_rollouts", integer=True)
-        if self.n_rollouts < 2:
-            raise TdmpError("PI2 n_rollouts: need at least 2 rollouts per update")
-        self.exploration = check_positive(exploration, "PI2 exploration")
-        if self.exploration < 1e-12:
-            raise TdmpError(f"PI2 exploration: {exploration!r} of the weight spread is below "
-                            f"the weights' floating-point resolution (it underflows to no "
-                            f"noise); give at least 1e-12")
-        self.variant = check_choice(variant, VARIANTS, "PI2 variant")
-        self.decay = None if decay is None else check_positive(decay, "PI2 decay")
-        if self.decay is not None and self.decay > 1.0:
-            raise TdmpError(f"PI2 decay: must be in (0, 1], got {decay}")
-        self.h = check_positive(h, "PI2 h")
-        self.reuse = check_positive(reuse, "PI2 reuse", integer=True, allow_zero=True)
-        self.min_exploration = check_fraction(min_exploration, "PI2 min_exploration")
-        self.covariance_rate = check_fraction(covariance_rate, "PI2 covariance_rate")
-        if self.covariance_rate == 0:
-            raise TdmpError("PI2 covariance_rate: must be in (0, 1], got 0")
-        self.beta = check_fraction(beta, "PI2 beta")
-        self.pull = check_positive(pull, "PI2 pull", allow_zero=True)
-        self.penalty = check_positive(penalty, "PI2 penalty", allow_zero=True)
-        self.safety_margin = check_positive(safety_margin, "PI2 safety_margin",
-                                            allow_zero=True)
-        self.end_weight = check_positive(end_weight, "PI2 end_weight", allow_zero=True)
-        self.end_velocity_weight = check_positive(end_velocity_weight,
-                                                  "PI2 end_velocity_weight", allow_zero=True)
-        self.random_state = check_seed(random_state, "PI2 random_state", optional=False)
+    def __init__(self, *, n_updates: int = DEFAULTS.n_updates,
+                 n_rollouts: int = DEFAULTS.n_rollouts,
+                 exploration: float = DEFAULTS.exploration,
+                 decay: float | None = DEFAULTS.decay, h: float = DEFAULTS.h,
+                 variant: str = DEFAULTS.variant, reuse: int = DEFAULTS.reuse,
+                 min_exploration: float = DEFAULTS.min_exploration,
+                 covariance_rate: float = DEFAULTS.covariance_rate,
+                 beta: float = DEFAULTS.beta, pull: float = DEFAULTS.pull,
+                 penalty: float = DEFAULTS.penalty,
+                 safety_margin: float = DEFAULTS.safety_margin,
+                 end_weight: float = DEFAULTS.end_weight,
+                 end_velocity_weight: float = DEFAULTS.end_velocity_weight,
+                 random_state: int = DEFAULTS.random_state):
+        # checked by the settings dataclass, one place for every setting
+        self.__dict__.update(PI2Settings.from_arguments(locals()).as_dict())
+
+    @property
+    def settings(self) -> PI2Settings:
+        """The settings, checked and grouped by what they control
+        (:class:`tdmp.refine.pi2_settings.PI2Settings`)."""
+        return PI2Settings(**{name: getattr(self, name) for name in PI2Settings.names()})
 
     @property
     def method(self) -> str:

@@ -25,7 +25,7 @@ from threadpoolctl import threadpool_limits
 from ..problem.definition import Problem
 from ..problem.feasibility import check_moving
 from ..util.grid import check_batch_memory
-from ..util.params import Parameterised
+from ..util.params import Parameterised, old_module_names
 from ..util.validation import (
     ExtrapolationWarning,
     TdmpError,
@@ -40,7 +40,7 @@ from .model_file import (
 )
 from .orientation import OrientationRegression
 
-__all__ = ["Generalizer"]
+__all__ = ["Generaliser"]
 
 
 #: Settings of how a fit reports, not of the model it makes: model files leave them out, so
@@ -57,7 +57,7 @@ def extrapolation_expected():
         yield
 
 
-class Generalizer(Parameterised, ABC):
+class Generaliser(Parameterised, ABC):
     """Base class of the query-to-DMP regressions, and the protocol between estimators.
 
     Subclasses set ``method`` (the CLI name) and implement the abstract methods. What one
@@ -87,7 +87,7 @@ class Generalizer(Parameterised, ABC):
     method: str = ""
 
     # ------------------------------------------------------------------ fitting
-    def fit(self, problem: Problem) -> Generalizer:
+    def fit(self, problem: Problem) -> Generaliser:
         """Learn the query-to-weights map from ``problem``'s demonstrations.
 
         Returns
@@ -122,7 +122,7 @@ class Generalizer(Parameterised, ABC):
                                                           self.pose_problem_)
         return self
 
-    def _orientation_estimator(self) -> Generalizer:
+    def _orientation_estimator(self) -> Generaliser:
         """The unfitted regressor of a pose task's orientation weights for this method
         (:mod:`tdmp.regression.orientation` says which)."""
         raise TdmpError(f"{type(self).__name__}: has no regression of orientation weights, "
@@ -449,3 +449,6 @@ class Generalizer(Parameterised, ABC):
     def probe_targets(self, probe: np.ndarray) -> np.ndarray:
         """What :meth:`check_restored` checks: the targets at ``probe`` (1, k)."""
         return self.predict_targets(probe)
+
+#: The old (US) spellings, still served with a FutureWarning.
+__getattr__ = old_module_names(__name__, {"Generalizer": "Generaliser"})

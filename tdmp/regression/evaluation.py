@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..problem.definition import Problem
-from .base import Generalizer, extrapolation_expected
+from .base import Generaliser, extrapolation_expected
 
 __all__ = ["dtw_distances", "leave_one_out_rollouts", "max_deviation", "regression_metrics"]
 
@@ -28,7 +28,7 @@ def dtw_distances(paths: np.ndarray, references: np.ndarray) -> np.ndarray:
                      for a, b in zip(paths, references)])
 
 
-def leave_one_out_rollouts(model: Generalizer, problem: Problem) -> np.ndarray:
+def leave_one_out_rollouts(model: Generaliser, problem: Problem) -> np.ndarray:
     """Task-space rollouts of each training sample's leave-one-out prediction: (M, T, 2)."""
     weights, goals = model.split_targets(model.leave_one_out())
     demos = problem.demos
@@ -38,13 +38,13 @@ def leave_one_out_rollouts(model: Generalizer, problem: Problem) -> np.ndarray:
     return problem.task.to_task_space(problem.dmp.rollout(weights, starts, goals, demos.times))
 
 
-def regression_metrics(model: Generalizer, problem: Problem, test_queries=None,
+def regression_metrics(model: Generaliser, problem: Problem, test_queries=None,
                        test_truth=None) -> dict:
     """Leave-one-out and held-out errors of a fitted model.
 
     Parameters
     ----------
-    model : Generalizer
+    model : Generaliser
         Fitted on ``problem``.
     problem : Problem
     test_queries : array_like, shape (n, k), optional

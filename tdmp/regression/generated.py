@@ -14,13 +14,13 @@ __all__ = ["Generated", "Prediction"]
 
 
 class Prediction(NamedTuple):
-    """What :meth:`Generalizer.predict` returns; unpacks as ``weights, goals = ...``.
+    """What :meth:`Generaliser.predict` returns; unpacks as ``weights, goals = ...``.
 
     Attributes
     ----------
     weights : ndarray, shape (n, d, n_basis)
-        The weights of the movement (:meth:`Generalizer.predict`: after :meth:`tdmp.DMP.arrive`;
-        :meth:`Generalizer.regression_weights`: before it).
+        The weights of the movement (:meth:`Generaliser.predict`: after :meth:`tdmp.DMP.arrive`;
+        :meth:`Generaliser.regression_weights`: before it).
     goals : ndarray, shape (n, d), or None
         The regressed goals, or ``None`` when the task gives them.
     """

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..util.validation import TdmpError, as_float_array, check_choice, check_positive, format_point
-from .base import Generalizer
+from .base import Generaliser
 
 __all__ = ["KernelRegression", "tricube"]
 
@@ -16,7 +16,7 @@ def tricube(distance: np.ndarray) -> np.ndarray:
     return np.where(d < 1.0, (1.0 - d**3) ** 3, 0.0)
 
 
-class KernelRegression(Generalizer):
+class KernelRegression(Generaliser):
     """w(q) = sum_k K(d(q, q_k)) w_k / sum_k K(d(q, q_k)) (eq. 5), K the tricube kernel.
 
     The distance is scaled per query dimension: d(q, q_k) = ||(q - q_k) / h||.

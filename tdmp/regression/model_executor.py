@@ -1,7 +1,7 @@
 """A fitted model's movement for one query, executed online (:class:`tdmp.Executor`).
 
-:meth:`tdmp.Generalizer.executor` gives a :class:`ModelExecutor`: the executor of the DMP
-with the weights, start and goal that :meth:`tdmp.Generalizer.generate` rolls out for the
+:meth:`tdmp.Generaliser.executor` gives a :class:`ModelExecutor`: the executor of the DMP
+with the weights, start and goal that :meth:`tdmp.Generaliser.generate` rolls out for the
 query (the regression's weights after :meth:`tdmp.DMP.arrive`), so that stepping it with
 nothing changed reproduces ``generate``'s positions, velocities and accelerations. A new
 query at any step brings that query's weights (arrived for its own start and goal) and its
@@ -31,7 +31,7 @@ class ModelExecutor(Executor):
 
     Parameters
     ----------
-    model : tdmp.Generalizer
+    model : tdmp.Generaliser
         Fitted; on a pose task the orientation steps beside the position
         (:attr:`orientation`).
     query : array_like, shape (k,) or (1, k)
@@ -42,7 +42,7 @@ class ModelExecutor(Executor):
     strict : bool
         Refuse queries outside ``query_bounds`` (TdmpError), at the start and at every
         later query; otherwise they are executed with an :class:`tdmp.ExtrapolationWarning`,
-        as :meth:`tdmp.Generalizer.generate` does.
+        as :meth:`tdmp.Generaliser.generate` does.
 
     Explicit arguments of :meth:`step` win over a new query's: ``step(query=q, goal=g)``
     moves towards ``g``, ``step(query=q, weights=w)`` uses ``w``.
@@ -80,7 +80,7 @@ class ModelExecutor(Executor):
 
     def _orientation_parameters(self, queries):
         """A pose task's orientation weights, starts and goals at ``queries``, as
-        :meth:`tdmp.Generalizer.generate` makes them (after :meth:`tdmp.QuaternionDMP.arrive`)."""
+        :meth:`tdmp.Generaliser.generate` makes them (after :meth:`tdmp.QuaternionDMP.arrive`)."""
         problem = self.pose_problem
         starts = problem.start_orientations(queries)
         goals = problem.goal_orientations(queries)

@@ -23,9 +23,11 @@ MODEL_FORMAT = "tdmp-model"
 #: older files to it.
 #: 4: task models (model switching's local ones too) record ``end_configuration``; files
 #: of version 3 or before get ``"regressed"``, how they were fitted.
-MODEL_VERSION = 4
+#: 5: settings and fitted fields spelt one way (``optimise_kernels``, ``kernels_optimised``,
+#: ``optimise``, ``regularisation``); older files' US spellings are renamed when read.
+MODEL_VERSION = 5
 #: Model file versions this tdmp reads.
-READABLE_VERSIONS = (1, 2, 3, 4)
+READABLE_VERSIONS = (1, 2, 3, 4, 5)
 
 
 def model_digest(meta: dict, arrays: dict) -> str:

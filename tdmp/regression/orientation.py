@@ -46,7 +46,7 @@ class OrientationRegression:
 
     Attributes
     ----------
-    estimator : Generalizer
+    estimator : Generaliser
         The fitted regressor (:class:`tdmp.KernelRegression` or :class:`tdmp.RBFRegression`)
         of the flattened orientation weights.
     """

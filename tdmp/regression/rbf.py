@@ -20,7 +20,7 @@ move the model by more than rounding. For each candidate N it is
 1. a deterministic global stage: centers by farthest-point sampling of the training queries,
    one precision shared by every kernel, the best of a lattice of ``_LATTICE_SIZE`` values;
    every argmin breaks ties (values within ``TIE_TOLERANCE``) by position, not by rounding;
-2. optionally (``optimize=True``) a local polish of one log-precision per query axis, to the
+2. optionally (``optimise=True``) a local polish of one log-precision per query axis, to the
    minimum itself (L-BFGS-B, then Newton with the exact Hessian from CasADi).
 
 The smallest N within ``tolerance`` of the lowest error wins. A free search over every center
@@ -35,7 +35,7 @@ import numpy as np
 
 from ..util.choices import TIE_TOLERANCE, first_within, rounded, spans
 from ..util.validation import TdmpError, as_float_array, check_choice, check_positive
-from .base import Generalizer
+from .base import Generaliser
 from .rbf_casadi import OUTPUT_WEIGHTS, LooObjective, newton_finish
 
 __all__ = ["RBFNetwork", "RBFRegression", "averaged_output_weights", "leave_one_out_residuals",
@@ -152,7 +152,7 @@ def most_kernels(n_samples: int, output_weights: str) -> int:
     return n_samples if output_weights == "average" else n_samples - 1
 
 
-class RBFNetwork(Generalizer):
+class RBFNetwork(Generaliser):
     """A fitted normalised RBF network (eqs. 6, 7, 13): prediction and model-file storage.
 
     Base of :class:`RBFRegression` and the task-oriented regression, which differ only in
@@ -206,7 +206,7 @@ class RBFRegression(RBFNetwork):
         between the rollouts of the left-out prediction and of the demonstration's DMP).
     ridge : float
         Ridge term of the output-weight least squares (features lie in [0, 1]).
-    optimize : bool
+    optimise : bool
         After the global stage (farthest-point centers, the best shared precision of a
         lattice), polish the precisions continuously: one per query axis to the exact
         minimum for ``"weights"`` (L-BFGS-B then Newton), Powell on every center and spread
@@ -216,7 +216,7 @@ class RBFRegression(RBFNetwork):
     max_kernels : int, optional
         Largest N tried.
     n_refine : int
-        How many of the best-screened N are polished (``optimize=True``).
+        How many of the best-screened N are polished (``optimise=True``).
     max_iterations : int
         Iteration limit of each polish.
     tolerance : float
@@ -250,9 +250,11 @@ class RBFRegression(RBFNetwork):
     """
 
     method = "lwr"
+    #: Old (US) spelling still accepted, with a FutureWarning.
+    renamed = {"optimize": "optimise"}
 
     def __init__(self, n_kernels: int | None = None, *, criterion: str = "weights",
-                 ridge: float = 1e-8, optimize: bool = False, max_kernels: int | None = None,
+                 ridge: float = 1e-8, optimise: bool = False, max_kernels: int | None = None,
                  n_refine: int = 3, max_iterations: int = 200, tolerance: float = 0.005,
                  output_weights: str = "least-squares"):
         self.n_kernels = (None if n_kernels is None
@@ -262,9 +264,9 @@ class RBFRegression(RBFNetwork):
         # > 0: with no ridge a kernel that covers one sample alone has leverage exactly 1,
         # and its 0/0 leave-one-out residual would look perfect.
         self.ridge = check_positive(ridge, "RBFRegression ridge")
-        if not isinstance(optimize, (bool, np.bool_)):
-            raise TdmpError(f"RBFRegression optimize: expected True or False, got {optimize!r}")
-        self.optimize = bool(optimize)
+        if not isinstance(optimise, (bool, np.bool_)):
+            raise TdmpError(f"RBFRegression optimise: expected True or False, got {optimise!r}")
+        self.optimise = bool(optimise)
         self.max_kernels = (None if max_kernels is None else
                             check_positive(max_kernels, "RBFRegression max_kernels",
                                            integer=True))
@@ -274,9 +276,9 @@ class RBFRegression(RBFNetwork):
         self.tolerance = check_positive(tolerance, "RBFRegression tolerance", allow_zero=True)
         self.output_weights = check_choice(output_weights, OUTPUT_WEIGHTS,
                                            "RBFRegression output_weights")
-        if self.output_weights == "average" and self.optimize:
-            raise TdmpError("RBFRegression optimize: the polish is of the least-squares "
-                            "network; with output_weights='average' keep optimize=False")
+        if self.output_weights == "average" and self.optimise:
+            raise TdmpError("RBFRegression optimise: the polish is of the least-squares "
+                            "network; with output_weights='average' keep optimise=False")
 
 
     def _orientation_estimator(self):
@@ -381,7 +383,7 @@ class RBFRegression(RBFNetwork):
         results = {}
         for n in candidates:
             x, value = screened[n]
-            if self.optimize and n in refine:
+            if self.optimise and n in refine:
                 x, value = self._optimise(x, z, targets, n)
                 self.search_[int(n)]["optimised"] = value
             results[n] = (x, value)

@@ -6,6 +6,7 @@ local models are fitted and checked on), :mod:`.local_fits` (each group's LWR an
 fitted once per fit), :mod:`.fitting` (one fit from refinement to the final models),
 :mod:`.selection` (which local model answers a query: the two selection rules),
 :mod:`.verification` (the domain-wide grid check, the cells' certificates),
-:mod:`.local_settings` and :mod:`.model_file` (the local models' settings, the model file)
-and :mod:`.model_switching` (:class:`ModelSwitching`, the estimator).
+:mod:`.settings` (every setting, checked and grouped), :mod:`.local_settings` and
+:mod:`.model_file` (the local models' settings, the model file) and
+:mod:`.model_switching` (:class:`ModelSwitching`, the estimator).
 """

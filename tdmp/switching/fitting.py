@@ -400,8 +400,8 @@ class SwitchingFit:
                                 f"{', '.join(format_point(q) for q in queries[groups[g]])}): "
                                 f"{exc}") from None
 
-        # optimize_kernels=True asks for the whole strategy on every final model.
-        full = est.local_settings().get("optimize_kernels", "auto") is True
+        # optimise_kernels=True asks for the whole strategy on every final model.
+        full = est.local_settings().get("optimise_kernels", "auto") is True
         started = time.perf_counter()
         models = [fitted(g, full) for g in range(k)]
         stats = self.fits.stats

@@ -139,7 +139,7 @@ class LocalFits:
             if not full and options.get("parameters", "weights") == "weights":
                 # bounded time per round: the fixed-kernel SCP only (eq. 18 over the
                 # kernels, parameters="kernels", is an IPOPT phase every time)
-                options["optimize_kernels"] = False
+                options["optimise_kernels"] = False
             # the cells are checked on their grids; one network's certificate is not
             # model switching's (tdmp.task.certificate)
             model = TaskOrientedRegression(**({"certify": False} | options))

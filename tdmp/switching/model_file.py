@@ -1,7 +1,7 @@
 """A model-switching model in a model file: its arrays, its metadata, and their checks.
 
 :class:`tdmp.ModelSwitching`'s ``fitted_arrays``, ``fitted_info`` and ``restore_fitted``
-(the protocol of :class:`tdmp.regression.base.Generalizer`'s model files) are these
+(the protocol of :class:`tdmp.regression.base.Generaliser`'s model files) are these
 functions: the local task models are stored as ``model{g}_*`` arrays and their settings and
 fitted metadata, each cell as ``cell{g}``.
 """

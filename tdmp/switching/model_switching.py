@@ -71,46 +71,24 @@ from __future__ import annotations
 import numpy as np
 
 from ..refine.demo_cost import cost_normalisation
-from ..refine.demonstrations import REFINERS
-from ..regression.base import Generalizer
+from ..regression.base import Generaliser
 from ..regression.rbf import RBFRegression
 from ..task.regression import TaskOrientedRegression
 from ..util.grid import verification_resolution
-from ..util.validation import (
-    TdmpError,
-    check_choice,
-    check_flag,
-    check_fraction,
-    check_positive,
-    check_seed,
-    check_steps,
-    format_point,
-)
-from .em import LIKELIHOODS
+from ..util.validation import TdmpError, format_point
 from .fitting import SwitchingFit
-from .local_settings import local_model_settings
 from .model_file import restore_switching, switching_arrays, switching_info
 from .selection import LocalModels, gather_targets
+from .settings import DEFAULTS, SELECTIONS, SWITCHING_INITS, SWITCHING_STEPS, SwitchingSettings
 
-__all__ = ["ModelSwitching"]
+__all__ = ["SELECTIONS", "SWITCHING_INITS", "SWITCHING_STEPS", "ModelSwitching"]
 
-#: The optional steps of model switching (``ModelSwitching(steps=...)`` names the ones to
-#: run): final models fitted on their own cells (else on the whole domain), EM's task models
-#: on their side's member box (else on the box of their own samples), cells measured in the
-#: movements' query metric (else in plain normalised queries), and refitting with the whole
-#: task strategy the final models the domain-wide check finds wanting.
-SWITCHING_STEPS = ("cells", "member-boxes", "query-metric", "escalation")
-#: How EM starts (``ModelSwitching(init=...)``): one model holding every sample (Algorithm 1),
-#: or one model per connected component of the passing graph.
-SWITCHING_INITS = ("single", "sides")
-#: How a query's local model is chosen (``ModelSwitching(selection=...)``): from the query
-#: alone (eq. 24's prior and the nearest training query, no rollout), or by rolling out every
-#: model's movement and checking its clearance and task cost.
-SELECTIONS = ("query", "checked")
-
-
-class ModelSwitching(Generalizer):
+class ModelSwitching(Generaliser):
     """Task-oriented local models with model switching (Algorithm 1).
+
+    Every setting is a keyword argument; :class:`tdmp.switching.settings.SwitchingSettings`
+    checks them in one place and groups them by what they control (``.settings`` gives
+    them as one).
 
     Parameters
     ----------
@@ -168,7 +146,7 @@ class ModelSwitching(Generalizer):
         convention): ``ModelSwitching(task_model=tdmp.TaskOrientedRegression(beta=0.2))``
         fits local models with beta 0.2 (this estimator's ``beta`` weighs the E-step's
         posterior). Default: ``TaskOrientedRegression(beta=beta)``. Inside EM the kernels are
-        always fixed; the final models honour ``optimize_kernels=True`` (every final model
+        always fixed; the final models honour ``optimise_kernels=True`` (every final model
         then runs the whole strategy). ``require_verified`` and the certificate are this
         estimator's, over the whole domain: a local model need not verify on all of its
         cell's box. A dict of its settings (``--param task_model={"beta": 0.2}``, model
@@ -263,55 +241,33 @@ class ModelSwitching(Generalizer):
 
     method = "switching"
 
-    def __init__(self, *, beta: float = 0.1, sigma: float = 0.5, likelihood: str = "paper",
-                 p_min: float = 0.5,
-                 num_min: int = 2, max_em_rounds: int = 8, init: str = "sides",
-                 m_step: str = "task",
-                 refine: str = "qp",
-                 refine_in_loop: bool = False, neighbours: int | None = None,
-                 verify_resolution: int | None = None, require_verified: bool = True,
-                 random_state: int = 0, task_model=None, task_options: dict | None = None,
-                 steps: tuple = SWITCHING_STEPS, selection: str = "query",
-                 certify: bool = False, certify_boxes: int = 10_000,
-                 progress: bool = False):
-        self.beta = check_fraction(beta, "ModelSwitching beta", below_one=True)
-        self.steps = check_steps(steps, SWITCHING_STEPS, "ModelSwitching steps")
-        self.sigma = check_positive(sigma, "ModelSwitching sigma")
-        self.likelihood = check_choice(likelihood, LIKELIHOODS, "ModelSwitching likelihood")
-        self.p_min = check_fraction(p_min, "ModelSwitching p_min")
-        self.num_min = check_positive(num_min, "ModelSwitching num_min", integer=True,
-                                      allow_zero=True)
-        if self.num_min < 2:
-            raise TdmpError(f"ModelSwitching num_min: a model needs at least 2 samples to "
-                            f"regress from, got {self.num_min}")
-        self.max_em_rounds = check_positive(max_em_rounds, "ModelSwitching max_em_rounds",
-                                            integer=True)
-        self.init = check_choice(init, SWITCHING_INITS, "ModelSwitching init")
-        self.m_step = check_choice(m_step, ("task", "lwr"), "ModelSwitching m_step")
-        self.refine = check_choice(refine, (*REFINERS, "none"), "ModelSwitching refine")
-        self.refine_in_loop = bool(refine_in_loop)
-        if self.refine_in_loop and refine == "none":
-            raise TdmpError("ModelSwitching refine_in_loop: needs a refine method")
-        self.neighbours = (None if neighbours is None else
-                           check_positive(neighbours, "ModelSwitching neighbours",
-                                          integer=True))
-        self.verify_resolution = (None if verify_resolution is None else
-                                  check_positive(verify_resolution,
-                                                 "ModelSwitching verify_resolution",
-                                                 integer=True))
-        self.require_verified = check_flag(require_verified, "ModelSwitching require_verified")
-        self.random_state = check_seed(random_state, "ModelSwitching random_state",
-                                       optional=False)
-        self.task_model, self.task_options, self._local = local_model_settings(
-            self.beta, task_model, task_options)
-        self.selection = check_choice(selection, SELECTIONS, "ModelSwitching selection")
-        self.certify = check_flag(certify, "ModelSwitching certify")
-        self.certify_boxes = check_positive(certify_boxes, "ModelSwitching certify_boxes",
-                                            integer=True)
-        self.progress = check_flag(progress, "ModelSwitching progress")
+    def __init__(self, *, beta: float = DEFAULTS.beta, sigma: float = DEFAULTS.sigma,
+                 likelihood: str = DEFAULTS.likelihood, p_min: float = DEFAULTS.p_min,
+                 num_min: int = DEFAULTS.num_min, max_em_rounds: int = DEFAULTS.max_em_rounds,
+                 init: str = DEFAULTS.init, m_step: str = DEFAULTS.m_step,
+                 refine: str = DEFAULTS.refine, refine_in_loop: bool = DEFAULTS.refine_in_loop,
+                 neighbours: int | None = DEFAULTS.neighbours,
+                 verify_resolution: int | None = DEFAULTS.verify_resolution,
+                 require_verified: bool = DEFAULTS.require_verified,
+                 random_state: int = DEFAULTS.random_state, task_model=DEFAULTS.task_model,
+                 task_options: dict | None = DEFAULTS.task_options,
+                 steps: tuple = DEFAULTS.steps, selection: str = DEFAULTS.selection,
+                 certify: bool = DEFAULTS.certify, certify_boxes: int = DEFAULTS.certify_boxes,
+                 progress: bool = DEFAULTS.progress):
+        # checked by the settings dataclass, one place for every setting and combination
+        settings = SwitchingSettings.from_arguments(locals())
+        self.__dict__.update(settings.as_dict())
+        self._local = settings.local
+
+    @property
+    def settings(self) -> SwitchingSettings:
+        """The settings, checked and grouped by what they control
+        (:class:`tdmp.switching.settings.SwitchingSettings`)."""
+        return SwitchingSettings(**{name: getattr(self, name) for name in
+                                    SwitchingSettings.names()})
 
     def model_params(self) -> dict:
-        """:meth:`Generalizer.model_params`, the local models' estimator as its settings
+        """:meth:`Generaliser.model_params`, the local models' estimator as its settings
         (model files are JSON)."""
         params = super().model_params()
         if params["task_model"] is not None:

@@ -44,9 +44,9 @@ class SampleCosts:
 
     Parameters
     ----------
-    estimator : tdmp.regression.base.Generalizer
+    estimator : tdmp.regression.base.Generaliser
         The fitted switching estimator: what its targets mean
-        (:meth:`~tdmp.regression.base.Generalizer.movement_parameters`).
+        (:meth:`~tdmp.regression.base.Generaliser.movement_parameters`).
     problem : Problem
     beta : float
         The task cost's weight (alpha = 1 - beta).

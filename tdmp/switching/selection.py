@@ -120,7 +120,7 @@ class LocalModels:
 
     Parameters
     ----------
-    models : list of Generalizer
+    models : list of Generaliser
         The fitted local models (each with its training ``queries_``).
     centers : ndarray, shape (K, k)
         The models' centers of eq. 24, in queries normalised over ``bounds``.

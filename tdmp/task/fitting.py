@@ -335,7 +335,7 @@ class TaskFit:
                              add_violations=functools.partial(self.add_violations, frame,
                                                               grid),
                              grid_clearance=frame.grid_clearance)
-        strategy = TaskFitStrategy(context, optimize_kernels=model.optimize_kernels,
+        strategy = TaskFitStrategy(context, optimise_kernels=model.optimise_kernels,
                                    feasibility_rounds=model.fixed_rounds,
                                    max_rounds=model.max_rounds, steps=model.steps,
                                    progress=report)
@@ -351,7 +351,7 @@ class TaskFit:
             raise TdmpError(f"task-oriented regression: no solve succeeded. Tried: "
                             f"{strategy.summary_of_attempts()}")
         # Otherwise the last network checked on the grid stays (an unverified model).
-        model.kernels_optimized_ = outcome.kernels == "free"
+        model.kernels_optimised_ = outcome.kernels == "free"
         model.verified_ = outcome.verified
         model.verified_min_clearance_ = clearance_without_goal(model, grid, outcome.worst)
         model.grid_margin_ = frame.grid_clearance - self.problem.task.clearance

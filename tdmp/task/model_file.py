@@ -1,7 +1,7 @@
 """A task-oriented model in a model file: its metadata beyond the network's, checked.
 
 :class:`tdmp.TaskOrientedRegression`'s ``fitted_info`` and ``restore_fitted`` (the protocol
-of :class:`tdmp.regression.base.Generalizer`'s model files) are these functions, beside the
+of :class:`tdmp.regression.base.Generaliser`'s model files) are these functions, beside the
 RBF network's arrays that :class:`tdmp.regression.rbf.RBFNetwork` stores.
 """
 
@@ -17,7 +17,7 @@ __all__ = ["certificate_from", "restore_task_fitted", "task_fitted_info"]
 def task_fitted_info(model) -> dict:
     """A task-oriented ``model``'s fitted metadata (JSON)."""
     found = getattr(model, "certificate_", None)
-    return {"verified": model.verified_, "kernels_optimized": model.kernels_optimized_,
+    return {"verified": model.verified_, "kernels_optimised": model.kernels_optimised_,
             "verified_min_clearance": model.verified_min_clearance_,
             "rounds": model.rounds_, "phases": model.phases_,
             "cost_scales": model.cost_scales_,
@@ -35,7 +35,7 @@ def restore_task_fitted(model, arrays: dict, info: dict) -> None:
     model.verification_grid_ = as_float_array(arrays["verification_grid"],
                                              "verification_grid", ndim=2)
     model.verified_ = bool(info["verified"])
-    model.kernels_optimized_ = bool(info["kernels_optimized"])
+    model.kernels_optimised_ = bool(info["kernels_optimised"])
     # null: a file that wrote non-finite numbers as null (before tdmp.util.io.to_json)
     value = info["verified_min_clearance"]
     model.verified_min_clearance_ = np.inf if value is None else float(value)

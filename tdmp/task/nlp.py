@@ -388,7 +388,7 @@ class TaskNLP:
     def bounds(self, centers0, log_precisions0):
         """Simple bounds (lbx, ubx); fixed kernels get equal bounds."""
         n, k, p = self.n, self.k, self.p
-        if self.settings.optimize_kernels:
+        if self.settings.optimise_kernels:
             lower = [np.full(n * k, CENTER_BOUNDS[0]), np.full(n * k, LOG_PRECISION_LOWER)]
             upper = [np.full(n * k, CENTER_BOUNDS[1]),
                      np.full(n * k, self.settings.max_log_precision)]

@@ -43,7 +43,7 @@ class NLPSettings:
         Normalisers of the task cost terms (:meth:`tdmp.TaskCost.scales`).
     clearance : float
         Required signed distance in the NLP (the task's clearance plus a safety margin).
-    optimize_kernels : bool
+    optimise_kernels : bool
         Free the centers and spreads; otherwise they stay at their initial values.
     ridge : float
         Tiny penalty on ||eta||^2 that keeps unused kernels' weights determined.
@@ -78,7 +78,7 @@ class NLPSettings:
     beta: float
     cost_scales: dict
     clearance: float
-    optimize_kernels: bool = True
+    optimise_kernels: bool = True
     ridge: float = NLP_RIDGE
     lift: str = "weights"
     kernel_anchor: tuple | None = None

@@ -31,60 +31,25 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
-
-from ..problem.cost import FIT_END_VELOCITY_WEIGHT, FIT_END_WEIGHT
 from ..regression.rbf import RBFNetwork, most_kernels
-from ..regression.rbf_casadi import OUTPUT_WEIGHTS
 from ..util.progress import Progress
-from ..util.validation import (
-    TdmpError,
-    check_choice,
-    check_flag,
-    check_fraction,
-    check_positive,
-    check_steps,
-)
+from ..util.validation import TdmpError
 from .fit_frame import closest_approaches, verification_profile
 from .fitting import CERTIFY_ROUNDS, TaskFit, fit_over_kernel_counts, kernels_refusal_hint
 from .model_file import restore_task_fitted, task_fitted_info
-from .nlp_settings import LIFT_MODES
-from .strategy import SOLVING_STEPS, TASK_FIT_STEPS
+from .settings import DEFAULTS, TaskFitSettings
 from .summary import KERNELS_HINT, task_model_summary
 
 __all__ = ["CERTIFY_ROUNDS", "KERNELS_HINT", "TaskOrientedRegression", "closest_approaches",
            "verification_profile"]
 
-#: How the task cost's acceleration term is measured (``TaskOrientedRegression(effort=)``).
-EFFORTS = ("relative", "absolute")
-#: What eq. 18 is minimised over (``TaskOrientedRegression(parameters=)``).
-PARAMETERS = ("weights", "kernels")
-#: Where an arm's regressed end configuration goes (``TaskOrientedRegression(
-#: end_configuration=)``): onto ``task_goal(q)``, or where the regression puts it.
-END_CONFIGURATIONS = ("reach", "regressed")
-
-
-def _checked_steps(steps, optimize_kernels) -> tuple:
-    """``steps`` as a tuple of known step names, in the order they run (``optimize_kernels``
-    already checked)."""
-    steps = check_steps(steps, TASK_FIT_STEPS, "TaskOrientedRegression steps")
-    if not any(step in SOLVING_STEPS for step in steps):
-        raise TdmpError(f"TaskOrientedRegression steps: needs at least one of "
-                        f"{', '.join(SOLVING_STEPS)}, got {steps!r}")
-    if optimize_kernels is False and "feasibility" not in steps:
-        raise TdmpError("TaskOrientedRegression steps: optimize_kernels=False runs only the "
-                        "feasibility step, which steps leaves out")
-    return tuple(step for step in TASK_FIT_STEPS if step in steps)
-
-
-def _optional_count(value, name: str) -> int | None:
-    """None, or a positive integer setting of TaskOrientedRegression."""
-    return None if value is None else check_positive(value, f"TaskOrientedRegression {name}",
-                                                     integer=True)
-
 
 class TaskOrientedRegression(RBFNetwork):
     """RBF network fitted by eq. 18: imitation plus task cost, under obstacle constraints.
+
+    Every setting is a keyword argument; :class:`tdmp.task.settings.TaskFitSettings`
+    checks them in one place and groups them by what they control (``.settings`` gives
+    them as one).
 
     Parameters
     ----------
@@ -92,14 +57,14 @@ class TaskOrientedRegression(RBFNetwork):
         N. Default: chosen by RBF-LWR's leave-one-out search.
     beta : float
         Weight of the task cost R in [0, 1); alpha = 1 - beta weights imitation.
-    optimize_kernels : {"auto", True, False}
+    optimise_kernels : {"auto", True, False}
         How the fit is solved (phases of :class:`tdmp.task.strategy.TaskFitStrategy`).
         ``"auto"`` (default): LWR's kernels fixed, eq. 18 as a sequence of convex QPs over
         the output weights (feasibility first); IPOPT frees the centers and spreads only if
         that model does not verify within ``fixed_rounds`` rounds, starting from it (at most
         ``max_rounds // 2`` solves), then once more with everything free from LWR's start.
         ``True``: always the IPOPT phase over every parameter (from the fixed-kernel model).
-        ``False``: fixed kernels only. ``kernels_optimized_`` records what the returned
+        ``False``: fixed kernels only. ``kernels_optimised_`` records what the returned
         model used, ``phases_`` the phases, ``rounds_`` every solve.
     fixed_rounds : int
         Verification rounds with fixed kernels (each a converged sequence of QPs) before
@@ -177,7 +142,7 @@ class TaskOrientedRegression(RBFNetwork):
         IPOPT with the kernels fixed), ``"weak-arrival"`` (the SCP's retry with 1 % of the
         arrival weights), ``"free"`` (IPOPT over every parameter from the
         feasibility phase's model) and ``"restart"`` (IPOPT from LWR's start). At least one of
-        feasibility, free and restart; ``optimize_kernels=False`` needs feasibility.
+        feasibility, free and restart; ``optimise_kernels=False`` needs feasibility.
         docs/task.md's ablation table shows what each buys.
     progress : bool
         Write a line on stderr per solve (the phase, QPs or IPOPT iterations, and the
@@ -199,7 +164,7 @@ class TaskOrientedRegression(RBFNetwork):
     parameters : {"weights", "kernels"}
         What eq. 18 is minimised over. ``"weights"`` (default, not the paper's): the output
         weights eta, freely (in ``weight_basis``), with LWR's kernels fixed unless
-        ``optimize_kernels`` frees them too; the imitation term measures the model's own
+        ``optimise_kernels`` frees them too; the imitation term measures the model's own
         predictions at the training queries. ``"kernels"``: eq. 18 as the paper writes it,
         over theta = ({c_i, Sigma_i}, N): IPOPT moves the centers and spreads, eta follows
         from the data (``output_weights``), so the regression's weights stay combinations of
@@ -207,7 +172,7 @@ class TaskOrientedRegression(RBFNetwork):
         (as eq. 16 reads the same symbol). N: ``n_kernels`` if given, otherwise each of the
         ``kernel_candidates`` N with the lowest leave-one-out errors of LWR's search is
         fitted and the verified fit with the lowest final objective is kept
-        (``kernel_search_``). ``optimize_kernels=False`` and ``steps`` other than the
+        (``kernel_search_``). ``optimise_kernels=False`` and ``steps`` other than the
         default (less ``"sides"``) contradict it and are refused; ``weight_basis``'s smooth
         directions and ``fixed_rounds`` do not apply. docs/task.md measures both.
     output_weights : {"least-squares", "average"}
@@ -263,9 +228,9 @@ class TaskOrientedRegression(RBFNetwork):
         The clearance the returned fit kept on its grid beyond the task's: 0, or
         ``certify_margin`` times the mean path length where it made room for the certificate.
     verified_ : bool
-    kernels_optimized_ : bool
+    kernels_optimised_ : bool
         Whether the final model's centers and spreads were optimised (see
-        ``optimize_kernels``).
+        ``optimise_kernels``).
     rounds_ : list of dict
         Per solve: ``solver`` ("quadprog" for a fixed-kernel SCP round, "ipopt"), status,
         iterations (QPs or IPOPT iterations), seconds, problem size, grid minimum clearance,
@@ -286,91 +251,44 @@ class TaskOrientedRegression(RBFNetwork):
     """
 
     method = "task"
+    #: Old (US) spellings still accepted, with a FutureWarning.
+    renamed = {"optimize_kernels": "optimise_kernels", "kernels_optimized_": "kernels_optimised_"}
 
-    def __init__(self, n_kernels: int | None = None, *, beta: float = 0.1,
-                 optimize_kernels: bool | str = "auto", fixed_rounds: int = 10,
-                 collocation: int | None = None,
-                 verify_resolution: int | None = None, max_rounds: int = 6,
-                 max_new_queries: int = 32, constraint_stride: int | None = None,
-                 constraint_band: float = 0.1, safety_margin: float = 1e-3,
-                 require_verified: bool = True, max_iterations: int = 500,
-                 kernel_proximity: float = 0.1, lift: str = "weights",
-                 weight_basis: str | int = "demos+smooth", smooth_directions: int = 3,
-                 max_sharpness: float = 4.0, effort: str = "relative",
-                 end_weight: float = FIT_END_WEIGHT,
-                 end_velocity_weight: float = FIT_END_VELOCITY_WEIGHT,
-                 steps: tuple = TASK_FIT_STEPS, progress: bool = False,
-                 certify: bool = True, certify_boxes: int = 10_000,
-                 certify_seconds: float | None = None, certify_margin: float = 1e-3,
-                 parameters: str = "weights", output_weights: str = "least-squares",
-                 kernel_candidates: int = 3, end_configuration: str = "reach"):
-        self.n_kernels = _optional_count(n_kernels, "n_kernels")
-        self.beta = check_fraction(beta, "TaskOrientedRegression beta", below_one=True,
-                                   why=" (alpha = 1 - beta weights imitation)")
-        if not (isinstance(optimize_kernels, (bool, np.bool_))
-                or (isinstance(optimize_kernels, str) and optimize_kernels == "auto")):
-            raise TdmpError(f"TaskOrientedRegression optimize_kernels: expected 'auto', True "
-                            f"or False, got {optimize_kernels!r}")
-        self.optimize_kernels = (optimize_kernels if isinstance(optimize_kernels, str)
-                                 else bool(optimize_kernels))
-        self.steps = _checked_steps(steps, self.optimize_kernels)
-        counts = {"fixed_rounds": fixed_rounds, "max_rounds": max_rounds,
-                  "max_new_queries": max_new_queries, "max_iterations": max_iterations}
-        for setting, value in counts.items():
-            setattr(self, setting, check_positive(value, f"TaskOrientedRegression {setting}",
-                                                  integer=True))
-        weights = {"constraint_band": constraint_band, "safety_margin": safety_margin,
-                   "kernel_proximity": kernel_proximity, "end_weight": end_weight,
-                   "end_velocity_weight": end_velocity_weight}
-        for setting, value in weights.items():
-            setattr(self, setting, check_positive(value, f"TaskOrientedRegression {setting}",
-                                                  allow_zero=True))
-        self.collocation = (None if collocation is None else
-                            check_positive(collocation, "TaskOrientedRegression collocation",
-                                           integer=True, allow_zero=True))
-        self.verify_resolution = _optional_count(verify_resolution, "verify_resolution")
-        self.constraint_stride = _optional_count(constraint_stride, "constraint_stride")
-        self.require_verified = check_flag(require_verified,
-                                           "TaskOrientedRegression require_verified")
-        self.lift = check_choice(lift, LIFT_MODES, "TaskOrientedRegression lift")
-        if weight_basis not in ("demos+smooth", "demos", "full"):
-            weight_basis = check_positive(weight_basis, "TaskOrientedRegression weight_basis "
-                                          "('demos+smooth', 'demos', 'full' or a rank)",
-                                          integer=True)
-        self.weight_basis = weight_basis
-        self.max_sharpness = check_positive(max_sharpness,
-                                            "TaskOrientedRegression max_sharpness")
-        self.effort = check_choice(effort, EFFORTS, "TaskOrientedRegression effort")
-        self.smooth_directions = check_positive(smooth_directions,
-                                                "TaskOrientedRegression smooth_directions",
-                                                integer=True, allow_zero=True)
-        self.progress = check_flag(progress, "TaskOrientedRegression progress")
-        self.certify = check_flag(certify, "TaskOrientedRegression certify")
-        self.certify_boxes = check_positive(certify_boxes,
-                                            "TaskOrientedRegression certify_boxes",
-                                            integer=True)
-        self.certify_seconds = (None if certify_seconds is None else check_positive(
-            certify_seconds, "TaskOrientedRegression certify_seconds"))
-        self.certify_margin = check_positive(certify_margin,
-                                             "TaskOrientedRegression certify_margin",
-                                             allow_zero=True)
-        self.parameters = check_choice(parameters, PARAMETERS,
-                                       "TaskOrientedRegression parameters")
-        if self.parameters == "kernels" and self.optimize_kernels is False:
-            raise TdmpError("TaskOrientedRegression: parameters='kernels' optimises the "
-                            "kernels, optimize_kernels=False keeps them fixed; choose one")
-        if self.parameters == "kernels" and (set(self.steps) | {"sides"}) != set(
-                TASK_FIT_STEPS):
-            raise TdmpError(f"TaskOrientedRegression steps: with parameters='kernels' the "
-                            f"fit is one IPOPT phase over the kernels (steps may leave out "
-                            f"'sides' only), got {self.steps!r}")
-        self.output_weights = check_choice(output_weights, OUTPUT_WEIGHTS,
-                                           "TaskOrientedRegression output_weights")
-        self.kernel_candidates = check_positive(kernel_candidates,
-                                                "TaskOrientedRegression kernel_candidates",
-                                                integer=True)
-        self.end_configuration = check_choice(end_configuration, END_CONFIGURATIONS,
-                                              "TaskOrientedRegression end_configuration")
+    def __init__(self, n_kernels: int | None = DEFAULTS.n_kernels, *, beta: float = DEFAULTS.beta,
+                 optimise_kernels: bool | str = DEFAULTS.optimise_kernels,
+                 fixed_rounds: int = DEFAULTS.fixed_rounds,
+                 collocation: int | None = DEFAULTS.collocation,
+                 verify_resolution: int | None = DEFAULTS.verify_resolution,
+                 max_rounds: int = DEFAULTS.max_rounds,
+                 max_new_queries: int = DEFAULTS.max_new_queries,
+                 constraint_stride: int | None = DEFAULTS.constraint_stride,
+                 constraint_band: float = DEFAULTS.constraint_band,
+                 safety_margin: float = DEFAULTS.safety_margin,
+                 require_verified: bool = DEFAULTS.require_verified,
+                 max_iterations: int = DEFAULTS.max_iterations,
+                 kernel_proximity: float = DEFAULTS.kernel_proximity, lift: str = DEFAULTS.lift,
+                 weight_basis: str | int = DEFAULTS.weight_basis,
+                 smooth_directions: int = DEFAULTS.smooth_directions,
+                 max_sharpness: float = DEFAULTS.max_sharpness, effort: str = DEFAULTS.effort,
+                 end_weight: float = DEFAULTS.end_weight,
+                 end_velocity_weight: float = DEFAULTS.end_velocity_weight,
+                 steps: tuple = DEFAULTS.steps, progress: bool = DEFAULTS.progress,
+                 certify: bool = DEFAULTS.certify, certify_boxes: int = DEFAULTS.certify_boxes,
+                 certify_seconds: float | None = DEFAULTS.certify_seconds,
+                 certify_margin: float = DEFAULTS.certify_margin,
+                 parameters: str = DEFAULTS.parameters,
+                 output_weights: str = DEFAULTS.output_weights,
+                 kernel_candidates: int = DEFAULTS.kernel_candidates,
+                 end_configuration: str = DEFAULTS.end_configuration):
+        # checked by the settings dataclass, one place for every setting and combination
+        self.__dict__.update(TaskFitSettings.from_arguments(locals()).as_dict())
+
+    @property
+    def settings(self) -> TaskFitSettings:
+        """The settings, checked and grouped by what they control
+        (:class:`tdmp.task.settings.TaskFitSettings`)."""
+        return TaskFitSettings(**{name: getattr(self, name) for name in
+                                  TaskFitSettings.names()})
 
     def report_to(self, progress: Progress) -> TaskOrientedRegression:
         """Write the next fit's progress lines through ``progress`` (an outer fit's
@@ -397,7 +315,7 @@ class TaskOrientedRegression(RBFNetwork):
     def reaches_task_goal(self, problem) -> bool:
         """With ``end_configuration="reach"`` on an arm task that regresses its goal
         towards a ``task_goal``: the movements end at it (:meth:`tdmp.regression.base.
-        Generalizer.reaches_task_goal`)."""
+        Generaliser.reaches_task_goal`)."""
         return self.end_configuration == "reach" and problem.task.reaches_task_goal
 
     # ------------------------------------------------------------------ fitting

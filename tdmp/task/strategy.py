@@ -29,7 +29,7 @@
     If that did not verify and the fit has an arrival term (:class:`tdmp.problem.cost.Arrival`),
     the same phase once more from LWR's start with :data:`ARRIVAL_RETRY_FACTOR` of its
     weights: a strong arrival term can keep the fixed kernels from any feasible model. Not
-    with ``optimize_kernels=False`` (model switching's EM fits: bounded time).
+    with ``optimise_kernels=False`` (model switching's EM fits: bounded time).
 ``free``
     If the fixed kernels cannot verify within ``feasibility_rounds`` rounds, IPOPT solves the
     CasADi NLP (:class:`tdmp.task.nlp.TaskNLP`) over centers, spreads and output weights,
@@ -103,7 +103,7 @@ class TaskFitStrategy:
     Parameters
     ----------
     context : FitContext
-    optimize_kernels : {"auto", True, False}
+    optimise_kernels : {"auto", True, False}
     feasibility_rounds : int
         Verification rounds with fixed kernels before the kernels are freed.
     max_rounds : int
@@ -122,13 +122,13 @@ class TaskFitStrategy:
         Every solve (QP rounds and IPOPT solves), as ``rounds_`` of the estimator.
     """
 
-    def __init__(self, context: FitContext, *, optimize_kernels, feasibility_rounds: int,
+    def __init__(self, context: FitContext, *, optimise_kernels, feasibility_rounds: int,
                  max_rounds: int, steps: tuple = TASK_FIT_STEPS,
                  progress: Progress | None = None):
         self.context = context
         self.progress = progress if progress is not None else Progress(False, "task fit")
         self.steps = tuple(steps)
-        self.optimize_kernels = optimize_kernels
+        self.optimise_kernels = optimise_kernels
         self.feasibility_rounds = feasibility_rounds
         self.max_rounds = max_rounds
         self.phases: list[dict] = []
@@ -231,7 +231,7 @@ class TaskFitStrategy:
             self.progress.line(f"{label}: {len(items)} constrained queries ...")
             nlp = TaskNLP(context.problem, items, context.n_kernels, context.mean,
                           context.basis,
-                          dataclasses.replace(context.settings, optimize_kernels=free))
+                          dataclasses.replace(context.settings, optimise_kernels=free))
             try:
                 solution = nlp.solve(*guess)
             except TdmpError as exc:
@@ -276,7 +276,7 @@ class TaskFitStrategy:
     def run(self) -> PhaseOutcome:
         """The phases in order until one verifies; the last outcome otherwise.
 
-        ``optimize_kernels="auto"`` returns the fixed-kernel model when it verifies;
+        ``optimise_kernels="auto"`` returns the fixed-kernel model when it verifies;
         ``True`` uses it only as IPOPT's (feasible) start; ``False`` stops after it. Steps
         left out of ``steps`` are skipped: ``free`` then starts from LWR's model when the
         fixed-kernel phase did not run; ``restart`` always starts from LWR's model and the
@@ -293,14 +293,14 @@ class TaskFitStrategy:
         outcome = None
         if "feasibility" in self.steps:
             outcome = self._fixed_kernels(fresh)
-        if self.optimize_kernels is False or (outcome is not None and outcome.verified and
-                                              self.optimize_kernels == "auto"):
+        if self.optimise_kernels is False or (outcome is not None and outcome.verified and
+                                              self.optimise_kernels == "auto"):
             return outcome
         if "free" in self.steps:
             start = (outcome.solution if outcome is not None and outcome.solution is not None
                      else context.initial)
             items = outcome.items if outcome is not None else context.items
-            free_rounds = self.max_rounds if self.optimize_kernels is True else max(
+            free_rounds = self.max_rounds if self.optimise_kernels is True else max(
                 1, self.max_rounds // 2)
             outcome = self.ipopt("free", items, start, True, free_rounds)
             if outcome.verified:
@@ -316,15 +316,15 @@ class TaskFitStrategy:
         (a regressed goal: the phase ``fixed``). The SCP runs once more from LWR's start with
         a weak arrival term (the phase ``feasibility, weak arrival``) when it did not verify,
         the step ``weak-arrival`` is on, the fit has an arrival term and the kernels may
-        be freed (``optimize_kernels`` is not False)."""
+        be freed (``optimise_kernels`` is not False)."""
         context = self.context
         if context.problem.task.goal is None:
             return self.ipopt("fixed", context.items, context.initial, False,
-                              self.max_rounds if self.optimize_kernels is False
+                              self.max_rounds if self.optimise_kernels is False
                               else self.feasibility_rounds)
         outcome = self.feasibility(context.items)
         if (not outcome.verified and context.settings.arrival.active
-                and self.optimize_kernels is not False and "weak-arrival" in self.steps):
+                and self.optimise_kernels is not False and "weak-arrival" in self.steps):
             # A strong arrival term can keep the fixed kernels from every feasible model
             # (where the demonstrations bend hard round an obstacle, landing exactly pulls
             # against the bend): from the start once more with ARRIVAL_RETRY_FACTOR of the

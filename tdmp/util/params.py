@@ -6,21 +6,129 @@ back from the signature instead of from a hand-written list that drifts when a p
 added. The constructor is the one place a setting is validated: ``set_params`` builds a new
 object from the changed settings (so the same checks run, with the same messages) and copies
 its settings over.
+
+A class renames a setting or a fitted attribute by listing it in ``renamed`` (old name ->
+new name): the constructor, ``set_params``, :func:`check_setting_names` and attribute
+access then take the old name too, with a :class:`FutureWarning` that names the new one;
+``get_params`` and the model files know the new names only.
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
+import functools
 import inspect
 import json
+import sys
+import warnings
 
 from .validation import TdmpError
 
-__all__ = ["Parameterised", "check_setting_names", "parse_settings"]
+__all__ = ["Parameterised", "Settings", "check_setting_names", "old_module_names",
+           "parse_settings", "renamed_names"]
+
+
+def renamed_names(cls) -> dict:
+    """Old name -> new name of the settings and fitted attributes ``cls`` renamed."""
+    return getattr(cls, "renamed", {})
+
+
+def _warn_renamed(owner: str, old: str, new: str, stacklevel: int) -> None:
+    """The FutureWarning of an old name (``stacklevel`` as :func:`warnings.warn` counts it)."""
+    warnings.warn(f"{owner} {old}: renamed {new} (one spelling throughout tdmp); the old "
+                  f"name will be removed in a later release", FutureWarning,
+                  stacklevel=stacklevel)
+
+
+def _with_new_names(cls, settings: dict, where: str, stacklevel: int) -> dict:
+    """``settings`` with every old name of a renamed setting replaced by its new one; a
+    warning points ``stacklevel`` frames up from the caller (1: the caller)."""
+    settings = dict(settings)
+    for old, new in renamed_names(cls).items():
+        if old in settings:
+            if new in settings:
+                raise TdmpError(f"{where}: {old} is the old name of {new}; give {new} only")
+            _warn_renamed(where, old, new, stacklevel + 2)
+            settings[new] = settings.pop(old)
+    return settings
+
+
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    """Base of a solver's settings dataclass (frozen): subclasses list every setting as a
+    field with its default, grouped by what it controls, and check them in
+    ``__post_init__``, storing the checked values with :meth:`_store`. The solver's
+    constructor takes the same names as keyword arguments, their defaults read from an
+    instance of defaults (so they are written once), and hands them over with
+    :meth:`from_arguments`."""
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """The settings' names, in the order the dataclass lists them (fields it derives,
+        ``init=False``, are not settings)."""
+        return tuple(field.name for field in dataclasses.fields(cls) if field.init)
+
+    @classmethod
+    def from_arguments(cls, arguments: dict):
+        """The settings checked from a constructor's ``locals()`` (other names ignored)."""
+        return cls(**{name: arguments[name] for name in cls.names()})
+
+    def as_dict(self) -> dict:
+        """Setting -> checked value (the solver's keyword arguments)."""
+        return {name: getattr(self, name) for name in self.names()}
+
+    def _store(self, values: dict) -> None:
+        """Replace fields by their checked values (the dataclass is frozen)."""
+        for name, value in values.items():
+            object.__setattr__(self, name, value)
+
+
+def old_module_names(module: str, renamed: dict):
+    """A module's ``__getattr__`` (PEP 562) that serves the old names of its renamed public
+    names (old -> new), each with a FutureWarning that names the new one."""
+    namespace = sys.modules[module]
+
+    def __getattr__(name: str):
+        if name not in renamed:
+            raise AttributeError(f"module {module!r} has no attribute {name!r}")
+        _warn_renamed(module, name, renamed[name], 3)
+        return getattr(namespace, renamed[name])
+
+    return __getattr__
 
 
 class Parameterised:
-    """Mixin: :meth:`get_params` lists the keyword arguments of ``__init__``."""
+    """Mixin: :meth:`get_params` lists the keyword arguments of ``__init__``.
+
+    Attributes
+    ----------
+    renamed : dict
+        Class attribute: old name -> new name of renamed settings (constructor keywords) and
+        fitted attributes (trailing underscore), still accepted with a FutureWarning.
+    """
+
+    renamed: dict = {}
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "renamed" in cls.__dict__:
+            init = cls.__init__
+
+            @functools.wraps(init)
+            def accepting_old_names(self, *args, **settings):
+                init(self, *args, **_with_new_names(type(self), settings,
+                                                     type(self).__name__, 2))
+
+            cls.__init__ = accepting_old_names
+
+    def __getattr__(self, name):
+        # only called when normal lookup fails: the old name of a renamed attribute
+        new = type(self).renamed.get(name)
+        if new is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        _warn_renamed(type(self).__name__, name, new, 3)
+        return getattr(self, new)
 
     @classmethod
     def _param_names(cls) -> list[str]:
@@ -41,6 +149,7 @@ class Parameterised:
         TdmpError
             For a name the constructor does not take, or a value it refuses.
         """
+        params = _with_new_names(type(self), params, type(self).__name__, 2)
         check_setting_names(type(self), params, type(self).__name__)
         checked = type(self)(**(self.get_params() | params))
         # Everything the constructor set (settings and what it derived from them: a DMP's
@@ -50,10 +159,11 @@ class Parameterised:
 
 
 def check_setting_names(cls, settings: dict, where: str) -> None:
-    """Refuse settings that ``cls``'s constructor does not take, naming the ones it does."""
+    """Refuse settings that ``cls``'s constructor does not take, naming the ones it does
+    (the old names of renamed settings pass: the constructor takes them, with a warning)."""
     known = cls._param_names() if hasattr(cls, "_param_names") else [
         name for name in inspect.signature(cls).parameters]
-    unknown = sorted(set(settings) - set(known))
+    unknown = sorted(set(settings) - set(known) - set(renamed_names(cls)))
     if unknown:
         raise TdmpError(f"{where}: unknown setting(s) {', '.join(unknown)}; known: "
                         f"{', '.join(known)}")
