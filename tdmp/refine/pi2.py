@@ -72,10 +72,6 @@ __all__ = ["PI2"]
 class PI2(Refiner):
     """Sampling-based refinement of one demonstration's DMP weights (module docstring).
 
-    Every setting is a keyword argument; :class:`tdmp.refine.pi2_settings.PI2Settings`
-    checks them in one place and groups them by what they control (``.settings`` gives
-    them as one).
-
     Parameters
     ----------
     n_updates : int
@@ -111,29 +107,27 @@ class PI2(Refiner):
         Seeds every :meth:`refine` call afresh (with the demonstration's index), so the same
         refiner gives the same answer twice and in any order of demonstrations (default 0:
         deterministic; each value draws other noise).
+
+    Notes
+    -----
+    The settings are checked in one place, :class:`tdmp.refine.pi2_settings.PI2Settings`,
+    which also groups them by what they control; ``.settings`` returns them as one.
     """
 
+    settings_class = PI2Settings
+
     def __init__(self, *, n_updates: int = DEFAULTS.n_updates,
-                 n_rollouts: int = DEFAULTS.n_rollouts,
-                 exploration: float = DEFAULTS.exploration,
+                 n_rollouts: int = DEFAULTS.n_rollouts, exploration: float = DEFAULTS.exploration,
                  decay: float | None = DEFAULTS.decay, h: float = DEFAULTS.h,
                  variant: str = DEFAULTS.variant, reuse: int = DEFAULTS.reuse,
                  min_exploration: float = DEFAULTS.min_exploration,
-                 covariance_rate: float = DEFAULTS.covariance_rate,
-                 beta: float = DEFAULTS.beta, pull: float = DEFAULTS.pull,
-                 penalty: float = DEFAULTS.penalty,
+                 covariance_rate: float = DEFAULTS.covariance_rate, beta: float = DEFAULTS.beta,
+                 pull: float = DEFAULTS.pull, penalty: float = DEFAULTS.penalty,
                  safety_margin: float = DEFAULTS.safety_margin,
                  end_weight: float = DEFAULTS.end_weight,
                  end_velocity_weight: float = DEFAULTS.end_velocity_weight,
                  random_state: int = DEFAULTS.random_state):
-        # checked by the settings dataclass, one place for every setting
-        self.__dict__.update(PI2Settings.from_arguments(locals()).as_dict())
-
-    @property
-    def settings(self) -> PI2Settings:
-        """The settings, checked and grouped by what they control
-        (:class:`tdmp.refine.pi2_settings.PI2Settings`)."""
-        return PI2Settings(**{name: getattr(self, name) for name in PI2Settings.names()})
+        self.store_settings(locals())
 
     @property
     def method(self) -> str:

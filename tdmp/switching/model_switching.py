@@ -86,10 +86,6 @@ __all__ = ["SELECTIONS", "SWITCHING_INITS", "SWITCHING_STEPS", "ModelSwitching"]
 class ModelSwitching(Generaliser):
     """Task-oriented local models with model switching (Algorithm 1).
 
-    Every setting is a keyword argument; :class:`tdmp.switching.settings.SwitchingSettings`
-    checks them in one place and groups them by what they control (``.settings`` gives
-    them as one).
-
     Parameters
     ----------
     beta : float
@@ -237,9 +233,17 @@ class ModelSwitching(Generaliser):
         average), which the ``"checked"`` selection scores with.
     fit_seconds_ : dict
         Wall time of refinement, EM, task models and verification.
+
+    Notes
+    -----
+    The settings are checked in one place, :class:`tdmp.switching.settings.SwitchingSettings`,
+    which also groups them by what they control (EM, refinement, the local models, prediction
+    and its checks, the optional steps); ``.settings`` returns them as one, ``task_model``
+    included.
     """
 
     method = "switching"
+    settings_class = SwitchingSettings
 
     def __init__(self, *, beta: float = DEFAULTS.beta, sigma: float = DEFAULTS.sigma,
                  likelihood: str = DEFAULTS.likelihood, p_min: float = DEFAULTS.p_min,
@@ -254,17 +258,7 @@ class ModelSwitching(Generaliser):
                  steps: tuple = DEFAULTS.steps, selection: str = DEFAULTS.selection,
                  certify: bool = DEFAULTS.certify, certify_boxes: int = DEFAULTS.certify_boxes,
                  progress: bool = DEFAULTS.progress):
-        # checked by the settings dataclass, one place for every setting and combination
-        settings = SwitchingSettings.from_arguments(locals())
-        self.__dict__.update(settings.as_dict())
-        self._local = settings.local
-
-    @property
-    def settings(self) -> SwitchingSettings:
-        """The settings, checked and grouped by what they control
-        (:class:`tdmp.switching.settings.SwitchingSettings`)."""
-        return SwitchingSettings(**{name: getattr(self, name) for name in
-                                    SwitchingSettings.names()})
+        self._local = self.store_settings(locals()).local
 
     def model_params(self) -> dict:
         """:meth:`Generaliser.model_params`, the local models' estimator as its settings

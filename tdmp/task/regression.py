@@ -47,10 +47,6 @@ __all__ = ["CERTIFY_ROUNDS", "KERNELS_HINT", "TaskOrientedRegression", "closest_
 class TaskOrientedRegression(RBFNetwork):
     """RBF network fitted by eq. 18: imitation plus task cost, under obstacle constraints.
 
-    Every setting is a keyword argument; :class:`tdmp.task.settings.TaskFitSettings`
-    checks them in one place and groups them by what they control (``.settings`` gives
-    them as one).
-
     Parameters
     ----------
     n_kernels : int, optional
@@ -248,9 +244,15 @@ class TaskOrientedRegression(RBFNetwork):
     kernel_search_ : dict
         With ``parameters="kernels"`` and no ``n_kernels``: every N fitted -> its final
         objective, or the reason it was not kept; empty otherwise.
+
+    Notes
+    -----
+    The settings are checked in one place, :class:`tdmp.task.settings.TaskFitSettings`,
+    which also groups them by what they control; ``.settings`` returns them as one.
     """
 
     method = "task"
+    settings_class = TaskFitSettings
     #: Old (US) spellings still accepted, with a FutureWarning.
     renamed = {"optimize_kernels": "optimise_kernels", "kernels_optimized_": "kernels_optimised_"}
 
@@ -280,15 +282,7 @@ class TaskOrientedRegression(RBFNetwork):
                  output_weights: str = DEFAULTS.output_weights,
                  kernel_candidates: int = DEFAULTS.kernel_candidates,
                  end_configuration: str = DEFAULTS.end_configuration):
-        # checked by the settings dataclass, one place for every setting and combination
-        self.__dict__.update(TaskFitSettings.from_arguments(locals()).as_dict())
-
-    @property
-    def settings(self) -> TaskFitSettings:
-        """The settings, checked and grouped by what they control
-        (:class:`tdmp.task.settings.TaskFitSettings`)."""
-        return TaskFitSettings(**{name: getattr(self, name) for name in
-                                  TaskFitSettings.names()})
+        self.store_settings(locals())
 
     def report_to(self, progress: Progress) -> TaskOrientedRegression:
         """Write the next fit's progress lines through ``progress`` (an outer fit's

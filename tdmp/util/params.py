@@ -109,6 +109,9 @@ class Parameterised:
     """
 
     renamed: dict = {}
+    #: The settings dataclass (a :class:`Settings`) of a solver whose constructor hands its
+    #: keyword arguments to :meth:`store_settings`; None for the others.
+    settings_class = None
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -136,6 +139,22 @@ class Parameterised:
         return [name for name, parameter in signature.parameters.items()
                 if name != "self" and parameter.kind not in (parameter.VAR_POSITIONAL,
                                                              parameter.VAR_KEYWORD)]
+
+    def store_settings(self, arguments: dict):
+        """Check the constructor's ``locals()`` with :attr:`settings_class` and store the
+        checked values under their names (the one place a solver's settings are checked);
+        returns the settings dataclass, with what it derived from them."""
+        settings = self.settings_class.from_arguments(arguments)
+        self.__dict__.update(settings.as_dict())
+        return settings
+
+    @property
+    def settings(self):
+        """The settings, checked and grouped by what they control (:attr:`settings_class`)."""
+        if self.settings_class is None:
+            raise AttributeError(f"{type(self).__name__} has no settings dataclass")
+        return self.settings_class(**{name: getattr(self, name)
+                                      for name in self.settings_class.names()})
 
     def get_params(self) -> dict:
         """The settings, as keyword arguments that rebuild an equal object (copies)."""
