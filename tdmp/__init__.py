@@ -163,11 +163,9 @@ _RENAMED = {"Generalizer": "Generaliser"}
 
 def __getattr__(name: str):
     if name in _RENAMED:
-        import warnings
+        from .util.params import warn_renamed
 
-        warnings.warn(f"tdmp.{name}: renamed tdmp.{_RENAMED[name]} (one spelling throughout "
-                      f"tdmp); the old name will be removed in a later release",
-                      FutureWarning, stacklevel=2)
+        warn_renamed("tdmp", name, _RENAMED[name])
         return __getattr__(_RENAMED[name])
     if name in _EXPORTS:
         value = getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)

@@ -224,6 +224,11 @@ def test_a_renamed_setting_is_still_taken_by_its_old_name_with_a_warning(make, o
     assert getattr(fresh, new) == value
     with pytest.warns(FutureWarning, match=f"{old}: renamed {new}"):
         assert getattr(fresh, old) == value
+    assigned = make()
+    with pytest.warns(FutureWarning, match=f"{old}: renamed {new}") as caught:
+        setattr(assigned, old, value)
+    assert getattr(assigned, new) == value and old not in vars(assigned)
+    assert caught[0].filename == __file__   # the user's line, not tdmp's
     with pytest.raises(tdmp.TdmpError, match=f"{old} is the old name of {new}; give {new} "
                                              f"only"):
         make(**{old: value, new: value})
@@ -286,3 +291,54 @@ def test_each_solvers_settings_are_one_dataclass_grouped_with_the_defaults_writt
     with pytest.raises(tdmp.TdmpError, match=f"{estimator} beta") as through:
         cls(beta=1.5)
     assert str(direct.value) == str(through.value)
+
+
+def test_old_names_inside_the_local_models_settings_and_fitted_names_that_are_not_settings(
+        tmp_path, capsys):
+    """An old setting name in ModelSwitching's task_model dict warns at the user's line and
+    reaches the local models; an old *fitted* attribute's name is no setting (one line, exit
+    2); reading ``.settings`` does not warn again."""
+    import warnings
+
+    with pytest.warns(FutureWarning, match="optimize_kernels: renamed optimise_kernels") as w:
+        switching = tdmp.ModelSwitching(task_model={"optimize_kernels": False})
+    assert w[0].filename == __file__
+    assert switching.local_settings()["optimise_kernels"] is False
+    with pytest.warns(FutureWarning):
+        older = tdmp.ModelSwitching(task_options={"optimize_kernels": False})
+    assert older.task_options == {"optimise_kernels": False}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert older.settings.local["optimise_kernels"] is False
+        assert older.settings == older.settings
+    with pytest.raises(tdmp.TdmpError, match="unknown setting.*kernels_optimized_"):
+        tdmp.ModelSwitching(task_model={"kernels_optimized_": True})
+    with pytest.raises(tdmp.TdmpError, match="unknown setting.*kernels_optimized_"):
+        tdmp.TaskOrientedRegression().set_params(kernels_optimized_=True)
+    path = str(tdmp.scenarios.scenario_path("boundary"))
+    assert main(["fit", path, "--method", "task", "--param", "kernels_optimized_=true",
+                 "--out", str(tmp_path / "m.npz")]) == 2
+    assert "unknown setting(s) kernels_optimized_" in capsys.readouterr().err
+    assert not (tmp_path / "m.npz").exists()
+
+
+def test_a_subclass_keeps_its_parents_renamed_names():
+    class Mine(tdmp.RBFRegression):
+        renamed = {"kernel_count": "n_kernels"}
+
+    with pytest.warns(FutureWarning, match="optimize: renamed optimise"):
+        mine = Mine(optimize=True)
+    with pytest.warns(FutureWarning, match="kernel_count: renamed n_kernels"):
+        mine.set_params(kernel_count=3)
+    assert mine.optimise is True and mine.n_kernels == 3
+
+
+def test_a_pickle_from_before_a_rename_loads_under_the_new_names():
+    import pickle
+
+    model = tdmp.TaskOrientedRegression(optimise_kernels=False)
+    old = pickle.dumps(model).replace(b"optimise_kernels", b"optimize_kernels")
+    assert b"optimise_kernels" not in old
+    loaded = pickle.loads(old)
+    assert loaded.optimise_kernels is False and "optimize_kernels" not in vars(loaded)
+    assert loaded.get_params() == model.get_params()

@@ -12,7 +12,7 @@ from __future__ import annotations
 import warnings
 
 from ..task.regression import TaskOrientedRegression
-from ..util.params import check_setting_names, renamed_names
+from ..util.params import check_setting_names, renamed_settings, user_stacklevel
 from ..util.validation import TdmpError
 
 __all__ = ["local_model_settings"]
@@ -45,7 +45,7 @@ def local_model_settings(beta: float, task_model, task_options):
     if task_options is not None:
         warnings.warn("ModelSwitching task_options is the older spelling; give "
                       "task_model=tdmp.TaskOrientedRegression(...) instead", FutureWarning,
-                      stacklevel=6)   # ModelSwitching's caller (through its settings)
+                      stacklevel=user_stacklevel())
         if not isinstance(task_options, dict):
             raise TdmpError(f"ModelSwitching task_options: expected a dict of "
                             f"TaskOrientedRegression settings, got "
@@ -75,7 +75,7 @@ def local_model_settings(beta: float, task_model, task_options):
                         "feasibility step (fixed kernels, bounded time); keep it")
     if task_options is not None:
         # an old spelling (``optimize_kernels``) under the name the model took it by
-        renamed = renamed_names(TaskOrientedRegression)
+        renamed = renamed_settings(TaskOrientedRegression)
         options = {renamed.get(name, name): settings[renamed.get(name, name)]
                    for name in task_options}
         return None, options, {"beta": beta} | options

@@ -95,7 +95,9 @@ class SwitchingSettings(Settings):
     refine: str = "qp"
     refine_in_loop: bool = False
     # local models
-    task_model: object = None
+    # compared by the settings they give the local models (``local``): an estimator has no
+    # equality of its own
+    task_model: object = field(default=None, compare=False)
     task_options: dict | None = None
     # prediction and checks
     selection: str = "query"
@@ -106,7 +108,7 @@ class SwitchingSettings(Settings):
     # run
     steps: tuple = SWITCHING_STEPS
     progress: bool = False
-    local: dict = field(default=None, init=False, repr=False, compare=False)
+    local: dict = field(default=None, init=False, repr=False)
 
     def __post_init__(self):
         self._store({"beta": check_fraction(self.beta, f"{_WHERE} beta", below_one=True),

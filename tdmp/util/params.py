@@ -26,7 +26,8 @@ import warnings
 from .validation import TdmpError
 
 __all__ = ["Parameterised", "Settings", "check_setting_names", "old_module_names",
-           "parse_settings", "renamed_names"]
+           "parse_settings", "renamed_names", "renamed_settings", "user_stacklevel",
+           "warn_renamed", "with_new_names"]
 
 
 def renamed_names(cls) -> dict:
@@ -34,22 +35,42 @@ def renamed_names(cls) -> dict:
     return getattr(cls, "renamed", {})
 
 
-def _warn_renamed(owner: str, old: str, new: str, stacklevel: int) -> None:
-    """The FutureWarning of an old name (``stacklevel`` as :func:`warnings.warn` counts it)."""
+def renamed_settings(cls) -> dict:
+    """Old name -> new name of the settings (constructor keywords) ``cls`` renamed; its
+    renamed fitted attributes are not settings."""
+    known = set(cls._param_names()) if hasattr(cls, "_param_names") else set(
+        inspect.signature(cls).parameters)
+    return {old: new for old, new in renamed_names(cls).items() if new in known}
+
+
+def user_stacklevel() -> int:
+    """The ``stacklevel`` at which :func:`warnings.warn`, called by the function that calls
+    this one, names the first frame outside tdmp: the user's line, however deep inside
+    tdmp the warning is raised."""
+    frame = inspect.currentframe().f_back
+    level = 1
+    while frame is not None and frame.f_globals.get("__name__", "").split(".")[0] == "tdmp":
+        frame = frame.f_back
+        level += 1
+    return level
+
+
+def warn_renamed(owner: str, old: str, new: str) -> None:
+    """The FutureWarning of an old name, pointing at the user's line."""
     warnings.warn(f"{owner} {old}: renamed {new} (one spelling throughout tdmp); the old "
                   f"name will be removed in a later release", FutureWarning,
-                  stacklevel=stacklevel)
+                  stacklevel=user_stacklevel())
 
 
-def _with_new_names(cls, settings: dict, where: str, stacklevel: int) -> dict:
-    """``settings`` with every old name of a renamed setting replaced by its new one; a
-    warning points ``stacklevel`` frames up from the caller (1: the caller)."""
+def with_new_names(cls, settings: dict, where: str) -> dict:
+    """``settings`` (keyword arguments of ``cls``) with every old name of a renamed setting
+    replaced by its new one, each with a FutureWarning; both names at once are refused."""
     settings = dict(settings)
-    for old, new in renamed_names(cls).items():
+    for old, new in renamed_settings(cls).items():
         if old in settings:
             if new in settings:
                 raise TdmpError(f"{where}: {old} is the old name of {new}; give {new} only")
-            _warn_renamed(where, old, new, stacklevel + 2)
+            warn_renamed(where, old, new)
             settings[new] = settings.pop(old)
     return settings
 
@@ -92,7 +113,7 @@ def old_module_names(module: str, renamed: dict):
     def __getattr__(name: str):
         if name not in renamed:
             raise AttributeError(f"module {module!r} has no attribute {name!r}")
-        _warn_renamed(module, name, renamed[name], 3)
+        warn_renamed(module, name, renamed[name])
         return getattr(namespace, renamed[name])
 
     return __getattr__
@@ -116,12 +137,15 @@ class Parameterised:
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
         if "renamed" in cls.__dict__:
+            # a subclass's renames add to its parents'
+            inherited = {old: new for base in reversed(cls.__mro__[1:])
+                         for old, new in getattr(base, "renamed", {}).items()}
+            cls.renamed = inherited | cls.__dict__["renamed"]
             init = cls.__init__
 
             @functools.wraps(init)
             def accepting_old_names(self, *args, **settings):
-                init(self, *args, **_with_new_names(type(self), settings,
-                                                     type(self).__name__, 2))
+                init(self, *args, **with_new_names(type(self), settings, type(self).__name__))
 
             cls.__init__ = accepting_old_names
 
@@ -130,8 +154,20 @@ class Parameterised:
         new = type(self).renamed.get(name)
         if new is None:
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        _warn_renamed(type(self).__name__, name, new, 3)
+        warn_renamed(type(self).__name__, name, new)
         return getattr(self, new)
+
+    def __setstate__(self, state: dict):
+        # a pickle written before a rename holds the old names
+        renamed = type(self).renamed
+        self.__dict__.update({renamed.get(name, name): value for name, value in state.items()})
+
+    def __setattr__(self, name, value):
+        new = type(self).renamed.get(name)
+        if new is not None:
+            warn_renamed(type(self).__name__, name, new)
+            name = new
+        object.__setattr__(self, name, value)
 
     @classmethod
     def _param_names(cls) -> list[str]:
@@ -153,8 +189,11 @@ class Parameterised:
         """The settings, checked and grouped by what they control (:attr:`settings_class`)."""
         if self.settings_class is None:
             raise AttributeError(f"{type(self).__name__} has no settings dataclass")
-        return self.settings_class(**{name: getattr(self, name)
-                                      for name in self.settings_class.names()})
+        with warnings.catch_warnings():
+            # an older spelling among the values warned when they were given, not now
+            warnings.simplefilter("ignore", FutureWarning)
+            return self.settings_class(**{name: getattr(self, name)
+                                          for name in self.settings_class.names()})
 
     def get_params(self) -> dict:
         """The settings, as keyword arguments that rebuild an equal object (copies)."""
@@ -168,7 +207,7 @@ class Parameterised:
         TdmpError
             For a name the constructor does not take, or a value it refuses.
         """
-        params = _with_new_names(type(self), params, type(self).__name__, 2)
+        params = with_new_names(type(self), params, type(self).__name__)
         check_setting_names(type(self), params, type(self).__name__)
         checked = type(self)(**(self.get_params() | params))
         # Everything the constructor set (settings and what it derived from them: a DMP's
@@ -182,7 +221,7 @@ def check_setting_names(cls, settings: dict, where: str) -> None:
     (the old names of renamed settings pass: the constructor takes them, with a warning)."""
     known = cls._param_names() if hasattr(cls, "_param_names") else [
         name for name in inspect.signature(cls).parameters]
-    unknown = sorted(set(settings) - set(known) - set(renamed_names(cls)))
+    unknown = sorted(set(settings) - set(known) - set(renamed_settings(cls)))
     if unknown:
         raise TdmpError(f"{where}: unknown setting(s) {', '.join(unknown)}; known: "
                         f"{', '.join(known)}")
