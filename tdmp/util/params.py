@@ -9,8 +9,9 @@ its settings over.
 
 A class renames a setting or a fitted attribute by listing it in ``renamed`` (old name ->
 new name): the constructor, ``set_params``, :func:`check_setting_names` and attribute
-access then take the old name too, with a :class:`FutureWarning` that names the new one;
-``get_params`` and the model files know the new names only.
+access (a property under the old name) then take the old name too, with a
+:class:`FutureWarning` that names the new one; ``get_params`` and the model files know the
+new names only.
 """
 
 from __future__ import annotations
@@ -65,6 +66,9 @@ def warn_renamed(owner: str, old: str, new: str) -> None:
 def with_new_names(cls, settings: dict, where: str) -> dict:
     """``settings`` (keyword arguments of ``cls``) with every old name of a renamed setting
     replaced by its new one, each with a FutureWarning; both names at once are refused."""
+    if settings.keys().isdisjoint(renamed_names(cls)):
+        # every constructor call passes here: no signature is read unless an old name came
+        return settings
     settings = dict(settings)
     for old, new in renamed_settings(cls).items():
         if old in settings:
@@ -73,6 +77,21 @@ def with_new_names(cls, settings: dict, where: str) -> dict:
             warn_renamed(where, old, new)
             settings[new] = settings.pop(old)
     return settings
+
+
+def _old_name(old: str, new: str) -> property:
+    """A class's attribute under its old name: reading or setting it warns and reads or sets
+    the new one (a property, so that no other attribute access pays for it)."""
+
+    def read(self):
+        warn_renamed(type(self).__name__, old, new)
+        return getattr(self, new)
+
+    def write(self, value):
+        warn_renamed(type(self).__name__, old, new)
+        setattr(self, new, value)
+
+    return property(read, write, doc=f"Old name of ``{new}`` (a FutureWarning).")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,6 +160,8 @@ class Parameterised:
             inherited = {old: new for base in reversed(cls.__mro__[1:])
                          for old, new in getattr(base, "renamed", {}).items()}
             cls.renamed = inherited | cls.__dict__["renamed"]
+            for old, new in cls.__dict__["renamed"].items():
+                setattr(cls, old, _old_name(old, new))
             init = cls.__init__
 
             @functools.wraps(init)
@@ -149,25 +170,10 @@ class Parameterised:
 
             cls.__init__ = accepting_old_names
 
-    def __getattr__(self, name):
-        # only called when normal lookup fails: the old name of a renamed attribute
-        new = type(self).renamed.get(name)
-        if new is None:
-            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        warn_renamed(type(self).__name__, name, new)
-        return getattr(self, new)
-
     def __setstate__(self, state: dict):
         # a pickle written before a rename holds the old names
         renamed = type(self).renamed
         self.__dict__.update({renamed.get(name, name): value for name, value in state.items()})
-
-    def __setattr__(self, name, value):
-        new = type(self).renamed.get(name)
-        if new is not None:
-            warn_renamed(type(self).__name__, name, new)
-            name = new
-        object.__setattr__(self, name, value)
 
     @classmethod
     def _param_names(cls) -> list[str]:
